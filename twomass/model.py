@@ -1,0 +1,431 @@
+"""Plant model of the two-mass torsional oscillator with friction.
+
+The plant (../shared/DESIGN.md §1) is two inertias joined by a torsional spring;
+the motor torque ``u`` and the friction ``f`` act on inertia 1::
+
+    J1*theta1'' + k*(theta1 - theta2) + c*(omega1 - omega2) + b1*omega1 = u - f
+    J2*theta2'' - k*(theta1 - theta2) - c*(omega1 - omega2)             = 0
+
+State ``x = [theta1, theta2, omega1, omega2]`` in rad and rad/s; SI units
+throughout.  While ``omega1 > 0`` the Coulomb friction is the constant bias
+``fc`` and the plant is linear: ``x' = A x + B (u - fc)``.  This module holds
+the parameter object, the continuous and zero-order-hold state space, the
+condensed ("ARMA") matrices of the paper's eqs. 3-7, sensitivity augmentation
+(DESIGN.md §3) and a few closed forms.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.linalg import expm
+
+__all__ = [
+    "Parameters",
+    "DATA_DIR",
+    "preset",
+    "presets",
+    "state_space",
+    "to_statespace",
+    "zoh",
+    "Condensed",
+    "condensed",
+    "natural_frequencies",
+    "rigid_body_time",
+    "SENSITIVITY_PARAMETERS",
+    "sensitivity_system",
+    "state_names",
+]
+
+DATA_DIR = Path(__file__).resolve().parent.parent / "data"
+_PACKAGE_DATA = Path(__file__).resolve().parent / "data"
+
+#: Units of each parameter field, used in messages and in saved TOML.
+UNITS = {
+    "J1": "N·m·s²",
+    "J2": "N·m·s²",
+    "k": "N·m/rad",
+    "fc": "N·m",
+    "fs": "N·m",
+    "c": "N·m·s/rad",
+    "b1": "N·m·s/rad",
+}
+
+#: Parameters the sensitivity augmentation accepts.
+SENSITIVITY_PARAMETERS = ("J1", "J2", "k")
+
+STATE_NAMES = ("theta1", "theta2", "omega1", "omega2")
+
+
+@dataclass(frozen=True)
+class Parameters:
+    """Physical parameters of the two-mass plant.
+
+    Parameters
+    ----------
+    J1 : float
+        Inertia of the driven mass (motor side, friction acts here), N·m·s².
+    J2 : float
+        Inertia of the load mass, N·m·s².
+    k : float
+        Torsional spring stiffness, N·m/rad.
+    fc : float
+        Coulomb (sliding) friction torque on inertia 1, N·m.
+    fs : float
+        Static (break-away) friction torque on inertia 1, N·m; ``fs >= fc``.
+    c : float, optional
+        Viscous damping of the spring, N·m·s/rad.  Default 0 (the design model
+        of the paper ignores damping; identification may estimate it).
+    b1 : float, optional
+        Viscous friction on inertia 1, N·m·s/rad.  Default 0.
+
+    Raises
+    ------
+    ValueError
+        On a non-finite value, a non-positive inertia or stiffness, a negative
+        friction or damping, or ``fs < fc``; the message names the field.
+    """
+
+    J1: float
+    J2: float
+    k: float
+    fc: float
+    fs: float
+    c: float = 0.0
+    b1: float = 0.0
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            try:
+                value = float(value)
+            except (TypeError, ValueError):
+                raise ValueError(f"{f.name} must be a number, got {value!r}") from None
+            if not math.isfinite(value):
+                raise ValueError(f"{f.name} must be finite, got {value!r}")
+            object.__setattr__(self, f.name, value)
+        for name in ("J1", "J2", "k"):
+            if getattr(self, name) <= 0:
+                raise ValueError(
+                    f"{name} must be positive ({UNITS[name]}), got {getattr(self, name)!r}"
+                )
+        for name in ("fc", "fs", "c", "b1"):
+            if getattr(self, name) < 0:
+                raise ValueError(
+                    f"{name} must be non-negative ({UNITS[name]}), got {getattr(self, name)!r}"
+                )
+        if self.fs < self.fc:
+            raise ValueError(
+                f"fs must be at least fc: fs = {self.fs!r} N·m < fc = {self.fc!r} N·m"
+            )
+
+    # -- convenience -----------------------------------------------------
+    @property
+    def J(self) -> float:
+        """Total inertia ``J1 + J2``, N·m·s²."""
+        return self.J1 + self.J2
+
+    def replace(self, **changes: float) -> "Parameters":
+        """Return a copy with some fields changed (validated again)."""
+        unknown = set(changes) - {f.name for f in dataclasses.fields(self)}
+        if unknown:
+            raise ValueError(f"unknown parameter field(s): {', '.join(sorted(unknown))}")
+        return dataclasses.replace(self, **changes)
+
+    def as_dict(self) -> dict[str, float]:
+        """Fields as a plain ``dict`` (SI units)."""
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "Parameters":
+        """Build from a mapping; keys other than the fields are ignored."""
+        names = {f.name for f in dataclasses.fields(cls)}
+        missing = [n for n in ("J1", "J2", "k", "fc", "fs") if n not in data]
+        if missing:
+            raise ValueError(f"missing parameter field(s): {', '.join(missing)}")
+        return cls(**{k: v for k, v in data.items() if k in names})
+
+    @classmethod
+    def from_toml(cls, path: str | Path) -> "Parameters":
+        """Load parameters from a TOML file (top-level keys J1, J2, k, fc, fs, ...)."""
+        path = Path(path)
+        try:
+            data = tomllib.loads(path.read_text())
+        except FileNotFoundError:
+            raise ValueError(f"params file not found: {path}") from None
+        except tomllib.TOMLDecodeError as exc:
+            raise ValueError(f"params file {path} is not valid TOML: {exc}") from None
+        return cls.from_dict(data)
+
+    def to_toml(self, path: str | Path | None = None, **extra: str) -> str:
+        """Write the parameters as TOML (and return the text).
+
+        Parameters
+        ----------
+        path : path-like, optional
+            File to write; if omitted only the text is returned.
+        **extra : str
+            Extra top-level string entries (e.g. ``name``, ``source``).
+        """
+        lines = [f"{key} = {_toml_str(value)}" for key, value in extra.items()]
+        for f in dataclasses.fields(self):
+            lines.append(f"{f.name} = {getattr(self, f.name)!r}  # {UNITS[f.name]}")
+        text = "\n".join(lines) + "\n"
+        if path is not None:
+            Path(path).write_text(text)
+        return text
+
+
+def _toml_str(value: str) -> str:
+    return '"' + str(value).replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def _preset_path(name: str) -> Path:
+    for folder in (DATA_DIR, _PACKAGE_DATA):
+        candidate = folder / f"{name}.toml"
+        if candidate.is_file():
+            return candidate
+    raise ValueError(f"unknown preset {name!r}; available: {', '.join(presets()) or 'none'}")
+
+
+def presets() -> list[str]:
+    """Names of the parameter presets shipped in ``data/``."""
+    names = set()
+    for folder in (DATA_DIR, _PACKAGE_DATA):
+        if folder.is_dir():
+            names.update(p.stem for p in folder.glob("*.toml"))
+    return sorted(names)
+
+
+def preset(name: str = "table1") -> Parameters:
+    """Load a preset by name (``"table1"`` is the paper's Table I)."""
+    return Parameters.from_toml(_preset_path(name))
+
+
+def preset_design(name: str = "table1") -> dict[str, float]:
+    """Design values stored with a preset (``theta_f``, ``umax``, ``T``, ...)."""
+    data = tomllib.loads(_preset_path(name).read_text())
+    return dict(data.get("design", {}))
+
+
+# -- state space -------------------------------------------------------------
+def _matrices(J1, J2, k, c, b1):
+    """Continuous A (4x4) and B (4x1); works for complex arguments (complex step)."""
+    dtype = np.result_type(J1, J2, k, c, b1, float)
+    A = np.zeros((4, 4), dtype=dtype)
+    A[0, 2] = 1.0
+    A[1, 3] = 1.0
+    A[2, 0] = -k / J1
+    A[2, 1] = k / J1
+    A[2, 2] = -(c + b1) / J1
+    A[2, 3] = c / J1
+    A[3, 0] = k / J2
+    A[3, 1] = -k / J2
+    A[3, 2] = c / J2
+    A[3, 3] = -c / J2
+    B = np.zeros((4, 1), dtype=dtype)
+    B[2, 0] = 1.0 / J1
+    return A, B
+
+
+def state_space(params: Parameters) -> tuple[np.ndarray, np.ndarray]:
+    """Continuous-time matrices of the sliding (``omega1 > 0``) plant.
+
+    Returns
+    -------
+    A : ndarray, shape (4, 4)
+        State matrix, 1/s and 1/s² entries.
+    B : ndarray, shape (4, 1)
+        Input matrix for the net torque ``u - fc`` (N·m), entries in 1/(N·m·s²).
+    """
+    p = params
+    return _matrices(p.J1, p.J2, p.k, p.c, p.b1)
+
+
+def state_names(wrt: tuple[str, ...] = ()) -> list[str]:
+    """Names of the (possibly sensitivity-augmented) state vector."""
+    names = list(STATE_NAMES)
+    for p in wrt:
+        names += [f"d{s}/d{p}" for s in STATE_NAMES]
+    return names
+
+
+def to_statespace(params: Parameters, dt: float | None = None):
+    """Export the sliding plant as a python-control ``StateSpace``.
+
+    Input is the net torque ``u - fc`` (N·m); outputs are the four states and
+    the spring torque ``k*(theta1 - theta2)`` (N·m).  With ``dt`` (s) the
+    exact zero-order-hold discretisation is returned instead.
+    """
+    import control
+
+    A, B = state_space(params)
+    C = np.vstack([np.eye(4), [[params.k, -params.k, 0.0, 0.0]]])
+    D = np.zeros((5, 1))
+    sys = control.ss(
+        A,
+        B,
+        C,
+        D,
+        inputs=["u_net"],
+        outputs=[*STATE_NAMES, "spring_torque"],
+        states=list(STATE_NAMES),
+        name="twomass",
+    )
+    if dt is not None:
+        Ad, Bd = zoh(A, B, dt)
+        sys = control.ss(
+            Ad, Bd, C, D, dt, inputs=sys.input_labels, outputs=sys.output_labels,
+            states=sys.state_labels, name="twomass_zoh",
+        )
+    return sys
+
+
+def zoh(A: np.ndarray, B: np.ndarray, T: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact zero-order-hold discretisation with step ``T`` (s).
+
+    Uses the block matrix exponential ``expm([[A, B], [0, 0]] T)``.
+    """
+    if not (math.isfinite(T) and T > 0):
+        raise ValueError(f"T must be a positive step in seconds, got {T!r}")
+    n, m = B.shape
+    M = np.zeros((n + m, n + m))
+    M[:n, :n] = A
+    M[:n, n:] = B
+    E = expm(M * T)
+    return E[:n, :n], E[:n, n:]
+
+
+@dataclass(frozen=True)
+class Condensed:
+    """Condensed ("ARMA") form of the paper's eqs. 3-7 for ``x(1) = 0``.
+
+    ``x(N+1) = Phi x(1) + Gamma (u - fc)`` (eqs. 3-6) and the velocity rows
+    ``omega1(j) = V[j-1] (u - fc)`` for ``j = 1..N`` (eq. 7: row 1 is zero,
+    the paper puts ``u(1) >= fs`` there).
+
+    Attributes
+    ----------
+    Phi : ndarray (n, n)
+        ``Ad**N``.
+    Gamma : ndarray (n, N)
+        Columns ``Ad**(N-j) Bd``, j = 1..N (rad or rad/s per N·m).
+    V : ndarray (N, N)
+        Lower-triangular Toeplitz matrix of Markov parameters ``C Ad**i Bd``
+        with ``C`` selecting ``omega1`` (rad/s per N·m); dense, O(N²).
+    """
+
+    Phi: np.ndarray
+    Gamma: np.ndarray
+    V: np.ndarray
+
+
+def condensed(Ad: np.ndarray, Bd: np.ndarray, N: int, output: int = 2) -> Condensed:
+    """Build the condensed matrices of the paper for horizon ``N`` samples.
+
+    Parameters
+    ----------
+    Ad, Bd : ndarray
+        Discrete state and input matrices (see :func:`zoh`).
+    N : int
+        Number of input samples.
+    output : int
+        State index whose rows form ``V`` (2 = ``omega1``).
+    """
+    n = Ad.shape[0]
+    Gamma = np.empty((n, N))
+    col = Bd[:, 0].copy()
+    markov = np.empty(N)
+    for i in range(N):  # col = Ad**i Bd
+        Gamma[:, N - 1 - i] = col
+        markov[i] = col[output]
+        col = Ad @ col
+    V = np.zeros((N, N))
+    for j in range(1, N):  # omega1(j+1) = sum_{i<=j} markov[j-i] u_net(i)
+        V[j, :j] = markov[j - 1 :: -1]
+    return Condensed(np.linalg.matrix_power(Ad, N), Gamma, V)
+
+
+def natural_frequencies(params: Parameters) -> np.ndarray:
+    """Undamped natural frequencies, rad/s: the rigid mode (0) and the flexible one."""
+    w = math.sqrt(params.k * (1.0 / params.J1 + 1.0 / params.J2))
+    return np.array([0.0, w])
+
+
+def rigid_body_time(
+    params: Parameters, theta_f: float, umax: float, umin: float = 0.0, fc: float | None = None
+) -> float:
+    """Lower bound on the maneuver time, s.
+
+    The centre of mass moves like a rigid body of inertia ``J1 + J2`` under
+    ``u - fc`` while ``omega1 > 0``; the fastest rest-to-rest move over
+    ``theta_f`` (rad) accelerates with ``umax - fc`` and decelerates with
+    ``fc - umin`` (N·m)::
+
+        tf >= sqrt(2*theta_f*(J1+J2)*(1/(umax-fc) + 1/(fc-umin)))
+
+    Returns ``inf`` when one of the two torques is not positive (no motion or
+    no way to stop).
+    """
+    fc = params.fc if fc is None else fc
+    acc, dec = umax - fc, fc - umin
+    if acc <= 0 or dec <= 0 or theta_f <= 0:
+        return math.inf
+    return math.sqrt(2.0 * theta_f * params.J * (1.0 / acc + 1.0 / dec))
+
+
+# -- sensitivity ---------------------------------------------------------------
+def _derivative(params: Parameters, name: str) -> tuple[np.ndarray, np.ndarray]:
+    """Exact dA/dp and dB/dp by the complex-step method (no cancellation error)."""
+    values = {f: getattr(params, f) for f in ("J1", "J2", "k", "c", "b1")}
+    h = 1e-30 * max(abs(values[name]), 1.0)
+    values[name] = values[name] + 1j * h
+    A, B = _matrices(**values)
+    return A.imag / h, B.imag / h
+
+
+def sensitivity_system(
+    params: Parameters, wrt: str | tuple[str, ...] | list[str] = ("k",)
+) -> tuple[np.ndarray, np.ndarray]:
+    """Plant augmented with sensitivity states ``xs_p = dx/dp`` (DESIGN.md §3).
+
+    ``xs_p' = A xs_p + (dA/dp) x + (dB/dp)(u - fc)`` for each parameter p.
+
+    Parameters
+    ----------
+    params : Parameters
+    wrt : str or sequence of str
+        Parameters among ``J1``, ``J2``, ``k``; several give a block for each.
+
+    Returns
+    -------
+    A_aug : ndarray, shape (4*(1+m), 4*(1+m))
+    B_aug : ndarray, shape (4*(1+m), 1)
+    """
+    wrt = (wrt,) if isinstance(wrt, str) else tuple(wrt)
+    for name in wrt:
+        if name not in SENSITIVITY_PARAMETERS:
+            raise ValueError(
+                f"robust parameter must be one of {', '.join(SENSITIVITY_PARAMETERS)}, got {name!r}"
+            )
+    if len(set(wrt)) != len(wrt):
+        raise ValueError(f"robust parameters repeat: {', '.join(wrt)}")
+    A, B = state_space(params)
+    m = len(wrt)
+    n = 4 * (1 + m)
+    A_aug = np.zeros((n, n))
+    B_aug = np.zeros((n, 1))
+    A_aug[:4, :4] = A
+    B_aug[:4] = B
+    for i, name in enumerate(wrt, start=1):
+        dA, dB = _derivative(params, name)
+        sl = slice(4 * i, 4 * i + 4)
+        A_aug[sl, sl] = A
+        A_aug[sl, :4] = dA
+        B_aug[sl] = dB
+    return A_aug, B_aug

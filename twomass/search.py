@@ -1,0 +1,487 @@
+"""Minimum-time search over the horizon (paper §II-A, "bisection on the final time").
+
+Two modes:
+
+fixed step ``T`` (a lab's loop period)
+    Search the integer number of samples ``N``; the answer is certified:
+    feasible at ``N`` and infeasible at ``N - 1`` (by an LP, or by the
+    rigid-body bound when ``N - 1`` lies under it).
+fixed ``N`` (the paper's mode)
+    Shrink the step ``T`` until the feasible and infeasible final times are
+    within ``rtol`` of each other.
+
+Rather than plain bisection the search uses the *reach* LP
+(:func:`twomass.lp.reach`): the largest rest-to-rest distance ``D(tf)``
+reachable in a horizon, which grows roughly like ``tf**2``.  Interpolating
+``sqrt(D)`` predicts the minimum time from one or two solves; the prediction is
+then confirmed by an infeasible reach just below it and a feasible design at
+it.  Typical cost: 2-4 LP solves per design.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import lp as _lp
+from .lp import DesignProblem, LPResult
+from .model import rigid_body_time
+
+__all__ = ["Trial", "Design", "explain_infeasible", "min_time", "count_pulses"]
+
+
+@dataclass(frozen=True)
+class Trial:
+    """One LP solve of the search.
+
+    Attributes
+    ----------
+    tf : float
+        Final time tried, s.
+    N : int
+        Samples.
+    T : float
+        Step, s.
+    kind : str
+        ``"reach"`` (largest reachable distance) or ``"design"``.
+    feasible : bool
+        Whether ``theta_f`` is reachable in this horizon by this solve.
+    reach : float or None
+        Largest reachable distance, rad (reach solves only).
+    seconds : float
+        Wall time of the solve, s.
+    engine : str
+        Solver that answered.
+    """
+
+    tf: float
+    N: int
+    T: float
+    kind: str
+    feasible: bool
+    reach: float | None
+    seconds: float
+    engine: str
+
+
+def count_pulses(u: np.ndarray, umax: float, level: float = 0.5) -> int:
+    """Number of pulses: maximal runs of samples with ``u >= level*umax``."""
+    on = np.asarray(u) >= level * umax
+    return int(np.count_nonzero(on[1:] & ~on[:-1]) + (1 if on.size and on[0] else 0))
+
+
+@dataclass
+class Design:
+    """Result of a minimum-time design; plots itself.
+
+    Attributes
+    ----------
+    problem : DesignProblem
+    feasible : bool
+        A design was found and passed the re-check.
+    reason : str or None
+        Why there is no design (when ``feasible`` is False).
+    T : float or None
+        Sample time, s.
+    N : int or None
+        Number of input samples.
+    u : ndarray or None
+        Torque profile, N·m, one value per sample (zero-order hold).
+    x : ndarray or None
+        Predicted states at the samples, shape (N+1, n), rad and rad/s.
+    history : list of Trial
+        Every LP solve of the search, in order.
+    seconds : float
+        Wall time of the whole search, s.
+    lower_bound_tf : float
+        Rigid-body lower bound on the final time, s.
+    max_violation : float or None
+        Worst scaled constraint violation found by the re-check.
+    violations : dict
+        Worst violation per constraint group.
+    objective_value : float or None
+        Objective of the final design in its unit (see :class:`DesignProblem`).
+    certificate : str
+        How the next shorter horizon was shown infeasible.
+    mode : str
+        ``"fixed-T"`` or ``"fixed-N"``.
+    """
+
+    problem: DesignProblem
+    feasible: bool
+    reason: str | None = None
+    T: float | None = None
+    N: int | None = None
+    u: np.ndarray | None = None
+    x: np.ndarray | None = None
+    history: list[Trial] = field(default_factory=list)
+    seconds: float = 0.0
+    lower_bound_tf: float = math.nan
+    max_violation: float | None = None
+    violations: dict = field(default_factory=dict)
+    objective_value: float | None = None
+    certificate: str = ""
+    mode: str = "fixed-T"
+
+    @property
+    def tf(self) -> float | None:
+        """Final time ``N*T``, s."""
+        return None if self.N is None or self.T is None else self.N * self.T
+
+    @property
+    def lp_solves(self) -> int:
+        return len(self.history)
+
+    @property
+    def t(self) -> np.ndarray:
+        """Sample times ``0, T, ..., N*T`` of the states, s."""
+        return np.arange(self.N + 1) * self.T
+
+    @property
+    def pulses(self) -> int:
+        """Number of torque pulses (runs above half of ``umax``)."""
+        return count_pulses(self.u, self.problem.umax) if self.u is not None else 0
+
+    def spring_torque(self) -> np.ndarray:
+        """Predicted spring torque ``k (theta1 - theta2)`` at the samples, N·m."""
+        return self.problem.params.k * (self.x[:, 0] - self.x[:, 1])
+
+    def raise_if_infeasible(self) -> "Design":
+        if not self.feasible:
+            raise InfeasibleDesign(self.reason or "no design")
+        return self
+
+    def to_json(self) -> dict:
+        """Summary as plain JSON types (the ``twomass design --json`` contract)."""
+        return {
+            "feasible": self.feasible,
+            "reason": self.reason,
+            "tf": self.tf,
+            "N": self.N,
+            "T": self.T,
+            "mode": self.mode,
+            "robust": list(self.problem.robust),
+            "objective": self.problem.objective,
+            "objective_value": self.objective_value,
+            "lp_solves": self.lp_solves,
+            "seconds": self.seconds,
+            "lower_bound_tf": self.lower_bound_tf,
+            "max_violation": self.max_violation,
+            "certificate": self.certificate,
+            "pulses": self.pulses,
+            "u": None if self.u is None else [float(v) for v in self.u],
+        }
+
+    def to_frame(self):
+        """Samples as a pandas DataFrame: t (s), u (N·m), states, spring torque (N·m)."""
+        import pandas as pd
+
+        names = self.problem.state_names()
+        df = pd.DataFrame(self.x, columns=names)
+        df.insert(0, "t", self.t)
+        df.insert(1, "u", np.append(self.u, 0.0))  # torque after tf is zero
+        df["spring_torque"] = self.spring_torque()
+        return df
+
+    def to_csv(self, path) -> None:
+        """Write the profile as CSV with columns ``t`` (s) and ``u`` (N·m)."""
+        import pandas as pd
+
+        pd.DataFrame({"t": self.t[:-1], "u": self.u}).to_csv(path, index=False, float_format="%.10g")
+
+    def plot(self, axes=None, title: str | None = None):
+        """Plot the profile, the predicted angles and the spring torque.
+
+        Parameters
+        ----------
+        axes : sequence of 3 matplotlib Axes, optional
+        title : str, optional
+
+        Returns
+        -------
+        axes : ndarray of Axes
+        """
+        from .plots import plot_design
+
+        return plot_design(self, axes=axes, title=title)
+
+    def __repr__(self) -> str:
+        if not self.feasible:
+            return f"Design(feasible=False, reason={self.reason!r})"
+        return (
+            f"Design(tf={self.tf:.6g} s, N={self.N}, T={self.T:.6g} s, robust={list(self.problem.robust)}, "
+            f"objective={self.problem.objective!r}, lp_solves={self.lp_solves}, pulses={self.pulses})"
+        )
+
+
+class InfeasibleDesign(RuntimeError):
+    """No design exists (the message says why)."""
+
+
+def explain_infeasible(problem: DesignProblem) -> str | None:
+    """Reasons, known before any LP, why no design can exist; None if none."""
+    p = problem.params
+    if problem.velocity_constraint:
+        if problem.theta_f <= 0:
+            return (
+                f"theta_f = {problem.theta_f:g} rad is not positive: with the velocity constraint "
+                "omega1 >= eps inertia 1 only moves forward"
+            )
+        if problem.umax < p.fs:
+            return (
+                f"umax = {problem.umax:g} N·m is below the static friction fs = {p.fs:g} N·m: "
+                "inertia 1 cannot break away (u(1) >= fs)"
+            )
+    elif problem.theta_f == 0:
+        return "theta_f = 0 rad: there is nothing to move"
+    if problem.umax <= p.fc:
+        return (
+            f"umax = {problem.umax:g} N·m is not above the Coulomb friction fc = {p.fc:g} N·m: "
+            "no net torque accelerates the inertias"
+        )
+    if p.fc - problem.umin <= 0:
+        return (
+            f"no decelerating torque: fc - umin = {p.fc - problem.umin:g} N·m; with umin = "
+            f"{problem.umin:g} N·m and fc = {p.fc:g} N·m the inertias cannot be brought to rest"
+        )
+    return None
+
+
+class _Grid:
+    """Final times that can be tried: multiples of T (fixed-T) or any (fixed-N)."""
+
+    def __init__(self, T: float | None, N: int | None, rtol: float):
+        self.T, self.N, self.rtol = T, N, rtol
+
+    def horizon(self, tf: float) -> tuple[int, float]:
+        if self.T is not None:
+            return int(round(tf / self.T)), self.T
+        return self.N, tf / self.N
+
+    def up(self, r: float) -> float:
+        if self.T is not None:
+            return math.ceil(r / self.T - 1e-9) * self.T
+        return r * (1 + self.rtol / 2)
+
+    def below(self, a: float) -> float:
+        if self.T is not None:
+            return a - self.T
+        return a * (1 - self.rtol / 2) / (1 + self.rtol / 2)
+
+    def converged(self, lo: float, hi: float) -> bool:
+        if self.T is not None:
+            return round((hi - lo) / self.T) <= 1
+        return hi - lo <= self.rtol * hi * (1 + 1e-9)
+
+    def same(self, a: float, b: float) -> bool:
+        return abs(a - b) <= 1e-9 * max(abs(a), abs(b), 1e-12)
+
+
+def _predict(points, target, lo, hi, ceiling) -> float:
+    """Predict the final time where the reachable distance equals ``target``.
+
+    ``points`` holds ``(tf, D, dD/dtf)``; ``sqrt(D)`` is nearly linear in
+    ``tf``, so Newton steps on it are taken from the points nearest the
+    target when the slope is known (envelope theorem, see
+    :func:`twomass.lp.reach`); the first one that lands inside the bracket
+    ``(lo, hi)`` is used, else a secant across the bracket, else bisection
+    (or, without an upper end, growth by half).
+    """
+    y_star = math.sqrt(target)
+    top = hi if hi is not None else ceiling
+
+    def inside(r):
+        return r is not None and math.isfinite(r) and lo < r <= top
+
+    valid = [(t, math.sqrt(D), s) for t, D, s in points if D is not None and D > 0]
+    valid.sort(key=lambda p: abs(p[1] - y_star))
+    for t, y, s in valid:
+        if s is not None and s > 0:
+            r = t + (y_star - y) * 2 * y / s
+            if len(valid) == 1 and y < y_star:
+                r = min(r, t * y_star / y)  # first step: no longer than D ~ tf**2 says
+            if inside(r):
+                return r
+    below = [(t, y) for t, y, _ in valid if y < y_star and t <= lo * (1 + 1e-9)]
+    above = [(t, y) for t, y, _ in valid if y >= y_star and hi is not None and t >= hi * (1 - 1e-9)]
+    if below and above:
+        (t1, y1), (t2, y2) = max(below), min(above)
+        if y2 > y1:
+            r = t1 + (y_star - y1) * (t2 - t1) / (y2 - y1)
+            if inside(r):
+                return r
+    if hi is not None:
+        return 0.5 * (lo + hi)
+    return min(lo * 1.5, ceiling)
+
+
+def min_time(
+    problem: DesignProblem,
+    T: float | None = None,
+    N: int | None = None,
+    *,
+    backend: str = "highs",
+    engine: str = "auto",
+    solver: str | None = None,
+    tf_max: float | None = None,
+    rtol: float = 1e-4,
+    max_solves: int = 60,
+) -> Design:
+    """Shortest feasible maneuver.
+
+    Parameters
+    ----------
+    problem : DesignProblem
+    T : float, optional
+        Fixed sample time, s: search the integer ``N``.  Default 1e-3 s when
+        neither ``T`` nor ``N`` is given.
+    N : int, optional
+        Fixed number of samples: shrink ``T`` (the paper's mode) to ``rtol``.
+    backend : {"highs", "cvxpy"}
+        LP path (see :mod:`twomass.lp`).
+    engine : str
+        Fast-path solver (see :func:`twomass.lp.solve`).
+    solver : str, optional
+        cvxpy solver for the reference path.
+    tf_max : float, optional
+        Search ceiling, s (default 10 times the rigid-body bound).
+    rtol : float
+        Relative tolerance on ``tf`` in fixed-N mode.
+    max_solves : int
+        Give up after this many LP solves.
+
+    Returns
+    -------
+    Design
+        ``feasible`` False with a ``reason`` when no design exists.
+    """
+    if T is not None and N is not None:
+        raise ValueError("give T (search N) or N (search T), not both")
+    if N is not None:
+        N, _ = _lp._check_horizon(N, 1.0)
+        mode = "fixed-N"
+    else:
+        T = 1e-3 if T is None else T
+        _, T = _lp._check_horizon(1, T)
+        mode = "fixed-T"
+    if not (rtol > 0):
+        raise ValueError(f"rtol must be positive, got {rtol!r}")
+    t_start = time.perf_counter()
+    tf_lb = rigid_body_time(problem.params, abs(problem.theta_f), problem.umax, problem.umin)
+    design = Design(problem, False, lower_bound_tf=tf_lb, mode=mode)
+    reason = explain_infeasible(problem)
+    if reason is not None:
+        design.reason = reason
+        design.seconds = time.perf_counter() - t_start
+        return design
+
+    grid = _Grid(T, N, rtol)
+    target = abs(problem.theta_f)
+    ceiling = tf_max if tf_max is not None else 10.0 * tf_lb
+    if T is not None:
+        lo = grid.up(tf_lb) - T  # under the bound: infeasible without an LP
+    else:
+        lo = tf_lb * (1 - 1e-12)
+    lo_why = "rigid-body bound"
+    hi: float | None = None
+    points: list[tuple[float, float | None]] = []
+    best: LPResult | None = None
+    reach_ok_designs_failed = []
+    widths: list[float] = []
+
+    def run(kind: str, tf: float) -> LPResult:
+        n, step = grid.horizon(tf)
+        fn = _lp.reach if kind == "reach" else _lp.solve
+        res = fn(problem, n, step, backend=backend, solver=solver, engine=engine)
+        reached = res.objective_value if (kind == "reach" and res.feasible) else None
+        ok = res.feasible if kind == "design" else (reached is not None and reached * np.sign(problem.theta_f or 1) >= target)
+        design.history.append(Trial(n * step, n, step, kind, bool(ok), reached, res.seconds, res.backend))
+        return res
+
+    action = ("reach", grid.up(tf_lb) if T is not None else tf_lb)
+    while True:
+        kind, tf = action
+        if tf > ceiling * (1 + 1e-9):
+            design.reason = (
+                f"no feasible horizon up to the search ceiling tf_max = {ceiling:.6g} s "
+                f"(rigid-body bound {tf_lb:.6g} s)"
+            )
+            break
+        if design.lp_solves >= max_solves:
+            design.reason = f"search gave up after {max_solves} LP solves (bracket {lo:.6g}..{hi} s)"
+            break
+        try:
+            res = run(kind, tf)
+        except _lp.SolverError as exc:
+            design.reason = f"solver failure at tf = {tf:.6g} s: {exc}"
+            break
+        if kind == "reach":
+            D = design.history[-1].reach
+            slope = res.extra.get("dD_dT") if D is not None else None
+            if slope is not None:
+                slope = slope * math.copysign(1.0, problem.theta_f or 1.0) / res.N  # d|D|/dtf
+            points.append((tf, None if D is None else abs(D), slope))
+            if design.history[-1].feasible:
+                hi = tf if hi is None else min(hi, tf)
+            elif tf > lo:
+                lo, lo_why = tf, "reach LP"
+        else:
+            if res.feasible:
+                hi, best = tf, res
+                if grid.converged(lo, hi):
+                    break
+            else:
+                if any(grid.same(tf, t) and D is not None and D >= target for t, D, _ in points):
+                    reach_ok_designs_failed.append(tf)
+                lo, lo_why = tf, "design LP"
+                if hi is not None and grid.same(hi, tf):
+                    hi = None
+        # choose the next solve
+        if hi is not None and grid.converged(lo, hi):
+            action = ("design", hi)
+            continue
+        r = _predict(points, target, lo, hi, ceiling)
+        if hi is not None:
+            widths.append(hi - lo)
+            if len(widths) >= 3 and widths[-1] > 0.5 * widths[-3]:
+                r = 0.5 * (lo + hi)  # the model is not converging: bisect
+                widths.clear()
+        a = grid.up(r)
+        if a <= lo * (1 + 1e-12) or grid.same(a, lo):
+            a = grid.up(lo * (1 + 1e-12)) if T is None else lo + T
+        if hi is not None and a > hi:
+            a = hi
+        b = grid.below(a)
+        probed = [t for t, _, _ in points]
+        if b > lo * (1 + 1e-12) and not grid.same(b, lo) and not any(grid.same(b, t) for t in probed):
+            action = ("reach", b)
+        else:
+            action = ("design", a)
+
+    design.seconds = time.perf_counter() - t_start
+    if best is None:
+        if reach_ok_designs_failed and design.reason:
+            design.reason += (
+                "; the largest reachable distance exceeded theta_f but the design LP was infeasible: "
+                "theta_f is below the least rest-to-rest distance the constraints allow"
+            )
+        return design
+    design.N, design.T = best.N, best.T
+    design.u, design.objective_value = best.u, best.objective_value
+    design.certificate = lo_why
+    check = _lp.verify(problem, best.T, best.u)
+    design.x = check.x
+    design.max_violation, design.violations = check.max_violation, check.violations
+    if check.ok:
+        design.feasible = True
+    else:
+        worst = max(check.violations, key=check.violations.get)
+        design.reason = (
+            f"re-check failed: worst violation {check.max_violation:.3g} (scaled) in {worst}, "
+            f"tolerance {check.tol:g}"
+        )
+    design.seconds = time.perf_counter() - t_start
+    return design
