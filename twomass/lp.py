@@ -60,8 +60,10 @@ OBJECTIVES = ("feasibility", "fuel", "peak-spring", "smooth")
 #: Default numerical zero for the velocity constraint, rad/s.
 DEFAULT_EPS = 1e-3
 
-#: Tolerance of the re-check, in scaled units (fraction of theta_f, of umax, ...).
-CHECK_TOL = 1e-6
+#: Tolerance of the re-check, in scaled units (fraction of theta_f, of umax, ...):
+#: 1e-5 of theta_f is 10 µrad per rad, some 80 times finer than one encoder
+#: count (7.7e-4 rad); the solvers typically land at 1e-9 to 1e-6.
+CHECK_TOL = 1e-5
 
 
 @dataclass(frozen=True)
@@ -149,7 +151,7 @@ class DesignProblem:
     def state_names(self) -> list[str]:
         return state_names(self.robust)
 
-    def replace(self, **changes) -> "DesignProblem":
+    def replace(self, **changes) -> DesignProblem:
         import dataclasses
 
         return dataclasses.replace(self, **changes)
@@ -416,7 +418,7 @@ def _pm_rows(terms, bound, ncols, signs=(1.0,)):
     r = np.arange(m)
     rows, cols, vals = [], [], []
     for pm, off in ((1.0, 0), (-1.0, m)):
-        for idx, sg in zip(terms, signs):
+        for idx, sg in zip(terms, signs, strict=True):
             keep = idx >= 0
             rows.append(off + r[keep])
             cols.append(idx[keep])
@@ -508,7 +510,7 @@ def _run_highs(lp_: _LP, method: str):
         b_eq=lp_.b_eq,
         bounds=np.column_stack([lp_.lo, lp_.hi]),
         method=method,
-        options={"presolve": False},
+        options={"presolve": False, "primal_feasibility_tolerance": 1e-9, "dual_feasibility_tolerance": 1e-9},
     )
     if res.status == 0:
         return True, "optimal", res.x, res.fun, res.eqlin.marginals  # dV/db_eq
@@ -776,3 +778,54 @@ def verify(problem: DesignProblem, T: float, u: np.ndarray, tol: float = CHECK_T
     if problem.velocity_constraint and N > 1:
         viol["omega1>=eps"] = float(max(0.0, (problem.eps - x[1:N, 2]).max()) / S[2])
     return Check(viol, max(viol.values()), tol, x)
+
+
+def solve_condensed(problem: DesignProblem, N: int, T: float, solver=None) -> LPResult:
+    """The paper's LP written verbatim in condensed form (eqs. 4-8), in cvxpy.
+
+    Only ``u`` is a variable; the terminal rows ``Gamma (u - fc) = x_f`` and
+    the dense lower-triangular velocity rows of eq. 7 go straight to the
+    solver, with ``u`` scaled by ``umax``.  O(N²) memory: kept as a third,
+    independent transcription for tests and as the naive baseline of the
+    benchmarks, not for use at fine steps.  Objective: feasibility only.
+    """
+    import cvxpy as cp
+
+    from .model import condensed
+
+    N, T = _check_horizon(N, T)
+    t0 = time.perf_counter()
+    Ad, Bd = discrete_system(problem, T)
+    c = condensed(Ad, Bd, N)
+    fc = problem.params.fc
+    v = cp.Variable(N)
+    u = problem.umax * v
+    cons = [c.Gamma[:4] @ (u - fc) == problem.target()]
+    for i in range(len(problem.robust)):
+        b = 4 * (i + 1)
+        cons += [
+            (c.Gamma[b] - c.Gamma[b + 1]) @ (u - fc) == 0,
+            (c.Gamma[b + 2] - c.Gamma[b + 3]) @ (u - fc) == 0,
+        ]
+    cons += [v >= problem.umin / problem.umax, v <= 1, u[0] >= problem.fs_first]
+    if problem.velocity_constraint and N > 1:
+        cons += [c.V[1:] @ (u - fc) >= problem.eps]
+    prob = cp.Problem(cp.Minimize(0), cons)
+    solver = solver or _default_cvxpy_solver()
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)
+            prob.solve(solver=solver)
+    except Exception as exc:
+        raise SolverError(f"cvxpy/{solver} failed: {exc}") from None
+    out = LPResult(
+        prob.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE), prob.status, N, T, backend=f"condensed/{solver}"
+    )
+    if out.feasible:
+        out.u = np.asarray(v.value) * problem.umax
+        out.x = simulate_discrete(problem, T, out.u)
+        out.objective_value = 0.0
+    elif prob.status not in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE):
+        raise SolverError(f"cvxpy/{solver} returned status {prob.status!r}")
+    out.seconds = time.perf_counter() - t0
+    return out

@@ -111,18 +111,12 @@ class Parameters:
             object.__setattr__(self, f.name, value)
         for name in ("J1", "J2", "k"):
             if getattr(self, name) <= 0:
-                raise ValueError(
-                    f"{name} must be positive ({UNITS[name]}), got {getattr(self, name)!r}"
-                )
+                raise ValueError(f"{name} must be positive ({UNITS[name]}), got {getattr(self, name)!r}")
         for name in ("fc", "fs", "c", "b1"):
             if getattr(self, name) < 0:
-                raise ValueError(
-                    f"{name} must be non-negative ({UNITS[name]}), got {getattr(self, name)!r}"
-                )
+                raise ValueError(f"{name} must be non-negative ({UNITS[name]}), got {getattr(self, name)!r}")
         if self.fs < self.fc:
-            raise ValueError(
-                f"fs must be at least fc: fs = {self.fs!r} N·m < fc = {self.fc!r} N·m"
-            )
+            raise ValueError(f"fs must be at least fc: fs = {self.fs!r} N·m < fc = {self.fc!r} N·m")
 
     # -- convenience -----------------------------------------------------
     @property
@@ -130,7 +124,7 @@ class Parameters:
         """Total inertia ``J1 + J2``, N·m·s²."""
         return self.J1 + self.J2
 
-    def replace(self, **changes: float) -> "Parameters":
+    def replace(self, **changes: float) -> Parameters:
         """Return a copy with some fields changed (validated again)."""
         unknown = set(changes) - {f.name for f in dataclasses.fields(self)}
         if unknown:
@@ -142,7 +136,7 @@ class Parameters:
         return dataclasses.asdict(self)
 
     @classmethod
-    def from_dict(cls, data: dict) -> "Parameters":
+    def from_dict(cls, data: dict) -> Parameters:
         """Build from a mapping; keys other than the fields are ignored."""
         names = {f.name for f in dataclasses.fields(cls)}
         missing = [n for n in ("J1", "J2", "k", "fc", "fs") if n not in data]
@@ -151,7 +145,7 @@ class Parameters:
         return cls(**{k: v for k, v in data.items() if k in names})
 
     @classmethod
-    def from_toml(cls, path: str | Path) -> "Parameters":
+    def from_toml(cls, path: str | Path) -> Parameters:
         """Load parameters from a TOML file (top-level keys J1, J2, k, fc, fs, ...)."""
         path = Path(path)
         try:
@@ -280,8 +274,15 @@ def to_statespace(params: Parameters, dt: float | None = None):
     if dt is not None:
         Ad, Bd = zoh(A, B, dt)
         sys = control.ss(
-            Ad, Bd, C, D, dt, inputs=sys.input_labels, outputs=sys.output_labels,
-            states=sys.state_labels, name="twomass_zoh",
+            Ad,
+            Bd,
+            C,
+            D,
+            dt,
+            inputs=sys.input_labels,
+            outputs=sys.output_labels,
+            states=sys.state_labels,
+            name="twomass_zoh",
         )
     return sys
 

@@ -26,8 +26,15 @@ def plot_design(design, axes=None, title: str | None = None, label: str | None =
     """
     axes = _axes(axes, 3, (7, 7))
     if not design.feasible:
-        axes[0].text(0.5, 0.5, f"no design: {design.reason}", ha="center", va="center", wrap=True,
-                     transform=axes[0].transAxes)
+        axes[0].text(
+            0.5,
+            0.5,
+            f"no design: {design.reason}",
+            ha="center",
+            va="center",
+            wrap=True,
+            transform=axes[0].transAxes,
+        )
         return axes
     t = design.t
     p = design.problem

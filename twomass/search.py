@@ -149,7 +149,7 @@ class Design:
         """Predicted spring torque ``k (theta1 - theta2)`` at the samples, N·m."""
         return self.problem.params.k * (self.x[:, 0] - self.x[:, 1])
 
-    def raise_if_infeasible(self) -> "Design":
+    def raise_if_infeasible(self) -> Design:
         if not self.feasible:
             raise InfeasibleDesign(self.reason or "no design")
         return self
@@ -267,9 +267,16 @@ class _Grid:
         return r * (1 + self.rtol / 2)
 
     def below(self, a: float) -> float:
+        """The horizon just under ``a`` whose infeasibility would make ``a`` the answer."""
         if self.T is not None:
             return a - self.T
-        return a * (1 - self.rtol / 2) / (1 + self.rtol / 2)
+        return a / (1 + self.rtol)
+
+    def next_above(self, lo: float) -> float:
+        """The shortest horizon that would be the answer if feasible, given infeasible ``lo``."""
+        if self.T is not None:
+            return lo + self.T
+        return lo * (1 + self.rtol)
 
     def converged(self, lo: float, hi: float) -> bool:
         if self.T is not None:
@@ -278,6 +285,27 @@ class _Grid:
 
     def same(self, a: float, b: float) -> bool:
         return abs(a - b) <= 1e-9 * max(abs(a), abs(b), 1e-12)
+
+
+def _curved(valid, i, y_star, newton):
+    """Newton step from point ``i`` corrected by the curvature another point shows.
+
+    Fits ``y(t) = y_i + s_i d + c d**2`` (``d = t - t_i``, ``y = sqrt(D)``) with ``c``
+    from the next nearest point, and returns its root nearest ``t_i``.
+    """
+    t1, y1, s1 = valid[i]
+    others = [p for j, p in enumerate(valid) if j != i and p[0] != t1]
+    if not others:
+        return newton
+    t2, y2, _ = others[0]
+    g = s1 / (2 * y1)  # d sqrt(D) / dt
+    h = t2 - t1
+    c = (y2 - y1 - g * h) / h**2
+    disc = g * g + 4 * c * (y_star - y1)
+    if abs(c) < 1e-300 or disc < 0:
+        return newton
+    roots = [(-g + sg * math.sqrt(disc)) / (2 * c) for sg in (1.0, -1.0)]
+    return t1 + min(roots, key=abs)
 
 
 def _predict(points, target, lo, hi, ceiling) -> float:
@@ -298,21 +326,23 @@ def _predict(points, target, lo, hi, ceiling) -> float:
 
     valid = [(t, math.sqrt(D), s) for t, D, s in points if D is not None and D > 0]
     valid.sort(key=lambda p: abs(p[1] - y_star))
-    for t, y, s in valid:
+    below = [(t, y) for t, y, _ in valid if y < y_star and t <= lo * (1 + 1e-9)]
+    above = [(t, y) for t, y, _ in valid if y >= y_star and hi is not None and t >= hi * (1 - 1e-9)]
+    secant = None
+    if below and above:
+        (t1, y1), (t2, y2) = max(below), min(above)
+        if y2 > y1:
+            secant = t1 + (y_star - y1) * (t2 - t1) / (y2 - y1)
+    for i, (t, y, s) in enumerate(valid):
         if s is not None and s > 0:
             r = t + (y_star - y) * 2 * y / s
+            r = _curved(valid, i, y_star, r)
             if len(valid) == 1 and y < y_star:
                 r = min(r, t * y_star / y)  # first step: no longer than D ~ tf**2 says
             if inside(r):
                 return r
-    below = [(t, y) for t, y, _ in valid if y < y_star and t <= lo * (1 + 1e-9)]
-    above = [(t, y) for t, y, _ in valid if y >= y_star and hi is not None and t >= hi * (1 - 1e-9)]
-    if below and above:
-        (t1, y1), (t2, y2) = max(below), min(above)
-        if y2 > y1:
-            r = t1 + (y_star - y1) * (t2 - t1) / (y2 - y1)
-            if inside(r):
-                return r
+    if inside(secant):
+        return secant
     if hi is not None:
         return 0.5 * (lo + hi)
     return min(lo * 1.5, ceiling)
@@ -397,7 +427,11 @@ def min_time(
         fn = _lp.reach if kind == "reach" else _lp.solve
         res = fn(problem, n, step, backend=backend, solver=solver, engine=engine)
         reached = res.objective_value if (kind == "reach" and res.feasible) else None
-        ok = res.feasible if kind == "design" else (reached is not None and reached * np.sign(problem.theta_f or 1) >= target)
+        ok = (
+            res.feasible
+            if kind == "design"
+            else (reached is not None and reached * np.sign(problem.theta_f or 1) >= target)
+        )
         design.history.append(Trial(n * step, n, step, kind, bool(ok), reached, res.seconds, res.backend))
         return res
 
@@ -450,16 +484,13 @@ def min_time(
                 r = 0.5 * (lo + hi)  # the model is not converging: bisect
                 widths.clear()
         a = grid.up(r)
-        if a <= lo * (1 + 1e-12) or grid.same(a, lo):
-            a = grid.up(lo * (1 + 1e-12)) if T is None else lo + T
+        first = grid.next_above(lo)  # the answer if feasible, everything shorter being infeasible
+        if r <= first * (1 + 1e-12):
+            action = ("design", min(first, hi) if hi is not None else first)
+            continue
         if hi is not None and a > hi:
             a = hi
-        b = grid.below(a)
-        probed = [t for t, _, _ in points]
-        if b > lo * (1 + 1e-12) and not grid.same(b, lo) and not any(grid.same(b, t) for t in probed):
-            action = ("reach", b)
-        else:
-            action = ("design", a)
+        action = ("reach", grid.below(a))
 
     design.seconds = time.perf_counter() - t_start
     if best is None:

@@ -1,0 +1,30 @@
+# Two commands do everything on a fresh machine (see README):
+#   make report   set up, then run the main job and write reports/
+#   make test     set up, then run the tests
+PY ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: setup report test lint bench clean
+
+$(STAMP): pyproject.toml
+	$(PY) -m venv $(VENV)
+	$(BIN)/pip install --quiet --upgrade pip
+	$(BIN)/pip install --quiet -e '.[dev]'
+	touch $(STAMP)
+
+setup: $(STAMP)
+
+report: $(STAMP)
+	bash scripts/report.sh
+
+test: $(STAMP)
+	$(BIN)/ruff check .
+	$(BIN)/python -m pytest -q
+
+bench: $(STAMP)
+	$(BIN)/python benchmarks/bench_design.py
+
+clean:
+	rm -rf $(VENV) reports .pytest_cache

@@ -1,0 +1,137 @@
+"""Minimum-time design: the fast path against a naive transcription of the paper.
+
+Prints, side by side in one run:
+
+* wall time of a minimum-time design (nominal and robust to k; T = 1 ms and
+  T = 0.1 ms), LP solves per design and peak memory (each case in a fresh
+  child process, peak resident set size);
+* the same for the naive baseline: the paper's condensed LP (dense eqs. 4 and
+  7) written straight into cvxpy, with plain bisection on N.  At T = 0.1 ms
+  its dense velocity matrix alone would be N² doubles; it is not run there,
+  and the script prints that size instead;
+* average LP solves per design over a spread of cases.
+
+Run: ``python benchmarks/bench_design.py`` (add ``--quick`` to skip the
+0.1 ms cases).  Timings are single runs on this machine, not medians.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import multiprocessing as mp
+import resource
+import sys
+import time
+
+import numpy as np
+
+
+def naive_min_time(problem, T):
+    """Plain bisection on N with the condensed dense LP (the paper's transcription)."""
+    from twomass.lp import solve_condensed
+    from twomass.model import rigid_body_time
+
+    solves = 0
+
+    def feasible(N):
+        nonlocal solves
+        solves += 1
+        return solve_condensed(problem, N, T).feasible
+
+    lo = math.ceil(rigid_body_time(problem.params, problem.theta_f, problem.umax) / T) - 1
+    hi = 2 * (lo + 1)
+    while not feasible(hi):
+        lo, hi = hi, 2 * hi
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if feasible(mid):
+            hi = mid
+        else:
+            lo = mid
+    return hi, solves
+
+
+def _case(args, queue):
+    kind, robust, T = args
+    from twomass import DesignProblem, min_time, preset
+
+    prob = DesignProblem(preset(), robust=robust)
+    t0 = time.perf_counter()
+    if kind == "fast":
+        d = min_time(prob, T=T)
+        N, solves = d.N, d.lp_solves
+    else:
+        N, solves = naive_min_time(prob, T)
+    seconds = time.perf_counter() - t0
+    peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    queue.put((N, solves, seconds, peak_mb))
+
+
+def run_isolated(kind, robust, T):
+    ctx = mp.get_context("spawn")
+    q = ctx.Queue()
+    p = ctx.Process(target=_case, args=((kind, robust, T), q))
+    p.start()
+    out = q.get()
+    p.join()
+    return out
+
+
+def solve_count_spread():
+    from twomass import DesignProblem, min_time, preset
+
+    p = preset()
+    free = p.replace(fc=0, fs=0)
+    problems = [
+        DesignProblem(p),
+        DesignProblem(p, robust=("k",)),
+        DesignProblem(p, robust=("k", "J2")),
+        DesignProblem(p, theta_f=0.5),
+        DesignProblem(p, theta_f=2.0, robust=("k",)),
+        DesignProblem(p.replace(k=2e-2)),
+        DesignProblem(free, umin=-3.8e-3, velocity_constraint=False),
+    ]
+    counts = []
+    for prob in problems:
+        for T in (1e-3, 2e-3, 5e-3, 10e-3):
+            counts.append(min_time(prob, T=T).lp_solves)
+        counts.append(min_time(prob, N=150).lp_solves)
+    return counts
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="skip the T = 0.1 ms cases")
+    args = ap.parse_args(argv)
+    print(f"python {sys.version.split()[0]}, numpy {np.__version__}")
+    print(f"{'case':<22}{'path':<8}{'N':>7}{'solves':>8}{'seconds':>10}{'peak MB':>9}")
+    results = {}
+    steps = (1e-3,) if args.quick else (1e-3, 1e-4)
+    for T in steps:
+        for robust in ((), ("k",)):
+            name = f"{'robust' if robust else 'nominal'} T={T * 1e3:g} ms"
+            for kind in ("fast", "naive"):
+                if kind == "naive" and T < 1e-3:
+                    N = results[(name, "fast")][0]
+                    gb = N * N * 8 / 1e9
+                    print(
+                        f"{name:<22}{kind:<8}{'':>7}{'':>8}{'not run':>10}   (dense eq. 7 alone: {gb:.2f} GB)"
+                    )
+                    continue
+                r = run_isolated(kind, robust, T)
+                results[(name, kind)] = r
+                print(f"{name:<22}{kind:<8}{r[0]:>7}{r[1]:>8}{r[2]:>10.3f}{r[3]:>9.0f}")
+            if (name, "naive") in results:
+                f, n = results[(name, "fast")], results[(name, "naive")]
+                agree = "same N" if f[0] == n[0] else f"DIFFERENT N ({f[0]} vs {n[0]})"
+                print(f"{'':<22}speed-up {n[2] / f[2]:.1f}x, {agree}")
+    counts = solve_count_spread()
+    print(
+        f"LP solves per design over {len(counts)} designs: mean {np.mean(counts):.2f}, "
+        f"max {max(counts)}, min {min(counts)}"
+    )
+
+
+if __name__ == "__main__":
+    main()

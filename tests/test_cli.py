@@ -1,0 +1,116 @@
+"""The `twomass design` contract, run as a real subprocess."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def run(*args, cwd=None):
+    env = dict(os.environ, MPLBACKEND="Agg")
+    return subprocess.run(
+        [sys.executable, "-m", "twomass.cli", *args], capture_output=True, text=True, cwd=cwd or ROOT, env=env
+    )
+
+
+JSON_KEYS = {
+    "feasible",
+    "tf",
+    "N",
+    "T",
+    "robust",
+    "objective",
+    "lp_solves",
+    "seconds",
+    "lower_bound_tf",
+    "max_violation",
+    "u",
+}
+
+
+def test_default_is_table1_nominal():
+    r = run("design", "--json")
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    assert JSON_KEYS <= set(out)
+    assert out["feasible"] and out["T"] == 1e-3 and out["N"] == 721 and out["robust"] == []
+    assert out["objective"] == "feasibility" and len(out["u"]) == 721
+    assert out["max_violation"] < 1e-5 and out["lower_bound_tf"] < out["tf"]
+
+
+def test_robust_alone_means_k_and_files(tmp_path):
+    csv, png = tmp_path / "p.csv", tmp_path / "p.png"
+    r = run("design", "--robust", "--T", "0.005", "--json", "--out", str(csv), "--plot", str(png))
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    assert out["robust"] == ["k"] and out["N"] == 154
+    lines = csv.read_text().splitlines()
+    assert lines[0] == "t,u" and len(lines) == 155
+    assert png.stat().st_size > 10_000
+
+
+def test_overrides_params_file_and_objective(tmp_path):
+    from twomass import preset
+
+    f = tmp_path / "rig.toml"
+    preset().replace(k=2e-2).to_toml(f)
+    r = run(
+        "design",
+        "--params",
+        str(f),
+        "--fc",
+        "3e-4",
+        "--T",
+        "0.01",
+        "--objective",
+        "fuel",
+        "--robust",
+        "k,J2",
+        "--json",
+    )
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    assert out["objective"] == "fuel" and out["robust"] == ["k", "J2"] and out["objective_value"] > 0
+
+
+def test_fixed_N_mode():
+    out = json.loads(run("design", "--N", "100", "--json").stdout)
+    assert out["N"] == 100 and out["mode"] == "fixed-N" and 0.0066 < out["T"] < 0.0075
+
+
+def test_human_output():
+    r = run("design", "--T", "0.01")
+    assert r.returncode == 0 and "nominal design: tf = 0.73 s" in r.stdout
+
+
+def test_no_design_exit_1_with_reason():
+    r = run("design", "--umax", "1e-3", "--T", "0.01")
+    assert r.returncode == 1 and "cannot break away" in r.stderr
+    r = run("design", "--umax", "1e-3", "--T", "0.01", "--json")
+    assert r.returncode == 1 and json.loads(r.stdout)["feasible"] is False
+
+
+@pytest.mark.parametrize(
+    "args, words",
+    [
+        (["--J1", "-1"], "J1 must be positive"),
+        (["--fs", "1e-4"], "fs must be at least fc"),
+        (["--T", "abc"], "--T: invalid float value: 'abc'"),
+        (["--T", "0"], "T must be a positive step"),
+        (["--robust", "fc"], "robust parameter must be one of"),
+        (["--preset", "nosuch"], "unknown preset 'nosuch'"),
+        (["--params", "missing.toml"], "params file not found"),
+        (["--T", "1e-3", "--N", "10"], "not allowed with argument"),
+        (["--objective", "fast"], "invalid choice: 'fast'"),
+    ],
+)
+def test_bad_input_exit_2_one_line(args, words):
+    r = run("design", *args)
+    assert r.returncode == 2
+    assert words in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    assert r.stdout == ""

@@ -1,0 +1,148 @@
+import numpy as np
+import pytest
+
+from twomass import lp
+from twomass.lp import DesignProblem
+
+T = 10e-3  # coarse step keeps the cvxpy reference quick
+
+
+def test_problem_validation(table1):
+    with pytest.raises(ValueError, match="umax must be positive"):
+        DesignProblem(table1, umax=0)
+    with pytest.raises(ValueError, match="umin must be below umax"):
+        DesignProblem(table1, umin=5e-3)
+    with pytest.raises(ValueError, match="objective must be one of"):
+        DesignProblem(table1, objective="fastest")
+    with pytest.raises(ValueError, match="theta_f must be finite"):
+        DesignProblem(table1, theta_f=float("nan"))
+    with pytest.raises(ValueError, match="robust parameter must be one of"):
+        DesignProblem(table1, robust=("fs",))
+    with pytest.raises(ValueError, match="N must be a positive integer"):
+        lp.solve(DesignProblem(table1), 0, T)
+    with pytest.raises(ValueError, match="T must be a positive step"):
+        lp.solve(DesignProblem(table1), 10, -1.0)
+
+
+@pytest.mark.parametrize("robust", [(), ("k",)])
+@pytest.mark.parametrize("N", [70, 74, 77, 80, 90])
+def test_fast_and_reference_agree_on_feasibility(table1, robust, N):
+    prob = DesignProblem(table1, robust=robust)
+    fast = lp.solve(prob, N, T)
+    ref = lp.solve(prob, N, T, backend="cvxpy")
+    assert fast.feasible == ref.feasible
+    r_fast, r_ref = lp.reach(prob, N, T), lp.reach(prob, N, T, backend="cvxpy")
+    assert r_fast.objective_value == pytest.approx(r_ref.objective_value, rel=1e-6)
+    # the reach LP decides feasibility the same way
+    assert (r_fast.objective_value >= prob.theta_f) == fast.feasible
+    if fast.feasible:
+        assert lp.verify(prob, T, fast.u).ok and lp.verify(prob, T, ref.u).ok
+
+
+@pytest.mark.parametrize("engine", ["highs-ds", "highs-ipm", "clarabel"])
+def test_engines_agree(nominal, engine):
+    r = lp.reach(nominal, 73, T, engine=engine)
+    assert r.objective_value == pytest.approx(lp.reach(nominal, 73, T).objective_value, rel=1e-6)
+    d = lp.solve(nominal, 73, T, engine=engine)
+    assert d.feasible and lp.verify(nominal, T, d.u).ok
+
+
+@pytest.mark.parametrize("robust", [(), ("k",)])
+def test_condensed_paper_lp_agrees(table1, robust):
+    prob = DesignProblem(table1, robust=robust)
+    for N in (72, 73, 76, 77):
+        assert lp.solve_condensed(prob, N, T).feasible == lp.solve(prob, N, T).feasible
+
+
+def test_lp_predicted_states_equal_recursion(nominal):
+    d = lp.solve(nominal, 80, T)
+    assert np.allclose(d.x, lp.simulate_discrete(nominal, T, d.u), atol=1e-7)
+
+
+def test_verify_catches_a_wrong_profile(nominal):
+    d = lp.solve(nominal, 80, T)
+    check = lp.verify(nominal, T, d.u * 1.01)
+    assert not check.ok and check.violations["terminal_angle"] > 1e-3
+    bad = d.u.copy()
+    bad[0] = nominal.params.fs * 0.5
+    assert lp.verify(nominal, T, bad).violations["u1>=fs"] > 0.1
+    over = d.u.copy()
+    over[5] = nominal.umax * 1.2
+    assert lp.verify(nominal, T, over).violations["umax"] == pytest.approx(0.2)
+
+
+def test_design_satisfies_every_constraint(robust):
+    d = lp.solve(robust, 80, T)
+    x = lp.simulate_discrete(robust, T, d.u)
+    assert np.all(d.u >= -1e-9) and np.all(d.u <= robust.umax * (1 + 1e-9))
+    assert d.u[0] >= robust.params.fs * (1 - 1e-9)
+    assert np.all(x[1:80, 2] >= robust.eps * (1 - 1e-6))
+    assert np.allclose(x[-1, :4], [1, 1, 0, 0], atol=1e-6)
+    # robust to k: the paper's condition, every sensitivity state zero (eq. 14 makes
+    # the mean-angle and momentum parts vanish by themselves)
+    assert np.allclose(x[-1, 4:] * robust.params.k, 0, atol=1e-5)
+
+
+def _residual_energy(prob, u, params):
+    """Vibration energy left at the end (J), simulating the plant with other parameters."""
+    x = lp.simulate_discrete(prob.replace(params=params, robust=()), T, u)[-1]
+    p = params
+    # energy of the flexible mode: spring + relative kinetic energy about the centre of mass
+    wc = (p.J1 * x[2] + p.J2 * x[3]) / p.J
+    return 0.5 * p.k * (x[0] - x[1]) ** 2 + 0.5 * (p.J1 * (x[2] - wc) ** 2 + p.J2 * (x[3] - wc) ** 2)
+
+
+def test_robust_design_is_less_sensitive_to_stiffness(nominal, robust):
+    N = 90
+    un, ur = lp.solve(nominal, N, T).u, lp.solve(robust, N, T).u
+    for scale in (0.9, 0.95, 1.05, 1.1):
+        p = nominal.params.replace(k=nominal.params.k * scale)
+        assert _residual_energy(robust, ur, p) < 0.2 * _residual_energy(nominal, un, p)
+
+
+def test_objectives(nominal):
+    N = 90
+    base = lp.solve(nominal, N, T)
+    u0 = base.u
+
+    def fuel(u):
+        return np.abs(u).sum() * T
+
+    def tv(u):
+        return np.abs(np.diff(np.concatenate([[0], u, [0]]))).sum()
+
+    def peak(x):
+        return np.abs(nominal.params.k * (x[:, 0] - x[:, 1])).max()
+
+    got = {}
+    for obj in ("fuel", "peak-spring", "smooth"):
+        prob = nominal.replace(objective=obj)
+        fast = lp.solve(prob, N, T)
+        ref = lp.solve(prob, N, T, backend="cvxpy")
+        assert fast.feasible and lp.verify(prob, T, fast.u).ok
+        assert fast.objective_value == pytest.approx(ref.objective_value, rel=1e-4)
+        got[obj] = fast
+    assert got["fuel"].objective_value == pytest.approx(fuel(got["fuel"].u), rel=1e-6)
+    assert fuel(got["fuel"].u) <= fuel(u0) + 1e-12
+    x = lp.simulate_discrete(nominal, T, got["peak-spring"].u)
+    assert got["peak-spring"].objective_value == pytest.approx(peak(x), rel=1e-6)
+    assert peak(x) <= peak(lp.simulate_discrete(nominal, T, u0)) + 1e-12
+    assert got["smooth"].objective_value == pytest.approx(tv(got["smooth"].u), rel=1e-6)
+    assert tv(got["smooth"].u) <= tv(u0) + 1e-12
+
+
+def test_bidirectional_fuel_uses_absolute_value(table1):
+    p = table1.replace(fc=0, fs=0)
+    prob = DesignProblem(p, umin=-3.8e-3, velocity_constraint=False, objective="fuel")
+    fast, ref = lp.solve(prob, 120, T), lp.solve(prob, 120, T, backend="cvxpy")
+    assert fast.u.min() < 0  # braking needs negative torque without friction
+    assert fast.objective_value == pytest.approx(np.abs(fast.u).sum() * T, rel=1e-6)
+    assert fast.objective_value == pytest.approx(ref.objective_value, rel=1e-4)
+
+
+def test_reach_slope_matches_finite_difference(robust):
+    h = 1e-7
+    r = lp.reach(robust, 80, T)
+    up, dn = lp.reach(robust, 80, T + h), lp.reach(robust, 80, T - h)
+    fd = (up.objective_value - dn.objective_value) / (2 * h)
+    assert r.extra["dD_dT"] == pytest.approx(fd, rel=1e-3)

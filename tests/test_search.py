@@ -1,0 +1,162 @@
+import json
+import math
+
+import numpy as np
+import pytest
+from scipy.linalg import expm
+from scipy.optimize import fsolve
+
+from twomass import lp
+from twomass.lp import DesignProblem
+from twomass.model import Parameters, state_space
+from twomass.search import count_pulses, min_time
+
+T = 10e-3
+
+
+def _cases(table1):
+    free = table1.replace(fc=0.0, fs=0.0)
+    return {
+        "nominal": DesignProblem(table1),
+        "robust": DesignProblem(table1, robust=("k",)),
+        "frictionless-bidirectional": DesignProblem(free, umin=-3.8e-3, velocity_constraint=False),
+        "friction-bidirectional": DesignProblem(table1, umin=-3.8e-3),
+        "robust-k-J2": DesignProblem(table1, robust=("k", "J2")),
+    }
+
+
+@pytest.mark.parametrize(
+    "case", ["nominal", "robust", "frictionless-bidirectional", "friction-bidirectional"]
+)
+def test_fast_and_reference_agree_on_minimum_time(table1, case):
+    prob = _cases(table1)[case]
+    fast = min_time(prob, T=T)
+    ref = min_time(prob, T=T, backend="cvxpy")
+    assert fast.feasible and ref.feasible
+    assert fast.N == ref.N
+    assert fast.tf >= fast.lower_bound_tf
+
+
+@pytest.mark.parametrize("case", ["nominal", "robust", "robust-k-J2"])
+def test_minimum_is_certified_independently(table1, case):
+    prob = _cases(table1)[case]
+    d = min_time(prob, T=T)
+    assert d.feasible and d.max_violation <= lp.CHECK_TOL
+    # the reference path and the paper's condensed LP: feasible at N, infeasible at N-1
+    assert lp.solve(prob, d.N, T, backend="cvxpy").feasible
+    assert not lp.solve(prob, d.N - 1, T, backend="cvxpy").feasible
+    assert not lp.solve_condensed(prob, d.N - 1, T).feasible
+    assert d.lp_solves == len(d.history) and d.lp_solves <= 8
+
+
+def test_brute_force_scan_finds_the_same_minimum(nominal):
+    d = min_time(nominal, T=T)
+    first = next(n for n in range(60, 100) if lp.solve(nominal, n, T, backend="cvxpy").feasible)
+    assert first == d.N
+
+
+def test_table1_numbers(nominal, robust):
+    """Our figures for Table I at T = 1 ms (the paper quotes tf = 0.572 s, which is
+    below the rigid-body bound 0.666 s for these parameters: see the notebooks)."""
+    dn, dr = min_time(nominal, T=1e-3), min_time(robust, T=1e-3)
+    assert dn.lower_bound_tf == pytest.approx(0.66554, rel=1e-4)
+    assert dn.N == 721 and dr.N == 768
+    assert dr.pulses > dn.pulses  # the robust profile has more pulses (paper Fig. 2)
+
+
+def test_fixed_N_mode_shrinks_T(nominal):
+    N, rtol = 80, 1e-4
+    d = min_time(nominal, N=N, rtol=rtol)
+    assert d.feasible and d.N == N and d.mode == "fixed-N"
+    assert lp.solve(nominal, N, d.T, backend="cvxpy").feasible
+    below = lp.reach(nominal, N, d.T * (1 - 2 * rtol), backend="cvxpy")
+    assert below.objective_value < nominal.theta_f
+
+
+def _time_optimal_floating_oscillator():
+    """Continuous time-optimal rest-to-rest move of m1 = m2 = k = 1, |u| <= 1, x = 1.
+
+    Bang-bang, symmetric: +1 on [0, t1), -1 to tf/2, +1 to tf - t1, -1 to tf.
+    Solved here by exact propagation, independent of the LP.
+    """
+    A, B = state_space(Parameters(J1=1, J2=1, k=1, fc=0, fs=0))
+    M = np.zeros((5, 5))
+    M[:4, :4], M[:4, 4:] = A, B
+
+    def final(z):
+        t1, tf = z
+        x = np.zeros(5)
+        for s, dur in ((1, t1), (-1, tf / 2 - t1), (1, tf / 2 - t1), (-1, t1)):
+            x[4] = s
+            x = expm(M * dur) @ x
+        return [x[0] - 1, x[2]]
+
+    return fsolve(final, [1.0, 4.2], xtol=1e-12)
+
+
+def test_classic_frictionless_time_optimal_result():
+    t1, tf_opt = _time_optimal_floating_oscillator()
+    assert 0 < t1 < tf_opt / 2
+    p = Parameters(J1=1, J2=1, k=1, fc=0, fs=0)
+    prob = DesignProblem(p, theta_f=1, umax=1, umin=-1, velocity_constraint=False)
+    d = min_time(prob, N=400, rtol=1e-5)
+    assert d.feasible
+    # a zero-order-hold input is a continuous input: never faster than the optimum
+    assert tf_opt <= d.tf <= tf_opt * 1.003
+    assert d.lower_bound_tf == pytest.approx(2 * math.sqrt(2))  # rigid double integrator
+    dT = min_time(prob, T=0.01)
+    assert tf_opt <= dT.tf <= tf_opt + 0.02
+
+
+@pytest.mark.parametrize(
+    "changes, words",
+    [
+        ({"umax": 1.0e-3}, "below the static friction fs"),
+        ({"theta_f": -1.0}, "is not positive"),
+        ({"theta_f": 0.0}, "is not positive"),
+    ],
+)
+def test_infeasible_reasons(table1, changes, words):
+    d = min_time(DesignProblem(table1, **changes), T=T)
+    assert not d.feasible and words in d.reason and d.lp_solves == 0
+
+
+def test_umax_below_coulomb(table1):
+    p = table1.replace(fs=4.32e-4)
+    d = min_time(DesignProblem(p, umax=4.32e-4), T=T)  # breaks away (= fs) but cannot push
+    assert not d.feasible and "not above the Coulomb friction" in d.reason
+
+
+def test_no_decelerating_torque(table1):
+    p = table1.replace(fc=0, fs=0)
+    d = min_time(DesignProblem(p, velocity_constraint=False), T=T)
+    assert not d.feasible and "no decelerating torque" in d.reason
+
+
+def test_search_ceiling(nominal):
+    d = min_time(nominal, T=T, tf_max=0.70)
+    assert not d.feasible and "search ceiling" in d.reason and d.lp_solves >= 1
+
+
+def test_T_and_N_exclusive(nominal):
+    with pytest.raises(ValueError, match="not both"):
+        min_time(nominal, T=T, N=10)
+
+
+def test_design_outputs(tmp_path, robust):
+    d = min_time(robust, T=T)
+    df = d.to_frame()
+    assert list(df.columns[:3]) == ["t", "u", "theta1"] and len(df) == d.N + 1
+    assert df["spring_torque"].abs().max() > 0
+    js = d.to_json()
+    json.dumps(js)
+    assert js["robust"] == ["k"] and len(js["u"]) == d.N and js["feasible"]
+    d.to_csv(tmp_path / "p.csv")
+    assert (tmp_path / "p.csv").read_text().startswith("t,u\n")
+    axes = d.plot()
+    assert len(axes) == 3 and axes[0].lines
+
+
+def test_count_pulses():
+    assert count_pulses(np.array([1, 1, 0, 0, 1, 0, 1]), 1.0) == 3
+    assert count_pulses(np.array([0, 0.2, 0.1]), 1.0) == 0
