@@ -114,3 +114,56 @@ def test_bad_input_exit_2_one_line(args, words):
     assert r.returncode == 2
     assert words in r.stderr and len(r.stderr.strip().splitlines()) == 1
     assert r.stdout == ""
+
+
+@pytest.fixture(scope="module")
+def profile_csv(tmp_path_factory):
+    path = tmp_path_factory.mktemp("prof") / "nominal.csv"
+    assert run("design", "--T", "0.005", "--out", str(path)).returncode == 0
+    return path
+
+
+def test_simulate_single(profile_csv, tmp_path):
+    png = tmp_path / "sim.png"
+    r = run("simulate", "--profile", str(profile_csv), "--json", "--plot", str(png))
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    assert out["T"] == pytest.approx(0.005) and out["events"][0]["kind"] == "breakaway"
+    assert abs(out["final_error"]["theta1"]) < 0.01 and png.stat().st_size > 10_000
+    off = json.loads(run("simulate", "--profile", str(profile_csv), "--fc", "5.5e-4", "--json").stdout)
+    assert abs(off["final_error"]["theta1"]) > 0.05  # more friction than designed for: falls short
+    assert off["residual_vibration"]["theta2_p2p"] > out["residual_vibration"]["theta2_p2p"]
+
+
+def test_simulate_runs(profile_csv, tmp_path):
+    r = run(
+        "simulate",
+        "--profile",
+        str(profile_csv),
+        "--runs",
+        "5",
+        "--seed",
+        "2",
+        "--out",
+        str(tmp_path / "rs"),
+        "--json",
+    )
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    assert len(out["runs"]) == 5 and out["summary"]["error1_min"] < out["summary"]["error1_max"]
+    assert (tmp_path / "rs" / "run_004.csv").exists()
+
+
+@pytest.mark.parametrize(
+    "content, words",
+    [
+        ("a,b\n1,2\n", "needs columns t,u"),
+        ("t,u\n0,1\n0.1,1\n0.3,1\n", "uniformly spaced"),
+        ("t,u\n0,1\n", "two finite"),
+    ],
+)
+def test_simulate_bad_profile(tmp_path, content, words):
+    f = tmp_path / "p.csv"
+    f.write_text(content)
+    r = run("simulate", "--profile", str(f))
+    assert r.returncode == 2 and words in r.stderr and len(r.stderr.strip().splitlines()) == 1

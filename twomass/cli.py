@@ -70,7 +70,163 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--json", action="store_true", help="print one JSON object")
     d.add_argument("--out", metavar="PROFILE.csv", help="write t,u as CSV")
     d.add_argument("--plot", metavar="FIGURE.png", help="write the profile and predicted response")
+    s = sub.add_parser("simulate", help="exact stick-slip simulation of a profile (or 25 virtual runs)")
+    s.add_argument(
+        "--profile", required=True, metavar="PROFILE.csv", help="t,u CSV (from twomass design --out)"
+    )
+    _add_plant_options(s)
+    s.add_argument("--theta", type=float, metavar="RAD", help="target angle, rad (default the preset's)")
+    s.add_argument(
+        "--settle", type=float, default=1.0, metavar="S", help="time simulated after the profile, s"
+    )
+    s.add_argument("--runs", type=int, metavar="N", help="virtual runs with friction scatter (the paper: 25)")
+    s.add_argument("--seed", type=int, default=0, metavar="S", help="seed of the virtual runs")
+    s.add_argument("--out", metavar="DIR", help="write the virtual run set here")
+    s.add_argument("--json", action="store_true", help="print one JSON object")
+    s.add_argument("--plot", metavar="FIGURE.png", help="write the response (or the runs)")
     return parser
+
+
+def _read_profile(path):
+    """Profile CSV -> (u, T); BadInput on anything unusable."""
+    import numpy as np
+    import pandas as pd
+
+    try:
+        df = pd.read_csv(path)
+    except FileNotFoundError:
+        raise BadInput(f"profile file not found: {path}") from None
+    except Exception as exc:
+        raise BadInput(f"profile {path} is not a readable CSV: {exc}") from None
+    if not {"t", "u"} <= set(df.columns):
+        raise BadInput(f"profile {path} needs columns t,u; has {','.join(map(str, df.columns))}")
+    t, u = df["t"].to_numpy(dtype=float), df["u"].to_numpy(dtype=float)
+    if len(u) < 2 or not np.all(np.isfinite(u)) or not np.all(np.isfinite(t)):
+        raise BadInput(f"profile {path} needs at least two finite samples")
+    dt = np.diff(t)
+    T = float(dt.mean())
+    if T <= 0 or np.abs(dt - T).max() > 1e-6 * T:
+        raise BadInput(f"profile {path}: t must be uniformly spaced and increasing")
+    return u, T
+
+
+def _simulate(args) -> int:
+    import numpy as np
+
+    from .runs import measure
+    from .simulate import simulate
+    from .virtual import virtual_experiments
+
+    params, defaults = _params(args)
+    u, T = _read_profile(args.profile)
+    theta_f = args.theta if args.theta is not None else defaults.get("theta_f", 1.0)
+    if not (args.settle >= 0):
+        raise BadInput(f"settle must be non-negative (s), got {args.settle!r}")
+    tf = len(u) * T
+    if args.runs is not None:
+        if args.runs < 1:
+            raise BadInput(f"runs must be a positive integer, got {args.runs!r}")
+        from .virtual import Variation, summarize
+
+        rs = virtual_experiments(
+            params,
+            u,
+            T,
+            runs=args.runs,
+            seed=args.seed,
+            theta_f=theta_f,
+            out=args.out,
+            variation=Variation(settle=args.settle),
+        )
+        per = summarize(rs, theta_f)
+        e1 = [r["error1"] for r in per]
+        e2 = [r["error2"] for r in per]
+        out = {
+            "T": T,
+            "tf": tf,
+            "theta_f": theta_f,
+            "runs": per,
+            "out": str(rs.path),
+            "summary": {
+                "error1_min": min(e1),
+                "error1_max": max(e1),
+                "error2_min": min(e2),
+                "error2_max": max(e2),
+                "theta2_p2p_median": float(np.median([r["theta2_p2p"] for r in per])),
+                "spring_p2p_median": float(np.median([r["spring_p2p"] for r in per])),
+                "reversed_runs": sum(r["reversed"] for r in per),
+                "reversed_runs_true": sum(r.get("reversed_true", False) for r in per),
+            },
+        }
+        if args.json:
+            print(json.dumps(out))
+        else:
+            sm = out["summary"]
+            print(
+                f"{args.runs} virtual runs -> {rs.path}: theta1 error {sm['error1_min']:+.4f}..{sm['error1_max']:+.4f} rad, "
+                f"theta2 error {sm['error2_min']:+.4f}..{sm['error2_max']:+.4f} rad, median residual "
+                f"theta2 p2p {sm['theta2_p2p_median']:.4g} rad; inertia 1 reversed in {sm['reversed_runs_true']} runs "
+                f"({sm['reversed_runs']} by more than two encoder counts)"
+            )
+        if args.plot:
+            _plot_runs(rs, args.plot)
+        return EXIT_OK
+    tr = simulate(params, u, T, t_end=tf + args.settle)
+    smp = tr.resample(T)
+    import pandas as pd
+
+    from .runs import Run
+
+    run = Run(0, pd.DataFrame({"t": smp.t, "theta1": smp.x[:, 0], "theta2": smp.x[:, 1], "u": smp.u}), {})
+    m = measure(run, theta_f, tf, params.k, counts_per_rev=0)
+    out = {
+        "T": T,
+        "tf": tf,
+        "t_end": tr.t_end,
+        "theta_f": theta_f,
+        "final_error": {"theta1": float(tr.x[-1, 0] - theta_f), "theta2": m["error2"]},
+        "residual_vibration": {"theta2_p2p": m["theta2_p2p"], "spring_p2p": m["spring_p2p"]},
+        "reversed": tr.reversed(),
+        "events": [{"t": e.t, "kind": e.kind} for e in tr.events],
+    }
+    if args.json:
+        print(json.dumps(out))
+    else:
+        stops = [e.t for e in tr.events if e.kind == "stick"]
+        print(
+            f"final error theta1 {out['final_error']['theta1']:+.5f} rad, theta2 {out['final_error']['theta2']:+.5f} rad; "
+            f"residual theta2 p2p {m['theta2_p2p']:.4g} rad, spring p2p {m['spring_p2p']:.4g} N·m; "
+            f"{len(tr.events)} events, sticks at {', '.join(f'{t:.4f}' for t in stops) or 'never'} s"
+            f"{'; inertia 1 reversed' if out['reversed'] else ''}"
+        )
+    if args.plot:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        from .plots import savefig
+
+        savefig(tr.plot(), args.plot)
+    return EXIT_OK
+
+
+def _plot_runs(rs, path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 1, sharex=True, figsize=(7, 5), constrained_layout=True)
+    for r in rs.runs:
+        axes[0].plot(r.t, r.theta1, lw=0.6, color="tab:blue", alpha=0.5)
+        axes[1].plot(r.t, r.theta2, lw=0.6, color="tab:orange", alpha=0.5)
+    axes[0].set_ylabel(r"$\theta_1$ (rad)")
+    axes[1].set_ylabel(r"$\theta_2$ (rad)")
+    axes[1].set_xlabel("time (s)")
+    for ax in axes:
+        ax.axvline(rs.tf, color="0.3", ls="-.", lw=0.8)
+        ax.grid(True, alpha=0.3)
+    axes[0].set_title(f"{len(rs.runs)} virtual runs")
+    fig.savefig(path, dpi=120)
 
 
 def _params(args):
@@ -150,6 +306,8 @@ def main(argv=None) -> int:
             return EXIT_OK
         if args.command == "design":
             return _design(args)
+        if args.command == "simulate":
+            return _simulate(args)
         parser.print_help()
         return EXIT_BAD_INPUT
     except BadInput as exc:

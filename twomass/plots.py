@@ -62,3 +62,25 @@ def savefig(axes_or_fig, path) -> None:
     """Save the figure holding ``axes_or_fig`` to ``path`` (PNG, SVG, PDF by suffix)."""
     fig = getattr(axes_or_fig, "figure", None) or np.atleast_1d(axes_or_fig)[0].figure
     fig.savefig(path, dpi=120)
+
+
+def plot_trajectory(traj, axes=None, dt: float | None = None, label: str | None = None):
+    """Angles, omega1 with stuck spans shaded, and spring torque of a simulated trajectory."""
+    axes = _axes(axes, 3, (7, 7))
+    dt = dt or min(traj.T, 1e-3)
+    smp = traj.resample(dt)
+    axes[0].plot(smp.t, smp.x[:, 0], label=(label + " " if label else "") + r"$\theta_1$")
+    axes[0].plot(smp.t, smp.x[:, 1], label=(label + " " if label else "") + r"$\theta_2$")
+    axes[0].set_ylabel("angle (rad)")
+    axes[0].legend(loc="lower right")
+    axes[1].plot(smp.t, smp.x[:, 2], label=label)
+    axes[1].set_ylabel(r"$\omega_1$ (rad/s)")
+    stuck = traj.mode == 0
+    for k in np.nonzero(stuck[:-1])[0]:
+        axes[1].axvspan(traj.t[k], traj.t[k + 1], color="tab:red", alpha=0.15, lw=0)
+    axes[2].plot(smp.t, smp.spring_torque * 1e3, label=label)
+    axes[2].set_ylabel("spring torque (mN·m)")
+    axes[2].set_xlabel("time (s)")
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+    return axes

@@ -1,0 +1,399 @@
+"""Run sets on disk: one CSV per run plus JSON metadata, the same for the rig and the virtual rig.
+
+Layout of a run set directory ``NAME/``::
+
+    runset.json        what was run: profile hash, parameters, configuration, software version
+    profile.csv        the profile, columns t (s), u (N·m)
+    run_000.csv        one run: t (s), theta1, theta2 (rad, as measured), u (N·m, commanded), ...
+    run_000.json       its metadata: complete flag, timestamps, samples, sha256 of the CSV, ...
+
+A run is written as it is recorded (``run_000.csv.part``, rows flushed as they
+come) and finished atomically: the CSV is renamed into place and its JSON
+written through a temporary file and ``os.replace``.  An aborted run is kept,
+renamed and marked ``"complete": false`` with the reason.  Loading validates
+every file and raises :class:`RunSetError` naming the file and the problem.
+No pickle anywhere: a person can open every file.
+"""
+
+from __future__ import annotations
+
+import csv
+import datetime as _dt
+import hashlib
+import json
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["FORMAT", "RunSetError", "Run", "RunSet", "RunWriter", "create_runset", "profile_sha256", "load"]
+
+FORMAT = "twomass-runset/1"
+REQUIRED_COLUMNS = ("t", "theta1", "theta2", "u")
+RUNSET_KEYS = ("format", "name", "source", "created", "software_version", "profile", "params")
+RUN_KEYS = ("index", "complete", "samples", "started")
+
+
+class RunSetError(ValueError):
+    """A run set or run file is missing, corrupt or inconsistent."""
+
+
+def _now() -> str:
+    return _dt.datetime.now(_dt.UTC).isoformat(timespec="milliseconds")
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 16), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def profile_sha256(t, u) -> str:
+    """Hash of a profile (its CSV text as this module writes it)."""
+    return hashlib.sha256(_profile_text(t, u).encode()).hexdigest()
+
+
+def _profile_text(t, u) -> str:
+    rows = ["t,u"] + [f"{ti:.10g},{ui:.10g}" for ti, ui in zip(t, u, strict=True)]
+    return "\n".join(rows) + "\n"
+
+
+def _write_json(path: Path, data: dict) -> None:
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
+    os.replace(tmp, path)
+
+
+def create_runset(
+    path,
+    *,
+    name: str | None = None,
+    source: str,
+    profile_t,
+    profile_u,
+    T: float,
+    params: dict,
+    extra: dict | None = None,
+    overwrite: bool = False,
+) -> Path:
+    """Create (or reuse, if the same profile) a run set directory and its metadata.
+
+    Parameters
+    ----------
+    path : path-like
+        Directory of the run set.
+    source : str
+        ``"virtual"`` or ``"rig"``.
+    profile_t, profile_u : array_like
+        Profile sample times (s) and torques (N·m).
+    T : float
+        Profile step (s).
+    params : dict
+        Plant parameters the profile was designed for.
+    extra : dict, optional
+        More metadata (rig configuration, variation model, design info ...).
+    overwrite : bool
+        Replace an existing run set's runs instead of refusing.
+    """
+    from . import __version__
+
+    path = Path(path)
+    path.mkdir(parents=True, exist_ok=True)
+    meta_path = path / "runset.json"
+    digest = profile_sha256(profile_t, profile_u)
+    if meta_path.exists() and not overwrite:
+        old = json.loads(meta_path.read_text())
+        if old.get("profile", {}).get("sha256") != digest:
+            raise RunSetError(
+                f"{meta_path}: holds runs of another profile (sha256 {old.get('profile', {}).get('sha256')}); "
+                "choose another directory or overwrite"
+            )
+    if overwrite:
+        for f in path.glob("run_*"):
+            f.unlink()
+    (path / "profile.csv").write_text(_profile_text(profile_t, profile_u))
+    meta = {
+        "format": FORMAT,
+        "name": name or path.name,
+        "source": source,
+        "created": _now(),
+        "software_version": __version__,
+        "profile": {"file": "profile.csv", "sha256": digest, "T": float(T), "samples": len(profile_u)},
+        "params": dict(params),
+    }
+    meta.update(extra or {})
+    _write_json(meta_path, meta)
+    return path
+
+
+class RunWriter:
+    """Writes one run as it is recorded; finish or abort it exactly once.
+
+    Usage::
+
+        with RunWriter(runset_dir, index, columns) as w:
+            for row in samples:
+                w.append(row)
+            w.finish(extra_meta)
+        # leaving the block without finish() (an exception, Ctrl-C) aborts the run:
+        # the rows so far are kept and marked incomplete.
+    """
+
+    def __init__(
+        self,
+        runset: str | Path,
+        index: int,
+        columns=REQUIRED_COLUMNS,
+        meta: dict | None = None,
+        flush_every: int = 50,
+    ):
+        self.dir = Path(runset)
+        self.index = int(index)
+        self.columns = tuple(columns)
+        missing = [c for c in REQUIRED_COLUMNS if c not in self.columns]
+        if missing:
+            raise ValueError(f"run columns must include {', '.join(missing)}")
+        self.stem = f"run_{self.index:03d}"
+        self.part = self.dir / f"{self.stem}.csv.part"
+        self.final = self.dir / f"{self.stem}.csv"
+        self.meta_path = self.dir / f"{self.stem}.json"
+        self.meta = {"index": self.index, "complete": False, "samples": 0, "started": _now(), **(meta or {})}
+        self._f = open(self.part, "w", newline="")
+        self._w = csv.writer(self._f)
+        self._w.writerow(self.columns)
+        self._n = 0
+        self._flush_every = flush_every
+        self.closed = False
+        _write_json(self.meta_path, {**self.meta, "recording": True})
+
+    def append(self, row) -> None:
+        """Append one sample (values in the order of ``columns``)."""
+        self._w.writerow([f"{float(v):.12g}" for v in row])
+        self._n += 1
+        if self._n % self._flush_every == 0:
+            self._f.flush()
+
+    def extend(self, rows) -> None:
+        for row in rows:
+            self.append(row)
+
+    def _close(self, complete: bool, extra: dict) -> Path:
+        if self.closed:
+            return self.final
+        self._f.flush()
+        os.fsync(self._f.fileno())
+        self._f.close()
+        os.replace(self.part, self.final)
+        self.meta.update(extra)
+        self.meta.update(
+            complete=complete,
+            samples=self._n,
+            finished=_now(),
+            sha256=_sha256(self.final),
+            file=self.final.name,
+        )
+        _write_json(self.meta_path, self.meta)
+        self.closed = True
+        return self.final
+
+    def finish(self, extra: dict | None = None) -> Path:
+        """Mark the run complete (atomically)."""
+        return self._close(True, extra or {})
+
+    def abort(self, reason: str, extra: dict | None = None) -> Path:
+        """Keep what was recorded, marked incomplete with ``reason``."""
+        return self._close(False, {"reason": reason, **(extra or {})})
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        if not self.closed:
+            what = (
+                "interrupted"
+                if exc_type is KeyboardInterrupt
+                else f"{exc_type.__name__}: {exc}"
+                if exc_type
+                else "not finished"
+            )
+            self.abort(what)
+        return False
+
+
+@dataclass
+class Run:
+    """One recorded run: its samples (a pandas DataFrame) and metadata."""
+
+    index: int
+    data: object  # pandas.DataFrame
+    meta: dict
+
+    @property
+    def complete(self) -> bool:
+        return bool(self.meta.get("complete"))
+
+    @property
+    def t(self) -> np.ndarray:
+        return self.data["t"].to_numpy()
+
+    @property
+    def theta1(self) -> np.ndarray:
+        return self.data["theta1"].to_numpy()
+
+    @property
+    def theta2(self) -> np.ndarray:
+        return self.data["theta2"].to_numpy()
+
+    @property
+    def u(self) -> np.ndarray:
+        return self.data["u"].to_numpy()
+
+
+@dataclass
+class RunSet:
+    """A set of runs of one profile, as stored on disk."""
+
+    path: Path
+    meta: dict
+    profile_t: np.ndarray
+    profile_u: np.ndarray
+    runs: list = field(default_factory=list)
+
+    @property
+    def name(self) -> str:
+        return self.meta.get("name", self.path.name)
+
+    @property
+    def T(self) -> float:
+        return float(self.meta["profile"]["T"])
+
+    @property
+    def tf(self) -> float:
+        """Designed final time (end of the profile), s."""
+        return float(self.meta["profile"]["samples"]) * self.T
+
+    @property
+    def complete_runs(self) -> list:
+        return [r for r in self.runs if r.complete]
+
+    def __len__(self) -> int:
+        return len(self.runs)
+
+    def __repr__(self) -> str:
+        return f"RunSet({self.name!r}, runs={len(self.runs)}, complete={len(self.complete_runs)}, source={self.meta.get('source')!r})"
+
+
+def _load_json(path: Path, keys) -> dict:
+    try:
+        data = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise RunSetError(f"{path}: missing") from None
+    except json.JSONDecodeError as exc:
+        raise RunSetError(f"{path}: not valid JSON ({exc})") from None
+    if not isinstance(data, dict):
+        raise RunSetError(f"{path}: expected a JSON object")
+    missing = [k for k in keys if k not in data]
+    if missing:
+        raise RunSetError(f"{path}: missing key(s) {', '.join(missing)}")
+    return data
+
+
+def _load_csv(path: Path, required) -> object:
+    import pandas as pd
+
+    try:
+        df = pd.read_csv(path)
+    except FileNotFoundError:
+        raise RunSetError(f"{path}: missing") from None
+    except Exception as exc:  # pandas raises several parser errors
+        raise RunSetError(f"{path}: unreadable CSV ({exc})") from None
+    missing = [c for c in required if c not in df.columns]
+    if missing:
+        raise RunSetError(f"{path}: missing column(s) {', '.join(missing)}")
+    for c in df.columns:
+        if not pd.api.types.is_numeric_dtype(df[c]):
+            raise RunSetError(f"{path}: column {c!r} is not numeric (corrupt or truncated row?)")
+    if df[list(required)].isna().to_numpy().any():
+        bad = int(np.nonzero(df[list(required)].isna().to_numpy().any(axis=1))[0][0])
+        raise RunSetError(f"{path}: empty value in row {bad + 2} (truncated file?)")
+    t = df["t"].to_numpy()
+    if t.size > 1 and np.any(np.diff(t) <= 0):
+        raise RunSetError(f"{path}: time column t is not increasing")
+    return df
+
+
+def load(path, allow_incomplete: bool = True) -> RunSet:
+    """Load and validate a run set directory.
+
+    Parameters
+    ----------
+    path : path-like
+    allow_incomplete : bool
+        Keep runs marked incomplete (default); False raises on one.
+
+    Raises
+    ------
+    RunSetError
+        On a missing, corrupt or inconsistent file, naming it.
+    """
+    path = Path(path)
+    if not path.is_dir():
+        raise RunSetError(f"{path}: not a run set directory")
+    meta = _load_json(path / "runset.json", RUNSET_KEYS)
+    if meta["format"] != FORMAT:
+        raise RunSetError(f"{path / 'runset.json'}: format {meta['format']!r}, expected {FORMAT!r}")
+    prof = _load_csv(path / meta["profile"].get("file", "profile.csv"), ("t", "u"))
+    digest = profile_sha256(prof["t"].to_numpy(), prof["u"].to_numpy())
+    if digest != meta["profile"].get("sha256"):
+        raise RunSetError(f"{path / 'profile.csv'}: sha256 {digest} does not match runset.json")
+    runs = []
+    for mp in sorted(path.glob("run_*.json")):
+        rmeta = _load_json(mp, RUN_KEYS)
+        csvp = path / rmeta.get("file", mp.with_suffix(".csv").name)
+        if rmeta.get("recording"):
+            raise RunSetError(
+                f"{mp}: run still recording or its writer died before closing ({csvp.name}.part)"
+            )
+        df = _load_csv(csvp, REQUIRED_COLUMNS)
+        if len(df) != int(rmeta["samples"]):
+            raise RunSetError(f"{csvp}: {len(df)} rows but {mp.name} says {rmeta['samples']} (truncated?)")
+        if "sha256" in rmeta and _sha256(csvp) != rmeta["sha256"]:
+            raise RunSetError(f"{csvp}: sha256 does not match {mp.name} (file changed or corrupt)")
+        if not rmeta["complete"] and not allow_incomplete:
+            raise RunSetError(
+                f"{mp}: run {rmeta['index']} is incomplete ({rmeta.get('reason', 'no reason')})"
+            )
+        runs.append(Run(int(rmeta["index"]), df, rmeta))
+    return RunSet(path, meta, prof["t"].to_numpy(), prof["u"].to_numpy(), runs)
+
+
+def measure(run: Run, theta_f: float, tf: float, k: float, counts_per_rev: int = 8192) -> dict:
+    """Per-run measures (rad, N·m).
+
+    * ``error1``, ``error2``: steady-state error of each inertia, rad: mean angle over
+      the last 10 % of the record minus ``theta_f``; also in % of ``theta_f``;
+    * ``theta2_p2p``, ``spring_p2p``: residual vibration after the designed ``tf`` (s):
+      peak-to-peak of theta2 (rad) and of the spring torque ``k (theta1 - theta2)`` (N·m);
+    * ``reversed``: inertia 1 went back by more than two encoder counts.
+    """
+    t, th1, th2 = run.t, run.theta1, run.theta2
+    tail = t >= t[-1] - 0.1 * (t[-1] - t[0])
+    after = t >= tf
+    spring = k * (th1 - th2)
+    e1 = float(th1[tail].mean() - theta_f)
+    e2 = float(th2[tail].mean() - theta_f)
+    count = 2 * math.pi / counts_per_rev if counts_per_rev else 0.0
+    back = np.maximum.accumulate(th1) - th1
+    return {
+        "error1": e1,
+        "error2": e2,
+        "error1_pct": 100 * e1 / theta_f,
+        "error2_pct": 100 * e2 / theta_f,
+        "theta2_p2p": float(np.ptp(th2[after])) if after.any() else math.nan,
+        "spring_p2p": float(np.ptp(spring[after])) if after.any() else math.nan,
+        "reversed": bool(back.max() > 2 * count + 1e-12),
+    }

@@ -1,0 +1,632 @@
+"""Exact stick–slip simulation of the two-mass plant (../shared/DESIGN.md §1).
+
+The plant has three modes: sliding forward (``omega1 > 0``, friction ``+fc``),
+sliding backward (``omega1 < 0``, friction ``-fc``) and stuck (``omega1 = 0``,
+inertia 1 held while ``|usum| < fs``, ``usum = u - k (theta1 - theta2) - c (omega1 - omega2)``).
+Under a piecewise-constant input every mode is linear with constant forcing,
+so each segment is integrated exactly with a matrix exponential and the
+events (``omega1`` reaching zero, ``|usum|`` reaching ``fs``) are located by
+root finding on the exact solution — no small fixed step.
+
+Friction may vary with angle (a warped brake disk, :class:`Friction`): then
+``fc`` and ``fs`` are evaluated at the angle reached at the start of each
+input sample and held for that sample (the angle moves a few mrad per
+sample); this is the only approximation, and it is off by default.
+
+:func:`simulate_ivp` integrates the same model with
+:func:`scipy.integrate.solve_ivp` and events, as an independent reference.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+import numpy as np
+from scipy.linalg import expm
+from scipy.optimize import brentq
+
+from .model import Parameters, state_space
+
+__all__ = [
+    "Friction",
+    "Event",
+    "Trajectory",
+    "simulate",
+    "simulate_ivp",
+    "keep_every",
+    "hold_average",
+]
+
+SLIDE_FWD, STUCK, SLIDE_BACK = 1, 0, -1
+MODE_NAMES = {SLIDE_FWD: "sliding+", STUCK: "stuck", SLIDE_BACK: "sliding-"}
+
+
+@dataclass(frozen=True)
+class Friction:
+    """Friction seen in one run: Coulomb and static levels with an angle warp.
+
+    ``fc(theta1) = fc * (1 + warp * sin(theta1 + phase))`` and likewise ``fs``.
+
+    Parameters
+    ----------
+    fc, fs : float
+        Coulomb and static friction torque, N·m.
+    warp : float
+        Relative amplitude of the once-per-revolution variation (0 = none).
+    phase : float
+        Phase of the variation, rad.
+    """
+
+    fc: float
+    fs: float
+    warp: float = 0.0
+    phase: float = 0.0
+
+    @classmethod
+    def of(cls, params: Parameters) -> Friction:
+        return cls(params.fc, params.fs)
+
+    def at(self, theta1: float) -> tuple[float, float]:
+        """``(fc, fs)`` at angle ``theta1`` (rad), N·m."""
+        if self.warp == 0.0:
+            return self.fc, self.fs
+        g = 1.0 + self.warp * math.sin(theta1 + self.phase)
+        return self.fc * g, self.fs * g
+
+
+@dataclass(frozen=True)
+class Event:
+    """A mode change: ``kind`` is ``stick``, ``breakaway``, ``reversal`` or ``touch``."""
+
+    t: float
+    kind: str
+    mode: int
+    x: tuple
+
+
+# -- exact flows -------------------------------------------------------------
+class _Flows:
+    """Matrix exponentials of the sliding and stuck dynamics, cached by duration."""
+
+    def __init__(self, params: Parameters):
+        A, B = state_space(params)
+        self.A, self.B = A, B[:, 0]
+        As = A.copy()
+        As[0, :] = 0.0  # theta1 held
+        As[2, :] = 0.0  # omega1 = 0
+        self.As = As
+        self._cache: dict = {}
+
+    def slide(self, tau: float):
+        """``(Phi, Gamma)``: ``x(tau) = Phi x0 + Gamma w`` with ``w = u - s*fc``."""
+        key = ("s", round(tau, 15))
+        hit = self._cache.get(key)
+        if hit is None:
+            M = np.zeros((5, 5))
+            M[:4, :4] = self.A
+            M[:4, 4] = self.B
+            E = expm(M * tau)
+            hit = self._cache[key] = (E[:4, :4], E[:4, 4])
+        return hit
+
+    def stuck(self, tau: float):
+        key = ("k", round(tau, 15))
+        hit = self._cache.get(key)
+        if hit is None:
+            hit = self._cache[key] = expm(self.As * tau)
+        return hit
+
+    def chunk(self, T: float, K: int):
+        """Stacked powers for K steps of T: ``X[1..K] = P x0 + G w``."""
+        key = ("c", round(T, 15), K)
+        hit = self._cache.get(key)
+        if hit is None:
+            Ad, bd = self.slide(T)
+            P = np.empty((K, 4, 4))
+            h = np.empty((K, 4))  # Ad^i bd
+            Pi, hi = Ad.copy(), bd.copy()
+            for i in range(K):
+                P[i] = Pi
+                h[i] = hi
+                Pi = Ad @ Pi
+                hi = Ad @ hi
+            G = np.zeros((K, 4, K))
+            for i in range(K):  # x(i+1) = sum_{m<=i} Ad^(i-m) bd w_m
+                G[i, :, : i + 1] = h[i::-1].T
+            Ps = np.empty((K, 4, 4))
+            Es = self.stuck(T)
+            Pi = Es.copy()
+            for i in range(K):
+                Ps[i] = Pi
+                Pi = Es @ Pi
+            hit = self._cache[key] = (P.reshape(4 * K, 4), G.reshape(4 * K, K), Ps.reshape(4 * K, 4))
+        return hit
+
+
+@lru_cache(maxsize=32)
+def _flows(params: Parameters) -> _Flows:
+    return _Flows(params)
+
+
+# -- trajectory ----------------------------------------------------------------
+@dataclass
+class Trajectory:
+    """Exact piecewise solution of a simulation.
+
+    Attributes
+    ----------
+    params : Parameters
+    t : ndarray
+        Knot times, s: every input sample instant and every event.
+    x : ndarray, shape (len(t), 4)
+        States at the knots, rad and rad/s.
+    mode : ndarray of int
+        Mode of the segment starting at each knot (1 sliding forward, 0 stuck,
+        -1 sliding backward).
+    w : ndarray
+        Net torque ``u - s*fc`` of the sliding segment starting at each knot, N·m.
+    u : ndarray
+        Input samples, N·m; ``u_at(t)`` gives the held value.
+    T : float
+        Input step, s (nominal; see ``durations`` under timing jitter).
+    events : list of Event
+    durations : ndarray or None
+        Actual duration of each input sample, s, when jittered.
+    """
+
+    params: Parameters
+    t: np.ndarray
+    x: np.ndarray
+    mode: np.ndarray
+    w: np.ndarray
+    u: np.ndarray
+    T: float
+    events: list = field(default_factory=list)
+    durations: np.ndarray | None = None
+
+    # ---- queries
+    @property
+    def t_end(self) -> float:
+        return float(self.t[-1])
+
+    def input_edges(self) -> np.ndarray:
+        d = self.durations if self.durations is not None else np.full(len(self.u), self.T)
+        return np.concatenate([[0.0], np.cumsum(d)])
+
+    def u_at(self, t) -> np.ndarray:
+        """Held input at times ``t`` (s), N·m; zero after the profile ends."""
+        edges = self.input_edges()
+        idx = np.searchsorted(edges, np.asarray(t, dtype=float), side="right") - 1
+        out = np.zeros(np.shape(idx))
+        ok = (idx >= 0) & (idx < len(self.u))
+        out[ok] = self.u[idx[ok]]
+        return out
+
+    def at(self, times) -> np.ndarray:
+        """Exact states at arbitrary times (s), shape (len(times), 4)."""
+        times = np.atleast_1d(np.asarray(times, dtype=float))
+        if times.size and (times.min() < self.t[0] - 1e-12 or times.max() > self.t[-1] + 1e-12):
+            raise ValueError(f"times must lie in [{self.t[0]}, {self.t[-1]}] s")
+        flows = _flows(self.params)
+        k = np.clip(np.searchsorted(self.t, times + 1e-12, side="right") - 1, 0, len(self.t) - 1)
+        tau = np.maximum(times - self.t[k], 0.0)
+        out = self.x[k].copy()
+        moving = tau > 1e-12
+        # one matrix exponential per distinct offset and mode, applied to all its points
+        keys = np.round(tau[moving], 13)
+        modes = self.mode[k[moving]]
+        idx = np.nonzero(moving)[0]
+        for key, m in {(a, b) for a, b in zip(keys.tolist(), modes.tolist(), strict=True)}:
+            sel = idx[(keys == key) & (modes == m)]
+            x0 = self.x[k[sel]]
+            if m == STUCK:
+                out[sel] = x0 @ flows.stuck(key).T
+            else:
+                Phi, gam = flows.slide(key)
+                out[sel] = x0 @ Phi.T + np.outer(self.w[k[sel]], gam)
+        return out
+
+    def resample(self, dt: float, t_end: float | None = None) -> Samples:
+        """States on a uniform grid of step ``dt`` (s) from 0 to ``t_end``."""
+        if not dt > 0:
+            raise ValueError(f"dt must be positive (s), got {dt!r}")
+        t_end = self.t_end if t_end is None else t_end
+        times = np.arange(0.0, t_end + dt * 1e-9, dt)
+        times = times[times <= self.t_end + 1e-12]
+        return Samples(times, self.at(times), self.u_at(times), self.params.k)
+
+    def spring_torque(self) -> np.ndarray:
+        """``k (theta1 - theta2)`` at the knots, N·m."""
+        return self.params.k * (self.x[:, 0] - self.x[:, 1])
+
+    def reversed(self) -> bool:
+        """Did inertia 1 ever slide backward?"""
+        return bool(np.any(self.mode == SLIDE_BACK))
+
+    def to_frame(self):
+        """Knots as a pandas DataFrame (t, u, theta1, theta2, omega1, omega2, mode, spring_torque)."""
+        import pandas as pd
+
+        df = pd.DataFrame(self.x, columns=["theta1", "theta2", "omega1", "omega2"])
+        df.insert(0, "t", self.t)
+        df.insert(1, "u", self.u_at(self.t))
+        df["mode"] = [MODE_NAMES[int(m)] for m in self.mode]
+        df["spring_torque"] = self.spring_torque()
+        return df
+
+    def plot(self, axes=None, dt: float | None = None, label: str | None = None):
+        """Angles, velocity of inertia 1 (stuck spans shaded) and spring torque against time."""
+        from .plots import plot_trajectory
+
+        return plot_trajectory(self, axes=axes, dt=dt, label=label)
+
+
+@dataclass(frozen=True)
+class Samples:
+    """Uniformly sampled trajectory: t (s), x (rad, rad/s), u (N·m)."""
+
+    t: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+    k: float
+
+    @property
+    def spring_torque(self) -> np.ndarray:
+        return self.k * (self.x[:, 0] - self.x[:, 1])
+
+
+# -- the simulator -------------------------------------------------------------
+def _usum(params: Parameters, u: float, x) -> float:
+    """Torque on inertia 1 other than friction, N·m."""
+    return u - params.k * (x[0] - x[1]) - params.c * (x[2] - x[3]) - params.b1 * x[2]
+
+
+def _after_zero_velocity(params, u, x, fc, fs, was):
+    """Mode once omega1 is exactly zero: stick, or slide in the direction of usum."""
+    us = _usum(params, u, x)
+    if abs(us) < fs:
+        return STUCK, "stick"
+    s = SLIDE_FWD if us > 0 else SLIDE_BACK
+    if was == STUCK:
+        return s, "breakaway"
+    return s, ("touch" if s == was else "reversal")
+
+
+def _hermite_dip(w0, w1, a0, a1, h):
+    """True where the cubic through (w0, a0) and (w1, a1) over [0, h] dips to <= 0."""
+    s = np.linspace(0.0, 1.0, 9)[1:-1, None]
+    h00 = 2 * s**3 - 3 * s**2 + 1
+    h10 = s**3 - 2 * s**2 + s
+    h01 = -2 * s**3 + 3 * s**2
+    h11 = s**3 - s**2
+    cubic = h00 * w0 + h10 * h * a0 + h01 * w1 + h11 * h * a1
+    return np.any(cubic <= 0, axis=0)
+
+
+def simulate(
+    params: Parameters,
+    u,
+    T: float,
+    t_end: float | None = None,
+    x0=None,
+    friction: Friction | None = None,
+    durations=None,
+    chunk: int = 64,
+) -> Trajectory:
+    """Simulate the full stick–slip model under a zero-order-hold input.
+
+    Parameters
+    ----------
+    params : Parameters
+        Plant (friction levels from ``friction`` when given).
+    u : array_like
+        Input samples, N·m, each held for ``T``; zero afterwards.
+    T : float
+        Sample time, s.
+    t_end : float, optional
+        End of the simulation, s (default: end of the input); may exceed it.
+    x0 : array_like, optional
+        Initial state ``[theta1, theta2, omega1, omega2]`` (default rest at 0).
+    friction : Friction, optional
+        Per-run friction (levels, angle warp); default ``params.fc``, ``params.fs``.
+    durations : array_like, optional
+        Actual duration of each input sample, s (timing jitter); default all ``T``.
+    chunk : int
+        Samples propagated at once while nothing happens (speed only).
+
+    Returns
+    -------
+    Trajectory
+    """
+    u = np.asarray(u, dtype=float).ravel()
+    if not (math.isfinite(T) and T > 0):
+        raise ValueError(f"T must be a positive step in seconds, got {T!r}")
+    if not np.all(np.isfinite(u)):
+        raise ValueError("u must be finite")
+    fr = friction or Friction.of(params)
+    if durations is None:
+        dur = np.full(len(u), T)
+        uniform = True
+    else:
+        dur = np.asarray(durations, dtype=float)
+        if dur.shape != u.shape or np.any(dur <= 0):
+            raise ValueError("durations must be positive, one per input sample")
+        uniform = False
+    t_in = float(dur.sum())
+    t_end = t_in if t_end is None else float(t_end)
+    if t_end < 0:
+        raise ValueError(f"t_end must be non-negative (s), got {t_end!r}")
+    # after the profile: zero input in steps of T
+    n_tail = max(0, math.ceil((t_end - t_in) / T - 1e-9))
+    uu = np.concatenate([u, np.zeros(n_tail)])
+    dd = np.concatenate([dur, np.full(n_tail, T)])
+    edges = np.concatenate([[0.0], np.cumsum(dd)])
+    if n_tail:
+        edges[-1] = max(edges[-1], t_end)
+    flows = _flows(params)
+    p = params
+    x = np.zeros(4) if x0 is None else np.asarray(x0, dtype=float).copy()
+    fc, fs = fr.at(x[0])
+    if x[2] > 0:
+        mode = SLIDE_FWD
+    elif x[2] < 0:
+        mode = SLIDE_BACK
+    else:
+        mode = STUCK
+    ts, xs, ms, ws, events = [], [], [], [], []
+    t = 0.0
+    j = 0  # current input interval
+    const_fric = fr.warp == 0.0
+    K = chunk if uniform else 1
+
+    def knot(tk, xk, mk, wk):
+        ts.append(tk)
+        xs.append(xk.copy())
+        ms.append(mk)
+        ws.append(wk)
+
+    if mode == STUCK and len(uu) and abs(_usum(p, uu[0], x)) >= fs:
+        mode, _ = _after_zero_velocity(p, uu[0], x, fc, fs, STUCK)
+        events.append(Event(0.0, "breakaway", mode, tuple(x)))
+
+    while j < len(uu) and t < t_end - 1e-15:
+        t_next = min(edges[j + 1], t_end)
+        partial = t > edges[j] + 1e-15 or t_next < edges[j + 1] - 1e-15
+        if not const_fric:
+            fc, fs = fr.at(x[0])
+        if mode == STUCK:
+            if partial:
+                n = 1
+                X = (flows.stuck(t_next - t) @ x)[None, :]
+                steps = np.array([t_next - t])
+            else:
+                n = min(K, len(uu) - j)
+                if uniform:
+                    X = (flows.chunk(dd[j], n)[2] @ x).reshape(n, 4)
+                else:
+                    X = (flows.stuck(dd[j]) @ x)[None, :]
+                steps = dd[j : j + n]
+            # usum at the start (the input has just changed), middle and end of each interval
+            starts = np.vstack([x[None, :], X[:-1]])
+            uj = uu[j : j + n]
+            us0 = uj - p.k * (starts[:, 0] - starts[:, 1]) + p.c * starts[:, 3]
+            us1 = uj - p.k * (X[:, 0] - X[:, 1]) + p.c * X[:, 3]
+            usm = uj - p.k * 0.5 * (starts[:, 0] + X[:, 0] - starts[:, 1] - X[:, 1])
+            bad = (np.abs(us0) >= fs) | (np.abs(us1) >= fs) | (np.abs(usm) >= fs)
+            i = int(np.argmax(bad)) if bad.any() else n
+            for m in range(i):
+                knot(t, x, STUCK, 0.0)
+                t += steps[m]
+                x = X[m].copy()
+            if i == n:
+                j += n
+                continue
+            j += i
+            if abs(us0[i]) < fs:  # the spring brings |usum| to fs inside the interval
+                x_start, uk = x.copy(), uu[j]
+
+                def g(tau, x_start=x_start, uk=uk, fs=fs):
+                    return abs(_usum(p, uk, flows.stuck(tau) @ x_start)) - fs
+
+                grid = np.linspace(0.0, steps[i], 17)
+                q = next(q for q in range(1, len(grid)) if g(grid[q]) >= 0)
+                tau = brentq(g, grid[q - 1], grid[q], xtol=1e-15, rtol=1e-14)
+                knot(t, x, STUCK, 0.0)
+                x = flows.stuck(tau) @ x_start
+                t += tau
+            mode, kind = _after_zero_velocity(p, uu[j], x, fc, fs, STUCK)
+            x[2] = 0.0
+            events.append(Event(t, kind, mode, tuple(x)))
+            continue
+
+        # sliding with sign s
+        s = mode
+        if partial:
+            n = 1
+            wv = np.array([uu[j] - s * fc])
+            Phi, gam = flows.slide(t_next - t)
+            X = (Phi @ x + gam * wv[0])[None, :]
+            steps = np.array([t_next - t])
+        else:
+            n = min(K, len(uu) - j)
+            wv = uu[j : j + n] - s * fc
+            if uniform:
+                P, G, _ = flows.chunk(dd[j], n)
+                X = (P @ x + G @ wv).reshape(n, 4)
+                if not const_fric:
+                    # friction at each sample's starting angle: a fixed point, reached in a
+                    # few passes because the warp changes fc by a few per cent at most
+                    for _ in range(50):
+                        th0 = np.concatenate([[x[0]], X[:-1, 0]])
+                        g = 1.0 + fr.warp * np.sin(th0 + fr.phase)
+                        w_new = uu[j : j + n] - s * fr.fc * g
+                        change = np.abs(w_new - wv).max()
+                        wv = w_new
+                        X = (P @ x + G @ wv).reshape(n, 4)
+                        if change < 1e-16:
+                            break
+            else:
+                Phi, gam = flows.slide(dd[j])
+                X = (Phi @ x + gam * wv[0])[None, :]
+            steps = dd[j : j + n]
+        starts = np.vstack([x[None, :], X[:-1]])
+
+        def acc(Y, wv=wv):
+            return (wv - p.k * (Y[:, 0] - Y[:, 1]) - p.c * (Y[:, 2] - Y[:, 3]) - p.b1 * Y[:, 2]) / p.J1
+
+        # signed velocity and acceleration of inertia 1 at both ends of each interval
+        w0, w1 = s * starts[:, 2], s * X[:, 2]
+        bad = (w1 <= 0) | _hermite_dip(w0, w1, s * acc(starts), s * acc(X), steps)
+        i = int(np.argmax(bad)) if bad.any() else n
+        for m in range(i):
+            knot(t, x, s, wv[m])
+            t += steps[m]
+            x = X[m].copy()
+        if i == n:
+            j += n
+            continue
+        j += i
+        x_start, wi, span = x.copy(), wv[i], steps[i]
+
+        def om(tau, x_start=x_start, wi=wi, s=s):
+            Phi, gam = flows.slide(tau)
+            return s * (Phi[2] @ x_start + gam[2] * wi)
+
+        grid = np.linspace(0.0, span, 33)
+        vals = np.array([w0[i]] + [om(g) for g in grid[1:]])
+        hit = np.nonzero(vals[1:] <= 0)[0]
+        if hit.size == 0:  # the cubic test was cautious: no zero in this interval
+            knot(t, x, s, wi)
+            t += span
+            x = X[i].copy()
+            j += 1
+            continue
+        q = hit[0] + 1
+        tau = brentq(om, grid[q - 1], grid[q], xtol=1e-15, rtol=1e-14) if vals[q - 1] > 0 else 0.0
+        if tau > 0:
+            knot(t, x, s, wi)
+            Phi, gam = flows.slide(tau)
+            x = Phi @ x_start + gam * wi
+            t += tau
+        x[2] = 0.0
+        new, kind = _after_zero_velocity(p, uu[j], x, fc, fs, s)
+        if new == s:
+            # zero velocity with the push still forward: a tangency. If it cannot even
+            # leave zero in direction s it is held: call it stuck.
+            if tau == 0.0:
+                new, kind = STUCK, "stick"
+        mode = new
+        events.append(Event(t, kind, mode, tuple(x)))
+
+    knot(t, x, mode, 0.0)
+    return Trajectory(
+        params=params,
+        t=np.asarray(ts),
+        x=np.asarray(xs),
+        mode=np.asarray(ms, dtype=int),
+        w=np.asarray(ws),
+        u=u,
+        T=T,
+        events=events,
+        durations=None if durations is None else dur,
+    )
+
+
+# -- reference: solve_ivp with events -----------------------------------------
+def simulate_ivp(params: Parameters, u, T: float, t_end: float | None = None, rtol=1e-11, atol=1e-13):
+    """The same model integrated by :func:`scipy.integrate.solve_ivp` (DOP853) with events.
+
+    Independent of :func:`simulate` except for the physics; constant friction only.
+    Returns ``(t, x, events)`` with the states at every input sample instant and
+    at each event.
+    """
+    from scipy.integrate import solve_ivp
+
+    p = params
+    u = np.asarray(u, dtype=float)
+    t_in = len(u) * T
+    t_end = t_in if t_end is None else t_end
+    n = max(len(u), math.ceil(t_end / T - 1e-9))
+    x = np.zeros(4)
+    mode = STUCK
+    out_t, out_x, events = [0.0], [x.copy()], []
+    for j in range(n):
+        uj = u[j] if j < len(u) else 0.0
+        t0, t1 = j * T, min((j + 1) * T, t_end)
+        t = t0
+        while t < t1 - 1e-15:
+            us = uj - p.k * (x[0] - x[1]) - p.c * (x[2] - x[3]) - p.b1 * x[2]
+            if mode == STUCK:
+                if abs(us) >= p.fs:
+                    mode = 1 if us > 0 else -1
+                    events.append((t, "breakaway"))
+                    continue
+
+                def f_stuck(_t, y, uj=uj):
+                    return [0.0, y[3], 0.0, (p.k * (y[0] - y[1]) + p.c * (0.0 - y[3])) / p.J2]
+
+                def ev_break(_t, y, uj=uj):
+                    return abs(uj - p.k * (y[0] - y[1]) + p.c * y[3]) - p.fs
+
+                ev_break.terminal = True
+                sol = solve_ivp(f_stuck, (t, t1), x, method="DOP853", rtol=rtol, atol=atol, events=ev_break)
+            else:
+                s = mode
+
+                def f_slide(_t, y, uj=uj, s=s):
+                    tq = uj - s * p.fc - p.k * (y[0] - y[1]) - p.c * (y[2] - y[3]) - p.b1 * y[2]
+                    return [y[2], y[3], tq / p.J1, (p.k * (y[0] - y[1]) + p.c * (y[2] - y[3])) / p.J2]
+
+                def ev_zero(_t, y):
+                    return y[2]
+
+                ev_zero.terminal = True
+                ev_zero.direction = -s
+                sol = solve_ivp(f_slide, (t, t1), x, method="DOP853", rtol=rtol, atol=atol, events=ev_zero)
+            if sol.status == 1:  # event
+                te = float(sol.t_events[0][0])
+                x = np.asarray(sol.y_events[0][0], dtype=float)
+                t = te
+                if mode == STUCK:
+                    us = uj - p.k * (x[0] - x[1]) + p.c * x[3]
+                    mode = 1 if us > 0 else -1
+                    events.append((t, "breakaway"))
+                else:
+                    x[2] = 0.0
+                    us = uj - p.k * (x[0] - x[1]) - p.c * (x[2] - x[3])
+                    if abs(us) < p.fs:
+                        mode = STUCK
+                        events.append((t, "stick"))
+                    else:
+                        new = 1 if us > 0 else -1
+                        events.append((t, "reversal" if new != mode else "touch"))
+                        mode = new
+                out_t.append(t)
+                out_x.append(x.copy())
+            else:
+                x = sol.y[:, -1].copy()
+                t = t1
+        out_t.append(t1)
+        out_x.append(x.copy())
+    return np.asarray(out_t), np.asarray(out_x), events
+
+
+# -- profiles at the hardware period ------------------------------------------
+def keep_every(u, factor: int) -> np.ndarray:
+    """The paper's trick: keep every ``factor``-th sample (a 1 ms design played at 5 ms)."""
+    u = np.asarray(u, dtype=float)
+    if factor < 1 or int(factor) != factor:
+        raise ValueError(f"factor must be a positive integer, got {factor!r}")
+    return u[:: int(factor)].copy()
+
+
+def hold_average(u, factor: int) -> np.ndarray:
+    """Average each block of ``factor`` samples: the same impulse per hardware period."""
+    u = np.asarray(u, dtype=float)
+    if factor < 1 or int(factor) != factor:
+        raise ValueError(f"factor must be a positive integer, got {factor!r}")
+    factor = int(factor)
+    pad = (-len(u)) % factor
+    return np.concatenate([u, np.zeros(pad)]).reshape(-1, factor).mean(axis=1)
