@@ -135,6 +135,14 @@ def test_corrupt_files_give_clear_errors(tmp_path, damage, words):
         load(path)
 
 
+def test_empty_aborted_run_loads(tmp_path):
+    path = _small_set(tmp_path)
+    w = RunWriter(path, 1)
+    w.abort("SIGTERM before the first sample")
+    run = load(path).runs[1]
+    assert len(run.data) == 0 and not run.complete
+
+
 def test_refuses_to_mix_profiles(tmp_path):
     path = _small_set(tmp_path)
     with pytest.raises(RunSetError, match="another profile"):

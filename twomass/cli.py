@@ -84,7 +84,138 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", metavar="DIR", help="write the virtual run set here")
     s.add_argument("--json", action="store_true", help="print one JSON object")
     s.add_argument("--plot", metavar="FIGURE.png", help="write the response (or the runs)")
+    v = sub.add_parser("rig-sim", help="serve a virtual MVP 2001 rig on a pseudo-terminal")
+    _add_plant_options(v)
+    v.add_argument("--config", metavar="RIG.toml", help="rig configuration (baud, node, commands)")
+    v.add_argument("--time-factor", type=float, metavar="F", help="run the rig clock F times faster")
+    v.add_argument("--seed", type=int, default=0, help="seed of the per-run friction draws")
+    v.add_argument(
+        "--fault",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="inject a fault: drop_byte=P, bad_checksum=P, late_reply=P, late_by=S, "
+        "disconnect_after=N, stuck_encoder=N",
+    )
+    v.add_argument("--port-file", metavar="PATH", help="also write the port path to this file")
+    v.add_argument(
+        "--duration", type=float, metavar="S", help="stop after S wall seconds (default: until killed)"
+    )
+
+    r = sub.add_parser("rig", help="run experiments on a rig")
+    rsub = r.add_subparsers(dest="rig_command", parser_class=_Parser)
+    rr = rsub.add_parser("run", help="play a profile N times and store the run set")
+    rr.add_argument("--port", required=True, help="serial port of the rig (or of twomass rig-sim)")
+    rr.add_argument("--profile", required=True, metavar="PROFILE.csv")
+    rr.add_argument("--repeat", type=int, default=25, metavar="N")
+    rr.add_argument("--out", required=True, metavar="DIR", help="run set directory, e.g. data/runs/NOMINAL")
+    rr.add_argument("--config", metavar="RIG.toml", help="rig configuration")
+    rr.add_argument("--time-factor", type=float, metavar="F", help="virtual rigs only: its clock factor")
+    rr.add_argument("--pause", type=float, default=2.0, metavar="S", help="rest before each run, s")
+    rr.add_argument("--settle", type=float, default=1.0, metavar="S", help="logging after the profile, s")
+    _add_plant_options(rr)
     return parser
+
+
+def _rig_config(args):
+    from .rig.config import RigConfig
+
+    try:
+        cfg = RigConfig.from_toml(args.config) if args.config else RigConfig()
+        if args.time_factor is not None:
+            cfg = cfg.replace(time_factor=args.time_factor)
+        return cfg
+    except (ValueError, TypeError) as exc:
+        raise BadInput(str(exc)) from None
+
+
+def _rig_sim(args) -> int:
+    import signal
+    import time
+
+    from .rig.virtual_rig import Faults, VirtualRig
+
+    params, _ = _params(args)
+    cfg = _rig_config(args)
+    try:
+        faults = Faults.parse(args.fault)
+    except ValueError as exc:
+        raise BadInput(str(exc)) from None
+    rig = VirtualRig(params, cfg, seed=args.seed, faults=faults).start()
+    print(rig.port, flush=True)
+    if args.port_file:
+        from pathlib import Path
+
+        Path(args.port_file).write_text(rig.port + "\n")
+    stop = {"now": False}
+
+    def handler(signum, frame):
+        stop["now"] = True
+
+    signal.signal(signal.SIGTERM, handler)
+    signal.signal(signal.SIGINT, handler)
+    t_end = time.monotonic() + args.duration if args.duration else None
+    while not stop["now"] and rig.connected and (t_end is None or time.monotonic() < t_end):
+        time.sleep(0.05)
+    rig.stop()
+    return EXIT_OK
+
+
+def _rig_run(args) -> int:
+    from .rig.interface import RigError
+    from .rig.mvp import MvpRig
+    from .rig.runner import RunRefused, check_profile, run_experiment
+
+    params, _ = _params(args)
+    cfg = _rig_config(args)
+    u, T = _read_profile(args.profile)
+    if args.repeat < 1:
+        raise BadInput(f"repeat must be a positive integer, got {args.repeat!r}")
+    try:
+        check_profile(u, cfg)  # before the port is even opened
+    except RunRefused as exc:
+        raise BadInput(f"refused: {exc}") from None
+
+    def progress(i, k, n):
+        done = int(30 * k / n)
+        sys.stderr.write(f"\rrun {i + 1}/{args.repeat} [{'#' * done}{'.' * (30 - done)}] {k}/{n}")
+        if k == n:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+
+    try:
+        rig = MvpRig(args.port, cfg)
+    except RigError as exc:
+        print(f"twomass rig run: {exc}", file=sys.stderr)
+        return EXIT_INFEASIBLE
+    try:
+        rs = run_experiment(
+            rig,
+            u,
+            T,
+            args.out,
+            config=cfg,
+            repeat=args.repeat,
+            pause=args.pause,
+            settle=args.settle,
+            params=params.as_dict(),
+            progress=progress,
+            extra_meta={"port": args.port, "profile_file": str(args.profile)},
+        )
+    except RunRefused as exc:
+        print(f"twomass rig run: refused: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except (RigError, KeyboardInterrupt, Exception) as exc:  # noqa: BLE001 - report any abort the same way
+        print(
+            f"\ntwomass rig run: aborted: {type(exc).__name__}: {exc}; motor commanded to zero; "
+            f"samples so far saved in {args.out}, marked incomplete",
+            file=sys.stderr,
+        )
+        return EXIT_INFEASIBLE
+    finally:
+        rig.close()
+    print(f"{len(rs.complete_runs)} runs in {rs.path}")
+    return EXIT_OK
 
 
 def _read_profile(path):
@@ -308,6 +439,10 @@ def main(argv=None) -> int:
             return _design(args)
         if args.command == "simulate":
             return _simulate(args)
+        if args.command == "rig-sim":
+            return _rig_sim(args)
+        if args.command == "rig" and args.rig_command == "run":
+            return _rig_run(args)
         parser.print_help()
         return EXIT_BAD_INPUT
     except BadInput as exc:

@@ -17,12 +17,15 @@ No pickle anywhere: a person can open every file.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import datetime as _dt
 import hashlib
 import json
 import math
 import os
+import signal
+import threading
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -130,6 +133,19 @@ def create_runset(
     return path
 
 
+@contextlib.contextmanager
+def _signals_deferred():
+    """Hold SIGINT and SIGTERM until the block is done (main thread, POSIX; else no-op)."""
+    if threading.current_thread() is not threading.main_thread() or not hasattr(signal, "pthread_sigmask"):
+        yield
+        return
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
 class RunWriter:
     """Writes one run as it is recorded; finish or abort it exactly once.
 
@@ -182,6 +198,10 @@ class RunWriter:
             self.append(row)
 
     def _close(self, complete: bool, extra: dict) -> Path:
+        with _signals_deferred():  # Ctrl-C or SIGTERM now would leave the files half-closed
+            return self._close_now(complete, extra)
+
+    def _close_now(self, complete: bool, extra: dict) -> Path:
         if self.closed:
             return self.final
         self._f.flush()
@@ -315,7 +335,7 @@ def _load_csv(path: Path, required) -> object:
     if missing:
         raise RunSetError(f"{path}: missing column(s) {', '.join(missing)}")
     for c in df.columns:
-        if not pd.api.types.is_numeric_dtype(df[c]):
+        if len(df) and not pd.api.types.is_numeric_dtype(df[c]):
             raise RunSetError(f"{path}: column {c!r} is not numeric (corrupt or truncated row?)")
     if df[list(required)].isna().to_numpy().any():
         bad = int(np.nonzero(df[list(required)].isna().to_numpy().any(axis=1))[0][0])

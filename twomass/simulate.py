@@ -99,8 +99,13 @@ class _Flows:
         self.As = As
         self._cache: dict = {}
 
+    def _room(self):
+        if len(self._cache) > 20_000:  # long sessions (the virtual rig): keep memory bounded
+            self._cache.clear()
+
     def slide(self, tau: float):
         """``(Phi, Gamma)``: ``x(tau) = Phi x0 + Gamma w`` with ``w = u - s*fc``."""
+        self._room()
         key = ("s", round(tau, 15))
         hit = self._cache.get(key)
         if hit is None:
@@ -112,6 +117,7 @@ class _Flows:
         return hit
 
     def stuck(self, tau: float):
+        self._room()
         key = ("k", round(tau, 15))
         hit = self._cache.get(key)
         if hit is None:
@@ -378,6 +384,7 @@ def simulate(
     ts, xs, ms, ws, events = [], [], [], [], []
     t = 0.0
     j = 0  # current input interval
+    hold = False
     const_fric = fr.warp == 0.0
     K = chunk if uniform else 1
 
@@ -391,11 +398,26 @@ def simulate(
         mode, _ = _after_zero_velocity(p, uu[0], x, fc, fs, STUCK)
         events.append(Event(0.0, "breakaway", mode, tuple(x)))
 
+    budget = 64 * (len(uu) + 8)  # far more loop turns than samples plus events need
     while j < len(uu) and t < t_end - 1e-15:
+        budget -= 1
+        if budget < 0:
+            raise RuntimeError(
+                f"simulate made no progress at t = {t!r} s, mode {mode}, x = {x.tolist()}, "
+                f"u = {uu[j]!r}, fc = {fc!r}, fs = {fs!r} (please report)"
+            )
         t_next = min(edges[j + 1], t_end)
         partial = t > edges[j] + 1e-15 or t_next < edges[j + 1] - 1e-15
         if not const_fric:
             fc, fs = fr.at(x[0])
+        if mode == STUCK and hold:
+            # degenerate tangency (|usum| = fs = fc: no net torque): held to the end of the sample
+            hold = False
+            knot(t, x, STUCK, 0.0)
+            x = flows.stuck(t_next - t) @ x
+            t = t_next
+            j += 1
+            continue
         if mode == STUCK:
             if partial:
                 n = 1
@@ -436,7 +458,10 @@ def simulate(
                 knot(t, x, STUCK, 0.0)
                 x = flows.stuck(tau) @ x_start
                 t += tau
-            mode, kind = _after_zero_velocity(p, uu[j], x, fc, fs, STUCK)
+                # |usum| reached fs here by construction: break away (rounding must not re-stick)
+                mode, kind = (SLIDE_FWD if _usum(p, uk, x) > 0 else SLIDE_BACK), "breakaway"
+            else:
+                mode, kind = _after_zero_velocity(p, uu[j], x, fc, fs, STUCK)
             x[2] = 0.0
             events.append(Event(t, kind, mode, tuple(x)))
             continue
@@ -512,11 +537,10 @@ def simulate(
             t += tau
         x[2] = 0.0
         new, kind = _after_zero_velocity(p, uu[j], x, fc, fs, s)
-        if new == s:
-            # zero velocity with the push still forward: a tangency. If it cannot even
-            # leave zero in direction s it is held: call it stuck.
-            if tau == 0.0:
-                new, kind = STUCK, "stick"
+        if new == s and tau == 0.0:
+            # zero velocity, pushed on, yet not moving in direction s: no net torque
+            # (fs = fc). Held for the rest of this sample, so that time moves on.
+            new, kind, hold = STUCK, "stick", True
         mode = new
         events.append(Event(t, kind, mode, tuple(x)))
 

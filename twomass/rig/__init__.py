@@ -1,0 +1,9 @@
+"""The rig: a small interface, the MVP 2001 serial driver, a virtual rig on a pseudo-terminal,
+and the experiment runner.  Hardware specifics stay behind :class:`~twomass.rig.interface.Rig`;
+the runner uses nothing else, so a lab with another controller writes one small adapter.
+"""
+
+from .config import RigConfig
+from .interface import Rig, RigError, RigStatus
+
+__all__ = ["Rig", "RigError", "RigStatus", "RigConfig"]

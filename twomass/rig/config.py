@@ -1,0 +1,178 @@
+"""Rig configuration: link settings, the undocumented commands, conversions, limits.
+
+Everything here that public sources do not document for the MVP 2001 (the
+torque set-point command, how the second encoder is read, the conversion to
+command units) is a setting with a default the virtual rig understands.
+**Check those against your controller's manual before a real run.**
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+__all__ = ["RigConfig"]
+
+
+@dataclass(frozen=True)
+class RigConfig:
+    """Settings of one rig (load and save as TOML).
+
+    Parameters
+    ----------
+    baud : int
+        Link speed, bit/s (8N1: 10 bits per byte).
+    node : int
+        MVP node address, 1..64.
+    checksum : bool
+        Use ``CK 1`` framing (checksum ``#HL`` on every frame, both ways).
+    acknowledge : bool
+        Use ``OK 1`` (set commands answer ``Ok``).
+    reply_delay : int
+        ``SD`` reply delay setting sent at link set-up.
+    timeout : float
+        Read timeout for one reply, s; a short read is an error.
+    retries : int
+        Retries of a failed exchange (each after a resync ``\\r``).
+    torque_command : str
+        Mnemonic of the torque (voltage) set-point, argument in command units.
+        *Check against your controller's manual* (default ``TQ``: virtual rig).
+    encoder1_command, encoder2_command : str
+        Queries returning the counts of each encoder (default ``POS`` and ``POS2``;
+        ``POS2`` is the virtual rig's: a real MVP does not read a second encoder).
+    home_command : str
+        Command that zeroes both counters (default ``HO``).
+    volts_per_newton_metre : float
+        Amplifier input per N·m (the paper: 0.60 V for 3.8e-3 N·m).
+    units_per_volt : float
+        Command units per volt of set-point (default 1000: millivolts).
+    counts_per_rev : int
+        Encoder counts per revolution (2048 cycles x 4).
+    torque_limit : float
+        Largest |torque| the runner will command, N·m.
+    angle_limit : float
+        |angle| of either inertia that aborts a run, rad.
+    velocity_limit : float
+        |velocity| of either inertia (from successive samples) that aborts, rad/s.
+    enable_wait : float
+        Wait after ``EN``, s (the MVP needs about 0.2 s).
+    time_factor : float
+        Virtual rigs only: the rig's clock runs this many times faster than the wall.
+    """
+
+    baud: int = 460800
+    node: int = 1
+    checksum: bool = False
+    acknowledge: bool = False
+    reply_delay: int = 0
+    timeout: float = 0.05
+    retries: int = 3
+    torque_command: str = "TQ"
+    encoder1_command: str = "POS"
+    encoder2_command: str = "POS2"
+    home_command: str = "HO"
+    volts_per_newton_metre: float = 0.60 / 3.8e-3
+    units_per_volt: float = 1000.0
+    counts_per_rev: int = 8192
+    torque_limit: float = 3.8e-3
+    angle_limit: float = 10.0
+    velocity_limit: float = 50.0
+    enable_wait: float = 0.2
+    time_factor: float = 1.0
+
+    def __post_init__(self):
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, float | int) and not isinstance(v, bool) and not math.isfinite(v):
+                raise ValueError(f"{f.name} must be finite, got {v!r}")
+        if not 1 <= self.node <= 64:
+            raise ValueError(f"node must be 1..64, got {self.node!r}")
+        for name in ("baud", "counts_per_rev"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"{name} must be positive, got {getattr(self, name)!r}")
+        for name in (
+            "timeout",
+            "volts_per_newton_metre",
+            "units_per_volt",
+            "torque_limit",
+            "angle_limit",
+            "velocity_limit",
+            "time_factor",
+        ):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"{name} must be positive, got {getattr(self, name)!r}")
+        if self.retries < 0 or self.enable_wait < 0:
+            raise ValueError("retries and enable_wait must be non-negative")
+        for name in ("torque_command", "encoder1_command", "encoder2_command", "home_command"):
+            v = getattr(self, name)
+            if not (isinstance(v, str) and v.isalnum() and v.isupper()):
+                raise ValueError(f"{name} must be an upper-case mnemonic, got {v!r}")
+
+    # -- unit conversions, in one place --------------------------------------
+    @property
+    def rad_per_count(self) -> float:
+        return 2 * math.pi / self.counts_per_rev
+
+    def counts_to_rad(self, counts: int) -> float:
+        return counts * self.rad_per_count
+
+    def rad_to_counts(self, rad: float) -> int:
+        return int(round(rad / self.rad_per_count))
+
+    def torque_to_volts(self, torque: float) -> float:
+        return torque * self.volts_per_newton_metre
+
+    def volts_to_torque(self, volts: float) -> float:
+        return volts / self.volts_per_newton_metre
+
+    def torque_to_units(self, torque: float) -> int:
+        return int(round(self.torque_to_volts(torque) * self.units_per_volt))
+
+    def units_to_torque(self, units: int) -> float:
+        return self.volts_to_torque(units / self.units_per_volt)
+
+    # -- files ---------------------------------------------------------------
+    def replace(self, **changes) -> RigConfig:
+        return dataclasses.replace(self, **changes)
+
+    def as_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_toml(cls, path) -> RigConfig:
+        path = Path(path)
+        try:
+            data = tomllib.loads(path.read_text())
+        except FileNotFoundError:
+            raise ValueError(f"rig config not found: {path}") from None
+        except tomllib.TOMLDecodeError as exc:
+            raise ValueError(f"rig config {path} is not valid TOML: {exc}") from None
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = set(data) - names
+        if unknown:
+            raise ValueError(f"rig config {path}: unknown setting(s) {', '.join(sorted(unknown))}")
+        return cls(**data)
+
+    def to_toml(self, path=None) -> str:
+        lines = ["# twomass rig configuration; commands marked * : check against your controller's manual"]
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, bool):
+                text = "true" if v else "false"
+            elif isinstance(v, str):
+                text = f'"{v}"'
+            else:
+                text = repr(v)
+            star = (
+                "  # *"
+                if f.name in ("torque_command", "encoder2_command", "home_command", "units_per_volt")
+                else ""
+            )
+            lines.append(f"{f.name} = {text}{star}")
+        text = "\n".join(lines) + "\n"
+        if path is not None:
+            Path(path).write_text(text)
+        return text

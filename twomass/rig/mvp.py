@@ -1,0 +1,196 @@
+"""MicroMo MVP 2001 driver over pyserial (ASCII protocol of ../shared/RIG.md).
+
+Exclusive port access, explicit timeouts (a short read is an error, never a
+silent zero), bounded retries with the resync ``\\r``, and a reconnect that
+redoes the link set-up.  The torque set-point and second-encoder commands are
+settings of :class:`~twomass.rig.config.RigConfig`.
+"""
+
+from __future__ import annotations
+
+import time
+
+from .config import RigConfig
+from .interface import Rig, RigError, RigStatus
+from .protocol import ProtocolError, frame_command, frame_reply, hex_to_int, parse_reply
+
+__all__ = ["MvpRig"]
+
+
+class MvpRig(Rig):
+    """A rig behind an MVP 2001 on a serial port.
+
+    Parameters
+    ----------
+    port : str
+        Serial device (``/dev/ttyUSB0``, or the virtual rig's pty).
+    config : RigConfig
+    """
+
+    def __init__(self, port: str, config: RigConfig | None = None):
+        self.port = port
+        self.cfg = config or RigConfig()
+        self.ser = None
+        self.exchanges = 0
+        self.retried = 0
+        self._open()
+        self.setup_link()
+
+    # -- link -------------------------------------------------------------------
+    def _open(self) -> None:
+        import serial
+
+        try:
+            self.ser = serial.Serial(
+                self.port,
+                baudrate=self.cfg.baud,
+                timeout=self.cfg.timeout,
+                write_timeout=max(0.5, 10 * self.cfg.timeout),
+                exclusive=True,
+            )
+        except (serial.SerialException, OSError, ValueError) as exc:
+            raise RigError(f"cannot open {self.port}: {exc}") from None
+
+    def _write(self, data: bytes) -> None:
+        self.ser.write(data)
+
+    def setup_link(self) -> None:
+        """Resync and send the link settings (OK, CK, SD) from the configuration."""
+        self.ck = False  # frames before CK 1 carry no checksum
+        self.ack = False
+        self._resync()
+        self._send("OK", 1 if self.cfg.acknowledge else 0, expect=False)
+        self.ack = self.cfg.acknowledge
+        if self.ack:
+            self._read_reply()  # the Ok of "OK 1" itself
+        self._send("CK", 1 if self.cfg.checksum else 0, expect=self.ack)
+        self.ck = self.cfg.checksum
+        self._send("SD", self.cfg.reply_delay, expect=self.ack)
+
+    def _resync(self) -> None:
+        """Send the resync ``\\r`` and drain the line until it has been quiet for a timeout.
+
+        A reply later than that could still be taken for the next one (the MVP
+        protocol carries no sequence numbers); the runner's limits are the backstop.
+        """
+        try:
+            self._write(b"\r")
+            quiet_until = time.monotonic() + self.cfg.timeout
+            deadline = time.monotonic() + 4 * self.cfg.timeout
+            while time.monotonic() < min(quiet_until, deadline):
+                time.sleep(self.cfg.timeout / 10)
+                if self.ser.in_waiting:
+                    self.ser.reset_input_buffer()
+                    quiet_until = time.monotonic() + self.cfg.timeout
+            self.ser.reset_input_buffer()
+        except Exception:  # noqa: BLE001 - resync is best effort; the retry will tell
+            pass
+
+    def reconnect(self) -> None:
+        """Close, reopen and set the link up again."""
+        try:
+            if self.ser is not None:
+                self.ser.close()
+        except Exception:  # noqa: BLE001
+            pass
+        self._open()
+        self.setup_link()
+
+    def _read_reply(self) -> str:
+        """Read one reply (``\\r\\n ... \\r\\n``) within the timeout; short reads raise."""
+        raw = b""
+        deadline = time.monotonic() + self.cfg.timeout
+        while raw.count(b"\r\n") < 2 or not raw.endswith(b"\r\n"):
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise ProtocolError(f"timeout after {self.cfg.timeout} s: got {raw!r}")
+            self.ser.timeout = left
+            chunk = self.ser.read(max(1, self.ser.in_waiting))  # whole chunks, not byte by byte
+            if not chunk:
+                raise ProtocolError(f"timeout after {self.cfg.timeout} s: got {raw!r}")
+            raw += chunk
+        return parse_reply(raw, self.cfg.node, self.ck)
+
+    def _send(self, cmd: str, arg=None, expect: bool = False):
+        """One exchange with retries; returns the reply payload (or None)."""
+        import serial
+
+        frame = frame_command(self.cfg.node, cmd, arg, self.ck)
+        last = None
+        for attempt in range(self.cfg.retries + 1):
+            if attempt:
+                self.retried += 1
+            try:
+                self._write(frame)
+                self.exchanges += 1
+                return self._read_reply() if expect else None
+            except ProtocolError as exc:
+                last = exc
+                self._resync()
+            except (serial.SerialException, OSError) as exc:
+                last = exc
+                try:
+                    self.reconnect()
+                except RigError as exc2:
+                    last = exc2
+        raise RigError(f"{cmd}: no valid exchange after {self.cfg.retries + 1} tries ({last})")
+
+    def _set(self, cmd: str, arg=None) -> None:
+        payload = self._send(cmd, arg, expect=self.ack)
+        if self.ack and payload != "Ok":
+            raise RigError(f"{cmd}: expected Ok, got {payload!r}")
+
+    def _query(self, cmd: str) -> str:
+        payload = self._send(cmd, expect=True)
+        if payload == "Ok":
+            raise RigError(f"{cmd}: got Ok where a value was expected")
+        return payload
+
+    # -- Rig interface ------------------------------------------------------------
+    def enable(self) -> None:
+        self._set("AB")  # EN fails unless AB came first
+        self._set("EN")
+        time.sleep(self.cfg.enable_wait / self.cfg.time_factor)
+        st = self.status()
+        if not st.enabled:
+            raise RigError(f"enable failed: status {st}")
+
+    def disable(self) -> None:
+        self._set(self.cfg.torque_command, 0)
+        self._set("DI")
+
+    def set_torque(self, torque: float) -> None:
+        if not abs(torque) <= self.cfg.torque_limit:
+            raise RigError(
+                f"torque {torque!r} N·m outside the rig's torque_limit {self.cfg.torque_limit} N·m"
+            )
+        self._set(self.cfg.torque_command, self.cfg.torque_to_units(torque))
+
+    def read_angles(self) -> tuple[float, float]:
+        c1 = hex_to_int(self._query(self.cfg.encoder1_command))
+        c2 = hex_to_int(self._query(self.cfg.encoder2_command))
+        return self.cfg.counts_to_rad(c1), self.cfg.counts_to_rad(c2)
+
+    def home(self) -> None:
+        self._set(self.cfg.home_command)
+
+    def status(self) -> RigStatus:
+        return RigStatus.decode(hex_to_int(self._query("ST")))
+
+    def close(self) -> None:
+        if self.ser is not None:
+            try:
+                self.ser.close()
+            finally:
+                self.ser = None
+
+    def bytes_per_sample(self) -> int:
+        """Set the torque and read both encoders, with replies, as framed now."""
+        cfg = self.cfg
+        n = len(frame_command(cfg.node, cfg.torque_command, -9999, cfg.checksum))
+        if cfg.acknowledge:
+            n += len(frame_reply(cfg.node, "Ok", cfg.checksum))
+        for cmd in (cfg.encoder1_command, cfg.encoder2_command):
+            n += len(frame_command(cfg.node, cmd, None, cfg.checksum))
+            n += len(frame_reply(cfg.node, "00000000", cfg.checksum))
+        return n
