@@ -84,6 +84,24 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", metavar="DIR", help="write the virtual run set here")
     s.add_argument("--json", action="store_true", help="print one JSON object")
     s.add_argument("--plot", metavar="FIGURE.png", help="write the response (or the runs)")
+    a = sub.add_parser(
+        "analyze", help="compare two run sets (nominal, robust): table and the paper's figures"
+    )
+    a.add_argument("nominal", metavar="NOMINAL", help="run set directory of the nominal design")
+    a.add_argument("robust", metavar="ROBUST", help="run set directory of the robust design")
+    a.add_argument(
+        "--theta", type=float, metavar="RAD", help="target angle, rad (default from the run sets, else 1)"
+    )
+    a.add_argument("--figures", metavar="DIR", help="write the figures here")
+    a.add_argument("--json", action="store_true", help="print one JSON object")
+
+    i = sub.add_parser("identify", help="identify J1, J2, k, fc, fs on a rig; write them as TOML")
+    i.add_argument("--port", required=True, help="serial port of the rig (or of twomass rig-sim)")
+    i.add_argument("--out", required=True, metavar="PARAMS.toml")
+    i.add_argument("--config", metavar="RIG.toml", help="rig configuration")
+    i.add_argument("--time-factor", type=float, metavar="F", help="virtual rigs only: its clock factor")
+    i.add_argument("--json", action="store_true", help="print one JSON object")
+
     v = sub.add_parser("rig-sim", help="serve a virtual MVP 2001 rig on a pseudo-terminal")
     _add_plant_options(v)
     v.add_argument("--config", metavar="RIG.toml", help="rig configuration (baud, node, commands)")
@@ -96,6 +114,11 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="NAME=VALUE",
         help="inject a fault: drop_byte=P, bad_checksum=P, late_reply=P, late_by=S, "
         "disconnect_after=N, stuck_encoder=N",
+    )
+    v.add_argument(
+        "--no-variation",
+        action="store_true",
+        help="same friction every run (default: 10 %% scatter of fc, fs and a 5 %% warped disk)",
     )
     v.add_argument("--port-file", metavar="PATH", help="also write the port path to this file")
     v.add_argument(
@@ -115,6 +138,78 @@ def build_parser() -> argparse.ArgumentParser:
     rr.add_argument("--settle", type=float, default=1.0, metavar="S", help="logging after the profile, s")
     _add_plant_options(rr)
     return parser
+
+
+def _analyze(args) -> int:
+    from .runs import RunSetError, load
+    from .stats import compare
+
+    try:
+        nominal, robust = load(args.nominal), load(args.robust)
+    except RunSetError as exc:
+        raise BadInput(str(exc)) from None
+    theta_f = args.theta if args.theta is not None else float(nominal.meta.get("theta_f", 1.0))
+    try:
+        table = compare(nominal, robust, theta_f)
+    except ValueError as exc:
+        raise BadInput(str(exc)) from None
+    figures = []
+    if args.figures:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        from .plots import paper_figures
+
+        figures = [str(p) for p in paper_figures(nominal, robust, args.figures, theta_f)]
+    if args.json:
+        print(
+            json.dumps(
+                {
+                    "nominal": str(nominal.path),
+                    "robust": str(robust.path),
+                    "theta_f": theta_f,
+                    "runs": [len(nominal.runs), len(robust.runs)],
+                    "table": table.to_json(),
+                    "figures": figures,
+                }
+            )
+        )
+    else:
+        print(f"{nominal.name} ({len(nominal.runs)} runs) against {robust.name} ({len(robust.runs)} runs)\n")
+        print(table.to_markdown())
+        if figures:
+            print(f"\nfigures: {', '.join(figures)}")
+    return EXIT_OK
+
+
+def _identify(args) -> int:
+    from .identify import identify
+    from .rig.interface import RigError
+    from .rig.mvp import MvpRig
+
+    cfg = _rig_config(args)
+    try:
+        with MvpRig(args.port, cfg) as rig:
+            res = identify(rig, cfg)
+    except (RigError, RuntimeError) as exc:
+        print(f"twomass identify: {exc}; motor commanded to zero", file=sys.stderr)
+        return EXIT_INFEASIBLE
+    res.to_toml(args.out)
+    if args.json:
+        print(
+            json.dumps(
+                {
+                    "params": res.params.as_dict(),
+                    "ci95": res.ci95,
+                    "rms_counts": res.rms_counts,
+                    "out": args.out,
+                }
+            )
+        )
+    else:
+        print(res.table())
+        print(f"rms residual {res.rms_counts:.3g} counts; written to {args.out}")
+    return EXIT_OK
 
 
 def _rig_config(args):
@@ -141,7 +236,10 @@ def _rig_sim(args) -> int:
         faults = Faults.parse(args.fault)
     except ValueError as exc:
         raise BadInput(str(exc)) from None
-    rig = VirtualRig(params, cfg, seed=args.seed, faults=faults).start()
+    from .virtual import Variation
+
+    variation = Variation.none() if args.no_variation else Variation()
+    rig = VirtualRig(params, cfg, variation=variation, seed=args.seed, faults=faults).start()
     print(rig.port, flush=True)
     if args.port_file:
         from pathlib import Path
@@ -439,6 +537,10 @@ def main(argv=None) -> int:
             return _design(args)
         if args.command == "simulate":
             return _simulate(args)
+        if args.command == "analyze":
+            return _analyze(args)
+        if args.command == "identify":
+            return _identify(args)
         if args.command == "rig-sim":
             return _rig_sim(args)
         if args.command == "rig" and args.rig_command == "run":

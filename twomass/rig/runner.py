@@ -24,7 +24,7 @@ from ..runs import RunSet, RunWriter, create_runset, load
 from .config import RigConfig
 from .interface import Rig, RigError
 
-__all__ = ["RunRefused", "check_profile", "check_link", "run_experiment"]
+__all__ = ["RunRefused", "check_profile", "check_link", "stream", "run_experiment"]
 
 #: Fraction of the period the link may use.
 LINK_BUDGET = 0.8
@@ -106,6 +106,25 @@ def _sleep_until(t_wall: float) -> None:
         if left <= 0:
             return
         time.sleep(left if left > 2e-3 else left / 2 if left > 2e-4 else 0)
+
+
+def stream(rig: Rig, u, T: float, time_factor: float = 1.0):
+    """Play ``u`` (N·m) at period ``T`` (s, rig time) and read both angles each sample.
+
+    Yields ``(t_cmd, t_read, theta1, theta2, u, lateness)`` per sample: the rig
+    times (s, from the first sample) of the set-point and of the read, the angles
+    (rad) and how late the set-point went out (s).  Pacing keeps the schedule:
+    a late sample does not shift the ones after it.
+    """
+    F = time_factor
+    t0 = time.monotonic()
+    for k, uk in enumerate(np.asarray(u, dtype=float)):
+        target = t0 + k * T / F
+        _sleep_until(target)
+        t_cmd = time.monotonic()
+        rig.set_torque(float(uk))
+        th1, th2 = rig.read_angles()
+        yield (t_cmd - t0) * F, (time.monotonic() - t0) * F, th1, th2, float(uk), (t_cmd - target) * F
 
 
 def run_experiment(
@@ -190,25 +209,17 @@ def run_experiment(
             with RunWriter(out, i, COLUMNS, meta={"link": link}) as w:
                 try:
                     rig.enable()
-                    t0 = time.monotonic()
                     prev = None
                     hist1, hist2 = [], []
-                    for k in range(n_total):
-                        target = t0 + k * T / F
-                        _sleep_until(target)
-                        t_cmd = time.monotonic()
-                        late = (t_cmd - target) * F
-                        uk = float(u[k]) if k < len(u) else 0.0
-                        rig.set_torque(uk)
-                        th1, th2 = rig.read_angles()
-                        t_read = (time.monotonic() - t0) * F
-                        w.append([(t_cmd - t0) * F, th1, th2, uk, t_read, late])
+                    u_all = np.concatenate([u, np.zeros(n_settle)])
+                    for k, (t_cmd, t_read, th1, th2, uk, late) in enumerate(stream(rig, u_all, T, F)):
+                        w.append([t_cmd, th1, th2, uk, t_read, late])
                         lateness.append(late)
-                        times.append((t_cmd - t0) * F)
+                        times.append(t_cmd)
                         if max(abs(th1), abs(th2)) > config.angle_limit:
                             raise RigError(
                                 f"angle limit: |theta| = {max(abs(th1), abs(th2)):.3f} rad "
-                                f"> {config.angle_limit} rad at t = {(t_cmd - t0) * F:.3f} s"
+                                f"> {config.angle_limit} rad at t = {t_cmd:.3f} s"
                             )
                         if prev is not None:  # velocity between the reads themselves (a retry delays one)
                             dt = max(t_read - prev[0], 1e-9)

@@ -1,0 +1,80 @@
+import json
+import os
+import subprocess
+import sys
+import time
+
+import pytest
+
+from twomass.identify import identify
+from twomass.model import Parameters
+from twomass.rig.config import RigConfig
+from twomass.rig.mvp import MvpRig
+from twomass.rig.virtual_rig import VirtualRig
+from twomass.virtual import Variation
+
+
+def test_identification_recovers_the_virtual_rig(table1):
+    cfg = RigConfig(time_factor=2.5)
+    with VirtualRig(table1, cfg, variation=Variation.none()) as vr, MvpRig(vr.port, cfg) as rig:
+        res = identify(rig, cfg)
+    for k in ("J1", "J2", "k"):
+        assert getattr(res.params, k) == pytest.approx(getattr(table1, k), rel=0.03), k
+    for k in ("fc", "fs"):
+        assert getattr(res.params, k) == pytest.approx(getattr(table1, k), rel=0.10), k
+    assert all(v > 0 for v in res.ci95.values())
+    assert "| J1 |" in res.table()
+
+
+def test_identify_command_writes_toml(tmp_path, table1):
+    port_file = tmp_path / "port"
+    env = dict(os.environ, MPLBACKEND="Agg")
+    sim = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "twomass.cli",
+            "rig-sim",
+            "--time-factor",
+            "2.5",
+            "--no-variation",
+            "--port-file",
+            str(port_file),
+            "--duration",
+            "60",
+        ],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
+    try:
+        deadline = time.monotonic() + 20
+        while not port_file.exists() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        out = tmp_path / "params.toml"
+        r = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "twomass.cli",
+                "identify",
+                "--port",
+                port_file.read_text().strip(),
+                "--out",
+                str(out),
+                "--time-factor",
+                "2.5",
+                "--json",
+            ],
+            capture_output=True,
+            text=True,
+            env=env,
+            timeout=120,
+        )
+        assert r.returncode == 0, r.stderr
+        got = Parameters.from_toml(out)
+        assert got.k == pytest.approx(table1.k, rel=0.03) and got.J2 == pytest.approx(table1.J2, rel=0.03)
+        assert json.loads(r.stdout)["out"] == str(out)
+    finally:
+        sim.terminate()
+        sim.wait(timeout=10)

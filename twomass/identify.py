@@ -1,0 +1,240 @@
+"""System identification through the rig interface (same code on the virtual rig and a real one).
+
+Experiments, each from rest after homing:
+
+1. **break-away ramp**: torque rising slowly until inertia 1 moves: ``fs``;
+2. **constant-torque steps** at two levels, then coasting: the rigid
+   acceleration gives ``J1 + J2`` and ``fc``; after inertia 1 sticks, inertia 2
+   swings on the spring alone at ``sqrt(k/J2)``; while both slide the
+   deflection swings at ``sqrt(k (1/J1 + 1/J2))``;
+3. a **least-squares fit** of all five parameters to every recorded
+   trajectory (exact stick–slip simulation of the recorded commands at their
+   recorded times, :func:`scipy.optimize.least_squares`), with 95 % confidence
+   intervals from the Jacobian.
+
+The result is a :class:`~twomass.model.Parameters` the design tools take directly.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from .model import Parameters
+from .rig.config import RigConfig
+from .rig.interface import Rig
+from .rig.runner import check_profile, stream
+from .simulate import simulate
+
+__all__ = [
+    "Record",
+    "record",
+    "ramp_breakaway",
+    "torque_steps",
+    "initial_estimates",
+    "fit",
+    "Identification",
+    "identify",
+]
+
+FIELDS = ("J1", "J2", "k", "fc", "fs")
+
+
+@dataclass(frozen=True)
+class Record:
+    """One identification experiment: commands and readings (rig time, s; N·m; rad)."""
+
+    name: str
+    t_cmd: np.ndarray
+    t_read: np.ndarray
+    u: np.ndarray
+    theta1: np.ndarray
+    theta2: np.ndarray
+
+
+def record(rig: Rig, u, T: float, config: RigConfig, name: str, pause: float = 1.0, stop=None) -> Record:
+    """Home, rest ``pause`` s, enable, play ``u`` at period ``T``, disable; zero torque on every exit.
+
+    ``stop(theta1, theta2, k)`` may end the experiment early (returns True).
+    """
+    check_profile(u, config)
+    F = config.time_factor
+    rows = []
+    try:
+        rig.set_torque(0.0)
+        rig.home()
+        time.sleep(pause / F)
+        rig.enable()
+        for k, row in enumerate(stream(rig, u, T, F)):
+            rows.append(row)
+            if stop is not None and stop(row[2], row[3], k):
+                break
+    finally:
+        try:
+            rig.set_torque(0.0)
+        finally:
+            rig.disable()
+    a = np.asarray(rows, dtype=float)
+    return Record(name, a[:, 0], a[:, 1], a[:, 4], a[:, 2], a[:, 3])
+
+
+def ramp_breakaway(
+    rig: Rig, config: RigConfig, T: float = 5e-3, duration: float = 2.0, top: float | None = None
+) -> tuple[float, Record]:
+    """Ramp the torque from 0 to ``top`` (N·m) over ``duration`` (s) until inertia 1 moves 3 counts.
+
+    Returns the torque at the last sample before motion was seen (an upper bound
+    on ``fs`` by the detection lag of a sample or two) and the record.
+    """
+    top = config.torque_limit if top is None else top
+    n = int(round(duration / T))
+    u = np.linspace(0.0, top, n)
+    moved = {"k": None}
+    lim = 3 * config.rad_per_count
+
+    def stop(th1, th2, k):
+        if moved["k"] is None and abs(th1) >= lim:
+            moved["k"] = k
+        return moved["k"] is not None and k >= moved["k"] + int(0.05 / T)
+
+    rec = record(rig, u, T, config, "ramp", stop=stop)
+    if moved["k"] is None:
+        raise RuntimeError(
+            f"inertia 1 did not move with torques up to {top:g} N·m: fs above the torque limit?"
+        )
+    return float(rec.u[max(moved["k"] - 1, 0)]), rec
+
+
+def torque_steps(
+    rig: Rig, config: RigConfig, levels=(0.6, 0.9), on: float = 0.25, coast: float = 0.75, T: float = 5e-3
+) -> list[Record]:
+    """Constant torque ``level * torque_limit`` for ``on`` s, then zero for ``coast`` s, per level."""
+    recs = []
+    for lv in levels:
+        u = np.concatenate(
+            [np.full(int(round(on / T)), lv * config.torque_limit), np.zeros(int(round(coast / T)))]
+        )
+        recs.append(record(rig, u, T, config, f"step {lv:g}"))
+    return recs
+
+
+def initial_estimates(fs_ramp: float, steps: list[Record], window: int = 9) -> dict:
+    """Parameters from the equations of motion by linear regression (starting point of the fit).
+
+    Accelerations come from Savitzky–Golay second derivatives of the angles.
+    While inertia 1 slides forward ``J1 a1 + J2 a2 + fc = u`` (unknowns J1, J2, fc)
+    and always ``J2 a2 = k (theta1 - theta2)`` (unknown k / J2).
+    """
+    from scipy.signal import savgol_filter
+
+    rows, rhs, defl, acc2 = [], [], [], []
+    for r in steps:
+        # readings come at slightly irregular times: put them on a uniform grid first
+        dt = float(np.median(np.diff(r.t_cmd)))
+        t = np.arange(r.t_read[0], r.t_read[-1], dt)
+        th1, th2 = np.interp(t, r.t_read, r.theta1), np.interp(t, r.t_read, r.theta2)
+        u = r.u[np.clip(np.searchsorted(r.t_cmd, t, side="right") - 1, 0, len(r.u) - 1)]
+        a1 = savgol_filter(th1, window, 3, deriv=2, delta=dt)
+        a2 = savgol_filter(th2, window, 3, deriv=2, delta=dt)
+        v1 = savgol_filter(th1, window, 3, deriv=1, delta=dt)
+        inner = np.zeros(len(t), dtype=bool)
+        inner[window : len(t) - window] = True
+        # away from the torque switch (the filter smears it) and clearly sliding
+        for sw in np.nonzero(np.diff(u) != 0)[0]:
+            inner[max(sw - window, 0) : sw + window + 1] = False
+        sliding = inner & (v1 > 0.2)
+        rows.append(np.column_stack([a1[sliding], a2[sliding], np.ones(sliding.sum())]))
+        rhs.append(u[sliding])
+        defl.append((th1 - th2)[inner])
+        acc2.append(a2[inner])
+    (J1, J2, fc), *_ = np.linalg.lstsq(np.vstack(rows), np.concatenate(rhs), rcond=None)
+    d, a = np.concatenate(defl), np.concatenate(acc2)
+    k_over_J2 = float(d @ a / (d @ d))
+    J1, J2 = abs(J1), abs(J2)
+    return {
+        "J1": J1,
+        "J2": J2,
+        "k": k_over_J2 * J2,
+        "fc": max(float(fc), 1e-7),
+        "fs": max(fs_ramp, float(fc)),
+    }
+
+
+def _predict(p: Parameters, r: Record, lag: float = 0.0) -> np.ndarray:
+    """Angles the model predicts at the read times; ``lag`` (s): readings taken that much earlier."""
+    dur = np.diff(np.append(r.t_cmd, r.t_cmd[-1] + np.median(np.diff(r.t_cmd))))
+    tr = simulate(p, r.u, float(np.median(dur)), durations=dur, t_end=float(r.t_read[-1]) + 1e-9)
+    return tr.at(np.clip(r.t_read - lag, 0, tr.t_end))
+
+
+@dataclass
+class Identification:
+    """Identified parameters with 95 % confidence intervals (same units as the fields)."""
+
+    params: Parameters
+    ci95: dict
+    initial: dict
+    records: list = field(default_factory=list)
+    rms_counts: float = math.nan
+    nfev: int = 0
+    lags: tuple = (0.0, 0.0)  # reading lag of encoder 1 and 2 behind the logged read time, s
+
+    def to_toml(self, path=None) -> str:
+        extra = {"source": "twomass identify", "rms_residual_counts": f"{self.rms_counts:.3g}"}
+        extra.update({f"ci95_{k}": f"{v:.3g}" for k, v in self.ci95.items()})
+        return self.params.to_toml(path, **extra)
+
+    def table(self) -> str:
+        rows = ["| parameter | value | ± 95 % | relative |", "|---|---|---|---|"]
+        for k in FIELDS:
+            v = getattr(self.params, k)
+            rows.append(f"| {k} | {v:.4g} | {self.ci95[k]:.2g} | {100 * self.ci95[k] / v:.2g} % |")
+        return "\n".join(rows)
+
+
+def fit(records: list[Record], initial: dict, counts_per_rev: int = 8192) -> Identification:
+    """Least-squares fit of J1, J2, k, fc, fs to all records (residuals in encoder counts)."""
+    q = 2 * math.pi / counts_per_rev
+    # the five parameters in log space, and the reading lag (ms) of each encoder: the two are
+    # read one after the other, some time after the set-point went out
+    x0 = np.concatenate([np.log([initial[k] for k in FIELDS]), [0.0, 0.0]])
+
+    def params_of(x):
+        v = dict(zip(FIELDS, np.exp(x[:5]), strict=True))
+        v["fs"] = max(v["fs"], v["fc"])
+        return Parameters(**v)
+
+    def residuals(x):
+        p = params_of(x)
+        out = []
+        for r in records:
+            x1 = _predict(p, r, x[5] * 1e-3)[:, 0]
+            x2 = _predict(p, r, x[6] * 1e-3)[:, 1]
+            out += [(x1 - r.theta1) / q, (x2 - r.theta2) / q]
+        return np.concatenate(out)
+
+    sol = least_squares(residuals, x0, diff_step=1e-4, xtol=1e-10, ftol=1e-10, max_nfev=200)
+    p = params_of(sol.x)
+    m, n = sol.fun.size, sol.x.size
+    s2 = float(sol.fun @ sol.fun) / max(m - n, 1)
+    try:
+        cov = np.linalg.inv(sol.jac.T @ sol.jac) * s2
+        rel = 1.96 * np.sqrt(np.clip(np.diag(cov), 0, None))  # in log space: relative
+    except np.linalg.LinAlgError:
+        rel = np.full(n, np.inf)
+    ci = {k: float(getattr(p, k) * r) for k, r in zip(FIELDS, rel[:5], strict=True)}
+    res = Identification(p, ci, initial, records, float(np.sqrt(np.mean(sol.fun**2))), int(sol.nfev))
+    res.lags = (float(sol.x[5] * 1e-3), float(sol.x[6] * 1e-3))
+    return res
+
+
+def identify(rig: Rig, config: RigConfig, T: float = 5e-3) -> Identification:
+    """Run the experiments on ``rig`` and fit; returns parameters with confidence intervals."""
+    fs0, ramp = ramp_breakaway(rig, config, T)
+    steps = torque_steps(rig, config, T=T)
+    init = initial_estimates(fs0, steps)
+    return fit([ramp, *steps], init, config.counts_per_rev)

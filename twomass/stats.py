@@ -1,0 +1,310 @@
+"""Statistics of run sets: the analyses of the paper's §III (../shared/DESIGN.md §4).
+
+* per time point over the runs: box-and-whisker numbers as the paper defines
+  them — quartiles from all data, whiskers at the extremes of the
+  non-outliers, outliers (beyond 1.5 IQR from the box) kept as points — and
+  the mean trajectory;
+* the runs with the largest and smallest steady-state error;
+* max and mean ``|k (theta1 - theta2)|`` across runs against time;
+* a nominal-against-robust comparison table.
+
+Runs of unequal length or sample times are put on one time base by linear
+interpolation; past a run's end it contributes nothing (NaN), and the number
+of runs behind each time point is kept — nothing is truncated silently.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .runs import RunSet, measure
+from .search import count_pulses
+
+__all__ = [
+    "Box",
+    "box",
+    "BoxEvolution",
+    "align",
+    "box_over_time",
+    "extremes",
+    "SpringTorque",
+    "spring_torque",
+    "per_run",
+    "Comparison",
+    "compare",
+]
+
+
+@dataclass(frozen=True)
+class Box:
+    """Box-and-whisker numbers of one sample (the paper's definition).
+
+    Attributes
+    ----------
+    q1, median, q3 : float
+        Quartiles from all data (linear interpolation, numpy's default).
+    low, high : float
+        Whiskers: the smallest and largest values within 1.5 IQR of the box.
+    minimum, maximum : float
+        Extremes of all data, outliers included.
+    outliers : ndarray
+        Values beyond the whiskers.
+    mean : float
+    n : int
+        Number of values.
+    """
+
+    q1: float
+    median: float
+    q3: float
+    low: float
+    high: float
+    minimum: float
+    maximum: float
+    outliers: np.ndarray
+    mean: float
+    n: int
+
+
+def box(values, whisker: float = 1.5) -> Box:
+    """Box-and-whisker numbers of ``values`` (NaNs ignored)."""
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    if v.size == 0:
+        nan = math.nan
+        return Box(nan, nan, nan, nan, nan, nan, nan, np.zeros(0), nan, 0)
+    q1, med, q3 = np.percentile(v, [25, 50, 75])
+    iqr = q3 - q1
+    lo_fence, hi_fence = q1 - whisker * iqr, q3 + whisker * iqr
+    inside = v[(v >= lo_fence) & (v <= hi_fence)]
+    return Box(
+        float(q1),
+        float(med),
+        float(q3),
+        float(inside.min()),
+        float(inside.max()),
+        float(v.min()),
+        float(v.max()),
+        np.sort(v[(v < lo_fence) | (v > hi_fence)]),
+        float(v.mean()),
+        int(v.size),
+    )
+
+
+def align(runset: RunSet, column: str, dt: float | None = None, t_end: float | None = None):
+    """Runs of a set on one time base.
+
+    Returns
+    -------
+    t : ndarray
+        Common times, s (step ``dt``, default the profile step).
+    values : ndarray, shape (runs, len(t))
+        Linear interpolation of each run; NaN outside a run's own span.
+    """
+    dt = dt or runset.T
+    runs = runset.runs
+    if not runs:
+        raise ValueError(f"run set {runset.name!r} has no runs")
+    end = t_end if t_end is not None else max(r.t[-1] for r in runs if len(r.data))
+    t = np.arange(0.0, end + dt * 1e-6, dt)
+    out = np.full((len(runs), t.size), np.nan)
+    for i, r in enumerate(runs):
+        if len(r.data) < 2:
+            continue
+        rt, rv = r.t, r.data[column].to_numpy(dtype=float)
+        inside = (t >= rt[0] - 1e-12) & (t <= rt[-1] + 1e-12)
+        out[i, inside] = np.interp(t[inside], rt, rv)
+    return t, out
+
+
+@dataclass(frozen=True)
+class BoxEvolution:
+    """Box-and-whisker statistics of one signal at every time point.
+
+    Attributes (arrays over ``t``): q1, median, q3, low, high, minimum, maximum, mean, n;
+    ``outliers`` is a list of (t, value) pairs.
+    """
+
+    t: np.ndarray
+    q1: np.ndarray
+    median: np.ndarray
+    q3: np.ndarray
+    low: np.ndarray
+    high: np.ndarray
+    minimum: np.ndarray
+    maximum: np.ndarray
+    mean: np.ndarray
+    n: np.ndarray
+    outliers: list
+    signal: str
+
+    def plot(self, ax=None, **kw):
+        from .plots import plot_box_evolution
+
+        return plot_box_evolution(self, ax=ax, **kw)
+
+
+def box_over_time(runset: RunSet, signal: str = "theta1", dt: float | None = None) -> BoxEvolution:
+    """Box-and-whisker of ``signal`` (a run column) at each time of the common base."""
+    t, vals = align(runset, signal, dt)
+    boxes = [box(vals[:, j]) for j in range(t.size)]
+    get = {
+        f: np.array([getattr(b, f) for b in boxes])
+        for f in ("q1", "median", "q3", "low", "high", "minimum", "maximum", "mean", "n")
+    }
+    outliers = [(t[j], float(o)) for j, b in enumerate(boxes) for o in b.outliers]
+    return BoxEvolution(t, outliers=outliers, signal=signal, **get)
+
+
+def per_run(runset: RunSet, theta_f: float | None = None) -> list[dict]:
+    """:func:`twomass.runs.measure` of every run (errors in rad and %, vibration, reversal)."""
+    theta_f = theta_f if theta_f is not None else float(runset.meta.get("theta_f", 1.0))
+    k = float(runset.meta["params"]["k"])
+    cpr = int(runset.meta.get("rig_config", {}).get("counts_per_rev", 8192))
+    out = []
+    for r in runset.runs:
+        if len(r.data) < 2:
+            continue
+        out.append({"index": r.index, "complete": r.complete, **measure(r, theta_f, runset.tf, k, cpr)})
+    return out
+
+
+def extremes(runset: RunSet, theta_f: float | None = None) -> dict:
+    """Runs with the largest, the smallest and the least absolute steady-state error of inertia 1.
+
+    Returns ``{"largest": index, "smallest": index, "best": index}`` (signed errors:
+    largest overshoot, largest undershoot, closest to the target).
+    """
+    rows = per_run(runset, theta_f)
+    if not rows:
+        raise ValueError(f"run set {runset.name!r} has no usable runs")
+    e = {r["index"]: r["error1"] for r in rows}
+    return {
+        "largest": max(e, key=e.get),
+        "smallest": min(e, key=e.get),
+        "best": min(e, key=lambda i: abs(e[i])),
+    }
+
+
+@dataclass(frozen=True)
+class SpringTorque:
+    """Max and mean ``|k (theta1 - theta2)|`` across runs against time (N·m)."""
+
+    t: np.ndarray
+    maximum: np.ndarray
+    mean: np.ndarray
+    tf: float
+
+    def plot(self, ax=None, **kw):
+        from .plots import plot_spring_torque
+
+        return plot_spring_torque(self, ax=ax, **kw)
+
+
+def spring_torque(runset: RunSet, dt: float | None = None) -> SpringTorque:
+    k = float(runset.meta["params"]["k"])
+    t, th1 = align(runset, "theta1", dt)
+    _, th2 = align(runset, "theta2", dt)
+    s = np.abs(k * (th1 - th2))
+    with np.errstate(all="ignore"):
+        return SpringTorque(t, np.nanmax(s, axis=0), np.nanmean(s, axis=0), runset.tf)
+
+
+@dataclass
+class Comparison:
+    """Nominal against robust: the paper's comparison, as a table."""
+
+    rows: list  # (quantity, unit, nominal, robust, change %)
+
+    def to_frame(self):
+        import pandas as pd
+
+        return pd.DataFrame(self.rows, columns=["quantity", "unit", "nominal", "robust", "change %"])
+
+    def to_json(self) -> list[dict]:
+        return [
+            dict(zip(("quantity", "unit", "nominal", "robust", "change_pct"), r, strict=True))
+            for r in self.rows
+        ]
+
+    def to_markdown(self) -> str:
+        lines = ["| quantity | unit | nominal | robust | change |", "|---|---|---|---|---|"]
+        for q, unit, a, b, c in self.rows:
+            fa = a if isinstance(a, str) else f"{a:.4g}"
+            fb = b if isinstance(b, str) else f"{b:.4g}"
+            fc = "" if c is None or (isinstance(c, float) and not math.isfinite(c)) else f"{c:+.0f} %"
+            lines.append(f"| {q} | {unit} | {fa} | {fb} | {fc} |")
+        return "\n".join(lines)
+
+    def __str__(self) -> str:
+        return self.to_markdown()
+
+
+def _pct(a, b):
+    return 100.0 * (b - a) / abs(a) if a else math.nan
+
+
+def compare(nominal: RunSet, robust: RunSet, theta_f: float | None = None) -> Comparison:
+    """Steady-state error ranges, residual vibration, peak and mean spring torque, pulses."""
+    rows = []
+    meas = {name: per_run(rs, theta_f) for name, rs in (("n", nominal), ("r", robust))}
+
+    def rng(name, key):
+        v = [m[key] for m in meas[name]]
+        return min(v), max(v)
+
+    for key, label in (
+        ("error1", "steady-state error inertia 1"),
+        ("error2", "steady-state error inertia 2"),
+    ):
+        for unit, k2 in (("rad", key), ("% of theta_f", key + "_pct")):
+            (a0, a1), (b0, b1) = rng("n", k2), rng("r", k2)
+            rows.append(
+                (
+                    f"{label}: range",
+                    unit,
+                    f"{a0:+.3g} .. {a1:+.3g}",
+                    f"{b0:+.3g} .. {b1:+.3g}",
+                    _pct(a1 - a0, b1 - b0),
+                )
+            )
+    for key, label, unit in (
+        ("theta2_p2p", "residual vibration, theta2 peak-to-peak (median)", "rad"),
+        ("spring_p2p", "residual spring torque peak-to-peak (median)", "N·m"),
+    ):
+        a = float(np.median([m[key] for m in meas["n"]]))
+        b = float(np.median([m[key] for m in meas["r"]]))
+        rows.append((label, unit, a, b, _pct(a, b)))
+    sn, sr = spring_torque(nominal), spring_torque(robust)
+    a, b = float(np.nanmax(sn.maximum)), float(np.nanmax(sr.maximum))
+    rows.append(("peak spring torque magnitude, all runs", "N·m", a, b, _pct(a, b)))
+    a = float(np.nanmean(sn.mean[sn.t <= sn.tf]))
+    b = float(np.nanmean(sr.mean[sr.t <= sr.tf]))
+    rows.append(("mean spring torque magnitude during the maneuver", "N·m", a, b, _pct(a, b)))
+    a = float(np.nanmean(sn.mean[sn.t > sn.tf])) if np.any(sn.t > sn.tf) else math.nan
+    b = float(np.nanmean(sr.mean[sr.t > sr.tf])) if np.any(sr.t > sr.tf) else math.nan
+    rows.append(("mean spring torque magnitude after tf", "N·m", a, b, _pct(a, b)))
+    rows.append(
+        (
+            "inertia 1 reversed (runs)",
+            "runs",
+            float(sum(m["reversed"] for m in meas["n"])),
+            float(sum(m["reversed"] for m in meas["r"])),
+            None,
+        )
+    )
+    umax = max(np.abs(nominal.profile_u).max(), np.abs(robust.profile_u).max())
+    rows.append(
+        (
+            "pulses in the profile",
+            "count",
+            float(count_pulses(nominal.profile_u, umax)),
+            float(count_pulses(robust.profile_u, umax)),
+            None,
+        )
+    )
+    rows.append(("designed tf", "s", nominal.tf, robust.tf, _pct(nominal.tf, robust.tf)))
+    return Comparison(rows)
