@@ -115,7 +115,8 @@ def align(runset: RunSet, column: str, dt: float | None = None, t_end: float | N
         if len(r.data) < 2:
             continue
         rt, rv = r.t, r.data[column].to_numpy(dtype=float)
-        inside = (t >= rt[0] - 1e-12) & (t <= rt[-1] + 1e-12)
+        # a run covers its own span, give or take half a step (logged times jitter a little)
+        inside = (t >= rt[0] - dt / 2) & (t <= rt[-1] + dt / 2)
         out[i, inside] = np.interp(t[inside], rt, rv)
     return t, out
 

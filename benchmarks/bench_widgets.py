@@ -1,0 +1,54 @@
+"""Design explorer: time per slider update (redesign + redraw), T = 5 ms.
+
+Prints the time of each update for a sweep of slider moves (Agg backend, the
+figure drawn to a canvas as the notebook would), beside the design alone, so the
+drawing share is visible. Target: under 0.3 s per update on this machine.
+"""
+
+from __future__ import annotations
+
+import time
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import numpy as np  # noqa: E402
+
+from twomass import preset  # noqa: E402
+from twomass.widgets import DesignExplorer  # noqa: E402
+
+
+def main():
+    ex = DesignExplorer(preset(), T=5e-3)
+    moves = (
+        [("theta_f", v) for v in (0.8, 1.2, 1.5)]
+        + [("k", v) for v in (0.8, 1.5)]
+        + [("fc", v) for v in (3.0, 6.0)]
+        + [("umax", v) for v in (3.0, 5.0)]
+    )
+    moves += [("robust", True)] + [("theta_f", v) for v in (0.9, 1.1)] + [("k", 1.2)]
+    total, design_only = [], []
+    for name, v in moves:
+        if name == "robust":
+            ex.robust.value = v
+        else:
+            ex.sliders[name].value = v
+        total.append(ex.seconds)
+        t0 = time.perf_counter()
+        ex._draw = False
+        ex.update()
+        ex._draw = True
+        design_only.append(time.perf_counter() - t0)
+        print(
+            f"{name:>8} = {v!s:<5} update {ex.seconds * 1e3:6.0f} ms (design alone {design_only[-1] * 1e3:5.0f} ms)"
+            f"  {'robust' if ex.robust.value else 'nominal'} tf = {ex.design.tf}"
+        )
+    print(
+        f"per update: median {np.median(total) * 1e3:.0f} ms, max {max(total) * 1e3:.0f} ms "
+        f"(design alone: median {np.median(design_only) * 1e3:.0f} ms)"
+    )
+
+
+if __name__ == "__main__":
+    main()

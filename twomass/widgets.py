@@ -1,0 +1,235 @@
+"""ipywidgets panels: a design explorer and a run browser.
+
+Both keep their logic in plain methods (``update``, ``show_run``) so tests can
+drive them from code: set a slider's ``value`` and read ``explorer.design``.
+Figures are drawn into an ``Output`` with the inline backend (no ipympl needed).
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from .lp import OBJECTIVES, DesignProblem
+from .model import Parameters, preset, preset_design
+from .search import min_time
+
+__all__ = ["DesignExplorer", "RunBrowser"]
+
+#: slider fields: (name, description, scale shown, min, max, step) in display units
+_SLIDERS = (
+    ("J1", "J1 (1e-5 N·m·s²)", 1e-5, 0.3, 5.0, 0.05),
+    ("J2", "J2 (1e-5 N·m·s²)", 1e-5, 1.0, 20.0, 0.1),
+    ("k", "k (1e-2 N·m/rad)", 1e-2, 0.2, 5.0, 0.05),
+    ("fc", "fc (1e-4 N·m)", 1e-4, 0.0, 15.0, 0.1),
+    ("fs", "fs (1e-4 N·m)", 1e-4, 0.0, 30.0, 0.1),
+    ("umax", "Umax (1e-3 N·m)", 1e-3, 1.0, 8.0, 0.05),
+    ("theta_f", "theta_f (rad)", 1.0, 0.1, 5.0, 0.05),
+    ("T", "T (ms)", 1e-3, 1.0, 20.0, 0.5),
+)
+
+
+class DesignExplorer:
+    """Sliders for the plant and the design; every change redesigns and redraws.
+
+    Attributes
+    ----------
+    sliders : dict of ipywidgets.FloatSlider
+    robust : ipywidgets.Checkbox
+    objective : ipywidgets.Dropdown
+    design : Design
+        The last design (possibly infeasible, with its reason).
+    seconds : float
+        Wall time of the last update (design and drawing), s.
+    """
+
+    def __init__(self, params: Parameters | None = None, T: float = 5e-3, draw: bool = True):
+        import ipywidgets as w
+
+        params = params or preset()
+        d = preset_design()
+        values = {**params.as_dict(), "umax": d.get("umax", 3.8e-3), "theta_f": d.get("theta_f", 1.0), "T": T}
+        self.sliders = {}
+        for name, desc, scale, lo, hi, step in _SLIDERS:
+            s = w.FloatSlider(
+                value=values[name] / scale,
+                min=lo,
+                max=hi,
+                step=step,
+                description=desc,
+                continuous_update=False,
+                readout_format=".3g",
+                style={"description_width": "130px"},
+                layout=w.Layout(width="420px"),
+            )
+            s.observe(self._changed, names="value")
+            self.sliders[name] = s
+        self._scale = {name: scale for name, _, scale, *_ in _SLIDERS}
+        self.robust = w.Checkbox(value=False, description="robust to k")
+        self.objective = w.Dropdown(options=list(OBJECTIVES), value="feasibility", description="objective")
+        self.robust.observe(self._changed, names="value")
+        self.objective.observe(self._changed, names="value")
+        self.status = w.HTML()
+        self.out = w.Output()
+        self._draw = draw
+        self.png = b""
+        self.design = None
+        self.seconds = 0.0
+        controls = w.VBox([*self.sliders.values(), w.HBox([self.robust, self.objective]), self.status])
+        self.widget = w.HBox([controls, self.out])
+        self.update()
+
+    def value(self, name: str) -> float:
+        """Slider value in SI units."""
+        return self.sliders[name].value * self._scale[name]
+
+    def _changed(self, change) -> None:
+        self.update()
+
+    def problem(self) -> DesignProblem:
+        v = {n: self.value(n) for n in self.sliders}
+        params = Parameters(J1=v["J1"], J2=v["J2"], k=v["k"], fc=v["fc"], fs=max(v["fs"], v["fc"]))
+        return DesignProblem(
+            params,
+            theta_f=v["theta_f"],
+            umax=v["umax"],
+            robust=("k",) if self.robust.value else (),
+            objective=self.objective.value,
+        )
+
+    def update(self) -> None:
+        """Redesign with the current values and redraw."""
+        t0 = time.perf_counter()
+        try:
+            self.design = min_time(self.problem(), T=self.value("T"))
+            d = self.design
+            if d.feasible:
+                self.status.value = (
+                    f"<b>tf = {d.tf:.4g} s</b> (N = {d.N}), {d.pulses} pulses, "
+                    f"{d.lp_solves} LP solves; rigid-body bound {d.lower_bound_tf:.4g} s"
+                )
+            else:
+                self.status.value = f"<b>no design</b>: {d.reason}"
+        except ValueError as exc:
+            self.design = None
+            self.status.value = f"<b>bad input</b>: {exc}"
+        if self._draw:
+            self.redraw()
+        self.seconds = time.perf_counter() - t0
+        self.status.value += f" <small>({self.seconds * 1e3:.0f} ms)</small>"
+
+    def redraw(self) -> None:
+        """Draw the design to a PNG and show it in the output area (any backend, no ipympl)."""
+        if self.design is None:
+            return
+        self.png = _png(lambda: _design_figure(self.design))
+        self.out.clear_output(wait=True)
+        with self.out:
+            from IPython.display import Image, display
+
+            display(Image(data=self.png))
+
+    def _ipython_display_(self):
+        from IPython.display import display
+
+        display(self.widget)
+
+
+def _design_figure(design):
+    import matplotlib.pyplot as plt
+
+    from .plots import plot_design
+
+    # a fixed layout: constrained_layout would cost more than the design itself
+    fig, axes = plt.subplots(3, 1, sharex=True, figsize=(6.5, 6))
+    fig.subplots_adjust(left=0.13, right=0.97, top=0.94, bottom=0.08, hspace=0.12)
+    plot_design(design, axes=axes)
+    return fig
+
+
+def _png(make) -> bytes:
+    import io
+
+    import matplotlib.pyplot as plt
+
+    fig = make()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=72)
+    plt.close(fig)
+    return buf.getvalue()
+
+
+class RunBrowser:
+    """Pick a run set and a run; see both angles, the torque and the spring torque."""
+
+    def __init__(self, root: str | Path = "data/runs"):
+        import ipywidgets as w
+
+        from .runs import RunSetError, load
+
+        self._load, self._error = load, RunSetError
+        self.root = Path(root)
+        sets = (
+            sorted(p.name for p in self.root.glob("*") if (p / "runset.json").exists())
+            if self.root.is_dir()
+            else []
+        )
+        self.set_choice = w.Dropdown(options=sets, description="run set")
+        self.run_choice = w.IntSlider(min=0, max=0, description="run")
+        self.info = w.HTML()
+        self.out = w.Output()
+        self.png = b""
+        self.runset = None
+        self.set_choice.observe(lambda c: self.open_set(), names="value")
+        self.run_choice.observe(lambda c: self.show_run(), names="value")
+        self.widget = w.VBox([w.HBox([self.set_choice, self.run_choice]), self.info, self.out])
+        if sets:
+            self.open_set()
+
+    def open_set(self) -> None:
+        try:
+            self.runset = self._load(self.root / self.set_choice.value)
+        except self._error as exc:
+            self.runset = None
+            self.info.value = f"<b>cannot load</b>: {exc}"
+            return
+        self.run_choice.max = max(len(self.runset.runs) - 1, 0)
+        self.show_run()
+
+    def show_run(self) -> None:
+        import matplotlib.pyplot as plt
+
+        if self.runset is None or not self.runset.runs:
+            return
+        r = self.runset.runs[self.run_choice.value]
+        k = float(self.runset.meta["params"]["k"])
+        state = "complete" if r.complete else f"INCOMPLETE: {r.meta.get('reason')}"
+        self.info.value = f"run {r.index}: {len(r.data)} samples, {state}"
+
+        def make():
+            fig, axes = plt.subplots(3, 1, sharex=True, figsize=(7, 6), constrained_layout=True)
+            axes[0].plot(r.t, r.theta1, label=r"$\theta_1$")
+            axes[0].plot(r.t, r.theta2, label=r"$\theta_2$")
+            axes[0].set_ylabel("angle (rad)")
+            axes[0].legend()
+            axes[1].step(r.t, r.u * 1e3, where="post")
+            axes[1].set_ylabel("u (mN·m)")
+            axes[2].plot(r.t, k * (r.theta1 - r.theta2) * 1e3)
+            axes[2].set_ylabel("spring (mN·m)")
+            axes[2].set_xlabel("time (s)")
+            for a in axes:
+                a.axvline(self.runset.tf, color="0.3", ls="-.", lw=0.8)
+                a.grid(True, alpha=0.3)
+            return fig
+
+        self.png = _png(make)
+        self.out.clear_output(wait=True)
+        with self.out:
+            from IPython.display import Image, display
+
+            display(Image(data=self.png))
+
+    def _ipython_display_(self):
+        from IPython.display import display
+
+        display(self.widget)
