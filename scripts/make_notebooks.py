@@ -21,6 +21,7 @@ DATA = "../data"     # where run sets and identified parameters go
 FIGURES = None       # directory for the figures (None: not saved)"""
 
 COMMON = """import matplotlib
+import matplotlib.pyplot
 import numpy as np
 from pathlib import Path
 
@@ -100,12 +101,15 @@ with MvpRig(port, cfg) as rig:
     fs0, ramp = ramp_breakaway(rig, cfg, T=STEP)
     steps = torque_steps(rig, cfg, T=STEP)
 print(f"break-away seen at {fs0 * 1e3:.3f} mN·m")
-import matplotlib.pyplot as plt
-fig, axes = plt.subplots(1, 3, figsize=(12, 3), constrained_layout=True)
-for ax, r in zip(axes, [ramp, *steps]):
-    ax.plot(r.t_read, r.theta1, label="theta1"); ax.plot(r.t_read, r.theta2, label="theta2")
-    ax.set_title(r.name); ax.set_xlabel("time (s)"); ax.grid(alpha=.3)
-axes[0].set_ylabel("angle (rad)"); axes[0].legend()
+fig, axes = matplotlib.pyplot.subplots(1, 3, figsize=(12, 3), constrained_layout=True)
+for ax, r in zip(axes, [ramp, *steps], strict=True):
+    ax.plot(r.t_read, r.theta1, label="theta1")
+    ax.plot(r.t_read, r.theta2, label="theta2")
+    ax.set_title(r.name)
+    ax.set_xlabel("time (s)")
+    ax.grid(alpha=0.3)
+axes[0].set_ylabel("angle (rad)")
+axes[0].legend()
 save(fig, "01_experiments")""",
         ),
         ("md", "## Linear regression for a start, least squares for the answer"),
@@ -182,13 +186,15 @@ for d in (d1, dh):
         ),
         (
             "code",
-            """import matplotlib.pyplot as plt
-fig, ax = plt.subplots(figsize=(6, 3), constrained_layout=True)
+            """fig, ax = matplotlib.pyplot.subplots(figsize=(6, 3), constrained_layout=True)
 for i, h in enumerate(d1.history):
     ax.plot(i + 1, h.tf, "o", color="tab:green" if h.feasible else "tab:red")
     ax.annotate(h.kind, (i + 1, h.tf), textcoords="offset points", xytext=(5, 3), fontsize=8)
 ax.axhline(d1.lower_bound_tf, ls="--", color="0.5", label="rigid-body bound")
-ax.set_xlabel("LP solve"); ax.set_ylabel("tf tried (s)"); ax.legend(); ax.grid(alpha=.3)
+ax.set_xlabel("LP solve")
+ax.set_ylabel("tf tried (s)")
+ax.legend()
+ax.grid(alpha=0.3)
 save(fig, "02_history")
 for h in d1.history:
     print(f"{h.kind:>6} N = {h.N:4d}  feasible = {h.feasible!s:5}  reach = {h.reach}  {h.seconds*1e3:.0f} ms ({h.engine})")""",
@@ -196,8 +202,8 @@ for h in d1.history:
         ("md", "## The pulse profile and the predicted response"),
         (
             "code",
-            """axes = d1.plot(); save(axes[0].figure, "02_nominal_1ms")
-axes = dh.plot(); save(axes[0].figure, "02_nominal_hw")""",
+            """save(d1.plot()[0].figure, "02_nominal_1ms")
+save(dh.plot()[0].figure, "02_nominal_hw")""",
         ),
         (
             "md",
@@ -268,7 +274,7 @@ for d in (r1, rh):
 x_end = r1.x[-1]
 print("sensitivity states at the end (k-scaled):", np.round(x_end[4:] * table1.k, 8))""",
         ),
-        ("code", """axes = r1.plot(); save(axes[0].figure, "03_robust_1ms")"""),
+        ("code", """save(r1.plot()[0].figure, "03_robust_1ms")"""),
         (
             "md",
             "## The robustness curve\nResidual vibration (peak-to-peak spring torque after the designed end) "
@@ -279,8 +285,8 @@ print("sensitivity states at the end (k-scaled):", np.round(x_end[4:] * table1.k
             """from twomass.robustness import robustness_curve
 errors = np.linspace(-0.3, 0.3, 7 if QUICK else 25)
 curve = robustness_curve(table1, {"nominal": (nominal_h.u, nominal_h.T), "robust": (rh.u, rh.T)}, errors=errors)
-art = curve.plot(); save(art[0].figure, "03_robustness_curve")
-for e, a, b in zip(errors, curve.vibration["nominal"], curve.vibration["robust"]):
+save(curve.plot()[0].figure, "03_robustness_curve")
+for e, a, b in zip(errors, curve.vibration["nominal"], curve.vibration["robust"], strict=True):
     print(f"k error {100*e:+5.0f} %: nominal {a*1e3:.4f}, robust {b*1e3:.4f} mN·m")""",
         ),
         (
@@ -323,7 +329,7 @@ with MvpRig(port, cfg) as rig:
         runsets[name] = run_experiment(rig, d.u, d.T, DATA / "runs" / name, config=cfg, repeat=3 if QUICK else RUNS,
                                        pause=0.5, settle=1.0, params=table1.as_dict(), name=name,
                                        extra_meta={"theta_f": 1.0, "design_tf": d.tf})
-for name, rs in runsets.items():
+for rs in runsets.values():
     late = [r.meta["lateness_max"] for r in rs.runs]
     print(f"{rs}: worst sample lateness {max(late)*1e3:.1f} ms, overruns {sum(r.meta['overruns'] for r in rs.runs)}")""",
         ),
@@ -336,7 +342,7 @@ browser""",
         (
             "code",
             """# checks
-for name, rs in runsets.items():
+for rs in runsets.values():
     assert len(rs.complete_runs) == (3 if QUICK else RUNS), rs
 if virtual is not None:
     assert virtual.u == 0.0 and not virtual.enabled  # left at zero torque, disabled
@@ -366,8 +372,9 @@ print(nominal, robust)""",
         ),
         (
             "code",
-            """paths = plots.paper_figures(nominal, robust, FIGURES or (DATA / "figures"))
-from IPython.display import Image, display
+            """from IPython.display import Image, Markdown, display
+
+paths = plots.paper_figures(nominal, robust, FIGURES or (DATA / "figures"))
 for p in paths:
     display(Image(filename=str(p)))""",
         ),
@@ -375,7 +382,6 @@ for p in paths:
         (
             "code",
             """table = compare(nominal, robust)
-from IPython.display import Markdown
 display(Markdown(table.to_markdown()))""",
         ),
         (
