@@ -316,7 +316,7 @@ print("checks passed")""",
         ),
         ("params", PARAMS),
         ("code", COMMON),
-        ("code", RIG.format(variation="")),
+        ("code", RIG.format(factor="TIME_FACTOR", variation="")),
         (
             "code",
             """from twomass.rig.runner import run_experiment

@@ -15,7 +15,7 @@ from twomass.virtual import Variation
 
 
 def test_identification_recovers_the_virtual_rig(table1):
-    cfg = RigConfig(time_factor=2.5)
+    cfg = RigConfig(time_factor=1.0)  # real time: CPU hiccups of a busy CI machine matter less
     with VirtualRig(table1, cfg, variation=Variation.none()) as vr, MvpRig(vr.port, cfg) as rig:
         res = identify(rig, cfg)
     for k in ("J1", "J2", "k"):

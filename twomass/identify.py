@@ -122,38 +122,37 @@ def torque_steps(
     return recs
 
 
-def initial_estimates(fs_ramp: float, steps: list[Record], window: int = 9) -> dict:
+def initial_estimates(fs_ramp: float, steps: list[Record], window: int = 9, span: int = 8) -> dict:
     """Parameters from the equations of motion by linear regression (starting point of the fit).
 
-    Accelerations come from Savitzky–Golay second derivatives of the angles.
-    While inertia 1 slides forward ``J1 a1 + J2 a2 + fc = u`` (unknowns J1, J2, fc)
-    and always ``J2 a2 = k (theta1 - theta2)`` (unknown k / J2).
+    Integrated over short spans (impulse = change of momentum), which needs only
+    velocities (Savitzky–Golay first derivatives), far less noisy than accelerations:
+    while inertia 1 slides forward ``J1 dw1 + J2 dw2 + fc dt = int u dt`` (unknowns J1, J2,
+    fc), and always ``J2 dw2 = k int (theta1 - theta2) dt`` (unknown k / J2).
     """
     from scipy.signal import savgol_filter
 
-    rows, rhs, defl, acc2 = [], [], [], []
+    rows, rhs, spring_x, spring_y = [], [], [], []
     for r in steps:
         # readings come at slightly irregular times: put them on a uniform grid first
         dt = float(np.median(np.diff(r.t_cmd)))
         t = np.arange(r.t_read[0], r.t_read[-1], dt)
         th1, th2 = np.interp(t, r.t_read, r.theta1), np.interp(t, r.t_read, r.theta2)
         u = r.u[np.clip(np.searchsorted(r.t_cmd, t, side="right") - 1, 0, len(r.u) - 1)]
-        a1 = savgol_filter(th1, window, 3, deriv=2, delta=dt)
-        a2 = savgol_filter(th2, window, 3, deriv=2, delta=dt)
-        v1 = savgol_filter(th1, window, 3, deriv=1, delta=dt)
-        inner = np.zeros(len(t), dtype=bool)
-        inner[window : len(t) - window] = True
-        # away from the torque switch (the filter smears it) and clearly sliding
-        for sw in np.nonzero(np.diff(u) != 0)[0]:
-            inner[max(sw - window, 0) : sw + window + 1] = False
-        sliding = inner & (v1 > 0.2)
-        rows.append(np.column_stack([a1[sliding], a2[sliding], np.ones(sliding.sum())]))
-        rhs.append(u[sliding])
-        defl.append((th1 - th2)[inner])
-        acc2.append(a2[inner])
+        w1 = savgol_filter(th1, window, 2, deriv=1, delta=dt)
+        w2 = savgol_filter(th2, window, 2, deriv=1, delta=dt)
+        U = np.concatenate([[0.0], np.cumsum(u[:-1] * dt)])  # int u dt
+        D = np.concatenate([[0.0], np.cumsum(0.5 * (th1[1:] - th2[1:] + th1[:-1] - th2[:-1]) * dt)])
+        i = np.arange(window, len(t) - window - span)
+        j = i + span
+        sliding = np.array([np.all(w1[a : b + 1] > 0.2) for a, b in zip(i, j, strict=True)])
+        rows.append(np.column_stack([w1[j] - w1[i], w2[j] - w2[i], (t[j] - t[i])])[sliding])
+        rhs.append((U[j] - U[i])[sliding])
+        spring_x.append(D[j] - D[i])
+        spring_y.append(w2[j] - w2[i])
     (J1, J2, fc), *_ = np.linalg.lstsq(np.vstack(rows), np.concatenate(rhs), rcond=None)
-    d, a = np.concatenate(defl), np.concatenate(acc2)
-    k_over_J2 = float(d @ a / (d @ d))
+    x, y = np.concatenate(spring_x), np.concatenate(spring_y)
+    k_over_J2 = float(x @ y / (x @ x))
     J1, J2 = abs(J1), abs(J2)
     return {
         "J1": J1,
