@@ -58,14 +58,15 @@ def nb(cells):
     book = nbf.v4.new_notebook()
     book.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
     out = []
-    for kind, src in cells:
+    for i, (kind, src) in enumerate(cells):
         if kind == "md":
-            out.append(nbf.v4.new_markdown_cell(src))
+            c = nbf.v4.new_markdown_cell(src)
         else:
             c = nbf.v4.new_code_cell(src)
             if kind == "params":
                 c.metadata["tags"] = ["parameters"]
-            out.append(c)
+        c.id = f"cell-{i:02d}"  # stable ids: regenerating changes nothing that did not change
+        out.append(c)
     book.cells = out
     return book
 
@@ -360,7 +361,9 @@ print("checks passed")""",
         ("code", COMMON),
         (
             "code",
-            """from twomass.runs import load
+            """import pandas as pd
+
+from twomass.runs import load
 from twomass.stats import compare, per_run
 from twomass import plots
 nominal, robust = load(DATA / "runs" / "nominal"), load(DATA / "runs" / "robust")
@@ -402,12 +405,26 @@ save(art["boxes"][0].axes.figure, "05_spread")""",
         ),
         (
             "md",
-            "**Where we differ from the paper.** The paper reports steady-state errors of about ±10–20 % "
-            "(non-robust) and ±10 % (robust), and a robust design that also reduces the steady-state error. "
-            "On the virtual rig the error spread comes from the friction scatter we chose (10 % on fc and fs, "
-            "a 5 % warped disk), which no design can desensitise; the spreads of the two designs are "
-            "similar. The residual vibration and the spring torque after tf are what the robust design "
-            "reduces, as the table shows.",
+            "## Our numbers against the paper's\nThe paper reports steady-state errors of about ±10–20 % "
+            "(non-robust) and ±10 % (robust), less residual vibration for the robust design and a peak "
+            "spring torque about 17 % lower. The cell below states what these runs show, computed from the "
+            "table. On the virtual rig the spread comes from the friction scatter we chose (10 % on fc and "
+            "fs, a 5 % warped disk), which no design can desensitise (DESIGN.md §3); where our runs do not "
+            "reproduce a claim of the paper, this is where it shows.",
+        ),
+        (
+            "code",
+            """df = table.to_frame().set_index("quantity")
+for q in ("residual vibration, theta2 peak-to-peak (median)", "peak spring torque magnitude, all runs",
+          "mean spring torque magnitude during the maneuver", "mean spring torque magnitude after tf",
+          "steady-state error inertia 1: range"):
+    row = df.loc[q]
+    if isinstance(row, pd.DataFrame):
+        row = row.iloc[-1]  # the % of theta_f line
+    c = row["change %"]
+    word = "smaller" if c < 0 else "larger"
+    print(f"{q}: nominal {row.nominal}, robust {row.robust} {row.unit}: robust {abs(c):.0f} % {word}")
+print("paper: about +-10-20 % error nominal, +-10 % robust; robust peak spring torque about 17 % lower")""",
         ),
         (
             "code",
