@@ -20,3 +20,43 @@ def nominal(table1):
 @pytest.fixture(scope="session")
 def robust(table1):
     return DesignProblem(table1, robust=("k",))
+
+
+@pytest.fixture
+def rig_sim(tmp_path):
+    """Start ``twomass rig-sim`` in another process; call with its options, get its port."""
+    import os
+    import subprocess
+    import sys
+    import time
+
+    procs = []
+
+    def start(*args):
+        port_file = tmp_path / f"port{len(procs)}"
+        proc = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "twomass.cli",
+                "rig-sim",
+                *args,
+                "--port-file",
+                str(port_file),
+                "--duration",
+                "120",
+            ],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            env=dict(os.environ, MPLBACKEND="Agg"),
+        )
+        procs.append(proc)
+        deadline = time.monotonic() + 20
+        while not port_file.exists() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        return port_file.read_text().strip()
+
+    yield start
+    for proc in procs:
+        proc.terminate()
+        proc.wait(timeout=10)

@@ -2,7 +2,6 @@ import json
 import os
 import subprocess
 import sys
-import time
 
 import pytest
 
@@ -26,55 +25,29 @@ def test_identification_recovers_the_virtual_rig(table1):
     assert "| J1 |" in res.table()
 
 
-def test_identify_command_writes_toml(tmp_path, table1):
-    port_file = tmp_path / "port"
-    env = dict(os.environ, MPLBACKEND="Agg")
-    sim = subprocess.Popen(
+def test_identify_command_writes_toml(tmp_path, table1, rig_sim):
+    port = rig_sim("--time-factor", "1.5", "--no-variation")
+    out = tmp_path / "params.toml"
+    r = subprocess.run(
         [
             sys.executable,
             "-m",
             "twomass.cli",
-            "rig-sim",
+            "identify",
+            "--port",
+            port,
+            "--out",
+            str(out),
             "--time-factor",
-            "2.5",
-            "--no-variation",
-            "--port-file",
-            str(port_file),
-            "--duration",
-            "60",
+            "1.5",
+            "--json",
         ],
-        env=env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
+        capture_output=True,
+        text=True,
+        env=dict(os.environ, MPLBACKEND="Agg"),
+        timeout=120,
     )
-    try:
-        deadline = time.monotonic() + 20
-        while not port_file.exists() and time.monotonic() < deadline:
-            time.sleep(0.05)
-        out = tmp_path / "params.toml"
-        r = subprocess.run(
-            [
-                sys.executable,
-                "-m",
-                "twomass.cli",
-                "identify",
-                "--port",
-                port_file.read_text().strip(),
-                "--out",
-                str(out),
-                "--time-factor",
-                "2.5",
-                "--json",
-            ],
-            capture_output=True,
-            text=True,
-            env=env,
-            timeout=120,
-        )
-        assert r.returncode == 0, r.stderr
-        got = Parameters.from_toml(out)
-        assert got.k == pytest.approx(table1.k, rel=0.03) and got.J2 == pytest.approx(table1.J2, rel=0.03)
-        assert json.loads(r.stdout)["out"] == str(out)
-    finally:
-        sim.terminate()
-        sim.wait(timeout=10)
+    assert r.returncode == 0, r.stderr
+    got = Parameters.from_toml(out)
+    assert got.k == pytest.approx(table1.k, rel=0.03) and got.J2 == pytest.approx(table1.J2, rel=0.03)
+    assert json.loads(r.stdout)["out"] == str(out)

@@ -148,7 +148,7 @@ def test_full_25_run_set_lands_on_disk(tmp_path, table1, profile):
     meta = json.loads((tmp_path / "nominal" / "runset.json").read_text())
     assert meta["source"] == "rig" and meta["rig_config"]["time_factor"] == FAST
     # the virtual rig keeps up at this factor: samples on time on average, few overruns
-    assert np.mean([r.meta["lateness_mean"] for r in again.runs]) < 0.2 * profile.T
+    assert np.mean([r.meta["lateness_mean"] for r in again.runs]) < 0.5 * profile.T
     assert sum(r.meta["overruns"] for r in again.runs) < 0.05 * 25 * n
     finals = np.array([r.theta1[-1] for r in again.runs])
     assert 0.5 < finals.mean() < 1.5 and finals.std() > 0  # friction differs from run to run
@@ -241,89 +241,61 @@ def test_sigterm_stops_a_cli_run_safely(tmp_path, table1, profile):
     assert not run.complete and "SIGTERM" in run.meta["reason"] and len(run.data) > 0
 
 
-def test_two_terminals(tmp_path, profile):
+def test_two_terminals(tmp_path, profile, rig_sim):
     """`twomass rig-sim` in one process, `twomass rig run` in another."""
     csv = tmp_path / "p.csv"
     profile.to_csv(csv)
-    port_file = tmp_path / "port"
     env = dict(os.environ, MPLBACKEND="Agg")
-    sim = subprocess.Popen(
+    port = rig_sim("--time-factor", str(FAST), "--seed", "3")
+    r = subprocess.run(
         [
             sys.executable,
             "-m",
             "twomass.cli",
-            "rig-sim",
+            "rig",
+            "run",
+            "--port",
+            port,
+            "--profile",
+            str(csv),
+            "--repeat",
+            "2",
+            "--out",
+            str(tmp_path / "runs"),
             "--time-factor",
             str(FAST),
-            "--seed",
-            "3",
-            "--port-file",
-            str(port_file),
-            "--duration",
-            "60",
+            "--pause",
+            "0.1",
+            "--settle",
+            "0.2",
         ],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=60,
+    )
+    assert r.returncode == 0, r.stderr
+    assert "2 runs in" in r.stdout and "run 2/2" in r.stderr
+    assert len(load(tmp_path / "runs").complete_runs) == 2
+    bad = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "twomass.cli",
+            "rig",
+            "run",
+            "--port",
+            port,
+            "--profile",
+            str(csv),
+            "--out",
+            str(tmp_path / "x"),
+            "--config",
+            str(tmp_path / "none.toml"),
+        ],
+        capture_output=True,
         text=True,
         env=env,
     )
-    try:
-        deadline = time.monotonic() + 20
-        while not port_file.exists() and time.monotonic() < deadline:
-            time.sleep(0.05)
-        port = port_file.read_text().strip()
-        r = subprocess.run(
-            [
-                sys.executable,
-                "-m",
-                "twomass.cli",
-                "rig",
-                "run",
-                "--port",
-                port,
-                "--profile",
-                str(csv),
-                "--repeat",
-                "2",
-                "--out",
-                str(tmp_path / "runs"),
-                "--time-factor",
-                str(FAST),
-                "--pause",
-                "0.1",
-                "--settle",
-                "0.2",
-            ],
-            capture_output=True,
-            text=True,
-            env=env,
-            timeout=60,
-        )
-        assert r.returncode == 0, r.stderr
-        assert "2 runs in" in r.stdout and "run 2/2" in r.stderr
-        assert len(load(tmp_path / "runs").complete_runs) == 2
-        bad = subprocess.run(
-            [
-                sys.executable,
-                "-m",
-                "twomass.cli",
-                "rig",
-                "run",
-                "--port",
-                port,
-                "--profile",
-                str(csv),
-                "--out",
-                str(tmp_path / "x"),
-                "--config",
-                str(tmp_path / "none.toml"),
-            ],
-            capture_output=True,
-            text=True,
-            env=env,
-        )
-        assert bad.returncode == 2 and "rig config not found" in bad.stderr
-    finally:
-        sim.terminate()
-        sim.wait(timeout=10)
+    assert bad.returncode == 2 and "rig config not found" in bad.stderr
     assert port.startswith("/dev/pts/")

@@ -147,14 +147,7 @@ class Parameters:
     @classmethod
     def from_toml(cls, path: str | Path) -> Parameters:
         """Load parameters from a TOML file (top-level keys J1, J2, k, fc, fs, ...)."""
-        path = Path(path)
-        try:
-            data = tomllib.loads(path.read_text())
-        except FileNotFoundError:
-            raise ValueError(f"params file not found: {path}") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise ValueError(f"params file {path} is not valid TOML: {exc}") from None
-        return cls.from_dict(data)
+        return cls.from_dict(read_toml(path, "params file"))
 
     def to_toml(self, path: str | Path | None = None, **extra: str) -> str:
         """Write the parameters as TOML (and return the text).
@@ -173,6 +166,17 @@ class Parameters:
         if path is not None:
             Path(path).write_text(text)
         return text
+
+
+def read_toml(path: str | Path, what: str) -> dict:
+    """Parse a TOML file; ``ValueError`` naming ``what`` and the path when missing or invalid."""
+    path = Path(path)
+    try:
+        return tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise ValueError(f"{what} not found: {path}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"{what} {path} is not valid TOML: {exc}") from None
 
 
 def _toml_str(value: str) -> str:

@@ -394,6 +394,14 @@ def simulate(
         ms.append(mk)
         ws.append(wk)
 
+    def take(i, t, x, X, steps, mk, wv):
+        """Accept the first ``i`` intervals of a chunk: a knot at each start; the new (t, x)."""
+        for m in range(i):
+            knot(t, x, mk, wv[m])
+            t += steps[m]
+            x = X[m].copy()
+        return t, x
+
     if mode == STUCK and len(uu) and abs(_usum(p, uu[0], x)) >= fs:
         mode, _ = _after_zero_velocity(p, uu[0], x, fc, fs, STUCK)
         events.append(Event(0.0, "breakaway", mode, tuple(x)))
@@ -438,10 +446,7 @@ def simulate(
             usm = uj - p.k * 0.5 * (starts[:, 0] + X[:, 0] - starts[:, 1] - X[:, 1])
             bad = (np.abs(us0) >= fs) | (np.abs(us1) >= fs) | (np.abs(usm) >= fs)
             i = int(np.argmax(bad)) if bad.any() else n
-            for m in range(i):
-                knot(t, x, STUCK, 0.0)
-                t += steps[m]
-                x = X[m].copy()
+            t, x = take(i, t, x, X, steps, STUCK, np.zeros(n))
             if i == n:
                 j += n
                 continue
@@ -505,10 +510,7 @@ def simulate(
         w0, w1 = s * starts[:, 2], s * X[:, 2]
         bad = (w1 <= 0) | _hermite_dip(w0, w1, s * acc(starts), s * acc(X), steps)
         i = int(np.argmax(bad)) if bad.any() else n
-        for m in range(i):
-            knot(t, x, s, wv[m])
-            t += steps[m]
-            x = X[m].copy()
+        t, x = take(i, t, x, X, steps, s, wv)
         if i == n:
             j += n
             continue

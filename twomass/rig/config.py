@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -143,13 +142,9 @@ class RigConfig:
 
     @classmethod
     def from_toml(cls, path) -> RigConfig:
-        path = Path(path)
-        try:
-            data = tomllib.loads(path.read_text())
-        except FileNotFoundError:
-            raise ValueError(f"rig config not found: {path}") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise ValueError(f"rig config {path} is not valid TOML: {exc}") from None
+        from ..model import read_toml
+
+        data = read_toml(path, "rig config")
         names = {f.name for f in dataclasses.fields(cls)}
         unknown = set(data) - names
         if unknown:
