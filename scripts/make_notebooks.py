@@ -44,7 +44,7 @@ from twomass.rig.mvp import MvpRig
 from twomass.rig.virtual_rig import VirtualRig
 
 if PORT is None:
-    cfg = RigConfig(time_factor=TIME_FACTOR)
+    cfg = RigConfig(time_factor={factor}, timeout=0.2)  # generous: the rig shares this kernel's CPU
     virtual = VirtualRig(table1, cfg, seed=SEED{variation}).start()
     port = virtual.port
     print(f"virtual rig on {{port}} (clock x{{TIME_FACTOR}}): the same driver and runner as for hardware")
@@ -84,9 +84,16 @@ NOTEBOOKS = {
         ("params", PARAMS),
         ("code", COMMON),
         (
+            "md",
+            "Identification runs the virtual rig in real time (its timing errors then resemble a real "
+            "link's) and with the same friction every run: with run-to-run scatter there is no single true "
+            "friction to recover.",
+        ),
+        (
             "code",
             RIG.format(
-                variation=", variation=__import__('twomass.virtual', fromlist=['Variation']).Variation.none()"
+                factor="1.0",
+                variation=", variation=__import__('twomass.virtual', fromlist=['Variation']).Variation.none()",
             ),
         ),
         (
