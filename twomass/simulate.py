@@ -289,7 +289,7 @@ def _usum(params: Parameters, u: float, x) -> float:
     return u - params.k * (x[0] - x[1]) - params.c * (x[2] - x[3]) - params.b1 * x[2]
 
 
-def _after_zero_velocity(params, u, x, fc, fs, was):
+def _after_zero_velocity(params, u, x, fs, was):
     """Mode once omega1 is exactly zero: stick, or slide in the direction of usum."""
     us = _usum(params, u, x)
     if abs(us) < fs:
@@ -403,7 +403,7 @@ def simulate(
         return t, x
 
     if mode == STUCK and len(uu) and abs(_usum(p, uu[0], x)) >= fs:
-        mode, _ = _after_zero_velocity(p, uu[0], x, fc, fs, STUCK)
+        mode, _ = _after_zero_velocity(p, uu[0], x, fs, STUCK)
         events.append(Event(0.0, "breakaway", mode, tuple(x)))
 
     budget = 64 * (len(uu) + 8)  # far more loop turns than samples plus events need
@@ -466,7 +466,7 @@ def simulate(
                 # |usum| reached fs here by construction: break away (rounding must not re-stick)
                 mode, kind = (SLIDE_FWD if _usum(p, uk, x) > 0 else SLIDE_BACK), "breakaway"
             else:
-                mode, kind = _after_zero_velocity(p, uu[j], x, fc, fs, STUCK)
+                mode, kind = _after_zero_velocity(p, uu[j], x, fs, STUCK)
             x[2] = 0.0
             events.append(Event(t, kind, mode, tuple(x)))
             continue
@@ -538,7 +538,7 @@ def simulate(
             x = Phi @ x_start + gam * wi
             t += tau
         x[2] = 0.0
-        new, kind = _after_zero_velocity(p, uu[j], x, fc, fs, s)
+        new, kind = _after_zero_velocity(p, uu[j], x, fs, s)
         if new == s and tau == 0.0:
             # zero velocity, pushed on, yet not moving in direction s: no net torque
             # (fs = fc). Held for the rest of this sample, so that time moves on.
