@@ -221,15 +221,16 @@ def run_experiment(
                                 f"angle limit: |theta| = {max(abs(th1), abs(th2)):.3f} rad "
                                 f"> {config.angle_limit} rad at t = {t_cmd:.3f} s"
                             )
-                        if prev is not None:  # velocity between the reads themselves (a retry delays one)
-                            dt = max(t_read - prev[0], 1e-9)
-                            v = max(abs(th1 - prev[1]), abs(th2 - prev[2])) / dt
+                        if prev is not None:
+                            # a retry inside read_angles makes theta1's reading older than t_read:
+                            # the span between commands bounds the time between the two readings
+                            dt = max(t_read - prev[0], t_cmd - prev[1], 1e-9)
+                            v = max(abs(th1 - prev[2]), abs(th2 - prev[3])) / dt
                             if v > config.velocity_limit:
                                 raise RigError(
-                                    f"velocity limit: {v:.1f} rad/s > {config.velocity_limit} rad/s "
-                                    f"at t = {t_read:.3f} s"
+                                    f"velocity limit: {v:.1f} rad/s > {config.velocity_limit} rad/s at t = {t_read:.3f} s"
                                 )
-                        prev = (t_read, th1, th2)
+                        prev = (t_read, t_cmd, th1, th2)
                         hist1.append(th1)
                         hist2.append(th2)
                         # inertia 1 may stick for good reason; inertia 2 hangs on the spring and
