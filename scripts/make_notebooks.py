@@ -16,7 +16,7 @@ RUNS = 25            # runs per design
 STEP = 5e-3          # hardware period, s
 SEED = 1             # seed of the virtual rig
 QUICK = False        # small and fast, for CI
-TIME_FACTOR = 2.5    # virtual rig only: its clock runs this much faster than the wall
+TIME_FACTOR = 1.0    # virtual rig only: its clock runs this much faster than the wall (CI: 2.5)
 DATA = "../data"     # where run sets and identified parameters go
 FIGURES = None       # directory for the figures (None: not saved)"""
 

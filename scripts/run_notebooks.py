@@ -61,6 +61,8 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     out = Path(args.out).resolve()
     overrides = {"QUICK": args.quick, "FIGURES": str(out / "figures")}
+    if args.quick:
+        overrides["TIME_FACTOR"] = 2.5  # quick mode: the virtual rig's clock runs faster (more overruns)
     if args.data:
         overrides["DATA"] = str(Path(args.data).resolve())
     paths = sorted(NOTEBOOKS.glob("[0-9][0-9]_*.ipynb"))
