@@ -60,3 +60,22 @@ def rig_sim(tmp_path):
     for proc in procs:
         proc.terminate()
         proc.wait(timeout=10)
+
+
+@pytest.fixture
+def cli():
+    """Run the ``twomass`` command in a subprocess: ``cli("rig", "run", ...)``."""
+    import os
+    import subprocess
+    import sys
+
+    def run(*args, timeout=120):
+        return subprocess.run(
+            [sys.executable, "-m", "twomass.cli", *map(str, args)],
+            capture_output=True,
+            text=True,
+            env=dict(os.environ, MPLBACKEND="Agg"),
+            timeout=timeout,
+        )
+
+    return run

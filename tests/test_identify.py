@@ -1,7 +1,4 @@
 import json
-import os
-import subprocess
-import sys
 
 import pytest
 
@@ -25,28 +22,10 @@ def test_identification_recovers_the_virtual_rig(table1):
     assert "| J1 |" in res.table()
 
 
-def test_identify_command_writes_toml(tmp_path, table1, rig_sim):
+def test_identify_command_writes_toml(tmp_path, table1, rig_sim, cli):
     port = rig_sim("--time-factor", "1.5", "--no-variation")
     out = tmp_path / "params.toml"
-    r = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "twomass.cli",
-            "identify",
-            "--port",
-            port,
-            "--out",
-            str(out),
-            "--time-factor",
-            "1.5",
-            "--json",
-        ],
-        capture_output=True,
-        text=True,
-        env=dict(os.environ, MPLBACKEND="Agg"),
-        timeout=120,
-    )
+    r = cli("identify", "--port", port, "--out", out, "--time-factor", 1.5, "--json")
     assert r.returncode == 0, r.stderr
     got = Parameters.from_toml(out)
     assert got.k == pytest.approx(table1.k, rel=0.03) and got.J2 == pytest.approx(table1.J2, rel=0.03)

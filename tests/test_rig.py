@@ -241,61 +241,44 @@ def test_sigterm_stops_a_cli_run_safely(tmp_path, table1, profile):
     assert not run.complete and "SIGTERM" in run.meta["reason"] and len(run.data) > 0
 
 
-def test_two_terminals(tmp_path, profile, rig_sim):
+def test_two_terminals(tmp_path, profile, rig_sim, cli):
     """`twomass rig-sim` in one process, `twomass rig run` in another."""
     csv = tmp_path / "p.csv"
     profile.to_csv(csv)
-    env = dict(os.environ, MPLBACKEND="Agg")
     port = rig_sim("--time-factor", str(FAST), "--seed", "3")
-    r = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "twomass.cli",
-            "rig",
-            "run",
-            "--port",
-            port,
-            "--profile",
-            str(csv),
-            "--repeat",
-            "2",
-            "--out",
-            str(tmp_path / "runs"),
-            "--time-factor",
-            str(FAST),
-            "--pause",
-            "0.1",
-            "--settle",
-            "0.2",
-        ],
-        capture_output=True,
-        text=True,
-        env=env,
+    r = cli(
+        "rig",
+        "run",
+        "--port",
+        port,
+        "--profile",
+        csv,
+        "--repeat",
+        2,
+        "--out",
+        tmp_path / "runs",
+        "--time-factor",
+        FAST,
+        "--pause",
+        0.1,
+        "--settle",
+        0.2,
         timeout=60,
     )
     assert r.returncode == 0, r.stderr
     assert "2 runs in" in r.stdout and "run 2/2" in r.stderr
     assert len(load(tmp_path / "runs").complete_runs) == 2
-    bad = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "twomass.cli",
-            "rig",
-            "run",
-            "--port",
-            port,
-            "--profile",
-            str(csv),
-            "--out",
-            str(tmp_path / "x"),
-            "--config",
-            str(tmp_path / "none.toml"),
-        ],
-        capture_output=True,
-        text=True,
-        env=env,
+    bad = cli(
+        "rig",
+        "run",
+        "--port",
+        port,
+        "--profile",
+        csv,
+        "--out",
+        tmp_path / "x",
+        "--config",
+        tmp_path / "none.toml",
     )
     assert bad.returncode == 2 and "rig config not found" in bad.stderr
     assert port.startswith("/dev/pts/")
