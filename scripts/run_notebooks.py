@@ -1,10 +1,12 @@
-"""Execute the notebook series with nbclient; write executed copies and HTML.
+"""Execute the notebook series with papermill; write executed copies and HTML.
 
     python scripts/run_notebooks.py [--quick] [--out reports] [--data DIR] [--only 02 03]
 
-Parameters are injected papermill-style: a cell after the one tagged
-``parameters`` overrides them. A failed check (an ``assert``) or any error fails
-the run with the notebook and cell named. Committed notebooks stay without outputs.
+The notebooks' source is the jupytext percent scripts ``notebooks/NN_*.py``;
+each is read with jupytext and executed by papermill, which injects the
+parameters after the cell tagged ``parameters`` (as ``papermill -p QUICK True``
+does for a user).  A failed check (an ``assert``) or any error fails the run with
+the notebook and cell named.  The series runs in order: 05 reads 04's runs.
 """
 
 from __future__ import annotations
@@ -14,42 +16,46 @@ import sys
 import time
 from pathlib import Path
 
-import nbformat
-from nbclient import NotebookClient
-from nbclient.exceptions import CellExecutionError
+import jupytext
+import papermill
+from papermill.exceptions import PapermillExecutionError
 
 ROOT = Path(__file__).resolve().parent.parent
 NOTEBOOKS = ROOT / "notebooks"
 
 
-def inject(nb, overrides: dict):
-    src = "# injected parameters\n" + "\n".join(f"{k} = {v!r}" for k, v in overrides.items())
-    cell = nbformat.v4.new_code_cell(src)
-    cell.metadata["tags"] = ["injected-parameters"]
-    idx = next((i for i, c in enumerate(nb.cells) if "parameters" in c.metadata.get("tags", [])), -1)
-    nb.cells.insert(idx + 1, cell)
-    return nb
+def series(only=None) -> list[Path]:
+    """The numbered notebooks (percent scripts), in order."""
+    paths = sorted(NOTEBOOKS.glob("[0-9][0-9]_*.py"))
+    return [p for p in paths if not only or p.name[:2] in only]
 
 
-def execute(path: Path, overrides: dict, out_dir: Path | None = None, timeout: int = 1200) -> Path | None:
-    nb = inject(nbformat.read(path, as_version=4), overrides)
-    client = NotebookClient(
-        nb, timeout=timeout, kernel_name="python3", resources={"metadata": {"path": str(path.parent)}}
-    )
+def execute(path: Path, parameters: dict, out_dir: Path, timeout: int = 1800) -> Path:
+    """Run one notebook; writes ``out_dir/NAME.ipynb`` (with outputs) and ``NAME.html``."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    executed = out_dir / f"{path.stem}.ipynb"
     try:
-        client.execute()
+        papermill.execute_notebook(
+            jupytext.read(path),
+            str(executed),
+            parameters=parameters,
+            kernel_name="python3",
+            cwd=str(path.parent),
+            progress_bar=False,
+            execution_timeout=timeout,
+        )
     finally:
-        if out_dir is not None:
-            out_dir.mkdir(parents=True, exist_ok=True)
-            nbformat.write(nb, out_dir / path.name)
-    if out_dir is None:
-        return None
+        if executed.exists():
+            _write_html(executed)
+    return executed.with_suffix(".html")
+
+
+def _write_html(executed: Path) -> None:
+    import nbformat
     from nbconvert import HTMLExporter
 
-    html, _ = HTMLExporter().from_notebook_node(nb)
-    target = out_dir / (path.stem + ".html")
-    target.write_text(html)
-    return target
+    html, _ = HTMLExporter().from_notebook_node(nbformat.read(executed, as_version=4))
+    executed.with_suffix(".html").write_text(html)
 
 
 def main(argv=None) -> int:
@@ -60,20 +66,16 @@ def main(argv=None) -> int:
     ap.add_argument("--only", nargs="*", help="notebook number prefixes to run, e.g. 02 03")
     args = ap.parse_args(argv)
     out = Path(args.out).resolve()
-    overrides = {"QUICK": args.quick, "FIGURES": str(out / "figures")}
-    if args.quick:
-        overrides["TIME_FACTOR"] = 2.5  # quick mode: the virtual rig's clock runs faster (more overruns)
+    parameters = {"QUICK": args.quick, "FIGURES": str(out / "figures")}
     if args.data:
-        overrides["DATA"] = str(Path(args.data).resolve())
-    paths = sorted(NOTEBOOKS.glob("[0-9][0-9]_*.ipynb"))
-    if args.only:
-        paths = [p for p in paths if p.name[:2] in args.only]
-    for p in paths:
+        parameters["DATA"] = str(Path(args.data).resolve())
+    for p in series(args.only):
         t0 = time.perf_counter()
         try:
-            html = execute(p, overrides, out)
-        except CellExecutionError as exc:
-            print(f"FAILED {p.name}: {str(exc)[-2000:]}", file=sys.stderr)
+            html = execute(p, parameters, out)
+        except PapermillExecutionError as exc:
+            print(f"FAILED {p.name}: cell {exc.exec_count}: {exc.ename}: {exc.evalue}", file=sys.stderr)
+            print("".join(exc.traceback)[-3000:], file=sys.stderr)
             return 1
         print(f"{p.name}: {time.perf_counter() - t0:.1f} s -> {html}")
     print(f"report: {out} (HTML per notebook, figures in {out / 'figures'})")

@@ -6,7 +6,6 @@ installs them and sets TWOMASS_E2E=1, which turns a missing piece into a failure
 """
 
 import importlib.util
-import json
 import os
 import shutil
 import socket
@@ -44,13 +43,13 @@ def lab(tmp_path):
         if REQUIRED:
             pytest.fail(f"end-to-end test required but missing: {', '.join(MISSING)}")
         pytest.skip(f"missing {', '.join(MISSING)} (CI installs them)")
-    nb = json.loads((ROOT / "notebooks" / "02_lp_design.ipynb").read_text())
-    for cell in nb["cells"]:
-        if "parameters" in cell["metadata"].get("tags", []):
-            cell["source"] = "".join(cell["source"]).replace(
-                'DATA = "../data"', f"DATA = {str(tmp_path / 'data')!r}"
-            )
-    (tmp_path / "02_lp_design.ipynb").write_text(json.dumps(nb))
+    import jupytext
+
+    nb = jupytext.read(ROOT / "notebooks" / "02_lp_design.py")  # the paired .ipynb, as jupytext makes it
+    for cell in nb.cells:
+        if "parameters" in cell.metadata.get("tags", []):
+            cell.source = cell.source.replace('DATA = "../data"', f"DATA = {str(tmp_path / 'data')!r}")
+    jupytext.write(nb, tmp_path / "02_lp_design.ipynb")
     port = _free_port()
     env = dict(os.environ, JUPYTER_CONFIG_DIR=str(tmp_path / "cfg"), JUPYTER_RUNTIME_DIR=str(tmp_path / "rt"))
     proc = subprocess.Popen(

@@ -4,27 +4,34 @@ import subprocess
 import sys
 from pathlib import Path
 
+import jupytext
 import nbformat
 
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def test_notebooks_are_committed_without_outputs():
-    for p in sorted((ROOT / "notebooks").glob("*.ipynb")):
-        nb = nbformat.read(p, as_version=4)
-        assert all(not c.get("outputs") for c in nb.cells if c.cell_type == "code"), p.name
+def _sources():
+    return sorted((ROOT / "notebooks").glob("[0-9][0-9]_*.py"))
+
+
+def test_notebooks_are_percent_scripts_with_a_parameters_cell():
+    paths = _sources()
+    assert [p.name[:2] for p in paths] == ["01", "02", "03", "04", "05"]
+    for p in paths:
+        nb = jupytext.read(p)
+        assert nb.metadata["jupytext"]["text_representation"]["format_name"] == "percent", p.name
         tags = [c.metadata.get("tags", []) for c in nb.cells]
-        assert ["parameters"] in tags, f"{p.name} has no parameters cell"
+        assert tags.count(["parameters"]) == 1, f"{p.name} needs one parameters cell"
+        code = [c.source for c in nb.cells if c.cell_type == "code"]
+        assert code[-1].startswith("# checks"), f"{p.name} must end with its checks"
 
 
-def test_notebook_sources_are_generated():
-    """The .ipynb files are what scripts/make_notebooks.py writes (edit there)."""
-    sys.path.insert(0, str(ROOT / "scripts"))
-    import make_notebooks
-
-    for name, cells in make_notebooks.NOTEBOOKS.items():
-        nb = nbformat.read(ROOT / "notebooks" / f"{name}.ipynb", as_version=4)
-        assert [c.source for c in nb.cells] == [src for _, src in cells], name
+def test_no_notebook_outputs_are_committed():
+    """The .py sources carry no outputs; paired .ipynb files stay out of git."""
+    tracked = subprocess.run(
+        ["git", "ls-files", "notebooks"], cwd=ROOT, capture_output=True, text=True, check=True
+    ).stdout.split()
+    assert tracked and not [t for t in tracked if t.endswith(".ipynb")], tracked
 
 
 def test_series_runs_in_quick_mode(tmp_path):

@@ -84,7 +84,7 @@ def test_link_budget():
 
 def test_enable_needs_abort_first_and_watchdog(table1):
     cfg = RigConfig(time_factor=FAST)
-    with VirtualRig(table1, cfg, watchdog=0.05) as vr:
+    with VirtualRig(table1, cfg, watchdog=0.05, clock="wall") as vr:
         rig = MvpRig(vr.port, cfg)
         rig._set("EN")  # without AB: the MVP stays off
         assert not rig.status().enabled
@@ -125,8 +125,20 @@ def test_profile_outside_limits_refused_before_enable(tmp_path, table1, profile)
         rig.close()
 
 
-def test_full_25_run_set_lands_on_disk(tmp_path, table1, profile):
+def test_wall_clock_runs_keep_their_schedule(tmp_path, table1, profile):
     cfg = RigConfig(time_factor=FAST)
+    with VirtualRig(table1, cfg, seed=5, clock="wall") as vr, MvpRig(vr.port, cfg) as rig:
+        run_experiment(rig, profile.u, profile.T, tmp_path / "w", config=cfg, repeat=2, pause=0.1, settle=0.2)
+    meta = json.loads((tmp_path / "w" / "runset.json").read_text())
+    assert meta["clock"] == "wall" and meta["rig_config"]["time_factor"] == FAST
+    runs = load(tmp_path / "w").complete_runs
+    # samples on time on average, none beyond the overrun bound (the run would have ended)
+    assert len(runs) == 2 and np.mean([r.meta["lateness_mean"] for r in runs]) < 0.5 * profile.T
+    assert max(r.meta["lateness_max"] for r in runs) <= cfg.max_late_periods * profile.T
+
+
+def test_full_25_run_set_lands_on_disk(tmp_path, table1, profile):
+    cfg = RigConfig()
     with VirtualRig(table1, cfg, seed=5) as vr:
         with MvpRig(vr.port, cfg) as rig:
             rs = run_experiment(
@@ -146,10 +158,10 @@ def test_full_25_run_set_lands_on_disk(tmp_path, table1, profile):
     n = profile.N + 40
     assert all(len(r.data) == n for r in again.runs)
     meta = json.loads((tmp_path / "nominal" / "runset.json").read_text())
-    assert meta["source"] == "rig" and meta["rig_config"]["time_factor"] == FAST
-    # the virtual rig keeps up at this factor: samples on time on average, few overruns
-    assert np.mean([r.meta["lateness_mean"] for r in again.runs]) < 0.5 * profile.T
-    assert sum(r.meta["overruns"] for r in again.runs) < 0.05 * 25 * n
+    assert meta["source"] == "rig" and meta["clock"] == "lockstep"
+    # lockstep: every sample on its schedule, none late
+    assert all(np.allclose(r.t, np.arange(n) * profile.T, rtol=0, atol=1e-12) for r in again.runs)
+    assert sum(r.meta["overruns"] for r in again.runs) == 0
     finals = np.array([r.theta1[-1] for r in again.runs])
     assert 0.5 < finals.mean() < 1.5 and finals.std() > 0  # friction differs from run to run
 
@@ -204,7 +216,7 @@ def test_sigterm_stops_a_cli_run_safely(tmp_path, table1, profile):
     csv = tmp_path / "p.csv"
     profile.to_csv(csv)
     cfg = RigConfig(time_factor=1.0)
-    with VirtualRig(table1, cfg) as vr:
+    with VirtualRig(table1, cfg, clock="wall") as vr:
         proc = subprocess.Popen(
             [
                 sys.executable,
@@ -245,7 +257,7 @@ def test_two_terminals(tmp_path, profile, rig_sim, cli):
     """`twomass rig-sim` in one process, `twomass rig run` in another."""
     csv = tmp_path / "p.csv"
     profile.to_csv(csv)
-    port = rig_sim("--time-factor", str(FAST), "--seed", "3")
+    port = rig_sim("--seed", "3")
     r = cli(
         "rig",
         "run",
@@ -268,6 +280,7 @@ def test_two_terminals(tmp_path, profile, rig_sim, cli):
     assert r.returncode == 0, r.stderr
     assert "2 runs in" in r.stdout and "run 2/2" in r.stderr
     assert len(load(tmp_path / "runs").complete_runs) == 2
+    assert json.loads((tmp_path / "runs" / "runset.json").read_text())["clock"] == "lockstep"
     bad = cli(
         "rig",
         "run",

@@ -33,6 +33,15 @@ def _add_plant_options(p: argparse.ArgumentParser) -> None:
         p.add_argument(f"--{name}", type=float, metavar="V", help=f"override {name} ({unit})")
 
 
+def _add_clock_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--clock",
+        choices=["auto", "lockstep", "wall"],
+        help="pacing: lockstep (a virtual rig in lockstep only), wall (real rigs), "
+        "auto (default: ask a pseudo-terminal's virtual rig, else wall)",
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="twomass", description="Rest-to-rest input design for a two-mass oscillator with friction"
@@ -100,12 +109,27 @@ def build_parser() -> argparse.ArgumentParser:
     i.add_argument("--out", required=True, metavar="PARAMS.toml")
     i.add_argument("--config", metavar="RIG.toml", help="rig configuration")
     i.add_argument("--time-factor", type=float, metavar="F", help="virtual rigs only: its clock factor")
+    _add_clock_option(i)
     i.add_argument("--json", action="store_true", help="print one JSON object")
 
     v = sub.add_parser("rig-sim", help="serve a virtual MVP 2001 rig on a pseudo-terminal")
     _add_plant_options(v)
     v.add_argument("--config", metavar="RIG.toml", help="rig configuration (baud, node, commands)")
-    v.add_argument("--time-factor", type=float, metavar="F", help="run the rig clock F times faster")
+    v.add_argument(
+        "--clock",
+        default="lockstep",
+        choices=["lockstep", "wall"],
+        help="lockstep (default): one period of rig time per set-point, the same data under any load; "
+        "wall: real time (times --time-factor), to rehearse a real rig's timing",
+    )
+    v.add_argument(
+        "--period",
+        type=float,
+        metavar="S",
+        help="lockstep: fix the period stepped per set-point, s (default: as the runner declares it); "
+        "wall: the watchdog's unit (3 periods, default 5 ms)",
+    )
+    v.add_argument("--time-factor", type=float, metavar="F", help="wall clock: run it F times faster")
     v.add_argument("--seed", type=int, default=0, help="seed of the per-run friction draws")
     v.add_argument(
         "--fault",
@@ -134,6 +158,13 @@ def build_parser() -> argparse.ArgumentParser:
     rr.add_argument("--out", required=True, metavar="DIR", help="run set directory, e.g. data/runs/NOMINAL")
     rr.add_argument("--config", metavar="RIG.toml", help="rig configuration")
     rr.add_argument("--time-factor", type=float, metavar="F", help="virtual rigs only: its clock factor")
+    _add_clock_option(rr)
+    rr.add_argument(
+        "--max-late",
+        type=float,
+        metavar="PERIODS",
+        help="wall clock: a sample later than this many periods ends the run (default 2)",
+    )
     rr.add_argument("--pause", type=float, default=2.0, metavar="S", help="rest before each run, s")
     rr.add_argument("--settle", type=float, default=1.0, metavar="S", help="logging after the profile, s")
     _add_plant_options(rr)
@@ -219,6 +250,10 @@ def _rig_config(args):
         cfg = RigConfig.from_toml(args.config) if args.config else RigConfig()
         if args.time_factor is not None:
             cfg = cfg.replace(time_factor=args.time_factor)
+        if getattr(args, "clock", None) is not None and args.command != "rig-sim":
+            cfg = cfg.replace(clock=args.clock)
+        if getattr(args, "max_late", None) is not None:
+            cfg = cfg.replace(max_late_periods=args.max_late)
         return cfg
     except (ValueError, TypeError) as exc:
         raise BadInput(str(exc)) from None
@@ -239,7 +274,12 @@ def _rig_sim(args) -> int:
     from .virtual import Variation
 
     variation = Variation.none() if args.no_variation else Variation()
-    rig = VirtualRig(params, cfg, variation=variation, seed=args.seed, faults=faults).start()
+    try:
+        rig = VirtualRig(
+            params, cfg, variation=variation, seed=args.seed, faults=faults, clock=args.clock, period=args.period
+        ).start()
+    except ValueError as exc:
+        raise BadInput(str(exc)) from None
     print(rig.port, flush=True)
     if args.port_file:
         from pathlib import Path

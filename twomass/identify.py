@@ -27,7 +27,7 @@ from scipy.optimize import least_squares
 from .model import Parameters
 from .rig.config import RigConfig
 from .rig.interface import Rig
-from .rig.runner import check_profile, stream
+from .rig.runner import check_profile, resolve_clock, stream
 from .simulate import simulate
 
 __all__ = [
@@ -59,17 +59,23 @@ class Record:
 def record(rig: Rig, u, T: float, config: RigConfig, name: str, pause: float = 1.0, stop=None) -> Record:
     """Home, rest ``pause`` s, enable, play ``u`` at period ``T``, disable; zero torque on every exit.
 
+    Paced as :func:`~twomass.rig.runner.resolve_clock` finds the rig: in lockstep on
+    a virtual rig (no pause, no late samples), else on the wall clock, where a
+    sample later than ``config.max_late_periods`` periods ends the experiment.
+
     ``stop(theta1, theta2, k)`` may end the experiment early (returns True).
     """
     check_profile(u, config)
-    F = config.time_factor
+    clock = resolve_clock(rig, T, config)
     rows = []
     try:
         rig.set_torque(0.0)
         rig.home()
-        time.sleep(pause / F)
+        if clock == "wall":
+            time.sleep(pause / config.time_factor)
         rig.enable()
-        for k, row in enumerate(stream(rig, u, T, F)):
+        samples = stream(rig, u, T, config.time_factor, clock=clock, max_late=config.max_late_periods * T)
+        for k, row in enumerate(samples):
             rows.append(row)
             if stop is not None and stop(row[2], row[3], k):
                 break

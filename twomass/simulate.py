@@ -37,6 +37,7 @@ __all__ = [
     "simulate_ivp",
     "keep_every",
     "hold_average",
+    "hermite_dip",
 ]
 
 SLIDE_FWD, STUCK, SLIDE_BACK = 1, 0, -1
@@ -300,7 +301,7 @@ def _after_zero_velocity(params, u, x, fs, was):
     return s, ("touch" if s == was else "reversal")
 
 
-def _hermite_dip(w0, w1, a0, a1, h):
+def hermite_dip(w0, w1, a0, a1, h):
     """True where the cubic through (w0, a0) and (w1, a1) over [0, h] dips to <= 0."""
     s = np.linspace(0.0, 1.0, 9)[1:-1, None]
     h00 = 2 * s**3 - 3 * s**2 + 1
@@ -416,8 +417,8 @@ def simulate(
             )
         t_next = min(edges[j + 1], t_end)
         partial = t > edges[j] + 1e-15 or t_next < edges[j + 1] - 1e-15
-        if not const_fric:
-            fc, fs = fr.at(x[0])
+        if not const_fric and t <= edges[j] + 1e-15:
+            fc, fs = fr.at(x[0])  # at the start of each input sample, held for the sample
         if mode == STUCK and hold:
             # degenerate tangency (|usum| = fs = fc: no net torque): held to the end of the sample
             hold = False
@@ -508,13 +509,15 @@ def simulate(
 
         # signed velocity and acceleration of inertia 1 at both ends of each interval
         w0, w1 = s * starts[:, 2], s * X[:, 2]
-        bad = (w1 <= 0) | _hermite_dip(w0, w1, s * acc(starts), s * acc(X), steps)
+        bad = (w1 <= 0) | hermite_dip(w0, w1, s * acc(starts), s * acc(X), steps)
         i = int(np.argmax(bad)) if bad.any() else n
         t, x = take(i, t, x, X, steps, s, wv)
         if i == n:
             j += n
             continue
         j += i
+        if not const_fric:
+            fc, fs = fr.at(x[0])  # the friction of sample j, where the event is
         x_start, wi, span = x.copy(), wv[i], steps[i]
 
         def om(tau, x_start=x_start, wi=wi, s=s):

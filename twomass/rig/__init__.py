@@ -5,5 +5,6 @@ the runner uses nothing else, so a lab with another controller writes one small 
 
 from .config import RigConfig
 from .interface import Rig, RigError, RigStatus
+from .session import RigSession, open_rig
 
-__all__ = ["Rig", "RigError", "RigStatus", "RigConfig"]
+__all__ = ["Rig", "RigError", "RigStatus", "RigConfig", "RigSession", "open_rig"]

@@ -13,7 +13,10 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["RigConfig"]
+__all__ = ["RigConfig", "CLOCK_MODES"]
+
+#: Pacing modes of the runner (see :attr:`RigConfig.clock`).
+CLOCK_MODES = ("auto", "lockstep", "wall")
 
 
 @dataclass(frozen=True)
@@ -59,7 +62,20 @@ class RigConfig:
     enable_wait : float
         Wait after ``EN``, s (the MVP needs about 0.2 s).
     time_factor : float
-        Virtual rigs only: the rig's clock runs this many times faster than the wall.
+        Virtual rigs on the wall clock only: their clock runs this many times
+        faster than the wall.
+    clock : {"auto", "lockstep", "wall"}
+        How the runner paces samples.  ``"wall"``: on the wall clock, as a real
+        rig needs.  ``"lockstep"``: as fast as the link answers, each set-point
+        one period of rig time — only a virtual rig in lockstep
+        (``twomass rig-sim --clock lockstep``) accepts it; anything else is
+        refused.  ``"auto"``: ask a pseudo-terminal (a virtual rig) which clock
+        it runs; any other port is a real rig on the wall clock.  ``"wall"``
+        on a pseudo-terminal whose virtual rig is in lockstep is refused.
+    max_late_periods : float
+        Wall clock: a sample that goes out later than this many periods ends
+        the run at once (torque zero, motor disabled, the run kept and marked
+        incomplete with the lateness named).
     """
 
     baud: int = 460800
@@ -81,6 +97,8 @@ class RigConfig:
     velocity_limit: float = 50.0
     enable_wait: float = 0.2
     time_factor: float = 1.0
+    clock: str = "auto"
+    max_late_periods: float = 2.0
 
     def __post_init__(self):
         for f in dataclasses.fields(self):
@@ -103,6 +121,10 @@ class RigConfig:
         ):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)!r}")
+        if self.clock not in CLOCK_MODES:
+            raise ValueError(f"clock must be one of {', '.join(CLOCK_MODES)}, got {self.clock!r}")
+        if not self.max_late_periods > 0:
+            raise ValueError(f"max_late_periods must be positive, got {self.max_late_periods!r}")
         if self.retries < 0 or self.enable_wait < 0:
             raise ValueError("retries and enable_wait must be non-negative")
         for name in ("torque_command", "encoder1_command", "encoder2_command", "home_command"):

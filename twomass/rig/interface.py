@@ -77,6 +77,15 @@ class Rig(abc.ABC):
     def close(self) -> None:
         """Release the link (the motor must already be at zero torque)."""
 
+    def virtual_clock(self, period: float) -> float | None:
+        """Declare the sample period (s) to a virtual rig; the period it steps per set-point.
+
+        Returns the period (s) a lockstep virtual rig advances per torque
+        set-point, ``0.0`` for a virtual rig on the wall clock, or None when
+        the rig has no virtual clock (real hardware: the default).
+        """
+        return None
+
     def bytes_per_sample(self) -> int:
         """Bytes on the link for one sample (set torque + read both angles); 0 if unknown."""
         return 0

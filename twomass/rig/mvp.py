@@ -17,6 +17,11 @@ from .protocol import ProtocolError, frame_command, frame_reply, hex_to_int, par
 __all__ = ["MvpRig"]
 
 
+def _is_pseudo_terminal(port: str) -> bool:
+    """A pty (``/dev/pts/N``: the virtual rig), not a serial adapter."""
+    return str(port).startswith("/dev/pts/")
+
+
 class MvpRig(Rig):
     """A rig behind an MVP 2001 on a serial port.
 
@@ -33,6 +38,7 @@ class MvpRig(Rig):
         self.ser = None
         self.exchanges = 0
         self.retried = 0
+        self.lockstep = False  # set by virtual_clock() when a lockstep virtual rig answers
         self._open()
         self.setup_link()
 
@@ -111,13 +117,14 @@ class MvpRig(Rig):
             raw += chunk
         return parse_reply(raw, self.cfg.node, self.ck)
 
-    def _send(self, cmd: str, arg=None, expect: bool = False):
-        """One exchange with retries; returns the reply payload (or None)."""
+    def _send(self, cmd: str, arg=None, expect: bool = False, tries: int | None = None):
+        """One exchange with retries (``tries`` in all; default retries + 1); the reply payload or None."""
         import serial
 
         frame = frame_command(self.cfg.node, cmd, arg, self.ck)
         last = None
-        for attempt in range(self.cfg.retries + 1):
+        tries = self.cfg.retries + 1 if tries is None else tries
+        for attempt in range(tries):
             if attempt:
                 self.retried += 1
             try:
@@ -133,7 +140,7 @@ class MvpRig(Rig):
                     self.reconnect()
                 except RigError as exc2:
                     last = exc2
-        raise RigError(f"{cmd}: no valid exchange after {self.cfg.retries + 1} tries ({last})")
+        raise RigError(f"{cmd}: no valid exchange after {tries} tries ({last})")
 
     def _set(self, cmd: str, arg=None) -> None:
         payload = self._send(cmd, arg, expect=self.ack)
@@ -147,10 +154,30 @@ class MvpRig(Rig):
         return payload
 
     # -- Rig interface ------------------------------------------------------------
+    def virtual_clock(self, period: float) -> float | None:
+        """Ask a virtual rig for its clock (``VC``), declaring ``period`` (s).
+
+        Sent only when the configuration asks for lockstep or the port is a
+        pseudo-terminal (where a virtual rig lives); a real controller on a
+        serial adapter is never sent the (non-MVP) query unless lockstep is
+        asked for.  One try: no answer means no virtual clock (None).
+        """
+        if self.cfg.clock != "lockstep" and not _is_pseudo_terminal(self.port):
+            return None
+        try:
+            payload = self._send("VC", int(round(period * 1e6)), expect=True, tries=1)
+            us = hex_to_int(payload)
+        except (RigError, ValueError):
+            self._resync()
+            return None
+        self.lockstep = us > 0
+        return us * 1e-6
+
     def enable(self) -> None:
         self._set("AB")  # EN fails unless AB came first
         self._set("EN")
-        time.sleep(self.cfg.enable_wait / self.cfg.time_factor)
+        if not self.lockstep:  # a lockstep virtual rig is ready at once (no rig time passes)
+            time.sleep(self.cfg.enable_wait / self.cfg.time_factor)
         st = self.status()
         if not st.enabled:
             raise RigError(f"enable failed: status {st}")

@@ -2,11 +2,14 @@
 
 Before anything moves it checks the profile against the rig's torque limit and
 the link's capacity (bytes per sample x 10 bits / baud against the period) and
-refuses with the numbers.  Every run is homed, paused for the structure to
-settle, streamed, logged sample by sample to disk as it is recorded, and ends
-with zero torque and the motor disabled — on a normal end, an exception,
-Ctrl-C or SIGTERM.  Angle and velocity limits abort a run; so does an encoder
-that reads a constant while the other one moves.
+refuses with the numbers; it also settles the clock (:func:`resolve_clock`):
+a lockstep virtual rig is played as fast as the link answers, one period of
+rig time per set-point, anything else on the wall clock, where a sample later
+than ``max_late_periods`` ends the run.  Every run is homed, paused for the
+structure to settle, streamed, logged sample by sample to disk as it is
+recorded, and ends with zero torque and the motor disabled — on a normal end,
+an exception, Ctrl-C or SIGTERM.  Angle and velocity limits abort a run; so
+does an encoder that reads a constant while the other one moves.
 """
 
 from __future__ import annotations
@@ -24,7 +27,16 @@ from ..runs import RunSet, RunWriter, create_runset, load
 from .config import RigConfig
 from .interface import Rig, RigError
 
-__all__ = ["RunRefused", "check_profile", "check_link", "stream", "run_experiment"]
+__all__ = [
+    "RunRefused",
+    "HostOverrun",
+    "check_profile",
+    "check_link",
+    "resolve_clock",
+    "stream",
+    "play_run",
+    "run_experiment",
+]
 
 #: Fraction of the period the link may use.
 LINK_BUDGET = 0.8
@@ -108,23 +120,196 @@ def _sleep_until(t_wall: float) -> None:
         time.sleep(left if left > 2e-3 else left / 2 if left > 2e-4 else 0)
 
 
-def stream(rig: Rig, u, T: float, time_factor: float = 1.0):
+def resolve_clock(rig: Rig, T: float, config: RigConfig) -> str:
+    """How to pace this rig: ``"lockstep"`` or ``"wall"``; refuses a mismatch it can see.
+
+    Declares the period ``T`` (s) to a virtual rig (:meth:`Rig.virtual_clock`)
+    and compares what it reports with ``config.clock``.
+    """
+    reported = rig.virtual_clock(T)
+    wanted = config.clock
+    if wanted == "lockstep" and reported is None:
+        raise RunRefused(
+            "clock lockstep: this rig reports no lockstep clock (a real rig runs on the wall clock); "
+            "use clock = wall, or a virtual rig started with 'twomass rig-sim --clock lockstep'"
+        )
+    if wanted == "lockstep" and reported == 0:
+        raise RunRefused(
+            "clock lockstep, but the virtual rig runs on the wall clock (rig-sim --clock wall); "
+            "use clock = wall or restart rig-sim with --clock lockstep"
+        )
+    if wanted == "wall" and reported:
+        raise RunRefused(
+            "clock wall, but the virtual rig steps in lockstep (its time would not follow the wall); "
+            "use clock = lockstep or restart rig-sim with --clock wall"
+        )
+    if reported and abs(reported - T) > 1e-6 * T + 0.5e-6:
+        raise RunRefused(
+            f"the virtual rig steps {reported * 1e3:.4g} ms per set-point (rig-sim --period), "
+            f"the profile's period is {T * 1e3:.4g} ms: restart rig-sim without --period, or with --period {T:g}"
+        )
+    return "lockstep" if reported else "wall"
+
+
+class HostOverrun(RigError):
+    """A sample went out later than the configured bound (the host stalled)."""
+
+
+def stream(
+    rig: Rig,
+    u,
+    T: float,
+    time_factor: float = 1.0,
+    clock: str = "wall",
+    max_late: float | None = None,
+):
     """Play ``u`` (N·m) at period ``T`` (s, rig time) and read both angles each sample.
 
     Yields ``(t_cmd, t_read, theta1, theta2, u, lateness)`` per sample: the rig
     times (s, from the first sample) of the set-point and of the read, the angles
-    (rad) and how late the set-point went out (s).  Pacing keeps the schedule:
-    a late sample does not shift the ones after it.
+    (rad) and how late the set-point went out (s).
+
+    On the wall clock, pacing keeps the schedule (a late sample does not shift
+    the ones after it) and a sample later than ``max_late`` (s) raises
+    :class:`HostOverrun` before it is sent.  In lockstep the rig's time is the
+    schedule itself: samples go out as fast as the link answers, every time is
+    ``k * T`` and no sample is late.
     """
+    u = np.asarray(u, dtype=float)
+    if clock == "lockstep":
+        for k, uk in enumerate(u):
+            rig.set_torque(float(uk))
+            th1, th2 = rig.read_angles()
+            yield k * T, k * T, th1, th2, float(uk), 0.0
+        return
     F = time_factor
     t0 = time.monotonic()
-    for k, uk in enumerate(np.asarray(u, dtype=float)):
+    for k, uk in enumerate(u):
         target = t0 + k * T / F
         _sleep_until(target)
         t_cmd = time.monotonic()
+        late = (t_cmd - target) * F
+        if max_late is not None and late > max_late:
+            raise HostOverrun(
+                f"host overrun: sample {k} would go out {late * 1e3:.1f} ms late "
+                f"(bound {max_late * 1e3:.3g} ms = {max_late / T:g} periods) at t = {k * T:.3f} s"
+            )
         rig.set_torque(float(uk))
         th1, th2 = rig.read_angles()
-        yield (t_cmd - t0) * F, (time.monotonic() - t0) * F, th1, th2, float(uk), (t_cmd - target) * F
+        yield (t_cmd - t0) * F, (time.monotonic() - t0) * F, th1, th2, float(uk), late
+
+
+class _Limits:
+    """The software limits of one run: angle, velocity, a stuck encoder 2 (raise RigError)."""
+
+    def __init__(self, config: RigConfig, T: float, stuck_window: float):
+        self.cfg = config
+        self.window = max(2, int(round(stuck_window / T)))
+        self.stuck_window = stuck_window
+        self.stuck_counts = 50 * config.rad_per_count
+        self.prev = None
+        self.hist1: list[float] = []
+        self.hist2: list[float] = []
+
+    def check(self, t_cmd: float, t_read: float, th1: float, th2: float) -> None:
+        self._angle(t_cmd, th1, th2)
+        self._velocity(t_cmd, t_read, th1, th2)
+        self._stuck(th1, th2)
+
+    def _angle(self, t_cmd, th1, th2) -> None:
+        worst = max(abs(th1), abs(th2))
+        if worst > self.cfg.angle_limit:
+            raise RigError(
+                f"angle limit: |theta| = {worst:.3f} rad > {self.cfg.angle_limit} rad at t = {t_cmd:.3f} s"
+            )
+
+    def _velocity(self, t_cmd, t_read, th1, th2) -> None:
+        prev, self.prev = self.prev, (t_read, t_cmd, th1, th2)
+        if prev is None:
+            return
+        # a retry inside read_angles makes theta1's reading older than t_read:
+        # the span between commands bounds the time between the two readings
+        dt = max(t_read - prev[0], t_cmd - prev[1], 1e-9)
+        v = max(abs(th1 - prev[2]), abs(th2 - prev[3])) / dt
+        if v > self.cfg.velocity_limit:
+            raise RigError(
+                f"velocity limit: {v:.1f} rad/s > {self.cfg.velocity_limit} rad/s at t = {t_read:.3f} s"
+            )
+
+    def _stuck(self, th1, th2) -> None:
+        # inertia 1 may stick for good reason; inertia 2 hangs on the spring and
+        # cannot stay put while inertia 1 moves 50 counts
+        self.hist1.append(th1)
+        self.hist2.append(th2)
+        w = self.window
+        if len(self.hist1) > w:
+            moved = abs(self.hist1[-1] - self.hist1[-w])
+            if moved > self.stuck_counts and len(set(self.hist2[-w:])) == 1:
+                raise RigError(
+                    f"encoder 2 reads a constant for {self.stuck_window} s while encoder 1 "
+                    f"moved {moved:.3f} rad: stuck encoder?"
+                )
+
+
+def _timing_summary(lateness, times, T: float) -> dict:
+    late = np.asarray(lateness, dtype=float) if len(lateness) else np.zeros(1)
+    periods = np.diff(np.asarray(times, dtype=float)) if len(times) > 1 else np.zeros(1)
+    return {
+        "overruns": int(np.sum(late > T)),
+        "lateness_max": float(late.max()),
+        "lateness_mean": float(late.mean()),
+        "period_mean": float(periods.mean()),
+        "period_std": float(periods.std()),
+    }
+
+
+def _abort_reason(exc: BaseException, stop_problem: str | None) -> str:
+    reason = (
+        f"{type(exc).__name__}: {exc}" if not isinstance(exc, KeyboardInterrupt) else "interrupted (Ctrl-C)"
+    )
+    if stop_problem:
+        reason += f"; stopping the motor also failed ({stop_problem}); the controller watchdog must"
+    return reason
+
+
+def play_run(
+    rig: Rig,
+    u_all: np.ndarray,
+    T: float,
+    writer: RunWriter,
+    *,
+    config: RigConfig,
+    clock: str,
+    limits: _Limits,
+    on_sample=None,
+) -> None:
+    """Enable, stream ``u_all``, log each sample to ``writer``, stop; the run finished or aborted.
+
+    Every exit zeroes the torque and disables the motor; an exception marks the
+    run incomplete with its reason (and is raised again).
+    """
+    lateness, times = [], []
+    max_late = config.max_late_periods * T
+    try:
+        rig.enable()
+        samples = stream(rig, u_all, T, config.time_factor, clock=clock, max_late=max_late)
+        for k, (t_cmd, t_read, th1, th2, uk, late) in enumerate(samples):
+            writer.append([t_cmd, th1, th2, uk, t_read, late])
+            lateness.append(late)
+            times.append(t_cmd)
+            limits.check(t_cmd, t_read, th1, th2)
+            if on_sample is not None:
+                on_sample(k)
+        problem = _safe_stop(rig)
+        if problem:
+            raise RigError(f"could not stop cleanly: {problem}")
+        writer.finish(_timing_summary(lateness, times, T))
+    except BaseException as exc:
+        stop_problem = _safe_stop(rig)
+        writer.abort(
+            _abort_reason(exc, stop_problem), {"overruns": _timing_summary(lateness, times, T)["overruns"]}
+        )
+        raise
 
 
 def run_experiment(
@@ -155,11 +340,12 @@ def run_experiment(
     out : path-like
         Run set directory (created; refuses another profile's runs).
     config : RigConfig
-        Limits, conversions and ``time_factor`` (virtual rigs).
+        Limits, conversions, the clock mode and ``time_factor`` (virtual rigs).
     repeat : int
         Number of runs.
     pause : float
-        Rest before each run, s (after homing), for the structure to settle.
+        Rest before each run, s (after homing), for the structure to settle;
+        no wall time in lockstep, where no rig time passes without set-points.
     settle : float
         Logging after the profile ends (torque zero), s.
     progress : callable, optional
@@ -177,10 +363,10 @@ def run_experiment(
     if not (math.isfinite(T) and T > 0):
         raise RunRefused(f"T must be a positive period (s), got {T!r}")
     link = check_link(rig.bytes_per_sample(), config.baud, T)
-    F = config.time_factor
+    clock = resolve_clock(rig, T, config)
     out = Path(out)
-    n_settle = int(round(settle / T))
-    n_total = len(u) + n_settle
+    u_all = np.concatenate([u, np.zeros(int(round(settle / T)))])
+    n_total = len(u_all)
     create_runset(
         out,
         name=name,
@@ -191,6 +377,7 @@ def run_experiment(
         params=params or {},
         extra={
             "rig_config": config.as_dict(),
+            "clock": clock,
             "link": link,
             "runs_planned": repeat,
             "pause": pause,
@@ -198,82 +385,28 @@ def run_experiment(
             **(extra_meta or {}),
         },
     )
-    window = max(2, int(round(stuck_window / T)))
-    stuck_counts = 50 * config.rad_per_count
     with _sigterm_raises():
         for i in range(repeat):
             _safe_stop(rig)
             rig.home()
-            time.sleep(pause / F)
-            lateness, times = [], []
-            with RunWriter(out, i, COLUMNS, meta={"link": link}) as w:
-                try:
-                    rig.enable()
-                    prev = None
-                    hist1, hist2 = [], []
-                    u_all = np.concatenate([u, np.zeros(n_settle)])
-                    for k, (t_cmd, t_read, th1, th2, uk, late) in enumerate(stream(rig, u_all, T, F)):
-                        w.append([t_cmd, th1, th2, uk, t_read, late])
-                        lateness.append(late)
-                        times.append(t_cmd)
-                        if max(abs(th1), abs(th2)) > config.angle_limit:
-                            raise RigError(
-                                f"angle limit: |theta| = {max(abs(th1), abs(th2)):.3f} rad "
-                                f"> {config.angle_limit} rad at t = {t_cmd:.3f} s"
-                            )
-                        if prev is not None:
-                            # a retry inside read_angles makes theta1's reading older than t_read:
-                            # the span between commands bounds the time between the two readings
-                            dt = max(t_read - prev[0], t_cmd - prev[1], 1e-9)
-                            v = max(abs(th1 - prev[2]), abs(th2 - prev[3])) / dt
-                            if v > config.velocity_limit:
-                                raise RigError(
-                                    f"velocity limit: {v:.1f} rad/s > {config.velocity_limit} rad/s at t = {t_read:.3f} s"
-                                )
-                        prev = (t_read, t_cmd, th1, th2)
-                        hist1.append(th1)
-                        hist2.append(th2)
-                        # inertia 1 may stick for good reason; inertia 2 hangs on the spring and
-                        # cannot stay put while inertia 1 moves 50 counts
-                        if (
-                            k >= window
-                            and abs(hist1[-1] - hist1[-window]) > stuck_counts
-                            and len(set(hist2[-window:])) == 1
-                        ):
-                            raise RigError(
-                                f"encoder 2 reads a constant for {stuck_window} s while encoder 1 "
-                                f"moved {abs(hist1[-1] - hist1[-window]):.3f} rad: stuck encoder?"
-                            )
-                        if progress and k % 50 == 0:
-                            progress(i, k, n_total)
-                    problem = _safe_stop(rig)
-                    if problem:
-                        raise RigError(f"could not stop cleanly: {problem}")
-                    late = np.asarray(lateness)
-                    periods = np.diff(np.asarray(times))
-                    w.finish(
-                        {
-                            "overruns": int(np.sum(late > T)),
-                            "lateness_max": float(late.max()),
-                            "lateness_mean": float(late.mean()),
-                            "period_mean": float(periods.mean()),
-                            "period_std": float(periods.std()),
-                        }
-                    )
-                except BaseException as exc:
-                    stop_problem = _safe_stop(rig)
-                    late = np.asarray(lateness) if lateness else np.zeros(1)
-                    reason = (
-                        f"{type(exc).__name__}: {exc}"
-                        if not isinstance(exc, KeyboardInterrupt)
-                        else "interrupted (Ctrl-C)"
-                    )
-                    if stop_problem:
-                        reason += (
-                            f"; stopping the motor also failed ({stop_problem}); the controller watchdog must"
-                        )
-                    w.abort(reason, {"overruns": int(np.sum(late > T))})
-                    raise
+            if clock == "wall":
+                time.sleep(pause / config.time_factor)
+
+            def on_sample(k, i=i):
+                if progress and k % 50 == 0:
+                    progress(i, k, n_total)
+
+            with RunWriter(out, i, COLUMNS, meta={"link": link, "clock": clock}) as w:
+                play_run(
+                    rig,
+                    u_all,
+                    T,
+                    w,
+                    config=config,
+                    clock=clock,
+                    limits=_Limits(config, T, stuck_window),
+                    on_sample=on_sample,
+                )
             if progress:
                 progress(i, n_total, n_total)
     return load(out)

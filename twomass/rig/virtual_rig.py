@@ -1,13 +1,21 @@
 """A virtual rig that speaks the MVP 2001 protocol on a pseudo-terminal.
 
-The physics is the exact stick–slip simulation (:mod:`twomass.simulate`) with
-per-run friction scatter (drawn anew at every ``HO``, seeded) and encoder
-quantisation, advanced in real time — or ``time_factor`` times faster.  Link
-behaviour: replies are delayed by their byte time at the configured baud
-rate (scaled by the same factor), ``EN`` only works after ``AB``, a watchdog
-zeroes the torque when set-points stop, and faults can be injected: dropped
-bytes, bad checksums, late replies, a disconnect after N frames, a stuck
-encoder.  The driver under test opens ``port`` like any serial device.
+The physics is the exact stick–slip plant (:class:`twomass.stepper.Stepper`,
+checked against :func:`twomass.simulate.simulate`) with per-run friction
+scatter (drawn anew at every ``HO``, seeded) and encoder quantisation.  Its
+clock is one of two:
+
+* ``lockstep`` (default): rig time advances by exactly one period at each
+  torque set-point, so the same seed and profile give the same readings —
+  byte for byte — on any machine under any load;
+* ``wall``: rig time is the wall clock (times ``time_factor``), replies are
+  delayed by their byte time at the baud rate, and a watchdog zeroes the
+  torque a few periods after the last set-point — a rehearsal of a real
+  rig's timing.
+
+``EN`` only works after ``AB``, and faults can be injected: dropped bytes,
+bad checksums, late replies, a disconnect after N frames, a stuck encoder.
+The driver under test opens ``port`` like any serial device.
 """
 
 from __future__ import annotations
@@ -24,12 +32,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..model import Parameters
-from ..simulate import Friction, _flows, simulate
+from ..simulate import Friction
+from ..stepper import Stepper
 from ..virtual import Variation, draw_friction
 from .config import RigConfig
 from .protocol import ProtocolError, frame_reply, int_to_hex32, parse_command
 
-__all__ = ["Faults", "VirtualRig"]
+__all__ = ["Faults", "VirtualRig", "CLOCKS", "DEFAULT_PERIOD"]
 
 TICK = 1e-5  # physics advances in whole ticks of rig time, s (keeps the expm cache small)
 
@@ -75,6 +84,13 @@ class Faults:
         return cls(**kw)
 
 
+#: Clock modes of the virtual rig.
+CLOCKS = ("lockstep", "wall")
+
+#: Period a lockstep rig steps per set-point until the runner declares its own, s.
+DEFAULT_PERIOD = 5e-3
+
+
 class VirtualRig:
     """Serve the MVP protocol on a pty until :meth:`stop`.
 
@@ -83,20 +99,42 @@ class VirtualRig:
     params : Parameters
         True plant.
     config : RigConfig
-        Link settings (baud, node) and conversions; ``time_factor`` speeds the clock.
+        Link settings (baud, node) and conversions; ``time_factor`` speeds the
+        wall clock (``clock="wall"`` only).
     variation : Variation, optional
         Run-to-run friction scatter (default :class:`~twomass.virtual.Variation`).
     seed : int
         Seed of the friction draws.
     faults : Faults, optional
-    watchdog : float
-        Torque drops to zero when no set-point came for this long, s (rig time).
+    watchdog : float, optional
+        Wall clock: the torque drops to zero when no set-point came for this
+        long, s of rig time (default three periods, as a drive's watchdog would).
     saturation : float, optional
         Amplifier limit, N·m.
     rest_on_home : bool
         ``HO`` also brings the structure to rest with the spring relaxed, as an
         operator or a homing routine would (Table I has no damping: left alone,
         inertia 2 would swing on for ever between runs).
+    clock : {"lockstep", "wall"}
+        ``"lockstep"``: rig time advances by exactly one period at each torque
+        set-point (the held torque of the previous one acts for that period),
+        and stands still otherwise, so the physics sees the profile as designed
+        whatever the host's timing; replies go out at once.  ``"wall"``: rig
+        time is the wall clock times ``time_factor``, replies take their byte
+        time at the baud rate — a rehearsal of a real rig's timing.
+    period : float, optional
+        Lockstep only: the period stepped per set-point, s.  None: 5 ms until
+        the runner declares its own (``VC``); given: fixed, and a different
+        declaration is answered with it (the runner then refuses the run).
+
+    Notes
+    -----
+    Besides the MVP commands the virtual rig answers one query of its own,
+    ``VC [period_us]`` ("virtual clock"): it adopts the declared period (in
+    lockstep, unless fixed) and replies the period it steps per set-point in
+    microseconds, or 0 on the wall clock.  Real controllers do not know ``VC``;
+    the driver sends it only to pseudo-terminals or when asked for lockstep.
+    In lockstep there is no watchdog: with no set-point, no time passes.
     """
 
     def __init__(
@@ -106,15 +144,24 @@ class VirtualRig:
         variation: Variation | None = None,
         seed: int = 0,
         faults: Faults | None = None,
-        watchdog: float = 0.05,
+        watchdog: float | None = None,
         saturation: float | None = None,
         rest_on_home: bool = True,
+        clock: str = "lockstep",
+        period: float | None = None,
     ):
+        if clock not in CLOCKS:
+            raise ValueError(f"clock must be one of {', '.join(CLOCKS)}, got {clock!r}")
+        if period is not None and not (math.isfinite(period) and 1e-5 <= period <= 1.0):
+            raise ValueError(f"period must be 1e-5 .. 1 s, got {period!r}")
         self.params = params
         self.cfg = config or RigConfig()
         self.variation = variation or Variation()
         self.faults = faults or Faults()
-        self.watchdog = watchdog
+        self.clock = clock
+        self.fixed_period = period is not None
+        self.period = DEFAULT_PERIOD if period is None else float(period)
+        self.watchdog = 3 * self.period if watchdog is None else watchdog
         self.saturation = saturation
         self.rest_on_home = rest_on_home
         self.rng = np.random.default_rng(seed)
@@ -133,23 +180,35 @@ class VirtualRig:
         self.enable_count = 0
         self.watchdog_trips = 0
         self.log: list[str] = []
+        self.service_times: list[float] = []  # wall s from a frame's arrival to its reply being ready
         # physics state
+        self.stepper = Stepper(params)
         self.t0 = time.monotonic()
         self.t_phys = 0.0
         self.x = np.zeros(4)
         self.u = 0.0
         self.last_setpoint = 0.0
+        self.pending = False  # lockstep: a set-point is being held (the next one ends its period)
         self.home_offset = np.zeros(2)
         self.friction = Friction.of(params)
         self.stuck_value = None
         self.connected = True
 
+    @property
+    def lockstep(self) -> bool:
+        return self.clock == "lockstep"
+
     # -- clock and physics ------------------------------------------------------
     def now(self) -> float:
         """Rig time, s."""
+        if self.lockstep:
+            return self.t_phys
         return (time.monotonic() - self.t0) * self.cfg.time_factor
 
     def _advance(self) -> None:
+        """Wall clock: bring the physics up to now (the watchdog acting on the way)."""
+        if self.lockstep:
+            return
         now = self.now()
         if self.enabled and now - self.last_setpoint > self.watchdog and self.u != 0.0:
             self._advance_to(self.last_setpoint + self.watchdog)
@@ -161,37 +220,15 @@ class VirtualRig:
         steps = math.floor((t - self.t_phys) / TICK)
         if steps <= 0:
             return
-        dt = steps * TICK
+        self._step(steps * TICK)
+
+    def _step(self, dt: float) -> None:
+        """Advance the physics by ``dt`` s under the held torque (exact stick–slip step)."""
         u = self.u
         if self.saturation is not None:
             u = max(-self.saturation, min(self.saturation, u))
-        x = self._quick(u, dt)
-        if x is None:  # something may happen inside dt: the full event-resolving simulation
-            x = simulate(self.params, [u], dt, x0=self.x, friction=self.friction).x[-1]
-        self.x = np.array(x, dtype=float)
+        self.x = self.stepper.advance(self.x, u, dt, self.friction)
         self.t_phys += dt
-
-    def _quick(self, u: float, dt: float):
-        """One exact step when clearly nothing happens inside it (else None)."""
-        p, x = self.params, self.x
-        fc, fs = self.friction.at(x[0])
-        flows = _flows(p)
-        if x[2] == 0.0:
-            E = flows.stuck(dt)
-            y = E @ x
-            for z in (x, y, 0.5 * (x + y)):
-                if abs(u - p.k * (z[0] - z[1]) + p.c * z[3]) >= 0.98 * fs:
-                    return None
-            return y
-        s = 1.0 if x[2] > 0 else -1.0
-        Phi, gam = flows.slide(dt)
-        w = u - s * fc
-        y = Phi @ x + gam * w
-        a0 = (w - p.k * (x[0] - x[1]) - p.c * (x[2] - x[3]) - p.b1 * x[2]) / p.J1
-        a1 = (w - p.k * (y[0] - y[1]) - p.c * (y[2] - y[3]) - p.b1 * y[2]) / p.J1
-        # far from zero velocity over the whole step (a generous bound on the dip)
-        margin = min(s * x[2], s * y[2]) - dt * max(abs(a0), abs(a1))
-        return y if margin > 0 else None
 
     def counts(self) -> tuple[int, int]:
         th = self.x[:2] - self.home_offset
@@ -210,70 +247,119 @@ class VirtualRig:
         self.log.append(cmd)
         with self._lock:
             self._advance()
-            if cmd in ("POS", self.cfg.encoder1_command):
-                return self._value(int_to_hex32(self.counts()[0]))
-            if cmd == self.cfg.encoder2_command:
-                c2 = self.counts()[1]
-                if self.faults.stuck_encoder is not None and self.frames >= self.faults.stuck_encoder:
-                    if self.stuck_value is None:
-                        self.stuck_value = c2
-                    c2 = self.stuck_value
-                return self._value(int_to_hex32(c2))
-            if cmd == "ST":
-                word = 0
-                if abs(self.x[2]) > 0:
-                    word |= 1 << 0
-                if not self.enabled:
-                    word |= 1 << 8
-                if self.watchdog_trips:
-                    word |= 1 << 11
-                return self._value(f"{word:04X}")
-            if cmd == "FV":
-                return self._value("0001")
-            if cmd == self.cfg.torque_command:
-                if self.enabled and arg is not None:
-                    try:
-                        self.u = self.cfg.units_to_torque(int(arg))
-                    except ValueError:
-                        return None
-                    self.last_setpoint = self.now()
-                return self._ok()
-            if cmd == "AB":
-                self.aborted = True
-                self.u = 0.0
-                return self._ok()
-            if cmd == "EN":
-                if self.aborted:
-                    self.enabled = True
-                    self.enable_count += 1
-                    self.last_setpoint = self.now()
-                    self.watchdog_trips = 0
-                return self._ok()
-            if cmd == "DI":
-                self.enabled = False
-                self.aborted = False
-                self.u = 0.0
-                return self._ok()
-            if cmd == self.cfg.home_command:
-                if self.rest_on_home:  # the homing routine leaves the structure at rest
-                    self.x = np.array([self.x[0], self.x[0], 0.0, 0.0])
-                self.home_offset = self.x[:2].copy()
-                self.friction = draw_friction(self.params, self.variation, self.rng)
-                return self._ok()
-            if cmd == "RN":
-                self.enabled = self.aborted = self.ck = self.ack = False
-                self.u = 0.0
+            action = self._commands().get(cmd)
+            return action(arg) if action is not None else None
+
+    def _commands(self) -> dict:
+        c = self.cfg
+        table = {
+            "ST": self._status,
+            "FV": lambda arg: self._value("0001"),
+            "AB": self._abort,
+            "EN": self._enable,
+            "DI": self._disable,
+            "RN": self._reset,
+            "OK": self._ok_mode,
+            "CK": self._ck_mode,
+            "SD": lambda arg: self._ok(),
+            "VC": self._virtual_clock,
+            "POS": self._encoder1,
+            c.encoder1_command: self._encoder1,
+            c.encoder2_command: self._encoder2,
+            c.torque_command: self._torque,
+            c.home_command: self._home,
+        }
+        return table
+
+    def _encoder1(self, arg) -> bytes:
+        return self._value(int_to_hex32(self.counts()[0]))
+
+    def _encoder2(self, arg) -> bytes:
+        c2 = self.counts()[1]
+        if self.faults.stuck_encoder is not None and self.frames >= self.faults.stuck_encoder:
+            if self.stuck_value is None:
+                self.stuck_value = c2
+            c2 = self.stuck_value
+        return self._value(int_to_hex32(c2))
+
+    def _status(self, arg) -> bytes:
+        word = 0
+        if abs(self.x[2]) > 0:
+            word |= 1 << 0
+        if not self.enabled:
+            word |= 1 << 8
+        if self.watchdog_trips:
+            word |= 1 << 11
+        return self._value(f"{word:04X}")
+
+    def _torque(self, arg) -> bytes | None:
+        if self.lockstep and self.pending:
+            self._step(self.period)  # the previous set-point has been held for one period
+        if self.enabled and arg is not None:
+            try:
+                self.u = self.cfg.units_to_torque(int(arg))
+            except ValueError:
                 return None
-            if cmd == "OK":  # answered in the new mode: "OK 1" itself says Ok
-                self.ack = arg == "1"
-                return self._ok()
-            if cmd == "CK":  # answered in the framing in force when it arrived
-                reply = self._ok()
-                self.ck = arg == "1"
-                return reply
-            if cmd == "SD":
-                return self._ok()
+            self.last_setpoint = self.now()
+            self.pending = True
+        return self._ok()
+
+    def _abort(self, arg) -> bytes | None:
+        self.aborted = True
+        self.u = 0.0
+        self.pending = False
+        return self._ok()
+
+    def _enable(self, arg) -> bytes | None:
+        if self.aborted:
+            self.enabled = True
+            self.enable_count += 1
+            self.last_setpoint = self.now()
+            self.watchdog_trips = 0
+        return self._ok()
+
+    def _disable(self, arg) -> bytes | None:
+        self.enabled = False
+        self.aborted = False
+        self.u = 0.0
+        self.pending = False
+        return self._ok()
+
+    def _home(self, arg) -> bytes | None:
+        if self.rest_on_home:  # the homing routine leaves the structure at rest
+            self.x = np.array([self.x[0], self.x[0], 0.0, 0.0])
+        self.home_offset = self.x[:2].copy()
+        self.friction = draw_friction(self.params, self.variation, self.rng)
+        self.pending = False
+        return self._ok()
+
+    def _reset(self, arg) -> None:
+        self.enabled = self.aborted = self.ck = self.ack = self.pending = False
+        self.u = 0.0
         return None
+
+    def _ok_mode(self, arg) -> bytes | None:  # answered in the new mode: "OK 1" itself says Ok
+        self.ack = arg == "1"
+        return self._ok()
+
+    def _ck_mode(self, arg) -> bytes | None:  # answered in the framing in force when it arrived
+        reply = self._ok()
+        self.ck = arg == "1"
+        return reply
+
+    def _virtual_clock(self, arg) -> bytes:
+        """``VC [period_us]``: adopt a declared period (lockstep, unless fixed); reply the period in µs."""
+        if not self.lockstep:
+            return self._value(int_to_hex32(0))
+        if arg is not None and not self.fixed_period:
+            try:
+                us = int(arg)
+            except ValueError:
+                return self._value(int_to_hex32(0))
+            if 10 <= us <= 1_000_000:
+                self.period = us * 1e-6
+        self.pending = False
+        return self._value(int_to_hex32(int(round(self.period * 1e6))))
 
     def _value(self, payload: str) -> bytes:
         return frame_reply(self.cfg.node, payload, self.ck)
@@ -316,11 +402,18 @@ class VirtualRig:
                 if self.faults.disconnect_after is not None and self.frames > self.faults.disconnect_after:
                     self._disconnect()
                     return
+                t_in = time.perf_counter()
                 reply = self.handle(raw + b"\r")
+                self.service_times.append(time.perf_counter() - t_in)
+                if len(self.service_times) > 100_000:
+                    del self.service_times[:50_000]
                 if reply:
                     reply, late = self._damage(reply)
-                    byte_time = len(reply) * 10 / (self.cfg.baud * self.cfg.time_factor)
-                    time.sleep(byte_time + late / self.cfg.time_factor)
+                    delay = late if self.lockstep else late / self.cfg.time_factor
+                    if not self.lockstep:  # the reply's bytes take their time on the line
+                        delay += len(reply) * 10 / (self.cfg.baud * self.cfg.time_factor)
+                    if delay > 0:
+                        time.sleep(delay)
                     try:
                         os.write(self.master, reply)
                     except OSError:

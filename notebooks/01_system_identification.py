@@ -1,0 +1,101 @@
+# ---
+# jupyter:
+#   jupytext:
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#       format_version: '1.3'
+#   kernelspec:
+#     display_name: Python 3
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # 01 — System identification
+#
+# The paper's Table I came from system identification of the rig. Here the same experiments run through the rig interface — a torque ramp to break-away (fs), constant-torque steps and coasting (J1 + J2, fc, and the two spring frequencies), then a least-squares fit of all five parameters to every recorded trajectory. On the virtual rig the answer is known (Table I), so the notebook checks it.
+
+# %% tags=["parameters"]
+# Parameters (papermill style: the test suite and the main job override them)
+PORT = None          # serial port of a real rig; None: the virtual rig on a pseudo-terminal
+RUNS = 25            # runs per design
+STEP = 5e-3          # hardware period, s
+SEED = 1             # seed of the virtual rig
+QUICK = False        # small and fast, for CI
+DATA = "../data"     # where run sets and identified parameters go
+FIGURES = None       # directory for the figures (None: not saved)
+
+# %%
+import matplotlib
+import matplotlib.pyplot
+import numpy as np
+
+from twomass import DesignProblem, min_time, preset
+from twomass.notebook import Workspace
+
+ws = Workspace(DATA, FIGURES)
+DATA, save = ws.data, ws.save
+table1 = preset("table1")
+print(ws.describe(), f"\nplant: {table1}", sep="")
+
+# %% [markdown]
+# On the virtual rig identification runs in lockstep — each set-point one period of rig time, whatever the host is doing — and with the same friction every run: with run-to-run scatter there is no single true friction to recover.
+
+# %%
+from twomass.rig import open_rig
+from twomass.virtual import Variation
+
+# PORT None: a virtual rig in lockstep on a pseudo-terminal (the same data on any machine, under
+# any load); a port: the real rig, with data/rig.toml if present. The code below is the same.
+session = open_rig(PORT, table1, seed=SEED, variation=Variation.none(), config_file=DATA / "rig.toml")
+rig, cfg, virtual = session.rig, session.config, session.virtual
+print(session.describe())
+
+# %% [markdown]
+# ## The experiments
+# Each starts from rest after homing; the motor is at zero torque and disabled at the end of each, whatever happens.
+
+# %%
+from twomass.identify import fit, initial_estimates, ramp_breakaway, torque_steps
+
+fs0, ramp = ramp_breakaway(rig, cfg, T=STEP)
+steps = torque_steps(rig, cfg, T=STEP)
+print(f"break-away seen at {fs0 * 1e3:.3f} mN·m")
+fig, axes = matplotlib.pyplot.subplots(1, 3, figsize=(12, 3), constrained_layout=True)
+for ax, r in zip(axes, [ramp, *steps], strict=True):
+    ax.plot(r.t_read, r.theta1, label="theta1")
+    ax.plot(r.t_read, r.theta2, label="theta2")
+    ax.set_title(r.name)
+    ax.set_xlabel("time (s)")
+    ax.grid(alpha=0.3)
+axes[0].set_ylabel("angle (rad)")
+axes[0].legend()
+save(fig, "01_experiments")
+
+# %% [markdown]
+# ## Linear regression for a start, least squares for the answer
+
+# %%
+init = initial_estimates(fs0, steps)
+res = fit([ramp, *steps], init, cfg.counts_per_rev)
+print("initial estimates (regression on the equations of motion):")
+print({k: f"{v:.3g}" for k, v in init.items()})
+print(res.table())
+print(f"rms residual {res.rms_counts:.2f} encoder counts; reading lags {res.lags[0]*1e3:.2f} and {res.lags[1]*1e3:.2f} ms")
+res.to_toml(DATA / "identified.toml")
+
+# %% [markdown]
+# The confidence intervals come from the Jacobian and the residual noise; they do not cover model error (timing of the serial link, quantisation), so the true error can be larger than the interval — compare with Table I below.
+
+# %%
+rel = {k: getattr(res.params, k) / getattr(table1, k) - 1 for k in ("J1", "J2", "k", "fc", "fs")}
+print("relative error against Table I:", {k: f"{100 * v:+.2f} %" for k, v in rel.items()})
+
+# %%
+# checks
+if virtual is not None:
+    assert all(abs(rel[k]) < 0.01 for k in ("J1", "J2", "k")), rel
+    assert all(abs(rel[k]) < 0.05 for k in ("fc", "fs")), rel
+session.close()
+print("checks passed")

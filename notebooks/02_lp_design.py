@@ -1,0 +1,121 @@
+# ---
+# jupyter:
+#   jupytext:
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#       format_version: '1.3'
+#   kernelspec:
+#     display_name: Python 3
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # 02 — LP design (paper §II-A)
+#
+# The discretised dynamics as linear constraints — rest at the target at the final sample, positive velocity of inertia 1 at every sample, torque between 0 and Umax — and the shortest feasible maneuver found by searching the horizon.
+
+# %% tags=["parameters"]
+# Parameters (papermill style: the test suite and the main job override them)
+PORT = None          # serial port of a real rig; None: the virtual rig on a pseudo-terminal
+RUNS = 25            # runs per design
+STEP = 5e-3          # hardware period, s
+SEED = 1             # seed of the virtual rig
+QUICK = False        # small and fast, for CI
+DATA = "../data"     # where run sets and identified parameters go
+FIGURES = None       # directory for the figures (None: not saved)
+
+# %%
+import matplotlib
+import matplotlib.pyplot
+import numpy as np
+
+from twomass import DesignProblem, min_time, preset
+from twomass.notebook import Workspace
+
+ws = Workspace(DATA, FIGURES)
+DATA, save = ws.data, ws.save
+table1 = preset("table1")
+print(ws.describe(), f"\nplant: {table1}", sep="")
+
+# %% [markdown]
+# ## The condensed ("ARMA") matrices of eqs. 3–7
+# The paper writes the terminal state and the velocity at every sample as functions of the inputs alone. The velocity rows are dense (O(N²)); the package solves the equivalent banded LP instead and keeps this form as a check.
+
+# %%
+from twomass.model import condensed, natural_frequencies, rigid_body_time, zoh, state_space
+Ad, Bd = zoh(*state_space(table1), 1e-3)
+c = condensed(Ad, Bd, 8)
+np.set_printoptions(precision=4, suppress=False, linewidth=120)
+print("Ad =\n", Ad, "\nBd =", Bd.ravel())
+print("Gamma (x(N+1) per unit of u(j) - fc), N = 8:\n", c.Gamma)
+print("velocity rows V (eq. 7), first 5x5:\n", c.V[:5, :5])
+print(f"natural frequency {natural_frequencies(table1)[1]:.2f} rad/s; rigid-body bound {rigid_body_time(table1, 1.0, 3.8e-3):.4f} s")
+
+# %% [markdown]
+# ## Minimum time at the LP step of the paper (1 ms) and at the hardware period
+
+# %%
+problem = DesignProblem(table1, theta_f=1.0, umax=3.8e-3)
+d1 = min_time(problem, T=1e-3)
+dh = min_time(problem, T=STEP)
+for d in (d1, dh):
+    print(d, f"certified by {d.certificate}; worst re-check violation {d.max_violation:.1e}")
+
+# %% [markdown]
+# ### The search history
+# Each trial is one LP; the reach LP gives the largest rest-to-rest distance a horizon allows, from which the next horizon is predicted.
+
+# %%
+fig, ax = matplotlib.pyplot.subplots(figsize=(6, 3), constrained_layout=True)
+for i, h in enumerate(d1.history):
+    ax.plot(i + 1, h.tf, "o", color="tab:green" if h.feasible else "tab:red")
+    ax.annotate(h.kind, (i + 1, h.tf), textcoords="offset points", xytext=(5, 3), fontsize=8)
+ax.axhline(d1.lower_bound_tf, ls="--", color="0.5", label="rigid-body bound")
+ax.set_xlabel("LP solve")
+ax.set_ylabel("tf tried (s)")
+ax.legend()
+ax.grid(alpha=0.3)
+save(fig, "02_history")
+for h in d1.history:
+    print(f"{h.kind:>6} N = {h.N:4d}  feasible = {h.feasible!s:5}  reach = {h.reach}  {h.seconds*1e3:.0f} ms ({h.engine})")
+
+# %% [markdown]
+# ## The pulse profile and the predicted response
+
+# %%
+save(d1.plot()[0].figure, "02_nominal_1ms")
+save(dh.plot()[0].figure, "02_nominal_hw")
+
+# %% [markdown]
+# **Where we differ from the paper.** The paper quotes tf = 0.572 s for the non-robust design. For Table I as we read it the rigid-body bound alone is 0.666 s, and our minimum time is 0.721 s at 1 ms; 0.572 s cannot come from these parameters (the printed table is partly garbled). We report what we compute and do not tune the parameters.
+
+# %% [markdown]
+# ## The exact simulation agrees with the LP's prediction
+
+# %%
+from twomass.simulate import simulate
+from twomass.lp import simulate_discrete
+tr = simulate(table1, d1.u, d1.T, t_end=d1.tf + 0.5)
+x_lp = simulate_discrete(problem, d1.T, d1.u)
+gap = np.abs(tr.at(np.arange(d1.N + 1) * d1.T) - x_lp).max()
+print(f"largest difference between exact stick-slip simulation and LP samples: {gap:.2e}")
+print("events:", [(round(e.t, 4), e.kind) for e in tr.events])
+
+# %% [markdown]
+# ## Try it: the design explorer
+# Drag a slider: the design is recomputed and redrawn (T = 5 ms by default, a fraction of a second per update).
+
+# %%
+from twomass.widgets import DesignExplorer
+explorer = DesignExplorer(table1, T=STEP)
+explorer
+
+# %%
+# checks
+assert d1.feasible and d1.max_violation < 1e-5 and d1.tf >= d1.lower_bound_tf
+assert abs(d1.tf - 0.721) < 1e-9, d1.tf
+assert gap < 1e-9
+assert explorer.design.feasible
+print("checks passed")

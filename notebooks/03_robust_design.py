@@ -1,0 +1,84 @@
+# ---
+# jupyter:
+#   jupytext:
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#       format_version: '1.3'
+#   kernelspec:
+#     display_name: Python 3
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # 03 — Robust design (paper §II-B)
+#
+# Sensitivity states `xs = dx/dk` obey the derivative of the equations of motion with respect to the stiffness. Augmented to the plant and forced to zero at the final sample, they make the residual vibration insensitive, to first order, to an error in k.
+
+# %% tags=["parameters"]
+# Parameters (papermill style: the test suite and the main job override them)
+PORT = None          # serial port of a real rig; None: the virtual rig on a pseudo-terminal
+RUNS = 25            # runs per design
+STEP = 5e-3          # hardware period, s
+SEED = 1             # seed of the virtual rig
+QUICK = False        # small and fast, for CI
+DATA = "../data"     # where run sets and identified parameters go
+FIGURES = None       # directory for the figures (None: not saved)
+
+# %%
+import matplotlib
+import matplotlib.pyplot
+import numpy as np
+
+from twomass import DesignProblem, min_time, preset
+from twomass.notebook import Workspace
+
+ws = Workspace(DATA, FIGURES)
+DATA, save = ws.data, ws.save
+table1 = preset("table1")
+print(ws.describe(), f"\nplant: {table1}", sep="")
+
+# %% [markdown]
+# ## The sensitivity states
+# `xs' = A xs + (dA/dk) x`: the same dynamics, driven by the plant's own spring deflection. Two of the four combinations never move — `J1 θ1s + J2 θ2s = 0` (paper eq. 14) and its derivative — so zero vibration sensitivity, `d(θ1−θ2)/dk = d(ω1−ω2)/dk = 0`, is the paper's whole condition.
+
+# %%
+from twomass.model import sensitivity_system
+A8, B8 = sensitivity_system(table1, "k")
+print("augmented A (8x8):\n", np.array2string(A8, precision=3))
+robust_problem = DesignProblem(table1, robust=("k",))
+r1 = min_time(robust_problem, T=1e-3)
+rh = min_time(robust_problem, T=STEP)
+nominal_h = min_time(DesignProblem(table1), T=STEP)
+for d in (r1, rh):
+    print(d)
+x_end = r1.x[-1]
+print("sensitivity states at the end (k-scaled):", np.round(x_end[4:] * table1.k, 8))
+
+# %%
+save(r1.plot()[0].figure, "03_robust_1ms")
+
+# %% [markdown]
+# ## The robustness curve
+# Residual vibration (peak-to-peak spring torque after the designed end) when the true stiffness differs from the design's, by exact stick–slip simulation.
+
+# %%
+from twomass.robustness import robustness_curve
+errors = np.linspace(-0.3, 0.3, 7 if QUICK else 25)
+curve = robustness_curve(table1, {"nominal": (nominal_h.u, nominal_h.T), "robust": (rh.u, rh.T)}, errors=errors)
+save(curve.plot()[0].figure, "03_robustness_curve")
+for e, a, b in zip(errors, curve.vibration["nominal"], curve.vibration["robust"], strict=True):
+    print(f"k error {100*e:+5.0f} %: nominal {a*1e3:.4f}, robust {b*1e3:.4f} mN·m")
+
+# %% [markdown]
+# Friction is a bias no input can cancel: a friction error shows up as steady-state error, not as something the LP can desensitise (notebook 05 shows it on 25 runs).
+
+# %%
+# checks
+i10 = [int(np.argmin(abs(errors - e))) for e in (-0.1, 0.1)]
+for i in i10:
+    assert curve.vibration["robust"][i] < curve.vibration["nominal"][i], (errors[i], curve.vibration)
+assert np.allclose(x_end[4:] * table1.k, 0, atol=1e-5)
+assert rh.pulses > nominal_h.pulses and rh.tf > nominal_h.tf
+print("checks passed")

@@ -1,0 +1,79 @@
+# ---
+# jupyter:
+#   jupytext:
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#       format_version: '1.3'
+#   kernelspec:
+#     display_name: Python 3
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # 04 — Hardware runs
+#
+# Both designs, designed at the hardware period, played RUNS times each through the serial driver and the experiment runner — on the virtual rig (a pseudo-terminal serving the MVP 2001 protocol, stick–slip physics, per-run friction scatter) unless PORT names a real one. The paper kept every 5th sample of its 1 ms designs for its 5 ms loop; notebook 02's package tests show that designing at 5 ms directly leaves far less error, so that is what we play.
+
+# %% tags=["parameters"]
+# Parameters (papermill style: the test suite and the main job override them)
+PORT = None          # serial port of a real rig; None: the virtual rig on a pseudo-terminal
+RUNS = 25            # runs per design
+STEP = 5e-3          # hardware period, s
+SEED = 1             # seed of the virtual rig
+QUICK = False        # small and fast, for CI
+DATA = "../data"     # where run sets and identified parameters go
+FIGURES = None       # directory for the figures (None: not saved)
+
+# %%
+import matplotlib
+import matplotlib.pyplot
+import numpy as np
+
+from twomass import DesignProblem, min_time, preset
+from twomass.notebook import Workspace
+
+ws = Workspace(DATA, FIGURES)
+DATA, save = ws.data, ws.save
+table1 = preset("table1")
+print(ws.describe(), f"\nplant: {table1}", sep="")
+
+# %%
+from twomass.rig import open_rig
+from twomass.virtual import Variation
+
+# PORT None: a virtual rig in lockstep on a pseudo-terminal (the same data on any machine, under
+# any load); a port: the real rig, with data/rig.toml if present. The code below is the same.
+session = open_rig(PORT, table1, seed=SEED, config_file=DATA / "rig.toml")
+rig, cfg, virtual = session.rig, session.config, session.virtual
+print(session.describe())
+
+# %%
+from twomass.rig.runner import run_experiment
+designs = {"nominal": min_time(DesignProblem(table1), T=STEP),
+           "robust": min_time(DesignProblem(table1, robust=("k",)), T=STEP)}
+runsets = {}
+for name, d in designs.items():
+    print(f"{name}: {d}")
+    runsets[name] = run_experiment(rig, d.u, d.T, DATA / "runs" / name, config=cfg, repeat=3 if QUICK else RUNS,
+                                   pause=0.5, settle=1.0, params=table1.as_dict(), name=name,
+                                   extra_meta={"theta_f": 1.0, "design_tf": d.tf})
+for rs in runsets.values():
+    late = [r.meta["lateness_max"] for r in rs.runs]
+    print(f"{rs}: {rs.meta['clock']} clock, worst sample lateness {max(late)*1e3:.1f} ms, "
+          f"overruns {sum(r.meta['overruns'] for r in rs.runs)}")
+
+# %%
+from twomass.widgets import RunBrowser
+browser = RunBrowser(DATA / "runs")
+browser
+
+# %%
+# checks
+for rs in runsets.values():
+    assert len(rs.complete_runs) == (3 if QUICK else RUNS), rs
+if virtual is not None:
+    assert virtual.u == 0.0 and not virtual.enabled  # left at zero torque, disabled
+session.close()
+print("checks passed")

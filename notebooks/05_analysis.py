@@ -1,0 +1,106 @@
+# ---
+# jupyter:
+#   jupytext:
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#       format_version: '1.3'
+#   kernelspec:
+#     display_name: Python 3
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # 05 — Analysis (paper §III-B)
+#
+# Extreme runs, box-and-whisker evolution, spring torque, steady-state errors and the comparison table, from the run sets of notebook 04.
+
+# %% tags=["parameters"]
+# Parameters (papermill style: the test suite and the main job override them)
+PORT = None          # serial port of a real rig; None: the virtual rig on a pseudo-terminal
+RUNS = 25            # runs per design
+STEP = 5e-3          # hardware period, s
+SEED = 1             # seed of the virtual rig
+QUICK = False        # small and fast, for CI
+DATA = "../data"     # where run sets and identified parameters go
+FIGURES = None       # directory for the figures (None: not saved)
+
+# %%
+import matplotlib
+import matplotlib.pyplot
+import numpy as np
+
+from twomass import DesignProblem, min_time, preset
+from twomass.notebook import Workspace
+
+ws = Workspace(DATA, FIGURES)
+DATA, save = ws.data, ws.save
+table1 = preset("table1")
+print(ws.describe(), f"\nplant: {table1}", sep="")
+
+# %%
+import pandas as pd
+
+from twomass.runs import load
+from twomass.stats import compare, per_run
+from twomass import plots
+nominal, robust = load(DATA / "runs" / "nominal"), load(DATA / "runs" / "robust")
+print(nominal, robust)
+
+# %%
+plots.plot_profiles({"nominal": (nominal.profile_u, nominal.T), "robust": (robust.profile_u, robust.T)})
+
+# %%
+from IPython.display import Image, Markdown, display
+
+paths = plots.paper_figures(nominal, robust, FIGURES or (DATA / "figures"))
+for p in paths:
+    display(Image(filename=str(p)))
+
+# %% [markdown]
+# ## The comparison table
+
+# %%
+table = compare(nominal, robust)
+display(Markdown(table.to_markdown()))
+
+# %% [markdown]
+# ## Predicted (virtual, pure simulation) against measured spread
+# The same profiles in `virtual_experiments` — no serial link, no timing — against the runs above.
+
+# %%
+from twomass.virtual import virtual_experiments
+pred = {name: per_run(virtual_experiments(table1, rs.profile_u, rs.T, runs=len(rs.runs), seed=SEED + 100,
+                                          out=DATA / "runs" / f"{name}_predicted"))
+        for name, rs in (("nominal", nominal), ("robust", robust))}
+groups = {"nominal predicted": pred["nominal"], "nominal measured": per_run(nominal),
+          "robust predicted": pred["robust"], "robust measured": per_run(robust)}
+art = plots.plot_spread(groups)
+save(art["boxes"][0].axes.figure, "05_spread")
+
+# %% [markdown]
+# ## Our numbers against the paper's
+# The paper reports steady-state errors of about ±10–20 % (non-robust) and ±10 % (robust), less residual vibration for the robust design and a peak spring torque about 17 % lower. The cell below states what these runs show, computed from the table. On the virtual rig the spread comes from the friction scatter we chose (10 % on fc and fs, a 5 % warped disk), which no design can desensitise (DESIGN.md §3); where our runs do not reproduce a claim of the paper, this is where it shows.
+
+# %%
+df = table.to_frame().set_index("quantity")
+for q in ("residual vibration, theta2 peak-to-peak (median)", "peak spring torque magnitude, all runs",
+          "mean spring torque magnitude during the maneuver", "mean spring torque magnitude after tf",
+          "steady-state error inertia 1: range"):
+    row = df.loc[q]
+    if isinstance(row, pd.DataFrame):
+        row = row.iloc[-1]  # the % of theta_f line
+    c = row["change %"]
+    word = "smaller" if c < 0 else "larger"
+    print(f"{q}: nominal {row.nominal}, robust {row.robust} {row.unit}: robust {abs(c):.0f} % {word}")
+print("paper: about +-10-20 % error nominal, +-10 % robust; robust peak spring torque about 17 % lower")
+
+# %%
+# checks
+df = table.to_frame()
+after = df[df.quantity == "mean spring torque magnitude after tf"].iloc[0]
+print(after.to_dict())
+assert len(nominal.runs) == len(robust.runs) > 0
+assert np.isfinite(df[df.quantity.str.startswith("peak")].iloc[0].nominal)
+print("checks passed")

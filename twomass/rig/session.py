@@ -1,0 +1,109 @@
+"""One call that gives a notebook or script its rig: the virtual one, or the real one on a port.
+
+>>> from twomass import preset
+>>> with open_rig(None, preset("table1"), seed=1) as bench:   # doctest: +SKIP
+...     run_experiment(bench.rig, u, T, "data/runs/x", config=bench.config)
+
+With ``port=None`` a :class:`~twomass.rig.virtual_rig.VirtualRig` in lockstep
+is started on a pseudo-terminal and the real driver opens it; with a port the
+driver opens that, with the rig configuration from ``config_file`` if it
+exists.  Either way the experiment code that follows is the same.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..model import Parameters
+from .config import RigConfig
+from .mvp import MvpRig
+from .virtual_rig import VirtualRig
+
+__all__ = ["RigSession", "open_rig"]
+
+
+@dataclass
+class RigSession:
+    """A driver on a port, and the virtual rig behind it when there is one.
+
+    Attributes
+    ----------
+    rig : MvpRig
+        The serial driver (the same for the virtual and a real rig).
+    config : RigConfig
+    port : str
+    virtual : VirtualRig or None
+    """
+
+    rig: MvpRig
+    config: RigConfig
+    port: str
+    virtual: VirtualRig | None = None
+
+    def describe(self) -> str:
+        if self.virtual is not None:
+            return (
+                f"virtual rig on {self.port} ({self.virtual.clock} clock): "
+                "the same driver and runner as for hardware"
+            )
+        return f"real rig on {self.port}; rig settings: {self.config}"
+
+    def close(self) -> None:
+        """Zero the torque, disable, release the port and stop the virtual rig."""
+        try:
+            self.rig.__exit__(None, None, None)
+        finally:
+            if self.virtual is not None:
+                self.virtual.stop()
+
+    def __enter__(self) -> RigSession:
+        return self
+
+    def __exit__(self, *exc) -> bool:
+        self.close()
+        return False
+
+
+def open_rig(
+    port: str | None,
+    params: Parameters,
+    *,
+    seed: int = 0,
+    variation=None,
+    config: RigConfig | None = None,
+    config_file: str | Path | None = None,
+    clock: str = "lockstep",
+) -> RigSession:
+    """Open the rig a notebook names: the virtual rig when ``port`` is None, else ``port``.
+
+    Parameters
+    ----------
+    port : str or None
+        Serial device of a real rig; None starts a virtual rig.
+    params : Parameters
+        True plant of the virtual rig (unused for a real rig).
+    seed : int
+        Seed of the virtual rig's friction draws.
+    variation : Variation, optional
+        Friction scatter of the virtual rig (default 10 % and a 5 % warp).
+    config : RigConfig, optional
+        Rig settings; default from ``config_file`` when it exists, else defaults.
+    config_file : path-like, optional
+        TOML rig configuration of a real rig (e.g. ``data/rig.toml``).
+    clock : {"lockstep", "wall"}
+        Clock of the virtual rig.
+    """
+    if config is None:
+        if config_file is not None and Path(config_file).exists():
+            config = RigConfig.from_toml(config_file)
+        else:
+            config = RigConfig()
+    if port is None:
+        virtual = VirtualRig(params, config, seed=seed, variation=variation, clock=clock).start()
+        try:
+            return RigSession(MvpRig(virtual.port, config), config, virtual.port, virtual)
+        except BaseException:
+            virtual.stop()
+            raise
+    return RigSession(MvpRig(port, config), config, port)
