@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -42,8 +43,10 @@ __all__ = [
     "state_names",
 ]
 
+#: The repository's data folder (run sets, identified parameters) in a source checkout.
 DATA_DIR = Path(__file__).resolve().parent.parent / "data"
-_PACKAGE_DATA = Path(__file__).resolve().parent / "data"
+#: Parameter presets, shipped inside the package (package data).
+PRESETS_DIR = Path(__file__).resolve().parent / "data"
 
 #: Units of each parameter field, used in messages and in saved TOML.
 UNITS = {
@@ -184,20 +187,21 @@ def _toml_str(value: str) -> str:
 
 
 def _preset_path(name: str) -> Path:
-    for folder in (DATA_DIR, _PACKAGE_DATA):
-        candidate = folder / f"{name}.toml"
-        if candidate.is_file():
-            return candidate
+    """The TOML of a preset shipped with the package; presets are named, never paths."""
+    if not (isinstance(name, str) and re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_-]{0,63}", name)):
+        raise ValueError(
+            f"preset must be a name (letters, digits, _ and -), got {name!r}; "
+            f"available: {', '.join(presets())}; for a file use --params FILE.toml"
+        )
+    candidate = PRESETS_DIR / f"{name}.toml"
+    if candidate.is_file():
+        return candidate
     raise ValueError(f"unknown preset {name!r}; available: {', '.join(presets()) or 'none'}")
 
 
 def presets() -> list[str]:
-    """Names of the parameter presets shipped in ``data/``."""
-    names = set()
-    for folder in (DATA_DIR, _PACKAGE_DATA):
-        if folder.is_dir():
-            names.update(p.stem for p in folder.glob("*.toml"))
-    return sorted(names)
+    """Names of the parameter presets shipped with the package (``twomass/data/``)."""
+    return sorted(p.stem for p in PRESETS_DIR.glob("*.toml"))
 
 
 def preset(name: str = "table1") -> Parameters:

@@ -11,7 +11,10 @@ differently, so the two are an independent check of each other:
    :data:`SUB_STEP` (0.5 ms); the exact flow of one sub-step (a matrix
    exponential) and its powers are computed once per duration and cached, so
    a step is one stacked matrix product;
-2. each sub-step is screened for an event: the signed velocity of inertia 1
+2. a step far from any event (the velocity of inertia 1, or the margin to
+   break-away, exceeds twice what the end-point rates could spend over the
+   step) is one matrix-vector product; otherwise
+   each sub-step is screened for an event: the signed velocity of inertia 1
    (sliding) or the margin ``fs - |usum|`` (stuck) is non-positive at its end,
    or a cubic Hermite bound through the end values and slopes dips below zero;
 3. a screened sub-step is looked at closely through the Taylor series of the
@@ -187,11 +190,17 @@ class Stepper:
         """Slide with sign ``s`` for ``R`` s; the first zero of omega1, or None (then ``_end``)."""
         z = np.append(x, u - s * fc)
         G = self._grid(SLIDE_FWD, R)
+        M = self._M[SLIDE_FWD]
+        end = G[-1] @ z
+        w0, w1 = s * z[2], s * end[2]
+        a0, a1 = s * (M[2] @ z), s * (M[2] @ end)
+        if min(w0, w1) - 2.0 * R * max(abs(a0), abs(a1)) > 0:  # far from a stop the whole step
+            self._end = end[:4].copy()
+            return None
         Z = G @ z  # (n, 5)
         n = len(Z)
         h = R / n
         w = s * np.concatenate([[x[2]], Z[:, 2]])
-        M = self._M[SLIDE_FWD]
         a = s * (np.vstack([z, Z]) @ M[2])  # omega1' at the sub-step ends
         if w[0] == 0.0 and a[0] <= 0.0:
             return 0.0, x.copy()  # at zero velocity and not pushed on: an event right here
@@ -210,6 +219,14 @@ class Stepper:
         """Stay stuck for ``R`` s; the first time |usum| reaches fs, or None (then ``_end``)."""
         p = self.params
         G = self._grid(STUCK, R)
+        Ms = self._M[STUCK]
+        end = G[-1] @ x
+        m0, m1 = fs - abs(self._usum(u, x)), fs - abs(self._usum(u, end))
+        d0 = -p.k * (Ms[0] @ x - Ms[1] @ x) + p.c * (Ms[3] @ x)
+        d1 = -p.k * (Ms[0] @ end - Ms[1] @ end) + p.c * (Ms[3] @ end)
+        if min(m0, m1) - 2.0 * R * max(abs(d0), abs(d1)) > 0:  # far from break-away the whole step
+            self._end = end.copy()
+            return None
         X = G @ x  # (n, 4)
         n = len(X)
         h = R / n
