@@ -49,10 +49,12 @@ A8, B8 = sensitivity_system(table1, "k")
 print("augmented A (8x8):\n", np.array2string(A8, precision=3))
 robust_problem = DesignProblem(table1, robust=("k",))
 r1 = min_time(robust_problem, T=1e-3)
-rh = min_time(robust_problem, T=STEP)
-nominal_h = min_time(DesignProblem(table1), T=STEP)
-for d in (r1, rh):
-    print(d)
+# at the hardware period, with a velocity floor of 0.03 rad/s instead of 1e-3 (see below)
+MARGIN = 0.03
+rh = min_time(robust_problem.replace(eps=MARGIN), T=STEP)
+nominal_h = min_time(DesignProblem(table1, eps=MARGIN), T=STEP)
+for d in (r1, rh, nominal_h):
+    print(d, f"exact check: {d.stops} stops before tf, smallest omega1 {d.omega1_min:.3g} rad/s")
 x_end = r1.x[-1]
 print("sensitivity states at the end (k-scaled):", np.round(x_end[4:] * table1.k, 8))
 
@@ -62,6 +64,8 @@ save(r1.plot()[0].figure, "03_robust_1ms")
 # %% [markdown]
 # ## The robustness curve
 # Residual vibration (peak-to-peak spring torque after the designed end) when the true stiffness differs from the design's, by exact stick–slip simulation.
+#
+# Both designs keep `omega1 >= eps` between samples as well as at them (a sub-grid of 0.25 ms), so on the design plant inertia 1 never stops before tf. The minimum-time answers creep at the velocity floor in places; with the paper's floor of 1e-3 rad/s a 10 % stiffness error is enough to stop inertia 1 there, after which friction is no longer the known bias and the first-order robustness is lost by chance of the vertex. A floor of 0.03 rad/s costs no time at 5 ms (0.725 s and 0.770 s either way) and keeps the robust design ahead at ±10 %.
 
 # %%
 from twomass.robustness import robustness_curve

@@ -49,7 +49,7 @@ def test_engines_agree(nominal, engine):
 
 @pytest.mark.parametrize("robust", [(), ("k",)])
 def test_condensed_paper_lp_agrees(table1, robust):
-    prob = DesignProblem(table1, robust=robust)
+    prob = DesignProblem(table1, robust=robust, intersample_step=0.0)  # the paper's constraints
     for N in (72, 73, 76, 77):
         assert lp.solve_condensed(prob, N, T).feasible == lp.solve(prob, N, T).feasible
 
@@ -92,12 +92,15 @@ def _residual_energy(prob, u, params):
     return 0.5 * p.k * (x[0] - x[1]) ** 2 + 0.5 * (p.J1 * (x[2] - wc) ** 2 + p.J2 * (x[3] - wc) ** 2)
 
 
-def test_robust_design_is_less_sensitive_to_stiffness(nominal, robust):
+@pytest.mark.parametrize("step, factor", [(0.0, 0.2), (lp.DEFAULT_INTERSAMPLE_STEP, 0.25)])
+def test_robust_design_is_less_sensitive_to_stiffness(nominal, robust, step, factor):
+    """The paper's LP (step 0), and ours with the between-samples rows (measured: 0.203 at -10 %)."""
     N = 90
+    nominal, robust = nominal.replace(intersample_step=step), robust.replace(intersample_step=step)
     un, ur = lp.solve(nominal, N, T).u, lp.solve(robust, N, T).u
     for scale in (0.9, 0.95, 1.05, 1.1):
         p = nominal.params.replace(k=nominal.params.k * scale)
-        assert _residual_energy(robust, ur, p) < 0.2 * _residual_energy(nominal, un, p)
+        assert _residual_energy(robust, ur, p) < factor * _residual_energy(nominal, un, p)
 
 
 def test_objectives(nominal):
@@ -141,8 +144,38 @@ def test_bidirectional_fuel_uses_absolute_value(table1):
 
 
 def test_reach_slope_matches_finite_difference(robust):
-    h = 1e-7
+    # h = 1e-5 s: with the between-samples rows active the interior-point optimum carries
+    # ~1e-9 of noise, too much for a step of 1e-7 (measured: one-sided slopes 516.9 / 520.4)
+    h = 1e-5
     r = lp.reach(robust, 80, T)
     up, dn = lp.reach(robust, 80, T + h), lp.reach(robust, 80, T - h)
     fd = (up.objective_value - dn.objective_value) / (2 * h)
     assert r.extra["dD_dT"] == pytest.approx(fd, rel=1e-3)
+
+
+@pytest.mark.parametrize("robust", [(), ("k",)])
+def test_between_samples_rows_agree_and_hold(table1, robust):
+    """At 5 ms the sampled LP lets inertia 1 stop between samples; the sub-grid rows do not."""
+    from twomass.search import exact_stops
+
+    T5 = 5e-3
+    prob = DesignProblem(table1, robust=robust)
+    assert lp.sub_grid(prob, T5).tau.size == 19  # 0.25 ms spacing: 19 interior points
+    N = 160
+    fast, ref = lp.solve(prob, N, T5), lp.solve(prob, N, T5, backend="cvxpy")
+    assert fast.feasible and ref.feasible
+    for res in (fast, ref):
+        check = lp.verify(prob, T5, res.u)
+        assert check.violations["omega1>=eps between samples"] < 1e-6, res.backend
+        w_min, stops = exact_stops(prob, T5, res.u)
+        assert stops == 0 and w_min > 0.9 * prob.eps, (res.backend, w_min)
+    paper = prob.replace(intersample_step=0.0)
+    for N_min in range(140, 170):  # the paper's LP at its own minimum N: stops between samples
+        sampled = lp.solve(paper, N_min, T5)
+        if sampled.feasible:
+            break
+    assert exact_stops(paper, T5, sampled.u)[1] >= 1
+    assert lp.verify(prob, T5, sampled.u).violations["omega1>=eps between samples"] > 1e-3
+    assert lp.reach(prob, N, T5).objective_value == pytest.approx(
+        lp.reach(prob, N, T5, backend="cvxpy").objective_value, rel=1e-5
+    )

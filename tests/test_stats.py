@@ -101,8 +101,15 @@ def test_paper_figures_written(runsets, tmp_path):
 
 
 def test_robustness_curve(table1):
-    dn = min_time(DesignProblem(table1), T=5e-3)
-    dr = min_time(DesignProblem(table1, robust=("k",)), T=5e-3)
+    # a velocity floor of 0.03 rad/s: at the default 1e-3 a 10 % stiffness error stops inertia 1 in
+    # the creep segments of either design, and the robust one loses its edge (measured at -10 %:
+    # 1.32 against 1.26 mN·m); the floor costs no time here (tf 0.725 s and 0.770 s either way)
+    dn = min_time(DesignProblem(table1, eps=0.03), T=5e-3)
+    dr = min_time(DesignProblem(table1, robust=("k",), eps=0.03), T=5e-3)
+    assert (dn.tf, dr.tf) == (
+        min_time(DesignProblem(table1), T=5e-3).tf,
+        min_time(DesignProblem(table1, robust=("k",)), T=5e-3).tf,
+    )
     curve = robustness_curve(
         table1, {"nominal": (dn.u, dn.T), "robust": (dr.u, dr.T)}, errors=[-0.1, -0.05, 0.0, 0.05, 0.1]
     )

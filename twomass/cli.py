@@ -73,6 +73,19 @@ def build_parser() -> argparse.ArgumentParser:
         help="drop omega1 >= eps and u(1) >= fs (frictionless or classic checks)",
     )
     d.add_argument(
+        "--min-velocity",
+        type=float,
+        metavar="V",
+        help="velocity floor of inertia 1, rad/s (default 1e-3): a margin against friction scatter",
+    )
+    d.add_argument(
+        "--intersample-step",
+        type=float,
+        metavar="S",
+        help="also keep omega1 >= the floor between samples, on a sub-grid of this spacing, s "
+        "(default 2.5e-4; 0: at the samples only, as the paper)",
+    )
+    d.add_argument(
         "--objective", default="feasibility", choices=["feasibility", "fuel", "peak-spring", "smooth"]
     )
     d.add_argument("--backend", default="highs", choices=["highs", "cvxpy"], help="LP path (default highs)")
@@ -530,6 +543,8 @@ def _design(args) -> int:
             robust=robust,
             velocity_constraint=not args.no_velocity_constraint,
             objective=args.objective,
+            **({"eps": args.min_velocity} if args.min_velocity is not None else {}),
+            **({"intersample_step": args.intersample_step} if args.intersample_step is not None else {}),
         )
         if args.N is not None:
             design = min_time(problem, N=args.N, backend=args.backend)
@@ -547,7 +562,8 @@ def _design(args) -> int:
             f"{kind} design: tf = {design.tf:.6g} s  (N = {design.N}, T = {design.T:.6g} s), "
             f"{design.pulses} pulses, {design.lp_solves} LP solves in {design.seconds:.3g} s; "
             f"rigid-body bound {design.lower_bound_tf:.6g} s; worst re-check violation {design.max_violation:.2g}; "
-            f"N-1 infeasible by {design.certificate}"
+            f"N-1 infeasible by {design.certificate}; exact stick-slip check: {design.stops} stops, "
+            f"smallest omega1 {design.omega1_min:.3g} rad/s"
         )
     if not design.feasible:
         print(f"twomass design: no design: {design.reason}", file=sys.stderr)

@@ -52,6 +52,8 @@ __all__ = [
     "verify",
     "discrete_system",
     "simulate_discrete",
+    "SubGrid",
+    "sub_grid",
 ]
 
 #: Objectives of the design LP; every one is still an LP.
@@ -59,6 +61,9 @@ OBJECTIVES = ("feasibility", "fuel", "peak-spring", "smooth")
 
 #: Default numerical zero for the velocity constraint, rad/s.
 DEFAULT_EPS = 1e-3
+
+#: Default spacing of the between-samples velocity sub-grid, s.
+DEFAULT_INTERSAMPLE_STEP = 2.5e-4
 
 #: Tolerance of the re-check, in scaled units (fraction of theta_f, of umax, ...):
 #: 1e-5 of theta_f is 10 µrad per rad, some 80 times finer than one encoder
@@ -93,7 +98,18 @@ class DesignProblem:
         Keep ``omega1 >= eps`` at samples 2..N and ``u(1) >= fs`` (default True).
         Switch off only for plants without friction or classic checks.
     eps : float, optional
-        Numerical zero of the velocity constraint, rad/s.
+        Velocity floor of inertia 1, rad/s (the paper's numerical zero; a
+        larger floor is a margin against friction scatter).
+    intersample_step : float, optional
+        Spacing of the sub-grid, s, on which ``omega1 >= eps`` is also asked
+        *between* samples (default 0.25 ms; 0: at the samples only, as the
+        paper).  Within a held sample the motion is the exact ZOH flow, so the
+        sub-grid rows are exact linear functions of the sample's state and
+        input, still banded.  Between sub-grid points omega1 can dip below the
+        floor by at most ``h**2/8 * max|omega1''|`` (``h`` the spacing); for
+        Table I at 0.25 ms that is about 3e-5 rad/s, far below the default
+        floor of 1e-3 rad/s, so inertia 1 cannot stop.  In the last sample,
+        where omega1 falls to zero at ``tf``, the sub-grid asks ``omega1 >= 0``.
     objective : str, optional
         One of :data:`OBJECTIVES`: ``feasibility`` (the paper: no cost),
         ``fuel`` (least ``sum |u| T``, N·m·s), ``peak-spring`` (least peak
@@ -109,11 +125,12 @@ class DesignProblem:
     velocity_constraint: bool = True
     eps: float = DEFAULT_EPS
     objective: str = "feasibility"
+    intersample_step: float = DEFAULT_INTERSAMPLE_STEP
 
     def __post_init__(self) -> None:
         if not isinstance(self.params, Parameters):
             raise ValueError(f"params must be a Parameters object, got {type(self.params).__name__}")
-        for name in ("theta_f", "umax", "umin", "eps"):
+        for name in ("theta_f", "umax", "umin", "eps", "intersample_step"):
             value = getattr(self, name)
             try:
                 value = float(value)
@@ -128,6 +145,8 @@ class DesignProblem:
             raise ValueError(f"umin must be below umax: umin = {self.umin!r} >= umax = {self.umax!r} N·m")
         if self.eps < 0:
             raise ValueError(f"eps must be non-negative (rad/s), got {self.eps!r}")
+        if self.intersample_step < 0:
+            raise ValueError(f"intersample_step must be non-negative (s; 0 = off), got {self.intersample_step!r}")
         if self.objective not in OBJECTIVES:
             raise ValueError(f"objective must be one of {', '.join(OBJECTIVES)}, got {self.objective!r}")
         robust = (self.robust,) if isinstance(self.robust, str) else tuple(self.robust)
@@ -155,6 +174,45 @@ class DesignProblem:
         import dataclasses
 
         return dataclasses.replace(self, **changes)
+
+
+@dataclass(frozen=True)
+class SubGrid:
+    """omega1 at the sub-grid points inside one held sample (exact ZOH flow).
+
+    ``omega1(t_j + tau[i]) = phi[i] @ x_j + gam[i] * (u_j - fc)`` for the
+    physical state ``x_j`` (rad, rad/s) at the start of sample ``j`` and its
+    torque ``u_j`` (N·m); ``tau`` in s, interior points only.
+    """
+
+    tau: np.ndarray
+    phi: np.ndarray  # (m, 4)
+    gam: np.ndarray  # (m,)
+    dphi: np.ndarray  # d(phi)/dT at a fixed number of points, 1/s
+    dgam: np.ndarray  # d(gam)/dT
+
+
+def sub_grid(problem: DesignProblem, T: float) -> SubGrid:
+    """The between-samples velocity sub-grid of ``problem`` for step ``T`` (s); empty when off."""
+    h = problem.intersample_step
+    m = 0 if (h <= 0 or not problem.velocity_constraint) else max(1, math.ceil(T / h - 1e-9)) - 1
+    tau = np.arange(1, m + 1) * (T / (m + 1))
+    A, B = state_space(problem.params)
+    phi, dphi = np.empty((m, 4)), np.empty((m, 4))
+    gam, dgam = np.empty(m), np.empty(m)
+    for i, t in enumerate(tau):
+        Ad, Bd = zoh(A, B, float(t))
+        phi[i], gam[i] = Ad[2], Bd[2, 0]
+        # tau = i T / (m + 1): d/dT expm(A tau) = (tau / T) A expm(A tau)
+        dphi[i], dgam[i] = (t / T) * (A @ Ad)[2], (t / T) * (Ad @ B)[2, 0]
+    return SubGrid(tau, phi, gam, dphi, dgam)
+
+
+def _floors(problem: DesignProblem, N: int) -> np.ndarray:
+    """Velocity floor inside samples 2..N: eps, and 0 in the last (omega1 reaches 0 at tf)."""
+    floor = np.full(N - 1, problem.eps)
+    floor[-1] = 0.0
+    return floor
 
 
 def simulate_discrete(problem: DesignProblem, T: float, u: np.ndarray) -> np.ndarray:
@@ -361,6 +419,38 @@ def _bounds(problem: DesignProblem, co: _Coordinates, N: int):
     return lo, hi
 
 
+def _intersample_rows(problem: DesignProblem, co: _Coordinates, N: int, T: float, ncols: int):
+    """``A_ub z <= b_ub`` rows for omega1 >= floor at the sub-grid of samples 2..N, or None.
+
+    Sample ``j`` starts from ``xi(j)`` (block ``j-2``) under ``v_j`` (block ``j-1``);
+    rows are scaled by the velocity scale.
+    """
+    g = sub_grid(problem, T)
+    m = g.tau.size
+    if m == 0 or N < 2:
+        return None, None
+    r = co.Ad.shape[0]
+    w = r + 1
+    S, umax, fc = co.S, problem.umax, problem.params.fc
+    j = np.arange(2, N + 1)  # samples with a free starting state
+    floor = _floors(problem, N)
+    rows, cols, vals, rhs = [], [], [], []
+    nrow = 0
+    for i in range(m):
+        row = nrow + np.arange(j.size)
+        for c in range(4):  # -phi . S z_j
+            rows.append(row)
+            cols.append((j - 2) * w + 1 + c)
+            vals.append(np.full(j.size, -g.phi[i, c] * S[c] / S[2]))
+        rows.append(row)  # -gam * umax * v_j
+        cols.append((j - 1) * w)
+        vals.append(np.full(j.size, -g.gam[i] * umax / S[2]))
+        rhs.append((-floor - g.gam[i] * fc) / S[2])
+        nrow += j.size
+    A = sp.csr_array((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(nrow, ncols))
+    return A, np.concatenate(rhs)
+
+
 def _terminal_rows(co: _Coordinates, N: int, ncols: int):
     """Rows ``vib @ xi(N+1) = 0`` (robust designs), or None."""
     if co.vib.shape[0] == 0:
@@ -439,6 +529,7 @@ class _LP:
     A_eq: sp.csr_array
     b_eq: np.ndarray
     A_ub: sp.csr_array | None
+    b_ub: np.ndarray | None
     lo: np.ndarray
     hi: np.ndarray
     unit: float
@@ -455,6 +546,7 @@ def _assemble(problem: DesignProblem, N: int, T: float, reach_mode: bool) -> _LP
     if vib is not None:
         A_eq = sp.vstack([A_eq, vib], format="csr")
         b_eq = np.concatenate([b_eq, np.zeros(vib.shape[0])])
+    sub_A, sub_b = _intersample_rows(problem, co, N, T, nmain)
     if reach_mode:
         term = (N - 1) * (r + 1) + 1
         lo[term : term + 2] = -np.inf
@@ -470,14 +562,22 @@ def _assemble(problem: DesignProblem, N: int, T: float, reach_mode: bool) -> _LP
         c[-1] = -1.0 if problem.theta_f >= 0 else 1.0
         lo = np.append(lo, -np.inf)
         hi = np.append(hi, np.inf)
-        return _LP(c, A_eq, b_eq, None, lo, hi, co.S[0], co)
+        if sub_A is not None:
+            sub_A = sp.hstack([sub_A, sp.csr_array((sub_A.shape[0], 1))], format="csr")
+        return _LP(c, A_eq, b_eq, sub_A, sub_b, lo, hi, co.S[0], co)
     c_main, c_aux, A_ub, aux_hi, unit = _aux(problem, N, r, co.S, T)
     naux = c_aux.size
+    b_ub = None if A_ub is None else np.zeros(A_ub.shape[0])
     if naux:
         A_eq = sp.hstack([A_eq, sp.csr_array((A_eq.shape[0], naux))], format="csr")
         lo = np.concatenate([lo, np.zeros(naux)])
         hi = np.concatenate([hi, aux_hi])
-    return _LP(np.concatenate([c_main, c_aux]), A_eq, b_eq, A_ub, lo, hi, unit, co)
+    if sub_A is not None:
+        if naux:
+            sub_A = sp.hstack([sub_A, sp.csr_array((sub_A.shape[0], naux))], format="csr")
+        A_ub = sub_A if A_ub is None else sp.vstack([A_ub, sub_A], format="csr")
+        b_ub = sub_b if b_ub is None else np.concatenate([b_ub, sub_b])
+    return _LP(np.concatenate([c_main, c_aux]), A_eq, b_eq, A_ub, b_ub, lo, hi, unit, co)
 
 
 #: Solver engines of the fast path.
@@ -505,7 +605,7 @@ def _run_highs(lp_: _LP, method: str):
     res = linprog(
         lp_.c,
         A_ub=lp_.A_ub,
-        b_ub=None if lp_.A_ub is None else np.zeros(lp_.A_ub.shape[0]),
+        b_ub=lp_.b_ub,
         A_eq=lp_.A_eq,
         b_eq=lp_.b_eq,
         bounds=np.column_stack([lp_.lo, lp_.hi]),
@@ -513,7 +613,8 @@ def _run_highs(lp_: _LP, method: str):
         options={"presolve": False, "primal_feasibility_tolerance": 1e-9, "dual_feasibility_tolerance": 1e-9},
     )
     if res.status == 0:
-        return True, "optimal", res.x, res.fun, res.eqlin.marginals  # dV/db_eq
+        ub = res.ineqlin.marginals if lp_.A_ub is not None else np.zeros(0)
+        return True, "optimal", res.x, res.fun, (res.eqlin.marginals, ub)  # dV/db_eq, dV/db_ub
     if res.status == 2:
         return False, "infeasible", None, None, None
     raise SolverError(f"HiGHS ({method}) stopped with status {res.status}: {res.message}")
@@ -535,7 +636,7 @@ def _run_clarabel(lp_: _LP):
     rhs += [lp_.hi[up], -lp_.lo[dn]]
     if lp_.A_ub is not None:
         blocks.append(lp_.A_ub)
-        rhs.append(np.zeros(lp_.A_ub.shape[0]))
+        rhs.append(lp_.b_ub)
         nin += lp_.A_ub.shape[0]
     A = sp.vstack(blocks, format="csc")
     settings = clarabel.DefaultSettings()
@@ -547,8 +648,11 @@ def _run_clarabel(lp_: _LP):
     if status in ("Solved", "AlmostSolved"):
         x = np.asarray(sol.x)
         scale = np.abs(lp_.c).sum() / max(np.abs(c).sum(), 1e-300)
-        duals = -np.asarray(sol.z)[: lp_.A_eq.shape[0]] * scale  # dV/db_eq
-        return True, status.lower(), x, float(lp_.c @ x), duals
+        z = np.asarray(sol.z)
+        duals = -z[: lp_.A_eq.shape[0]] * scale  # dV/db_eq
+        n_ub = 0 if lp_.A_ub is None else lp_.A_ub.shape[0]
+        ub = -z[z.size - n_ub :] * scale if n_ub else np.zeros(0)  # dV/db_ub (the last rows)
+        return True, status.lower(), x, float(lp_.c @ x), (duals, ub)
     if status in ("PrimalInfeasible", "AlmostPrimalInfeasible"):
         return False, "infeasible", None, None, None
     raise SolverError(f"Clarabel stopped with status {status}")
@@ -570,19 +674,29 @@ def _unpack(co: _Coordinates, N: int, umax: float, sol: np.ndarray):
     return u, x
 
 
-def _dV_dT(lp_: _LP, N: int, sol: np.ndarray, duals: np.ndarray) -> float:
+def _dV_dT(lp_: _LP, N: int, sol: np.ndarray, duals, problem: DesignProblem, T: float) -> float:
     """Envelope derivative of the LP optimum with respect to the step T (fixed N, fixed scaling).
 
-    ``dV/dT = y . (db/dT - dA/dT x*)`` with ``y = dV/db`` the equality duals;
-    only the dynamics rows depend on T.
+    ``dV/dT = y . (db/dT - dA/dT x*)`` over the rows that depend on T: the
+    dynamics (equality duals) and the between-samples velocity rows
+    (inequality duals; there ``db/dT - dA/dT x`` is ``d omega1 / dT`` at the
+    sub-grid point, scaled).
     """
+    eq, ub = duals
     co = lp_.co
     r = co.Ad.shape[0]
     blocks = sol[: N * (r + 1)].reshape(N, r + 1)
     v = blocks[:, 0]
     xi = np.vstack([np.zeros(r), blocks[:-1, 1:]])  # xi(1..N)
     g = co.dbias[None, :] + xi @ co.dAd.T + v[:, None] * co.dBu[None, :]
-    return float(duals[: N * r] @ g.ravel())
+    out = float(eq[: N * r] @ g.ravel())
+    grid = sub_grid(problem, T)
+    if grid.tau.size and N > 1 and ub.size:
+        x = xi[1:, :4] * co.S[:4]  # physical x(2..N)
+        du = v[1:] * problem.umax - problem.params.fc
+        g_ub = (x @ grid.dphi.T + np.outer(du, grid.dgam)).T / co.S[2]  # (m, N-1), rows in order
+        out += float(ub[-g_ub.size :] @ g_ub.ravel())
+    return out
 
 
 def _solve_fast(problem: DesignProblem, N: int, T: float, reach_mode: bool, engine: str) -> LPResult:
@@ -596,7 +710,7 @@ def _solve_fast(problem: DesignProblem, N: int, T: float, reach_mode: bool, engi
         if reach_mode:
             out.objective_value = float(sol[-1] * lp_.unit)
             sign = -lp_.c[-1]  # V = c.x = -sign*d, D = d*unit
-            out.extra["dD_dT"] = float(-sign * _dV_dT(lp_, N, sol, duals) * lp_.unit)
+            out.extra["dD_dT"] = float(-sign * _dV_dT(lp_, N, sol, duals, problem, T) * lp_.unit)
         else:
             out.objective_value = float(fun) * lp_.unit if lp_.unit else 0.0
     out.seconds = time.perf_counter() - t0
@@ -620,6 +734,10 @@ def _cvxpy_problem(problem: DesignProblem, N: int, T: float, reach_mode: bool):
     cons += [v >= problem.umin / problem.umax, v <= 1, u[0] >= problem.fs_first]
     if problem.velocity_constraint and N > 1:
         cons += [x[2, 1:N] >= problem.eps]
+        g = sub_grid(problem, T)
+        floor = _floors(problem, N)
+        for i in range(g.tau.size):  # between samples: omega1 of sample j from x(j), u(j)
+            cons += [g.phi[i] @ x[:4, 1:N] + g.gam[i] * (u[1:N] - p.fc) >= floor]
     for i in range(len(problem.robust)):  # vibration sensitivities vanish at the end
         b = 4 * (i + 1)
         cons += [x[b, N] == x[b + 1, N], x[b + 2, N] == x[b + 3, N]]
@@ -777,6 +895,11 @@ def verify(problem: DesignProblem, T: float, u: np.ndarray, tol: float = CHECK_T
         viol[f"terminal_vibration_sensitivity_{p}"] = float(max(dth, dom))
     if problem.velocity_constraint and N > 1:
         viol["omega1>=eps"] = float(max(0.0, (problem.eps - x[1:N, 2]).max()) / S[2])
+        g = sub_grid(problem, T)
+        if g.tau.size:
+            inside = x[1:N, :4] @ g.phi.T + np.outer(u[1:N] - problem.params.fc, g.gam)
+            short = _floors(problem, N)[:, None] - inside
+            viol["omega1>=eps between samples"] = float(max(0.0, short.max()) / S[2])
     return Check(viol, max(viol.values()), tol, x)
 
 
@@ -788,6 +911,8 @@ def solve_condensed(problem: DesignProblem, N: int, T: float, solver=None) -> LP
     solver, with ``u`` scaled by ``umax``.  O(N²) memory: kept as a third,
     independent transcription for tests and as the naive baseline of the
     benchmarks, not for use at fine steps.  Objective: feasibility only.
+    Verbatim means the paper's constraints only: velocity at the samples, no
+    between-samples rows (compare with ``intersample_step=0``).
     """
     import cvxpy as cp
 
@@ -829,3 +954,4 @@ def solve_condensed(problem: DesignProblem, N: int, T: float, solver=None) -> LP
         raise SolverError(f"cvxpy/{solver} returned status {prob.status!r}")
     out.seconds = time.perf_counter() - t0
     return out
+

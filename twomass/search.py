@@ -30,7 +30,7 @@ from . import lp as _lp
 from .lp import DesignProblem, LPResult
 from .model import rigid_body_time
 
-__all__ = ["Trial", "Design", "explain_infeasible", "min_time", "count_pulses"]
+__all__ = ["Trial", "Design", "explain_infeasible", "exact_stops", "min_time", "count_pulses"]
 
 
 @dataclass(frozen=True)
@@ -108,6 +108,13 @@ class Design:
         How the next shorter horizon was shown infeasible.
     mode : str
         ``"fixed-T"`` or ``"fixed-N"``.
+    omega1_min : float or None
+        Smallest velocity of inertia 1 before the last sample, rad/s, from the
+        exact stick–slip simulation of the design plant (16 points per sample
+        as well as the samples).
+    stops : int or None
+        Times inertia 1 stops before the last sample in that simulation (a
+        sound design: 0; the paper's sampled LP at 5 ms stops twice).
     """
 
     problem: DesignProblem
@@ -125,6 +132,8 @@ class Design:
     objective_value: float | None = None
     certificate: str = ""
     mode: str = "fixed-T"
+    omega1_min: float | None = None
+    stops: int | None = None
 
     @property
     def tf(self) -> float | None:
@@ -172,6 +181,8 @@ class Design:
             "max_violation": self.max_violation,
             "certificate": self.certificate,
             "pulses": self.pulses,
+            "omega1_min": self.omega1_min,
+            "stops": self.stops,
             "u": None if self.u is None else [float(v) for v in self.u],
         }
 
@@ -348,6 +359,24 @@ def _predict(points, target, lo, hi, ceiling) -> float:
     return min(lo * 1.5, ceiling)
 
 
+def exact_stops(problem: DesignProblem, T: float, u, per_sample: int = 16) -> tuple[float, int]:
+    """Smallest omega1 (rad/s) and number of stops of inertia 1 before the last sample.
+
+    From the exact stick–slip simulation (:func:`twomass.simulate.simulate`) of
+    the design plant under ``u`` (N·m, step ``T`` s) — not the LP's model.
+    """
+    from .simulate import simulate
+
+    u = np.asarray(u, dtype=float)
+    end = (len(u) - 1) * T
+    if end <= 0:
+        return math.nan, 0
+    tr = simulate(problem.params, u, T, t_end=len(u) * T)
+    times = np.linspace(0.0, end, (len(u) - 1) * per_sample + 1)[1:]
+    stops = sum(1 for e in tr.events if e.kind == "stick" and e.t < end)
+    return float(tr.at(times)[:, 2].min()), stops
+
+
 def min_time(
     problem: DesignProblem,
     T: float | None = None,
@@ -422,10 +451,22 @@ def min_time(
     reach_ok_designs_failed = []
     widths: list[float] = []
 
+    # Reach probes leave out the between-samples velocity rows: a relaxation, so a horizon
+    # they find too short stays too short; designs carry every row. Where a relaxed reach
+    # was optimistic the design at that horizon fails and the search steps on.
+    probe_problem = problem.replace(intersample_step=0.0)
+
     def run(kind: str, tf: float) -> LPResult:
         n, step = grid.horizon(tf)
         fn = _lp.reach if kind == "reach" else _lp.solve
-        res = fn(problem, n, step, backend=backend, solver=solver, engine=engine)
+        res = fn(
+            probe_problem if kind == "reach" else problem,
+            n,
+            step,
+            backend=backend,
+            solver=solver,
+            engine=engine,
+        )
         reached = res.objective_value if (kind == "reach" and res.feasible) else None
         ok = (
             res.feasible
@@ -506,6 +547,7 @@ def min_time(
     check = _lp.verify(problem, best.T, best.u)
     design.x = check.x
     design.max_violation, design.violations = check.max_violation, check.violations
+    design.omega1_min, design.stops = exact_stops(problem, best.T, best.u)
     if check.ok:
         design.feasible = True
     else:
