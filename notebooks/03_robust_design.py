@@ -65,7 +65,7 @@ save(r1.plot()[0].figure, "03_robust_1ms")
 # ## The robustness curve
 # Residual vibration (peak-to-peak spring torque after the designed end) when the true stiffness differs from the design's, by exact stick–slip simulation.
 #
-# Both designs keep `omega1 >= eps` between samples as well as at them (a sub-grid of 0.25 ms), so on the design plant inertia 1 never stops before tf. The minimum-time answers creep at the velocity floor in places; with the paper's floor of 1e-3 rad/s a 10 % stiffness error is enough to stop inertia 1 there, after which friction is no longer the known bias and the first-order robustness is lost by chance of the vertex. A floor of 0.03 rad/s costs no time at 5 ms (0.725 s and 0.770 s either way) and keeps the robust design ahead at ±10 %.
+# Both designs keep `omega1 >= eps` between samples as well as at them (a sub-grid of 0.5 ms), so on the design plant inertia 1 never stops before tf. The minimum-time answers creep at the velocity floor in places; with the paper's floor of 1e-3 rad/s a 10 % stiffness error is enough to stop inertia 1 there, after which friction is no longer the known bias and the first-order robustness is lost by chance of the vertex. A floor of 0.03 rad/s costs no time at 5 ms (0.725 s and 0.770 s either way) and keeps the robust design ahead at ±10 %.
 
 # %%
 from twomass.robustness import robustness_curve

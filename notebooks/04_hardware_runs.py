@@ -58,7 +58,8 @@ for name, d in designs.items():
     print(f"{name}: {d}")
     runsets[name] = run_experiment(rig, d.u, d.T, DATA / "runs" / name, config=cfg, repeat=3 if QUICK else RUNS,
                                    pause=0.5, settle=1.0, params=table1.as_dict(), name=name,
-                                   extra_meta={"theta_f": 1.0, "design_tf": d.tf})
+                                   extra_meta={"theta_f": 1.0, "design_tf": d.tf},
+                                   existing="refuse")  # a second session does not mix into these sets
 for rs in runsets.values():
     late = [r.meta["lateness_max"] for r in rs.runs]
     print(f"{rs}: {rs.meta['clock']} clock, worst sample lateness {max(late)*1e3:.1f} ms, "

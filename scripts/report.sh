@@ -8,9 +8,11 @@ export MPLBACKEND=Agg
 out=reports
 rm -rf "$out"
 mkdir -p "$out"
-.venv/bin/python scripts/run_notebooks.py --out "$out" --data data
+# the report's own run sets and identified parameters live in reports/data (new each time:
+# runs are never overwritten, so a second report does not mix with the first)
+.venv/bin/python scripts/run_notebooks.py --out "$out" --data "$out/data"
 echo
 echo "report: $(pwd)/$out"
 echo "  executed notebooks: $(ls "$out"/*.html | xargs -n1 basename | tr '\n' ' ')"
 echo "  figures:            $(pwd)/$out/figures ($(ls "$out"/figures | wc -l) files)"
-echo "  run sets:           $(pwd)/data/runs"
+echo "  run sets:           $(pwd)/$out/data/runs"

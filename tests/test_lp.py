@@ -160,7 +160,7 @@ def test_between_samples_rows_agree_and_hold(table1, robust):
 
     T5 = 5e-3
     prob = DesignProblem(table1, robust=robust)
-    assert lp.sub_grid(prob, T5).tau.size == 19  # 0.25 ms spacing: 19 interior points
+    assert lp.sub_grid(prob, T5).tau.size == 9  # 0.5 ms spacing: 9 interior points
     N = 160
     fast, ref = lp.solve(prob, N, T5), lp.solve(prob, N, T5, backend="cvxpy")
     assert fast.feasible and ref.feasible

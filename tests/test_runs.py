@@ -33,7 +33,7 @@ def test_virtual_runs_are_reproducible_and_on_disk(tmp_path, table1, profiles):
     for ra, rb in zip(a.runs, b.runs, strict=True):
         assert ra.data.equals(rb.data)
     assert not a.runs[0].data.equals(c.runs[0].data)
-    files = sorted(p.name for p in (tmp_path / "a").iterdir())
+    files = sorted(p.name for p in (tmp_path / "a").iterdir() if not p.name.startswith("."))
     assert files[:3] == ["profile.csv", "run_000.csv", "run_000.json"] and "runset.json" in files
     meta = json.loads((tmp_path / "a" / "runset.json").read_text())
     assert meta["source"] == "virtual" and meta["profile"]["samples"] == d.N

@@ -136,8 +136,8 @@ def _residual(table1, u, T):
 @pytest.mark.parametrize("robust", [(), ("k",)])
 def test_hardware_period_profiles(table1, robust):
     """A 1 ms design played at 5 ms: keeping every 5th sample (the paper) or averaging
-    each block leaves vibration and error; designing at 5 ms directly is far better
-    (not perfect: between 5 ms samples inertia 1 can stop, which the LP cannot see)."""
+    each block leaves vibration and error; designing at 5 ms directly, with omega1 kept
+    positive between the samples too, lands on the target exactly."""
     d1 = min_time(DesignProblem(table1, robust=robust), T=1e-3)
     d5 = min_time(DesignProblem(table1, robust=robust), T=5e-3)
     err_keep, vib_keep = _residual(table1, keep_every(d1.u, 5), 5e-3)
@@ -145,7 +145,10 @@ def test_hardware_period_profiles(table1, robust):
     err_d5, vib_d5 = _residual(table1, d5.u, 5e-3)
     assert err_d5 < 0.1 * min(err_keep, err_avg)
     assert vib_d5 < 0.1 * min(vib_keep, vib_avg)
-    assert err_keep > 0.01 and err_avg > 0.01  # both shortcuts miss by more than 1 %
+    assert err_d5 < 1e-9  # rad: inertia 1 never stops before tf, so the LP's model holds
+    # the paper's shortcut misses by more than 1 %; averaging depends on the vertex the 1 ms LP
+    # returned (measured 1.4 % nominal, 0.01 % robust), so it is not asserted
+    assert err_keep > 0.01
 
 
 def test_profile_resampling_helpers():

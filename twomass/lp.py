@@ -63,7 +63,7 @@ OBJECTIVES = ("feasibility", "fuel", "peak-spring", "smooth")
 DEFAULT_EPS = 1e-3
 
 #: Default spacing of the between-samples velocity sub-grid, s.
-DEFAULT_INTERSAMPLE_STEP = 2.5e-4
+DEFAULT_INTERSAMPLE_STEP = 5e-4
 
 #: Tolerance of the re-check, in scaled units (fraction of theta_f, of umax, ...):
 #: 1e-5 of theta_f is 10 µrad per rad, some 80 times finer than one encoder
@@ -102,13 +102,14 @@ class DesignProblem:
         larger floor is a margin against friction scatter).
     intersample_step : float, optional
         Spacing of the sub-grid, s, on which ``omega1 >= eps`` is also asked
-        *between* samples (default 0.25 ms; 0: at the samples only, as the
+        *between* samples (default 0.5 ms; 0: at the samples only, as the
         paper).  Within a held sample the motion is the exact ZOH flow, so the
         sub-grid rows are exact linear functions of the sample's state and
         input, still banded.  Between sub-grid points omega1 can dip below the
         floor by at most ``h**2/8 * max|omega1''|`` (``h`` the spacing); for
-        Table I at 0.25 ms that is about 3e-5 rad/s, far below the default
-        floor of 1e-3 rad/s, so inertia 1 cannot stop.  In the last sample,
+        Table I at 0.5 ms that is about 1.2e-4 rad/s, well below the default
+        floor of 1e-3 rad/s, so inertia 1 cannot stop (the exact stick–slip
+        check of every design counts stops: :attr:`twomass.search.Design.stops`).  In the last sample,
         where omega1 falls to zero at ``tf``, the sub-grid asks ``omega1 >= 0``.
     objective : str, optional
         One of :data:`OBJECTIVES`: ``feasibility`` (the paper: no cost),

@@ -24,6 +24,7 @@ import hashlib
 import json
 import math
 import os
+import re
 import signal
 import threading
 from dataclasses import dataclass, field
@@ -31,7 +32,18 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["FORMAT", "RunSetError", "Run", "RunSet", "RunWriter", "create_runset", "profile_sha256", "load"]
+__all__ = [
+    "FORMAT",
+    "RunSetError",
+    "Run",
+    "RunSet",
+    "RunWriter",
+    "create_runset",
+    "next_index",
+    "writer_lock",
+    "profile_sha256",
+    "load",
+]
 
 FORMAT = "twomass-runset/1"
 REQUIRED_COLUMNS = ("t", "theta1", "theta2", "u")
@@ -81,9 +93,11 @@ def create_runset(
     T: float,
     params: dict,
     extra: dict | None = None,
-    overwrite: bool = False,
+    existing: str = "append",
 ) -> Path:
-    """Create (or reuse, if the same profile) a run set directory and its metadata.
+    """Create a run set directory and its metadata, or reuse one of the same profile.
+
+    Nothing already on disk is ever replaced or deleted.
 
     Parameters
     ----------
@@ -99,25 +113,35 @@ def create_runset(
         Plant parameters the profile was designed for.
     extra : dict, optional
         More metadata (rig configuration, variation model, design info ...).
-    overwrite : bool
-        Replace an existing run set's runs instead of refusing.
+    existing : {"append", "refuse"}
+        For a directory that already holds a run set of the same profile:
+        add new runs after the last one (``"append"``), or refuse.  A set of
+        another profile, or a non-empty directory that is no run set, is
+        always refused.
     """
     from . import __version__
 
+    if existing not in ("append", "refuse"):
+        raise ValueError(f"existing must be 'append' or 'refuse', got {existing!r}")
     path = Path(path)
-    path.mkdir(parents=True, exist_ok=True)
     meta_path = path / "runset.json"
     digest = profile_sha256(profile_t, profile_u)
-    if meta_path.exists() and not overwrite:
-        old = json.loads(meta_path.read_text())
+    if meta_path.exists():
+        old = _load_json(meta_path, ())
         if old.get("profile", {}).get("sha256") != digest:
             raise RunSetError(
                 f"{meta_path}: holds runs of another profile (sha256 {old.get('profile', {}).get('sha256')}); "
-                "choose another directory or overwrite"
+                "choose another directory"
             )
-    if overwrite:
-        for f in path.glob("run_*"):
-            f.unlink()
+        if existing == "refuse" and next_index(path) > 0:
+            raise RunSetError(
+                f"{path}: already holds {next_index(path)} run(s) of this profile; refusing to add more "
+                "(delete the directory or choose another)"
+            )
+        return path  # reused as it is: its metadata stays what it was
+    if path.exists() and any(path.iterdir()):
+        raise RunSetError(f"{path}: exists and is not an empty directory or a run set; nothing written")
+    path.mkdir(parents=True, exist_ok=True)
     (path / "profile.csv").write_text(_profile_text(profile_t, profile_u))
     meta = {
         "format": FORMAT,
@@ -131,6 +155,39 @@ def create_runset(
     meta.update(extra or {})
     _write_json(meta_path, meta)
     return path
+
+
+_RUN_NAME = re.compile(r"run_(\d{3,})\.(csv|json|csv\.part)$")
+
+
+def next_index(path) -> int:
+    """The index a new run of the set in ``path`` gets: one past every run file there."""
+    found = [int(m.group(1)) for f in Path(path).glob("run_*") if (m := _RUN_NAME.match(f.name))]
+    return max(found) + 1 if found else 0
+
+
+@contextlib.contextmanager
+def writer_lock(path):
+    """Hold the one-writer lock of a run set (``.lock``, flock); RunSetError if another holds it."""
+    import fcntl
+
+    path = Path(path)
+    path.mkdir(parents=True, exist_ok=True)
+    f = open(path / ".lock", "a+")
+    try:
+        try:
+            fcntl.flock(f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            f.seek(0)
+            holder = f.read().strip() or "unknown"
+            raise RunSetError(f"{path}: another writer holds this run set (pid {holder})") from None
+        f.seek(0)
+        f.truncate()
+        f.write(str(os.getpid()))
+        f.flush()
+        yield path
+    finally:
+        f.close()
 
 
 @contextlib.contextmanager
@@ -178,7 +235,10 @@ class RunWriter:
         self.final = self.dir / f"{self.stem}.csv"
         self.meta_path = self.dir / f"{self.stem}.json"
         self.meta = {"index": self.index, "complete": False, "samples": 0, "started": _now(), **(meta or {})}
-        self._f = open(self.part, "w", newline="")
+        taken = [p.name for p in (self.part, self.final, self.meta_path) if p.exists()]
+        if taken:
+            raise RunSetError(f"{self.dir}: {', '.join(taken)} exist(s); runs are never overwritten")
+        self._f = open(self.part, "x", newline="")
         self._w = csv.writer(self._f)
         self._w.writerow(self.columns)
         self._n = 0
@@ -366,29 +426,69 @@ def load(path, allow_incomplete: bool = True) -> RunSet:
     meta = _load_json(path / "runset.json", RUNSET_KEYS)
     if meta["format"] != FORMAT:
         raise RunSetError(f"{path / 'runset.json'}: format {meta['format']!r}, expected {FORMAT!r}")
-    prof = _load_csv(path / meta["profile"].get("file", "profile.csv"), ("t", "u"))
+    if meta["profile"].get("file", "profile.csv") != "profile.csv":
+        raise RunSetError(f"{path / 'runset.json'}: profile file must be profile.csv inside the set")
+    prof = _load_csv(path / "profile.csv", ("t", "u"))
     digest = profile_sha256(prof["t"].to_numpy(), prof["u"].to_numpy())
     if digest != meta["profile"].get("sha256"):
         raise RunSetError(f"{path / 'profile.csv'}: sha256 {digest} does not match runset.json")
     runs = []
     for mp in sorted(path.glob("run_*.json")):
-        rmeta = _load_json(mp, RUN_KEYS)
-        csvp = path / rmeta.get("file", mp.with_suffix(".csv").name)
-        if rmeta.get("recording"):
-            raise RunSetError(
-                f"{mp}: run still recording or its writer died before closing ({csvp.name}.part)"
-            )
-        df = _load_csv(csvp, REQUIRED_COLUMNS)
-        if len(df) != int(rmeta["samples"]):
-            raise RunSetError(f"{csvp}: {len(df)} rows but {mp.name} says {rmeta['samples']} (truncated?)")
-        if "sha256" in rmeta and _sha256(csvp) != rmeta["sha256"]:
-            raise RunSetError(f"{csvp}: sha256 does not match {mp.name} (file changed or corrupt)")
-        if not rmeta["complete"] and not allow_incomplete:
-            raise RunSetError(
-                f"{mp}: run {rmeta['index']} is incomplete ({rmeta.get('reason', 'no reason')})"
-            )
-        runs.append(Run(int(rmeta["index"]), df, rmeta))
+        run = _load_run(path, mp)
+        if not run.complete and not allow_incomplete:
+            raise RunSetError(f"{mp}: run {run.index} is incomplete ({run.meta.get('reason', 'no reason')})")
+        runs.append(run)
     return RunSet(path, meta, prof["t"].to_numpy(), prof["u"].to_numpy(), runs)
+
+
+def _load_run(path: Path, mp: Path) -> Run:
+    """One run from its JSON and CSV, both inside the set; a run whose writer died loads incomplete."""
+    rmeta = _load_json(mp, RUN_KEYS)
+    index = rmeta["index"]
+    if not (isinstance(index, int) and not isinstance(index, bool) and mp.name == f"run_{index:03d}.json"):
+        raise RunSetError(f"{mp}: index {index!r} does not match the file name")
+    expected = f"run_{index:03d}.csv"
+    if rmeta.get("recording"):  # the writer died before closing: keep what reached the disk, marked
+        part = path / f"{expected}.part"
+        df = _load_partial(part) if part.exists() else None
+        if df is None:
+            raise RunSetError(f"{mp}: run {index} was still recording and {part.name} is missing")
+        meta = {**rmeta, "complete": False, "samples": len(df), "reason": "writer died while recording"}
+        return Run(index, df, meta)
+    if rmeta.get("file", expected) != expected:
+        raise RunSetError(f"{mp}: file {rmeta.get('file')!r} is not this run's {expected!r} (files stay in the set)")
+    if not isinstance(rmeta["samples"], int) or isinstance(rmeta["samples"], bool):
+        raise RunSetError(f"{mp}: samples must be a whole number, got {rmeta['samples']!r}")
+    if "sha256" not in rmeta:
+        raise RunSetError(f"{mp}: no sha256 of {expected}; a closed run always has one")
+    csvp = path / expected
+    df = _load_csv(csvp, REQUIRED_COLUMNS)
+    if len(df) != rmeta["samples"]:
+        raise RunSetError(f"{csvp}: {len(df)} rows but {mp.name} says {rmeta['samples']} (truncated?)")
+    if _sha256(csvp) != rmeta["sha256"]:
+        raise RunSetError(f"{csvp}: sha256 does not match {mp.name} (file changed or corrupt)")
+    return Run(index, df, rmeta)
+
+
+def _load_partial(part: Path):
+    """Rows of a run file whose writer died: complete rows only (the last may be cut short)."""
+    import pandas as pd
+
+    lines = part.read_text().splitlines()
+    if not lines:
+        return None
+    header = lines[0].split(",")
+    rows = []
+    for line in lines[1:]:
+        cells = line.split(",")
+        try:
+            values = [float(c) for c in cells]
+        except ValueError:
+            break
+        if len(values) != len(header) or not all(math.isfinite(v) for v in values):
+            break
+        rows.append(values)
+    return pd.DataFrame(rows, columns=header)
 
 
 def measure(run: Run, theta_f: float, tf: float, k: float, counts_per_rev: int = 8192) -> dict:

@@ -454,19 +454,14 @@ def min_time(
     # Reach probes leave out the between-samples velocity rows: a relaxation, so a horizon
     # they find too short stays too short; designs carry every row. Where a relaxed reach
     # was optimistic the design at that horizon fails and the search steps on.
+    relaxed = {"on": mode == "fixed-T" and _lp.sub_grid(problem, T).tau.size > 0}
     probe_problem = problem.replace(intersample_step=0.0)
 
     def run(kind: str, tf: float) -> LPResult:
         n, step = grid.horizon(tf)
         fn = _lp.reach if kind == "reach" else _lp.solve
-        res = fn(
-            probe_problem if kind == "reach" else problem,
-            n,
-            step,
-            backend=backend,
-            solver=solver,
-            engine=engine,
-        )
+        which = probe_problem if (kind == "reach" and relaxed["on"]) else problem
+        res = fn(which, n, step, backend=backend, solver=solver, engine=engine)
         reached = res.objective_value if (kind == "reach" and res.feasible) else None
         ok = (
             res.feasible
@@ -511,6 +506,10 @@ def min_time(
             else:
                 if any(grid.same(tf, t) and D is not None and D >= target for t, D, _ in points):
                     reach_ok_designs_failed.append(tf)
+                    if relaxed["on"]:  # the relaxed probes were optimistic here: probe in full from now on
+                        relaxed["on"] = False
+                        points.clear()
+                        hi = None
                 lo, lo_why = tf, "design LP"
                 if hi is not None and grid.same(hi, tf):
                     hi = None

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from .model import Parameters
-from .runs import RunSet, RunWriter, create_runset, load, measure
+from .runs import RunSet, RunWriter, create_runset, load, measure, next_index, writer_lock
 from .simulate import Friction, Trajectory, simulate
 
 __all__ = ["Variation", "draw_friction", "virtual_run", "virtual_experiments", "quantize"]
@@ -112,7 +112,7 @@ def virtual_experiments(
     out: str | Path | None = None,
     log_period: float | None = None,
     name: str | None = None,
-    overwrite: bool = True,
+    existing: str = "refuse",
 ) -> RunSet:
     """Run the profile ``runs`` times on the virtual plant and store the run set.
 
@@ -134,6 +134,9 @@ def virtual_experiments(
         Run set directory; default a temporary directory.
     log_period : float, optional
         Logging period, s (default ``T``).
+    existing : {"refuse", "append"}
+        A set of this profile already in ``out``: refuse (default) or add the
+        runs after its last one.  Nothing on disk is ever replaced or deleted.
     """
     import tempfile
 
@@ -160,18 +163,20 @@ def virtual_experiments(
             "log_period": log_period,
             "runs_planned": runs,
         },
-        overwrite=overwrite,
+        existing=existing,
     )
     cols = ("t", "theta1", "theta2", "u", "theta1_true", "theta2_true", "omega1", "omega2")
-    for i in range(runs):
-        rng = np.random.default_rng([seed, i])
-        traj, drawn = virtual_run(params, u, T, variation, rng)
-        smp = traj.resample(log_period)
-        th1 = quantize(smp.x[:, 0], variation.counts_per_rev)
-        th2 = quantize(smp.x[:, 1], variation.counts_per_rev)
-        with RunWriter(out, i, cols, meta={"seed": [seed, i], "friction": drawn}) as w:
-            w.extend(np.column_stack([smp.t, th1, th2, smp.u, smp.x]))
-            w.finish({"events": len(traj.events), "reversed_true": traj.reversed()})
+    with writer_lock(out):
+        first = next_index(out)
+        for i in range(first, first + runs):
+            rng = np.random.default_rng([seed, i])
+            traj, drawn = virtual_run(params, u, T, variation, rng)
+            smp = traj.resample(log_period)
+            th1 = quantize(smp.x[:, 0], variation.counts_per_rev)
+            th2 = quantize(smp.x[:, 1], variation.counts_per_rev)
+            with RunWriter(out, i, cols, meta={"seed": [seed, i], "friction": drawn}) as w:
+                w.extend(np.column_stack([smp.t, th1, th2, smp.u, smp.x]))
+                w.finish({"events": len(traj.events), "reversed_true": traj.reversed()})
     rs = load(out)
     return rs
 

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..runs import RunSet, RunWriter, create_runset, load
+from ..runs import RunSet, RunWriter, create_runset, load, next_index, writer_lock
 from .config import RigConfig
 from .interface import Rig, RigError
 
@@ -327,6 +327,7 @@ def run_experiment(
     progress=None,
     stuck_window: float = 0.25,
     extra_meta: dict | None = None,
+    existing: str = "append",
 ) -> RunSet:
     """Play ``u`` (N·m, step ``T`` s) ``repeat`` times and store the run set in ``out``.
 
@@ -352,6 +353,10 @@ def run_experiment(
         ``progress(run_index, sample, samples_per_run)`` now and then.
     stuck_window : float
         An encoder constant for this long while the other moved 50 counts aborts, s.
+    existing : {"append", "refuse"}
+        A set of this profile already in ``out``: add the new runs after its
+        last one, or refuse.  No run is ever replaced; one writer at a time
+        holds the set (a lock), a second is refused.
 
     Returns
     -------
@@ -384,8 +389,10 @@ def run_experiment(
             "settle": settle,
             **(extra_meta or {}),
         },
+        existing=existing,
     )
-    with _sigterm_raises():
+    with writer_lock(out), _sigterm_raises():
+        first = next_index(out)
         for i in range(repeat):
             _safe_stop(rig)
             rig.home()
@@ -396,7 +403,7 @@ def run_experiment(
                 if progress and k % 50 == 0:
                     progress(i, k, n_total)
 
-            with RunWriter(out, i, COLUMNS, meta={"link": link, "clock": clock}) as w:
+            with RunWriter(out, first + i, COLUMNS, meta={"link": link, "clock": clock}) as w:
                 play_run(
                     rig,
                     u_all,
