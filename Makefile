@@ -6,7 +6,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: setup report test lab bench clean
+.PHONY: setup report test test-fast lab bench clean
 
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -21,7 +21,11 @@ report: $(STAMP)
 
 test: $(STAMP)
 	$(BIN)/ruff check .
+	bash scripts/wheel_smoke.sh
 	$(BIN)/python -m pytest -q
+
+test-fast: $(STAMP)   # the unit tests only, in seconds: no rig, notebooks or browser
+	$(BIN)/python -m pytest -q -m "not slow and not rig and not notebooks and not e2e"
 
 lab: $(STAMP)
 	$(BIN)/pip install --quiet -e '.[dev,lab]'

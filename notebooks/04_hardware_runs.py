@@ -50,6 +50,7 @@ rig, cfg, virtual = session.rig, session.config, session.virtual
 print(session.describe())
 
 # %%
+from twomass.progress import run_bar
 from twomass.rig.runner import run_experiment
 designs = {"nominal": min_time(DesignProblem(table1), T=STEP),
            "robust": min_time(DesignProblem(table1, robust=("k",)), T=STEP)}
@@ -58,6 +59,7 @@ for name, d in designs.items():
     print(f"{name}: {d}")
     runsets[name] = run_experiment(rig, d.u, d.T, DATA / "runs" / name, config=cfg, repeat=3 if QUICK else RUNS,
                                    pause=0.5, settle=1.0, params=table1.as_dict(), name=name,
+                                   progress=run_bar(3 if QUICK else RUNS, desc=name),
                                    extra_meta={"theta_f": 1.0, "design_tf": d.tf},
                                    existing="refuse")  # a second session does not mix into these sets
 for rs in runsets.values():

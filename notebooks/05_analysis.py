@@ -72,7 +72,7 @@ display(Markdown(table.to_markdown()))
 # %%
 from twomass.virtual import virtual_experiments
 pred = {name: per_run(virtual_experiments(table1, rs.profile_u, rs.T, runs=len(rs.runs), seed=SEED + 100,
-                                          out=DATA / "runs" / f"{name}_predicted"))
+                                          out=DATA / "runs" / f"{name}_predicted", progress=True))
         for name, rs in (("nominal", nominal), ("robust", robust))}
 groups = {"nominal predicted": pred["nominal"], "nominal measured": per_run(nominal),
           "robust predicted": pred["robust"], "robust measured": per_run(robust)}

@@ -9,6 +9,8 @@ from twomass.rig.mvp import MvpRig
 from twomass.rig.virtual_rig import VirtualRig
 from twomass.virtual import Variation
 
+pytestmark = [pytest.mark.rig, pytest.mark.slow]
+
 
 def test_identification_recovers_the_virtual_rig(table1):
     cfg = RigConfig(time_factor=1.0)  # real time: CPU hiccups of a busy CI machine matter less

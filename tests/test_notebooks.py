@@ -6,6 +6,9 @@ from pathlib import Path
 
 import jupytext
 import nbformat
+import pytest
+
+pytestmark = [pytest.mark.notebooks, pytest.mark.slow]
 
 ROOT = Path(__file__).resolve().parent.parent
 

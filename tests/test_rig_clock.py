@@ -19,6 +19,8 @@ from twomass.runs import load
 from twomass.simulate import simulate
 from twomass.virtual import Variation
 
+pytestmark = [pytest.mark.rig]
+
 
 @pytest.fixture(scope="module")
 def profile(table1):

@@ -1,3 +1,4 @@
+import numpy as np
 import pytest
 
 from twomass import DesignProblem, min_time
@@ -15,7 +16,8 @@ def test_design_explorer_redesigns_on_slider_change(table1):
     assert ex.design.tf > 0.9 and "tf =" in ex.status.value
     assert ex.png != first  # redrawn
     ex.robust.value = True
-    assert ex.design.problem.robust == ("k",) and ex.design.pulses >= 4
+    # robust: its k-sensitivity states vanish at tf (the pulse count depends on the LP vertex)
+    assert ex.design.problem.robust == ("k",) and np.allclose(ex.design.x[-1, 4:] * table1.k, 0, atol=1e-5)
     ex.objective.value = "fuel"
     assert ex.design.problem.objective == "fuel" and ex.design.feasible
     ex.sliders["umax"].value = 1.0  # mN·m: below fs

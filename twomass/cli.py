@@ -9,7 +9,10 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import sys
+
+from . import limits
 
 __all__ = ["main", "build_parser"]
 
@@ -21,6 +24,13 @@ class BadInput(Exception):
 
 
 class _Parser(argparse.ArgumentParser):
+    """One-line errors (exit 2), and negative numbers in any notation taken as values."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        # argparse's own pattern knows -1 and -.5 but not -3.8e-3: then "--umin -3.8e-3" fails
+        self._negative_number_matcher = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-inf$")
+
     def error(self, message):  # one line, exit 2
         raise BadInput(message)
 
@@ -73,6 +83,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="drop omega1 >= eps and u(1) >= fs (frictionless or classic checks)",
     )
     d.add_argument(
+        "--tf-max",
+        type=float,
+        metavar="S",
+        help="search ceiling, s (default 10 times the rigid-body bound)",
+    )
+    d.add_argument(
         "--min-velocity",
         type=float,
         metavar="V",
@@ -107,14 +123,20 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--json", action="store_true", help="print one JSON object")
     s.add_argument("--plot", metavar="FIGURE.png", help="write the response (or the runs)")
     a = sub.add_parser(
-        "analyze", help="compare two run sets (nominal, robust): table and the paper's figures"
+        "analyze", help="compare run sets (each against the first): table and the paper's figures"
     )
-    a.add_argument("nominal", metavar="NOMINAL", help="run set directory of the nominal design")
-    a.add_argument("robust", metavar="ROBUST", help="run set directory of the robust design")
+    a.add_argument(
+        "sets", nargs="+", metavar="RUNSET", help="run set directories: NOMINAL ROBUST (or one, or more)"
+    )
     a.add_argument(
         "--theta", type=float, metavar="RAD", help="target angle, rad (default from the run sets, else 1)"
     )
     a.add_argument("--figures", metavar="DIR", help="write the figures here")
+    a.add_argument(
+        "--include-incomplete",
+        action="store_true",
+        help="also use aborted, overrun or killed runs (default: complete runs only)",
+    )
     a.add_argument("--json", action="store_true", help="print one JSON object")
 
     i = sub.add_parser("identify", help="identify J1, J2, k, fc, fs on a rig; write them as TOML")
@@ -185,60 +207,130 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _analyze(args) -> int:
+    import numpy as np
+
     from .runs import RunSetError, load
-    from .stats import compare
+    from .stats import compare, per_run
 
     try:
-        nominal, robust = load(args.nominal), load(args.robust)
+        loaded = [load(p) for p in args.sets]
     except RunSetError as exc:
         raise BadInput(str(exc)) from None
-    theta_f = args.theta if args.theta is not None else float(nominal.meta.get("theta_f", 1.0))
+    used = loaded if args.include_incomplete else [rs.only_complete() for rs in loaded]
+    for full, rs in zip(loaded, used, strict=True):
+        if not rs.runs:
+            raise BadInput(
+                f"run set {full.path}: no complete runs of {len(full.runs)} (--include-incomplete uses them)"
+            )
+    sets = [
+        {
+            "path": str(full.path),
+            "runs_total": len(full.runs),
+            "runs_complete": len(full.complete_runs),
+            "runs_used": len(rs.runs),
+        }
+        for full, rs in zip(loaded, used, strict=True)
+    ]
+    first = used[0]
+    theta_f = args.theta if args.theta is not None else float(first.meta.get("theta_f", 1.0))
     try:
-        table = compare(nominal, robust, theta_f)
+        tables = [compare(first, other, theta_f) for other in used[1:]]
+        summary = None
+        if not tables:
+            rows = per_run(first, theta_f)
+            e1 = [r["error1_pct"] for r in rows]
+            summary = {
+                "error1_pct_min": min(e1),
+                "error1_pct_max": max(e1),
+                "theta2_p2p_median": float(np.median([r["theta2_p2p"] for r in rows])),
+                "spring_p2p_median": float(np.median([r["spring_p2p"] for r in rows])),
+            }
     except ValueError as exc:
         raise BadInput(str(exc)) from None
-    figures = []
-    if args.figures:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        from .plots import paper_figures
-
-        figures = [str(p) for p in paper_figures(nominal, robust, args.figures, theta_f)]
+    figures = _analysis_figures(args.figures, used, theta_f) if args.figures else []
     if args.json:
-        print(
-            json.dumps(
-                {
-                    "nominal": str(nominal.path),
-                    "robust": str(robust.path),
-                    "theta_f": theta_f,
-                    "runs": [len(nominal.runs), len(robust.runs)],
-                    "table": table.to_json(),
-                    "figures": figures,
-                }
+        out = {"sets": sets, "theta_f": theta_f, "figures": figures}
+        if tables:  # the two-set contract: nominal, robust, runs, table
+            out.update(
+                nominal=str(first.path), robust=str(used[1].path), runs=[len(first.runs), len(used[1].runs)]
             )
+            out["table"] = tables[0].to_json()
+            out["comparisons"] = [
+                {"against_first": str(rs.path), "table": t.to_json()}
+                for rs, t in zip(used[1:], tables, strict=True)
+            ]
+        else:
+            out["summary"] = summary
+        print(json.dumps(out))
+        return EXIT_OK
+    for st in sets:
+        print(f"{st['path']}: {st['runs_complete']}/{st['runs_total']} runs complete, {st['runs_used']} used")
+    for rs, t in zip(used[1:], tables, strict=True):
+        print(f"\n{first.name} ({len(first.runs)} runs) against {rs.name} ({len(rs.runs)} runs)\n")
+        print(t.to_markdown())
+    if summary:
+        print(
+            f"final error inertia 1 {summary['error1_pct_min']:+.1f} .. {summary['error1_pct_max']:+.1f} % of theta_f; "
+            f"median residual spring torque p2p {summary['spring_p2p_median']:.3g} N·m"
         )
-    else:
-        print(f"{nominal.name} ({len(nominal.runs)} runs) against {robust.name} ({len(robust.runs)} runs)\n")
-        print(table.to_markdown())
-        if figures:
-            print(f"\nfigures: {', '.join(figures)}")
+    if figures:
+        print(f"\nfigures: {', '.join(figures)}")
     return EXIT_OK
+
+
+def _analysis_figures(folder, sets, theta_f) -> list[str]:
+    """The paper's figures for the first two sets; with more, one folder per set against the first."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from pathlib import Path
+
+    from .plots import paper_figures
+
+    if len(sets) < 2:
+        return []
+    if len(sets) == 2:
+        return [str(p) for p in paper_figures(sets[0], sets[1], folder, theta_f)]
+    out = []
+    for rs in sets[1:]:
+        out += [str(p) for p in paper_figures(sets[0], rs, Path(folder) / rs.path.name, theta_f)]
+    return out
 
 
 def _identify(args) -> int:
     from .identify import identify
     from .rig.interface import RigError
     from .rig.mvp import MvpRig
+    from .rig.runner import RunRefused, safe_stop, signals_raise_once
 
     cfg = _rig_config(args)
-    try:
-        with MvpRig(args.port, cfg) as rig:
+    _check_writable(args.out)  # before two minutes of experiments, not after
+    with signals_raise_once():
+        try:
+            rig = MvpRig(args.port, cfg)
+        except RigError as exc:
+            print(f"twomass identify: {exc}", file=sys.stderr)
+            return EXIT_INFEASIBLE
+        try:
             res = identify(rig, cfg)
-    except (RigError, RuntimeError) as exc:
-        print(f"twomass identify: {exc}; motor commanded to zero", file=sys.stderr)
+        except RunRefused as exc:
+            print(f"twomass identify: refused: {exc}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        except BaseException as exc:  # noqa: BLE001 - Ctrl-C, SIGTERM, link faults: stop, say what we know
+            stop = safe_stop(rig)
+            what = "interrupted" if isinstance(exc, KeyboardInterrupt) else f"{type(exc).__name__}: {exc}"
+            print(f"twomass identify: aborted: {what}; {stop}", file=sys.stderr)
+            return EXIT_INFEASIBLE
+        finally:
+            rig.close()
+    try:
+        res.to_toml(args.out)
+    except OSError as exc:  # keep the result: print it where it cannot be lost
+        print(res.to_toml(), end="")
+        print(
+            f"twomass identify: could not write {args.out} ({exc}); the result is on stdout", file=sys.stderr
+        )
         return EXIT_INFEASIBLE
-    res.to_toml(args.out)
     if args.json:
         print(
             json.dumps(
@@ -254,6 +346,19 @@ def _identify(args) -> int:
         print(res.table())
         print(f"rms residual {res.rms_counts:.3g} counts; written to {args.out}")
     return EXIT_OK
+
+
+def _check_writable(path) -> None:
+    """BadInput unless ``path`` can be written (its folder exists and takes files)."""
+    import os
+    from pathlib import Path
+
+    target = Path(path)
+    folder = target.parent if str(target.parent) else Path(".")
+    if target.is_dir():
+        raise BadInput(f"--out {path} is a directory; give a file name")
+    if not folder.is_dir() or not os.access(folder, os.W_OK):
+        raise BadInput(f"--out {path}: cannot write into {folder}")
 
 
 def _rig_config(args):
@@ -289,7 +394,13 @@ def _rig_sim(args) -> int:
     variation = Variation.none() if args.no_variation else Variation()
     try:
         rig = VirtualRig(
-            params, cfg, variation=variation, seed=args.seed, faults=faults, clock=args.clock, period=args.period
+            params,
+            cfg,
+            variation=variation,
+            seed=args.seed,
+            faults=faults,
+            clock=args.clock,
+            period=args.period,
         ).start()
     except ValueError as exc:
         raise BadInput(str(exc)) from None
@@ -315,56 +426,62 @@ def _rig_sim(args) -> int:
 def _rig_run(args) -> int:
     from .rig.interface import RigError
     from .rig.mvp import MvpRig
-    from .rig.runner import RunRefused, check_profile, run_experiment
+    from .rig.runner import RunRefused, check_profile, run_experiment, safe_stop, signals_raise_once
+    from .runs import RunSetError
 
     params, _ = _params(args)
     cfg = _rig_config(args)
     u, T = _read_profile(args.profile)
-    if args.repeat < 1:
-        raise BadInput(f"repeat must be a positive integer, got {args.repeat!r}")
+    limits.check_count("--repeat", args.repeat)
+    limits.check_wait("--pause", args.pause)
+    limits.check_wait("--settle", args.settle)
     try:
         check_profile(u, cfg)  # before the port is even opened
     except RunRefused as exc:
         raise BadInput(f"refused: {exc}") from None
 
-    def progress(i, k, n):
-        done = int(30 * k / n)
-        sys.stderr.write(f"\rrun {i + 1}/{args.repeat} [{'#' * done}{'.' * (30 - done)}] {k}/{n}")
-        if k == n:
-            sys.stderr.write("\n")
-        sys.stderr.flush()
+    from .progress import run_bar
 
-    try:
-        rig = MvpRig(args.port, cfg)
-    except RigError as exc:
-        print(f"twomass rig run: {exc}", file=sys.stderr)
-        return EXIT_INFEASIBLE
-    try:
-        rs = run_experiment(
-            rig,
-            u,
-            T,
-            args.out,
-            config=cfg,
-            repeat=args.repeat,
-            pause=args.pause,
-            settle=args.settle,
-            params=params.as_dict(),
-            progress=progress,
-            extra_meta={"port": args.port, "profile_file": str(args.profile)},
-        )
-    except RunRefused as exc:
-        print(f"twomass rig run: refused: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except (RigError, KeyboardInterrupt, Exception) as exc:  # noqa: BLE001 - report any abort the same way
-        print(
-            f"\ntwomass rig run: aborted: {type(exc).__name__}: {exc}; motor commanded to zero; "
-            f"samples so far saved in {args.out}, marked incomplete",
-            file=sys.stderr,
-        )
-        return EXIT_INFEASIBLE
-    finally:
-        rig.close()
+    progress = run_bar(args.repeat, desc="rig run", notebook=False, file=sys.stderr)
+
+    with signals_raise_once():
+        try:
+            rig = MvpRig(args.port, cfg)
+        except RigError as exc:
+            print(f"twomass rig run: {exc}", file=sys.stderr)
+            return EXIT_INFEASIBLE
+        try:
+            rs = run_experiment(
+                rig,
+                u,
+                T,
+                args.out,
+                config=cfg,
+                repeat=args.repeat,
+                pause=args.pause,
+                settle=args.settle,
+                params=params.as_dict(),
+                progress=progress,
+                extra_meta={"port": args.port, "profile_file": str(args.profile)},
+            )
+        except (RunRefused, RunSetError) as exc:
+            print(f"twomass rig run: refused: {exc}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        except BaseException as exc:  # noqa: BLE001 - Ctrl-C, SIGTERM, link faults: report any abort the same way
+            stop = safe_stop(rig)  # again, and read back what the drive says
+            what = (
+                "interrupted (Ctrl-C)"
+                if isinstance(exc, KeyboardInterrupt)
+                else f"{type(exc).__name__}: {exc}"
+            )
+            print(
+                f"\ntwomass rig run: aborted: {what}; {stop}; "
+                f"samples so far saved in {args.out}, marked incomplete",
+                file=sys.stderr,
+            )
+            return EXIT_INFEASIBLE
+        finally:
+            rig.close()
     print(f"{len(rs.complete_runs)} runs in {rs.path}")
     return EXIT_OK
 
@@ -382,7 +499,22 @@ def _read_profile(path):
         raise BadInput(f"profile {path} is not a readable CSV: {exc}") from None
     if not {"t", "u"} <= set(df.columns):
         raise BadInput(f"profile {path} needs columns t,u; has {','.join(map(str, df.columns))}")
-    t, u = df["t"].to_numpy(dtype=float), df["u"].to_numpy(dtype=float)
+    if len(df) > limits.MAX_SIMULATED_SAMPLES:
+        raise BadInput(f"profile {path}: {len(df)} rows; limit {limits.MAX_SIMULATED_SAMPLES}")
+    try:
+        t, u = df["t"].to_numpy(dtype=float), df["u"].to_numpy(dtype=float)
+    except (TypeError, ValueError):
+        bad = next(
+            i
+            for i, v in enumerate(
+                pd.to_numeric(df["t"], errors="coerce").isna()
+                | pd.to_numeric(df["u"], errors="coerce").isna()
+            )
+            if v
+        )
+        raise BadInput(
+            f"profile {path}: row {bad + 2} is not a pair of numbers: {df.iloc[bad].tolist()}"
+        ) from None
     if len(u) < 2 or not np.all(np.isfinite(u)) or not np.all(np.isfinite(t)):
         raise BadInput(f"profile {path} needs at least two finite samples")
     dt = np.diff(t)
@@ -393,72 +525,86 @@ def _read_profile(path):
 
 
 def _simulate(args) -> int:
-    import numpy as np
+    from pathlib import Path
 
-    from .runs import measure
-    from .simulate import simulate
     from .virtual import virtual_experiments
 
     params, defaults = _params(args)
     u, T = _read_profile(args.profile)
     theta_f = args.theta if args.theta is not None else defaults.get("theta_f", 1.0)
-    if not (args.settle >= 0):
-        raise BadInput(f"settle must be non-negative (s), got {args.settle!r}")
+    limits.check_wait("--settle", args.settle, limits.MAX_WAIT)
+    limits.check_count("--seed", args.seed, 2**32 - 1, low=0)
     tf = len(u) * T
+    limits.check_samples("--settle", args.settle, (tf + args.settle) / T)
     if args.runs is not None:
-        if args.runs < 1:
-            raise BadInput(f"runs must be a positive integer, got {args.runs!r}")
+        limits.check_count("--runs", args.runs)
+        limits.check_samples("--runs", args.runs, args.runs * (tf + args.settle) / T, per="command")
+        import tempfile
+
         from .virtual import Variation, summarize
 
-        rs = virtual_experiments(
-            params,
-            u,
-            T,
-            runs=args.runs,
-            seed=args.seed,
-            theta_f=theta_f,
-            out=args.out,
-            variation=Variation(settle=args.settle),
-        )
-        per = summarize(rs, theta_f)
-        e1 = [r["error1"] for r in per]
-        e2 = [r["error2"] for r in per]
-        out = {
-            "T": T,
-            "tf": tf,
-            "theta_f": theta_f,
-            "runs": per,
-            "out": str(rs.path),
-            "summary": {
-                "error1_min": min(e1),
-                "error1_max": max(e1),
-                "error2_min": min(e2),
-                "error2_max": max(e2),
-                "theta2_p2p_median": float(np.median([r["theta2_p2p"] for r in per])),
-                "spring_p2p_median": float(np.median([r["spring_p2p"] for r in per])),
-                "reversed_runs": sum(r["reversed"] for r in per),
-                "reversed_runs_true": sum(r.get("reversed_true", False) for r in per),
-            },
-        }
-        if args.json:
-            print(json.dumps(out))
-        else:
-            sm = out["summary"]
-            print(
-                f"{args.runs} virtual runs -> {rs.path}: theta1 error {sm['error1_min']:+.4f}..{sm['error1_max']:+.4f} rad, "
-                f"theta2 error {sm['error2_min']:+.4f}..{sm['error2_max']:+.4f} rad, median residual "
-                f"theta2 p2p {sm['theta2_p2p_median']:.4g} rad; inertia 1 reversed in {sm['reversed_runs_true']} runs "
-                f"({sm['reversed_runs']} by more than two encoder counts)"
+        with tempfile.TemporaryDirectory(prefix="twomass-simulate-") as scratch:  # removed on every exit
+            rs = virtual_experiments(
+                params,
+                u,
+                T,
+                runs=args.runs,
+                seed=args.seed,
+                theta_f=theta_f,
+                out=args.out if args.out else Path(scratch) / "runs",
+                variation=Variation(settle=args.settle),
             )
-        if args.plot:
-            _plot_runs(rs, args.plot)
-        return EXIT_OK
-    tr = simulate(params, u, T, t_end=tf + args.settle)
-    smp = tr.resample(T)
+            return _report_virtual_runs(args, rs, summarize(rs, theta_f), T, tf, theta_f)
+    return _report_simulation(args, params, u, T, tf, theta_f)
+
+
+def _report_virtual_runs(args, rs, per, T, tf, theta_f) -> int:
+    """Print (or JSON) the virtual runs' summary; plot them if asked (before a scratch set goes)."""
+    import numpy as np
+
+    e1 = [r["error1"] for r in per]
+    e2 = [r["error2"] for r in per]
+    out = {
+        "T": T,
+        "tf": tf,
+        "theta_f": theta_f,
+        "runs": per,
+        "out": str(rs.path) if args.out else None,
+        "summary": {
+            "error1_min": min(e1),
+            "error1_max": max(e1),
+            "error2_min": min(e2),
+            "error2_max": max(e2),
+            "theta2_p2p_median": float(np.median([r["theta2_p2p"] for r in per])),
+            "spring_p2p_median": float(np.median([r["spring_p2p"] for r in per])),
+            "reversed_runs": sum(r["reversed"] for r in per),
+            "reversed_runs_true": sum(r.get("reversed_true", False) for r in per),
+        },
+    }
+    if args.json:
+        print(json.dumps(out))
+    else:
+        sm = out["summary"]
+        print(
+            f"{args.runs} virtual runs -> {rs.path if args.out else '(not kept: no --out)'}: theta1 error {sm['error1_min']:+.4f}..{sm['error1_max']:+.4f} rad, "
+            f"theta2 error {sm['error2_min']:+.4f}..{sm['error2_max']:+.4f} rad, median residual "
+            f"theta2 p2p {sm['theta2_p2p_median']:.4g} rad; inertia 1 reversed in {sm['reversed_runs_true']} runs "
+            f"({sm['reversed_runs']} by more than two encoder counts)"
+        )
+    if args.plot:
+        _plot_runs(rs, args.plot)
+    return EXIT_OK
+
+
+def _report_simulation(args, params, u, T, tf, theta_f) -> int:
+    """One exact simulation of the profile on the plant: final errors, vibration, events."""
     import pandas as pd
 
-    from .runs import Run
+    from .runs import Run, measure
+    from .simulate import simulate
 
+    tr = simulate(params, u, T, t_end=tf + args.settle)
+    smp = tr.resample(T)
     run = Run(0, pd.DataFrame({"t": smp.t, "theta1": smp.x[:, 0], "theta2": smp.x[:, 1], "u": smp.u}), {})
     m = measure(run, theta_f, tf, params.k, counts_per_rev=0)
     out = {
@@ -547,11 +693,10 @@ def _design(args) -> int:
             **({"intersample_step": args.intersample_step} if args.intersample_step is not None else {}),
         )
         if args.N is not None:
-            design = min_time(problem, N=args.N, backend=args.backend)
+            design = min_time(problem, N=args.N, backend=args.backend, tf_max=args.tf_max)
         else:
-            design = min_time(
-                problem, T=args.T if args.T is not None else defaults.get("T", 1e-3), backend=args.backend
-            )
+            T = args.T if args.T is not None else defaults.get("T", 1e-3)
+            design = min_time(problem, T=T, backend=args.backend, tf_max=args.tf_max)
     except ValueError as exc:
         raise BadInput(str(exc)) from None
     if args.json:
@@ -607,6 +752,9 @@ def main(argv=None) -> int:
         print(f"twomass: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except OSError as exc:
+        print(f"twomass: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except ValueError as exc:  # RunSetError and the like: refused before any work, nothing written
         print(f"twomass: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
 

@@ -27,7 +27,7 @@ from scipy.optimize import least_squares
 from .model import Parameters
 from .rig.config import RigConfig
 from .rig.interface import Rig
-from .rig.runner import check_profile, resolve_clock, stream
+from .rig.runner import check_profile, resolve_clock, safe_stop, stream
 from .simulate import simulate
 
 __all__ = [
@@ -80,10 +80,7 @@ def record(rig: Rig, u, T: float, config: RigConfig, name: str, pause: float = 1
             if stop is not None and stop(row[2], row[3], k):
                 break
     finally:
-        try:
-            rig.set_torque(0.0)
-        finally:
-            rig.disable()
+        safe_stop(rig)
     a = np.asarray(rows, dtype=float)
     return Record(name, a[:, 0], a[:, 1], a[:, 4], a[:, 2], a[:, 3])
 

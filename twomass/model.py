@@ -59,6 +59,9 @@ UNITS = {
     "b1": "N·m·s/rad",
 }
 
+#: Top-level TOML keys a parameters file may carry besides the fields.
+_METADATA_KEYS = frozenset({"name", "description", "source", "rms_residual_counts"})
+
 #: Parameters the sensitivity augmentation accepts.
 SENSITIVITY_PARAMETERS = ("J1", "J2", "k")
 
@@ -149,8 +152,28 @@ class Parameters:
 
     @classmethod
     def from_toml(cls, path: str | Path) -> Parameters:
-        """Load parameters from a TOML file (top-level keys J1, J2, k, fc, fs, ...)."""
-        return cls.from_dict(read_toml(path, "params file"))
+        """Load parameters from a TOML file (top-level keys J1, J2, k, fc, fs, ...), strictly.
+
+        Every field must be a number (``true`` is not 1.0); other keys must be
+        the known metadata (``name``, ``description``, ``source``, the
+        identification's ``ci95_*`` and ``rms_residual_counts``, the
+        ``[design]`` table); anything else is refused, naming the key.
+        """
+        data = read_toml(path, "params file")
+        names = [f.name for f in dataclasses.fields(cls)]
+        for key, value in data.items():
+            if key in names:
+                if isinstance(value, bool) or not isinstance(value, int | float):
+                    raise ValueError(f"params file {path}: {key} must be a number ({UNITS[key]}), got {value!r}")
+            elif key == "design":
+                if not isinstance(value, dict):
+                    raise ValueError(f"params file {path}: [design] must be a table")
+            elif not (key in _METADATA_KEYS or key.startswith("ci95_")):
+                raise ValueError(
+                    f"params file {path}: unknown key {key!r} (fields: {', '.join(names)}; "
+                    f"metadata: {', '.join(sorted(_METADATA_KEYS))}, ci95_*, [design])"
+                )
+        return cls.from_dict(data)
 
     def to_toml(self, path: str | Path | None = None, **extra: str) -> str:
         """Write the parameters as TOML (and return the text).

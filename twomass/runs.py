@@ -41,6 +41,7 @@ __all__ = [
     "create_runset",
     "next_index",
     "writer_lock",
+    "signals_deferred",
     "profile_sha256",
     "load",
 ]
@@ -191,7 +192,7 @@ def writer_lock(path):
 
 
 @contextlib.contextmanager
-def _signals_deferred():
+def signals_deferred():
     """Hold SIGINT and SIGTERM until the block is done (main thread, POSIX; else no-op)."""
     if threading.current_thread() is not threading.main_thread() or not hasattr(signal, "pthread_sigmask"):
         yield
@@ -258,7 +259,7 @@ class RunWriter:
             self.append(row)
 
     def _close(self, complete: bool, extra: dict) -> Path:
-        with _signals_deferred():  # Ctrl-C or SIGTERM now would leave the files half-closed
+        with signals_deferred():  # Ctrl-C or SIGTERM now would leave the files half-closed
             return self._close_now(complete, extra)
 
     def _close_now(self, complete: bool, extra: dict) -> Path:
@@ -267,6 +268,10 @@ class RunWriter:
         self._f.flush()
         os.fsync(self._f.fileno())
         self._f.close()
+        # rows as they are in the file: an interrupt between a row's write and its count
+        # (Ctrl-C lands anywhere) must not make the metadata disagree with the data
+        with open(self.part) as f:
+            self._n = sum(1 for _ in f) - 1
         os.replace(self.part, self.final)
         self.meta.update(extra)
         self.meta.update(
@@ -359,6 +364,10 @@ class RunSet:
     @property
     def complete_runs(self) -> list:
         return [r for r in self.runs if r.complete]
+
+    def only_complete(self) -> RunSet:
+        """The same set with its incomplete (aborted, overrun, killed) runs left out."""
+        return RunSet(self.path, self.meta, self.profile_t, self.profile_u, self.complete_runs)
 
     def __len__(self) -> int:
         return len(self.runs)

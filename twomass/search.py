@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import limits
 from . import lp as _lp
 from .lp import DesignProblem, LPResult
 from .model import rigid_body_time
@@ -377,6 +378,19 @@ def exact_stops(problem: DesignProblem, T: float, u, per_sample: int = 16) -> tu
     return float(tr.at(times)[:, 2].min()), stops
 
 
+def _check_size(problem: DesignProblem, T, N, tf_lb: float, tf_max) -> None:
+    """Refuse horizons beyond :data:`twomass.limits.MAX_DESIGN_SAMPLES` before any LP is built."""
+    if tf_max is not None and not (math.isfinite(tf_max) and tf_max > 0):
+        raise ValueError(f"tf_max must be a positive time (s), got {tf_max!r}")
+    if N is not None:
+        limits.check_design_horizon("N", N, N, "as given")
+        return
+    if math.isfinite(tf_lb):  # an infinite bound is explained by explain_infeasible
+        limits.check_design_horizon(
+            "theta_f, T", (problem.theta_f, T), tf_lb / T, f"rigid-body bound {tf_lb:.4g} s over the step"
+        )
+
+
 def min_time(
     problem: DesignProblem,
     T: float | None = None,
@@ -430,6 +444,7 @@ def min_time(
         raise ValueError(f"rtol must be positive, got {rtol!r}")
     t_start = time.perf_counter()
     tf_lb = rigid_body_time(problem.params, abs(problem.theta_f), problem.umax, problem.umin)
+    _check_size(problem, T, N, tf_lb, tf_max)
     design = Design(problem, False, lower_bound_tf=tf_lb, mode=mode)
     reason = explain_infeasible(problem)
     if reason is not None:
@@ -440,6 +455,8 @@ def min_time(
     grid = _Grid(T, N, rtol)
     target = abs(problem.theta_f)
     ceiling = tf_max if tf_max is not None else 10.0 * tf_lb
+    if T is not None:  # the search never builds an LP longer than the limit
+        ceiling = min(ceiling, limits.MAX_DESIGN_SAMPLES * T)
     if T is not None:
         lo = grid.up(tf_lb) - T  # under the bound: infeasible without an LP
     else:

@@ -113,6 +113,7 @@ def virtual_experiments(
     log_period: float | None = None,
     name: str | None = None,
     existing: str = "refuse",
+    progress: bool = False,
 ) -> RunSet:
     """Run the profile ``runs`` times on the virtual plant and store the run set.
 
@@ -137,6 +138,8 @@ def virtual_experiments(
     existing : {"refuse", "append"}
         A set of this profile already in ``out``: refuse (default) or add the
         runs after its last one.  Nothing on disk is ever replaced or deleted.
+    progress : bool
+        Show a tqdm bar over the runs (a widget in a notebook).
     """
     import tempfile
 
@@ -168,7 +171,12 @@ def virtual_experiments(
     cols = ("t", "theta1", "theta2", "u", "theta1_true", "theta2_true", "omega1", "omega2")
     with writer_lock(out):
         first = next_index(out)
-        for i in range(first, first + runs):
+        indices = range(first, first + runs)
+        if progress:
+            from tqdm.auto import tqdm
+
+            indices = tqdm(indices, desc=name or out.name, unit="run")
+        for i in indices:
             rng = np.random.default_rng([seed, i])
             traj, drawn = virtual_run(params, u, T, variation, rng)
             smp = traj.resample(log_period)

@@ -15,6 +15,11 @@ from pathlib import Path
 
 __all__ = ["RigConfig", "CLOCK_MODES"]
 
+_KIND_WORDS = {bool: "true or false", int: "a whole number", float: "a number", str: "a string"}
+
+#: Largest set-point voltage the runner will ever command, V (amplifier inputs are +-10 V).
+MAX_SETPOINT_VOLTS = 10.0
+
 #: Pacing modes of the runner (see :attr:`RigConfig.clock`).
 CLOCK_MODES = ("auto", "lockstep", "wall")
 
@@ -30,7 +35,9 @@ class RigConfig:
     node : int
         MVP node address, 1..64.
     checksum : bool
-        Use ``CK 1`` framing (checksum ``#HL`` on every frame, both ways).
+        Use ``CK 1`` framing (checksum ``#HL`` on every frame, both ways);
+        on by default, so a reply that lost or changed a byte is never taken
+        for a value.
     acknowledge : bool
         Use ``OK 1`` (set commands answer ``Ok``).
     reply_delay : int
@@ -39,6 +46,9 @@ class RigConfig:
         Read timeout for one reply, s; a short read is an error.
     retries : int
         Retries of a failed exchange (each after a resync ``\\r``).
+    resync_budget : float
+        How long one resync may keep draining and asking the known-answer
+        query (``FV``) until the link is proved back in step, s.
     torque_command : str
         Mnemonic of the torque (voltage) set-point, argument in command units.
         *Check against your controller's manual* (default ``TQ``: virtual rig).
@@ -80,11 +90,12 @@ class RigConfig:
 
     baud: int = 460800
     node: int = 1
-    checksum: bool = False
+    checksum: bool = True
     acknowledge: bool = False
     reply_delay: int = 0
     timeout: float = 0.05
     retries: int = 3
+    resync_budget: float = 2.0
     torque_command: str = "TQ"
     encoder1_command: str = "POS"
     encoder2_command: str = "POS2"
@@ -112,6 +123,7 @@ class RigConfig:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)!r}")
         for name in (
             "timeout",
+            "resync_budget",
             "volts_per_newton_metre",
             "units_per_volt",
             "torque_limit",
@@ -125,8 +137,17 @@ class RigConfig:
             raise ValueError(f"clock must be one of {', '.join(CLOCK_MODES)}, got {self.clock!r}")
         if not self.max_late_periods > 0:
             raise ValueError(f"max_late_periods must be positive, got {self.max_late_periods!r}")
-        if self.retries < 0 or self.enable_wait < 0:
-            raise ValueError("retries and enable_wait must be non-negative")
+        if not 0 <= self.retries <= 100:
+            raise ValueError(f"retries must be 0..100, got {self.retries!r}")
+        for name, top in (("enable_wait", 10.0), ("timeout", 10.0), ("resync_budget", 60.0)):
+            if not 0 <= getattr(self, name) <= top:
+                raise ValueError(f"{name} must be 0..{top:g} s, got {getattr(self, name)!r}")
+        volts = self.torque_limit * self.volts_per_newton_metre
+        if volts > MAX_SETPOINT_VOLTS:
+            raise ValueError(
+                f"torque_limit {self.torque_limit!r} N·m needs a {volts:.4g} V set-point at "
+                f"{self.volts_per_newton_metre:.4g} V/(N·m); limit {MAX_SETPOINT_VOLTS:g} V"
+            )
         for name in ("torque_command", "encoder1_command", "encoder2_command", "home_command"):
             v = getattr(self, name)
             if not (isinstance(v, str) and v.isalnum() and v.isupper()):
@@ -167,10 +188,23 @@ class RigConfig:
         from ..model import read_toml
 
         data = read_toml(path, "rig config")
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = set(data) - names
+        fields = {f.name: f for f in dataclasses.fields(cls)}
+        unknown = set(data) - set(fields)
         if unknown:
             raise ValueError(f"rig config {path}: unknown setting(s) {', '.join(sorted(unknown))}")
+        for key, value in data.items():  # typed: "no" is no bool, 2.5 no count, true no number
+            kind = type(getattr(cls(), key))
+            ok = (
+                isinstance(value, bool)
+                if kind is bool
+                else (isinstance(value, int) and not isinstance(value, bool))
+                if kind is int
+                else (isinstance(value, int | float) and not isinstance(value, bool))
+                if kind is float
+                else isinstance(value, str)
+            )
+            if not ok:
+                raise ValueError(f"rig config {path}: {key} must be {_KIND_WORDS[kind]}, got {value!r}")
         return cls(**data)
 
     def to_toml(self, path=None) -> str:

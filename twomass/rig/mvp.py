@@ -14,7 +14,12 @@ from .config import RigConfig
 from .interface import Rig, RigError, RigStatus
 from .protocol import ProtocolError, frame_command, frame_reply, hex_to_int, parse_reply
 
-__all__ = ["MvpRig"]
+__all__ = ["MvpRig", "KNOWN_QUERY", "COUNT_DIGITS", "STATUS_DIGITS"]
+
+#: The query whose answer never changes (firmware version): asked after every resync.
+KNOWN_QUERY = "FV"
+#: Hex digits of an encoder count (32-bit two's complement) and of the status word.
+COUNT_DIGITS, STATUS_DIGITS = 8, 4
 
 
 def _is_pseudo_terminal(port: str) -> bool:
@@ -61,36 +66,60 @@ class MvpRig(Rig):
         self.ser.write(data)
 
     def setup_link(self) -> None:
-        """Resync and send the link settings (OK, CK, SD) from the configuration."""
+        """Resync and send the link settings (OK, CK, SD); learn the known answer (``FV``)."""
         self.ck = False  # frames before CK 1 carry no checksum
         self.ack = False
+        self.known = None  # no probe until the known answer is learnt
         self._resync()
-        self._send("OK", 1 if self.cfg.acknowledge else 0, expect=False)
+        self._send("OK", 1 if self.cfg.acknowledge else 0)
         self.ack = self.cfg.acknowledge
         if self.ack:
-            self._read_reply()  # the Ok of "OK 1" itself
-        self._send("CK", 1 if self.cfg.checksum else 0, expect=self.ack)
+            self._read_reply("Ok")  # the Ok of "OK 1" itself
+        self._send("CK", 1 if self.cfg.checksum else 0, expect="Ok" if self.ack else None)
         self.ck = self.cfg.checksum
-        self._send("SD", self.cfg.reply_delay, expect=self.ack)
+        self._send("SD", self.cfg.reply_delay, expect="Ok" if self.ack else None)
+        self.known = self._send(KNOWN_QUERY, expect="value")
+
+    def _drain(self) -> None:
+        """Send the resync ``\\r`` and drain the line until it has been quiet for a timeout."""
+        self._write(b"\r")
+        quiet_until = time.monotonic() + self.cfg.timeout
+        deadline = time.monotonic() + 4 * self.cfg.timeout
+        while time.monotonic() < min(quiet_until, deadline):
+            time.sleep(self.cfg.timeout / 10)
+            if self.ser.in_waiting:
+                self.ser.reset_input_buffer()
+                quiet_until = time.monotonic() + self.cfg.timeout
+        self.ser.reset_input_buffer()
+
+    def _in_step(self) -> bool:
+        """Ask the query with a known answer; True only if exactly that answer comes back."""
+        self._write(frame_command(self.cfg.node, KNOWN_QUERY, None, self.ck))
+        try:
+            return self._read_reply(None) == self.known
+        except ProtocolError:
+            return False
 
     def _resync(self) -> None:
-        """Send the resync ``\\r`` and drain the line until it has been quiet for a timeout.
+        """Drain the line, then prove the link is back in step before any reply is trusted.
 
-        A reply later than that could still be taken for the next one (the MVP
-        protocol carries no sequence numbers); the runner's limits are the backstop.
+        The MVP protocol carries no sequence numbers, so a reply that comes
+        later than the drain could be taken for the answer to the next query.
+        After draining, the driver asks ``FV`` (firmware version: an answer it
+        learnt at link set-up) until exactly that answer comes back; any late
+        reply still on its way is read and discarded as a wrong answer.  Gives
+        up after ``resync_budget`` seconds (the caller's retry then fails).
         """
-        try:
-            self._write(b"\r")
-            quiet_until = time.monotonic() + self.cfg.timeout
-            deadline = time.monotonic() + 4 * self.cfg.timeout
-            while time.monotonic() < min(quiet_until, deadline):
-                time.sleep(self.cfg.timeout / 10)
-                if self.ser.in_waiting:
-                    self.ser.reset_input_buffer()
-                    quiet_until = time.monotonic() + self.cfg.timeout
-            self.ser.reset_input_buffer()
-        except Exception:  # noqa: BLE001 - resync is best effort; the retry will tell
-            pass
+        give_up = time.monotonic() + self.cfg.resync_budget
+        while True:
+            try:
+                self._drain()
+                if self.known is None or self._in_step():
+                    return
+            except Exception:  # noqa: BLE001 - the link itself failed: the retry will tell
+                return
+            if time.monotonic() > give_up:
+                return
 
     def reconnect(self) -> None:
         """Close, reopen and set the link up again."""
@@ -102,8 +131,8 @@ class MvpRig(Rig):
         self._open()
         self.setup_link()
 
-    def _read_reply(self) -> str:
-        """Read one reply (``\\r\\n ... \\r\\n``) within the timeout; short reads raise."""
+    def _read_reply(self, expect) -> str:
+        """Read one reply (``\\r\\n ... \\r\\n``) within the timeout and check it is what ``expect`` says."""
         raw = b""
         deadline = time.monotonic() + self.cfg.timeout
         while raw.count(b"\r\n") < 2 or not raw.endswith(b"\r\n"):
@@ -115,10 +144,15 @@ class MvpRig(Rig):
             if not chunk:
                 raise ProtocolError(f"timeout after {self.cfg.timeout} s: got {raw!r}")
             raw += chunk
-        return parse_reply(raw, self.cfg.node, self.ck)
+        return parse_reply(raw, self.cfg.node, self.ck, expect=None if expect == "value" else expect)
 
-    def _send(self, cmd: str, arg=None, expect: bool = False, tries: int | None = None):
-        """One exchange with retries (``tries`` in all; default retries + 1); the reply payload or None."""
+    def _send(self, cmd: str, arg=None, expect=None, tries: int | None = None):
+        """One exchange with retries (``tries`` in all; default retries + 1).
+
+        ``expect``: None (no reply), ``"Ok"``, a number of hex digits, or
+        ``"value"`` (any hex value).  A reply that is not exactly that is a
+        protocol error: resync (which proves the link back in step) and retry.
+        """
         import serial
 
         frame = frame_command(self.cfg.node, cmd, arg, self.ck)
@@ -130,7 +164,12 @@ class MvpRig(Rig):
             try:
                 self._write(frame)
                 self.exchanges += 1
-                return self._read_reply() if expect else None
+                if expect is None:
+                    return None
+                payload = self._read_reply(expect)
+                if expect == "value" and payload == "Ok":
+                    raise ProtocolError(f"{cmd}: got Ok where a value was expected")
+                return payload
             except ProtocolError as exc:
                 last = exc
                 self._resync()
@@ -143,15 +182,10 @@ class MvpRig(Rig):
         raise RigError(f"{cmd}: no valid exchange after {tries} tries ({last})")
 
     def _set(self, cmd: str, arg=None) -> None:
-        payload = self._send(cmd, arg, expect=self.ack)
-        if self.ack and payload != "Ok":
-            raise RigError(f"{cmd}: expected Ok, got {payload!r}")
+        self._send(cmd, arg, expect="Ok" if self.ack else None)
 
-    def _query(self, cmd: str) -> str:
-        payload = self._send(cmd, expect=True)
-        if payload == "Ok":
-            raise RigError(f"{cmd}: got Ok where a value was expected")
-        return payload
+    def _query(self, cmd: str, digits: int) -> str:
+        return self._send(cmd, expect=digits)
 
     # -- Rig interface ------------------------------------------------------------
     def virtual_clock(self, period: float) -> float | None:
@@ -165,7 +199,7 @@ class MvpRig(Rig):
         if self.cfg.clock != "lockstep" and not _is_pseudo_terminal(self.port):
             return None
         try:
-            payload = self._send("VC", int(round(period * 1e6)), expect=True, tries=1)
+            payload = self._send("VC", int(round(period * 1e6)), expect=8, tries=1)
             us = hex_to_int(payload)
         except (RigError, ValueError):
             self._resync()
@@ -194,15 +228,15 @@ class MvpRig(Rig):
         self._set(self.cfg.torque_command, self.cfg.torque_to_units(torque))
 
     def read_angles(self) -> tuple[float, float]:
-        c1 = hex_to_int(self._query(self.cfg.encoder1_command))
-        c2 = hex_to_int(self._query(self.cfg.encoder2_command))
+        c1 = hex_to_int(self._query(self.cfg.encoder1_command, COUNT_DIGITS))
+        c2 = hex_to_int(self._query(self.cfg.encoder2_command, COUNT_DIGITS))
         return self.cfg.counts_to_rad(c1), self.cfg.counts_to_rad(c2)
 
     def home(self) -> None:
         self._set(self.cfg.home_command)
 
     def status(self) -> RigStatus:
-        return RigStatus.decode(hex_to_int(self._query("ST")))
+        return RigStatus.decode(hex_to_int(self._query("ST", STATUS_DIGITS)))
 
     def close(self) -> None:
         if self.ser is not None:

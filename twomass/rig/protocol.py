@@ -65,25 +65,45 @@ def frame_reply(node: int, payload: str, ck: bool = False) -> bytes:
     return ("\r\n" + text + "\r\n").encode("ascii")
 
 
-def parse_reply(raw: bytes, node: int, ck: bool = False) -> str:
-    """Payload of a reply (hex digits, or ``"Ok"``); ProtocolError if anything is off."""
+def parse_reply(raw: bytes, node: int, ck: bool = False, expect=None) -> str:
+    """Payload of a reply (hex digits, or ``"Ok"``); ProtocolError if anything is off.
+
+    Parameters
+    ----------
+    raw : bytes
+        One reply, ``"\\r\\n<node:04X> <hex>\\r\\n"`` or ``"\\r\\nOk\\r\\n"`` (``#HL`` before the
+        terminator with ``CK 1``).
+    node : int
+        The node that must have answered.
+    ck : bool
+        Checksums on.
+    expect : {None, "Ok", int}
+        ``"Ok"``: an acknowledgement and nothing else; an int: a value of exactly
+        that many hex digits (``POS``: 8, ``ST``: 4), never an ``Ok``; None: either.
+        Exact lengths are what keep a reply that lost a byte, or the late answer
+        to another query, from being taken as a good value.
+    """
     try:
         text = raw.decode("ascii")
     except UnicodeDecodeError:
         raise ProtocolError(f"non-ASCII reply {raw!r}") from None
-    if not text.endswith("\r\n"):
-        raise ProtocolError(f"short reply {raw!r} (no terminator)")
-    body = _split_ck(text.strip("\r\n"), ck)
+    if not (text.startswith("\r\n") and text.endswith("\r\n")) or text.count("\r\n") != 2:
+        raise ProtocolError(f"short or run-together reply {raw!r} (framing)")
+    body = _split_ck(text[2:-2], ck)
     if body == "Ok":
+        if expect not in (None, "Ok"):
+            raise ProtocolError(f"got Ok where a value of {expect} hex digits was expected")
         return body
-    parts = body.split()
-    if len(parts) != 2:
+    if expect == "Ok":
+        raise ProtocolError(f"expected Ok, got {text!r}")
+    parts = body.split(" ")
+    if len(parts) != 2 or len(parts[0]) != 4 or not parts[1]:
         raise ProtocolError(f"malformed reply {text!r}")
-    try:
-        got = int(parts[0], 16)
-        int(parts[1], 16)
-    except ValueError:
-        raise ProtocolError(f"non-hex reply {text!r}") from None
+    if not all(c in "0123456789ABCDEF" for c in parts[0] + parts[1]):
+        raise ProtocolError(f"non-hex reply {text!r}")
+    if isinstance(expect, int) and len(parts[1]) != expect:
+        raise ProtocolError(f"reply {text!r} has {len(parts[1])} hex digits, expected {expect}")
+    got = int(parts[0], 16)
     if got != node:
         raise ProtocolError(f"reply from node {got}, expected {node}")
     return parts[1]

@@ -19,6 +19,7 @@ import math
 import signal
 import threading
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -36,6 +37,9 @@ __all__ = [
     "stream",
     "play_run",
     "run_experiment",
+    "safe_stop",
+    "StopReport",
+    "signals_raise_once",
 ]
 
 #: Fraction of the period the link may use.
@@ -80,36 +84,95 @@ class _Terminate(Exception):
     pass
 
 
-@contextlib.contextmanager
-def _sigterm_raises():
-    """Turn SIGTERM into an exception in the main thread (Ctrl-C already is one)."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
+_signal_depth = [0]
 
+
+@contextlib.contextmanager
+def signals_raise_once():
+    """Ctrl-C and SIGTERM raise once (KeyboardInterrupt, ``_Terminate``); later ones are ignored.
+
+    So a second Ctrl-C cannot interrupt the safe stop that the first one
+    started.  Nested uses share the outermost handlers; main thread only
+    (elsewhere a no-op).
+    """
+    if threading.current_thread() is not threading.main_thread() or _signal_depth[0]:
+        _signal_depth[0] += 1
+        try:
+            yield
+        finally:
+            _signal_depth[0] -= 1
+        return
     fired = []
 
     def handler(signum, frame):
-        if not fired:  # once: a second SIGTERM must not interrupt the safe stop
-            fired.append(signum)
-            raise _Terminate("SIGTERM")
+        if fired:
+            return  # already stopping: let the safe stop finish
+        fired.append(signum)
+        if signum == signal.SIGINT:
+            raise KeyboardInterrupt
+        raise _Terminate("SIGTERM")
 
-    old = signal.signal(signal.SIGTERM, handler)
+    old = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
+    _signal_depth[0] += 1
     try:
         yield
     finally:
-        signal.signal(signal.SIGTERM, old)
+        _signal_depth[0] -= 1
+        for sig, h in old.items():
+            signal.signal(sig, h)
+
+
+@dataclass(frozen=True)
+class StopReport:
+    """What a safe stop achieved, in words a person can act on.
+
+    Attributes
+    ----------
+    verified : bool
+        Torque 0 and disable were sent and the drive's status word reads
+        motor power off.
+    message : str
+    """
+
+    verified: bool
+    message: str
+
+    def __str__(self) -> str:
+        return self.message
+
+
+def safe_stop(rig: Rig) -> StopReport:
+    """Zero the torque, disable, and read back the drive's status; nothing interrupts it.
+
+    Signals are held for the duration (they act afterwards) and every
+    exception is caught, so each step is tried whatever happens.
+    """
+    from ..runs import signals_deferred
+
+    with signals_deferred():
+        problems = []
+        for what, action in (("torque 0", lambda: rig.set_torque(0.0)), ("disable", rig.disable)):
+            try:
+                action()
+            except BaseException as exc:  # noqa: BLE001 - keep trying the next safety step
+                problems.append(f"{what}: {type(exc).__name__}: {exc}")
+        if problems:
+            return StopReport(False, f"link lost ({'; '.join(problems)}): the drive's watchdog must stop it")
+        try:
+            st = rig.status()
+        except BaseException as exc:  # noqa: BLE001
+            return StopReport(
+                False, f"torque 0 and disable sent, status not readable ({exc}): check the drive"
+            )
+        if st.enabled:
+            return StopReport(False, f"torque 0 and disable sent, but the drive still reports enabled ({st})")
+        return StopReport(True, f"torque 0 and disabled, acknowledged by the drive (status {st})")
 
 
 def _safe_stop(rig: Rig) -> str | None:
-    """Zero torque and disable; returns what went wrong doing so, if anything."""
-    problems = []
-    for action in (lambda: rig.set_torque(0.0), rig.disable):
-        try:
-            action()
-        except Exception as exc:  # noqa: BLE001 - keep trying the next safety step
-            problems.append(str(exc))
-    return "; ".join(problems) or None
+    """The runner's use of :func:`safe_stop`: what went wrong, if anything."""
+    report = safe_stop(rig)
+    return None if report.verified else report.message
 
 
 def _sleep_until(t_wall: float) -> None:
@@ -391,7 +454,7 @@ def run_experiment(
         },
         existing=existing,
     )
-    with writer_lock(out), _sigterm_raises():
+    with writer_lock(out), signals_raise_once():
         first = next_index(out)
         for i in range(repeat):
             _safe_stop(rig)

@@ -164,7 +164,8 @@ class VirtualRig:
         self.watchdog = 3 * self.period if watchdog is None else watchdog
         self.saturation = saturation
         self.rest_on_home = rest_on_home
-        self.rng = np.random.default_rng(seed)
+        self.rng = np.random.default_rng(seed)  # friction draws
+        self.fault_rng = np.random.default_rng([seed, 1])  # faults: a faulty link draws the same friction
         self.master, self.slave = pty.openpty()
         tty.setraw(self.slave)
         self.port = os.ttyname(self.slave)
@@ -371,12 +372,12 @@ class VirtualRig:
         """Apply injected faults; returns the bytes and an extra delay (rig s)."""
         f = self.faults
         delay = 0.0
-        if f.drop_byte and self.rng.random() < f.drop_byte and len(reply) > 2:
-            i = int(self.rng.integers(0, len(reply)))
+        if f.drop_byte and self.fault_rng.random() < f.drop_byte and len(reply) > 2:
+            i = int(self.fault_rng.integers(0, len(reply)))
             reply = reply[:i] + reply[i + 1 :]
-        if f.bad_checksum and self.ck and self.rng.random() < f.bad_checksum:
+        if f.bad_checksum and self.ck and self.fault_rng.random() < f.bad_checksum:
             reply = reply[:-3] + bytes([reply[-3] ^ 0x01]) + reply[-2:]
-        if f.late_reply and self.rng.random() < f.late_reply:
+        if f.late_reply and self.fault_rng.random() < f.late_reply:
             delay = f.late_by
         return reply, delay
 

@@ -1,0 +1,31 @@
+#!/usr/bin/env bash
+# The wheel as a user gets it: build it, install it (not editable) into a fresh virtual
+# environment, and run every command from there, away from the source tree:
+# design, simulate, rig-sim + rig run --repeat 2, analyze.
+set -euo pipefail
+root="$(cd "$(dirname "$0")/.." && pwd)"
+work="$(mktemp -d)"
+sim=""
+cleanup() { [ -n "$sim" ] && kill "$sim" 2>/dev/null; rm -rf "$work"; }
+trap cleanup EXIT
+"$root/.venv/bin/python" -m build --wheel --outdir "$work/dist" "$root" >/dev/null
+wheel="$(ls "$work"/dist/twomass-*.whl)"
+for inside in twomass/rig/mvp.py twomass/rig/virtual_rig.py twomass/data/table1.toml; do
+  "$root/.venv/bin/python" -c "import sys, zipfile; sys.exit(0 if '$inside' in zipfile.ZipFile('$wheel').namelist() else 1)" \
+    || { echo "wheel smoke: $inside missing from $(basename "$wheel")"; exit 1; }
+done
+python3 -m venv "$work/venv"
+"$work/venv/bin/pip" install --quiet "$wheel"
+cd "$work"  # nothing can be imported from the source tree here
+tm="$work/venv/bin/twomass"
+"$tm" design --T 0.005 --out nominal.csv
+"$tm" design --T 0.005 --robust --out robust.csv
+"$tm" simulate --profile nominal.csv --runs 3 --out sim >/dev/null
+"$tm" rig-sim --port-file port --duration 300 >/dev/null &
+sim=$!
+for _ in $(seq 200); do [ -s port ] && break; sleep 0.05; done
+"$tm" rig run --port "$(cat port)" --profile nominal.csv --repeat 2 --out runs/nominal 2>/dev/null
+"$tm" rig run --port "$(cat port)" --profile robust.csv --repeat 2 --out runs/robust 2>/dev/null
+"$tm" analyze runs/nominal runs/robust --json >analyze.json
+"$work/venv/bin/python" -c "import json; t = json.load(open('analyze.json')); assert t['runs'] == [2, 2] and t['table']"
+echo "wheel smoke: $(basename "$wheel") installed in a fresh venv; design, simulate, rig-sim + rig run, analyze passed"

@@ -1,0 +1,54 @@
+"""`twomass analyze`: one or more run sets, complete runs only unless asked."""
+
+import json
+
+import pytest
+
+from twomass import DesignProblem, min_time
+from twomass.runs import RunWriter
+from twomass.virtual import virtual_experiments
+
+
+@pytest.fixture(scope="module")
+def sets(tmp_path_factory, table1):
+    root = tmp_path_factory.mktemp("sets")
+    out = {}
+    for name, robust in (("nominal", ()), ("robust", ("k",)), ("other", ())):
+        d = min_time(DesignProblem(table1, robust=robust, theta_f=1.0 if name != "other" else 0.8), T=5e-3)
+        out[name] = virtual_experiments(table1, d.u, 5e-3, runs=3, seed=1, out=root / name).path
+    with RunWriter(out["nominal"], 3, ("t", "theta1", "theta2", "u")) as w:  # an aborted half-run
+        w.extend([[0, 0, 0, 3.8e-3], [0.005, 0.5, 0.4, 0.0], [0.01, 0.6, 0.5, 0.0]])
+        w.abort("RigError: serial fault")
+    return out
+
+
+def test_two_sets_keep_the_contract_and_leave_out_incomplete_runs(cli, sets):
+    r = cli("analyze", sets["nominal"], sets["robust"], "--json")
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    assert out["nominal"] == str(sets["nominal"]) and out["robust"] == str(sets["robust"])
+    assert out["runs"] == [3, 3] and out["table"] and len(out["comparisons"]) == 1
+    assert out["sets"][0] == {
+        "path": str(sets["nominal"]),
+        "runs_total": 4,
+        "runs_complete": 3,
+        "runs_used": 3,
+    }
+    r = cli("analyze", sets["nominal"], sets["robust"], "--json", "--include-incomplete")
+    assert json.loads(r.stdout)["runs"] == [4, 3]
+    text = cli("analyze", sets["nominal"], sets["robust"]).stdout
+    assert "3/4 runs complete, 3 used" in text and "| quantity |" in text
+
+
+def test_one_set_and_three_sets(cli, sets, tmp_path):
+    one = json.loads(cli("analyze", sets["robust"], "--json").stdout)
+    assert "table" not in one and one["summary"]["error1_pct_max"] >= one["summary"]["error1_pct_min"]
+    r = cli("analyze", sets["nominal"], sets["robust"], sets["other"], "--json", "--figures", tmp_path / "f")
+    three = json.loads(r.stdout)
+    assert [c["against_first"] for c in three["comparisons"]] == [str(sets["robust"]), str(sets["other"])]
+    assert {p.split("/")[-2] for p in three["figures"]} == {"robust", "other"}
+
+
+def test_bad_sets_are_refused(cli, sets, tmp_path):
+    r = cli("analyze", tmp_path / "none")
+    assert r.returncode == 2 and "not a run set directory" in r.stderr
