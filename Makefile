@@ -6,7 +6,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: setup report test test-fast lab bench clean
+.PHONY: setup report test test-fast docs lab bench clean
 
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -27,6 +27,12 @@ test: $(STAMP)
 test-fast: $(STAMP)   # the unit tests only, in seconds: no rig, notebooks or browser
 	$(BIN)/python -m pytest -q -m "not slow and not rig and not notebooks and not e2e"
 
+docs: $(STAMP)   # the documentation site: API reference and the executed notebooks, warnings are errors
+	rm -rf docs/_build docs/_executed docs/_api
+	MPLBACKEND=Agg $(BIN)/python scripts/run_notebooks.py --quick --out docs/_executed --data docs/_build/data
+	MPLBACKEND=Agg $(BIN)/sphinx-build -W --keep-going -q -b html docs docs/_build/html
+	@echo "docs: $(CURDIR)/docs/_build/html/index.html"
+
 lab: $(STAMP)
 	$(BIN)/pip install --quiet -e '.[dev,lab]'
 	$(BIN)/jupyter lab notebooks/
@@ -37,4 +43,4 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_widgets.py
 
 clean:
-	rm -rf $(VENV) reports .pytest_cache data/runs data/figures data/identified.toml
+	rm -rf $(VENV) reports .pytest_cache data/runs data/figures data/identified.toml docs/_build docs/_executed docs/_api

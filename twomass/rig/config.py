@@ -64,11 +64,11 @@ class RigConfig:
     counts_per_rev : int
         Encoder counts per revolution (2048 cycles x 4).
     torque_limit : float
-        Largest |torque| the runner will command, N·m.
+        Largest torque magnitude the runner will command, N·m.
     angle_limit : float
-        |angle| of either inertia that aborts a run, rad.
+        Angle magnitude of either inertia that aborts a run, rad.
     velocity_limit : float
-        |velocity| of either inertia (from successive samples) that aborts, rad/s.
+        Velocity magnitude of either inertia (from successive samples) that aborts, rad/s.
     enable_wait : float
         Wait after ``EN``, s (the MVP needs about 0.2 s).
     time_factor : float
