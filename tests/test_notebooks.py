@@ -19,7 +19,7 @@ def _sources():
 
 def test_notebooks_are_percent_scripts_with_a_parameters_cell():
     paths = _sources()
-    assert [p.name[:2] for p in paths] == ["01", "02", "03", "04", "05"]
+    assert [p.name[:2] for p in paths] == ["01", "02", "03", "04", "05", "06"]
     for p in paths:
         nb = jupytext.read(p)
         assert nb.metadata["jupytext"]["text_representation"]["format_name"] == "percent", p.name
@@ -59,6 +59,7 @@ def test_series_runs_in_quick_mode(tmp_path):
         "03_robust_design",
         "04_hardware_runs",
         "05_analysis",
+        "06_design_maps",
     ):
         html = tmp_path / "report" / f"{name}.html"
         assert html.stat().st_size > 50_000, name

@@ -184,6 +184,25 @@ def build_parser() -> argparse.ArgumentParser:
         "--duration", type=float, metavar="S", help="stop after S wall seconds (default: until killed)"
     )
 
+    w = sub.add_parser("sweep", help="certified minimum-time designs over a grid of inputs, on Dask")
+    _add_plant_options(w)
+    w.add_argument(
+        "--grid",
+        action="append",
+        required=True,
+        metavar="NAME=V1,V2,...",
+        help="one axis of the grid (repeat): theta_f, umax, umin, T, J1, J2, k, fc, fs, eps, "
+        "intersample_step, robust (names joined by +, empty for nominal), objective",
+    )
+    w.add_argument("--theta", type=float, metavar="RAD", help="target angle of every cell, rad")
+    w.add_argument("--umax", type=float, metavar="NM", help="torque limit of every cell, N·m")
+    w.add_argument("--T", type=float, metavar="S", help="sample time of every cell, s (default 5e-3)")
+    w.add_argument("--robust", metavar="P,...", help="robust to these parameters in every cell")
+    w.add_argument("--out", metavar="DIR", help="cells.jsonl and sweep.parquet here; finished cells are kept")
+    w.add_argument("--scheduler", metavar="ADDRESS", help="a Dask scheduler (default: a local cluster)")
+    w.add_argument("--serial", action="store_true", help="no Dask: one cell after the other")
+    w.add_argument("--json", action="store_true", help='print {"cells": [...]}')
+
     r = sub.add_parser("rig", help="run experiments on a rig")
     rsub = r.add_subparsers(dest="rig_command", parser_class=_Parser)
     rr = rsub.add_parser("run", help="play a profile N times and store the run set")
@@ -486,6 +505,55 @@ def _rig_run(args) -> int:
     return EXIT_OK
 
 
+def _sweep(args) -> int:
+    from .sweep import parse_grid, sweep
+
+    params, defaults = _params(args)
+    try:
+        axes = parse_grid(args.grid)
+    except ValueError as exc:
+        raise BadInput(str(exc)) from None
+    base = {"T": args.T if args.T is not None else defaults.get("hardware_period", 5e-3)}
+    if args.theta is not None:
+        base["theta_f"] = args.theta
+    if args.umax is not None:
+        base["umax"] = args.umax
+    if args.robust:
+        base["robust"] = "+".join(r.strip() for r in args.robust.split(","))
+    cells = 1
+    for values in axes.values():
+        cells *= len(values)
+    limits.check_count("grid cells", cells, 1_000_000)
+    try:
+        result = sweep(
+            axes,
+            params=params,
+            base=base,
+            out=args.out,
+            scheduler=args.scheduler,
+            serial=args.serial,
+            progress=not args.json,
+        )
+    except KeyboardInterrupt:
+        print(
+            f"twomass sweep: interrupted; finished cells are in {args.out or '(no --out: not kept)'}",
+            file=sys.stderr,
+        )
+        return EXIT_INFEASIBLE
+    frame = result.frame
+    if args.json:
+        print(json.dumps(result.to_json()))
+    else:
+        print(frame.drop(columns=["reason"]).to_string(index=False))
+    feasible = int(frame["feasible"].sum())
+    print(
+        f"twomass sweep: {len(frame)} cells, {feasible} with a design, {result.computed} computed now"
+        + (f"; stored in {result.path}" if result.path else ""),
+        file=sys.stderr,
+    )
+    return EXIT_OK
+
+
 def _read_profile(path):
     """Profile CSV -> (u, T); BadInput on anything unusable."""
     import numpy as np
@@ -744,6 +812,8 @@ def main(argv=None) -> int:
             return _identify(args)
         if args.command == "rig-sim":
             return _rig_sim(args)
+        if args.command == "sweep":
+            return _sweep(args)
         if args.command == "rig" and args.rig_command == "run":
             return _rig_run(args)
         parser.print_help()

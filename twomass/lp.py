@@ -147,7 +147,9 @@ class DesignProblem:
         if self.eps < 0:
             raise ValueError(f"eps must be non-negative (rad/s), got {self.eps!r}")
         if self.intersample_step < 0:
-            raise ValueError(f"intersample_step must be non-negative (s; 0 = off), got {self.intersample_step!r}")
+            raise ValueError(
+                f"intersample_step must be non-negative (s; 0 = off), got {self.intersample_step!r}"
+            )
         if self.objective not in OBJECTIVES:
             raise ValueError(f"objective must be one of {', '.join(OBJECTIVES)}, got {self.objective!r}")
         robust = (self.robust,) if isinstance(self.robust, str) else tuple(self.robust)
@@ -448,7 +450,9 @@ def _intersample_rows(problem: DesignProblem, co: _Coordinates, N: int, T: float
         vals.append(np.full(j.size, -g.gam[i] * umax / S[2]))
         rhs.append((-floor - g.gam[i] * fc) / S[2])
         nrow += j.size
-    A = sp.csr_array((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(nrow, ncols))
+    A = sp.csr_array(
+        (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(nrow, ncols)
+    )
     return A, np.concatenate(rhs)
 
 
@@ -955,4 +959,3 @@ def solve_condensed(problem: DesignProblem, N: int, T: float, solver=None) -> LP
         raise SolverError(f"cvxpy/{solver} returned status {prob.status!r}")
     out.seconds = time.perf_counter() - t0
     return out
-

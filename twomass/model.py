@@ -164,7 +164,9 @@ class Parameters:
         for key, value in data.items():
             if key in names:
                 if isinstance(value, bool) or not isinstance(value, int | float):
-                    raise ValueError(f"params file {path}: {key} must be a number ({UNITS[key]}), got {value!r}")
+                    raise ValueError(
+                        f"params file {path}: {key} must be a number ({UNITS[key]}), got {value!r}"
+                    )
             elif key == "design":
                 if not isinstance(value, dict):
                     raise ValueError(f"params file {path}: [design] must be a table")

@@ -279,3 +279,46 @@ def paper_figures(nominal, robust, out_dir, theta_f: float = 1.0, fmt: str = "pn
     plot_spread({nominal.name: per_run(nominal, theta_f), robust.name: per_run(robust, theta_f)})
     done("spread_error1")
     return paths
+
+
+def plot_sweep(result, value: str = "tf", x: str | None = None, y: str | None = None, ax=None, path=None):
+    """A sweep's ``value`` as a heat map over two grid axes (a line over one); infeasible cells blank."""
+    import matplotlib.pyplot as plt
+
+    ax = ax if ax is not None else plt.subplots(figsize=(6, 4), constrained_layout=True)[1]
+    table = result.map(value, x, y)
+    if getattr(table, "ndim", 1) == 1:
+        ax.plot(table.index, table.to_numpy(dtype=float), "o-")
+        ax.set_xlabel(table.index.name)
+        ax.set_ylabel(value)
+    else:
+        data = table.to_numpy(dtype=float)
+        im = ax.imshow(data, origin="lower", aspect="auto", cmap="viridis")
+        ax.set_xticks(
+            range(len(table.columns)), [f"{v:g}" if isinstance(v, float) else v for v in table.columns]
+        )
+        ax.set_yticks(range(len(table.index)), [f"{v:g}" if isinstance(v, float) else v for v in table.index])
+        ax.set_xlabel(table.columns.name)
+        ax.set_ylabel(table.index.name)
+        for (i, j), v in np.ndenumerate(data):
+            if np.isfinite(v):
+                ax.text(j, i, f"{v:.3g}", ha="center", va="center", color="w", fontsize=8)
+        ax.figure.colorbar(im, ax=ax, label=value)
+    _save(ax.figure, path)
+    return ax
+
+
+def plot_monte_carlo(mc, value: str = "error1", ax=None, path=None, bins: int = 40):
+    """Histogram of a Monte Carlo measure per design (errors in % of theta_f)."""
+    import matplotlib.pyplot as plt
+
+    ax = ax if ax is not None else plt.subplots(figsize=(6, 3.5), constrained_layout=True)[1]
+    scale, unit = (100.0 / mc.theta_f, "% of theta_f") if value.startswith("error") else (1e3, "mN·m")
+    for name, group in mc.frame.groupby("design"):
+        ax.hist(group[value].to_numpy() * scale, bins=bins, alpha=0.55, label=f"{name} ({len(group)} plants)")
+    ax.set_xlabel(f"{value} ({unit})")
+    ax.set_ylabel("plants")
+    ax.legend()
+    ax.grid(alpha=0.3)
+    _save(ax.figure, path)
+    return ax

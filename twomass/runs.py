@@ -465,7 +465,9 @@ def _load_run(path: Path, mp: Path) -> Run:
         meta = {**rmeta, "complete": False, "samples": len(df), "reason": "writer died while recording"}
         return Run(index, df, meta)
     if rmeta.get("file", expected) != expected:
-        raise RunSetError(f"{mp}: file {rmeta.get('file')!r} is not this run's {expected!r} (files stay in the set)")
+        raise RunSetError(
+            f"{mp}: file {rmeta.get('file')!r} is not this run's {expected!r} (files stay in the set)"
+        )
     if not isinstance(rmeta["samples"], int) or isinstance(rmeta["samples"], bool):
         raise RunSetError(f"{mp}: samples must be a whole number, got {rmeta['samples']!r}")
     if "sha256" not in rmeta:

@@ -28,6 +28,7 @@ from scipy.linalg import expm
 from scipy.optimize import brentq
 
 from .model import Parameters, state_space
+from .taylor import MAX_RADIUS, first_root, scaled_powers
 
 __all__ = [
     "Friction",
@@ -99,6 +100,11 @@ class _Flows:
         As[2, :] = 0.0  # omega1 = 0
         self.As = As
         self._cache: dict = {}
+        Ma = np.zeros((5, 5))  # sliding, with the net torque w as a constant fifth state
+        Ma[:4, :4], Ma[:4, 4] = A, self.B
+        self.slide_series = scaled_powers(Ma)
+        self.stuck_series = scaled_powers(As)
+        self.radius = float(max(np.abs(np.linalg.eigvals(A)).max(), np.abs(np.linalg.eigvals(As)).max()))
 
     def _room(self):
         if len(self._cache) > 20_000:  # long sessions (the virtual rig): keep memory bounded
@@ -312,6 +318,53 @@ def hermite_dip(w0, w1, a0, a1, h):
     return np.any(cubic <= 0, axis=0)
 
 
+def _stop_time(flows: _Flows, x_start, w: float, s: int, span: float, w_start: float):
+    """First time in (0, span] at which s*omega1 reaches zero while sliding, or None.
+
+    The Taylor series of the exact flow about the interval's start when it
+    converges fast (:mod:`twomass.taylor`), else matrix exponentials on a grid.
+    """
+    if flows.radius * span <= MAX_RADIUS:
+        c = s * (flows.slide_series @ np.append(x_start, w))[:, 2]
+        return first_root(c, span)
+
+    def om(tau):
+        Phi, gam = flows.slide(tau)
+        return s * (Phi[2] @ x_start + gam[2] * w)
+
+    grid = np.linspace(0.0, span, 33)
+    vals = np.array([w_start] + [om(g) for g in grid[1:]])
+    hit = np.nonzero(vals[1:] <= 0)[0]
+    if hit.size == 0:
+        return None
+    q = hit[0] + 1
+    return brentq(om, grid[q - 1], grid[q], xtol=1e-15, rtol=1e-14) if vals[q - 1] > 0 else 0.0
+
+
+def _breakaway_time(p: Parameters, flows: _Flows, x_start, u: float, fs: float, span: float) -> float:
+    """Time in (0, span] at which |usum| reaches fs while stuck (known to happen in the interval)."""
+    if flows.radius * span <= MAX_RADIUS:
+        C = flows.stuck_series @ x_start  # (degree + 1, 4)
+        cu = -p.k * (C[:, 0] - C[:, 1]) + p.c * C[:, 3]
+        cu[0] += u
+        roots = []
+        for sign in (1.0, -1.0):  # margins fs - usum and fs + usum
+            margin = -sign * cu
+            margin[0] += fs
+            r = first_root(margin, span)
+            if r is not None:
+                roots.append(r)
+        if roots:
+            return min(roots)
+
+    def g(tau):
+        return abs(_usum(p, u, flows.stuck(tau) @ x_start)) - fs
+
+    grid = np.linspace(0.0, span, 17)
+    q = next(q for q in range(1, len(grid)) if g(grid[q]) >= 0)
+    return brentq(g, grid[q - 1], grid[q], xtol=1e-15, rtol=1e-14)
+
+
 def simulate(
     params: Parameters,
     u,
@@ -454,13 +507,7 @@ def simulate(
             j += i
             if abs(us0[i]) < fs:  # the spring brings |usum| to fs inside the interval
                 x_start, uk = x.copy(), uu[j]
-
-                def g(tau, x_start=x_start, uk=uk, fs=fs):
-                    return abs(_usum(p, uk, flows.stuck(tau) @ x_start)) - fs
-
-                grid = np.linspace(0.0, steps[i], 17)
-                q = next(q for q in range(1, len(grid)) if g(grid[q]) >= 0)
-                tau = brentq(g, grid[q - 1], grid[q], xtol=1e-15, rtol=1e-14)
+                tau = _breakaway_time(p, flows, x_start, uk, fs, steps[i])
                 knot(t, x, STUCK, 0.0)
                 x = flows.stuck(tau) @ x_start
                 t += tau
@@ -519,22 +566,13 @@ def simulate(
         if not const_fric:
             fc, fs = fr.at(x[0])  # the friction of sample j, where the event is
         x_start, wi, span = x.copy(), wv[i], steps[i]
-
-        def om(tau, x_start=x_start, wi=wi, s=s):
-            Phi, gam = flows.slide(tau)
-            return s * (Phi[2] @ x_start + gam[2] * wi)
-
-        grid = np.linspace(0.0, span, 33)
-        vals = np.array([w0[i]] + [om(g) for g in grid[1:]])
-        hit = np.nonzero(vals[1:] <= 0)[0]
-        if hit.size == 0:  # the cubic test was cautious: no zero in this interval
+        tau = _stop_time(flows, x_start, wi, s, span, w0[i])
+        if tau is None:  # the cubic test was cautious: no zero in this interval
             knot(t, x, s, wi)
             t += span
             x = X[i].copy()
             j += 1
             continue
-        q = hit[0] + 1
-        tau = brentq(om, grid[q - 1], grid[q], xtol=1e-15, rtol=1e-14) if vals[q - 1] > 0 else 0.0
         if tau > 0:
             knot(t, x, s, wi)
             Phi, gam = flows.slide(tau)

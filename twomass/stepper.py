@@ -36,19 +36,16 @@ from collections import OrderedDict
 
 import numpy as np
 from scipy.linalg import expm
-from scipy.optimize import brentq
 
 from .model import Parameters, state_space
 from .simulate import SLIDE_BACK, SLIDE_FWD, STUCK, Friction, hermite_dip
+from .taylor import DEGREE as TAYLOR_DEGREE
+from .taylor import first_root, scaled_powers
 
 __all__ = ["Stepper", "SUB_STEP", "TAYLOR_DEGREE"]
 
 #: Longest sub-step of the event screen, s.
 SUB_STEP = 0.5e-3
-#: Degree of the Taylor series used inside a screened sub-step.
-TAYLOR_DEGREE = 14
-#: Fine grid inside a screened sub-step (points), as in the simulator.
-_FINE = 33
 
 
 class Stepper:
@@ -80,7 +77,7 @@ class Stepper:
         As[0, :] = 0.0  # theta1 held
         As[2, :] = 0.0  # omega1 = 0
         self._M = {SLIDE_FWD: Ma, STUCK: As}
-        self._pow = {m: _scaled_powers(M, TAYLOR_DEGREE) for m, M in self._M.items()}
+        self._pow = {m: scaled_powers(M, TAYLOR_DEGREE) for m, M in self._M.items()}
         self._grids: OrderedDict = OrderedDict()
         self._cache = cache
         self.events: list[tuple[float, str]] = []
@@ -208,7 +205,7 @@ class Stepper:
         for q in np.nonzero(suspect)[0]:
             start = z if q == 0 else Z[q - 1]
             c = s * self._taylor(SLIDE_FWD, start)[:, 2]
-            tau = _first_root(c, h)
+            tau = first_root(c, h)
             if tau is not None:
                 zz = self._taylor(SLIDE_FWD, start).T @ tau ** np.arange(len(c))
                 return q * h + tau, zz[:4].copy()
@@ -244,7 +241,7 @@ class Stepper:
             cu = -p.k * (C[:, 0] - C[:, 1]) + p.c * C[:, 3]
             cu[0] += u
             roots = [
-                r for r in (_first_root(_shift(fs, -cu), h), _first_root(_shift(fs, cu), h)) if r is not None
+                r for r in (first_root(_shift(fs, -cu), h), first_root(_shift(fs, cu), h)) if r is not None
             ]
             if roots:
                 tau = min(roots)
@@ -254,32 +251,8 @@ class Stepper:
         return None
 
 
-def _scaled_powers(M: np.ndarray, degree: int) -> np.ndarray:
-    """Stacked ``M^j / j!`` for j = 0..degree (for the Taylor series of the flow)."""
-    out = np.empty((degree + 1, *M.shape))
-    P = np.eye(M.shape[0])
-    for j in range(degree + 1):
-        out[j] = P
-        P = P @ M / (j + 1)
-    return out
-
-
 def _shift(a: float, c: np.ndarray) -> np.ndarray:
     """Coefficients of ``a + p(tau)`` for the polynomial ``p`` with coefficients ``c``."""
     out = c.copy()
     out[0] += a
     return out
-
-
-def _first_root(c: np.ndarray, h: float):
-    """First tau in (0, h] where the polynomial sum_j c_j tau^j reaches zero from above, or None."""
-    rev = c[::-1]
-    grid = np.linspace(0.0, h, _FINE)
-    vals = np.polyval(rev, grid)
-    hit = np.nonzero(vals[1:] <= 0)[0]
-    if hit.size == 0:
-        return None
-    q = int(hit[0]) + 1
-    if vals[q - 1] <= 0:
-        return 0.0
-    return brentq(lambda tau: np.polyval(rev, tau), grid[q - 1], grid[q], xtol=1e-15, rtol=1e-14)

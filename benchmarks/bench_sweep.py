@@ -1,0 +1,64 @@
+"""Sweeps and Monte Carlo: serially against a Dask local cluster (2 worker processes), same run.
+
+Prints cells per second of design sweeps (Table I, T = 5 ms, theta_f x umax x robust) at three
+grid sizes, serial and on the local cluster (cluster start-up included, and also without it), and
+the wall time of a Monte Carlo of the two Table I designs on 10 000 plants (10 % friction scatter)
+on the cluster, beside 1 000 plants serially.  Target (issue 14): 10 000 plants well under a
+minute on this 2-core machine.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from twomass import DesignProblem, min_time, preset
+from twomass.sweep import dask_client, monte_carlo, sweep
+
+
+def grid(n_theta: int) -> dict:
+    return {
+        "theta_f": list(np.round(np.linspace(0.5, 2.0, n_theta), 3)),
+        "umax": [3.0e-3, 3.8e-3],
+        "robust": ["", "k"],
+    }
+
+
+def main():
+    p = preset()
+    print(f"{'cells':>6}{'serial cells/s':>16}{'cluster cells/s':>17}{'(without start-up)':>20}")
+    for n in (2, 8, 16):
+        axes = grid(n)
+        cells = 4 * n
+        t0 = time.perf_counter()
+        sweep(axes, params=p, base={"T": 5e-3}, serial=True)
+        t_serial = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        with dask_client(n_workers=2) as client:
+            t1 = time.perf_counter()
+            sweep(axes, params=p, base={"T": 5e-3}, scheduler=client.scheduler.address)
+            t2 = time.perf_counter()
+        t_cluster = time.perf_counter() - t0
+        print(f"{cells:>6}{cells / t_serial:>16.2f}{cells / t_cluster:>17.2f}{cells / (t2 - t1):>20.2f}")
+    dn = min_time(DesignProblem(p), T=5e-3)
+    dr = min_time(DesignProblem(p, robust=("k",)), T=5e-3)
+    designs = {"nominal": (dn.u, dn.T), "robust": (dr.u, dr.T)}
+    spread = {"fc": 0.10, "fs": 0.10}
+    t0 = time.perf_counter()
+    monte_carlo(designs, p, spread, plants=1000, serial=True)
+    t_ser = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    with dask_client(n_workers=2) as client:
+        t1 = time.perf_counter()
+        mc = monte_carlo(designs, p, spread, plants=10_000, scheduler=client.scheduler.address)
+        t2 = time.perf_counter()
+    print(
+        f"Monte Carlo, 2 designs: 1 000 plants serial {t_ser:.1f} s; 10 000 plants on the local cluster "
+        f"{time.perf_counter() - t0:.1f} s ({t2 - t1:.1f} s without start-up; target well under 60 s); "
+        f"{len(mc.frame)} simulations"
+    )
+
+
+if __name__ == "__main__":
+    main()

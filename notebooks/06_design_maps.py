@@ -1,0 +1,119 @@
+# ---
+# jupyter:
+#   jupytext:
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#       format_version: '1.3'
+#   kernelspec:
+#     display_name: Python 3
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # 06 — Design maps and Monte Carlo
+#
+# How does the design change with the task? Minimum time against the target angle and the torque
+# limit, nominal and robust to stiffness, and the price of robustness — each cell a certified
+# minimum-time design, computed on a Dask cluster (a local one here; `twomass sweep --scheduler
+# ADDRESS` or `sweep(..., scheduler=ADDRESS)` runs the same on yours). Then, before any rig time is
+# booked, the predicted distribution of final errors over many plants drawn from the friction scatter,
+# against the 25-run rig experiment of notebook 04.
+
+# %% tags=["parameters"]
+# Parameters (papermill style: the test suite and the main job override them)
+PORT = None          # serial port of a real rig; None: the virtual rig on a pseudo-terminal
+RUNS = 25            # runs per design
+STEP = 5e-3          # hardware period, s
+SEED = 1             # seed of the virtual rig
+QUICK = False        # small and fast, for CI
+DATA = "../data"     # where run sets and identified parameters go
+FIGURES = None       # directory for the figures (None: not saved)
+
+# %%
+import matplotlib
+import matplotlib.pyplot
+import numpy as np
+
+from twomass import DesignProblem, min_time, preset
+from twomass.notebook import Workspace
+
+ws = Workspace(DATA, FIGURES)
+DATA, save = ws.data, ws.save
+table1 = preset("table1")
+print(ws.describe(), f"\nplant: {table1}", sep="")
+
+# %% [markdown]
+# ## Minimum time over (theta_f, Umax), nominal and robust
+# One Dask local cluster (a worker process per core) serves every sweep of this notebook.
+
+# %%
+from twomass.sweep import dask_client, monte_carlo, sweep
+
+axes = {
+    "theta_f": [0.5, 1.0, 2.0] if QUICK else [0.5, 0.75, 1.0, 1.5, 2.0],
+    "umax": [3.0e-3, 3.8e-3] if QUICK else [3.0e-3, 3.4e-3, 3.8e-3, 4.5e-3],
+    "robust": ["", "k"],
+}
+with dask_client() as client:
+    address = client.scheduler.address
+    maps = sweep(axes, params=table1, base={"T": STEP}, out=DATA / "sweeps" / "tf_map", scheduler=address, progress=True)
+    d_nom = min_time(DesignProblem(table1), T=STEP)
+    d_rob = min_time(DesignProblem(table1, robust=("k",)), T=STEP)
+    mc = monte_carlo({"nominal": (d_nom.u, d_nom.T), "robust": (d_rob.u, d_rob.T)}, table1,
+                     {"fc": 0.10, "fs": 0.10}, plants=200 if QUICK else 2000, seed=SEED, scheduler=address)
+frame = maps.frame
+print(f"{len(frame)} cells, {int(frame.feasible.sum())} with a design, "
+      f"{frame.lp_solves.mean():.2f} LP solves per cell, {int((frame.stops > 0).sum())} with a stop before tf")
+
+# %%
+from twomass.sweep import SweepResult
+
+fig, axs = matplotlib.pyplot.subplots(1, 3, figsize=(15, 4), constrained_layout=True)
+for ax, kind in zip(axs[:2], ["", "k"], strict=True):
+    part = SweepResult(frame[frame.robust == kind], {"umax": axes["umax"], "theta_f": axes["theta_f"]})
+    part.plot("tf", x="umax", y="theta_f", ax=ax)
+    ax.set_title(f"tf (s), {'robust to k' if kind else 'nominal'}, T = {STEP * 1e3:g} ms")
+nominal = frame[frame.robust == ""].set_index(["theta_f", "umax"])["tf"]
+robust = frame[frame.robust == "k"].set_index(["theta_f", "umax"])["tf"]
+cost = (robust / nominal - 1.0).rename("robustness cost").reset_index()
+SweepResult(cost, {"umax": axes["umax"], "theta_f": axes["theta_f"]}).plot("robustness cost", x="umax", y="theta_f", ax=axs[2])
+axs[2].set_title("price of robustness: tf robust / tf nominal - 1")
+save(fig, "06_design_maps")
+print(cost.pivot(index="theta_f", columns="umax", values="robustness cost").round(3))
+
+# %% [markdown]
+# ## Predicted final errors over the friction scatter, against the rig
+# The same designs simulated exactly on plants whose Coulomb and static friction scatter by 10 %
+# (the virtual rig's spread), against the runs of notebook 04 on the virtual rig (which also has a
+# 5 % warped disk and encoder quantisation).
+
+# %%
+from twomass.runs import load
+from twomass.stats import per_run
+
+print(mc.summary().round(4).T)
+fig, axs = matplotlib.pyplot.subplots(1, 2, figsize=(12, 3.5), constrained_layout=True)
+for ax, name in zip(axs, ["nominal", "robust"], strict=True):
+    group = mc.frame[mc.frame.design == name]
+    ax.hist(100 * group.error1, bins=40, density=True, alpha=0.5, label=f"Monte Carlo ({len(group)} plants)")
+    path = DATA / "runs" / name
+    if path.exists():
+        measured = [r["error1_pct"] for r in per_run(load(path).only_complete())]
+        ax.hist(measured, bins=12, density=True, alpha=0.5, label=f"virtual rig ({len(measured)} runs)")
+    ax.set_title(f"{name}: final error of inertia 1")
+    ax.set_xlabel("% of theta_f")
+    ax.legend()
+save(fig, "06_monte_carlo")
+
+# %%
+# checks
+assert frame.feasible.all() and (frame.stops == 0).all()
+assert (robust >= nominal).all()  # robustness never shortens the move
+for kind in ("", "k"):  # a longer move takes longer
+    tf = frame[(frame.robust == kind) & (frame.umax == 3.8e-3)].sort_values("theta_f").tf.to_numpy()
+    assert np.all(np.diff(tf) > 0), tf
+s = mc.summary()
+assert (s.plants == (200 if QUICK else 2000)).all() and (s.error1_pct_p5 < 0).all() and (s.error1_pct_p95 > 0).all()
+print("checks passed")

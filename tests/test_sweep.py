@@ -1,0 +1,95 @@
+"""Sweeps and Monte Carlo: the same cells on a Dask LocalCluster as serially; resumable; failures kept."""
+
+import json
+
+import numpy as np
+import pytest
+
+from twomass import DesignProblem, min_time
+from twomass.sweep import dask_client, monte_carlo, parse_grid, sweep
+
+pytestmark = [pytest.mark.slow]
+
+AXES = {"theta_f": [0.5, 1.0], "robust": ["", "k"]}
+CONTRACT = ["theta_f", "robust", "N", "tf", "feasible", "reason"]
+
+
+def test_parse_grid():
+    assert parse_grid(["theta_f=0.5,1,2", "robust=,k+J2"]) == {
+        "theta_f": [0.5, 1.0, 2.0],
+        "robust": ["", "k+J2"],
+    }
+    for bad, words in (
+        (["speed=1"], "NAME in"),
+        (["umax=a,b"], "must be numbers"),
+        (["T=0.005", "T=0.001"], "given twice"),
+    ):
+        with pytest.raises(ValueError, match=words):
+            parse_grid(bad)
+
+
+def test_local_cluster_equals_serial_cell_for_cell(table1):
+    serial = sweep(AXES, params=table1, base={"T": 5e-3}, serial=True)
+    with dask_client(n_workers=2) as client:
+        assert len(client.scheduler_info()["workers"]) == 2
+        address = client.scheduler.address
+        on_cluster = sweep(AXES, params=table1, base={"T": 5e-3}, scheduler=address)
+    assert serial.frame[CONTRACT].equals(on_cluster.frame[CONTRACT])
+    assert serial.frame["feasible"].all() and list(serial.frame["N"]) == [107, 115, 145, 154]
+
+
+def test_resumable_and_failures_kept(tmp_path, table1):
+    axes = {"theta_f": [1.0, 1e6]}
+    first = sweep(axes, params=table1, base={"T": 5e-3}, out=tmp_path, serial=True)
+    assert first.computed == 2
+    bad = first.frame.iloc[1]
+    assert not bad["feasible"] and "limit 100000 samples" in bad["reason"]
+    with open(tmp_path / "cells.jsonl", "a") as f:
+        f.write('{"_key": "cut off')  # an interrupted write
+    again = sweep({"theta_f": [1.0, 1e6, 0.5]}, params=table1, base={"T": 5e-3}, out=tmp_path, serial=True)
+    assert again.computed == 1 and len(again.frame) == 3
+    assert (tmp_path / "sweep.parquet").exists() and (tmp_path / "sweep.csv").exists()
+
+
+def test_cli_json_contract(cli, tmp_path):
+    r = cli(
+        "sweep", "--grid", "theta_f=0.5,1", "--grid", "umax=3.0e-3,3.8e-3", "--serial", "--json", timeout=300
+    )
+    assert r.returncode == 0, r.stderr
+    cells = json.loads(r.stdout)["cells"]
+    assert len(cells) == 4
+    for c in cells:
+        assert {"theta_f", "umax", "N", "tf", "feasible", "reason"} <= set(c) and c["feasible"]
+    assert [(c["theta_f"], c["umax"]) for c in cells] == [
+        (0.5, 3e-3),
+        (0.5, 3.8e-3),
+        (1.0, 3e-3),
+        (1.0, 3.8e-3),
+    ]
+    bad = cli("sweep", "--grid", "speed=1")
+    assert bad.returncode == 2 and "grid axis must be NAME=V1,V2" in bad.stderr
+
+
+def test_monte_carlo_is_the_same_on_a_cluster(table1):
+    d = min_time(DesignProblem(table1), T=5e-3)
+    designs = {"nominal": (d.u, d.T)}
+    spread = {"fc": 0.05, "fs": 0.05, "k": 0.05}
+    serial = monte_carlo(designs, table1, spread, plants=40, seed=3, serial=True)
+    with dask_client(n_workers=2) as client:
+        cluster = monte_carlo(
+            designs, table1, spread, plants=40, seed=3, batch=10, scheduler=client.scheduler.address
+        )
+    cols = ["plant", "fc", "k", "error1", "spring_p2p", "stops"]
+    assert np.allclose(
+        serial.frame[cols].to_numpy(dtype=float),
+        cluster.frame[cols].to_numpy(dtype=float),
+        rtol=0,
+        atol=1e-12,
+    )
+    s = serial.summary()
+    assert (
+        s.loc["nominal", "plants"] == 40
+        and s.loc["nominal", "error1_pct_p5"] < s.loc["nominal", "error1_pct_p95"]
+    )
+    with pytest.raises(ValueError, match="unknown field"):
+        monte_carlo(designs, table1, {"mass": 0.1}, plants=2, serial=True)

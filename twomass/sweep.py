@@ -1,0 +1,461 @@
+"""Design maps and Monte Carlo at scale, on Dask.
+
+A *sweep* is a grid over design inputs (``theta_f``, ``umax``, ``T``, plant
+fields, ``robust``, ``objective`` ...); each cell is an independent certified
+minimum-time design.  A *Monte Carlo* draws many plants from given spreads and
+simulates each design exactly on each plant.  Both spread over a Dask cluster —
+a local one (processes) by default, or a user's scheduler by address — and
+both write what finishes as it finishes, so an interrupted study keeps its
+cells and a resumed one computes only the rest.
+
+On disk (``out``)::
+
+    cells.jsonl     one JSON object per finished cell, appended as it finishes
+    sweep.parquet   the whole table once the sweep ends (also sweep.csv)
+"""
+
+from __future__ import annotations
+
+import contextlib
+import itertools
+import json
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .lp import DesignProblem
+from .model import Parameters, preset
+
+__all__ = [
+    "GRID_NAMES",
+    "parse_grid",
+    "grid_cells",
+    "design_cell",
+    "SweepResult",
+    "sweep",
+    "MonteCarlo",
+    "monte_carlo",
+    "dask_client",
+]
+
+PLANT_FIELDS = ("J1", "J2", "k", "fc", "fs")
+PROBLEM_FIELDS = ("theta_f", "umax", "umin", "robust", "objective", "eps", "intersample_step")
+#: Names a grid axis may take.
+GRID_NAMES = (*PROBLEM_FIELDS, "T", *PLANT_FIELDS)
+#: What each finished cell reports besides its grid values.
+RESULT_KEYS = ("N", "tf", "feasible", "reason", "lp_solves", "seconds", "pulses", "stops", "omega1_min")
+
+
+def parse_grid(items) -> dict:
+    """``["theta_f=0.5,1,2", "robust=,k"]`` -> ``{"theta_f": [0.5, 1.0, 2.0], "robust": ["", "k"]}``.
+
+    Numbers for numeric inputs; ``robust`` takes names joined by ``+`` (``k+J2``)
+    and the empty string for nominal; ``objective`` takes objective names.
+    """
+    axes: dict = {}
+    for item in items:
+        name, sep, values = item.partition("=")
+        name = name.strip()
+        if not sep or name not in GRID_NAMES:
+            raise ValueError(
+                f"grid axis must be NAME=V1,V2,... with NAME in {', '.join(GRID_NAMES)}, got {item!r}"
+            )
+        if name in axes:
+            raise ValueError(f"grid axis {name} given twice")
+        raw = [v.strip() for v in values.split(",")]
+        if name in ("robust", "objective"):
+            axes[name] = raw
+        else:
+            try:
+                axes[name] = [float(v) for v in raw]
+            except ValueError:
+                raise ValueError(f"grid axis {name}: values must be numbers, got {values!r}") from None
+        if not raw or (name not in ("robust",) and "" in raw):
+            raise ValueError(f"grid axis {name}: give at least one value")
+    return axes
+
+
+def grid_cells(axes: dict) -> list[dict]:
+    """Every combination of the axes, in order (the last axis varies fastest)."""
+    names = list(axes)
+    return [dict(zip(names, combo, strict=True)) for combo in itertools.product(*axes.values())]
+
+
+def _cell_key(values: dict) -> str:
+    return json.dumps(values, sort_keys=True)
+
+
+def design_cell(values: dict, params: dict, base: dict) -> dict:
+    """One cell: the certified minimum-time design for ``base`` with ``values`` changed.
+
+    Never raises: a cell that has no design, or bad inputs, reports
+    ``feasible`` False with its ``reason``.
+    """
+    from .search import min_time
+
+    merged = {**base, **values}
+    out = dict(values)
+    t0 = time.perf_counter()
+    try:
+        plant = Parameters.from_dict({**params, **{k: merged[k] for k in PLANT_FIELDS if k in merged}})
+        kw = {k: merged[k] for k in PROBLEM_FIELDS if k in merged}
+        robust = kw.get("robust", ())
+        if isinstance(robust, str):
+            kw["robust"] = tuple(r for r in robust.split("+") if r)
+        design = min_time(DesignProblem(plant, **kw), T=float(merged.get("T", 1e-3)))
+        out.update(
+            N=design.N,
+            tf=design.tf,
+            feasible=design.feasible,
+            reason=design.reason,
+            lp_solves=design.lp_solves,
+            pulses=design.pulses if design.feasible else None,
+            stops=design.stops,
+            omega1_min=design.omega1_min,
+        )
+    except Exception as exc:  # noqa: BLE001 - a cell's failure is its result, the sweep goes on
+        out.update(N=None, tf=None, feasible=False, reason=f"{type(exc).__name__}: {exc}", lp_solves=0)
+        out.update(pulses=None, stops=None, omega1_min=None)
+    out["seconds"] = time.perf_counter() - t0
+    return out
+
+
+@dataclass
+class SweepResult:
+    """A finished (or interrupted) sweep: one row per cell.
+
+    Attributes
+    ----------
+    frame : pandas.DataFrame
+        Grid values under their names, then :data:`RESULT_KEYS` (tf in s).
+    axes : dict
+        The grid.
+    path : Path or None
+        Where it is stored.
+    computed : int
+        Cells computed in this call (the rest came from disk).
+    """
+
+    frame: object
+    axes: dict
+    path: Path | None = None
+    computed: int = 0
+
+    def to_json(self) -> dict:
+        """``{"cells": [...]}``: each cell's grid values and its N, tf, feasible, reason (the CLI contract)."""
+        cells = []
+        for row in self.frame.to_dict("records"):
+            cells.append({k: _plain(v) for k, v in row.items()})
+        return {"cells": cells}
+
+    def map(self, value: str = "tf", x: str | None = None, y: str | None = None):
+        """``value`` as a 2-D table over two axes (rows ``y``, columns ``x``), other axes fixed."""
+        names = list(self.axes)
+        x = x or names[0]
+        y = y or (names[1] if len(names) > 1 else None)
+        if y is None:
+            return self.frame.set_index(x)[value]
+        return self.frame.pivot_table(index=y, columns=x, values=value, aggfunc="first")
+
+    def plot(self, value: str = "tf", x: str | None = None, y: str | None = None, ax=None):
+        """Heat map of ``value`` over two axes (or a line over one)."""
+        from .plots import plot_sweep
+
+        return plot_sweep(self, value=value, x=x, y=y, ax=ax)
+
+
+def _plain(v):
+    if isinstance(v, np.generic):
+        v = v.item()
+    if isinstance(v, float) and math.isnan(v):
+        return None
+    return v
+
+
+@contextlib.contextmanager
+def dask_client(scheduler: str | None = None, n_workers: int | None = None):
+    """A Dask client: on the scheduler at ``scheduler`` (an address), or a local cluster of processes.
+
+    The local cluster has one single-threaded worker per core (LP solvers and
+    numpy are not made faster by threads here) and no dashboard.
+    """
+    from dask.distributed import Client, LocalCluster
+
+    if scheduler:
+        client = Client(scheduler)
+        try:
+            yield client
+        finally:
+            client.close()
+        return
+    import os
+
+    workers = n_workers or max(1, os.cpu_count() or 1)
+    with (
+        LocalCluster(
+            n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None
+        ) as cluster,
+        Client(cluster) as client,
+    ):
+        yield client
+
+
+def _done_cells(path: Path) -> dict:
+    """Cells already finished in ``path/cells.jsonl`` (a cut-off last line is ignored)."""
+    done = {}
+    f = path / "cells.jsonl"
+    if not f.exists():
+        return done
+    for line in f.read_text().splitlines():
+        try:
+            row = json.loads(line)
+        except json.JSONDecodeError:
+            continue
+        done[row.pop("_key")] = row
+    return done
+
+
+def sweep(
+    axes: dict,
+    *,
+    params: Parameters | None = None,
+    base: dict | None = None,
+    out: str | Path | None = None,
+    scheduler: str | None = None,
+    serial: bool = False,
+    n_workers: int | None = None,
+    progress: bool = False,
+) -> SweepResult:
+    """Certified minimum-time designs over a grid of inputs.
+
+    Parameters
+    ----------
+    axes : dict
+        Axis name (:data:`GRID_NAMES`) to its values, e.g. ``{"theta_f": [0.5, 1, 2]}``;
+        or parse ``--grid`` strings with :func:`parse_grid`.
+    params : Parameters, optional
+        The plant (default Table I); axes ``J1``... change it per cell.
+    base : dict, optional
+        Fixed design inputs for every cell (``T``, ``robust``, ``umax`` ...).
+    out : path-like, optional
+        Directory for ``cells.jsonl`` and ``sweep.parquet``; cells found there
+        are not recomputed.
+    scheduler : str, optional
+        Address of a Dask scheduler; default: a local cluster of processes.
+    serial : bool
+        No Dask: one cell after the other in this process (a reference).
+    progress : bool
+        A tqdm bar (a widget in a notebook).
+
+    Returns
+    -------
+    SweepResult
+    """
+    import pandas as pd
+
+    for name in list(axes) + list(base or {}):
+        if name not in GRID_NAMES:
+            raise ValueError(f"unknown design input {name!r}; choose from {', '.join(GRID_NAMES)}")
+    params = params or preset("table1")
+    pdict, base = params.as_dict(), dict(base or {})
+    cells = grid_cells(axes)
+    path = Path(out) if out is not None else None
+    done: dict = {}
+    if path is not None:
+        path.mkdir(parents=True, exist_ok=True)
+        done = _done_cells(path)
+    todo = [c for c in cells if _cell_key(c) not in done]
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=len(cells), initial=len(cells) - len(todo), desc="sweep", unit="cell")
+    sink = open(path / "cells.jsonl", "a") if path is not None else None
+    try:
+        for row in _compute(todo, pdict, base, scheduler, serial, n_workers):
+            done[_cell_key({k: row[k] for k in axes})] = row
+            if sink is not None:  # on disk as it finishes: Ctrl-C keeps what is done
+                sink.write(json.dumps({"_key": _cell_key({k: row[k] for k in axes}), **row}) + "\n")
+                sink.flush()
+            if bar is not None:
+                bar.update()
+    finally:
+        if sink is not None:
+            sink.close()
+        if bar is not None:
+            bar.close()
+    frame = pd.DataFrame([done[_cell_key(c)] for c in cells])
+    if path is not None:
+        frame.to_csv(path / "sweep.csv", index=False)
+        with contextlib.suppress(ImportError):
+            frame.assign(reason=frame["reason"].astype("string")).to_parquet(
+                path / "sweep.parquet", index=False
+            )
+    return SweepResult(frame, axes, path, len(todo))
+
+
+def _compute(todo, pdict, base, scheduler, serial, n_workers):
+    """Yield finished cells (in the order they finish on a cluster)."""
+    if not todo:
+        return
+    if serial:
+        for values in todo:
+            yield design_cell(values, pdict, base)
+        return
+    from dask.distributed import as_completed
+
+    with dask_client(scheduler, n_workers) as client:
+        futures = [client.submit(design_cell, values, pdict, base, pure=False) for values in todo]
+        for fut in as_completed(futures):
+            yield fut.result()
+
+
+# -- Monte Carlo -----------------------------------------------------------------
+@dataclass
+class MonteCarlo:
+    """Exact simulations of each design on many drawn plants.
+
+    Attributes
+    ----------
+    frame : pandas.DataFrame
+        One row per (design, plant): ``design``, ``plant``, the drawn fields,
+        ``error1`` and ``error2`` (final error, rad), ``spring_p2p`` (residual
+        spring torque peak-to-peak after tf, N·m), ``peak_spring`` (N·m),
+        ``stops`` (of inertia 1 before the end of the profile).
+    theta_f : float
+        Target, rad.
+    """
+
+    frame: object
+    theta_f: float
+
+    def summary(self):
+        """Per design: percentiles of the final error (% of theta_f) and the vibration measures."""
+        f = self.frame.assign(error1_pct=100 * self.frame["error1"] / self.theta_f)
+        return f.groupby("design").agg(
+            plants=("plant", "count"),
+            error1_pct_p5=("error1_pct", lambda s: s.quantile(0.05)),
+            error1_pct_median=("error1_pct", "median"),
+            error1_pct_p95=("error1_pct", lambda s: s.quantile(0.95)),
+            spring_p2p_median=("spring_p2p", "median"),
+            peak_spring_median=("peak_spring", "median"),
+            runs_with_stops=("stops", lambda s: int((s > 0).sum())),
+        )
+
+    def plot(self, value: str = "error1", ax=None):
+        """Histogram of ``value`` per design."""
+        from .plots import plot_monte_carlo
+
+        return plot_monte_carlo(self, value=value, ax=ax)
+
+
+def _simulate_batch(designs: dict, draws: list[dict], theta_f: float, settle: float) -> list[dict]:
+    """Simulate every design on every drawn plant of one batch (runs on a worker)."""
+    from .simulate import simulate
+
+    rows = []
+    for draw in draws:
+        plant = Parameters.from_dict(draw)
+        for name, (u, T) in designs.items():
+            u = np.asarray(u, dtype=float)
+            tf = len(u) * T
+            tr = simulate(plant, u, T, t_end=tf + settle)
+            smp = tr.resample(T)
+            spring = plant.k * (smp.x[:, 0] - smp.x[:, 1])
+            after = smp.t >= tf
+            stops = sum(1 for e in tr.events if e.kind == "stick" and e.t < tf - T)
+            rows.append(
+                {
+                    "design": name,
+                    "plant": draw["plant"],
+                    **{k: draw[k] for k in PLANT_FIELDS},
+                    "error1": float(tr.x[-1, 0] - theta_f),
+                    "error2": float(smp.x[-1, 1] - theta_f),
+                    "spring_p2p": float(np.ptp(spring[after])),
+                    "peak_spring": float(np.abs(spring).max()),
+                    "stops": stops,
+                }
+            )
+    return rows
+
+
+def monte_carlo(
+    designs: dict,
+    params: Parameters,
+    spread: dict,
+    *,
+    plants: int = 1000,
+    seed: int = 0,
+    theta_f: float = 1.0,
+    settle: float = 1.0,
+    batch: int = 250,
+    scheduler: str | None = None,
+    serial: bool = False,
+    n_workers: int | None = None,
+) -> MonteCarlo:
+    """Simulate each design ``{name: (u, T)}`` exactly on ``plants`` plants drawn around ``params``.
+
+    Parameters
+    ----------
+    designs : dict
+        Name to ``(u, T)``: torques, N·m, and step, s.
+    params : Parameters
+        The centre of the draws.
+    spread : dict
+        Relative standard deviation per field, e.g. ``{"fc": 0.05, "fs": 0.05, "k": 0.02}``
+        (normal, truncated to keep every field positive and ``fs >= fc``); or
+        :func:`spread_from_ci` of an identification.
+    plants : int
+        Number of plants.
+    seed : int
+        Seed of the draws: the same seed, the same plants, on any cluster.
+    batch : int
+        Plants per Dask task.
+    """
+    import pandas as pd
+
+    unknown = set(spread) - set(PLANT_FIELDS)
+    if unknown:
+        raise ValueError(
+            f"spread: unknown field(s) {', '.join(sorted(unknown))}; choose from {', '.join(PLANT_FIELDS)}"
+        )
+    draws = _draw_plants(params, spread, plants, seed)
+    batches = [draws[i : i + batch] for i in range(0, len(draws), batch)]
+    designs = {k: (np.asarray(u, dtype=float).tolist(), float(T)) for k, (u, T) in designs.items()}
+    rows: list = []
+    if serial:
+        for b in batches:
+            rows += _simulate_batch(designs, b, theta_f, settle)
+    else:
+        with dask_client(scheduler, n_workers) as client:
+            futures = client.map(
+                _simulate_batch, [designs] * len(batches), batches, theta_f=theta_f, settle=settle
+            )
+            for part in client.gather(futures):
+                rows += part
+    frame = pd.DataFrame(rows).sort_values(["design", "plant"], kind="stable").reset_index(drop=True)
+    return MonteCarlo(frame, theta_f)
+
+
+def _draw_plants(params: Parameters, spread: dict, n: int, seed: int) -> list[dict]:
+    rng = np.random.default_rng(seed)
+    base = params.as_dict()
+    out = []
+    for i in range(n):
+        d = dict(base)
+        for k in PLANT_FIELDS:
+            s = spread.get(k, 0.0)
+            if s:
+                d[k] = base[k] * max(0.05, 1.0 + s * rng.standard_normal())
+        d["fs"] = max(d["fs"], d["fc"])
+        d["plant"] = i
+        out.append(d)
+    return out
+
+
+def spread_from_ci(ci95: dict, params: Parameters) -> dict:
+    """Relative standard deviations from an identification's 95 % half-widths (same units as the fields)."""
+    return {k: float(v) / 1.96 / getattr(params, k) for k, v in ci95.items() if k in PLANT_FIELDS}

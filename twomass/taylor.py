@@ -1,0 +1,49 @@
+"""Taylor series of the exact linear flows, for locating events inside one held sample.
+
+Under a held input every mode of the plant is ``z' = M z`` (the input and
+friction as a constant state), so ``z(tau) = sum_j (M^j / j!) z0 tau^j``.  Over
+a sub-step with ``|M| tau`` well under one the series converges fast; degree
+:data:`DEGREE` leaves a truncation error far below rounding for Table I over
+5 ms (``|omega tau| = 0.15``: ``0.15**15 / 15! ~ 4e-25``).  A scalar of the
+state (omega1, or the torque on inertia 1) is then a polynomial in ``tau``
+whose first root is found on a fine grid and polished by Brent's method —
+with no matrix exponential per trial point.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.optimize import brentq
+
+__all__ = ["DEGREE", "MAX_RADIUS", "scaled_powers", "first_root"]
+
+#: Degree of the series.
+DEGREE = 14
+#: Largest ``spectral radius x span`` for which the series is used (else callers fall back).
+MAX_RADIUS = 0.6
+#: Fine grid of the root search (points), as the simulator's.
+FINE = 33
+
+
+def scaled_powers(M: np.ndarray, degree: int = DEGREE) -> np.ndarray:
+    """Stacked ``M^j / j!`` for j = 0..degree."""
+    out = np.empty((degree + 1, *M.shape))
+    P = np.eye(M.shape[0])
+    for j in range(degree + 1):
+        out[j] = P
+        P = P @ M / (j + 1)
+    return out
+
+
+def first_root(c: np.ndarray, h: float):
+    """First tau in (0, h] where ``sum_j c_j tau^j`` reaches zero from above; 0.0 if not above at 0; None if never."""
+    rev = c[::-1]
+    grid = np.linspace(0.0, h, FINE)
+    vals = np.polyval(rev, grid)
+    hit = np.nonzero(vals[1:] <= 0)[0]
+    if hit.size == 0:
+        return None
+    q = int(hit[0]) + 1
+    if vals[q - 1] <= 0:
+        return 0.0
+    return brentq(lambda tau: np.polyval(rev, tau), grid[q - 1], grid[q], xtol=1e-15, rtol=1e-14)
