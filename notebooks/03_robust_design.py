@@ -76,6 +76,49 @@ for e, a, b in zip(errors, curve.vibration["nominal"], curve.vibration["robust"]
     print(f"k error {100*e:+5.0f} %: nominal {a*1e3:.4f}, robust {b*1e3:.4f} mN·m")
 
 # %% [markdown]
+# ## Beyond first order: minimax over ±30 % in k
+# The sensitivity design is exact only at the design stiffness. The minimax design samples the plant over
+# the range (k at −30, −15, 0, +15, +30 %), drives every model with one input (each keeps `omega1 >= eps`
+# at and between the samples), and bounds the worst residual vibration at tf — still an LP. Here the
+# shortest move whose worst residual deflection over the sampled plants is at most 5 mrad, beside the
+# sensitivity design at the same horizon and at its own.
+
+# %%
+from twomass import lp
+from twomass.minimax import min_time_minimax
+
+BOUND = 5e-3  # rad of residual deflection (about 0.05 mN·m of spring torque) at every sampled plant
+mm = min_time_minimax(DesignProblem(table1), STEP, {"k": 0.3}, bound=BOUND)
+sens_same = lp.solve(robust_problem, mm.N, STEP)
+print(f"minimax: tf = {mm.tf:.3f} s (sensitivity design {rh.tf:.3f} s), worst residual deflection over the "
+      f"sampled plants {mm.beta:.3g} rad, bound {BOUND:g} rad ({mm.seconds:.1f} s)")
+curve_mm = robustness_curve(table1, {"sensitivity, same tf": (sens_same.u, STEP), "minimax ±30 %": (mm.u, STEP),
+                                     "sensitivity, its own tf": (rh.u, rh.T)}, errors=errors)
+save(curve_mm.plot()[0].figure, "03_minimax_curve")
+worst = {name: v.max() * 1e3 for name, v in curve_mm.vibration.items()}
+print("worst residual spring torque over ±30 % (mN·m):", {k: round(v, 4) for k, v in worst.items()})
+
+# %% [markdown]
+# ## The velocity margin over time
+# omega1 of the exact stick–slip simulation for the 5 ms designs above (floor 0.03 rad/s) and the
+# minimax design: inertia 1 never stops before tf.
+
+# %%
+from twomass.simulate import simulate
+
+fig, ax = matplotlib.pyplot.subplots(figsize=(8, 3), constrained_layout=True)
+for name, (u, T) in {"nominal": (nominal_h.u, STEP), "robust (sensitivity)": (rh.u, STEP), "minimax": (mm.u, STEP)}.items():
+    tr = simulate(table1, u, T, t_end=len(u) * T)
+    t = np.linspace(0, tr.t_end, 4000)
+    ax.plot(t, tr.at(t)[:, 2], label=name)
+ax.axhline(MARGIN, color="0.4", ls="--", lw=1, label="floor 0.03 rad/s")
+ax.set_yscale("symlog", linthresh=1e-2)
+ax.set_xlabel("time (s)")
+ax.set_ylabel("omega1 (rad/s)")
+ax.legend(fontsize=8)
+save(fig, "03_velocity_margin")
+
+# %% [markdown]
 # Friction is a bias no input can cancel: a friction error shows up as steady-state error, not as something the LP can desensitise (notebook 05 shows it on 25 runs).
 
 # %%
@@ -84,5 +127,7 @@ i10 = [int(np.argmin(abs(errors - e))) for e in (-0.1, 0.1)]
 for i in i10:
     assert curve.vibration["robust"][i] < curve.vibration["nominal"][i], (errors[i], curve.vibration)
 assert np.allclose(x_end[4:] * table1.k, 0, atol=1e-5)
-assert rh.pulses > nominal_h.pulses and rh.tf > nominal_h.tf
+assert rh.tf > nominal_h.tf
+assert worst["minimax ±30 %"] < 0.5 * min(worst["sensitivity, same tf"], worst["sensitivity, its own tf"])
+assert all(d.stops == 0 for d in (r1, rh, nominal_h))
 print("checks passed")

@@ -83,6 +83,18 @@ def build_parser() -> argparse.ArgumentParser:
         help="drop omega1 >= eps and u(1) >= fs (frictionless or classic checks)",
     )
     d.add_argument(
+        "--robust-range",
+        metavar="P=R[,P=R]",
+        help="minimax over a range: k (and J1, J2) within +-R (e.g. k=0.3); the worst residual "
+        "vibration of the sampled plants at tf is minimised",
+    )
+    d.add_argument(
+        "--residual-bound",
+        type=float,
+        metavar="RAD",
+        help="with --robust-range: the shortest move whose worst residual (spring deflection) is at most this",
+    )
+    d.add_argument(
         "--tf-max",
         type=float,
         metavar="S",
@@ -554,6 +566,67 @@ def _sweep(args) -> int:
     return EXIT_OK
 
 
+def _design_minimax(args, problem, defaults) -> int:
+    """``design --robust-range``: the multi-model minimax design (fixed T)."""
+    import numpy as np
+
+    from .minimax import min_time_minimax, parse_range
+    from .search import exact_stops
+
+    ranges = parse_range(args.robust_range)
+    if args.N is not None:
+        raise BadInput("--robust-range searches the number of samples: give --T, not --N")
+    if args.residual_bound is not None and not (args.residual_bound > 0):
+        raise BadInput(f"--residual-bound must be a positive deflection (rad), got {args.residual_bound!r}")
+    T = args.T if args.T is not None else defaults.get("T", 1e-3)
+    limits.check_design_horizon(
+        "theta_f, T", (problem.theta_f, T), problem_lower_bound(problem) / T, "rigid-body bound over the step"
+    )
+    res = min_time_minimax(problem.replace(robust=()), T, ranges, args.residual_bound)
+    stops, w_min = (None, None)
+    if res.feasible:
+        w_min, stops = exact_stops(problem, T, res.u)
+    out = {
+        "feasible": res.feasible,
+        "reason": None if res.feasible else res.status,
+        "tf": res.tf if res.feasible else None,
+        "N": res.N if res.feasible else None,
+        "T": T,
+        "robust_range": ranges,
+        "residual_bound": args.residual_bound,
+        "beta": res.beta,
+        "models": len(res.models),
+        "seconds": res.seconds,
+        "stops": stops,
+        "omega1_min": w_min,
+        "u": None if res.u is None else [float(v) for v in res.u],
+    }
+    if args.json:
+        print(json.dumps(out))
+    elif res.feasible:
+        print(
+            f"minimax design over {', '.join(f'{k} +-{100 * r:g} %' for k, r in ranges.items())}: tf = {res.tf:.6g} s "
+            f"(N = {res.N}, T = {T:g} s), worst residual deflection {res.beta:.3g} rad over {len(res.models)} plants, "
+            f"{res.seconds:.3g} s; exact stick-slip check: {stops} stops"
+        )
+    if not res.feasible:
+        print(f"twomass design: no design: {res.status}", file=sys.stderr)
+        return EXIT_INFEASIBLE
+    if args.out:
+        import pandas as pd
+
+        pd.DataFrame({"t": np.arange(res.N) * T, "u": res.u}).to_csv(
+            args.out, index=False, float_format="%.10g"
+        )
+    return EXIT_OK
+
+
+def problem_lower_bound(problem) -> float:
+    from .model import rigid_body_time
+
+    return rigid_body_time(problem.params, abs(problem.theta_f), problem.umax, problem.umin)
+
+
 def _read_profile(path):
     """Profile CSV -> (u, T); BadInput on anything unusable."""
     import numpy as np
@@ -760,6 +833,10 @@ def _design(args) -> int:
             **({"eps": args.min_velocity} if args.min_velocity is not None else {}),
             **({"intersample_step": args.intersample_step} if args.intersample_step is not None else {}),
         )
+        if args.robust_range:
+            return _design_minimax(args, problem, defaults)
+        if args.residual_bound is not None:
+            raise BadInput("--residual-bound goes with --robust-range")
         if args.N is not None:
             design = min_time(problem, N=args.N, backend=args.backend, tf_max=args.tf_max)
         else:
