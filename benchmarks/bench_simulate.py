@@ -46,6 +46,17 @@ def main():
         print(
             f"{name:<22}{t_fast * 1e3:>12.2f}{t_ivp * 1e3:>16.1f}{t_ivp / t_fast:>8.0f}{len(tr.events):>8}{dx:>11.1e}"
         )
+    # growth with the profile's length: the design and 0.3 s of rest, repeated (issue 13: linear)
+    base = np.concatenate([d.u, np.zeros(300)])
+    print(f"{'samples':>9}{'simulate (s)':>14}{'resample (s)':>14}{'us per sample':>15}")
+    for reps in (10, 100, 400):
+        u = np.tile(base, reps)
+        t0 = time.perf_counter()
+        tr = simulate(p, u, 1e-3)
+        t1 = time.perf_counter()
+        tr.resample(1e-3)
+        t2 = time.perf_counter()
+        print(f"{len(u):>9}{t1 - t0:>14.2f}{t2 - t1:>14.2f}{(t2 - t0) / len(u) * 1e6:>15.1f}")
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         rs = virtual_experiments(p, d.u, 1e-3, runs=25, seed=0, out=tmp)

@@ -25,6 +25,7 @@ SEED = 1             # seed of the virtual rig
 QUICK = False        # small and fast, for CI
 DATA = "../data"     # where run sets and identified parameters go
 FIGURES = None       # directory for the figures (None: not saved)
+WIDGETS = True       # live widgets; batch runs (papermill) show their figure instead
 
 # %%
 import matplotlib
@@ -108,9 +109,11 @@ print("events:", [(round(e.t, 4), e.kind) for e in tr.events])
 # Drag a slider: the design is recomputed and redrawn (T = 5 ms by default, a fraction of a second per update).
 
 # %%
+from IPython.display import Image, display
+
 from twomass.widgets import DesignExplorer
 explorer = DesignExplorer(table1, T=STEP)
-explorer
+display(explorer if WIDGETS else Image(data=explorer.png))
 
 # %%
 # checks

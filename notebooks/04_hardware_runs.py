@@ -25,6 +25,7 @@ SEED = 1             # seed of the virtual rig
 QUICK = False        # small and fast, for CI
 DATA = "../data"     # where run sets and identified parameters go
 FIGURES = None       # directory for the figures (None: not saved)
+WIDGETS = True       # live widgets; batch runs (papermill) show their figure instead
 
 # %%
 import matplotlib
@@ -68,9 +69,11 @@ for rs in runsets.values():
           f"overruns {sum(r.meta['overruns'] for r in rs.runs)}")
 
 # %%
+from IPython.display import Image, display
+
 from twomass.widgets import RunBrowser
 browser = RunBrowser(DATA / "runs")
-browser
+display(browser if WIDGETS else Image(data=browser.png))
 
 # %%
 # checks

@@ -66,7 +66,9 @@ def main(argv=None) -> int:
     ap.add_argument("--only", nargs="*", help="notebook number prefixes to run, e.g. 02 03")
     args = ap.parse_args(argv)
     out = Path(args.out).resolve()
-    parameters = {"QUICK": args.quick, "FIGURES": str(out / "figures")}
+    # WIDGETS False: a live widget in a batch run can leave nbclient waiting for a reply the kernel
+    # already sent (jupyter/nbclient#312, seen here under load); the widget is built, its figure shown
+    parameters = {"QUICK": args.quick, "FIGURES": str(out / "figures"), "WIDGETS": False}
     if args.data:
         parameters["DATA"] = str(Path(args.data).resolve())
     for p in series(args.only):

@@ -226,20 +226,40 @@ class Trajectory:
         k = np.clip(np.searchsorted(self.t, times + 1e-12, side="right") - 1, 0, len(self.t) - 1)
         tau = np.maximum(times - self.t[k], 0.0)
         out = self.x[k].copy()
-        moving = tau > 1e-12
-        # one matrix exponential per distinct offset and mode, applied to all its points
-        keys = np.round(tau[moving], 13)
-        modes = self.mode[k[moving]]
-        idx = np.nonzero(moving)[0]
-        for key, m in {(a, b) for a, b in zip(keys.tolist(), modes.tolist(), strict=True)}:
-            sel = idx[(keys == key) & (modes == m)]
-            x0 = self.x[k[sel]]
-            if m == STUCK:
-                out[sel] = x0 @ flows.stuck(key).T
-            else:
-                Phi, gam = flows.slide(key)
-                out[sel] = x0 @ Phi.T + np.outer(self.w[k[sel]], gam)
+        # offsets of a few ns (rounding between k*dt and summed knot times, long profiles): the
+        # Taylor series to third order, all points at once (truncation ~ (30 tau)^4/24, below rounding)
+        tiny = (tau > 1e-12) & (tau <= 1e-6)
+        if tiny.any():
+            out[tiny] = self._taylor_near(flows, k[tiny], tau[tiny])
+        # otherwise one matrix exponential per distinct offset and mode, applied to all its points
+        idx = np.nonzero(tau > 1e-6)[0]
+        if idx.size:
+            keys = np.round(tau[idx], 13)
+            modes = self.mode[k[idx]]
+            order = np.lexsort((modes, keys))
+            cuts = np.nonzero((np.diff(keys[order]) != 0) | (np.diff(modes[order]) != 0))[0] + 1
+            for group in np.split(order, cuts):
+                sel, key, m = idx[group], float(keys[group[0]]), int(modes[group[0]])
+                x0 = self.x[k[sel]]
+                if m == STUCK:
+                    out[sel] = x0 @ flows.stuck(key).T
+                else:
+                    Phi, gam = flows.slide(key)
+                    out[sel] = x0 @ Phi.T + np.outer(self.w[k[sel]], gam)
         return out
+
+    def _taylor_near(self, flows: _Flows, k: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """States a tiny ``tau`` (s) after knots ``k``: the flow's Taylor series to third order."""
+        x0 = self.x[k]
+        stuck = self.mode[k] == STUCK
+        d1 = x0 @ flows.A.T + np.outer(self.w[k], flows.B)
+        d1[stuck] = x0[stuck] @ flows.As.T
+        d2 = d1 @ flows.A.T
+        d2[stuck] = d1[stuck] @ flows.As.T
+        d3 = d2 @ flows.A.T
+        d3[stuck] = d2[stuck] @ flows.As.T
+        t = tau[:, None]
+        return x0 + t * d1 + t**2 / 2 * d2 + t**3 / 6 * d3
 
     def resample(self, dt: float, t_end: float | None = None) -> Samples:
         """States on a uniform grid of step ``dt`` (s) from 0 to ``t_end``."""
