@@ -25,7 +25,7 @@ SEED = 1             # seed of the virtual rig
 QUICK = False        # small and fast, for CI
 DATA = "../data"     # where run sets and identified parameters go
 FIGURES = None       # directory for the figures (None: not saved)
-WIDGETS = True       # live widgets; batch runs (papermill) show their figure instead
+WIDGETS = True       # live widgets and progress bars; batch runs (papermill) use none (nbclient#312)
 
 # %%
 import matplotlib

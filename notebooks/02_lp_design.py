@@ -25,7 +25,7 @@ SEED = 1             # seed of the virtual rig
 QUICK = False        # small and fast, for CI
 DATA = "../data"     # where run sets and identified parameters go
 FIGURES = None       # directory for the figures (None: not saved)
-WIDGETS = True       # live widgets; batch runs (papermill) show their figure instead
+WIDGETS = True       # live widgets and progress bars; batch runs (papermill) use none (nbclient#312)
 
 # %%
 import matplotlib
@@ -109,16 +109,20 @@ print("events:", [(round(e.t, 4), e.kind) for e in tr.events])
 # Drag a slider: the design is recomputed and redrawn (T = 5 ms by default, a fraction of a second per update).
 
 # %%
-from IPython.display import Image, display
+if WIDGETS:
+    from IPython.display import display
 
-from twomass.widgets import DesignExplorer
-explorer = DesignExplorer(table1, T=STEP)
-display(explorer if WIDGETS else Image(data=explorer.png))
+    from twomass.widgets import DesignExplorer
+
+    explorer = DesignExplorer(table1, T=STEP)
+    display(explorer)
+else:  # a batch run (papermill): no live widgets, the explorer's first figure instead
+    save(dh.plot()[0].figure, "02_explorer")
 
 # %%
 # checks
 assert d1.feasible and d1.max_violation < 1e-5 and d1.tf >= d1.lower_bound_tf
 assert abs(d1.tf - 0.721) < 1e-9, d1.tf
 assert gap < 1e-9
-assert explorer.design.feasible
+assert not WIDGETS or explorer.design.feasible
 print("checks passed")

@@ -25,7 +25,7 @@ SEED = 1             # seed of the virtual rig
 QUICK = False        # small and fast, for CI
 DATA = "../data"     # where run sets and identified parameters go
 FIGURES = None       # directory for the figures (None: not saved)
-WIDGETS = True       # live widgets; batch runs (papermill) show their figure instead
+WIDGETS = True       # live widgets and progress bars; batch runs (papermill) use none (nbclient#312)
 
 # %%
 import matplotlib
@@ -60,7 +60,7 @@ for name, d in designs.items():
     print(f"{name}: {d}")
     runsets[name] = run_experiment(rig, d.u, d.T, DATA / "runs" / name, config=cfg, repeat=3 if QUICK else RUNS,
                                    pause=0.5, settle=1.0, params=table1.as_dict(), name=name,
-                                   progress=run_bar(3 if QUICK else RUNS, desc=name),
+                                   progress=run_bar(3 if QUICK else RUNS, desc=name, notebook=WIDGETS),
                                    extra_meta={"theta_f": 1.0, "design_tf": d.tf},
                                    existing="refuse")  # a second session does not mix into these sets
 for rs in runsets.values():
@@ -69,11 +69,16 @@ for rs in runsets.values():
           f"overruns {sum(r.meta['overruns'] for r in rs.runs)}")
 
 # %%
-from IPython.display import Image, display
+if WIDGETS:
+    from IPython.display import display
 
-from twomass.widgets import RunBrowser
-browser = RunBrowser(DATA / "runs")
-display(browser if WIDGETS else Image(data=browser.png))
+    from twomass.widgets import RunBrowser
+
+    browser = RunBrowser(DATA / "runs")
+    display(browser)
+else:  # a batch run (papermill): no live widgets, the run sets' summaries instead
+    for rs in runsets.values():
+        print(rs, "final errors (rad):", [round(r.theta1[-1] - 1.0, 4) for r in rs.runs])
 
 # %%
 # checks

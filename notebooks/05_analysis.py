@@ -25,7 +25,7 @@ SEED = 1             # seed of the virtual rig
 QUICK = False        # small and fast, for CI
 DATA = "../data"     # where run sets and identified parameters go
 FIGURES = None       # directory for the figures (None: not saved)
-WIDGETS = True       # live widgets; batch runs (papermill) show their figure instead
+WIDGETS = True       # live widgets and progress bars; batch runs (papermill) use none (nbclient#312)
 
 # %%
 import matplotlib
@@ -73,7 +73,7 @@ display(Markdown(table.to_markdown()))
 # %%
 from twomass.virtual import virtual_experiments
 pred = {name: per_run(virtual_experiments(table1, rs.profile_u, rs.T, runs=len(rs.runs), seed=SEED + 100,
-                                          out=DATA / "runs" / f"{name}_predicted", progress=True))
+                                          out=DATA / "runs" / f"{name}_predicted", progress=WIDGETS))
         for name, rs in (("nominal", nominal), ("robust", robust))}
 groups = {"nominal predicted": pred["nominal"], "nominal measured": per_run(nominal),
           "robust predicted": pred["robust"], "robust measured": per_run(robust)}

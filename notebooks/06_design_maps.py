@@ -30,7 +30,7 @@ SEED = 1             # seed of the virtual rig
 QUICK = False        # small and fast, for CI
 DATA = "../data"     # where run sets and identified parameters go
 FIGURES = None       # directory for the figures (None: not saved)
-WIDGETS = True       # live widgets; batch runs (papermill) show their figure instead
+WIDGETS = True       # live widgets and progress bars; batch runs (papermill) use none (nbclient#312)
 
 # %%
 import matplotlib
@@ -59,7 +59,7 @@ axes = {
 }
 with dask_client() as client:
     address = client.scheduler.address
-    maps = sweep(axes, params=table1, base={"T": STEP}, out=DATA / "sweeps" / "tf_map", scheduler=address, progress=True)
+    maps = sweep(axes, params=table1, base={"T": STEP}, out=DATA / "sweeps" / "tf_map", scheduler=address, progress=WIDGETS)
     d_nom = min_time(DesignProblem(table1), T=STEP)
     d_rob = min_time(DesignProblem(table1, robust=("k",)), T=STEP)
     mc = monte_carlo({"nominal": (d_nom.u, d_nom.T), "robust": (d_rob.u, d_rob.T)}, table1,

@@ -30,7 +30,7 @@ def series(only=None) -> list[Path]:
     return [p for p in paths if not only or p.name[:2] in only]
 
 
-def execute(path: Path, parameters: dict, out_dir: Path, timeout: int = 1800) -> Path:
+def execute(path: Path, parameters: dict, out_dir: Path, timeout: int = 600) -> Path:
     """Run one notebook; writes ``out_dir/NAME.ipynb`` (with outputs) and ``NAME.html``."""
     out_dir.mkdir(parents=True, exist_ok=True)
     executed = out_dir / f"{path.stem}.ipynb"
@@ -66,8 +66,9 @@ def main(argv=None) -> int:
     ap.add_argument("--only", nargs="*", help="notebook number prefixes to run, e.g. 02 03")
     args = ap.parse_args(argv)
     out = Path(args.out).resolve()
-    # WIDGETS False: a live widget in a batch run can leave nbclient waiting for a reply the kernel
-    # already sent (jupyter/nbclient#312, seen here under load); the widget is built, its figure shown
+    # WIDGETS False: no ipywidgets in a batch run. A cell that creates widgets can leave nbclient
+    # waiting for a reply the kernel already sent (jupyter/nbclient#312; seen here under load, with
+    # and without displaying them), so batch runs show figures and text progress instead
     parameters = {"QUICK": args.quick, "FIGURES": str(out / "figures"), "WIDGETS": False}
     if args.data:
         parameters["DATA"] = str(Path(args.data).resolve())
