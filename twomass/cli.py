@@ -568,10 +568,8 @@ def _sweep(args) -> int:
 
 def _design_minimax(args, problem, defaults) -> int:
     """``design --robust-range``: the multi-model minimax design (fixed T)."""
-    import numpy as np
-
     from .minimax import min_time_minimax, parse_range
-    from .search import exact_stops
+    from .search import exact_stops, save_profile
 
     ranges = parse_range(args.robust_range)
     if args.N is not None:
@@ -613,11 +611,7 @@ def _design_minimax(args, problem, defaults) -> int:
         print(f"twomass design: no design: {res.status}", file=sys.stderr)
         return EXIT_INFEASIBLE
     if args.out:
-        import pandas as pd
-
-        pd.DataFrame({"t": np.arange(res.N) * T, "u": res.u}).to_csv(
-            args.out, index=False, float_format="%.10g"
-        )
+        save_profile(args.out, res.u, T)
     return EXIT_OK
 
 

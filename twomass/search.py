@@ -31,7 +31,7 @@ from . import lp as _lp
 from .lp import DesignProblem, LPResult
 from .model import rigid_body_time
 
-__all__ = ["Trial", "Design", "explain_infeasible", "exact_stops", "min_time", "count_pulses"]
+__all__ = ["Trial", "Design", "explain_infeasible", "exact_stops", "min_time", "count_pulses", "save_profile"]
 
 
 @dataclass(frozen=True)
@@ -200,9 +200,7 @@ class Design:
 
     def to_csv(self, path) -> None:
         """Write the profile as CSV with columns ``t`` (s) and ``u`` (N·m)."""
-        import pandas as pd
-
-        pd.DataFrame({"t": self.t[:-1], "u": self.u}).to_csv(path, index=False, float_format="%.10g")
+        save_profile(path, self.u, self.T)
 
     def plot(self, axes=None, title: str | None = None):
         """Plot the profile, the predicted angles and the spring torque.
@@ -231,6 +229,14 @@ class Design:
 
 class InfeasibleDesign(RuntimeError):
     """No design exists (the message says why)."""
+
+
+def save_profile(path, u, T: float) -> None:
+    """A profile as CSV, columns ``t`` (s) and ``u`` (N·m): what ``twomass rig run --profile`` reads."""
+    import pandas as pd
+
+    u = np.asarray(u, dtype=float)
+    pd.DataFrame({"t": np.arange(len(u)) * T, "u": u}).to_csv(path, index=False, float_format="%.10g")
 
 
 def explain_infeasible(problem: DesignProblem) -> str | None:
