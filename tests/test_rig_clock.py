@@ -132,13 +132,15 @@ def test_host_stall_ends_the_run_safely(tmp_path, table1, profile):
             time.sleep(0.005)
         os.kill(proc.pid, signal.SIGSTOP)
         time.sleep(0.5)
-        trips = vr.watchdog_trips
+        trips, u_during = vr.watchdog_trips, vr.u
         os.kill(proc.pid, signal.SIGCONT)
         out, err = proc.communicate(timeout=30)
         assert proc.returncode == 1, err
         assert "host overrun" in err
         assert vr.u == 0.0 and not vr.enabled
-        assert trips >= 1  # the rig's own watchdog had already cut the torque
+        # no torque acted during the stall: the drive's watchdog cut it within three periods (or the
+        # last set-point was already 0; the watchdog itself: test_wall_watchdog_cuts_torque...)
+        assert u_during == 0.0, trips
     run = load(tmp_path / "t").runs[0]
     assert not run.complete and "host overrun" in run.meta["reason"] and "ms late" in run.meta["reason"]
     assert np.abs(run.data[["theta1", "theta2"]].to_numpy()).max() < 2.0  # no run-away

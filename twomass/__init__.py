@@ -1,9 +1,23 @@
 """twomass: rest-to-rest input design for a two-mass torsional oscillator with friction.
 
 Topic modules: :mod:`twomass.model` (plant), :mod:`twomass.lp` (design LP),
-:mod:`twomass.search` (minimum-time search).
+:mod:`twomass.search` (minimum-time search), :mod:`twomass.minimax` (robust over a range),
+:mod:`twomass.simulate` (exact stick–slip), :mod:`twomass.rig` (the rig), :mod:`twomass.runs`
+(run sets), :mod:`twomass.stats` and :mod:`twomass.plots`, :mod:`twomass.sweep` (Dask);
+every exception is in :mod:`twomass.errors`.
 """
 
+from .errors import (
+    HostOverrun,
+    InfeasibleDesign,
+    ProtocolError,
+    RigError,
+    RunRefused,
+    RunSetError,
+    SizeLimitError,
+    SolverError,
+    TwomassError,
+)
 from .lp import DesignProblem, reach, solve, verify
 from .model import Parameters, preset, rigid_body_time
 from .search import Design, min_time
@@ -21,4 +35,13 @@ __all__ = [
     "Design",
     "min_time",
     "__version__",
+    "TwomassError",
+    "SizeLimitError",
+    "RunSetError",
+    "ProtocolError",
+    "RunRefused",
+    "SolverError",
+    "InfeasibleDesign",
+    "RigError",
+    "HostOverrun",
 ]

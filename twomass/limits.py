@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import math
 
+from .errors import SizeLimitError
+
 __all__ = [
     "SizeLimitError",
     "MAX_DESIGN_SAMPLES",
@@ -32,10 +34,6 @@ MAX_SIMULATED_SAMPLES = 2_000_000
 MAX_RUNS = 10_000
 #: Longest single wait a command may be asked for (pause, settle, enable wait), s.
 MAX_WAIT = 600.0
-
-
-class SizeLimitError(ValueError):
-    """An input would make the work larger than a limit (nothing was started)."""
 
 
 def check_design_horizon(field: str, value, samples: float, what: str) -> None:

@@ -40,6 +40,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.optimize import linprog
 
+from .errors import SolverError
 from .model import Parameters, sensitivity_system, state_names, state_space, zoh
 
 __all__ = [
@@ -271,10 +272,6 @@ class LPResult:
     backend: str = "highs"
     kind: str = "design"
     extra: dict = field(default_factory=dict)
-
-
-class SolverError(RuntimeError):
-    """The LP solver stopped without deciding feasibility."""
 
 
 def _check_horizon(N, T) -> tuple[int, float]:

@@ -32,6 +32,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .errors import RunSetError
+
 __all__ = [
     "FORMAT",
     "RunSetError",
@@ -50,10 +52,6 @@ FORMAT = "twomass-runset/1"
 REQUIRED_COLUMNS = ("t", "theta1", "theta2", "u")
 RUNSET_KEYS = ("format", "name", "source", "created", "software_version", "profile", "params")
 RUN_KEYS = ("index", "complete", "samples", "started")
-
-
-class RunSetError(ValueError):
-    """A run set or run file is missing, corrupt or inconsistent."""
 
 
 def _now() -> str:

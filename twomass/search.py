@@ -28,8 +28,10 @@ import numpy as np
 
 from . import limits
 from . import lp as _lp
+from .errors import InfeasibleDesign
 from .lp import DesignProblem, LPResult
 from .model import rigid_body_time
+from .profiles import count_pulses
 
 __all__ = ["Trial", "Design", "explain_infeasible", "exact_stops", "min_time", "count_pulses", "save_profile"]
 
@@ -66,12 +68,6 @@ class Trial:
     reach: float | None
     seconds: float
     engine: str
-
-
-def count_pulses(u: np.ndarray, umax: float, level: float = 0.5) -> int:
-    """Number of pulses: maximal runs of samples with ``u >= level*umax``."""
-    on = np.asarray(u) >= level * umax
-    return int(np.count_nonzero(on[1:] & ~on[:-1]) + (1 if on.size and on[0] else 0))
 
 
 @dataclass
@@ -225,10 +221,6 @@ class Design:
             f"Design(tf={self.tf:.6g} s, N={self.N}, T={self.T:.6g} s, robust={list(self.problem.robust)}, "
             f"objective={self.problem.objective!r}, lp_solves={self.lp_solves}, pulses={self.pulses})"
         )
-
-
-class InfeasibleDesign(RuntimeError):
-    """No design exists (the message says why)."""
 
 
 def save_profile(path, u, T: float) -> None:

@@ -28,6 +28,7 @@ from scipy.linalg import expm
 from scipy.optimize import brentq
 
 from .model import Parameters, state_space
+from .profiles import hold_average, keep_every  # noqa: F401 - their old home, kept importable
 from .taylor import MAX_RADIUS, first_root, scaled_powers
 
 __all__ = [
@@ -701,19 +702,3 @@ def simulate_ivp(params: Parameters, u, T: float, t_end: float | None = None, rt
 
 
 # -- profiles at the hardware period ------------------------------------------
-def keep_every(u, factor: int) -> np.ndarray:
-    """The paper's trick: keep every ``factor``-th sample (a 1 ms design played at 5 ms)."""
-    u = np.asarray(u, dtype=float)
-    if factor < 1 or int(factor) != factor:
-        raise ValueError(f"factor must be a positive integer, got {factor!r}")
-    return u[:: int(factor)].copy()
-
-
-def hold_average(u, factor: int) -> np.ndarray:
-    """Average each block of ``factor`` samples: the same impulse per hardware period."""
-    u = np.asarray(u, dtype=float)
-    if factor < 1 or int(factor) != factor:
-        raise ValueError(f"factor must be a positive integer, got {factor!r}")
-    factor = int(factor)
-    pad = (-len(u)) % factor
-    return np.concatenate([u, np.zeros(pad)]).reshape(-1, factor).mean(axis=1)

@@ -20,8 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .profiles import count_pulses
 from .runs import RunSet, measure
-from .search import count_pulses
 
 __all__ = [
     "Box",

@@ -5,6 +5,8 @@ from __future__ import annotations
 import abc
 from dataclasses import dataclass, field
 
+from ..errors import RigError
+
 __all__ = ["Rig", "RigError", "RigStatus", "STATUS_BITS"]
 
 #: MVP 2001 status word bits (../shared/RIG.md).
@@ -20,10 +22,6 @@ STATUS_BITS = {
     13: "limit_plus",
     15: "limit_minus",
 }
-
-
-class RigError(RuntimeError):
-    """The rig could not do what was asked (link fault, refused command, limit)."""
 
 
 @dataclass(frozen=True)

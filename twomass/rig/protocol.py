@@ -9,6 +9,8 @@
 
 from __future__ import annotations
 
+from ..errors import ProtocolError
+
 __all__ = [
     "checksum",
     "frame_command",
@@ -18,10 +20,6 @@ __all__ = [
     "ProtocolError",
     "hex_to_int",
 ]
-
-
-class ProtocolError(ValueError):
-    """A frame that does not parse or whose checksum is wrong."""
 
 
 def checksum(text: str) -> str:

@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import HostOverrun, RunRefused
 from ..runs import RunSet, RunWriter, create_runset, load, next_index, writer_lock
 from .config import RigConfig
 from .interface import Rig, RigError
@@ -46,10 +47,6 @@ __all__ = [
 LINK_BUDGET = 0.8
 
 COLUMNS = ("t", "theta1", "theta2", "u", "t_read", "lateness")
-
-
-class RunRefused(ValueError):
-    """The experiment was refused before the motor was enabled."""
 
 
 def check_profile(u, config: RigConfig) -> None:
@@ -212,10 +209,6 @@ def resolve_clock(rig: Rig, T: float, config: RigConfig) -> str:
             f"the profile's period is {T * 1e3:.4g} ms: restart rig-sim without --period, or with --period {T:g}"
         )
     return "lockstep" if reported else "wall"
-
-
-class HostOverrun(RigError):
-    """A sample went out later than the configured bound (the host stalled)."""
 
 
 def stream(
