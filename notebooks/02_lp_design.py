@@ -86,8 +86,8 @@ for h in d1.history:
 # ## The pulse profile and the predicted response
 
 # %%
-save(d1.plot()[0].figure, "02_nominal_1ms")
-save(dh.plot()[0].figure, "02_nominal_hw")
+save(d1.plot().figure, "02_nominal_1ms")
+save(dh.plot().figure, "02_nominal_hw")
 
 # %% [markdown]
 # **Where we differ from the paper.** The paper quotes tf = 0.572 s for the non-robust design. For Table I as we read it the rigid-body bound alone is 0.666 s, and our minimum time is 0.721 s at 1 ms; 0.572 s cannot come from these parameters (the printed table is partly garbled). We report what we compute and do not tune the parameters.
@@ -117,7 +117,7 @@ if WIDGETS:
     explorer = DesignExplorer(table1, T=STEP)
     display(explorer)
 else:  # a batch run (papermill): no live widgets, the explorer's first figure instead
-    save(dh.plot()[0].figure, "02_explorer")
+    save(dh.plot().figure, "02_explorer")
 
 # %%
 # checks

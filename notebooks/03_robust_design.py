@@ -60,7 +60,7 @@ x_end = r1.x[-1]
 print("sensitivity states at the end (k-scaled):", np.round(x_end[4:] * table1.k, 8))
 
 # %%
-save(r1.plot()[0].figure, "03_robust_1ms")
+save(r1.plot().figure, "03_robust_1ms")
 
 # %% [markdown]
 # ## The robustness curve
@@ -72,7 +72,7 @@ save(r1.plot()[0].figure, "03_robust_1ms")
 from twomass.robustness import robustness_curve
 errors = np.linspace(-0.3, 0.3, 7 if QUICK else 25)
 curve = robustness_curve(table1, {"nominal": (nominal_h.u, nominal_h.T), "robust": (rh.u, rh.T)}, errors=errors)
-save(curve.plot()[0].figure, "03_robustness_curve")
+save(curve.plot().figure, "03_robustness_curve")
 for e, a, b in zip(errors, curve.vibration["nominal"], curve.vibration["robust"], strict=True):
     print(f"k error {100*e:+5.0f} %: nominal {a*1e3:.4f}, robust {b*1e3:.4f} mN·m")
 
@@ -95,7 +95,7 @@ print(f"minimax: tf = {mm.tf:.3f} s (sensitivity design {rh.tf:.3f} s), worst re
       f"sampled plants {mm.beta:.3g} rad, bound {BOUND:g} rad ({mm.seconds:.1f} s)")
 curve_mm = robustness_curve(table1, {"sensitivity, same tf": (sens_same.u, STEP), "minimax ±30 %": (mm.u, STEP),
                                      "sensitivity, its own tf": (rh.u, rh.T)}, errors=errors)
-save(curve_mm.plot()[0].figure, "03_minimax_curve")
+save(curve_mm.plot().figure, "03_minimax_curve")
 worst = {name: v.max() * 1e3 for name, v in curve_mm.vibration.items()}
 print("worst residual spring torque over ±30 % (mN·m):", {k: round(v, 4) for k, v in worst.items()})
 

@@ -78,7 +78,7 @@ pred = {name: per_run(virtual_experiments(table1, rs.profile_u, rs.T, runs=len(r
 groups = {"nominal predicted": pred["nominal"], "nominal measured": per_run(nominal),
           "robust predicted": pred["robust"], "robust measured": per_run(robust)}
 art = plots.plot_spread(groups)
-save(art["boxes"][0].axes.figure, "05_spread")
+save(art.figure, "05_spread")
 
 # %% [markdown]
 # ## Our numbers against the paper's

@@ -115,4 +115,4 @@ def test_robustness_curve(table1):
     )
     n, r = curve.vibration["nominal"], curve.vibration["robust"]
     assert r[0] < n[0] and r[-1] < n[-1]  # at +-10 % stiffness error the robust design vibrates less
-    assert len(curve.plot()) == 2
+    assert len(curve.plot().lines) == 2

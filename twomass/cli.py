@@ -776,20 +776,9 @@ def _plot_runs(rs, path):
     import matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from .plots import plot_runs
 
-    fig, axes = plt.subplots(2, 1, sharex=True, figsize=(7, 5), constrained_layout=True)
-    for r in rs.runs:
-        axes[0].plot(r.t, r.theta1, lw=0.6, color="tab:blue", alpha=0.5)
-        axes[1].plot(r.t, r.theta2, lw=0.6, color="tab:orange", alpha=0.5)
-    axes[0].set_ylabel(r"$\theta_1$ (rad)")
-    axes[1].set_ylabel(r"$\theta_2$ (rad)")
-    axes[1].set_xlabel("time (s)")
-    for ax in axes:
-        ax.axvline(rs.tf, color="0.3", ls="-.", lw=0.8)
-        ax.grid(True, alpha=0.3)
-    axes[0].set_title(f"{len(rs.runs)} virtual runs")
-    fig.savefig(path, dpi=120)
+    plot_runs(rs, path=path, title=f"{len(rs.runs)} virtual runs")
 
 
 def _params(args):

@@ -1,30 +1,106 @@
-"""Figures: each function takes data and optional axes, returns the axes, can save.
+"""Figures, all through one contract (as python-control's ``ControlPlot``).
 
-So far: the design figure (profile, predicted angles, spring torque).
+Every plot function takes the data, an optional ``ax`` (one Axes, or a
+sequence of them for multi-panel figures: drawn into instead of a new figure)
+and an optional ``path`` (saved there), and returns a :class:`Plot` with the
+``figure``, its ``axes`` and the ``lines`` (artists) drawn.  Units are in the
+axis labels: time in s, angles in rad, torques in mN·m.  The widgets and the
+command line draw through these functions too.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+
 import numpy as np
 
-__all__ = ["plot_design", "savefig"]
+__all__ = [
+    "Plot",
+    "savefig",
+    "plot_design",
+    "design_figure",
+    "plot_trajectory",
+    "plot_profiles",
+    "plot_extremes",
+    "plot_box_evolution",
+    "plot_spring_torque",
+    "plot_robustness_curve",
+    "plot_spread",
+    "plot_run",
+    "plot_runs",
+    "plot_sweep",
+    "plot_monte_carlo",
+    "paper_figures",
+]
 
 
-def _axes(axes, n, figsize):
+@dataclass
+class Plot:
+    """What every plot function returns.
+
+    Attributes
+    ----------
+    figure : matplotlib.figure.Figure
+    axes : ndarray of Axes
+        The panels drawn into, in order.
+    lines : list
+        The artists drawn (lines, bars, images ...).
+
+    Indexing and ``len`` go to :attr:`axes` (``plot[0]`` is the first panel).
+    """
+
+    figure: object
+    axes: np.ndarray
+    lines: list = field(default_factory=list)
+
+    def savefig(self, path, dpi: int = 120):
+        """Save the figure (PNG, SVG, PDF by suffix); returns ``path``."""
+        self.figure.savefig(path, dpi=dpi)
+        return path
+
+    def __getitem__(self, i):
+        return self.axes[i]
+
+    def __len__(self) -> int:
+        return len(self.axes)
+
+    def __iter__(self):
+        return iter(self.axes)
+
+
+def _panels(ax, n: int, figsize, sharex: bool = True) -> np.ndarray:
+    """``n`` Axes: the ones given, or a new constrained-layout figure of ``n`` rows."""
     import matplotlib.pyplot as plt
 
-    if axes is None:
-        _, axes = plt.subplots(n, 1, sharex=True, figsize=figsize, constrained_layout=True)
-    return np.atleast_1d(axes)
+    if ax is None:
+        _, ax = plt.subplots(n, 1, sharex=sharex, figsize=figsize, constrained_layout=True, squeeze=False)
+        return ax[:, 0]
+    return np.atleast_1d(ax)
 
 
-def plot_design(design, axes=None, title: str | None = None, label: str | None = None):
+def _done(axes, lines, path) -> Plot:
+    axes = np.atleast_1d(axes)
+    plot = Plot(axes[0].figure, axes, list(lines))
+    if path is not None:
+        plot.savefig(path)
+    return plot
+
+
+def savefig(plot, path, dpi: int = 120) -> None:
+    """Save a :class:`Plot`, a Figure, an Axes or a sequence of Axes to ``path``."""
+    fig = getattr(plot, "figure", None)
+    if fig is None:
+        fig = np.atleast_1d(plot)[0].figure
+    fig.savefig(path, dpi=dpi)
+
+
+def plot_design(design, ax=None, title: str | None = None, label: str | None = None, path=None) -> Plot:
     """Torque profile (step), predicted angles and spring torque of a :class:`~twomass.search.Design`.
 
-    Returns the three Axes: torque (N·m), angles (rad), spring torque (N·m)
-    against time (s).
+    Three panels against time (s): torque (mN·m), angles (rad), spring torque (mN·m).
     """
-    axes = _axes(axes, 3, (7, 7))
+    axes = _panels(ax, 3, (7, 7))
+    lines = []
     if not design.feasible:
         axes[0].text(
             0.5,
@@ -35,77 +111,64 @@ def plot_design(design, axes=None, title: str | None = None, label: str | None =
             wrap=True,
             transform=axes[0].transAxes,
         )
-        return axes
+        return _done(axes, lines, path)
     t = design.t
     p = design.problem
     label = label or ("robust (" + ",".join(p.robust) + ")" if p.robust else "nominal")
-    axes[0].step(t[:-1], design.u * 1e3, where="post", label=label)
+    lines += axes[0].step(t[:-1], design.u * 1e3, where="post", label=label)
     axes[0].axhline(p.umax * 1e3, color="0.6", lw=0.8, ls="--")
     axes[0].axhline(p.params.fs * 1e3, color="0.6", lw=0.8, ls=":")
     axes[0].set_ylabel("torque u (mN·m)")
-    axes[1].plot(t, design.x[:, 0], label=r"$\theta_1$")
-    axes[1].plot(t, design.x[:, 1], label=r"$\theta_2$")
+    lines += axes[1].plot(t, design.x[:, 0], label=r"$\theta_1$")
+    lines += axes[1].plot(t, design.x[:, 1], label=r"$\theta_2$")
     axes[1].axhline(p.theta_f, color="0.6", lw=0.8, ls="--")
     axes[1].set_ylabel("angle (rad)")
     axes[1].legend(loc="lower right")
-    axes[2].plot(t, design.spring_torque() * 1e3)
+    lines += axes[2].plot(t, design.spring_torque() * 1e3)
     axes[2].set_ylabel("spring torque (mN·m)")
     axes[2].set_xlabel("time (s)")
-    for ax in axes:
-        ax.axvline(design.tf, color="0.3", lw=0.8, ls="-.")
-        ax.grid(True, alpha=0.3)
+    for a in axes:
+        a.axvline(design.tf, color="0.3", lw=0.8, ls="-.")
+        a.grid(True, alpha=0.3)
     axes[0].set_title(title or f"{label}: tf = {design.tf:.4g} s, N = {design.N}, T = {design.T:g} s")
-    return axes
+    return _done(axes, lines, path)
 
 
-def savefig(axes_or_fig, path) -> None:
-    """Save the figure holding ``axes_or_fig`` to ``path`` (PNG, SVG, PDF by suffix)."""
-    fig = getattr(axes_or_fig, "figure", None) or np.atleast_1d(axes_or_fig)[0].figure
-    fig.savefig(path, dpi=120)
+def design_figure(design) -> Plot:
+    """:func:`plot_design` in a fixed layout, fast enough to redraw on every slider move (widgets)."""
+    import matplotlib.pyplot as plt
+
+    # a fixed layout: constrained_layout would cost more than the design itself
+    fig, axes = plt.subplots(3, 1, sharex=True, figsize=(6.5, 6))
+    fig.subplots_adjust(left=0.13, right=0.97, top=0.94, bottom=0.08, hspace=0.12)
+    return plot_design(design, ax=axes)
 
 
-def plot_trajectory(traj, axes=None, dt: float | None = None, label: str | None = None):
-    """Angles, omega1 with stuck spans shaded, and spring torque of a simulated trajectory."""
-    axes = _axes(axes, 3, (7, 7))
+def plot_trajectory(traj, ax=None, dt: float | None = None, label: str | None = None, path=None) -> Plot:
+    """Angles (rad), omega1 (rad/s) with stuck spans shaded, and spring torque (mN·m) against time (s)."""
+    axes = _panels(ax, 3, (7, 7))
     dt = dt or min(traj.T, 1e-3)
     smp = traj.resample(dt)
-    axes[0].plot(smp.t, smp.x[:, 0], label=(label + " " if label else "") + r"$\theta_1$")
-    axes[0].plot(smp.t, smp.x[:, 1], label=(label + " " if label else "") + r"$\theta_2$")
+    lines = axes[0].plot(smp.t, smp.x[:, 0], label=(label + " " if label else "") + r"$\theta_1$")
+    lines += axes[0].plot(smp.t, smp.x[:, 1], label=(label + " " if label else "") + r"$\theta_2$")
     axes[0].set_ylabel("angle (rad)")
     axes[0].legend(loc="lower right")
-    axes[1].plot(smp.t, smp.x[:, 2], label=label)
+    lines += axes[1].plot(smp.t, smp.x[:, 2], label=label)
     axes[1].set_ylabel(r"$\omega_1$ (rad/s)")
     stuck = traj.mode == 0
     for k in np.nonzero(stuck[:-1])[0]:
         axes[1].axvspan(traj.t[k], traj.t[k + 1], color="tab:red", alpha=0.15, lw=0)
-    axes[2].plot(smp.t, smp.spring_torque * 1e3, label=label)
+    lines += axes[2].plot(smp.t, smp.spring_torque * 1e3, label=label)
     axes[2].set_ylabel("spring torque (mN·m)")
     axes[2].set_xlabel("time (s)")
-    for ax in axes:
-        ax.grid(True, alpha=0.3)
-    return axes
+    for a in axes:
+        a.grid(True, alpha=0.3)
+    return _done(axes, lines, path)
 
 
-def _save(fig, path):
-    if path is not None:
-        fig.savefig(path, dpi=120)
-
-
-def plot_profiles(profiles: dict, ax=None, path=None):
-    """Fig. 2: the input profiles ``{name: (u, T)}`` as held steps (mN·m)."""
-    import matplotlib.pyplot as plt
-
-    if ax is None:
-        _, ax = plt.subplots(
-            len(profiles),
-            1,
-            sharex=True,
-            figsize=(7, 2.2 * len(profiles)),
-            constrained_layout=True,
-            squeeze=False,
-        )
-        ax = ax[:, 0]
-    axes = np.atleast_1d(ax)
+def plot_profiles(profiles: dict, ax=None, path=None) -> Plot:
+    """Fig. 2: the input profiles ``{name: (u, T)}`` (N·m, s) as held steps, one panel each (mN·m)."""
+    axes = _panels(ax, len(profiles), (7, 2.2 * len(profiles)))
     lines = []
     for a, (name, (u, T)) in zip(axes, profiles.items(), strict=False):
         t = np.arange(len(u) + 1) * T
@@ -114,15 +177,14 @@ def plot_profiles(profiles: dict, ax=None, path=None):
         a.set_title(f"{name}: tf = {len(u) * T:.3f} s")
         a.grid(True, alpha=0.3)
     axes[-1].set_xlabel("time (s)")
-    _save(axes[0].figure, path)
-    return lines
+    return _done(axes, lines, path)
 
 
-def plot_extremes(runset, theta_f: float = 1.0, axes=None, path=None):
-    """Figs. 3, 4: both angles of the runs with the largest and smallest steady-state error, and the best."""
+def plot_extremes(runset, theta_f: float = 1.0, ax=None, path=None) -> Plot:
+    """Figs. 3, 4: both angles (rad) of the runs with the largest and smallest steady-state error, and the best."""
     from .stats import extremes
 
-    axes = _axes(axes, 2, (7, 5))
+    axes = _panels(ax, 2, (7, 5))
     ex = extremes(runset, theta_f)
     runs = {r.index: r for r in runset.runs}
     style = {"largest": "tab:red", "smallest": "tab:blue", "best": "tab:green"}
@@ -139,17 +201,15 @@ def plot_extremes(runset, theta_f: float = 1.0, axes=None, path=None):
     axes[0].legend(fontsize=8)
     axes[0].set_title(f"{runset.name}: extreme runs of {len(runset.runs)}")
     axes[1].set_xlabel("time (s)")
-    _save(axes[0].figure, path)
-    return artists
+    return _done(axes, artists, path)
 
 
-def plot_box_evolution(evo, ax=None, every: int = 10, inset: float | None = 0.2, path=None, color="tab:blue"):
+def plot_box_evolution(
+    evo, ax=None, every: int = 10, inset: float | None = 0.2, path=None, color="tab:blue"
+) -> Plot:
     """Figs. 5, 6: box-and-whisker of one signal over time, mean line, outliers as dots,
     and an inset on the initial motion (first ``inset`` seconds, every sample)."""
-    import matplotlib.pyplot as plt
-
-    if ax is None:
-        _, ax = plt.subplots(figsize=(7, 3.5), constrained_layout=True)
+    ax = _panels(ax, 1, (7, 3.5))[0]
 
     def draw(a, idx, width):
         t = evo.t[idx]
@@ -190,16 +250,12 @@ def plot_box_evolution(evo, ax=None, every: int = 10, inset: float | None = 0.2,
         ins.set_ylim(np.nanmin(evo.low[first]), np.nanmax(evo.high[first]) * 1.05 + 1e-6)
         ins.tick_params(labelsize=7)
         ins.set_title("initial motion", fontsize=7)
-    _save(ax.figure, path)
-    return artists
+    return _done(ax, artists, path)
 
 
-def plot_spring_torque(st, ax=None, path=None, label: str = ""):
-    """Figs. 7, 8: max and mean |spring torque| across runs (mN·m), designed tf marked."""
-    import matplotlib.pyplot as plt
-
-    if ax is None:
-        _, ax = plt.subplots(figsize=(7, 3), constrained_layout=True)
+def plot_spring_torque(st, ax=None, path=None, label: str = "") -> Plot:
+    """Figs. 7, 8: max and mean spring torque magnitude across runs (mN·m) against time (s), tf marked."""
+    ax = _panels(ax, 1, (7, 3))[0]
     art = ax.plot(st.t, st.maximum * 1e3, label=f"{label} max".strip())
     art += ax.plot(st.t, st.mean * 1e3, label=f"{label} mean".strip())
     art.append(ax.axvline(st.tf, color="0.3", ls="-.", lw=0.8))
@@ -207,16 +263,12 @@ def plot_spring_torque(st, ax=None, path=None, label: str = ""):
     ax.set_ylabel("|spring torque| (mN·m)")
     ax.legend(fontsize=8)
     ax.grid(True, alpha=0.3)
-    _save(ax.figure, path)
-    return art
+    return _done(ax, art, path)
 
 
-def plot_robustness_curve(curve, ax=None, path=None):
-    """Residual vibration against the relative error of one parameter, for each profile."""
-    import matplotlib.pyplot as plt
-
-    if ax is None:
-        _, ax = plt.subplots(figsize=(6, 3.5), constrained_layout=True)
+def plot_robustness_curve(curve, ax=None, path=None) -> Plot:
+    """Residual vibration (mN·m peak-to-peak) against the relative error of one parameter (%), per profile."""
+    ax = _panels(ax, 1, (6, 3.5))[0]
     art = []
     for name, v in curve.vibration.items():
         art += ax.plot(100 * curve.errors, v * 1e3, marker=".", label=name)
@@ -224,23 +276,23 @@ def plot_robustness_curve(curve, ax=None, path=None):
     ax.set_ylabel("residual spring torque p-p (mN·m)")
     ax.legend()
     ax.grid(True, alpha=0.3)
-    _save(ax.figure, path)
-    return art
+    return _done(ax, art, path)
 
 
-def plot_spread(groups: dict, key: str = "error1_pct", ax=None, path=None):
-    """Predicted (virtual) against measured spread: one box per group of per-run measures."""
-    import matplotlib.pyplot as plt
+def plot_spread(groups: dict, key: str = "error1_pct", ax=None, path=None) -> Plot:
+    """Predicted (virtual) against measured spread: one box per group of per-run measures.
 
-    if ax is None:
-        _, ax = plt.subplots(figsize=(6, 3.5), constrained_layout=True)
+    ``lines`` are the boxes; the whole matplotlib boxplot dict is ``plot.boxplot``.
+    """
+    ax = _panels(ax, 1, (6, 3.5))[0]
     data = [[m[key] for m in rows] for rows in groups.values()]
     art = ax.boxplot(data, whis=1.5)
     ax.set_xticks(range(1, len(groups) + 1), list(groups), rotation=15)
     ax.set_ylabel(key.replace("_pct", " (% of theta_f)"))
     ax.grid(True, alpha=0.3)
-    _save(ax.figure, path)
-    return art
+    plot = _done(ax, art["boxes"], path)
+    plot.boxplot = art
+    return plot
 
 
 def paper_figures(nominal, robust, out_dir, theta_f: float = 1.0, fmt: str = "png") -> list:
@@ -255,45 +307,50 @@ def paper_figures(nominal, robust, out_dir, theta_f: float = 1.0, fmt: str = "pn
     out.mkdir(parents=True, exist_ok=True)
     paths = []
 
-    def done(name):
+    def done(name, plot):
         p = out / f"{name}.{fmt}"
-        plt.gcf().savefig(p, dpi=120)
-        plt.close(plt.gcf())
+        plot.savefig(p)
+        plt.close(plot.figure)
         paths.append(p)
 
-    plot_profiles({"nominal": (nominal.profile_u, nominal.T), "robust": (robust.profile_u, robust.T)})
-    done("fig2_profiles")
+    done(
+        "fig2_profiles",
+        plot_profiles({"nominal": (nominal.profile_u, nominal.T), "robust": (robust.profile_u, robust.T)}),
+    )
     for fig, rs in (("fig3", nominal), ("fig4", robust)):
-        plot_extremes(rs, theta_f)
-        done(f"{fig}_extremes_{rs.name}")
+        done(f"{fig}_extremes_{rs.name}", plot_extremes(rs, theta_f))
     for fig, rs in (("fig5", nominal), ("fig6", robust)):
-        f, axes = plt.subplots(2, 1, figsize=(7, 6), constrained_layout=True)
+        axes = _panels(None, 2, (7, 6), sharex=False)
         for a, sig in zip(axes, ("theta1", "theta2"), strict=True):
             plot_box_evolution(box_over_time(rs, sig), ax=a, every=max(1, int(0.02 / rs.T)))
         axes[0].set_title(f"{rs.name}: {len(rs.runs)} runs, box and whisker per time point")
-        done(f"{fig}_boxes_{rs.name}")
+        done(f"{fig}_boxes_{rs.name}", _done(axes, [], None))
     for fig, rs in (("fig7", nominal), ("fig8", robust)):
-        plot_spring_torque(spring_torque(rs), label=rs.name)
-        plt.gca().set_title(f"{rs.name}: max and mean |spring torque| across runs")
-        done(f"{fig}_spring_{rs.name}")
-    plot_spread({nominal.name: per_run(nominal, theta_f), robust.name: per_run(robust, theta_f)})
-    done("spread_error1")
+        plot = plot_spring_torque(spring_torque(rs), label=rs.name)
+        plot.axes[0].set_title(f"{rs.name}: max and mean |spring torque| across runs")
+        done(f"{fig}_spring_{rs.name}", plot)
+    done(
+        "spread_error1",
+        plot_spread({nominal.name: per_run(nominal, theta_f), robust.name: per_run(robust, theta_f)}),
+    )
     return paths
 
 
-def plot_sweep(result, value: str = "tf", x: str | None = None, y: str | None = None, ax=None, path=None):
+def plot_sweep(
+    result, value: str = "tf", x: str | None = None, y: str | None = None, ax=None, path=None
+) -> Plot:
     """A sweep's ``value`` as a heat map over two grid axes (a line over one); infeasible cells blank."""
-    import matplotlib.pyplot as plt
-
-    ax = ax if ax is not None else plt.subplots(figsize=(6, 4), constrained_layout=True)[1]
+    ax = _panels(ax, 1, (6, 4))[0]
     table = result.map(value, x, y)
+    lines = []
     if getattr(table, "ndim", 1) == 1:
-        ax.plot(table.index, table.to_numpy(dtype=float), "o-")
+        lines += ax.plot(table.index, table.to_numpy(dtype=float), "o-")
         ax.set_xlabel(table.index.name)
         ax.set_ylabel(value)
     else:
         data = table.to_numpy(dtype=float)
         im = ax.imshow(data, origin="lower", aspect="auto", cmap="viridis")
+        lines.append(im)
         ax.set_xticks(
             range(len(table.columns)), [f"{v:g}" if isinstance(v, float) else v for v in table.columns]
         )
@@ -304,21 +361,58 @@ def plot_sweep(result, value: str = "tf", x: str | None = None, y: str | None = 
             if np.isfinite(v):
                 ax.text(j, i, f"{v:.3g}", ha="center", va="center", color="w", fontsize=8)
         ax.figure.colorbar(im, ax=ax, label=value)
-    _save(ax.figure, path)
-    return ax
+    return _done(ax, lines, path)
 
 
-def plot_monte_carlo(mc, value: str = "error1", ax=None, path=None, bins: int = 40):
-    """Histogram of a Monte Carlo measure per design (errors in % of theta_f)."""
-    import matplotlib.pyplot as plt
-
-    ax = ax if ax is not None else plt.subplots(figsize=(6, 3.5), constrained_layout=True)[1]
+def plot_monte_carlo(mc, value: str = "error1", ax=None, path=None, bins: int = 40) -> Plot:
+    """Histogram of a Monte Carlo measure per design (errors in % of theta_f, torques in mN·m)."""
+    ax = _panels(ax, 1, (6, 3.5))[0]
+    lines = []
     scale, unit = (100.0 / mc.theta_f, "% of theta_f") if value.startswith("error") else (1e3, "mN·m")
     for name, group in mc.frame.groupby("design"):
-        ax.hist(group[value].to_numpy() * scale, bins=bins, alpha=0.55, label=f"{name} ({len(group)} plants)")
+        *_, patches = ax.hist(
+            group[value].to_numpy() * scale, bins=bins, alpha=0.55, label=f"{name} ({len(group)} plants)"
+        )
+        lines += list(patches)
     ax.set_xlabel(f"{value} ({unit})")
     ax.set_ylabel("plants")
     ax.legend()
     ax.grid(alpha=0.3)
-    _save(ax.figure, path)
-    return ax
+    return _done(ax, lines, path)
+
+
+def plot_run(runset, index: int, ax=None, path=None) -> Plot:
+    """One run of a set: both angles (rad), the torque (mN·m) and the spring torque (mN·m) against time (s)."""
+    r = next(r for r in runset.runs if r.index == index)
+    k = float(runset.meta["params"]["k"])
+    axes = _panels(ax, 3, (7, 6))
+    lines = axes[0].plot(r.t, r.theta1, label=r"$\theta_1$")
+    lines += axes[0].plot(r.t, r.theta2, label=r"$\theta_2$")
+    axes[0].set_ylabel("angle (rad)")
+    axes[0].legend()
+    lines += axes[1].step(r.t, r.u * 1e3, where="post")
+    axes[1].set_ylabel("u (mN·m)")
+    lines += axes[2].plot(r.t, k * (r.theta1 - r.theta2) * 1e3)
+    axes[2].set_ylabel("spring (mN·m)")
+    axes[2].set_xlabel("time (s)")
+    for a in axes:
+        a.axvline(runset.tf, color="0.3", ls="-.", lw=0.8)
+        a.grid(True, alpha=0.3)
+    return _done(axes, lines, path)
+
+
+def plot_runs(runset, ax=None, path=None, title: str | None = None) -> Plot:
+    """Every run of a set: theta1 and theta2 (rad) against time (s), designed tf marked."""
+    axes = _panels(ax, 2, (7, 5))
+    lines = []
+    for r in runset.runs:
+        lines += axes[0].plot(r.t, r.theta1, lw=0.6, color="tab:blue", alpha=0.5)
+        lines += axes[1].plot(r.t, r.theta2, lw=0.6, color="tab:orange", alpha=0.5)
+    axes[0].set_ylabel(r"$\theta_1$ (rad)")
+    axes[1].set_ylabel(r"$\theta_2$ (rad)")
+    axes[1].set_xlabel("time (s)")
+    for a in axes:
+        a.axvline(runset.tf, color="0.3", ls="-.", lw=0.8)
+        a.grid(True, alpha=0.3)
+    axes[0].set_title(title or f"{len(runset.runs)} runs of {runset.name}")
+    return _done(axes, lines, path)

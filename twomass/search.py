@@ -198,21 +198,23 @@ class Design:
         """Write the profile as CSV with columns ``t`` (s) and ``u`` (N·m)."""
         save_profile(path, self.u, self.T)
 
-    def plot(self, axes=None, title: str | None = None):
+    def plot(self, ax=None, title: str | None = None, path=None):
         """Plot the profile, the predicted angles and the spring torque.
 
         Parameters
         ----------
-        axes : sequence of 3 matplotlib Axes, optional
+        ax : sequence of 3 matplotlib Axes, optional
         title : str, optional
+        path : path-like, optional
+            Save the figure there.
 
         Returns
         -------
-        axes : ndarray of Axes
+        twomass.plots.Plot
         """
         from .plots import plot_design
 
-        return plot_design(self, axes=axes, title=title)
+        return plot_design(self, ax=ax, title=title, path=path)
 
     def __repr__(self) -> str:
         if not self.feasible:

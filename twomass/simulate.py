@@ -290,11 +290,14 @@ class Trajectory:
         df["spring_torque"] = self.spring_torque()
         return df
 
-    def plot(self, axes=None, dt: float | None = None, label: str | None = None):
-        """Angles, velocity of inertia 1 (stuck spans shaded) and spring torque against time."""
+    def plot(self, ax=None, dt: float | None = None, label: str | None = None, path=None):
+        """Angles, velocity of inertia 1 (stuck spans shaded) and spring torque against time.
+
+        Returns a :class:`twomass.plots.Plot`.
+        """
         from .plots import plot_trajectory
 
-        return plot_trajectory(self, axes=axes, dt=dt, label=label)
+        return plot_trajectory(self, ax=ax, dt=dt, label=label, path=path)
 
 
 @dataclass(frozen=True)

@@ -12,6 +12,7 @@ from pathlib import Path
 
 from .lp import OBJECTIVES, DesignProblem
 from .model import Parameters, preset, preset_design
+from .plots import design_figure, plot_run
 from .search import min_time
 
 __all__ = ["DesignExplorer", "RunBrowser"]
@@ -122,7 +123,7 @@ class DesignExplorer:
         """Draw the design to a PNG and show it in the output area (any backend, no ipympl)."""
         if self.design is None:
             return
-        self.png = _png(lambda: _design_figure(self.design))
+        self.png = _png(lambda: design_figure(self.design).figure)
         self.out.clear_output(wait=True)
         with self.out:
             from IPython.display import Image, display
@@ -133,18 +134,6 @@ class DesignExplorer:
         from IPython.display import display
 
         display(self.widget)
-
-
-def _design_figure(design):
-    import matplotlib.pyplot as plt
-
-    from .plots import plot_design
-
-    # a fixed layout: constrained_layout would cost more than the design itself
-    fig, axes = plt.subplots(3, 1, sharex=True, figsize=(6.5, 6))
-    fig.subplots_adjust(left=0.13, right=0.97, top=0.94, bottom=0.08, hspace=0.12)
-    plot_design(design, axes=axes)
-    return fig
 
 
 def _png(make) -> bytes:
@@ -197,30 +186,14 @@ class RunBrowser:
         self.show_run()
 
     def show_run(self) -> None:
-        import matplotlib.pyplot as plt
-
         if self.runset is None or not self.runset.runs:
             return
         r = self.runset.runs[self.run_choice.value]
-        k = float(self.runset.meta["params"]["k"])
         state = "complete" if r.complete else f"INCOMPLETE: {r.meta.get('reason')}"
         self.info.value = f"run {r.index}: {len(r.data)} samples, {state}"
 
         def make():
-            fig, axes = plt.subplots(3, 1, sharex=True, figsize=(7, 6), constrained_layout=True)
-            axes[0].plot(r.t, r.theta1, label=r"$\theta_1$")
-            axes[0].plot(r.t, r.theta2, label=r"$\theta_2$")
-            axes[0].set_ylabel("angle (rad)")
-            axes[0].legend()
-            axes[1].step(r.t, r.u * 1e3, where="post")
-            axes[1].set_ylabel("u (mN·m)")
-            axes[2].plot(r.t, k * (r.theta1 - r.theta2) * 1e3)
-            axes[2].set_ylabel("spring (mN·m)")
-            axes[2].set_xlabel("time (s)")
-            for a in axes:
-                a.axvline(self.runset.tf, color="0.3", ls="-.", lw=0.8)
-                a.grid(True, alpha=0.3)
-            return fig
+            return plot_run(self.runset, r.index).figure
 
         self.png = _png(make)
         self.out.clear_output(wait=True)

@@ -1,0 +1,73 @@
+"""One plotting contract: every plot function takes ax=, returns a Plot with figure, axes, lines."""
+
+import inspect
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pytest
+
+from twomass import DesignProblem, min_time, plots
+from twomass.robustness import robustness_curve
+from twomass.simulate import simulate
+from twomass.stats import box_over_time, per_run, spring_torque
+from twomass.sweep import sweep
+from twomass.virtual import virtual_experiments
+
+
+@pytest.fixture(scope="module")
+def things(table1, tmp_path_factory):
+    d = min_time(DesignProblem(table1), T=5e-3)
+    rs = virtual_experiments(table1, d.u, 5e-3, runs=3, seed=1, out=tmp_path_factory.mktemp("r") / "set")
+    return d, rs
+
+
+def _cases(table1, d, rs):
+    return {
+        "plot_design": (lambda ax: plots.plot_design(d, ax=ax), 3),
+        "plot_trajectory": (lambda ax: plots.plot_trajectory(simulate(table1, d.u, d.T), ax=ax), 3),
+        "plot_profiles": (lambda ax: plots.plot_profiles({"n": (d.u, d.T)}, ax=ax), 1),
+        "plot_extremes": (lambda ax: plots.plot_extremes(rs, ax=ax), 2),
+        "plot_box_evolution": (lambda ax: plots.plot_box_evolution(box_over_time(rs, "theta1"), ax=ax), 1),
+        "plot_spring_torque": (lambda ax: plots.plot_spring_torque(spring_torque(rs), ax=ax), 1),
+        "plot_robustness_curve": (
+            lambda ax: plots.plot_robustness_curve(
+                robustness_curve(table1, {"n": (d.u, d.T)}, errors=[0, 0.1]), ax=ax
+            ),
+            1,
+        ),
+        "plot_spread": (lambda ax: plots.plot_spread({"n": per_run(rs)}, ax=ax), 1),
+        "plot_run": (lambda ax: plots.plot_run(rs, 0, ax=ax), 3),
+        "plot_runs": (lambda ax: plots.plot_runs(rs, ax=ax), 2),
+        "plot_sweep": (
+            lambda ax: plots.plot_sweep(sweep({"theta_f": [0.5, 1.0]}, base={"T": 1e-2}, serial=True), ax=ax),
+            1,
+        ),
+    }
+
+
+def test_every_plot_function_keeps_the_contract(table1, things, tmp_path):
+    d, rs = things
+    cases = _cases(table1, d, rs)
+    public = {n for n in plots.__all__ if n.startswith("plot_")}
+    assert public - set(cases) == {"plot_monte_carlo"}  # drawn in test_monte_carlo_plot below
+    for name, (draw, panels) in cases.items():
+        assert "ax" in inspect.signature(getattr(plots, name)).parameters, name
+        p = draw(None)
+        assert isinstance(p, plots.Plot) and len(p.axes) == panels and p.lines, name
+        assert all(a.figure is p.figure for a in p.axes), name
+        p.savefig(tmp_path / f"{name}.png")
+        assert (tmp_path / f"{name}.png").stat().st_size > 1000
+        # drawn into given axes, nothing new created
+        fig, axes = plt.subplots(panels, 1, squeeze=False)
+        q = draw(axes[:, 0] if panels > 1 else axes[0, 0])
+        assert q.figure is fig, name
+        plt.close("all")
+
+
+def test_monte_carlo_plot(table1, things):
+    from twomass.sweep import monte_carlo
+
+    d, _ = things
+    mc = monte_carlo({"n": (d.u, d.T)}, table1, {"fc": 0.05}, plants=4, serial=True)
+    p = mc.plot()
+    assert isinstance(p, plots.Plot) and p.lines and np.atleast_1d(p.axes).size == 1
