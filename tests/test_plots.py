@@ -9,7 +9,7 @@ import pytest
 from twomass import DesignProblem, min_time, plots
 from twomass.robustness import robustness_curve
 from twomass.simulate import simulate
-from twomass.stats import box_over_time, per_run, spring_torque
+from twomass.stats import box_over_time, per_run, spring_torque_envelope
 from twomass.sweep import sweep
 from twomass.virtual import virtual_experiments
 
@@ -28,7 +28,7 @@ def _cases(table1, d, rs):
         "plot_profiles": (lambda ax: plots.plot_profiles({"n": (d.u, d.T)}, ax=ax), 1),
         "plot_extremes": (lambda ax: plots.plot_extremes(rs, ax=ax), 2),
         "plot_box_evolution": (lambda ax: plots.plot_box_evolution(box_over_time(rs, "theta1"), ax=ax), 1),
-        "plot_spring_torque": (lambda ax: plots.plot_spring_torque(spring_torque(rs), ax=ax), 1),
+        "plot_spring_torque": (lambda ax: plots.plot_spring_torque(spring_torque_envelope(rs), ax=ax), 1),
         "plot_robustness_curve": (
             lambda ax: plots.plot_robustness_curve(
                 robustness_curve(table1, {"n": (d.u, d.T)}, errors=[0, 0.1]), ax=ax

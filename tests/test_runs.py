@@ -5,7 +5,8 @@ import pytest
 
 from twomass import DesignProblem, min_time
 from twomass.runs import RunSetError, RunWriter, create_runset, load
-from twomass.virtual import Variation, summarize, virtual_experiments
+from twomass.stats import per_run
+from twomass.virtual import Variation, virtual_experiments
 
 
 @pytest.fixture(scope="module")
@@ -49,7 +50,7 @@ def test_quantisation_to_encoder_counts(tmp_path, table1, profiles):
 def test_no_variation_reproduces_the_design(tmp_path, table1, profiles):
     d = profiles["nominal"]
     rs = virtual_experiments(table1, d.u, d.T, runs=2, variation=Variation.none(), out=tmp_path / "n")
-    m = summarize(rs)
+    m = per_run(rs)
     assert abs(m[0]["error1"]) < 2e-3 and m[0] == {**m[1], "index": 0}
 
 
@@ -59,7 +60,7 @@ def test_robust_design_has_less_residual_vibration(tmp_path, table1, profiles_1m
     vib = {}
     for name, d in profiles_1ms.items():
         rs = virtual_experiments(table1, d.u, d.T, runs=25, seed=3, out=tmp_path / name)
-        vib[name] = np.median([r["spring_p2p"] for r in summarize(rs)])
+        vib[name] = np.median([r["spring_p2p"] for r in per_run(rs)])
     assert vib["robust"] < 0.7 * vib["nominal"]
 
 

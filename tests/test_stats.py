@@ -5,7 +5,7 @@ from twomass import DesignProblem, min_time
 from twomass.plots import paper_figures
 from twomass.robustness import robustness_curve
 from twomass.runs import RunWriter, create_runset, load
-from twomass.stats import align, box, box_over_time, compare, extremes, spring_torque
+from twomass.stats import align, box, box_over_time, compare, extremes, spring_torque_envelope
 from twomass.virtual import virtual_experiments
 
 
@@ -89,7 +89,7 @@ def test_extremes_and_comparison(runsets):
 
 
 def test_spring_torque_envelope(runsets):
-    st = spring_torque(runsets["nominal"])
+    st = spring_torque_envelope(runsets["nominal"])
     assert np.all(st.maximum >= st.mean - 1e-15) and st.tf == pytest.approx(0.721)
 
 

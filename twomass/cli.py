@@ -676,7 +676,8 @@ def _simulate(args) -> int:
         limits.check_samples("--runs", args.runs, args.runs * (tf + args.settle) / T, per="command")
         import tempfile
 
-        from .virtual import Variation, summarize
+        from .stats import per_run
+        from .virtual import Variation
 
         with tempfile.TemporaryDirectory(prefix="twomass-simulate-") as scratch:  # removed on every exit
             rs = virtual_experiments(
@@ -689,7 +690,7 @@ def _simulate(args) -> int:
                 out=args.out if args.out else Path(scratch) / "runs",
                 variation=Variation(settle=args.settle),
             )
-            return _report_virtual_runs(args, rs, summarize(rs, theta_f), T, tf, theta_f)
+            return _report_virtual_runs(args, rs, per_run(rs, theta_f), T, tf, theta_f)
     return _report_simulation(args, params, u, T, tf, theta_f)
 
 

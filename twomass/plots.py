@@ -158,7 +158,7 @@ def plot_trajectory(traj, ax=None, dt: float | None = None, label: str | None = 
     stuck = traj.mode == 0
     for k in np.nonzero(stuck[:-1])[0]:
         axes[1].axvspan(traj.t[k], traj.t[k + 1], color="tab:red", alpha=0.15, lw=0)
-    lines += axes[2].plot(smp.t, smp.spring_torque * 1e3, label=label)
+    lines += axes[2].plot(smp.t, smp.spring_torque() * 1e3, label=label)
     axes[2].set_ylabel("spring torque (mN·m)")
     axes[2].set_xlabel("time (s)")
     for a in axes:
@@ -301,7 +301,7 @@ def paper_figures(nominal, robust, out_dir, theta_f: float = 1.0, fmt: str = "pn
 
     import matplotlib.pyplot as plt
 
-    from .stats import box_over_time, per_run, spring_torque
+    from .stats import box_over_time, per_run, spring_torque_envelope
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -326,7 +326,7 @@ def paper_figures(nominal, robust, out_dir, theta_f: float = 1.0, fmt: str = "pn
         axes[0].set_title(f"{rs.name}: {len(rs.runs)} runs, box and whisker per time point")
         done(f"{fig}_boxes_{rs.name}", _done(axes, [], None))
     for fig, rs in (("fig7", nominal), ("fig8", robust)):
-        plot = plot_spring_torque(spring_torque(rs), label=rs.name)
+        plot = plot_spring_torque(spring_torque_envelope(rs), label=rs.name)
         plot.axes[0].set_title(f"{rs.name}: max and mean |spring torque| across runs")
         done(f"{fig}_spring_{rs.name}", plot)
     done(

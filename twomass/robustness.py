@@ -18,7 +18,7 @@ def residual_vibration(params: Parameters, u, T: float, settle: float = 1.0) -> 
     tr = simulate(params, u, T, t_end=tf + settle)
     smp = tr.resample(min(T, 1e-3))
     after = smp.t >= tf
-    return float(np.ptp(smp.spring_torque[after]))
+    return float(np.ptp(smp.spring_torque()[after]))
 
 
 @dataclass(frozen=True)

@@ -309,7 +309,6 @@ class Samples:
     u: np.ndarray
     k: float
 
-    @property
     def spring_torque(self) -> np.ndarray:
         return self.k * (self.x[:, 0] - self.x[:, 1])
 

@@ -30,8 +30,8 @@ __all__ = [
     "align",
     "box_over_time",
     "extremes",
-    "SpringTorque",
-    "spring_torque",
+    "SpringTorqueEnvelope",
+    "spring_torque_envelope",
     "per_run",
     "Comparison",
     "compare",
@@ -161,7 +161,11 @@ def box_over_time(runset: RunSet, signal: str = "theta1", dt: float | None = Non
 
 
 def per_run(runset: RunSet, theta_f: float | None = None) -> list[dict]:
-    """:func:`twomass.runs.measure` of every run (errors in rad and %, vibration, reversal)."""
+    """The per-run summary: :func:`twomass.runs.measure` of every run with two samples or more.
+
+    Errors in rad and % of theta_f, residual vibration (rad, N·m), reversal; virtual runs
+    also carry ``reversed_true`` (below one encoder count).
+    """
     theta_f = theta_f if theta_f is not None else float(runset.meta.get("theta_f", 1.0))
     k = float(runset.meta["params"]["k"])
     cpr = int(runset.meta.get("rig_config", {}).get("counts_per_rev", 8192))
@@ -169,7 +173,10 @@ def per_run(runset: RunSet, theta_f: float | None = None) -> list[dict]:
     for r in runset.runs:
         if len(r.data) < 2:
             continue
-        out.append({"index": r.index, "complete": r.complete, **measure(r, theta_f, runset.tf, k, cpr)})
+        row = {"index": r.index, "complete": r.complete, **measure(r, theta_f, runset.tf, k, cpr)}
+        if "reversed_true" in r.meta:  # virtual runs know the truth below one encoder count
+            row["reversed_true"] = bool(r.meta["reversed_true"])
+        out.append(row)
     return out
 
 
@@ -191,7 +198,7 @@ def extremes(runset: RunSet, theta_f: float | None = None) -> dict:
 
 
 @dataclass(frozen=True)
-class SpringTorque:
+class SpringTorqueEnvelope:
     """Max and mean ``|k (theta1 - theta2)|`` across runs against time (N·m)."""
 
     t: np.ndarray
@@ -205,13 +212,14 @@ class SpringTorque:
         return plot_spring_torque(self, ax=ax, **kw)
 
 
-def spring_torque(runset: RunSet, dt: float | None = None) -> SpringTorque:
+def spring_torque_envelope(runset: RunSet, dt: float | None = None) -> SpringTorqueEnvelope:
+    """Max and mean spring torque magnitude across the runs, N·m, on a common time base (s)."""
     k = float(runset.meta["params"]["k"])
     t, th1 = align(runset, "theta1", dt)
     _, th2 = align(runset, "theta2", dt)
     s = np.abs(k * (th1 - th2))
     with np.errstate(all="ignore"):
-        return SpringTorque(t, np.nanmax(s, axis=0), np.nanmean(s, axis=0), runset.tf)
+        return SpringTorqueEnvelope(t, np.nanmax(s, axis=0), np.nanmean(s, axis=0), runset.tf)
 
 
 @dataclass
@@ -279,7 +287,7 @@ def compare(nominal: RunSet, robust: RunSet, theta_f: float | None = None) -> Co
         a = float(np.median([m[key] for m in meas["n"]]))
         b = float(np.median([m[key] for m in meas["r"]]))
         rows.append((label, unit, a, b, _pct(a, b)))
-    sn, sr = spring_torque(nominal), spring_torque(robust)
+    sn, sr = spring_torque_envelope(nominal), spring_torque_envelope(robust)
     a, b = float(np.nanmax(sn.maximum)), float(np.nanmax(sr.maximum))
     rows.append(("peak spring torque magnitude, all runs", "N·m", a, b, _pct(a, b)))
     a = float(np.nanmean(sn.mean[sn.t <= sn.tf]))

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from .model import Parameters
-from .runs import RunSet, RunWriter, create_runset, load, measure, next_index, writer_lock
+from .runs import RunSet, RunWriter, create_runset, load, next_index, writer_lock
 from .simulate import Friction, Trajectory, simulate
 
 __all__ = ["Variation", "draw_friction", "virtual_run", "virtual_experiments", "quantize"]
@@ -187,16 +187,3 @@ def virtual_experiments(
                 w.finish({"events": len(traj.events), "reversed_true": traj.reversed()})
     rs = load(out)
     return rs
-
-
-def summarize(runset: RunSet, theta_f: float | None = None, counts_per_rev: int = 8192) -> list[dict]:
-    """:func:`twomass.runs.measure` of every run of a set."""
-    theta_f = theta_f if theta_f is not None else float(runset.meta.get("theta_f", 1.0))
-    k = float(runset.meta["params"]["k"])
-    rows = []
-    for r in runset.runs:
-        row = {"index": r.index, **measure(r, theta_f, runset.tf, k, counts_per_rev)}
-        if "reversed_true" in r.meta:  # virtual runs know the truth below one encoder count
-            row["reversed_true"] = bool(r.meta["reversed_true"])
-        rows.append(row)
-    return rows
