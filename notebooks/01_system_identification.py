@@ -58,7 +58,8 @@ print(session.describe())
 # Each starts from rest after homing; the motor is at zero torque and disabled at the end of each, whatever happens.
 
 # %%
-from twomass.identify import fit, initial_estimates, ramp_breakaway, torque_steps
+from twomass.identify import fit, initial_estimates
+from twomass.rig.procedures import ramp_breakaway, torque_steps
 
 fs0, ramp = ramp_breakaway(rig, cfg, T=STEP)
 steps = torque_steps(rig, cfg, T=STEP)
