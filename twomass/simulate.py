@@ -424,204 +424,247 @@ def simulate(
     Trajectory
     """
     u = np.asarray(u, dtype=float).ravel()
-    if not (math.isfinite(T) and T > 0):
-        raise ValueError(f"T must be a positive step in seconds, got {T!r}")
-    if not np.all(np.isfinite(u)):
-        raise ValueError("u must be finite")
-    fr = friction or Friction.of(params)
-    if durations is None:
-        dur = np.full(len(u), T)
-        uniform = True
-    else:
-        dur = np.asarray(durations, dtype=float)
-        if dur.shape != u.shape or np.any(dur <= 0):
-            raise ValueError("durations must be positive, one per input sample")
-        uniform = False
-    t_in = float(dur.sum())
-    t_end = t_in if t_end is None else float(t_end)
-    if t_end < 0:
-        raise ValueError(f"t_end must be non-negative (s), got {t_end!r}")
-    # after the profile: zero input in steps of T
-    n_tail = max(0, math.ceil((t_end - t_in) / T - 1e-9))
-    uu = np.concatenate([u, np.zeros(n_tail)])
-    dd = np.concatenate([dur, np.full(n_tail, T)])
-    edges = np.concatenate([[0.0], np.cumsum(dd)])
-    if n_tail:
-        edges[-1] = max(edges[-1], t_end)
-    flows = _flows(params)
-    p = params
-    x = np.zeros(4) if x0 is None else np.asarray(x0, dtype=float).copy()
-    fc, fs = fr.at(x[0])
-    if x[2] > 0:
-        mode = SLIDE_FWD
-    elif x[2] < 0:
-        mode = SLIDE_BACK
-    else:
-        mode = STUCK
-    ts, xs, ms, ws, events = [], [], [], [], []
-    t = 0.0
-    j = 0  # current input interval
-    hold = False
-    const_fric = fr.warp == 0.0
-    K = chunk if uniform else 1
+    schedule = _Schedule.of(u, T, t_end, durations)
+    run = _Run(params, friction or Friction.of(params), schedule, x0, chunk)
+    run.start()
+    run.integrate()
+    return run.trajectory(u, T, None if durations is None else schedule.dd[: len(u)])
 
-    def knot(tk, xk, mk, wk):
-        ts.append(tk)
-        xs.append(xk.copy())
-        ms.append(mk)
-        ws.append(wk)
 
-    def take(i, t, x, X, steps, mk, wv):
-        """Accept the first ``i`` intervals of a chunk: a knot at each start; the new (t, x)."""
+@dataclass(frozen=True)
+class _Schedule:
+    """The held inputs to integrate: the profile, then zeros in steps of T up to t_end."""
+
+    uu: np.ndarray  # N·m per interval
+    dd: np.ndarray  # s per interval
+    edges: np.ndarray  # interval boundaries, s
+    t_end: float
+    uniform: bool
+
+    @classmethod
+    def of(cls, u: np.ndarray, T: float, t_end, durations) -> _Schedule:
+        if not (math.isfinite(T) and T > 0):
+            raise ValueError(f"T must be a positive step in seconds, got {T!r}")
+        if not np.all(np.isfinite(u)):
+            raise ValueError("u must be finite")
+        if durations is None:
+            dur, uniform = np.full(len(u), T), True
+        else:
+            dur = np.asarray(durations, dtype=float)
+            if dur.shape != u.shape or np.any(dur <= 0):
+                raise ValueError("durations must be positive, one per input sample")
+            uniform = False
+        t_in = float(dur.sum())
+        t_end = t_in if t_end is None else float(t_end)
+        if t_end < 0:
+            raise ValueError(f"t_end must be non-negative (s), got {t_end!r}")
+        n_tail = max(0, math.ceil((t_end - t_in) / T - 1e-9))  # after the profile: zeros in steps of T
+        uu = np.concatenate([u, np.zeros(n_tail)])
+        dd = np.concatenate([dur, np.full(n_tail, T)])
+        edges = np.concatenate([[0.0], np.cumsum(dd)])
+        if n_tail:
+            edges[-1] = max(edges[-1], t_end)
+        return cls(uu, dd, edges, t_end, uniform)
+
+
+class _Run:
+    """One integration in named steps: start, then chunks of stuck or sliding intervals to t_end.
+
+    State: time ``t`` (s), state ``x``, input interval ``j``, mode, friction levels
+    ``fc``, ``fs`` (N·m) of the current sample, and the knots and events so far.
+    """
+
+    def __init__(self, params: Parameters, fr: Friction, sched: _Schedule, x0, chunk: int):
+        self.p, self.fr, self.s = params, fr, sched
+        self.flows = _flows(params)
+        self.x = np.zeros(4) if x0 is None else np.asarray(x0, dtype=float).copy()
+        self.fc, self.fs = fr.at(self.x[0])
+        self.mode = SLIDE_FWD if self.x[2] > 0 else SLIDE_BACK if self.x[2] < 0 else STUCK
+        self.t, self.j, self.hold = 0.0, 0, False
+        self.const_fric = fr.warp == 0.0
+        self.K = chunk if sched.uniform else 1
+        self.ts, self.xs, self.ms, self.ws, self.events = [], [], [], [], []
+
+    # -- bookkeeping ---------------------------------------------------------------
+    def knot(self, tk, xk, mk, wk) -> None:
+        self.ts.append(tk)
+        self.xs.append(xk.copy())
+        self.ms.append(mk)
+        self.ws.append(wk)
+
+    def take(self, i: int, X, steps, mk, wv) -> None:
+        """Accept the first ``i`` intervals of a chunk: a knot at each start; advance t and x."""
         for m in range(i):
-            knot(t, x, mk, wv[m])
-            t += steps[m]
-            x = X[m].copy()
-        return t, x
+            self.knot(self.t, self.x, mk, wv[m])
+            self.t += steps[m]
+            self.x = X[m].copy()
 
-    if mode == STUCK and len(uu) and abs(_usum(p, uu[0], x)) >= fs:
-        mode, _ = _after_zero_velocity(p, uu[0], x, fs, STUCK)
-        events.append(Event(0.0, "breakaway", mode, tuple(x)))
+    def event(self, kind: str) -> None:
+        self.events.append(Event(self.t, kind, self.mode, tuple(self.x)))
 
-    budget = 64 * (len(uu) + 8)  # far more loop turns than samples plus events need
-    while j < len(uu) and t < t_end - 1e-15:
-        budget -= 1
-        if budget < 0:
-            raise RuntimeError(
-                f"simulate made no progress at t = {t!r} s, mode {mode}, x = {x.tolist()}, "
-                f"u = {uu[j]!r}, fc = {fc!r}, fs = {fs!r} (please report)"
-            )
-        t_next = min(edges[j + 1], t_end)
-        partial = t > edges[j] + 1e-15 or t_next < edges[j + 1] - 1e-15
-        if not const_fric and t <= edges[j] + 1e-15:
-            fc, fs = fr.at(x[0])  # at the start of each input sample, held for the sample
-        if mode == STUCK and hold:
-            # degenerate tangency (|usum| = fs = fc: no net torque): held to the end of the sample
-            hold = False
-            knot(t, x, STUCK, 0.0)
-            x = flows.stuck(t_next - t) @ x
-            t = t_next
-            j += 1
-            continue
-        if mode == STUCK:
-            if partial:
-                n = 1
-                X = (flows.stuck(t_next - t) @ x)[None, :]
-                steps = np.array([t_next - t])
+    # -- steps -----------------------------------------------------------------------
+    def start(self) -> None:
+        """At rest with |usum| >= fs already: break away at t = 0."""
+        uu = self.s.uu
+        if self.mode == STUCK and len(uu) and abs(_usum(self.p, uu[0], self.x)) >= self.fs:
+            self.mode, _ = _after_zero_velocity(self.p, uu[0], self.x, self.fs, STUCK)
+            self.event("breakaway")
+
+    def integrate(self) -> None:
+        """Chunks until t_end, each ending at its last interval or at the first event in it."""
+        s = self.s
+        budget = 64 * (len(s.uu) + 8)  # far more loop turns than samples plus events need
+        while self.j < len(s.uu) and self.t < s.t_end - 1e-15:
+            budget -= 1
+            if budget < 0:
+                raise RuntimeError(
+                    f"simulate made no progress at t = {self.t!r} s, mode {self.mode}, x = {self.x.tolist()}, "
+                    f"u = {s.uu[self.j]!r}, fc = {self.fc!r}, fs = {self.fs!r} (please report)"
+                )
+            t_next = min(s.edges[self.j + 1], s.t_end)
+            partial = self.t > s.edges[self.j] + 1e-15 or t_next < s.edges[self.j + 1] - 1e-15
+            if not self.const_fric and self.t <= s.edges[self.j] + 1e-15:
+                self.fc, self.fs = self.fr.at(self.x[0])  # at the start of each sample, held for it
+            if self.mode == STUCK and self.hold:
+                self.hold_to(t_next)
+            elif self.mode == STUCK:
+                self.stuck_chunk(t_next, partial)
             else:
-                n = min(K, len(uu) - j)
-                if uniform:
-                    X = (flows.chunk(dd[j], n)[2] @ x).reshape(n, 4)
-                else:
-                    X = (flows.stuck(dd[j]) @ x)[None, :]
-                steps = dd[j : j + n]
-            # usum at the start (the input has just changed), middle and end of each interval
-            starts = np.vstack([x[None, :], X[:-1]])
-            uj = uu[j : j + n]
-            us0 = uj - p.k * (starts[:, 0] - starts[:, 1]) + p.c * starts[:, 3]
-            us1 = uj - p.k * (X[:, 0] - X[:, 1]) + p.c * X[:, 3]
-            usm = uj - p.k * 0.5 * (starts[:, 0] + X[:, 0] - starts[:, 1] - X[:, 1])
-            bad = (np.abs(us0) >= fs) | (np.abs(us1) >= fs) | (np.abs(usm) >= fs)
-            i = int(np.argmax(bad)) if bad.any() else n
-            t, x = take(i, t, x, X, steps, STUCK, np.zeros(n))
-            if i == n:
-                j += n
-                continue
-            j += i
-            if abs(us0[i]) < fs:  # the spring brings |usum| to fs inside the interval
-                x_start, uk = x.copy(), uu[j]
-                tau = _breakaway_time(p, flows, x_start, uk, fs, steps[i])
-                knot(t, x, STUCK, 0.0)
-                x = flows.stuck(tau) @ x_start
-                t += tau
-                # |usum| reached fs here by construction: break away (rounding must not re-stick)
-                mode, kind = (SLIDE_FWD if _usum(p, uk, x) > 0 else SLIDE_BACK), "breakaway"
-            else:
-                mode, kind = _after_zero_velocity(p, uu[j], x, fs, STUCK)
-            x[2] = 0.0
-            events.append(Event(t, kind, mode, tuple(x)))
-            continue
+                self.slide_chunk(t_next, partial)
 
-        # sliding with sign s
-        s = mode
+    def hold_to(self, t_next: float) -> None:
+        """Degenerate tangency (|usum| = fs = fc: no net torque): held stuck to the end of the sample."""
+        self.hold = False
+        self.knot(self.t, self.x, STUCK, 0.0)
+        self.x = self.flows.stuck(t_next - self.t) @ self.x
+        self.t = t_next
+        self.j += 1
+
+    def stuck_chunk(self, t_next: float, partial: bool) -> None:
+        """Stuck intervals until one where |usum| may reach fs; there, the break-away (or the new mode)."""
+        p, s, flows, x, j = self.p, self.s, self.flows, self.x, self.j
         if partial:
             n = 1
-            wv = np.array([uu[j] - s * fc])
-            Phi, gam = flows.slide(t_next - t)
-            X = (Phi @ x + gam * wv[0])[None, :]
-            steps = np.array([t_next - t])
+            X = (flows.stuck(t_next - self.t) @ x)[None, :]
+            steps = np.array([t_next - self.t])
         else:
-            n = min(K, len(uu) - j)
-            wv = uu[j : j + n] - s * fc
-            if uniform:
-                P, G, _ = flows.chunk(dd[j], n)
-                X = (P @ x + G @ wv).reshape(n, 4)
-                if not const_fric:
-                    # friction at each sample's starting angle: a fixed point, reached in a
-                    # few passes because the warp changes fc by a few per cent at most
-                    for _ in range(50):
-                        th0 = np.concatenate([[x[0]], X[:-1, 0]])
-                        g = 1.0 + fr.warp * np.sin(th0 + fr.phase)
-                        w_new = uu[j : j + n] - s * fr.fc * g
-                        change = np.abs(w_new - wv).max()
-                        wv = w_new
-                        X = (P @ x + G @ wv).reshape(n, 4)
-                        if change < 1e-16:
-                            break
-            else:
-                Phi, gam = flows.slide(dd[j])
-                X = (Phi @ x + gam * wv[0])[None, :]
-            steps = dd[j : j + n]
+            n = min(self.K, len(s.uu) - j)
+            X = (
+                (flows.chunk(s.dd[j], n)[2] @ x).reshape(n, 4)
+                if s.uniform
+                else (flows.stuck(s.dd[j]) @ x)[None, :]
+            )
+            steps = s.dd[j : j + n]
+        # usum at the start (the input has just changed), middle and end of each interval
         starts = np.vstack([x[None, :], X[:-1]])
+        uj = s.uu[j : j + n]
+        us0 = uj - p.k * (starts[:, 0] - starts[:, 1]) + p.c * starts[:, 3]
+        us1 = uj - p.k * (X[:, 0] - X[:, 1]) + p.c * X[:, 3]
+        usm = uj - p.k * 0.5 * (starts[:, 0] + X[:, 0] - starts[:, 1] - X[:, 1])
+        bad = (np.abs(us0) >= self.fs) | (np.abs(us1) >= self.fs) | (np.abs(usm) >= self.fs)
+        i = int(np.argmax(bad)) if bad.any() else n
+        self.take(i, X, steps, STUCK, np.zeros(n))
+        self.j += i
+        if i == n:
+            return
+        uk = s.uu[self.j]
+        if abs(us0[i]) < self.fs:  # the spring brings |usum| to fs inside the interval
+            x_start = self.x.copy()
+            tau = _breakaway_time(p, flows, x_start, uk, self.fs, steps[i])
+            self.knot(self.t, self.x, STUCK, 0.0)
+            self.x = flows.stuck(tau) @ x_start
+            self.t += tau
+            # |usum| reached fs here by construction: break away (rounding must not re-stick)
+            self.mode, kind = (SLIDE_FWD if _usum(p, uk, self.x) > 0 else SLIDE_BACK), "breakaway"
+        else:
+            self.mode, kind = _after_zero_velocity(p, uk, self.x, self.fs, STUCK)
+        self.x[2] = 0.0
+        self.event(kind)
 
-        def acc(Y, wv=wv):
+    def _slide_states(self, t_next: float, partial: bool, sgn: int):
+        """States at the ends of the next sliding intervals, their net torques and durations."""
+        s, flows, x, j, fr = self.s, self.flows, self.x, self.j, self.fr
+        if partial:
+            wv = np.array([s.uu[j] - sgn * self.fc])
+            Phi, gam = flows.slide(t_next - self.t)
+            return (Phi @ x + gam * wv[0])[None, :], wv, np.array([t_next - self.t])
+        n = min(self.K, len(s.uu) - j)
+        wv = s.uu[j : j + n] - sgn * self.fc
+        steps = s.dd[j : j + n]
+        if not s.uniform:
+            Phi, gam = flows.slide(s.dd[j])
+            return (Phi @ x + gam * wv[0])[None, :], wv, steps
+        P, G, _ = flows.chunk(s.dd[j], n)
+        X = (P @ x + G @ wv).reshape(n, 4)
+        if not self.const_fric:
+            # friction at each sample's starting angle: a fixed point, reached in a few
+            # passes because the warp changes fc by a few per cent at most
+            for _ in range(50):
+                th0 = np.concatenate([[x[0]], X[:-1, 0]])
+                g = 1.0 + fr.warp * np.sin(th0 + fr.phase)
+                w_new = s.uu[j : j + n] - sgn * fr.fc * g
+                change = np.abs(w_new - wv).max()
+                wv = w_new
+                X = (P @ x + G @ wv).reshape(n, 4)
+                if change < 1e-16:
+                    break
+        return X, wv, steps
+
+    def slide_chunk(self, t_next: float, partial: bool) -> None:
+        """Sliding intervals until one where omega1 may reach zero; there, the stop (or a false alarm)."""
+        p, flows, sgn = self.p, self.flows, self.mode
+        X, wv, steps = self._slide_states(t_next, partial, sgn)
+        n = len(X)
+        starts = np.vstack([self.x[None, :], X[:-1]])
+
+        def acc(Y):
             return (wv - p.k * (Y[:, 0] - Y[:, 1]) - p.c * (Y[:, 2] - Y[:, 3]) - p.b1 * Y[:, 2]) / p.J1
 
         # signed velocity and acceleration of inertia 1 at both ends of each interval
-        w0, w1 = s * starts[:, 2], s * X[:, 2]
-        bad = (w1 <= 0) | hermite_dip(w0, w1, s * acc(starts), s * acc(X), steps)
+        w0, w1 = sgn * starts[:, 2], sgn * X[:, 2]
+        bad = (w1 <= 0) | hermite_dip(w0, w1, sgn * acc(starts), sgn * acc(X), steps)
         i = int(np.argmax(bad)) if bad.any() else n
-        t, x = take(i, t, x, X, steps, s, wv)
+        self.take(i, X, steps, sgn, wv)
+        self.j += i
         if i == n:
-            j += n
-            continue
-        j += i
-        if not const_fric:
-            fc, fs = fr.at(x[0])  # the friction of sample j, where the event is
-        x_start, wi, span = x.copy(), wv[i], steps[i]
-        tau = _stop_time(flows, x_start, wi, s, span, w0[i])
+            return
+        if not self.const_fric:
+            self.fc, self.fs = self.fr.at(self.x[0])  # the friction of sample j, where the event is
+        x_start, wi, span = self.x.copy(), wv[i], steps[i]
+        tau = _stop_time(flows, x_start, wi, sgn, span, w0[i])
         if tau is None:  # the cubic test was cautious: no zero in this interval
-            knot(t, x, s, wi)
-            t += span
-            x = X[i].copy()
-            j += 1
-            continue
+            self.knot(self.t, self.x, sgn, wi)
+            self.t += span
+            self.x = X[i].copy()
+            self.j += 1
+            return
         if tau > 0:
-            knot(t, x, s, wi)
+            self.knot(self.t, self.x, sgn, wi)
             Phi, gam = flows.slide(tau)
-            x = Phi @ x_start + gam * wi
-            t += tau
-        x[2] = 0.0
-        new, kind = _after_zero_velocity(p, uu[j], x, fs, s)
-        if new == s and tau == 0.0:
+            self.x = Phi @ x_start + gam * wi
+            self.t += tau
+        self.x[2] = 0.0
+        new, kind = _after_zero_velocity(p, self.s.uu[self.j], self.x, self.fs, sgn)
+        if new == sgn and tau == 0.0:
             # zero velocity, pushed on, yet not moving in direction s: no net torque
             # (fs = fc). Held for the rest of this sample, so that time moves on.
-            new, kind, hold = STUCK, "stick", True
-        mode = new
-        events.append(Event(t, kind, mode, tuple(x)))
+            new, kind, self.hold = STUCK, "stick", True
+        self.mode = new
+        self.event(kind)
 
-    knot(t, x, mode, 0.0)
-    return Trajectory(
-        params=params,
-        t=np.asarray(ts),
-        x=np.asarray(xs),
-        mode=np.asarray(ms, dtype=int),
-        w=np.asarray(ws),
-        u=u,
-        T=T,
-        events=events,
-        durations=None if durations is None else dur,
-    )
+    def trajectory(self, u, T: float, durations) -> Trajectory:
+        self.knot(self.t, self.x, self.mode, 0.0)
+        return Trajectory(
+            params=self.p,
+            t=np.asarray(self.ts),
+            x=np.asarray(self.xs),
+            mode=np.asarray(self.ms, dtype=int),
+            w=np.asarray(self.ws),
+            u=u,
+            T=T,
+            events=self.events,
+            durations=durations,
+        )
 
 
 # -- reference: solve_ivp with events -----------------------------------------
