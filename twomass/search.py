@@ -446,120 +446,149 @@ def min_time(
     tf_lb = rigid_body_time(problem.params, abs(problem.theta_f), problem.umax, problem.umin)
     _check_size(problem, T, N, tf_lb, tf_max)
     design = Design(problem, False, lower_bound_tf=tf_lb, mode=mode)
-    reason = explain_infeasible(problem)
-    if reason is not None:
-        design.reason = reason
-        design.seconds = time.perf_counter() - t_start
-        return design
-
-    grid = _Grid(T, N, rtol)
-    target = abs(problem.theta_f)
-    ceiling = tf_max if tf_max is not None else 10.0 * tf_lb
-    if T is not None:  # the search never builds an LP longer than the limit
-        ceiling = min(ceiling, limits.MAX_DESIGN_SAMPLES * T)
-    if T is not None:
-        lo = grid.up(tf_lb) - T  # under the bound: infeasible without an LP
-    else:
-        lo = tf_lb * (1 - 1e-12)
-    lo_why = "rigid-body bound"
-    hi: float | None = None
-    points: list[tuple[float, float | None]] = []
-    best: LPResult | None = None
-    reach_ok_designs_failed = []
-    widths: list[float] = []
-
-    # Reach probes leave out the between-samples velocity rows: a relaxation, so a horizon
-    # they find too short stays too short; designs carry every row. Where a relaxed reach
-    # was optimistic the design at that horizon fails and the search steps on.
-    relaxed = {"on": mode == "fixed-T" and _lp.sub_grid(problem, T).tau.size > 0}
-    probe_problem = problem.replace(intersample_step=0.0)
-
-    def run(kind: str, tf: float) -> LPResult:
-        n, step = grid.horizon(tf)
-        fn = _lp.reach if kind == "reach" else _lp.solve
-        which = probe_problem if (kind == "reach" and relaxed["on"]) else problem
-        res = fn(which, n, step, backend=backend, solver=solver, engine=engine)
-        reached = res.objective_value if (kind == "reach" and res.feasible) else None
-        ok = (
-            res.feasible
-            if kind == "design"
-            else (reached is not None and reached * np.sign(problem.theta_f or 1) >= target)
+    design.reason = explain_infeasible(problem)
+    if design.reason is None:
+        ceiling = tf_max if tf_max is not None else 10.0 * tf_lb
+        if T is not None:  # the search never builds an LP longer than the limit
+            ceiling = min(ceiling, limits.MAX_DESIGN_SAMPLES * T)
+        search = _Search(
+            problem, _Grid(T, N, rtol), design, tf_lb, ceiling, max_solves, (backend, engine, solver)
         )
-        design.history.append(Trial(n * step, n, step, kind, bool(ok), reached, res.seconds, res.backend))
-        return res
-
-    action = ("reach", grid.up(tf_lb) if T is not None else tf_lb)
-    while True:
-        kind, tf = action
-        if tf > ceiling * (1 + 1e-9):
-            design.reason = (
-                f"no feasible horizon up to the search ceiling tf_max = {ceiling:.6g} s "
-                f"(rigid-body bound {tf_lb:.6g} s)"
-            )
-            break
-        if design.lp_solves >= max_solves:
-            design.reason = f"search gave up after {max_solves} LP solves (bracket {lo:.6g}..{hi} s)"
-            break
-        try:
-            res = run(kind, tf)
-        except _lp.SolverError as exc:
-            design.reason = f"solver failure at tf = {tf:.6g} s: {exc}"
-            break
-        if kind == "reach":
-            D = design.history[-1].reach
-            slope = res.extra.get("dD_dT") if D is not None else None
-            if slope is not None:
-                slope = slope * math.copysign(1.0, problem.theta_f or 1.0) / res.N  # d|D|/dtf
-            points.append((tf, None if D is None else abs(D), slope))
-            if design.history[-1].feasible:
-                hi = tf if hi is None else min(hi, tf)
-            elif tf > lo:
-                lo, lo_why = tf, "reach LP"
-        else:
-            if res.feasible:
-                hi, best = tf, res
-                if grid.converged(lo, hi):
-                    break
-            else:
-                if any(grid.same(tf, t) and D is not None and D >= target for t, D, _ in points):
-                    reach_ok_designs_failed.append(tf)
-                    if relaxed["on"]:  # the relaxed probes were optimistic here: probe in full from now on
-                        relaxed["on"] = False
-                        points.clear()
-                        hi = None
-                lo, lo_why = tf, "design LP"
-                if hi is not None and grid.same(hi, tf):
-                    hi = None
-        # choose the next solve
-        if hi is not None and grid.converged(lo, hi):
-            action = ("design", hi)
-            continue
-        r = _predict(points, target, lo, hi, ceiling)
-        if hi is not None:
-            widths.append(hi - lo)
-            if len(widths) >= 3 and widths[-1] > 0.5 * widths[-3]:
-                r = 0.5 * (lo + hi)  # the model is not converging: bisect
-                widths.clear()
-        a = grid.up(r)
-        first = grid.next_above(lo)  # the answer if feasible, everything shorter being infeasible
-        if r <= first * (1 + 1e-12):
-            action = ("design", min(first, hi) if hi is not None else first)
-            continue
-        if hi is not None and a > hi:
-            a = hi
-        action = ("reach", grid.below(a))
-
-    design.seconds = time.perf_counter() - t_start
-    if best is None:
-        if reach_ok_designs_failed and design.reason:
+        search.loop()
+        if search.best is not None:
+            _finish(design, search.best, search.lo_why)
+        elif search.reach_ok_designs_failed and design.reason:
             design.reason += (
                 "; the largest reachable distance exceeded theta_f but the design LP was infeasible: "
                 "theta_f is below the least rest-to-rest distance the constraints allow"
             )
-        return design
+    design.seconds = time.perf_counter() - t_start
+    return design
+
+
+class _Search:
+    """The search's state and its named steps: solve, record a reach, record a design, choose the next.
+
+    ``lo`` is the longest horizon known infeasible (``lo_why`` says how), ``hi``
+    the shortest known feasible; ``points`` are the reach results (tf, |D|, slope).
+    Reach probes leave out the between-samples velocity rows: a relaxation, so a
+    horizon they find too short stays too short; designs carry every row. Where a
+    relaxed reach was optimistic the design at that horizon fails and the search
+    probes in full from then on.
+    """
+
+    def __init__(self, problem, grid, design, tf_lb, ceiling, max_solves, solver_args):
+        self.problem, self.grid, self.design = problem, grid, design
+        self.tf_lb, self.ceiling, self.max_solves = tf_lb, ceiling, max_solves
+        self.backend, self.engine, self.solver = solver_args
+        self.target = abs(problem.theta_f)
+        self.lo = grid.up(tf_lb) - grid.T if grid.T is not None else tf_lb * (1 - 1e-12)
+        self.lo_why = "rigid-body bound"  # under the bound: infeasible without an LP
+        self.hi: float | None = None
+        self.points: list = []
+        self.best: LPResult | None = None
+        self.reach_ok_designs_failed: list = []
+        self.widths: list = []
+        self.relaxed = grid.T is not None and _lp.sub_grid(problem, grid.T).tau.size > 0
+        self.probe_problem = problem.replace(intersample_step=0.0)
+
+    def loop(self) -> None:
+        action = ("reach", self.grid.up(self.tf_lb) if self.grid.T is not None else self.tf_lb)
+        while action is not None:
+            kind, tf = action
+            self.design.reason = self._stop_reason(tf)
+            if self.design.reason:
+                return
+            try:
+                res = self.solve(kind, tf)
+            except _lp.SolverError as exc:
+                self.design.reason = f"solver failure at tf = {tf:.6g} s: {exc}"
+                return
+            if kind == "reach":
+                self.record_reach(tf, res)
+            elif self.record_design(tf, res):
+                return
+            action = self.next_action()
+
+    def _stop_reason(self, tf: float) -> str | None:
+        if tf > self.ceiling * (1 + 1e-9):
+            return (
+                f"no feasible horizon up to the search ceiling tf_max = {self.ceiling:.6g} s "
+                f"(rigid-body bound {self.tf_lb:.6g} s)"
+            )
+        if self.design.lp_solves >= self.max_solves:
+            return f"search gave up after {self.max_solves} LP solves (bracket {self.lo:.6g}..{self.hi} s)"
+        return None
+
+    def solve(self, kind: str, tf: float) -> LPResult:
+        """One LP (reach or design) at ``tf``, logged in the design's history."""
+        n, step = self.grid.horizon(tf)
+        fn = _lp.reach if kind == "reach" else _lp.solve
+        which = self.probe_problem if (kind == "reach" and self.relaxed) else self.problem
+        res = fn(which, n, step, backend=self.backend, solver=self.solver, engine=self.engine)
+        reached = res.objective_value if (kind == "reach" and res.feasible) else None
+        if kind == "design":
+            ok = res.feasible
+        else:
+            ok = reached is not None and reached * np.sign(self.problem.theta_f or 1) >= self.target
+        self.design.history.append(
+            Trial(n * step, n, step, kind, bool(ok), reached, res.seconds, res.backend)
+        )
+        return res
+
+    def record_reach(self, tf: float, res: LPResult) -> None:
+        D = self.design.history[-1].reach
+        slope = res.extra.get("dD_dT") if D is not None else None
+        if slope is not None:
+            slope = slope * math.copysign(1.0, self.problem.theta_f or 1.0) / res.N  # d|D|/dtf
+        self.points.append((tf, None if D is None else abs(D), slope))
+        if self.design.history[-1].feasible:
+            self.hi = tf if self.hi is None else min(self.hi, tf)
+        elif tf > self.lo:
+            self.lo, self.lo_why = tf, "reach LP"
+
+    def record_design(self, tf: float, res: LPResult) -> bool:
+        """Note a design solve; True when the answer is certified."""
+        if res.feasible:
+            self.hi, self.best = tf, res
+            return self.grid.converged(self.lo, self.hi)
+        if any(self.grid.same(tf, t) and D is not None and D >= self.target for t, D, _ in self.points):
+            self.reach_ok_designs_failed.append(tf)
+            if self.relaxed:  # the relaxed probes were optimistic here: probe in full from now on
+                self.relaxed = False
+                self.points.clear()
+                self.hi = None
+        self.lo, self.lo_why = tf, "design LP"
+        if self.hi is not None and self.grid.same(self.hi, tf):
+            self.hi = None
+        return False
+
+    def next_action(self) -> tuple[str, float]:
+        """The next solve: a design where the answer must be, else a reach just below the prediction."""
+        grid, lo, hi = self.grid, self.lo, self.hi
+        if hi is not None and grid.converged(lo, hi):
+            return ("design", hi)
+        r = _predict(self.points, self.target, lo, hi, self.ceiling)
+        if hi is not None:
+            self.widths.append(hi - lo)
+            if len(self.widths) >= 3 and self.widths[-1] > 0.5 * self.widths[-3]:
+                r = 0.5 * (lo + hi)  # the model is not converging: bisect
+                self.widths.clear()
+        a = grid.up(r)
+        first = grid.next_above(lo)  # the answer if feasible, everything shorter being infeasible
+        if r <= first * (1 + 1e-12):
+            return ("design", min(first, hi) if hi is not None else first)
+        if hi is not None and a > hi:
+            a = hi
+        return ("reach", grid.below(a))
+
+
+def _finish(design: Design, best: LPResult, certificate: str) -> None:
+    """The found horizon's design, re-checked by the plain recursion and the exact stick–slip simulation."""
+    problem = design.problem
     design.N, design.T = best.N, best.T
     design.u, design.objective_value = best.u, best.objective_value
-    design.certificate = lo_why
+    design.certificate = certificate
     check = _lp.verify(problem, best.T, best.u)
     design.x = check.x
     design.max_violation, design.violations = check.max_violation, check.violations
@@ -572,5 +601,3 @@ def min_time(
             f"re-check failed: worst violation {check.max_violation:.3g} (scaled) in {worst}, "
             f"tolerance {check.tol:g}"
         )
-    design.seconds = time.perf_counter() - t_start
-    return design
