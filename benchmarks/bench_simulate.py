@@ -18,8 +18,8 @@ import time
 import numpy as np
 
 from twomass import DesignProblem, min_time, preset
+from twomass.experiments import virtual_experiments
 from twomass.simulate import simulate, simulate_ivp
-from twomass.virtual import virtual_experiments
 
 
 def best_of(fn, n=5):

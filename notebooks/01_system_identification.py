@@ -45,7 +45,7 @@ print(ws.describe(), f"\nplant: {table1}", sep="")
 
 # %%
 from twomass.rig import open_rig
-from twomass.virtual import Variation
+from twomass.experiments import Variation
 
 # PORT None: a virtual rig in lockstep on a pseudo-terminal (the same data on any machine, under
 # any load); a port: the real rig, with data/rig.toml if present. The code below is the same.

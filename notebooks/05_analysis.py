@@ -71,7 +71,7 @@ display(Markdown(table.to_markdown()))
 # The same profiles in `virtual_experiments` — no serial link, no timing — against the runs above.
 
 # %%
-from twomass.virtual import virtual_experiments
+from twomass.experiments import virtual_experiments
 pred = {name: per_run(virtual_experiments(table1, rs.profile_u, rs.T, runs=len(rs.runs), seed=SEED + 100,
                                           out=DATA / "runs" / f"{name}_predicted", progress=WIDGETS))
         for name, rs in (("nominal", nominal), ("robust", robust))}

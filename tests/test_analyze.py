@@ -5,8 +5,8 @@ import json
 import pytest
 
 from twomass import DesignProblem, min_time
+from twomass.experiments import virtual_experiments
 from twomass.runs import RunWriter
-from twomass.virtual import virtual_experiments
 
 
 @pytest.fixture(scope="module")

@@ -7,9 +7,9 @@ import sys
 import numpy as np
 import pytest
 
+from twomass.experiments import virtual_experiments
 from twomass.model import preset
 from twomass.runs import RunSetError, RunWriter, create_runset, load, next_index, writer_lock
-from twomass.virtual import virtual_experiments
 
 
 def _set(path, u=(1e-3, 0.0)):

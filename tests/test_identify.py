@@ -2,12 +2,12 @@ import json
 
 import pytest
 
+from twomass.experiments import Variation
 from twomass.identify import identify
 from twomass.model import Parameters
 from twomass.rig.config import RigConfig
 from twomass.rig.mvp import MvpRig
 from twomass.rig.virtual_rig import VirtualRig
-from twomass.virtual import Variation
 
 pytestmark = [pytest.mark.rig, pytest.mark.slow]
 

@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 
 from twomass import DesignProblem, min_time, plots
+from twomass.experiments import virtual_experiments
 from twomass.robustness import robustness_curve
 from twomass.simulate import simulate
 from twomass.stats import box_over_time, per_run, spring_torque_envelope
 from twomass.sweep import sweep
-from twomass.virtual import virtual_experiments
 
 
 @pytest.fixture(scope="module")

@@ -2,11 +2,11 @@ import numpy as np
 import pytest
 
 from twomass import DesignProblem, min_time
+from twomass.experiments import virtual_experiments
 from twomass.plots import paper_figures
 from twomass.robustness import robustness_curve
 from twomass.runs import RunWriter, create_runset, load
 from twomass.stats import align, box, box_over_time, compare, extremes, spring_torque_envelope
-from twomass.virtual import virtual_experiments
 
 
 def test_box_hand_computed_with_outliers():

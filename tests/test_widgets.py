@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from twomass import DesignProblem, min_time
-from twomass.virtual import virtual_experiments
+from twomass.experiments import virtual_experiments
 from twomass.widgets import DesignExplorer, RunBrowser
 
 

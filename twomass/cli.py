@@ -59,6 +59,18 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="store_true", help="print the version and exit")
     sub = parser.add_subparsers(dest="command", parser_class=_Parser)
 
+    _add_design(sub)
+    _add_simulate(sub)
+    _add_analyze(sub)
+    _add_identify(sub)
+    _add_rig_sim(sub)
+    _add_sweep(sub)
+    _add_rig_run(sub)
+    return parser
+
+
+def _add_design(sub) -> None:
+    """``twomass design``: minimum-time designs (nominal, robust, minimax)."""
     d = sub.add_parser("design", help="minimum-time design (nominal or robust)")
     _add_plant_options(d)
     d.add_argument("--theta", type=float, metavar="RAD", help="target angle, rad (default 1)")
@@ -120,6 +132,10 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--json", action="store_true", help="print one JSON object")
     d.add_argument("--out", metavar="PROFILE.csv", help="write t,u as CSV")
     d.add_argument("--plot", metavar="FIGURE.png", help="write the profile and predicted response")
+
+
+def _add_simulate(sub) -> None:
+    """``twomass simulate``: exact simulation of a profile, or virtual runs."""
     s = sub.add_parser("simulate", help="exact stick-slip simulation of a profile (or 25 virtual runs)")
     s.add_argument(
         "--profile", required=True, metavar="PROFILE.csv", help="t,u CSV (from twomass design --out)"
@@ -134,6 +150,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", metavar="DIR", help="write the virtual run set here")
     s.add_argument("--json", action="store_true", help="print one JSON object")
     s.add_argument("--plot", metavar="FIGURE.png", help="write the response (or the runs)")
+
+
+def _add_analyze(sub) -> None:
+    """``twomass analyze``: run sets compared, the paper's figures."""
     a = sub.add_parser(
         "analyze", help="compare run sets (each against the first): table and the paper's figures"
     )
@@ -151,6 +171,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     a.add_argument("--json", action="store_true", help="print one JSON object")
 
+
+def _add_identify(sub) -> None:
+    """``twomass identify``: identification through a rig."""
     i = sub.add_parser("identify", help="identify J1, J2, k, fc, fs on a rig; write them as TOML")
     i.add_argument("--port", required=True, help="serial port of the rig (or of twomass rig-sim)")
     i.add_argument("--out", required=True, metavar="PARAMS.toml")
@@ -159,6 +182,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_clock_option(i)
     i.add_argument("--json", action="store_true", help="print one JSON object")
 
+
+def _add_rig_sim(sub) -> None:
+    """``twomass rig-sim``: the virtual rig on a pseudo-terminal."""
     v = sub.add_parser("rig-sim", help="serve a virtual MVP 2001 rig on a pseudo-terminal")
     _add_plant_options(v)
     v.add_argument("--config", metavar="RIG.toml", help="rig configuration (baud, node, commands)")
@@ -196,6 +222,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--duration", type=float, metavar="S", help="stop after S wall seconds (default: until killed)"
     )
 
+
+def _add_sweep(sub) -> None:
+    """``twomass sweep``: design maps on Dask."""
     w = sub.add_parser("sweep", help="certified minimum-time designs over a grid of inputs, on Dask")
     _add_plant_options(w)
     w.add_argument(
@@ -215,6 +244,9 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--serial", action="store_true", help="no Dask: one cell after the other")
     w.add_argument("--json", action="store_true", help='print {"cells": [...]}')
 
+
+def _add_rig_run(sub) -> None:
+    """``twomass rig run``: a profile played N times on a rig."""
     r = sub.add_parser("rig", help="run experiments on a rig")
     rsub = r.add_subparsers(dest="rig_command", parser_class=_Parser)
     rr = rsub.add_parser("run", help="play a profile N times and store the run set")
@@ -234,7 +266,6 @@ def build_parser() -> argparse.ArgumentParser:
     rr.add_argument("--pause", type=float, default=2.0, metavar="S", help="rest before each run, s")
     rr.add_argument("--settle", type=float, default=1.0, metavar="S", help="logging after the profile, s")
     _add_plant_options(rr)
-    return parser
 
 
 def _analyze(args) -> int:
@@ -420,7 +451,7 @@ def _rig_sim(args) -> int:
         faults = Faults.parse(args.fault)
     except ValueError as exc:
         raise BadInput(str(exc)) from None
-    from .virtual import Variation
+    from .experiments import Variation
 
     variation = Variation.none() if args.no_variation else Variation()
     try:
@@ -662,7 +693,7 @@ def _read_profile(path):
 def _simulate(args) -> int:
     from pathlib import Path
 
-    from .virtual import virtual_experiments
+    from .experiments import virtual_experiments
 
     params, defaults = _params(args)
     u, T = _read_profile(args.profile)
@@ -676,8 +707,8 @@ def _simulate(args) -> int:
         limits.check_samples("--runs", args.runs, args.runs * (tf + args.settle) / T, per="command")
         import tempfile
 
+        from .experiments import Variation
         from .stats import per_run
-        from .virtual import Variation
 
         with tempfile.TemporaryDirectory(prefix="twomass-simulate-") as scratch:  # removed on every exit
             rs = virtual_experiments(

@@ -31,10 +31,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..experiments import Variation, draw_friction
 from ..model import Parameters
 from ..simulate import Friction
 from ..stepper import Stepper
-from ..virtual import Variation, draw_friction
 from .config import RigConfig
 from .protocol import ProtocolError, frame_reply, int_to_hex32, parse_command
 
@@ -102,7 +102,7 @@ class VirtualRig:
         Link settings (baud, node) and conversions; ``time_factor`` speeds the
         wall clock (``clock="wall"`` only).
     variation : Variation, optional
-        Run-to-run friction scatter (default :class:`~twomass.virtual.Variation`).
+        Run-to-run friction scatter (default :class:`~twomass.experiments.Variation`).
     seed : int
         Seed of the friction draws.
     faults : Faults, optional

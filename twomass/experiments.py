@@ -1,0 +1,189 @@
+"""Virtual experiments: a profile simulated exactly on plants with run-to-run scatter, stored like rig runs.
+
+Each run draws its own friction (normal scatter of ``fc`` and ``fs`` and a
+warped-disk phase), plays the profile (optionally saturated, with timing
+jitter), and logs what an encoder pair would read (8192 counts/rev) at the
+hardware period.  Runs are written in the same run-set format as hardware
+runs (:mod:`twomass.runs`).  Everything is seeded: run ``i`` of seed ``s``
+uses ``numpy.random.default_rng([s, i])``, so a set is reproducible run by run.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .model import Parameters
+from .runs import RunSet, RunWriter, create_runset, load, next_index, writer_lock
+from .simulate import Friction, Trajectory, simulate
+
+__all__ = ["Variation", "draw_friction", "virtual_run", "virtual_experiments", "quantize"]
+
+
+@dataclass(frozen=True)
+class Variation:
+    """How one virtual run differs from the design model.
+
+    Parameters
+    ----------
+    fc_spread, fs_spread : float
+        Relative standard deviation of the per-run Coulomb and static friction.
+    warp : float
+        Relative amplitude of the once-per-revolution friction variation
+        (``fc(theta) = fc*(1 + warp*sin(theta + phase))``, random phase per run).
+    counts_per_rev : int
+        Encoder resolution (0: no quantisation).
+    saturation : float or None
+        Amplifier limit, N·m: torques beyond it are clipped.
+    jitter : float
+        Relative standard deviation of each sample's actual duration.
+    settle : float
+        Time logged after the profile ends, s.
+    """
+
+    fc_spread: float = 0.10
+    fs_spread: float = 0.10
+    warp: float = 0.05
+    counts_per_rev: int = 8192
+    saturation: float | None = None
+    jitter: float = 0.0
+    settle: float = 1.0
+
+    def __post_init__(self):
+        for name in ("fc_spread", "fs_spread", "warp", "jitter", "settle"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"{name} must be a non-negative number, got {v!r}")
+        if self.warp >= 1:
+            raise ValueError(f"warp must be below 1, got {self.warp!r}")
+        if self.counts_per_rev < 0:
+            raise ValueError(f"counts_per_rev must be non-negative, got {self.counts_per_rev!r}")
+
+    @classmethod
+    def none(cls) -> Variation:
+        """No variation at all: the virtual run is the nominal simulation."""
+        return cls(0.0, 0.0, 0.0, 0, None, 0.0)
+
+
+def quantize(theta, counts_per_rev: int):
+    """Angle as an encoder reads it (rad), rounded to whole counts."""
+    if not counts_per_rev:
+        return np.asarray(theta, dtype=float)
+    q = 2 * math.pi / counts_per_rev
+    return np.round(np.asarray(theta) / q) * q
+
+
+def draw_friction(params: Parameters, variation: Variation, rng) -> Friction:
+    """Per-run friction: scattered levels (kept ``fs >= fc >= 0``) and a random warp phase."""
+    fc = max(0.0, params.fc * (1 + variation.fc_spread * rng.standard_normal()))
+    fs = max(fc, params.fs * (1 + variation.fs_spread * rng.standard_normal()))
+    phase = float(rng.uniform(0, 2 * math.pi))
+    return Friction(fc, fs, variation.warp, phase)
+
+
+def virtual_run(params: Parameters, u, T: float, variation: Variation, rng) -> tuple[Trajectory, dict]:
+    """Simulate one run; returns the trajectory and what was drawn for it."""
+    fr = draw_friction(params, variation, rng)
+    u = np.asarray(u, dtype=float)
+    if variation.saturation is not None:
+        u = np.clip(u, -variation.saturation, variation.saturation)
+    durations = None
+    if variation.jitter:
+        durations = T * (1 + variation.jitter * rng.standard_normal(len(u)))
+        durations = np.maximum(durations, 0.1 * T)
+        durations = np.round(durations / (0.01 * T)) * (0.01 * T)  # a grid of T/100 keeps expm cached
+    t_end = (durations.sum() if durations is not None else len(u) * T) + variation.settle
+    traj = simulate(params, u, T, t_end=t_end, friction=fr, durations=durations)
+    drawn = {"fc": fr.fc, "fs": fr.fs, "warp": fr.warp, "phase": fr.phase}
+    return traj, drawn
+
+
+def virtual_experiments(
+    params: Parameters,
+    u,
+    T: float,
+    runs: int = 25,
+    seed: int = 0,
+    variation: Variation | None = None,
+    theta_f: float = 1.0,
+    out: str | Path | None = None,
+    log_period: float | None = None,
+    name: str | None = None,
+    existing: str = "refuse",
+    progress: bool = False,
+) -> RunSet:
+    """Run the profile ``runs`` times on the virtual plant and store the run set.
+
+    Parameters
+    ----------
+    params : Parameters
+        The true plant (friction levels are the centre of the scatter).
+    u : array_like
+        Torque profile, N·m, step ``T`` (s).
+    runs : int
+        Number of runs (the paper: 25).
+    seed : int
+        Seed of the whole set.
+    variation : Variation, optional
+        Default :class:`Variation` ().
+    theta_f : float
+        Target angle, rad (for the measures stored with each run).
+    out : path-like, optional
+        Run set directory; default a temporary directory.
+    log_period : float, optional
+        Logging period, s (default ``T``).
+    existing : {"refuse", "append"}
+        A set of this profile already in ``out``: refuse (default) or add the
+        runs after its last one.  Nothing on disk is ever replaced or deleted.
+    progress : bool
+        Show a tqdm bar over the runs (a widget in a notebook).
+    """
+    import tempfile
+
+    variation = variation or Variation()
+    if not (isinstance(runs, int) and runs >= 1):
+        raise ValueError(f"runs must be a positive integer, got {runs!r}")
+    u = np.asarray(u, dtype=float)
+    log_period = log_period or T
+    out = Path(out) if out is not None else Path(tempfile.mkdtemp(prefix="twomass-virtual-"))
+    tf = len(u) * T
+    create_runset(
+        out,
+        name=name,
+        source="virtual",
+        profile_t=np.arange(len(u)) * T,
+        profile_u=u,
+        T=T,
+        params=params.as_dict(),
+        extra={
+            "variation": asdict(variation),
+            "seed": seed,
+            "theta_f": theta_f,
+            "tf_design": tf,
+            "log_period": log_period,
+            "runs_planned": runs,
+        },
+        existing=existing,
+    )
+    cols = ("t", "theta1", "theta2", "u", "theta1_true", "theta2_true", "omega1", "omega2")
+    with writer_lock(out):
+        first = next_index(out)
+        indices = range(first, first + runs)
+        if progress:
+            from tqdm.auto import tqdm
+
+            indices = tqdm(indices, desc=name or out.name, unit="run")
+        for i in indices:
+            rng = np.random.default_rng([seed, i])
+            traj, drawn = virtual_run(params, u, T, variation, rng)
+            smp = traj.resample(log_period)
+            th1 = quantize(smp.x[:, 0], variation.counts_per_rev)
+            th2 = quantize(smp.x[:, 1], variation.counts_per_rev)
+            with RunWriter(out, i, cols, meta={"seed": [seed, i], "friction": drawn}) as w:
+                w.extend(np.column_stack([smp.t, th1, th2, smp.u, smp.x]))
+                w.finish({"events": len(traj.events), "reversed_true": traj.reversed()})
+    rs = load(out)
+    return rs
