@@ -55,6 +55,7 @@ __all__ = [
     "simulate_discrete",
     "SubGrid",
     "sub_grid",
+    "check_horizon",
 ]
 
 #: Objectives of the design LP; every one is still an LP.
@@ -274,7 +275,8 @@ class LPResult:
     extra: dict = field(default_factory=dict)
 
 
-def _check_horizon(N, T) -> tuple[int, float]:
+def check_horizon(N, T) -> tuple[int, float]:
+    """``(N, T)`` validated: a positive whole number of samples and a positive step, s."""
     if isinstance(N, bool) or int(N) != N or N < 1:
         raise ValueError(f"N must be a positive integer number of samples, got {N!r}")
     T = float(T)
@@ -818,7 +820,7 @@ def solve(
     engine : {"auto", "highs-ds", "highs-ipm", "clarabel"}
         Solver of the fast path; see :data:`CLARABEL_ABOVE` for ``auto``.
     """
-    N, T = _check_horizon(N, T)
+    N, T = check_horizon(N, T)
     if backend == "highs":
         return _solve_fast(problem, N, T, False, engine)
     if backend == "cvxpy":
@@ -835,7 +837,7 @@ def reach(
     ``feasible`` is False when no rest-to-rest move at all satisfies the
     constraints (e.g. robust rest is impossible in so short a horizon).
     """
-    N, T = _check_horizon(N, T)
+    N, T = check_horizon(N, T)
     if backend == "highs":
         return _solve_fast(problem, N, T, True, engine)
     if backend == "cvxpy":
@@ -920,7 +922,7 @@ def solve_condensed(problem: DesignProblem, N: int, T: float, solver=None) -> LP
 
     from .model import condensed
 
-    N, T = _check_horizon(N, T)
+    N, T = check_horizon(N, T)
     t0 = time.perf_counter()
     Ad, Bd = discrete_system(problem, T)
     c = condensed(Ad, Bd, N)

@@ -434,11 +434,11 @@ def min_time(
     if T is not None and N is not None:
         raise ValueError("give T (search N) or N (search T), not both")
     if N is not None:
-        N, _ = _lp._check_horizon(N, 1.0)
+        N, _ = _lp.check_horizon(N, 1.0)
         mode = "fixed-N"
     else:
         T = 1e-3 if T is None else T
-        _, T = _lp._check_horizon(1, T)
+        _, T = _lp.check_horizon(1, T)
         mode = "fixed-T"
     if not (rtol > 0):
         raise ValueError(f"rtol must be positive, got {rtol!r}")
