@@ -7,17 +7,8 @@ Topic modules: :mod:`twomass.model` (plant), :mod:`twomass.lp` (design LP),
 every exception is in :mod:`twomass.errors`.
 """
 
-from .errors import (
-    HostOverrun,
-    InfeasibleDesign,
-    ProtocolError,
-    RigError,
-    RunRefused,
-    RunSetError,
-    SizeLimitError,
-    SolverError,
-    TwomassError,
-)
+from .errors import *  # noqa: F403 - every exception, see twomass.errors
+from .errors import __all__ as _error_names
 from .lp import DesignProblem, reach, solve, verify
 from .model import Parameters, preset, rigid_body_time
 from .search import Design, min_time
@@ -35,13 +26,5 @@ __all__ = [
     "Design",
     "min_time",
     "__version__",
-    "TwomassError",
-    "SizeLimitError",
-    "RunSetError",
-    "ProtocolError",
-    "RunRefused",
-    "SolverError",
-    "InfeasibleDesign",
-    "RigError",
-    "HostOverrun",
+    *_error_names,
 ]
