@@ -74,7 +74,7 @@ def test_faulty_link_records_exactly_what_a_clean_one_does(table1, profile, tmp_
 def _cli_run(port, csv, out, config):
     return subprocess.Popen(
         [sys.executable, "-m", "twomass.cli", "rig", "run", "--port", port, "--profile", str(csv)]
-        + ["--repeat", "3", "--out", str(out), "--pause", "0.05", "--config", str(config)],
+        + ["--repeat", "200", "--out", str(out), "--pause", "0.05", "--config", str(config)],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -86,8 +86,9 @@ def _cli_run(port, csv, out, config):
 def test_two_quick_ctrl_c_with_acknowledgements(tmp_path, table1, profile, trial):
     csv, config = tmp_path / "p.csv", tmp_path / "rig.toml"
     profile.to_csv(csv)
-    RigConfig(acknowledge=True, max_late_periods=100).to_toml(config)  # Ctrl-C, not a loaded host, ends it
-    with VirtualRig(table1, RigConfig(), clock="wall") as vr:
+    RigConfig(acknowledge=True).to_toml(config)
+    # lockstep: on a loaded machine the wall clock's overrun bound could end the run before Ctrl-C does
+    with VirtualRig(table1, RigConfig()) as vr:
         proc = _cli_run(vr.port, csv, tmp_path / "r", config)
         deadline = time.monotonic() + 30
         while vr.log.count("POS2") < 30 + 7 * trial and time.monotonic() < deadline:
@@ -100,7 +101,7 @@ def test_two_quick_ctrl_c_with_acknowledgements(tmp_path, table1, profile, trial
         assert proc.returncode == 1, err
         assert vr.u == 0.0 and not vr.enabled, err
         assert "torque 0 and disabled, acknowledged by the drive" in err
-    run = load(tmp_path / "r").runs[0]
+    run = load(tmp_path / "r").runs[-1]  # the run Ctrl-C ended
     assert not run.complete and "interrupted" in run.meta["reason"]
 
 
@@ -117,8 +118,8 @@ def test_link_lost_is_said_as_such(tmp_path, table1, profile):
 
 def test_identify_sigterm_stops_the_motor(tmp_path, table1, cli):
     config = tmp_path / "rig.toml"
-    RigConfig(max_late_periods=100).to_toml(config)  # a loaded test machine must not end it first
-    with VirtualRig(table1, RigConfig(), clock="wall") as vr:
+    RigConfig().to_toml(config)
+    with VirtualRig(table1, RigConfig()) as vr:  # lockstep: no overrun can end it before SIGTERM does
         proc = subprocess.Popen(
             [
                 sys.executable,

@@ -225,8 +225,8 @@ def test_stuck_encoder_aborts_the_run(tmp_path, table1, profile):
 def test_sigterm_stops_a_cli_run_safely(tmp_path, table1, profile):
     csv = tmp_path / "p.csv"
     profile.to_csv(csv)
-    cfg = RigConfig(time_factor=1.0)
-    with VirtualRig(table1, cfg, clock="wall") as vr:
+    cfg = RigConfig()
+    with VirtualRig(table1, cfg) as vr:  # lockstep: only SIGTERM can end it, whatever the load
         proc = subprocess.Popen(
             [
                 sys.executable,
@@ -239,13 +239,11 @@ def test_sigterm_stops_a_cli_run_safely(tmp_path, table1, profile):
                 "--profile",
                 str(csv),
                 "--repeat",
-                "3",
+                "200",
                 "--out",
                 str(tmp_path / "t"),
                 "--pause",
                 "0.1",
-                "--max-late",
-                "100",
             ],
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
@@ -255,13 +253,13 @@ def test_sigterm_stops_a_cli_run_safely(tmp_path, table1, profile):
         deadline = time.monotonic() + 20
         while "POS2" not in vr.log and time.monotonic() < deadline:  # the first sample is being read
             time.sleep(0.05)
-        time.sleep(0.3)
+        time.sleep(0.05)
         proc.send_signal(signal.SIGTERM)
         out, err = proc.communicate(timeout=20)
         time.sleep(0.1)
         assert proc.returncode == 1 and "marked incomplete" in err
         assert vr.u == 0.0 and not vr.enabled
-    run = load(tmp_path / "t").runs[0]
+    run = load(tmp_path / "t").runs[-1]  # the run SIGTERM ended
     assert not run.complete and "SIGTERM" in run.meta["reason"] and len(run.data) > 0
 
 
