@@ -130,21 +130,33 @@ def test_profile_outside_limits_refused_before_enable(tmp_path, table1, profile)
 def test_wall_clock_runs_keep_their_schedule(tmp_path, table1, profile):
     """On the wall clock no sample goes out early and every sample's lateness is logged.
 
-    (What holds under any load: how late samples are depends on the machine, so the
-    bound is set out of reach here; test_rig_clock ends a run on a stall.)"""
-    cfg = RigConfig(time_factor=FAST, max_late_periods=1000)
+    What holds under any load: on a busy machine a run may be ended by the overrun bound (the
+    safety stop), and then it is kept and marked with the lateness; a run that completes never had
+    a sample beyond the bound.
+    """
+    cfg = RigConfig(time_factor=FAST)
     with VirtualRig(table1, cfg, seed=5, clock="wall") as vr, MvpRig(vr.port, cfg) as rig:
-        run_experiment(rig, profile.u, profile.T, tmp_path / "w", config=cfg, repeat=2, pause=0.1, settle=0.2)
+        try:
+            run_experiment(
+                rig, profile.u, profile.T, tmp_path / "w", config=cfg, repeat=2, pause=0.1, settle=0.2
+            )
+        except RigError as exc:
+            assert "host overrun" in str(exc)
+        assert vr.u == 0.0 and not vr.enabled
     meta = json.loads((tmp_path / "w" / "runset.json").read_text())
     assert meta["clock"] == "wall" and meta["rig_config"]["time_factor"] == FAST
-    runs = load(tmp_path / "w").complete_runs
-    assert len(runs) == 2
+    runs = load(tmp_path / "w").runs
+    assert runs
     for r in runs:
         k = np.arange(len(r.t))
         late = r.data["lateness"].to_numpy()
         assert np.all(late >= 0) and np.allclose(r.t, k * profile.T + late, atol=1e-9)
-        assert r.meta["lateness_max"] == pytest.approx(late.max(), abs=1e-9)
         assert np.all(r.data["t_read"].to_numpy() >= r.t)
+        if r.complete:
+            assert r.meta["lateness_max"] == pytest.approx(late.max(), abs=1e-9)
+            assert late.max() <= cfg.max_late_periods * profile.T
+        else:
+            assert "host overrun" in r.meta["reason"] and "ms late" in r.meta["reason"]
 
 
 def test_full_25_run_set_lands_on_disk(tmp_path, table1, profile):
