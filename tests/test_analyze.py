@@ -8,6 +8,8 @@ from twomass import DesignProblem, min_time
 from twomass.experiments import virtual_experiments
 from twomass.runs import RunWriter
 
+pytestmark = [pytest.mark.slow]  # subprocesses of the CLI, or many LPs: not in `make test-fast`
+
 
 @pytest.fixture(scope="module")
 def sets(tmp_path_factory, table1):

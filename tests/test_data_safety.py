@@ -11,6 +11,8 @@ from twomass.experiments import virtual_experiments
 from twomass.model import preset
 from twomass.runs import RunSetError, RunWriter, create_runset, load, next_index, writer_lock
 
+pytestmark = [pytest.mark.slow]  # subprocesses of the CLI, or many LPs: not in `make test-fast`
+
 
 def _set(path, u=(1e-3, 0.0)):
     return create_runset(

@@ -4,6 +4,8 @@ import pytest
 
 from twomass.rig.config import RigConfig
 
+pytestmark = [pytest.mark.slow]  # subprocesses of the CLI, or many LPs: not in `make test-fast`
+
 
 @pytest.fixture(scope="module")
 def profile_csv(tmp_path_factory):

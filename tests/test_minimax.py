@@ -10,6 +10,8 @@ from twomass.minimax import min_time_minimax, minimax, parse_range, range_models
 from twomass.robustness import robustness_curve
 from twomass.search import exact_stops
 
+pytestmark = [pytest.mark.slow]  # subprocesses of the CLI, or many LPs: not in `make test-fast`
+
 T5 = 5e-3
 
 

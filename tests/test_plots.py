@@ -13,6 +13,8 @@ from twomass.simulate import simulate
 from twomass.stats import box_over_time, per_run, spring_torque_envelope
 from twomass.sweep import sweep
 
+pytestmark = [pytest.mark.slow]  # subprocesses of the CLI, or many LPs: not in `make test-fast`
+
 
 @pytest.fixture(scope="module")
 def things(table1, tmp_path_factory):
