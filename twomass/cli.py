@@ -919,6 +919,28 @@ def main(argv=None) -> int:
     except ValueError as exc:  # RunSetError and the like: refused before any work, nothing written
         print(f"twomass: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        # a second Ctrl-C held back during a safe stop lands once it is done: the stop has
+        # already happened and been reported, so end as an abort, not with a traceback
+        print("twomass: interrupted", file=sys.stderr)
+        return EXIT_INFEASIBLE
+    finally:
+        _quiet_exit_after_hardware(argv)
+
+
+def _quiet_exit_after_hardware(argv) -> None:
+    """After a command that drove the motor, ignore Ctrl-C while the process exits.
+
+    The stop is done and reported by then; a late second Ctrl-C must not turn the
+    exit into a traceback or a kill by signal. (Only for the rig commands, which run
+    as their own process: the ``twomass`` command.)
+    """
+    import signal
+    import threading
+
+    words = sys.argv[1:] if argv is None else list(argv)
+    if threading.current_thread() is threading.main_thread() and words[:1] in (["rig"], ["identify"]):
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 if __name__ == "__main__":
