@@ -29,7 +29,7 @@ from scipy.optimize import brentq
 
 from .model import Parameters, state_space
 from .profiles import hold_average, keep_every  # noqa: F401 - their old home, kept importable
-from .taylor import MAX_RADIUS, first_root, scaled_powers
+from .taylor import MAX_RADIUS, breakaway_root, first_root, scaled_powers
 
 __all__ = [
     "Friction",
@@ -367,18 +367,9 @@ def _stop_time(flows: _Flows, x_start, w: float, s: int, span: float, w_start: f
 def _breakaway_time(p: Parameters, flows: _Flows, x_start, u: float, fs: float, span: float) -> float:
     """Time in (0, span] at which |usum| reaches fs while stuck (known to happen in the interval)."""
     if flows.radius * span <= MAX_RADIUS:
-        C = flows.stuck_series @ x_start  # (degree + 1, 4)
-        cu = -p.k * (C[:, 0] - C[:, 1]) + p.c * C[:, 3]
-        cu[0] += u
-        roots = []
-        for sign in (1.0, -1.0):  # margins fs - usum and fs + usum
-            margin = -sign * cu
-            margin[0] += fs
-            r = first_root(margin, span)
-            if r is not None:
-                roots.append(r)
-        if roots:
-            return min(roots)
+        tau = breakaway_root(flows.stuck_series @ x_start, u, fs, p.k, p.c, span)
+        if tau is not None:
+            return tau
 
     def g(tau):
         return abs(_usum(p, u, flows.stuck(tau) @ x_start)) - fs

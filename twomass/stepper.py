@@ -40,7 +40,7 @@ from scipy.linalg import expm
 from .model import Parameters, state_space
 from .simulate import SLIDE_BACK, SLIDE_FWD, STUCK, Friction, hermite_dip
 from .taylor import DEGREE as TAYLOR_DEGREE
-from .taylor import first_root, scaled_powers
+from .taylor import breakaway_root, first_root, scaled_powers
 
 __all__ = ["Stepper", "SUB_STEP", "TAYLOR_DEGREE"]
 
@@ -238,21 +238,9 @@ class Stepper:
         for q in np.nonzero(suspect)[0]:
             start = Y[q]
             C = self._taylor(STUCK, start)  # (degree + 1, 4)
-            cu = -p.k * (C[:, 0] - C[:, 1]) + p.c * C[:, 3]
-            cu[0] += u
-            roots = [
-                r for r in (first_root(_shift(fs, -cu), h), first_root(_shift(fs, cu), h)) if r is not None
-            ]
-            if roots:
-                tau = min(roots)
+            tau = breakaway_root(C, u, fs, p.k, p.c, h)
+            if tau is not None:
                 xx = C.T @ tau ** np.arange(len(C))
                 return q * h + tau, xx
         self._end = X[-1].copy()
         return None
-
-
-def _shift(a: float, c: np.ndarray) -> np.ndarray:
-    """Coefficients of ``a + p(tau)`` for the polynomial ``p`` with coefficients ``c``."""
-    out = c.copy()
-    out[0] += a
-    return out

@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import brentq
 
-__all__ = ["DEGREE", "MAX_RADIUS", "scaled_powers", "first_root"]
+__all__ = ["DEGREE", "MAX_RADIUS", "scaled_powers", "first_root", "breakaway_root"]
 
 #: Degree of the series.
 DEGREE = 14
@@ -47,3 +47,22 @@ def first_root(c: np.ndarray, h: float):
     if vals[q - 1] <= 0:
         return 0.0
     return brentq(lambda tau: np.polyval(rev, tau), grid[q - 1], grid[q], xtol=1e-15, rtol=1e-14)
+
+
+def breakaway_root(C: np.ndarray, u: float, fs: float, k: float, c: float, h: float):
+    """First tau in (0, h] at which |usum| reaches fs while inertia 1 is stuck, or None.
+
+    ``C`` holds the Taylor coefficients of the stuck flow's state (rows ``j``:
+    ``x(tau) = sum_j C[j] tau^j``); ``usum = u - k (theta1 - theta2) + c omega2`` (N·m)
+    while omega1 = 0, so both margins ``fs - usum`` and ``fs + usum`` are polynomials.
+    """
+    cu = -k * (C[:, 0] - C[:, 1]) + c * C[:, 3]
+    cu[0] += u
+    roots = []
+    for margin in (-cu, cu):  # fs - usum, fs + usum
+        margin = margin.copy()
+        margin[0] += fs
+        r = first_root(margin, h)
+        if r is not None:
+            roots.append(r)
+    return min(roots) if roots else None
