@@ -608,9 +608,6 @@ def _design_minimax(args, problem, defaults) -> int:
     if args.residual_bound is not None and not (args.residual_bound > 0):
         raise BadInput(f"--residual-bound must be a positive deflection (rad), got {args.residual_bound!r}")
     T = args.T if args.T is not None else defaults.get("T", 1e-3)
-    limits.check_design_horizon(
-        "theta_f, T", (problem.theta_f, T), problem_lower_bound(problem) / T, "rigid-body bound over the step"
-    )
     res = min_time_minimax(problem.replace(robust=()), T, ranges, args.residual_bound)
     stops, w_min = (None, None)
     if res.feasible:
@@ -644,12 +641,6 @@ def _design_minimax(args, problem, defaults) -> int:
     if args.out:
         save_profile(args.out, res.u, T)
     return EXIT_OK
-
-
-def problem_lower_bound(problem) -> float:
-    from .model import rigid_body_time
-
-    return rigid_body_time(problem.params, abs(problem.theta_f), problem.umax, problem.umin)
 
 
 def _read_profile(path):

@@ -262,8 +262,9 @@ def min_time_minimax(
         best = minimax(problem, found.N, T, ranges, per_axis=per_axis)
         best.seconds += found.seconds
         return best
-    from .search import min_time
+    from .search import check_size, min_time
 
+    check_size(problem, T)
     lo = (start or min_time(problem.replace(robust=()), T=T).N) - 1  # infeasible: below the nominal minimum
     ceiling = 10 * rigid_body_time(problem.params, abs(problem.theta_f), problem.umax, problem.umin)
     step, hi_res, spent = 1, None, 0.0

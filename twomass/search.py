@@ -33,7 +33,16 @@ from .lp import DesignProblem, LPResult
 from .model import rigid_body_time
 from .profiles import count_pulses
 
-__all__ = ["Trial", "Design", "explain_infeasible", "exact_stops", "min_time", "count_pulses", "save_profile"]
+__all__ = [
+    "Trial",
+    "Design",
+    "explain_infeasible",
+    "exact_stops",
+    "min_time",
+    "count_pulses",
+    "save_profile",
+    "check_size",
+]
 
 
 @dataclass(frozen=True)
@@ -378,8 +387,13 @@ def exact_stops(problem: DesignProblem, T: float, u, per_sample: int = 16) -> tu
     return float(tr.at(times)[:, 2].min()), stops
 
 
-def _check_size(problem: DesignProblem, T, N, tf_lb: float, tf_max) -> None:
-    """Refuse horizons beyond :data:`twomass.limits.MAX_DESIGN_SAMPLES` before any LP is built."""
+def check_size(problem: DesignProblem, T=None, N=None, tf_max=None, tf_lb: float | None = None) -> None:
+    """Refuse horizons beyond :data:`twomass.limits.MAX_DESIGN_SAMPLES` before any LP is built.
+
+    ``tf_lb`` (s) is the rigid-body bound when the caller has it already.
+    """
+    if tf_lb is None:
+        tf_lb = rigid_body_time(problem.params, abs(problem.theta_f), problem.umax, problem.umin)
     if tf_max is not None and not (math.isfinite(tf_max) and tf_max > 0):
         raise ValueError(f"tf_max must be a positive time (s), got {tf_max!r}")
     if N is not None:
@@ -444,7 +458,7 @@ def min_time(
         raise ValueError(f"rtol must be positive, got {rtol!r}")
     t_start = time.perf_counter()
     tf_lb = rigid_body_time(problem.params, abs(problem.theta_f), problem.umax, problem.umin)
-    _check_size(problem, T, N, tf_lb, tf_max)
+    check_size(problem, T, N, tf_max, tf_lb)
     design = Design(problem, False, lower_bound_tf=tf_lb, mode=mode)
     design.reason = explain_infeasible(problem)
     if design.reason is None:
