@@ -50,7 +50,7 @@ def first_root(c: np.ndarray, h: float):
 
 
 def breakaway_root(C: np.ndarray, u: float, fs: float, k: float, c: float, h: float):
-    """First tau in (0, h] at which |usum| reaches fs while inertia 1 is stuck, or None.
+    """First ``tau`` in (0, h] (s) at which ``|usum|`` reaches ``fs`` while inertia 1 is stuck, or None.
 
     ``C`` holds the Taylor coefficients of the stuck flow's state (rows ``j``:
     ``x(tau) = sum_j C[j] tau^j``); ``usum = u - k (theta1 - theta2) + c omega2`` (N·m)
