@@ -90,6 +90,20 @@ save(d1.plot().figure, "02_nominal_1ms")
 save(dh.plot().figure, "02_nominal_hw")
 
 # %% [markdown]
+# ### The pulse train, segment by segment
+# The paper (§II, Fig. 2a) describes the non-robust profile as two saturated pulses with a linearly falling
+# creep segment between them, where inertia 1 is held at its velocity floor. At a fixed horizon the LP has
+# many optimal vertices; ours is the canonical one (least peak torque, the same with every solver; see
+# `DesignProblem`), so the structure below is physics, not the solver's path.
+
+# %%
+st = d1.structure
+print(f"peak torque {d1.peak_torque * 1e3:.4f} mN·m = {d1.peak_torque / problem.umax:.4f} umax")
+print(st)
+for seg in st.segments:
+    print(f"  {seg.kind:>5} {seg.start * 1e3:8.2f} .. {seg.end * 1e3:8.2f} ms  level {seg.level * 1e3:.3f} mN·m")
+
+# %% [markdown]
 # **Where we differ from the paper.** The paper quotes tf = 0.572 s for the non-robust design. For Table I as we read it the rigid-body bound alone is 0.666 s, and our minimum time is 0.721 s at 1 ms; 0.572 s cannot come from these parameters (the printed table is partly garbled). We report what we compute and do not tune the parameters.
 
 # %% [markdown]
@@ -123,6 +137,7 @@ else:  # a batch run (papermill): no live widgets, the explorer's first figure i
 # checks
 assert d1.feasible and d1.max_violation < 1e-5 and d1.tf >= d1.lower_bound_tf
 assert abs(d1.tf - 0.721) < 1e-9, d1.tf
+assert d1.pulses == 2 and st.creeps[0].duration > 0.1  # two pulses, a long creep between them
 assert gap < 1e-9
 assert not WIDGETS or explorer.design.feasible
 print("checks passed")

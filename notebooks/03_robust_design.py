@@ -63,6 +63,15 @@ print("sensitivity states at the end (k-scaled):", np.round(x_end[4:] * table1.k
 save(r1.plot().figure, "03_robust_1ms")
 
 # %% [markdown]
+# ### The pulse train beside the paper's
+# The paper's Fig. 2b shows four ramp-up periods for the robust design against two for the nominal one. Our
+# canonical robust profile (least peak torque at the minimum horizon, solver-independent) for Table I as we read it:
+
+# %%
+print("nominal:", min_time(DesignProblem(table1), T=1e-3).structure)
+print("robust: ", r1.structure)
+
+# %% [markdown]
 # ## The robustness curve
 # Residual vibration (peak-to-peak spring torque after the designed end) when the true stiffness differs from the design's, by exact stick–slip simulation.
 #

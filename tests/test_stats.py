@@ -83,7 +83,7 @@ def test_extremes_and_comparison(runsets):
     df = table.to_frame()
     row = df[df.quantity.str.startswith("residual vibration")].iloc[0]
     assert row.robust < row.nominal  # the robust design vibrates less after tf
-    pulses = df[df.quantity == "pulses in the profile"].iloc[0]
+    pulses = df[df.quantity == "saturated pulses in the profile"].iloc[0]
     assert pulses.robust > pulses.nominal
     assert "| quantity |" in table.to_markdown()
 

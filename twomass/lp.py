@@ -59,7 +59,7 @@ __all__ = [
 ]
 
 #: Objectives of the design LP; every one is still an LP.
-OBJECTIVES = ("feasibility", "fuel", "peak-spring", "smooth")
+OBJECTIVES = ("feasibility", "fuel", "peak-spring", "smooth", "peak-torque")
 
 #: Default numerical zero for the velocity constraint, rad/s.
 DEFAULT_EPS = 1e-3
@@ -114,10 +114,28 @@ class DesignProblem:
         check of every design counts stops: :attr:`twomass.search.Design.stops`).  In the last sample,
         where omega1 falls to zero at ``tf``, the sub-grid asks ``omega1 >= 0``.
     objective : str, optional
-        One of :data:`OBJECTIVES`: ``feasibility`` (the paper: no cost),
-        ``fuel`` (least ``sum |u| T``, N·m·s), ``peak-spring`` (least peak
+        One of :data:`OBJECTIVES`: ``feasibility`` (the paper: no cost of its
+        own, ties broken canonically, see below), ``fuel`` (least
+        ``sum |u| T``, N·m·s), ``peak-spring`` (least peak
         ``|k (theta1-theta2)|``, N·m), ``smooth`` (least total variation of
-        ``u`` including the steps from and back to zero, N·m).
+        ``u`` including the steps from and back to zero, N·m),
+        ``peak-torque`` (least ``max u``, N·m).
+
+    Notes
+    -----
+    *Canonical profiles.*  At a fixed horizon the feasibility LP has many
+    optimal vertices (17-21 saturated pulses from random objectives at Table
+    I's minimum N), so "a feasible point" depends on the solver's path.
+    ``feasibility`` therefore returns the feasible profile of least peak
+    torque ``s* umax``.  At the minimum horizon ``s* <= 1`` and the profile
+    is then exactly the time-optimal profile, at horizon ``N T``, of a motor
+    of torque ``s* umax``: the problem sits on its feasibility boundary,
+    where the solution is generically a single point (the paper's mode, "T
+    shrunk to the boundary", sits on the same boundary in time instead of
+    torque).  The slack between ``N T`` and the continuous optimum is spent
+    lowering the torque uniformly (a few per cent at T = 1 ms), never on
+    blips chosen by the solver; HiGHS simplex, HiGHS IPX, Clarabel and
+    cvxpy return the same profile (tested).  ``objective_value`` stays 0.
     """
 
     params: Parameters
@@ -479,8 +497,11 @@ def _aux(problem: DesignProblem, N: int, r: int, S: np.ndarray, T: float):
     c_main = np.zeros(nmain)
     obj = problem.objective
     none = np.zeros(0)
-    if obj == "feasibility":
-        return c_main, none, None, none, 0.0
+    if obj in ("feasibility", "peak-torque"):
+        # v_j - s <= 0, j = 1..N: least peak torque s (the canonical tie-break of "feasibility")
+        s = np.full(N, nmain)
+        A = _pm_rows([v], s, nmain + 1)[:N]
+        return c_main, np.ones(1), A, np.full(1, np.inf), (problem.umax if obj == "peak-torque" else 0.0)
     if obj == "fuel":
         unit = problem.umax * T  # N·m·s per scaled unit
         if problem.umin >= 0:
@@ -752,8 +773,8 @@ def _cvxpy_problem(problem: DesignProblem, N: int, T: float, reach_mode: bool):
         return cp.Problem(cp.Maximize(sign * d), cons), v, z, S, d
     cons += [x[:4, N] == problem.target()]
     obj = problem.objective
-    if obj == "feasibility":
-        cost = cp.Minimize(0)
+    if obj in ("feasibility", "peak-torque"):
+        cost = cp.Minimize(cp.max(v))  # the canonical tie-break (see DesignProblem)
     elif obj == "fuel":
         cost = cp.Minimize(cp.sum(cp.abs(u)) * T)
     elif obj == "peak-spring":
@@ -793,7 +814,14 @@ def _solve_cvxpy(problem: DesignProblem, N: int, T: float, reach_mode: bool, sol
         out.feasible = True
         out.u = np.asarray(v.value) * problem.umax
         out.x = (np.asarray(z.value) * S[:, None]).T
-        out.objective_value = float(d.value) if reach_mode else float(prob.value)
+        if reach_mode:
+            out.objective_value = float(d.value)
+        elif problem.objective == "feasibility":
+            out.objective_value = 0.0
+        elif problem.objective == "peak-torque":
+            out.objective_value = float(prob.value) * problem.umax
+        else:
+            out.objective_value = float(prob.value)
     elif status not in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE):
         raise SolverError(f"cvxpy/{solver} returned status {status!r}")
     out.seconds = time.perf_counter() - t0

@@ -31,7 +31,7 @@ from . import lp as _lp
 from .errors import InfeasibleDesign
 from .lp import DesignProblem, LPResult
 from .model import rigid_body_time
-from .profiles import count_pulses
+from .profiles import Structure, count_pulses, structure
 
 __all__ = [
     "Trial",
@@ -156,9 +156,21 @@ class Design:
         return np.arange(self.N + 1) * self.T
 
     @property
+    def structure(self) -> Structure | None:
+        """Saturated pulses, coasts, creep segments and switch times of the profile (sampled)."""
+        if self.u is None:
+            return None
+        return structure(self.u, self.T, self.problem.umin)
+
+    @property
     def pulses(self) -> int:
-        """Number of torque pulses (runs above half of ``umax``)."""
-        return count_pulses(self.u, self.problem.umax) if self.u is not None else 0
+        """Number of saturated torque pulses (see :func:`twomass.profiles.structure`)."""
+        return self.structure.pulses if self.u is not None else 0
+
+    @property
+    def peak_torque(self) -> float | None:
+        """Largest torque of the profile, N·m (``s* umax`` for a canonical profile)."""
+        return None if self.u is None else float(np.max(self.u))
 
     def spring_torque(self) -> np.ndarray:
         """Predicted spring torque ``k (theta1 - theta2)`` at the samples, N·m."""
@@ -187,6 +199,10 @@ class Design:
             "max_violation": self.max_violation,
             "certificate": self.certificate,
             "pulses": self.pulses,
+            "peak_torque": self.peak_torque,
+            "creep_segments": None if self.u is None else len(self.structure.creeps),
+            "switch_times": None if self.u is None else self.structure.switch_times,
+            "segments": None if self.u is None else [g.to_json() for g in self.structure.segments],
             "omega1_min": self.omega1_min,
             "stops": self.stops,
             "u": None if self.u is None else [float(v) for v in self.u],

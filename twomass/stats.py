@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .profiles import count_pulses
+from .profiles import structure
 from .runs import RunSet, measure
 
 __all__ = [
@@ -305,13 +305,12 @@ def compare(nominal: RunSet, robust: RunSet, theta_f: float | None = None) -> Co
             None,
         )
     )
-    umax = max(np.abs(nominal.profile_u).max(), np.abs(robust.profile_u).max())
     rows.append(
         (
-            "pulses in the profile",
+            "saturated pulses in the profile",
             "count",
-            float(count_pulses(nominal.profile_u, umax)),
-            float(count_pulses(robust.profile_u, umax)),
+            float(structure(nominal.profile_u, 1.0).pulses),
+            float(structure(robust.profile_u, 1.0).pulses),
             None,
         )
     )
