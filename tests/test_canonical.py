@@ -71,3 +71,19 @@ def test_creep_holds_inertia1_at_its_floor(designs):
     assert np.all(np.diff(u) < 0)  # falling
     fit = np.polyval(np.polyfit(j[:-1], u, 1), j[:-1])
     assert np.abs(u - fit).max() < 0.1 * np.ptp(u)  # nearly linear (an arc of the spring torque: 7 %)
+
+
+def test_peak_lp_brackets_the_minimum_horizon(designs):
+    # the least peak torque is at most umax at the minimum N and above it one sample shorter;
+    # its envelope slope matches a finite difference in the step
+    problem, d = designs["nominal"]
+    at, below = _lp.peak(problem, d.N, d.T), _lp.peak(problem, d.N - 1, d.T)
+    assert at.objective_value <= problem.umax < below.objective_value
+    assert at.objective_value == pytest.approx(d.peak_torque, rel=1e-6)
+    h = 1e-8
+    fd = (
+        _lp.peak(problem, d.N, d.T + h).objective_value - _lp.peak(problem, d.N, d.T - h).objective_value
+    ) / (2 * h)
+    assert at.extra["dpeak_dT"] == pytest.approx(fd, rel=0.05)  # one-sided where the vertex changes
+    ref = _lp.peak(problem, d.N, d.T, backend="cvxpy")
+    assert ref.objective_value == pytest.approx(at.objective_value, rel=1e-5)

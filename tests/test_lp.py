@@ -92,12 +92,13 @@ def _residual_energy(prob, u, params):
     return 0.5 * p.k * (x[0] - x[1]) ** 2 + 0.5 * (p.J1 * (x[2] - wc) ** 2 + p.J2 * (x[3] - wc) ** 2)
 
 
-@pytest.mark.parametrize("step, factor", [(0.0, 0.2), (lp.DEFAULT_INTERSAMPLE_STEP, 0.25)])
+@pytest.mark.parametrize("step, factor", [(0.0, 0.1), (lp.DEFAULT_INTERSAMPLE_STEP, 0.1)])  # measured <= 0.08
 def test_robust_design_is_less_sensitive_to_stiffness(nominal, robust, step, factor):
-    """The paper's LP (step 0), and ours with the between-samples rows (measured: 0.203 at -10 %)."""
-    N = 90
+    """The paper's LP (step 0), and ours with the between-samples rows, each at its minimum horizon."""
+    from twomass.search import min_time
+
     nominal, robust = nominal.replace(intersample_step=step), robust.replace(intersample_step=step)
-    un, ur = lp.solve(nominal, N, T).u, lp.solve(robust, N, T).u
+    un, ur = min_time(nominal, T=T).u, min_time(robust, T=T).u
     for scale in (0.9, 0.95, 1.05, 1.1):
         p = nominal.params.replace(k=nominal.params.k * scale)
         assert _residual_energy(robust, ur, p) < factor * _residual_energy(nominal, un, p)

@@ -50,6 +50,7 @@ __all__ = [
     "Check",
     "solve",
     "reach",
+    "peak",
     "verify",
     "discrete_system",
     "simulate_discrete",
@@ -136,6 +137,8 @@ class DesignProblem:
     lowering the torque uniformly (a few per cent at T = 1 ms), never on
     blips chosen by the solver; HiGHS simplex, HiGHS IPX, Clarabel and
     cvxpy return the same profile (tested).  ``objective_value`` stays 0.
+    Well above the minimum horizon ``s*`` can fall to its floor ``fs /
+    umax`` (``u(1) >= fs``); the profile is then no longer unique.
     """
 
     params: Parameters
@@ -559,6 +562,7 @@ class _LP:
     hi: np.ndarray
     unit: float
     co: _Coordinates
+    canonical: bool = False  # least peak torque: a unique optimum, any solver lands on it
 
 
 def _assemble(problem: DesignProblem, N: int, T: float, reach_mode: bool) -> _LP:
@@ -602,17 +606,20 @@ def _assemble(problem: DesignProblem, N: int, T: float, reach_mode: bool) -> _LP
             sub_A = sp.hstack([sub_A, sp.csr_array((sub_A.shape[0], naux))], format="csr")
         A_ub = sub_A if A_ub is None else sp.vstack([A_ub, sub_A], format="csr")
         b_ub = sub_b if b_ub is None else np.concatenate([b_ub, sub_b])
-    return _LP(np.concatenate([c_main, c_aux]), A_eq, b_eq, A_ub, b_ub, lo, hi, unit, co)
+    canonical = problem.objective in ("feasibility", "peak-torque")
+    return _LP(np.concatenate([c_main, c_aux]), A_eq, b_eq, A_ub, b_ub, lo, hi, unit, co, canonical)
 
 
 #: Solver engines of the fast path.
 ENGINES = ("auto", "highs-ds", "highs-ipm", "clarabel")
 
 #: ``auto`` solves reach LPs (search probes, only their optimal value is used)
-#: with Clarabel, a direct sparse interior point whose cost grows linearly with
-#: the banded horizon, and designs with HiGHS IPX plus crossover, which returns
-#: a vertex (the paper's pulse trains), up to this many LP variables; beyond
-#: it IPX grows much faster than linearly and Clarabel takes the design too.
+#: and canonical designs (``feasibility``/``peak-torque``: a unique optimum, so
+#: the interior point lands on the vertex) with Clarabel, a direct sparse
+#: interior point whose cost grows linearly with the banded horizon; designs of
+#: the other objectives, whose optimum may be a face, go to HiGHS IPX plus
+#: crossover (a vertex) up to this many LP variables; beyond it IPX grows much
+#: faster than linearly and Clarabel takes them too.
 CLARABEL_ABOVE = 20_000
 
 
@@ -621,7 +628,7 @@ def _engine(engine: str, lp_: _LP, reach_mode: bool) -> str:
         raise ValueError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
     if engine != "auto":
         return engine
-    if reach_mode or lp_.c.size > CLARABEL_ABOVE:
+    if reach_mode or lp_.c.size > CLARABEL_ABOVE or lp_.canonical:
         return "clarabel"
     return "highs-ipm"
 
@@ -724,15 +731,22 @@ def _dV_dT(lp_: _LP, N: int, sol: np.ndarray, duals, problem: DesignProblem, T: 
     return out
 
 
-def _solve_fast(problem: DesignProblem, N: int, T: float, reach_mode: bool, engine: str) -> LPResult:
+def _solve_fast(problem: DesignProblem, N: int, T: float, kind: str, engine: str) -> LPResult:
     t0 = time.perf_counter()
-    lp_ = _assemble(problem, N, T, reach_mode)
-    kind = "reach" if reach_mode else "design"
-    used, ok, status, sol, fun, duals = _run(lp_, engine, reach_mode)
+    reach_mode = kind == "reach"
+    if kind == "peak":
+        lp_ = _assemble(problem.replace(objective="peak-torque"), N, T, False)
+        lp_.hi[np.arange(N) * (lp_.co.Ad.shape[0] + 1)] = np.inf  # torque unbounded above
+    else:
+        lp_ = _assemble(problem, N, T, reach_mode)
+    used, ok, status, sol, fun, duals = _run(lp_, engine, kind != "design")
     out = LPResult(ok, status, N, T, backend=used, kind=kind)
     if ok:
         out.u, out.x = _unpack(lp_.co, N, problem.umax, sol)
-        if reach_mode:
+        if kind == "peak":
+            out.objective_value = float(fun) * problem.umax
+            out.extra["dpeak_dT"] = float(_dV_dT(lp_, N, sol, duals, problem, T) * problem.umax)
+        elif reach_mode:
             out.objective_value = float(sol[-1] * lp_.unit)
             sign = -lp_.c[-1]  # V = c.x = -sign*d, D = d*unit
             out.extra["dD_dT"] = float(-sign * _dV_dT(lp_, N, sol, duals, problem, T) * lp_.unit)
@@ -743,8 +757,12 @@ def _solve_fast(problem: DesignProblem, N: int, T: float, reach_mode: bool, engi
 
 
 # -- reference path ------------------------------------------------------------
-def _cvxpy_problem(problem: DesignProblem, N: int, T: float, reach_mode: bool):
+def _cvxpy_problem(problem: DesignProblem, N: int, T: float, kind: str):
     import cvxpy as cp
+
+    reach_mode = kind == "reach"
+    if kind == "peak":
+        problem = problem.replace(objective="peak-torque")
 
     Ad, Bd = discrete_system(problem, T)
     p = problem.params
@@ -756,7 +774,9 @@ def _cvxpy_problem(problem: DesignProblem, N: int, T: float, reach_mode: bool):
     x = cp.multiply(S[:, None], z)
     cons = [z[:, 0] == 0]
     cons += [x[:, 1:] == Ad @ x[:, :-1] + Bd @ cp.reshape(u - p.fc, (1, N), order="F")]
-    cons += [v >= problem.umin / problem.umax, v <= 1, u[0] >= problem.fs_first]
+    cons += [v >= problem.umin / problem.umax, u[0] >= problem.fs_first]
+    if kind != "peak":
+        cons += [v <= 1]
     if problem.velocity_constraint and N > 1:
         cons += [x[2, 1:N] >= problem.eps]
         g = sub_grid(problem, T)
@@ -795,11 +815,12 @@ def _default_cvxpy_solver():
     return None
 
 
-def _solve_cvxpy(problem: DesignProblem, N: int, T: float, reach_mode: bool, solver=None) -> LPResult:
+def _solve_cvxpy(problem: DesignProblem, N: int, T: float, kind: str, solver=None) -> LPResult:
     import cvxpy as cp
 
     t0 = time.perf_counter()
-    prob, v, z, S, d = _cvxpy_problem(problem, N, T, reach_mode)
+    reach_mode = kind == "reach"
+    prob, v, z, S, d = _cvxpy_problem(problem, N, T, kind)
     solver = solver or _default_cvxpy_solver()
     try:
         with warnings.catch_warnings():
@@ -808,7 +829,6 @@ def _solve_cvxpy(problem: DesignProblem, N: int, T: float, reach_mode: bool, sol
     except Exception as exc:  # cvxpy raises several types for a solver that gave up
         raise SolverError(f"cvxpy/{solver} failed: {exc}") from None
     status = prob.status
-    kind = "reach" if reach_mode else "design"
     out = LPResult(False, status, N, T, backend=f"cvxpy/{solver}", kind=kind)
     if status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
         out.feasible = True
@@ -816,10 +836,10 @@ def _solve_cvxpy(problem: DesignProblem, N: int, T: float, reach_mode: bool, sol
         out.x = (np.asarray(z.value) * S[:, None]).T
         if reach_mode:
             out.objective_value = float(d.value)
+        elif kind == "peak" or problem.objective == "peak-torque":
+            out.objective_value = float(prob.value) * problem.umax
         elif problem.objective == "feasibility":
             out.objective_value = 0.0
-        elif problem.objective == "peak-torque":
-            out.objective_value = float(prob.value) * problem.umax
         else:
             out.objective_value = float(prob.value)
     elif status not in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE):
@@ -850,9 +870,9 @@ def solve(
     """
     N, T = check_horizon(N, T)
     if backend == "highs":
-        return _solve_fast(problem, N, T, False, engine)
+        return _solve_fast(problem, N, T, "design", engine)
     if backend == "cvxpy":
-        return _solve_cvxpy(problem, N, T, False, solver)
+        return _solve_cvxpy(problem, N, T, "design", solver)
     raise ValueError(f"backend must be 'highs' or 'cvxpy', got {backend!r}")
 
 
@@ -867,9 +887,29 @@ def reach(
     """
     N, T = check_horizon(N, T)
     if backend == "highs":
-        return _solve_fast(problem, N, T, True, engine)
+        return _solve_fast(problem, N, T, "reach", engine)
     if backend == "cvxpy":
-        return _solve_cvxpy(problem, N, T, True, solver)
+        return _solve_cvxpy(problem, N, T, "reach", solver)
+    raise ValueError(f"backend must be 'highs' or 'cvxpy', got {backend!r}")
+
+
+def peak(
+    problem: DesignProblem, N: int, T: float, backend: str = "highs", solver=None, engine: str = "auto"
+) -> LPResult:
+    """Least peak torque of a profile meeting every constraint but ``u <= umax`` in ``N`` samples.
+
+    ``objective_value`` is that torque ``s* umax`` (N·m); ``extra["dpeak_dT"]``
+    its derivative with respect to the step at fixed ``N`` (N·m/s, envelope
+    theorem; fast path only).  When ``s* <= umax`` the profile is the
+    canonical design of the horizon (see :class:`DesignProblem`), otherwise
+    the horizon is infeasible; ``feasible`` is False only when no profile
+    exists at any torque.  The minimum-time search probes with this LP.
+    """
+    N, T = check_horizon(N, T)
+    if backend == "highs":
+        return _solve_fast(problem, N, T, "peak", engine)
+    if backend == "cvxpy":
+        return _solve_cvxpy(problem, N, T, "peak", solver)
     raise ValueError(f"backend must be 'highs' or 'cvxpy', got {backend!r}")
 
 
