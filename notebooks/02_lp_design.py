@@ -104,6 +104,26 @@ for seg in st.segments:
     print(f"  {seg.kind:>5} {seg.start * 1e3:8.2f} .. {seg.end * 1e3:8.2f} ms  level {seg.level * 1e3:.3f} mN·m")
 
 # %% [markdown]
+# ### The continuous minimum time
+# The LP knows tf only to the sample grid. From its structure the switch times and the creep arc are refined to
+# the continuous optimum tf* (a switch-time programme, `twomass.exact.refine`; `twomass design --exact`), checked
+# by the LP at a horizon 1e-4 shorter (infeasible) and by the exact stick–slip simulation. The frictionless classic
+# (m1 = m2 = k = 1, |u| <= 1, theta_f = 1) is the literature's benchmark: tf* = 4.2179 s, switches 1.0027, 2.1089, 3.2152 s.
+
+# %%
+from twomass.exact import refine
+from twomass.model import Parameters
+
+classic = DesignProblem(Parameters(J1=1, J2=1, k=1, fc=0, fs=0), theta_f=1.0, umax=1.0, umin=-1.0,
+                        velocity_constraint=False)
+for name, d in (("classic", min_time(classic, T=0.01)), ("Table I nominal", d1)):
+    e = refine(d)
+    print(f"{name}: LP tf = {d.tf:.6g} s -> tf* = {e.tf:.8g} s; switches {[round(t, 5) for t in e.switch_times]}")
+    print(f"   {e.certificate}; exact simulation: final error {e.final_error:.1e}, {e.stops} stops")
+exact1 = e
+save(exact1.plot(title="Table I nominal, continuous minimum time").figure, "02_exact")
+
+# %% [markdown]
 # **Where we differ from the paper.** The paper quotes tf = 0.572 s for the non-robust design. For Table I as we read it the rigid-body bound alone is 0.666 s, and our minimum time is 0.721 s at 1 ms; 0.572 s cannot come from these parameters (the printed table is partly garbled). We report what we compute and do not tune the parameters.
 
 # %% [markdown]
@@ -138,6 +158,7 @@ else:  # a batch run (papermill): no live widgets, the explorer's first figure i
 assert d1.feasible and d1.max_violation < 1e-5 and d1.tf >= d1.lower_bound_tf
 assert abs(d1.tf - 0.721) < 1e-9, d1.tf
 assert d1.pulses == 2 and st.creeps[0].duration > 0.1  # two pulses, a long creep between them
+assert exact1.converged and exact1.certificate.startswith("LP infeasible") and exact1.tf < d1.tf
 assert gap < 1e-9
 assert not WIDGETS or explorer.design.feasible
 print("checks passed")

@@ -126,7 +126,14 @@ def _add_design(sub) -> None:
         "(default 2.5e-4; 0: at the samples only, as the paper)",
     )
     d.add_argument(
-        "--objective", default="feasibility", choices=["feasibility", "fuel", "peak-spring", "smooth"]
+        "--objective",
+        default="feasibility",
+        choices=["feasibility", "fuel", "peak-spring", "smooth", "peak-torque"],
+    )
+    d.add_argument(
+        "--exact",
+        action="store_true",
+        help="refine to the continuous minimum time tf* and its switch times (JSON: tf_exact, switch_times)",
     )
     d.add_argument("--backend", default="highs", choices=["highs", "cvxpy"], help="LP path (default highs)")
     d.add_argument("--json", action="store_true", help="print one JSON object")
@@ -821,6 +828,17 @@ def _params(args):
         raise BadInput(str(exc)) from None
 
 
+def _exact_line(exact) -> str:
+    """One line on a continuous minimum-time refinement."""
+    switches = ", ".join(f"{t:.6g}" for t in exact.switch_times)
+    state = "converged" if exact.converged else f"NOT converged (residual {exact.residual:.2g})"
+    return (
+        f"continuous minimum time tf* = {exact.tf:.8g} s ({state}, {exact.seconds:.3g} s); "
+        f"switch times [{switches}] s; {exact.certificate}; exact stick-slip check: final error "
+        f"{exact.final_error:.2g}, {exact.stops} stops before tf*"
+    )
+
+
 def _design(args) -> int:
     from .lp import DesignProblem
     from .search import min_time
@@ -850,8 +868,25 @@ def _design(args) -> int:
             design = min_time(problem, T=T, backend=args.backend, tf_max=args.tf_max)
     except ValueError as exc:
         raise BadInput(str(exc)) from None
+    exact = None
+    if args.exact and design.feasible:
+        if args.objective != "feasibility":
+            raise BadInput(
+                f"--exact refines the canonical profile: objective must be feasibility, got {args.objective!r}"
+            )
+        from .exact import refine
+
+        exact = refine(design)
     if args.json:
-        print(json.dumps(design.to_json()))
+        out = design.to_json()
+        if args.exact:
+            # tf_exact only when refined, converged and certified; the details either way
+            good = exact is not None and exact.converged and exact.certificate.startswith("LP infeasible")
+            out.update(exact.to_json() if exact is not None else {})
+            out["tf_exact"] = exact.tf if good else None
+            if exact is not None and not good:
+                out["switch_times"] = None
+        print(json.dumps(out))
     elif design.feasible:
         kind = f"robust to {', '.join(robust)}" if robust else "nominal"
         print(
@@ -862,6 +897,8 @@ def _design(args) -> int:
             f"N-1 infeasible by {design.certificate}; exact stick-slip check: {design.stops} stops, "
             f"smallest omega1 {design.omega1_min:.3g} rad/s"
         )
+        if exact is not None:
+            print(_exact_line(exact))
     if not design.feasible:
         print(f"twomass design: no design: {design.reason}", file=sys.stderr)
         return EXIT_INFEASIBLE

@@ -18,6 +18,7 @@ __all__ = [
     "Plot",
     "savefig",
     "plot_design",
+    "plot_exact",
     "design_figure",
     "plot_trajectory",
     "plot_profiles",
@@ -92,6 +93,22 @@ def savefig(plot, path, dpi: int = 120) -> None:
     if fig is None:
         fig = np.atleast_1d(plot)[0].figure
     fig.savefig(path, dpi=dpi)
+
+
+def plot_exact(exact, ax=None, title: str | None = None, path=None) -> Plot:
+    """Torque (mN·m) of a continuous minimum-time profile (:class:`~twomass.exact.ExactDesign`) over time (s)."""
+    axes = _panels(ax, 1, (7, 2.6))
+    u = np.array([p[0] for p in exact.pieces])
+    t = np.concatenate([[0.0], np.cumsum([p[1] for p in exact.pieces])])
+    lines = axes[0].step(t, np.append(u, u[-1]) * 1e3, where="post", label=f"tf* = {exact.tf:.6g} s")
+    for ts in exact.switch_times:
+        axes[0].axvline(ts, color="0.7", lw=0.6, ls=":")
+    axes[0].set_xlabel("time (s)")
+    axes[0].set_ylabel("torque u (mN·m)")
+    axes[0].legend(loc="upper right")
+    if title:
+        axes[0].set_title(title)
+    return _done(axes, lines, path)
 
 
 def plot_design(design, ax=None, title: str | None = None, label: str | None = None, path=None) -> Plot:

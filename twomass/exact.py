@@ -1,0 +1,377 @@
+"""Continuous minimum time: the LP's pulse train refined to exact switch times.
+
+The LP answers on a sample grid; its profile says which *structure* the
+time-optimal input has — saturated pulses at ``umax``, coasts at ``umin`` and
+creep arcs on which inertia 1 is held at its velocity floor (see
+:func:`twomass.profiles.structure`).  Given that structure, the continuous
+optimum is a small nonlinear programme in the segment durations only (the
+switch-time parametrisation of time-optimal control, as in Kim, Kased and
+Singh's time-optimal control with friction):
+
+* on a pulse or a coast the torque is constant and the (augmented) state
+  flows as an affine LTI system, so the end of a segment is one matrix
+  exponential;
+* on a creep arc the torque is whatever keeps ``omega1`` constant,
+  ``u = fc - (A[2] @ x) / B[2]`` (N·m), a linear state feedback on the design
+  model — again one matrix exponential, and the arc must start at
+  ``omega1 = eps``.  The sensitivity states see that torque as the fixed
+  open-loop input it is on the real plant;
+* minimise ``tf = sum(d)`` subject to rest at the target (and zero vibration
+  sensitivities when robust), the creep entry conditions, ``omega1 >= eps``
+  on pulses and coasts (``>= 0`` on the last) and ``umin <= u <= umax`` on
+  creep arcs at 16 points per segment and at least one per millisecond, ``d >= 0`` — solved by SLSQP from the
+  LP's durations.
+
+The answer is checked twice: the LP at a horizon ``1e-4`` shorter (with as
+many samples as the design) must be infeasible — a sampled input is a
+special case of a continuous one, so the LP can never beat ``tf*`` — and the
+exact stick–slip simulation (:func:`twomass.simulate.simulate`, creep arcs as
+0.1 ms held pieces of the same impulse) must end at rest at the target
+without inertia 1 stopping before ``tf``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.linalg import expm
+from scipy.optimize import minimize
+
+from . import lp as _lp
+from .model import sensitivity_system, state_space
+
+__all__ = ["ExactDesign", "refine", "CERTIFY_MARGIN"]
+
+#: The certificate's LP is solved at ``tf* (1 - CERTIFY_MARGIN)``.
+CERTIFY_MARGIN = 1e-4
+
+#: Path constraints are imposed at this many points per segment at least ...
+PATH_POINTS = 16
+
+#: ... and at least one per this span of the segment's initial duration, s.
+PATH_SPACING = 1e-3
+
+#: Creep arcs are played to the exact simulation as held pieces of at most this length, s.
+CREEP_PIECE = 1e-4
+
+
+@dataclass
+class ExactDesign:
+    """A continuous-time minimum-time profile (see :func:`refine`).
+
+    Attributes
+    ----------
+    tf : float
+        Continuous minimum time, s.
+    kinds : tuple of str
+        Segment kinds, ``pulse`` (u = umax), ``coast`` (u = umin), ``creep``.
+    durations : ndarray
+        Segment durations, s.
+    sampled_tf : float
+        The LP design's final time, s, for comparison.
+    converged : bool
+        SLSQP met every constraint to its tolerance.
+    residual : float
+        Worst scaled constraint violation at the answer.
+    certificate : str
+        What shows that nothing shorter works.
+    final_error : float
+        Largest terminal error of the exact stick–slip simulation, rad or rad/s.
+    stops : int
+        Stops of inertia 1 before ``tf`` in that simulation.
+    seconds : float
+        Wall time of the refinement, s (the LP design not included).
+    """
+
+    tf: float
+    kinds: tuple[str, ...]
+    durations: np.ndarray
+    sampled_tf: float
+    converged: bool
+    residual: float
+    certificate: str = ""
+    final_error: float = math.nan
+    stops: int = -1
+    seconds: float = 0.0
+    pieces: tuple = field(default=(), repr=False)  # (u, duration) held pieces, N·m and s
+
+    @property
+    def switch_times(self) -> list[float]:
+        """Times between segments, s (segments of zero length dropped)."""
+        keep = self.durations > 1e-12 * self.tf
+        return [float(t) for t in np.cumsum(self.durations[keep])[:-1]]
+
+    def to_json(self) -> dict:
+        return {
+            "tf_exact": self.tf,
+            "switch_times": self.switch_times,
+            "segments": [
+                {"kind": k, "duration": float(d)} for k, d in zip(self.kinds, self.durations, strict=True)
+            ],
+            "exact_converged": self.converged,
+            "exact_certificate": self.certificate,
+            "exact_final_error": self.final_error,
+            "exact_stops": self.stops,
+            "exact_seconds": self.seconds,
+        }
+
+    def plot(self, ax=None, title: str | None = None, path=None):
+        """The refined torque profile (N·m) over time (s) as a :class:`twomass.plots.Plot`."""
+        from .plots import plot_exact
+
+        return plot_exact(self, ax=ax, title=title, path=path)
+
+
+class _Flows:
+    """Affine flows of the (augmented) design model per segment kind."""
+
+    def __init__(self, problem: _lp.DesignProblem, peak: float | None = None):
+        p = problem.params
+        self.peak = problem.umax if peak is None else float(peak)
+        A4, B4 = state_space(p)
+        if problem.robust:
+            A, B = sensitivity_system(p, problem.robust)
+        else:
+            A, B = A4, B4
+        n = A.shape[0]
+        self.n, self.problem = n, problem
+        b = B[:, 0]
+        # creep: w = u - fc = -(A4[2] @ x) / B4[2], feedback on the physical states only
+        K = np.zeros(n)
+        K[:4] = -A4[2] / B4[2, 0]
+        self.K = K
+        self.M = {}
+        for kind, w in (("pulse", self.peak - p.fc), ("coast", problem.umin - p.fc)):
+            M = np.zeros((n + 1, n + 1))
+            M[:n, :n], M[:n, n] = A, b * w
+            self.M[kind] = M
+        M = np.zeros((n + 1, n + 1))
+        M[:n, :n] = A + np.outer(b, K)
+        self.M["creep"] = M
+
+    def torque(self, kind: str, z: np.ndarray) -> np.ndarray:
+        """Torque, N·m, on a segment at states ``z`` (rows)."""
+        p = self.problem
+        if kind == "pulse":
+            return np.full(len(z), self.peak)
+        if kind == "coast":
+            return np.full(len(z), p.umin)
+        return p.params.fc + z[:, : self.n] @ self.K
+
+    def run(self, kinds, d, counts=None):
+        """States at the segment starts, at ``counts[i]`` equal steps through each segment, and at the end."""
+        z = np.zeros(self.n + 1)
+        z[-1] = 1.0
+        starts, paths = [], []
+        counts = [PATH_POINTS] * len(kinds) if counts is None else counts
+        for kind, dur, m in zip(kinds, d, counts, strict=True):
+            starts.append(z)
+            step = expm(self.M[kind] * (max(dur, 0.0) / m))
+            pts = [z]
+            for _ in range(m):
+                pts.append(step @ pts[-1])
+            paths.append(np.array(pts))
+            z = pts[-1]
+        return starts, paths, z
+
+
+def _scales(problem: _lp.DesignProblem, tf: float) -> np.ndarray:
+    return _lp._scales(problem, 1, tf)
+
+
+def _counts(d0) -> list[int]:
+    """Path points per segment: PATH_POINTS, or one per PATH_SPACING of the initial duration."""
+    return [max(PATH_POINTS, math.ceil(dur / PATH_SPACING)) for dur in d0]
+
+
+def _constraints(flows: _Flows, kinds, tf0: float, counts=None):
+    """Equality and inequality functions of the scaled durations ``y = d / tf0``."""
+    problem = flows.problem
+    S = _scales(problem, tf0)
+    target = problem.target()
+    m = len(problem.robust)
+    last = len(kinds) - 1
+    du = problem.umax - problem.umin
+
+    def eq(y):
+        starts, _, z = flows.run(kinds, y * tf0)
+        out = list((z[:4] - target) / S[:4])
+        for i in range(m):
+            b = 4 * (i + 1)
+            out += [(z[b] - z[b + 1]) / S[b], (z[b + 2] - z[b + 3]) / S[b + 2]]
+        if problem.velocity_constraint:
+            out += [(s[2] - problem.eps) / S[2] for k, s in zip(kinds, starts, strict=True) if k == "creep"]
+        return np.array(out)
+
+    def ineq(y):
+        _, paths, _ = flows.run(kinds, y * tf0, counts)
+        out = []
+        for i, (kind, pts) in enumerate(zip(kinds, paths, strict=True)):
+            if kind == "creep":
+                u = flows.torque(kind, pts)
+                out += list((u - problem.umin) / du) + list((problem.umax - u) / du)
+            elif problem.velocity_constraint:
+                # interior points and the end (not the start: rest at t = 0, or a creep's own floor;
+                # not the end before a creep either, which its entry condition pins at eps)
+                floor = 0.0 if i == last else problem.eps
+                stop = -1 if i < last and kinds[i + 1] == "creep" else None
+                out += list((pts[1:stop, 2] - floor) / S[2])
+        return np.array(out) if out else np.zeros(1)
+
+    return eq, ineq
+
+
+def _pieces(flows: _Flows, kinds, d) -> list[tuple[float, float]]:
+    """The refined profile as held pieces ``(u, duration)``: creep arcs cut to CREEP_PIECE, same impulse."""
+    z = np.zeros(flows.n + 1)
+    z[-1] = 1.0
+    out = []
+    for kind, dur in zip(kinds, d, strict=True):
+        if dur <= 0:
+            continue
+        if kind != "creep":
+            out.append((float(flows.torque(kind, z[None])[0]), float(dur)))
+            z = expm(flows.M[kind] * dur) @ z
+            continue
+        n = max(1, math.ceil(dur / CREEP_PIECE))
+        h = dur / n
+        sub = expm(flows.M[kind] * (h / 8))
+        for _ in range(n):  # impulse of the piece by Simpson's rule over 8 sub-steps
+            pts = [z]
+            for _ in range(8):
+                pts.append(sub @ pts[-1])
+            u = flows.torque(kind, np.array(pts))
+            w = np.array([1, 4, 2, 4, 2, 4, 2, 4, 1]) / 24.0
+            out.append((float(w @ u), h))
+            z = pts[-1]
+    return out
+
+
+def _verify(problem: _lp.DesignProblem, pieces, tf: float) -> tuple[float, int]:
+    """Terminal error and stops before tf of the exact stick–slip simulation of the pieces."""
+    from .simulate import simulate
+
+    u = np.array([p[0] for p in pieces])
+    dur = np.array([p[1] for p in pieces])
+    tr = simulate(problem.params, u, float(dur.mean()), t_end=tf, durations=dur)
+    err = np.abs(tr.at(np.array([tf]))[0] - problem.target())
+    stops = sum(1 for e in tr.events if e.kind == "stick" and e.t < tf * (1 - 1e-6))  # not the stop at tf
+    return float(err.max()), stops
+
+
+def _certify(problem: _lp.DesignProblem, tf: float, N: int) -> str:
+    """The LP (reach) at ``tf (1 - CERTIFY_MARGIN)`` with ``N`` samples must fall short of theta_f."""
+    short = tf * (1 - CERTIFY_MARGIN)
+    r = _lp.reach(problem, N, short / N)
+    D = r.objective_value if r.feasible else None
+    if D is None or abs(D) < abs(problem.theta_f):
+        got = (
+            "no rest-to-rest move" if D is None else f"reach {abs(D):.6g} rad < {abs(problem.theta_f):g} rad"
+        )
+        return f"LP infeasible at tf*(1 - {CERTIFY_MARGIN:g}) = {short:.6g} s, N = {N} ({got})"
+    return f"NOT certified: the LP reaches {abs(D):.6g} rad at {short:.6g} s"
+
+
+def _initial(design, rtol: float = 1e-4) -> tuple[tuple[str, ...], np.ndarray, float]:
+    """Segment kinds and durations (s) of the sampled design, and its peak torque (N·m).
+
+    Sample by sample: at the peak a pulse, at ``umin`` a coast; an
+    intermediate sample with inertia 1 at its floor at both ends (within
+    ``3 eps``) is a creep arc, any other is a switch inside the sample, split
+    into pulse and coast of the same impulse (coast first after a coast, so
+    that blips over two samples merge into one short pulse).
+    """
+    problem = design.problem
+    u, x, T = design.u, design.x, design.T
+    peak, low = float(u.max()), problem.umin
+    span = peak - low
+    floor = 3 * max(problem.eps, 1e-12)
+    pieces: list[list] = []
+
+    def add(kind, dur):
+        if dur <= 0:
+            return
+        if pieces and pieces[-1][0] == kind:
+            pieces[-1][1] += dur
+        else:
+            pieces.append([kind, dur])
+
+    for j, uj in enumerate(u):
+        a = (uj - low) / span
+        if a >= 1 - rtol:
+            add("pulse", T)
+        elif a <= rtol:
+            add("coast", T)
+        elif problem.velocity_constraint and j > 0 and max(x[j, 2], x[j + 1, 2]) <= floor:
+            add("creep", T)
+        elif pieces and pieces[-1][0] == "coast":
+            add("coast", (1 - a) * T)
+            add("pulse", a * T)
+        else:
+            add("pulse", a * T)
+            add("coast", (1 - a) * T)
+    return tuple(k for k, _ in pieces), np.array([d for _, d in pieces]), peak
+
+
+def _levels(start: float, umax: float, stages: int = 3) -> list[float]:
+    """Pulse torques of the continuation from the canonical profile's peak to umax, N·m."""
+    if start >= umax * (1 - 1e-9):
+        return [umax]
+    return list(np.linspace(start, umax, stages + 1))
+
+
+def refine(design, tol: float = 1e-10, max_iter: int = 200, certify: bool = True) -> ExactDesign:
+    """Continuous minimum time from a sampled minimum-time design.
+
+    Parameters
+    ----------
+    design : twomass.search.Design
+        A feasible design (feasibility objective: its canonical profile gives
+        the structure).
+    tol : float
+        SLSQP tolerance on the scaled final time.
+    max_iter : int
+        SLSQP iterations.
+    certify : bool
+        Run the shorter-horizon LP and the exact simulation.
+
+    Returns
+    -------
+    ExactDesign
+    """
+    if not design.feasible:
+        raise ValueError("refine needs a feasible design")
+    t0 = time.perf_counter()
+    problem = design.problem
+    kinds, d0, peak = _initial(design)
+    tf0 = float(d0.sum())
+    # the canonical profile's pulses sit at s* umax: start there, where the LP's durations
+    # nearly fit, then continue to umax (each stage one SLSQP solve from the last)
+    y = d0 / tf0
+    for level in _levels(peak, problem.umax):
+        flows = _Flows(problem, level)
+        eq, ineq = _constraints(flows, kinds, tf0, _counts(d0))
+        res = minimize(
+            lambda y: float(y.sum()),
+            y,
+            jac=lambda y: np.ones_like(y),
+            method="SLSQP",
+            bounds=[(0.0, None)] * len(kinds),
+            constraints=[{"type": "eq", "fun": eq}, {"type": "ineq", "fun": ineq}],
+            options={"ftol": tol, "maxiter": max_iter},
+        )
+        y = np.clip(res.x, 0.0, None)
+    res.x = y
+    d = np.clip(res.x, 0.0, None) * tf0
+    tf = float(d.sum())
+    resid = max(float(np.abs(eq(res.x)).max()), float(max(0.0, -ineq(res.x).min())))
+    out = ExactDesign(tf, kinds, d, tf0, bool(res.success and resid < 1e-6), resid)
+    out.pieces = tuple(_pieces(flows, kinds, d))
+    if certify:
+        out.certificate = _certify(problem, tf, design.N)
+        out.final_error, out.stops = _verify(problem, out.pieces, tf)
+    out.seconds = time.perf_counter() - t0
+    return out
