@@ -23,8 +23,19 @@ def things(table1, tmp_path_factory):
     return d, rs
 
 
+def _classic_exact():
+    from twomass.exact import refine
+    from twomass.model import Parameters
+
+    classic = Parameters(J1=1.0, J2=1.0, k=1.0, fc=0.0, fs=0.0)
+    problem = DesignProblem(classic, theta_f=1.0, umax=1.0, umin=-1.0, velocity_constraint=False)
+    return refine(min_time(problem, T=0.05), certify=False)
+
+
 def _cases(table1, d, rs):
+    exact = _classic_exact()
     return {
+        "plot_exact": (lambda ax: plots.plot_exact(exact, ax=ax), 1),
         "plot_design": (lambda ax: plots.plot_design(d, ax=ax), 3),
         "plot_trajectory": (lambda ax: plots.plot_trajectory(simulate(table1, d.u, d.T), ax=ax), 3),
         "plot_profiles": (lambda ax: plots.plot_profiles({"n": (d.u, d.T)}, ax=ax), 1),
