@@ -857,6 +857,12 @@ def _design(args) -> int:
             **({"eps": args.min_velocity} if args.min_velocity is not None else {}),
             **({"intersample_step": args.intersample_step} if args.intersample_step is not None else {}),
         )
+        if args.exact and args.objective != "feasibility":
+            raise BadInput(
+                f"--exact refines the canonical profile: objective must be feasibility, got {args.objective!r}"
+            )
+        if args.exact and args.robust_range:
+            raise BadInput("--exact does not refine minimax designs (--robust-range)")
         if args.robust_range:
             return _design_minimax(args, problem, defaults)
         if args.residual_bound is not None:
@@ -870,10 +876,6 @@ def _design(args) -> int:
         raise BadInput(str(exc)) from None
     exact = None
     if args.exact and design.feasible:
-        if args.objective != "feasibility":
-            raise BadInput(
-                f"--exact refines the canonical profile: objective must be feasibility, got {args.objective!r}"
-            )
         from .exact import refine
 
         exact = refine(design)
