@@ -183,6 +183,7 @@ class Design:
 
     def to_json(self) -> dict:
         """Summary as plain JSON types (the ``twomass design --json`` contract)."""
+        st = self.structure
         return {
             "feasible": self.feasible,
             "reason": self.reason,
@@ -198,11 +199,11 @@ class Design:
             "lower_bound_tf": self.lower_bound_tf,
             "max_violation": self.max_violation,
             "certificate": self.certificate,
-            "pulses": self.pulses,
+            "pulses": 0 if st is None else st.pulses,
             "peak_torque": self.peak_torque,
-            "creep_segments": None if self.u is None else len(self.structure.creeps),
-            "switch_times": None if self.u is None else self.structure.switch_times,
-            "segments": None if self.u is None else [g.to_json() for g in self.structure.segments],
+            "creep_segments": None if st is None else len(st.creeps),
+            "switch_times": None if st is None else st.switch_times,
+            "segments": None if st is None else [g.to_json() for g in st.segments],
             "omega1_min": self.omega1_min,
             "stops": self.stops,
             "u": None if self.u is None else [float(v) for v in self.u],
