@@ -8,7 +8,7 @@ import pytest
 
 from twomass import DesignProblem, min_time, plots
 from twomass.experiments import virtual_experiments
-from twomass.robustness import robustness_curve
+from twomass.robustness import friction_curve, robustness_curve
 from twomass.simulate import simulate
 from twomass.stats import box_over_time, per_run, spring_torque_envelope
 from twomass.sweep import sweep
@@ -46,6 +46,10 @@ def _cases(table1, d, rs):
             lambda ax: plots.plot_robustness_curve(
                 robustness_curve(table1, {"n": (d.u, d.T)}, errors=[0, 0.1]), ax=ax
             ),
+            1,
+        ),
+        "plot_friction_curve": (
+            lambda ax: plots.plot_friction_curve(friction_curve(table1, {"n": (d.u, d.T)}, errors=[0, 0.1]), ax=ax),
             1,
         ),
         "plot_spread": (lambda ax: plots.plot_spread({"n": per_run(rs)}, ax=ax), 1),

@@ -119,6 +119,13 @@ def _add_design(sub) -> None:
         help="velocity floor of inertia 1, rad/s (default 1e-3): a margin against friction scatter",
     )
     d.add_argument(
+        "--friction-range",
+        type=float,
+        metavar="DELTA",
+        help="friction band: inertia 1 keeps sliding for every constant fc within +-DELTA (relative, "
+        "e.g. 0.1) until the landing window (the last DELTA of the move), and u(1) breaks fs (1 + DELTA)",
+    )
+    d.add_argument(
         "--intersample-step",
         type=float,
         metavar="S",
@@ -856,7 +863,11 @@ def _design(args) -> int:
             objective=args.objective,
             **({"eps": args.min_velocity} if args.min_velocity is not None else {}),
             **({"intersample_step": args.intersample_step} if args.intersample_step is not None else {}),
+            **({"friction_range": args.friction_range} if args.friction_range is not None else {}),
         )
+        if args.friction_range and (args.exact or args.robust_range):
+            other = "--exact" if args.exact else "--robust-range"
+            raise BadInput(f"--friction-range does not combine with {other} (its LP has no friction band)")
         if args.exact and args.objective != "feasibility":
             raise BadInput(
                 f"--exact refines the canonical profile: objective must be feasibility, got {args.objective!r}"
@@ -901,6 +912,12 @@ def _design(args) -> int:
         )
         if exact is not None:
             print(_exact_line(exact))
+        if design.band is not None:
+            print(
+                f"friction band +-{problem.friction_range:g}: {max(c['stops'] for c in design.band)} stops before "
+                f"the landing window at its corners (exact simulation); final error at its edge "
+                f"+-{design.friction_error_bound:.4g} rad whatever the input"
+            )
     if not design.feasible:
         print(f"twomass design: no design: {design.reason}", file=sys.stderr)
         return EXIT_INFEASIBLE

@@ -57,6 +57,9 @@ __all__ = [
     "SubGrid",
     "sub_grid",
     "check_horizon",
+    "velocity_floors",
+    "friction_response",
+    "friction_error_bound",
 ]
 
 #: Objectives of the design LP; every one is still an LP.
@@ -121,6 +124,13 @@ class DesignProblem:
         ``|k (theta1-theta2)|``, N·m), ``smooth`` (least total variation of
         ``u`` including the steps from and back to zero, N·m),
         ``peak-torque`` (least ``max u``, N·m).
+    friction_range : float, optional
+        Relative half-width ``delta`` of a friction band (default 0: the
+        nominal friction only).  For every constant Coulomb friction in
+        ``fc (1 +- delta)`` inertia 1 keeps ``omega1 >= eps`` (at the samples
+        and on the sub-grid) until the *landing window*, the last
+        ``ceil(delta N)`` samples, and every static friction up to ``fs (1 +
+        delta)`` is broken at the first sample.  See *Friction band* below.
 
     Notes
     -----
@@ -150,11 +160,12 @@ class DesignProblem:
     eps: float = DEFAULT_EPS
     objective: str = "feasibility"
     intersample_step: float = DEFAULT_INTERSAMPLE_STEP
+    friction_range: float = 0.0
 
     def __post_init__(self) -> None:
         if not isinstance(self.params, Parameters):
             raise ValueError(f"params must be a Parameters object, got {type(self.params).__name__}")
-        for name in ("theta_f", "umax", "umin", "eps", "intersample_step"):
+        for name in ("theta_f", "umax", "umin", "eps", "intersample_step", "friction_range"):
             value = getattr(self, name)
             try:
                 value = float(value)
@@ -173,6 +184,12 @@ class DesignProblem:
             raise ValueError(
                 f"intersample_step must be non-negative (s; 0 = off), got {self.intersample_step!r}"
             )
+        if not (0 <= self.friction_range < 0.9):
+            raise ValueError(
+                f"friction_range must lie in [0, 0.9) (relative half-width), got {self.friction_range!r}"
+            )
+        if self.friction_range and not self.velocity_constraint:
+            raise ValueError("friction_range needs the velocity constraint (it is a margin on omega1 >= eps)")
         if self.objective not in OBJECTIVES:
             raise ValueError(f"objective must be one of {', '.join(OBJECTIVES)}, got {self.objective!r}")
         robust = (self.robust,) if isinstance(self.robust, str) else tuple(self.robust)
@@ -186,8 +203,10 @@ class DesignProblem:
 
     @property
     def fs_first(self) -> float:
-        """Lower bound on ``u(1)`` (N·m): ``fs`` with the velocity constraint."""
-        return max(self.umin, self.params.fs) if self.velocity_constraint else self.umin
+        """Lower bound on ``u(1)`` (N·m): ``fs (1 + friction_range)`` with the velocity constraint."""
+        if not self.velocity_constraint:
+            return self.umin
+        return max(self.umin, self.params.fs * (1 + self.friction_range))
 
     def target(self) -> np.ndarray:
         """Terminal physical state ``[theta_f, theta_f, 0, 0]``, rad and rad/s."""
@@ -234,11 +253,63 @@ def sub_grid(problem: DesignProblem, T: float) -> SubGrid:
     return SubGrid(tau, phi, gam, dphi, dgam)
 
 
-def _floors(problem: DesignProblem, N: int) -> np.ndarray:
-    """Velocity floor inside samples 2..N: eps, and 0 in the last (omega1 reaches 0 at tf)."""
-    floor = np.full(N - 1, problem.eps)
-    floor[-1] = 0.0
-    return floor
+def friction_response(params: Parameters, N: int, T: float) -> np.ndarray:
+    """States at samples 1..N+1 under a unit constant torque from rest, shape (N+1, 4); rad/(N·m), rad/(s·N·m).
+
+    A friction ``fc + d`` on a sliding inertia 1 moves every state by ``-d``
+    times this, whatever the input (see :class:`DesignProblem`, *Friction band*).
+    """
+    A, B = state_space(params)
+    Ad, Bd = zoh(A, B, T)
+    G = np.zeros((N + 1, 4))
+    b = Bd[:, 0]
+    for j in range(N):
+        G[j + 1] = Ad @ G[j] + b
+    return G
+
+
+def landing_samples(problem: DesignProblem, N: int) -> int:
+    """Samples at the end of the move without the friction margin: ``ceil(friction_range N)``.
+
+    The margin holds on ``[0, (N - landing) T]``, that instant included.
+    """
+    return math.ceil(problem.friction_range * N - 1e-9) if problem.friction_range else 0
+
+
+def velocity_floors(problem: DesignProblem, N: int, T: float) -> tuple[np.ndarray, np.ndarray]:
+    """Floors of omega1 (rad/s) at samples 2..N, shape (N-1,), and inside them on the sub-grid, (N-1, m).
+
+    ``eps`` everywhere (0 inside the last sample, where omega1 reaches 0 at
+    ``tf``), plus the friction band's margin ``delta fc |G_omega1|`` outside
+    the landing window (:class:`DesignProblem`, *Friction band*).
+    """
+    g = sub_grid(problem, T)
+    at = np.full(N - 1, problem.eps)
+    inside = np.full((N - 1, g.tau.size), problem.eps)
+    if N > 1:
+        inside[-1] = 0.0
+    d = problem.friction_range * problem.params.fc
+    if d > 0 and N > 1:
+        G = friction_response(problem.params, N, T)[1:N]  # x(2..N) per unit torque
+        j = np.arange(2, N + 1)
+        last = N - landing_samples(problem, N)  # the margin holds on [0, last*T]
+        at += np.where(j <= last + 1, d * np.abs(G[:, 2]), 0.0)
+        if g.tau.size:
+            resp = G @ g.phi.T + g.gam[None, :]  # omega1 inside sample j per unit torque
+            inside += np.where((j <= last)[:, None], d * np.abs(resp), 0.0)
+    return at, inside
+
+
+def friction_error_bound(problem: DesignProblem, N: int, T: float) -> float:
+    """Final angle error of inertia 1 at the band's edge, rad: ``delta fc |G_theta1(tf)|``.
+
+    The same for every input of ``N`` samples of ``T`` (s): the part of the
+    friction scatter no open-loop design removes (0 without a band).
+    """
+    if not problem.friction_range:
+        return 0.0
+    G = friction_response(problem.params, N, T)
+    return float(problem.friction_range * problem.params.fc * abs(G[-1, 0]))
 
 
 def simulate_discrete(problem: DesignProblem, T: float, u: np.ndarray) -> np.ndarray:
@@ -425,7 +496,7 @@ def _banded(co: _Coordinates, N: int):
     return A_eq, b_eq
 
 
-def _bounds(problem: DesignProblem, co: _Coordinates, N: int):
+def _bounds(problem: DesignProblem, co: _Coordinates, N: int, T: float):
     r = co.Ad.shape[0]
     w = r + 1
     lo = np.full(N * w, -np.inf)
@@ -436,7 +507,7 @@ def _bounds(problem: DesignProblem, co: _Coordinates, N: int):
     lo[v[0]] = problem.fs_first / problem.umax
     if problem.velocity_constraint and N > 1:
         om = v[:-1] + 1 + 2  # omega1 of xi(2..N)
-        lo[om] = problem.eps / co.S[2]
+        lo[om] = velocity_floors(problem, N, T)[0] / co.S[2]
     term = v[-1] + 1 + np.arange(4)
     lo[term] = hi[term] = co.target
     return lo, hi
@@ -456,7 +527,7 @@ def _intersample_rows(problem: DesignProblem, co: _Coordinates, N: int, T: float
     w = r + 1
     S, umax, fc = co.S, problem.umax, problem.params.fc
     j = np.arange(2, N + 1)  # samples with a free starting state
-    floor = _floors(problem, N)
+    floor = velocity_floors(problem, N, T)[1]
     rows, cols, vals, rhs = [], [], [], []
     nrow = 0
     for i in range(m):
@@ -468,7 +539,7 @@ def _intersample_rows(problem: DesignProblem, co: _Coordinates, N: int, T: float
         rows.append(row)  # -gam * umax * v_j
         cols.append((j - 1) * w)
         vals.append(np.full(j.size, -g.gam[i] * umax / S[2]))
-        rhs.append((-floor - g.gam[i] * fc) / S[2])
+        rhs.append((-floor[:, i] - g.gam[i] * fc) / S[2])
         nrow += j.size
     A = sp.csr_array(
         (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(nrow, ncols)
@@ -569,7 +640,7 @@ def _assemble(problem: DesignProblem, N: int, T: float, reach_mode: bool) -> _LP
     co = _coordinates(problem, N, T)
     r = co.Ad.shape[0]
     A_eq, b_eq = _banded(co, N)
-    lo, hi = _bounds(problem, co, N)
+    lo, hi = _bounds(problem, co, N, T)
     nmain = A_eq.shape[1]
     vib = _terminal_rows(co, N, nmain)
     if vib is not None:
@@ -778,11 +849,11 @@ def _cvxpy_problem(problem: DesignProblem, N: int, T: float, kind: str):
     if kind != "peak":
         cons += [v <= 1]
     if problem.velocity_constraint and N > 1:
-        cons += [x[2, 1:N] >= problem.eps]
+        at, floor = velocity_floors(problem, N, T)
+        cons += [x[2, 1:N] >= at]
         g = sub_grid(problem, T)
-        floor = _floors(problem, N)
         for i in range(g.tau.size):  # between samples: omega1 of sample j from x(j), u(j)
-            cons += [g.phi[i] @ x[:4, 1:N] + g.gam[i] * (u[1:N] - p.fc) >= floor]
+            cons += [g.phi[i] @ x[:4, 1:N] + g.gam[i] * (u[1:N] - p.fc) >= floor[:, i]]
     for i in range(len(problem.robust)):  # vibration sensitivities vanish at the end
         b = 4 * (i + 1)
         cons += [x[b, N] == x[b + 1, N], x[b + 2, N] == x[b + 3, N]]
@@ -966,11 +1037,12 @@ def verify(problem: DesignProblem, T: float, u: np.ndarray, tol: float = CHECK_T
         dom = abs(x[-1, b + 2] - x[-1, b + 3]) / S[b + 2]
         viol[f"terminal_vibration_sensitivity_{p}"] = float(max(dth, dom))
     if problem.velocity_constraint and N > 1:
-        viol["omega1>=eps"] = float(max(0.0, (problem.eps - x[1:N, 2]).max()) / S[2])
+        at, floor = velocity_floors(problem, N, T)
+        viol["omega1>=eps"] = float(max(0.0, (at - x[1:N, 2]).max()) / S[2])
         g = sub_grid(problem, T)
         if g.tau.size:
             inside = x[1:N, :4] @ g.phi.T + np.outer(u[1:N] - problem.params.fc, g.gam)
-            short = _floors(problem, N)[:, None] - inside
+            short = floor - inside
             viol["omega1>=eps between samples"] = float(max(0.0, short.max()) / S[2])
     return Check(viol, max(viol.values()), tol, x)
 

@@ -26,6 +26,7 @@ __all__ = [
     "plot_box_evolution",
     "plot_spring_torque",
     "plot_robustness_curve",
+    "plot_friction_curve",
     "plot_spread",
     "plot_run",
     "plot_runs",
@@ -279,6 +280,26 @@ def plot_spring_torque(st, ax=None, path=None, label: str = "") -> Plot:
     ax.set_xlabel("time (s)")
     ax.set_ylabel("|spring torque| (mN·m)")
     ax.legend(fontsize=8)
+    ax.grid(True, alpha=0.3)
+    return _done(ax, art, path)
+
+
+def plot_friction_curve(curve, ax=None, path=None) -> Plot:
+    """Final error of inertia 1 (% of theta_f) against the friction error (%), per profile.
+
+    Dashed: the input-independent part of the error (sliding to the end).
+    """
+    ax = _panels(ax, 1, (6, 3.5))[0]
+    art = []
+    scale = 100 / (abs(curve.theta_f) or 1.0)
+    for name, e in curve.final_error.items():
+        (line,) = ax.plot(100 * curve.errors, scale * e, marker=".", label=name)
+        art.append(line)
+        art += ax.plot(100 * curve.errors, scale * curve.floor[name], ls="--", lw=0.8, color=line.get_color())
+    ax.axhline(0, color="k", lw=0.5)
+    ax.set_xlabel("error in fc and fs (%)")
+    ax.set_ylabel("final error of theta1 (% of theta_f)")
+    ax.legend(title="dashed: sliding to the end")
     ax.grid(True, alpha=0.3)
     return _done(ax, art, path)
 

@@ -1,4 +1,10 @@
-"""Robustness curve: residual vibration of a profile against a stiffness (or other) error."""
+"""Robustness of a profile to plant errors, by exact stick–slip simulation.
+
+Residual vibration against a stiffness (or inertia) error
+(:func:`robustness_curve`), final angle error against a friction error
+(:func:`friction_curve`), and the check of a design over its friction band
+(:func:`band_check`).
+"""
 
 from __future__ import annotations
 
@@ -9,7 +15,15 @@ import numpy as np
 from .model import Parameters
 from .simulate import simulate
 
-__all__ = ["RobustnessCurve", "robustness_curve", "residual_vibration"]
+__all__ = [
+    "RobustnessCurve",
+    "robustness_curve",
+    "residual_vibration",
+    "FrictionCurve",
+    "friction_curve",
+    "final_error",
+    "band_check",
+]
 
 
 def residual_vibration(params: Parameters, u, T: float, settle: float = 1.0) -> float:
@@ -47,3 +61,79 @@ def robustness_curve(
             [residual_vibration(params.replace(**{parameter: base * (1 + e)}), u, T, settle) for e in errors]
         )
     return RobustnessCurve(parameter, errors, vib)
+
+
+def final_error(params: Parameters, u, T: float, theta_f: float = 1.0, settle: float = 1.0) -> float:
+    """Angle of inertia 1 where it comes to rest, minus ``theta_f``, rad (exact stick–slip simulation)."""
+    tr = simulate(params, u, T, t_end=len(u) * T + settle)
+    return float(tr.x[-1, 0] - theta_f)
+
+
+@dataclass(frozen=True)
+class FrictionCurve:
+    """Final angle error of inertia 1 (rad) of each profile against a relative friction error.
+
+    Both ``fc`` and ``fs`` are scaled by ``1 + error``.  ``floor`` is the
+    input-independent part of the error at each profile's horizon, ``-error
+    fc G_theta1(tf)`` (rad, :func:`twomass.lp.friction_error_bound`): what
+    sliding to the end gives; the difference is stick–slip.
+    """
+
+    errors: np.ndarray
+    final_error: dict  # name -> ndarray, rad
+    floor: dict  # name -> ndarray, rad
+    theta_f: float = 1.0
+
+    def plot(self, ax=None):
+        from .plots import plot_friction_curve
+
+        return plot_friction_curve(self, ax=ax)
+
+
+def friction_curve(
+    params: Parameters, profiles: dict, errors=None, theta_f: float = 1.0, settle: float = 1.0
+) -> FrictionCurve:
+    """Final error of each profile ``{name: (u, T)}`` (N·m, s) when friction is off by ``errors`` (relative)."""
+    from .lp import friction_response
+
+    errors = np.linspace(-0.2, 0.2, 17) if errors is None else np.asarray(errors, dtype=float)
+    out, floor = {}, {}
+    for name, (u, T) in profiles.items():
+        plants = [params.replace(fc=params.fc * (1 + e), fs=params.fs * (1 + e)) for e in errors]
+        out[name] = np.array([final_error(q, u, T, theta_f, settle) for q in plants])
+        G = friction_response(params, len(u), T)[-1, 0]
+        floor[name] = -errors * params.fc * G
+    return FrictionCurve(errors, out, floor, theta_f)
+
+
+def band_check(problem, T: float, u, settle: float = 1.0) -> list[dict]:
+    """Exact simulation of a design at the corners of its friction band.
+
+    For ``fc (1 +- delta)`` with ``fs (1 +- delta)`` (all four corners):
+    ``fc``, ``fs`` (N·m), ``stops`` (times inertia 1 sticks before the
+    landing window, which a band design promises is 0), ``omega1_min``
+    (rad/s, before the window) and ``final_error`` (rad, at rest).
+    """
+    from .lp import landing_samples
+
+    d = problem.friction_range
+    p = problem.params
+    u = np.asarray(u, dtype=float)
+    N = len(u)
+    end = (N - landing_samples(problem, N)) * T
+    out = []
+    for a in (-1, 1):
+        for b in (-1, 1):
+            q = p.replace(fc=p.fc * (1 + a * d), fs=p.fs * (1 + b * d))
+            tr = simulate(q, u, T, t_end=N * T + settle)
+            times = np.linspace(0.0, end, 16 * max(1, N) + 1)[1:]
+            out.append(
+                {
+                    "fc": q.fc,
+                    "fs": q.fs,
+                    "stops": sum(1 for e in tr.events if e.kind == "stick" and e.t < end),
+                    "omega1_min": float(tr.at(times)[:, 2].min()),
+                    "final_error": float(tr.x[-1, 0] - problem.theta_f),
+                }
+            )
+    return out

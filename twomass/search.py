@@ -121,6 +121,13 @@ class Design:
     stops : int or None
         Times inertia 1 stops before the last sample in that simulation (a
         sound design: 0; the paper's sampled LP at 5 ms stops twice).
+    friction_error_bound : float or None
+        With a friction band: the final angle error of inertia 1 at the
+        band's edge, rad, the same for any input of this horizon
+        (:func:`twomass.lp.friction_error_bound`).
+    band : list of dict or None
+        With a friction band: the exact simulation at its four corners
+        (:func:`twomass.robustness.band_check`).
     """
 
     problem: DesignProblem
@@ -140,6 +147,8 @@ class Design:
     mode: str = "fixed-T"
     omega1_min: float | None = None
     stops: int | None = None
+    friction_error_bound: float | None = None
+    band: list | None = None
 
     @property
     def tf(self) -> float | None:
@@ -206,6 +215,10 @@ class Design:
             "segments": None if st is None else [g.to_json() for g in st.segments],
             "omega1_min": self.omega1_min,
             "stops": self.stops,
+            "friction_range": self.problem.friction_range,
+            "friction_error_bound": self.friction_error_bound,
+            "band_stops": None if self.band is None else max(c["stops"] for c in self.band),
+            "band": self.band,
             "u": None if self.u is None else [float(v) for v in self.u],
         }
 
@@ -268,10 +281,11 @@ def explain_infeasible(problem: DesignProblem) -> str | None:
                 f"theta_f = {problem.theta_f:g} rad is not positive: with the velocity constraint "
                 "omega1 >= eps inertia 1 only moves forward"
             )
-        if problem.umax < p.fs:
+        if problem.umax < problem.fs_first:
+            band = f" (1 + friction_range {problem.friction_range:g})" if problem.friction_range else ""
             return (
-                f"umax = {problem.umax:g} N·m is below the static friction fs = {p.fs:g} N·m: "
-                "inertia 1 cannot break away (u(1) >= fs)"
+                f"umax = {problem.umax:g} N·m is below the static friction fs{band} = "
+                f"{problem.fs_first:g} N·m: inertia 1 cannot break away (u(1) >= fs)"
             )
     elif problem.theta_f == 0:
         return "theta_f = 0 rad: there is nothing to move"
@@ -624,6 +638,11 @@ def _finish(design: Design, best: LPResult, certificate: str) -> None:
     design.x = check.x
     design.max_violation, design.violations = check.max_violation, check.violations
     design.omega1_min, design.stops = exact_stops(problem, best.T, best.u)
+    if problem.friction_range:
+        from .robustness import band_check
+
+        design.friction_error_bound = _lp.friction_error_bound(problem, best.N, best.T)
+        design.band = band_check(problem, best.T, best.u)
     if check.ok:
         design.feasible = True
     else:
