@@ -1,8 +1,10 @@
 """Time per design of each kind, at T = 1 ms and 5 ms, beside the plain design (same run).
 
 Kinds: the paper's sampled LP (velocity at the samples only), ours with the between-samples rows
-(the default), a velocity floor of 0.03 rad/s, the sensitivity design robust to k, and the minimax
-design over k +-30 % (shortest horizon for a worst residual of 5 mrad; 5 sampled plants).
+(the default), a velocity floor of 0.03 rad/s, the friction band +-10 % (sliding for every constant
+fc in the band; includes its exact check at the band's four corners), the sensitivity design robust
+to k, and the minimax design over k +-30 % (shortest horizon for a worst residual of 5 mrad; 5
+sampled plants).
 Each is timed once, in this process, with its tf and LP solves.
 """
 
@@ -23,6 +25,7 @@ def main():
             ("plain (the paper's: samples only)", DesignProblem(p, intersample_step=0.0)),
             ("between-samples rows (default)", DesignProblem(p)),
             ("velocity floor 0.03 rad/s", DesignProblem(p, eps=0.03)),
+            ("friction band +-10 %", DesignProblem(p, friction_range=0.1)),
             ("sensitivity, robust to k", DesignProblem(p, robust=("k",))),
         ):
             t0 = time.perf_counter()

@@ -129,7 +129,49 @@ ax.legend(fontsize=8)
 save(fig, "03_velocity_margin")
 
 # %% [markdown]
-# Friction is a bias no input can cancel: a friction error shows up as steady-state error, not as something the LP can desensitise (notebook 05 shows it on 25 runs).
+# ## Friction: a band of sliding, and the error no input removes
+# While inertia 1 slides, a friction `fc + d` moves every state by `-d G(t)`, `G` the plant's response to
+# a unit torque — the same for every input. So "inertia 1 keeps sliding for every constant friction in
+# `fc (1 ± delta)`" is the nominal LP with an input-independent margin on `omega1`, up to a landing
+# window (the last `delta` of the move, where the models with more friction stop early); `u(1)` breaks
+# `fs (1 + delta)`. The same fact says what no open-loop design can do: the band's edge ends
+# `delta fc |G_theta1(tf)|` from the target whatever the input (dashed below), so the final-error spread
+# shrinks only with `tf` — the minimum-time design is already the best there. What the band buys is no
+# stop in the middle of the move.
+
+# %%
+from twomass.robustness import band_check, friction_curve
+
+DELTA = 0.1
+band = min_time(DesignProblem(table1, friction_range=DELTA), T=STEP)
+print(band, f"\nfinal error at the band's edge: ±{band.friction_error_bound:.3f} rad whatever the input")
+corners = {name: band_check(band.problem, STEP, d.u) for name, d in
+           {"nominal (floor 0.03)": nominal_h, "robust to k (floor 0.03)": rh, "friction band ±10 %": band}.items()}
+for name, cs in corners.items():
+    print(f"{name:>26}: stops before the landing window at the corners "
+          f"{[c['stops'] for c in cs]}, final errors {[round(c['final_error'], 3) for c in cs]} rad")
+f_errors = np.linspace(-0.2, 0.2, 5 if QUICK else 17)
+fcurve = friction_curve(table1, {"nominal": (nominal_h.u, STEP), "robust to k": (rh.u, STEP),
+                                 "friction band ±10 %": (band.u, STEP)}, errors=f_errors)
+save(fcurve.plot().figure, "03_friction_curve")
+
+# %%
+from twomass.lp import landing_samples
+
+fig, ax = matplotlib.pyplot.subplots(figsize=(8, 3), constrained_layout=True)
+hi = table1.replace(fc=table1.fc * (1 + DELTA), fs=table1.fs * (1 + DELTA))
+landing = (band.N - landing_samples(band.problem, band.N)) * STEP  # s
+for name, d in {"nominal (floor 0.03)": nominal_h, "friction band ±10 %": band}.items():
+    tr = simulate(hi, d.u, STEP, t_end=d.tf)
+    t = np.linspace(0, tr.t_end, 4000)
+    early = sum(e.kind == "stick" and e.t < landing for e in tr.events)
+    ax.plot(t, tr.at(t)[:, 2], label=f"{name}: {early} stops before the landing window")
+ax.axvline(landing, color="0.4", ls=":", lw=1, label="landing window of the band design")
+ax.set_yscale("symlog", linthresh=1e-2)
+ax.set_xlabel("time (s)")
+ax.set_ylabel("omega1 (rad/s), friction +10 %")
+ax.legend(fontsize=8)
+save(fig, "03_friction_margin")
 
 # %%
 # checks
@@ -141,3 +183,5 @@ assert rh.tf > nominal_h.tf
 assert worst["minimax ±30 %"] < 0.5 * min(worst["sensitivity, same tf"], worst["sensitivity, its own tf"])
 assert all(d.stops == 0 for d in (r1, rh, nominal_h))
 print("checks passed")
+assert all(c["stops"] == 0 for c in corners["friction band ±10 %"])
+assert band.tf >= nominal_h.tf

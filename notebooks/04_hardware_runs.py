@@ -14,7 +14,7 @@
 # %% [markdown]
 # # 04 — Hardware runs
 #
-# Both designs, designed at the hardware period, played RUNS times each through the serial driver and the experiment runner — on the virtual rig (a pseudo-terminal serving the MVP 2001 protocol, stick–slip physics, per-run friction scatter) unless PORT names a real one. The paper kept every 5th sample of its 1 ms designs for its 5 ms loop; notebook 02's package tests show that designing at 5 ms directly leaves far less error, so that is what we play.
+# The nominal and k-robust designs (and the friction-band design of notebook 03), designed at the hardware period, played RUNS times each through the serial driver and the experiment runner — on the virtual rig (a pseudo-terminal serving the MVP 2001 protocol, stick–slip physics, per-run friction scatter) unless PORT names a real one. The paper kept every 5th sample of its 1 ms designs for its 5 ms loop; notebook 02's package tests show that designing at 5 ms directly leaves far less error, so that is what we play.
 
 # %% tags=["parameters"]
 # Parameters (papermill style: the test suite and the main job override them)
@@ -54,7 +54,9 @@ print(session.describe())
 from twomass.progress import run_bar
 from twomass.rig.runner import run_experiment
 designs = {"nominal": min_time(DesignProblem(table1), T=STEP),
-           "robust": min_time(DesignProblem(table1, robust=("k",)), T=STEP)}
+           "robust": min_time(DesignProblem(table1, robust=("k",)), T=STEP),
+           # sliding for every constant friction within +-10 % (notebook 03)
+           "friction_band": min_time(DesignProblem(table1, friction_range=0.1), T=STEP)}
 runsets = {}
 for name, d in designs.items():
     print(f"{name}: {d}")

@@ -97,8 +97,28 @@ for q in ("residual vibration, theta2 peak-to-peak (median)", "peak spring torqu
     print(f"{q}: nominal {row.nominal}, robust {row.robust} {row.unit}: robust {abs(c):.0f} % {word}")
 print("paper: about +-10-20 % error nominal, +-10 % robust; robust peak spring torque about 17 % lower")
 
+# %% [markdown]
+# ## The friction-band design against both
+# Notebook 03's design that keeps inertia 1 sliding for every constant friction within ±10 %, played the
+# same number of times in notebook 04. Its promise is no stop in the middle of the move, not a smaller
+# spread: the error at the band's edge, `0.1 fc |G_theta1(tf)|`, is the same for every input of a given
+# `tf` (notebook 03), so the spread below is set by `tf` and by the friction the runs draw (10 % scatter,
+# a 5 % warped disk, some draws beyond ±10 %), and the band design pays a few ms of `tf` for its margin.
+
+# %%
+from twomass.stats import error_spread
+
+band_rs = load(DATA / "runs" / "friction_band")
+spread = error_spread({"nominal": nominal, "robust to k": robust, "friction band ±10 %": band_rs})
+display(Markdown(spread.round(3).to_markdown(index=False)))
+art = plots.plot_spread({"nominal": per_run(nominal), "robust to k": per_run(robust),
+                         "friction band ±10 %": per_run(band_rs)})
+save(art.figure, "05_spread_friction_band")
+
 # %%
 # checks
+assert len(band_rs.runs) == len(nominal.runs) and spread["range"].notna().all()
+assert band_rs.tf >= nominal.tf  # the margin is paid in time, never free
 df = table.to_frame()
 after = df[df.quantity == "mean spring torque magnitude after tf"].iloc[0]
 print(after.to_dict())

@@ -35,6 +35,7 @@ __all__ = [
     "per_run",
     "Comparison",
     "compare",
+    "error_spread",
 ]
 
 
@@ -316,3 +317,30 @@ def compare(nominal: RunSet, robust: RunSet, theta_f: float | None = None) -> Co
     )
     rows.append(("designed tf", "s", nominal.tf, robust.tf, _pct(nominal.tf, robust.tf)))
     return Comparison(rows)
+
+
+def error_spread(runsets: dict, theta_f: float | None = None):
+    """Steady-state error of inertia 1 per design, % of theta_f: one row per run set.
+
+    Columns: ``design``, ``tf`` (s, designed), ``runs``, ``min``, ``max``,
+    ``range``, ``iqr`` (interquartile range), ``std`` (all % of theta_f).
+    """
+    import pandas as pd
+
+    rows = []
+    for name, rs in runsets.items():
+        e = np.array([m["error1_pct"] for m in per_run(rs, theta_f)])
+        q1, q3 = np.percentile(e, [25, 75])
+        rows.append(
+            {
+                "design": name,
+                "tf": rs.tf,
+                "runs": e.size,
+                "min": e.min(),
+                "max": e.max(),
+                "range": np.ptp(e),
+                "iqr": q3 - q1,
+                "std": e.std(ddof=1) if e.size > 1 else math.nan,
+            }
+        )
+    return pd.DataFrame(rows)
