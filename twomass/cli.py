@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import re
 import sys
 
@@ -117,6 +118,18 @@ def _add_design(sub) -> None:
         type=float,
         metavar="V",
         help="velocity floor of inertia 1, rad/s (default 1e-3): a margin against friction scatter",
+    )
+    d.add_argument(
+        "--allow-reversal",
+        action="store_true",
+        help="let inertia 1 stick and slide backward: the mixed-integer LP (HiGHS), shortest move on the "
+        "grid of --T, checked by the exact simulation (coarse grids: see twomass.reversal)",
+    )
+    d.add_argument(
+        "--time-limit",
+        type=float,
+        metavar="S",
+        help="with --allow-reversal: HiGHS' time limit, s (default 60)",
     )
     d.add_argument(
         "--friction-range",
@@ -865,6 +878,10 @@ def _design(args) -> int:
             **({"intersample_step": args.intersample_step} if args.intersample_step is not None else {}),
             **({"friction_range": args.friction_range} if args.friction_range is not None else {}),
         )
+        if args.allow_reversal:
+            return _design_reversal(args, problem, defaults)
+        if args.time_limit is not None:
+            raise BadInput("--time-limit goes with --allow-reversal")
         if args.friction_range and (args.exact or args.robust_range):
             other = "--exact" if args.exact else "--robust-range"
             raise BadInput(f"--friction-range does not combine with {other} (its LP has no friction band)")
@@ -930,6 +947,50 @@ def _design(args) -> int:
         from .plots import savefig
 
         savefig(design.plot(), args.plot)
+    return EXIT_OK
+
+
+def _design_reversal(args, problem, defaults) -> int:
+    """``design --allow-reversal``: the mixed-integer LP, arrival minimised (fixed T)."""
+    from .reversal import min_time_reversal
+
+    for flag, given in (
+        ("--robust", bool(problem.robust)),
+        ("--exact", args.exact),
+        ("--robust-range", bool(args.robust_range)),
+        ("--friction-range", bool(problem.friction_range)),
+        ("--N", args.N is not None),
+    ):
+        if given:
+            raise BadInput(f"--allow-reversal does not combine with {flag}")
+    if problem.objective != "feasibility":
+        raise BadInput(f"--allow-reversal minimises time only: objective must be feasibility, got {problem.objective!r}")
+    limit = 60.0 if args.time_limit is None else args.time_limit
+    if not (limit > 0 and math.isfinite(limit)):
+        raise BadInput(f"--time-limit must be a positive number of seconds, got {limit!r}")
+    T = args.T if args.T is not None else defaults.get("T", 1e-3)
+    try:
+        res = min_time_reversal(problem, T, time_limit=limit)
+    except ValueError as exc:
+        raise BadInput(str(exc)) from None
+    if args.json:
+        print(json.dumps(res.to_json()))
+    elif res.feasible:
+        ex = res.exact
+        counts = {m: res.modes.count(m) for m in ("forward", "stuck", "backward")}
+        print(
+            f"reversal allowed: tf = {res.tf:.6g} s (N = {res.N}, T = {res.T:g} s) against "
+            f"{res.positive_velocity_tf:.6g} s with positive velocity; samples {counts}; {res.certificate}; "
+            f"{res.seconds:.3g} s; exact simulation: final error {ex['final_error1']:.3g} rad, "
+            f"{ex['reversals']} reversals, {'verified' if ex['verified'] else 'NOT verified'}"
+        )
+    if not res.feasible:
+        print(f"twomass design: no design: {res.status}", file=sys.stderr)
+        return EXIT_INFEASIBLE
+    if args.out:
+        from .search import save_profile
+
+        save_profile(args.out, res.u, res.T)
     return EXIT_OK
 
 

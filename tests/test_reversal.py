@@ -1,0 +1,62 @@
+"""Velocity reversal allowed: the mixed-integer LP, checked by the exact stick-slip simulation."""
+
+import json
+
+import numpy as np
+import pytest
+
+from twomass import DesignProblem
+from twomass.reversal import min_time_reversal, solve_milp
+from twomass.search import min_time
+
+T50 = 0.05
+
+
+def test_all_forward_modes_reproduce_the_positive_velocity_design(table1):
+    """With every sample fixed forward the MILP is the LP: feasible at the LP's N, not one sample sooner."""
+    prob = DesignProblem(table1, intersample_step=0.025)
+    lp_design = min_time(prob, T=T50)
+    res = solve_milp(prob, lp_design.N, T50, fix_modes=["forward"] * lp_design.N)
+    assert res.feasible and res.N == lp_design.N and res.modes == ["forward"] * lp_design.N
+    assert not solve_milp(prob, lp_design.N - 1, T50, fix_modes=["forward"] * (lp_design.N - 1)).feasible
+
+
+def test_reversal_pays_with_a_bidirectional_motor(table1):
+    prob = DesignProblem(table1, umin=-3.8e-3, intersample_step=0.025)
+    res = min_time_reversal(prob, T50, time_limit=60)
+    assert res.feasible and res.optimal
+    assert res.tf < res.positive_velocity_tf - T50 / 2  # 0.35 s against 0.40 s
+    assert res.reversed and res.modes.count("backward") >= 1
+    ex = res.exact  # the exact plant, not the MILP's model, ends at rest at the target
+    assert ex["verified"] and ex["reversals"] >= 1
+    assert abs(ex["final_error1"]) < 1e-6 and max(abs(w) for w in ex["omega_at_tf"]) < 1e-6
+    assert res.lower_bound_N == res.N
+    assert np.all(res.u >= prob.umin - 1e-12) and np.all(res.u <= prob.umax + 1e-12)
+
+
+@pytest.mark.slow
+def test_table1_reversal_does_not_pay(table1):
+    """u >= 0 only: HiGHS proves the positive-velocity minimum is the minimum on this grid."""
+    prob = DesignProblem(table1, intersample_step=0.0025)
+    res = min_time_reversal(prob, T50, time_limit=120)
+    assert res.optimal and res.tf == pytest.approx(res.positive_velocity_tf)
+    assert res.exact["verified"] and res.exact["stops_before_tf"] == 0
+
+
+@pytest.mark.slow
+def test_cli_allow_reversal(table1):
+    from test_cli import run
+
+    r = run("design", "--allow-reversal", "--T", "0.05", "--umin", "-0.0038", "--intersample-step", "0.025", "--json")
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)  # stdout is JSON only (HiGHS' banner kept off it)
+    for key in ("tf", "N", "T", "optimal", "positive_velocity_tf", "modes", "reversal", "exact", "u", "certificate"):
+        assert key in out
+    assert out["reversal"] is True and out["exact"]["verified"] is True and out["tf"] < out["positive_velocity_tf"]
+    for bad, msg in (
+        (("--T", "0.05", "--robust"), "does not combine with --robust"),
+        (("--N", "10"), "does not combine with --N"),
+        (("--T", "0.05", "--time-limit", "-1"), "--time-limit must be a positive number"),
+    ):
+        r = run("design", "--allow-reversal", *bad)
+        assert r.returncode == 2 and msg in r.stderr, r.stderr

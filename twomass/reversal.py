@@ -1,0 +1,467 @@
+"""Velocity reversal allowed: the minimum-time design as a mixed-integer LP (the paper's ref. [14]).
+
+The LP of :mod:`twomass.lp` keeps inertia 1 sliding forward so that friction
+is the known bias ``fc``.  Here inertia 1 may also slide backward or stick,
+one mode per held sample, chosen by binaries:
+
+``forward`` (``s_j = 1``)
+    the sliding flow with friction ``+fc``; ``omega1 >= 0`` at the start,
+    on the between-samples sub-grid and at the end of the sample;
+``backward`` (``b_j = 1``)
+    the sliding flow with ``-fc``; ``omega1 <= 0`` there;
+``stuck`` (``s_j = b_j = 0``)
+    ``omega1 = 0``, inertia 1 held: the flow of inertia 2 on a fixed
+    inertia 1, and the static friction holds, ``|u - k (theta1 - theta2)|
+    <= fs`` at the start, the sub-grid and the end of the sample.
+
+Mode changes fall on sample boundaries.  Entering a sliding mode from
+another one is a break-away, ``+-(u - k (theta1 - theta2)) >= fs`` at the
+start of the sample (inertia 1 is then at rest: the two sign conditions meet
+at zero); staying in a sliding mode keeps ``|omega1| >= eps`` at the
+boundary, so the exact simulation sees no stop there.  Every mode's dynamics
+and conditions are imposed by big-M rows on the scaled states, whose boxes
+(``STATE_BOX`` times theta_f and theta_f / tf) give the M.  The terminal
+state is rest at the target, as in the LP.  Solved by HiGHS' branch and
+bound (through highspy); the minimum is certified by HiGHS proving the MILP
+optimal (arrival minimised over the positive-velocity design's horizon, that
+design its first solution).  Every design is re-checked by the exact
+stick–slip simulation (:func:`twomass.simulate.simulate`): mode changes
+exactly on a sample boundary, where ``omega1`` is zero, are delicate for the
+simulation too, and a design whose simulated plant does not end at the target
+(``exact["verified"]`` False) is reported as such, not trusted.
+
+What it can do here (measured, HiGHS 1.16, one core): coarse grids.  Table I
+at 50 ms (15 samples, sub-grid 2.5 ms): proved optimal in 16 s, 0.75 s, the
+same as the positive-velocity design (with ``u >= 0`` reversal does not pay).
+A bidirectional motor (``umin = -umax``) at 50 ms: 0.35 s against 0.40 s,
+proved optimal in 0.6 s, two reversals, verified.  At 20 ms and finer HiGHS
+finds no proof in 60 s (big-M relaxations are weak).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.linalg import expm
+from scipy.optimize import LinearConstraint
+
+from .lp import DesignProblem, sub_grid
+from .model import state_space, zoh
+
+__all__ = ["STATE_BOX", "ReversalResult", "solve_milp", "min_time_reversal"]
+
+#: Box of the scaled states (angles in theta_f, velocities in theta_f / tf): the big-M's base.
+STATE_BOX = 5.0
+
+MODES = ("stuck", "forward", "backward")
+
+#: A MILP design is verified when the exact stick–slip simulation ends within this fraction of theta_f.
+VERIFY_TOL = 1e-3
+
+
+@dataclass
+class ReversalResult:
+    """A design of the mixed-integer LP at one horizon, or the minimum-time one.
+
+    Attributes
+    ----------
+    feasible : bool or None
+        None when HiGHS stopped at its time limit without an answer.
+    N, T : int, float
+        Samples and step, s.
+    u : ndarray or None
+        Torques, N·m.
+    x : ndarray or None
+        States at the samples, (N+1, 4), rad and rad/s (the MILP's model).
+    modes : list of str
+        Friction mode of inertia 1 in each sample (:data:`MODES`).
+    status : str
+    seconds : float
+        Wall time, s (all MILPs of a search).
+    solves : int
+        MILPs solved.
+    certificate : str
+        How ``N - 1`` was shown infeasible (minimum-time search only).
+    exact : dict
+        The exact stick–slip simulation of ``u``: final error of inertia 1 and
+        2 (rad), final velocities (rad/s), reversals and stops of inertia 1,
+        ``verified``.
+    optimal : bool
+        HiGHS proved that no shorter move exists on this grid.
+    lower_bound_N : int or None
+        HiGHS' lower bound on the samples of the move.
+    positive_velocity_tf : float or None
+        The positive-velocity design's tf at the same step, s.
+    box_active : bool
+        A state of the answer sits on :data:`STATE_BOX` (the box may have cut
+        off shorter moves: the optimality proof is then for the boxed problem).
+    """
+
+    feasible: bool | None
+    N: int
+    T: float
+    u: np.ndarray | None = None
+    x: np.ndarray | None = None
+    modes: list = field(default_factory=list)
+    status: str = ""
+    seconds: float = 0.0
+    solves: int = 1
+    certificate: str = ""
+    exact: dict = field(default_factory=dict)
+    optimal: bool = False
+    lower_bound_N: int | None = None
+    positive_velocity_tf: float | None = None
+    box_active: bool = False
+
+    @property
+    def tf(self) -> float:
+        return self.N * self.T
+
+    @property
+    def reversed(self) -> bool:
+        """True when the design drives inertia 1 backward in some sample."""
+        return "backward" in self.modes
+
+    def to_json(self) -> dict:
+        return {
+            "feasible": self.feasible,
+            "tf": self.tf if self.feasible else None,
+            "N": self.N,
+            "T": self.T,
+            "status": self.status,
+            "milp_solves": self.solves,
+            "seconds": self.seconds,
+            "certificate": self.certificate,
+            "optimal": self.optimal,
+            "positive_velocity_tf": self.positive_velocity_tf,
+            "state_box_active": self.box_active,
+            "lower_bound_tf": None if self.lower_bound_N is None else self.lower_bound_N * self.T,
+            "modes": {m: self.modes.count(m) for m in MODES} if self.modes else None,
+            "reversal": self.reversed if self.modes else None,
+            "exact": self.exact or None,
+            "u": None if self.u is None else [float(v) for v in self.u],
+        }
+
+
+def _stuck_matrix(params) -> np.ndarray:
+    """Continuous state matrix with inertia 1 held (omega1 = 0, theta1 fixed), 1/s and 1/s²."""
+    A, _ = state_space(params)
+    A = A.copy()
+    A[2, :] = 0.0
+    A[0, :] = 0.0
+    return A
+
+
+@dataclass
+class _Rows:
+    """Accumulates sparse rows ``lo <= a @ z <= hi``."""
+
+    n: int
+    r: list = field(default_factory=list)
+    c: list = field(default_factory=list)
+    v: list = field(default_factory=list)
+    lo: list = field(default_factory=list)
+    hi: list = field(default_factory=list)
+
+    def add(self, terms: dict, lo: float, hi: float) -> None:
+        i = len(self.lo)
+        for col, val in terms.items():
+            if val != 0.0:
+                self.r.append(i)
+                self.c.append(col)
+                self.v.append(val)
+        self.lo.append(lo)
+        self.hi.append(hi)
+
+    def constraint(self) -> LinearConstraint:
+        A = sp.csr_array((self.v, (self.r, self.c)), shape=(len(self.lo), self.n))
+        return LinearConstraint(A, np.array(self.lo), np.array(self.hi))
+
+
+def _merge(*parts) -> dict:
+    out: dict = {}
+    for part in parts:
+        for k, v in part.items():
+            out[k] = out.get(k, 0.0) + v
+    return out
+
+
+def solve_milp(
+    problem: DesignProblem, N: int, T: float, time_limit: float = 60.0, fix_modes=None, incumbent=None
+) -> ReversalResult:
+    """The shortest move within ``N`` samples of ``T`` (s): the mixed-integer LP, arrival minimised.
+
+    The move may end at any sample ``n <= N``: from then on the inertias rest
+    at the target with no torque (binaries ``a_j``, minimised: the objective
+    counts the samples before arrival).  The answer is cut to its ``n``
+    samples.
+
+    Parameters
+    ----------
+    problem : DesignProblem
+        Plant, target, torque limits (``umin`` may be negative) and ``eps``
+        (rad/s); ``robust``, ``objective`` and ``friction_range`` are not
+        supported here.
+    time_limit : float
+        HiGHS' limit, s: at it, the best move found so far (not proved the
+        shortest: ``optimal`` False, ``lower_bound_N`` HiGHS' dual bound).
+    fix_modes : sequence of str, optional
+        A given mode per sample (:data:`MODES`): the MILP becomes an LP.
+    incumbent : (u, x), optional
+        A positive-velocity design of ``N`` samples (N·m; states (N+1, 4)),
+        given to HiGHS as its first solution.
+    """
+    if problem.robust or problem.friction_range or problem.objective != "feasibility":
+        raise ValueError("the reversal MILP supports the nominal feasibility design only (no robust, no band)")
+    t0 = time.perf_counter()
+    p = problem.params
+    A, B = state_space(p)
+    Ad, Bd = zoh(A, B, T)
+    Ast = expm(_stuck_matrix(p) * T)
+    g = sub_grid(problem, T)
+    stuck_grid = [expm(_stuck_matrix(p) * t) for t in g.tau]
+    theta = abs(problem.theta_f) or 1.0
+    S = np.array([theta, theta, theta / (N * T), theta / (N * T)])
+    umax, fc, fs, eps = problem.umax, p.fc, p.fs, problem.eps
+    # variables per sample j = 1..N: v_j = u_j/umax, s_j, b_j, a(j+1), z(j+1) (4, scaled);
+    # a(j) = 1: at rest at the target from sample j on (the move is over)
+    w = 8
+    nv = N * w
+
+    def V(j):
+        return (j - 1) * w
+
+    def Sb(j):
+        return (j - 1) * w + 1
+
+    def Bb(j):
+        return (j - 1) * w + 2
+
+    def Ar(j):  # arrived by sample j, j = 2..N+1
+        return (j - 2) * w + 3
+
+    def Z(j, i):  # scaled state i of x(j), j = 2..N+1
+        return (j - 2) * w + 4 + i
+
+    def state(j, row):
+        """Terms of ``row @ x(j)`` (physical), as a dict over the scaled variables; x(1) = 0."""
+        if j == 1:
+            return {}
+        return {Z(j, i): row[i] * S[i] for i in range(4) if row[i] != 0.0}
+
+    rows = _Rows(nv)
+    box = STATE_BOX
+    for j in range(1, N + 1):
+        sj, bj, vj = Sb(j), Bb(j), V(j)
+        prev_s = Sb(j - 1) if j > 1 else None
+        prev_b = Bb(j - 1) if j > 1 else None
+        rows.add({sj: 1.0, bj: 1.0}, -np.inf, 1.0)  # at most one sliding mode
+        for i in range(4):
+            # sliding: x(j+1)_i - Ad_i x(j) - Bd_i (umax v - fc (s - b)) = 0 unless stuck (k = 1 - s - b)
+            lhs = _merge(
+                {Z(j + 1, i): S[i]},
+                {k: -v for k, v in state(j, Ad[i]).items()},
+                {vj: -Bd[i, 0] * umax, sj: Bd[i, 0] * fc, bj: -Bd[i, 0] * fc},
+            )
+            M = box * S[i] + box * float(np.abs(Ad[i]) @ S) + abs(Bd[i, 0]) * (umax + abs(problem.umin) + fc)
+            # lhs <= M (1 - s - b)  and  lhs >= -M (1 - s - b)
+            rows.add(_merge(lhs, {sj: M, bj: M}), -np.inf, M)
+            rows.add(_merge(lhs, {sj: -M, bj: -M}), -M, np.inf)
+            # stuck: x(j+1)_i - Ast_i x(j) = 0 unless sliding
+            lhs = _merge({Z(j + 1, i): S[i]}, {k: -v for k, v in state(j, Ast[i]).items()})
+            M = box * S[i] + box * float(np.abs(Ast[i]) @ S)
+            rows.add(_merge(lhs, {sj: -M, bj: -M}), -np.inf, 0.0)
+            rows.add(_merge(lhs, {sj: M, bj: M}), 0.0, np.inf)
+        e2 = np.eye(4)[2]
+        Mw = 2 * box * S[2] + (umax + abs(problem.umin) + fc) * float(np.abs(g.gam).max(initial=0.0) + abs(Bd[2, 0]))
+        Mw += box * float(np.max(np.abs(g.phi) @ S, initial=0.0) + np.abs(Ad[2]) @ S)
+        # sign of omega1 at the start, inside (sliding flow) and at the end of the sample
+        points = [state(j, e2)]
+        for k in range(g.tau.size):
+            points.append(
+                _merge(state(j, g.phi[k]), {vj: g.gam[k] * umax, sj: -g.gam[k] * fc, bj: g.gam[k] * fc})
+            )
+        points.append({Z(j + 1, 2): S[2]})
+        for terms in points:
+            rows.add(_merge(terms, {sj: -Mw}), -Mw, np.inf)  # omega1 >= 0 if forward
+            rows.add(_merge(terms, {bj: Mw}), -np.inf, Mw)  # omega1 <= 0 if backward
+        # stuck: omega1(j) = 0 and |u - k (theta1 - theta2)| <= fs at start, sub-grid and end
+        rows.add(_merge(state(j, e2), {sj: -Mw, bj: -Mw}), -np.inf, 0.0)
+        rows.add(_merge(state(j, e2), {sj: Mw, bj: Mw}), 0.0, np.inf)
+        dfl = np.array([1.0, -1.0, 0.0, 0.0])
+        flows = [np.eye(4)] + stuck_grid + [Ast]
+        Mu = umax + abs(problem.umin) + fs + p.k * 2 * box * theta
+        for F in flows:
+            usum = _merge({vj: umax}, {k: -p.k * v for k, v in state(j, dfl @ F).items()})
+            rows.add(_merge(usum, {sj: -Mu, bj: -Mu}), -np.inf, fs)
+            rows.add(_merge(usum, {sj: Mu, bj: Mu}), -fs, np.inf)
+        # break-away on entering a sliding mode; |omega1| >= eps when staying in it
+        usum0 = _merge({vj: umax}, {k: -p.k * v for k, v in state(j, dfl).items()})
+        Mb = Mu + fs
+        if prev_s is None:  # from rest: entering whatever slides
+            rows.add(_merge(usum0, {sj: -Mb}), fs - Mb, np.inf)
+            rows.add(_merge(usum0, {bj: Mb}), -np.inf, Mb - fs)
+        else:
+            rows.add(_merge(usum0, {sj: -Mb, prev_s: Mb}), fs - Mb, np.inf)
+            rows.add(_merge(usum0, {bj: Mb, prev_b: -Mb}), -np.inf, Mb - fs)
+            Me = Mw + eps
+            rows.add(_merge(state(j, e2), {sj: -Me, prev_s: -Me}), eps - 2 * Me, np.inf)
+            rows.add(_merge(state(j, e2), {bj: Me, prev_b: Me}), -np.inf, 2 * Me - eps)
+    target = problem.target() / S
+    for j in range(2, N + 1):  # arrival: at the target, then no torque and held
+        rows.add({Ar(j): 1.0, Ar(j + 1): -1.0}, -np.inf, 0.0)
+        for i in range(4):
+            rows.add({Z(j, i): 1.0, Ar(j): 2 * box}, -np.inf, target[i] + 2 * box)
+            rows.add({Z(j, i): 1.0, Ar(j): -2 * box}, target[i] - 2 * box, np.inf)
+        rows.add({V(j): 1.0, Ar(j): 1.0}, -np.inf, 1.0)
+        rows.add({V(j): 1.0, Ar(j): problem.umin / umax}, problem.umin / umax, np.inf)
+        rows.add({Sb(j): 1.0, Bb(j): 1.0, Ar(j): 1.0}, -np.inf, 1.0)
+    lo = np.full(nv, -box)
+    hi = np.full(nv, box)
+    integrality = np.zeros(nv)
+    cost = np.zeros(nv)
+    for j in range(1, N + 1):
+        lo[V(j)], hi[V(j)] = problem.umin / umax, 1.0
+        for c in (Sb(j), Bb(j), Ar(j + 1)):
+            lo[c], hi[c], integrality[c] = 0.0, 1.0, 1
+        cost[Ar(j + 1)] = -1.0  # minimise the samples before arrival
+    lo[Ar(N + 1)] = 1.0
+    if fix_modes is not None:  # a given mode sequence: the MILP becomes an LP (tests, warm starts)
+        for j, m in enumerate(fix_modes, start=1):
+            lo[Sb(j)] = hi[Sb(j)] = float(m == "forward")
+            lo[Bb(j)] = hi[Bb(j)] = float(m == "backward")
+    for i in range(4):
+        lo[Z(N + 1, i)] = hi[Z(N + 1, i)] = target[i]
+    start = None
+    if incumbent is not None:  # a positive-velocity design of N samples: all forward, arrival at N+1
+        u0, x0 = incumbent
+        start = np.zeros(nv)
+        for j in range(1, N + 1):
+            start[V(j)], start[Sb(j)] = u0[j - 1] / umax, 1.0
+            start[Ar(j + 1)] = float(j == N)
+            start[[Z(j + 1, i) for i in range(4)]] = x0[j, :4] / S
+    x, status, feasible, bound = _highs(cost, rows, lo, hi, integrality, time_limit, start)
+    out = ReversalResult(feasible, N, T, status=status)
+    if x is not None:
+        arrived = next(j for j in range(2, N + 2) if x[Ar(j)] > 0.5)
+        n = arrived - 1  # samples of the move
+        out.N = n
+        out.u = np.array([x[V(j)] for j in range(1, n + 1)]) * umax
+        xs = np.zeros((n + 1, 4))
+        for j in range(2, n + 2):
+            xs[j - 1] = np.array([x[Z(j, i)] for i in range(4)]) * S
+        out.x = xs
+        out.modes = [
+            "forward" if x[Sb(j)] > 0.5 else "backward" if x[Bb(j)] > 0.5 else "stuck" for j in range(1, n + 1)
+        ]
+        out.optimal = status == "Optimal"
+        out.box_active = bool(np.abs(x[[Z(j, i) for j in range(2, n + 2) for i in range(4)]]).max() >= box * (1 - 1e-6))
+        out.lower_bound_N = None if bound is None else int(np.ceil(N + 1 + bound - 1e-6))
+        out.exact = exact_check(problem, T, out.u)
+    out.seconds = time.perf_counter() - t0
+    return out
+
+
+@contextlib.contextmanager
+def _quiet_stdout():
+    """File descriptor 1 to /dev/null for the duration (C code prints past ``sys.stdout``)."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 1)
+            yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+
+
+def _highs(cost, rows: _Rows, lo, hi, integrality, time_limit: float, start=None):
+    """Solve with highspy (HiGHS' MIP), optionally from a start; returns x, status, feasible, bound."""
+    import highspy
+
+    A = rows.constraint().A.tocsc()
+    with _quiet_stdout():  # highspy prints its banner on construction, before any option is set
+        h = highspy.Highs()
+        h.setOptionValue("output_flag", False)
+    h.setOptionValue("time_limit", float(time_limit))
+    lp_ = highspy.HighsLp()
+    lp_.num_col_, lp_.num_row_ = A.shape[1], A.shape[0]
+    lp_.col_cost_ = np.asarray(cost, dtype=float)
+    lp_.col_lower_, lp_.col_upper_ = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
+    lp_.row_lower_, lp_.row_upper_ = np.array(rows.lo, dtype=float), np.array(rows.hi, dtype=float)
+    lp_.a_matrix_.format_ = highspy.MatrixFormat.kColwise
+    lp_.a_matrix_.start_ = A.indptr.astype(np.int32)
+    lp_.a_matrix_.index_ = A.indices.astype(np.int32)
+    lp_.a_matrix_.value_ = A.data.astype(float)
+    lp_.integrality_ = [highspy.HighsVarType.kInteger if i else highspy.HighsVarType.kContinuous for i in integrality]
+    h.passModel(lp_)
+    if start is not None:
+        sol = highspy.HighsSolution()
+        sol.col_value = list(map(float, start))
+        sol.value_valid = True
+        h.setSolution(sol)
+    h.run()
+    status = h.modelStatusToString(h.getModelStatus())
+    info = h.getInfo()
+    has = info.primal_solution_status == 2  # kSolutionStatusFeasible
+    if not has:
+        return None, status, (False if status == "Infeasible" else None), None
+    x = np.asarray(h.getSolution().col_value)
+    bound = info.mip_dual_bound if np.isfinite(info.mip_dual_bound) else None
+    return x, status, True, bound
+
+
+def exact_check(problem: DesignProblem, T: float, u, settle: float = 1.0) -> dict:
+    """The exact stick–slip simulation of ``u``: where the inertias end and what inertia 1 did."""
+    from .simulate import simulate
+
+    u = np.asarray(u, dtype=float)
+    tf = len(u) * T
+    tr = simulate(problem.params, u, T, t_end=tf + settle)
+    at_tf = tr.at(np.array([tf]))[0]
+    end = tr.x[-1]
+    return {
+        "final_error1": float(end[0] - problem.theta_f),
+        "final_error2": float(end[1] - problem.theta_f),
+        "error1_at_tf": float(at_tf[0] - problem.theta_f),
+        "omega_at_tf": [float(at_tf[2]), float(at_tf[3])],
+        "reversals": sum(1 for e in tr.events if e.kind == "reversal"),
+        "stops_before_tf": sum(1 for e in tr.events if e.kind == "stick" and e.t < tf - 0.5 * T),
+        # the exact plant ends at rest at the target: within VERIFY_TOL of theta_f, both inertias
+        "verified": bool(
+            max(abs(end[0] - problem.theta_f), abs(end[1] - problem.theta_f))
+            <= VERIFY_TOL * (abs(problem.theta_f) or 1.0)
+        ),
+    }
+
+
+def min_time_reversal(problem: DesignProblem, T: float, *, time_limit: float = 60.0) -> ReversalResult:
+    """Shortest move on the grid of ``T`` (s) with velocity reversal and sticking allowed.
+
+    One MILP over the positive-velocity design's horizon ``N`` (that design,
+    all forward, is HiGHS' first solution, so the answer is never longer),
+    arrival minimised.  ``optimal`` True: HiGHS proved no shorter move exists
+    on this grid; at the time limit the best found and HiGHS' lower bound.
+    """
+    from .search import min_time
+
+    t0 = time.perf_counter()
+    base = min_time(problem, T=T)
+    if not base.feasible:
+        raise ValueError(f"no positive-velocity design to start from: {base.reason}")
+    out = solve_milp(problem, base.N, T, time_limit, incumbent=(base.u, base.x))
+    out.seconds = time.perf_counter() - t0
+    out.positive_velocity_tf = base.tf
+    if out.optimal:
+        out.certificate = "MILP optimal: no shorter move on this grid"
+    else:
+        lb = "none" if out.lower_bound_N is None else f"{out.lower_bound_N * T:.6g} s"
+        out.certificate = f"MILP stopped at {time_limit:g} s ({out.status}): lower bound {lb}"
+    return out
