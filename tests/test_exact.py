@@ -48,6 +48,19 @@ def test_table1_nominal_refines_below_the_sample_grid():
 
 
 @pytest.mark.slow
+def test_table1_robust_is_certified_after_a_restart():
+    """From 1 ms SLSQP stops at a local optimum; the restart from 2 ms / 0.5 ms finds the certified one."""
+    d = min_time(DesignProblem(preset(), robust=("k",)), T=1e-3)
+    first = refine(d, restarts=False)
+    assert first.certificate.startswith("NOT certified")  # the LP at N = 768 does better than it
+    e = refine(d)
+    assert e.certificate.startswith("LP infeasible") and "restarted" in e.certificate
+    assert e.tf < first.tf and d.tf - 1e-3 < e.tf < d.tf
+    assert e.tf == pytest.approx(0.767720, abs=2e-6)
+    assert e.stops == 0 and e.final_error < 1e-5
+
+
+@pytest.mark.slow
 def test_cli_exact_json_keys():
     cmd = [sys.executable, "-m", "twomass.cli", "design", "--J1", "1", "--J2", "1", "--k", "1", "--fc", "0"]
     cmd += ["--fs", "0", "--umax", "1", "--umin", "-1", "--no-velocity-constraint", "--T", "0.02"]

@@ -95,6 +95,21 @@ def test_bad_band_is_refused_by_name(table1):
         DesignProblem(table1, friction_range=0.1, velocity_constraint=False)
 
 
+def test_refine_refuses_a_band(table1):
+    from twomass.exact import refine
+
+    d = min_time(DesignProblem(table1, friction_range=0.1), T=1e-2)
+    with pytest.raises(ValueError, match="friction_range = 0.1, must be 0"):
+        refine(d)
+
+
+def test_paper_mode_with_a_band(table1):
+    """N fixed, T shrunk: the band's margin moves with T and the search still certifies."""
+    d = min_time(DesignProblem(table1, friction_range=0.1), N=145)
+    assert d.feasible and max(c["stops"] for c in d.band) == 0
+    assert d.tf > min_time(DesignProblem(table1), N=145).tf
+
+
 def test_friction_curve_follows_its_floor_for_a_band_design(table1):
     band = min_time(DesignProblem(table1, friction_range=0.1), T=T5)
     curve = friction_curve(table1, {"band": (band.u, T5)}, errors=[-0.1, 0.0, 0.1])

@@ -323,7 +323,9 @@ def _levels(start: float, umax: float, stages: int = 3) -> list[float]:
     return list(np.linspace(start, umax, stages + 1))
 
 
-def refine(design, tol: float = 1e-10, max_iter: int = 200, certify: bool = True) -> ExactDesign:
+def refine(
+    design, tol: float = 1e-10, max_iter: int = 200, certify: bool = True, restarts: bool = True
+) -> ExactDesign:
     """Continuous minimum time from a sampled minimum-time design.
 
     Parameters
@@ -337,6 +339,13 @@ def refine(design, tol: float = 1e-10, max_iter: int = 200, certify: bool = True
         SLSQP iterations.
     certify : bool
         Run the shorter-horizon LP and the exact simulation.
+    restarts : bool
+        When the answer is not certified (SLSQP found a local optimum of the
+        structure read at this step), start again from the minimum-time
+        designs at twice and half the step, and keep the shortest converged
+        answer; it is then certified against this design's ``N``.  Table I
+        robust to k: from 1 ms a local optimum (0.767855 s, the 768-sample LP
+        does better), from 2 ms and 0.5 ms 0.767720 s, certified.
 
     Returns
     -------
@@ -344,6 +353,10 @@ def refine(design, tol: float = 1e-10, max_iter: int = 200, certify: bool = True
     """
     if not design.feasible:
         raise ValueError("refine needs a feasible design")
+    if design.problem.friction_range:
+        raise ValueError(
+            f"refine does not model a friction band: friction_range = {design.problem.friction_range!r}, must be 0"
+        )
     t0 = time.perf_counter()
     problem = design.problem
     kinds, d0, peak = _initial(design)
@@ -372,6 +385,31 @@ def refine(design, tol: float = 1e-10, max_iter: int = 200, certify: bool = True
     out.pieces = tuple(_pieces(flows, kinds, d))
     if certify:
         out.certificate = _certify(problem, tf, design.N)
-        out.final_error, out.stops = _verify(problem, out.pieces, tf)
+        if restarts and out.certificate.startswith("NOT"):
+            out = _restart(design, out, tol, max_iter)
+        out.final_error, out.stops = _verify(problem, out.pieces, out.tf)
     out.seconds = time.perf_counter() - t0
     return out
+
+
+def _restart(design, first: ExactDesign, tol: float, max_iter: int) -> ExactDesign:
+    """Refine again from the designs at twice and half the step; the shortest converged one, certified."""
+    from .search import check_size, min_time
+
+    best = first
+    for T in (2 * design.T, design.T / 2):
+        try:
+            check_size(design.problem, T)
+        except ValueError:
+            continue
+        other = min_time(design.problem, T=T)
+        if not other.feasible:
+            continue
+        cand = refine(other, tol, max_iter, certify=False, restarts=False)
+        if cand.converged and cand.tf < best.tf * (1 - 1e-9):
+            best = cand
+    if best is not first:
+        best.certificate = _certify(design.problem, best.tf, design.N) + (
+            f" (restarted from T = {2 * design.T:g} / {design.T / 2:g} s)"
+        )
+    return best

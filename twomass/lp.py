@@ -35,6 +35,7 @@ import math
 import time
 import warnings
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 import scipy.sparse as sp
@@ -238,11 +239,25 @@ class SubGrid:
 
 
 def sub_grid(problem: DesignProblem, T: float) -> SubGrid:
-    """The between-samples velocity sub-grid of ``problem`` for step ``T`` (s); empty when off."""
+    """The between-samples velocity sub-grid of ``problem`` for step ``T`` (s); empty when off.
+
+    Cached per plant, spacing and step (a search asks for it several times per LP).
+    """
     h = problem.intersample_step
     m = 0 if (h <= 0 or not problem.velocity_constraint) else max(1, math.ceil(T / h - 1e-9)) - 1
+    return _sub_grid(problem.params, m, float(T))
+
+
+def _frozen(*arrays):
+    for a in arrays:
+        a.setflags(write=False)
+    return arrays
+
+
+@lru_cache(maxsize=128)
+def _sub_grid(params: Parameters, m: int, T: float) -> SubGrid:
     tau = np.arange(1, m + 1) * (T / (m + 1))
-    A, B = state_space(problem.params)
+    A, B = state_space(params)
     phi, dphi = np.empty((m, 4)), np.empty((m, 4))
     gam, dgam = np.empty(m), np.empty(m)
     for i, t in enumerate(tau):
@@ -250,7 +265,7 @@ def sub_grid(problem: DesignProblem, T: float) -> SubGrid:
         phi[i], gam[i] = Ad[2], Bd[2, 0]
         # tau = i T / (m + 1): d/dT expm(A tau) = (tau / T) A expm(A tau)
         dphi[i], dgam[i] = (t / T) * (A @ Ad)[2], (t / T) * (Ad @ B)[2, 0]
-    return SubGrid(tau, phi, gam, dphi, dgam)
+    return SubGrid(*_frozen(tau, phi, gam, dphi, dgam))
 
 
 def friction_response(params: Parameters, N: int, T: float) -> np.ndarray:
@@ -258,14 +273,20 @@ def friction_response(params: Parameters, N: int, T: float) -> np.ndarray:
 
     A friction ``fc + d`` on a sliding inertia 1 moves every state by ``-d``
     times this, whatever the input (see :class:`DesignProblem`, *Friction band*).
+    Cached (read-only array).
     """
+    return _friction_response(params, int(N), float(T))
+
+
+@lru_cache(maxsize=64)
+def _friction_response(params: Parameters, N: int, T: float) -> np.ndarray:
     A, B = state_space(params)
     Ad, Bd = zoh(A, B, T)
     G = np.zeros((N + 1, 4))
     b = Bd[:, 0]
     for j in range(N):
         G[j + 1] = Ad @ G[j] + b
-    return G
+    return _frozen(G)[0]
 
 
 def landing_samples(problem: DesignProblem, N: int) -> int:
@@ -417,13 +438,19 @@ def _continuous(problem: DesignProblem):
 
 
 def discrete_system(problem: DesignProblem, T: float) -> tuple[np.ndarray, np.ndarray]:
-    """ZOH matrices of the (augmented) design model for step ``T`` (s)."""
-    return zoh(*_continuous(problem), T)
+    """ZOH matrices of the (augmented) design model for step ``T`` (s); cached, read-only."""
+    return _discrete(problem.params, problem.robust, float(T))
+
+
+@lru_cache(maxsize=128)
+def _discrete(params: Parameters, robust: tuple, T: float):
+    Ac, Bc = sensitivity_system(params, robust) if robust else state_space(params)
+    return _frozen(*zoh(Ac, Bc, T))
 
 
 def _coordinates(problem: DesignProblem, N: int, T: float) -> _Coordinates:
     Ac, Bc = _continuous(problem)
-    Ad, Bd = zoh(Ac, Bc, T)
+    Ad, Bd = discrete_system(problem, T)
     S = _scales(problem, N, T)
     n = Ad.shape[0]
     As = Ad * (S[None, :] / S[:, None])  # S^-1 Ad S

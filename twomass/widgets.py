@@ -12,7 +12,7 @@ from pathlib import Path
 
 from .lp import OBJECTIVES, DesignProblem
 from .model import Parameters, preset, preset_design
-from .plots import design_figure, plot_run
+from .plots import plot_design, plot_run
 from .search import min_time
 
 __all__ = ["DesignExplorer", "RunBrowser"]
@@ -73,6 +73,7 @@ class DesignExplorer:
         self.status = w.HTML()
         self.out = w.Output()
         self._draw = draw
+        self._figure = None  # one figure for the explorer's life, redrawn in place
         self.png = b""
         self.design = None
         self.seconds = 0.0
@@ -123,7 +124,19 @@ class DesignExplorer:
         """Draw the design to a PNG and show it in the output area (any backend, no ipympl)."""
         if self.design is None:
             return
-        self.png = _png(lambda: design_figure(self.design).figure)
+        if self._figure is None:
+            from matplotlib.figure import Figure
+
+            # outside pyplot (never shown or leaked by the inline backend); a fixed layout, since
+            # constrained_layout would cost more than the design itself
+            self._figure = Figure(figsize=(6.5, 6))
+            self._figure.subplots(3, 1, sharex=True)
+            self._figure.subplots_adjust(left=0.13, right=0.97, top=0.94, bottom=0.08, hspace=0.12)
+        axes = self._figure.axes
+        for a in axes:
+            a.cla()
+        plot_design(self.design, ax=axes)
+        self.png = _figure_png(self._figure)
         self.out.clear_output(wait=True)
         with self.out:
             from IPython.display import Image, display
@@ -136,16 +149,22 @@ class DesignExplorer:
         display(self.widget)
 
 
-def _png(make) -> bytes:
+def _figure_png(fig) -> bytes:
     import io
 
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=72)
+    return buf.getvalue()
+
+
+def _png(make) -> bytes:
     import matplotlib.pyplot as plt
 
     fig = make()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=72)
-    plt.close(fig)
-    return buf.getvalue()
+    try:
+        return _figure_png(fig)
+    finally:
+        plt.close(fig)
 
 
 class RunBrowser:
