@@ -447,6 +447,7 @@ def min_time(
     tf_max: float | None = None,
     rtol: float = 1e-4,
     max_solves: int = 60,
+    tf_hint: float | None = None,
 ) -> Design:
     """Shortest feasible maneuver.
 
@@ -470,6 +471,10 @@ def min_time(
         Relative tolerance on ``tf`` in fixed-N mode.
     max_solves : int
         Give up after this many LP solves.
+    tf_hint : float, optional
+        A guess of the answer, s (e.g. the previous design of an explorer):
+        the first probe goes there instead of to the rigid-body bound.  It
+        changes the path, never the answer (every answer is certified).
 
     Returns
     -------
@@ -499,7 +504,7 @@ def min_time(
         search = _Search(
             problem, _Grid(T, N, rtol), design, tf_lb, ceiling, max_solves, (backend, engine, solver)
         )
-        search.loop()
+        search.loop(tf_hint)
         if search.best is not None:
             _finish(design, search.best, search.lo_why)
         elif search.reach_ok_designs_failed and design.reason:
@@ -537,8 +542,11 @@ class _Search:
         self.relaxed = grid.T is not None and _lp.sub_grid(problem, grid.T).tau.size > 0
         self.probe_problem = problem.replace(intersample_step=0.0)
 
-    def loop(self) -> None:
-        action = ("reach", self.grid.up(self.tf_lb) if self.grid.T is not None else self.tf_lb)
+    def loop(self, hint: float | None = None) -> None:
+        first = self.tf_lb
+        if hint is not None and math.isfinite(hint) and self.tf_lb < hint <= self.ceiling:
+            first = hint
+        action = ("reach", self.grid.up(first) if self.grid.T is not None else first)
         while action is not None:
             kind, tf = action
             self.design.reason = self._stop_reason(tf)

@@ -103,7 +103,8 @@ class DesignExplorer:
         """Redesign with the current values and redraw."""
         t0 = time.perf_counter()
         try:
-            self.design = min_time(self.problem(), T=self.value("T"))
+            hint = self.design.tf if (self.design is not None and self.design.feasible) else None
+            self.design = min_time(self.problem(), T=self.value("T"), tf_hint=hint)
             d = self.design
             if d.feasible:
                 self.status.value = (
@@ -125,18 +126,26 @@ class DesignExplorer:
         if self.design is None:
             return
         if self._figure is None:
+            from matplotlib.backends.backend_agg import FigureCanvasAgg
             from matplotlib.figure import Figure
 
-            # outside pyplot (never shown or leaked by the inline backend); a fixed layout, since
-            # constrained_layout would cost more than the design itself
-            self._figure = Figure(figsize=(6.5, 6))
+            # outside pyplot (never shown or leaked by the inline backend), drawn at the PNG's own
+            # 72 dpi; a fixed layout, since constrained_layout would cost more than the design itself
+            self._figure = Figure(figsize=(6.5, 6), dpi=72)
+            FigureCanvasAgg(self._figure)
             self._figure.subplots(3, 1, sharex=True)
             self._figure.subplots_adjust(left=0.13, right=0.97, top=0.94, bottom=0.08, hspace=0.12)
         axes = self._figure.axes
-        for a in axes:
-            a.cla()
+        for a in axes:  # remove the artists, keep the axes: their tick objects are reused (cla would rebuild them)
+            for art in [*a.lines, *a.collections, *a.texts, *a.patches]:
+                art.remove()
+            if a.get_legend() is not None:
+                a.get_legend().remove()
+            a.relim()
+            a.set_autoscale_on(True)
+            a.set_prop_cycle(None)  # the same colours as a fresh figure
         plot_design(self.design, ax=axes)
-        self.png = _figure_png(self._figure)
+        self.png = _agg_png(self._figure)
         self.out.clear_output(wait=True)
         with self.out:
             from IPython.display import Image, display
@@ -154,6 +163,20 @@ def _figure_png(fig) -> bytes:
 
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=72)
+    return buf.getvalue()
+
+
+def _agg_png(fig) -> bytes:
+    """Render an Agg-backed figure and encode it as PNG with light compression (fast), bytes."""
+    import io
+
+    import numpy as np
+    from PIL import Image
+
+    fig.canvas.draw()
+    rgba = np.asarray(fig.canvas.buffer_rgba())
+    buf = io.BytesIO()
+    Image.fromarray(rgba[..., :3]).save(buf, format="png", compress_level=1)
     return buf.getvalue()
 
 
