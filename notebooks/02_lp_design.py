@@ -139,6 +139,39 @@ print(f"largest difference between exact stick-slip simulation and LP samples: {
 print("events:", [(round(e.t, 4), e.kind) for e in tr.events])
 
 # %% [markdown]
+# ## Velocity reversal allowed (the paper's ref. [14])
+# Drop "inertia 1 always slides forward": per sample it slides forward, slides backward or sticks
+# (binaries, a mixed-integer LP for HiGHS, `twomass.reversal`), and friction follows the mode. On coarse
+# grids HiGHS proves the shortest move; the exact stick–slip simulation re-checks each answer. With
+# Table I's forward-only motor reversal does not pay at 50 ms; with a motor that also pulls back
+# (`umin = -Umax`) it does.
+
+# %%
+from twomass.reversal import min_time_reversal
+
+cases = {"Table I, 50 ms": (DesignProblem(table1, intersample_step=2.5e-3), 0.05),
+         "Umin = -Umax, 50 ms": (DesignProblem(table1, umin=-problem.umax, intersample_step=5e-3), 0.05),
+         "Umin = -Umax, 20 ms": (DesignProblem(table1, umin=-problem.umax, intersample_step=5e-3), 0.02)}
+milp = {}
+for name, (prob, T) in cases.items():
+    milp[name] = r = min_time_reversal(prob, T, time_limit=120)
+    print(f"{name}: {r.tf:.3f} s against {r.positive_velocity_tf:.3f} s with positive velocity; "
+          f"{ {m: r.modes.count(m) for m in ('forward', 'backward', 'stuck')} }; {r.certificate}; "
+          f"exact: {r.exact['reversals']} reversals, final error {r.exact['final_error1']:.1e} rad "
+          f"({'verified' if r.exact['verified'] else 'NOT verified'}); {r.seconds:.1f} s")
+r = milp["Umin = -Umax, 20 ms"]
+tr = simulate(table1, r.u, r.T, t_end=r.tf + 0.1)
+fig, ax = matplotlib.pyplot.subplots(2, 1, sharex=True, figsize=(8, 4), constrained_layout=True)
+ax[0].step(np.arange(r.N + 1) * r.T, np.append(r.u, 0.0) * 1e3, where="post")
+ax[0].set_ylabel("u (mN·m)")
+t = np.linspace(0, tr.t_end, 3000)
+ax[1].plot(t, tr.at(t)[:, 2])
+ax[1].axhline(0, color="0.5", lw=0.8)
+ax[1].set_ylabel("omega1 (rad/s)")
+ax[1].set_xlabel("time (s)")
+save(fig, "02_reversal")
+
+# %% [markdown]
 # ## Try it: the design explorer
 # Drag a slider: the design is recomputed and redrawn (T = 5 ms by default, a fraction of a second per update).
 
@@ -161,4 +194,7 @@ assert d1.pulses == 2 and st.creeps[0].duration > 0.1  # two pulses, a long cree
 assert exact1.converged and exact1.certificate.startswith("LP infeasible") and exact1.tf < d1.tf
 assert gap < 1e-9
 assert not WIDGETS or explorer.design.feasible
+assert all(r.exact["verified"] for r in milp.values())
+assert milp["Table I, 50 ms"].optimal and milp["Table I, 50 ms"].tf == milp["Table I, 50 ms"].positive_velocity_tf
+assert milp["Umin = -Umax, 20 ms"].tf < milp["Umin = -Umax, 20 ms"].positive_velocity_tf
 print("checks passed")

@@ -22,7 +22,7 @@ def test_all_forward_modes_reproduce_the_positive_velocity_design(table1):
 
 
 def test_reversal_pays_with_a_bidirectional_motor(table1):
-    prob = DesignProblem(table1, umin=-3.8e-3, intersample_step=0.025)
+    prob = DesignProblem(table1, umin=-3.8e-3, intersample_step=0.005)
     res = min_time_reversal(prob, T50, time_limit=60)
     assert res.feasible and res.optimal
     assert res.tf < res.positive_velocity_tf - T50 / 2  # 0.35 s against 0.40 s
@@ -32,6 +32,15 @@ def test_reversal_pays_with_a_bidirectional_motor(table1):
     assert abs(ex["final_error1"]) < 1e-6 and max(abs(w) for w in ex["omega_at_tf"]) < 1e-6
     assert res.lower_bound_N == res.N
     assert np.all(res.u >= prob.umin - 1e-12) and np.all(res.u <= prob.umax + 1e-12)
+
+
+@pytest.mark.slow
+def test_reversal_and_sticking_at_20_ms(table1):
+    """Finer grid, bidirectional motor: a shorter move that sticks and reverses, proved and verified."""
+    prob = DesignProblem(table1, umin=-3.8e-3, intersample_step=0.005)
+    res = min_time_reversal(prob, 0.02, time_limit=120)
+    assert res.optimal and res.tf < res.positive_velocity_tf - 0.01
+    assert res.exact["verified"] and res.exact["reversals"] >= 1
 
 
 @pytest.mark.slow
@@ -47,7 +56,7 @@ def test_table1_reversal_does_not_pay(table1):
 def test_cli_allow_reversal(table1):
     from test_cli import run
 
-    r = run("design", "--allow-reversal", "--T", "0.05", "--umin", "-0.0038", "--intersample-step", "0.025", "--json")
+    r = run("design", "--allow-reversal", "--T", "0.05", "--umin", "-0.0038", "--intersample-step", "0.005", "--json")
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)  # stdout is JSON only (HiGHS' banner kept off it)
     for key in ("tf", "N", "T", "optimal", "positive_velocity_tf", "modes", "reversal", "exact", "u", "certificate"):

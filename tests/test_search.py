@@ -160,3 +160,13 @@ def test_design_outputs(tmp_path, robust):
 def test_count_pulses():
     assert count_pulses(np.array([1, 1, 0, 0, 1, 0, 1]), 1.0) == 3
     assert count_pulses(np.array([0, 0.2, 0.1]), 1.0) == 0
+
+
+def test_a_hint_changes_the_path_not_the_answer(table1):
+    from twomass import DesignProblem, min_time
+
+    plain = min_time(DesignProblem(table1), T=5e-3)
+    for hint in (0.5, plain.tf, plain.tf + 0.05, 2.0, float("nan")):
+        d = min_time(DesignProblem(table1), T=5e-3, tf_hint=hint)
+        assert d.feasible and d.N == plain.N, hint
+        assert np.allclose(d.u, plain.u, atol=1e-6 * 3.8e-3)

@@ -12,7 +12,8 @@ one mode per held sample, chosen by binaries:
 ``stuck`` (``s_j = b_j = 0``)
     ``omega1 = 0``, inertia 1 held: the flow of inertia 2 on a fixed
     inertia 1, and the static friction holds, ``|u - k (theta1 - theta2)|
-    <= fs`` at the start, the sub-grid and the end of the sample.
+    <= fs`` at the start, the sub-grid and the end of the sample (with
+    :data:`STICTION_MARGIN`, as the break-away below).
 
 Mode changes fall on sample boundaries.  Entering a sliding mode from
 another one is a break-away, ``+-(u - k (theta1 - theta2)) >= fs`` at the
@@ -21,21 +22,32 @@ at zero); staying in a sliding mode keeps ``|omega1| >= eps`` at the
 boundary, so the exact simulation sees no stop there.  Every mode's dynamics
 and conditions are imposed by big-M rows on the scaled states, whose boxes
 (``STATE_BOX`` times theta_f and theta_f / tf) give the M.  The terminal
-state is rest at the target, as in the LP.  Solved by HiGHS' branch and
-bound (through highspy); the minimum is certified by HiGHS proving the MILP
-optimal (arrival minimised over the positive-velocity design's horizon, that
-design its first solution).  Every design is re-checked by the exact
-stick–slip simulation (:func:`twomass.simulate.simulate`): mode changes
-exactly on a sample boundary, where ``omega1`` is zero, are delicate for the
-simulation too, and a design whose simulated plant does not end at the target
-(``exact["verified"]`` False) is reported as such, not trusted.
+state is rest at the target, as in the LP.
 
-What it can do here (measured, HiGHS 1.16, one core): coarse grids.  Table I
-at 50 ms (15 samples, sub-grid 2.5 ms): proved optimal in 16 s, 0.75 s, the
-same as the positive-velocity design (with ``u >= 0`` reversal does not pay).
-A bidirectional motor (``umin = -umax``) at 50 ms: 0.35 s against 0.40 s,
-proved optimal in 0.6 s, two reversals, verified.  At 20 ms and finer HiGHS
-finds no proof in 60 s (big-M relaxations are weak).
+Formulation: the disjunction of the three modes in its convex hull
+(Balas): each sample carries one copy of its start state and torque per
+mode, bounded by the mode's indicator times the state box
+(:data:`STATE_BOX` times theta_f and theta_f / tf), the mode's dynamics
+and conditions written on its copy, the state and torque the copies' sum.
+Its relaxation is much tighter than big-M rows (measured: Table I at 50 ms
+proved in 2.2 s against 16 s with big-M; at 20 ms big-M found nothing in
+60 s).  Only the transitions between samples (break-away, ``|omega1| >= eps``)
+use big-M.  Solved by HiGHS' branch and bound (through highspy), arrival
+minimised over the positive-velocity design's horizon with that design as
+its first solution; ``optimal`` means HiGHS proved it.  Every design is
+re-checked by the exact stick–slip simulation
+(:func:`twomass.simulate.simulate`), and one whose simulated plant does not
+end at the target (``exact["verified"]`` False) is reported as such.
+
+Measured here (HiGHS 1.16, sub-grid 5 ms or 2.5 ms): a bidirectional motor
+(``umin = -Umax``, Table I plant) — 50 ms: 0.35 s against 0.40 s with
+positive velocity (proved, 0.3 s); 20 ms: 0.34 against 0.36 s (proved,
+1.9 s, with three stuck samples); 10 ms: 0.32 against 0.36 s (proved,
+11.6 s, three reversals); all verified.  Table I (``u >= 0``) — 50 ms: 0.75 s
+= the positive-velocity design (proved, 2.2 s); 20 ms: 0.72 against 0.74 s
+with four backward samples (proved in 31 s, verified); 10 ms: nothing
+better than 0.73 s found in 120 s.  At the 5 ms hardware period the MILP
+is beyond HiGHS' reach here.
 """
 
 from __future__ import annotations
@@ -60,6 +72,9 @@ __all__ = ["STATE_BOX", "ReversalResult", "solve_milp", "min_time_reversal"]
 STATE_BOX = 5.0
 
 MODES = ("stuck", "forward", "backward")
+
+#: Relative margin on the static friction: held while ``|usum| <= fs (1 - m)``, break-away at ``>= fs (1 + m)``.
+STICTION_MARGIN = 0.01
 
 #: A MILP design is verified when the exact stick–slip simulation ends within this fraction of theta_f.
 VERIFY_TOL = 1e-3
@@ -255,61 +270,81 @@ def solve_milp(
             return {}
         return {Z(j, i): row[i] * S[i] for i in range(4) if row[i] != 0.0}
 
-    rows = _Rows(nv)
     box = STATE_BOX
+    # hull formulation: per sample, a copy of (x(j), v_j) per mode, scaled by its indicator
+    # (forward s_j, backward b_j, stuck 1 - s_j - b_j); x(j), v_j are their sums
+    nbase = nv
+    nv = nbase + N * 15
+
+    def C(j, m, i):  # copy of mode m (0 forward, 1 backward, 2 stuck): states i = 0..3, input i = 4
+        return nbase + (j - 1) * 15 + 5 * m + i
+
+    rows = _Rows(nv)
+    e2 = np.eye(4)[2]
+    dfl = np.array([1.0, -1.0, 0.0, 0.0])
+    Mw = 2 * box * S[2] + (umax + abs(problem.umin) + fc) * float(np.abs(g.gam).max(initial=0.0) + abs(Bd[2, 0]))
+    Mw += box * float(np.max(np.abs(g.phi) @ S, initial=0.0) + np.abs(Ad[2]) @ S)
+    Mu = umax + abs(problem.umin) + fs + p.k * 2 * box * theta
+    # stiction with a margin either side, so that no design rests on the tie |usum| = fs
+    hold, brk = fs * (1 - STICTION_MARGIN), fs * (1 + STICTION_MARGIN)
+
+    def copy(j, m, row):
+        """Terms of ``row @ x^m(j)`` (physical units) over the copy variables."""
+        return {C(j, m, i): row[i] * S[i] for i in range(4) if row[i] != 0.0}
+
     for j in range(1, N + 1):
         sj, bj, vj = Sb(j), Bb(j), V(j)
+        ind = ({sj: 1.0}, {bj: 1.0}, {sj: -1.0, bj: -1.0})  # indicator of each mode, minus 1 for stuck
+        ind_c = (0.0, 0.0, 1.0)  # its constant part
+        rows.add({sj: 1.0, bj: 1.0}, -np.inf, 1.0)  # at most one sliding mode
+        for i in range(4):  # x(j) = sum of the copies (x(1) = 0)
+            terms = {C(j, m, i): 1.0 for m in range(3)}
+            if j > 1:
+                terms[Z(j, i)] = -1.0
+            rows.add(terms, 0.0, 0.0)
+        rows.add(_merge({C(j, m, 4): 1.0 for m in range(3)}, {vj: -1.0}), 0.0, 0.0)
+        for m in range(3):  # boxes scaled by the indicator
+            for i in range(4):
+                rows.add(_merge({C(j, m, i): 1.0}, {k: -box * v for k, v in ind[m].items()}), -np.inf, box * ind_c[m])
+                rows.add(_merge({C(j, m, i): 1.0}, {k: box * v for k, v in ind[m].items()}), -box * ind_c[m], np.inf)
+            lo_u = problem.umin / umax
+            rows.add(_merge({C(j, m, 4): 1.0}, {k: -v for k, v in ind[m].items()}), -np.inf, ind_c[m])
+            rows.add(_merge({C(j, m, 4): 1.0}, {k: -lo_u * v for k, v in ind[m].items()}), lo_u * ind_c[m], np.inf)
+        for i in range(4):  # x(j+1) = sum over modes of the mode's flow of its copy
+            terms = {Z(j + 1, i): S[i]}
+            for m, (Am, bias) in enumerate(((Ad, -fc), (Ad, fc), (Ast, None))):
+                terms = _merge(terms, {k: -v for k, v in copy(j, m, Am[i]).items()})
+                if bias is not None:
+                    terms = _merge(terms, {C(j, m, 4): -Bd[i, 0] * umax, (sj if m == 0 else bj): -Bd[i, 0] * bias})
+            rows.add(terms, 0.0, 0.0)
+        # forward / backward copies: the sign of omega1 at the start, the sub-grid and the end
+        for m, (sign, ij, bias) in enumerate(((1.0, sj, -fc), (-1.0, bj, fc))):
+            pts = [copy(j, m, e2)]
+            for k in range(g.tau.size):
+                pts.append(_merge(copy(j, m, g.phi[k]), {C(j, m, 4): g.gam[k] * umax, ij: g.gam[k] * bias}))
+            pts.append(_merge(copy(j, m, Ad[2]), {C(j, m, 4): Bd[2, 0] * umax, ij: Bd[2, 0] * bias}))
+            for terms in pts:
+                if sign > 0:
+                    rows.add(terms, 0.0, np.inf)
+                else:
+                    rows.add(terms, -np.inf, 0.0)
+        # stuck copy: omega1 = 0, and |u - k (theta1 - theta2)| <= fs at start, sub-grid and end
+        rows.add(copy(j, 2, e2), 0.0, 0.0)
+        for F in [np.eye(4)] + stuck_grid + [Ast]:
+            usum = _merge({C(j, 2, 4): umax}, {k: -p.k * v for k, v in copy(j, 2, dfl @ F).items()})
+            rows.add(_merge(usum, {sj: hold, bj: hold}), -np.inf, hold)  # <= hold (1 - s - b)
+            rows.add(_merge(usum, {sj: -hold, bj: -hold}), -hold, np.inf)
         prev_s = Sb(j - 1) if j > 1 else None
         prev_b = Bb(j - 1) if j > 1 else None
-        rows.add({sj: 1.0, bj: 1.0}, -np.inf, 1.0)  # at most one sliding mode
-        for i in range(4):
-            # sliding: x(j+1)_i - Ad_i x(j) - Bd_i (umax v - fc (s - b)) = 0 unless stuck (k = 1 - s - b)
-            lhs = _merge(
-                {Z(j + 1, i): S[i]},
-                {k: -v for k, v in state(j, Ad[i]).items()},
-                {vj: -Bd[i, 0] * umax, sj: Bd[i, 0] * fc, bj: -Bd[i, 0] * fc},
-            )
-            M = box * S[i] + box * float(np.abs(Ad[i]) @ S) + abs(Bd[i, 0]) * (umax + abs(problem.umin) + fc)
-            # lhs <= M (1 - s - b)  and  lhs >= -M (1 - s - b)
-            rows.add(_merge(lhs, {sj: M, bj: M}), -np.inf, M)
-            rows.add(_merge(lhs, {sj: -M, bj: -M}), -M, np.inf)
-            # stuck: x(j+1)_i - Ast_i x(j) = 0 unless sliding
-            lhs = _merge({Z(j + 1, i): S[i]}, {k: -v for k, v in state(j, Ast[i]).items()})
-            M = box * S[i] + box * float(np.abs(Ast[i]) @ S)
-            rows.add(_merge(lhs, {sj: -M, bj: -M}), -np.inf, 0.0)
-            rows.add(_merge(lhs, {sj: M, bj: M}), 0.0, np.inf)
-        e2 = np.eye(4)[2]
-        Mw = 2 * box * S[2] + (umax + abs(problem.umin) + fc) * float(np.abs(g.gam).max(initial=0.0) + abs(Bd[2, 0]))
-        Mw += box * float(np.max(np.abs(g.phi) @ S, initial=0.0) + np.abs(Ad[2]) @ S)
-        # sign of omega1 at the start, inside (sliding flow) and at the end of the sample
-        points = [state(j, e2)]
-        for k in range(g.tau.size):
-            points.append(
-                _merge(state(j, g.phi[k]), {vj: g.gam[k] * umax, sj: -g.gam[k] * fc, bj: g.gam[k] * fc})
-            )
-        points.append({Z(j + 1, 2): S[2]})
-        for terms in points:
-            rows.add(_merge(terms, {sj: -Mw}), -Mw, np.inf)  # omega1 >= 0 if forward
-            rows.add(_merge(terms, {bj: Mw}), -np.inf, Mw)  # omega1 <= 0 if backward
-        # stuck: omega1(j) = 0 and |u - k (theta1 - theta2)| <= fs at start, sub-grid and end
-        rows.add(_merge(state(j, e2), {sj: -Mw, bj: -Mw}), -np.inf, 0.0)
-        rows.add(_merge(state(j, e2), {sj: Mw, bj: Mw}), 0.0, np.inf)
-        dfl = np.array([1.0, -1.0, 0.0, 0.0])
-        flows = [np.eye(4)] + stuck_grid + [Ast]
-        Mu = umax + abs(problem.umin) + fs + p.k * 2 * box * theta
-        for F in flows:
-            usum = _merge({vj: umax}, {k: -p.k * v for k, v in state(j, dfl @ F).items()})
-            rows.add(_merge(usum, {sj: -Mu, bj: -Mu}), -np.inf, fs)
-            rows.add(_merge(usum, {sj: Mu, bj: Mu}), -fs, np.inf)
         # break-away on entering a sliding mode; |omega1| >= eps when staying in it
-        usum0 = _merge({vj: umax}, {k: -p.k * v for k, v in state(j, dfl).items()})
+        usum0 = _merge({vj: umax}, {k: -p.k * v for k, v in state(j, dfl).items()})  # at the start
         Mb = Mu + fs
         if prev_s is None:  # from rest: entering whatever slides
-            rows.add(_merge(usum0, {sj: -Mb}), fs - Mb, np.inf)
-            rows.add(_merge(usum0, {bj: Mb}), -np.inf, Mb - fs)
+            rows.add(_merge(usum0, {sj: -Mb}), brk - Mb, np.inf)
+            rows.add(_merge(usum0, {bj: Mb}), -np.inf, Mb - brk)
         else:
-            rows.add(_merge(usum0, {sj: -Mb, prev_s: Mb}), fs - Mb, np.inf)
-            rows.add(_merge(usum0, {bj: Mb, prev_b: -Mb}), -np.inf, Mb - fs)
+            rows.add(_merge(usum0, {sj: -Mb, prev_s: Mb}), brk - Mb, np.inf)
+            rows.add(_merge(usum0, {bj: Mb, prev_b: -Mb}), -np.inf, Mb - brk)
             Me = Mw + eps
             rows.add(_merge(state(j, e2), {sj: -Me, prev_s: -Me}), eps - 2 * Me, np.inf)
             rows.add(_merge(state(j, e2), {bj: Me, prev_b: Me}), -np.inf, 2 * Me - eps)
@@ -346,6 +381,8 @@ def solve_milp(
             start[V(j)], start[Sb(j)] = u0[j - 1] / umax, 1.0
             start[Ar(j + 1)] = float(j == N)
             start[[Z(j + 1, i) for i in range(4)]] = x0[j, :4] / S
+            start[[C(j, 0, i) for i in range(4)]] = x0[j - 1, :4] / S  # the forward copy is the state
+            start[C(j, 0, 4)] = u0[j - 1] / umax
     x, status, feasible, bound = _highs(cost, rows, lo, hi, integrality, time_limit, start)
     out = ReversalResult(feasible, N, T, status=status)
     if x is not None:
