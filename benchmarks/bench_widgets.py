@@ -2,7 +2,7 @@
 
 Prints the time of each update for a sweep of slider moves (Agg backend, the
 figure drawn to a canvas as the notebook would), beside the design alone, so the
-drawing share is visible. Target: under 0.3 s per update on this machine.
+drawing share is visible. Target (issue 11): median under 100 ms per update on this machine.
 """
 
 from __future__ import annotations
@@ -45,7 +45,7 @@ def main():
             f"  {'robust' if ex.robust.value else 'nominal'} tf = {ex.design.tf}"
         )
     print(
-        f"per update: median {np.median(total) * 1e3:.0f} ms, max {max(total) * 1e3:.0f} ms "
+        f"per update: median {np.median(total) * 1e3:.0f} ms (target < 100 ms), max {max(total) * 1e3:.0f} ms "
         f"(design alone: median {np.median(design_only) * 1e3:.0f} ms)"
     )
 

@@ -516,6 +516,13 @@ def min_time(
     return design
 
 
+#: Where the first reach probe goes, as a multiple of the rigid-body bound: a prior, the middle of
+#: tf*/bound over the benchmark spread (1.04-1.16).  Closer to the answer than the bound itself,
+#: so the Newton step from it lands nearer: 3.46 LP solves per design there against 4.03 from the
+#: bound (benchmarks/bench_design.py).  It changes the path, never the answer.
+FIRST_PROBE = 1.08
+
+
 class _Search:
     """The search's state and its named steps: solve, record a reach, record a design, choose the next.
 
@@ -543,7 +550,7 @@ class _Search:
         self.probe_problem = problem.replace(intersample_step=0.0)
 
     def loop(self, hint: float | None = None) -> None:
-        first = self.tf_lb
+        first = min(self.tf_lb * FIRST_PROBE, self.ceiling)
         if hint is not None and math.isfinite(hint) and self.tf_lb < hint <= self.ceiling:
             first = hint
         action = ("reach", self.grid.up(first) if self.grid.T is not None else first)
