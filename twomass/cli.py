@@ -627,7 +627,7 @@ def _sweep(args) -> int:
 def _design_minimax(args, problem, defaults) -> int:
     """``design --robust-range``: the multi-model minimax design (fixed T)."""
     from .minimax import min_time_minimax, parse_range
-    from .search import exact_stops, save_profile
+    from .search import exact_stops
 
     ranges = parse_range(args.robust_range)
     if args.N is not None:
@@ -654,19 +654,31 @@ def _design_minimax(args, problem, defaults) -> int:
         "omega1_min": w_min,
         "u": None if res.u is None else [float(v) for v in res.u],
     }
-    if args.json:
-        print(json.dumps(out))
-    elif res.feasible:
-        print(
+    return _emit(
+        args,
+        res,
+        out,
+        lambda: (
             f"minimax design over {', '.join(f'{k} +-{100 * r:g} %' for k, r in ranges.items())}: tf = {res.tf:.6g} s "
             f"(N = {res.N}, T = {T:g} s), worst residual deflection {res.beta:.3g} rad over {len(res.models)} plants, "
             f"{res.seconds:.3g} s; exact stick-slip check: {stops} stops"
-        )
+        ),
+    )
+
+
+def _emit(args, res, payload: dict, line) -> int:
+    """Print a design of another kind (JSON or one line), write its profile, return the exit code."""
+    if args.json:
+        print(json.dumps(payload))
+    elif res.feasible:
+        print(line())
     if not res.feasible:
         print(f"twomass design: no design: {res.status}", file=sys.stderr)
         return EXIT_INFEASIBLE
     if args.out:
-        save_profile(args.out, res.u, T)
+        from .search import save_profile
+
+        save_profile(args.out, res.u, res.T)
     return EXIT_OK
 
 
@@ -973,25 +985,18 @@ def _design_reversal(args, problem, defaults) -> int:
         res = min_time_reversal(problem, T, time_limit=limit)
     except ValueError as exc:
         raise BadInput(str(exc)) from None
-    if args.json:
-        print(json.dumps(res.to_json()))
-    elif res.feasible:
+
+    def line():
         ex = res.exact
         counts = {m: res.modes.count(m) for m in ("forward", "stuck", "backward")}
-        print(
+        return (
             f"reversal allowed: tf = {res.tf:.6g} s (N = {res.N}, T = {res.T:g} s) against "
             f"{res.positive_velocity_tf:.6g} s with positive velocity; samples {counts}; {res.certificate}; "
             f"{res.seconds:.3g} s; exact simulation: final error {ex['final_error1']:.3g} rad, "
             f"{ex['reversals']} reversals, {'verified' if ex['verified'] else 'NOT verified'}"
         )
-    if not res.feasible:
-        print(f"twomass design: no design: {res.status}", file=sys.stderr)
-        return EXIT_INFEASIBLE
-    if args.out:
-        from .search import save_profile
 
-        save_profile(args.out, res.u, res.T)
-    return EXIT_OK
+    return _emit(args, res, res.to_json(), line)
 
 
 def main(argv=None) -> int:
