@@ -59,6 +59,7 @@ __all__ = [
     "sub_grid",
     "check_horizon",
     "velocity_floors",
+    "landing_samples",
     "friction_response",
     "friction_error_bound",
 ]
@@ -278,7 +279,7 @@ def friction_response(params: Parameters, N: int, T: float) -> np.ndarray:
     return _friction_response(params, int(N), float(T))
 
 
-@lru_cache(maxsize=64)
+@lru_cache(maxsize=16)  # (N+1, 4) doubles each: bounded by MAX_DESIGN_SAMPLES
 def _friction_response(params: Parameters, N: int, T: float) -> np.ndarray:
     A, B = state_space(params)
     Ad, Bd = zoh(A, B, T)

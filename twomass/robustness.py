@@ -64,7 +64,10 @@ def robustness_curve(
 
 
 def final_error(params: Parameters, u, T: float, theta_f: float = 1.0, settle: float = 1.0) -> float:
-    """Angle of inertia 1 where it comes to rest, minus ``theta_f``, rad (exact stick–slip simulation)."""
+    """Angle of inertia 1 at ``tf + settle`` (s), minus ``theta_f``, rad (exact stick–slip simulation).
+
+    For a move that has come to rest by then, its steady-state error.
+    """
     tr = simulate(params, u, T, t_end=len(u) * T + settle)
     return float(tr.x[-1, 0] - theta_f)
 
@@ -99,7 +102,7 @@ def friction_curve(
     errors = np.linspace(-0.2, 0.2, 17) if errors is None else np.asarray(errors, dtype=float)
     out, floor = {}, {}
     for name, (u, T) in profiles.items():
-        plants = [params.replace(fc=params.fc * (1 + e), fs=params.fs * (1 + e)) for e in errors]
+        plants = [params.replace(fc=params.fc * (1 + e), fs=params.fs * (1 + e)) for e in errors]  # fs/fc kept
         out[name] = np.array([final_error(q, u, T, theta_f, settle) for q in plants])
         G = friction_response(params, len(u), T)[-1, 0]
         floor[name] = -errors * params.fc * G
@@ -124,7 +127,8 @@ def band_check(problem, T: float, u, settle: float = 1.0) -> list[dict]:
     out = []
     for a in (-1, 1):
         for b in (-1, 1):
-            q = p.replace(fc=p.fc * (1 + a * d), fs=p.fs * (1 + b * d))
+            fc = p.fc * (1 + a * d)
+            q = p.replace(fc=fc, fs=max(p.fs * (1 + b * d), fc))  # a plant keeps fs >= fc
             tr = simulate(q, u, T, t_end=N * T + settle)
             times = np.linspace(0.0, end, 16 * max(1, N) + 1)[1:]
             out.append(
