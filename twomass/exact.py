@@ -221,6 +221,8 @@ def _constraints(flows: _Flows, kinds, tf0: float, counts=None):
                 out += list((pts[1:stop, 2] - floor) / S[2])
         return np.array(out) if out else np.zeros(1)
 
+    if not problem.velocity_constraint and "creep" not in kinds:
+        return eq, None  # no path constraint at all (the frictionless classic)
     return eq, ineq
 
 
@@ -373,14 +375,16 @@ def refine(
             jac=lambda y: np.ones_like(y),
             method="SLSQP",
             bounds=[(0.0, None)] * len(kinds),
-            constraints=[{"type": "eq", "fun": eq}, {"type": "ineq", "fun": ineq}],
+            constraints=[{"type": "eq", "fun": eq}] + ([{"type": "ineq", "fun": ineq}] if ineq else []),
             options={"ftol": tol, "maxiter": max_iter},
         )
         y = np.clip(res.x, 0.0, None)
     res.x = y
     d = np.clip(res.x, 0.0, None) * tf0
     tf = float(d.sum())
-    resid = max(float(np.abs(eq(res.x)).max()), float(max(0.0, -ineq(res.x).min())))
+    resid = float(np.abs(eq(res.x)).max())
+    if ineq is not None:
+        resid = max(resid, float(max(0.0, -ineq(res.x).min())))
     out = ExactDesign(tf, kinds, d, tf0, bool(res.success and resid < 1e-6), resid)
     out.pieces = tuple(_pieces(flows, kinds, d))
     if certify:
