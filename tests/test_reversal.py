@@ -69,3 +69,14 @@ def test_cli_allow_reversal(table1):
     ):
         r = run("design", "--allow-reversal", *bad)
         assert r.returncode == 2 and msg in r.stderr, r.stderr
+
+
+def test_refused_before_any_work(table1):
+    from twomass.errors import SizeLimitError
+
+    with pytest.raises(SizeLimitError, match="T = 0.0001 s: the move needs at least 6.66e\\+03 samples"):
+        min_time_reversal(DesignProblem(table1), 1e-4)
+    with pytest.raises(ValueError, match="velocity_constraint must stay True"):
+        solve_milp(DesignProblem(table1, velocity_constraint=False), 10, T50)
+    with pytest.raises(ValueError, match="nominal feasibility design only"):
+        solve_milp(DesignProblem(table1, robust=("k",)), 10, T50)

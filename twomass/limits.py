@@ -17,6 +17,7 @@ from .errors import SizeLimitError
 __all__ = [
     "SizeLimitError",
     "MAX_DESIGN_SAMPLES",
+    "MAX_MILP_SAMPLES",
     "MAX_SIMULATED_SAMPLES",
     "MAX_RUNS",
     "MAX_WAIT",
@@ -28,6 +29,9 @@ __all__ = [
 
 #: Longest design horizon, samples (about 2.5 GB of LP for a robust design).
 MAX_DESIGN_SAMPLES = 100_000
+#: Longest horizon of the reversal MILP, samples (HiGHS proves nothing beyond ~100 here; the
+#: rows are built in Python, about 1 s per 100 samples).
+MAX_MILP_SAMPLES = 1_000
 #: Most samples one simulation (or one virtual run) may produce.
 MAX_SIMULATED_SAMPLES = 2_000_000
 #: Most runs one command may play or simulate.

@@ -63,8 +63,10 @@ import scipy.sparse as sp
 from scipy.linalg import expm
 from scipy.optimize import LinearConstraint
 
+from . import limits
+from .errors import SizeLimitError
 from .lp import DesignProblem, sub_grid
-from .model import state_space, zoh
+from .model import rigid_body_time, state_space, zoh
 
 __all__ = ["STATE_BOX", "ReversalResult", "solve_milp", "min_time_reversal"]
 
@@ -234,6 +236,10 @@ def solve_milp(
     """
     if problem.robust or problem.friction_range or problem.objective != "feasibility":
         raise ValueError("the reversal MILP supports the nominal feasibility design only (no robust, no band)")
+    if not problem.velocity_constraint:
+        raise ValueError("the reversal MILP models friction by mode: velocity_constraint must stay True")
+    if N > limits.MAX_MILP_SAMPLES:
+        raise SizeLimitError(f"N = {N}: the reversal MILP is limited to {limits.MAX_MILP_SAMPLES} samples")
     t0 = time.perf_counter()
     p = problem.params
     A, B = state_space(p)
@@ -490,6 +496,12 @@ def min_time_reversal(problem: DesignProblem, T: float, *, time_limit: float = 6
     from .search import min_time
 
     t0 = time.perf_counter()
+    estimate = rigid_body_time(problem.params, abs(problem.theta_f), problem.umax, problem.umin) / T
+    if not (estimate <= limits.MAX_MILP_SAMPLES):  # before any LP: the bound alone is too long
+        raise SizeLimitError(
+            f"T = {T!r} s: the move needs at least {estimate:.3g} samples (rigid-body bound); the reversal "
+            f"MILP is limited to {limits.MAX_MILP_SAMPLES} samples"
+        )
     base = min_time(problem, T=T)
     if not base.feasible:
         raise ValueError(f"no positive-velocity design to start from: {base.reason}")
