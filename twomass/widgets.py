@@ -133,7 +133,8 @@ class DesignExplorer:
             # 72 dpi; a fixed layout, since constrained_layout would cost more than the design itself
             self._figure = Figure(figsize=(6.5, 6), dpi=72)
             FigureCanvasAgg(self._figure)
-            self._figure.subplots(3, 1, sharex=True)
+            for a in self._figure.subplots(3, 1, sharex=True):
+                a.locator_params(nbins=4)  # fewer tick labels: text is most of the drawing time
             self._figure.subplots_adjust(left=0.13, right=0.97, top=0.94, bottom=0.08, hspace=0.12)
         axes = self._figure.axes
         for a in axes:  # remove the artists, keep the axes: their tick objects are reused (cla would rebuild them)
