@@ -9,6 +9,8 @@ Prints, side by side in one run:
   7) written straight into cvxpy, with plain bisection on N.  At T = 0.1 ms
   its dense velocity matrix alone would be N² doubles; it is not run there,
   and the script prints that size instead;
+* at T = 0.1 ms also "coarse": the design at 10 T first, its tf the fine
+  search's first probe (``min_time(..., tf_hint=...)``), both timed;
 * average LP solves per design over a spread of cases.
 
 Run: ``python benchmarks/bench_design.py`` (add ``--quick`` to skip the
@@ -61,6 +63,10 @@ def _case(args, queue):
     if kind == "fast":
         d = min_time(prob, T=T)
         N, solves = d.N, d.lp_solves
+    elif kind == "coarse":  # coarse to fine: the 10 T design's tf as the first probe (solves: both)
+        c = min_time(prob, T=10 * T)
+        d = min_time(prob, T=T, tf_hint=c.tf)
+        N, solves = d.N, c.lp_solves + d.lp_solves
     else:
         N, solves = naive_min_time(prob, T)
     seconds = time.perf_counter() - t0
@@ -111,7 +117,7 @@ def main(argv=None):
     for T in steps:
         for robust in ((), ("k",)):
             name = f"{'robust' if robust else 'nominal'} T={T * 1e3:g} ms"
-            for kind in ("fast", "naive"):
+            for kind in ("fast", "coarse", "naive") if T < 1e-3 else ("fast", "naive"):
                 if kind == "naive" and T < 1e-3:
                     N = results[(name, "fast")][0]
                     gb = N * N * 8 / 1e9
