@@ -116,3 +116,17 @@ def test_robustness_curve(table1):
     n, r = curve.vibration["nominal"], curve.vibration["robust"]
     assert r[0] < n[0] and r[-1] < n[-1]  # at +-10 % stiffness error the robust design vibrates less
     assert len(curve.plot().lines) == 2
+
+
+def test_error_spread_matches_the_per_run_errors(runsets):
+    from twomass.stats import error_spread, per_run
+
+    df = error_spread(runsets)
+    assert list(df.design) == ["nominal", "robust"] and (df.runs == 25).all()
+    for name, rs in runsets.items():
+        e = np.array([m["error1_pct"] for m in per_run(rs)])  # independent of the table's code path
+        row = df[df.design == name].iloc[0]
+        assert row["min"] == e.min() and row["max"] == e.max() and row["range"] == pytest.approx(e.max() - e.min())
+        q1, q3 = np.quantile(e, [0.25, 0.75])
+        assert row["iqr"] == pytest.approx(q3 - q1) and row["std"] == pytest.approx(np.std(e, ddof=1))
+        assert row["tf"] == pytest.approx(rs.tf)
