@@ -131,11 +131,15 @@ def main(argv=None):
             if (name, "naive") in results:
                 f, n = results[(name, "fast")], results[(name, "naive")]
                 agree = "same N" if f[0] == n[0] else f"DIFFERENT N ({f[0]} vs {n[0]})"
-                print(f"{'':<22}speed-up {n[2] / f[2]:.1f}x, {agree}")
+                target = "  (target >= 100x)" if robust else ""
+                print(f"{'':<22}speed-up {n[2] / f[2]:.1f}x, {agree}{target}")
+            if T < 1e-3 and robust:
+                best = min(results[(name, k)][2] for k in ("fast", "coarse"))
+                print(f"{'':<22}best {best:.2f} s (target < 3 s)")
     counts = solve_count_spread()
     print(
         f"LP solves per design over {len(counts)} designs: mean {np.mean(counts):.2f}, "
-        f"max {max(counts)}, min {min(counts)}"
+        f"max {max(counts)}, min {min(counts)} (target mean <= 3; floor 2)"
     )
 
 
