@@ -159,17 +159,7 @@ for name, (prob, T) in cases.items():
           f"{ {m: r.modes.count(m) for m in ('forward', 'backward', 'stuck')} }; {r.certificate}; "
           f"exact: {r.exact['reversals']} reversals, final error {r.exact['final_error1']:.1e} rad "
           f"({'verified' if r.exact['verified'] else 'NOT verified'}); {r.seconds:.1f} s")
-r = milp["Umin = -Umax, 20 ms"]
-tr = simulate(table1, r.u, r.T, t_end=r.tf + 0.1)
-fig, ax = matplotlib.pyplot.subplots(2, 1, sharex=True, figsize=(8, 4), constrained_layout=True)
-ax[0].step(np.arange(r.N + 1) * r.T, np.append(r.u, 0.0) * 1e3, where="post")
-ax[0].set_ylabel("u (mN·m)")
-t = np.linspace(0, tr.t_end, 3000)
-ax[1].plot(t, tr.at(t)[:, 2])
-ax[1].axhline(0, color="0.5", lw=0.8)
-ax[1].set_ylabel("omega1 (rad/s)")
-ax[1].set_xlabel("time (s)")
-save(fig, "02_reversal")
+save(milp["Umin = -Umax, 20 ms"].plot(table1, title="reversal allowed, Umin = -Umax, 20 ms").figure, "02_reversal")
 
 # %% [markdown]
 # ## Try it: the design explorer

@@ -52,6 +52,7 @@ def _cases(table1, d, rs):
             lambda ax: plots.plot_friction_curve(friction_curve(table1, {"n": (d.u, d.T)}, errors=[0, 0.1]), ax=ax),
             1,
         ),
+        "plot_reversal": (lambda ax: plots.plot_reversal(_reversal(table1), table1, ax=ax), 2),
         "plot_spread": (lambda ax: plots.plot_spread({"n": per_run(rs)}, ax=ax), 1),
         "plot_run": (lambda ax: plots.plot_run(rs, 0, ax=ax), 3),
         "plot_runs": (lambda ax: plots.plot_runs(rs, ax=ax), 2),
@@ -60,6 +61,12 @@ def _cases(table1, d, rs):
             1,
         ),
     }
+
+
+def _reversal(table1):
+    from twomass.reversal import min_time_reversal
+
+    return min_time_reversal(DesignProblem(table1, umin=-3.8e-3, intersample_step=0.025), 0.05)
 
 
 def test_every_plot_function_keeps_the_contract(table1, things, tmp_path):

@@ -27,6 +27,7 @@ __all__ = [
     "plot_spring_torque",
     "plot_robustness_curve",
     "plot_friction_curve",
+    "plot_reversal",
     "plot_spread",
     "plot_run",
     "plot_runs",
@@ -109,6 +110,37 @@ def plot_exact(exact, ax=None, title: str | None = None, path=None) -> Plot:
     axes[0].legend(loc="upper right")
     if title:
         axes[0].set_title(title)
+    return _done(axes, lines, path)
+
+
+def plot_reversal(result, params, ax=None, title: str | None = None, path=None) -> Plot:
+    """A reversal MILP design (:class:`~twomass.reversal.ReversalResult`) and its exact simulation.
+
+    Torque (mN·m) with the backward and stuck samples shaded, and omega1
+    (rad/s) of the exact stick–slip simulation of ``params``, over time (s).
+    """
+    from .simulate import simulate
+
+    axes = _panels(ax, 2, (7, 4))
+    T, N = result.T, result.N
+    t = np.arange(N + 1) * T
+    lines = axes[0].step(t, np.append(result.u, 0.0) * 1e3, where="post", label=f"tf = {result.tf:.4g} s")
+    for j, mode in enumerate(result.modes):
+        if mode != "forward":
+            color = "tab:red" if mode == "backward" else "0.6"
+            axes[0].axvspan(j * T, (j + 1) * T, color=color, alpha=0.15, lw=0)
+    axes[0].set_ylabel("torque u (mN·m)")
+    axes[0].legend(loc="upper right", title="shaded: backward (red), stuck (grey)", fontsize=8)
+    tr = simulate(params, result.u, T, t_end=result.tf + 0.1)
+    ts = np.linspace(0.0, tr.t_end, 2000)
+    lines += axes[1].plot(ts, tr.at(ts)[:, 2])
+    axes[1].axhline(0.0, color="0.5", lw=0.8)
+    axes[1].set_ylabel(r"$\omega_1$ (rad/s), exact")
+    axes[1].set_xlabel("time (s)")
+    if title:
+        axes[0].set_title(title)
+    for a in axes:
+        a.grid(True, alpha=0.3)
     return _done(axes, lines, path)
 
 

@@ -70,7 +70,8 @@ from .model import rigid_body_time, state_space, zoh
 
 __all__ = ["STATE_BOX", "ReversalResult", "solve_milp", "min_time_reversal"]
 
-#: Box of the scaled states (angles in theta_f, velocities in theta_f / tf): the big-M's base.
+#: Box of the scaled states (angles in theta_f, velocities in theta_f / tf): each mode's copy lives
+#: in it times the mode's indicator, and it sizes the big-M rows of the transitions.
 STATE_BOX = 5.0
 
 MODES = ("stuck", "forward", "backward")
@@ -104,7 +105,7 @@ class ReversalResult:
     solves : int
         MILPs solved.
     certificate : str
-        How ``N - 1`` was shown infeasible (minimum-time search only).
+        What HiGHS proved (optimal on this grid) or where it stopped.
     exact : dict
         The exact stick–slip simulation of ``u``: final error of inertia 1 and
         2 (rad), final velocities (rad/s), reversals and stops of inertia 1,
@@ -139,6 +140,15 @@ class ReversalResult:
     @property
     def tf(self) -> float:
         return self.N * self.T
+
+    def plot(self, params, ax=None, title: str | None = None, path=None):
+        """Torque with the modes shaded and the exact simulation's omega1 (:func:`twomass.plots.plot_reversal`).
+
+        ``params`` is the plant to simulate (the design's own, or another one).
+        """
+        from .plots import plot_reversal
+
+        return plot_reversal(self, params, ax=ax, title=title, path=path)
 
     @property
     def reversed(self) -> bool:
