@@ -180,3 +180,10 @@ def test_between_samples_rows_agree_and_hold(table1, robust):
     assert lp.reach(prob, N, T5).objective_value == pytest.approx(
         lp.reach(prob, N, T5, backend="cvxpy").objective_value, rel=1e-5
     )
+
+
+def test_dual_simplex_decides_an_infeasible_robust_lp(table1):
+    """HiGHS dual simplex without presolve ends 'Unknown' here; the retry with presolve says infeasible."""
+    robust = DesignProblem(table1, robust=("k",))
+    for engine in ("highs-ds", "highs-ipm", "clarabel"):
+        assert not lp.solve(robust, 145, 5e-3, engine=engine).feasible, engine

@@ -733,16 +733,22 @@ def _engine(engine: str, lp_: _LP, reach_mode: bool) -> str:
 
 
 def _run_highs(lp_: _LP, method: str):
-    res = linprog(
-        lp_.c,
-        A_ub=lp_.A_ub,
-        b_ub=lp_.b_ub,
-        A_eq=lp_.A_eq,
-        b_eq=lp_.b_eq,
-        bounds=np.column_stack([lp_.lo, lp_.hi]),
-        method=method,
-        options={"presolve": False, "primal_feasibility_tolerance": 1e-9, "dual_feasibility_tolerance": 1e-9},
-    )
+    """HiGHS through scipy, without presolve (the scaled LP is already lean); a run that ends with
+    status Unknown (dual simplex on some infeasible robust LPs) is repeated once with presolve,
+    which then decides it."""
+    for presolve in (False, True):
+        res = linprog(
+            lp_.c,
+            A_ub=lp_.A_ub,
+            b_ub=lp_.b_ub,
+            A_eq=lp_.A_eq,
+            b_eq=lp_.b_eq,
+            bounds=np.column_stack([lp_.lo, lp_.hi]),
+            method=method,
+            options={"presolve": presolve, "primal_feasibility_tolerance": 1e-9, "dual_feasibility_tolerance": 1e-9},
+        )
+        if res.status != 4:
+            break
     if res.status == 0:
         ub = res.ineqlin.marginals if lp_.A_ub is not None else np.zeros(0)
         return True, "optimal", res.x, res.fun, (res.eqlin.marginals, ub)  # dV/db_eq, dV/db_ub
