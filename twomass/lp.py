@@ -954,6 +954,16 @@ def _solve_cvxpy(problem: DesignProblem, N: int, T: float, kind: str, solver=Non
 
 
 # -- public --------------------------------------------------------------------
+def _dispatch(problem: DesignProblem, N, T, kind: str, backend: str, solver, engine: str) -> LPResult:
+    """One LP of ``kind`` ("design", "reach", "peak") on the chosen path, after checking the horizon."""
+    N, T = check_horizon(N, T)
+    if backend == "highs":
+        return _solve_fast(problem, N, T, kind, engine)
+    if backend == "cvxpy":
+        return _solve_cvxpy(problem, N, T, kind, solver)
+    raise ValueError(f"backend must be 'highs' or 'cvxpy', got {backend!r}")
+
+
 def solve(
     problem: DesignProblem, N: int, T: float, backend: str = "highs", solver=None, engine: str = "auto"
 ) -> LPResult:
@@ -973,12 +983,7 @@ def solve(
     engine : {"auto", "highs-ds", "highs-ipm", "clarabel"}
         Solver of the fast path; see :data:`CLARABEL_ABOVE` for ``auto``.
     """
-    N, T = check_horizon(N, T)
-    if backend == "highs":
-        return _solve_fast(problem, N, T, "design", engine)
-    if backend == "cvxpy":
-        return _solve_cvxpy(problem, N, T, "design", solver)
-    raise ValueError(f"backend must be 'highs' or 'cvxpy', got {backend!r}")
+    return _dispatch(problem, N, T, "design", backend, solver, engine)
 
 
 def reach(
@@ -990,12 +995,7 @@ def reach(
     ``feasible`` is False when no rest-to-rest move at all satisfies the
     constraints (e.g. robust rest is impossible in so short a horizon).
     """
-    N, T = check_horizon(N, T)
-    if backend == "highs":
-        return _solve_fast(problem, N, T, "reach", engine)
-    if backend == "cvxpy":
-        return _solve_cvxpy(problem, N, T, "reach", solver)
-    raise ValueError(f"backend must be 'highs' or 'cvxpy', got {backend!r}")
+    return _dispatch(problem, N, T, "reach", backend, solver, engine)
 
 
 def peak(
@@ -1010,12 +1010,7 @@ def peak(
     the horizon is infeasible; ``feasible`` is False only when no profile
     exists at any torque.  The minimum-time search probes with this LP.
     """
-    N, T = check_horizon(N, T)
-    if backend == "highs":
-        return _solve_fast(problem, N, T, "peak", engine)
-    if backend == "cvxpy":
-        return _solve_cvxpy(problem, N, T, "peak", solver)
-    raise ValueError(f"backend must be 'highs' or 'cvxpy', got {backend!r}")
+    return _dispatch(problem, N, T, "peak", backend, solver, engine)
 
 
 @dataclass(frozen=True)
