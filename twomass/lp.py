@@ -1008,7 +1008,8 @@ def peak(
     theorem; fast path only).  When ``s* <= umax`` the profile is the
     canonical design of the horizon (see :class:`DesignProblem`), otherwise
     the horizon is infeasible; ``feasible`` is False only when no profile
-    exists at any torque.  The minimum-time search probes with this LP.
+    exists at any torque.  (The minimum-time search probes with :func:`reach`,
+    not with this LP: see the README's benchmark notes.)
     """
     return _dispatch(problem, N, T, "peak", backend, solver, engine)
 
