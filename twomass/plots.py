@@ -20,6 +20,7 @@ __all__ = [
     "plot_design",
     "plot_exact",
     "design_figure",
+    "design_layout",
     "plot_trajectory",
     "plot_profiles",
     "plot_extremes",
@@ -184,14 +185,28 @@ def plot_design(design, ax=None, title: str | None = None, label: str | None = N
     return _done(axes, lines, path)
 
 
+#: Size of the fixed-layout design figure, inches.
+DESIGN_FIGSIZE = (6.5, 6)
+
+
+def design_layout(fig) -> np.ndarray:
+    """The three panels of :func:`plot_design` in a fixed layout on ``fig``, fast to redraw.
+
+    Constrained layout would cost more than the design itself; four ticks per
+    axis keep the text (most of the drawing time) short.
+    """
+    axes = fig.subplots(3, 1, sharex=True)
+    fig.subplots_adjust(left=0.13, right=0.97, top=0.94, bottom=0.08, hspace=0.12)
+    for a in axes:
+        a.locator_params(nbins=4)
+    return axes
+
+
 def design_figure(design) -> Plot:
-    """:func:`plot_design` in a fixed layout, fast enough to redraw on every slider move (widgets)."""
+    """:func:`plot_design` in :func:`design_layout`, on a new pyplot figure."""
     import matplotlib.pyplot as plt
 
-    # a fixed layout: constrained_layout would cost more than the design itself
-    fig, axes = plt.subplots(3, 1, sharex=True, figsize=(6.5, 6))
-    fig.subplots_adjust(left=0.13, right=0.97, top=0.94, bottom=0.08, hspace=0.12)
-    return plot_design(design, ax=axes)
+    return plot_design(design, ax=design_layout(plt.figure(figsize=DESIGN_FIGSIZE)))
 
 
 def plot_trajectory(traj, ax=None, dt: float | None = None, label: str | None = None, path=None) -> Plot:

@@ -12,7 +12,7 @@ from pathlib import Path
 
 from .lp import OBJECTIVES, DesignProblem
 from .model import Parameters, preset, preset_design
-from .plots import plot_design, plot_run
+from .plots import DESIGN_FIGSIZE, design_layout, plot_design, plot_run
 from .search import min_time
 
 __all__ = ["DesignExplorer", "RunBrowser"]
@@ -129,13 +129,10 @@ class DesignExplorer:
             from matplotlib.backends.backend_agg import FigureCanvasAgg
             from matplotlib.figure import Figure
 
-            # outside pyplot (never shown or leaked by the inline backend), drawn at the PNG's own
-            # 72 dpi; a fixed layout, since constrained_layout would cost more than the design itself
-            self._figure = Figure(figsize=(6.5, 6), dpi=72)
+            # outside pyplot (never shown or leaked by the inline backend), drawn at the PNG's own 72 dpi
+            self._figure = Figure(figsize=DESIGN_FIGSIZE, dpi=72)
             FigureCanvasAgg(self._figure)
-            for a in self._figure.subplots(3, 1, sharex=True):
-                a.locator_params(nbins=4)  # fewer tick labels: text is most of the drawing time
-            self._figure.subplots_adjust(left=0.13, right=0.97, top=0.94, bottom=0.08, hspace=0.12)
+            design_layout(self._figure)
         axes = self._figure.axes
         for a in axes:  # remove the artists, keep the axes: their tick objects are reused (cla would rebuild them)
             for art in [*a.lines, *a.collections, *a.texts, *a.patches]:
