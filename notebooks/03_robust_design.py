@@ -114,19 +114,11 @@ print("worst residual spring torque over ±30 % (mN·m):", {k: round(v, 4) for k
 # minimax design: inertia 1 never stops before tf.
 
 # %%
-from twomass.simulate import simulate
+from twomass.plots import plot_omega1
 
-fig, ax = matplotlib.pyplot.subplots(figsize=(8, 3), constrained_layout=True)
-for name, (u, T) in {"nominal": (nominal_h.u, STEP), "robust (sensitivity)": (rh.u, STEP), "minimax": (mm.u, STEP)}.items():
-    tr = simulate(table1, u, T, t_end=len(u) * T)
-    t = np.linspace(0, tr.t_end, 4000)
-    ax.plot(t, tr.at(t)[:, 2], label=name)
-ax.axhline(MARGIN, color="0.4", ls="--", lw=1, label="floor 0.03 rad/s")
-ax.set_yscale("symlog", linthresh=1e-2)
-ax.set_xlabel("time (s)")
-ax.set_ylabel("omega1 (rad/s)")
-ax.legend(fontsize=8)
-save(fig, "03_velocity_margin")
+art = plot_omega1(table1, {"nominal": (nominal_h.u, STEP), "robust (sensitivity)": (rh.u, STEP),
+                           "minimax": (mm.u, STEP)}, floor=MARGIN)
+save(art.figure, "03_velocity_margin")
 
 # %% [markdown]
 # ## Friction: a band of sliding, and the error no input removes
@@ -158,20 +150,11 @@ save(fcurve.plot().figure, "03_friction_curve")
 # %%
 from twomass.lp import landing_samples
 
-fig, ax = matplotlib.pyplot.subplots(figsize=(8, 3), constrained_layout=True)
 hi = table1.replace(fc=table1.fc * (1 + DELTA), fs=table1.fs * (1 + DELTA))
-landing = (band.N - landing_samples(band.problem, band.N)) * STEP  # s
-for name, d in {"nominal (floor 0.03)": nominal_h, "friction band ±10 %": band}.items():
-    tr = simulate(hi, d.u, STEP, t_end=d.tf)
-    t = np.linspace(0, tr.t_end, 4000)
-    early = sum(e.kind == "stick" and e.t < landing for e in tr.events)
-    ax.plot(t, tr.at(t)[:, 2], label=f"{name}: {early} stops before the landing window")
-ax.axvline(landing, color="0.4", ls=":", lw=1, label="landing window of the band design")
-ax.set_yscale("symlog", linthresh=1e-2)
-ax.set_xlabel("time (s)")
-ax.set_ylabel("omega1 (rad/s), friction +10 %")
-ax.legend(fontsize=8)
-save(fig, "03_friction_margin")
+landing = (band.N - landing_samples(band.problem, band.N)) * STEP  # s, the band design's window
+art = plot_omega1(hi, {"nominal (floor 0.03)": (nominal_h.u, STEP), "friction band ±10 %": (band.u, STEP)},
+                  landing=landing, ylabel="omega1 (rad/s), friction +10 %")
+save(art.figure, "03_friction_margin")
 
 # %%
 # checks

@@ -53,6 +53,7 @@ def _cases(table1, d, rs):
             1,
         ),
         "plot_reversal": (lambda ax: plots.plot_reversal(_reversal(table1), table1, ax=ax), 2),
+        "plot_omega1": (lambda ax: plots.plot_omega1(table1, {"n": (d.u, d.T)}, ax=ax, floor=1e-3, landing=0.5), 1),
         "plot_spread": (lambda ax: plots.plot_spread({"n": per_run(rs)}, ax=ax), 1),
         "plot_run": (lambda ax: plots.plot_run(rs, 0, ax=ax), 3),
         "plot_runs": (lambda ax: plots.plot_runs(rs, ax=ax), 2),

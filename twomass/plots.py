@@ -29,6 +29,7 @@ __all__ = [
     "plot_robustness_curve",
     "plot_friction_curve",
     "plot_reversal",
+    "plot_omega1",
     "plot_spread",
     "plot_run",
     "plot_runs",
@@ -143,6 +144,35 @@ def plot_reversal(result, params, ax=None, title: str | None = None, path=None) 
     for a in axes:
         a.grid(True, alpha=0.3)
     return _done(axes, lines, path)
+
+
+def plot_omega1(params, profiles: dict, ax=None, floor=None, landing=None, ylabel=None, path=None) -> Plot:
+    """omega1 (rad/s, symlog) of the exact stick–slip simulation of each profile ``{name: (u, T)}`` to its tf (s).
+
+    ``floor`` (rad/s) draws a velocity floor; ``landing`` (s) draws that instant
+    and adds to each label the stops of inertia 1 before it.
+    """
+    from .simulate import simulate
+
+    ax = _panels(ax, 1, (8, 3))[0]
+    lines = []
+    for name, (u, T) in profiles.items():
+        tr = simulate(params, u, T, t_end=len(u) * T)
+        t = np.linspace(0, tr.t_end, 4000)
+        label = name
+        if landing is not None:
+            early = sum(e.kind == "stick" and e.t < landing for e in tr.events)
+            label = f"{name}: {early} stops before the landing window"
+        lines += ax.plot(t, tr.at(t)[:, 2], label=label)
+    if floor is not None:
+        ax.axhline(floor, color="0.4", ls="--", lw=1, label=f"floor {floor:g} rad/s")
+    if landing is not None:
+        ax.axvline(landing, color="0.4", ls=":", lw=1, label="landing window")
+    ax.set_yscale("symlog", linthresh=1e-2)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel(ylabel or "omega1 (rad/s)")
+    ax.legend(fontsize=8)
+    return _done(ax, lines, path)
 
 
 def plot_design(design, ax=None, title: str | None = None, label: str | None = None, path=None) -> Plot:
