@@ -524,7 +524,8 @@ def _banded(co: _Coordinates, N: int):
     return A_eq, b_eq
 
 
-def _bounds(problem: DesignProblem, co: _Coordinates, N: int, T: float):
+def _bounds(problem: DesignProblem, co: _Coordinates, N: int, at_floor: np.ndarray):
+    """Variable bounds; ``at_floor`` (rad/s) is the omega1 floor at samples 2..N (:func:`velocity_floors`)."""
     r = co.Ad.shape[0]
     w = r + 1
     lo = np.full(N * w, -np.inf)
@@ -535,14 +536,16 @@ def _bounds(problem: DesignProblem, co: _Coordinates, N: int, T: float):
     lo[v[0]] = problem.fs_first / problem.umax
     if problem.velocity_constraint and N > 1:
         om = v[:-1] + 1 + 2  # omega1 of xi(2..N)
-        lo[om] = velocity_floors(problem, N, T)[0] / co.S[2]
+        lo[om] = at_floor / co.S[2]
     term = v[-1] + 1 + np.arange(4)
     lo[term] = hi[term] = co.target
     return lo, hi
 
 
-def _intersample_rows(problem: DesignProblem, co: _Coordinates, N: int, T: float, ncols: int):
+def _intersample_rows(problem: DesignProblem, co: _Coordinates, N: int, T: float, ncols: int, floor: np.ndarray):
     """``A_ub z <= b_ub`` rows for omega1 >= floor at the sub-grid of samples 2..N, or None.
+
+    ``floor`` (rad/s, shape (N-1, m)) is :func:`velocity_floors`' second part.
 
     Sample ``j`` starts from ``xi(j)`` (block ``j-2``) under ``v_j`` (block ``j-1``);
     rows are scaled by the velocity scale.
@@ -555,7 +558,6 @@ def _intersample_rows(problem: DesignProblem, co: _Coordinates, N: int, T: float
     w = r + 1
     S, umax, fc = co.S, problem.umax, problem.params.fc
     j = np.arange(2, N + 1)  # samples with a free starting state
-    floor = velocity_floors(problem, N, T)[1]
     rows, cols, vals, rhs = [], [], [], []
     nrow = 0
     for i in range(m):
@@ -668,13 +670,14 @@ def _assemble(problem: DesignProblem, N: int, T: float, reach_mode: bool) -> _LP
     co = _coordinates(problem, N, T)
     r = co.Ad.shape[0]
     A_eq, b_eq = _banded(co, N)
-    lo, hi = _bounds(problem, co, N, T)
+    at_floor, inside_floor = velocity_floors(problem, N, T)  # once for both uses
+    lo, hi = _bounds(problem, co, N, at_floor)
     nmain = A_eq.shape[1]
     vib = _terminal_rows(co, N, nmain)
     if vib is not None:
         A_eq = sp.vstack([A_eq, vib], format="csr")
         b_eq = np.concatenate([b_eq, np.zeros(vib.shape[0])])
-    sub_A, sub_b = _intersample_rows(problem, co, N, T, nmain)
+    sub_A, sub_b = _intersample_rows(problem, co, N, T, nmain, inside_floor)
     if reach_mode:
         term = (N - 1) * (r + 1) + 1
         lo[term : term + 2] = -np.inf
