@@ -21,6 +21,16 @@ tm="$work/venv/bin/twomass"
 "$tm" design --T 0.005 --out nominal.csv
 "$tm" design --T 0.005 --robust --out robust.csv
 "$tm" simulate --profile nominal.csv --runs 3 --out sim >/dev/null
+"$tm" design --T 0.005 --friction-range 0.1 --json >band.json
+"$tm" design --T 0.05 --umin -0.0038 --intersample-step 0.005 --allow-reversal --json >reversal.json
+"$work/venv/bin/python" -c "
+import json
+b, r = json.load(open('band.json')), json.load(open('reversal.json'))
+assert b['feasible'] and b['band_stops'] == 0, b
+assert r['optimal'] and r['exact']['verified'] and r['tf'] < r['positive_velocity_tf'], r
+"
+if "$tm" design --friction-range 1.5 2>err.txt; then echo "wheel smoke: bad --friction-range accepted"; exit 1; fi
+grep -q "friction_range must lie in" err.txt
 "$tm" rig-sim --port-file port --duration 300 >/dev/null &
 sim=$!
 for _ in $(seq 200); do [ -s port ] && break; sleep 0.05; done
@@ -28,4 +38,4 @@ for _ in $(seq 200); do [ -s port ] && break; sleep 0.05; done
 "$tm" rig run --port "$(cat port)" --profile robust.csv --repeat 2 --out runs/robust 2>/dev/null
 "$tm" analyze runs/nominal runs/robust --json >analyze.json
 "$work/venv/bin/python" -c "import json; t = json.load(open('analyze.json')); assert t['runs'] == [2, 2] and t['table']"
-echo "wheel smoke: $(basename "$wheel") installed in a fresh venv; design, simulate, rig-sim + rig run, analyze passed"
+echo "wheel smoke: $(basename "$wheel") installed in a fresh venv; design (band, reversal), simulate, rig-sim + rig run, analyze passed"
