@@ -76,6 +76,9 @@ def test_refused_before_any_work(table1):
 
     with pytest.raises(SizeLimitError, match="T = 0.0001 s: the move needs at least 6.66e\\+03 samples"):
         min_time_reversal(DesignProblem(table1), 1e-4)
+    for bad in (0.0, -0.01, float("nan")):
+        with pytest.raises(ValueError, match="T must be a positive step in seconds"):
+            min_time_reversal(DesignProblem(table1), bad)
     with pytest.raises(ValueError, match="velocity_constraint must stay True"):
         solve_milp(DesignProblem(table1, velocity_constraint=False), 10, T50)
     with pytest.raises(ValueError, match="nominal feasibility design only"):

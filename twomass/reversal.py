@@ -65,7 +65,7 @@ from scipy.optimize import LinearConstraint
 
 from . import limits
 from .errors import SizeLimitError
-from .lp import DesignProblem, sub_grid
+from .lp import DesignProblem, check_horizon, sub_grid
 from .model import rigid_body_time, state_space, zoh
 
 __all__ = ["STATE_BOX", "ReversalResult", "solve_milp", "min_time_reversal"]
@@ -505,6 +505,7 @@ def min_time_reversal(problem: DesignProblem, T: float, *, time_limit: float = 6
     """
     from .search import min_time
 
+    _, T = check_horizon(1, T)  # a positive, finite step, s
     t0 = time.perf_counter()
     estimate = rigid_body_time(problem.params, abs(problem.theta_f), problem.umax, problem.umin) / T
     if not (estimate <= limits.MAX_MILP_SAMPLES):  # before any LP: the bound alone is too long
