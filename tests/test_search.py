@@ -170,3 +170,30 @@ def test_a_hint_changes_the_path_not_the_answer(table1):
         d = min_time(DesignProblem(table1), T=5e-3, tf_hint=hint)
         assert d.feasible and d.N == plain.N, hint
         assert np.allclose(d.u, plain.u, atol=1e-6 * 3.8e-3)
+
+
+@pytest.mark.parametrize("case", ["nominal", "robust", "frictionless-bidirectional"])
+def test_parallel_pair_solves_the_same_lps_in_the_same_order(table1, case):
+    """The certifying pair side by side in two threads: the same history, the same profile."""
+    prob = _cases(table1)[case]
+    for kw in ({"T": 2e-3}, {"N": 60}):
+        seq = min_time(prob, parallel=False, **kw)
+        par = min_time(prob, parallel=True, **kw)
+        assert par.feasible and seq.feasible
+        steps = [(h.kind, h.N, h.T, h.feasible, h.reach) for h in seq.history]
+        assert [(h.kind, h.N, h.T, h.feasible, h.reach) for h in par.history] == steps
+        assert np.array_equal(par.u, seq.u) and par.certificate == seq.certificate
+
+
+def test_a_feasible_design_beside_an_optimistic_reach_is_kept(table1, monkeypatch):
+    """A pair whose reach is feasible leaves its design as the upper end: never a second solve there."""
+    import twomass.search as search
+
+    monkeypatch.setattr(search, "PAIR_WITHIN", 1.0)  # pair at every prediction, even from afar
+    prob = DesignProblem(table1, robust=("k",))
+    d = min_time(prob, T=2e-3)
+    plain = min_time(prob, T=2e-3, parallel=False)
+    assert d.feasible and d.N == plain.N
+    designs = [h.N for h in d.history if h.kind == "design"]
+    assert len(designs) == len(set(designs))  # no horizon designed twice
+    assert any(h.kind == "design" and h.N > d.N and h.feasible for h in d.history)  # a kept upper end

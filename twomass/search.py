@@ -448,6 +448,7 @@ def min_time(
     rtol: float = 1e-4,
     max_solves: int = 60,
     tf_hint: float | None = None,
+    parallel: bool | None = None,
 ) -> Design:
     """Shortest feasible maneuver.
 
@@ -475,6 +476,12 @@ def min_time(
         A guess of the answer, s (e.g. the previous design of an explorer):
         the first probe goes there instead of to the rigid-body bound.  It
         changes the path, never the answer (every answer is certified).
+    parallel : bool, optional
+        Solve the certifying pair — the reach just below the predicted
+        answer and the design at it — at the same time in two threads
+        (default :data:`PARALLEL`).  The same LPs, recorded in the same
+        order, so the same answer; only the wall time changes.  Off where the
+        caller already keeps every core busy (a sweep's workers).
 
     Returns
     -------
@@ -501,12 +508,19 @@ def min_time(
         ceiling = tf_max if tf_max is not None else 10.0 * tf_lb
         if T is not None:  # the search never builds an LP longer than the limit
             ceiling = min(ceiling, limits.MAX_DESIGN_SAMPLES * T)
+        parallel = PARALLEL if parallel is None else bool(parallel)
         search = _Search(
-            problem, _Grid(T, N, rtol), design, tf_lb, ceiling, max_solves, (backend, engine, solver)
+            problem, _Grid(T, N, rtol), design, tf_lb, ceiling, max_solves, (backend, engine, solver),
+            parallel=parallel and backend == "highs",
         )
         search.loop(tf_hint)
-        if search.best is not None:
+        if search.certified():
             _finish(design, search.best, search.lo_why)
+        elif search.best is not None and design.reason:
+            design.reason += (
+                f"; a design exists at tf = {search.best_tf:.6g} s, but no shorter horizon was shown "
+                "infeasible next to it"
+            )
         elif search.reach_ok_designs_failed and design.reason:
             design.reason += (
                 "; the largest reachable distance exceeded theta_f but the design LP was infeasible: "
@@ -522,6 +536,18 @@ def min_time(
 #: bound (benchmarks/bench_design.py).  It changes the path, never the answer.
 FIRST_PROBE = 1.08
 
+#: Default of ``min_time(parallel=...)``: the last two LPs of a search (the reach that shows the
+#: horizon below the prediction infeasible and the design at the prediction) run side by side.
+#: Clarabel releases the GIL while it factors, so on two cores the pair takes 0.08 s against
+#: 0.11 s (robust, 1 ms) and 1.09 s against 1.46 s (robust, 0.1 ms).  When the reach turns out
+#: feasible the design is still a feasible design at a known horizon, kept as the upper end.
+PARALLEL = True
+
+#: The design at a prediction is solved with the reach below it only when the prediction comes
+#: from a reach within this fraction of it (Newton from 2 % away lands within 0.2 %; from
+#: farther the step is a probe, and a design there would mostly be wasted).
+PAIR_WITHIN = 0.02
+
 
 class _Search:
     """The search's state and its named steps: solve, record a reach, record a design, choose the next.
@@ -534,8 +560,9 @@ class _Search:
     probes in full from then on.
     """
 
-    def __init__(self, problem, grid, design, tf_lb, ceiling, max_solves, solver_args):
+    def __init__(self, problem, grid, design, tf_lb, ceiling, max_solves, solver_args, parallel=False):
         self.problem, self.grid, self.design = problem, grid, design
+        self.parallel = parallel
         self.tf_lb, self.ceiling, self.max_solves = tf_lb, ceiling, max_solves
         self.backend, self.engine, self.solver = solver_args
         self.target = abs(problem.theta_f)
@@ -543,7 +570,8 @@ class _Search:
         self.lo_why = "rigid-body bound"  # under the bound: infeasible without an LP
         self.hi: float | None = None
         self.points: list = []
-        self.best: LPResult | None = None
+        self.best: LPResult | None = None  # the shortest feasible design so far
+        self.best_tf: float | None = None
         self.reach_ok_designs_failed: list = []
         self.widths: list = []
         self.relaxed = grid.T is not None and _lp.sub_grid(problem, grid.T).tau.size > 0
@@ -556,72 +584,96 @@ class _Search:
         action = ("reach", self.grid.up(first) if self.grid.T is not None else first)
         while action is not None:
             kind, tf = action
-            self.design.reason = self._stop_reason(tf)
+            steps = [("reach", self.grid.below(tf)), ("design", tf)] if kind == "pair" else [action]
+            self.design.reason = self._stop_reason(steps[-1][1], len(steps))
             if self.design.reason:
                 return
             try:
-                res = self.solve(kind, tf)
+                results = self.solve_all(steps)
             except _lp.SolverError as exc:
-                self.design.reason = f"solver failure at tf = {tf:.6g} s: {exc}"
+                self.design.reason = f"solver failure: {exc}"
                 return
-            if kind == "reach":
-                self.record_reach(tf, res)
-            elif self.record_design(tf, res):
+            for (kind, tf), (res, trial) in zip(steps, results, strict=True):
+                if kind == "reach":
+                    self.record_reach(tf, res, trial)
+                else:
+                    self.record_design(tf, res)
+            if self.certified():
                 return
             action = self.next_action()
 
-    def _stop_reason(self, tf: float) -> str | None:
+    def certified(self) -> bool:
+        """A design is known at the shortest horizon not shown infeasible."""
+        return self.best is not None and self.grid.converged(self.lo, self.best_tf)
+
+    def _stop_reason(self, tf: float, solves: int = 1) -> str | None:
         if tf > self.ceiling * (1 + 1e-9):
             return (
                 f"no feasible horizon up to the search ceiling tf_max = {self.ceiling:.6g} s "
                 f"(rigid-body bound {self.tf_lb:.6g} s)"
             )
-        if self.design.lp_solves >= self.max_solves:
+        if self.design.lp_solves + solves > self.max_solves:
             return f"search gave up after {self.max_solves} LP solves (bracket {self.lo:.6g}..{self.hi} s)"
         return None
 
-    def solve(self, kind: str, tf: float) -> LPResult:
-        """One LP (reach or design) at ``tf``, logged in the design's history."""
+    def solve_all(self, steps) -> list[tuple[LPResult, Trial]]:
+        """The LPs of ``steps`` (``(kind, tf)`` pairs), side by side when parallel; logged in order."""
+        if len(steps) > 1 and self.parallel:
+            from concurrent.futures import ThreadPoolExecutor
+
+            with ThreadPoolExecutor(len(steps) - 1) as pool:
+                later = [pool.submit(self._lp, *step) for step in steps[1:]]
+                results = [self._lp(*steps[0])] + [f.result() for f in later]
+        else:
+            results = [self._lp(*step) for step in steps]
+        return [(res, self.log(kind, res)) for (kind, _), res in zip(steps, results, strict=True)]
+
+    def _lp(self, kind: str, tf: float) -> LPResult:
+        """One LP (reach or design) at ``tf``."""
         n, step = self.grid.horizon(tf)
         fn = _lp.reach if kind == "reach" else _lp.solve
         which = self.probe_problem if (kind == "reach" and self.relaxed) else self.problem
-        res = fn(which, n, step, backend=self.backend, solver=self.solver, engine=self.engine)
+        return fn(which, n, step, backend=self.backend, solver=self.solver, engine=self.engine)
+
+    def log(self, kind: str, res: LPResult) -> Trial:
+        """Note a solve in the design's history."""
+        n, step = res.N, res.T
         reached = res.objective_value if (kind == "reach" and res.feasible) else None
         if kind == "design":
             ok = res.feasible
         else:
             ok = reached is not None and reached * np.sign(self.problem.theta_f or 1) >= self.target
-        self.design.history.append(
-            Trial(n * step, n, step, kind, bool(ok), reached, res.seconds, res.backend)
-        )
-        return res
+        trial = Trial(n * step, n, step, kind, bool(ok), reached, res.seconds, res.backend)
+        self.design.history.append(trial)
+        return trial
 
-    def record_reach(self, tf: float, res: LPResult) -> None:
-        D = self.design.history[-1].reach
+    def record_reach(self, tf: float, res: LPResult, trial: Trial) -> None:
+        D = trial.reach
         slope = res.extra.get("dD_dT") if D is not None else None
         if slope is not None:
             slope = slope * math.copysign(1.0, self.problem.theta_f or 1.0) / res.N  # d|D|/dtf
         self.points.append((tf, None if D is None else abs(D), slope))
-        if self.design.history[-1].feasible:
+        if trial.feasible:
             self.hi = tf if self.hi is None else min(self.hi, tf)
         elif tf > self.lo:
             self.lo, self.lo_why = tf, "reach LP"
 
-    def record_design(self, tf: float, res: LPResult) -> bool:
-        """Note a design solve; True when the answer is certified."""
+    def record_design(self, tf: float, res: LPResult) -> None:
+        """Note a design solve: a new upper end, or a horizon shown infeasible."""
         if res.feasible:
-            self.hi, self.best = tf, res
-            return self.grid.converged(self.lo, self.hi)
+            if self.best is None or tf < self.best_tf:
+                self.best, self.best_tf = res, tf
+            self.hi = tf if self.hi is None else min(self.hi, tf)
+            return
         if any(self.grid.same(tf, t) and D is not None and D >= self.target for t, D, _ in self.points):
             self.reach_ok_designs_failed.append(tf)
             if self.relaxed:  # the relaxed probes were optimistic here: probe in full from now on
                 self.relaxed = False
                 self.points.clear()
-                self.hi = None
+                self.hi = self.best_tf
         self.lo, self.lo_why = tf, "design LP"
         if self.hi is not None and self.grid.same(self.hi, tf):
-            self.hi = None
-        return False
+            self.hi = self.best_tf  # the relaxed reach was optimistic: back to the known design
 
     def next_action(self) -> tuple[str, float]:
         """The next solve: a design where the answer must be, else a reach just below the prediction."""
@@ -640,6 +692,12 @@ class _Search:
             return ("design", min(first, hi) if hi is not None else first)
         if hi is not None and a > hi:
             a = hi
+        if self.best is not None and grid.same(a, self.best_tf):
+            return ("reach", grid.below(a))  # the design there is known
+        near = min((abs(t - a) for t, _, _ in self.points), default=math.inf) <= PAIR_WITHIN * a
+        bracketed = hi is not None and grid.T is not None  # sample-accurate inside a bracket
+        if near or bracketed:  # the design at the prediction is likely the answer
+            return ("pair", a)
         return ("reach", grid.below(a))
 
 

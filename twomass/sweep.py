@@ -105,7 +105,8 @@ def design_cell(values: dict, params: dict, base: dict) -> dict:
         robust = kw.get("robust", ())
         if isinstance(robust, str):
             kw["robust"] = tuple(r for r in robust.split("+") if r)
-        design = min_time(DesignProblem(plant, **kw), T=float(merged.get("T", 1e-3)))
+        # parallel=False: the sweep keeps every core busy with cells already
+        design = min_time(DesignProblem(plant, **kw), T=float(merged.get("T", 1e-3)), parallel=False)
         out.update(
             N=design.N,
             tf=design.tf,
