@@ -9,8 +9,12 @@ Prints, side by side in one run:
   7) written straight into cvxpy, with plain bisection on N.  At T = 0.1 ms
   its dense velocity matrix alone would be N² doubles; it is not run there,
   and the script prints that size instead;
-* at T = 0.1 ms also "coarse": the design at 10 T first, its tf the fine
-  search's first probe (``min_time(..., tf_hint=...)``), both timed;
+* at T = 0.1 ms the fast path finds the minimum on a coarse grid first
+  (``search.CASCADE_SAMPLES``); "1 probe" is the same search with that
+  cascade off (one coarse locating probe only), and "serial" with the
+  certifying pair solved one after the other (``parallel=False``);
+* every solver module is imported before the clock starts (cvxpy alone takes
+  0.7 s to import);
 * average LP solves per design over a spread of cases.
 
 Run: ``python benchmarks/bench_design.py`` (add ``--quick`` to skip the
@@ -56,17 +60,18 @@ def naive_min_time(problem, T):
 
 def _case(args, queue):
     kind, robust, T = args
-    from twomass import DesignProblem, min_time, preset
+    import clarabel  # noqa: F401  (imports outside the timing, for both paths)
+    import cvxpy  # noqa: F401
+
+    from twomass import DesignProblem, min_time, preset, search
 
     prob = DesignProblem(preset(), robust=robust)
+    if kind == "1 probe":
+        search.CASCADE_SAMPLES = math.inf
     t0 = time.perf_counter()
-    if kind == "fast":
-        d = min_time(prob, T=T)
+    if kind in ("fast", "1 probe", "serial"):
+        d = min_time(prob, T=T, parallel=kind != "serial")
         N, solves = d.N, d.lp_solves
-    elif kind == "coarse":  # coarse to fine: the 10 T design's tf as the first probe (solves: both)
-        c = min_time(prob, T=10 * T)
-        d = min_time(prob, T=T, tf_hint=c.tf)
-        N, solves = d.N, c.lp_solves + d.lp_solves
     else:
         N, solves = naive_min_time(prob, T)
     seconds = time.perf_counter() - t0
@@ -111,31 +116,30 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="skip the T = 0.1 ms cases")
     args = ap.parse_args(argv)
     print(f"python {sys.version.split()[0]}, numpy {np.__version__}")
-    print(f"{'case':<22}{'path':<8}{'N':>7}{'solves':>8}{'seconds':>10}{'peak MB':>9}")
+    print(f"{'case':<22}{'path':<9}{'N':>6}{'solves':>8}{'seconds':>10}{'peak MB':>9}")
     results = {}
     steps = (1e-3,) if args.quick else (1e-3, 1e-4)
     for T in steps:
         for robust in ((), ("k",)):
             name = f"{'robust' if robust else 'nominal'} T={T * 1e3:g} ms"
-            for kind in ("fast", "coarse", "naive") if T < 1e-3 else ("fast", "naive"):
+            for kind in ("fast", "1 probe", "serial", "naive") if T < 1e-3 else ("fast", "serial", "naive"):
                 if kind == "naive" and T < 1e-3:
                     N = results[(name, "fast")][0]
                     gb = N * N * 8 / 1e9
                     print(
-                        f"{name:<22}{kind:<8}{'':>7}{'':>8}{'not run':>10}   (dense eq. 7 alone: {gb:.2f} GB)"
+                        f"{name:<22}{kind:<9}{'':>6}{'':>8}{'not run':>10}   (dense eq. 7 alone: {gb:.2f} GB)"
                     )
                     continue
                 r = run_isolated(kind, robust, T)
                 results[(name, kind)] = r
-                print(f"{name:<22}{kind:<8}{r[0]:>7}{r[1]:>8}{r[2]:>10.3f}{r[3]:>9.0f}")
+                print(f"{name:<22}{kind:<9}{r[0]:>6}{r[1]:>8}{r[2]:>10.3f}{r[3]:>9.0f}")
             if (name, "naive") in results:
                 f, n = results[(name, "fast")], results[(name, "naive")]
                 agree = "same N" if f[0] == n[0] else f"DIFFERENT N ({f[0]} vs {n[0]})"
                 target = "  (target >= 100x)" if robust else ""
                 print(f"{'':<22}speed-up {n[2] / f[2]:.1f}x, {agree}{target}")
             if T < 1e-3 and robust:
-                best = min(results[(name, k)][2] for k in ("fast", "coarse"))
-                print(f"{'':<22}best {best:.2f} s (target < 3 s)")
+                print(f"{'':<22}fast {results[(name, 'fast')][2]:.2f} s (target < 3 s)")
     counts = solve_count_spread()
     print(
         f"LP solves per design over {len(counts)} designs: mean {np.mean(counts):.2f}, "

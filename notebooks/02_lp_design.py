@@ -67,6 +67,9 @@ for d in (d1, dh):
 # %% [markdown]
 # ### The search history
 # Each trial is one LP; the reach LP gives the largest rest-to-rest distance a horizon allows, from which the next horizon is predicted.
+# The first probe ("coarse") is a reach on a grid of about 150 samples: it only locates the answer. The last two,
+# a reach just below the prediction and the design at it, are solved side by side (`min_time(parallel=True)`, the default);
+# together they are the certificate.
 
 # %%
 fig, ax = matplotlib.pyplot.subplots(figsize=(6, 3), constrained_layout=True)
@@ -80,7 +83,7 @@ ax.legend()
 ax.grid(alpha=0.3)
 save(fig, "02_history")
 for h in d1.history:
-    print(f"{h.kind:>6} N = {h.N:4d}  feasible = {h.feasible!s:5}  reach = {h.reach}  {h.seconds*1e3:.0f} ms ({h.engine})")
+    print(f"{h.kind:>6} N = {h.N:4d}  T = {h.T * 1e3:g} ms  feasible = {h.feasible!s:5}  reach = {h.reach}  {h.seconds*1e3:.0f} ms ({h.engine})")
 
 # %% [markdown]
 # ## The pulse profile and the predicted response

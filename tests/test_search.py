@@ -190,6 +190,7 @@ def test_a_feasible_design_beside_an_optimistic_reach_is_kept(table1, monkeypatc
     import twomass.search as search
 
     monkeypatch.setattr(search, "PAIR_WITHIN", 1.0)  # pair at every prediction, even from afar
+    monkeypatch.setattr(search, "COARSE_SAMPLES", 10**9)  # first probe on the grid itself
     prob = DesignProblem(table1, robust=("k",))
     d = min_time(prob, T=2e-3)
     plain = min_time(prob, T=2e-3, parallel=False)
@@ -197,3 +198,25 @@ def test_a_feasible_design_beside_an_optimistic_reach_is_kept(table1, monkeypatc
     designs = [h.N for h in d.history if h.kind == "design"]
     assert len(designs) == len(set(designs))  # no horizon designed twice
     assert any(h.kind == "design" and h.N > d.N and h.feasible for h in d.history)  # a kept upper end
+
+
+def test_coarse_probes_locate_but_never_certify(table1, monkeypatch):
+    """The coarse first probe and the coarse cascade change the path, not the answer or its proof."""
+    import twomass.search as search
+
+    prob = DesignProblem(table1, robust=("k",))
+    plain = min_time(prob, T=2e-3, parallel=False, tf_hint=0.8)  # a hint: no coarse probe
+    probed = min_time(prob, T=2e-3, parallel=False)  # 359 samples: first probe on a 4 ms grid
+    monkeypatch.setattr(search, "CASCADE_SAMPLES", 300)
+    cascaded = min_time(prob, T=2e-3, parallel=False)  # a whole search on the 4 ms grid first
+    for d in (probed, cascaded):
+        assert d.feasible and d.N == plain.N and np.allclose(d.u, plain.u, atol=1e-6 * prob.umax)
+        coarse = [h for h in d.history if h.kind == "coarse"]
+        assert coarse and all(math.isclose(h.T, 4e-3) for h in coarse)
+        fine = [h for h in d.history if h.kind != "coarse"]
+        assert all(math.isclose(h.T, 2e-3) for h in fine)
+        # the certificate: the fine design at N and a fine LP at N - 1 that failed
+        assert any(h.kind == "design" and h.N == d.N and h.feasible for h in fine)
+        assert any(h.N == d.N - 1 and not h.feasible for h in fine)
+    assert len([h for h in probed.history if h.kind == "coarse"]) == 1
+    assert any(h.kind == "coarse" and h.feasible for h in cascaded.history)

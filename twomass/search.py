@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -58,7 +58,8 @@ class Trial:
     T : float
         Step, s.
     kind : str
-        ``"reach"`` (largest reachable distance) or ``"design"``.
+        ``"reach"`` (largest reachable distance), ``"design"``, or ``"coarse"`` (a reach or
+        design on a coarser grid that only locates the answer; ``T`` is its step).
     feasible : bool
         Whether ``theta_f`` is reachable in this horizon by this solve.
     reach : float or None
@@ -509,9 +510,12 @@ def min_time(
         if T is not None:  # the search never builds an LP longer than the limit
             ceiling = min(ceiling, limits.MAX_DESIGN_SAMPLES * T)
         parallel = PARALLEL if parallel is None else bool(parallel)
+        solver_args = (backend, engine, solver)
+        parallel = parallel and backend == "highs"
+        if tf_hint is None and T is not None:
+            tf_hint = _coarse_hint(problem, T, design, tf_lb, ceiling, max_solves, solver_args, parallel)
         search = _Search(
-            problem, _Grid(T, N, rtol), design, tf_lb, ceiling, max_solves, (backend, engine, solver),
-            parallel=parallel and backend == "highs",
+            problem, _Grid(T, N, rtol), design, tf_lb, ceiling, max_solves, solver_args, parallel=parallel
         )
         search.loop(tf_hint)
         if search.certified():
@@ -536,6 +540,12 @@ def min_time(
 #: bound (benchmarks/bench_design.py).  It changes the path, never the answer.
 FIRST_PROBE = 1.08
 
+#: Without a hint, a search whose first probe would have this many samples times two or more
+#: takes that probe on a grid of about this many samples instead (a step that is a multiple of
+#: ``T``): it only locates the answer for the first prediction — it bounds nothing, the certificate
+#: is always on the fine grid — and costs a fraction of a fine LP (0.1 ms steps: 8 ms against 0.5 s).
+COARSE_SAMPLES = 150
+
 #: Default of ``min_time(parallel=...)``: the last two LPs of a search (the reach that shows the
 #: horizon below the prediction infeasible and the design at the prediction) run side by side.
 #: Clarabel releases the GIL while it factors, so on two cores the pair takes 0.08 s against
@@ -547,6 +557,29 @@ PARALLEL = True
 #: from a reach within this fraction of it (Newton from 2 % away lands within 0.2 %; from
 #: farther the step is a probe, and a design there would mostly be wasted).
 PAIR_WITHIN = 0.02
+
+
+#: A fixed-T search whose first probe would have this many samples or more first finds the
+#: minimum on a grid of about :data:`COARSE_SAMPLES` samples (a step that is a multiple of T) and
+#: starts from its answer (robust, 0.1 ms: 1.8 s against 2.6 s with one coarse probe only).
+CASCADE_SAMPLES = 1500
+
+
+def _coarse_hint(problem, T, design, tf_lb, ceiling, max_solves, solver_args, parallel) -> float | None:
+    """The minimum time on a coarser grid, s, as the fine search's first probe; None when not worth it.
+
+    Its LPs are logged in ``design.history`` as kind ``"coarse"``; its answer bounds nothing on
+    the fine grid (the certificate is always the fine search's).
+    """
+    first = tf_lb * FIRST_PROBE
+    if first / T < CASCADE_SAMPLES:
+        return None
+    step = (int(first / T) // COARSE_SAMPLES) * T
+    scratch = Design(problem, False)
+    coarse = _Search(problem, _Grid(step, None, 0.0), scratch, tf_lb, ceiling, max_solves, solver_args, parallel)
+    coarse.loop()
+    design.history.extend(replace(t, kind="coarse") for t in scratch.history)
+    return coarse.best_tf if coarse.certified() else None
 
 
 class _Search:
@@ -570,6 +603,7 @@ class _Search:
         self.lo_why = "rigid-body bound"  # under the bound: infeasible without an LP
         self.hi: float | None = None
         self.points: list = []
+        self.coarse: list = []  # (tf, |D|, slope) of a first probe on a coarser grid
         self.best: LPResult | None = None  # the shortest feasible design so far
         self.best_tf: float | None = None
         self.reach_ok_designs_failed: list = []
@@ -582,6 +616,8 @@ class _Search:
         if hint is not None and math.isfinite(hint) and self.tf_lb < hint <= self.ceiling:
             first = hint
         action = ("reach", self.grid.up(first) if self.grid.T is not None else first)
+        if hint is None and self.coarse_step(first) is not None:
+            action = ("coarse", first)
         while action is not None:
             kind, tf = action
             steps = [("reach", self.grid.below(tf)), ("design", tf)] if kind == "pair" else [action]
@@ -594,7 +630,9 @@ class _Search:
                 self.design.reason = f"solver failure: {exc}"
                 return
             for (kind, tf), (res, trial) in zip(steps, results, strict=True):
-                if kind == "reach":
+                if kind == "coarse":
+                    self.record_coarse(trial.tf, res, trial)
+                elif kind == "reach":
                     self.record_reach(tf, res, trial)
                 else:
                     self.record_design(tf, res)
@@ -628,17 +666,28 @@ class _Search:
             results = [self._lp(*step) for step in steps]
         return [(res, self.log(kind, res)) for (kind, _), res in zip(steps, results, strict=True)]
 
+    def coarse_step(self, tf: float) -> float | None:
+        """The step of a first probe on a coarser grid (s), None where the grid is short already."""
+        if self.grid.T is None:
+            return None
+        m = int(tf / self.grid.T) // COARSE_SAMPLES
+        return m * self.grid.T if m >= 2 else None
+
     def _lp(self, kind: str, tf: float) -> LPResult:
-        """One LP (reach or design) at ``tf``."""
-        n, step = self.grid.horizon(tf)
-        fn = _lp.reach if kind == "reach" else _lp.solve
-        which = self.probe_problem if (kind == "reach" and self.relaxed) else self.problem
+        """One LP (reach, design, or a reach on the coarse grid) at ``tf``."""
+        if kind == "coarse":
+            step = self.coarse_step(tf)
+            n = max(1, round(tf / step))
+        else:
+            n, step = self.grid.horizon(tf)
+        fn = _lp.solve if kind == "design" else _lp.reach
+        which = self.probe_problem if (kind != "design" and self.relaxed) else self.problem
         return fn(which, n, step, backend=self.backend, solver=self.solver, engine=self.engine)
 
     def log(self, kind: str, res: LPResult) -> Trial:
         """Note a solve in the design's history."""
         n, step = res.N, res.T
-        reached = res.objective_value if (kind == "reach" and res.feasible) else None
+        reached = res.objective_value if (kind != "design" and res.feasible) else None
         if kind == "design":
             ok = res.feasible
         else:
@@ -657,6 +706,14 @@ class _Search:
             self.hi = tf if self.hi is None else min(self.hi, tf)
         elif tf > self.lo:
             self.lo, self.lo_why = tf, "reach LP"
+
+    def record_coarse(self, tf: float, res: LPResult, trial: Trial) -> None:
+        """A coarse probe only locates: its distance and slope feed the first prediction, no bracket."""
+        D = trial.reach
+        slope = res.extra.get("dD_dT") if D is not None else None
+        if slope is not None:
+            slope = slope * math.copysign(1.0, self.problem.theta_f or 1.0) / res.N
+        self.coarse.append((tf, None if D is None else abs(D), slope))
 
     def record_design(self, tf: float, res: LPResult) -> None:
         """Note a design solve: a new upper end, or a horizon shown infeasible."""
@@ -680,7 +737,8 @@ class _Search:
         grid, lo, hi = self.grid, self.lo, self.hi
         if hi is not None and grid.converged(lo, hi):
             return ("design", hi)
-        r = _predict(self.points, self.target, lo, hi, self.ceiling)
+        model = self.points if len(self.points) >= 2 else self.points + self.coarse
+        r = _predict(model, self.target, lo, hi, self.ceiling)
         if hi is not None:
             self.widths.append(hi - lo)
             if len(self.widths) >= 3 and self.widths[-1] > 0.5 * self.widths[-3]:
