@@ -48,16 +48,37 @@ def test_table1_nominal_refines_below_the_sample_grid():
 
 
 @pytest.mark.slow
-def test_table1_robust_is_certified_after_a_restart():
-    """From 1 ms SLSQP stops at a local optimum; the restart from 2 ms / 0.5 ms finds the certified one."""
+def test_table1_robust_is_certified():
+    """Robust to k at 1 ms: the refinement is certified; SLSQP paths land within 5e-6 s of 0.767720 s."""
     d = min_time(DesignProblem(preset(), robust=("k",)), T=1e-3)
-    first = refine(d, restarts=False)
-    assert first.certificate.startswith("NOT certified")  # the LP at N = 768 does better than it
     e = refine(d)
-    assert e.certificate.startswith("LP infeasible") and "restarted" in e.certificate
-    assert e.tf < first.tf and d.tf - 1e-3 < e.tf < d.tf
-    assert e.tf == pytest.approx(0.767720, abs=2e-6)
+    assert e.converged and e.certificate.startswith("LP infeasible")
+    assert d.tf - 1e-3 < e.tf < d.tf
+    assert e.tf == pytest.approx(0.767720, abs=5e-6)
     assert e.stops == 0 and e.final_error < 1e-5
+
+
+def test_an_uncertified_refinement_restarts_and_keeps_the_shortest(monkeypatch):
+    """When the LP beats the refined tf, refine starts again from the designs at 2T and T/2."""
+    import twomass.exact as exact
+
+    d = min_time(DesignProblem(preset()), T=5e-3)
+    first = refine(d, restarts=False, certify=False)
+    tried = []
+    real_refine = exact.refine
+
+    def spy(design, *a, **kw):
+        out = real_refine(design, *a, **kw)
+        if design is not d:
+            tried.append((design.T, out))
+        return out
+
+    monkeypatch.setattr(exact, "_certify", lambda problem, tf, N: "NOT certified (test)")
+    monkeypatch.setattr(exact, "refine", spy)
+    e = real_refine(d)
+    assert sorted(T for T, _ in tried) == pytest.approx([2.5e-3, 1e-2])
+    best = min([first.tf] + [c.tf for _, c in tried if c.converged])
+    assert e.tf == pytest.approx(best, rel=1e-9)
 
 
 @pytest.mark.slow

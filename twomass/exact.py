@@ -16,7 +16,9 @@ Singh's time-optimal control with friction):
   model — again one matrix exponential, and the arc must start at
   ``omega1 = eps``.  The sensitivity states see that torque as the fixed
   open-loop input it is on the real plant;
-* minimise ``tf = sum(d)`` subject to rest at the target (and zero vibration
+* minimise ``tf = sum(d)`` (SLSQP, with the exact Jacobians of every
+  constraint: one pass of the flows carries the derivatives with respect to
+  all durations) subject to rest at the target (and zero vibration
   sensitivities when robust), the creep entry conditions, ``omega1 >= eps``
   on pulses and coasts (``>= 0`` on the last) and ``umin <= u <= umax`` on
   creep arcs at 16 points per segment and at least one per millisecond, ``d >= 0`` — solved by SLSQP from the
@@ -161,6 +163,36 @@ class _Flows:
             return np.full(len(z), p.umin)
         return p.params.fc + z[:, : self.n] @ self.K
 
+    def run_sensitive(self, kinds, d, counts):
+        """:meth:`run` with the derivatives of every point with respect to the durations.
+
+        Returns ``starts, dstarts, paths, dpaths, z, dz``: ``dstarts[j]`` is
+        ``d starts[j] / d d`` (shape ``(n+1, len(d))``), ``dpaths[j]`` has shape
+        ``(counts[j]+1, n+1, len(d))``.  A segment's end moves with its own
+        duration as ``M z_end`` and with the earlier ones through the flow:
+        one pass, where finite differences need one per duration.
+        """
+        nseg = len(kinds)
+        Z = np.zeros((self.n + 1, 1 + nseg))  # [z | dz/dd]
+        Z[-1, 0] = 1.0
+        starts, dstarts, paths, dpaths = [], [], [], []
+        for j, (kind, dur, m) in enumerate(zip(kinds, d, counts, strict=True)):
+            starts.append(Z[:, 0].copy())
+            dstarts.append(Z[:, 1:].copy())
+            M = self.M[kind]
+            step = expm(M * (max(dur, 0.0) / m))
+            pts = np.empty((m + 1, self.n + 1, 1 + nseg))
+            pts[0] = Z
+            for k in range(m):
+                pts[k + 1] = step @ pts[k]
+            # own duration: the point at fraction k/m of the segment moves as (k/m) M p (at d = 0
+            # too: the derivative from above, the side the bound d >= 0 leaves open)
+            pts[:, :, 1 + j] += (np.arange(m + 1) / m)[:, None] * (pts[:, :, 0] @ M.T)
+            paths.append(pts[:, :, 0])
+            dpaths.append(pts[:, :, 1:])
+            Z = pts[-1]
+        return starts, dstarts, paths, dpaths, Z[:, 0], Z[:, 1:]
+
     def run(self, kinds, d, counts=None):
         """States at the segment starts, at ``counts[i]`` equal steps through each segment, and at the end."""
         z = np.zeros(self.n + 1)
@@ -196,31 +228,56 @@ def _constraints(flows: _Flows, kinds, tf0: float, counts=None):
     last = len(kinds) - 1
     du = problem.umax - problem.umin
 
-    def eq(y):
-        starts, _, z = flows.run(kinds, y * tf0)
-        out = list((z[:4] - target) / S[:4])
+    counts = [PATH_POINTS] * len(kinds) if counts is None else counts
+    creeps = [j for j, k in enumerate(kinds) if k == "creep"] if problem.velocity_constraint else []
+    eq_counts = [1] * len(kinds)  # the ends of the segments only: one step each
+
+    def eq_rows(starts, z, value: bool):
+        """Rest at the target, vanishing sensitivities, creep entries at eps: values, or their
+        derivatives (``z`` and ``starts`` then carry one column per duration)."""
+        col = (slice(None),) if value else (slice(None), None)
+        rows = [(z[:4] - (target if value else 0.0)) / S[:4][col]]
         for i in range(m):
             b = 4 * (i + 1)
-            out += [(z[b] - z[b + 1]) / S[b], (z[b + 2] - z[b + 3]) / S[b + 2]]
-        if problem.velocity_constraint:
-            out += [(s[2] - problem.eps) / S[2] for k, s in zip(kinds, starts, strict=True) if k == "creep"]
-        return np.array(out)
+            rows += [((z[b] - z[b + 1]) / S[b])[None], ((z[b + 2] - z[b + 3]) / S[b + 2])[None]]
+        rows += [((starts[j][2] - (problem.eps if value else 0.0)) / S[2])[None] for j in creeps]
+        return np.concatenate(rows)
 
-    def ineq(y):
-        _, paths, _ = flows.run(kinds, y * tf0, counts)
+    def eq(y):
+        starts, _, _, _, z, _ = flows.run_sensitive(kinds, y * tf0, eq_counts)
+        return eq_rows(starts, z, True)
+
+    def eq_jac(y):
+        _, dstarts, _, _, _, dz = flows.run_sensitive(kinds, y * tf0, eq_counts)
+        return eq_rows(dstarts, dz, False) * tf0  # d/dy = tf0 d/dd
+
+    def ineq_rows(paths, value: bool):
         out = []
         for i, (kind, pts) in enumerate(zip(kinds, paths, strict=True)):
             if kind == "creep":
-                u = flows.torque(kind, pts)
-                out += list((u - problem.umin) / du) + list((problem.umax - u) / du)
+                u = np.moveaxis(pts[:, : flows.n], 1, -1) @ flows.K  # torque (or its derivatives) - fc
+                if value:
+                    u = u + problem.params.fc
+                    out += [(u - problem.umin) / du, (problem.umax - u) / du]
+                else:
+                    out += [u / du, -u / du]
             elif problem.velocity_constraint:
                 # interior points and the end (not the start: rest at t = 0, or a creep's own floor;
                 # not the end before a creep either, which its entry condition pins at eps)
-                floor = 0.0 if i == last else problem.eps
+                floor = (0.0 if i == last else problem.eps) if value else 0.0
                 stop = -1 if i < last and kinds[i + 1] == "creep" else None
-                out += list((pts[1:stop, 2] - floor) / S[2])
-        return np.array(out) if out else np.zeros(1)
+                out.append((pts[1:stop, 2] - floor) / S[2])
+        return np.concatenate(out) if out else None
 
+    def ineq(y):
+        _, _, paths, _, _, _ = flows.run_sensitive(kinds, y * tf0, counts)
+        return ineq_rows(paths, True)
+
+    def ineq_jac(y):
+        _, _, _, dpaths, _, _ = flows.run_sensitive(kinds, y * tf0, counts)
+        return ineq_rows(dpaths, False) * tf0
+
+    eq.jac, ineq.jac = eq_jac, ineq_jac
     if not problem.velocity_constraint and "creep" not in kinds:
         return eq, None  # no path constraint at all (the frictionless classic)
     return eq, ineq
@@ -345,9 +402,11 @@ def refine(
         When the answer is not certified (SLSQP found a local optimum of the
         structure read at this step), start again from the minimum-time
         designs at twice and half the step, and keep the shortest converged
-        answer; it is then certified against this design's ``N``.  Table I
-        robust to k: from 1 ms a local optimum (0.767855 s, the 768-sample LP
-        does better), from 2 ms and 0.5 ms 0.767720 s, certified.
+        answer; it is then certified against this design's ``N``.  (Table I
+        robust to k with finite-difference Jacobians stopped at a local
+        optimum from 1 ms, 0.767855 s, which the 768-sample LP beats; with the
+        exact Jacobians of :meth:`_Flows.run_sensitive` it reaches 0.767723 s,
+        certified, without a restart.)
 
     Returns
     -------
@@ -375,7 +434,8 @@ def refine(
             jac=lambda y: np.ones_like(y),
             method="SLSQP",
             bounds=[(0.0, None)] * len(kinds),
-            constraints=[{"type": "eq", "fun": eq}] + ([{"type": "ineq", "fun": ineq}] if ineq else []),
+            constraints=[{"type": "eq", "fun": eq, "jac": eq.jac}]
+            + ([{"type": "ineq", "fun": ineq, "jac": ineq.jac}] if ineq else []),
             options={"ftol": tol, "maxiter": max_iter},
         )
         y = np.clip(res.x, 0.0, None)

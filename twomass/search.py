@@ -553,6 +553,10 @@ COARSE_SAMPLES = 150
 #: feasible the design is still a feasible design at a known horizon, kept as the upper end.
 PARALLEL = True
 
+#: Longer pairs are solved one after the other: two LPs at once would double the peak memory
+#: (a robust LP of 100 000 samples takes about 2.5 GB).
+PARALLEL_MAX_SAMPLES = 20_000
+
 #: The design at a prediction is solved with the reach below it only when the prediction comes
 #: from a reach within this fraction of it (Newton from 2 % away lands within 0.2 %; from
 #: farther the step is a probe, and a design there would mostly be wasted).
@@ -656,7 +660,7 @@ class _Search:
 
     def solve_all(self, steps) -> list[tuple[LPResult, Trial]]:
         """The LPs of ``steps`` (``(kind, tf)`` pairs), side by side when parallel; logged in order."""
-        if len(steps) > 1 and self.parallel:
+        if len(steps) > 1 and self.parallel and self.grid.horizon(steps[-1][1])[0] <= PARALLEL_MAX_SAMPLES:
             from concurrent.futures import ThreadPoolExecutor
 
             with ThreadPoolExecutor(len(steps) - 1) as pool:
