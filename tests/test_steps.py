@@ -34,12 +34,18 @@ def test_search_steps(table1):
     assert search.next_action() == ("design", 0.725)
     search.lo, search.hi, search.lo_why = 0.6655, None, "rigid-body bound"
     for tf in (0.68, 0.70):  # two real reach probes below the answer (0.725 s)
-        search.record_reach(tf, search.solve("reach", tf))
+        [(res, trial)] = search.solve_all([("reach", tf)])
+        search.record_reach(tf, res, trial)
     assert (
         search.lo == pytest.approx(0.70) and search.lo_why == "reach LP" and len(search.design.history) == 2
     )
     kind, tf = search.next_action()  # sqrt(D) nearly linear in tf: the next probe lands next to 0.725 s
     assert abs(tf - 0.725) <= 0.0101, (kind, tf)
+    assert kind == "reach"  # predicted from 3.5 % away, beyond PAIR_WITHIN: a probe, not the pair
+    search.record_reach(0.715, search.solve_all([("reach", 0.715)])[0][0], search.design.history[-1])
+    assert search.next_action() == ("pair", pytest.approx(0.725))  # from 1.4 % away: the certifying pair
+    assert search.coarse_step(0.72) is None  # 144 samples of 5 ms: no coarser grid to locate on
+    assert search.coarse_step(7.2) == pytest.approx(9 * 5e-3)  # 1440 samples: a 45 ms grid of 160
     assert "search ceiling" in search._stop_reason(7.0)
 
 
