@@ -18,7 +18,8 @@ Prints, side by side in one run:
 * average LP solves per design over a spread of cases.
 
 Run: ``python benchmarks/bench_design.py`` (add ``--quick`` to skip the
-0.1 ms cases).  Timings are single runs on this machine, not medians.
+0.1 ms cases).  Seconds are medians over ``--repeat`` fresh processes
+(default 3), peak memory the largest of them.
 """
 
 from __future__ import annotations
@@ -79,14 +80,18 @@ def _case(args, queue):
     queue.put((N, solves, seconds, peak_mb))
 
 
-def run_isolated(kind, robust, T):
+def run_isolated(kind, robust, T, repeat=1):
+    """The case in ``repeat`` fresh processes: N, solves, median seconds, largest peak MB."""
     ctx = mp.get_context("spawn")
-    q = ctx.Queue()
-    p = ctx.Process(target=_case, args=((kind, robust, T), q))
-    p.start()
-    out = q.get()
-    p.join()
-    return out
+    outs = []
+    for _ in range(repeat):
+        q = ctx.Queue()
+        p = ctx.Process(target=_case, args=((kind, robust, T), q))
+        p.start()
+        outs.append(q.get())
+        p.join()
+    N, solves = outs[0][:2]
+    return N, solves, float(np.median([o[2] for o in outs])), max(o[3] for o in outs)
 
 
 def solve_count_spread():
@@ -114,6 +119,7 @@ def solve_count_spread():
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="skip the T = 0.1 ms cases")
+    ap.add_argument("--repeat", type=int, default=3, help="fresh processes per case (median seconds)")
     args = ap.parse_args(argv)
     print(f"python {sys.version.split()[0]}, numpy {np.__version__}")
     print(f"{'case':<22}{'path':<9}{'N':>6}{'solves':>8}{'seconds':>10}{'peak MB':>9}")
@@ -130,7 +136,7 @@ def main(argv=None):
                         f"{name:<22}{kind:<9}{'':>6}{'':>8}{'not run':>10}   (dense eq. 7 alone: {gb:.2f} GB)"
                     )
                     continue
-                r = run_isolated(kind, robust, T)
+                r = run_isolated(kind, robust, T, args.repeat)
                 results[(name, kind)] = r
                 print(f"{name:<22}{kind:<9}{r[0]:>6}{r[1]:>8}{r[2]:>10.3f}{r[3]:>9.0f}")
             if (name, "naive") in results:
