@@ -108,12 +108,12 @@ def solve_count_spread():
         DesignProblem(p.replace(k=2e-2)),
         DesignProblem(free, umin=-3.8e-3, velocity_constraint=False),
     ]
-    counts = []
+    counts, rounds = [], []
     for prob in problems:
-        for T in (1e-3, 2e-3, 5e-3, 10e-3):
-            counts.append(min_time(prob, T=T).lp_solves)
-        counts.append(min_time(prob, N=150).lp_solves)
-    return counts
+        for d in [min_time(prob, T=T) for T in (1e-3, 2e-3, 5e-3, 10e-3)] + [min_time(prob, N=150)]:
+            counts.append(d.lp_solves)
+            rounds.append(d.lp_rounds)
+    return counts, rounds
 
 
 def main(argv=None):
@@ -146,10 +146,14 @@ def main(argv=None):
                 print(f"{'':<22}speed-up {n[2] / f[2]:.1f}x, {agree}{target}")
             if T < 1e-3 and robust:
                 print(f"{'':<22}fast {results[(name, 'fast')][2]:.2f} s (target < 3 s)")
-    counts = solve_count_spread()
+    counts, rounds = solve_count_spread()
     print(
         f"LP solves per design over {len(counts)} designs: mean {np.mean(counts):.2f}, "
         f"max {max(counts)}, min {min(counts)} (target mean <= 3; floor 2)"
+    )
+    print(
+        f"LP rounds per design (a pair side by side counts once): mean {np.mean(rounds):.2f}, "
+        f"max {max(rounds)}, min {min(rounds)}"
     )
 
 

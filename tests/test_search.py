@@ -183,6 +183,9 @@ def test_parallel_pair_solves_the_same_lps_in_the_same_order(table1, case):
         steps = [(h.kind, h.N, h.T, h.feasible, h.reach) for h in seq.history]
         assert [(h.kind, h.N, h.T, h.feasible, h.reach) for h in par.history] == steps
         assert np.array_equal(par.u, seq.u) and par.certificate == seq.certificate
+        assert seq.lp_rounds == seq.lp_solves  # one after the other
+        pairs = sum(1 for a, b in zip(par.history[:-1], par.history[1:], strict=True) if a.round == b.round)
+        assert par.lp_rounds == par.lp_solves - pairs and pairs >= 1
 
 
 def test_a_feasible_design_beside_an_optimistic_reach_is_kept(table1, monkeypatch):

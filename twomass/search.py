@@ -68,6 +68,9 @@ class Trial:
         Wall time of the solve, s.
     engine : str
         Solver that answered.
+    round : int
+        Which round of the search asked for it (from 1); the two LPs of a
+        certifying pair solved side by side share one.
     """
 
     tf: float
@@ -78,6 +81,7 @@ class Trial:
     reach: float | None
     seconds: float
     engine: str
+    round: int = 0
 
 
 @dataclass
@@ -158,7 +162,13 @@ class Design:
 
     @property
     def lp_solves(self) -> int:
+        """LPs solved by the search, coarse ones included."""
         return len(self.history)
+
+    @property
+    def lp_rounds(self) -> int:
+        """Rounds of LPs, one after the other: a pair solved side by side counts once."""
+        return len({t.round for t in self.history})
 
     @property
     def t(self) -> np.ndarray:
@@ -205,6 +215,7 @@ class Design:
             "objective": self.problem.objective,
             "objective_value": self.objective_value,
             "lp_solves": self.lp_solves,
+            "lp_rounds": self.lp_rounds,
             "seconds": self.seconds,
             "lower_bound_tf": self.lower_bound_tf,
             "max_violation": self.max_violation,
@@ -608,6 +619,7 @@ class _Search:
         self.hi: float | None = None
         self.points: list = []
         self.coarse: list = []  # (tf, |D|, slope) of a first probe on a coarser grid
+        self.rounds = max((t.round for t in design.history), default=0)  # a pair side by side is one
         self.best: LPResult | None = None  # the shortest feasible design so far
         self.best_tf: float | None = None
         self.reach_ok_designs_failed: list = []
@@ -660,7 +672,9 @@ class _Search:
 
     def solve_all(self, steps) -> list[tuple[LPResult, Trial]]:
         """The LPs of ``steps`` (``(kind, tf)`` pairs), side by side when parallel; logged in order."""
-        if len(steps) > 1 and self.parallel and self.grid.horizon(steps[-1][1])[0] <= PARALLEL_MAX_SAMPLES:
+        parallel = len(steps) > 1 and self.parallel
+        parallel = parallel and self.grid.horizon(steps[-1][1])[0] <= PARALLEL_MAX_SAMPLES
+        if parallel:
             from concurrent.futures import ThreadPoolExecutor
 
             with ThreadPoolExecutor(len(steps) - 1) as pool:
@@ -668,7 +682,11 @@ class _Search:
                 results = [self._lp(*steps[0])] + [f.result() for f in later]
         else:
             results = [self._lp(*step) for step in steps]
-        return [(res, self.log(kind, res)) for (kind, _), res in zip(steps, results, strict=True)]
+        rounds = [self.rounds + 1] * len(steps) if parallel else list(range(self.rounds + 1, self.rounds + 1 + len(steps)))
+        self.rounds = rounds[-1]
+        return [
+            (res, self.log(kind, res, r)) for (kind, _), res, r in zip(steps, results, rounds, strict=True)
+        ]
 
     def coarse_step(self, tf: float) -> float | None:
         """The step of a first probe on a coarser grid (s), None where the grid is short already."""
@@ -688,7 +706,7 @@ class _Search:
         which = self.probe_problem if (kind != "design" and self.relaxed) else self.problem
         return fn(which, n, step, backend=self.backend, solver=self.solver, engine=self.engine)
 
-    def log(self, kind: str, res: LPResult) -> Trial:
+    def log(self, kind: str, res: LPResult, round_: int) -> Trial:
         """Note a solve in the design's history."""
         n, step = res.N, res.T
         reached = res.objective_value if (kind != "design" and res.feasible) else None
@@ -696,7 +714,7 @@ class _Search:
             ok = res.feasible
         else:
             ok = reached is not None and reached * np.sign(self.problem.theta_f or 1) >= self.target
-        trial = Trial(n * step, n, step, kind, bool(ok), reached, res.seconds, res.backend)
+        trial = Trial(n * step, n, step, kind, bool(ok), reached, res.seconds, res.backend, round_)
         self.design.history.append(trial)
         return trial
 
@@ -756,7 +774,7 @@ class _Search:
             a = hi
         if self.best is not None and grid.same(a, self.best_tf):
             return ("reach", grid.below(a))  # the design there is known
-        near = min((abs(t - a) for t, _, _ in self.points), default=math.inf) <= PAIR_WITHIN * a
+        near = min((abs(t - a) for t, _, _ in self.points + self.coarse), default=math.inf) <= PAIR_WITHIN * a
         bracketed = hi is not None and grid.T is not None  # sample-accurate inside a bracket
         if near or bracketed:  # the design at the prediction is likely the answer
             return ("pair", a)
