@@ -28,6 +28,7 @@ JSON_KEYS = {
     "robust",
     "objective",
     "lp_solves",
+    "lp_rounds",
     "seconds",
     "lower_bound_tf",
     "max_violation",

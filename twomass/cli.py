@@ -934,7 +934,7 @@ def _design(args) -> int:
         print(
             f"{kind} design: tf = {design.tf:.6g} s  (N = {design.N}, T = {design.T:.6g} s), "
             f"{design.pulses} saturated pulses, {len(design.structure.creeps)} creep segments, peak "
-            f"{design.peak_torque:.6g} N·m; {design.lp_solves} LP solves in {design.seconds:.3g} s; "
+            f"{design.peak_torque:.6g} N·m; {design.lp_solves} LP solves ({design.lp_rounds} rounds) in {design.seconds:.3g} s; "
             f"rigid-body bound {design.lower_bound_tf:.6g} s; worst re-check violation {design.max_violation:.2g}; "
             f"N-1 infeasible by {design.certificate}; exact stick-slip check: {design.stops} stops, "
             f"smallest omega1 {design.omega1_min:.3g} rad/s"
