@@ -30,7 +30,7 @@ from . import limits
 from . import lp as _lp
 from .errors import InfeasibleDesign
 from .lp import DesignProblem, LPResult
-from .model import rigid_body_time
+from .model import natural_frequencies, rigid_body_time
 from .profiles import Structure, count_pulses, structure
 
 __all__ = [
@@ -545,11 +545,14 @@ def min_time(
     return design
 
 
-#: Where the first reach probe goes, as a multiple of the rigid-body bound: a prior, the middle of
-#: tf*/bound over the benchmark spread (1.04-1.16).  Closer to the answer than the bound itself,
-#: so the Newton step from it lands nearer: 3.46 LP solves per design there against 4.03 from the
-#: bound (benchmarks/bench_design.py).  It changes the path, never the answer.
-FIRST_PROBE = 1.08
+#: Where the first probe goes: the rigid-body bound plus this many periods of the flexible mode,
+#: twice as many for a robust design (a prior: the time-optimal move pays part of a period over the
+#: rigid body to leave no vibration, and more to leave none under a parameter error — 0.08-0.29
+#: periods nominal and 0.32-0.48 robust over the benchmark spread; the frictionless classic 0.31 and
+#: 0.68).  Chosen on the benchmark spread and checked on two others it was not chosen on: LP solves
+#: per design 3.49 -> 3.37, 4.02 -> 3.46 and 4.17 -> 3.77 against 1.08 times the bound.  It
+#: changes the path, never the answer.
+FIRST_PROBE_PERIODS = 0.2
 
 #: Without a hint, a search whose first probe would have this many samples times two or more
 #: takes that probe on a grid of about this many samples instead (a step that is a multiple of
@@ -586,7 +589,7 @@ def _coarse_hint(problem, T, design, tf_lb, ceiling, max_solves, solver_args, pa
     Its LPs are logged in ``design.history`` as kind ``"coarse"``; its answer bounds nothing on
     the fine grid (the certificate is always the fine search's).
     """
-    first = tf_lb * FIRST_PROBE
+    first = first_probe(problem, tf_lb)
     if first / T < CASCADE_SAMPLES:
         return None
     step = (int(first / T) // COARSE_SAMPLES) * T
@@ -595,6 +598,15 @@ def _coarse_hint(problem, T, design, tf_lb, ceiling, max_solves, solver_args, pa
     coarse.loop()
     design.history.extend(replace(t, kind="coarse") for t in scratch.history)
     return coarse.best_tf if coarse.certified() else None
+
+
+def first_probe(problem: DesignProblem, tf_lb: float) -> float:
+    """Where the search probes first without a hint, s (see :data:`FIRST_PROBE_PERIODS`).
+
+    ``tf_lb`` is the rigid-body bound, s.
+    """
+    period = 2 * math.pi / natural_frequencies(problem.params)[1]
+    return tf_lb + FIRST_PROBE_PERIODS * period * (2 if problem.robust else 1)
 
 
 class _Search:
@@ -628,7 +640,7 @@ class _Search:
         self.probe_problem = problem.replace(intersample_step=0.0)
 
     def loop(self, hint: float | None = None) -> None:
-        first = min(self.tf_lb * FIRST_PROBE, self.ceiling)
+        first = min(first_probe(self.problem, self.tf_lb), self.ceiling)
         if hint is not None and math.isfinite(hint) and self.tf_lb < hint <= self.ceiling:
             first = hint
         action = ("reach", self.grid.up(first) if self.grid.T is not None else first)
