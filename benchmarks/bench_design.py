@@ -15,7 +15,10 @@ Prints, side by side in one run:
   certifying pair solved one after the other (``parallel=False``);
 * every solver module is imported before the clock starts (cvxpy alone takes
   0.7 s to import);
-* average LP solves per design over a spread of cases.
+* average LP solves (and rounds: a pair side by side is one) per design over
+  three spreads of cases, beside the same with the first probe at 1.08 times the
+  rigid-body bound (the prior before ``search.first_probe``; spread A is the one
+  that prior was chosen on).
 
 Run: ``python benchmarks/bench_design.py`` (add ``--quick`` to skip the
 0.1 ms cases).  Seconds are medians over ``--repeat`` fresh processes
@@ -94,25 +97,62 @@ def run_isolated(kind, robust, T, repeat=1):
     return N, solves, float(np.median([o[2] for o in outs])), max(o[3] for o in outs)
 
 
-def solve_count_spread():
-    from twomass import DesignProblem, min_time, preset
+def spreads():
+    """The benchmark spread (A, the one the search's prior was chosen on) and two more (B, C)."""
+    from twomass import DesignProblem, preset
 
     p = preset()
     free = p.replace(fc=0, fs=0)
-    problems = [
-        DesignProblem(p),
-        DesignProblem(p, robust=("k",)),
-        DesignProblem(p, robust=("k", "J2")),
-        DesignProblem(p, theta_f=0.5),
-        DesignProblem(p, theta_f=2.0, robust=("k",)),
-        DesignProblem(p.replace(k=2e-2)),
-        DesignProblem(free, umin=-3.8e-3, velocity_constraint=False),
-    ]
-    counts, rounds = [], []
-    for prob in problems:
-        for d in [min_time(prob, T=T) for T in (1e-3, 2e-3, 5e-3, 10e-3)] + [min_time(prob, N=150)]:
-            counts.append(d.lp_solves)
-            rounds.append(d.lp_rounds)
+    return {
+        "A": [
+            DesignProblem(p),
+            DesignProblem(p, robust=("k",)),
+            DesignProblem(p, robust=("k", "J2")),
+            DesignProblem(p, theta_f=0.5),
+            DesignProblem(p, theta_f=2.0, robust=("k",)),
+            DesignProblem(p.replace(k=2e-2)),
+            DesignProblem(free, umin=-3.8e-3, velocity_constraint=False),
+        ],
+        "B": [
+            DesignProblem(p.replace(k=5e-3)),
+            DesignProblem(p.replace(k=5e-3), robust=("k",)),
+            DesignProblem(p, theta_f=1.5),
+            DesignProblem(p.replace(J2=1.4e-4)),
+            DesignProblem(p.replace(J2=1.4e-4), robust=("k",)),
+            DesignProblem(p, umax=3e-3),
+            DesignProblem(p, theta_f=0.3, robust=("k",)),
+            DesignProblem(p, umin=-3.8e-3),
+            DesignProblem(free, umin=-3.8e-3, velocity_constraint=False, robust=("k",)),
+            DesignProblem(p.replace(k=4e-2), robust=("J2",)),
+        ],
+        "C": [
+            DesignProblem(p.replace(J1=2.7e-5)),
+            DesignProblem(p.replace(J1=2.7e-5), robust=("k",)),
+            DesignProblem(p.replace(fc=8e-4, fs=2e-3)),
+            DesignProblem(p, theta_f=0.8, robust=("k",)),
+            DesignProblem(p.replace(k=1.5e-2)),
+            DesignProblem(p, umax=5e-3, robust=("k",)),
+            DesignProblem(p, theta_f=3.0),
+            DesignProblem(p.replace(k=7e-3), theta_f=0.7, robust=("k",)),
+        ],
+    }
+
+
+def solve_count_spread(problems, first_probe=None):
+    """LP solves and rounds per design: each problem at T = 1, 2, 5, 10 ms and at N = 150."""
+    from twomass import min_time, search
+
+    default = search.first_probe
+    if first_probe is not None:
+        search.first_probe = first_probe
+    try:
+        counts, rounds = [], []
+        for prob in problems:
+            for d in [min_time(prob, T=T) for T in (1e-3, 2e-3, 5e-3, 10e-3)] + [min_time(prob, N=150)]:
+                counts.append(d.lp_solves)
+                rounds.append(d.lp_rounds)
+    finally:
+        search.first_probe = default
     return counts, rounds
 
 
@@ -146,15 +186,16 @@ def main(argv=None):
                 print(f"{'':<22}speed-up {n[2] / f[2]:.1f}x, {agree}{target}")
             if T < 1e-3 and robust:
                 print(f"{'':<22}fast {results[(name, 'fast')][2]:.2f} s (target < 3 s)")
-    counts, rounds = solve_count_spread()
-    print(
-        f"LP solves per design over {len(counts)} designs: mean {np.mean(counts):.2f}, "
-        f"max {max(counts)}, min {min(counts)} (target mean <= 3; floor 2)"
-    )
-    print(
-        f"LP rounds per design (a pair side by side counts once): mean {np.mean(rounds):.2f}, "
-        f"max {max(rounds)}, min {min(rounds)}"
-    )
+    old_prior = lambda problem, tf_lb: 1.08 * tf_lb  # noqa: E731  (the prior before the period one)
+    for name, problems in spreads().items():
+        counts, rounds = solve_count_spread(problems)
+        old, _ = solve_count_spread(problems, old_prior)
+        chosen = " (the prior was chosen on this one)" if name == "A" else ""
+        print(
+            f"spread {name}, {len(counts)} designs{chosen}: LP solves per design mean {np.mean(counts):.2f}, "
+            f"max {max(counts)}, min {min(counts)} (target mean <= 3; floor 2); rounds {np.mean(rounds):.2f}; "
+            f"first probe at 1.08 x the bound: {np.mean(old):.2f}"
+        )
 
 
 if __name__ == "__main__":

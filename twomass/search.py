@@ -579,7 +579,8 @@ PAIR_WITHIN = 0.02
 
 #: A fixed-T search whose first probe would have this many samples or more first finds the
 #: minimum on a grid of about :data:`COARSE_SAMPLES` samples (a step that is a multiple of T) and
-#: starts from its answer (robust, 0.1 ms: 1.8 s against 2.6 s with one coarse probe only).
+#: starts from its answer (0.1 ms, same run: nominal 1.0 s against 1.3 s with one coarse probe
+#: only, robust 1.9 s either way; benchmarks/bench_design.py).
 CASCADE_SAMPLES = 1500
 
 
