@@ -15,7 +15,10 @@ Rather than plain bisection the search uses the *reach* LP
 reachable in a horizon, which grows roughly like ``tf**2``.  Interpolating
 ``sqrt(D)`` predicts the minimum time from one or two solves; the prediction is
 then confirmed by an infeasible reach just below it and a feasible design at
-it.  Typical cost: 2-4 LP solves per design.
+it — the certifying pair, solved side by side in two threads.  The first probe
+goes to a physical prior (:func:`first_probe`) and, on long horizons, is taken
+on a coarse grid that only locates.  Typical cost: 2-5 LP solves, 2-3 rounds per
+design (``benchmarks/bench_design.py``).
 """
 
 from __future__ import annotations
@@ -656,7 +659,8 @@ class _Search:
             try:
                 results = self.solve_all(steps)
             except _lp.SolverError as exc:
-                self.design.reason = f"solver failure: {exc}"
+                at = " and ".join(f"{tf:.6g} s" for _, tf in steps)
+                self.design.reason = f"solver failure at tf = {at}: {exc}"
                 return
             for (kind, tf), (res, trial) in zip(steps, results, strict=True):
                 if kind == "coarse":
@@ -695,7 +699,8 @@ class _Search:
                 results = [self._lp(*steps[0])] + [f.result() for f in later]
         else:
             results = [self._lp(*step) for step in steps]
-        rounds = [self.rounds + 1] * len(steps) if parallel else list(range(self.rounds + 1, self.rounds + 1 + len(steps)))
+        first = self.rounds + 1  # a pair side by side shares its round
+        rounds = [first] * len(steps) if parallel else list(range(first, first + len(steps)))
         self.rounds = rounds[-1]
         return [
             (res, self.log(kind, res, r)) for (kind, _), res, r in zip(steps, results, rounds, strict=True)
@@ -731,12 +736,16 @@ class _Search:
         self.design.history.append(trial)
         return trial
 
-    def record_reach(self, tf: float, res: LPResult, trial: Trial) -> None:
+    def _point(self, tf: float, res: LPResult, trial: Trial) -> tuple:
+        """``(tf, |D|, d|D|/dtf)`` of a reach solve, for the predictor (None where unknown)."""
         D = trial.reach
         slope = res.extra.get("dD_dT") if D is not None else None
         if slope is not None:
             slope = slope * math.copysign(1.0, self.problem.theta_f or 1.0) / res.N  # d|D|/dtf
-        self.points.append((tf, None if D is None else abs(D), slope))
+        return (tf, None if D is None else abs(D), slope)
+
+    def record_reach(self, tf: float, res: LPResult, trial: Trial) -> None:
+        self.points.append(self._point(tf, res, trial))
         if trial.feasible:
             self.hi = tf if self.hi is None else min(self.hi, tf)
         elif tf > self.lo:
@@ -744,11 +753,7 @@ class _Search:
 
     def record_coarse(self, tf: float, res: LPResult, trial: Trial) -> None:
         """A coarse probe only locates: its distance and slope feed the first prediction, no bracket."""
-        D = trial.reach
-        slope = res.extra.get("dD_dT") if D is not None else None
-        if slope is not None:
-            slope = slope * math.copysign(1.0, self.problem.theta_f or 1.0) / res.N
-        self.coarse.append((tf, None if D is None else abs(D), slope))
+        self.coarse.append(self._point(tf, res, trial))
 
     def record_design(self, tf: float, res: LPResult) -> None:
         """Note a design solve: a new upper end, or a horizon shown infeasible."""
