@@ -223,3 +223,14 @@ def test_coarse_probes_locate_but_never_certify(table1, monkeypatch):
         assert any(h.N == d.N - 1 and not h.feasible for h in fine)
     assert len([h for h in probed.history if h.kind == "coarse"]) == 1
     assert any(h.kind == "coarse" and h.feasible for h in cascaded.history)
+
+
+def test_predict_without_slopes_scales_like_tf_squared():
+    """The cvxpy path gives no envelope slope: one point predicts by D ~ tf**2, not by growth."""
+    from twomass.search import _predict
+
+    r = _predict([(0.6, 0.64, None)], 1.0, lo=0.5, hi=None, ceiling=10.0)
+    assert r == pytest.approx(0.6 * math.sqrt(1.0 / 0.64))
+    # with a bracket the secant is used as before
+    r2 = _predict([(0.6, 0.64, None), (0.8, 1.21, None)], 1.0, lo=0.6, hi=0.8, ceiling=10.0)
+    assert 0.6 < r2 < 0.8 and r2 == pytest.approx(0.6 + (1 - 0.8) * 0.2 / (1.1 - 0.8))

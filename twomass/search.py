@@ -408,6 +408,11 @@ def _predict(points, target, lo, hi, ceiling) -> float:
                 r = min(r, t * y_star / y)  # first step: no longer than D ~ tf**2 says
             if inside(r):
                 return r
+    if secant is None and valid and all(s is None for _, _, s in valid):  # no slopes (the cvxpy path)
+        t, y, _ = valid[0]
+        r = t * y_star / y  # D ~ tf**2 from the point nearest the target
+        if inside(r):
+            return r
     if inside(secant):
         return secant
     if hi is not None:
