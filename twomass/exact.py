@@ -243,7 +243,7 @@ def _constraints(flows: _Flows, kinds, tf0: float, counts=None):
         rows += [((starts[j][2] - (problem.eps if value else 0.0)) / S[2])[None] for j in creeps]
         return np.concatenate(rows)
 
-    def eq(y):
+    def eq(y):  # values from the same pass as the derivatives: SLSQP sees one consistent model
         starts, _, _, _, z, _ = flows.run_sensitive(kinds, y * tf0, eq_counts)
         return eq_rows(starts, z, True)
 
@@ -271,11 +271,13 @@ def _constraints(flows: _Flows, kinds, tf0: float, counts=None):
 
     def ineq(y):
         _, _, paths, _, _, _ = flows.run_sensitive(kinds, y * tf0, counts)
-        return ineq_rows(paths, True)
+        out = ineq_rows(paths, True)
+        return np.zeros(1) if out is None else out
 
     def ineq_jac(y):
         _, _, _, dpaths, _, _ = flows.run_sensitive(kinds, y * tf0, counts)
-        return ineq_rows(dpaths, False) * tf0
+        out = ineq_rows(dpaths, False)
+        return np.zeros((1, len(kinds))) if out is None else out * tf0
 
     eq.jac, ineq.jac = eq_jac, ineq_jac
     if not problem.velocity_constraint and "creep" not in kinds:
