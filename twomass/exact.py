@@ -164,7 +164,8 @@ class _Flows:
         return p.params.fc + z[:, : self.n] @ self.K
 
     def run_sensitive(self, kinds, d, counts):
-        """:meth:`run` with the derivatives of every point with respect to the durations.
+        """States at the segment starts, at ``counts[j]`` equal steps through each segment and at
+        the end, with their derivatives with respect to the durations.
 
         Returns ``starts, dstarts, paths, dpaths, z, dz``: ``dstarts[j]`` is
         ``d starts[j] / d d`` (shape ``(n+1, len(d))``), ``dpaths[j]`` has shape
@@ -192,22 +193,6 @@ class _Flows:
             dpaths.append(pts[:, :, 1:])
             Z = pts[-1]
         return starts, dstarts, paths, dpaths, Z[:, 0], Z[:, 1:]
-
-    def run(self, kinds, d, counts=None):
-        """States at the segment starts, at ``counts[i]`` equal steps through each segment, and at the end."""
-        z = np.zeros(self.n + 1)
-        z[-1] = 1.0
-        starts, paths = [], []
-        counts = [PATH_POINTS] * len(kinds) if counts is None else counts
-        for kind, dur, m in zip(kinds, d, counts, strict=True):
-            starts.append(z)
-            step = expm(self.M[kind] * (max(dur, 0.0) / m))
-            pts = [z]
-            for _ in range(m):
-                pts.append(step @ pts[-1])
-            paths.append(np.array(pts))
-            z = pts[-1]
-        return starts, paths, z
 
 
 def _scales(problem: _lp.DesignProblem, tf: float) -> np.ndarray:
@@ -319,7 +304,7 @@ def _verify(problem: _lp.DesignProblem, pieces, tf: float) -> tuple[float, int]:
     dur = np.array([p[1] for p in pieces])
     tr = simulate(problem.params, u, float(dur.mean()), t_end=tf, durations=dur)
     err = np.abs(tr.at(np.array([tf]))[0] - problem.target())
-    stops = sum(1 for e in tr.events if e.kind == "stick" and e.t < tf * (1 - 1e-6))  # not the stop at tf
+    stops = tr.stops_before(tf * (1 - 1e-6))  # not the stop at tf
     return float(err.max()), stops
 
 

@@ -161,8 +161,7 @@ def plot_omega1(params, profiles: dict, ax=None, floor=None, landing=None, ylabe
         t = np.linspace(0, tr.t_end, 4000)
         label = name
         if landing is not None:
-            early = sum(e.kind == "stick" and e.t < landing for e in tr.events)
-            label = f"{name}: {early} stops before the landing window"
+            label = f"{name}: {tr.stops_before(landing)} stops before the landing window"
         lines += ax.plot(t, tr.at(t)[:, 2], label=label)
     if floor is not None:
         ax.axhline(floor, color="0.4", ls="--", lw=1, label=f"floor {floor:g} rad/s")

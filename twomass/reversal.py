@@ -486,7 +486,7 @@ def exact_check(problem: DesignProblem, T: float, u, settle: float = 1.0) -> dic
         "error1_at_tf": float(at_tf[0] - problem.theta_f),
         "omega_at_tf": [float(at_tf[2]), float(at_tf[3])],
         "reversals": sum(1 for e in tr.events if e.kind == "reversal"),
-        "stops_before_tf": sum(1 for e in tr.events if e.kind == "stick" and e.t < tf - 0.5 * T),
+        "stops_before_tf": tr.stops_before(tf - 0.5 * T),
         # the exact plant ends at rest at the target: within VERIFY_TOL of theta_f, both inertias
         "verified": bool(
             max(abs(end[0] - problem.theta_f), abs(end[1] - problem.theta_f))

@@ -135,7 +135,7 @@ def band_check(problem, T: float, u, settle: float = 1.0) -> list[dict]:
                 {
                     "fc": q.fc,
                     "fs": q.fs,
-                    "stops": sum(1 for e in tr.events if e.kind == "stick" and e.t < end),
+                    "stops": tr.stops_before(end),
                     "omega1_min": float(tr.at(times)[:, 2].min()),
                     "final_error": float(tr.x[-1, 0] - problem.theta_f),
                 }

@@ -434,8 +434,7 @@ def exact_stops(problem: DesignProblem, T: float, u, per_sample: int = 16) -> tu
         return math.nan, 0
     tr = simulate(problem.params, u, T, t_end=len(u) * T)
     times = np.linspace(0.0, end, (len(u) - 1) * per_sample + 1)[1:]
-    stops = sum(1 for e in tr.events if e.kind == "stick" and e.t < end)
-    return float(tr.at(times)[:, 2].min()), stops
+    return float(tr.at(times)[:, 2].min()), tr.stops_before(end)
 
 
 def check_size(problem: DesignProblem, T=None, N=None, tf_max=None, tf_lb: float | None = None) -> None:
@@ -601,12 +600,18 @@ def _coarse_hint(problem, T, design, tf_lb, ceiling, max_solves, solver_args, pa
     first = first_probe(problem, tf_lb)
     if first / T < CASCADE_SAMPLES:
         return None
-    step = (int(first / T) // COARSE_SAMPLES) * T
+    step = _coarse_step(T, first)
     scratch = Design(problem, False)
     coarse = _Search(problem, _Grid(step, None, 0.0), scratch, tf_lb, ceiling, max_solves, solver_args, parallel)
     coarse.loop()
     design.history.extend(replace(t, kind="coarse") for t in scratch.history)
     return coarse.best_tf if coarse.certified() else None
+
+
+def _coarse_step(T: float, tf: float) -> float | None:
+    """A multiple of ``T`` (s) giving about :data:`COARSE_SAMPLES` samples over ``tf`` (s); None below two."""
+    m = int(tf / T) // COARSE_SAMPLES
+    return m * T if m >= 2 else None
 
 
 def first_probe(problem: DesignProblem, tf_lb: float) -> float:
@@ -713,10 +718,7 @@ class _Search:
 
     def coarse_step(self, tf: float) -> float | None:
         """The step of a first probe on a coarser grid (s), None where the grid is short already."""
-        if self.grid.T is None:
-            return None
-        m = int(tf / self.grid.T) // COARSE_SAMPLES
-        return m * self.grid.T if m >= 2 else None
+        return None if self.grid.T is None else _coarse_step(self.grid.T, tf)
 
     def _lp(self, kind: str, tf: float) -> LPResult:
         """One LP (reach, design, or a reach on the coarse grid) at ``tf``."""

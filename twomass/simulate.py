@@ -275,6 +275,10 @@ class Trajectory:
         """``k (theta1 - theta2)`` at the knots, N·m."""
         return self.params.k * (self.x[:, 0] - self.x[:, 1])
 
+    def stops_before(self, t: float) -> int:
+        """Times inertia 1 sticks before ``t`` (s)."""
+        return sum(1 for e in self.events if e.kind == "stick" and e.t < t)
+
     def reversed(self) -> bool:
         """Did inertia 1 ever slide backward?"""
         return bool(np.any(self.mode == SLIDE_BACK))

@@ -367,7 +367,7 @@ def _simulate_batch(designs: dict, draws: list[dict], theta_f: float, settle: fl
             smp = tr.resample(T)
             spring = plant.k * (smp.x[:, 0] - smp.x[:, 1])
             after = smp.t >= tf
-            stops = sum(1 for e in tr.events if e.kind == "stick" and e.t < tf - T)
+            stops = tr.stops_before(tf - T)
             rows.append(
                 {
                     "design": name,
