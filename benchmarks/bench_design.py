@@ -18,7 +18,9 @@ Prints, side by side in one run:
 * average LP solves (and rounds: a pair side by side is one) per design over
   three spreads of cases, beside the same with the first probe at 1.08 times the
   rigid-body bound (the prior before ``search.first_probe``; spread A is the one
-  that prior was chosen on).
+  that prior was chosen on), and where the solves go: fixed-T against fixed-N
+  designs, and designs whose first probe lay within 1 % of the answer against
+  the rest.
 
 Run: ``python benchmarks/bench_design.py`` (add ``--quick`` to skip the
 0.1 ms cases).  Seconds are medians over ``--repeat`` fresh processes
@@ -139,21 +141,41 @@ def spreads():
 
 
 def solve_count_spread(problems, first_probe=None):
-    """LP solves and rounds per design: each problem at T = 1, 2, 5, 10 ms and at N = 150."""
+    """LP solves and rounds per design: each problem at T = 1, 2, 5, 10 ms and at N = 150.
+
+    Also returns, per design, whether it is the fixed-N one and how far its first probe lay from the
+    answer (``|tf_probe / tf - 1|``).
+    """
     from twomass import min_time, search
 
     default = search.first_probe
     if first_probe is not None:
         search.first_probe = first_probe
     try:
-        counts, rounds = [], []
+        counts, rounds, fixed_n, miss = [], [], [], []
         for prob in problems:
-            for d in [min_time(prob, T=T) for T in (1e-3, 2e-3, 5e-3, 10e-3)] + [min_time(prob, N=150)]:
+            for kw in ({"T": 1e-3}, {"T": 2e-3}, {"T": 5e-3}, {"T": 10e-3}, {"N": 150}):
+                d = min_time(prob, **kw)
                 counts.append(d.lp_solves)
                 rounds.append(d.lp_rounds)
+                fixed_n.append("N" in kw)
+                miss.append(abs(d.history[0].tf / d.tf - 1))
     finally:
         search.first_probe = default
-    return counts, rounds
+    return counts, rounds, fixed_n, miss
+
+
+def where_solves_go(counts, fixed_n, miss, near=0.01) -> str:
+    """Mean solves in fixed-T and fixed-N designs, and with the first probe within ``near`` of the answer or not."""
+    c, n, m = np.asarray(counts, float), np.asarray(fixed_n), np.asarray(miss)
+
+    def part(mask):
+        return f"{c[mask].mean():.2f} ({int(mask.sum())})" if mask.any() else "- (0)"
+
+    return (
+        f"fixed T {part(~n)}, fixed N {part(n)}; first probe within {near * 100:g} % of the answer "
+        f"{part(m <= near)}, farther {part(m > near)}"
+    )
 
 
 def main(argv=None):
@@ -188,14 +210,15 @@ def main(argv=None):
                 print(f"{'':<22}fast {results[(name, 'fast')][2]:.2f} s (target < 3 s)")
     old_prior = lambda problem, tf_lb: 1.08 * tf_lb  # noqa: E731  (the prior before the period one)
     for name, problems in spreads().items():
-        counts, rounds = solve_count_spread(problems)
-        old, _ = solve_count_spread(problems, old_prior)
+        counts, rounds, fixed_n, miss = solve_count_spread(problems)
+        old = solve_count_spread(problems, old_prior)[0]
         chosen = " (the prior was chosen on this one)" if name == "A" else ""
         print(
             f"spread {name}, {len(counts)} designs{chosen}: LP solves per design mean {np.mean(counts):.2f}, "
             f"max {max(counts)}, min {min(counts)} (target mean <= 3; floor 2); rounds {np.mean(rounds):.2f}; "
             f"first probe at 1.08 x the bound: {np.mean(old):.2f}"
         )
+        print(f"{'':<10}mean solves (designs): {where_solves_go(counts, fixed_n, miss)}")
 
 
 if __name__ == "__main__":

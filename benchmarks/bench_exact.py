@@ -55,7 +55,9 @@ def main(argv=None):
         ("Table I nominal", DesignProblem(preset()), 1e-3),
         ("Table I robust k", DesignProblem(preset(), robust=("k",)), 1e-3),
     ]
-    print(f"{'case':<18}{'T (s)':>7}{'tf grid':>10}{'tf*':>11}{'vs lit.':>10}{'design s':>10}{'refine s':>10}{'ratio':>7}")
+    print(
+        f"{'case':<18}{'T (s)':>7}{'tf grid':>10}{'tf*':>11}{'vs lit.':>10}{'design s':>10}{'refine s':>10}{'ratio':>7}"
+    )
     for name, problem, T in cases:
         design, t_design = _median_time(lambda p=problem, T=T: min_time(p, T=T), args.repeat)
         exact, t_refine = _median_time(lambda d=design: refine(d), args.repeat)
