@@ -4,7 +4,9 @@ Kinds: the paper's sampled LP (velocity at the samples only), ours with the betw
 (the default), a velocity floor of 0.03 rad/s, the friction band +-10 % (sliding for every constant
 fc in the band; includes its exact check at the band's four corners), the sensitivity design robust
 to k, and the minimax design over k +-30 % (shortest horizon for a worst residual of 5 mrad; 5
-sampled plants).
+sampled plants), beside the minimax search as first built (feasibility LPs on HiGHS' interior
+point, doubling then plain bisection on N): the baseline of ``twomass.minimax``'s Clarabel LPs that
+minimise the residual and interpolate log(beta) between horizons.
 Each is timed once, in this process, with its tf and LP solves.
 """
 
@@ -13,7 +15,32 @@ from __future__ import annotations
 import time
 
 from twomass import DesignProblem, min_time, preset
-from twomass.minimax import min_time_minimax
+from twomass.minimax import min_time_minimax, minimax
+
+
+def minimax_bisection_highs(problem, T, ranges, bound):
+    """The first minimax search: feasibility LPs (HiGHS IPM), doubling from the nominal minimum, bisection."""
+    solves = 0
+
+    def feasible(n):
+        nonlocal solves
+        solves += 1
+        return minimax(problem, n, T, ranges, bound=bound, engine="highs-ipm").feasible
+
+    lo, step, hi = min_time(problem, T=T).N - 1, 1, None
+    while hi is None:
+        n = lo + step
+        if feasible(n):
+            hi = n
+        else:
+            lo, step = n, 2 * step
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if feasible(mid):
+            hi = mid
+        else:
+            lo = mid
+    return hi, solves
 
 
 def main():
@@ -33,9 +60,16 @@ def main():
             rows.append((name, d.tf, d.lp_solves, time.perf_counter() - t0))
         t0 = time.perf_counter()
         mm = min_time_minimax(DesignProblem(p), T, {"k": 0.3}, bound=5e-3)
-        rows.append(("minimax k +-30 %, residual <= 5 mrad", mm.tf, "-", time.perf_counter() - t0))
+        fast = time.perf_counter() - t0
+        rows.append(("minimax k +-30 %, residual <= 5 mrad", mm.tf, mm.lp_solves, fast))
+        t0 = time.perf_counter()
+        n_base, solves = minimax_bisection_highs(DesignProblem(p), T, {"k": 0.3}, 5e-3)
+        base = time.perf_counter() - t0
+        rows.append(("  as first built (HiGHS, bisection)", n_base * T, solves, base))
         for name, tf, solves, sec in rows:
             print(f"{name:<42}{T * 1e3:>7g}{tf:>9.3f}{solves!s:>8}{sec:>9.2f}")
+        same = "same N" if n_base == mm.N else f"DIFFERENT N ({mm.N} vs {n_base})"
+        print(f"{'':<42}minimax {base / fast:.1f}x faster than as first built, {same}")
 
 
 if __name__ == "__main__":

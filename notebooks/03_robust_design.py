@@ -90,8 +90,9 @@ for e, a, b in zip(errors, curve.vibration["nominal"], curve.vibration["robust"]
 # The sensitivity design is exact only at the design stiffness. The minimax design samples the plant over
 # the range (k at −30, −15, 0, +15, +30 %), drives every model with one input (each keeps `omega1 >= eps`
 # at and between the samples), and bounds the worst residual vibration at tf — still an LP. Here the
-# shortest move whose worst residual deflection over the sampled plants is at most 5 mrad, beside the
-# sensitivity design at the same horizon and at its own.
+# shortest move whose worst residual deflection over the sampled plants is at most 5 mrad (the input
+# there is the one of least worst residual), beside the sensitivity design at the same horizon and at
+# its own.
 
 # %%
 from twomass import lp
@@ -101,7 +102,7 @@ BOUND = 5e-3  # rad of residual deflection (about 0.05 mN·m of spring torque) a
 mm = min_time_minimax(DesignProblem(table1), STEP, {"k": 0.3}, bound=BOUND)
 sens_same = lp.solve(robust_problem, mm.N, STEP)
 print(f"minimax: tf = {mm.tf:.3f} s (sensitivity design {rh.tf:.3f} s), worst residual deflection over the "
-      f"sampled plants {mm.beta:.3g} rad, bound {BOUND:g} rad ({mm.seconds:.1f} s)")
+      f"sampled plants {mm.beta:.3g} rad, bound {BOUND:g} rad ({mm.lp_solves} LPs, {mm.seconds:.1f} s)")
 curve_mm = robustness_curve(table1, {"sensitivity, same tf": (sens_same.u, STEP), "minimax ±30 %": (mm.u, STEP),
                                      "sensitivity, its own tf": (rh.u, rh.T)}, errors=errors)
 save(curve_mm.plot().figure, "03_minimax_curve")

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from twomass import DesignProblem, lp
-from twomass.minimax import min_time_minimax, minimax, parse_range, range_models
+from twomass.minimax import ENGINES, min_time_minimax, minimax, parse_range, range_models
 from twomass.robustness import robustness_curve
 from twomass.search import exact_stops
 
@@ -46,6 +46,29 @@ def test_shortest_move_for_a_bound_is_certified(table1):
     res = min_time_minimax(DesignProblem(table1), T5, {"k": 0.3}, bound=5e-3)
     assert res.feasible and res.beta <= 5e-3 + 1e-9
     assert not minimax(DesignProblem(table1), res.N - 1, T5, {"k": 0.3}, bound=5e-3).feasible
+    # the search's own record: one sample fewer failed (infeasible, or a worst residual over the bound)
+    assert res.lp_solves == len(res.history) >= 2
+    below = [h for h in res.history if h["N"] == res.N - 1]
+    assert below and all(not h["feasible"] or h["beta"] > 5e-3 for h in below)
+    # the input is the least-residual one at that horizon, not just any input under the bound
+    least = minimax(DesignProblem(table1), res.N, T5, {"k": 0.3})
+    assert res.beta == pytest.approx(least.beta, rel=1e-6)
+
+
+def test_solvers_agree(table1):
+    """Clarabel (default) and HiGHS' interior point: the same least residual and the same shortest horizon."""
+    prob = DesignProblem(table1)
+    betas = {e: minimax(prob, 165, T5, {"k": 0.3}, engine=e).beta for e in ENGINES}
+    assert betas["clarabel"] == pytest.approx(betas["highs-ipm"], rel=1e-5)
+    Ns = {e: min_time_minimax(prob, T5, {"k": 0.3}, bound=5e-3, engine=e).N for e in ENGINES}
+    assert Ns["clarabel"] == Ns["highs-ipm"]
+
+
+def test_bad_arguments_are_named(table1):
+    with pytest.raises(ValueError, match="engine must be one of clarabel, highs-ipm, got 'simplex'"):
+        minimax(DesignProblem(table1), 165, T5, {"k": 0.3}, engine="simplex")
+    with pytest.raises(ValueError, match="bound must be a positive residual"):
+        min_time_minimax(DesignProblem(table1), T5, {"k": 0.3}, bound=0.0)
 
 
 def test_cli(cli):
@@ -66,3 +89,15 @@ def test_cli(cli):
     assert out["robust_range"] == {"k": 0.3} and len(out["u"]) == out["N"]
     bad = cli("design", "--robust-range", "fc=0.1")
     assert bad.returncode == 2 and "robust range must be NAME=FRACTION" in bad.stderr
+
+
+def test_a_solver_failure_ends_the_search_with_its_horizon(table1, monkeypatch):
+    from twomass.errors import SolverError
+
+    def broken(lp_):
+        raise SolverError("Clarabel stopped with status NumericalError")
+
+    monkeypatch.setattr(lp, "_run_clarabel", broken)
+    res = min_time_minimax(DesignProblem(table1), T5, {"k": 0.3}, bound=5e-3, start=160)
+    assert not res.feasible and res.u is None
+    assert res.status == "solver failure at N = 161 (0.805 s): Clarabel stopped with status NumericalError"

@@ -650,6 +650,7 @@ def _design_minimax(args, problem, defaults) -> int:
         "beta": res.beta,
         "models": len(res.models),
         "seconds": res.seconds,
+        "lp_solves": res.lp_solves,
         "stops": stops,
         "omega1_min": w_min,
         "u": None if res.u is None else [float(v) for v in res.u],
@@ -661,7 +662,7 @@ def _design_minimax(args, problem, defaults) -> int:
         lambda: (
             f"minimax design over {', '.join(f'{k} +-{100 * r:g} %' for k, r in ranges.items())}: tf = {res.tf:.6g} s "
             f"(N = {res.N}, T = {T:g} s), worst residual deflection {res.beta:.3g} rad over {len(res.models)} plants, "
-            f"{res.seconds:.3g} s; exact stick-slip check: {stops} stops"
+            f"{res.lp_solves} LPs, {res.seconds:.3g} s; exact stick-slip check: {stops} stops"
         ),
     )
 

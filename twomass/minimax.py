@@ -28,6 +28,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.optimize import linprog
 
+from .errors import SolverError
 from .lp import DesignProblem, sub_grid
 from .model import Parameters, natural_frequencies, rigid_body_time, state_space, zoh
 
@@ -87,7 +88,13 @@ class MinimaxResult:
     models : list of dict
         The relative errors of each sampled plant.
     seconds : float
+        Wall time of every LP behind the result, s.
     status : str
+    lp_solves : int
+        LPs solved for it (1 for :func:`minimax`; the search's count for
+        :func:`min_time_minimax`).
+    history : list of dict
+        The search's LPs in order: ``N``, ``feasible``, ``beta`` (rad or None), ``seconds``.
     """
 
     feasible: bool
@@ -98,6 +105,8 @@ class MinimaxResult:
     models: list = field(default_factory=list)
     seconds: float = 0.0
     status: str = ""
+    lp_solves: int = 1
+    history: list = field(default_factory=list)
 
     @property
     def tf(self) -> float:
@@ -189,6 +198,12 @@ def _blocks(problem: DesignProblem, models, N: int, T: float):
     return A_eq, np.asarray(b_eq), A_ub, np.asarray(b_ub), lo, hi
 
 
+#: Solvers of :func:`minimax`: Clarabel (default; a direct sparse interior point, linear in the
+#: horizon) or HiGHS' interior point with crossover (the first implementation; 1 ms, k +-30 %: 1.4 s
+#: per LP against 0.2-0.4 s).
+ENGINES = ("clarabel", "highs-ipm")
+
+
 def minimax(
     problem: DesignProblem,
     N: int,
@@ -197,6 +212,7 @@ def minimax(
     *,
     per_axis: int = 5,
     bound: float | None = None,
+    engine: str = "clarabel",
 ) -> MinimaxResult:
     """The input of ``N`` samples of ``T`` (s) that minimises the worst residual vibration over the range.
 
@@ -210,8 +226,13 @@ def minimax(
         Sampled plants per field (5: errors -r, -r/2, 0, r/2, r).
     bound : float, optional
         Instead of minimising: find any input whose worst residual is at most
-        ``bound`` (rad).
+        ``bound`` (rad).  Which one depends on the solver; :func:`min_time_minimax`
+        minimises instead and compares with the bound.
+    engine : {"clarabel", "highs-ipm"}
+        The LP solver (:data:`ENGINES`).
     """
+    if engine not in ENGINES:
+        raise ValueError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
     t0 = time.perf_counter()
     models = range_models(problem.params, ranges, per_axis)
     A_eq, b_eq, A_ub, b_ub, lo, hi = _blocks(problem.replace(robust=()), models, N, T)
@@ -220,20 +241,30 @@ def minimax(
         c[-1] = 1.0
     elif math.isfinite(bound):
         hi[-1] = bound
-    res = linprog(
-        c,
-        A_ub=A_ub,
-        b_ub=b_ub,
-        A_eq=A_eq,
-        b_eq=b_eq,
-        bounds=np.column_stack([lo, hi]),
-        method="highs-ipm",
-        options={"presolve": True, "primal_feasibility_tolerance": 1e-9, "dual_feasibility_tolerance": 1e-9},
-    )
-    out = MinimaxResult(res.status == 0, N, T, models=[e for e, _ in models], status=res.message)
-    if res.status == 0:
-        out.u = res.x[:N] * problem.umax
-        out.beta = float(res.x[-1])
+    if engine == "clarabel":
+        from .lp import _LP, _run_clarabel
+
+        ok, status, x, _, _ = _run_clarabel(_LP(c, A_eq, b_eq, A_ub, b_ub, lo, hi, 1.0, None))
+    else:
+        res = linprog(
+            c,
+            A_ub=A_ub,
+            b_ub=b_ub,
+            A_eq=A_eq,
+            b_eq=b_eq,
+            bounds=np.column_stack([lo, hi]),
+            method="highs-ipm",
+            options={
+                "presolve": True,
+                "primal_feasibility_tolerance": 1e-9,
+                "dual_feasibility_tolerance": 1e-9,
+            },
+        )
+        ok, status, x = res.status == 0, res.message, res.x
+    out = MinimaxResult(ok, N, T, models=[e for e, _ in models], status=status)
+    if ok:
+        out.u = x[:N] * problem.umax
+        out.beta = max(float(x[-1]), 0.0)
     out.seconds = time.perf_counter() - t0
     return out
 
@@ -246,47 +277,120 @@ def min_time_minimax(
     *,
     per_axis: int = 5,
     start: int | None = None,
+    engine: str = "clarabel",
 ) -> MinimaxResult:
     """Fewest samples of ``T`` (s) for which the worst residual over the range is at most ``bound`` (rad).
 
     With ``bound`` None: the fewest samples for which every sampled plant keeps
-    ``omega1 >= eps`` and the nominal one ends at rest, with the worst residual
-    then minimised at that horizon.  Doubling from ``start`` (default: the
-    nominal minimum), then bisection; the answer is certified by the LP being
-    infeasible at one sample fewer.
+    ``omega1 >= eps`` and the nominal one ends at rest.  Every LP of the search
+    minimises the worst residual ``beta`` at its horizon (:func:`minimax`), so a
+    horizon passes when its LP is feasible with ``beta <= bound``, and the result
+    is the input of least worst residual at the shortest passing horizon — the
+    same for any solver up to the LP's tolerance (a feasibility LP would return
+    whichever feasible input its solver meets first).
+
+    The search starts just above the nominal minimum (``start``, default: the
+    nominal minimum time, for which the nominal model alone needs that many
+    samples), grows the horizon by doubling steps, then closes the bracket;
+    where two horizons have a residual, ``log beta`` is interpolated (or
+    extrapolated, at most a doubling step) linearly in the number of samples,
+    else the bracket is halved.  The answer is certified by the horizon one
+    sample shorter failing (infeasible, or ``beta > bound``).
     """
-    if bound is None:
-        found = min_time_minimax(problem, T, ranges, math.inf, per_axis=per_axis, start=start)
-        if not found.feasible:
-            return found
-        best = minimax(problem, found.N, T, ranges, per_axis=per_axis)
-        best.seconds += found.seconds
-        return best
     from .search import check_size, min_time
 
+    if engine not in ENGINES:
+        raise ValueError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
+    if bound is not None and not (bound > 0):
+        raise ValueError(f"bound must be a positive residual (rad), got {bound!r}")
     check_size(problem, T)
+    search = _MinimaxSearch(problem, T, ranges, bound, per_axis, engine)
     lo = (start or min_time(problem.replace(robust=()), T=T).N) - 1  # infeasible: below the nominal minimum
     ceiling = 10 * rigid_body_time(problem.params, abs(problem.theta_f), problem.umax, problem.umin)
-    step, hi_res, spent = 1, None, 0.0
-    while hi_res is None:
+    step, hi, n = max(1, math.ceil(GROWTH * (lo + 1))), None, lo
+    try:
+        while hi is None:
+            n = search.grow_to(lo, step)
+            if n * T > ceiling:
+                return search.failed(
+                    n,
+                    f"no horizon up to {n * T:.3g} s keeps every plant's omega1 >= eps"
+                    + ("" if bound is None else f" and the residual under {bound:g} rad"),
+                )
+            if search.passes(n):
+                hi = n
+            else:
+                lo, step = n, step * 2
+        while hi - lo > 1:
+            n = search.close(lo, hi)
+            if search.passes(n):
+                hi = n
+            else:
+                lo = n
+    except SolverError as exc:
+        return search.failed(n, f"solver failure at N = {n} ({n * T:.6g} s): {exc}")
+    return search.result(hi)
+
+
+#: First growth step of :func:`min_time_minimax`, as a fraction of the nominal minimum's samples.
+GROWTH = 0.01
+
+
+class _MinimaxSearch:
+    """The LPs of :func:`min_time_minimax` (least worst residual per horizon) and its next horizon."""
+
+    def __init__(self, problem, T, ranges, bound, per_axis, engine):
+        self.problem, self.T, self.ranges, self.bound = problem, T, ranges, bound
+        self.per_axis, self.engine = per_axis, engine
+        self.seen: dict[int, MinimaxResult] = {}
+        self.history: list[dict] = []
+
+    def passes(self, n: int) -> bool:
+        """Solve the least-residual LP at ``n`` samples: feasible, and within the bound if there is one."""
+        r = minimax(self.problem, n, self.T, self.ranges, per_axis=self.per_axis, engine=self.engine)
+        self.seen[n] = r
+        self.history.append({"N": n, "feasible": r.feasible, "beta": r.beta, "seconds": r.seconds})
+        return r.feasible and (self.bound is None or r.beta <= self.bound)
+
+    def _log_beta(self, n: int) -> float | None:
+        r = self.seen.get(n)
+        if r is None or not r.feasible or self.bound is None:
+            return None
+        return math.log(max(r.beta, 1e-300))
+
+    def _crossing(self, a: int, b: int) -> float | None:
+        """Where the line through ``log beta`` at ``a`` and ``b`` samples meets ``log bound``."""
+        ya, yb = self._log_beta(a), self._log_beta(b)
+        if ya is None or yb is None or ya == yb:
+            return None
+        return a + (math.log(self.bound) - ya) * (b - a) / (yb - ya)
+
+    def grow_to(self, lo: int, step: int) -> int:
+        """The next horizon above ``lo`` (failing): a doubling step, or shorter where two residuals say so."""
         n = lo + step
-        res = minimax(problem, n, T, ranges, per_axis=per_axis, bound=bound)
-        spent += res.seconds
-        if res.feasible:
-            hi_res = res
-        else:
-            lo, step = n, step * 2
-        if n * T > ceiling and hi_res is None:
-            return MinimaxResult(
-                False, n, T, status=f"no horizon up to {n * T:.3g} s keeps the residual under {bound:g} rad"
-            )
-    while hi_res.N - lo > 1:
-        mid = (lo + hi_res.N) // 2
-        res = minimax(problem, mid, T, ranges, per_axis=per_axis, bound=bound)
-        spent += res.seconds
-        if res.feasible:
-            hi_res = res
-        else:
-            lo = mid
-    hi_res.seconds = spent
-    return hi_res
+        below = sorted(k for k, r in self.seen.items() if r.feasible and k <= lo)
+        if len(below) >= 2:
+            x = self._crossing(below[-2], below[-1])
+            if x is not None and x > lo:
+                n = min(n, math.ceil(x - 1e-9))
+        return max(n, lo + 1)
+
+    def close(self, lo: int, hi: int) -> int:
+        """The next horizon inside ``(lo, hi)``: where ``log beta`` between them meets the bound, else halfway."""
+        x = self._crossing(lo, hi)
+        if x is None:
+            return (lo + hi) // 2
+        n = math.ceil(x - 1e-9)
+        return min(max(n, lo + 1), hi - 1)  # at hi the answer is known: then the sample below certifies it
+
+    def result(self, n: int) -> MinimaxResult:
+        out = self.seen[n]
+        out.seconds = sum(h["seconds"] for h in self.history)
+        out.lp_solves, out.history = len(self.history), self.history
+        return out
+
+    def failed(self, n: int, why: str) -> MinimaxResult:
+        out = MinimaxResult(False, n, self.T, status=why)
+        out.seconds = sum(h["seconds"] for h in self.history)
+        out.lp_solves, out.history = len(self.history), self.history
+        return out
