@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from twomass import DesignProblem
-from twomass.reversal import min_time_reversal, solve_milp
+from twomass.reversal import min_time_reversal, model_violations, repair, solve_milp
 from twomass.search import min_time
 
 T50 = 0.05
@@ -32,6 +32,36 @@ def test_reversal_pays_with_a_bidirectional_motor(table1):
     assert abs(ex["final_error1"]) < 1e-6 and max(abs(w) for w in ex["omega_at_tf"]) < 1e-6
     assert res.lower_bound_N == res.N
     assert np.all(res.u >= prob.umin - 1e-12) and np.all(res.u <= prob.umax + 1e-12)
+
+
+def test_repair_confirms_a_move_that_dips_between_sub_grid_points(table1):
+    """Table I at 10 ms with the 20 ms answer's modes held two samples each (forward, backward, forward).
+
+    The MILP's move keeps its modes at the 2.5 ms sub-grid but omega1 dips to zero between the
+    points, where the exact simulation sticks and ends 0.09 rad short; with the conditions imposed at
+    those instants the same 0.72 s move (the positive-velocity minimum is 0.73 s) is confirmed.
+    """
+    prob = DesignProblem(table1, intersample_step=0.0025)
+    modes = ["forward"] * 8 + ["backward"] * 8 + ["forward"] * 56
+    raw = solve_milp(prob, 73, 0.01, fix_modes=modes)
+    assert raw.feasible and raw.N == 72 and not raw.exact["verified"]
+    found = model_violations(prob, 0.01, raw)
+    assert found and all(0 < t < 0.01 for t in found.values())
+    fixed = repair(prob, 0.01, raw)
+    assert fixed is not raw and fixed.N == raw.N and fixed.modes == raw.modes and fixed.repaired_points >= 1
+    ex = fixed.exact
+    assert ex["verified"] and ex["reversals"] >= 1 and ex["stops_before_tf"] == 0 and abs(ex["final_error1"]) < 1e-6
+
+
+def test_coarse_grid_seeds_the_fine_milp(table1):
+    """Bidirectional motor at 25 ms: the 50 ms answer's modes start the 25 ms MILP, which proves 0.325 s."""
+    prob = DesignProblem(table1, umin=-3.8e-3, intersample_step=0.005)
+    res = min_time_reversal(prob, 0.025, time_limit=20, coarse=2)
+    assert res.feasible and res.exact["verified"] and res.tf < res.positive_velocity_tf - 0.025
+    assert "first solution from the grid of 0.05 s" in res.certificate and res.solves >= 3
+    for bad in (1, 2.0, True):
+        with pytest.raises(ValueError, match="coarse must be an integer factor >= 2"):
+            min_time_reversal(prob, 0.025, coarse=bad)
 
 
 @pytest.mark.slow
@@ -66,9 +96,12 @@ def test_cli_allow_reversal(table1):
         (("--T", "0.05", "--robust"), "does not combine with --robust"),
         (("--N", "10"), "does not combine with --N"),
         (("--T", "0.05", "--time-limit", "-1"), "--time-limit must be a positive number"),
+        (("--T", "0.05", "--coarse-factor", "1"), "--coarse-factor must be an integer of at least 2"),
     ):
         r = run("design", "--allow-reversal", *bad)
         assert r.returncode == 2 and msg in r.stderr, r.stderr
+    r = run("design", "--T", "0.05", "--coarse-factor", "2")
+    assert r.returncode == 2 and "--coarse-factor goes with --allow-reversal" in r.stderr, r.stderr
 
 
 def test_refused_before_any_work(table1):

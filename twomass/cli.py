@@ -132,6 +132,13 @@ def _add_design(sub) -> None:
         help="with --allow-reversal: HiGHS' time limit, s (default 60)",
     )
     d.add_argument(
+        "--coarse-factor",
+        type=int,
+        metavar="M",
+        help="with --allow-reversal: first the MILP on the grid of M*T (half the time limit), its modes "
+        "held M samples each as the fine MILP's first solution (reaches the 5 ms period; proves no more)",
+    )
+    d.add_argument(
         "--friction-range",
         type=float,
         metavar="DELTA",
@@ -895,6 +902,8 @@ def _design(args) -> int:
             return _design_reversal(args, problem, defaults)
         if args.time_limit is not None:
             raise BadInput("--time-limit goes with --allow-reversal")
+        if args.coarse_factor is not None:
+            raise BadInput("--coarse-factor goes with --allow-reversal")
         if args.friction_range and (args.exact or args.robust_range):
             other = "--exact" if args.exact else "--robust-range"
             raise BadInput(f"--friction-range does not combine with {other} (its LP has no friction band)")
@@ -981,9 +990,11 @@ def _design_reversal(args, problem, defaults) -> int:
     limit = 60.0 if args.time_limit is None else args.time_limit
     if not (limit > 0 and math.isfinite(limit)):
         raise BadInput(f"--time-limit must be a positive number of seconds, got {limit!r}")
+    if args.coarse_factor is not None and not args.coarse_factor >= 2:
+        raise BadInput(f"--coarse-factor must be an integer of at least 2, got {args.coarse_factor!r}")
     T = args.T if args.T is not None else defaults.get("T", 1e-3)
     try:
-        res = min_time_reversal(problem, T, time_limit=limit)
+        res = min_time_reversal(problem, T, time_limit=limit, coarse=args.coarse_factor)
     except ValueError as exc:
         raise BadInput(str(exc)) from None
 

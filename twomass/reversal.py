@@ -46,8 +46,16 @@ positive velocity (proved, 0.3 s); 20 ms: 0.34 against 0.36 s (proved,
 11.6 s, three reversals); all verified.  Table I (``u >= 0``) — 50 ms: 0.75 s
 = the positive-velocity design (proved, 2.2 s); 20 ms: 0.72 against 0.74 s
 with four backward samples (proved in 31 s, verified); 10 ms: nothing
-better than 0.73 s found in 120 s.  At the 5 ms hardware period the MILP
-is beyond HiGHS' reach here.
+better than 0.73 s found in 120 s from the positive-velocity start.  From
+the 20 ms answer's modes (``min_time_reversal(coarse=...)``): 0.72 s at 10 ms
+and at the 5 ms hardware period (against 0.73 and 0.725 s), confirmed by the
+exact simulation, not proved optimal.
+
+The MILP sees each mode's conditions at the sub-grid points only; between
+them omega1 may dip to zero (the exact plant then sticks).  An answer the
+exact simulation does not confirm goes through :func:`repair`: the
+conditions are imposed at the instants where the MILP's own model breaks its
+mode (:func:`model_violations`), the modes are held and the move solved again.
 """
 
 from __future__ import annotations
@@ -68,7 +76,7 @@ from .errors import SizeLimitError
 from .lp import DesignProblem, check_horizon, sub_grid
 from .model import rigid_body_time, state_space, zoh
 
-__all__ = ["STATE_BOX", "ReversalResult", "solve_milp", "min_time_reversal"]
+__all__ = ["STATE_BOX", "ReversalResult", "solve_milp", "min_time_reversal", "model_violations", "repair"]
 
 #: Box of the scaled states (angles in theta_f, velocities in theta_f / tf): each mode's copy lives
 #: in it times the mode's indicator, and it sizes the big-M rows of the transitions.
@@ -119,6 +127,9 @@ class ReversalResult:
     box_active : bool
         A state of the answer sits on :data:`STATE_BOX` (the box may have cut
         off shorter moves: the optimality proof is then for the boxed problem).
+    repaired_points : int
+        Instants inside samples where :func:`repair` imposed the mode's
+        conditions to make the exact simulation confirm the move (0: none).
     """
 
     feasible: bool | None
@@ -136,6 +147,7 @@ class ReversalResult:
     lower_bound_N: int | None = None
     positive_velocity_tf: float | None = None
     box_active: bool = False
+    repaired_points: int = 0
 
     @property
     def tf(self) -> float:
@@ -168,6 +180,7 @@ class ReversalResult:
             "optimal": self.optimal,
             "positive_velocity_tf": self.positive_velocity_tf,
             "state_box_active": self.box_active,
+            "repaired_points": self.repaired_points,
             "lower_bound_tf": None if self.lower_bound_N is None else self.lower_bound_N * self.T,
             "modes": {m: self.modes.count(m) for m in MODES} if self.modes else None,
             "reversal": self.reversed if self.modes else None,
@@ -220,7 +233,13 @@ def _merge(*parts) -> dict:
 
 
 def solve_milp(
-    problem: DesignProblem, N: int, T: float, time_limit: float = 60.0, fix_modes=None, incumbent=None
+    problem: DesignProblem,
+    N: int,
+    T: float,
+    time_limit: float = 60.0,
+    fix_modes=None,
+    incumbent=None,
+    extra_points=None,
 ) -> ReversalResult:
     """The shortest move within ``N`` samples of ``T`` (s): the mixed-integer LP, arrival minimised.
 
@@ -240,12 +259,20 @@ def solve_milp(
         shortest: ``optimal`` False, ``lower_bound_N`` HiGHS' dual bound).
     fix_modes : sequence of str, optional
         A given mode per sample (:data:`MODES`): the MILP becomes an LP.
-    incumbent : (u, x), optional
-        A positive-velocity design of ``N`` samples (N·m; states (N+1, 4)),
-        given to HiGHS as its first solution.
+    incumbent : (u, x) or (u, x, modes), optional
+        A move of ``n <= N`` samples (N·m; states (n+1, 4), rad and rad/s; a
+        mode per sample, default all forward — a positive-velocity design),
+        given to HiGHS as its first solution; after it the inertias rest at the
+        target, held, with no torque.
+    extra_points : dict, optional
+        Sample ``j`` (1-based) -> instants inside it (s from its start) where the
+        mode's conditions are imposed too (:func:`repair`): a sliding mode keeps
+        ``|omega1| >= eps`` there, the stuck mode its static friction.
     """
     if problem.robust or problem.friction_range or problem.objective != "feasibility":
-        raise ValueError("the reversal MILP supports the nominal feasibility design only (no robust, no band)")
+        raise ValueError(
+            "the reversal MILP supports the nominal feasibility design only (no robust, no band)"
+        )
     if not problem.velocity_constraint:
         raise ValueError("the reversal MILP models friction by mode: velocity_constraint must stay True")
     if N > limits.MAX_MILP_SAMPLES:
@@ -298,7 +325,9 @@ def solve_milp(
     rows = _Rows(nv)
     e2 = np.eye(4)[2]
     dfl = np.array([1.0, -1.0, 0.0, 0.0])
-    Mw = 2 * box * S[2] + (umax + abs(problem.umin) + fc) * float(np.abs(g.gam).max(initial=0.0) + abs(Bd[2, 0]))
+    Mw = 2 * box * S[2] + (umax + abs(problem.umin) + fc) * float(
+        np.abs(g.gam).max(initial=0.0) + abs(Bd[2, 0])
+    )
     Mw += box * float(np.max(np.abs(g.phi) @ S, initial=0.0) + np.abs(Ad[2]) @ S)
     Mu = umax + abs(problem.umin) + fs + p.k * 2 * box * theta
     # stiction with a margin either side, so that no design rests on the tie |usum| = fs
@@ -321,17 +350,29 @@ def solve_milp(
         rows.add(_merge({C(j, m, 4): 1.0 for m in range(3)}, {vj: -1.0}), 0.0, 0.0)
         for m in range(3):  # boxes scaled by the indicator
             for i in range(4):
-                rows.add(_merge({C(j, m, i): 1.0}, {k: -box * v for k, v in ind[m].items()}), -np.inf, box * ind_c[m])
-                rows.add(_merge({C(j, m, i): 1.0}, {k: box * v for k, v in ind[m].items()}), -box * ind_c[m], np.inf)
+                rows.add(
+                    _merge({C(j, m, i): 1.0}, {k: -box * v for k, v in ind[m].items()}),
+                    -np.inf,
+                    box * ind_c[m],
+                )
+                rows.add(
+                    _merge({C(j, m, i): 1.0}, {k: box * v for k, v in ind[m].items()}),
+                    -box * ind_c[m],
+                    np.inf,
+                )
             lo_u = problem.umin / umax
             rows.add(_merge({C(j, m, 4): 1.0}, {k: -v for k, v in ind[m].items()}), -np.inf, ind_c[m])
-            rows.add(_merge({C(j, m, 4): 1.0}, {k: -lo_u * v for k, v in ind[m].items()}), lo_u * ind_c[m], np.inf)
+            rows.add(
+                _merge({C(j, m, 4): 1.0}, {k: -lo_u * v for k, v in ind[m].items()}), lo_u * ind_c[m], np.inf
+            )
         for i in range(4):  # x(j+1) = sum over modes of the mode's flow of its copy
             terms = {Z(j + 1, i): S[i]}
             for m, (Am, bias) in enumerate(((Ad, -fc), (Ad, fc), (Ast, None))):
                 terms = _merge(terms, {k: -v for k, v in copy(j, m, Am[i]).items()})
                 if bias is not None:
-                    terms = _merge(terms, {C(j, m, 4): -Bd[i, 0] * umax, (sj if m == 0 else bj): -Bd[i, 0] * bias})
+                    terms = _merge(
+                        terms, {C(j, m, 4): -Bd[i, 0] * umax, (sj if m == 0 else bj): -Bd[i, 0] * bias}
+                    )
             rows.add(terms, 0.0, 0.0)
         # forward / backward copies: the sign of omega1 at the start, the sub-grid and the end
         for m, (sign, ij, bias) in enumerate(((1.0, sj, -fc), (-1.0, bj, fc))):
@@ -364,6 +405,22 @@ def solve_milp(
             Me = Mw + eps
             rows.add(_merge(state(j, e2), {sj: -Me, prev_s: -Me}), eps - 2 * Me, np.inf)
             rows.add(_merge(state(j, e2), {bj: Me, prev_b: Me}), -np.inf, 2 * Me - eps)
+    for j, taus in (extra_points or {}).items():  # the mode's conditions at given instants (repair)
+        sj, bj = Sb(j), Bb(j)
+        for tau in taus:
+            Adt, Bdt = zoh(A, B, float(tau))
+            for m, (sign, ij, bias) in enumerate(((1.0, sj, -fc), (-1.0, bj, fc))):
+                terms = _merge(
+                    copy(j, m, Adt[2]), {C(j, m, 4): Bdt[2, 0] * umax, ij: Bdt[2, 0] * bias - sign * eps}
+                )
+                if sign > 0:
+                    rows.add(terms, 0.0, np.inf)
+                else:
+                    rows.add(terms, -np.inf, 0.0)
+            F = expm(_stuck_matrix(p) * float(tau))
+            usum = _merge({C(j, 2, 4): umax}, {k: -p.k * v for k, v in copy(j, 2, dfl @ F).items()})
+            rows.add(_merge(usum, {sj: hold, bj: hold}), -np.inf, hold)
+            rows.add(_merge(usum, {sj: -hold, bj: -hold}), -hold, np.inf)
     target = problem.target() / S
     for j in range(2, N + 1):  # arrival: at the target, then no torque and held
         rows.add({Ar(j): 1.0, Ar(j + 1): -1.0}, -np.inf, 0.0)
@@ -389,16 +446,7 @@ def solve_milp(
             lo[Bb(j)] = hi[Bb(j)] = float(m == "backward")
     for i in range(4):
         lo[Z(N + 1, i)] = hi[Z(N + 1, i)] = target[i]
-    start = None
-    if incumbent is not None:  # a positive-velocity design of N samples: all forward, arrival at N+1
-        u0, x0 = incumbent
-        start = np.zeros(nv)
-        for j in range(1, N + 1):
-            start[V(j)], start[Sb(j)] = u0[j - 1] / umax, 1.0
-            start[Ar(j + 1)] = float(j == N)
-            start[[Z(j + 1, i) for i in range(4)]] = x0[j, :4] / S
-            start[[C(j, 0, i) for i in range(4)]] = x0[j - 1, :4] / S  # the forward copy is the state
-            start[C(j, 0, 4)] = u0[j - 1] / umax
+    start = None if incumbent is None else _start(incumbent, problem, N, nv, S, (V, Sb, Bb, Ar, Z, C))
     x, status, feasible, bound = _highs(cost, rows, lo, hi, integrality, time_limit, start)
     out = ReversalResult(feasible, N, T, status=status)
     if x is not None:
@@ -411,14 +459,120 @@ def solve_milp(
             xs[j - 1] = np.array([x[Z(j, i)] for i in range(4)]) * S
         out.x = xs
         out.modes = [
-            "forward" if x[Sb(j)] > 0.5 else "backward" if x[Bb(j)] > 0.5 else "stuck" for j in range(1, n + 1)
+            "forward" if x[Sb(j)] > 0.5 else "backward" if x[Bb(j)] > 0.5 else "stuck"
+            for j in range(1, n + 1)
         ]
         out.optimal = status == "Optimal"
-        out.box_active = bool(np.abs(x[[Z(j, i) for j in range(2, n + 2) for i in range(4)]]).max() >= box * (1 - 1e-6))
+        out.box_active = bool(
+            np.abs(x[[Z(j, i) for j in range(2, n + 2) for i in range(4)]]).max() >= box * (1 - 1e-6)
+        )
         out.lower_bound_N = None if bound is None else int(np.ceil(N + 1 + bound - 1e-6))
         out.exact = exact_check(problem, T, out.u)
     out.seconds = time.perf_counter() - t0
     return out
+
+
+def _start(incumbent, problem: DesignProblem, N: int, nv: int, S, cols) -> np.ndarray:
+    """The MILP's variables for a move of ``n <= N`` samples, then held at rest at the target."""
+    V, Sb, Bb, Ar, Z, C = cols
+    u0, x0 = incumbent[0], incumbent[1]
+    n0 = len(u0)
+    modes0 = list(incumbent[2]) if len(incumbent) > 2 else ["forward"] * n0
+    rest = np.asarray(problem.target(), dtype=float)
+    start = np.zeros(nv)
+    for j in range(1, N + 1):
+        moving = j <= n0
+        mode = modes0[j - 1] if moving else "stuck"
+        copy_ = {"forward": 0, "backward": 1, "stuck": 2}[mode]
+        v = u0[j - 1] / problem.umax if moving else 0.0
+        start[V(j)] = v
+        start[Sb(j)], start[Bb(j)] = float(mode == "forward"), float(mode == "backward")
+        start[Ar(j + 1)] = float(j >= n0)
+        start[[Z(j + 1, i) for i in range(4)]] = (x0[j, :4] if moving else rest) / S
+        start[[C(j, copy_, i) for i in range(4)]] = (x0[j - 1, :4] if moving else rest) / S  # the mode's copy
+        start[C(j, copy_, 4)] = v
+    return start
+
+
+#: Instants per sample at which :func:`model_violations` looks at the MILP's own model.
+CHECK_POINTS = 64
+
+#: Rounds of :func:`repair` at most.
+REPAIR_ROUNDS = 6
+
+
+def model_violations(
+    problem: DesignProblem, T: float, res: ReversalResult, points: int = CHECK_POINTS
+) -> dict:
+    """Per sample, the instant (s from its start) where the MILP's own model breaks its mode worst.
+
+    The MILP imposes each mode's conditions at the sample boundaries and the
+    sub-grid only.  Between them, a sliding sample's ``omega1`` may dip to
+    zero or past it (the exact simulation then sticks or reverses there), and
+    a stuck one's spring may pull past the static friction.  Looked at on
+    ``points`` interior instants of each sample, from the answer's states and
+    torques under the mode's flow: sliding samples with an interior minimum of
+    ``|omega1|`` below ``eps``, stuck ones with ``|u - k (theta1 - theta2)|``
+    above the held margin.  Returns ``{sample (1-based): instant}``.
+    """
+    p = problem.params
+    A, B = state_space(p)
+    taus = np.arange(1, points + 1) * (T / (points + 1))
+    flows = [zoh(A, B, float(t)) for t in taus]
+    phi = np.array([Ad[2] for Ad, _ in flows])  # (points, 4)
+    gam = np.array([Bd[2, 0] for _, Bd in flows])
+    dfl = np.array([1.0, -1.0, 0.0, 0.0])
+    spring = np.array([dfl @ expm(_stuck_matrix(p) * float(t)) for t in taus])  # (points, 4)
+    hold = p.fs * (1 - STICTION_MARGIN)
+    out = {}
+    for j, (u, mode) in enumerate(zip(res.u, res.modes, strict=True), start=1):
+        x = res.x[j - 1]
+        if mode == "stuck":
+            usum = np.abs(u - p.k * (spring @ x))
+            i = int(np.argmax(usum))
+            if usum[i] > hold * (1 + 1e-9):
+                out[j] = float(taus[i])
+            continue
+        bias = -p.fc if mode == "forward" else p.fc
+        w = (phi @ x + gam * (u + bias)) * (1.0 if mode == "forward" else -1.0)  # >= 0 while the mode holds
+        dips = [
+            i for i in range(1, points - 1) if w[i] <= w[i - 1] and w[i] <= w[i + 1] and w[i] < problem.eps
+        ]
+        if w.min() < 0 and not dips:
+            dips = [int(np.argmin(w))]
+        if dips:
+            out[j] = float(taus[min(dips, key=lambda i: w[i])])
+    return out
+
+
+def repair(problem: DesignProblem, T: float, res: ReversalResult, time_limit: float = 60.0) -> ReversalResult:
+    """A move the exact simulation confirms, from one it does not: its modes kept, conditions added inside.
+
+    Where the exact stick–slip simulation of ``res`` does not end at rest at
+    the target, the MILP's own model usually breaks the mode between the
+    sub-grid points (:func:`model_violations`).  The mode's conditions are
+    then imposed at those instants too, the modes held, and the move solved
+    again (an LP but for the arrival binaries), for up to
+    :data:`REPAIR_ROUNDS` rounds.  Returns the first verified move (its
+    ``repaired_points`` counts the added instants), else ``res`` unchanged.
+    """
+    extra: dict = {}
+    current = res
+    for _ in range(REPAIR_ROUNDS):
+        if current.u is None or current.exact.get("verified"):
+            break
+        found = model_violations(problem, T, current)
+        new = {j: t for j, t in found.items() if all(abs(t - s) > 1e-12 for s in extra.get(j, []))}
+        if not new:
+            break
+        for j, t in new.items():
+            extra.setdefault(j, []).append(t)
+        again = solve_milp(problem, current.N, T, time_limit, fix_modes=current.modes, extra_points=extra)
+        if not again.feasible or again.u is None:
+            break
+        again.repaired_points = sum(len(v) for v in extra.values())
+        current = again
+    return current if current.exact.get("verified") else res
 
 
 @contextlib.contextmanager
@@ -453,7 +607,9 @@ def _highs(cost, rows: _Rows, lo, hi, integrality, time_limit: float, start=None
     lp_.a_matrix_.start_ = A.indptr.astype(np.int32)
     lp_.a_matrix_.index_ = A.indices.astype(np.int32)
     lp_.a_matrix_.value_ = A.data.astype(float)
-    lp_.integrality_ = [highspy.HighsVarType.kInteger if i else highspy.HighsVarType.kContinuous for i in integrality]
+    lp_.integrality_ = [
+        highspy.HighsVarType.kInteger if i else highspy.HighsVarType.kContinuous for i in integrality
+    ]
     h.passModel(lp_)
     if start is not None:
         sol = highspy.HighsSolution()
@@ -495,17 +651,34 @@ def exact_check(problem: DesignProblem, T: float, u, settle: float = 1.0) -> dic
     }
 
 
-def min_time_reversal(problem: DesignProblem, T: float, *, time_limit: float = 60.0) -> ReversalResult:
+def min_time_reversal(
+    problem: DesignProblem, T: float, *, time_limit: float = 60.0, coarse: int | None = None
+) -> ReversalResult:
     """Shortest move on the grid of ``T`` (s) with velocity reversal and sticking allowed.
 
     One MILP over the positive-velocity design's horizon ``N`` (that design,
     all forward, is HiGHS' first solution, so the answer is never longer),
     arrival minimised.  ``optimal`` True: HiGHS proved no shorter move exists
-    on this grid; at the time limit the best found and HiGHS' lower bound.
+    on this grid; at the time limit the best found and HiGHS' lower bound.  An
+    answer the exact simulation does not confirm goes through :func:`repair`
+    (its modes kept, conditions added between the sub-grid points); the proof
+    stands when the repaired move has the same length (the added rows only
+    tighten the MILP).
+
+    With ``coarse = m`` (an integer >= 2), first the same search on the grid of
+    ``m T`` (with half of ``time_limit``); its modes, each held for ``m``
+    samples of ``T``, fix the modes of a small MILP on the fine grid (only the
+    samples after them are free), whose move, repaired if need be and if
+    shorter than the positive-velocity one, is the fine MILP's first solution
+    (the other half of ``time_limit``).  A coarse move's modes are modes on the
+    fine grid too, so this finds reversal where the fine MILP alone meets
+    nothing better in its time; it proves no more than the fine MILP does.
     """
     from .search import min_time
 
     _, T = check_horizon(1, T)  # a positive, finite step, s
+    if coarse is not None and not (isinstance(coarse, int) and not isinstance(coarse, bool) and coarse >= 2):
+        raise ValueError(f"coarse must be an integer factor >= 2, got {coarse!r}")
     t0 = time.perf_counter()
     estimate = rigid_body_time(problem.params, abs(problem.theta_f), problem.umax, problem.umin) / T
     if not (estimate <= limits.MAX_MILP_SAMPLES):  # before any LP: the bound alone is too long
@@ -516,12 +689,47 @@ def min_time_reversal(problem: DesignProblem, T: float, *, time_limit: float = 6
     base = min_time(problem, T=T)
     if not base.feasible:
         raise ValueError(f"no positive-velocity design to start from: {base.reason}")
-    out = solve_milp(problem, base.N, T, time_limit, incumbent=(base.u, base.x))
+    incumbent, solves, note = (base.u, base.x), 1, ""
+    if coarse is not None:
+        time_limit = time_limit / 2
+        rough = min_time_reversal(problem, coarse * T, time_limit=time_limit)
+        solves += rough.solves
+        seeded = _seeded(problem, base.N, T, rough, coarse, time_limit)
+        if seeded is not None:
+            solves += 1 + (seeded.repaired_points > 0)
+        if seeded is not None and seeded.exact.get("verified") and seeded.N < base.N:
+            incumbent = (seeded.u, seeded.x, seeded.modes)
+            note = f"; first solution from the grid of {coarse * T:g} s ({seeded.tf:.6g} s)"
+        else:
+            note = f"; the grid of {coarse * T:g} s gave no shorter confirmed move"
+    out = solve_milp(problem, base.N, T, time_limit, incumbent=incumbent)
+    if out.u is not None and not out.exact.get("verified"):
+        fixed = repair(problem, T, out, time_limit)
+        solves += 1
+        if fixed is not out and fixed.N <= out.N:
+            fixed.status, fixed.lower_bound_N = out.status, out.lower_bound_N
+            fixed.optimal = out.optimal and fixed.N == out.N
+            out = fixed
+            note += f"; repaired at {out.repaired_points} instants between sub-grid points"
     out.seconds = time.perf_counter() - t0
+    out.solves = solves
     out.positive_velocity_tf = base.tf
     if out.optimal:
-        out.certificate = "MILP optimal: no shorter move on this grid"
+        out.certificate = "MILP optimal: no shorter move on this grid" + note
     else:
         lb = "none" if out.lower_bound_N is None else f"{out.lower_bound_N * T:.6g} s"
-        out.certificate = f"MILP stopped at {time_limit:g} s ({out.status}): lower bound {lb}"
+        out.certificate = f"MILP stopped at {time_limit:g} s ({out.status}): lower bound {lb}" + note
     return out
+
+
+def _seeded(
+    problem, N: int, T: float, rough: ReversalResult, m: int, time_limit: float
+) -> ReversalResult | None:
+    """The coarse move's modes held ``m`` samples each on the grid of ``T`` (s), the tail free; repaired."""
+    if not rough.feasible or rough.u is None or set(rough.modes) == {"forward"}:  # nothing new
+        return None
+    modes = [mode for mode in rough.modes for _ in range(m)][:N]
+    out = solve_milp(problem, N, T, time_limit, fix_modes=modes)
+    if not out.feasible or out.u is None:
+        return None
+    return repair(problem, T, out, time_limit)
