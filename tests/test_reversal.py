@@ -48,7 +48,8 @@ def test_repair_confirms_a_move_that_dips_between_sub_grid_points(table1):
     found = model_violations(prob, 0.01, raw)
     assert found and all(0 < t < 0.01 for t in found.values())
     fixed = repair(prob, 0.01, raw)
-    assert fixed is not raw and fixed.N == raw.N and fixed.modes == raw.modes and fixed.repaired_points >= 1
+    assert fixed is not raw and fixed.N == raw.N and fixed.modes == raw.modes
+    assert fixed.repaired_points >= 1 and fixed.solves >= 1
     ex = fixed.exact
     assert ex["verified"] and ex["reversals"] >= 1 and ex["stops_before_tf"] == 0 and abs(ex["final_error1"]) < 1e-6
 

@@ -553,11 +553,12 @@ def repair(problem: DesignProblem, T: float, res: ReversalResult, time_limit: fl
     sub-grid points (:func:`model_violations`).  The mode's conditions are
     then imposed at those instants too, the modes held, and the move solved
     again (an LP but for the arrival binaries), for up to
-    :data:`REPAIR_ROUNDS` rounds.  Returns the first verified move (its
-    ``repaired_points`` counts the added instants), else ``res`` unchanged.
+    :data:`REPAIR_ROUNDS` rounds.  Returns the first confirmed move (its
+    ``repaired_points`` counts the added instants, ``solves`` the repair's
+    MILPs), else ``res`` unchanged.
     """
     extra: dict = {}
-    current = res
+    current, rounds = res, 0
     for _ in range(REPAIR_ROUNDS):
         if current.u is None or current.exact.get("verified"):
             break
@@ -568,11 +569,15 @@ def repair(problem: DesignProblem, T: float, res: ReversalResult, time_limit: fl
         for j, t in new.items():
             extra.setdefault(j, []).append(t)
         again = solve_milp(problem, current.N, T, time_limit, fix_modes=current.modes, extra_points=extra)
+        rounds += 1
         if not again.feasible or again.u is None:
             break
         again.repaired_points = sum(len(v) for v in extra.values())
         current = again
-    return current if current.exact.get("verified") else res
+    if current is res or not current.exact.get("verified"):
+        return res
+    current.solves = rounds
+    return current
 
 
 @contextlib.contextmanager
@@ -696,7 +701,7 @@ def min_time_reversal(
         solves += rough.solves
         seeded = _seeded(problem, base.N, T, rough, coarse, time_limit)
         if seeded is not None:
-            solves += 1 + (seeded.repaired_points > 0)
+            solves += 1 + (seeded.solves if seeded.repaired_points else 0)
         if seeded is not None and seeded.exact.get("verified") and seeded.N < base.N:
             incumbent = (seeded.u, seeded.x, seeded.modes)
             note = f"; first solution from the grid of {coarse * T:g} s ({seeded.tf:.6g} s)"
@@ -705,8 +710,8 @@ def min_time_reversal(
     out = solve_milp(problem, base.N, T, time_limit, incumbent=incumbent)
     if out.u is not None and not out.exact.get("verified"):
         fixed = repair(problem, T, out, time_limit)
-        solves += 1
         if fixed is not out and fixed.N <= out.N:
+            solves += fixed.solves
             fixed.status, fixed.lower_bound_N = out.status, out.lower_bound_N
             fixed.optimal = out.optimal and fixed.N == out.N
             out = fixed
