@@ -147,17 +147,22 @@ print("events:", [(round(e.t, 4), e.kind) for e in tr.events])
 # (binaries, a mixed-integer LP for HiGHS, `twomass.reversal`), and friction follows the mode. On coarse
 # grids HiGHS proves the shortest move; the exact stick–slip simulation re-checks each answer. With
 # Table I's forward-only motor reversal does not pay at 50 ms; with a motor that also pulls back
-# (`umin = -Umax`) it does.
+# (`umin = -Umax`) it does. On finer grids the MILP starts from a coarser grid's modes (`coarse=M`:
+# the grid of M·T first); the last case below is proved that way. Table I at the 5 ms hardware period
+# (`twomass design --allow-reversal --T 0.005 --intersample-step 0.0025 --coarse-factor 4`, 1.5 min):
+# 0.72 s against 0.725 s, confirmed by the exact simulation, not proved.
 
 # %%
 from twomass.reversal import min_time_reversal
 
-cases = {"Table I, 50 ms": (DesignProblem(table1, intersample_step=2.5e-3), 0.05),
-         "Umin = -Umax, 50 ms": (DesignProblem(table1, umin=-problem.umax, intersample_step=5e-3), 0.05),
-         "Umin = -Umax, 20 ms": (DesignProblem(table1, umin=-problem.umax, intersample_step=5e-3), 0.02)}
+both_ways = DesignProblem(table1, umin=-problem.umax, intersample_step=5e-3)
+cases = {"Table I, 50 ms": (DesignProblem(table1, intersample_step=2.5e-3), 0.05, None),
+         "Umin = -Umax, 50 ms": (both_ways, 0.05, None),
+         "Umin = -Umax, 20 ms": (both_ways, 0.02, None),
+         "Umin = -Umax, 10 ms from 50 ms": (both_ways, 0.01, 5)}
 milp = {}
-for name, (prob, T) in cases.items():
-    milp[name] = r = min_time_reversal(prob, T, time_limit=120)
+for name, (prob, T, coarse) in cases.items():
+    milp[name] = r = min_time_reversal(prob, T, time_limit=120, coarse=coarse)
     print(f"{name}: {r.tf:.3f} s against {r.positive_velocity_tf:.3f} s with positive velocity; "
           f"{ {m: r.modes.count(m) for m in ('forward', 'backward', 'stuck')} }; {r.certificate}; "
           f"exact: {r.exact['reversals']} reversals, final error {r.exact['final_error1']:.1e} rad "
@@ -190,4 +195,6 @@ assert not WIDGETS or explorer.design.feasible
 assert all(r.exact["verified"] for r in milp.values())
 assert milp["Table I, 50 ms"].optimal and milp["Table I, 50 ms"].tf == milp["Table I, 50 ms"].positive_velocity_tf
 assert milp["Umin = -Umax, 20 ms"].tf < milp["Umin = -Umax, 20 ms"].positive_velocity_tf
+fine = milp["Umin = -Umax, 10 ms from 50 ms"]
+assert fine.optimal and fine.tf < milp["Umin = -Umax, 20 ms"].tf and "from the grid of 0.05 s" in fine.certificate
 print("checks passed")
