@@ -37,6 +37,7 @@ import sys
 import time
 
 import numpy as np
+from baseline_search import bisect_samples
 
 
 def naive_min_time(problem, T):
@@ -55,13 +56,7 @@ def naive_min_time(problem, T):
     hi = 2 * (lo + 1)
     while not feasible(hi):
         lo, hi = hi, 2 * hi
-    while hi - lo > 1:
-        mid = (lo + hi) // 2
-        if feasible(mid):
-            hi = mid
-        else:
-            lo = mid
-    return hi, solves
+    return bisect_samples(feasible, lo, hi), solves
 
 
 def _case(args, queue):

@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import time
 
+from baseline_search import bisect_samples
+
 from twomass import DesignProblem, min_time, preset
 from twomass.minimax import min_time_minimax, minimax
 
@@ -34,13 +36,7 @@ def minimax_bisection_highs(problem, T, ranges, bound):
             hi = n
         else:
             lo, step = n, 2 * step
-    while hi - lo > 1:
-        mid = (lo + hi) // 2
-        if feasible(mid):
-            hi = mid
-        else:
-            lo = mid
-    return hi, solves
+    return bisect_samples(feasible, lo, hi), solves
 
 
 def main():
