@@ -303,6 +303,8 @@ def min_time_minimax(
         raise ValueError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
     if bound is not None and not (bound > 0):
         raise ValueError(f"bound must be a positive residual (rad), got {bound!r}")
+    if bound == math.inf:
+        bound = None  # no bound: the shortest feasible horizon
     check_size(problem, T)
     search = _MinimaxSearch(problem, T, ranges, bound, per_axis, engine)
     lo = (start or min_time(problem.replace(robust=()), T=T).N) - 1  # infeasible: below the nominal minimum
