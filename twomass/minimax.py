@@ -386,13 +386,14 @@ class _MinimaxSearch:
         return min(max(n, lo + 1), hi - 1)  # at hi the answer is known: then the sample below certifies it
 
     def result(self, n: int) -> MinimaxResult:
-        out = self.seen[n]
-        out.seconds = sum(h["seconds"] for h in self.history)
-        out.lp_solves, out.history = len(self.history), self.history
-        return out
+        """The answer at ``n`` samples, with the whole search's time and LPs."""
+        return self._with_search(self.seen[n])
 
     def failed(self, n: int, why: str) -> MinimaxResult:
-        out = MinimaxResult(False, n, self.T, status=why)
+        """No answer: ``why``, with the whole search's time and LPs."""
+        return self._with_search(MinimaxResult(False, n, self.T, status=why))
+
+    def _with_search(self, out: MinimaxResult) -> MinimaxResult:
         out.seconds = sum(h["seconds"] for h in self.history)
         out.lp_solves, out.history = len(self.history), self.history
         return out

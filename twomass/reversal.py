@@ -337,6 +337,23 @@ def solve_milp(
         """Terms of ``row @ x^m(j)`` (physical units) over the copy variables."""
         return {C(j, m, i): row[i] * S[i] for i in range(4) if row[i] != 0.0}
 
+    def sliding_sign(j, m, phi, gam, margin=0.0):
+        """omega1 of sliding copy ``m`` (0 forward, 1 backward) at one instant of sample ``j``,
+        ``phi @ x + gam (u -+ fc)``: of the mode's sign, beyond ``margin`` (rad/s) times its indicator."""
+        sign, ind, bias = ((1.0, Sb(j), -fc), (-1.0, Bb(j), fc))[m]
+        terms = _merge(copy(j, m, phi), {C(j, m, 4): gam * umax, ind: gam * bias - sign * margin})
+        if sign > 0:
+            rows.add(terms, 0.0, np.inf)
+        else:
+            rows.add(terms, -np.inf, 0.0)
+
+    def held(j, F):
+        """The stuck copy of sample ``j`` held by static friction where the flow is ``F`` (4x4):
+        ``|u - k (theta1 - theta2)| <= hold`` times its indicator ``1 - s - b``."""
+        usum = _merge({C(j, 2, 4): umax}, {k: -p.k * v for k, v in copy(j, 2, dfl @ F).items()})
+        rows.add(_merge(usum, {Sb(j): hold, Bb(j): hold}), -np.inf, hold)
+        rows.add(_merge(usum, {Sb(j): -hold, Bb(j): -hold}), -hold, np.inf)
+
     for j in range(1, N + 1):
         sj, bj, vj = Sb(j), Bb(j), V(j)
         ind = ({sj: 1.0}, {bj: 1.0}, {sj: -1.0, bj: -1.0})  # indicator of each mode, minus 1 for stuck
@@ -375,22 +392,15 @@ def solve_milp(
                     )
             rows.add(terms, 0.0, 0.0)
         # forward / backward copies: the sign of omega1 at the start, the sub-grid and the end
-        for m, (sign, ij, bias) in enumerate(((1.0, sj, -fc), (-1.0, bj, fc))):
-            pts = [copy(j, m, e2)]
+        for m in (0, 1):
+            sliding_sign(j, m, e2, 0.0)
             for k in range(g.tau.size):
-                pts.append(_merge(copy(j, m, g.phi[k]), {C(j, m, 4): g.gam[k] * umax, ij: g.gam[k] * bias}))
-            pts.append(_merge(copy(j, m, Ad[2]), {C(j, m, 4): Bd[2, 0] * umax, ij: Bd[2, 0] * bias}))
-            for terms in pts:
-                if sign > 0:
-                    rows.add(terms, 0.0, np.inf)
-                else:
-                    rows.add(terms, -np.inf, 0.0)
+                sliding_sign(j, m, g.phi[k], g.gam[k])
+            sliding_sign(j, m, Ad[2], Bd[2, 0])
         # stuck copy: omega1 = 0, and |u - k (theta1 - theta2)| <= fs at start, sub-grid and end
         rows.add(copy(j, 2, e2), 0.0, 0.0)
         for F in [np.eye(4)] + stuck_grid + [Ast]:
-            usum = _merge({C(j, 2, 4): umax}, {k: -p.k * v for k, v in copy(j, 2, dfl @ F).items()})
-            rows.add(_merge(usum, {sj: hold, bj: hold}), -np.inf, hold)  # <= hold (1 - s - b)
-            rows.add(_merge(usum, {sj: -hold, bj: -hold}), -hold, np.inf)
+            held(j, F)
         prev_s = Sb(j - 1) if j > 1 else None
         prev_b = Bb(j - 1) if j > 1 else None
         # break-away on entering a sliding mode; |omega1| >= eps when staying in it
@@ -406,21 +416,11 @@ def solve_milp(
             rows.add(_merge(state(j, e2), {sj: -Me, prev_s: -Me}), eps - 2 * Me, np.inf)
             rows.add(_merge(state(j, e2), {bj: Me, prev_b: Me}), -np.inf, 2 * Me - eps)
     for j, taus in (extra_points or {}).items():  # the mode's conditions at given instants (repair)
-        sj, bj = Sb(j), Bb(j)
         for tau in taus:
             Adt, Bdt = zoh(A, B, float(tau))
-            for m, (sign, ij, bias) in enumerate(((1.0, sj, -fc), (-1.0, bj, fc))):
-                terms = _merge(
-                    copy(j, m, Adt[2]), {C(j, m, 4): Bdt[2, 0] * umax, ij: Bdt[2, 0] * bias - sign * eps}
-                )
-                if sign > 0:
-                    rows.add(terms, 0.0, np.inf)
-                else:
-                    rows.add(terms, -np.inf, 0.0)
-            F = expm(_stuck_matrix(p) * float(tau))
-            usum = _merge({C(j, 2, 4): umax}, {k: -p.k * v for k, v in copy(j, 2, dfl @ F).items()})
-            rows.add(_merge(usum, {sj: hold, bj: hold}), -np.inf, hold)
-            rows.add(_merge(usum, {sj: -hold, bj: -hold}), -hold, np.inf)
+            for m in (0, 1):
+                sliding_sign(j, m, Adt[2], Bdt[2, 0], margin=eps)
+            held(j, expm(_stuck_matrix(p) * float(tau)))
     target = problem.target() / S
     for j in range(2, N + 1):  # arrival: at the target, then no torque and held
         rows.add({Ar(j): 1.0, Ar(j + 1): -1.0}, -np.inf, 0.0)
