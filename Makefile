@@ -5,13 +5,15 @@ PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+# the tested version of every dependency (make lock refreshes it; make test-newest tries today's releases)
+LOCK := requirements/constraints.txt
 
-.PHONY: setup report test test-fast docs lab bench clean
+.PHONY: setup report test test-fast test-newest lock docs lab bench clean
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml $(LOCK)
 	$(PY) -m venv $(VENV)
-	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet -e '.[dev]'
+	$(BIN)/pip install --quiet -c $(LOCK) --upgrade pip
+	$(BIN)/pip install --quiet -c $(LOCK) -e '.[dev]'
 	touch $(STAMP)
 
 setup: $(STAMP)
@@ -27,6 +29,12 @@ test: $(STAMP)
 test-fast: $(STAMP)   # the unit tests only, in seconds: no rig, notebooks or browser
 	$(BIN)/python -m pytest -q -m "not slow and not rig and not notebooks and not e2e"
 
+test-newest:   # the suite (no browser) against the newest releases, in .venv-newest: drift seen the day it happens
+	PY=$(PY) bash scripts/test_newest.sh
+
+lock:          # refresh $(LOCK) from the newest releases; then make clean test before committing it
+	PY=$(PY) bash scripts/lock.sh
+
 docs: $(STAMP)   # the documentation site: API reference and the executed notebooks, warnings are errors
 	rm -rf docs/_build docs/_executed docs/_api
 	MPLBACKEND=Agg $(BIN)/python scripts/run_notebooks.py --quick --out docs/_executed --data docs/_build/data
@@ -34,7 +42,7 @@ docs: $(STAMP)   # the documentation site: API reference and the executed notebo
 	@echo "docs: $(CURDIR)/docs/_build/html/index.html"
 
 lab: $(STAMP)
-	$(BIN)/pip install --quiet -e '.[dev,lab]'
+	$(BIN)/pip install --quiet -c $(LOCK) -e '.[dev,lab]'
 	$(BIN)/jupyter lab notebooks/
 
 bench: $(STAMP)
@@ -45,4 +53,4 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_widgets.py
 
 clean:
-	rm -rf $(VENV) reports .pytest_cache data/runs data/figures data/identified.toml docs/_build docs/_executed docs/_api
+	rm -rf $(VENV) .venv-newest reports .pytest_cache data/runs data/figures data/identified.toml docs/_build docs/_executed docs/_api

@@ -160,9 +160,9 @@ cases = {"Table I, 50 ms": (DesignProblem(table1, intersample_step=2.5e-3), 0.05
          "Umin = -Umax, 50 ms": (both_ways, 0.05, None),
          "Umin = -Umax, 20 ms": (both_ways, 0.02, None),
          "Umin = -Umax, 10 ms from 50 ms": (both_ways, 0.01, 5)}
-milp = {}
+milp = {}  # a work limit (branch-and-bound nodes), not a time limit: the same answer on any machine
 for name, (prob, T, coarse) in cases.items():
-    milp[name] = r = min_time_reversal(prob, T, time_limit=120, coarse=coarse)
+    milp[name] = r = min_time_reversal(prob, T, time_limit=float("inf"), node_limit=20_000, coarse=coarse)
     print(f"{name}: {r.tf:.3f} s against {r.positive_velocity_tf:.3f} s with positive velocity; "
           f"{ {m: r.modes.count(m) for m in ('forward', 'backward', 'stuck')} }; {r.certificate}; "
           f"exact: {r.exact['reversals']} reversals, final error {r.exact['final_error1']:.1e} rad "

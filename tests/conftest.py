@@ -1,4 +1,8 @@
-import matplotlib
+from twomass.threads import limit_process
+
+limit_process()  # one BLAS thread in the suite and its subprocesses (before numpy loads)
+
+import matplotlib  # noqa: E402
 
 matplotlib.use("Agg")
 

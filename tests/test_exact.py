@@ -58,12 +58,17 @@ def test_table1_robust_is_certified():
     assert e.stops == 0 and e.final_error < 1e-5
 
 
+@pytest.mark.slow
 def test_an_uncertified_refinement_restarts_and_keeps_the_shortest(monkeypatch):
-    """When the LP beats the refined tf, refine starts again from the designs at 2T and T/2."""
+    """When the LP beats the refined tf, refine starts again from the designs at 2T and T/2.
+
+    At most 40 SLSQP iterations per stage (the 5 ms design's 30 segments took 200 per stage, 80 s):
+    the restart's logic is under test here, not its convergence.
+    """
     import twomass.exact as exact
 
     d = min_time(DesignProblem(preset()), T=5e-3)
-    first = refine(d, restarts=False, certify=False)
+    first = refine(d, restarts=False, certify=False, max_iter=40)
     tried = []
     real_refine = exact.refine
 
@@ -75,7 +80,7 @@ def test_an_uncertified_refinement_restarts_and_keeps_the_shortest(monkeypatch):
 
     monkeypatch.setattr(exact, "_certify", lambda problem, tf, N: "NOT certified (test)")
     monkeypatch.setattr(exact, "refine", spy)
-    e = real_refine(d)
+    e = real_refine(d, max_iter=40)
     assert sorted(T for T, _ in tried) == pytest.approx([2.5e-3, 1e-2])
     best = min([first.tf] + [c.tf for _, c in tried if c.converged])
     assert e.tf == pytest.approx(best, rel=1e-9)

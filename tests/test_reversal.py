@@ -1,6 +1,7 @@
 """Velocity reversal allowed: the mixed-integer LP, checked by the exact stick-slip simulation."""
 
 import json
+import math
 
 import numpy as np
 import pytest
@@ -10,6 +11,10 @@ from twomass.reversal import min_time_reversal, model_violations, repair, solve_
 from twomass.search import min_time
 
 T50 = 0.05
+
+#: Work limit of the tests' MILPs: branch-and-bound nodes, not seconds, so an answer does not
+#: depend on how fast or busy the machine is (no wall-clock limit beside it).
+NODES = dict(time_limit=math.inf, node_limit=20_000)
 
 
 def test_all_forward_modes_reproduce_the_positive_velocity_design(table1):
@@ -23,12 +28,15 @@ def test_all_forward_modes_reproduce_the_positive_velocity_design(table1):
 
 def test_reversal_pays_with_a_bidirectional_motor(table1):
     prob = DesignProblem(table1, umin=-3.8e-3, intersample_step=0.005)
-    res = min_time_reversal(prob, T50, time_limit=60)
+    res = min_time_reversal(prob, T50, **NODES)
     assert res.feasible and res.optimal
     assert res.tf < res.positive_velocity_tf - T50 / 2  # 0.35 s against 0.40 s
     assert res.reversed and res.modes.count("backward") >= 1
     ex = res.exact  # the exact plant, not the MILP's model, ends at rest at the target
     assert ex["verified"] and ex["reversals"] >= 1
+    # verified: within VERIFY_TOL of theta_f; with the MILP's model holding between the sub-grid
+    # points too (repaired if need be), the exact plant follows the MILP to the solver's tolerance
+    assert ex["model_holds"] and model_violations(prob, T50, res) == {}
     assert abs(ex["final_error1"]) < 1e-6 and max(abs(w) for w in ex["omega_at_tf"]) < 1e-6
     assert res.lower_bound_N == res.N
     assert np.all(res.u >= prob.umin - 1e-12) and np.all(res.u <= prob.umax + 1e-12)
@@ -57,7 +65,7 @@ def test_repair_confirms_a_move_that_dips_between_sub_grid_points(table1):
 def test_coarse_grid_seeds_the_fine_milp(table1):
     """Bidirectional motor at 25 ms: the 50 ms answer's modes start the 25 ms MILP, which proves 0.325 s."""
     prob = DesignProblem(table1, umin=-3.8e-3, intersample_step=0.005)
-    res = min_time_reversal(prob, 0.025, time_limit=20, coarse=2)
+    res = min_time_reversal(prob, 0.025, coarse=2, **NODES)
     assert res.feasible and res.exact["verified"] and res.tf < res.positive_velocity_tf - 0.025
     assert "first solution from the grid of 0.05 s" in res.certificate and res.solves >= 3
     for bad in (1, 2.0, True):
@@ -69,7 +77,7 @@ def test_coarse_grid_seeds_the_fine_milp(table1):
 def test_reversal_and_sticking_at_20_ms(table1):
     """Finer grid, bidirectional motor: a shorter move that sticks and reverses, proved and verified."""
     prob = DesignProblem(table1, umin=-3.8e-3, intersample_step=0.005)
-    res = min_time_reversal(prob, 0.02, time_limit=120)
+    res = min_time_reversal(prob, 0.02, **NODES)
     assert res.optimal and res.tf < res.positive_velocity_tf - 0.01
     assert res.exact["verified"] and res.exact["reversals"] >= 1
 
@@ -78,7 +86,7 @@ def test_reversal_and_sticking_at_20_ms(table1):
 def test_table1_reversal_does_not_pay(table1):
     """u >= 0 only: HiGHS proves the positive-velocity minimum is the minimum on this grid."""
     prob = DesignProblem(table1, intersample_step=0.0025)
-    res = min_time_reversal(prob, T50, time_limit=120)
+    res = min_time_reversal(prob, T50, **NODES)
     assert res.optimal and res.tf == pytest.approx(res.positive_velocity_tf)
     assert res.exact["verified"] and res.exact["stops_before_tf"] == 0
 

@@ -44,6 +44,7 @@ from scipy.optimize import minimize
 
 from . import lp as _lp
 from .model import sensitivity_system, state_space
+from .threads import single_threaded
 
 __all__ = ["ExactDesign", "refine", "CERTIFY_MARGIN"]
 
@@ -55,6 +56,12 @@ PATH_POINTS = 16
 
 #: ... and at least one per this span of the segment's initial duration, s.
 PATH_SPACING = 1e-3
+
+#: A segment shorter than this fraction of the move is dropped when SLSQP does not converge with it.
+COLLAPSED = 1e-8
+
+#: Solves after the continuation at most, each after dropping collapsed segments.
+POLISH_ROUNDS = 2
 
 #: Creep arcs are played to the exact simulation as held pieces of at most this length, s.
 CREEP_PIECE = 1e-4
@@ -362,6 +369,42 @@ def _initial(design, rtol: float = 1e-4) -> tuple[tuple[str, ...], np.ndarray, f
     return tuple(k for k, _ in pieces), np.array([d for _, d in pieces]), peak
 
 
+def _slsqp(flows: _Flows, kinds, tf0: float, counts, y, tol: float, max_iter: int):
+    """One SLSQP solve of the switch-time NLP from scaled durations ``y``; ``(status, y, residual)``
+    (SLSQP's exit status: 0 success)."""
+    eq, ineq = _constraints(flows, kinds, tf0, counts)
+    res = minimize(
+        lambda y: float(y.sum()),
+        y,
+        jac=lambda y: np.ones_like(y),
+        method="SLSQP",
+        bounds=[(0.0, None)] * len(kinds),
+        constraints=[{"type": "eq", "fun": eq, "jac": eq.jac}]
+        + ([{"type": "ineq", "fun": ineq, "jac": ineq.jac}] if ineq else []),
+        options={"ftol": tol, "maxiter": max_iter},
+    )
+    y = np.clip(res.x, 0.0, None)
+    resid = float(np.abs(eq(y)).max())
+    if ineq is not None:
+        resid = max(resid, float(max(0.0, -ineq(y).min())))
+    return int(res.status), y, resid
+
+
+def _drop_collapsed(kinds, y, counts):
+    """Segments shorter than :data:`COLLAPSED` of the move removed, equal neighbours merged."""
+    keep = [j for j in range(len(kinds)) if y[j] > COLLAPSED * y.sum()]
+    out_k, out_y, out_c = [], [], []
+    for j in keep:
+        if out_k and out_k[-1] == kinds[j]:
+            out_y[-1] += y[j]
+            out_c[-1] = out_c[-1] + counts[j]
+        else:
+            out_k.append(kinds[j])
+            out_y.append(float(y[j]))
+            out_c.append(counts[j])
+    return tuple(out_k), np.array(out_y), out_c
+
+
 def _levels(start: float, umax: float, stages: int = 3) -> list[float]:
     """Pulse torques of the continuation from the canonical profile's peak to umax, N·m."""
     if start >= umax * (1 - 1e-9):
@@ -369,6 +412,7 @@ def _levels(start: float, umax: float, stages: int = 3) -> list[float]:
     return list(np.linspace(start, umax, stages + 1))
 
 
+@single_threaded
 def refine(
     design, tol: float = 1e-10, max_iter: int = 200, certify: bool = True, restarts: bool = True
 ) -> ExactDesign:
@@ -412,27 +456,21 @@ def refine(
     # the canonical profile's pulses sit at s* umax: start there, where the LP's durations
     # nearly fit, then continue to umax (each stage one SLSQP solve from the last)
     y = d0 / tf0
+    counts = _counts(d0)
     for level in _levels(peak, problem.umax):
         flows = _Flows(problem, level)
-        eq, ineq = _constraints(flows, kinds, tf0, _counts(d0))
-        res = minimize(
-            lambda y: float(y.sum()),
-            y,
-            jac=lambda y: np.ones_like(y),
-            method="SLSQP",
-            bounds=[(0.0, None)] * len(kinds),
-            constraints=[{"type": "eq", "fun": eq, "jac": eq.jac}]
-            + ([{"type": "ineq", "fun": ineq, "jac": ineq.jac}] if ineq else []),
-            options={"ftol": tol, "maxiter": max_iter},
-        )
-        y = np.clip(res.x, 0.0, None)
-    res.x = y
-    d = np.clip(res.x, 0.0, None) * tf0
+        status, y, resid = _slsqp(flows, kinds, tf0, counts, y, tol, max_iter)
+    # SLSQP's subproblem fails on a segment pressed to zero length (status 4, "inequality
+    # constraints incompatible"; 8 its line search): drop such segments and solve again
+    for _ in range(POLISH_ROUNDS):
+        if status not in (4, 8):
+            break
+        kinds, y, counts = _drop_collapsed(kinds, y, counts)
+        status, y, resid = _slsqp(flows, kinds, tf0, counts, y, tol, max_iter)
+    success = status == 0
+    d = y * tf0
     tf = float(d.sum())
-    resid = float(np.abs(eq(res.x)).max())
-    if ineq is not None:
-        resid = max(resid, float(max(0.0, -ineq(res.x).min())))
-    out = ExactDesign(tf, kinds, d, tf0, bool(res.success and resid < 1e-6), resid)
+    out = ExactDesign(tf, kinds, d, tf0, bool(success and resid < 1e-6), resid)
     out.pieces = tuple(_pieces(flows, kinds, d))
     if certify:
         out.certificate = _certify(problem, tf, design.N)

@@ -30,6 +30,7 @@ from .rig.config import RigConfig
 from .rig.interface import Rig
 from .rig.procedures import Record, ramp_breakaway, record, torque_steps
 from .simulate import simulate
+from .threads import single_threaded
 
 __all__ = [
     "Record",
@@ -118,6 +119,7 @@ class Identification:
         return "\n".join(rows)
 
 
+@single_threaded
 def fit(records: list[Record], initial: dict, counts_per_rev: int = 8192) -> Identification:
     """Least-squares fit of J1, J2, k, fc, fs to all records (residuals in encoder counts)."""
     q = 2 * math.pi / counts_per_rev

@@ -43,6 +43,7 @@ from scipy.optimize import linprog
 
 from .errors import SolverError
 from .model import Parameters, sensitivity_system, state_names, state_space, zoh
+from .threads import single_threaded
 
 __all__ = [
     "OBJECTIVES",
@@ -980,6 +981,7 @@ def _dispatch(problem: DesignProblem, N, T, kind: str, backend: str, solver, eng
     raise ValueError(f"backend must be 'highs' or 'cvxpy', got {backend!r}")
 
 
+@single_threaded
 def solve(
     problem: DesignProblem, N: int, T: float, backend: str = "highs", solver=None, engine: str = "auto"
 ) -> LPResult:
@@ -1002,6 +1004,7 @@ def solve(
     return _dispatch(problem, N, T, "design", backend, solver, engine)
 
 
+@single_threaded
 def reach(
     problem: DesignProblem, N: int, T: float, backend: str = "highs", solver=None, engine: str = "auto"
 ) -> LPResult:

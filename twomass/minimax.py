@@ -31,6 +31,7 @@ from scipy.optimize import linprog
 from .errors import SolverError
 from .lp import DesignProblem, sub_grid
 from .model import Parameters, natural_frequencies, rigid_body_time, state_space, zoh
+from .threads import single_threaded
 
 __all__ = ["parse_range", "range_models", "MinimaxResult", "minimax", "min_time_minimax"]
 
@@ -269,6 +270,7 @@ def minimax(
     return out
 
 
+@single_threaded
 def min_time_minimax(
     problem: DesignProblem,
     T: float,

@@ -23,6 +23,9 @@ class Workspace:
     """
 
     def __init__(self, data, figures=None):
+        from .threads import limit_process
+
+        limit_process()  # one BLAS thread: the kernel beside a browser and the notebook's own work
         self.data = Path(data)
         (self.data / "runs").mkdir(parents=True, exist_ok=True)
         self.figures = Path(figures) if figures else None

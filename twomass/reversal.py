@@ -75,6 +75,7 @@ from . import limits
 from .errors import SizeLimitError
 from .lp import DesignProblem, check_horizon, sub_grid
 from .model import rigid_body_time, state_space, zoh
+from .threads import single_threaded
 
 __all__ = ["STATE_BOX", "ReversalResult", "solve_milp", "min_time_reversal", "model_violations", "repair"]
 
@@ -232,6 +233,7 @@ def _merge(*parts) -> dict:
     return out
 
 
+@single_threaded
 def solve_milp(
     problem: DesignProblem,
     N: int,
@@ -240,6 +242,7 @@ def solve_milp(
     fix_modes=None,
     incumbent=None,
     extra_points=None,
+    node_limit: int | None = None,
 ) -> ReversalResult:
     """The shortest move within ``N`` samples of ``T`` (s): the mixed-integer LP, arrival minimised.
 
@@ -268,6 +271,11 @@ def solve_milp(
         Sample ``j`` (1-based) -> instants inside it (s from its start) where the
         mode's conditions are imposed too (:func:`repair`): a sliding mode keeps
         ``|omega1| >= eps`` there, the stuck mode its static friction.
+    node_limit : int, optional
+        HiGHS' limit on branch-and-bound nodes (``mip_max_nodes``): a limit of
+        work, not of time, so the answer at it is the same on a fast and a slow
+        machine.  Give it, with ``time_limit=math.inf``, wherever an answer
+        must not depend on the machine's speed or load (the tests do).
     """
     if problem.robust or problem.friction_range or problem.objective != "feasibility":
         raise ValueError(
@@ -447,7 +455,7 @@ def solve_milp(
     for i in range(4):
         lo[Z(N + 1, i)] = hi[Z(N + 1, i)] = target[i]
     start = None if incumbent is None else _start(incumbent, problem, N, nv, S, (V, Sb, Bb, Ar, Z, C))
-    x, status, feasible, bound = _highs(cost, rows, lo, hi, integrality, time_limit, start)
+    x, status, feasible, bound = _highs(cost, rows, lo, hi, integrality, time_limit, start, node_limit)
     out = ReversalResult(feasible, N, T, status=status)
     if x is not None:
         arrived = next(j for j in range(2, N + 2) if x[Ar(j)] > 0.5)
@@ -545,7 +553,13 @@ def model_violations(
     return out
 
 
-def repair(problem: DesignProblem, T: float, res: ReversalResult, time_limit: float = 60.0) -> ReversalResult:
+def repair(
+    problem: DesignProblem,
+    T: float,
+    res: ReversalResult,
+    time_limit: float = 60.0,
+    node_limit: int | None = None,
+) -> ReversalResult:
     """A move the exact simulation confirms, from one it does not: its modes kept, conditions added inside.
 
     Where the exact stick–slip simulation of ``res`` does not end at rest at
@@ -560,15 +574,20 @@ def repair(problem: DesignProblem, T: float, res: ReversalResult, time_limit: fl
     extra: dict = {}
     current, rounds = res, 0
     for _ in range(REPAIR_ROUNDS):
-        if current.u is None or current.exact.get("verified"):
+        if current.u is None:
             break
         found = model_violations(problem, T, current)
+        current.exact["model_holds"] = not found
+        if current.exact.get("verified") and not found:
+            break
         new = {j: t for j, t in found.items() if all(abs(t - s) > 1e-12 for s in extra.get(j, []))}
         if not new:
             break
         for j, t in new.items():
             extra.setdefault(j, []).append(t)
-        again = solve_milp(problem, current.N, T, time_limit, fix_modes=current.modes, extra_points=extra)
+        again = solve_milp(
+            problem, current.N, T, time_limit, fix_modes=current.modes, extra_points=extra, node_limit=node_limit
+        )
         rounds += 1
         if not again.feasible or again.u is None:
             break
@@ -576,6 +595,7 @@ def repair(problem: DesignProblem, T: float, res: ReversalResult, time_limit: fl
         current = again
     if current is res or not current.exact.get("verified"):
         return res
+    current.exact["model_holds"] = not model_violations(problem, T, current)
     current.solves = rounds
     return current
 
@@ -594,7 +614,7 @@ def _quiet_stdout():
         os.close(saved)
 
 
-def _highs(cost, rows: _Rows, lo, hi, integrality, time_limit: float, start=None):
+def _highs(cost, rows: _Rows, lo, hi, integrality, time_limit: float, start=None, node_limit=None):
     """Solve with highspy (HiGHS' MIP), optionally from a start; returns x, status, feasible, bound."""
     import highspy
 
@@ -603,6 +623,8 @@ def _highs(cost, rows: _Rows, lo, hi, integrality, time_limit: float, start=None
         h = highspy.Highs()
         h.setOptionValue("output_flag", False)
     h.setOptionValue("time_limit", float(time_limit))
+    if node_limit is not None:
+        h.setOptionValue("mip_max_nodes", int(node_limit))
     lp_ = highspy.HighsLp()
     lp_.num_col_, lp_.num_row_ = A.shape[1], A.shape[0]
     lp_.col_cost_ = np.asarray(cost, dtype=float)
@@ -656,8 +678,14 @@ def exact_check(problem: DesignProblem, T: float, u, settle: float = 1.0) -> dic
     }
 
 
+@single_threaded
 def min_time_reversal(
-    problem: DesignProblem, T: float, *, time_limit: float = 60.0, coarse: int | None = None
+    problem: DesignProblem,
+    T: float,
+    *,
+    time_limit: float = 60.0,
+    coarse: int | None = None,
+    node_limit: int | None = None,
 ) -> ReversalResult:
     """Shortest move on the grid of ``T`` (s) with velocity reversal and sticking allowed.
 
@@ -697,9 +725,9 @@ def min_time_reversal(
     incumbent, solves, note = (base.u, base.x), 1, ""
     if coarse is not None:
         time_limit = time_limit / 2
-        rough = min_time_reversal(problem, coarse * T, time_limit=time_limit)
+        rough = min_time_reversal(problem, coarse * T, time_limit=time_limit, node_limit=node_limit)
         solves += rough.solves
-        seeded = _seeded(problem, base.N, T, rough, coarse, time_limit)
+        seeded = _seeded(problem, base.N, T, rough, coarse, time_limit, node_limit)
         if seeded is not None:
             solves += 1 + (seeded.solves if seeded.repaired_points else 0)
         if seeded is not None and seeded.exact.get("verified") and seeded.N < base.N:
@@ -707,9 +735,9 @@ def min_time_reversal(
             note = f"; first solution from the grid of {coarse * T:g} s ({seeded.tf:.6g} s)"
         else:
             note = f"; the grid of {coarse * T:g} s gave no shorter confirmed move"
-    out = solve_milp(problem, base.N, T, time_limit, incumbent=incumbent)
-    if out.u is not None and not out.exact.get("verified"):
-        fixed = repair(problem, T, out, time_limit)
+    out = solve_milp(problem, base.N, T, time_limit, incumbent=incumbent, node_limit=node_limit)
+    if out.u is not None and not _sound(problem, T, out):
+        fixed = repair(problem, T, out, time_limit, node_limit)
         if fixed is not out and fixed.N <= out.N:
             solves += fixed.solves
             fixed.status, fixed.lower_bound_N = out.status, out.lower_bound_N
@@ -723,18 +751,31 @@ def min_time_reversal(
         out.certificate = "MILP optimal: no shorter move on this grid" + note
     else:
         lb = "none" if out.lower_bound_N is None else f"{out.lower_bound_N * T:.6g} s"
-        out.certificate = f"MILP stopped at {time_limit:g} s ({out.status}): lower bound {lb}" + note
+        where = f"{time_limit:g} s" if node_limit is None else f"{time_limit:g} s or {node_limit} nodes"
+        out.certificate = f"MILP stopped at {where} ({out.status}): lower bound {lb}" + note
     return out
 
 
+def _sound(problem: DesignProblem, T: float, res: ReversalResult) -> bool:
+    """The exact simulation confirms ``res`` and the MILP's model holds between its sub-grid points.
+
+    Records ``exact["model_holds"]``.  A move can be ``verified`` (within
+    :data:`VERIFY_TOL`) while its model breaks between the points (a brief stick
+    the MILP does not see: 4e-5 rad short at 50 ms on Table I's bidirectional
+    motor); :func:`repair` then makes it exact.
+    """
+    res.exact["model_holds"] = not model_violations(problem, T, res)
+    return bool(res.exact.get("verified") and res.exact["model_holds"])
+
+
 def _seeded(
-    problem, N: int, T: float, rough: ReversalResult, m: int, time_limit: float
+    problem, N: int, T: float, rough: ReversalResult, m: int, time_limit: float, node_limit: int | None = None
 ) -> ReversalResult | None:
     """The coarse move's modes held ``m`` samples each on the grid of ``T`` (s), the tail free; repaired."""
     if not rough.feasible or rough.u is None or set(rough.modes) == {"forward"}:  # nothing new
         return None
     modes = [mode for mode in rough.modes for _ in range(m)][:N]
-    out = solve_milp(problem, N, T, time_limit, fix_modes=modes)
+    out = solve_milp(problem, N, T, time_limit, fix_modes=modes, node_limit=node_limit)
     if not out.feasible or out.u is None:
         return None
-    return repair(problem, T, out, time_limit)
+    return repair(problem, T, out, time_limit, node_limit)

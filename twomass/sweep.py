@@ -194,10 +194,16 @@ def dask_client(scheduler: str | None = None, n_workers: int | None = None):
         return
     import os
 
+    from .threads import ENV_VARS
+
     workers = n_workers or max(1, os.cpu_count() or 1)
     with (
         LocalCluster(
-            n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None
+            n_workers=workers,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=None,
+            env={name: "1" for name in ENV_VARS},  # one BLAS thread per worker, set before numpy loads
         ) as cluster,
         Client(cluster) as client,
     ):

@@ -1,0 +1,18 @@
+#!/usr/bin/env bash
+# The suite against the newest releases PyPI serves today (no lock), in .venv-newest, so that
+# drift shows the day it happens. It names what changed against the lock and what failed;
+# its exit code is pytest's. The browser test is left to the locked run (make test).
+set -euo pipefail
+root="$(cd "$(dirname "$0")/.." && pwd)"
+cd "$root"
+PY="${PY:-python3}"
+venv=.venv-newest
+rm -rf "$venv"
+"$PY" -m venv "$venv"
+"$venv/bin/pip" install --quiet --upgrade pip
+"$venv/bin/pip" install --quiet -e '.[dev]'
+echo "newest releases: versions that differ from requirements/constraints.txt:"
+"$venv/bin/pip" freeze --all --exclude-editable | LC_ALL=C sort -f >"$venv/freeze.txt"
+grep -v '^#' requirements/constraints.txt | LC_ALL=C sort -f | comm -13 - "$venv/freeze.txt" \
+  | grep -viE '^(setuptools)=' | sed 's/^/  /' || echo "  (none: the lock is today's newest)"
+MPLBACKEND=Agg "$venv/bin/python" -m pytest -q -p no:cacheprovider -m "not e2e" "$@"
