@@ -59,7 +59,7 @@ def main():
         print(f"{len(u):>9}{t1 - t0:>14.2f}{t2 - t1:>14.2f}{(t2 - t0) / len(u) * 1e6:>15.1f}")
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
-        rs = virtual_experiments(p, d.u, 1e-3, runs=25, seed=0, out=tmp)
+        rs = virtual_experiments(p, d.u, 1e-3, theta_f=1.0, runs=25, seed=0, out=tmp)
         t_runs = time.perf_counter() - t0
     print(
         f"25 virtual runs (scatter, warp, quantisation, files written): {t_runs:.2f} s "

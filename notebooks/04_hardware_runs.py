@@ -63,12 +63,36 @@ for name, d in designs.items():
     runsets[name] = run_experiment(rig, d.u, d.T, DATA / "runs" / name, config=cfg, repeat=3 if QUICK else RUNS,
                                    pause=0.5, settle=1.0, params=table1.as_dict(), name=name,
                                    progress=run_bar(3 if QUICK else RUNS, desc=name, notebook=WIDGETS),
-                                   extra_meta={"theta_f": 1.0, "design_tf": d.tf},
+                                   extra_meta={"intent": d.intent("preset table1").to_dict(), "design_tf": d.tf},
                                    existing="refuse")  # a second session does not mix into these sets
 for rs in runsets.values():
     late = [r.meta["lateness_max"] for r in rs.runs]
     print(f"{rs}: {rs.meta['clock']} clock, worst sample lateness {max(late)*1e3:.1f} ms, "
           f"overruns {sum(r.meta['overruns'] for r in rs.runs)}")
+
+# %% [markdown]
+# ## The plant is not the model: a spring 10 % softer
+# The robust design exists for stiffness error. On the virtual rig the true spring can be made softer
+# than the design model (`Variation(k_offset=-0.1)`, `twomass rig-sim --plant-error k=-0.1`); the same
+# two profiles, 25 runs each, show what the robust design buys on the runs themselves (notebook 05).
+# On a real rig (`PORT` set) the plant error is whatever it is, so this pair is virtual only.
+
+# %%
+k_offset = {}
+if virtual is not None:
+    soft = open_rig(None, table1, seed=SEED + 1, variation=Variation(k_offset=-0.1))
+    for name in ("nominal", "robust"):
+        d = designs[name]
+        k_offset[name] = run_experiment(
+            soft.rig, d.u, d.T, DATA / "runs" / f"{name}_k-10", config=soft.config, repeat=3 if QUICK else RUNS,
+            pause=0.5, settle=1.0, params=table1.as_dict(), name=f"{name}, k -10 %",
+            progress=run_bar(3 if QUICK else RUNS, desc=f"{name}, k -10 %", notebook=WIDGETS),
+            extra_meta={"intent": d.intent("preset table1").to_dict(), "design_tf": d.tf,
+                        "true_plant": soft.virtual.plant.as_dict()},
+            existing="refuse")
+        print(k_offset[name], "true k", soft.virtual.plant.k)
+    assert soft.virtual.u == 0.0 and not soft.virtual.enabled
+    soft.close()
 
 # %%
 if WIDGETS:
@@ -80,7 +104,7 @@ if WIDGETS:
     display(browser)
 else:  # a batch run (papermill): no live widgets, the run sets' summaries instead
     for rs in runsets.values():
-        print(rs, "final errors (rad):", [round(r.theta1[-1] - 1.0, 4) for r in rs.runs])
+        print(rs, "final errors (rad):", [round(r.theta1[-1] - rs.theta_f, 4) for r in rs.runs])
 
 # %%
 # checks

@@ -72,7 +72,7 @@ display(Markdown(table.to_markdown()))
 
 # %%
 from twomass.experiments import virtual_experiments
-pred = {name: per_run(virtual_experiments(table1, rs.profile_u, rs.T, runs=len(rs.runs), seed=SEED + 100,
+pred = {name: per_run(virtual_experiments(table1, rs.profile_u, rs.T, theta_f=rs.theta_f, runs=len(rs.runs), seed=SEED + 100,
                                           out=DATA / "runs" / f"{name}_predicted", progress=WIDGETS))
         for name, rs in (("nominal", nominal), ("robust", robust))}
 groups = {"nominal predicted": pred["nominal"], "nominal measured": per_run(nominal),
@@ -115,8 +115,28 @@ art = plots.plot_spread({"nominal": per_run(nominal), "robust to k": per_run(rob
                          "friction band ±10 %": per_run(band_rs)})
 save(art.figure, "05_spread_friction_band")
 
+# %% [markdown]
+# ## A spring 10 % softer than designed for
+# Notebook 04 played both profiles on a virtual rig whose true stiffness is 0.9 k (and the same friction
+# scatter). The robust design keeps its residual vibration small there; the nominal one does not.
+
+# %%
+soft_pair = {}
+if (DATA / "runs" / "nominal_k-10").exists():  # virtual rigs only (notebook 04)
+    soft_pair = {name: load(DATA / "runs" / f"{name}_k-10") for name in ("nominal", "robust")}
+    soft_table = compare(soft_pair["nominal"], soft_pair["robust"])
+    display(Markdown(soft_table.to_markdown()))
+    residual = {name: float(np.median([r["theta2_p2p"] for r in per_run(rs)])) for name, rs in soft_pair.items()}
+    print("median residual theta2 peak-to-peak with k -10 %: "
+          + ", ".join(f"{name} {v:.4g} rad" for name, v in residual.items()))
+    art = plots.plot_spread({f"{name}, k -10 %": per_run(rs) for name, rs in soft_pair.items()},
+                            key="theta2_p2p")
+    save(art.figure, "05_spread_k_offset")
+
 # %%
 # checks
+if soft_pair:
+    assert residual["robust"] < 0.5 * residual["nominal"], residual  # what the robust design buys
 assert len(band_rs.runs) == len(nominal.runs) and spread["range"].notna().all()
 assert band_rs.tf >= nominal.tf  # the margin is paid in time, never free
 df = table.to_frame()

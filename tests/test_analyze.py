@@ -1,6 +1,7 @@
 """`twomass analyze`: one or more run sets, complete runs only unless asked."""
 
 import json
+import math
 
 import pytest
 
@@ -17,7 +18,7 @@ def sets(tmp_path_factory, table1):
     out = {}
     for name, robust in (("nominal", ()), ("robust", ("k",)), ("other", ())):
         d = min_time(DesignProblem(table1, robust=robust, theta_f=1.0 if name != "other" else 0.8), T=5e-3)
-        out[name] = virtual_experiments(table1, d.u, 5e-3, runs=3, seed=1, out=root / name).path
+        out[name] = virtual_experiments(table1, d.u, 5e-3, theta_f=1.0, runs=3, seed=1, out=root / name).path
     with RunWriter(out["nominal"], 3, ("t", "theta1", "theta2", "u")) as w:  # an aborted half-run
         w.extend([[0, 0, 0, 3.8e-3], [0.005, 0.5, 0.4, 0.0], [0.01, 0.6, 0.5, 0.0]])
         w.abort("RigError: serial fault")
@@ -35,6 +36,11 @@ def test_two_sets_keep_the_contract_and_leave_out_incomplete_runs(cli, sets):
         "runs_total": 4,
         "runs_complete": 3,
         "runs_used": 3,
+        "theta_f": 1.0,  # the sets' own (virtual_experiments records it)
+        "counts_per_rev": 8192,
+        "resolution_rad": pytest.approx(2 * math.pi / 8192),
+        "plant_source": None,
+        "kind": None,
     }
     r = cli("analyze", sets["nominal"], sets["robust"], "--json", "--include-incomplete")
     assert json.loads(r.stdout)["runs"] == [4, 3]

@@ -70,6 +70,10 @@ def test_overrides_params_file_and_objective(tmp_path):
         "3e-4",
         "--T",
         "0.01",
+        "--theta",  # a file without a [design] table: the move is given, not defaulted
+        "1",
+        "--umax",
+        "3.8e-3",
         "--objective",
         "fuel",
         "--robust",

@@ -54,14 +54,14 @@ def test_foreign_files_and_other_sets_are_left_alone(tmp_path, table1):
     notes.parent.mkdir()
     notes.write_text("do not delete")
     with pytest.raises(RunSetError, match="not an empty directory"):
-        virtual_experiments(table1, [2e-3, 0.0], 5e-3, runs=1, out=notes.parent)
+        virtual_experiments(table1, [2e-3, 0.0], 5e-3, theta_f=1.0, runs=1, out=notes.parent)
     assert notes.read_text() == "do not delete" and sorted(p.name for p in notes.parent.iterdir()) == [
         "run_notes.txt"
     ]
     rig_set = _set(tmp_path / "rig")
     _run(rig_set, 0)
     with pytest.raises(RunSetError, match="another profile"):
-        virtual_experiments(table1, [2e-3, 0.0, 1e-3], 5e-3, runs=1, out=rig_set)
+        virtual_experiments(table1, [2e-3, 0.0, 1e-3], 5e-3, theta_f=1.0, runs=1, out=rig_set)
     assert len(load(rig_set).runs) == 1
 
 

@@ -19,7 +19,7 @@ pytestmark = [pytest.mark.slow]  # subprocesses of the CLI, or many LPs: not in 
 @pytest.fixture(scope="module")
 def things(table1, tmp_path_factory):
     d = min_time(DesignProblem(table1), T=5e-3)
-    rs = virtual_experiments(table1, d.u, 5e-3, runs=3, seed=1, out=tmp_path_factory.mktemp("r") / "set")
+    rs = virtual_experiments(table1, d.u, 5e-3, theta_f=1.0, runs=3, seed=1, out=tmp_path_factory.mktemp("r") / "set")
     return d, rs
 
 

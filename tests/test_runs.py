@@ -27,9 +27,9 @@ def profiles_1ms(table1):
 
 def test_virtual_runs_are_reproducible_and_on_disk(tmp_path, table1, profiles):
     d = profiles["nominal"]
-    a = virtual_experiments(table1, d.u, d.T, runs=4, seed=7, out=tmp_path / "a")
-    b = virtual_experiments(table1, d.u, d.T, runs=4, seed=7, out=tmp_path / "b")
-    c = virtual_experiments(table1, d.u, d.T, runs=4, seed=8, out=tmp_path / "c")
+    a = virtual_experiments(table1, d.u, d.T, theta_f=1.0, runs=4, seed=7, out=tmp_path / "a")
+    b = virtual_experiments(table1, d.u, d.T, theta_f=1.0, runs=4, seed=7, out=tmp_path / "b")
+    c = virtual_experiments(table1, d.u, d.T, theta_f=1.0, runs=4, seed=8, out=tmp_path / "c")
     assert len(a) == 4 and all(r.complete for r in a.runs)
     for ra, rb in zip(a.runs, b.runs, strict=True):
         assert ra.data.equals(rb.data)
@@ -42,14 +42,14 @@ def test_virtual_runs_are_reproducible_and_on_disk(tmp_path, table1, profiles):
 
 def test_quantisation_to_encoder_counts(tmp_path, table1, profiles):
     d = profiles["nominal"]
-    rs = virtual_experiments(table1, d.u, d.T, runs=1, seed=1, out=tmp_path / "q")
+    rs = virtual_experiments(table1, d.u, d.T, theta_f=1.0, runs=1, seed=1, out=tmp_path / "q")
     counts = rs.runs[0].theta1 / (2 * np.pi / 8192)
     assert np.allclose(counts, np.round(counts), atol=1e-6)
 
 
 def test_no_variation_reproduces_the_design(tmp_path, table1, profiles):
     d = profiles["nominal"]
-    rs = virtual_experiments(table1, d.u, d.T, runs=2, variation=Variation.none(), out=tmp_path / "n")
+    rs = virtual_experiments(table1, d.u, d.T, theta_f=1.0, runs=2, variation=Variation.none(), out=tmp_path / "n")
     m = per_run(rs)
     assert abs(m[0]["error1"]) < 2e-3 and m[0] == {**m[1], "index": 0}
 
@@ -59,7 +59,7 @@ def test_robust_design_has_less_residual_vibration(tmp_path, table1, profiles_1m
     at 1 ms; with 5 ms designs the friction scatter dominates and the two are alike)."""
     vib = {}
     for name, d in profiles_1ms.items():
-        rs = virtual_experiments(table1, d.u, d.T, runs=25, seed=3, out=tmp_path / name)
+        rs = virtual_experiments(table1, d.u, d.T, theta_f=1.0, runs=25, seed=3, out=tmp_path / name)
         vib[name] = np.median([r["spring_p2p"] for r in per_run(rs)])
     assert vib["robust"] < 0.7 * vib["nominal"]
 
@@ -70,6 +70,7 @@ def test_jitter_and_saturation(tmp_path, table1, profiles):
         table1,
         d.u,
         d.T,
+        theta_f=1.0,
         runs=2,
         seed=2,
         out=tmp_path / "j",

@@ -71,7 +71,7 @@ def runsets(table1, tmp_path_factory):
     sets = {}
     for name, robust in (("nominal", ()), ("robust", ("k",))):
         d = min_time(DesignProblem(table1, robust=robust), T=1e-3)
-        sets[name] = virtual_experiments(table1, d.u, d.T, runs=25, seed=4, out=out / name, name=name)
+        sets[name] = virtual_experiments(table1, d.u, d.T, theta_f=1.0, runs=25, seed=4, out=out / name, name=name)
     return sets
 
 

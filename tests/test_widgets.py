@@ -27,7 +27,7 @@ def test_design_explorer_redesigns_on_slider_change(table1):
 
 def test_run_browser(tmp_path, table1):
     d = min_time(DesignProblem(table1), T=5e-3)
-    virtual_experiments(table1, d.u, d.T, runs=3, out=tmp_path / "nominal")
+    virtual_experiments(table1, d.u, d.T, theta_f=1.0, runs=3, out=tmp_path / "nominal")
     (tmp_path / "broken").mkdir()
     (tmp_path / "broken" / "runset.json").write_text("{")
     br = RunBrowser(tmp_path)

@@ -38,10 +38,50 @@ class _Parser(argparse.ArgumentParser):
 
 def _add_plant_options(p: argparse.ArgumentParser) -> None:
     src = p.add_mutually_exclusive_group()
-    src.add_argument("--preset", metavar="NAME", help="parameter preset from data/ (default table1)")
+    src.add_argument(
+        "--preset",
+        metavar="NAME",
+        help="parameter preset shipped with the package (design, rig-sim, sweep: default table1; "
+        "simulate, rig run: the profile's intent file)",
+    )
     src.add_argument("--params", metavar="FILE.toml", help="parameters from a TOML file")
     for name, unit in (("J1", "N·m·s²"), ("J2", "N·m·s²"), ("k", "N·m/rad"), ("fc", "N·m"), ("fs", "N·m")):
         p.add_argument(f"--{name}", type=float, metavar="V", help=f"override {name} ({unit})")
+
+
+def _add_plant_error_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--plant-error",
+        metavar="P=R[,P=R]",
+        help="the true plant differs from the design model: k, J1, J2 times 1+R in every run "
+        "(e.g. k=-0.1: a spring 10 %% softer than designed for)",
+    )
+    p.add_argument(
+        "--plant-spread",
+        metavar="P=R[,P=R]",
+        help="run-to-run scatter of the true k, J1, J2: relative standard deviation R (e.g. k=0.03)",
+    )
+
+
+def _plant_errors(args) -> dict:
+    """``--plant-error``/``--plant-spread`` as :class:`twomass.experiments.Variation` fields."""
+    out = {}
+    for option, suffix in (("--plant-error", "offset"), ("--plant-spread", "spread")):
+        text = getattr(args, option[2:].replace("-", "_"), None)
+        if text is None:
+            continue
+        seen = set()
+        for item in text.split(","):
+            name, eq, value = item.strip().partition("=")
+            if not eq or name not in ("k", "J1", "J2") or name in seen:
+                why = "repeated" if name in seen else "not P=R with P one of k, J1, J2"
+                raise BadInput(f"{option}: {item.strip()!r} is {why} (e.g. {option} k=-0.1,J2=0.05)")
+            seen.add(name)
+            try:
+                out[f"{name}_{suffix}"] = float(value)
+            except ValueError:
+                raise BadInput(f"{option}: {name} must be a number, got {value!r}") from None
+    return out
 
 
 def _add_clock_option(p: argparse.ArgumentParser) -> None:
@@ -74,11 +114,15 @@ def _add_design(sub) -> None:
     """``twomass design``: minimum-time designs (nominal, robust, minimax)."""
     d = sub.add_parser("design", help="minimum-time design (nominal or robust)")
     _add_plant_options(d)
-    d.add_argument("--theta", type=float, metavar="RAD", help="target angle, rad (default 1)")
-    d.add_argument("--umax", type=float, metavar="NM", help="torque limit, N·m (default 3.8e-3)")
-    d.add_argument("--umin", type=float, metavar="NM", help="lowest torque, N·m (default 0)")
+    d.add_argument(
+        "--theta", type=float, metavar="RAD", help="target angle, rad (default: the plant file's [design] theta_f)"
+    )
+    d.add_argument(
+        "--umax", type=float, metavar="NM", help="torque limit, N·m (default: the plant file's [design] umax)"
+    )
+    d.add_argument("--umin", type=float, metavar="NM", help="lowest torque, N·m (default: [design] umin, else 0)")
     h = d.add_mutually_exclusive_group()
-    h.add_argument("--T", type=float, metavar="S", help="fixed sample time, s: search N (default 1e-3)")
+    h.add_argument("--T", type=float, metavar="S", help="fixed sample time, s: search N (default: [design] T)")
     h.add_argument(
         "--N", type=int, metavar="COUNT", help="fixed number of samples: shrink T (the paper's mode)"
     )
@@ -132,6 +176,13 @@ def _add_design(sub) -> None:
         help="with --allow-reversal: HiGHS' time limit, s (default 60)",
     )
     d.add_argument(
+        "--node-limit",
+        type=int,
+        metavar="NODES",
+        help="with --allow-reversal: HiGHS' limit on branch-and-bound nodes, a limit of work that gives the "
+        "same answer on a fast and a slow machine (with it, no time limit unless --time-limit is given)",
+    )
+    d.add_argument(
         "--coarse-factor",
         type=int,
         metavar="M",
@@ -175,7 +226,12 @@ def _add_simulate(sub) -> None:
         "--profile", required=True, metavar="PROFILE.csv", help="t,u CSV (from twomass design --out)"
     )
     _add_plant_options(s)
-    s.add_argument("--theta", type=float, metavar="RAD", help="target angle, rad (default the preset's)")
+    s.add_argument(
+        "--theta",
+        type=float,
+        metavar="RAD",
+        help="target angle, rad (default: the profile's intent file, PROFILE.json, else the plant file's [design])",
+    )
     s.add_argument(
         "--settle", type=float, default=1.0, metavar="S", help="time simulated after the profile, s"
     )
@@ -184,6 +240,7 @@ def _add_simulate(sub) -> None:
     s.add_argument("--out", metavar="DIR", help="write the virtual run set here")
     s.add_argument("--json", action="store_true", help="print one JSON object")
     s.add_argument("--plot", metavar="FIGURE.png", help="write the response (or the runs)")
+    _add_plant_error_options(s)
 
 
 def _add_analyze(sub) -> None:
@@ -195,13 +252,21 @@ def _add_analyze(sub) -> None:
         "sets", nargs="+", metavar="RUNSET", help="run set directories: NOMINAL ROBUST (or one, or more)"
     )
     a.add_argument(
-        "--theta", type=float, metavar="RAD", help="target angle, rad (default from the run sets, else 1)"
+        "--theta",
+        type=float,
+        metavar="RAD",
+        help="target angle, rad (default: the run sets' record of intent; sets that disagree are refused)",
     )
     a.add_argument("--figures", metavar="DIR", help="write the figures here")
     a.add_argument(
         "--include-incomplete",
         action="store_true",
         help="also use aborted, overrun or killed runs (default: complete runs only)",
+    )
+    a.add_argument(
+        "--allow-mismatch",
+        action="store_true",
+        help="compare sets whose records of intent differ in Umax, T or plant (theta_f must agree or be given)",
     )
     a.add_argument("--json", action="store_true", help="print one JSON object")
 
@@ -251,6 +316,7 @@ def _add_rig_sim(sub) -> None:
         action="store_true",
         help="same friction every run (default: 10 %% scatter of fc, fs and a 5 %% warped disk)",
     )
+    _add_plant_error_options(v)
     v.add_argument("--port-file", metavar="PATH", help="also write the port path to this file")
     v.add_argument(
         "--duration", type=float, metavar="S", help="stop after S wall seconds (default: until killed)"
@@ -269,9 +335,9 @@ def _add_sweep(sub) -> None:
         help="one axis of the grid (repeat): theta_f, umax, umin, T, J1, J2, k, fc, fs, eps, "
         "intersample_step, robust (names joined by +, empty for nominal), objective",
     )
-    w.add_argument("--theta", type=float, metavar="RAD", help="target angle of every cell, rad")
-    w.add_argument("--umax", type=float, metavar="NM", help="torque limit of every cell, N·m")
-    w.add_argument("--T", type=float, metavar="S", help="sample time of every cell, s (default 5e-3)")
+    w.add_argument("--theta", type=float, metavar="RAD", help="target angle of every cell, rad (default: [design])")
+    w.add_argument("--umax", type=float, metavar="NM", help="torque limit of every cell, N·m (default: [design])")
+    w.add_argument("--T", type=float, metavar="S", help="sample time of every cell, s (default: the plant's [design] hardware_period, else T)")
     w.add_argument("--robust", metavar="P,...", help="robust to these parameters in every cell")
     w.add_argument("--out", metavar="DIR", help="cells.jsonl and sweep.parquet here; finished cells are kept")
     w.add_argument("--scheduler", metavar="ADDRESS", help="a Dask scheduler (default: a local cluster)")
@@ -299,6 +365,12 @@ def _add_rig_run(sub) -> None:
     )
     rr.add_argument("--pause", type=float, default=2.0, metavar="S", help="rest before each run, s")
     rr.add_argument("--settle", type=float, default=1.0, metavar="S", help="logging after the profile, s")
+    rr.add_argument(
+        "--theta",
+        type=float,
+        metavar="RAD",
+        help="target angle of the profile, rad (default: from its intent file, PROFILE.json; must agree with it)",
+    )
     _add_plant_options(rr)
 
 
@@ -328,7 +400,8 @@ def _analyze(args) -> int:
         for full, rs in zip(loaded, used, strict=True)
     ]
     first = used[0]
-    theta_f = args.theta if args.theta is not None else float(first.meta.get("theta_f", 1.0))
+    theta_f = _analysis_target(args, used)
+    resolution = [rs.resolution for rs in used]
     try:
         tables = [compare(first, other, theta_f) for other in used[1:]]
         summary = None
@@ -344,6 +417,9 @@ def _analyze(args) -> int:
     except ValueError as exc:
         raise BadInput(str(exc)) from None
     figures = _analysis_figures(args.figures, used, theta_f) if args.figures else []
+    for st, rs in zip(sets, used, strict=True):
+        st.update(theta_f=theta_f, counts_per_rev=rs.counts_per_rev, resolution_rad=rs.resolution,
+                  plant_source=rs.meta.get("plant_source"), kind=(rs.intent or {}).get("kind"))
     if args.json:
         out = {"sets": sets, "theta_f": theta_f, "figures": figures}
         if tables:  # the two-set contract: nominal, robust, runs, table
@@ -360,7 +436,18 @@ def _analyze(args) -> int:
         print(json.dumps(out))
         return EXIT_OK
     for st in sets:
-        print(f"{st['path']}: {st['runs_complete']}/{st['runs_total']} runs complete, {st['runs_used']} used")
+        res = st["resolution_rad"]
+        print(
+            f"{st['path']}: {st['runs_complete']}/{st['runs_total']} runs complete, {st['runs_used']} used; "
+            f"{st['kind'] or 'design kind not recorded'}; encoder resolution "
+            + (f"{res:.3g} rad ({st['counts_per_rev']} counts/rev)" if res else "not recorded")
+        )
+    res = min((r for r in resolution if r), default=None)
+    print(
+        f"theta_f {theta_f:g} rad"
+        + (f"; errors below one encoder count ({res:.3g} rad = {100 * res / abs(theta_f):.3g} % of theta_f) "
+           "are not resolved" if res else "")
+    )
     for rs, t in zip(used[1:], tables, strict=True):
         print(f"\n{first.name} ({len(first.runs)} runs) against {rs.name} ({len(rs.runs)} runs)\n")
         print(t.to_markdown())
@@ -372,6 +459,36 @@ def _analyze(args) -> int:
     if figures:
         print(f"\nfigures: {', '.join(figures)}")
     return EXIT_OK
+
+
+def _analysis_target(args, sets) -> float:
+    """theta_f of the analysis, rad: ``--theta``, else the sets' own, which must agree (with their intents)."""
+    from .intent import disagreements
+    from .runs import RunSetError
+
+    if args.theta is not None:
+        if not (math.isfinite(args.theta) and args.theta != 0):
+            raise BadInput(f"--theta must be a finite, non-zero angle (rad), got {args.theta!r}")
+        return args.theta
+    try:
+        targets = [rs.theta_f for rs in sets]
+    except RunSetError as exc:
+        raise BadInput(str(exc)) from None
+    first = sets[0]
+    for rs, theta in zip(sets[1:], targets[1:], strict=True):
+        if theta != targets[0]:
+            raise BadInput(
+                f"run sets {first.path} and {rs.path} were designed for different moves: theta_f "
+                f"{targets[0]:g} vs {theta:g} rad (--theta RAD analyses both against one target)"
+            )
+        if first.intent is not None and rs.intent is not None and not args.allow_mismatch:
+            differ = disagreements(first.intent, rs.intent, ("umax", "umin", "T", "params"))
+            if differ:
+                raise BadInput(
+                    f"run sets {first.path} and {rs.path} were designed for different problems: "
+                    f"{'; '.join(differ)} (--allow-mismatch compares them all the same)"
+                )
+    return targets[0]
 
 
 def _analysis_figures(folder, sets, theta_f) -> list[str]:
@@ -457,11 +574,16 @@ def _check_writable(path) -> None:
         raise BadInput(f"--out {path}: cannot write into {folder}")
 
 
-def _rig_config(args):
+def _rig_config(args, plant_umax: float | None = None):
+    """The rig configuration: ``--config`` and the options; ``torque_limit`` from ``plant_umax``
+    (N·m, the design's Umax) unless the file sets it."""
+    from .model import read_toml
     from .rig.config import RigConfig
 
     try:
         cfg = RigConfig.from_toml(args.config) if args.config else RigConfig()
+        if plant_umax is not None and not (args.config and "torque_limit" in read_toml(args.config, "rig config")):
+            cfg = cfg.replace(torque_limit=plant_umax)
         if args.time_factor is not None:
             cfg = cfg.replace(time_factor=args.time_factor)
         if getattr(args, "clock", None) is not None and args.command != "rig-sim":
@@ -479,15 +601,21 @@ def _rig_sim(args) -> int:
 
     from .rig.virtual_rig import Faults, VirtualRig
 
-    params, _ = _params(args)
-    cfg = _rig_config(args)
+    params, design, _ = _params(args)
+    cfg = _rig_config(args, plant_umax=design.get("umax"))  # the drive's limit: the plant's Umax
     try:
         faults = Faults.parse(args.fault)
     except ValueError as exc:
         raise BadInput(str(exc)) from None
+    import dataclasses
+
     from .experiments import Variation
 
     variation = Variation.none() if args.no_variation else Variation()
+    try:
+        variation = dataclasses.replace(variation, **_plant_errors(args))
+    except ValueError as exc:
+        raise BadInput(str(exc)) from None
     try:
         rig = VirtualRig(
             params,
@@ -525,12 +653,13 @@ def _rig_run(args) -> int:
     from .rig.runner import RunRefused, check_profile, run_experiment, safe_stop, signals_raise_once
     from .runs import RunSetError
 
-    params, _ = _params(args)
-    cfg = _rig_config(args)
-    u, T = _read_profile(args.profile)
+    u, T, intent = _read_profile_intent(args.profile)
+    cfg = _rig_config(args, plant_umax=intent.umax if intent is not None else None)
     limits.check_count("--repeat", args.repeat)
     limits.check_wait("--pause", args.pause)
     limits.check_wait("--settle", args.settle)
+    params, theta_f, source = _plant_and_target(args, intent, "rig run")
+    recorded = _intent_for_runs(intent, theta_f)
     try:
         check_profile(u, cfg)  # before the port is even opened
     except RunRefused as exc:
@@ -558,7 +687,13 @@ def _rig_run(args) -> int:
                 settle=args.settle,
                 params=params.as_dict(),
                 progress=progress,
-                extra_meta={"port": args.port, "profile_file": str(args.profile)},
+                extra_meta={
+                    "port": args.port,
+                    "profile_file": str(args.profile),
+                    "theta_f": theta_f,
+                    "plant_source": source,
+                    **({"intent": recorded} if recorded is not None else {}),
+                },
             )
         except (RunRefused, RunSetError) as exc:
             print(f"twomass rig run: refused: {exc}", file=sys.stderr)
@@ -578,23 +713,36 @@ def _rig_run(args) -> int:
             return EXIT_INFEASIBLE
         finally:
             rig.close()
-    print(f"{len(rs.complete_runs)} runs in {rs.path}")
+    print(f"{len(rs.complete_runs)} runs in {rs.path} (theta_f {theta_f:g} rad, plant {source})")
     return EXIT_OK
 
 
 def _sweep(args) -> int:
     from .sweep import parse_grid, sweep
 
-    params, defaults = _params(args)
+    params, defaults, source = _params(args)
     try:
         axes = parse_grid(args.grid)
     except ValueError as exc:
         raise BadInput(str(exc)) from None
-    base = {"T": args.T if args.T is not None else defaults.get("hardware_period", 5e-3)}
-    if args.theta is not None:
-        base["theta_f"] = args.theta
-    if args.umax is not None:
-        base["umax"] = args.umax
+    base = {}
+    # every cell's move: a grid axis, else the option, else the plant's [design] table, else refused
+    for key, attr, option, table_keys, unit in (
+        ("T", "T", "--T", ("hardware_period", "T"), "S"),
+        ("theta_f", "theta", "--theta", ("theta_f",), "RAD"),
+        ("umax", "umax", "--umax", ("umax",), "NM"),
+    ):
+        if key in axes:
+            continue
+        value = getattr(args, attr)
+        if value is None:
+            value = next((defaults[k] for k in table_keys if k in defaults), None)
+        if value is None:
+            raise BadInput(
+                f"{key} of the cells is not given: give {option} {unit}, a --grid {key}=... axis, or "
+                f"{' or '.join(table_keys)} in the plant file's [design] table (plant: {source})"
+            )
+        base[key] = value
     if args.robust:
         base["robust"] = "+".join(r.strip() for r in args.robust.split(","))
     cells = 1
@@ -641,7 +789,7 @@ def _design_minimax(args, problem, defaults) -> int:
         raise BadInput("--robust-range searches the number of samples: give --T, not --N")
     if args.residual_bound is not None and not (args.residual_bound > 0):
         raise BadInput(f"--residual-bound must be a positive deflection (rad), got {args.residual_bound!r}")
-    T = args.T if args.T is not None else defaults.get("T", 1e-3)
+    T = args.T
     res = min_time_minimax(problem.replace(robust=()), T, ranges, args.residual_bound)
     stops, w_min = (None, None)
     if res.feasible:
@@ -671,15 +819,41 @@ def _design_minimax(args, problem, defaults) -> int:
             f"(N = {res.N}, T = {T:g} s), worst residual deflection {res.beta:.3g} rad over {len(res.models)} plants, "
             f"{res.lp_solves} LPs, {res.seconds:.3g} s; exact stick-slip check: {stops} stops"
         ),
+        problem,
+        "minimax over " + ", ".join(f"{k} +-{100 * r:g} %" for k, r in ranges.items()),
     )
 
 
-def _emit(args, res, payload: dict, line) -> int:
+def _intent(args, problem, T, kind: str):
+    """What this design is for (:class:`twomass.intent.Intent`): written beside ``--out``, in the JSON.
+
+    None when no step is known (a fixed-N search that found no design)."""
+    from .intent import Intent
+
+    if T is None:
+        return None
+    return Intent.of(problem, T, args.plant_source, kind)
+
+
+def _intent_keys(args, problem, intent) -> dict:
+    """The JSON keys that say what a result was computed for."""
+    return {
+        "theta_f": problem.theta_f,
+        "umax": problem.umax,
+        "umin": problem.umin,
+        "plant_source": args.plant_source,
+        "intent": None if intent is None else intent.to_dict(),
+    }
+
+
+def _emit(args, res, payload: dict, line, problem, kind: str) -> int:
     """Print a design of another kind (JSON or one line), write its profile, return the exit code."""
+    intent = _intent(args, problem, res.T, kind)
     if args.json:
-        print(json.dumps(payload))
+        print(json.dumps({**payload, **_intent_keys(args, problem, intent)}))
     elif res.feasible:
         print(line())
+        print(f"designed for: {intent.line()}")
     if not res.feasible:
         print(f"twomass design: no design: {res.status}", file=sys.stderr)
         return EXIT_INFEASIBLE
@@ -687,6 +861,7 @@ def _emit(args, res, payload: dict, line) -> int:
         from .search import save_profile
 
         save_profile(args.out, res.u, res.T)
+        intent.save(args.out)
     return EXIT_OK
 
 
@@ -728,14 +903,78 @@ def _read_profile(path):
     return u, T
 
 
+def _read_profile_intent(path):
+    """Profile CSV and its record of intent (None without a sidecar) -> (u, T, intent)."""
+    from .intent import Intent, sidecar
+
+    u, T = _read_profile(path)
+    try:
+        intent = Intent.load(path)
+    except ValueError as exc:
+        raise BadInput(str(exc)) from None
+    if intent is not None and abs(intent.T - T) > 1e-9 * T:
+        raise BadInput(f"profile {path}: step {T:g} s, but its intent {sidecar(path)} says T = {intent.T:g} s")
+    return u, T, intent
+
+
+def _intent_for_runs(intent, theta_f: float):
+    """The profile's intent for a run set, or None; refuses a ``--theta`` the profile was not designed for."""
+    if intent is None:
+        return None
+    if intent.theta_f != theta_f:
+        raise BadInput(
+            f"--theta {theta_f:g} rad, but the profile was designed for theta_f = {intent.theta_f:g} rad "
+            f"(its intent file); a run set records the move its profile makes"
+        )
+    return intent.to_dict()
+
+
+def _plant_and_target(args, intent, what: str):
+    """``(params, theta_f, source)`` for a command that plays a profile: options first, then its intent.
+
+    The plant options (``--preset``/``--params``/overrides) and ``--theta`` win;
+    what they do not give comes from the profile's intent, then from the
+    plant file's ``[design]`` table; what is still missing is refused.
+    """
+    from .model import Parameters
+
+    params, design, source = _params(args, default_preset=None)
+    if params is None and intent is not None:
+        params, source = Parameters.from_dict(intent.params), f"intent of {args.profile}"
+        overrides = {k: getattr(args, k) for k in ("J1", "J2", "k", "fc", "fs") if getattr(args, k) is not None}
+        if overrides:
+            try:
+                params = params.replace(**overrides)
+            except ValueError as exc:
+                raise BadInput(str(exc)) from None
+            source += " + overrides " + ", ".join(overrides)
+    if params is None:
+        raise BadInput(
+            f"{what}: no plant: {args.profile} has no record of its design (its .json sidecar); "
+            "give --preset NAME or --params FILE"
+        )
+    if args.theta is not None:
+        theta_f = args.theta
+    elif intent is not None:
+        theta_f = intent.theta_f
+    elif "theta_f" in design:
+        theta_f = design["theta_f"]
+    else:
+        raise BadInput(
+            f"{what}: no target angle: {args.profile} has no record of its design and the plant gives no "
+            "theta_f; give --theta RAD"
+        )
+    if not (math.isfinite(theta_f) and theta_f != 0):
+        raise BadInput(f"--theta must be a finite, non-zero angle (rad), got {theta_f!r}")
+    return params, theta_f, source
+
+
 def _simulate(args) -> int:
     from pathlib import Path
 
     from .experiments import virtual_experiments
 
-    params, defaults = _params(args)
-    u, T = _read_profile(args.profile)
-    theta_f = args.theta if args.theta is not None else defaults.get("theta_f", 1.0)
+    u, T, intent = _read_profile_intent(args.profile)
     limits.check_wait("--settle", args.settle, limits.MAX_WAIT)
     limits.check_count("--seed", args.seed, 2**32 - 1, low=0)
     tf = len(u) * T
@@ -743,9 +982,19 @@ def _simulate(args) -> int:
     if args.runs is not None:
         limits.check_count("--runs", args.runs)
         limits.check_samples("--runs", args.runs, args.runs * (tf + args.settle) / T, per="command")
+    params, theta_f, args.plant_source = _plant_and_target(args, intent, "simulate")
+    errors = _plant_errors(args)
+    if errors and args.runs is None:
+        raise BadInput("--plant-error and --plant-spread go with --runs (virtual runs); for one run use --k, --J1, --J2")
+    if args.runs is not None:
         import tempfile
 
         from .experiments import Variation
+
+        try:
+            variation = Variation(settle=args.settle, **errors)
+        except ValueError as exc:
+            raise BadInput(str(exc)) from None
         from .stats import per_run
 
         with tempfile.TemporaryDirectory(prefix="twomass-simulate-") as scratch:  # removed on every exit
@@ -757,7 +1006,8 @@ def _simulate(args) -> int:
                 seed=args.seed,
                 theta_f=theta_f,
                 out=args.out if args.out else Path(scratch) / "runs",
-                variation=Variation(settle=args.settle),
+                variation=variation,
+                intent=_intent_for_runs(intent, theta_f),
             )
             return _report_virtual_runs(args, rs, per_run(rs, theta_f), T, tf, theta_f)
     return _report_simulation(args, params, u, T, tf, theta_f)
@@ -773,6 +1023,7 @@ def _report_virtual_runs(args, rs, per, T, tf, theta_f) -> int:
         "T": T,
         "tf": tf,
         "theta_f": theta_f,
+        "plant_source": args.plant_source,
         "runs": per,
         "out": str(rs.path) if args.out else None,
         "summary": {
@@ -791,7 +1042,8 @@ def _report_virtual_runs(args, rs, per, T, tf, theta_f) -> int:
     else:
         sm = out["summary"]
         print(
-            f"{args.runs} virtual runs -> {rs.path if args.out else '(not kept: no --out)'}: theta1 error {sm['error1_min']:+.4f}..{sm['error1_max']:+.4f} rad, "
+            f"{args.runs} virtual runs on plant {args.plant_source}, theta_f {theta_f:g} rad -> "
+            f"{rs.path if args.out else '(not kept: no --out)'}: theta1 error {sm['error1_min']:+.4f}..{sm['error1_max']:+.4f} rad, "
             f"theta2 error {sm['error2_min']:+.4f}..{sm['error2_max']:+.4f} rad, median residual "
             f"theta2 p2p {sm['theta2_p2p_median']:.4g} rad; inertia 1 reversed in {sm['reversed_runs_true']} runs "
             f"({sm['reversed_runs']} by more than two encoder counts)"
@@ -817,6 +1069,7 @@ def _report_simulation(args, params, u, T, tf, theta_f) -> int:
         "tf": tf,
         "t_end": tr.t_end,
         "theta_f": theta_f,
+        "plant_source": args.plant_source,
         "final_error": {"theta1": float(tr.x[-1, 0] - theta_f), "theta2": m["error2"]},
         "residual_vibration": {"theta2_p2p": m["theta2_p2p"], "spring_p2p": m["spring_p2p"]},
         "reversed": tr.reversed(),
@@ -827,6 +1080,7 @@ def _report_simulation(args, params, u, T, tf, theta_f) -> int:
     else:
         stops = [e.t for e in tr.events if e.kind == "stick"]
         print(
+            f"plant {args.plant_source}, theta_f {theta_f:g} rad: "
             f"final error theta1 {out['final_error']['theta1']:+.5f} rad, theta2 {out['final_error']['theta2']:+.5f} rad; "
             f"residual theta2 p2p {m['theta2_p2p']:.4g} rad, spring p2p {m['spring_p2p']:.4g} N·m; "
             f"{len(tr.events)} events, sticks at {', '.join(f'{t:.4f}' for t in stops) or 'never'} s"
@@ -851,21 +1105,49 @@ def _plot_runs(rs, path):
     plot_runs(rs, path=path, title=f"{len(rs.runs)} virtual runs")
 
 
-def _params(args):
-    from .model import Parameters, preset, preset_design
+def _params(args, default_preset: str | None = "table1"):
+    """The plant, its file's ``[design]`` table and where both came from: ``(params, design, source)``.
 
+    ``--params FILE`` applies every table of the file (``[design]`` too); the
+    command line overrides it.  Without ``--preset``/``--params`` the
+    ``default_preset`` is used and the source says so; with
+    ``default_preset=None`` and no plant option the result is ``(None, {}, None)``
+    (the caller takes the plant from a profile's intent, or refuses).
+    """
+    from .model import Parameters, design_table, preset, preset_design
+
+    overrides = {k: getattr(args, k) for k in ("J1", "J2", "k", "fc", "fs") if getattr(args, k, None) is not None}
     try:
         if args.params:
-            params, design = Parameters.from_toml(args.params), {}
-        else:
-            name = args.preset or "table1"
+            params, design = Parameters.from_toml(args.params), design_table(args.params)
+            source = f"file {args.params}"
+        elif args.preset or default_preset:
+            name = args.preset or default_preset
             params, design = preset(name), preset_design(name)
-        overrides = {
-            k: getattr(args, k) for k in ("J1", "J2", "k", "fc", "fs") if getattr(args, k) is not None
-        }
-        return params.replace(**overrides) if overrides else params, design
+            source = f"preset {name}" + ("" if args.preset else " (default)")
+        else:  # the caller's plant (a profile's intent) gets the overrides
+            return None, {}, None
+        if overrides:
+            params = params.replace(**overrides)
+            source += " + overrides " + ", ".join(overrides)
+        return params, design, source
     except ValueError as exc:
         raise BadInput(str(exc)) from None
+
+
+def _given(args, option: str, attr: str, design: dict, key: str, source, unit: str) -> float:
+    """A value of the user's problem: the option, else the plant file's ``[design]`` table, else refused."""
+    value = getattr(args, attr, None)
+    if value is not None:
+        return value
+    if key in design:
+        return design[key]
+    if source and source.startswith("file "):
+        name = source.removeprefix("file ").split(" + overrides")[0]
+        where = f"the [design] table of {name} has no {key}" if design else f"{name} has no [design] table"
+    else:
+        where = f"the plant ({source}) records no {key}"
+    raise BadInput(f"{option} is not given and {where}: give {option} {unit} (or {key} in the file's [design] table)")
 
 
 def _exact_line(exact) -> str:
@@ -883,14 +1165,19 @@ def _design(args) -> int:
     from .lp import DesignProblem
     from .search import min_time
 
-    params, defaults = _params(args)
+    params, defaults, source = _params(args)
+    args.plant_source = source
     robust = tuple(s.strip() for s in args.robust.split(",") if s.strip()) if args.robust else ()
+    theta_f = _given(args, "--theta", "theta", defaults, "theta_f", source, "RAD")
+    umax = _given(args, "--umax", "umax", defaults, "umax", source, "NM")
+    if args.N is None:
+        args.T = _given(args, "--T", "T", defaults, "T", source, "S")
     try:
         problem = DesignProblem(
             params,
-            theta_f=args.theta if args.theta is not None else defaults.get("theta_f", 1.0),
-            umax=args.umax if args.umax is not None else defaults.get("umax", 3.8e-3),
-            umin=args.umin if args.umin is not None else 0.0,
+            theta_f=theta_f,
+            umax=umax,
+            umin=args.umin if args.umin is not None else defaults.get("umin", 0.0),
             robust=robust,
             velocity_constraint=not args.no_velocity_constraint,
             objective=args.objective,
@@ -904,6 +1191,8 @@ def _design(args) -> int:
             raise BadInput("--time-limit goes with --allow-reversal")
         if args.coarse_factor is not None:
             raise BadInput("--coarse-factor goes with --allow-reversal")
+        if args.node_limit is not None:
+            raise BadInput("--node-limit goes with --allow-reversal")
         if args.friction_range and (args.exact or args.robust_range):
             other = "--exact" if args.exact else "--robust-range"
             raise BadInput(f"--friction-range does not combine with {other} (its LP has no friction band)")
@@ -920,8 +1209,7 @@ def _design(args) -> int:
         if args.N is not None:
             design = min_time(problem, N=args.N, backend=args.backend, tf_max=args.tf_max)
         else:
-            T = args.T if args.T is not None else defaults.get("T", 1e-3)
-            design = min_time(problem, T=T, backend=args.backend, tf_max=args.tf_max)
+            design = min_time(problem, T=args.T, backend=args.backend, tf_max=args.tf_max)
     except ValueError as exc:
         raise BadInput(str(exc)) from None
     exact = None
@@ -929,8 +1217,11 @@ def _design(args) -> int:
         from .exact import refine
 
         exact = refine(design)
+    kind = design.kind
+    intent = _intent(args, problem, design.T if design.feasible else args.T, kind)
     if args.json:
         out = design.to_json()
+        out.update(_intent_keys(args, problem, intent))
         if args.exact:
             # tf_exact only when refined, converged and certified; the details either way
             good = exact is not None and exact.converged and exact.certificate.startswith("LP infeasible")
@@ -940,7 +1231,6 @@ def _design(args) -> int:
                 out["switch_times"] = None
         print(json.dumps(out))
     elif design.feasible:
-        kind = f"robust to {', '.join(robust)}" if robust else "nominal"
         print(
             f"{kind} design: tf = {design.tf:.6g} s  (N = {design.N}, T = {design.T:.6g} s), "
             f"{design.pulses} saturated pulses, {len(design.structure.creeps)} creep segments, peak "
@@ -957,11 +1247,12 @@ def _design(args) -> int:
                 f"the landing window at its corners (exact simulation); final error at its edge "
                 f"+-{design.friction_error_bound:.4g} rad whatever the input"
             )
+        print(f"designed for: {intent.line()}")
     if not design.feasible:
         print(f"twomass design: no design: {design.reason}", file=sys.stderr)
         return EXIT_INFEASIBLE
     if args.out:
-        design.to_csv(args.out)
+        design.to_csv(args.out, plant_source=args.plant_source)
     if args.plot:
         import matplotlib
 
@@ -987,14 +1278,21 @@ def _design_reversal(args, problem, defaults) -> int:
             raise BadInput(f"--allow-reversal does not combine with {flag}")
     if problem.objective != "feasibility":
         raise BadInput(f"--allow-reversal minimises time only: objective must be feasibility, got {problem.objective!r}")
-    limit = 60.0 if args.time_limit is None else args.time_limit
-    if not (limit > 0 and math.isfinite(limit)):
-        raise BadInput(f"--time-limit must be a positive number of seconds, got {limit!r}")
+    if args.time_limit is not None and not (args.time_limit > 0 and math.isfinite(args.time_limit)):
+        raise BadInput(f"--time-limit must be a positive number of seconds, got {args.time_limit!r}")
+    if args.node_limit is not None and not 1 <= args.node_limit <= 10**9:
+        raise BadInput(f"--node-limit must be an integer from 1 to 1e9, got {args.node_limit!r}")
+    if args.time_limit is not None:
+        limit = args.time_limit
+    else:  # a node limit alone is the whole limit: the answer must not depend on the clock
+        limit = math.inf if args.node_limit is not None else 60.0
     if args.coarse_factor is not None and not args.coarse_factor >= 2:
         raise BadInput(f"--coarse-factor must be an integer of at least 2, got {args.coarse_factor!r}")
-    T = args.T if args.T is not None else defaults.get("T", 1e-3)
+    T = args.T
     try:
-        res = min_time_reversal(problem, T, time_limit=limit, coarse=args.coarse_factor)
+        res = min_time_reversal(
+            problem, T, time_limit=limit, coarse=args.coarse_factor, node_limit=args.node_limit
+        )
     except ValueError as exc:
         raise BadInput(str(exc)) from None
 
@@ -1008,12 +1306,15 @@ def _design_reversal(args, problem, defaults) -> int:
             f"{ex['reversals']} reversals, {'verified' if ex['verified'] else 'NOT verified'}"
         )
 
-    return _emit(args, res, res.to_json(), line)
+    return _emit(args, res, res.to_json(), line, problem, "reversal allowed")
 
 
 def main(argv=None) -> int:
     parser = build_parser()
     try:
+        from .threads import limit_process
+
+        limit_process()  # one BLAS thread per process (TWOMASS_BLAS_THREADS to change), before numpy loads
         args = parser.parse_args(argv)
         if args.version:
             from . import __version__

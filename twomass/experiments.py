@@ -20,7 +20,10 @@ from .model import Parameters
 from .runs import RunSet, RunWriter, create_runset, load, next_index, writer_lock
 from .simulate import Friction, Trajectory, simulate
 
-__all__ = ["Variation", "draw_friction", "virtual_run", "virtual_experiments", "quantize"]
+__all__ = ["Variation", "draw_friction", "true_plant", "virtual_run", "virtual_experiments", "quantize"]
+
+#: Plant parameters a virtual run may get wrong (``Variation.<name>_offset`` / ``_spread``).
+PLANT_ERRORS = ("k", "J1", "J2")
 
 
 @dataclass(frozen=True)
@@ -42,6 +45,14 @@ class Variation:
         Relative standard deviation of each sample's actual duration.
     settle : float
         Time logged after the profile ends, s.
+    k_offset, J1_offset, J2_offset : float
+        Plant error: the true stiffness and inertias are the design model's
+        times ``1 + offset`` in every run (e.g. ``k_offset = -0.1``: a spring
+        10 % softer than designed for), > -0.9.
+    k_spread, J1_spread, J2_spread : float
+        Relative standard deviation of the true stiffness and inertias from
+        run to run, around the offset plant (drawn after the friction, so a
+        set without plant scatter draws exactly what it drew before).
     """
 
     fc_spread: float = 0.10
@@ -51,8 +62,21 @@ class Variation:
     saturation: float | None = None
     jitter: float = 0.0
     settle: float = 1.0
+    k_offset: float = 0.0
+    J1_offset: float = 0.0
+    J2_offset: float = 0.0
+    k_spread: float = 0.0
+    J1_spread: float = 0.0
+    J2_spread: float = 0.0
 
     def __post_init__(self):
+        for name in PLANT_ERRORS:
+            v = getattr(self, f"{name}_offset")
+            if isinstance(v, bool) or not isinstance(v, int | float) or not (math.isfinite(v) and -0.9 < v <= 10):
+                raise ValueError(f"{name}_offset must be a relative error in (-0.9, 10], got {v!r}")
+            v = getattr(self, f"{name}_spread")
+            if isinstance(v, bool) or not isinstance(v, int | float) or not (math.isfinite(v) and 0 <= v <= 0.3):
+                raise ValueError(f"{name}_spread must be a relative deviation in [0, 0.3], got {v!r}")
         for name in ("fc_spread", "fs_spread", "warp", "jitter", "settle"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
@@ -84,9 +108,24 @@ def draw_friction(params: Parameters, variation: Variation, rng) -> Friction:
     return Friction(fc, fs, variation.warp, phase)
 
 
+def true_plant(params: Parameters, variation: Variation, rng=None) -> Parameters:
+    """The plant a run really has: the design model with the variation's offsets and, given
+    ``rng``, its per-run scatter of stiffness and inertias (kept above 5 % of the design's)."""
+    changes = {}
+    for name in PLANT_ERRORS:
+        factor = 1.0 + getattr(variation, f"{name}_offset")
+        spread = getattr(variation, f"{name}_spread")
+        if spread and rng is not None:
+            factor *= 1.0 + spread * rng.standard_normal()
+        if factor != 1.0:
+            changes[name] = getattr(params, name) * max(factor, 0.05)
+    return params.replace(**changes) if changes else params
+
+
 def virtual_run(params: Parameters, u, T: float, variation: Variation, rng) -> tuple[Trajectory, dict]:
     """Simulate one run; returns the trajectory and what was drawn for it."""
     fr = draw_friction(params, variation, rng)
+    plant = true_plant(params, variation, rng)  # after the friction: old sets draw as before
     u = np.asarray(u, dtype=float)
     if variation.saturation is not None:
         u = np.clip(u, -variation.saturation, variation.saturation)
@@ -96,8 +135,10 @@ def virtual_run(params: Parameters, u, T: float, variation: Variation, rng) -> t
         durations = np.maximum(durations, 0.1 * T)
         durations = np.round(durations / (0.01 * T)) * (0.01 * T)  # a grid of T/100 keeps expm cached
     t_end = (durations.sum() if durations is not None else len(u) * T) + variation.settle
-    traj = simulate(params, u, T, t_end=t_end, friction=fr, durations=durations)
+    traj = simulate(plant, u, T, t_end=t_end, friction=fr, durations=durations)
     drawn = {"fc": fr.fc, "fs": fr.fs, "warp": fr.warp, "phase": fr.phase}
+    if plant is not params:
+        drawn.update({name: getattr(plant, name) for name in PLANT_ERRORS})
     return traj, drawn
 
 
@@ -105,15 +146,17 @@ def virtual_experiments(
     params: Parameters,
     u,
     T: float,
+    *,
+    theta_f: float,
     runs: int = 25,
     seed: int = 0,
     variation: Variation | None = None,
-    theta_f: float = 1.0,
     out: str | Path | None = None,
     log_period: float | None = None,
     name: str | None = None,
     existing: str = "refuse",
     progress: bool = False,
+    intent: dict | None = None,
 ) -> RunSet:
     """Run the profile ``runs`` times on the virtual plant and store the run set.
 
@@ -130,7 +173,8 @@ def virtual_experiments(
     variation : Variation, optional
         Default :class:`Variation` ().
     theta_f : float
-        Target angle, rad (for the measures stored with each run).
+        Target angle the profile was designed for, rad (no default: it is the
+        user's move; stored in the run set's metadata, read by the analysis).
     out : path-like, optional
         Run set directory; default a temporary directory.
     log_period : float, optional
@@ -140,12 +184,19 @@ def virtual_experiments(
         runs after its last one.  Nothing on disk is ever replaced or deleted.
     progress : bool
         Show a tqdm bar over the runs (a widget in a notebook).
+    intent : dict, optional
+        The profile's record of intent (:meth:`twomass.intent.Intent.to_dict`),
+        stored with the set; its ``theta_f`` must be ``theta_f``.
     """
     import tempfile
 
     variation = variation or Variation()
+    if isinstance(theta_f, bool) or not isinstance(theta_f, int | float) or not math.isfinite(theta_f) or theta_f == 0:
+        raise ValueError(f"theta_f must be a finite, non-zero target angle (rad), got {theta_f!r}")
     if not (isinstance(runs, int) and runs >= 1):
         raise ValueError(f"runs must be a positive integer, got {runs!r}")
+    if intent is not None and intent.get("theta_f") != theta_f:
+        raise ValueError(f"theta_f = {theta_f!r} rad, but the profile was designed for {intent.get('theta_f')!r} rad")
     u = np.asarray(u, dtype=float)
     log_period = log_period or T
     out = Path(out) if out is not None else Path(tempfile.mkdtemp(prefix="twomass-virtual-"))
@@ -165,6 +216,7 @@ def virtual_experiments(
             "tf_design": tf,
             "log_period": log_period,
             "runs_planned": runs,
+            **({"intent": dict(intent)} if intent is not None else {}),
         },
         existing=existing,
     )

@@ -168,8 +168,7 @@ class Parameters:
                         f"params file {path}: {key} must be a number ({UNITS[key]}), got {value!r}"
                     )
             elif key == "design":
-                if not isinstance(value, dict):
-                    raise ValueError(f"params file {path}: [design] must be a table")
+                design_table(path)  # checked here too: unknown keys and bad values refused
             elif not (key in _METADATA_KEYS or key.startswith("ci95_")):
                 raise ValueError(
                     f"params file {path}: unknown key {key!r} (fields: {', '.join(names)}; "
@@ -236,8 +235,44 @@ def preset(name: str = "table1") -> Parameters:
 
 def preset_design(name: str = "table1") -> dict[str, float]:
     """Design values stored with a preset (``theta_f``, ``umax``, ``T``, ...)."""
-    data = tomllib.loads(_preset_path(name).read_text())
-    return dict(data.get("design", {}))
+    return design_table(_preset_path(name))
+
+
+#: Keys of a parameters file's ``[design]`` table, with their units.
+DESIGN_KEYS = {
+    "theta_f": "rad",
+    "umax": "N·m",
+    "umin": "N·m",
+    "T": "s",
+    "hardware_period": "s",
+}
+
+
+def design_table(path: str | Path) -> dict[str, float]:
+    """The ``[design]`` table of a parameters file, checked; ``{}`` when it has none.
+
+    Keys: ``theta_f`` (target angle, rad), ``umax`` and ``umin`` (torque
+    limits, N·m), ``T`` (LP step, s) and ``hardware_period`` (the rig's
+    period, s).  Each must be a finite number (``T``, ``hardware_period`` and
+    ``umax`` positive); any other key is refused, naming it and the file.
+    """
+    data = read_toml(path, "params file").get("design", {})
+    if not isinstance(data, dict):
+        raise ValueError(f"params file {path}: [design] must be a table")
+    out = {}
+    for key, value in data.items():
+        if key not in DESIGN_KEYS:
+            raise ValueError(
+                f"params file {path}: unknown key {key!r} in [design] (keys: {', '.join(DESIGN_KEYS)})"
+            )
+        if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+            raise ValueError(
+                f"params file {path}: [design] {key} must be a finite number ({DESIGN_KEYS[key]}), got {value!r}"
+            )
+        if key in ("umax", "T", "hardware_period") and not value > 0:
+            raise ValueError(f"params file {path}: [design] {key} must be positive ({DESIGN_KEYS[key]}), got {value!r}")
+        out[key] = float(value)
+    return out
 
 
 # -- state space -------------------------------------------------------------

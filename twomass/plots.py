@@ -274,18 +274,21 @@ def plot_profiles(profiles: dict, ax=None, path=None) -> Plot:
     return _done(axes, lines, path)
 
 
-def plot_extremes(runset, theta_f: float = 1.0, ax=None, path=None) -> Plot:
+def plot_extremes(runset, theta_f: float | None = None, ax=None, path=None) -> Plot:
     """Figs. 3, 4: both angles (rad) of the runs with the largest and smallest steady-state error, and the best."""
     from .stats import extremes
 
     axes = _panels(ax, 2, (7, 5))
+    theta_f = runset.theta_f if theta_f is None else theta_f  # the set's own target unless given
     ex = extremes(runset, theta_f)
     runs = {r.index: r for r in runset.runs}
     style = {"largest": "tab:red", "smallest": "tab:blue", "best": "tab:green"}
+    # signed errors: "smallest" is the most negative one, not the one nearest zero
+    label = {"largest": "largest overshoot", "smallest": "largest undershoot", "best": "closest to theta_f"}
     artists = []
     for key, idx in ex.items():
         r = runs[idx]
-        artists += axes[0].plot(r.t, r.theta1, color=style[key], label=f"{key} error (run {idx})")
+        artists += axes[0].plot(r.t, r.theta1, color=style[key], label=f"{label[key]} (run {idx})")
         artists += axes[1].plot(r.t, r.theta2, color=style[key])
     for a, name in zip(axes, (r"$\theta_1$ (rad)", r"$\theta_2$ (rad)"), strict=True):
         a.axhline(theta_f, color="0.5", ls="--", lw=0.8)
@@ -393,6 +396,17 @@ def plot_robustness_curve(curve, ax=None, path=None) -> Plot:
     return _done(ax, art, path)
 
 
+#: Axis labels, with units, of the per-run measures :func:`plot_spread` draws.
+SPREAD_LABELS = {
+    "error1_pct": "final error of theta1 (% of theta_f)",
+    "error2_pct": "final error of theta2 (% of theta_f)",
+    "error1": "final error of theta1 (rad)",
+    "error2": "final error of theta2 (rad)",
+    "theta2_p2p": "residual theta2 peak-to-peak after tf (rad)",
+    "spring_p2p": "residual spring torque peak-to-peak after tf (N·m)",
+}
+
+
 def plot_spread(groups: dict, key: str = "error1_pct", ax=None, path=None) -> Plot:
     """Predicted (virtual) against measured spread: one box per group of per-run measures.
 
@@ -402,14 +416,14 @@ def plot_spread(groups: dict, key: str = "error1_pct", ax=None, path=None) -> Pl
     data = [[m[key] for m in rows] for rows in groups.values()]
     art = ax.boxplot(data, whis=1.5)
     ax.set_xticks(range(1, len(groups) + 1), list(groups), rotation=15)
-    ax.set_ylabel(key.replace("_pct", " (% of theta_f)"))
+    ax.set_ylabel(SPREAD_LABELS.get(key, key.replace("_pct", " (% of theta_f)")))
     ax.grid(True, alpha=0.3)
     plot = _done(ax, art["boxes"], path)
     plot.boxplot = art
     return plot
 
 
-def paper_figures(nominal, robust, out_dir, theta_f: float = 1.0, fmt: str = "png") -> list:
+def paper_figures(nominal, robust, out_dir, theta_f: float | None = None, fmt: str = "png") -> list:
     """Write every figure of the paper's §III for two run sets; returns the paths."""
     from pathlib import Path
 

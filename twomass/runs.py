@@ -360,6 +360,45 @@ class RunSet:
         return float(self.meta["profile"]["samples"]) * self.T
 
     @property
+    def intent(self) -> dict | None:
+        """What the profile was designed for (:mod:`twomass.intent`, as a dict), or None if not recorded."""
+        got = self.meta.get("intent")
+        return got if isinstance(got, dict) else None
+
+    @property
+    def counts_per_rev(self) -> int | None:
+        """Encoder counts per revolution of the recorded angles (rig config, or the virtual
+        rig's quantisation); None when the set does not say (0: not quantised)."""
+        for table in ("rig_config", "variation"):
+            value = self.meta.get(table, {}).get("counts_per_rev") if isinstance(self.meta.get(table), dict) else None
+            if isinstance(value, int) and not isinstance(value, bool) and value >= 0:
+                return value
+        return None
+
+    @property
+    def resolution(self) -> float | None:
+        """One encoder count, rad (None when unknown or not quantised)."""
+        cpr = self.counts_per_rev
+        return 2 * math.pi / cpr if cpr else None
+
+    @property
+    def theta_f(self) -> float:
+        """Target angle of the move, rad: from the set's record of intent (or its ``theta_f``).
+
+        Raises
+        ------
+        RunSetError
+            When the set records none (say it: ``analyze --theta RAD``, ``per_run(rs, theta_f)``).
+        """
+        value = (self.intent or {}).get("theta_f", self.meta.get("theta_f"))
+        if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value) or value == 0:
+            raise RunSetError(
+                f"run set {self.path}: records no target angle (theta_f = {value!r}); "
+                "give it (twomass analyze --theta RAD)"
+            )
+        return float(value)
+
+    @property
     def complete_runs(self) -> list:
         return [r for r in self.runs if r.complete]
 

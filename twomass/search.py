@@ -35,6 +35,7 @@ from .errors import InfeasibleDesign
 from .lp import DesignProblem, LPResult
 from .model import natural_frequencies, rigid_body_time
 from .profiles import Structure, count_pulses, structure
+from .threads import single_threaded
 
 __all__ = [
     "Trial",
@@ -248,9 +249,27 @@ class Design:
         df["spring_torque"] = self.spring_torque()
         return df
 
-    def to_csv(self, path) -> None:
-        """Write the profile as CSV with columns ``t`` (s) and ``u`` (N·m)."""
+    @property
+    def kind(self) -> str:
+        """The design in words: ``nominal``, ``robust to k``, with its friction band if any."""
+        pr = self.problem
+        kind = f"robust to {', '.join(pr.robust)}" if pr.robust else "nominal"
+        return kind + (f", friction band +-{pr.friction_range:g}" if pr.friction_range else "")
+
+    def intent(self, plant_source: str = "given in Python"):
+        """What this design is for (:class:`twomass.intent.Intent`): plant, theta_f, Umax, T, kind."""
+        from .intent import Intent
+
+        return Intent.of(self.problem, self.T, plant_source, self.kind)
+
+    def to_csv(self, path, plant_source: str = "given in Python") -> None:
+        """Write the profile as CSV, columns ``t`` (s) and ``u`` (N·m), and its intent beside it.
+
+        The intent (``PROFILE.json``, :mod:`twomass.intent`) tells ``simulate``,
+        ``rig run`` and ``analyze`` what the profile was designed for.
+        """
         save_profile(path, self.u, self.T)
+        self.intent(plant_source).save(path)
 
     def plot(self, ax=None, title: str | None = None, path=None):
         """Plot the profile, the predicted angles and the spring torque.
@@ -455,6 +474,7 @@ def check_size(problem: DesignProblem, T=None, N=None, tf_max=None, tf_lb: float
         )
 
 
+@single_threaded
 def min_time(
     problem: DesignProblem,
     T: float | None = None,

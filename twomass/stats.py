@@ -167,9 +167,9 @@ def per_run(runset: RunSet, theta_f: float | None = None) -> list[dict]:
     Errors in rad and % of theta_f, residual vibration (rad, N·m), reversal; virtual runs
     also carry ``reversed_true`` (below one encoder count).
     """
-    theta_f = theta_f if theta_f is not None else float(runset.meta.get("theta_f", 1.0))
+    theta_f = theta_f if theta_f is not None else runset.theta_f  # recorded with the set, or refused
     k = float(runset.meta["params"]["k"])
-    cpr = int(runset.meta.get("rig_config", {}).get("counts_per_rev", 8192))
+    cpr = runset.counts_per_rev or 0  # unknown: reversals judged without an encoder count
     out = []
     for r in runset.runs:
         if len(r.data) < 2:
@@ -258,7 +258,16 @@ def _pct(a, b):
 
 
 def compare(nominal: RunSet, robust: RunSet, theta_f: float | None = None) -> Comparison:
-    """Steady-state error ranges, residual vibration, peak and mean spring torque, pulses."""
+    """Steady-state error ranges, residual vibration, peak and mean spring torque, pulses.
+
+    ``theta_f`` (rad) defaults to the sets' own; two sets of different
+    target angles are refused (``ValueError`` naming both) unless it is given.
+    """
+    if theta_f is None and nominal.theta_f != robust.theta_f:
+        raise ValueError(
+            f"run sets {nominal.path} and {robust.path} were designed for different moves "
+            f"(theta_f {nominal.theta_f:g} vs {robust.theta_f:g} rad)"
+        )
     rows = []
     meas = {name: per_run(rs, theta_f) for name, rs in (("n", nominal), ("r", robust))}
 

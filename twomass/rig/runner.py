@@ -57,7 +57,9 @@ def check_profile(u, config: RigConfig) -> None:
     j = int(np.argmax(np.abs(u)))
     if abs(u[j]) > config.torque_limit:
         raise RunRefused(
-            f"profile torque {u[j]:.4g} N·m at sample {j} exceeds the rig's torque_limit {config.torque_limit:.4g} N·m"
+            f"profile torque {u[j]:.4g} N·m at sample {j} exceeds the rig's torque_limit {config.torque_limit:.4g} N·m "
+            "(torque_limit in the rig configuration file, twomass rig run --config RIG.toml; "
+            "its default is the design's Umax when the profile records one)"
         )
 
 

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..experiments import Variation, draw_friction
+from ..experiments import PLANT_ERRORS, Variation, draw_friction, true_plant
 from ..model import Parameters
 from ..simulate import Friction
 from ..stepper import Stepper
@@ -97,7 +97,8 @@ class VirtualRig:
     Parameters
     ----------
     params : Parameters
-        True plant.
+        The plant; the variation's ``k/J1/J2`` offsets and spreads make the
+        true one differ from it (:func:`twomass.experiments.true_plant`).
     config : RigConfig
         Link settings (baud, node) and conversions; ``time_factor`` speeds the
         wall clock (``clock="wall"`` only).
@@ -183,7 +184,8 @@ class VirtualRig:
         self.log: list[str] = []
         self.service_times: list[float] = []  # wall s from a frame's arrival to its reply being ready
         # physics state
-        self.stepper = Stepper(params)
+        self.plant = true_plant(params, self.variation)  # the design model with its offsets
+        self.stepper = Stepper(self.plant)
         self.t0 = time.monotonic()
         self.t_phys = 0.0
         self.x = np.zeros(4)
@@ -331,6 +333,9 @@ class VirtualRig:
             self.x = np.array([self.x[0], self.x[0], 0.0, 0.0])
         self.home_offset = self.x[:2].copy()
         self.friction = draw_friction(self.params, self.variation, self.rng)
+        if any(getattr(self.variation, f"{name}_spread") for name in PLANT_ERRORS):
+            self.plant = true_plant(self.params, self.variation, self.rng)  # this run's plant
+            self.stepper = Stepper(self.plant)
         self.pending = False
         return self._ok()
 

@@ -1,0 +1,162 @@
+"""The record of intent: what a profile was designed for, travelling with it.
+
+A profile CSV (``t`` in s, ``u`` in N·m) says nothing of the move it makes.
+Its sidecar, the JSON file of the same stem (``nominal.csv`` →
+``nominal.json``), does: the plant of the design model and where it came
+from, the target angle, the torque limits, the step and the design kind.
+``twomass design --out`` writes it; ``twomass simulate`` and ``twomass rig
+run`` read it, and copy it into the run set's metadata (``runset.json``,
+key ``intent``); ``twomass analyze`` takes the target angle from there and
+refuses sets whose intents disagree.  Nothing here has a Table I default:
+what is not recorded must be given.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+__all__ = ["FORMAT", "Intent", "sidecar", "disagreements"]
+
+#: The sidecar's ``format`` key: a JSON file without it is not read as an intent.
+FORMAT = "twomass-intent/1"
+
+#: Fields compared between run sets (``analyze``) and between a set and a new profile (``rig run``).
+COMPARED = ("theta_f", "umax", "umin", "T", "params")
+
+
+@dataclass(frozen=True)
+class Intent:
+    """What a profile was designed for.
+
+    Attributes
+    ----------
+    theta_f : float
+        Target angle of the move, rad.
+    umax, umin : float
+        Torque limits of the design, N·m.
+    T : float
+        Step of the profile, s.
+    params : dict
+        The design model's plant (``Parameters.as_dict()``, SI units).
+    plant_source : str
+        Where the plant came from: ``"preset table1"``, ``"file plant.toml"``,
+        with ``" + overrides J1, k"`` when options changed it.
+    kind : str
+        The design: ``nominal``, ``robust to k``, ``minimax ...``, ``friction band ...``,
+        ``reversal allowed``.
+    software_version : str
+        twomass version that designed it.
+    """
+
+    theta_f: float
+    umax: float
+    umin: float
+    T: float
+    params: dict
+    plant_source: str
+    kind: str
+    software_version: str = ""
+
+    def __post_init__(self) -> None:
+        for name in ("theta_f", "umax", "umin", "T"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+                raise ValueError(f"intent: {name} must be a finite number, got {value!r}")
+            object.__setattr__(self, name, float(value))
+        if not self.T > 0:
+            raise ValueError(f"intent: T must be a positive step (s), got {self.T!r}")
+        if not isinstance(self.params, dict):
+            raise ValueError(f"intent: params must be a table of plant fields, got {self.params!r}")
+        from .model import Parameters
+
+        Parameters.from_dict(self.params)  # validated: named errors for a bad plant
+        for name in ("plant_source", "kind", "software_version"):
+            if not isinstance(getattr(self, name), str):
+                raise ValueError(f"intent: {name} must be text, got {getattr(self, name)!r}")
+
+    @classmethod
+    def of(cls, problem, T: float, plant_source: str, kind: str) -> Intent:
+        """The intent of a design of ``problem`` (:class:`twomass.lp.DesignProblem`) at step ``T`` (s)."""
+        from . import __version__
+
+        return cls(
+            theta_f=problem.theta_f,
+            umax=problem.umax,
+            umin=problem.umin,
+            T=float(T),
+            params=problem.params.as_dict(),
+            plant_source=plant_source,
+            kind=kind,
+            software_version=__version__,
+        )
+
+    def to_dict(self) -> dict:
+        return {"format": FORMAT, **dataclasses.asdict(self)}
+
+    @classmethod
+    def from_dict(cls, data: dict, where: str = "intent") -> Intent:
+        """Build from :meth:`to_dict`'s form; refuses another format and unknown or missing keys."""
+        if not isinstance(data, dict) or data.get("format") != FORMAT:
+            got = data.get("format") if isinstance(data, dict) else type(data).__name__
+            raise ValueError(f"{where}: not a twomass intent (format {got!r}, expected {FORMAT!r})")
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - names - {"format"})
+        if unknown:
+            raise ValueError(f"{where}: unknown key(s) {', '.join(unknown)}")
+        missing = [
+            f.name for f in dataclasses.fields(cls) if f.name not in data and f.name != "software_version"
+        ]
+        if missing:
+            raise ValueError(f"{where}: missing key(s) {', '.join(missing)}")
+        try:
+            return cls(**{k: v for k, v in data.items() if k in names})
+        except ValueError as exc:
+            raise ValueError(f"{where}: {exc}") from None
+
+    def save(self, profile) -> Path:
+        """Write the sidecar of ``profile`` (a CSV path); returns its path."""
+        path = sidecar(profile)
+        path.write_text(json.dumps(self.to_dict(), indent=1) + "\n")
+        return path
+
+    @classmethod
+    def load(cls, profile) -> Intent | None:
+        """The intent of ``profile`` from its sidecar; None when it has none."""
+        path = sidecar(profile)
+        if not path.exists():
+            return None
+        try:
+            data = json.loads(path.read_text())
+        except (OSError, ValueError) as exc:
+            raise ValueError(f"intent {path}: not readable JSON ({exc})") from None
+        return cls.from_dict(data, where=f"intent {path}")
+
+    def line(self) -> str:
+        """One line for outputs: what this was computed for."""
+        return (
+            f"theta_f {self.theta_f:g} rad, Umax {self.umax:g} N·m, T {self.T:g} s, "
+            f"plant {self.plant_source}, {self.kind}"
+        )
+
+
+def sidecar(profile) -> Path:
+    """The intent file beside a profile: same stem, ``.json``."""
+    return Path(profile).with_suffix(".json")
+
+
+def disagreements(a: dict, b: dict, fields=COMPARED) -> list[str]:
+    """Fields of two intents (as dicts) that differ, each as ``"name: a vs b"``."""
+    out = []
+    for name in fields:
+        x, y = a.get(name), b.get(name)
+        if isinstance(x, float) and isinstance(y, float):
+            same = math.isclose(x, y, rel_tol=1e-12, abs_tol=0.0)
+        else:
+            same = x == y
+        if not same:
+            out.append(f"{name}: {x!r} vs {y!r}")
+    return out
