@@ -66,7 +66,7 @@ def _case(args, queue):
 
     from twomass import DesignProblem, min_time, preset, search
 
-    prob = DesignProblem(preset(), robust=robust)
+    prob = DesignProblem(preset(), theta_f=1.0, umax=3.8e-3, robust=robust)
     if kind == "1 probe":
         search.CASCADE_SAMPLES = math.inf
     t0 = time.perf_counter()
@@ -102,35 +102,35 @@ def spreads():
     free = p.replace(fc=0, fs=0)
     return {
         "A": [
-            DesignProblem(p),
-            DesignProblem(p, robust=("k",)),
-            DesignProblem(p, robust=("k", "J2")),
-            DesignProblem(p, theta_f=0.5),
-            DesignProblem(p, theta_f=2.0, robust=("k",)),
-            DesignProblem(p.replace(k=2e-2)),
-            DesignProblem(free, umin=-3.8e-3, velocity_constraint=False),
+            DesignProblem(p, theta_f=1.0, umax=3.8e-3),
+            DesignProblem(p, theta_f=1.0, umax=3.8e-3, robust=("k",)),
+            DesignProblem(p, theta_f=1.0, umax=3.8e-3, robust=("k", "J2")),
+            DesignProblem(p, umax=3.8e-3, theta_f=0.5),
+            DesignProblem(p, umax=3.8e-3, theta_f=2.0, robust=("k",)),
+            DesignProblem(p.replace(k=2e-2), theta_f=1.0, umax=3.8e-3),
+            DesignProblem(free, theta_f=1.0, umax=3.8e-3, umin=-3.8e-3, velocity_constraint=False),
         ],
         "B": [
-            DesignProblem(p.replace(k=5e-3)),
-            DesignProblem(p.replace(k=5e-3), robust=("k",)),
-            DesignProblem(p, theta_f=1.5),
-            DesignProblem(p.replace(J2=1.4e-4)),
-            DesignProblem(p.replace(J2=1.4e-4), robust=("k",)),
-            DesignProblem(p, umax=3e-3),
-            DesignProblem(p, theta_f=0.3, robust=("k",)),
-            DesignProblem(p, umin=-3.8e-3),
-            DesignProblem(free, umin=-3.8e-3, velocity_constraint=False, robust=("k",)),
-            DesignProblem(p.replace(k=4e-2), robust=("J2",)),
+            DesignProblem(p.replace(k=5e-3), theta_f=1.0, umax=3.8e-3),
+            DesignProblem(p.replace(k=5e-3), theta_f=1.0, umax=3.8e-3, robust=("k",)),
+            DesignProblem(p, umax=3.8e-3, theta_f=1.5),
+            DesignProblem(p.replace(J2=1.4e-4), theta_f=1.0, umax=3.8e-3),
+            DesignProblem(p.replace(J2=1.4e-4), theta_f=1.0, umax=3.8e-3, robust=("k",)),
+            DesignProblem(p, theta_f=1.0, umax=3e-3),
+            DesignProblem(p, umax=3.8e-3, theta_f=0.3, robust=("k",)),
+            DesignProblem(p, theta_f=1.0, umax=3.8e-3, umin=-3.8e-3),
+            DesignProblem(free, theta_f=1.0, umax=3.8e-3, umin=-3.8e-3, velocity_constraint=False, robust=("k",)),
+            DesignProblem(p.replace(k=4e-2), theta_f=1.0, umax=3.8e-3, robust=("J2",)),
         ],
         "C": [
-            DesignProblem(p.replace(J1=2.7e-5)),
-            DesignProblem(p.replace(J1=2.7e-5), robust=("k",)),
-            DesignProblem(p.replace(fc=8e-4, fs=2e-3)),
-            DesignProblem(p, theta_f=0.8, robust=("k",)),
-            DesignProblem(p.replace(k=1.5e-2)),
-            DesignProblem(p, umax=5e-3, robust=("k",)),
-            DesignProblem(p, theta_f=3.0),
-            DesignProblem(p.replace(k=7e-3), theta_f=0.7, robust=("k",)),
+            DesignProblem(p.replace(J1=2.7e-5), theta_f=1.0, umax=3.8e-3),
+            DesignProblem(p.replace(J1=2.7e-5), theta_f=1.0, umax=3.8e-3, robust=("k",)),
+            DesignProblem(p.replace(fc=8e-4, fs=2e-3), theta_f=1.0, umax=3.8e-3),
+            DesignProblem(p, umax=3.8e-3, theta_f=0.8, robust=("k",)),
+            DesignProblem(p.replace(k=1.5e-2), theta_f=1.0, umax=3.8e-3),
+            DesignProblem(p, theta_f=1.0, umax=5e-3, robust=("k",)),
+            DesignProblem(p, umax=3.8e-3, theta_f=3.0),
+            DesignProblem(p.replace(k=7e-3), umax=3.8e-3, theta_f=0.7, robust=("k",)),
         ],
     }
 

@@ -45,21 +45,21 @@ def main():
     for T in (5e-3, 1e-3):
         rows = []
         for name, prob in (
-            ("plain (the paper's: samples only)", DesignProblem(p, intersample_step=0.0)),
-            ("between-samples rows (default)", DesignProblem(p)),
-            ("velocity floor 0.03 rad/s", DesignProblem(p, eps=0.03)),
-            ("friction band +-10 %", DesignProblem(p, friction_range=0.1)),
-            ("sensitivity, robust to k", DesignProblem(p, robust=("k",))),
+            ("plain (the paper's: samples only)", DesignProblem(p, theta_f=1.0, umax=3.8e-3, intersample_step=0.0)),
+            ("between-samples rows (default)", DesignProblem(p, theta_f=1.0, umax=3.8e-3)),
+            ("velocity floor 0.03 rad/s", DesignProblem(p, theta_f=1.0, umax=3.8e-3, eps=0.03)),
+            ("friction band +-10 %", DesignProblem(p, theta_f=1.0, umax=3.8e-3, friction_range=0.1)),
+            ("sensitivity, robust to k", DesignProblem(p, theta_f=1.0, umax=3.8e-3, robust=("k",))),
         ):
             t0 = time.perf_counter()
             d = min_time(prob, T=T)
             rows.append((name, d.tf, d.lp_solves, time.perf_counter() - t0))
         t0 = time.perf_counter()
-        mm = min_time_minimax(DesignProblem(p), T, {"k": 0.3}, bound=5e-3)
+        mm = min_time_minimax(DesignProblem(p, theta_f=1.0, umax=3.8e-3), T, {"k": 0.3}, bound=5e-3)
         fast = time.perf_counter() - t0
         rows.append(("minimax k +-30 %, residual <= 5 mrad", mm.tf, mm.lp_solves, fast))
         t0 = time.perf_counter()
-        n_base, solves = minimax_bisection_highs(DesignProblem(p), T, {"k": 0.3}, 5e-3)
+        n_base, solves = minimax_bisection_highs(DesignProblem(p, theta_f=1.0, umax=3.8e-3), T, {"k": 0.3}, 5e-3)
         base = time.perf_counter() - t0
         rows.append(("  as first built (HiGHS, bisection)", n_base * T, solves, base))
         for name, tf, solves, sec in rows:

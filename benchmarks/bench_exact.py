@@ -52,8 +52,8 @@ def main(argv=None):
     cases = [
         ("classic", _classic(), 0.01),
         ("classic robust k", _classic(("k",)), 0.01),
-        ("Table I nominal", DesignProblem(preset()), 1e-3),
-        ("Table I robust k", DesignProblem(preset(), robust=("k",)), 1e-3),
+        ("Table I nominal", DesignProblem(preset(), theta_f=1.0, umax=3.8e-3), 1e-3),
+        ("Table I robust k", DesignProblem(preset(), theta_f=1.0, umax=3.8e-3, robust=("k",)), 1e-3),
     ]
     print(
         f"{'case':<18}{'T (s)':>7}{'tf grid':>10}{'tf*':>11}{'vs lit.':>10}{'design s':>10}{'refine s':>10}{'ratio':>7}"

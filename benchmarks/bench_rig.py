@@ -120,7 +120,7 @@ def _row(name, t):
 
 
 def main():
-    d = min_time(DesignProblem(preset()), T=5e-3)
+    d = min_time(DesignProblem(preset(), theta_f=1.0, umax=3.8e-3), T=5e-3)
     print(f"profile: nominal Table I design at 5 ms, {d.N} samples + {SETTLE} s settle, {RUNS} runs")
     print(f"{'per exchange / per step':<44}{'median us':>12}{'p99 us':>10}{'worst us':>11}{'count':>8}")
     times, kinds = service_times(d.u, RUNS)

@@ -33,7 +33,7 @@ def best_of(fn, n=5):
 
 def main():
     p = preset()
-    d = min_time(DesignProblem(p), T=1e-3)
+    d = min_time(DesignProblem(p, theta_f=1.0, umax=3.8e-3), T=1e-3)
     t_end = 1.5
     print(f"profile: nominal Table I design, {d.N} samples of 1 ms, simulated to {t_end} s")
     print(f"{'plant':<22}{'exact (ms)':>12}{'solve_ivp (ms)':>16}{'ratio':>8}{'events':>8}{'max |dx|':>11}")

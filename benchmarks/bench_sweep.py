@@ -41,17 +41,17 @@ def main():
             t2 = time.perf_counter()
         t_cluster = time.perf_counter() - t0
         print(f"{cells:>6}{cells / t_serial:>16.2f}{cells / t_cluster:>17.2f}{cells / (t2 - t1):>20.2f}")
-    dn = min_time(DesignProblem(p), T=5e-3)
-    dr = min_time(DesignProblem(p, robust=("k",)), T=5e-3)
+    dn = min_time(DesignProblem(p, theta_f=1.0, umax=3.8e-3), T=5e-3)
+    dr = min_time(DesignProblem(p, theta_f=1.0, umax=3.8e-3, robust=("k",)), T=5e-3)
     designs = {"nominal": (dn.u, dn.T), "robust": (dr.u, dr.T)}
     spread = {"fc": 0.10, "fs": 0.10}
     t0 = time.perf_counter()
-    monte_carlo(designs, p, spread, plants=1000, serial=True)
+    monte_carlo(designs, p, spread, theta_f=1.0, plants=1000, serial=True)
     t_ser = time.perf_counter() - t0
     t0 = time.perf_counter()
     with dask_client(n_workers=2) as client:
         t1 = time.perf_counter()
-        mc = monte_carlo(designs, p, spread, plants=10_000, scheduler=client.scheduler.address)
+        mc = monte_carlo(designs, p, spread, theta_f=1.0, plants=10_000, scheduler=client.scheduler.address)
         t2 = time.perf_counter()
     print(
         f"Monte Carlo, 2 designs: 1 000 plants serial {t_ser:.1f} s; 10 000 plants on the local cluster "

@@ -20,7 +20,7 @@ from twomass.widgets import DesignExplorer  # noqa: E402
 
 
 def main():
-    ex = DesignExplorer(preset(), T=5e-3)
+    ex = DesignExplorer(preset(), theta_f=1.0, umax=3.8e-3, T=5e-3)
     moves = (
         [("theta_f", v) for v in (0.8, 1.2, 1.5)]
         + [("k", v) for v in (0.8, 1.5)]

@@ -155,8 +155,8 @@ print("events:", [(round(e.t, 4), e.kind) for e in tr.events])
 # %%
 from twomass.reversal import min_time_reversal
 
-both_ways = DesignProblem(table1, umin=-problem.umax, intersample_step=5e-3)
-cases = {"Table I, 50 ms": (DesignProblem(table1, intersample_step=2.5e-3), 0.05, None),
+both_ways = DesignProblem(table1, theta_f=1.0, umax=3.8e-3, umin=-problem.umax, intersample_step=5e-3)
+cases = {"Table I, 50 ms": (DesignProblem(table1, theta_f=1.0, umax=3.8e-3, intersample_step=2.5e-3), 0.05, None),
          "Umin = -Umax, 50 ms": (both_ways, 0.05, None),
          "Umin = -Umax, 20 ms": (both_ways, 0.02, None),
          "Umin = -Umax, 10 ms from 50 ms": (both_ways, 0.01, 5)}
@@ -179,7 +179,7 @@ if WIDGETS:
 
     from twomass.widgets import DesignExplorer
 
-    explorer = DesignExplorer(table1, T=STEP)
+    explorer = DesignExplorer(table1, theta_f=problem.theta_f, umax=problem.umax, T=STEP)
     display(explorer)
 else:  # a batch run (papermill): no live widgets, the explorer's first figure instead
     save(dh.plot().figure, "02_explorer")

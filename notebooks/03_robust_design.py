@@ -48,12 +48,12 @@ print(ws.describe(), f"\nplant: {table1}", sep="")
 from twomass.model import sensitivity_system
 A8, B8 = sensitivity_system(table1, "k")
 print("augmented A (8x8):\n", np.array2string(A8, precision=3))
-robust_problem = DesignProblem(table1, robust=("k",))
+robust_problem = DesignProblem(table1, theta_f=1.0, umax=3.8e-3, robust=("k",))
 r1 = min_time(robust_problem, T=1e-3)
 # at the hardware period, with a velocity floor of 0.03 rad/s instead of 1e-3 (see below)
 MARGIN = 0.03
 rh = min_time(robust_problem.replace(eps=MARGIN), T=STEP)
-nominal_h = min_time(DesignProblem(table1, eps=MARGIN), T=STEP)
+nominal_h = min_time(DesignProblem(table1, theta_f=1.0, umax=3.8e-3, eps=MARGIN), T=STEP)
 for d in (r1, rh, nominal_h):
     print(d, f"exact check: {d.stops} stops before tf, smallest omega1 {d.omega1_min:.3g} rad/s")
 x_end = r1.x[-1]
@@ -68,7 +68,7 @@ save(r1.plot().figure, "03_robust_1ms")
 # canonical robust profile (least peak torque at the minimum horizon, solver-independent) for Table I as we read it:
 
 # %%
-print("nominal:", min_time(DesignProblem(table1), T=1e-3).structure)
+print("nominal:", min_time(DesignProblem(table1, theta_f=1.0, umax=3.8e-3), T=1e-3).structure)
 print("robust: ", r1.structure)
 
 # %% [markdown]
@@ -99,7 +99,7 @@ from twomass import lp
 from twomass.minimax import min_time_minimax
 
 BOUND = 5e-3  # rad of residual deflection (about 0.05 mN·m of spring torque) at every sampled plant
-mm = min_time_minimax(DesignProblem(table1), STEP, {"k": 0.3}, bound=BOUND)
+mm = min_time_minimax(DesignProblem(table1, theta_f=1.0, umax=3.8e-3), STEP, {"k": 0.3}, bound=BOUND)
 sens_same = lp.solve(robust_problem, mm.N, STEP)
 print(f"minimax: tf = {mm.tf:.3f} s (sensitivity design {rh.tf:.3f} s), worst residual deflection over the "
       f"sampled plants {mm.beta:.3g} rad, bound {BOUND:g} rad ({mm.lp_solves} LPs, {mm.seconds:.1f} s)")
@@ -136,7 +136,7 @@ save(art.figure, "03_velocity_margin")
 from twomass.robustness import band_check, friction_curve
 
 DELTA = 0.1
-band = min_time(DesignProblem(table1, friction_range=DELTA), T=STEP)
+band = min_time(DesignProblem(table1, theta_f=1.0, umax=3.8e-3, friction_range=DELTA), T=STEP)
 print(band, f"\nfinal error at the band's edge: ±{band.friction_error_bound:.3f} rad whatever the input")
 corners = {name: band_check(band.problem, STEP, d.u) for name, d in
            {"nominal (floor 0.03)": nominal_h, "robust to k (floor 0.03)": rh, "friction band ±10 %": band}.items()}

@@ -53,10 +53,10 @@ print(session.describe())
 # %%
 from twomass.progress import run_bar
 from twomass.rig.runner import run_experiment
-designs = {"nominal": min_time(DesignProblem(table1), T=STEP),
-           "robust": min_time(DesignProblem(table1, robust=("k",)), T=STEP),
+designs = {"nominal": min_time(DesignProblem(table1, theta_f=1.0, umax=3.8e-3), T=STEP),
+           "robust": min_time(DesignProblem(table1, theta_f=1.0, umax=3.8e-3, robust=("k",)), T=STEP),
            # sliding for every constant friction within +-10 % (notebook 03)
-           "friction_band": min_time(DesignProblem(table1, friction_range=0.1), T=STEP)}
+           "friction_band": min_time(DesignProblem(table1, theta_f=1.0, umax=3.8e-3, friction_range=0.1), T=STEP)}
 runsets = {}
 for name, d in designs.items():
     print(f"{name}: {d}")

@@ -60,10 +60,10 @@ axes = {
 with dask_client() as client:
     address = client.scheduler.address
     maps = sweep(axes, params=table1, base={"T": STEP}, out=DATA / "sweeps" / "tf_map", scheduler=address, progress=WIDGETS)
-    d_nom = min_time(DesignProblem(table1), T=STEP)
-    d_rob = min_time(DesignProblem(table1, robust=("k",)), T=STEP)
+    d_nom = min_time(DesignProblem(table1, theta_f=1.0, umax=3.8e-3), T=STEP)
+    d_rob = min_time(DesignProblem(table1, theta_f=1.0, umax=3.8e-3, robust=("k",)), T=STEP)
     mc = monte_carlo({"nominal": (d_nom.u, d_nom.T), "robust": (d_rob.u, d_rob.T)}, table1,
-                     {"fc": 0.10, "fs": 0.10}, plants=200 if QUICK else 2000, seed=SEED, scheduler=address)
+                     {"fc": 0.10, "fs": 0.10}, theta_f=1.0, plants=200 if QUICK else 2000, seed=SEED, scheduler=address)
 frame = maps.frame
 print(f"{len(frame)} cells, {int(frame.feasible.sum())} with a design, "
       f"{frame.lp_solves.mean():.2f} LP solves per cell, {int((frame.stops > 0).sum())} with a stop before tf")

@@ -18,12 +18,12 @@ def table1():
 
 @pytest.fixture(scope="session")
 def nominal(table1):
-    return DesignProblem(table1)
+    return DesignProblem(table1, theta_f=1.0, umax=3.8e-3)
 
 
 @pytest.fixture(scope="session")
 def robust(table1):
-    return DesignProblem(table1, robust=("k",))
+    return DesignProblem(table1, theta_f=1.0, umax=3.8e-3, robust=("k",))
 
 
 @pytest.fixture

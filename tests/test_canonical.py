@@ -31,7 +31,7 @@ def test_structure_splits_a_switch_sample_at_its_impulse():
 def designs():
     out = {}
     for name, robust in (("nominal", ()), ("robust", ("k",))):
-        problem = DesignProblem(preset(), robust=robust)
+        problem = DesignProblem(preset(), theta_f=1.0, umax=3.8e-3, robust=robust)
         out[name] = (problem, min_time(problem, T=1e-3))
     return out
 

@@ -38,7 +38,7 @@ def test_classic_robust_to_k():
 
 
 def test_table1_nominal_refines_below_the_sample_grid():
-    problem = DesignProblem(preset())
+    problem = DesignProblem(preset(), theta_f=1.0, umax=3.8e-3)
     d = min_time(problem, T=1e-3)
     e = refine(d)
     assert e.converged and e.certificate.startswith("LP infeasible")
@@ -50,7 +50,7 @@ def test_table1_nominal_refines_below_the_sample_grid():
 @pytest.mark.slow
 def test_table1_robust_is_certified():
     """Robust to k at 1 ms: the refinement is certified; SLSQP paths land within 5e-6 s of 0.767720 s."""
-    d = min_time(DesignProblem(preset(), robust=("k",)), T=1e-3)
+    d = min_time(DesignProblem(preset(), theta_f=1.0, umax=3.8e-3, robust=("k",)), T=1e-3)
     e = refine(d)
     assert e.converged and e.certificate.startswith("LP infeasible")
     assert d.tf - 1e-3 < e.tf < d.tf
@@ -67,7 +67,7 @@ def test_an_uncertified_refinement_restarts_and_keeps_the_shortest(monkeypatch):
     """
     import twomass.exact as exact
 
-    d = min_time(DesignProblem(preset()), T=5e-3)
+    d = min_time(DesignProblem(preset(), theta_f=1.0, umax=3.8e-3), T=5e-3)
     first = refine(d, restarts=False, certify=False, max_iter=40)
     tried = []
     real_refine = exact.refine

@@ -12,7 +12,7 @@ def profile_csv(tmp_path_factory):
     from twomass import DesignProblem, min_time, preset
 
     path = tmp_path_factory.mktemp("p") / "p.csv"
-    min_time(DesignProblem(preset()), T=5e-3).to_csv(path)
+    min_time(DesignProblem(preset(), theta_f=1.0, umax=3.8e-3), T=5e-3).to_csv(path)
     return path
 
 

@@ -9,25 +9,25 @@ T = 10e-3  # coarse step keeps the cvxpy reference quick
 
 def test_problem_validation(table1):
     with pytest.raises(ValueError, match="umax must be positive"):
-        DesignProblem(table1, umax=0)
+        DesignProblem(table1, theta_f=1.0, umax=0)
     with pytest.raises(ValueError, match="umin must be below umax"):
-        DesignProblem(table1, umin=5e-3)
+        DesignProblem(table1, theta_f=1.0, umax=3.8e-3, umin=5e-3)
     with pytest.raises(ValueError, match="objective must be one of"):
-        DesignProblem(table1, objective="fastest")
+        DesignProblem(table1, theta_f=1.0, umax=3.8e-3, objective="fastest")
     with pytest.raises(ValueError, match="theta_f must be finite"):
-        DesignProblem(table1, theta_f=float("nan"))
+        DesignProblem(table1, umax=3.8e-3, theta_f=float("nan"))
     with pytest.raises(ValueError, match="robust parameter must be one of"):
-        DesignProblem(table1, robust=("fs",))
+        DesignProblem(table1, theta_f=1.0, umax=3.8e-3, robust=("fs",))
     with pytest.raises(ValueError, match="N must be a positive integer"):
-        lp.solve(DesignProblem(table1), 0, T)
+        lp.solve(DesignProblem(table1, theta_f=1.0, umax=3.8e-3), 0, T)
     with pytest.raises(ValueError, match="T must be a positive step"):
-        lp.solve(DesignProblem(table1), 10, -1.0)
+        lp.solve(DesignProblem(table1, theta_f=1.0, umax=3.8e-3), 10, -1.0)
 
 
 @pytest.mark.parametrize("robust", [(), ("k",)])
 @pytest.mark.parametrize("N", [70, 74, 77, 80, 90])
 def test_fast_and_reference_agree_on_feasibility(table1, robust, N):
-    prob = DesignProblem(table1, robust=robust)
+    prob = DesignProblem(table1, theta_f=1.0, umax=3.8e-3, robust=robust)
     fast = lp.solve(prob, N, T)
     ref = lp.solve(prob, N, T, backend="cvxpy")
     assert fast.feasible == ref.feasible
@@ -49,7 +49,7 @@ def test_engines_agree(nominal, engine):
 
 @pytest.mark.parametrize("robust", [(), ("k",)])
 def test_condensed_paper_lp_agrees(table1, robust):
-    prob = DesignProblem(table1, robust=robust, intersample_step=0.0)  # the paper's constraints
+    prob = DesignProblem(table1, theta_f=1.0, umax=3.8e-3, robust=robust, intersample_step=0.0)  # the paper's constraints
     for N in (72, 73, 76, 77):
         assert lp.solve_condensed(prob, N, T).feasible == lp.solve(prob, N, T).feasible
 
@@ -137,7 +137,7 @@ def test_objectives(nominal):
 
 def test_bidirectional_fuel_uses_absolute_value(table1):
     p = table1.replace(fc=0, fs=0)
-    prob = DesignProblem(p, umin=-3.8e-3, velocity_constraint=False, objective="fuel")
+    prob = DesignProblem(p, theta_f=1.0, umax=3.8e-3, umin=-3.8e-3, velocity_constraint=False, objective="fuel")
     fast, ref = lp.solve(prob, 120, T), lp.solve(prob, 120, T, backend="cvxpy")
     assert fast.u.min() < 0  # braking needs negative torque without friction
     assert fast.objective_value == pytest.approx(np.abs(fast.u).sum() * T, rel=1e-6)
@@ -160,7 +160,7 @@ def test_between_samples_rows_agree_and_hold(table1, robust):
     from twomass.search import exact_stops
 
     T5 = 5e-3
-    prob = DesignProblem(table1, robust=robust)
+    prob = DesignProblem(table1, theta_f=1.0, umax=3.8e-3, robust=robust)
     assert lp.sub_grid(prob, T5).tau.size == 9  # 0.5 ms spacing: 9 interior points
     N = 160
     fast, ref = lp.solve(prob, N, T5), lp.solve(prob, N, T5, backend="cvxpy")
@@ -184,6 +184,6 @@ def test_between_samples_rows_agree_and_hold(table1, robust):
 
 def test_dual_simplex_decides_an_infeasible_robust_lp(table1):
     """HiGHS dual simplex without presolve ends 'Unknown' here; the retry with presolve says infeasible."""
-    robust = DesignProblem(table1, robust=("k",))
+    robust = DesignProblem(table1, theta_f=1.0, umax=3.8e-3, robust=("k",))
     for engine in ("highs-ds", "highs-ipm", "clarabel"):
         assert not lp.solve(robust, 145, 5e-3, engine=engine).feasible, engine

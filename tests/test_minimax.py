@@ -28,10 +28,10 @@ def test_parse_and_models(table1):
 def test_beats_the_sensitivity_design_over_the_range(table1):
     """Same tf: the sensitivity design's residual grows away from k; the minimax one stays small."""
     N = 175
-    mm = minimax(DesignProblem(table1), N, T5, {"k": 0.3})
-    sens = lp.solve(DesignProblem(table1, robust=("k",)), N, T5)
+    mm = minimax(DesignProblem(table1, theta_f=1.0, umax=3.8e-3), N, T5, {"k": 0.3})
+    sens = lp.solve(DesignProblem(table1, theta_f=1.0, umax=3.8e-3, robust=("k",)), N, T5)
     assert mm.feasible and mm.beta < 1e-3  # rad, over every sampled plant
-    assert exact_stops(DesignProblem(table1), T5, mm.u)[1] == 0  # the nominal plant never stops before tf
+    assert exact_stops(DesignProblem(table1, theta_f=1.0, umax=3.8e-3), T5, mm.u)[1] == 0  # the nominal plant never stops before tf
     errors = np.linspace(-0.3, 0.3, 7)
     curve = robustness_curve(table1, {"sens": (sens.u, T5), "minimax": (mm.u, T5)}, errors=errors)
     assert curve.vibration["minimax"].max() < 0.1 * curve.vibration["sens"].max()
@@ -43,21 +43,21 @@ def test_beats_the_sensitivity_design_over_the_range(table1):
 
 
 def test_shortest_move_for_a_bound_is_certified(table1):
-    res = min_time_minimax(DesignProblem(table1), T5, {"k": 0.3}, bound=5e-3)
+    res = min_time_minimax(DesignProblem(table1, theta_f=1.0, umax=3.8e-3), T5, {"k": 0.3}, bound=5e-3)
     assert res.feasible and res.beta <= 5e-3 + 1e-9
-    assert not minimax(DesignProblem(table1), res.N - 1, T5, {"k": 0.3}, bound=5e-3).feasible
+    assert not minimax(DesignProblem(table1, theta_f=1.0, umax=3.8e-3), res.N - 1, T5, {"k": 0.3}, bound=5e-3).feasible
     # the search's own record: one sample fewer failed (infeasible, or a worst residual over the bound)
     assert res.lp_solves == len(res.history) >= 2
     below = [h for h in res.history if h["N"] == res.N - 1]
     assert below and all(not h["feasible"] or h["beta"] > 5e-3 for h in below)
     # the input is the least-residual one at that horizon, not just any input under the bound
-    least = minimax(DesignProblem(table1), res.N, T5, {"k": 0.3})
+    least = minimax(DesignProblem(table1, theta_f=1.0, umax=3.8e-3), res.N, T5, {"k": 0.3})
     assert res.beta == pytest.approx(least.beta, rel=1e-6)
 
 
 def test_solvers_agree(table1):
     """Clarabel (default) and HiGHS' interior point: the same least residual and the same shortest horizon."""
-    prob = DesignProblem(table1)
+    prob = DesignProblem(table1, theta_f=1.0, umax=3.8e-3)
     betas = {e: minimax(prob, 165, T5, {"k": 0.3}, engine=e).beta for e in ENGINES}
     assert betas["clarabel"] == pytest.approx(betas["highs-ipm"], rel=1e-5)
     Ns = {e: min_time_minimax(prob, T5, {"k": 0.3}, bound=5e-3, engine=e).N for e in ENGINES}
@@ -66,9 +66,9 @@ def test_solvers_agree(table1):
 
 def test_bad_arguments_are_named(table1):
     with pytest.raises(ValueError, match="engine must be one of clarabel, highs-ipm, got 'simplex'"):
-        minimax(DesignProblem(table1), 165, T5, {"k": 0.3}, engine="simplex")
+        minimax(DesignProblem(table1, theta_f=1.0, umax=3.8e-3), 165, T5, {"k": 0.3}, engine="simplex")
     with pytest.raises(ValueError, match="bound must be a positive residual"):
-        min_time_minimax(DesignProblem(table1), T5, {"k": 0.3}, bound=0.0)
+        min_time_minimax(DesignProblem(table1, theta_f=1.0, umax=3.8e-3), T5, {"k": 0.3}, bound=0.0)
 
 
 def test_cli(cli):
@@ -98,6 +98,6 @@ def test_a_solver_failure_ends_the_search_with_its_horizon(table1, monkeypatch):
         raise SolverError("Clarabel stopped with status NumericalError")
 
     monkeypatch.setattr(lp, "_run_clarabel", broken)
-    res = min_time_minimax(DesignProblem(table1), T5, {"k": 0.3}, bound=5e-3, start=160)
+    res = min_time_minimax(DesignProblem(table1, theta_f=1.0, umax=3.8e-3), T5, {"k": 0.3}, bound=5e-3, start=160)
     assert not res.feasible and res.u is None
     assert res.status == "solver failure at N = 161 (0.805 s): Clarabel stopped with status NumericalError"

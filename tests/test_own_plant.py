@@ -150,3 +150,15 @@ def test_a_profile_without_its_intent_needs_the_move_given(cli, plant, tmp_path)
     assert out["theta_f"] == 2.0  # from the plant file's [design] table
     sidecar(profile).write_text('{"a": 1}')
     _refused(cli("simulate", "--profile", profile, "--params", plant), "not a twomass intent")
+
+
+@pytest.mark.parametrize(
+    "args, words",
+    [
+        (("--robust", ",,"), "a parameter name is empty"),
+        (("--robust-range=",), "--robust-range is empty"),
+        (("--robust-range", "k=0.1,k=0.2"), "robust range k given twice"),
+    ],
+)
+def test_empty_and_repeated_robust_options_are_refused_not_made_nominal(cli, args, words):
+    _refused(cli("design", "--T", "0.005", *args), *words)

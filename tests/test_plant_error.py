@@ -12,7 +12,7 @@ from twomass.simulate import Friction, simulate
 
 @pytest.fixture(scope="module")
 def design(table1):
-    return min_time(DesignProblem(table1), T=5e-3)
+    return min_time(DesignProblem(table1, theta_f=1.0, umax=3.8e-3), T=5e-3)
 
 
 def test_an_offset_is_the_same_plant_in_every_run(table1, design):

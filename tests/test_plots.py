@@ -18,7 +18,7 @@ pytestmark = [pytest.mark.slow]  # subprocesses of the CLI, or many LPs: not in 
 
 @pytest.fixture(scope="module")
 def things(table1, tmp_path_factory):
-    d = min_time(DesignProblem(table1), T=5e-3)
+    d = min_time(DesignProblem(table1, theta_f=1.0, umax=3.8e-3), T=5e-3)
     rs = virtual_experiments(table1, d.u, 5e-3, theta_f=1.0, runs=3, seed=1, out=tmp_path_factory.mktemp("r") / "set")
     return d, rs
 
@@ -67,7 +67,7 @@ def _cases(table1, d, rs):
 def _reversal(table1):
     from twomass.reversal import min_time_reversal
 
-    return min_time_reversal(DesignProblem(table1, umin=-3.8e-3, intersample_step=0.025), 0.05)
+    return min_time_reversal(DesignProblem(table1, theta_f=1.0, umax=3.8e-3, umin=-3.8e-3, intersample_step=0.025), 0.05)
 
 
 def test_every_plot_function_keeps_the_contract(table1, things, tmp_path):
@@ -93,6 +93,6 @@ def test_monte_carlo_plot(table1, things):
     from twomass.sweep import monte_carlo
 
     d, _ = things
-    mc = monte_carlo({"n": (d.u, d.T)}, table1, {"fc": 0.05}, plants=4, serial=True)
+    mc = monte_carlo({"n": (d.u, d.T)}, table1, {"fc": 0.05}, theta_f=1.0, plants=4, serial=True)
     p = mc.plot()
     assert isinstance(p, plots.Plot) and p.lines and np.atleast_1d(p.axes).size == 1

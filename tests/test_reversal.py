@@ -19,7 +19,7 @@ NODES = dict(time_limit=math.inf, node_limit=20_000)
 
 def test_all_forward_modes_reproduce_the_positive_velocity_design(table1):
     """With every sample fixed forward the MILP is the LP: feasible at the LP's N, not one sample sooner."""
-    prob = DesignProblem(table1, intersample_step=0.025)
+    prob = DesignProblem(table1, theta_f=1.0, umax=3.8e-3, intersample_step=0.025)
     lp_design = min_time(prob, T=T50)
     res = solve_milp(prob, lp_design.N, T50, fix_modes=["forward"] * lp_design.N)
     assert res.feasible and res.N == lp_design.N and res.modes == ["forward"] * lp_design.N
@@ -27,7 +27,7 @@ def test_all_forward_modes_reproduce_the_positive_velocity_design(table1):
 
 
 def test_reversal_pays_with_a_bidirectional_motor(table1):
-    prob = DesignProblem(table1, umin=-3.8e-3, intersample_step=0.005)
+    prob = DesignProblem(table1, theta_f=1.0, umax=3.8e-3, umin=-3.8e-3, intersample_step=0.005)
     res = min_time_reversal(prob, T50, **NODES)
     assert res.feasible and res.optimal
     assert res.tf < res.positive_velocity_tf - T50 / 2  # 0.35 s against 0.40 s
@@ -49,7 +49,7 @@ def test_repair_confirms_a_move_that_dips_between_sub_grid_points(table1):
     points, where the exact simulation sticks and ends 0.09 rad short; with the conditions imposed at
     those instants the same 0.72 s move (the positive-velocity minimum is 0.73 s) is confirmed.
     """
-    prob = DesignProblem(table1, intersample_step=0.0025)
+    prob = DesignProblem(table1, theta_f=1.0, umax=3.8e-3, intersample_step=0.0025)
     modes = ["forward"] * 8 + ["backward"] * 8 + ["forward"] * 56
     raw = solve_milp(prob, 73, 0.01, fix_modes=modes)
     assert raw.feasible and raw.N == 72 and not raw.exact["verified"]
@@ -64,7 +64,7 @@ def test_repair_confirms_a_move_that_dips_between_sub_grid_points(table1):
 
 def test_coarse_grid_seeds_the_fine_milp(table1):
     """Bidirectional motor at 25 ms: the 50 ms answer's modes start the 25 ms MILP, which proves 0.325 s."""
-    prob = DesignProblem(table1, umin=-3.8e-3, intersample_step=0.005)
+    prob = DesignProblem(table1, theta_f=1.0, umax=3.8e-3, umin=-3.8e-3, intersample_step=0.005)
     res = min_time_reversal(prob, 0.025, coarse=2, **NODES)
     assert res.feasible and res.exact["verified"] and res.tf < res.positive_velocity_tf - 0.025
     assert "first solution from the grid of 0.05 s" in res.certificate and res.solves >= 3
@@ -76,7 +76,7 @@ def test_coarse_grid_seeds_the_fine_milp(table1):
 @pytest.mark.slow
 def test_reversal_and_sticking_at_20_ms(table1):
     """Finer grid, bidirectional motor: a shorter move that sticks and reverses, proved and verified."""
-    prob = DesignProblem(table1, umin=-3.8e-3, intersample_step=0.005)
+    prob = DesignProblem(table1, theta_f=1.0, umax=3.8e-3, umin=-3.8e-3, intersample_step=0.005)
     res = min_time_reversal(prob, 0.02, **NODES)
     assert res.optimal and res.tf < res.positive_velocity_tf - 0.01
     assert res.exact["verified"] and res.exact["reversals"] >= 1
@@ -85,7 +85,7 @@ def test_reversal_and_sticking_at_20_ms(table1):
 @pytest.mark.slow
 def test_table1_reversal_does_not_pay(table1):
     """u >= 0 only: HiGHS proves the positive-velocity minimum is the minimum on this grid."""
-    prob = DesignProblem(table1, intersample_step=0.0025)
+    prob = DesignProblem(table1, theta_f=1.0, umax=3.8e-3, intersample_step=0.0025)
     res = min_time_reversal(prob, T50, **NODES)
     assert res.optimal and res.tf == pytest.approx(res.positive_velocity_tf)
     assert res.exact["verified"] and res.exact["stops_before_tf"] == 0
@@ -117,11 +117,11 @@ def test_refused_before_any_work(table1):
     from twomass.errors import SizeLimitError
 
     with pytest.raises(SizeLimitError, match="T = 0.0001 s: the move needs at least 6.66e\\+03 samples"):
-        min_time_reversal(DesignProblem(table1), 1e-4)
+        min_time_reversal(DesignProblem(table1, theta_f=1.0, umax=3.8e-3), 1e-4)
     for bad in (0.0, -0.01, float("nan")):
         with pytest.raises(ValueError, match="T must be a positive step in seconds"):
-            min_time_reversal(DesignProblem(table1), bad)
+            min_time_reversal(DesignProblem(table1, theta_f=1.0, umax=3.8e-3), bad)
     with pytest.raises(ValueError, match="velocity_constraint must stay True"):
-        solve_milp(DesignProblem(table1, velocity_constraint=False), 10, T50)
+        solve_milp(DesignProblem(table1, theta_f=1.0, umax=3.8e-3, velocity_constraint=False), 10, T50)
     with pytest.raises(ValueError, match="nominal feasibility design only"):
-        solve_milp(DesignProblem(table1, robust=("k",)), 10, T50)
+        solve_milp(DesignProblem(table1, theta_f=1.0, umax=3.8e-3, robust=("k",)), 10, T50)

@@ -35,7 +35,7 @@ FAST = 2.5  # virtual rig clock factor for the tests
 
 @pytest.fixture(scope="module")
 def profile(table1):
-    return min_time(DesignProblem(table1), T=5e-3)
+    return min_time(DesignProblem(table1, theta_f=1.0, umax=3.8e-3), T=5e-3)
 
 
 def test_checksum_and_framing():

@@ -24,7 +24,7 @@ pytestmark = [pytest.mark.rig]
 
 @pytest.fixture(scope="module")
 def profile(table1):
-    return min_time(DesignProblem(table1), T=5e-3)
+    return min_time(DesignProblem(table1, theta_f=1.0, umax=3.8e-3), T=5e-3)
 
 
 def _digests(path):

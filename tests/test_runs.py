@@ -12,16 +12,16 @@ from twomass.stats import per_run
 @pytest.fixture(scope="module")
 def profiles(table1):
     return {
-        "nominal": min_time(DesignProblem(table1), T=5e-3),
-        "robust": min_time(DesignProblem(table1, robust=("k",)), T=5e-3),
+        "nominal": min_time(DesignProblem(table1, theta_f=1.0, umax=3.8e-3), T=5e-3),
+        "robust": min_time(DesignProblem(table1, theta_f=1.0, umax=3.8e-3, robust=("k",)), T=5e-3),
     }
 
 
 @pytest.fixture(scope="module")
 def profiles_1ms(table1):
     return {
-        "nominal": min_time(DesignProblem(table1), T=1e-3),
-        "robust": min_time(DesignProblem(table1, robust=("k",)), T=1e-3),
+        "nominal": min_time(DesignProblem(table1, theta_f=1.0, umax=3.8e-3), T=1e-3),
+        "robust": min_time(DesignProblem(table1, theta_f=1.0, umax=3.8e-3, robust=("k",)), T=1e-3),
     }
 
 

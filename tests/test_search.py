@@ -17,11 +17,11 @@ T = 10e-3
 def _cases(table1):
     free = table1.replace(fc=0.0, fs=0.0)
     return {
-        "nominal": DesignProblem(table1),
-        "robust": DesignProblem(table1, robust=("k",)),
-        "frictionless-bidirectional": DesignProblem(free, umin=-3.8e-3, velocity_constraint=False),
-        "friction-bidirectional": DesignProblem(table1, umin=-3.8e-3),
-        "robust-k-J2": DesignProblem(table1, robust=("k", "J2")),
+        "nominal": DesignProblem(table1, theta_f=1.0, umax=3.8e-3),
+        "robust": DesignProblem(table1, theta_f=1.0, umax=3.8e-3, robust=("k",)),
+        "frictionless-bidirectional": DesignProblem(free, theta_f=1.0, umax=3.8e-3, umin=-3.8e-3, velocity_constraint=False),
+        "friction-bidirectional": DesignProblem(table1, theta_f=1.0, umax=3.8e-3, umin=-3.8e-3),
+        "robust-k-J2": DesignProblem(table1, theta_f=1.0, umax=3.8e-3, robust=("k", "J2")),
     }
 
 
@@ -117,19 +117,19 @@ def test_classic_frictionless_time_optimal_result():
     ],
 )
 def test_infeasible_reasons(table1, changes, words):
-    d = min_time(DesignProblem(table1, **changes), T=T)
+    d = min_time(DesignProblem(table1, **{"theta_f": 1.0, "umax": 3.8e-3, **changes}), T=T)
     assert not d.feasible and words in d.reason and d.lp_solves == 0
 
 
 def test_umax_below_coulomb(table1):
     p = table1.replace(fs=4.32e-4)
-    d = min_time(DesignProblem(p, umax=4.32e-4), T=T)  # breaks away (= fs) but cannot push
+    d = min_time(DesignProblem(p, theta_f=1.0, umax=4.32e-4), T=T)  # breaks away (= fs) but cannot push
     assert not d.feasible and "not above the Coulomb friction" in d.reason
 
 
 def test_no_decelerating_torque(table1):
     p = table1.replace(fc=0, fs=0)
-    d = min_time(DesignProblem(p, velocity_constraint=False), T=T)
+    d = min_time(DesignProblem(p, theta_f=1.0, umax=3.8e-3, velocity_constraint=False), T=T)
     assert not d.feasible and "no decelerating torque" in d.reason
 
 
@@ -165,9 +165,9 @@ def test_count_pulses():
 def test_a_hint_changes_the_path_not_the_answer(table1):
     from twomass import DesignProblem, min_time
 
-    plain = min_time(DesignProblem(table1), T=5e-3)
+    plain = min_time(DesignProblem(table1, theta_f=1.0, umax=3.8e-3), T=5e-3)
     for hint in (0.5, plain.tf, plain.tf + 0.05, 2.0, float("nan")):
-        d = min_time(DesignProblem(table1), T=5e-3, tf_hint=hint)
+        d = min_time(DesignProblem(table1, theta_f=1.0, umax=3.8e-3), T=5e-3, tf_hint=hint)
         assert d.feasible and d.N == plain.N, hint
         assert np.allclose(d.u, plain.u, atol=1e-6 * 3.8e-3)
 
@@ -194,7 +194,7 @@ def test_a_feasible_design_beside_an_optimistic_reach_is_kept(table1, monkeypatc
 
     monkeypatch.setattr(search, "PAIR_WITHIN", 1.0)  # pair at every prediction, even from afar
     monkeypatch.setattr(search, "COARSE_SAMPLES", 10**9)  # first probe on the grid itself
-    prob = DesignProblem(table1, robust=("k",))
+    prob = DesignProblem(table1, theta_f=1.0, umax=3.8e-3, robust=("k",))
     d = min_time(prob, T=2e-3)
     plain = min_time(prob, T=2e-3, parallel=False)
     assert d.feasible and d.N == plain.N
@@ -207,7 +207,7 @@ def test_coarse_probes_locate_but_never_certify(table1, monkeypatch):
     """The coarse first probe and the coarse cascade change the path, not the answer or its proof."""
     import twomass.search as search
 
-    prob = DesignProblem(table1, robust=("k",))
+    prob = DesignProblem(table1, theta_f=1.0, umax=3.8e-3, robust=("k",))
     plain = min_time(prob, T=2e-3, parallel=False, tf_hint=0.8)  # a hint: no coarse probe
     probed = min_time(prob, T=2e-3, parallel=False)  # 359 samples: first probe on a 4 ms grid
     monkeypatch.setattr(search, "CASCADE_SAMPLES", 300)

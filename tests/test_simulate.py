@@ -9,8 +9,8 @@ from twomass.simulate import Friction, hold_average, keep_every, simulate, simul
 @pytest.fixture(scope="module")
 def designs(table1):
     return {
-        "nominal": min_time(DesignProblem(table1), T=1e-3),
-        "robust": min_time(DesignProblem(table1, robust=("k",)), T=1e-3),
+        "nominal": min_time(DesignProblem(table1, theta_f=1.0, umax=3.8e-3), T=1e-3),
+        "robust": min_time(DesignProblem(table1, theta_f=1.0, umax=3.8e-3, robust=("k",)), T=1e-3),
     }
 
 
@@ -18,7 +18,7 @@ def designs(table1):
 def test_reproduces_lp_prediction(table1, designs, which):
     d = designs[which]
     tr = simulate(table1, d.u, d.T, t_end=d.tf + 0.01)
-    x_lp = simulate_discrete(DesignProblem(table1), d.T, d.u)
+    x_lp = simulate_discrete(DesignProblem(table1, theta_f=1.0, umax=3.8e-3), d.T, d.u)
     x_sim = tr.at(np.arange(d.N + 1) * d.T)
     scale = np.abs(x_lp).max(axis=0)
     assert np.all(np.abs(x_sim - x_lp) <= 1e-9 * scale)
@@ -138,8 +138,8 @@ def test_hardware_period_profiles(table1, robust):
     """A 1 ms design played at 5 ms: keeping every 5th sample (the paper) or averaging
     each block leaves vibration and error; designing at 5 ms directly, with omega1 kept
     positive between the samples too, lands on the target exactly."""
-    d1 = min_time(DesignProblem(table1, robust=robust), T=1e-3)
-    d5 = min_time(DesignProblem(table1, robust=robust), T=5e-3)
+    d1 = min_time(DesignProblem(table1, theta_f=1.0, umax=3.8e-3, robust=robust), T=1e-3)
+    d5 = min_time(DesignProblem(table1, theta_f=1.0, umax=3.8e-3, robust=robust), T=5e-3)
     err_keep, vib_keep = _residual(table1, keep_every(d1.u, 5), 5e-3)
     err_avg, vib_avg = _residual(table1, hold_average(d1.u, 5), 5e-3)
     err_d5, vib_d5 = _residual(table1, d5.u, 5e-3)

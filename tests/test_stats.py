@@ -70,7 +70,7 @@ def runsets(table1, tmp_path_factory):
     out = tmp_path_factory.mktemp("sets")
     sets = {}
     for name, robust in (("nominal", ()), ("robust", ("k",))):
-        d = min_time(DesignProblem(table1, robust=robust), T=1e-3)
+        d = min_time(DesignProblem(table1, theta_f=1.0, umax=3.8e-3, robust=robust), T=1e-3)
         sets[name] = virtual_experiments(table1, d.u, d.T, theta_f=1.0, runs=25, seed=4, out=out / name, name=name)
     return sets
 
@@ -104,11 +104,11 @@ def test_robustness_curve(table1):
     # a velocity floor of 0.03 rad/s: at the default 1e-3 a 10 % stiffness error stops inertia 1 in
     # the creep segments of either design, and the robust one loses its edge (measured at -10 %:
     # 1.32 against 1.26 mN·m); the floor costs no time here (tf 0.725 s and 0.770 s either way)
-    dn = min_time(DesignProblem(table1, eps=0.03), T=5e-3)
-    dr = min_time(DesignProblem(table1, robust=("k",), eps=0.03), T=5e-3)
+    dn = min_time(DesignProblem(table1, theta_f=1.0, umax=3.8e-3, eps=0.03), T=5e-3)
+    dr = min_time(DesignProblem(table1, theta_f=1.0, umax=3.8e-3, robust=("k",), eps=0.03), T=5e-3)
     assert (dn.tf, dr.tf) == (
-        min_time(DesignProblem(table1), T=5e-3).tf,
-        min_time(DesignProblem(table1, robust=("k",)), T=5e-3).tf,
+        min_time(DesignProblem(table1, theta_f=1.0, umax=3.8e-3), T=5e-3).tf,
+        min_time(DesignProblem(table1, theta_f=1.0, umax=3.8e-3, robust=("k",)), T=5e-3).tf,
     )
     curve = robustness_curve(
         table1, {"nominal": (dn.u, dn.T), "robust": (dr.u, dr.T)}, errors=[-0.1, -0.05, 0.0, 0.05, 0.1]

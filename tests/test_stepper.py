@@ -19,7 +19,7 @@ def _step_through(params, u, T, friction):
 
 
 def test_design_from_rest_matches_simulate(table1):
-    d = min_time(DesignProblem(table1), T=5e-3)
+    d = min_time(DesignProblem(table1, theta_f=1.0, umax=3.8e-3), T=5e-3)
     u = np.concatenate([d.u, np.zeros(100)])
     for fr in (Friction.of(table1), Friction(table1.fc * 1.1, table1.fs * 0.9, warp=0.05, phase=0.3)):
         ref = simulate(table1, u, 5e-3, friction=fr).at(np.arange(len(u) + 1) * 5e-3)

@@ -25,7 +25,7 @@ def test_schedule_pads_with_zeros_to_t_end():
 
 
 def test_search_steps(table1):
-    problem = DesignProblem(table1)
+    problem = DesignProblem(table1, theta_f=1.0, umax=3.8e-3)
     search = _Search(
         problem, _Grid(5e-3, None, 1e-4), Design(problem, False), 0.6655, 6.6, 60, ("highs", "auto", None)
     )

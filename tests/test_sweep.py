@@ -29,24 +29,24 @@ def test_parse_grid():
 
 
 def test_local_cluster_equals_serial_cell_for_cell(table1):
-    serial = sweep(AXES, params=table1, base={"T": 5e-3}, serial=True)
+    serial = sweep(AXES, params=table1, base={"T": 5e-3, "umax": 3.8e-3}, serial=True)
     with dask_client(n_workers=2) as client:
         assert len(client.scheduler_info()["workers"]) == 2
         address = client.scheduler.address
-        on_cluster = sweep(AXES, params=table1, base={"T": 5e-3}, scheduler=address)
+        on_cluster = sweep(AXES, params=table1, base={"T": 5e-3, "umax": 3.8e-3}, scheduler=address)
     assert serial.frame[CONTRACT].equals(on_cluster.frame[CONTRACT])
     assert serial.frame["feasible"].all() and list(serial.frame["N"]) == [107, 115, 145, 154]
 
 
 def test_resumable_and_failures_kept(tmp_path, table1):
     axes = {"theta_f": [1.0, 1e6]}
-    first = sweep(axes, params=table1, base={"T": 5e-3}, out=tmp_path, serial=True)
+    first = sweep(axes, params=table1, base={"T": 5e-3, "umax": 3.8e-3}, out=tmp_path, serial=True)
     assert first.computed == 2
     bad = first.frame.iloc[1]
     assert not bad["feasible"] and "limit 100000 samples" in bad["reason"]
     with open(tmp_path / "cells.jsonl", "a") as f:
         f.write('{"_key": "cut off')  # an interrupted write
-    again = sweep({"theta_f": [1.0, 1e6, 0.5]}, params=table1, base={"T": 5e-3}, out=tmp_path, serial=True)
+    again = sweep({"theta_f": [1.0, 1e6, 0.5]}, params=table1, base={"T": 5e-3, "umax": 3.8e-3}, out=tmp_path, serial=True)
     assert again.computed == 1 and len(again.frame) == 3
     assert (tmp_path / "sweep.parquet").exists() and (tmp_path / "sweep.csv").exists()
 
@@ -71,13 +71,13 @@ def test_cli_json_contract(cli, tmp_path):
 
 
 def test_monte_carlo_is_the_same_on_a_cluster(table1):
-    d = min_time(DesignProblem(table1), T=5e-3)
+    d = min_time(DesignProblem(table1, theta_f=1.0, umax=3.8e-3), T=5e-3)
     designs = {"nominal": (d.u, d.T)}
     spread = {"fc": 0.05, "fs": 0.05, "k": 0.05}
-    serial = monte_carlo(designs, table1, spread, plants=40, seed=3, serial=True)
+    serial = monte_carlo(designs, table1, spread, theta_f=1.0, plants=40, seed=3, serial=True)
     with dask_client(n_workers=2) as client:
         cluster = monte_carlo(
-            designs, table1, spread, plants=40, seed=3, batch=10, scheduler=client.scheduler.address
+            designs, table1, spread, theta_f=1.0, plants=40, seed=3, batch=10, scheduler=client.scheduler.address
         )
     cols = ["plant", "fc", "k", "error1", "spring_p2p", "stops"]
     assert np.allclose(
@@ -92,4 +92,4 @@ def test_monte_carlo_is_the_same_on_a_cluster(table1):
         and s.loc["nominal", "error1_pct_p5"] < s.loc["nominal", "error1_pct_p95"]
     )
     with pytest.raises(ValueError, match="unknown field"):
-        monte_carlo(designs, table1, {"mass": 0.1}, plants=2, serial=True)
+        monte_carlo(designs, table1, {"mass": 0.1}, theta_f=1.0, plants=2, serial=True)

@@ -26,13 +26,13 @@ def hexes(a):
 p = preset("table1")
 out = {"blas_threads": sorted({i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"})}
 for name, robust in (("nominal", ()), ("robust", ("k",))):
-    d = min_time(DesignProblem(p, robust=robust), T=1e-3)
+    d = min_time(DesignProblem(p, theta_f=1.0, umax=3.8e-3, robust=robust), T=1e-3)
     e = refine(d)
     out[name] = {"N": d.N, "u": hexes(d.u), "tf_exact": e.tf.hex(), "switch_times": hexes(e.switch_times),
                  "converged": e.converged, "certificate": e.certificate}
-m = min_time_minimax(DesignProblem(p), 5e-3, {"k": 0.3}, 5e-3)
+m = min_time_minimax(DesignProblem(p, theta_f=1.0, umax=3.8e-3), 5e-3, {"k": 0.3}, 5e-3)
 out["minimax"] = {"N": m.N, "beta": float(m.beta).hex(), "u": hexes(m.u)}
-r = min_time_reversal(DesignProblem(p, umin=-3.8e-3, intersample_step=5e-3), 0.05,
+r = min_time_reversal(DesignProblem(p, theta_f=1.0, umax=3.8e-3, umin=-3.8e-3, intersample_step=5e-3), 0.05,
                       time_limit=float("inf"), node_limit=20_000)
 out["reversal"] = {"N": r.N, "optimal": r.optimal, "u": hexes(r.u)}
 print(json.dumps(out))

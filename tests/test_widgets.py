@@ -7,7 +7,7 @@ from twomass.widgets import DesignExplorer, RunBrowser
 
 
 def test_design_explorer_redesigns_on_slider_change(table1):
-    ex = DesignExplorer(table1, T=5e-3)
+    ex = DesignExplorer(table1, theta_f=1.0, umax=3.8e-3, T=5e-3)
     assert ex.design.feasible and ex.design.N == 145
     first = ex.png
     assert first.startswith(b"\x89PNG")
@@ -26,7 +26,7 @@ def test_design_explorer_redesigns_on_slider_change(table1):
 
 
 def test_run_browser(tmp_path, table1):
-    d = min_time(DesignProblem(table1), T=5e-3)
+    d = min_time(DesignProblem(table1, theta_f=1.0, umax=3.8e-3), T=5e-3)
     virtual_experiments(table1, d.u, d.T, theta_f=1.0, runs=3, out=tmp_path / "nominal")
     (tmp_path / "broken").mkdir()
     (tmp_path / "broken" / "runset.json").write_text("{")

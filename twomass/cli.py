@@ -744,7 +744,7 @@ def _sweep(args) -> int:
             )
         base[key] = value
     if args.robust:
-        base["robust"] = "+".join(r.strip() for r in args.robust.split(","))
+        base["robust"] = "+".join(_robust_names(args.robust))
     cells = 1
     for values in axes.values():
         cells *= len(values)
@@ -1135,6 +1135,16 @@ def _params(args, default_preset: str | None = "table1"):
         raise BadInput(str(exc)) from None
 
 
+def _robust_names(text) -> tuple:
+    """``--robust k,J2`` -> ``("k", "J2")``; an empty name (``--robust ,,``) is refused, not dropped."""
+    if text is None:
+        return ()
+    names = tuple(s.strip() for s in text.split(","))
+    if not all(names):
+        raise BadInput(f"--robust {text!r}: a parameter name is empty; give e.g. --robust k or --robust k,J2")
+    return names
+
+
 def _given(args, option: str, attr: str, design: dict, key: str, source, unit: str) -> float:
     """A value of the user's problem: the option, else the plant file's ``[design]`` table, else refused."""
     value = getattr(args, attr, None)
@@ -1167,7 +1177,9 @@ def _design(args) -> int:
 
     params, defaults, source = _params(args)
     args.plant_source = source
-    robust = tuple(s.strip() for s in args.robust.split(",") if s.strip()) if args.robust else ()
+    robust = _robust_names(args.robust)
+    if args.robust_range is not None and not args.robust_range.strip():
+        raise BadInput("--robust-range is empty: give P=R[,P=R], e.g. --robust-range k=0.3")
     theta_f = _given(args, "--theta", "theta", defaults, "theta_f", source, "RAD")
     umax = _given(args, "--umax", "umax", defaults, "umax", source, "NM")
     if args.N is None:

@@ -155,8 +155,8 @@ class DesignProblem:
     """
 
     params: Parameters
-    theta_f: float = 1.0
-    umax: float = 3.8e-3
+    theta_f: float  # no default: the move is the user's (Table I's is theta_f = 1, umax = 3.8e-3)
+    umax: float
     umin: float = 0.0
     robust: tuple[str, ...] = ()
     velocity_constraint: bool = True

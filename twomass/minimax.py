@@ -54,6 +54,8 @@ def parse_range(text: str) -> dict:
             raise ValueError(f"robust range {name}: {value!r} is not a number") from None
         if not (0 < r < 0.9):
             raise ValueError(f"robust range {name} = {r!r}: must lie in (0, 0.9)")
+        if name in out:
+            raise ValueError(f"robust range {name} given twice ({out[name]!r} and {r!r}): give each once")
         out[name] = r
     return out
 

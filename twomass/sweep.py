@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from .lp import DesignProblem
-from .model import Parameters, preset
+from .model import Parameters
 
 __all__ = [
     "GRID_NAMES",
@@ -106,7 +106,10 @@ def design_cell(values: dict, params: dict, base: dict) -> dict:
         if isinstance(robust, str):
             kw["robust"] = tuple(r for r in robust.split("+") if r)
         # parallel=False: the sweep keeps every core busy with cells already
-        design = min_time(DesignProblem(plant, **kw), T=float(merged.get("T", 1e-3)), parallel=False)
+        missing = [k for k in ("theta_f", "umax", "T") if k not in merged]
+        if missing:  # the move is the user's: given on the grid or in base, never defaulted
+            raise ValueError(f"cell has no {', '.join(missing)}: give it as a grid axis or in base")
+        design = min_time(DesignProblem(plant, **kw), T=float(merged["T"]), parallel=False)
         out.update(
             N=design.N,
             tf=design.tf,
@@ -228,7 +231,7 @@ def _done_cells(path: Path) -> dict:
 def sweep(
     axes: dict,
     *,
-    params: Parameters | None = None,
+    params: Parameters,
     base: dict | None = None,
     out: str | Path | None = None,
     scheduler: str | None = None,
@@ -243,10 +246,12 @@ def sweep(
     axes : dict
         Axis name (:data:`GRID_NAMES`) to its values, e.g. ``{"theta_f": [0.5, 1, 2]}``;
         or parse ``--grid`` strings with :func:`parse_grid`.
-    params : Parameters, optional
-        The plant (default Table I); axes ``J1``... change it per cell.
+    params : Parameters
+        The plant; axes ``J1``... change it per cell.
     base : dict, optional
-        Fixed design inputs for every cell (``T``, ``robust``, ``umax`` ...).
+        Fixed design inputs for every cell (``T``, ``robust``, ``umax`` ...).  The
+        move of every cell — ``theta_f`` (rad), ``umax`` (N·m), ``T`` (s) — must
+        come from an axis or from here: nothing is defaulted.
     out : path-like, optional
         Directory for ``cells.jsonl`` and ``sweep.parquet``; cells found there
         are not recomputed.
@@ -266,7 +271,11 @@ def sweep(
     for name in list(axes) + list(base or {}):
         if name not in GRID_NAMES:
             raise ValueError(f"unknown design input {name!r}; choose from {', '.join(GRID_NAMES)}")
-    params = params or preset("table1")
+    if not isinstance(params, Parameters):
+        raise ValueError(f"params must be a Parameters object (the plant), got {params!r}")
+    missing = [k for k in ("theta_f", "umax", "T") if k not in axes and k not in (base or {})]
+    if missing:
+        raise ValueError(f"sweep: no {', '.join(missing)} for the cells: give each as an axis or in base")
     pdict, base = params.as_dict(), dict(base or {})
     cells = grid_cells(axes)
     path = Path(out) if out is not None else None
@@ -395,8 +404,8 @@ def monte_carlo(
     spread: dict,
     *,
     plants: int = 1000,
+    theta_f: float,
     seed: int = 0,
-    theta_f: float = 1.0,
     settle: float = 1.0,
     batch: int = 250,
     scheduler: str | None = None,

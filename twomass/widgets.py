@@ -11,7 +11,7 @@ import time
 from pathlib import Path
 
 from .lp import OBJECTIVES, DesignProblem
-from .model import Parameters, preset, preset_design
+from .model import Parameters
 from .plots import DESIGN_FIGSIZE, design_layout, plot_design, plot_run
 from .search import min_time
 
@@ -44,12 +44,11 @@ class DesignExplorer:
         Wall time of the last update (design and drawing), s.
     """
 
-    def __init__(self, params: Parameters | None = None, T: float = 5e-3, draw: bool = True):
+    def __init__(self, params: Parameters, *, theta_f: float, umax: float, T: float, draw: bool = True):
         import ipywidgets as w
 
-        params = params or preset()
-        d = preset_design()
-        values = {**params.as_dict(), "umax": d.get("umax", 3.8e-3), "theta_f": d.get("theta_f", 1.0), "T": T}
+        # the starting point is the user's problem (plant, rad, N·m, s): nothing defaults to Table I
+        values = {**params.as_dict(), "umax": umax, "theta_f": theta_f, "T": T}
         self.sliders = {}
         for name, desc, scale, lo, hi, step in _SLIDERS:
             s = w.FloatSlider(
