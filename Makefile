@@ -43,7 +43,7 @@ docs: $(STAMP)   # the documentation site: API reference and the executed notebo
 
 lab: $(STAMP)
 	$(BIN)/pip install --quiet -c $(LOCK) -e '.[dev,lab]'
-	$(BIN)/jupyter lab notebooks/
+	$(BIN)/jupyter lab notebooks/ $$([ "$$(id -u)" = 0 ] && echo --allow-root)   # a root container: Lab refuses root without it
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_design.py

@@ -141,7 +141,7 @@ assert len(band_rs.runs) == len(nominal.runs) and spread["range"].notna().all()
 assert band_rs.tf >= nominal.tf  # the margin is paid in time, never free
 df = table.to_frame()
 after = df[df.quantity == "mean spring torque magnitude after tf"].iloc[0]
-print(after.to_dict())
+print(f"{after.quantity}: nominal {float(after.nominal):.4g}, robust {float(after.robust):.4g} {after.unit}")
 assert len(nominal.runs) == len(robust.runs) > 0
 assert np.isfinite(df[df.quantity.str.startswith("peak")].iloc[0].nominal)
 print("checks passed")

@@ -16,7 +16,7 @@ lock="$root/requirements/constraints.txt"
   echo "# pip install -c requirements/constraints.txt -e '.[dev]'). Written by 'make lock' on"
   echo "# $(date -u +%Y-%m-%d) with $("$work/venv/bin/python" --version); refresh with 'make lock',"
   echo "# then 'make clean test'. setuptools is left to the build's own isolated environment."
-  "$work/venv/bin/pip" freeze --all | grep -viE '^(twomass|setuptools)([=@ ]|$)' | LC_ALL=C sort -f
+  "$work/venv/bin/pip" freeze --all | grep -viE '^(twomass|setuptools)([=@ ]|$)' | LC_ALL=C sort
 } >"$lock.tmp"
 mv "$lock.tmp" "$lock"
 echo "lock: $(grep -vc '^#' "$lock") packages in $lock"

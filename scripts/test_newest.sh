@@ -12,7 +12,9 @@ rm -rf "$venv"
 "$venv/bin/pip" install --quiet --upgrade pip
 "$venv/bin/pip" install --quiet -e '.[dev]'
 echo "newest releases: versions that differ from requirements/constraints.txt:"
-"$venv/bin/pip" freeze --all --exclude-editable | LC_ALL=C sort -f >"$venv/freeze.txt"
-grep -v '^#' requirements/constraints.txt | LC_ALL=C sort -f | comm -13 - "$venv/freeze.txt" \
-  | grep -viE '^(setuptools)=' | sed 's/^/  /' || echo "  (none: the lock is today's newest)"
+export LC_ALL=C  # one collation for sort and comm
+"$venv/bin/pip" freeze --all --exclude-editable | grep -viE '^(setuptools|twomass)=' | sort >"$venv/freeze.txt"
+grep -v '^#' requirements/constraints.txt | sort >"$venv/lock.txt"
+changed="$(comm -13 "$venv/lock.txt" "$venv/freeze.txt")"
+if [ -n "$changed" ]; then echo "$changed" | sed 's/^/  /'; else echo "  (none: the lock is today's newest)"; fi
 MPLBACKEND=Agg "$venv/bin/python" -m pytest -q -p no:cacheprovider -m "not e2e" "$@"

@@ -97,3 +97,15 @@ def test_cli_exact_json_keys():
     assert out["switch_times"] == pytest.approx([1.0027, 2.1089, 3.2152], rel=5e-5)
     bad = subprocess.run([*cmd, "--exact", "--objective", "fuel"], capture_output=True, text=True)
     assert bad.returncode == 2 and "objective must be feasibility" in bad.stderr
+
+
+def test_a_time_limit_stops_the_refinement_and_says_so():
+    """The wall-clock limit is an explicit mode: past it the best so far, not converged, said so."""
+    d = min_time(DesignProblem(preset(), theta_f=1.0, umax=3.8e-3), T=5e-3)
+    seen = []
+    e = refine(d, time_limit=1e-9, progress=lambda *a: seen.append(a))
+    assert e.stopped and not e.converged
+    assert e.certificate.startswith("stopped at the time limit (1e-09 s, stage 1 of")
+    assert len(seen) == 1 and seen[0][0] == 1 and seen[0][2] == 1  # stage 1, iteration 1, then stopped
+    assert e.to_json()["exact_stopped"] is True
+    assert not refine(d, max_iter=5, certify=False).stopped  # no limit: never stopped by the clock

@@ -162,3 +162,10 @@ def test_a_profile_without_its_intent_needs_the_move_given(cli, plant, tmp_path)
 )
 def test_empty_and_repeated_robust_options_are_refused_not_made_nominal(cli, args, words):
     _refused(cli("design", "--T", "0.005", *args), *words)
+
+
+def test_the_intersample_step_help_gives_the_default_the_code_uses(cli):
+    from twomass.lp import DEFAULT_INTERSAMPLE_STEP
+
+    r = _ok(cli("design", "--help"))
+    assert f"default {DEFAULT_INTERSAMPLE_STEP:g}," in " ".join(r.stdout.split())

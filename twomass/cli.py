@@ -173,7 +173,9 @@ def _add_design(sub) -> None:
         "--time-limit",
         type=float,
         metavar="S",
-        help="with --allow-reversal: HiGHS' time limit, s (default 60)",
+        help="with --allow-reversal: HiGHS' time limit, s (default 60); with --exact: stop the refinement "
+        "after S s and report the best so far as not converged (wall clock: the answer then depends on the "
+        "machine; default no limit, each SLSQP stage bounded by its iterations)",
     )
     d.add_argument(
         "--node-limit",
@@ -201,7 +203,7 @@ def _add_design(sub) -> None:
         type=float,
         metavar="S",
         help="also keep omega1 >= the floor between samples, on a sub-grid of this spacing, s "
-        "(default 2.5e-4; 0: at the samples only, as the paper)",
+        "(default 5e-4, twomass.lp.DEFAULT_INTERSAMPLE_STEP; 0: at the samples only, as the paper)",
     )
     d.add_argument(
         "--objective",
@@ -1160,6 +1162,22 @@ def _given(args, option: str, attr: str, design: dict, key: str, source, unit: s
     raise BadInput(f"{option} is not given and {where}: give {option} {unit} (or {key} in the file's [design] table)")
 
 
+def _refine_progress(every: float = 2.0):
+    """A progress callback for :func:`twomass.exact.refine`: a line on stderr at most every ``every`` s."""
+    last = [0.0]
+
+    def report(stage, stages, iteration, tf, seconds):
+        if seconds - last[0] >= every:
+            last[0] = seconds
+            print(
+                f"twomass design --exact: stage {stage}/{stages}, SLSQP iteration {iteration}, {seconds:.0f} s",
+                file=sys.stderr,
+                flush=True,
+            )
+
+    return report
+
+
 def _exact_line(exact) -> str:
     """One line on a continuous minimum-time refinement."""
     switches = ", ".join(f"{t:.6g}" for t in exact.switch_times)
@@ -1199,8 +1217,10 @@ def _design(args) -> int:
         )
         if args.allow_reversal:
             return _design_reversal(args, problem, defaults)
-        if args.time_limit is not None:
-            raise BadInput("--time-limit goes with --allow-reversal")
+        if args.time_limit is not None and not args.exact:
+            raise BadInput("--time-limit goes with --allow-reversal or --exact")
+        if args.time_limit is not None and not (args.time_limit > 0 and math.isfinite(args.time_limit)):
+            raise BadInput(f"--time-limit must be a positive number of seconds, got {args.time_limit!r}")
         if args.coarse_factor is not None:
             raise BadInput("--coarse-factor goes with --allow-reversal")
         if args.node_limit is not None:
@@ -1228,7 +1248,7 @@ def _design(args) -> int:
     if args.exact and design.feasible:
         from .exact import refine
 
-        exact = refine(design)
+        exact = refine(design, time_limit=args.time_limit, progress=_refine_progress())
     kind = design.kind
     intent = _intent(args, problem, design.T if design.feasible else args.T, kind)
     if args.json:

@@ -93,6 +93,8 @@ class ExactDesign:
         Stops of inertia 1 before ``tf`` in that simulation.
     seconds : float
         Wall time of the refinement, s (the LP design not included).
+    stopped : bool
+        The refinement ended at its ``time_limit`` (:func:`refine`), not by converging.
     """
 
     tf: float
@@ -105,6 +107,7 @@ class ExactDesign:
     final_error: float = math.nan
     stops: int = -1
     seconds: float = 0.0
+    stopped: bool = False
     pieces: tuple = field(default=(), repr=False)  # (u, duration) held pieces, N·m and s
 
     @property
@@ -125,6 +128,7 @@ class ExactDesign:
             "exact_final_error": self.final_error,
             "exact_stops": self.stops,
             "exact_seconds": self.seconds,
+            "exact_stopped": self.stopped,
         }
 
     def plot(self, ax=None, title: str | None = None, path=None):
@@ -369,9 +373,29 @@ def _initial(design, rtol: float = 1e-4) -> tuple[tuple[str, ...], np.ndarray, f
     return tuple(k for k, _ in pieces), np.array([d for _, d in pieces]), peak
 
 
-def _slsqp(flows: _Flows, kinds, tf0: float, counts, y, tol: float, max_iter: int):
+class _Budget:
+    """Progress reports and an optional wall-clock limit for :func:`refine`'s SLSQP solves."""
+
+    def __init__(self, time_limit: float | None, progress, stages: int):
+        self.t0 = time.perf_counter()
+        self.deadline = None if time_limit is None else self.t0 + float(time_limit)
+        self.progress, self.stages, self.stage, self.iteration = progress, stages, 0, 0
+        self.stopped = False
+
+    def callback(self, intermediate_result) -> None:
+        """SLSQP's per-iteration callback: report, and stop past the deadline (SLSQP status 99)."""
+        self.iteration += 1
+        if self.progress is not None:
+            tf = float(np.sum(intermediate_result.x))
+            self.progress(self.stage, self.stages, self.iteration, tf, time.perf_counter() - self.t0)
+        if self.deadline is not None and time.perf_counter() > self.deadline:
+            self.stopped = True
+            raise StopIteration
+
+
+def _slsqp(flows: _Flows, kinds, tf0: float, counts, y, tol: float, max_iter: int, budget=None):
     """One SLSQP solve of the switch-time NLP from scaled durations ``y``; ``(status, y, residual)``
-    (SLSQP's exit status: 0 success)."""
+    (SLSQP's exit status: 0 success, 99 stopped by ``budget``'s time limit)."""
     eq, ineq = _constraints(flows, kinds, tf0, counts)
     res = minimize(
         lambda y: float(y.sum()),
@@ -382,6 +406,7 @@ def _slsqp(flows: _Flows, kinds, tf0: float, counts, y, tol: float, max_iter: in
         constraints=[{"type": "eq", "fun": eq, "jac": eq.jac}]
         + ([{"type": "ineq", "fun": ineq, "jac": ineq.jac}] if ineq else []),
         options={"ftol": tol, "maxiter": max_iter},
+        callback=None if budget is None else budget.callback,
     )
     y = np.clip(res.x, 0.0, None)
     resid = float(np.abs(eq(y)).max())
@@ -414,7 +439,13 @@ def _levels(start: float, umax: float, stages: int = 3) -> list[float]:
 
 @single_threaded
 def refine(
-    design, tol: float = 1e-10, max_iter: int = 200, certify: bool = True, restarts: bool = True
+    design,
+    tol: float = 1e-10,
+    max_iter: int = 200,
+    certify: bool = True,
+    restarts: bool = True,
+    time_limit: float | None = None,
+    progress=None,
 ) -> ExactDesign:
     """Continuous minimum time from a sampled minimum-time design.
 
@@ -438,6 +469,16 @@ def refine(
         optimum from 1 ms, 0.767855 s, which the 768-sample LP beats; with the
         exact Jacobians of :meth:`_Flows.run_sensitive` it reaches 0.767723 s,
         certified, without a restart.)
+    time_limit : float, optional
+        Wall-clock limit of the refinement, s — an explicit mode whose answer
+        depends on the machine's speed and load: past it SLSQP stops, no
+        restart is tried, and the best durations so far are returned with
+        ``converged`` False and ``stopped`` True (the certificate says so).
+        Default None: bounded by ``max_iter`` per stage only (the same answer
+        on any machine).
+    progress : callable, optional
+        ``progress(stage, stages, iteration, tf, seconds)`` after every SLSQP
+        iteration (tf: the current final time in units of the LP's tf).
 
     Returns
     -------
@@ -457,26 +498,37 @@ def refine(
     # nearly fit, then continue to umax (each stage one SLSQP solve from the last)
     y = d0 / tf0
     counts = _counts(d0)
-    for level in _levels(peak, problem.umax):
+    levels = _levels(peak, problem.umax)
+    budget = _Budget(time_limit, progress, len(levels))
+    for level in levels:
+        budget.stage += 1
         flows = _Flows(problem, level)
-        status, y, resid = _slsqp(flows, kinds, tf0, counts, y, tol, max_iter)
+        status, y, resid = _slsqp(flows, kinds, tf0, counts, y, tol, max_iter, budget)
+        if budget.stopped:
+            break
     # SLSQP's subproblem fails on a segment pressed to zero length (status 4, "inequality
     # constraints incompatible"; 8 its line search): drop such segments and solve again
     for _ in range(POLISH_ROUNDS):
-        if status not in (4, 8):
+        if status not in (4, 8) or budget.stopped:
             break
         kinds, y, counts = _drop_collapsed(kinds, y, counts)
-        status, y, resid = _slsqp(flows, kinds, tf0, counts, y, tol, max_iter)
-    success = status == 0
+        status, y, resid = _slsqp(flows, kinds, tf0, counts, y, tol, max_iter, budget)
+    success = status == 0 and not budget.stopped
     d = y * tf0
     tf = float(d.sum())
     out = ExactDesign(tf, kinds, d, tf0, bool(success and resid < 1e-6), resid)
+    out.stopped = budget.stopped
     out.pieces = tuple(_pieces(flows, kinds, d))
     if certify:
         out.certificate = _certify(problem, tf, design.N)
-        if restarts and out.certificate.startswith("NOT"):
+        if restarts and out.certificate.startswith("NOT") and not budget.stopped:
             out = _restart(design, out, tol, max_iter)
         out.final_error, out.stops = _verify(problem, out.pieces, out.tf)
+    if out.stopped:
+        out.certificate = (
+            f"stopped at the time limit ({time_limit:g} s, stage {budget.stage} of {budget.stages}): "
+            f"best so far, not converged; {out.certificate}"
+        )
     out.seconds = time.perf_counter() - t0
     return out
 

@@ -464,6 +464,30 @@ def paper_figures(nominal, robust, out_dir, theta_f: float | None = None, fmt: s
     return paths
 
 
+#: Sweep grid inputs and results with their units, for axis and colour-bar labels.
+SWEEP_LABELS = {
+    "theta_f": "theta_f (rad)",
+    "umax": "Umax (N·m)",
+    "umin": "Umin (N·m)",
+    "T": "T (s)",
+    "J1": "J1 (N·m·s²)",
+    "J2": "J2 (N·m·s²)",
+    "k": "k (N·m/rad)",
+    "fc": "fc (N·m)",
+    "fs": "fs (N·m)",
+    "eps": "velocity floor eps (rad/s)",
+    "intersample_step": "sub-grid step (s)",
+    "tf": "minimum time tf (s)",
+    "N": "samples N",
+    "peak_torque": "peak torque (N·m)",
+    "seconds": "design time (s)",
+}
+
+
+def _sweep_label(name) -> str:
+    return SWEEP_LABELS.get(name, str(name))
+
+
 def plot_sweep(
     result, value: str = "tf", x: str | None = None, y: str | None = None, ax=None, path=None
 ) -> Plot:
@@ -473,8 +497,8 @@ def plot_sweep(
     lines = []
     if getattr(table, "ndim", 1) == 1:
         lines += ax.plot(table.index, table.to_numpy(dtype=float), "o-")
-        ax.set_xlabel(table.index.name)
-        ax.set_ylabel(value)
+        ax.set_xlabel(_sweep_label(table.index.name))
+        ax.set_ylabel(_sweep_label(value))
     else:
         data = table.to_numpy(dtype=float)
         im = ax.imshow(data, origin="lower", aspect="auto", cmap="viridis")
@@ -483,12 +507,12 @@ def plot_sweep(
             range(len(table.columns)), [f"{v:g}" if isinstance(v, float) else v for v in table.columns]
         )
         ax.set_yticks(range(len(table.index)), [f"{v:g}" if isinstance(v, float) else v for v in table.index])
-        ax.set_xlabel(table.columns.name)
-        ax.set_ylabel(table.index.name)
+        ax.set_xlabel(_sweep_label(table.columns.name))
+        ax.set_ylabel(_sweep_label(table.index.name))
         for (i, j), v in np.ndenumerate(data):
             if np.isfinite(v):
                 ax.text(j, i, f"{v:.3g}", ha="center", va="center", color="w", fontsize=8)
-        ax.figure.colorbar(im, ax=ax, label=value)
+        ax.figure.colorbar(im, ax=ax, label=_sweep_label(value))
     return _done(ax, lines, path)
 
 
@@ -503,7 +527,8 @@ def plot_monte_carlo(mc, value: str = "error1", ax=None, path=None, bins: int = 
         )
         lines += list(patches)
     ax.set_xlabel(f"{value} ({unit})")
-    ax.set_ylabel("plants")
+    ax.set_ylabel("number of plants")
+    ax.set_title(f"Monte Carlo, theta_f = {mc.theta_f:g} rad", fontsize=9)
     ax.legend()
     ax.grid(alpha=0.3)
     return _done(ax, lines, path)

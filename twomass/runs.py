@@ -240,10 +240,11 @@ class RunWriter:
         self._f = open(self.part, "x", newline="")
         self._w = csv.writer(self._f)
         self._w.writerow(self.columns)
+        self._f.flush()  # the header on disk at once: a kill before the first flush leaves a loadable run
         self._n = 0
         self._flush_every = flush_every
         self.closed = False
-        _write_json(self.meta_path, {**self.meta, "recording": True})
+        _write_json(self.meta_path, {**self.meta, "recording": True, "columns": list(self.columns)})
 
     def append(self, row) -> None:
         """Append one sample (values in the order of ``columns``)."""
@@ -495,12 +496,18 @@ def _load_run(path: Path, mp: Path) -> Run:
         raise RunSetError(f"{mp}: index {index!r} does not match the file name")
     expected = f"run_{index:03d}.csv"
     if rmeta.get("recording"):  # the writer died before closing: keep what reached the disk, marked
-        part = path / f"{expected}.part"
-        df = _load_partial(part) if part.exists() else None
-        if df is None:
+        part, final = path / f"{expected}.part", path / expected
+        columns = rmeta.get("columns")  # older sets did not record them
+        if part.exists():
+            df, why = _load_partial(part, columns), "writer died while recording"
+        elif final.exists():  # died between the rename and the metadata's write: every row is whole
+            df, why = _load_partial(final, columns), "writer died while closing the run"
+        else:
             raise RunSetError(f"{mp}: run {index} was still recording and {part.name} is missing")
-        meta = {**rmeta, "complete": False, "samples": len(df), "reason": "writer died while recording"}
+        meta = {**rmeta, "complete": False, "samples": len(df), "reason": why}
         return Run(index, df, meta)
+    if not isinstance(rmeta["complete"], bool):
+        raise RunSetError(f"{mp}: complete must be true or false, got {rmeta['complete']!r}")
     if rmeta.get("file", expected) != expected:
         raise RunSetError(
             f"{mp}: file {rmeta.get('file')!r} is not this run's {expected!r} (files stay in the set)"
@@ -518,14 +525,18 @@ def _load_run(path: Path, mp: Path) -> Run:
     return Run(index, df, rmeta)
 
 
-def _load_partial(part: Path):
-    """Rows of a run file whose writer died: complete rows only (the last may be cut short)."""
+def _load_partial(part: Path, columns):
+    """Rows of a run file whose writer died: complete rows only (the last may be cut short).
+
+    A file killed before its header reached the disk (empty, or a header cut short of the
+    recorded ``columns``) is a run of no rows.
+    """
     import pandas as pd
 
     lines = part.read_text().splitlines()
-    if not lines:
-        return None
-    header = lines[0].split(",")
+    header = lines[0].split(",") if lines else []
+    if not lines or (columns is not None and header != list(columns)):
+        return pd.DataFrame({c: np.zeros(0) for c in (columns or REQUIRED_COLUMNS)})
     rows = []
     for line in lines[1:]:
         cells = line.split(",")
@@ -536,7 +547,7 @@ def _load_partial(part: Path):
         if len(values) != len(header) or not all(math.isfinite(v) for v in values):
             break
         rows.append(values)
-    return pd.DataFrame(rows, columns=header)
+    return pd.DataFrame(np.array(rows, dtype=float).reshape(-1, len(header)), columns=header)
 
 
 def measure(run: Run, theta_f: float, tf: float, k: float, counts_per_rev: int = 8192) -> dict:

@@ -1,0 +1,96 @@
+"""A writer killed (SIGKILL) at any instant of a run leaves a set that loads: every complete run
+analysable, the killed one incomplete with the rows that reached the disk."""
+
+import random
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from twomass.runs import RunWriter, create_runset, load
+from twomass.stats import per_run
+
+pytestmark = [pytest.mark.slow]  # a child process per kill
+
+COLUMNS = ("t", "theta1", "theta2", "u")
+
+#: The child: append run 1 to the set and SIGKILL itself after ``rows`` rows, or ("closing") between
+#: the CSV's rename and the metadata's write.
+CHILD = r"""
+import os, signal, sys
+import twomass.runs as runs
+path, when = sys.argv[1], sys.argv[2]
+if when == "closing":
+    real = os.replace
+    def replace_then_die(a, b):  # os.replace also writes the JSON files atomically: the CSV's only
+        real(a, b)
+        if str(b).endswith(".csv"):
+            os.kill(os.getpid(), signal.SIGKILL)
+    runs.os.replace = replace_then_die
+with runs.RunWriter(path, 1, ("t", "theta1", "theta2", "u")) as w:
+    for i in range(300):
+        if when != "closing" and i == int(when):
+            os.kill(os.getpid(), signal.SIGKILL)
+        w.append((i * 5e-3, 1e-3 * i, 1e-3 * i, 2e-3))
+    w.finish({})
+"""
+
+
+@pytest.fixture(scope="module")
+def base(tmp_path_factory):
+    """A set with one complete run of 300 samples."""
+    path = tmp_path_factory.mktemp("base") / "set"
+    create_runset(
+        path,
+        source="virtual",
+        profile_t=np.arange(3) * 5e-3,
+        profile_u=[2e-3, 0, 0],
+        T=5e-3,
+        params={"J1": 1.35e-5, "J2": 7.13e-5, "k": 1e-2, "fc": 4.32e-4, "fs": 1.58e-3},
+        extra={"theta_f": 1.0},
+    )
+    with RunWriter(path, 0, COLUMNS) as w:
+        for i in range(300):
+            w.append((i * 5e-3, 1.0, 1.0, 0.0))
+        w.finish({})
+    return path
+
+
+#: The first samples (before and around the first flush of 50), the closing, and random instants.
+INSTANTS = [0, 1, 2, 49, 50, 51, 299, "closing"] + random.Random(21).sample(range(3, 299), 92)
+
+
+def test_a_writer_killed_at_100_instants_leaves_a_loadable_set(base, tmp_path):
+    for when in INSTANTS:
+        path = tmp_path / f"kill_{when}"
+        shutil.copytree(base, path)
+        r = subprocess.run(
+            [sys.executable, "-c", CHILD, str(path), str(when)], capture_output=True, text=True
+        )
+        assert r.returncode == -9, (when, r.stderr)  # killed, not ended
+        rs = load(path)  # the whole set loads
+        assert [run.complete for run in rs.runs] == [True, False], when
+        killed = rs.runs[1]
+        assert killed.meta["reason"].startswith("writer died"), killed.meta
+        # never more rows than were written, and every row a whole one
+        written = 300 if when == "closing" else int(when)
+        assert len(killed.data) <= written and np.isfinite(killed.data.to_numpy()).all(), when
+        if when == "closing":
+            assert len(killed.data) == 300 and killed.meta["reason"] == "writer died while closing the run"
+        rows = per_run(rs.only_complete())  # the complete run is analysable
+        assert len(rows) == 1 and rows[0]["error1"] == pytest.approx(0.0)
+
+
+def test_complete_must_be_a_boolean(base, tmp_path):
+    import json
+
+    from twomass.runs import RunSetError
+
+    path = tmp_path / "set"
+    shutil.copytree(base, path)
+    meta = json.loads((path / "run_000.json").read_text())
+    (path / "run_000.json").write_text(json.dumps({**meta, "complete": "false"}))
+    with pytest.raises(RunSetError, match="complete must be true or false, got 'false'"):
+        load(path)
