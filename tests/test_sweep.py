@@ -46,9 +46,48 @@ def test_resumable_and_failures_kept(tmp_path, table1):
     assert not bad["feasible"] and "limit 100000 samples" in bad["reason"]
     with open(tmp_path / "cells.jsonl", "a") as f:
         f.write('{"_key": "cut off')  # an interrupted write
-    again = sweep({"theta_f": [1.0, 1e6, 0.5]}, params=table1, base={"T": 5e-3, "umax": 3.8e-3}, out=tmp_path, serial=True)
+    again = sweep(
+        {"theta_f": [1.0, 1e6, 0.5]},
+        params=table1,
+        base={"T": 5e-3, "umax": 3.8e-3},
+        out=tmp_path,
+        serial=True,
+    )
     assert again.computed == 1 and len(again.frame) == 3
     assert (tmp_path / "sweep.parquet").exists() and (tmp_path / "sweep.csv").exists()
+    assert (
+        sweep(
+            {"theta_f": [1.0, 0.5]},
+            params=table1,
+            base={"T": 5e-3, "umax": 3.8e-3},
+            out=tmp_path,
+            serial=True,
+        ).computed
+        == 0
+    )  # the cut-off line was dropped, the file reads whole
+
+
+def test_a_resumed_sweep_recomputes_cells_of_other_settings(tmp_path, table1):
+    """Every input of a cell is its key: another plant, T or umax is another cell, never the old tf."""
+    axes, base = {"theta_f": [0.5, 1.0]}, {"T": 5e-3, "umax": 3.8e-3}
+    first = sweep(axes, params=table1, base=base, out=tmp_path, serial=True)
+    heavier = sweep(axes, params=table1.replace(J1=2.7e-5), base=base, out=tmp_path, serial=True)
+    assert heavier.computed == 2 and (heavier.frame["tf"] > first.frame["tf"]).all()
+    coarser = sweep(axes, params=table1, base={**base, "T": 1e-2}, out=tmp_path, serial=True)
+    assert coarser.computed == 2
+    again = sweep(axes, params=table1, base=base, out=tmp_path, serial=True)
+    assert again.computed == 0 and list(again.frame["tf"]) == list(first.frame["tf"])
+
+
+@pytest.mark.parametrize(
+    "line",
+    ['{"a": 1}', "not json at all", '{"_key": "x", "N": 1, "tf": 1, "feasible": true, "reason": null}'],
+)
+def test_a_foreign_cells_file_is_refused_not_trusted(tmp_path, table1, line):
+    (tmp_path / "cells.jsonl").write_text(line + "\n")
+    with pytest.raises(ValueError, match="line 1 is not a twomass sweep cell"):
+        sweep({"theta_f": [1.0]}, params=table1, base={"T": 5e-3, "umax": 3.8e-3}, out=tmp_path, serial=True)
+    assert (tmp_path / "cells.jsonl").read_text() == line + "\n"  # never appended to
 
 
 def test_cli_json_contract(cli, tmp_path):
@@ -77,7 +116,14 @@ def test_monte_carlo_is_the_same_on_a_cluster(table1):
     serial = monte_carlo(designs, table1, spread, theta_f=1.0, plants=40, seed=3, serial=True)
     with dask_client(n_workers=2) as client:
         cluster = monte_carlo(
-            designs, table1, spread, theta_f=1.0, plants=40, seed=3, batch=10, scheduler=client.scheduler.address
+            designs,
+            table1,
+            spread,
+            theta_f=1.0,
+            plants=40,
+            seed=3,
+            batch=10,
+            scheduler=client.scheduler.address,
         )
     cols = ["plant", "fc", "k", "error1", "spring_p2p", "stops"]
     assert np.allclose(

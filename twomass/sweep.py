@@ -84,8 +84,16 @@ def grid_cells(axes: dict) -> list[dict]:
     return [dict(zip(names, combo, strict=True)) for combo in itertools.product(*axes.values())]
 
 
-def _cell_key(values: dict) -> str:
-    return json.dumps(values, sort_keys=True)
+#: Version of a cell's record in ``cells.jsonl``; part of every cell's key.
+CELL_SCHEMA = "twomass-sweep-cell/2"
+
+
+def _cell_key(values: dict, params: dict, base: dict) -> str:
+    """A cell's key: every input of its answer (plant, fixed inputs, grid values, the record's schema)."""
+    import hashlib
+
+    inputs = {"schema": CELL_SCHEMA, "params": params, "base": base, "cell": values}
+    return hashlib.sha256(json.dumps(inputs, sort_keys=True, default=str).encode()).hexdigest()
 
 
 def design_cell(values: dict, params: dict, base: dict) -> dict:
@@ -214,18 +222,57 @@ def dask_client(scheduler: str | None = None, n_workers: int | None = None):
 
 
 def _done_cells(path: Path) -> dict:
-    """Cells already finished in ``path/cells.jsonl`` (a cut-off last line is ignored)."""
+    """Cells already finished in ``path/cells.jsonl``, by key (:func:`_cell_key`).
+
+    The file is the tool's own: a line that is not one of its cell records
+    (not JSON, no ``_key``/``_schema``, another schema) is refused with the
+    path and line named, before anything is computed or appended; only a
+    last line cut short by a crash (no newline at its end) is left out.
+    Cells computed under other inputs have other keys and are not reused.
+    """
     done = {}
     f = path / "cells.jsonl"
     if not f.exists():
         return done
-    for line in f.read_text().splitlines():
+    text = f.read_text()
+    lines = text.split("\n")
+    cut = lines.pop()  # "" when the file ends with a newline, else a line cut short
+    if cut:
+        try:
+            json.loads(cut)
+        except json.JSONDecodeError:
+            pass  # cut short by a crash mid-write: recomputed
+        else:
+            lines.append(cut)
+    for n, line in enumerate(lines, start=1):
         try:
             row = json.loads(line)
         except json.JSONDecodeError:
-            continue
-        done[row.pop("_key")] = row
+            row = None
+        if not (
+            isinstance(row, dict)
+            and isinstance(row.get("_key"), str)
+            and row.get("_schema") == CELL_SCHEMA
+            and {"N", "tf", "feasible", "reason"} <= set(row)
+        ):
+            raise ValueError(
+                f"{f}: line {n} is not a twomass sweep cell ({CELL_SCHEMA}); this folder holds another "
+                "file or another version's cells: choose another --out"
+            )
+        key = row.pop("_key")
+        row.pop("_schema")
+        done[key] = row
     return done
+
+
+def _drop_cut_tail(f: Path) -> None:
+    """Cut a last line left half-written by a crash, so that appends start on a line of their own."""
+    if not f.exists():
+        return
+    data = f.read_bytes()
+    if data and not data.endswith(b"\n"):
+        with open(f, "r+b") as fh:
+            fh.truncate(data.rfind(b"\n") + 1)
 
 
 def sweep(
@@ -282,8 +329,10 @@ def sweep(
     done: dict = {}
     if path is not None:
         path.mkdir(parents=True, exist_ok=True)
-        done = _done_cells(path)
-    todo = [c for c in cells if _cell_key(c) not in done]
+        done = _done_cells(path)  # refuses a file that is not ours, before any work
+        _drop_cut_tail(path / "cells.jsonl")
+    keys = [_cell_key(c, pdict, base) for c in cells]
+    todo = [c for c, key in zip(cells, keys, strict=True) if key not in done]
     bar = None
     if progress:
         from tqdm.auto import tqdm
@@ -291,10 +340,11 @@ def sweep(
         bar = tqdm(total=len(cells), initial=len(cells) - len(todo), desc="sweep", unit="cell")
     sink = open(path / "cells.jsonl", "a") if path is not None else None
     try:
-        for row in _compute(todo, pdict, base, scheduler, serial, n_workers):
-            done[_cell_key({k: row[k] for k in axes})] = row
+        for values, row in _compute(todo, pdict, base, scheduler, serial, n_workers):
+            key = _cell_key(values, pdict, base)
+            done[key] = row
             if sink is not None:  # on disk as it finishes: Ctrl-C keeps what is done
-                sink.write(json.dumps({"_key": _cell_key({k: row[k] for k in axes}), **row}) + "\n")
+                sink.write(json.dumps({"_key": key, "_schema": CELL_SCHEMA, **row}) + "\n")
                 sink.flush()
             if bar is not None:
                 bar.update()
@@ -303,7 +353,7 @@ def sweep(
             sink.close()
         if bar is not None:
             bar.close()
-    frame = pd.DataFrame([done[_cell_key(c)] for c in cells])
+    frame = pd.DataFrame([done[key] for key in keys])
     if path is not None:
         frame.to_csv(path / "sweep.csv", index=False)
         with contextlib.suppress(ImportError):
@@ -314,19 +364,19 @@ def sweep(
 
 
 def _compute(todo, pdict, base, scheduler, serial, n_workers):
-    """Yield finished cells (in the order they finish on a cluster)."""
+    """Yield ``(values, row)`` of finished cells (in the order they finish on a cluster)."""
     if not todo:
         return
     if serial:
         for values in todo:
-            yield design_cell(values, pdict, base)
+            yield values, design_cell(values, pdict, base)
         return
     from dask.distributed import as_completed
 
     with dask_client(scheduler, n_workers) as client:
-        futures = [client.submit(design_cell, values, pdict, base, pure=False) for values in todo]
+        futures = {client.submit(design_cell, values, pdict, base, pure=False): values for values in todo}
         for fut in as_completed(futures):
-            yield fut.result()
+            yield futures[fut], fut.result()
 
 
 # -- Monte Carlo -----------------------------------------------------------------
