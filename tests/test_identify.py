@@ -25,9 +25,9 @@ def test_identification_recovers_the_virtual_rig(table1):
 
 
 def test_identify_command_writes_toml(tmp_path, table1, rig_sim, cli):
-    port = rig_sim("--time-factor", "1.5", "--no-variation")
+    port = rig_sim("--no-variation")  # lockstep: a --time-factor here was ignored, and is refused now
     out = tmp_path / "params.toml"
-    r = cli("identify", "--port", port, "--out", out, "--time-factor", 1.5, "--json")
+    r = cli("identify", "--port", port, "--out", out, "--json")
     assert r.returncode == 0, r.stderr
     got = Parameters.from_toml(out)
     assert got.k == pytest.approx(table1.k, rel=0.03) and got.J2 == pytest.approx(table1.J2, rel=0.03)

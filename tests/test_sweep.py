@@ -139,3 +139,30 @@ def test_monte_carlo_is_the_same_on_a_cluster(table1):
     )
     with pytest.raises(ValueError, match="unknown field"):
         monte_carlo(designs, table1, {"mass": 0.1}, theta_f=1.0, plants=2, serial=True)
+
+
+@pytest.mark.slow
+def test_a_scheduler_that_never_answers_ends_within_the_connect_timeout(cli):
+    """A listener on the loopback that accepts and says nothing: a one-line error, not a hang."""
+    import socket
+    import time
+
+    with socket.create_server(("127.0.0.1", 0)) as server:
+        port = server.getsockname()[1]
+        t0 = time.monotonic()
+        r = cli(
+            "sweep",
+            "--grid",
+            "theta_f=1",
+            "--T",
+            "0.005",
+            "--scheduler",
+            f"tcp://127.0.0.1:{port}",
+            "--connect-timeout",
+            "2",
+            timeout=60,
+        )
+        took = time.monotonic() - t0
+    assert r.returncode == 1 and "did not answer as a Dask scheduler within 2 s" in r.stderr, r.stderr
+    last = r.stderr.strip().splitlines()[-1]  # after the progress bar: one line, no traceback
+    assert took < 30 and last.startswith("twomass sweep: scheduler") and "Traceback" not in r.stderr

@@ -344,6 +344,13 @@ def _add_sweep(sub) -> None:
     w.add_argument("--out", metavar="DIR", help="cells.jsonl and sweep.parquet here; finished cells are kept")
     w.add_argument("--scheduler", metavar="ADDRESS", help="a Dask scheduler (default: a local cluster)")
     w.add_argument("--serial", action="store_true", help="no Dask: one cell after the other")
+    w.add_argument(
+        "--connect-timeout",
+        type=float,
+        default=30.0,
+        metavar="S",
+        help="with --scheduler: seconds for it to answer as a Dask scheduler (default 30)",
+    )
     w.add_argument("--json", action="store_true", help='print {"cells": [...]}')
 
 
@@ -587,6 +594,11 @@ def _rig_config(args, plant_umax: float | None = None):
         if plant_umax is not None and not (args.config and "torque_limit" in read_toml(args.config, "rig config")):
             cfg = cfg.replace(torque_limit=plant_umax)
         if args.time_factor is not None:
+            clock = getattr(args, "clock", None) or cfg.clock
+            if args.command == "rig-sim" and clock == "lockstep":
+                raise BadInput("--time-factor goes with --clock wall: a lockstep rig has no wall clock to speed up")
+            if args.command != "rig-sim" and clock == "lockstep":
+                raise BadInput("--time-factor goes with a wall-clock rig, not --clock lockstep")
             cfg = cfg.replace(time_factor=args.time_factor)
         if getattr(args, "clock", None) is not None and args.command != "rig-sim":
             cfg = cfg.replace(clock=args.clock)
@@ -751,6 +763,10 @@ def _sweep(args) -> int:
     for values in axes.values():
         cells *= len(values)
     limits.check_count("grid cells", cells, 1_000_000)
+    if not (math.isfinite(args.connect_timeout) and 0 < args.connect_timeout <= 600):
+        raise BadInput(f"--connect-timeout must be 0 .. 600 s, got {args.connect_timeout!r}")
+    if args.connect_timeout != 30.0 and not args.scheduler:
+        raise BadInput("--connect-timeout goes with --scheduler")
     try:
         result = sweep(
             axes,
@@ -760,7 +776,11 @@ def _sweep(args) -> int:
             scheduler=args.scheduler,
             serial=args.serial,
             progress=not args.json,
+            connect_timeout=args.connect_timeout,
         )
+    except ConnectionError as exc:
+        print(f"twomass sweep: {exc}", file=sys.stderr)
+        return EXIT_INFEASIBLE
     except KeyboardInterrupt:
         print(
             f"twomass sweep: interrupted; finished cells are in {args.out or '(no --out: not kept)'}",

@@ -73,6 +73,9 @@ def parse_grid(items) -> dict:
                 axes[name] = [float(v) for v in raw]
             except ValueError:
                 raise ValueError(f"grid axis {name}: values must be numbers, got {values!r}") from None
+            bad = [v for v, x in zip(raw, axes[name], strict=True) if not math.isfinite(x)]
+            if bad:  # nan/inf would make no design and invalid JSON (NaN, Infinity)
+                raise ValueError(f"grid axis {name}: values must be finite numbers, got {', '.join(bad)}")
         if not raw or (name not in ("robust",) and "" in raw):
             raise ValueError(f"grid axis {name}: give at least one value")
     return axes
@@ -187,17 +190,48 @@ def _plain(v):
     return v
 
 
+def _connect(Client, scheduler: str, timeout: float):
+    """``Client(scheduler)`` within ``timeout`` s, else ``ConnectionError``.
+
+    Dask's own ``timeout`` does not cover a listener that accepts and never
+    answers (the handshake waits for ever), so the connection is made in a
+    daemon thread and abandoned past the deadline.
+    """
+    import threading
+
+    box: dict = {}
+
+    def connect():
+        try:
+            box["client"] = Client(scheduler, timeout=timeout)
+        except BaseException as exc:  # noqa: BLE001 - OSError, TimeoutError, a foreign server's garbage
+            box["error"] = exc
+
+    thread = threading.Thread(target=connect, name="dask-connect", daemon=True)
+    thread.start()
+    thread.join(timeout)
+    if "client" in box:
+        return box["client"]
+    why = type(box["error"]).__name__ if "error" in box else "no answer"
+    raise ConnectionError(f"scheduler {scheduler} did not answer as a Dask scheduler within {timeout:g} s ({why})")
+
+
 @contextlib.contextmanager
-def dask_client(scheduler: str | None = None, n_workers: int | None = None):
+def dask_client(scheduler: str | None = None, n_workers: int | None = None, connect_timeout: float = 30.0):
     """A Dask client: on the scheduler at ``scheduler`` (an address), or a local cluster of processes.
 
     The local cluster has one single-threaded worker per core (LP solvers and
-    numpy are not made faster by threads here) and no dashboard.
+    numpy are not made faster by threads here) and no dashboard.  A scheduler
+    that does not answer as one within ``connect_timeout`` (s) — nothing
+    listening, a listener that never answers, another kind of server — is a
+    ``ConnectionError`` naming the address, not a hang.
     """
     from dask.distributed import Client, LocalCluster
 
     if scheduler:
-        client = Client(scheduler)
+        if not (math.isfinite(connect_timeout) and 0 < connect_timeout <= 600):
+            raise ValueError(f"connect_timeout must be 0 .. 600 s, got {connect_timeout!r}")
+        client = _connect(Client, scheduler, connect_timeout)
         try:
             yield client
         finally:
@@ -285,6 +319,7 @@ def sweep(
     serial: bool = False,
     n_workers: int | None = None,
     progress: bool = False,
+    connect_timeout: float = 30.0,
 ) -> SweepResult:
     """Certified minimum-time designs over a grid of inputs.
 
@@ -308,6 +343,8 @@ def sweep(
         No Dask: one cell after the other in this process (a reference).
     progress : bool
         A tqdm bar (a widget in a notebook).
+    connect_timeout : float
+        Seconds to wait for ``scheduler`` to answer (:func:`dask_client`).
 
     Returns
     -------
@@ -340,7 +377,7 @@ def sweep(
         bar = tqdm(total=len(cells), initial=len(cells) - len(todo), desc="sweep", unit="cell")
     sink = open(path / "cells.jsonl", "a") if path is not None else None
     try:
-        for values, row in _compute(todo, pdict, base, scheduler, serial, n_workers):
+        for values, row in _compute(todo, pdict, base, scheduler, serial, n_workers, connect_timeout):
             key = _cell_key(values, pdict, base)
             done[key] = row
             if sink is not None:  # on disk as it finishes: Ctrl-C keeps what is done
@@ -363,7 +400,7 @@ def sweep(
     return SweepResult(frame, axes, path, len(todo))
 
 
-def _compute(todo, pdict, base, scheduler, serial, n_workers):
+def _compute(todo, pdict, base, scheduler, serial, n_workers, connect_timeout=30.0):
     """Yield ``(values, row)`` of finished cells (in the order they finish on a cluster)."""
     if not todo:
         return
@@ -373,7 +410,7 @@ def _compute(todo, pdict, base, scheduler, serial, n_workers):
         return
     from dask.distributed import as_completed
 
-    with dask_client(scheduler, n_workers) as client:
+    with dask_client(scheduler, n_workers, connect_timeout) as client:
         futures = {client.submit(design_cell, values, pdict, base, pure=False): values for values in todo}
         for fut in as_completed(futures):
             yield futures[fut], fut.result()
