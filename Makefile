@@ -51,6 +51,9 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_exact.py
 	$(BIN)/python benchmarks/bench_simulate.py
 	$(BIN)/python benchmarks/bench_widgets.py
+	$(BIN)/python benchmarks/bench_plants.py
+	$(BIN)/python benchmarks/bench_rig.py
+	$(BIN)/python benchmarks/bench_sweep.py
 
 clean:
 	rm -rf $(VENV) .venv-newest reports .pytest_cache data/runs data/figures data/identified.toml docs/_build docs/_executed docs/_api

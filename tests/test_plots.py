@@ -58,7 +58,9 @@ def _cases(table1, d, rs):
         "plot_run": (lambda ax: plots.plot_run(rs, 0, ax=ax), 3),
         "plot_runs": (lambda ax: plots.plot_runs(rs, ax=ax), 2),
         "plot_sweep": (
-            lambda ax: plots.plot_sweep(sweep({"theta_f": [0.5, 1.0]}, base={"T": 1e-2}, serial=True), ax=ax),
+            lambda ax: plots.plot_sweep(
+                sweep({"theta_f": [0.5, 1.0]}, params=table1, base={"T": 1e-2, "umax": 3.8e-3}, serial=True), ax=ax
+            ),
             1,
         ),
     }
