@@ -68,6 +68,21 @@ def test_series_runs_in_quick_mode(tmp_path):
             o.get("text", "") for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])
         )
         assert "checks passed" in text, name
+        assert not report_clutter(nb), (name, report_clutter(nb))
     assert (tmp_path / "data" / "identified.toml").exists()
     assert len(list((tmp_path / "data" / "runs" / "robust").glob("run_*.csv"))) == 3
     assert len(list((tmp_path / "report" / "figures").glob("*.png"))) >= 10
+
+
+#: What a reader should not meet in a report: numpy scalar reprs, default object reprs, progress bars.
+CLUTTER = ("np.float64(", "np.int64(", " object at 0x", "it/s]", "s/it]", "█")
+
+
+def report_clutter(nb) -> list[str]:
+    """Outputs of an executed notebook that hold any of :data:`CLUTTER` (stream text and text/plain)."""
+    found = []
+    for c in nb.cells:
+        for o in c.get("outputs", []) if c.cell_type == "code" else []:
+            text = o.get("text", "") + str(o.get("data", {}).get("text/plain", ""))
+            found += [f"{mark!r} in: {text.strip()[:120]}" for mark in CLUTTER if mark in text]
+    return found

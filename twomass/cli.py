@@ -801,7 +801,7 @@ def _sweep(args) -> int:
     return EXIT_OK
 
 
-def _design_minimax(args, problem, defaults) -> int:
+def _design_minimax(args, problem) -> int:
     """``design --robust-range``: the multi-model minimax design (fixed T)."""
     from .minimax import min_time_minimax, parse_range
     from .search import exact_stops
@@ -1236,7 +1236,7 @@ def _design(args) -> int:
             **({"friction_range": args.friction_range} if args.friction_range is not None else {}),
         )
         if args.allow_reversal:
-            return _design_reversal(args, problem, defaults)
+            return _design_reversal(args, problem)
         if args.time_limit is not None and not args.exact:
             raise BadInput("--time-limit goes with --allow-reversal or --exact")
         if args.time_limit is not None and not (args.time_limit > 0 and math.isfinite(args.time_limit)):
@@ -1255,7 +1255,7 @@ def _design(args) -> int:
         if args.exact and args.robust_range:
             raise BadInput("--exact does not refine minimax designs (--robust-range)")
         if args.robust_range:
-            return _design_minimax(args, problem, defaults)
+            return _design_minimax(args, problem)
         if args.residual_bound is not None:
             raise BadInput("--residual-bound goes with --robust-range")
         if args.N is not None:
@@ -1315,7 +1315,7 @@ def _design(args) -> int:
     return EXIT_OK
 
 
-def _design_reversal(args, problem, defaults) -> int:
+def _design_reversal(args, problem) -> int:
     """``design --allow-reversal``: the mixed-integer LP, arrival minimised (fixed T)."""
     from .reversal import min_time_reversal
 
