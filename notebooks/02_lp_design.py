@@ -139,7 +139,7 @@ tr = simulate(table1, d1.u, d1.T, t_end=d1.tf + 0.5)
 x_lp = simulate_discrete(problem, d1.T, d1.u)
 gap = np.abs(tr.at(np.arange(d1.N + 1) * d1.T) - x_lp).max()
 print(f"largest difference between exact stick-slip simulation and LP samples: {gap:.2e}")
-print("events:", [(round(e.t, 4), e.kind) for e in tr.events])
+print("events:", ", ".join(f"{e.kind} at {e.t:.4f} s" for e in tr.events))
 
 # %% [markdown]
 # ## Velocity reversal allowed (the paper's ref. [14])

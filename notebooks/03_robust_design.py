@@ -107,7 +107,7 @@ curve_mm = robustness_curve(table1, {"sensitivity, same tf": (sens_same.u, STEP)
                                      "sensitivity, its own tf": (rh.u, rh.T)}, errors=errors)
 save(curve_mm.plot().figure, "03_minimax_curve")
 worst = {name: v.max() * 1e3 for name, v in curve_mm.vibration.items()}
-print("worst residual spring torque over ±30 % (mN·m):", {k: round(v, 4) for k, v in worst.items()})
+print("worst residual spring torque over ±30 % (mN·m):", ", ".join(f"{k} {v:.4g}" for k, v in worst.items()))
 
 # %% [markdown]
 # ## The velocity margin over time

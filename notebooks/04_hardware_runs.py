@@ -62,7 +62,7 @@ for name, d in designs.items():
     print(f"{name}: {d}")
     runsets[name] = run_experiment(rig, d.u, d.T, DATA / "runs" / name, config=cfg, repeat=3 if QUICK else RUNS,
                                    pause=0.5, settle=1.0, params=table1.as_dict(), name=name,
-                                   progress=run_bar(3 if QUICK else RUNS, desc=name, notebook=WIDGETS),
+                                   progress=run_bar(3 if QUICK else RUNS, desc=name, notebook=True) if WIDGETS else None,
                                    extra_meta={"intent": d.intent("preset table1").to_dict(), "design_tf": d.tf},
                                    existing="refuse")  # a second session does not mix into these sets
 for rs in runsets.values():
@@ -86,7 +86,7 @@ if virtual is not None:
         k_offset[name] = run_experiment(
             soft.rig, d.u, d.T, DATA / "runs" / f"{name}_k-10", config=soft.config, repeat=3 if QUICK else RUNS,
             pause=0.5, settle=1.0, params=table1.as_dict(), name=f"{name}, k -10 %",
-            progress=run_bar(3 if QUICK else RUNS, desc=f"{name}, k -10 %", notebook=WIDGETS),
+            progress=run_bar(3 if QUICK else RUNS, desc=f"{name}, k -10 %", notebook=True) if WIDGETS else None,
             extra_meta={"intent": d.intent("preset table1").to_dict(), "design_tf": d.tf,
                         "true_plant": soft.virtual.plant.as_dict()},
             existing="refuse")

@@ -50,7 +50,7 @@ nominal, robust = load(DATA / "runs" / "nominal"), load(DATA / "runs" / "robust"
 print(nominal, robust)
 
 # %%
-plots.plot_profiles({"nominal": (nominal.profile_u, nominal.T), "robust": (robust.profile_u, robust.T)})
+profiles = plots.plot_profiles({"nominal": (nominal.profile_u, nominal.T), "robust": (robust.profile_u, robust.T)})
 
 # %%
 from IPython.display import Image, Markdown, display
