@@ -104,7 +104,7 @@ if WIDGETS:
     display(browser)
 else:  # a batch run (papermill): no live widgets, the run sets' summaries instead
     for rs in runsets.values():
-        print(rs, "final errors (rad):", [round(r.theta1[-1] - rs.theta_f, 4) for r in rs.runs])
+        print(rs, "final errors (rad):", ", ".join(f"{r.theta1[-1] - rs.theta_f:+.4f}" for r in rs.runs))
 
 # %%
 # checks
