@@ -145,7 +145,7 @@ for name, cs in corners.items():
           f"{[c['stops'] for c in cs]}, final errors {[round(c['final_error'], 3) for c in cs]} rad")
 f_errors = np.linspace(-0.2, 0.2, 5 if QUICK else 17)
 fcurve = friction_curve(table1, {"nominal": (nominal_h.u, STEP), "robust to k": (rh.u, STEP),
-                                 "friction band ±10 %": (band.u, STEP)}, errors=f_errors)
+                                 "friction band ±10 %": (band.u, STEP)}, errors=f_errors, theta_f=1.0)
 save(fcurve.plot().figure, "03_friction_curve")
 
 # %%

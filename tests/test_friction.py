@@ -112,7 +112,7 @@ def test_paper_mode_with_a_band(table1):
 
 def test_friction_curve_follows_its_floor_for_a_band_design(table1):
     band = min_time(DesignProblem(table1, theta_f=1.0, umax=3.8e-3, friction_range=0.1), T=T5)
-    curve = friction_curve(table1, {"band": (band.u, T5)}, errors=[-0.1, 0.0, 0.1])
+    curve = friction_curve(table1, {"band": (band.u, T5)}, errors=[-0.1, 0.0, 0.1], theta_f=1.0)
     e, floor = curve.final_error["band"], curve.floor["band"]
     assert floor[1] == 0 and floor[0] > 0 > floor[2]
     np.testing.assert_allclose(e[[0, 2]], floor[[0, 2]], rtol=0.2)

@@ -49,7 +49,7 @@ def _cases(table1, d, rs):
             1,
         ),
         "plot_friction_curve": (
-            lambda ax: plots.plot_friction_curve(friction_curve(table1, {"n": (d.u, d.T)}, errors=[0, 0.1]), ax=ax),
+            lambda ax: plots.plot_friction_curve(friction_curve(table1, {"n": (d.u, d.T)}, errors=[0, 0.1], theta_f=1.0), ax=ax),
             1,
         ),
         "plot_reversal": (lambda ax: plots.plot_reversal(_reversal(table1), table1, ax=ax), 2),

@@ -63,7 +63,7 @@ def robustness_curve(
     return RobustnessCurve(parameter, errors, vib)
 
 
-def final_error(params: Parameters, u, T: float, theta_f: float = 1.0, settle: float = 1.0) -> float:
+def final_error(params: Parameters, u, T: float, theta_f: float, settle: float = 1.0) -> float:
     """Angle of inertia 1 at ``tf + settle`` (s), minus ``theta_f``, rad (exact stick–slip simulation).
 
     For a move that has come to rest by then, its steady-state error.
@@ -85,7 +85,7 @@ class FrictionCurve:
     errors: np.ndarray
     final_error: dict  # name -> ndarray, rad
     floor: dict  # name -> ndarray, rad
-    theta_f: float = 1.0
+    theta_f: float  # rad, the move the profiles were designed for
 
     def plot(self, ax=None):
         from .plots import plot_friction_curve
@@ -94,7 +94,7 @@ class FrictionCurve:
 
 
 def friction_curve(
-    params: Parameters, profiles: dict, errors=None, theta_f: float = 1.0, settle: float = 1.0
+    params: Parameters, profiles: dict, errors=None, *, theta_f: float, settle: float = 1.0
 ) -> FrictionCurve:
     """Final error of each profile ``{name: (u, T)}`` (N·m, s) when friction is off by ``errors`` (relative)."""
     from .lp import friction_response
