@@ -167,8 +167,11 @@ def test_empty_and_repeated_robust_options_are_refused_not_made_nominal(cli, arg
 def test_the_intersample_step_help_gives_the_default_the_code_uses(cli):
     from twomass.lp import DEFAULT_INTERSAMPLE_STEP
 
-    r = _ok(cli("design", "--help"))
-    assert f"default {DEFAULT_INTERSAMPLE_STEP:g}," in " ".join(r.stdout.split())
+    import re
+
+    text = " ".join(_ok(cli("design", "--help")).stdout.split())
+    said = re.search(r"sub-grid of this spacing, s \(default ([0-9.e+-]+),", text)
+    assert said and float(said.group(1)) == DEFAULT_INTERSAMPLE_STEP, text[-600:]
 
 
 def test_settings_that_would_be_ignored_are_refused(cli):
