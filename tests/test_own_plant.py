@@ -165,9 +165,9 @@ def test_empty_and_repeated_robust_options_are_refused_not_made_nominal(cli, arg
 
 
 def test_the_intersample_step_help_gives_the_default_the_code_uses(cli):
-    from twomass.lp import DEFAULT_INTERSAMPLE_STEP
-
     import re
+
+    from twomass.lp import DEFAULT_INTERSAMPLE_STEP
 
     text = " ".join(_ok(cli("design", "--help")).stdout.split())
     said = re.search(r"sub-grid of this spacing, s \(default ([0-9.e+-]+),", text)
