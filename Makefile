@@ -29,7 +29,7 @@ test: $(STAMP)
 test-fast: $(STAMP)   # the unit tests only, in seconds: no rig, notebooks or browser
 	$(BIN)/python -m pytest -q -m "not slow and not rig and not notebooks and not e2e"
 
-test-newest:   # the suite (no browser) against the newest releases, in .venv-newest: drift seen the day it happens
+test-newest:   # the unit tests against the newest releases, in .venv-newest: drift seen the day it happens
 	PY=$(PY) bash scripts/test_newest.sh
 
 lock:          # refresh $(LOCK) from the newest releases; then make clean test before committing it

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The suite against the newest releases PyPI serves today (no lock), in .venv-newest, so that
+# The unit tests against the newest releases PyPI serves today (no lock), in .venv-newest, so that
 # drift shows the day it happens. It names what changed against the lock and what failed;
 # its exit code is pytest's. The browser test is left to the locked run (make test).
 set -euo pipefail
@@ -17,4 +17,6 @@ export LC_ALL=C  # one collation for sort and comm
 grep -v '^#' requirements/constraints.txt | sort >"$venv/lock.txt"
 changed="$(comm -13 "$venv/lock.txt" "$venv/freeze.txt")"
 if [ -n "$changed" ]; then echo "$changed" | sed 's/^/  /'; else echo "  (none: the lock is today's newest)"; fi
-MPLBACKEND=Agg "$venv/bin/python" -m pytest -q -p no:cacheprovider -m "not e2e" "$@"
+# the unit tests (not the slow CLI, rig and notebook ones): where a solver's new release changes an
+# answer, it shows here in minutes; the whole suite runs against the lock (make test)
+MPLBACKEND=Agg "$venv/bin/python" -m pytest -q -p no:cacheprovider -m "not slow and not e2e" "$@"
