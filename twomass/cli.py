@@ -1215,6 +1215,8 @@ def _design(args) -> int:
 
     params, defaults, source = _params(args)
     args.plant_source = source
+    if args.out and str(args.out).endswith(".json"):  # before any work: the intent goes to PROFILE.json
+        raise BadInput(f"--out {args.out}: a profile file must not end in .json (its intent goes there)")
     robust = _robust_names(args.robust)
     if args.robust_range is not None and not args.robust_range.strip():
         raise BadInput("--robust-range is empty: give P=R[,P=R], e.g. --robust-range k=0.3")

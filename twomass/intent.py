@@ -120,6 +120,8 @@ class Intent:
     def save(self, profile) -> Path:
         """Write the sidecar of ``profile`` (a CSV path); returns its path."""
         path = sidecar(profile)
+        if path == Path(profile):
+            raise ValueError(f"profile {profile}: a profile file must not end in .json (its intent goes there)")
         path.write_text(json.dumps(self.to_dict(), indent=1) + "\n")
         return path
 

@@ -26,6 +26,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field, replace
+from pathlib import Path
 
 import numpy as np
 
@@ -268,6 +269,10 @@ class Design:
         The intent (``PROFILE.json``, :mod:`twomass.intent`) tells ``simulate``,
         ``rig run`` and ``analyze`` what the profile was designed for.
         """
+        from .intent import sidecar
+
+        if sidecar(path) == Path(path):
+            raise ValueError(f"profile {path}: a profile file must not end in .json (its intent goes there)")
         save_profile(path, self.u, self.T)
         self.intent(plant_source).save(path)
 
