@@ -476,9 +476,7 @@ def _analysis_target(args, sets) -> float:
     from .runs import RunSetError
 
     if args.theta is not None:
-        if not (math.isfinite(args.theta) and args.theta != 0):
-            raise BadInput(f"--theta must be a finite, non-zero angle (rad), got {args.theta!r}")
-        return args.theta
+        return _check_theta(args.theta)
     try:
         targets = [rs.theta_f for rs in sets]
     except RunSetError as exc:
@@ -962,14 +960,7 @@ def _plant_and_target(args, intent, what: str):
 
     params, design, source = _params(args, default_preset=None)
     if params is None and intent is not None:
-        params, source = Parameters.from_dict(intent.params), f"intent of {args.profile}"
-        overrides = {k: getattr(args, k) for k in ("J1", "J2", "k", "fc", "fs") if getattr(args, k) is not None}
-        if overrides:
-            try:
-                params = params.replace(**overrides)
-            except ValueError as exc:
-                raise BadInput(str(exc)) from None
-            source += " + overrides " + ", ".join(overrides)
+        params, source = _with_overrides(args, Parameters.from_dict(intent.params), f"intent of {args.profile}")
     if params is None:
         raise BadInput(
             f"{what}: no plant: {args.profile} has no record of its design (its .json sidecar); "
@@ -986,9 +977,7 @@ def _plant_and_target(args, intent, what: str):
             f"{what}: no target angle: {args.profile} has no record of its design and the plant gives no "
             "theta_f; give --theta RAD"
         )
-    if not (math.isfinite(theta_f) and theta_f != 0):
-        raise BadInput(f"--theta must be a finite, non-zero angle (rad), got {theta_f!r}")
-    return params, theta_f, source
+    return params, _check_theta(theta_f), source
 
 
 def _simulate(args) -> int:
@@ -1138,7 +1127,6 @@ def _params(args, default_preset: str | None = "table1"):
     """
     from .model import Parameters, design_table, preset, preset_design
 
-    overrides = {k: getattr(args, k) for k in ("J1", "J2", "k", "fc", "fs") if getattr(args, k, None) is not None}
     try:
         if args.params:
             params, design = Parameters.from_toml(args.params), design_table(args.params)
@@ -1149,12 +1137,28 @@ def _params(args, default_preset: str | None = "table1"):
             source = f"preset {name}" + ("" if args.preset else " (default)")
         else:  # the caller's plant (a profile's intent) gets the overrides
             return None, {}, None
-        if overrides:
-            params = params.replace(**overrides)
-            source += " + overrides " + ", ".join(overrides)
-        return params, design, source
     except ValueError as exc:
         raise BadInput(str(exc)) from None
+    params, source = _with_overrides(args, params, source)
+    return params, design, source
+
+
+def _with_overrides(args, params, source: str):
+    """``params`` with the ``--J1 .. --fs`` options applied, and ``source`` saying so."""
+    overrides = {k: getattr(args, k) for k in ("J1", "J2", "k", "fc", "fs") if getattr(args, k, None) is not None}
+    if not overrides:
+        return params, source
+    try:
+        return params.replace(**overrides), source + " + overrides " + ", ".join(overrides)
+    except ValueError as exc:
+        raise BadInput(str(exc)) from None
+
+
+def _check_theta(theta_f) -> float:
+    """A target angle the analysis can divide by: finite and non-zero (rad)."""
+    if not (math.isfinite(theta_f) and theta_f != 0):
+        raise BadInput(f"--theta must be a finite, non-zero angle (rad), got {theta_f!r}")
+    return theta_f
 
 
 def _robust_names(text) -> tuple:
@@ -1215,8 +1219,13 @@ def _design(args) -> int:
 
     params, defaults, source = _params(args)
     args.plant_source = source
-    if args.out and str(args.out).endswith(".json"):  # before any work: the intent goes to PROFILE.json
-        raise BadInput(f"--out {args.out}: a profile file must not end in .json (its intent goes there)")
+    if args.out:  # before any work: the intent goes to PROFILE.json
+        from .intent import check_profile_path
+
+        try:
+            check_profile_path(args.out)
+        except ValueError as exc:
+            raise BadInput(f"--out: {exc}") from None
     robust = _robust_names(args.robust)
     if args.robust_range is not None and not args.robust_range.strip():
         raise BadInput("--robust-range is empty: give P=R[,P=R], e.g. --robust-range k=0.3")

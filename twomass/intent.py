@@ -19,7 +19,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["FORMAT", "Intent", "sidecar", "disagreements"]
+__all__ = ["FORMAT", "Intent", "check_profile_path", "sidecar", "disagreements"]
 
 #: The sidecar's ``format`` key: a JSON file without it is not read as an intent.
 FORMAT = "twomass-intent/1"
@@ -119,9 +119,7 @@ class Intent:
 
     def save(self, profile) -> Path:
         """Write the sidecar of ``profile`` (a CSV path); returns its path."""
-        path = sidecar(profile)
-        if path == Path(profile):
-            raise ValueError(f"profile {profile}: a profile file must not end in .json (its intent goes there)")
+        path = check_profile_path(profile)
         path.write_text(json.dumps(self.to_dict(), indent=1) + "\n")
         return path
 
@@ -148,6 +146,14 @@ class Intent:
 def sidecar(profile) -> Path:
     """The intent file beside a profile: same stem, ``.json``."""
     return Path(profile).with_suffix(".json")
+
+
+def check_profile_path(profile) -> Path:
+    """The sidecar of ``profile``; ``ValueError`` when they would be the same file (a ``.json`` profile)."""
+    path = sidecar(profile)
+    if path == Path(profile):
+        raise ValueError(f"profile {profile}: a profile file must not end in .json (its intent goes there)")
+    return path
 
 
 def disagreements(a: dict, b: dict, fields=COMPARED) -> list[str]:

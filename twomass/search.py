@@ -26,7 +26,6 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field, replace
-from pathlib import Path
 
 import numpy as np
 
@@ -269,10 +268,9 @@ class Design:
         The intent (``PROFILE.json``, :mod:`twomass.intent`) tells ``simulate``,
         ``rig run`` and ``analyze`` what the profile was designed for.
         """
-        from .intent import sidecar
+        from .intent import check_profile_path
 
-        if sidecar(path) == Path(path):
-            raise ValueError(f"profile {path}: a profile file must not end in .json (its intent goes there)")
+        check_profile_path(path)  # before the CSV is written
         save_profile(path, self.u, self.T)
         self.intent(plant_source).save(path)
 
