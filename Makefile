@@ -8,7 +8,7 @@ STAMP := $(VENV)/.installed
 # the tested version of every dependency (make lock refreshes it; make test-newest tries today's releases)
 LOCK := requirements/constraints.txt
 
-.PHONY: setup report test test-fast test-newest lock docs lab bench clean
+.PHONY: setup report test test-fast test-faults test-newest lock docs lab bench clean
 
 $(STAMP): pyproject.toml $(LOCK)
 	$(PY) -m venv $(VENV)
@@ -28,6 +28,9 @@ test: $(STAMP)
 
 test-fast: $(STAMP)   # the unit tests only, in seconds: no rig, notebooks or browser
 	$(BIN)/python -m pytest -q -m "not slow and not rig and not notebooks and not e2e"
+
+test-faults: $(STAMP)   # every link fault at every frame of a run, both clocks, all link modes (about 6 min)
+	$(BIN)/python -m pytest -q -m exhaustive tests/test_link_faults.py
 
 test-newest:   # the unit tests against the newest releases, in .venv-newest: drift seen the day it happens
 	PY=$(PY) bash scripts/test_newest.sh

@@ -19,4 +19,4 @@ changed="$(comm -13 "$venv/lock.txt" "$venv/freeze.txt")"
 if [ -n "$changed" ]; then echo "$changed" | sed 's/^/  /'; else echo "  (none: the lock is today's newest)"; fi
 # the unit tests (not the slow CLI, rig and notebook ones): where a solver's new release changes an
 # answer, it shows here in minutes; the whole suite runs against the lock (make test)
-MPLBACKEND=Agg "$venv/bin/python" -m pytest -q -p no:cacheprovider -m "not slow and not e2e" "$@"
+MPLBACKEND=Agg "$venv/bin/python" -m pytest -q -p no:cacheprovider -m "not slow and not e2e and not exhaustive" "$@"

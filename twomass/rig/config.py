@@ -20,6 +20,22 @@ _KIND_WORDS = {bool: "true or false", int: "a whole number", float: "a number", 
 #: Largest set-point voltage the runner will ever command, V (amplifier inputs are +-10 V).
 MAX_SETPOINT_VOLTS = 10.0
 
+#: Largest command argument the controller's integers hold (32-bit signed).
+MAX_COMMAND_UNITS = 2**31 - 1
+
+#: Physical upper bounds of the settings (a value past them is a typo, not a rig).
+_UPPER_BOUNDS = (
+    ("baud", 10_000_000, "bit/s"),
+    ("counts_per_rev", 10**9, "counts"),
+    ("angle_limit", 1e4, "rad"),
+    ("velocity_limit", 1e4, "rad/s"),
+    ("units_per_volt", 1e6, "units/V"),
+    ("volts_per_newton_metre", 1e6, "V/(N·m)"),
+    ("time_factor", 1e3, ""),
+    ("max_late_periods", 1e6, "periods"),
+    ("reply_delay", 10_000, ""),
+)
+
 #: Pacing modes of the runner (see :attr:`RigConfig.clock`).
 CLOCK_MODES = ("auto", "lockstep", "wall")
 
@@ -142,11 +158,22 @@ class RigConfig:
         for name, top in (("enable_wait", 10.0), ("timeout", 10.0), ("resync_budget", 60.0)):
             if not 0 <= getattr(self, name) <= top:
                 raise ValueError(f"{name} must be 0..{top:g} s, got {getattr(self, name)!r}")
+        if not 0 <= self.reply_delay:
+            raise ValueError(f"reply_delay must be 0 or more, got {self.reply_delay!r}")
+        for name, top, unit in _UPPER_BOUNDS:
+            if getattr(self, name) > top:
+                raise ValueError(f"{name} must be at most {top:g} {unit}, got {getattr(self, name)!r}")
         volts = self.torque_limit * self.volts_per_newton_metre
         if volts > MAX_SETPOINT_VOLTS:
             raise ValueError(
                 f"torque_limit {self.torque_limit!r} N·m needs a {volts:.4g} V set-point at "
                 f"{self.volts_per_newton_metre:.4g} V/(N·m); limit {MAX_SETPOINT_VOLTS:g} V"
+            )
+        units = abs(self.torque_to_units(self.torque_limit))
+        if units > MAX_COMMAND_UNITS:
+            raise ValueError(
+                f"torque_limit {self.torque_limit!r} N·m is {units} command units at units_per_volt "
+                f"{self.units_per_volt!r}; the controller's integers stop at {MAX_COMMAND_UNITS}"
             )
         for name in ("torque_command", "encoder1_command", "encoder2_command", "home_command"):
             v = getattr(self, name)

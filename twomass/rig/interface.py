@@ -84,6 +84,12 @@ class Rig(abc.ABC):
         """
         return None
 
+    def begin_sample(self, k: int) -> None:
+        """Lockstep only: tell the rig that sample ``k`` of the run starts (its clock steps to
+        ``k`` periods).  Must be idempotent: sent again for the same ``k``, nothing moves.
+        Real rigs, and the wall clock: nothing to do (the default)."""
+        return None
+
     def bytes_per_sample(self) -> int:
         """Bytes on the link for one sample (set torque + read both angles); 0 if unknown."""
         return 0

@@ -4,22 +4,44 @@ Exclusive port access, explicit timeouts (a short read is an error, never a
 silent zero), bounded retries with the resync ``\\r``, and a reconnect that
 redoes the link set-up.  The torque set-point and second-encoder commands are
 settings of :class:`~twomass.rig.config.RigConfig`.
+
+**A reply belongs to its request.**  The protocol has no sequence numbers,
+so the driver only takes a reply for its query's answer when nothing else can
+be: the reply is exactly one frame of the expected form (node, digit count,
+checksum) with no byte waiting behind it, and the link was in step when the
+query went out.  After any timeout, damaged or stray reply the link is
+*proved* back in step before anything is asked again (``MvpRig._resync``);
+when that proof fails within ``resync_budget`` the exchange fails (the run
+ends incomplete, the fault named) rather than trust what comes next.
+Resending is safe: every command the runner repeats is idempotent (a
+set-point, ``HO`` before ``EN``, the lockstep sample ``VS k``), and the
+status word is read twice and must agree.
 """
 
 from __future__ import annotations
 
 import time
 
-from .config import RigConfig
+from .config import MAX_COMMAND_UNITS, RigConfig
 from .interface import Rig, RigError, RigStatus
 from .protocol import ProtocolError, frame_command, frame_reply, hex_to_int, parse_reply
 
-__all__ = ["MvpRig", "KNOWN_QUERY", "COUNT_DIGITS", "STATUS_DIGITS"]
+__all__ = ["MvpRig", "LinkOutOfStep", "KNOWN_QUERY", "COUNT_DIGITS", "STATUS_DIGITS"]
 
 #: The query whose answer never changes (firmware version): asked after every resync.
 KNOWN_QUERY = "FV"
 #: Hex digits of an encoder count (32-bit two's complement) and of the status word.
 COUNT_DIGITS, STATUS_DIGITS = 8, 4
+
+
+class LinkOutOfStep(RigError):
+    """The link could not be proved back in step after a fault: no later reply can be trusted."""
+
+
+def _not_sample(payload: str, k: int) -> str | None:
+    """What is wrong with a ``VS`` reply naming sample ``payload`` when ``k`` was asked (None: nothing)."""
+    got = hex_to_int(payload)
+    return None if got == k else f"the rig stands at sample {got}, not {k}"
 
 
 def _is_pseudo_terminal(port: str) -> bool:
@@ -66,16 +88,23 @@ class MvpRig(Rig):
         self.ser.write(data)
 
     def setup_link(self) -> None:
-        """Resync and send the link settings (OK, CK, SD); learn the known answer (``FV``)."""
+        """Resync and send the link settings (OK, CK, SD); learn the known answer (``FV``).
+
+        ``OK`` and ``CK`` change how the controller frames its answers, and
+        each answers in a framing of its own (``OK 1`` in the new one, ``CK``
+        in the old one), so their ``Ok`` is not read: the line is drained
+        after each, and ``SD`` and ``FV`` — asked in the new framing, with
+        retries — prove the settings took.
+        """
         self.ck = False  # frames before CK 1 carry no checksum
         self.ack = False
         self.known = None  # no probe until the known answer is learnt
-        self._resync()
+        self._resync()  # nothing known to prove against yet: a drain
         self._send("OK", 1 if self.cfg.acknowledge else 0)
+        self._drain()
         self.ack = self.cfg.acknowledge
-        if self.ack:
-            self._read_reply("Ok")  # the Ok of "OK 1" itself
-        self._send("CK", 1 if self.cfg.checksum else 0, expect="Ok" if self.ack else None)
+        self._send("CK", 1 if self.cfg.checksum else 0)
+        self._drain()
         self.ck = self.cfg.checksum
         self._send("SD", self.cfg.reply_delay, expect="Ok" if self.ack else None)
         self.known = self._send(KNOWN_QUERY, expect="value")
@@ -92,34 +121,59 @@ class MvpRig(Rig):
                 quiet_until = time.monotonic() + self.cfg.timeout
         self.ser.reset_input_buffer()
 
+    def _waiting(self) -> int:
+        """Bytes in the input buffer (0 when the port itself has failed: the next read or write says so)."""
+        try:
+            return self.ser.in_waiting
+        except (OSError, TypeError, AttributeError, ValueError):
+            return 0
+
+    def _quiet(self, span: float) -> bool:
+        """True if no byte arrives for ``span`` s."""
+        until = time.monotonic() + span
+        while time.monotonic() < until:
+            if self._waiting():
+                return False
+            time.sleep(span / 10)
+        return not self._waiting()
+
     def _in_step(self) -> bool:
-        """Ask the query with a known answer; True only if exactly that answer comes back."""
+        """Ask the query with a known answer; True only if that answer, and nothing after it, comes.
+
+        Replies to earlier queries still on their way (a late answer) are read
+        and passed over; the known answer must then be followed by a quiet
+        line for one timeout, so that it cannot be the late answer to an
+        earlier probe whose own answer is still to come.
+        """
         self._write(frame_command(self.cfg.node, KNOWN_QUERY, None, self.ck))
         try:
-            return self._read_reply(None) == self.known
+            while self._read_reply(None, alone=False) != self.known:
+                pass  # another query's late answer: read past it
         except ProtocolError:
             return False
+        return self._quiet(self.cfg.timeout)
 
-    def _resync(self) -> None:
-        """Drain the line, then prove the link is back in step before any reply is trusted.
+    def _resync(self) -> bool:
+        """Drain the line, then prove the link is back in step; False if that cannot be proved.
 
         The MVP protocol carries no sequence numbers, so a reply that comes
         later than the drain could be taken for the answer to the next query.
         After draining, the driver asks ``FV`` (firmware version: an answer it
-        learnt at link set-up) until exactly that answer comes back; any late
-        reply still on its way is read and discarded as a wrong answer.  Gives
-        up after ``resync_budget`` seconds (the caller's retry then fails).
+        learnt at link set-up) until exactly that answer, and nothing behind
+        it, comes back (:meth:`_in_step`).  Gives up after ``resync_budget``
+        seconds: the link is then not in step, and the caller must not trust
+        any reply (the exchange fails).
         """
         give_up = time.monotonic() + self.cfg.resync_budget
         while True:
             try:
                 self._drain()
                 if self.known is None or self._in_step():
-                    return
-            except Exception:  # noqa: BLE001 - the link itself failed: the retry will tell
-                return
+                    return True
+            except Exception:  # noqa: BLE001 - the link itself failed: not in step
+                return False
             if time.monotonic() > give_up:
-                return
+                return False
 
     def reconnect(self) -> None:
         """Close, reopen and set the link up again."""
@@ -131,8 +185,13 @@ class MvpRig(Rig):
         self._open()
         self.setup_link()
 
-    def _read_reply(self, expect) -> str:
-        """Read one reply (``\\r\\n ... \\r\\n``) within the timeout and check it is what ``expect`` says."""
+    def _read_reply(self, expect, alone: bool = True) -> str:
+        """Read one reply (``\\r\\n ... \\r\\n``) within the timeout and check it is what ``expect`` says.
+
+        ``alone``: a byte already waiting behind the reply (a duplicate, line
+        noise, another reply) makes it a protocol error — the reply read may
+        not be this query's.
+        """
         raw = b""
         deadline = time.monotonic() + self.cfg.timeout
         while raw.count(b"\r\n") < 2 or not raw.endswith(b"\r\n"):
@@ -144,14 +203,20 @@ class MvpRig(Rig):
             if not chunk:
                 raise ProtocolError(f"timeout after {self.cfg.timeout} s: got {raw!r}")
             raw += chunk
-        return parse_reply(raw, self.cfg.node, self.ck, expect=None if expect == "value" else expect)
+        payload = parse_reply(raw, self.cfg.node, self.ck, expect=None if expect == "value" else expect)
+        if alone and self._waiting():
+            raise ProtocolError(f"bytes waiting behind the reply {raw!r}: it may not be this query's")
+        return payload
 
-    def _send(self, cmd: str, arg=None, expect=None, tries: int | None = None):
+    def _send(self, cmd: str, arg=None, expect=None, tries: int | None = None, accept=None):
         """One exchange with retries (``tries`` in all; default retries + 1).
 
         ``expect``: None (no reply), ``"Ok"``, a number of hex digits, or
-        ``"value"`` (any hex value).  A reply that is not exactly that is a
-        protocol error: resync (which proves the link back in step) and retry.
+        ``"value"`` (any hex value).  ``accept(payload)``, if given, names what
+        is wrong with a well-formed answer (None: nothing).  A reply that is not
+        exactly what is expected is a protocol error: resync (which proves the
+        link back in step) and retry; a resync that cannot prove it ends the
+        exchange at once (RigError), since no later reply could be trusted.
         """
         import serial
 
@@ -162,6 +227,8 @@ class MvpRig(Rig):
             if attempt:
                 self.retried += 1
             try:
+                if self._waiting():  # unasked-for bytes: prove the link in step first
+                    raise ProtocolError(f"{self._waiting()} bytes came unasked")
                 self._write(frame)
                 self.exchanges += 1
                 if expect is None:
@@ -169,10 +236,17 @@ class MvpRig(Rig):
                 payload = self._read_reply(expect)
                 if expect == "value" and payload == "Ok":
                     raise ProtocolError(f"{cmd}: got Ok where a value was expected")
+                wrong = accept(payload) if accept is not None else None
+                if wrong:
+                    raise ProtocolError(f"{cmd}: {wrong}")
                 return payload
             except ProtocolError as exc:
                 last = exc
-                self._resync()
+                if not self._resync():
+                    raise LinkOutOfStep(
+                        f"{cmd}: link not proved back in step within resync_budget "
+                        f"{self.cfg.resync_budget:g} s after {last}; no later reply can be trusted"
+                    ) from None
             except (serial.SerialException, OSError) as exc:
                 last = exc
                 try:
@@ -194,18 +268,27 @@ class MvpRig(Rig):
         Sent only when the configuration asks for lockstep or the port is a
         pseudo-terminal (where a virtual rig lives); a real controller on a
         serial adapter is never sent the (non-MVP) query unless lockstep is
-        asked for.  One try: no answer means no virtual clock (None).
+        asked for.  Retried like any exchange (``VC`` is idempotent); no valid
+        answer in all tries means no virtual clock (None), a link that cannot be
+        proved in step is an error.
         """
         if self.cfg.clock != "lockstep" and not _is_pseudo_terminal(self.port):
             return None
         try:
-            payload = self._send("VC", int(round(period * 1e6)), expect=8, tries=1)
-            us = hex_to_int(payload)
+            us = hex_to_int(self._send("VC", int(round(period * 1e6)), expect=8))
+        except LinkOutOfStep:
+            raise
         except (RigError, ValueError):
-            self._resync()
             return None
         self.lockstep = us > 0
         return us * 1e-6
+
+    def begin_sample(self, k: int) -> None:
+        """Lockstep virtual rig: step its clock to sample ``k`` (``VS k``; idempotent, so a resend
+        after a lost reply steps nothing) and check the sample it names in reply."""
+        if not self.lockstep:
+            return
+        self._send("VS", k, expect=COUNT_DIGITS, accept=lambda p: _not_sample(p, k))
 
     def enable(self) -> None:
         self._set("AB")  # EN fails unless AB came first
@@ -225,7 +308,12 @@ class MvpRig(Rig):
             raise RigError(
                 f"torque {torque!r} N·m outside the rig's torque_limit {self.cfg.torque_limit} N·m"
             )
-        self._set(self.cfg.torque_command, self.cfg.torque_to_units(torque))
+        units = self.cfg.torque_to_units(torque)
+        if abs(units) > MAX_COMMAND_UNITS:  # never send what the controller's integers cannot hold
+            raise RigError(
+                f"torque {torque!r} N·m is {units} command units; the controller holds {MAX_COMMAND_UNITS}"
+            )
+        self._set(self.cfg.torque_command, units)
 
     def read_angles(self) -> tuple[float, float]:
         c1 = hex_to_int(self._query(self.cfg.encoder1_command, COUNT_DIGITS))
@@ -236,7 +324,16 @@ class MvpRig(Rig):
         self._set(self.cfg.home_command)
 
     def status(self) -> RigStatus:
-        return RigStatus.decode(hex_to_int(self._query("ST", STATUS_DIGITS)))
+        """The status word, read twice: the two readings must agree (a stale 4-digit answer
+        to another query, such as ``FV``, cannot pass for it)."""
+        for _ in range(self.cfg.retries + 1):
+            first = self._query("ST", STATUS_DIGITS)
+            if self._query("ST", STATUS_DIGITS) == first:
+                return RigStatus.decode(hex_to_int(first))
+            self.retried += 1
+            if not self._resync():
+                break
+        raise RigError("ST: two readings of the status word in a row never agreed")
 
     def close(self) -> None:
         if self.ser is not None:

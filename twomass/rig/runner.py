@@ -236,6 +236,7 @@ def stream(
     u = np.asarray(u, dtype=float)
     if clock == "lockstep":
         for k, uk in enumerate(u):
+            rig.begin_sample(k)  # the rig's clock moves on here, once per sample, resends or not
             rig.set_torque(float(uk))
             th1, th2 = rig.read_angles()
             yield k * T, k * T, th1, th2, float(uk), 0.0

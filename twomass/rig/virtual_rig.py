@@ -6,20 +6,23 @@ scatter (drawn anew at every ``HO``, seeded) and encoder quantisation.  Its
 clock is one of two:
 
 * ``lockstep`` (default): rig time advances by exactly one period at each
-  torque set-point, so the same seed and profile give the same readings —
-  byte for byte — on any machine under any load;
+  sample the runner declares (``VS k``, idempotent: a resend after a lost
+  reply steps nothing), so the same seed and profile give the same readings
+  — byte for byte — on any machine under any load, faulty link or not;
 * ``wall``: rig time is the wall clock (times ``time_factor``), replies are
   delayed by their byte time at the baud rate, and a watchdog zeroes the
   torque a few periods after the last set-point — a rehearsal of a real
   rig's timing.
 
-``EN`` only works after ``AB``, and faults can be injected: dropped bytes,
-bad checksums, late replies, a disconnect after N frames, a stuck encoder.
+``EN`` only works after ``AB``, and faults can be injected (:class:`Faults`):
+dropped bytes, bad checksums, late, duplicated or cut-short replies, line
+noise, a disconnect after N frames, a stuck encoder.
 The driver under test opens ``port`` like any serial device.
 """
 
 from __future__ import annotations
 
+import collections
 import math
 import os
 import pty
@@ -38,14 +41,26 @@ from ..stepper import Stepper
 from .config import RigConfig
 from .protocol import ProtocolError, frame_reply, int_to_hex32, parse_command
 
-__all__ = ["Faults", "VirtualRig", "CLOCKS", "DEFAULT_PERIOD"]
+__all__ = ["Faults", "FAULT_KINDS", "VirtualRig", "CLOCKS", "DEFAULT_PERIOD"]
 
 TICK = 1e-5  # physics advances in whole ticks of rig time, s (keeps the expm cache small)
 
 
+#: What one injected fault does to a reply (see :class:`Faults`).
+FAULT_KINDS = ("drop", "corrupt", "late", "duplicate", "garbage", "short")
+_INT_FAULTS = ("disconnect_after", "stuck_encoder", "at_frame")
+_STR_FAULTS = ("kind",)
+_PROBABILITIES = ("drop_byte", "bad_checksum", "late_reply", "duplicate", "garbage", "short_reply")
+
+
 @dataclass(frozen=True)
 class Faults:
-    """Faults to inject (all off by default).
+    """Faults to inject on the rig's replies (all off by default).
+
+    Random faults strike each reply with their probability (drawn from the
+    rig's own fault generator, seeded); a targeted fault (``kind`` at
+    ``at_frame``) strikes exactly the reply to that command frame, which is
+    how the property tests put every kind of fault at every position of a run.
 
     Parameters
     ----------
@@ -56,23 +71,55 @@ class Faults:
     late_reply : float
         Probability that a reply comes ``late_by`` seconds (rig time) late.
     late_by : float
-        Lateness of a late reply, s.
+        Lateness of a late reply, s (0 .. 60).
+    duplicate : float
+        Probability that a reply is sent twice.
+    garbage : float
+        Probability that line noise (a few bytes that are no frame) comes before a reply.
+    short_reply : float
+        Probability that a reply loses its tail (the line drops mid-reply).
     disconnect_after : int or None
         Close the link after this many frames.
     stuck_encoder : int or None
         Encoder 2 stops counting after this many frames.
+    at_frame : int or None
+        The command frame (counted from 1) whose reply gets the targeted fault.
+    kind : str or None
+        The targeted fault, one of :data:`FAULT_KINDS` (``corrupt`` flips the
+        checksum, so it strikes only with ``CK 1``).
     """
 
     drop_byte: float = 0.0
     bad_checksum: float = 0.0
     late_reply: float = 0.0
     late_by: float = 0.2
+    duplicate: float = 0.0
+    garbage: float = 0.0
+    short_reply: float = 0.0
     disconnect_after: int | None = None
     stuck_encoder: int | None = None
+    at_frame: int | None = None
+    kind: str | None = None
+
+    def __post_init__(self):
+        for name in _PROBABILITIES:
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and not isinstance(v, bool) and 0.0 <= v <= 1.0):
+                raise ValueError(f"fault {name} is a probability, 0 .. 1; got {v!r}")
+        if not (isinstance(self.late_by, int | float) and 0.0 <= self.late_by <= 60.0):
+            raise ValueError(f"fault late_by must be 0 .. 60 s, got {self.late_by!r}")
+        for name in _INT_FAULTS:
+            v = getattr(self, name)
+            if v is not None and not (isinstance(v, int) and not isinstance(v, bool) and 0 <= v <= 10**9):
+                raise ValueError(f"fault {name} must be a frame count, 0 .. 1e9, got {v!r}")
+        if (self.kind is None) != (self.at_frame is None):
+            raise ValueError("fault kind and at_frame go together (kind=late, at_frame=12)")
+        if self.kind is not None and self.kind not in FAULT_KINDS:
+            raise ValueError(f"fault kind must be one of {', '.join(FAULT_KINDS)}, got {self.kind!r}")
 
     @classmethod
     def parse(cls, items) -> Faults:
-        """From ``["drop_byte=0.01", "disconnect_after=500", ...]``."""
+        """From ``["drop_byte=0.01", "disconnect_after=500", "kind=late", "at_frame=40"]``."""
         kw = {}
         fields = cls.__dataclass_fields__
         for item in items or ():
@@ -80,8 +127,21 @@ class Faults:
             name = name.strip().replace("-", "_")
             if name not in fields or not value:
                 raise ValueError(f"fault must be NAME=VALUE with NAME in {', '.join(fields)}, got {item!r}")
-            kw[name] = int(value) if name in ("disconnect_after", "stuck_encoder") else float(value)
+            if name in kw:
+                raise ValueError(f"fault {name} given twice")
+            try:
+                kw[name] = (
+                    value if name in _STR_FAULTS else int(value) if name in _INT_FAULTS else float(value)
+                )
+            except ValueError:
+                raise ValueError(f"fault {name} must be a number, got {value!r}") from None
         return cls(**kw)
+
+    def strikes(self, kind: str, frame: int, rng, probability: float) -> bool:
+        """Whether fault ``kind`` strikes the reply to ``frame`` (targeted, or drawn)."""
+        if self.kind is not None:
+            return self.kind == kind and self.at_frame == frame
+        return bool(probability) and rng.random() < probability
 
 
 #: Clock modes of the virtual rig.
@@ -117,9 +177,9 @@ class VirtualRig:
         operator or a homing routine would (Table I has no damping: left alone,
         inertia 2 would swing on for ever between runs).
     clock : {"lockstep", "wall"}
-        ``"lockstep"``: rig time advances by exactly one period at each torque
-        set-point (the held torque of the previous one acts for that period),
-        and stands still otherwise, so the physics sees the profile as designed
+        ``"lockstep"``: rig time advances by exactly one period at each sample
+        the runner declares (``VS k``; the torque held since the last one acts
+        for that period), and stands still otherwise, so the physics sees the profile as designed
         whatever the host's timing; replies go out at once.  ``"wall"``: rig
         time is the wall clock times ``time_factor``, replies take their byte
         time at the baud rate — a rehearsal of a real rig's timing.
@@ -133,8 +193,11 @@ class VirtualRig:
     Besides the MVP commands the virtual rig answers one query of its own,
     ``VC [period_us]`` ("virtual clock"): it adopts the declared period (in
     lockstep, unless fixed) and replies the period it steps per set-point in
-    microseconds, or 0 on the wall clock.  Real controllers do not know ``VC``;
-    the driver sends it only to pseudo-terminals or when asked for lockstep.
+    microseconds, or 0 on the wall clock; and, in lockstep, ``VS k`` ("virtual
+    sample"): step to sample ``k`` of the run and reply the sample it stands
+    at.  Real controllers know neither; the driver sends ``VC`` only to
+    pseudo-terminals or when asked for lockstep, and ``VS`` only to a rig
+    that answered ``VC`` with a lockstep period.
     In lockstep there is no watchdog: with no set-point, no time passes.
     """
 
@@ -183,6 +246,7 @@ class VirtualRig:
         self.watchdog_trips = 0
         self.log: list[str] = []
         self.service_times: list[float] = []  # wall s from a frame's arrival to its reply being ready
+        self.answers = collections.deque(maxlen=200_000)  # (encoder 1 or 2, counts) of every reading sent
         # physics state
         self.plant = true_plant(params, self.variation)  # the design model with its offsets
         self.stepper = Stepper(self.plant)
@@ -191,7 +255,8 @@ class VirtualRig:
         self.x = np.zeros(4)
         self.u = 0.0
         self.last_setpoint = 0.0
-        self.pending = False  # lockstep: a set-point is being held (the next one ends its period)
+        self.sample = 0  # lockstep: the sample of the run the physics stands at (VS)
+        self.homed = False  # an HO came and no EN since: another HO is a resend
         self.home_offset = np.zeros(2)
         self.friction = Friction.of(params)
         self.stuck_value = None
@@ -266,6 +331,7 @@ class VirtualRig:
             "CK": self._ck_mode,
             "SD": lambda arg: self._ok(),
             "VC": self._virtual_clock,
+            "VS": self._virtual_sample,
             "POS": self._encoder1,
             c.encoder1_command: self._encoder1,
             c.encoder2_command: self._encoder2,
@@ -275,7 +341,9 @@ class VirtualRig:
         return table
 
     def _encoder1(self, arg) -> bytes:
-        return self._value(int_to_hex32(self.counts()[0]))
+        c1 = self.counts()[0]
+        self.answers.append((1, c1))
+        return self._value(int_to_hex32(c1))
 
     def _encoder2(self, arg) -> bytes:
         c2 = self.counts()[1]
@@ -283,6 +351,7 @@ class VirtualRig:
             if self.stuck_value is None:
                 self.stuck_value = c2
             c2 = self.stuck_value
+        self.answers.append((2, c2))
         return self._value(int_to_hex32(c2))
 
     def _status(self, arg) -> bytes:
@@ -296,26 +365,44 @@ class VirtualRig:
         return self._value(f"{word:04X}")
 
     def _torque(self, arg) -> bytes | None:
-        if self.lockstep and self.pending:
-            self._step(self.period)  # the previous set-point has been held for one period
+        """Hold a new set-point.  Idempotent: the same set-point again changes nothing (in
+        lockstep only ``VS`` moves time on, so a resent set-point cannot step the physics)."""
         if self.enabled and arg is not None:
             try:
                 self.u = self.cfg.units_to_torque(int(arg))
             except ValueError:
                 return None
             self.last_setpoint = self.now()
-            self.pending = True
         return self._ok()
+
+    def _virtual_sample(self, arg) -> bytes:
+        """``VS k``: bring the physics to sample ``k`` of this run; reply the sample it stands at.
+
+        Lockstep only (the wall clock replies 0).  ``k`` one past the present
+        sample steps one period under the held set-point; ``k`` equal to it
+        (a resend after a lost reply) steps nothing; anything else is not
+        obeyed, and the reply, which names the sample, tells the driver so.
+        """
+        if not self.lockstep:
+            return self._value(int_to_hex32(0))
+        try:
+            k = int(arg)
+        except (TypeError, ValueError):
+            k = -1
+        if k == self.sample + 1:
+            self._step(self.period)
+            self.sample = k
+        return self._value(int_to_hex32(self.sample))
 
     def _abort(self, arg) -> bytes | None:
         self.aborted = True
         self.u = 0.0
-        self.pending = False
         return self._ok()
 
     def _enable(self, arg) -> bytes | None:
         if self.aborted:
             self.enabled = True
+            self.homed = False  # a run starts: the next HO is a new one
             self.enable_count += 1
             self.last_setpoint = self.now()
             self.watchdog_trips = 0
@@ -325,22 +412,29 @@ class VirtualRig:
         self.enabled = False
         self.aborted = False
         self.u = 0.0
-        self.pending = False
         return self._ok()
 
     def _home(self, arg) -> bytes | None:
+        """Zero the counters (at rest, with ``rest_on_home``); a new run's friction and plant.
+
+        Idempotent: an ``HO`` again before the motor was enabled (a resend
+        after a lost ``Ok``) homes again but draws no new run.
+        """
         if self.rest_on_home:  # the homing routine leaves the structure at rest
             self.x = np.array([self.x[0], self.x[0], 0.0, 0.0])
         self.home_offset = self.x[:2].copy()
+        self.sample = 0
+        if self.homed:
+            return self._ok()
+        self.homed = True
         self.friction = draw_friction(self.params, self.variation, self.rng)
         if any(getattr(self.variation, f"{name}_spread") for name in PLANT_ERRORS):
             self.plant = true_plant(self.params, self.variation, self.rng)  # this run's plant
             self.stepper = Stepper(self.plant)
-        self.pending = False
         return self._ok()
 
     def _reset(self, arg) -> None:
-        self.enabled = self.aborted = self.ck = self.ack = self.pending = False
+        self.enabled = self.aborted = self.ck = self.ack = False
         self.u = 0.0
         return None
 
@@ -364,7 +458,7 @@ class VirtualRig:
                 return self._value(int_to_hex32(0))
             if 10 <= us <= 1_000_000:
                 self.period = us * 1e-6
-        self.pending = False
+        self.sample = 0
         return self._value(int_to_hex32(int(round(self.period * 1e6))))
 
     def _value(self, payload: str) -> bytes:
@@ -374,15 +468,21 @@ class VirtualRig:
         return frame_reply(self.cfg.node, "Ok", self.ck) if self.ack else None
 
     def _damage(self, reply: bytes) -> tuple[bytes, float]:
-        """Apply injected faults; returns the bytes and an extra delay (rig s)."""
-        f = self.faults
+        """Apply injected faults to the reply to frame ``self.frames``; the bytes and a delay (rig s)."""
+        f, rng, frame = self.faults, self.fault_rng, self.frames
         delay = 0.0
-        if f.drop_byte and self.fault_rng.random() < f.drop_byte and len(reply) > 2:
-            i = int(self.fault_rng.integers(0, len(reply)))
+        if f.strikes("drop", frame, rng, f.drop_byte) and len(reply) > 2:
+            i = int(rng.integers(0, len(reply)))
             reply = reply[:i] + reply[i + 1 :]
-        if f.bad_checksum and self.ck and self.fault_rng.random() < f.bad_checksum:
+        if self.ck and f.strikes("corrupt", frame, rng, f.bad_checksum):
             reply = reply[:-3] + bytes([reply[-3] ^ 0x01]) + reply[-2:]
-        if f.late_reply and self.fault_rng.random() < f.late_reply:
+        if f.strikes("short", frame, rng, f.short_reply):
+            reply = reply[: int(rng.integers(1, len(reply)))]
+        if f.strikes("garbage", frame, rng, f.garbage):
+            reply = bytes(rng.choice(list(b"\x00\xff#GZ~\n"), size=3).tolist()) + reply
+        if f.strikes("duplicate", frame, rng, f.duplicate):
+            reply = reply + reply
+        if f.strikes("late", frame, rng, f.late_reply):
             delay = f.late_by
         return reply, delay
 
