@@ -78,8 +78,13 @@ def _profile_text(t, u) -> str:
 
 def _write_json(path: Path, data: dict) -> None:
     tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
-    os.replace(tmp, path)
+    try:
+        tmp.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
+        os.replace(tmp, path)
+    except OSError:
+        with contextlib.suppress(OSError):
+            tmp.unlink()  # a half-written copy: the file itself is as it was
+        raise
 
 
 def create_runset(
@@ -137,10 +142,18 @@ def create_runset(
                 f"{path}: already holds {next_index(path)} run(s) of this profile; refusing to add more "
                 "(delete the directory or choose another)"
             )
+        _check_same_configuration(meta_path, old, {"source": source, "params": dict(params), **(extra or {})})
+        _check_writable(path)
         return path  # reused as it is: its metadata stays what it was
     if path.exists() and any(path.iterdir()):
         raise RunSetError(f"{path}: exists and is not an empty directory or a run set; nothing written")
-    path.mkdir(parents=True, exist_ok=True)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise RunSetError(
+            f"{path}: cannot create the run set ({exc.strerror or exc}); nothing was run"
+        ) from None
+    _check_writable(path)
     (path / "profile.csv").write_text(_profile_text(profile_t, profile_u))
     meta = {
         "format": FORMAT,
@@ -154,6 +167,56 @@ def create_runset(
     meta.update(extra or {})
     _write_json(meta_path, meta)
     return path
+
+
+#: Metadata that may differ between the runs of one set (the rest describes every run in it).
+_PER_APPEND = frozenset({"runs_planned", "seed", "link", "pause"})
+#: Rig settings of the link's robustness only (they change no recorded value).
+_LINK_TOLERANCES = frozenset(
+    {"timeout", "retries", "resync_budget", "reply_delay", "enable_wait", "max_late_periods"}
+)
+
+
+def _comparable(key: str, value):
+    if key == "rig_config" and isinstance(value, dict):
+        return {k: v for k, v in value.items() if k not in _LINK_TOLERANCES}
+    return value
+
+
+def _check_same_configuration(meta_path: Path, old: dict, new: dict) -> None:
+    """Refuse to add runs recorded under another configuration to a set (one set, one configuration).
+
+    The set's metadata describes every run in it, so the plant, the source,
+    the clock, the rig's conversions and limits, the variation model and what
+    the profile was designed for must be what they were.
+    """
+    for key, value in new.items():
+        if key in _PER_APPEND:
+            continue
+        was, now = _comparable(key, old.get(key)), _comparable(key, json.loads(json.dumps(value)))
+        if was != now:
+            if isinstance(was, dict) and isinstance(now, dict):
+                diff = sorted(k for k in set(was) | set(now) if was.get(k) != now.get(k))
+                key, was, now = f"{key}.{diff[0]}", was.get(diff[0]), now.get(diff[0])
+            raise RunSetError(
+                f"{meta_path}: the set's runs were recorded with {key} = {was!r}, these would be {now!r}; "
+                "one set holds one configuration: choose another directory"
+            )
+
+
+def _check_writable(path: Path) -> None:
+    """Refuse a run set directory where files cannot be created (read-only, full), before any run."""
+    probe = path / f".write-probe-{os.getpid()}"
+    try:
+        with open(probe, "x") as f:
+            f.write("0" * 4096)  # a run needs room for at least its first rows
+            f.flush()
+            os.fsync(f.fileno())
+    except OSError as exc:
+        raise RunSetError(f"{path}: cannot write here ({exc.strerror or exc}); nothing was run") from None
+    finally:
+        with contextlib.suppress(OSError):
+            probe.unlink()
 
 
 _RUN_NAME = re.compile(r"run_(\d{3,})\.(csv|json|csv\.part)$")
@@ -237,21 +300,43 @@ class RunWriter:
         taken = [p.name for p in (self.part, self.final, self.meta_path) if p.exists()]
         if taken:
             raise RunSetError(f"{self.dir}: {', '.join(taken)} exist(s); runs are never overwritten")
-        self._f = open(self.part, "x", newline="")
-        self._w = csv.writer(self._f)
-        self._w.writerow(self.columns)
-        self._f.flush()  # the header on disk at once: a kill before the first flush leaves a loadable run
         self._n = 0
         self._flush_every = flush_every
         self.closed = False
-        _write_json(self.meta_path, {**self.meta, "recording": True, "columns": list(self.columns)})
+        self.write_error: OSError | None = None
+        self._f = open(self.part, "x", newline="")
+        try:
+            self._w = csv.writer(self._f)
+            self._w.writerow(self.columns)
+            self._f.flush()  # the header on disk at once: a kill before the first flush leaves a loadable run
+            _write_json(self.meta_path, {**self.meta, "recording": True, "columns": list(self.columns)})
+        except OSError as exc:  # nothing recorded yet: take back the run's files, say where
+            self._drop_unwritten()
+            for p in (self.part, self.meta_path):
+                with contextlib.suppress(OSError):
+                    p.unlink()
+            self.closed = True
+            raise RunSetError(
+                f"{self.part}: cannot write ({exc.strerror or exc}); this run was not started"
+            ) from None
 
     def append(self, row) -> None:
-        """Append one sample (values in the order of ``columns``)."""
-        self._w.writerow([f"{float(v):.12g}" for v in row])
-        self._n += 1
-        if self._n % self._flush_every == 0:
-            self._f.flush()
+        """Append one sample (values in the order of ``columns``).
+
+        A write that fails (a full disk, a lost mount) ends the run: RunSetError
+        naming the file; what reached the disk stays, marked incomplete.
+        """
+        try:
+            self._w.writerow([f"{float(v):.12g}" for v in row])
+            self._n += 1
+            if self._n % self._flush_every == 0:
+                self._f.flush()
+        except OSError as exc:
+            raise self._write_failed(exc) from None
+
+    def _write_failed(self, exc: OSError) -> RunSetError:
+        self.write_error = exc
+        return RunSetError(f"{self.part}: cannot write ({exc.strerror or exc}); the run stops here")
 
     def extend(self, rows) -> None:
         for row in rows:
@@ -264,25 +349,52 @@ class RunWriter:
     def _close_now(self, complete: bool, extra: dict) -> Path:
         if self.closed:
             return self.final
-        self._f.flush()
-        os.fsync(self._f.fileno())
-        self._f.close()
+        self._close_file()
+        if self.write_error is not None:
+            if complete:  # rows are missing: this run cannot be complete
+                raise self._write_failed(self.write_error)
+            _cut_to_whole_lines(self.part)  # a full disk may have cut the last row short
         # rows as they are in the file: an interrupt between a row's write and its count
         # (Ctrl-C lands anywhere) must not make the metadata disagree with the data
         with open(self.part) as f:
-            self._n = sum(1 for _ in f) - 1
-        os.replace(self.part, self.final)
+            self._n = max(0, sum(1 for _ in f) - 1)
         self.meta.update(extra)
-        self.meta.update(
-            complete=complete,
-            samples=self._n,
-            finished=_now(),
-            sha256=_sha256(self.final),
-            file=self.final.name,
-        )
-        _write_json(self.meta_path, self.meta)
-        self.closed = True
+        self.meta.update(complete=complete, samples=self._n, finished=_now(), file=self.final.name)
+        try:
+            os.replace(self.part, self.final)
+            self.meta["sha256"] = _sha256(self.final)
+            _write_json(self.meta_path, self.meta)
+        except OSError as exc:  # the set still loads: this run as one whose writer died
+            raise RunSetError(
+                f"{self.meta_path}: cannot write ({exc.strerror or exc}); the run's rows are kept, "
+                "and it loads as incomplete"
+            ) from None
+        finally:
+            self.closed = True
         return self.final
+
+    def _close_file(self) -> None:
+        """Flush, sync and close the run's file once; a failure is kept in ``write_error``."""
+        if self._f.closed:
+            return
+        try:
+            self._f.flush()
+            os.fsync(self._f.fileno())
+            self._f.close()
+        except OSError as exc:  # the disk is full: the rows that reached it are the run
+            self.write_error = self.write_error or exc
+            self._drop_unwritten()
+
+    def _drop_unwritten(self) -> None:
+        """Close the file without writing what its buffer still holds (it would fail again)."""
+        try:
+            os.close(self._f.fileno())
+        except OSError:
+            pass
+        try:
+            self._f.close()  # flushes into a closed descriptor: fails, and frees the buffer
+        except (OSError, ValueError):
+            pass
 
     def finish(self, extra: dict | None = None) -> Path:
         """Mark the run complete (atomically)."""
@@ -371,7 +483,11 @@ class RunSet:
         """Encoder counts per revolution of the recorded angles (rig config, or the virtual
         rig's quantisation); None when the set does not say (0: not quantised)."""
         for table in ("rig_config", "variation"):
-            value = self.meta.get(table, {}).get("counts_per_rev") if isinstance(self.meta.get(table), dict) else None
+            value = (
+                self.meta.get(table, {}).get("counts_per_rev")
+                if isinstance(self.meta.get(table), dict)
+                else None
+            )
             if isinstance(value, int) and not isinstance(value, bool) and value >= 0:
                 return value
         return None
@@ -392,7 +508,12 @@ class RunSet:
             When the set records none (say it: ``analyze --theta RAD``, ``per_run(rs, theta_f)``).
         """
         value = (self.intent or {}).get("theta_f", self.meta.get("theta_f"))
-        if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value) or value == 0:
+        if (
+            isinstance(value, bool)
+            or not isinstance(value, int | float)
+            or not math.isfinite(value)
+            or value == 0
+        ):
             raise RunSetError(
                 f"run set {self.path}: records no target angle (theta_f = {value!r}); "
                 "give it (twomass analyze --theta RAD)"
@@ -523,6 +644,15 @@ def _load_run(path: Path, mp: Path) -> Run:
     if _sha256(csvp) != rmeta["sha256"]:
         raise RunSetError(f"{csvp}: sha256 does not match {mp.name} (file changed or corrupt)")
     return Run(index, df, rmeta)
+
+
+def _cut_to_whole_lines(path: Path) -> None:
+    """Truncate ``path`` after its last newline (a row cut short by a failed write goes)."""
+    data = path.read_bytes()
+    keep = data.rfind(b"\n") + 1
+    if keep < len(data):
+        with open(path, "r+b") as f:
+            f.truncate(keep)
 
 
 def _load_partial(part: Path, columns):
