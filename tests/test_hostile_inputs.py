@@ -125,3 +125,91 @@ def test_rig_run_refusals(cli, tmp_path, profile_csv, args, words):
 def test_rig_config_rejects_torques_beyond_the_amplifier():
     with pytest.raises(ValueError, match="needs a 15.79 V set-point"):
         RigConfig(torque_limit=0.1)
+
+
+@pytest.mark.parametrize(
+    "args, words",
+    [
+        (
+            ["--T", "1e6"],
+            ["intersample_step (--intersample-step) = 0.0005 s", "2e+09 check points", "limit 10000"],
+        ),
+        (["--T", "0.005", "--intersample-step", "1e-12"], ["1e-12 s", "5e+09 check points", "limit 10000"]),
+        (
+            ["--T", "0.005", "--allow-reversal", "--coarse-factor", "1000000000"],
+            ["--coarse-factor", "2 to 1000"],
+        ),
+        (["--T", "0.005", "--theta", "1e308"], ["theta_f = 1e+308", "not finite", "limit 100000"]),
+        (["--T", "0.005", "--J2", "1e308"], ["J2 = 1e+308", "not finite"]),
+    ],
+)
+def test_every_dimension_that_scales_memory_is_guarded(cli, args, words):
+    """Each used to try to allocate 15-149 GiB (issue 21)."""
+    args = (
+        ["--theta", "1", "--umax", "3.8e-3", *args] if "--theta" not in args else ["--umax", "3.8e-3", *args]
+    )
+    _one_line_refusal(cli("design", *args, timeout=60), *words)
+
+
+@pytest.mark.parametrize(
+    "args, words",
+    [
+        (["--J1", "1e-300"], ["J1 = 1e-300", "natural frequency", "limit 1000"]),
+        (["--theta", "nan"], ["--theta", "nan"]),
+        (["--theta", "0"], ["--theta", "0.0"]),
+    ],
+)
+def test_degenerate_simulations_are_refused_not_reported_as_nan(cli, profile_csv, args, words):
+    _one_line_refusal(cli("simulate", "--profile", profile_csv, "--json", *args), *words)
+
+
+def test_a_profile_beyond_its_designs_torque_is_refused(cli, profile_csv, tmp_path):
+    import shutil
+
+    bad = tmp_path / "big.csv"
+    lines = profile_csv.read_text().splitlines()
+    t, _ = lines[3].split(",")
+    lines[3] = f"{t},1e308"
+    bad.write_text("\n".join(lines) + "\n")
+    shutil.copy(profile_csv.with_suffix(".json"), bad.with_suffix(".json"))
+    _one_line_refusal(cli("simulate", "--profile", bad, "--json"), "u = 1e+308 N·m at row 4", "Umax of")
+
+
+@pytest.mark.parametrize(
+    "args, words",
+    [
+        (["--duration", "nan"], ["--duration", "nan"]),
+        (["--duration", "-1"], ["--duration", "-1.0"]),
+        (["--fault", "drop_byte=2"], ["drop_byte is a probability", "2.0"]),
+        (["--fault", "late_by=1e9"], ["late_by must be 0 .. 60 s"]),
+        (["--fault", "kind=late"], ["kind and at_frame go together"]),
+        (["--fault", "drop_byte=0.1", "--fault", "drop_byte=0.2"], ["drop_byte given twice"]),
+    ],
+)
+def test_rig_sim_refusals(cli, args, words):
+    _one_line_refusal(cli("rig-sim", "--preset", "table1", *args, timeout=30), *words)
+
+
+@pytest.mark.parametrize(
+    "change, words",
+    [
+        ({"velocity_limit": 1e9}, "velocity_limit must be at most 10000 rad/s"),
+        ({"angle_limit": 1e300}, "angle_limit must be at most 10000 rad"),
+        ({"units_per_volt": 1e7}, "units_per_volt must be at most 1e+06"),
+        ({"reply_delay": -1}, "reply_delay must be 0 or more"),
+    ],
+)
+def test_rig_config_has_physical_upper_bounds(change, words):
+    with pytest.raises(ValueError, match=words.replace("+", r"\+")):
+        RigConfig(**change)
+
+
+def test_no_accepted_configuration_can_command_past_the_controllers_integers():
+    from twomass.rig.config import _UPPER_BOUNDS, MAX_COMMAND_UNITS, MAX_SETPOINT_VOLTS
+
+    top = dict((name, value) for name, value, _ in _UPPER_BOUNDS)
+    assert MAX_SETPOINT_VOLTS * top["units_per_volt"] < MAX_COMMAND_UNITS
+    cfg = RigConfig(
+        units_per_volt=top["units_per_volt"], volts_per_newton_metre=1.0, torque_limit=MAX_SETPOINT_VOLTS
+    )
+    assert abs(cfg.torque_to_units(cfg.torque_limit)) < MAX_COMMAND_UNITS

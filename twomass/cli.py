@@ -115,14 +115,21 @@ def _add_design(sub) -> None:
     d = sub.add_parser("design", help="minimum-time design (nominal or robust)")
     _add_plant_options(d)
     d.add_argument(
-        "--theta", type=float, metavar="RAD", help="target angle, rad (default: the plant file's [design] theta_f)"
+        "--theta",
+        type=float,
+        metavar="RAD",
+        help="target angle, rad (default: the plant file's [design] theta_f)",
     )
     d.add_argument(
         "--umax", type=float, metavar="NM", help="torque limit, N·m (default: the plant file's [design] umax)"
     )
-    d.add_argument("--umin", type=float, metavar="NM", help="lowest torque, N·m (default: [design] umin, else 0)")
+    d.add_argument(
+        "--umin", type=float, metavar="NM", help="lowest torque, N·m (default: [design] umin, else 0)"
+    )
     h = d.add_mutually_exclusive_group()
-    h.add_argument("--T", type=float, metavar="S", help="fixed sample time, s: search N (default: [design] T)")
+    h.add_argument(
+        "--T", type=float, metavar="S", help="fixed sample time, s: search N (default: [design] T)"
+    )
     h.add_argument(
         "--N", type=int, metavar="COUNT", help="fixed number of samples: shrink T (the paper's mode)"
     )
@@ -337,9 +344,18 @@ def _add_sweep(sub) -> None:
         help="one axis of the grid (repeat): theta_f, umax, umin, T, J1, J2, k, fc, fs, eps, "
         "intersample_step, robust (names joined by +, empty for nominal), objective",
     )
-    w.add_argument("--theta", type=float, metavar="RAD", help="target angle of every cell, rad (default: [design])")
-    w.add_argument("--umax", type=float, metavar="NM", help="torque limit of every cell, N·m (default: [design])")
-    w.add_argument("--T", type=float, metavar="S", help="sample time of every cell, s (default: the plant's [design] hardware_period, else T)")
+    w.add_argument(
+        "--theta", type=float, metavar="RAD", help="target angle of every cell, rad (default: [design])"
+    )
+    w.add_argument(
+        "--umax", type=float, metavar="NM", help="torque limit of every cell, N·m (default: [design])"
+    )
+    w.add_argument(
+        "--T",
+        type=float,
+        metavar="S",
+        help="sample time of every cell, s (default: the plant's [design] hardware_period, else T)",
+    )
     w.add_argument("--robust", metavar="P,...", help="robust to these parameters in every cell")
     w.add_argument("--out", metavar="DIR", help="cells.jsonl and sweep.parquet here; finished cells are kept")
     w.add_argument("--scheduler", metavar="ADDRESS", help="a Dask scheduler (default: a local cluster)")
@@ -427,8 +443,13 @@ def _analyze(args) -> int:
         raise BadInput(str(exc)) from None
     figures = _analysis_figures(args.figures, used, theta_f) if args.figures else []
     for st, rs in zip(sets, used, strict=True):
-        st.update(theta_f=theta_f, counts_per_rev=rs.counts_per_rev, resolution_rad=rs.resolution,
-                  plant_source=rs.meta.get("plant_source"), kind=(rs.intent or {}).get("kind"))
+        st.update(
+            theta_f=theta_f,
+            counts_per_rev=rs.counts_per_rev,
+            resolution_rad=rs.resolution,
+            plant_source=rs.meta.get("plant_source"),
+            kind=(rs.intent or {}).get("kind"),
+        )
     if args.json:
         out = {"sets": sets, "theta_f": theta_f, "figures": figures}
         if tables:  # the two-set contract: nominal, robust, runs, table
@@ -442,6 +463,7 @@ def _analyze(args) -> int:
             ]
         else:
             out["summary"] = summary
+        _check_finite(out, "analyze")
         print(json.dumps(out))
         return EXIT_OK
     for st in sets:
@@ -454,8 +476,12 @@ def _analyze(args) -> int:
     res = min((r for r in resolution if r), default=None)
     print(
         f"theta_f {theta_f:g} rad"
-        + (f"; errors below one encoder count ({res:.3g} rad = {100 * res / abs(theta_f):.3g} % of theta_f) "
-           "are not resolved" if res else "")
+        + (
+            f"; errors below one encoder count ({res:.3g} rad = {100 * res / abs(theta_f):.3g} % of theta_f) "
+            "are not resolved"
+            if res
+            else ""
+        )
     )
     for rs, t in zip(used[1:], tables, strict=True):
         print(f"\n{first.name} ({len(first.runs)} runs) against {rs.name} ({len(rs.runs)} runs)\n")
@@ -589,12 +615,16 @@ def _rig_config(args, plant_umax: float | None = None):
 
     try:
         cfg = RigConfig.from_toml(args.config) if args.config else RigConfig()
-        if plant_umax is not None and not (args.config and "torque_limit" in read_toml(args.config, "rig config")):
+        if plant_umax is not None and not (
+            args.config and "torque_limit" in read_toml(args.config, "rig config")
+        ):
             cfg = cfg.replace(torque_limit=plant_umax)
         if args.time_factor is not None:
             clock = getattr(args, "clock", None) or cfg.clock
             if args.command == "rig-sim" and clock == "lockstep":
-                raise BadInput("--time-factor goes with --clock wall: a lockstep rig has no wall clock to speed up")
+                raise BadInput(
+                    "--time-factor goes with --clock wall: a lockstep rig has no wall clock to speed up"
+                )
             if args.command != "rig-sim" and clock == "lockstep":
                 raise BadInput("--time-factor goes with a wall-clock rig, not --clock lockstep")
             cfg = cfg.replace(time_factor=args.time_factor)
@@ -607,12 +637,23 @@ def _rig_config(args, plant_umax: float | None = None):
         raise BadInput(str(exc)) from None
 
 
+#: Longest a virtual rig may be asked to serve (rig-sim --duration), s.
+MAX_RIG_SIM_DURATION = 30 * 86400.0
+
+
 def _rig_sim(args) -> int:
     import signal
     import time
 
     from .rig.virtual_rig import Faults, VirtualRig
 
+    if args.duration is not None and not (
+        math.isfinite(args.duration) and 0 < args.duration <= MAX_RIG_SIM_DURATION
+    ):
+        raise BadInput(
+            f"--duration must be from 0 to {MAX_RIG_SIM_DURATION:g} s (30 days), got {args.duration!r}"
+        )
+    limits.check_count("--seed", args.seed, 2**32 - 1, low=0)
     params, design, _ = _params(args)
     cfg = _rig_config(args, plant_umax=design.get("umax"))  # the drive's limit: the plant's Umax
     try:
@@ -923,8 +964,37 @@ def _read_profile(path):
     return u, T
 
 
+def _first_non_finite(value, where: str = ""):
+    """The key path of the first NaN or infinity in a result (dicts and lists), or None."""
+    if isinstance(value, dict):
+        items = value.items()
+    elif isinstance(value, list | tuple):
+        items = ((f"[{i}]", v) for i, v in enumerate(value))
+    else:
+        return where if isinstance(value, float) and not math.isfinite(value) else None
+    for key, v in items:
+        found = _first_non_finite(
+            v, f"{where}.{key}" if where and not str(key).startswith("[") else f"{where}{key}"
+        )
+        if found is not None:
+            return found
+    return None
+
+
+def _check_finite(out: dict, what: str) -> None:
+    """Refuse to report a result holding NaN or infinity (a degenerate plant or profile): exit, no output."""
+    bad = _first_non_finite(out)
+    if bad is not None:
+        raise BadInput(
+            f"{what}: the result is not finite ({bad} is NaN or infinite): the plant or the profile is "
+            "degenerate for this step (check J1, J2, k and the torques); nothing reported"
+        )
+
+
 def _read_profile_intent(path):
     """Profile CSV and its record of intent (None without a sidecar) -> (u, T, intent)."""
+    import numpy as np
+
     from .intent import Intent, sidecar
 
     u, T = _read_profile(path)
@@ -933,7 +1003,22 @@ def _read_profile_intent(path):
     except ValueError as exc:
         raise BadInput(str(exc)) from None
     if intent is not None and abs(intent.T - T) > 1e-9 * T:
-        raise BadInput(f"profile {path}: step {T:g} s, but its intent {sidecar(path)} says T = {intent.T:g} s")
+        raise BadInput(
+            f"profile {path}: step {T:g} s, but its intent {sidecar(path)} says T = {intent.T:g} s"
+        )
+    if intent is not None:
+        low, high = min(intent.umin, 0.0), intent.umax
+        top, where = "Umax", sidecar(path)
+    else:
+        low, high, top, where = -limits.MAX_TORQUE, limits.MAX_TORQUE, "the torque limit", "twomass.limits"
+    slack = 1e-6 * max(abs(low), abs(high))
+    outside = np.flatnonzero((u > high + slack) | (u < low - slack))
+    if outside.size:
+        i = int(outside[0])
+        raise BadInput(
+            f"profile {path}: u = {float(u[i])!r} N·m at row {i + 2} is outside {low:g} .. {high:g} N·m "
+            f"({top} of {where})"
+        )
     return u, T, intent
 
 
@@ -960,7 +1045,9 @@ def _plant_and_target(args, intent, what: str):
 
     params, design, source = _params(args, default_preset=None)
     if params is None and intent is not None:
-        params, source = _with_overrides(args, Parameters.from_dict(intent.params), f"intent of {args.profile}")
+        params, source = _with_overrides(
+            args, Parameters.from_dict(intent.params), f"intent of {args.profile}"
+        )
     if params is None:
         raise BadInput(
             f"{what}: no plant: {args.profile} has no record of its design (its .json sidecar); "
@@ -994,9 +1081,12 @@ def _simulate(args) -> int:
         limits.check_count("--runs", args.runs)
         limits.check_samples("--runs", args.runs, args.runs * (tf + args.settle) / T, per="command")
     params, theta_f, args.plant_source = _plant_and_target(args, intent, "simulate")
+    limits.check_plant_step(params, T)
     errors = _plant_errors(args)
     if errors and args.runs is None:
-        raise BadInput("--plant-error and --plant-spread go with --runs (virtual runs); for one run use --k, --J1, --J2")
+        raise BadInput(
+            "--plant-error and --plant-spread go with --runs (virtual runs); for one run use --k, --J1, --J2"
+        )
     if args.runs is not None:
         import tempfile
 
@@ -1048,6 +1138,7 @@ def _report_virtual_runs(args, rs, per, T, tf, theta_f) -> int:
             "reversed_runs_true": sum(r.get("reversed_true", False) for r in per),
         },
     }
+    _check_finite(out, "simulate")
     if args.json:
         print(json.dumps(out))
     else:
@@ -1086,6 +1177,7 @@ def _report_simulation(args, params, u, T, tf, theta_f) -> int:
         "reversed": tr.reversed(),
         "events": [{"t": e.t, "kind": e.kind} for e in tr.events],
     }
+    _check_finite(out, "simulate")
     if args.json:
         print(json.dumps(out))
     else:
@@ -1145,7 +1237,9 @@ def _params(args, default_preset: str | None = "table1"):
 
 def _with_overrides(args, params, source: str):
     """``params`` with the ``--J1 .. --fs`` options applied, and ``source`` saying so."""
-    overrides = {k: getattr(args, k) for k in ("J1", "J2", "k", "fc", "fs") if getattr(args, k, None) is not None}
+    overrides = {
+        k: getattr(args, k) for k in ("J1", "J2", "k", "fc", "fs") if getattr(args, k, None) is not None
+    }
     if not overrides:
         return params, source
     try:
@@ -1183,7 +1277,9 @@ def _given(args, option: str, attr: str, design: dict, key: str, source, unit: s
         where = f"the [design] table of {name} has no {key}" if design else f"{name} has no [design] table"
     else:
         where = f"the plant ({source}) records no {key}"
-    raise BadInput(f"{option} is not given and {where}: give {option} {unit} (or {key} in the file's [design] table)")
+    raise BadInput(
+        f"{option} is not given and {where}: give {option} {unit} (or {key} in the file's [design] table)"
+    )
 
 
 def _refine_progress(every: float = 2.0):
@@ -1340,7 +1436,9 @@ def _design_reversal(args, problem) -> int:
         if given:
             raise BadInput(f"--allow-reversal does not combine with {flag}")
     if problem.objective != "feasibility":
-        raise BadInput(f"--allow-reversal minimises time only: objective must be feasibility, got {problem.objective!r}")
+        raise BadInput(
+            f"--allow-reversal minimises time only: objective must be feasibility, got {problem.objective!r}"
+        )
     if args.time_limit is not None and not (args.time_limit > 0 and math.isfinite(args.time_limit)):
         raise BadInput(f"--time-limit must be a positive number of seconds, got {args.time_limit!r}")
     if args.node_limit is not None and not 1 <= args.node_limit <= 10**9:
@@ -1349,8 +1447,10 @@ def _design_reversal(args, problem) -> int:
         limit = args.time_limit
     else:  # a node limit alone is the whole limit: the answer must not depend on the clock
         limit = math.inf if args.node_limit is not None else 60.0
-    if args.coarse_factor is not None and not args.coarse_factor >= 2:
-        raise BadInput(f"--coarse-factor must be an integer of at least 2, got {args.coarse_factor!r}")
+    if args.coarse_factor is not None and not 2 <= args.coarse_factor <= limits.MAX_COARSE_FACTOR:
+        raise BadInput(
+            f"--coarse-factor must be an integer from 2 to {limits.MAX_COARSE_FACTOR}, got {args.coarse_factor!r}"
+        )
     T = args.T
     try:
         res = min_time_reversal(

@@ -20,9 +20,15 @@ __all__ = [
     "MAX_MILP_SAMPLES",
     "MAX_SIMULATED_SAMPLES",
     "MAX_RUNS",
+    "MAX_PLANTS",
     "MAX_WAIT",
+    "MAX_SUB_GRID_POINTS",
+    "MAX_TORQUE",
+    "MAX_COARSE_FACTOR",
     "check_design_horizon",
     "check_samples",
+    "check_sub_grid",
+    "check_plant_step",
     "check_count",
     "check_wait",
 ]
@@ -36,8 +42,16 @@ MAX_MILP_SAMPLES = 1_000
 MAX_SIMULATED_SAMPLES = 2_000_000
 #: Most runs one command may play or simulate.
 MAX_RUNS = 10_000
+#: Most plants one Monte Carlo study may draw.
+MAX_PLANTS = 1_000_000
 #: Longest single wait a command may be asked for (pause, settle, enable wait), s.
 MAX_WAIT = 600.0
+#: Largest torque magnitude a profile without a record of intent may hold, N·m.
+MAX_TORQUE = 1_000.0
+#: Most velocity check points between two samples (``intersample_step``): each is a row per sample.
+MAX_SUB_GRID_POINTS = 10_000
+#: Largest ratio of the reversal search's coarse period to the design period.
+MAX_COARSE_FACTOR = 1_000
 
 
 def check_design_horizon(field: str, value, samples: float, what: str) -> None:
@@ -51,6 +65,34 @@ def check_design_horizon(field: str, value, samples: float, what: str) -> None:
         raise SizeLimitError(
             f"{field} = {value!r}: the design needs at least {shown} samples ({what}); "
             f"limit {MAX_DESIGN_SAMPLES} samples"
+        )
+
+
+def check_sub_grid(step: float, T: float, points: float) -> None:
+    """Refuse more than :data:`MAX_SUB_GRID_POINTS` velocity check points between two samples."""
+    if not math.isfinite(points) or points > MAX_SUB_GRID_POINTS:
+        raise SizeLimitError(
+            f"intersample_step (--intersample-step) = {step!r} s: {points:.3g} check points between "
+            f"two samples {T!r} s apart; limit {MAX_SUB_GRID_POINTS} (a larger step, or 0 for none)"
+        )
+
+
+#: Most radians the plant's oscillation may turn through in one sample (natural frequency x step).
+MAX_PHASE_PER_SAMPLE = 1_000.0
+
+
+def check_plant_step(params, T: float) -> None:
+    """Refuse a plant whose oscillation is far too fast for the step ``T`` (s) to mean anything.
+
+    The natural frequency ``sqrt(k (1/J1 + 1/J2))`` (rad/s) times ``T`` above
+    :data:`MAX_PHASE_PER_SAMPLE` rad is a degenerate plant (``J1 = 1e-300``),
+    whose exact simulation would overflow.
+    """
+    omega = math.sqrt(params.k * (1.0 / params.J1 + 1.0 / params.J2))
+    if not math.isfinite(omega) or omega * T > MAX_PHASE_PER_SAMPLE:
+        raise SizeLimitError(
+            f"plant J1 = {params.J1!r} N·m·s², J2 = {params.J2!r} N·m·s², k = {params.k!r} N·m/rad: natural "
+            f"frequency {omega:.3g} rad/s turns {omega * T:.3g} rad per {T:g} s sample; limit {MAX_PHASE_PER_SAMPLE:g}"
         )
 
 

@@ -41,6 +41,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.optimize import linprog
 
+from . import limits
 from .errors import SolverError
 from .model import Parameters, sensitivity_system, state_names, state_space, zoh
 from .threads import single_threaded
@@ -246,8 +247,10 @@ def sub_grid(problem: DesignProblem, T: float) -> SubGrid:
     Cached per plant, spacing and step (a search asks for it several times per LP).
     """
     h = problem.intersample_step
-    m = 0 if (h <= 0 or not problem.velocity_constraint) else max(1, math.ceil(T / h - 1e-9)) - 1
-    return _sub_grid(problem.params, m, float(T))
+    if h <= 0 or not problem.velocity_constraint:
+        return _sub_grid(problem.params, 0, float(T))
+    limits.check_sub_grid(h, T, T / h)  # before anything is allocated
+    return _sub_grid(problem.params, max(1, math.ceil(T / h - 1e-9)) - 1, float(T))
 
 
 def _frozen(*arrays):
@@ -543,7 +546,9 @@ def _bounds(problem: DesignProblem, co: _Coordinates, N: int, at_floor: np.ndarr
     return lo, hi
 
 
-def _intersample_rows(problem: DesignProblem, co: _Coordinates, N: int, T: float, ncols: int, floor: np.ndarray):
+def _intersample_rows(
+    problem: DesignProblem, co: _Coordinates, N: int, T: float, ncols: int, floor: np.ndarray
+):
     """``A_ub z <= b_ub`` rows for omega1 >= floor at the sub-grid of samples 2..N, or None.
 
     ``floor`` (rad/s, shape (N-1, m)) is :func:`velocity_floors`' second part.
@@ -749,7 +754,11 @@ def _run_highs(lp_: _LP, method: str):
             b_eq=lp_.b_eq,
             bounds=np.column_stack([lp_.lo, lp_.hi]),
             method=method,
-            options={"presolve": presolve, "primal_feasibility_tolerance": 1e-9, "dual_feasibility_tolerance": 1e-9},
+            options={
+                "presolve": presolve,
+                "primal_feasibility_tolerance": 1e-9,
+                "dual_feasibility_tolerance": 1e-9,
+            },
         )
         if res.status != 4:
             break

@@ -471,7 +471,13 @@ def check_size(problem: DesignProblem, T=None, N=None, tf_max=None, tf_lb: float
     if N is not None:
         limits.check_design_horizon("N", N, N, "as given")
         return
-    if math.isfinite(tf_lb):  # an infinite bound is explained by explain_infeasible
+    if not math.isfinite(tf_lb) and explain_infeasible(problem) is None:  # overflow, not infeasibility
+        p = problem.params
+        raise limits.SizeLimitError(
+            f"theta_f = {problem.theta_f!r} rad with J1 = {p.J1!r}, J2 = {p.J2!r} N·m·s²: the rigid-body "
+            f"time of the move is not finite (it overflows); limit {limits.MAX_DESIGN_SAMPLES} samples"
+        )
+    if math.isfinite(tf_lb) and T is not None:  # an infinite bound is explained by explain_infeasible
         limits.check_design_horizon(
             "theta_f, T", (problem.theta_f, T), tf_lb / T, f"rigid-body bound {tf_lb:.4g} s over the step"
         )
@@ -625,7 +631,9 @@ def _coarse_hint(problem, T, design, tf_lb, ceiling, max_solves, solver_args, pa
         return None
     step = _coarse_step(T, first)
     scratch = Design(problem, False)
-    coarse = _Search(problem, _Grid(step, None, 0.0), scratch, tf_lb, ceiling, max_solves, solver_args, parallel)
+    coarse = _Search(
+        problem, _Grid(step, None, 0.0), scratch, tf_lb, ceiling, max_solves, solver_args, parallel
+    )
     coarse.loop()
     design.history.extend(replace(t, kind="coarse") for t in scratch.history)
     return coarse.best_tf if coarse.certified() else None

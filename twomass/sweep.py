@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import limits
 from .lp import DesignProblem
 from .model import Parameters
 
@@ -213,7 +214,9 @@ def _connect(Client, scheduler: str, timeout: float):
     if "client" in box:
         return box["client"]
     why = type(box["error"]).__name__ if "error" in box else "no answer"
-    raise ConnectionError(f"scheduler {scheduler} did not answer as a Dask scheduler within {timeout:g} s ({why})")
+    raise ConnectionError(
+        f"scheduler {scheduler} did not answer as a Dask scheduler within {timeout:g} s ({why})"
+    )
 
 
 @contextlib.contextmanager
@@ -525,6 +528,8 @@ def monte_carlo(
         raise ValueError(
             f"spread: unknown field(s) {', '.join(sorted(unknown))}; choose from {', '.join(PLANT_FIELDS)}"
         )
+    limits.check_count("plants", plants, limits.MAX_PLANTS)
+    limits.check_count("batch", batch, limits.MAX_PLANTS)
     draws = _draw_plants(params, spread, plants, seed)
     batches = [draws[i : i + batch] for i in range(0, len(draws), batch)]
     designs = {k: (np.asarray(u, dtype=float).tolist(), float(T)) for k, (u, T) in designs.items()}
