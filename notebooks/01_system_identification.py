@@ -41,7 +41,7 @@ table1 = preset("table1")
 print(ws.describe(), f"\nplant: {table1}", sep="")
 
 # %% [markdown]
-# On the virtual rig identification runs in lockstep — each set-point one period of rig time, whatever the host is doing — and with the same friction every run: with run-to-run scatter there is no single true friction to recover.
+# On the virtual rig identification runs in lockstep — each sample one period of rig time, whatever the host is doing — and with the same friction every run: with run-to-run scatter there is no single true friction to recover.
 
 # %%
 from twomass.rig import open_rig

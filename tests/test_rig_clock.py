@@ -82,7 +82,7 @@ def test_service_time_well_under_a_millisecond(tmp_path, table1, profile):
     [
         ({"clock": "wall"}, {"clock": "lockstep"}, "runs on the wall clock"),
         ({"clock": "lockstep"}, {"clock": "wall"}, "steps in lockstep"),
-        ({"clock": "lockstep", "period": 1e-3}, {}, "steps 1 ms per set-point"),
+        ({"clock": "lockstep", "period": 1e-3}, {}, "steps 1 ms per sample"),
     ],
 )
 def test_clock_mismatch_refused_before_enable(tmp_path, table1, profile, rig_kw, cfg_kw, message):

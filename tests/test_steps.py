@@ -89,7 +89,7 @@ class _FakeRig(Rig):
         (None, "lockstep", "no lockstep clock"),
         (0.0, "lockstep", "runs on the wall clock"),
         (5e-3, "wall", "steps in lockstep"),
-        (1e-3, "auto", "steps 1 ms per set-point"),
+        (1e-3, "auto", "steps 1 ms per sample"),
     ],
 )
 def test_resolve_clock(reported, wanted, result):

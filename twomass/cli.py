@@ -300,14 +300,14 @@ def _add_rig_sim(sub) -> None:
         "--clock",
         default="lockstep",
         choices=["lockstep", "wall"],
-        help="lockstep (default): one period of rig time per set-point, the same data under any load; "
+        help="lockstep (default): one period of rig time per sample, the same data under any load; "
         "wall: real time (times --time-factor), to rehearse a real rig's timing",
     )
     v.add_argument(
         "--period",
         type=float,
         metavar="S",
-        help="lockstep: fix the period stepped per set-point, s (default: as the runner declares it); "
+        help="lockstep: fix the period stepped per sample, s (default: as the runner declares it); "
         "wall: the watchdog's unit (3 periods, default 5 ms)",
     )
     v.add_argument("--time-factor", type=float, metavar="F", help="wall clock: run it F times faster")

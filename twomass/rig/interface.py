@@ -76,7 +76,7 @@ class Rig(abc.ABC):
         """Release the link (the motor must already be at zero torque)."""
 
     def virtual_clock(self, period: float) -> float | None:
-        """Declare the sample period (s) to a virtual rig; the period it steps per set-point.
+        """Declare the sample period (s) to a virtual rig; the period it steps per sample.
 
         Returns the period (s) a lockstep virtual rig advances per torque
         set-point, ``0.0`` for a virtual rig on the wall clock, or None when

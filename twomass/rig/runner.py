@@ -4,7 +4,7 @@ Before anything moves it checks the profile against the rig's torque limit and
 the link's capacity (bytes per sample x 10 bits / baud against the period) and
 refuses with the numbers; it also settles the clock (:func:`resolve_clock`):
 a lockstep virtual rig is played as fast as the link answers, one period of
-rig time per set-point, anything else on the wall clock, where a sample later
+rig time per sample, anything else on the wall clock, where a sample later
 than ``max_late_periods`` ends the run.  Every run is homed, paused for the
 structure to settle, streamed, logged sample by sample to disk as it is
 recorded, and ends with zero torque and the motor disabled — on a normal end,
@@ -207,7 +207,7 @@ def resolve_clock(rig: Rig, T: float, config: RigConfig) -> str:
         )
     if reported and abs(reported - T) > 1e-6 * T + 0.5e-6:
         raise RunRefused(
-            f"the virtual rig steps {reported * 1e3:.4g} ms per set-point (rig-sim --period), "
+            f"the virtual rig steps {reported * 1e3:.4g} ms per sample (rig-sim --period), "
             f"the profile's period is {T * 1e3:.4g} ms: restart rig-sim without --period, or with --period {T:g}"
         )
     return "lockstep" if reported else "wall"

@@ -147,7 +147,7 @@ class Faults:
 #: Clock modes of the virtual rig.
 CLOCKS = ("lockstep", "wall")
 
-#: Period a lockstep rig steps per set-point until the runner declares its own, s.
+#: Period a lockstep rig steps per sample until the runner declares its own, s.
 DEFAULT_PERIOD = 5e-3
 
 
@@ -184,7 +184,7 @@ class VirtualRig:
         time is the wall clock times ``time_factor``, replies take their byte
         time at the baud rate — a rehearsal of a real rig's timing.
     period : float, optional
-        Lockstep only: the period stepped per set-point, s.  None: 5 ms until
+        Lockstep only: the period stepped per sample, s.  None: 5 ms until
         the runner declares its own (``VC``); given: fixed, and a different
         declaration is answered with it (the runner then refuses the run).
 
@@ -192,7 +192,7 @@ class VirtualRig:
     -----
     Besides the MVP commands the virtual rig answers one query of its own,
     ``VC [period_us]`` ("virtual clock"): it adopts the declared period (in
-    lockstep, unless fixed) and replies the period it steps per set-point in
+    lockstep, unless fixed) and replies the period it steps per sample in
     microseconds, or 0 on the wall clock; and, in lockstep, ``VS k`` ("virtual
     sample"): step to sample ``k`` of the run and reply the sample it stands
     at.  Real controllers know neither; the driver sends ``VC`` only to
