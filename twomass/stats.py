@@ -235,10 +235,20 @@ class Comparison:
         return pd.DataFrame(self.rows, columns=["quantity", "unit", "nominal", "robust", "change %"])
 
     def to_json(self) -> list[dict]:
-        return [
-            dict(zip(("quantity", "unit", "nominal", "robust", "change_pct"), r, strict=True))
-            for r in self.rows
-        ]
+        """The rows as dicts; a change that is not defined (from zero, 0/0) is None (JSON null)."""
+        out = []
+        for q, unit, a, b, c in self.rows:
+            undefined = c is None or (isinstance(c, float) and not math.isfinite(c))
+            out.append(
+                {
+                    "quantity": q,
+                    "unit": unit,
+                    "nominal": a,
+                    "robust": b,
+                    "change_pct": None if undefined else c,
+                }
+            )
+        return out
 
     def to_markdown(self) -> str:
         lines = ["| quantity | unit | nominal | robust | change |", "|---|---|---|---|---|"]
