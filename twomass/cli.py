@@ -463,8 +463,7 @@ def _analyze(args) -> int:
             ]
         else:
             out["summary"] = summary
-        _check_finite(out, "analyze")
-        print(json.dumps(out))
+        print(json.dumps(_undefined_as_null(out), allow_nan=False))
         return EXIT_OK
     for st in sets:
         res = st["resolution_rad"]
@@ -979,6 +978,18 @@ def _first_non_finite(value, where: str = ""):
         if found is not None:
             return found
     return None
+
+
+def _undefined_as_null(value):
+    """A result with every NaN or infinity (a measure not defined for a run: a residual after
+    ``tf`` of a run cut short before it) as None, so JSON says null, never NaN."""
+    if isinstance(value, dict):
+        return {k: _undefined_as_null(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_undefined_as_null(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
 
 
 def _check_finite(out: dict, what: str) -> None:
