@@ -147,11 +147,12 @@ class MvpRig(Rig):
         """
         self._write(frame_command(self.cfg.node, KNOWN_QUERY, None, self.ck))
         try:
-            while self._read_reply(None, alone=False) != self.known:
-                pass  # another query's late answer: read past it
+            for _ in range(self.cfg.retries + 8):  # another query's late answer: read past it
+                if self._read_reply(None, alone=False) == self.known:
+                    return self._quiet(self.cfg.timeout)
         except ProtocolError:
-            return False
-        return self._quiet(self.cfg.timeout)
+            pass
+        return False
 
     def _resync(self) -> bool:
         """Drain the line, then prove the link is back in step; False if that cannot be proved.
