@@ -105,7 +105,7 @@ def test_cli_allow_reversal(table1):
         (("--T", "0.05", "--robust"), "does not combine with --robust"),
         (("--N", "10"), "does not combine with --N"),
         (("--T", "0.05", "--time-limit", "-1"), "--time-limit must be a positive number"),
-        (("--T", "0.05", "--coarse-factor", "1"), "--coarse-factor must be an integer of at least 2"),
+        (("--T", "0.05", "--coarse-factor", "1"), "--coarse-factor must be an integer from 2 to 1000"),
     ):
         r = run("design", "--allow-reversal", *bad)
         assert r.returncode == 2 and msg in r.stderr, r.stderr
