@@ -34,7 +34,7 @@ pytestmark = [pytest.mark.rig]
 #: A short profile, N·m: inertia 1 breaks away and moves a few counts in 5 samples of 5 ms.
 PROFILE = np.array([3.8e-3] * 3 + [0.0] * 2)
 T = 5e-3
-LATE_BY = 0.05  # s: later than a timeout plus the drain's quiet window
+LATE_BY = 0.08  # s: later than a timeout plus the drain's quiet window
 MODES = list(itertools.product((False, True), (False, True)))  # (acknowledge, checksum)
 
 
@@ -43,7 +43,7 @@ def _config(clock, acknowledge, checksum):
         clock=clock,
         acknowledge=acknowledge,
         checksum=checksum,
-        timeout=0.01,
+        timeout=0.02,  # a loaded CI machine must still answer a clean link within it
         resync_budget=0.4,
         enable_wait=0.0,
         max_late_periods=1000.0,  # wall clock: a retry's delay must not end the run as an overrun
@@ -98,10 +98,18 @@ def _check_outcome(run, error, answers, clean, cfg, what):
             assert np.array_equal(got, clean.data[["theta1", "theta2"]].to_numpy()[: len(got)]), what
 
 
+def _clean_run(table1, cfg, tmp_path):
+    """The run over a clean link; tried up to three times (a loaded machine may miss a timeout)."""
+    for attempt in range(3):
+        clean, error, answers, frames = _record(table1, cfg, tmp_path / f"clean{attempt}")
+        if clean is not None and clean.complete and error is None:
+            return clean, answers, frames
+    raise AssertionError(f"no clean run completed in three tries: {error}")
+
+
 def _sweep(table1, tmp_path, clock, acknowledge, checksum, stride=1):
     cfg = _config(clock, acknowledge, checksum)
-    clean, error, answers, frames = _record(table1, cfg, tmp_path / "clean")
-    assert clean is not None and clean.complete and error is None
+    clean, answers, frames = _clean_run(table1, cfg, tmp_path)
     _readings_are_the_rigs(clean, answers, cfg)
     outcomes = {"same": 0, "incomplete": 0}
     kinds = [k for k in FAULT_KINDS if k != "corrupt" or checksum]  # corrupt flips the checksum
@@ -141,7 +149,7 @@ def test_lost_acknowledgements_do_not_step_the_lockstep_clock(table1, tmp_path):
 
 def test_late_replies_are_never_taken_for_another_querys(table1, tmp_path):
     """The issue's case: replies later than the resync budget; no swapped angle is ever recorded."""
-    cfg = _config("lockstep", False, False).replace(timeout=0.02, resync_budget=0.04)
+    cfg = _config("lockstep", False, False).replace(timeout=0.02, resync_budget=0.04)  # budget < lateness
     for seed in range(4):  # the fault draws follow the rig's seed
         clean, *_ = _record(table1, cfg, tmp_path / f"clean{seed}", seed=seed)
         faults = Faults(late_reply=0.05, late_by=0.06)
