@@ -157,3 +157,33 @@ def test_one_set_one_configuration(table1, tmp_path):
         _record(table1, out, repeat=1, params={**table1.as_dict(), "k": table1.k * 0.9})
     _record(table1, out, repeat=1, timeout=0.1, retries=5)  # the link's tolerances may differ
     assert len(load(out).runs) == 2
+
+
+def test_a_set_is_appended_to_from_another_session_and_port(cli, table1, tmp_path):
+    """The port (a virtual rig's pty) and the profile's path are not the set's configuration."""
+    import shutil
+
+    from twomass import DesignProblem, min_time
+
+    first = tmp_path / "p.csv"
+    min_time(DesignProblem(table1, theta_f=1.0, umax=3.8e-3), T=T).to_csv(first)
+    copy = tmp_path / "copy" / "p.csv"
+    copy.parent.mkdir()
+    shutil.copy(first, copy)
+    shutil.copy(first.with_suffix(".json"), copy.with_suffix(".json"))
+    for profile in (first, copy):  # two sessions: two virtual rigs on two ptys
+        with VirtualRig(table1, RigConfig(), seed=1) as vr:
+            r = cli(
+                "rig",
+                "run",
+                "--port",
+                vr.port,
+                "--profile",
+                profile,
+                "--repeat",
+                "1",
+                "--out",
+                tmp_path / "s",
+            )
+            assert r.returncode == 0, r.stderr
+    assert len(load(tmp_path / "s").runs) == 2

@@ -169,8 +169,11 @@ def create_runset(
     return path
 
 
-#: Metadata that may differ between the runs of one set (the rest describes every run in it).
-_PER_APPEND = frozenset({"runs_planned", "seed", "link", "pause"})
+#: Metadata that may differ between the runs of one set (the rest describes every run in it):
+#: how many were planned, the seed, the link's words, the pause, the port (a virtual rig's pty
+#: changes every session), where the profile file and the plant's description came from (the
+#: profile's digest and the plant's values are compared).
+_PER_APPEND = frozenset({"runs_planned", "seed", "link", "pause", "port", "profile_file", "plant_source"})
 #: Rig settings of the link's robustness only (they change no recorded value).
 _LINK_TOLERANCES = frozenset(
     {"timeout", "retries", "resync_budget", "reply_delay", "enable_wait", "max_late_periods"}
