@@ -133,30 +133,40 @@ class _Flows:
         return hit
 
     def chunk(self, T: float, K: int):
-        """Stacked powers for K steps of T: ``X[1..K] = P x0 + G w``."""
-        key = ("c", round(T, 15), K)
+        """Stacked powers for K steps of T: ``X[1..K] = P x0 + G w``.
+
+        Built once per step for the largest K asked so far; a shorter chunk is
+        its leading block (the stacking is the same for every length).
+        """
+        key = ("c", round(T, 15))
         hit = self._cache.get(key)
-        if hit is None:
-            Ad, bd = self.slide(T)
-            P = np.empty((K, 4, 4))
-            h = np.empty((K, 4))  # Ad^i bd
-            Pi, hi = Ad.copy(), bd.copy()
-            for i in range(K):
-                P[i] = Pi
-                h[i] = hi
-                Pi = Ad @ Pi
-                hi = Ad @ hi
-            G = np.zeros((K, 4, K))
-            for i in range(K):  # x(i+1) = sum_{m<=i} Ad^(i-m) bd w_m
-                G[i, :, : i + 1] = h[i::-1].T
-            Ps = np.empty((K, 4, 4))
-            Es = self.stuck(T)
-            Pi = Es.copy()
-            for i in range(K):
-                Ps[i] = Pi
-                Pi = Es @ Pi
-            hit = self._cache[key] = (P.reshape(4 * K, 4), G.reshape(4 * K, K), Ps.reshape(4 * K, 4))
-        return hit
+        if hit is not None and hit[0].shape[0] >= 4 * K:
+            P, G, Ps = hit
+            return P[: 4 * K], G[: 4 * K, :K], Ps[: 4 * K]
+        self._cache[key] = self._stacked(T, max(K, 64))
+        return self.chunk(T, K)
+
+    def _stacked(self, T: float, K: int):
+        """``(P, G, Ps)`` of K steps of T, sliding (P, G) and stuck (Ps)."""
+        Ad, bd = self.slide(T)
+        P = np.empty((K, 4, 4))
+        h = np.empty((K, 4))  # Ad^i bd
+        Pi, hi = Ad.copy(), bd.copy()
+        for i in range(K):
+            P[i] = Pi
+            h[i] = hi
+            Pi = Ad @ Pi
+            hi = Ad @ hi
+        G = np.zeros((K, 4, K))
+        for i in range(K):  # x(i+1) = sum_{m<=i} Ad^(i-m) bd w_m
+            G[i, :, : i + 1] = h[i::-1].T
+        Ps = np.empty((K, 4, 4))
+        Es = self.stuck(T)
+        Pi = Es.copy()
+        for i in range(K):
+            Ps[i] = Pi
+            Pi = Es @ Pi
+        return P.reshape(4 * K, 4), G.reshape(4 * K, K), Ps.reshape(4 * K, 4)
 
 
 @lru_cache(maxsize=32)
@@ -212,7 +222,9 @@ class Trajectory:
     def u_at(self, t) -> np.ndarray:
         """Held input at times ``t`` (s), N·m; zero after the profile ends."""
         edges = self.input_edges()
-        idx = np.searchsorted(edges, np.asarray(t, dtype=float), side="right") - 1
+        # the same tolerance as ``at``: a time on a sample's edge holds that sample's input,
+        # whichever way the edge's sum of durations rounded
+        idx = np.searchsorted(edges, np.asarray(t, dtype=float) + 1e-12, side="right") - 1
         out = np.zeros(np.shape(idx))
         ok = (idx >= 0) & (idx < len(self.u))
         out[ok] = self.u[idx[ok]]
@@ -489,10 +501,20 @@ class _Run:
 
     def take(self, i: int, X, steps, mk, wv) -> None:
         """Accept the first ``i`` intervals of a chunk: a knot at each start; advance t and x."""
-        for m in range(i):
-            self.knot(self.t, self.x, mk, wv[m])
-            self.t += steps[m]
-            self.x = X[m].copy()
+        if i <= 0:
+            return
+        t = self.t
+        starts = [t]
+        for m in range(i - 1):  # the same sums, in the same order, as one interval at a time
+            t += steps[m]
+            starts.append(t)
+        self.ts.extend(starts)
+        self.xs.append(self.x.copy())
+        self.xs.extend(np.array(X[: i - 1], dtype=float, copy=True))
+        self.ms.extend([mk] * i)
+        self.ws.extend(np.asarray(wv[:i], dtype=float).tolist())
+        self.t = t + steps[i - 1]
+        self.x = X[i - 1].copy()
 
     def event(self, kind: str) -> None:
         self.events.append(Event(self.t, kind, self.mode, tuple(self.x)))

@@ -46,7 +46,15 @@ def first_root(c: np.ndarray, h: float):
     q = int(hit[0]) + 1
     if vals[q - 1] <= 0:
         return 0.0
-    return brentq(lambda tau: np.polyval(rev, tau), grid[q - 1], grid[q], xtol=1e-15, rtol=1e-14)
+    coef = rev.tolist()
+
+    def poly(tau: float) -> float:  # Horner, as np.polyval does it, without its per-call overhead
+        y = 0.0
+        for a in coef:
+            y = y * tau + a
+        return y
+
+    return brentq(poly, grid[q - 1], grid[q], xtol=1e-15, rtol=1e-14)
 
 
 def breakaway_root(C: np.ndarray, u: float, fs: float, k: float, c: float, h: float):
