@@ -297,12 +297,13 @@ class _Limits:
 
     def _stuck(self, th1, th2) -> None:
         # inertia 1 may stick for good reason; inertia 2 hangs on the spring and
-        # cannot stay put while inertia 1 moves 50 counts
+        # cannot stay put for half a window after inertia 1 moved 50 counts (a break-away
+        # at the window's end is not enough: the spring needs time to pull inertia 2)
         self.hist1.append(th1)
         self.hist2.append(th2)
         w = self.window
         if len(self.hist1) > w:
-            moved = abs(self.hist1[-1] - self.hist1[-w])
+            moved = abs(self.hist1[-(w // 2) - 1] - self.hist1[-w])
             if moved > self.stuck_counts and len(set(self.hist2[-w:])) == 1:
                 raise RigError(
                     f"encoder 2 reads a constant for {self.stuck_window} s while encoder 1 "
