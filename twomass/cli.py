@@ -107,7 +107,43 @@ def build_parser() -> argparse.ArgumentParser:
     _add_rig_sim(sub)
     _add_sweep(sub)
     _add_rig_run(sub)
+    _add_loop(sub)
     return parser
+
+
+def _add_loop(sub) -> None:
+    """``twomass loop``: design, runs, identify, redesign, runs (:func:`twomass.loop.run_loop`)."""
+    lp = sub.add_parser(
+        "loop", help="close the loop: design, run, learn the plant from the runs, design for it, run again"
+    )
+    _add_plant_options(lp)
+    rig = lp.add_mutually_exclusive_group(required=True)
+    rig.add_argument("--port", help="serial port of a real rig")
+    rig.add_argument(
+        "--virtual",
+        metavar="TRUE.toml",
+        help="a virtual rig (lockstep) whose true plant is this file, hidden from the loop",
+    )
+    lp.add_argument(
+        "--theta", type=float, metavar="RAD", help="target angle, rad (default: [design] theta_f)"
+    )
+    lp.add_argument("--umax", type=float, metavar="NM", help="torque limit, N·m (default: [design] umax)")
+    lp.add_argument(
+        "--T", type=float, metavar="S", help="the rig's period, s (default: [design] hardware_period)"
+    )
+    lp.add_argument(
+        "--rounds", type=int, required=True, metavar="R", help="rounds (2: design, learn, redesign)"
+    )
+    lp.add_argument("--repeat", type=int, required=True, metavar="N", help="runs per design and per ramp set")
+    lp.add_argument(
+        "--out", required=True, metavar="DIR", help="a new folder for every round's sets and fits"
+    )
+    lp.add_argument("--seed", type=int, default=0, help="--virtual: seed of its friction draws (default 0)")
+    lp.add_argument(
+        "--pause", type=float, default=0.5, metavar="S", help="rest before each run, s (default 0.5)"
+    )
+    lp.add_argument("--config", metavar="RIG.toml", help="rig configuration")
+    lp.add_argument("--json", action="store_true", help="print one JSON object")
 
 
 def _add_design(sub) -> None:
@@ -206,6 +242,13 @@ def _add_design(sub) -> None:
         "e.g. 0.1) until the landing window (the last DELTA of the move), and u(1) breaks fs (1 + DELTA)",
     )
     d.add_argument(
+        "--for-spread",
+        action="store_true",
+        help="with --params of a plant learned by identify --from-runs: the pooled plant as nominal, the "
+        "minimax range sized from its run-to-run spread of k, J1, J2, else the friction band from its "
+        "fc/fs spread (the JSON key for_spread says which and why)",
+    )
+    d.add_argument(
         "--intersample-step",
         type=float,
         metavar="S",
@@ -282,9 +325,29 @@ def _add_analyze(sub) -> None:
 
 def _add_identify(sub) -> None:
     """``twomass identify``: identification through a rig."""
-    i = sub.add_parser("identify", help="identify J1, J2, k, fc, fs on a rig; write them as TOML")
-    i.add_argument("--port", required=True, help="serial port of the rig (or of twomass rig-sim)")
+    i = sub.add_parser(
+        "identify",
+        help="identify J1, J2, k, fc, fs on a rig, or from recorded run sets; write them as TOML",
+    )
+    src = i.add_mutually_exclusive_group(required=True)
+    src.add_argument("--port", help="serial port of the rig (or of twomass rig-sim): run the experiments")
+    src.add_argument(
+        "--from-runs",
+        nargs="+",
+        metavar="SET",
+        help="run set directories to fit (maneuvers; a break-away ramp set for fs), one rig configuration",
+    )
     i.add_argument("--out", required=True, metavar="PARAMS.toml")
+    i.add_argument(
+        "--start",
+        metavar="PARAMS.toml",
+        help="--from-runs: starting point of the fits (default: the plant the first set was designed for)",
+    )
+    i.add_argument(
+        "--skip-incomplete",
+        action="store_true",
+        help="--from-runs: leave incomplete runs out (named) instead of refusing the sets",
+    )
     i.add_argument("--config", metavar="RIG.toml", help="rig configuration")
     i.add_argument("--time-factor", type=float, metavar="F", help="virtual rigs only: its clock factor")
     _add_clock_option(i)
@@ -542,7 +605,124 @@ def _analysis_figures(folder, sets, theta_f) -> list[str]:
     return out
 
 
+def _identify_from_runs(args) -> int:
+    """``identify --from-runs``: the plant learned from recorded runs (:func:`twomass.runfit.learn`)."""
+    from . import runs as runstore
+    from .model import Parameters
+    from .runfit import FitError, learn
+
+    for name in ("config", "time_factor"):
+        if getattr(args, name) is not None:
+            raise BadInput(f"--{name.replace('_', '-')} applies to --port only, not to --from-runs")
+    if args.clock is not None:
+        raise BadInput("--clock applies to --port only, not to --from-runs")
+    _check_writable(args.out)
+    start = Parameters.from_toml(args.start) if args.start else None
+    sets = [runstore.load(p) for p in args.from_runs]
+    try:
+        res = learn(sets, start=start, skip_incomplete=args.skip_incomplete)
+    except FitError as exc:
+        print(f"twomass identify: {exc}; nothing written", file=sys.stderr)
+        return EXIT_INFEASIBLE
+    _write_atomically(args.out, res.to_toml())
+    for f in res.left_out:
+        print(f"twomass identify: left out {f.label}: {f.why_left_out}", file=sys.stderr)
+    if not res.fs_identified:
+        print(
+            f"twomass identify: fs not excited by these runs (no slow break-away); written as its bound "
+            f"{res.fs_bound[1]:.4g} N·m (at least {res.fs_bound[0]:.4g}); add a break-away ramp set to identify it",
+            file=sys.stderr,
+        )
+    if args.json:
+        print(json.dumps(_undefined_as_null({**res.to_dict(), "out": args.out}), allow_nan=False))
+    else:
+        print(res.table())
+        print(
+            f"{len(res.kept)} runs fitted in {res.seconds:.1f} s, rms residual {res.rms_counts:.3g} counts; written to {args.out}"
+        )
+    return EXIT_OK
+
+
+def _write_atomically(path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file in its folder (never half a file)."""
+    import os
+    import tempfile
+    from pathlib import Path
+
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent or ".", prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _loop(args) -> int:
+    """``twomass loop``: the rounds of :func:`twomass.loop.run_loop` and their table."""
+    from pathlib import Path
+
+    from .loop import run_loop
+    from .model import Parameters
+    from .rig import open_rig
+    from .rig.config import RigConfig
+    from .runfit import FitError
+
+    start, defaults, source = _params(args)
+    args.plant_source = source
+    theta_f = _given(args, "--theta", "theta", defaults, "theta_f", source, "RAD")
+    umax = _given(args, "--umax", "umax", defaults, "umax", source, "NM")
+    if args.T is None and "hardware_period" in defaults:
+        args.T = defaults["hardware_period"]
+    T = _given(args, "--T", "T", defaults, "T", source, "S")
+    for name, v in (("--rounds", args.rounds), ("--repeat", args.repeat)):
+        limits.check_count(name, v, 100)
+    limits.check_wait("--pause", args.pause)
+    if Path(args.out).exists():
+        raise BadInput(
+            f"--out {args.out} exists: every loop writes a new folder (runs are never overwritten)"
+        )
+    truth = Parameters.from_toml(args.virtual) if args.virtual else None
+    config = RigConfig.from_toml(args.config) if args.config else None
+    session = open_rig(args.port, truth if truth is not None else start, seed=args.seed, config=config)
+    try:
+        say = None if args.json else (lambda msg: print(f"twomass loop: {msg}", file=sys.stderr))
+        res = run_loop(
+            session,
+            start,
+            theta_f=theta_f,
+            umax=umax,
+            T=T,
+            out=args.out,
+            rounds=args.rounds,
+            repeat=args.repeat,
+            pause=args.pause,
+            plant_source=source,
+            progress=say,
+        )
+    except (FitError, RuntimeError) as exc:
+        print(f"twomass loop: {exc}; the rounds so far are in {args.out}", file=sys.stderr)
+        return EXIT_INFEASIBLE
+    finally:
+        session.close()
+    if args.json:
+        print(json.dumps(_undefined_as_null({**res.to_dict(), "out": args.out}), allow_nan=False))
+    else:
+        print(res.table())
+        print(f"every round's run sets, fits (plant.toml) and designs are in {args.out}")
+    return EXIT_OK
+
+
 def _identify(args) -> int:
+    if args.from_runs:
+        return _identify_from_runs(args)
+    for name in ("start",):
+        if getattr(args, name) is not None:
+            raise BadInput(f"--{name} applies to --from-runs only")
+    if args.skip_incomplete:
+        raise BadInput("--skip-incomplete applies to --from-runs only")
     from .identify import identify
     from .rig.interface import RigError
     from .rig.mvp import MvpRig
@@ -897,13 +1077,47 @@ def _intent(args, problem, T, kind: str):
 
 def _intent_keys(args, problem, intent) -> dict:
     """The JSON keys that say what a result was computed for."""
-    return {
+    keys = {
         "theta_f": problem.theta_f,
         "umax": problem.umax,
         "umin": problem.umin,
         "plant_source": args.plant_source,
         "intent": None if intent is None else intent.to_dict(),
     }
+    if getattr(args, "spread_note", None) is not None:
+        keys["for_spread"] = args.spread_note
+    return keys
+
+
+def _for_spread(args) -> dict:
+    """``design --for-spread``: size the range or band from the learned plant's spread; set it on ``args``."""
+    from .runfit import spread_ranges
+
+    if not args.params:
+        raise BadInput(
+            "--for-spread needs --params PLANT.toml, a plant learned by twomass identify --from-runs"
+        )
+    for opt, value in (("--robust-range", args.robust_range), ("--friction-range", args.friction_range)):
+        if value is not None:
+            raise BadInput(f"--for-spread sizes the ranges from the plant's spread: do not give {opt} too")
+    for opt, value in (
+        ("--robust", args.robust),
+        ("--allow-reversal", args.allow_reversal or None),
+        ("--exact", args.exact or None),
+    ):
+        if value is not None:
+            raise BadInput(f"--for-spread does not combine with {opt}")
+    try:
+        note = spread_ranges(args.params)
+    except ValueError as exc:
+        raise BadInput(str(exc)) from None
+    if note["applied"] == "robust_range":
+        args.robust_range = ",".join(f"{k}={r:g}" for k, r in note["robust_range"].items())
+    elif note["friction_range"] > 0:
+        args.friction_range = note["friction_range"]
+    if not args.json:
+        print(f"for the spread of {args.params}: {note['why']['applied']}")
+    return note
 
 
 def _emit(args, res, payload: dict, line, problem, kind: str) -> int:
@@ -1333,6 +1547,7 @@ def _design(args) -> int:
             check_profile_path(args.out)
         except ValueError as exc:
             raise BadInput(f"--out: {exc}") from None
+    args.spread_note = _for_spread(args) if args.for_spread else None
     robust = _robust_names(args.robust)
     if args.robust_range is not None and not args.robust_range.strip():
         raise BadInput("--robust-range is empty: give P=R[,P=R], e.g. --robust-range k=0.3")
@@ -1507,6 +1722,8 @@ def main(argv=None) -> int:
             return _rig_sim(args)
         if args.command == "sweep":
             return _sweep(args)
+        if args.command == "loop":
+            return _loop(args)
         if args.command == "rig" and args.rig_command == "run":
             return _rig_run(args)
         parser.print_help()

@@ -157,7 +157,8 @@ class Parameters:
         Every field must be a number (``true`` is not 1.0); other keys must be
         the known metadata (``name``, ``description``, ``source``, the
         identification's ``ci95_*`` and ``rms_residual_counts``, the
-        ``[design]`` table); anything else is refused, naming the key.
+        ``[design]`` table, the ``[identified]`` table of ``identify --from-runs``);
+        anything else is refused, naming the key.
         """
         data = read_toml(path, "params file")
         names = [f.name for f in dataclasses.fields(cls)]
@@ -169,10 +170,14 @@ class Parameters:
                     )
             elif key == "design":
                 design_table(path)  # checked here too: unknown keys and bad values refused
+            elif key == "identified":
+                from .runfit import read_learned
+
+                read_learned(path)  # what identify --from-runs learned: checked, read by --for-spread
             elif not (key in _METADATA_KEYS or key.startswith("ci95_")):
                 raise ValueError(
                     f"params file {path}: unknown key {key!r} (fields: {', '.join(names)}; "
-                    f"metadata: {', '.join(sorted(_METADATA_KEYS))}, ci95_*, [design])"
+                    f"metadata: {', '.join(sorted(_METADATA_KEYS))}, ci95_*, [design], [identified])"
                 )
         return cls.from_dict(data)
 

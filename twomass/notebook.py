@@ -40,6 +40,15 @@ class Workspace:
         fig.savefig(path, dpi=dpi)
         return path
 
+    def fresh(self, path) -> Path:
+        """``path`` if nothing is there yet, else ``path_2``, ``path_3``, ...: a folder no earlier run used."""
+        path = Path(path)
+        candidate, n = path, 1
+        while candidate.exists():
+            n += 1
+            candidate = path.with_name(f"{path.name}_{n}")
+        return candidate
+
     def describe(self) -> str:
         import twomass
 

@@ -36,6 +36,8 @@ __all__ = [
     "plot_sweep",
     "plot_monte_carlo",
     "paper_figures",
+    "plot_learned",
+    "plot_loop",
 ]
 
 
@@ -569,3 +571,59 @@ def plot_runs(runset, ax=None, path=None, title: str | None = None) -> Plot:
         a.grid(True, alpha=0.3)
     axes[0].set_title(title or f"{len(runset.runs)} runs of {runset.name}")
     return _done(axes, lines, path)
+
+
+def plot_learned(learned, truth=None, ax=None, path=None) -> Plot:
+    """A learned plant (:class:`twomass.runfit.LearnedPlant`): per-run estimates and the pooled 95 %
+    interval of each parameter, in % of the pooled value; the ``truth`` (a hidden plant) as a cross."""
+    ax = _panels(ax, 1, (6, 3.2))[0]
+    names = [k for k in ("J1", "J2", "k", "fc", "fs") if k in learned.ci95]
+    lines = []
+    for i, k in enumerate(names):
+        v = getattr(learned.params, k)
+        per = [f.values[k] for f in learned.kept if k in f.values]
+        if per:
+            lines.append(
+                ax.plot(np.full(len(per), i) + 0.15, 100 * (np.array(per) / v - 1), ".", color="0.6", ms=3)[0]
+            )
+        ci = 100 * learned.ci95[k] / v
+        lines.append(ax.errorbar([i], [0.0], yerr=[[ci], [ci]], fmt="o", color="C0", capsize=4))
+        if truth is not None:
+            lines.append(ax.plot([i], [100 * (getattr(truth, k) / v - 1)], "x", color="C3", ms=8)[0])
+    ax.set_xticks(
+        range(len(names)), [k + ("" if k != "fs" or learned.fs_identified else " (bound)") for k in names]
+    )
+    ax.set_ylabel("% of the pooled estimate")
+    ax.axhline(0, color="k", lw=0.5)
+    ax.grid(True, alpha=0.3)
+    ax.set_title(
+        "learned plant: pooled ±95 % (blue), per run (grey)" + (", hidden truth (red x)" if truth else "")
+    )
+    return _done(ax, lines, path)
+
+
+def plot_loop(result, truth=None, path=None) -> Plot:
+    """The loop's rounds (:class:`twomass.loop.LoopResult`): each round's final errors of inertia 1 as a
+    box, its residual vibration of inertia 2 as a box, and the last learned plant against ``truth``."""
+    from .runs import load, measure
+
+    fig_axes = _panels(None, 3, (7, 8), sharex=False)
+    errs, res, labels = [], [], []
+    for r in result.rounds:
+        rs = load(r.maneuver)
+        k = result.rounds[-1].learned.params.k
+        rows = [measure(run, result.theta_f, rs.tf, k, rs.counts_per_rev or 0) for run in rs.complete_runs]
+        errs.append([m["error1_pct"] for m in rows])
+        res.append([1e3 * m["theta2_p2p"] for m in rows])
+        labels.append(f"round {r.index}\n{r.design_kind}")
+    a = fig_axes[0].boxplot(errs, whis=1.5)
+    fig_axes[0].set_xticks(range(1, len(labels) + 1), labels)
+    fig_axes[0].set_ylabel("final error, inertia 1 (% of theta_f)")
+    fig_axes[0].axhline(0, color="k", lw=0.5)
+    b = fig_axes[1].boxplot(res, whis=1.5)
+    fig_axes[1].set_xticks(range(1, len(labels) + 1), labels)
+    fig_axes[1].set_ylabel("residual vibration, inertia 2 (mrad p-p)")
+    for axis in fig_axes[:2]:
+        axis.grid(True, alpha=0.3)
+    plot_learned(result.rounds[-1].learned, truth=truth, ax=fig_axes[2])
+    return _done(fig_axes, a["boxes"] + b["boxes"], path)

@@ -1,0 +1,261 @@
+"""Learning the plant from recorded runs (twomass.runfit), designing for it, and the loop (twomass.loop)."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from twomass import DesignProblem, Parameters, min_time, preset
+from twomass.experiments import Variation, virtual_experiments
+from twomass.runfit import breakaway_profile, learn, read_learned, segments, spread_ranges
+
+TABLE1 = preset("table1")
+#: A hidden plant that is not Table I: k -15 %, J2 +10 %, fc and fs +20 %.
+HIDDEN = dataclasses.replace(
+    TABLE1, k=0.85 * TABLE1.k, J2=1.10 * TABLE1.J2, fc=1.2 * TABLE1.fc, fs=1.2 * TABLE1.fs
+)
+T = 5e-3
+
+
+@pytest.fixture(scope="module")
+def design():
+    return min_time(DesignProblem(TABLE1, theta_f=1.0, umax=3.8e-3), T=T)
+
+
+def _sets(tmp, design, seed, n=12, variation=None):
+    man = virtual_experiments(
+        HIDDEN, design.u, T, theta_f=1.0, runs=n, seed=seed, out=tmp / f"m{seed}", variation=variation
+    )
+    ramp = virtual_experiments(
+        HIDDEN,
+        breakaway_profile(TABLE1.fs, T, 3.8e-3),
+        T,
+        theta_f=1.0,
+        runs=n,
+        seed=1000 + seed,
+        out=tmp / f"r{seed}",
+        variation=variation,
+    )
+    return man, ramp
+
+
+def test_recovers_a_hidden_plant_from_maneuvers_and_ramps(tmp_path, design):
+    man, ramp = _sets(tmp_path, design, seed=3)
+    learned = learn([man, ramp], start=TABLE1)
+    for k, tol in (("J1", 0.02), ("J2", 0.02), ("k", 0.02), ("fc", 0.05), ("fs", 0.05)):
+        assert getattr(learned.params, k) == pytest.approx(getattr(HIDDEN, k), rel=tol), k
+    assert learned.fs_identified
+    assert not learned.left_out
+    # per run: each run's own friction draw is found (the virtual runs record theirs)
+    fc_true = [r.meta["friction"]["fc"] for r in man.runs]
+    fc_fit = [f.values["fc"] for f in learned.runs[: len(man.runs)]]
+    assert np.allclose(fc_fit, fc_true, rtol=0.06)
+
+
+def test_fs_is_a_bound_when_no_run_excites_it(tmp_path, design):
+    man, _ = _sets(tmp_path, design, seed=4, n=6)
+    learned = learn([man], start=TABLE1)
+    assert not learned.fs_identified
+    low, high = learned.fs_bound
+    assert low < HIDDEN.fs < high  # the truth lies in the bound the maneuvers give
+    assert learned.params.fs == high  # written as the bound, never as an estimate
+    assert "fs" not in learned.spread and "fs_identified = false" in learned.to_toml()
+
+
+def test_intervals_cover_the_truth_over_seeds(tmp_path, design):
+    """Coverage of the 95 % intervals over 20 seeds (small sets): at least 90 % for every parameter."""
+    hits = {k: 0 for k in ("J1", "J2", "k", "fc", "fs")}
+    seeds = range(20)
+    for seed in seeds:
+        man, ramp = _sets(tmp_path, design, seed=100 + seed, n=8)
+        learned = learn([man, ramp], start=TABLE1)
+        for k in hits:
+            hits[k] += abs(getattr(learned.params, k) - getattr(HIDDEN, k)) <= learned.ci95[k]
+        shutil.rmtree(man.path)
+        shutil.rmtree(ramp.path)
+    assert all(v >= 0.9 * len(seeds) for v in hits.values()), hits
+
+
+def test_segments_cut_at_stops_and_reversals(tmp_path, design):
+    _, ramp = _sets(tmp_path, design, seed=5, n=1)
+    from twomass.runfit import run_data
+
+    rd = run_data([ramp])[0]
+    segs = segments(rd)
+    assert segs[0].kind == "stuck" and segs[0].first == 2  # at rest until the ramp breaks it away
+    assert {s.direction for s in segs if s.kind == "slide"} == {1, -1}  # the coast turns back: both signs
+    c1 = np.round(rd.theta1 / rd.q)
+    for s in segs:
+        steps = np.diff(c1[s.first : s.last + 1])
+        if s.kind == "stuck":
+            assert np.all(steps == 0)
+        else:
+            assert np.all(s.direction * steps >= 0)
+
+
+def test_the_toml_is_a_plant_the_design_commands_read(tmp_path, design):
+    man, ramp = _sets(tmp_path, design, seed=6, n=6)
+    learned = learn([man, ramp], start=TABLE1)
+    path = tmp_path / "plant.toml"
+    learned.to_toml(path)
+    p = Parameters.from_toml(path)
+    assert p == learned.params
+    table = read_learned(path)
+    assert table["spread"]["k"]["n"] == len(learned.kept)
+    assert table["fs_identified"] is True
+    note = spread_ranges(path)
+    assert note["applied"] in ("robust_range", "friction_range")
+    assert note["friction_range"] == pytest.approx(
+        min(0.3, 2 * max(learned.relative_spread("fc"), learned.relative_spread("fs"))), abs=1e-4
+    )
+
+
+# -- bad data: a one-line reason, exit 1, nothing written ---------------------------------
+def _cli(*args):
+    return subprocess.run(
+        [sys.executable, "-m", "twomass.cli", *map(str, args)], capture_output=True, text=True
+    )
+
+
+def test_cli_identify_from_runs_writes_the_plant_and_json(tmp_path, design):
+    man, ramp = _sets(tmp_path, design, seed=8, n=5)
+    out = tmp_path / "plant.toml"
+    r = _cli("identify", "--from-runs", man.path, ramp.path, "--out", out, "--json")
+    assert r.returncode == 0, r.stderr
+    got = json.loads(r.stdout)
+    assert set(got) >= {
+        "params",
+        "ci95",
+        "spread",
+        "fs_identified",
+        "fs_bound",
+        "runs_used",
+        "left_out",
+        "out",
+    }
+    assert got["runs_used"] == 10 and Parameters.from_toml(out).k == pytest.approx(got["params"]["k"])
+    d = _cli("design", "--params", out, "--for-spread", "--theta", 1, "--umax", 3.8e-3, "--T", T, "--json")
+    assert d.returncode == 0, d.stderr
+    dj = json.loads(d.stdout)
+    assert dj["for_spread"]["applied"] in ("robust_range", "friction_range") and dj["feasible"]
+    both = _cli(
+        "design",
+        "--params",
+        out,
+        "--for-spread",
+        "--friction-range",
+        0.1,
+        "--theta",
+        1,
+        "--umax",
+        3.8e-3,
+        "--T",
+        T,
+    )
+    assert both.returncode == 2 and "--friction-range" in both.stderr
+    plain = _cli("design", "--preset", "table1", "--for-spread", "--T", T)
+    assert plain.returncode == 2 and "--params" in plain.stderr
+
+
+def _incomplete(tmp_path, man):
+    bad = tmp_path / "cut"
+    shutil.copytree(man.path, bad)
+    meta = json.loads((bad / "run_001.json").read_text())
+    meta.update(complete=False, reason="link lost")
+    (bad / "run_001.json").write_text(json.dumps(meta))
+    return bad
+
+
+def test_cli_bad_data_each_a_reason_exit_1_nothing_written(tmp_path, design):
+    man, ramp = _sets(tmp_path, design, seed=9, n=4)
+    out = tmp_path / "plant.toml"
+    # an incomplete run
+    cut = _incomplete(tmp_path, man)
+    r = _cli("identify", "--from-runs", cut, "--out", out)
+    assert r.returncode == 1 and "incomplete" in r.stderr and "--skip-incomplete" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and not out.exists()
+    # a set from another plant configuration (other encoder resolution)
+    other = virtual_experiments(
+        HIDDEN,
+        design.u,
+        T,
+        theta_f=1.0,
+        runs=2,
+        seed=1,
+        out=tmp_path / "other",
+        variation=Variation(counts_per_rev=4096),
+    )
+    r = _cli("identify", "--from-runs", man.path, other.path, "--out", out)
+    assert r.returncode == 1 and "counts_per_rev" in r.stderr and not out.exists()
+    # a profile that never breaks away
+    weak = virtual_experiments(
+        HIDDEN, np.full(100, 0.5 * HIDDEN.fs), T, theta_f=1.0, runs=2, seed=1, out=tmp_path / "weak"
+    )
+    r = _cli("identify", "--from-runs", weak.path, "--out", out)
+    assert r.returncode == 1 and "never breaks away" in r.stderr and not out.exists()
+    # a fit that diverges: runs of another plant than the data (torque scaled tenfold)
+    wild = tmp_path / "wild"
+    shutil.copytree(man.path, wild)
+    for f in wild.glob("run_*.csv"):
+        import pandas as pd
+
+        df = pd.read_csv(f)
+        df["u"] = 10 * df["u"]
+        df.to_csv(f, index=False)
+        meta = json.loads(f.with_suffix(".json").read_text())
+        import hashlib
+
+        meta["sha256"] = hashlib.sha256(f.read_bytes()).hexdigest()
+        f.with_suffix(".json").write_text(json.dumps(meta))
+    r = _cli("identify", "--from-runs", wild, "--out", out)
+    assert r.returncode == 1 and "diverged" in r.stderr and not out.exists(), r.stderr
+    # --skip-incomplete leaves the cut run out, and the plant is written
+    r = _cli("identify", "--from-runs", cut, ramp.path, "--out", out, "--skip-incomplete", "--json")
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["runs_used"] == 7 and out.exists()
+
+
+def test_options_of_the_rig_are_refused_with_from_runs(tmp_path, design):
+    man, _ = _sets(tmp_path, design, seed=10, n=2)
+    r = _cli("identify", "--from-runs", man.path, "--out", tmp_path / "p.toml", "--clock", "wall")
+    assert r.returncode == 2 and "--clock" in r.stderr
+
+
+@pytest.mark.slow
+def test_the_loop_halves_error_and_residual_on_a_seeded_virtual_rig(tmp_path):
+    from twomass.loop import run_loop
+    from twomass.rig import open_rig
+
+    session = open_rig(None, HIDDEN, seed=7, variation=Variation())
+    try:
+        res = run_loop(
+            session,
+            TABLE1,
+            theta_f=1.0,
+            umax=3.8e-3,
+            T=T,
+            out=tmp_path / "loop",
+            rounds=2,
+            repeat=25,
+            pause=0.0,
+            plant_source="preset table1",
+        )
+    finally:
+        session.close()
+    m1, m2 = res.rounds[0].metrics, res.rounds[1].metrics
+    assert m2["median_abs_error_pct"] <= 0.5 * m1["median_abs_error_pct"], (m1, m2)
+    assert m2["median_residual_rad"] <= 0.5 * m1["median_residual_rad"], (m1, m2)
+    assert m2["runs_stopped"] <= m1["runs_stopped"]
+    first = res.rounds[0].learned.params
+    for k, tol in (("J1", 0.02), ("J2", 0.02), ("k", 0.02), ("fc", 0.05), ("fs", 0.05)):
+        assert getattr(first, k) == pytest.approx(getattr(HIDDEN, k), rel=tol), k
+    assert (tmp_path / "loop" / "loop.json").exists() and (
+        tmp_path / "loop" / "round_2" / "plant.toml"
+    ).exists()
+    assert "| 2 |" in res.table()

@@ -1,0 +1,280 @@
+"""Close the loop: design, run, learn the plant from the runs, design for what was learned, run again.
+
+:func:`run_loop` chains named steps per round, on any rig (the virtual one, or
+a real one through :func:`twomass.rig.open_rig`):
+
+1. **design** — round 1 for the starting plant (nominal minimum time); every
+   later round for the plant learned so far, sized for its spread
+   (:func:`twomass.runfit.spread_ranges`: minimax or friction band);
+2. **run** — ``repeat`` runs of the design, and ``repeat`` break-away ramps
+   (:func:`twomass.runfit.breakaway_profile`, for ``fs``), each a run set;
+3. **learn** — :func:`twomass.runfit.learn` from every set of every round so
+   far (one plant), written as ``plant_rN.toml``;
+4. **measure** — the round's maneuver runs: final error of inertia 1,
+   residual vibration of inertia 2, peak spring torque, stops before ``tf``.
+
+Every round's sets, fits and designs are kept under ``out`` (new folders; a
+folder that exists is refused). :class:`LoopResult` holds the rounds, prints
+the comparison table and plots itself.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .model import Parameters
+
+__all__ = ["Round", "LoopResult", "run_loop", "round_metrics"]
+
+
+@dataclass
+class Round:
+    """One round: what was designed, where its runs are, what was learned and how the runs went."""
+
+    index: int
+    design_kind: str
+    tf: float
+    maneuver: Path
+    ramp: Path
+    plant_file: Path
+    learned: object  # LearnedPlant
+    metrics: dict
+    for_spread: dict | None = None
+
+
+@dataclass
+class LoopResult:
+    """The rounds of :func:`run_loop`, with the comparison table (:meth:`table`) and its figure."""
+
+    rounds: list = field(default_factory=list)
+    theta_f: float = math.nan
+    out: Path | None = None
+
+    def table(self) -> str:
+        """Markdown: one row per round (median |final error|, IQR, range, residual, peak spring torque, stops)."""
+        head = (
+            "| round | design | tf (s) | median abs. final error (% of theta_f) | final-error IQR (%) | "
+            "final-error range (%) | median residual vibration, inertia 2 (mrad p-p) | peak spring torque (mN·m) | "
+            "runs with a stop before tf |"
+        )
+        rows = [head, "|" + "---|" * 9]
+        for r in self.rounds:
+            m = r.metrics
+            rows.append(
+                f"| {r.index} | {r.design_kind} | {r.tf:.4g} | {m['median_abs_error_pct']:.3g} | {m['error_iqr_pct']:.3g} | "
+                f"{m['error_min_pct']:+.3g} … {m['error_max_pct']:+.3g} | {1e3 * m['median_residual_rad']:.3g} | "
+                f"{1e3 * m['peak_spring_torque']:.3g} | {m['runs_stopped']} of {m['runs']} |"
+            )
+        return "\n".join(rows)
+
+    def to_dict(self) -> dict:
+        return {
+            "theta_f": self.theta_f,
+            "rounds": [
+                {
+                    "round": r.index,
+                    "design": r.design_kind,
+                    "tf": r.tf,
+                    "maneuver": str(r.maneuver),
+                    "ramp": str(r.ramp),
+                    "plant_file": str(r.plant_file),
+                    "learned": r.learned.to_dict(),
+                    "metrics": r.metrics,
+                    "for_spread": r.for_spread,
+                }
+                for r in self.rounds
+            ],
+        }
+
+    def plot(self, truth: Parameters | None = None):
+        """Each round's final errors as a box, and the learned parameters against ``truth`` when known."""
+        from .plots import plot_loop
+
+        return plot_loop(self, truth=truth)
+
+
+def round_metrics(runset, theta_f: float, k: float) -> dict:
+    """How one round's runs went: final error (% of ``theta_f``), residual (rad p-p), spring torque (N·m), stops.
+
+    ``k`` (N·m/rad) turns the measured deflection into spring torque: give the
+    same (learned) stiffness for every round so the rounds compare.
+    """
+    from .runfit import run_data, segments
+    from .runs import measure
+
+    runs = runset.complete_runs
+    if not runs:
+        raise ValueError(f"run set {runset.path} has no complete run")
+    err = np.array(
+        [measure(r, theta_f, runset.tf, k, runset.counts_per_rev or 0)["error1_pct"] for r in runs]
+    )
+    res = np.array(
+        [measure(r, theta_f, runset.tf, k, runset.counts_per_rev or 0)["theta2_p2p"] for r in runs]
+    )
+    peak = max(float(np.max(np.abs(k * (r.theta1 - r.theta2)))) for r in runs)
+    stopped = 0
+    for rd in run_data([runset]):
+        before = [s for s in segments(rd) if s.kind == "stuck" and s.first * rd.T < runset.tf - 2 * rd.T]
+        stopped += bool(before)
+    q1, q3 = np.percentile(err, [25, 75])
+    return {
+        "runs": len(runs),
+        "median_abs_error_pct": float(np.median(np.abs(err))),
+        "error_iqr_pct": float(q3 - q1),
+        "error_min_pct": float(err.min()),
+        "error_max_pct": float(err.max()),
+        "median_residual_rad": float(np.median(res)),
+        "peak_spring_torque": peak,
+        "runs_stopped": int(stopped),
+    }
+
+
+def _design(plant: Parameters, plant_file: Path | None, theta_f: float, umax: float, T: float):
+    """Round 1: the nominal design of ``plant``; later rounds: the design for the learned spread."""
+    from .lp import DesignProblem
+    from .minimax import min_time_minimax
+    from .runfit import spread_ranges
+    from .search import min_time
+
+    problem = DesignProblem(plant, theta_f=theta_f, umax=umax)
+    if plant_file is None:
+        return min_time(problem, T=T), "nominal", None
+    note = spread_ranges(plant_file)
+    if note["applied"] == "robust_range":
+        res = min_time_minimax(problem, T, note["robust_range"])
+        kind = "minimax " + ", ".join(f"{k} +-{100 * r:g} %" for k, r in note["robust_range"].items())
+        return res, kind, note
+    band = note["friction_range"]
+    design = min_time(problem.replace(friction_range=band) if band > 0 else problem, T=T)
+    return design, (f"friction band +-{100 * band:.3g} %" if band > 0 else "nominal"), note
+
+
+def run_loop(
+    session,
+    start: Parameters,
+    *,
+    theta_f: float,
+    umax: float,
+    T: float,
+    out,
+    rounds: int = 2,
+    repeat: int = 25,
+    pause: float = 0.5,
+    settle: float = 1.0,
+    plant_source: str = "given",
+    progress=None,
+) -> LoopResult:
+    """Design → runs → identify → redesign → runs, ``rounds`` times, on ``session``'s rig.
+
+    Parameters
+    ----------
+    session : twomass.rig.session.RigSession
+        The rig (virtual or real; the runs go through its serial driver).
+    start : Parameters
+        The plant round 1 designs for.
+    theta_f, umax, T : float
+        The move (rad), the torque limit (N·m) and the rig's period (s): the user's, no defaults.
+    out : path-like
+        A new folder for every round's sets, fits and designs (refused if it exists).
+    rounds, repeat : int
+        Rounds, and runs per design (and per ramp set).
+    pause, settle : float
+        Rest before and recording after each run, s.
+    plant_source : str
+        What ``start`` is, for the designs' records of intent (e.g. ``"preset table1"``).
+    progress : callable, optional
+        ``progress(message)`` at each step.
+    """
+    from . import runfit
+    from .rig.runner import run_experiment
+
+    for name, v in (("theta_f", theta_f), ("umax", umax), ("T", T)):
+        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v == 0:
+            raise ValueError(f"run_loop: {name} must be a finite non-zero number, got {v!r}")
+    for name, v in (("rounds", rounds), ("repeat", repeat)):
+        if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= 100:
+            raise ValueError(f"run_loop: {name} must be an integer 1..100, got {v!r}")
+    out = Path(out)
+    if out.exists():
+        raise ValueError(
+            f"run_loop: {out} exists; every loop writes a new folder (runs are never overwritten)"
+        )
+    out.mkdir(parents=True)
+    say = progress or (lambda msg: None)
+    result = LoopResult(theta_f=theta_f, out=out)
+    plant, plant_file, sets = start, None, []
+    for i in range(1, rounds + 1):
+        here = out / f"round_{i}"
+        design, kind, note = _design(plant, plant_file, theta_f, umax, T)
+        if not design.feasible:
+            raise RuntimeError(f"round {i}: no {kind} design ({getattr(design, 'status', 'infeasible')})")
+        source = plant_source if plant_file is None else f"file {plant_file}"
+        say(f"round {i}: {kind} design, tf = {design.tf:.4g} s; {repeat} runs")
+        meta = {
+            "design_tf": design.tf,
+            "design_kind": kind,
+            "intent": _intent(design, kind, source, theta_f, umax),
+        }
+        common = dict(config=session.config, repeat=repeat, pause=pause, settle=settle, existing="refuse")
+        man = run_experiment(
+            session.rig,
+            design.u,
+            T,
+            here / "maneuver",
+            params=plant.as_dict(),
+            name=f"round {i}: {kind}",
+            extra_meta=meta,
+            **common,
+        )
+        say(f"round {i}: {repeat} break-away ramps")
+        ramp_u = runfit.breakaway_profile(plant.fs, T, umax)
+        ramp = run_experiment(
+            session.rig,
+            ramp_u,
+            T,
+            here / "ramp",
+            params=plant.as_dict(),
+            name=f"round {i}: break-away ramp",
+            extra_meta={"profile_kind": "breakaway_ramp"},
+            **common,
+        )
+        sets += [man, ramp]
+        say(f"round {i}: identify from {len(sets)} run sets")
+        learned = runfit.learn(sets, start=plant)
+        plant_file = here / "plant.toml"
+        learned.to_toml(plant_file)
+        (here / "design.json").write_text(
+            json.dumps({"kind": kind, "tf": design.tf, "T": T, "for_spread": note}, indent=1)
+        )
+        result.rounds.append(
+            Round(i, kind, float(design.tf), man.path, ramp.path, plant_file, learned, {}, note)
+        )
+        plant = learned.params
+    k = plant.k  # the last learned stiffness, for every round's spring torque
+    for r, s in zip(result.rounds, sets[::2], strict=True):
+        r.metrics = round_metrics(s, theta_f, k)
+    (out / "loop.json").write_text(json.dumps(_finite(result.to_dict()), indent=1))
+    (out / "loop.md").write_text(result.table() + "\n")
+    return result
+
+
+def _intent(design, kind: str, source: str, theta_f: float, umax: float) -> dict:
+    """The record of what a round's profile was designed for (the keys of :mod:`twomass.intent`)."""
+    if hasattr(design, "intent"):
+        return design.intent(source).to_dict()
+    return {"theta_f": theta_f, "umax": umax, "T": design.T, "kind": kind, "plant_source": source}
+
+
+def _finite(value):
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_finite(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value

@@ -1,0 +1,960 @@
+"""The plant learned from recorded runs: output-error fit of every complete run, per run and pooled.
+
+:func:`learn` fits ``J1``, ``J2``, ``k`` and ``fc`` to the applied torque and both
+encoder angles of every complete run of one or more run sets, by least squares on
+the exact stick–slip simulation (:func:`twomass.simulate.simulate`, the model of
+:mod:`twomass.identify`), residuals in encoder counts:
+
+1. **per run** — the four parameters of each run alone (the run-to-run spread);
+   a run whose fit does not converge, leaves its bounds or fits far worse than
+   the others is named and left out, never averaged in;
+2. **pooled** — one ``J1``, ``J2``, ``k`` for all kept runs with a Coulomb level
+   per run (friction scatters from run to run; a common ``fc`` would push that
+   scatter into the inertias), started from the per-run medians;
+3. **static friction** — from break-away ramps (:func:`breakaway_profile`) when
+   the sets hold any: each ramp run's break-away sample brackets its ``fs`` to
+   one ramp step. A maneuver that breaks away at its first sample does not
+   excite ``fs``: without ramps, ``fs`` is reported as the bound the runs give
+   (``fs_identified = false``), never as an estimate.
+
+The noise model: encoder readings quantised to one count (variance 1/12
+count², the floor of the residual variance), the torque as the controller
+applied it (the command rounded to its units). 95 % intervals are the larger of
+the Jacobian's and the between-run standard error (Student's t over the kept
+runs), so an effect the model lacks that varies from run to run (the warped
+disk's phase, friction scatter) widens them instead of hiding in them.
+
+The result, :class:`LearnedPlant`, is written as a parameters TOML that
+:meth:`twomass.model.Parameters.from_toml` and the design commands read, with
+an ``[identified]`` table (intervals, the spread, what was left out and why).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from .errors import TwomassError
+from .model import Parameters
+from .simulate import simulate
+from .threads import single_threaded
+
+__all__ = [
+    "FitError",
+    "RunData",
+    "RunFit",
+    "LearnedPlant",
+    "run_data",
+    "breakaway_profile",
+    "fit_run",
+    "learn",
+    "read_learned",
+]
+
+#: Parameters fitted to every run (``fs`` comes from break-away ramps).
+FITTED = ("J1", "J2", "k", "fc")
+#: Parameters shared by all runs in the pooled fit (``fc`` is per run).
+SHARED = ("J1", "J2", "k")
+#: Rig settings that change what a recorded value means: sets that differ in one are not one plant.
+PHYSICAL_CONFIG = (
+    "counts_per_rev",
+    "volts_per_newton_metre",
+    "units_per_volt",
+    "torque_command",
+    "encoder1_command",
+    "encoder2_command",
+)
+#: A run moving less than this many counts on encoder 1 breaks away nowhere: nothing to identify.
+MIN_TRAVEL_COUNTS = 20
+#: A per-run fit whose rms residual is above this many times the median of the runs is left out.
+OUTLIER_RMS_FACTOR = 3.0
+#: ... and above this many counts in any case (quantisation alone gives 0.29).
+OUTLIER_RMS_FLOOR = 2.0
+#: A run's break-aways identify its fs when they bracket it this tightly (relative width).
+FS_BRACKET = 0.05
+#: A run's J1, J2 or k this many robust deviations (1.4826 MAD) from the runs' median is left out ...
+OUTLIER_MADS = 6.0
+#: ... when it is also at least this far (relative).
+OUTLIER_MIN_REL = 0.02
+#: Smallest 95 % half-width of J1, J2, k (relative): the model has no warped disk, whose friction
+#: varying with angle biases them by up to 0.3 % on the virtual rig (20 seeds, tests/test_runfit.py).
+MODEL_ERROR_FLOOR = 0.005
+#: How far (factor) a fitted parameter may go from its starting value before the fit counts as diverged.
+BOUND_FACTOR = 4.0
+
+
+class FitError(TwomassError, ValueError):
+    """The runs cannot be fitted (bad data or a fit that diverges); the message names why."""
+
+
+@dataclass(frozen=True)
+class RunData:
+    """One complete run, ready to fit.
+
+    Attributes
+    ----------
+    label : str
+        ``SET/run_NNN``, for messages.
+    T : float
+        Sample period, s.
+    u : numpy.ndarray
+        Torque the controller applied in each sample, N·m (the command rounded to its units).
+    durations : numpy.ndarray or None
+        Each sample's duration, s (None: all ``T``, the lockstep clock).
+    t_read : numpy.ndarray
+        Read time of each row's angles, s.
+    theta1, theta2 : numpy.ndarray
+        Measured angles, rad.
+    q : float
+        One encoder count, rad.
+    """
+
+    label: str
+    T: float
+    u: np.ndarray
+    durations: np.ndarray | None
+    t_read: np.ndarray
+    theta1: np.ndarray
+    theta2: np.ndarray
+    q: float
+
+    def predict(self, p: Parameters) -> np.ndarray:
+        """Angles ``(n, 2)`` the model ``p`` gives at the read times, rad."""
+        tr = simulate(p, self.u, self.T, t_end=float(self.t_read[-1]) + 1e-9, durations=self.durations)
+        return tr.at(self.t_read)[:, :2]
+
+    def residuals(self, p: Parameters) -> np.ndarray:
+        """Measured minus modelled angles of both encoders, counts."""
+        x = self.predict(p)
+        return np.concatenate([(self.theta1 - x[:, 0]) / self.q, (self.theta2 - x[:, 1]) / self.q])
+
+    @property
+    def breakaway_row(self) -> int | None:
+        """First row whose encoder-1 reading has left the start by two counts (None: never)."""
+        moved = np.flatnonzero(np.abs(self.theta1 - self.theta1[0]) >= 1.5 * self.q)
+        return int(moved[0]) if moved.size else None
+
+
+# -- reading the sets -------------------------------------------------------------
+def _physical(meta: dict) -> dict:
+    """The settings that give the recorded numbers their meaning (see ``PHYSICAL_CONFIG``).
+
+    A rig's set records its ``rig_config``; an offline virtual set
+    (:func:`twomass.experiments.virtual_experiments`) its ``variation``, whose
+    torques are applied as commanded.
+    """
+    cfg = meta.get("rig_config")
+    if isinstance(cfg, dict):
+        return {"source": "rig", **{k: cfg.get(k) for k in PHYSICAL_CONFIG}}
+    var = meta.get("variation")
+    if meta.get("source") == "virtual" and isinstance(var, dict):
+        return {
+            "source": "virtual",
+            **dict.fromkeys(PHYSICAL_CONFIG),
+            "counts_per_rev": var.get("counts_per_rev"),
+        }
+    raise FitError(
+        f"run set {meta.get('name')!r} records no rig_config: its counts and torque units are unknown"
+    )
+
+
+def _applied(u: np.ndarray, cfg: dict) -> np.ndarray:
+    """The command rounded to the controller's units, N·m (what the amplifier was given)."""
+    if cfg["volts_per_newton_metre"] is None:
+        return np.asarray(u, dtype=float)
+    per_nm = float(cfg["volts_per_newton_metre"]) * float(cfg["units_per_volt"])
+    return np.round(u * per_nm) / per_nm
+
+
+def run_data(runsets, skip_incomplete: bool = False) -> list[RunData]:
+    """Every complete run of ``runsets``, checked, as :class:`RunData`.
+
+    Raises
+    ------
+    FitError
+        An incomplete run (unless ``skip_incomplete``), sets recorded under
+        different physical rig settings (``PHYSICAL_CONFIG``), a set with no
+        complete run, or a run that never breaks away.
+    """
+    runsets = list(runsets)
+    if not runsets:
+        raise FitError("no run set given")
+    first = _physical(runsets[0].meta)
+    out = []
+    for rs in runsets:
+        cfg = _physical(rs.meta)
+        diff = [k for k in ("source", *PHYSICAL_CONFIG) if cfg.get(k) != first.get(k)]
+        if diff:
+            raise FitError(
+                f"run set {rs.path} was recorded with {diff[0]} = {cfg[diff[0]]!r}, {runsets[0].path} with "
+                f"{first[diff[0]]!r}: not the same plant configuration"
+            )
+        if cfg["counts_per_rev"] is None or not cfg["counts_per_rev"] > 0:
+            raise FitError(f"run set {rs.path}: counts_per_rev {cfg['counts_per_rev']!r} is not a resolution")
+        bad = [r for r in rs.runs if not r.complete]
+        if bad and not skip_incomplete:
+            raise FitError(
+                f"run set {rs.path}: run {bad[0].index} is incomplete ({bad[0].meta.get('reason', 'no reason recorded')}); "
+                "leave such runs out with --skip-incomplete"
+            )
+        good = [r for r in rs.runs if r.complete]
+        if not good:
+            raise FitError(f"run set {rs.path} has no complete run")
+        for r in good:
+            out.append(_one_run(rs, r, cfg))
+    return out
+
+
+def _one_run(rs, r, cfg: dict) -> RunData:
+    label = f"{rs.path.name}/run_{r.index:03d}"
+    q = 2 * math.pi / int(cfg["counts_per_rev"])
+    t = r.t
+    t_read = r.data["t_read"].to_numpy() if "t_read" in r.data else t
+    if len(t) < 10:
+        raise FitError(f"{label}: {len(t)} samples, too short to fit")
+    durations = np.diff(np.append(t, t[-1] + rs.T))
+    uniform = bool(np.allclose(durations, rs.T, rtol=0, atol=1e-9))
+    run = RunData(
+        label,
+        rs.T,
+        _applied(r.u, cfg),
+        None if uniform else durations,
+        t_read - t[0],
+        r.theta1 - r.theta1[0],
+        r.theta2 - r.theta2[0],
+        q,
+    )
+    if np.max(np.abs(run.theta1)) < MIN_TRAVEL_COUNTS * q:
+        raise FitError(
+            f"{label}: inertia 1 moved {np.max(np.abs(run.theta1)) / q:.0f} counts (< {MIN_TRAVEL_COUNTS}): "
+            "the profile never breaks away, nothing to identify"
+        )
+    return run
+
+
+# -- segments: where the linear models hold ---------------------------------------------
+#: A stretch of encoder-1 readings this many rows long without a change counts as stuck.
+STUCK_ROWS = 4
+#: Rows left out on each side of a stop or a break-away (the event lies somewhere in them).
+MARGIN_ROWS = 2
+#: Shortest stretch fitted, rows (a sliding one has four unknown initial states).
+MIN_SEGMENT_ROWS = 8
+
+
+@dataclass(frozen=True)
+class Segment:
+    """Rows ``first..last`` (inclusive) of one run under one linear model.
+
+    ``kind`` is ``"slide"`` (inertia 1 moving forward, friction the bias ``fc``) or
+    ``"stuck"`` (inertia 1 held, inertia 2 swinging on the spring). A sliding
+    segment that starts at row 0 of a run that broke away at once starts from
+    rest (``anchored``: no unknown initial state).
+    """
+
+    kind: str
+    first: int
+    last: int
+    anchored: bool = False
+    direction: int = 1  # sliding forward (+1) or back (-1): the sign of the friction torque
+
+    @property
+    def rows(self) -> int:
+        return self.last - self.first + 1
+
+
+def segments(run: RunData) -> list[Segment]:
+    """Split a run at its stops and break-aways, read from encoder 1's counts.
+
+    A stuck stretch is ``STUCK_ROWS`` or more rows of one count; everything
+    between stuck stretches slides. ``MARGIN_ROWS`` rows around each change of
+    mode are left out, since the event's instant within them is unknown.
+    """
+    c1 = np.round(run.theta1 / run.q).astype(np.int64)
+    n = len(c1)
+    still = np.concatenate([[False], c1[1:] == c1[:-1]])  # row j reads what row j-1 read
+    stuck = np.zeros(n, dtype=bool)
+    j = 0
+    while j < n:
+        if still[j]:
+            k = j
+            while k < n and still[k]:
+                k += 1
+            if k - j + 1 >= STUCK_ROWS:  # rows j-1 .. k-1 read one count
+                stuck[j - 1 : k] = True
+            j = k
+        else:
+            j += 1
+    out = []
+    for kind, j, k in _stretches(stuck, c1):
+        anchored = kind == "slide" and j == 0
+        first = j if anchored else j + MARGIN_ROWS
+        last = k if k == n - 1 else k - MARGIN_ROWS
+        if last - first + 1 >= (2 if anchored else MIN_SEGMENT_ROWS):
+            out.append(
+                Segment(
+                    kind, first, last, anchored, _direction(c1[first : last + 1]) if kind == "slide" else 0
+                )
+            )
+    return out
+
+
+def _stretches(stuck: np.ndarray, c1: np.ndarray):
+    """``(kind, first, last)`` of each stuck stretch and of each one-way slide between them.
+
+    A slide is cut where encoder 1 turns back (a reversal: the friction changes sign).
+    """
+    n = len(stuck)
+    j = 0
+    while j < n:
+        k = j
+        while k + 1 < n and stuck[k + 1] == stuck[j]:
+            k += 1
+        if stuck[j]:
+            yield "stuck", j, k
+        else:
+            yield from _one_way(j, k, c1)
+        j = k + 1
+
+
+def _one_way(j: int, k: int, c1: np.ndarray):
+    """Cut rows ``j..k`` of a slide at each turn of encoder 1."""
+    start, heading = j, 0
+    for i in range(j + 1, k + 1):
+        step = int(np.sign(c1[i] - c1[i - 1]))
+        if step == 0:
+            continue
+        if heading and step != heading:
+            yield "slide", start, i - 1
+            start = i - 1
+        heading = step
+    yield "slide", start, k
+
+
+def _direction(c: np.ndarray) -> int:
+    return 1 if c[-1] >= c[0] else -1
+
+
+# -- the linear models, with their unknown initial states and fc projected out -----------------
+@dataclass
+class _Flows:
+    """Powers of the sliding and stuck flows over one period, for ``n`` steps."""
+
+    P: np.ndarray  # (n, 4, 4): Ad^j
+    H: np.ndarray  # (n, 4): Ad^j Bd
+    S: np.ndarray  # (n, 4, 4): Es^j
+
+    @classmethod
+    def of(cls, p: Parameters, T: float, n: int) -> _Flows:
+        from scipy.linalg import expm
+
+        from .model import state_space, zoh
+
+        A, B = state_space(p)
+        Ad, Bd = zoh(A, B, T)
+        As = A.copy()
+        As[0, :] = 0.0
+        As[2, :] = 0.0
+        Es = expm(As * T)
+        P, H, S = np.empty((n, 4, 4)), np.empty((n, 4)), np.empty((n, 4, 4))
+        Pi, hi, Si = np.eye(4), Bd[:, 0].copy(), np.eye(4)
+        for j in range(n):
+            P[j], H[j], S[j] = Pi, hi, Si
+            Pi, hi, Si = Ad @ Pi, Ad @ hi, Es @ Si
+        return cls(P, H, S)
+
+
+def _columns(run: RunData, seg: Segment, fl: _Flows):
+    """The segment's modelled angles as ``known + M z`` (rad), with its unknowns' columns and fc's."""
+    L = seg.rows
+    rows = slice(seg.first, seg.last + 1)
+    if seg.kind == "stuck":
+        # theta1 = its held value; theta2 from (theta1, theta2, omega2) at the first row
+        M = np.zeros((2 * L, 3))
+        M[:L, 0] = 1.0
+        M[L:, :] = fl.S[:L, 1][:, [0, 1, 3]]
+        return np.zeros(2 * L), M, np.zeros(2 * L)
+    u = run.u[rows]
+    known, fc_col = np.zeros(2 * L), np.zeros(2 * L)
+    for s in (0, 1):  # x(first + j) = Ad^j x0 + sum_{m<j} Ad^(j-1-m) Bd (u_m - fc)
+        h = fl.H[:L, s]
+        known[s * L + 1 : (s + 1) * L] = np.convolve(h, u)[: L - 1]
+        fc_col[s * L + 1 : (s + 1) * L] = -seg.direction * np.cumsum(h)[: L - 1]
+    if seg.anchored:
+        return known, np.zeros((2 * L, 0)), fc_col
+    M = np.concatenate([fl.P[:L, 0, :], fl.P[:L, 1, :]])
+    return known, M, fc_col
+
+
+def _projected(run: RunData, segs: list[Segment], fl: _Flows):
+    """Residuals (counts) of one run with every initial state and its fc at their least-squares values.
+
+    Returns ``(residuals, fc)``.
+    """
+    blocks, ys, fcs, widths = [], [], [], []
+    for seg in segs:
+        known, M, fc_col = _columns(run, seg, fl)
+        rows = slice(seg.first, seg.last + 1)
+        ys.append(np.concatenate([run.theta1[rows], run.theta2[rows]]) - known)
+        blocks.append(M)
+        fcs.append(fc_col)
+        widths.append(M.shape[1])
+    y = np.concatenate(ys) / run.q
+    Z = np.zeros((y.size, sum(widths) + 1))
+    r, c = 0, 0
+    for M, fc_col in zip(blocks, fcs, strict=True):
+        Z[r : r + M.shape[0], c : c + M.shape[1]] = M
+        Z[r : r + M.shape[0], -1] = fc_col
+        r, c = r + M.shape[0], c + M.shape[1]
+    Z /= run.q
+    scale = np.linalg.norm(Z, axis=0)
+    scale[scale == 0] = 1.0
+    z, *_ = np.linalg.lstsq(Z / scale, y, rcond=None)
+    z /= scale
+    return y - Z @ z, float(z[-1])
+
+
+# -- fits -----------------------------------------------------------------------------
+@dataclass(frozen=True)
+class RunFit:
+    """The fit of one run: its parameters, residual, and whether it is kept (and why not).
+
+    ``fs_bracket`` is the ``(low, high)`` (N·m) the run's break-aways put its static friction in.
+    """
+
+    label: str
+    values: dict  # J1, J2, k, fc (SI)
+    rms_counts: float
+    rows: int
+    converged: bool
+    why_left_out: str | None = None
+    fs_bracket: tuple | None = None
+
+
+def _shared_params(start: Parameters, x) -> Parameters:
+    return Parameters(
+        **{
+            **start.as_dict(),
+            **dict(zip(SHARED, map(float, np.exp(x)), strict=True)),
+            "fs": start.fs,
+            "fc": start.fc,
+        }
+    )
+
+
+class _Problem:
+    """The runs, their segments and the residual of the shared ``J1, J2, k`` (log space)."""
+
+    def __init__(self, runs: list[RunData], start: Parameters):
+        self.runs, self.start = runs, start
+        self.segs = [segments(r) for r in runs]
+        self.n = max(max(s.rows for s in segs) for segs in self.segs)
+        self.T = runs[0].T
+
+    def residuals(self, x) -> np.ndarray:
+        fl = _Flows.of(_shared_params(self.start, x), self.T, self.n)
+        return np.concatenate([_projected(r, s, fl)[0] for r, s in zip(self.runs, self.segs, strict=True)])
+
+    def fcs(self, x) -> list[float]:
+        fl = _Flows.of(_shared_params(self.start, x), self.T, self.n)
+        return [_projected(r, s, fl)[1] for r, s in zip(self.runs, self.segs, strict=True)]
+
+    def solve(self, x0):
+        from scipy.optimize import least_squares
+
+        lo, hi = self.bounds
+        return least_squares(
+            self.residuals,
+            np.clip(x0, lo + 1e-9, hi - 1e-9),
+            bounds=(lo, hi),
+            diff_step=1e-6,
+            xtol=1e-10,
+            ftol=1e-12,
+        )
+
+    @property
+    def bounds(self):
+        s0 = np.log([getattr(self.start, k) for k in SHARED])
+        return s0 - math.log(BOUND_FACTOR), s0 + math.log(BOUND_FACTOR)
+
+
+def _fs_bracket(run: RunData, segs: list[Segment], p: Parameters) -> tuple[float, float] | None:
+    """Where the run's break-away from rest puts its static friction, N·m: ``(low, high)``, or None.
+
+    Only the first break-away counts: later ones happen at other angles of the
+    (possibly warped) disk and mid-sample. Held at rest from row 0, the motor
+    torque stayed below ``fs`` up to the last still reading's sample and
+    reached it in that sample or the one before it was read to move. A run
+    that moves at once puts ``fs`` at most at its first torque.
+    """
+    if run.breakaway_row is not None and run.breakaway_row <= 1:
+        return 0.0, float(run.u[0])
+    first = next((s for s in segs if s.kind == "stuck"), None)
+    if first is None or first.first != MARGIN_ROWS:
+        return None
+    last = first.last + MARGIN_ROWS  # the last row of the starting count
+    if last + 1 >= len(run.u) or last < 1:
+        return None
+    usum = np.abs(run.u[: last + 1] - p.k * (run.theta1[: last + 1] - run.theta2[: last + 1]))
+    return float(np.max(usum[:last])), float(usum[last])
+
+
+def fit_run(run: RunData, start: Parameters) -> RunFit:
+    """Fit ``J1, J2, k`` (and, projected, ``fc`` and every segment's initial state) to one run."""
+    prob = _Problem([run], start)
+    rows = sum(s.rows for s in prob.segs[0])
+    if rows < 2 * MIN_SEGMENT_ROWS:
+        return RunFit(
+            run.label, {}, math.nan, rows, False, f"{rows} rows under linear models, too few to fit"
+        )
+    sol = prob.solve(np.log([getattr(start, k) for k in SHARED]))
+    lo, hi = prob.bounds
+    at_bound = bool(np.any(np.isclose(sol.x, lo, atol=1e-6) | np.isclose(sol.x, hi, atol=1e-6)))
+    values = dict(zip(SHARED, map(float, np.exp(sol.x)), strict=True))
+    values["fc"] = prob.fcs(sol.x)[0]
+    converged = bool(sol.status > 0 and not at_bound and np.all(np.isfinite(sol.fun)) and values["fc"] > 0)
+    why = None if converged else ("reached a bound" if at_bound else f"did not converge ({sol.message})")
+    p = _params(start, {**values, "fc": abs(values["fc"]), "fs": start.fs})
+    return RunFit(
+        run.label,
+        values,
+        float(np.sqrt(np.mean(sol.fun**2))),
+        rows,
+        converged,
+        why,
+        _fs_bracket(run, prob.segs[0], p),
+    )
+
+
+def _params(base: Parameters, values: dict) -> Parameters:
+    v = {**base.as_dict(), **values}
+    v["fs"] = max(v["fs"], v["fc"])
+    return Parameters(**v)
+
+
+def _leave_out_outliers(fits: list[RunFit]) -> list[RunFit]:
+    """Mark as left out: the unconverged; runs fitting far worse than the others (``OUTLIER_RMS_*``);
+    runs whose ``J1``, ``J2`` or ``k`` lies far from the others' (``OUTLIER_MADS`` robust deviations,
+    at least ``OUTLIER_MIN_REL``): a fit in another minimum is not averaged in."""
+    rms = [f.rms_counts for f in fits if f.converged]
+    limit = max(OUTLIER_RMS_FLOOR, OUTLIER_RMS_FACTOR * float(np.median(rms))) if rms else math.inf
+    out = []
+    for f in fits:
+        if f.why_left_out is None and not f.converged:
+            f = replace(f, why_left_out="did not converge")
+        elif f.why_left_out is None and f.rms_counts > limit:
+            f = replace(f, why_left_out=f"rms residual {f.rms_counts:.2g} counts > {limit:.2g}")
+        out.append(f)
+    good = [f for f in out if f.why_left_out is None]
+    if len(good) < 3:
+        return out
+    for k in SHARED:
+        logs = np.log([f.values[k] for f in good])
+        med = float(np.median(logs))
+        width = max(OUTLIER_MADS * 1.4826 * float(np.median(np.abs(logs - med))), OUTLIER_MIN_REL)
+        out = [
+            replace(
+                f,
+                why_left_out=f"{k} = {f.values[k]:.4g}, {100 * (f.values[k] / math.exp(med) - 1):+.3g} % "
+                f"from the runs' median (more than {100 * width:.2g} %)",
+            )
+            if f.why_left_out is None and abs(math.log(f.values[k]) - med) > width
+            else f
+            for f in out
+        ]
+    return out
+
+
+@single_threaded
+def _fit_all(runs: list[RunData], start: Parameters, progress=None) -> list[RunFit]:
+    fits = []
+    for i, r in enumerate(runs):
+        fits.append(fit_run(r, start))
+        if progress is not None:
+            progress(i + 1, len(runs))
+    return _leave_out_outliers(fits)
+
+
+@single_threaded
+def _pooled(runs: list[RunData], fits: list[RunFit], start: Parameters):
+    """One ``J1, J2, k`` for the kept runs (each with its own fc); returns (shared, fcs, rel. std errors, rms)."""
+    prob = _Problem(runs, start)
+    x0 = np.log([float(np.median([f.values[k] for f in fits])) for k in SHARED])
+    sol = prob.solve(x0)
+    m, p = sol.fun.size, sol.x.size
+    s2 = max(float(sol.fun @ sol.fun) / max(m - p, 1), 1.0 / 12.0)  # counts²: quantisation at least
+    try:
+        rel = np.sqrt(np.clip(np.diag(np.linalg.inv(sol.jac.T @ sol.jac)) * s2, 0, None))
+    except np.linalg.LinAlgError:
+        rel = np.full(p, np.inf)
+    lo, hi = prob.bounds
+    ok = (
+        sol.status > 0
+        and np.all(np.isfinite(sol.x))
+        and not np.any(np.isclose(sol.x, lo) | np.isclose(sol.x, hi))
+    )
+    if not ok:
+        raise FitError(f"the pooled fit diverged ({sol.message})")
+    shared = dict(zip(SHARED, map(float, np.exp(sol.x)), strict=True))
+    return shared, np.array(prob.fcs(sol.x)), rel, float(np.sqrt(np.mean(sol.fun**2)))
+
+
+# -- the result -------------------------------------------------------------------
+@dataclass
+class LearnedPlant:
+    """The plant learned from runs: pooled estimate, 95 % intervals, run-to-run spread.
+
+    Attributes
+    ----------
+    params : Parameters
+        Pooled estimate (``fs``: the ramps' mean, or the runs' bound when not identified).
+    ci95 : dict
+        Half-width of the 95 % interval of each of ``J1, J2, k, fc, fs`` (same units).
+    spread : dict
+        Per-run estimates of each parameter: ``{"mean", "std", "min", "max", "n"}`` (SI units).
+    fs_identified : bool
+        False when no break-away ramp was among the runs: ``fs`` is then the
+        upper bound the maneuvers give (the smallest torque they broke away under).
+    fs_bound : tuple
+        ``(low, high)`` the runs bracket ``fs`` in, N·m.
+    runs : list of RunFit
+        Every run's fit; those with ``why_left_out`` were not used.
+    sources : list of str
+        The run sets, as given.
+    rms_counts : float
+        Rms residual of the pooled fit, counts.
+    seconds : float
+        Wall time of the whole identification, s.
+    """
+
+    params: Parameters
+    ci95: dict
+    spread: dict
+    fs_identified: bool
+    fs_bound: tuple
+    runs: list = field(default_factory=list)
+    sources: list = field(default_factory=list)
+    rms_counts: float = math.nan
+    seconds: float = math.nan
+    start: dict = field(default_factory=dict)
+
+    @property
+    def kept(self) -> list[RunFit]:
+        return [f for f in self.runs if f.why_left_out is None]
+
+    @property
+    def left_out(self) -> list[RunFit]:
+        return [f for f in self.runs if f.why_left_out is not None]
+
+    def relative_spread(self, name: str) -> float:
+        """Run-to-run standard deviation of ``name`` over its mean (0 when one run)."""
+        s = self.spread[name]
+        return float(s["std"] / s["mean"]) if s["n"] > 1 else 0.0
+
+    def table(self) -> str:
+        """Markdown: value, 95 % interval and run-to-run spread of each parameter."""
+        rows = ["| parameter | value | ± 95 % | per-run std | per-run range |", "|---|---|---|---|---|"]
+        for k in (*FITTED, "fs"):
+            v, s = getattr(self.params, k), self.spread.get(k)
+            note = "" if (k != "fs" or self.fs_identified) else " (bound: not excited)"
+            rng = f"{s['min']:.4g} … {s['max']:.4g}" if s else "—"
+            std = f"{100 * s['std'] / s['mean']:.2g} %" if s else "—"
+            rows.append(
+                f"| {k} | {v:.4g}{note} | {self.ci95[k]:.2g} ({100 * self.ci95[k] / v:.2g} %) | {std} | {rng} |"
+            )
+        return "\n".join(rows)
+
+    def to_dict(self) -> dict:
+        return {
+            "params": self.params.as_dict(),
+            "ci95": dict(self.ci95),
+            "spread": {k: dict(v) for k, v in self.spread.items()},
+            "fs_identified": self.fs_identified,
+            "fs_bound": list(self.fs_bound),
+            "runs_used": len(self.kept),
+            "left_out": {f.label: f.why_left_out for f in self.left_out},
+            "sources": list(self.sources),
+            "rms_residual_counts": self.rms_counts,
+            "seconds": self.seconds,
+            "start": dict(self.start),
+        }
+
+    def to_toml(self, path=None) -> str:
+        """Parameters TOML with an ``[identified]`` table; :func:`read_learned` reads it back."""
+        text = self.params.to_toml(
+            None, source="twomass identify --from-runs", rms_residual_counts=f"{self.rms_counts:.3g}"
+        )
+        lines = [text.rstrip("\n"), "", "[identified]"]
+        lines.append(f"runs_used = {len(self.kept)}")
+        lines.append(f"fs_identified = {'true' if self.fs_identified else 'false'}")
+        lines.append(f"fs_bound = [{self.fs_bound[0]!r}, {self.fs_bound[1]!r}]  # N·m")
+        lines.append("sources = [" + ", ".join(_q(s) for s in self.sources) + "]")
+        lines.append("[identified.ci95]  # half-width of the 95 % interval, same units")
+        lines += [f"{k} = {v!r}" for k, v in self.ci95.items()]
+        for k, s in self.spread.items():
+            lines.append(f"[identified.spread.{k}]  # per-run estimates")
+            lines += [f"{key} = {val!r}" for key, val in s.items()]
+        lines.append("[identified.left_out]")
+        lines += [f"{_q(f.label)} = {_q(f.why_left_out)}" for f in self.left_out]
+        text = "\n".join(lines) + "\n"
+        if path is not None:
+            Path(path).write_text(text)
+        return text
+
+    def plot(self, truth: Parameters | None = None, ax=None):
+        """Per-run estimates and the pooled interval of each parameter, relative to the pooled
+        value (and the ``truth`` when known); see :func:`twomass.plots.plot_learned`."""
+        from .plots import plot_learned
+
+        return plot_learned(self, truth=truth, ax=ax)
+
+
+def _q(s: str) -> str:
+    return '"' + str(s).replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def read_learned(path) -> dict:
+    """The ``[identified]`` table of a parameters file (``{}`` when it has none), checked.
+
+    Raises
+    ------
+    ValueError
+        When the table is malformed (names the key).
+    """
+    from .model import read_toml
+
+    data = read_toml(path, "params file").get("identified", {})
+    if not isinstance(data, dict):
+        raise ValueError(f"params file {path}: [identified] must be a table")
+    spread = data.get("spread", {})
+    for k, s in spread.items():
+        if k not in (*FITTED, "fs") or not isinstance(s, dict) or not {"mean", "std", "n"} <= set(s):
+            raise ValueError(
+                f"params file {path}: [identified.spread.{k}] needs mean, std and n of J1, J2, k, fc, fs"
+            )
+        if not (
+            isinstance(s["std"], int | float)
+            and s["std"] >= 0
+            and isinstance(s["mean"], int | float)
+            and s["mean"] > 0
+        ):
+            raise ValueError(f"params file {path}: [identified.spread.{k}] mean must be > 0 and std >= 0")
+    return data
+
+
+# -- the whole identification -------------------------------------------------------
+def _t95(n: int) -> float:
+    from scipy.stats import t
+
+    return float(t.ppf(0.975, max(n - 1, 1)))
+
+
+def _summary(values) -> dict:
+    v = np.asarray(values, dtype=float)
+    return {
+        "mean": float(v.mean()),
+        "std": float(v.std(ddof=1)) if v.size > 1 else 0.0,
+        "min": float(v.min()),
+        "max": float(v.max()),
+        "n": int(v.size),
+    }
+
+
+def _fs_estimate(runs: list[RunData], bracketed: list[RunFit], kept: list[RunFit]):
+    """``(value, ci95, spread, identified, bound)`` of the static friction, N·m.
+
+    Identified from the runs whose break-aways bracket it to within
+    ``FS_BRACKET`` of its value (a slow ramp does; a pulse from rest does not):
+    their midpoints' mean and Student's interval. Otherwise the bound all runs
+    give, reported as such: at most the smallest ``high``, at least the largest
+    ``fc`` or ``low``.
+    """
+    brackets = [b for b in (f.fs_bracket for f in bracketed) if b is not None]
+    tight = [b for b in brackets if b[1] > b[0] and (b[1] - b[0]) <= FS_BRACKET * 0.5 * (b[0] + b[1])]
+    if len(tight) >= 2:
+        s = _summary([0.5 * (a + b) for a, b in tight])
+        half = max(0.5 * (b - a) for a, b in tight)
+        se = math.hypot(s["std"] / math.sqrt(s["n"]), half / math.sqrt(3 * s["n"]))
+        return s["mean"], _t95(s["n"]) * se, s, True, (s["min"], s["max"])
+    fc_max = max(f.values["fc"] for f in kept)
+    high = min([b[1] for b in brackets] or [math.inf])
+    low = max([fc_max] + [b[0] for b in brackets])
+    if not math.isfinite(high):
+        high = max(float(np.max(r.u)) for r in runs)
+    return high, max(high - low, 0.0), None, False, (low, high)
+
+
+def learn(
+    runsets, start: Parameters | None = None, skip_incomplete: bool = False, progress=None
+) -> LearnedPlant:
+    """Learn the plant from every complete run of ``runsets`` (see the module's docstring).
+
+    Parameters
+    ----------
+    runsets : iterable of RunSet
+        Maneuver sets and, for ``fs``, break-away ramp sets (:func:`breakaway_profile`),
+        all recorded on one rig configuration.
+    start : Parameters, optional
+        Starting point of the fits, and where ``c`` and ``b1`` (not fitted) come
+        from; default the plant the first set was designed for (its recorded ``params``).
+    skip_incomplete : bool
+        Leave incomplete runs out (named) instead of refusing the sets.
+    progress : callable, optional
+        ``progress(done, total)`` after each per-run fit.
+
+    Raises
+    ------
+    FitError
+        On bad data (see :func:`run_data`), when fewer than two runs fit, or when the pooled fit diverges.
+    """
+    t0 = time.perf_counter()
+    runsets = list(runsets)
+    runs = run_data(runsets, skip_incomplete)
+    if start is None:
+        start = Parameters.from_dict(runsets[0].meta["params"])
+    fits = _fit_all(runs, start, progress)
+    kept_i = [i for i, f in enumerate(fits) if f.why_left_out is None]
+    if len(kept_i) < 2:
+        why = "; ".join(f"{f.label}: {f.why_left_out}" for f in fits[:3])
+        raise FitError(f"the fit diverged: {len(kept_i)} of {len(fits)} runs fitted ({why})")
+    kept = [fits[i] for i in kept_i]
+    shared, fcs, rel, rms = _pooled([runs[i] for i in kept_i], kept, start)
+    n, t95 = len(kept), _t95(len(kept))
+    spread = {k: _summary([f.values[k] for f in kept]) for k in FITTED}
+    ci = {}
+    for i, k in enumerate(SHARED):  # the larger of the Jacobian's and the between-run standard error
+        between = spread[k]["std"] / math.sqrt(n)
+        ci[k] = max(t95 * max(shared[k] * rel[i], between), MODEL_ERROR_FLOOR * shared[k])
+    spread["fc"] = _summary(fcs)
+    ci["fc"] = t95 * spread["fc"]["std"] / math.sqrt(n)
+    fc = float(fcs.mean())
+    # fs from every run's first break-away, whatever its J1/J2/k fit: leaving out the runs whose
+    # stretches fit badly (a ramp that broke away late slides briefly) would bias fs low
+    pooled = _params(start, {**shared, "fc": float(fcs.mean())})
+    with_brackets = [
+        replace(f, fs_bracket=_fs_bracket(r, segments(r), pooled)) for r, f in zip(runs, fits, strict=True)
+    ]
+    fs, ci["fs"], spread_fs, identified, fs_bound = _fs_estimate(runs, with_brackets, kept)
+    if spread_fs is not None:
+        spread["fs"] = spread_fs
+    params = Parameters(**{**start.as_dict(), **shared, "fc": fc, "fs": max(fs, fc)})
+    return LearnedPlant(
+        params,
+        ci,
+        spread,
+        identified,
+        fs_bound,
+        with_brackets,
+        [str(rs.path) for rs in runsets],
+        rms,
+        time.perf_counter() - t0,
+        start.as_dict(),
+    )
+
+
+# -- break-away ramps ----------------------------------------------------------------
+def breakaway_profile(
+    fs_guess: float, T: float, umax: float, duration: float = 0.5, top: float = 1.6
+) -> np.ndarray:
+    """A torque ramp from 0 to ``min(top * fs_guess, umax)`` over ``duration`` s, sampled every ``T`` s, N·m.
+
+    Played as a run set, each run brackets its static friction to one ramp step
+    (1.6 % of ``fs_guess`` at the defaults and 5 ms), and its slide and stop
+    (one break-away, one stop under zero torque, then the free swing of
+    inertia 2) fit ``J1, J2, k, fc`` without the grazing stops of a
+    minimum-time maneuver. A static friction above ``top * fs_guess`` never
+    breaks away: the run says so.
+    """
+    for name, v in (("fs_guess", fs_guess), ("T", T), ("umax", umax), ("duration", duration), ("top", top)):
+        if isinstance(v, bool) or not isinstance(v, int | float) or not (math.isfinite(v) and v > 0):
+            raise ValueError(f"breakaway_profile: {name} must be a positive number, got {v!r}")
+    if duration < 20 * T:
+        raise ValueError(f"breakaway_profile: duration {duration} s is under 20 samples of {T} s")
+    n = int(round(duration / T))
+    return np.linspace(0.0, min(top * fs_guess, umax), n + 1)[1:]
+
+
+# -- designing for what was learned ---------------------------------------------------
+#: A parameter's range is used in a minimax design when it is at least this wide (relative half-width).
+MINIMAX_MIN_RANGE = 0.02
+#: Widest range or band sized from a spread (relative half-width).
+MAX_SPREAD_RANGE = 0.3
+
+
+def spread_ranges(path) -> dict:
+    """The ranges ``design --for-spread`` uses for a learned plant file, and why.
+
+    Each of ``k, J1, J2``: half-width two run-to-run standard deviations (where
+    95 % of the runs' plants lie), at least the pooled 95 % interval, at most
+    ``MAX_SPREAD_RANGE``. The friction band: two standard deviations of the
+    per-run ``fc`` (and of ``fs`` when identified), the larger. A minimax
+    design over the plant ranges is chosen when one of them reaches
+    ``MINIMAX_MIN_RANGE``; otherwise the friction band (the LP takes one or
+    the other, not both: the JSON says which was applied and which not).
+
+    Returns
+    -------
+    dict
+        ``robust_range`` ({name: relative half-width}), ``friction_range``
+        (relative), ``applied`` (``"robust_range"`` or ``"friction_range"``),
+        ``why`` (one sentence per range) and ``source`` (the file).
+
+    Raises
+    ------
+    ValueError
+        When the file has no ``[identified]`` spread (it did not come from ``identify --from-runs``).
+    """
+    from .model import Parameters
+
+    learned = read_learned(path)
+    spread, ci = learned.get("spread", {}), learned.get("ci95", {})
+    if not spread:
+        raise ValueError(
+            f"params file {path} has no [identified] spread: --for-spread needs a plant learned by "
+            "twomass identify --from-runs"
+        )
+    params = Parameters.from_toml(path)
+    why, ranges = {}, {}
+    for k in SHARED:
+        s = spread.get(k)
+        if s is None:
+            continue
+        rel_std = float(s["std"]) / float(s["mean"])
+        rel_ci = float(ci.get(k, 0.0)) / getattr(params, k)
+        r = min(MAX_SPREAD_RANGE, max(2 * rel_std, rel_ci))
+        ranges[k] = round(r, 4)
+        why[k] = (
+            f"2 x run-to-run std {100 * rel_std:.2g} % (95 % interval {100 * rel_ci:.2g} %) over {s['n']} runs"
+        )
+    band_terms = {}
+    for k in ("fc", "fs"):
+        s = spread.get(k)
+        if s is not None and (k == "fc" or learned.get("fs_identified")):
+            band_terms[k] = 2 * float(s["std"]) / float(s["mean"])
+    friction = round(min(MAX_SPREAD_RANGE, max(band_terms.values(), default=0.0)), 4)
+    why["friction"] = (
+        ", ".join(f"2 x {k} std {100 * v / 2:.2g} %" for k, v in band_terms.items()) or "no spread"
+    )
+    robust = {k: r for k, r in ranges.items() if r >= MINIMAX_MIN_RANGE}
+    applied = "robust_range" if robust else "friction_range"
+    if applied == "robust_range":
+        why["applied"] = (
+            f"the plant varies by {', '.join(f'{k} +-{100 * r:g} %' for k, r in robust.items())} "
+            f"(>= {100 * MINIMAX_MIN_RANGE:g} %): minimax over it; the friction band is not applied "
+            "(the minimax LP has none)"
+        )
+    else:
+        why["applied"] = (
+            f"no plant parameter varies by {100 * MINIMAX_MIN_RANGE:g} % or more: the friction band +-{100 * friction:g} %"
+        )
+    return {
+        "source": str(path),
+        "robust_range": robust,
+        "plant_ranges": ranges,
+        "friction_range": friction,
+        "applied": applied,
+        "why": why,
+    }
