@@ -60,6 +60,7 @@ def test_series_runs_in_quick_mode(tmp_path):
         "04_hardware_runs",
         "05_analysis",
         "06_design_maps",
+        "07_closed_loop",
     ):
         html = tmp_path / "report" / f"{name}.html"
         assert html.stat().st_size > 50_000, name

@@ -1,0 +1,140 @@
+# ---
+# jupyter:
+#   jupytext:
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#       format_version: '1.3'
+#   kernelspec:
+#     display_name: Python 3
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # 07 — Close the loop: learn the plant from the runs, design for what was learned
+#
+# The paper stops at 25 runs of one design for one model. Here the workbench goes on: it learns
+# *which* plant the rig is, and how much it varies from run to run, from the runs it recorded
+# (`twomass.runfit`: output-error fit of each run's sliding and stuck stretches, per run and pooled;
+# `fs` from break-away ramps), designs for that (`design --for-spread`) and runs again
+# (`twomass.loop.run_loop`, the same steps as `twomass loop`).
+#
+# On the virtual rig (`PORT = None`) the true plant is **hidden** from the loop and differs from
+# Table I: k −15 %, J2 +10 %, fc and fs +20 %, friction scatter 10 % from run to run and a warped
+# disk (5 %). The loop starts from Table I. On a real rig (`PORT` set) the truth is unknown and
+# the comparison with it below is skipped.
+
+# %% tags=["parameters"]
+# Parameters (papermill style: the test suite and the main job override them)
+PORT = None  # serial port of a real rig; None: the virtual rig on a pseudo-terminal
+RUNS = 25  # runs per design and per ramp set
+ROUNDS = 2  # design, learn, redesign
+STEP = 5e-3  # hardware period, s
+SEED = 7  # seed of the virtual rig
+QUICK = False  # small and fast, for CI
+DATA = "../data"  # where run sets and identified parameters go
+FIGURES = None  # directory for the figures (None: not saved)
+WIDGETS = True  # unused here (no widgets); kept so the series takes the same parameters
+
+# %%
+import dataclasses
+
+import matplotlib
+import matplotlib.pyplot
+
+from twomass import preset
+from twomass.experiments import Variation
+from twomass.notebook import Workspace
+from twomass.rig import open_rig
+
+ws = Workspace(DATA, FIGURES)
+DATA, save = ws.data, ws.save
+table1 = preset("table1")
+runs = 5 if QUICK else RUNS
+hidden = dataclasses.replace(
+    table1, k=0.85 * table1.k, J2=1.10 * table1.J2, fc=1.2 * table1.fc, fs=1.2 * table1.fs
+)
+session = open_rig(
+    PORT,
+    hidden,
+    seed=SEED,
+    variation=Variation(fc_spread=0.10, fs_spread=0.10, warp=0.05),
+    config_file=DATA / "rig.toml",
+)
+truth = hidden if session.virtual is not None else None  # only the virtual rig knows it
+print(ws.describe(), session.describe(), f"the loop starts from: {table1}", sep="\n")
+
+# %% [markdown]
+# ## The loop
+# Round 1 designs for Table I (nominal minimum time at the rig's period) and plays it `RUNS` times,
+# then `RUNS` slow break-away ramps (for the static friction: a minimum-time maneuver breaks away at
+# its first sample, which brackets `fs` by nothing). The plant is learned from every set so far and
+# round 2 designs for it and for its spread.
+
+# %%
+import time
+
+from twomass.loop import run_loop
+
+t0 = time.perf_counter()
+out = ws.fresh(DATA / "loop")  # a new folder: runs are never overwritten
+loop = run_loop(
+    session,
+    table1,
+    theta_f=1.0,
+    umax=3.8e-3,
+    T=STEP,
+    out=out,
+    rounds=ROUNDS,
+    repeat=runs,
+    pause=0.5,
+    plant_source="preset table1",
+    progress=print,
+)
+session_seconds = time.perf_counter() - t0
+session.close()
+print(f"{ROUNDS} rounds in {session_seconds:.0f} s; everything is in {out}")
+
+# %% [markdown]
+# ## The rounds compared
+
+# %%
+print(loop.table())
+
+# %%
+fig = loop.plot(truth=truth).figure
+save(fig, "loop_rounds")
+matplotlib.pyplot.show()
+
+# %% [markdown]
+# ## What was learned, against the hidden truth
+# Round 1's identification (from round 1's maneuver and ramp runs only) and the last round's (all
+# sets). The intervals are the larger of the fit's and the runs' spread; the virtual rig's truth
+# is the centre of its friction scatter.
+
+# %%
+first = loop.rounds[0].learned
+print(first.table())
+if truth is not None:
+    for k in ("J1", "J2", "k", "fc", "fs"):
+        v, t = getattr(first.params, k), getattr(truth, k)
+        print(
+            f"{k}: learned {v:.4g}, hidden {t:.4g} ({100 * (v / t - 1):+.2f} %), "
+            f"95 % interval covers it: {abs(v - t) <= first.ci95[k]}"
+        )
+
+# %%
+# checks
+m1, m2 = loop.rounds[0].metrics, loop.rounds[-1].metrics
+assert all(r.metrics["runs"] == runs for r in loop.rounds)
+if truth is not None and not QUICK:
+    for k, tol in (("J1", 0.02), ("J2", 0.02), ("k", 0.02), ("fc", 0.05), ("fs", 0.05)):
+        assert abs(getattr(first.params, k) / getattr(truth, k) - 1) < tol, k
+    assert m2["median_abs_error_pct"] <= 0.5 * m1["median_abs_error_pct"], (m1, m2)
+    assert m2["median_residual_rad"] <= 0.5 * m1["median_residual_rad"], (m1, m2)
+    assert (
+        m2["runs_stopped"] <= m1["runs_stopped"]
+        and m2["peak_spring_torque"] <= 1.05 * m1["peak_spring_torque"]
+    )
+print("checks passed")
