@@ -1,32 +1,38 @@
 """The plant learned from recorded runs: output-error fit of every complete run, per run and pooled.
 
-:func:`learn` fits ``J1``, ``J2``, ``k`` and ``fc`` to the applied torque and both
-encoder angles of every complete run of one or more run sets, by least squares on
-the exact stick–slip simulation (:func:`twomass.simulate.simulate`, the model of
-:mod:`twomass.identify`), residuals in encoder counts:
+:func:`learn` fits ``J1``, ``J2`` and ``k`` to the applied torque and both encoder
+angles of every complete run of one or more run sets, residuals in encoder counts:
 
-1. **per run** — the four parameters of each run alone (the run-to-run spread);
-   a run whose fit does not converge, leaves its bounds or fits far worse than
-   the others is named and left out, never averaged in;
-2. **pooled** — one ``J1``, ``J2``, ``k`` for all kept runs with a Coulomb level
-   per run (friction scatters from run to run; a common ``fc`` would push that
-   scatter into the inertias), started from the per-run medians;
-3. **static friction** — from break-away ramps (:func:`breakaway_profile`) when
-   the sets hold any: each ramp run's break-away sample brackets its ``fs`` to
-   one ramp step. A maneuver that breaks away at its first sample does not
-   excite ``fs``: without ramps, ``fs`` is reported as the bound the runs give
+1. **segments** — each run is cut at its stops, break-aways and reversals, read
+   from encoder 1's counts (:func:`segments`; ``MARGIN_ROWS`` rows left out
+   around each, where the event's instant is unknown). On each stretch the
+   plant is linear and exact: sliding with the friction bias ``±fc``, or
+   inertia 1 held and inertia 2 swinging on the spring. Fitting the whole run's
+   stick–slip simulation instead is ill-posed: with ``fs > fc`` the trajectory
+   jumps where a stop grazes, and the minimum-time designs graze by design;
+2. **per run** — ``J1, J2, k`` by least squares, every stretch's initial
+   state and the run's ``fc`` solved exactly at each trial by linear least
+   squares (variable projection). A run whose fit does not converge, fits far
+   worse than the others, or lands far from the others' values is named and
+   left out, never averaged in;
+3. **pooled** — one ``J1, J2, k`` for all kept runs (each with its own ``fc``:
+   friction scatters from run to run);
+4. **static friction** — each run's first break-away from rest brackets its
+   ``fs`` (a slow ramp, :func:`breakaway_profile`, to one ramp step). A
+   maneuver that breaks away at its first sample brackets it by nothing:
+   without tight brackets ``fs`` is reported as the bound the runs give
    (``fs_identified = false``), never as an estimate.
 
 The noise model: encoder readings quantised to one count (variance 1/12
 count², the floor of the residual variance), the torque as the controller
 applied it (the command rounded to its units). 95 % intervals are the larger of
 the Jacobian's and the between-run standard error (Student's t over the kept
-runs), so an effect the model lacks that varies from run to run (the warped
-disk's phase, friction scatter) widens them instead of hiding in them.
+runs), at least ``MODEL_ERROR_FLOOR`` for ``J1, J2, k``.
 
 The result, :class:`LearnedPlant`, is written as a parameters TOML that
 :meth:`twomass.model.Parameters.from_toml` and the design commands read, with
-an ``[identified]`` table (intervals, the spread, what was left out and why).
+an ``[identified]`` table (intervals, the spread, what was left out and why);
+:func:`spread_ranges` sizes ``design --for-spread`` from it.
 """
 
 from __future__ import annotations
@@ -53,6 +59,8 @@ __all__ = [
     "fit_run",
     "learn",
     "read_learned",
+    "segments",
+    "spread_ranges",
 ]
 
 #: Parameters fitted to every run (``fs`` comes from break-away ramps).
