@@ -56,7 +56,7 @@ class LoopResult:
     out: Path | None = None
 
     def table(self) -> str:
-        """Markdown: one row per round (median |final error|, IQR, range, residual, peak spring torque, stops)."""
+        """Markdown: one row per round (median absolute final error, its IQR and range, residual, peak spring torque, stops)."""
         head = (
             "| round | design | tf (s) | median abs. final error (% of theta_f) | final-error IQR (%) | "
             "final-error range (%) | median residual vibration, inertia 2 (mrad p-p) | peak spring torque (mN·m) | "
