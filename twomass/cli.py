@@ -624,7 +624,7 @@ def _identify_from_runs(args) -> int:
     except FitError as exc:
         print(f"twomass identify: {exc}; nothing written", file=sys.stderr)
         return EXIT_INFEASIBLE
-    _write_atomically(args.out, res.to_toml())
+    runstore.write_text_atomically(args.out, res.to_toml())
     for f in res.left_out:
         print(f"twomass identify: left out {f.label}: {f.why_left_out}", file=sys.stderr)
     if not res.fs_identified:
@@ -641,23 +641,6 @@ def _identify_from_runs(args) -> int:
             f"{len(res.kept)} runs fitted in {res.seconds:.1f} s, rms residual {res.rms_counts:.3g} counts; written to {args.out}"
         )
     return EXIT_OK
-
-
-def _write_atomically(path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file in its folder (never half a file)."""
-    import os
-    import tempfile
-    from pathlib import Path
-
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent or ".", prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def _loop(args) -> int:
@@ -1195,15 +1178,11 @@ def _first_non_finite(value, where: str = ""):
 
 
 def _undefined_as_null(value):
-    """A result with every NaN or infinity (a measure not defined for a run: a residual after
-    ``tf`` of a run cut short before it) as None, so JSON says null, never NaN."""
-    if isinstance(value, dict):
-        return {k: _undefined_as_null(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_undefined_as_null(v) for v in value]
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
+    """JSON says null, never NaN (:func:`twomass.runs.undefined_as_null`; a residual after
+    ``tf`` of a run cut short before it is not defined)."""
+    from .runs import undefined_as_null
+
+    return undefined_as_null(value)
 
 
 def _check_finite(out: dict, what: str) -> None:

@@ -104,22 +104,19 @@ def round_metrics(runset, theta_f: float, k: float) -> dict:
     ``k`` (N·m/rad) turns the measured deflection into spring torque: give the
     same (learned) stiffness for every round so the rounds compare.
     """
-    from .runfit import run_data, segments
+    from .runfit import run_data
     from .runs import measure
 
     runs = runset.complete_runs
     if not runs:
         raise ValueError(f"run set {runset.path} has no complete run")
-    err = np.array(
-        [measure(r, theta_f, runset.tf, k, runset.counts_per_rev or 0)["error1_pct"] for r in runs]
-    )
-    res = np.array(
-        [measure(r, theta_f, runset.tf, k, runset.counts_per_rev or 0)["theta2_p2p"] for r in runs]
-    )
+    measured = [measure(r, theta_f, runset.tf, k, runset.counts_per_rev or 0) for r in runs]
+    err = np.array([m["error1_pct"] for m in measured])
+    res = np.array([m["theta2_p2p"] for m in measured])
     peak = max(float(np.max(np.abs(k * (r.theta1 - r.theta2)))) for r in runs)
     stopped = 0
     for rd in run_data([runset]):
-        before = [s for s in segments(rd) if s.kind == "stuck" and s.first * rd.T < runset.tf - 2 * rd.T]
+        before = [s for s in rd.segments if s.kind == "stuck" and s.first * rd.T < runset.tf - 2 * rd.T]
         stopped += bool(before)
     q1, q3 = np.percentile(err, [25, 75])
     return {
@@ -135,7 +132,10 @@ def round_metrics(runset, theta_f: float, k: float) -> dict:
 
 
 def _design(plant: Parameters, plant_file: Path | None, theta_f: float, umax: float, T: float):
-    """Round 1: the nominal design of ``plant``; later rounds: the design for the learned spread."""
+    """Round 1: the nominal design of ``plant``; later rounds: the design for the learned spread.
+
+    Returns ``(design, kind, for_spread note, the DesignProblem designed)``.
+    """
     from .lp import DesignProblem
     from .minimax import min_time_minimax
     from .runfit import spread_ranges
@@ -143,15 +143,17 @@ def _design(plant: Parameters, plant_file: Path | None, theta_f: float, umax: fl
 
     problem = DesignProblem(plant, theta_f=theta_f, umax=umax)
     if plant_file is None:
-        return min_time(problem, T=T), "nominal", None
+        return min_time(problem, T=T), "nominal", None, problem
     note = spread_ranges(plant_file)
     if note["applied"] == "robust_range":
         res = min_time_minimax(problem, T, note["robust_range"])
         kind = "minimax " + ", ".join(f"{k} +-{100 * r:g} %" for k, r in note["robust_range"].items())
-        return res, kind, note
+        return res, kind, note, problem
     band = note["friction_range"]
-    design = min_time(problem.replace(friction_range=band) if band > 0 else problem, T=T)
-    return design, (f"friction band +-{100 * band:.3g} %" if band > 0 else "nominal"), note
+    if band > 0:
+        problem = problem.replace(friction_range=band)
+    kind = f"friction band +-{100 * band:.3g} %" if band > 0 else "nominal"
+    return min_time(problem, T=T), kind, note, problem
 
 
 def run_loop(
@@ -191,7 +193,9 @@ def run_loop(
         ``progress(message)`` at each step.
     """
     from . import runfit
+    from .intent import Intent
     from .rig.runner import run_experiment
+    from .runs import undefined_as_null
 
     for name, v in (("theta_f", theta_f), ("umax", umax), ("T", T)):
         if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v == 0:
@@ -210,7 +214,7 @@ def run_loop(
     plant, plant_file, sets = start, None, []
     for i in range(1, rounds + 1):
         here = out / f"round_{i}"
-        design, kind, note = _design(plant, plant_file, theta_f, umax, T)
+        design, kind, note, problem = _design(plant, plant_file, theta_f, umax, T)
         if not design.feasible:
             raise RuntimeError(f"round {i}: no {kind} design ({getattr(design, 'status', 'infeasible')})")
         source = plant_source if plant_file is None else f"file {plant_file}"
@@ -218,7 +222,7 @@ def run_loop(
         meta = {
             "design_tf": design.tf,
             "design_kind": kind,
-            "intent": _intent(design, kind, source, theta_f, umax),
+            "intent": Intent.of(problem, T, source, kind).to_dict(),
         }
         common = dict(config=session.config, repeat=repeat, pause=pause, settle=settle, existing="refuse")
         man = run_experiment(
@@ -258,23 +262,6 @@ def run_loop(
     k = plant.k  # the last learned stiffness, for every round's spring torque
     for r, s in zip(result.rounds, sets[::2], strict=True):
         r.metrics = round_metrics(s, theta_f, k)
-    (out / "loop.json").write_text(json.dumps(_finite(result.to_dict()), indent=1))
+    (out / "loop.json").write_text(json.dumps(undefined_as_null(result.to_dict()), indent=1))
     (out / "loop.md").write_text(result.table() + "\n")
     return result
-
-
-def _intent(design, kind: str, source: str, theta_f: float, umax: float) -> dict:
-    """The record of what a round's profile was designed for (the keys of :mod:`twomass.intent`)."""
-    if hasattr(design, "intent"):
-        return design.intent(source).to_dict()
-    return {"theta_f": theta_f, "umax": umax, "T": design.T, "kind": kind, "plant_source": source}
-
-
-def _finite(value):
-    if isinstance(value, dict):
-        return {k: _finite(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_finite(v) for v in value]
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value

@@ -37,16 +37,17 @@ an ``[identified]`` table (intervals, the spread, what was left out and why);
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
 
 from .errors import TwomassError
 from .model import Parameters
-from .simulate import simulate
 from .threads import single_threaded
 
 __all__ = [
@@ -111,8 +112,6 @@ class RunData:
         Sample period, s.
     u : numpy.ndarray
         Torque the controller applied in each sample, N·m (the command rounded to its units).
-    durations : numpy.ndarray or None
-        Each sample's duration, s (None: all ``T``, the lockstep clock).
     t_read : numpy.ndarray
         Read time of each row's angles, s.
     theta1, theta2 : numpy.ndarray
@@ -124,21 +123,15 @@ class RunData:
     label: str
     T: float
     u: np.ndarray
-    durations: np.ndarray | None
     t_read: np.ndarray
     theta1: np.ndarray
     theta2: np.ndarray
     q: float
 
-    def predict(self, p: Parameters) -> np.ndarray:
-        """Angles ``(n, 2)`` the model ``p`` gives at the read times, rad."""
-        tr = simulate(p, self.u, self.T, t_end=float(self.t_read[-1]) + 1e-9, durations=self.durations)
-        return tr.at(self.t_read)[:, :2]
-
-    def residuals(self, p: Parameters) -> np.ndarray:
-        """Measured minus modelled angles of both encoders, counts."""
-        x = self.predict(p)
-        return np.concatenate([(self.theta1 - x[:, 0]) / self.q, (self.theta2 - x[:, 1]) / self.q])
+    @cached_property
+    def segments(self) -> list[Segment]:
+        """The run's stretches under one linear model each (:func:`segments`), found once."""
+        return segments(self)
 
     @property
     def breakaway_row(self) -> int | None:
@@ -170,12 +163,17 @@ def _physical(meta: dict) -> dict:
     )
 
 
-def _applied(u: np.ndarray, cfg: dict) -> np.ndarray:
-    """The command rounded to the controller's units, N·m (what the amplifier was given)."""
-    if cfg["volts_per_newton_metre"] is None:
+def _applied(u: np.ndarray, meta: dict) -> np.ndarray:
+    """The command as the controller applied it, N·m: rounded to its units by the rig's own
+    conversion (:meth:`~twomass.rig.config.RigConfig.torque_to_units`); an offline virtual set's as commanded."""
+    from .rig.config import RigConfig
+
+    recorded = meta.get("rig_config")
+    if not isinstance(recorded, dict):
         return np.asarray(u, dtype=float)
-    per_nm = float(cfg["volts_per_newton_metre"]) * float(cfg["units_per_volt"])
-    return np.round(u * per_nm) / per_nm
+    known = {f.name for f in dataclasses.fields(RigConfig)}
+    cfg = RigConfig(**{k: v for k, v in recorded.items() if k in known})
+    return np.array([cfg.units_to_torque(cfg.torque_to_units(float(v))) for v in u])
 
 
 def run_data(runsets, skip_incomplete: bool = False) -> list[RunData]:
@@ -224,13 +222,10 @@ def _one_run(rs, r, cfg: dict) -> RunData:
     t_read = r.data["t_read"].to_numpy() if "t_read" in r.data else t
     if len(t) < 10:
         raise FitError(f"{label}: {len(t)} samples, too short to fit")
-    durations = np.diff(np.append(t, t[-1] + rs.T))
-    uniform = bool(np.allclose(durations, rs.T, rtol=0, atol=1e-9))
     run = RunData(
         label,
         rs.T,
-        _applied(r.u, cfg),
-        None if uniform else durations,
+        _applied(r.u, rs.meta),
         t_read - t[0],
         r.theta1 - r.theta1[0],
         r.theta2 - r.theta2[0],
@@ -430,7 +425,8 @@ def _projected(run: RunData, segs: list[Segment], fl: _Flows):
 class RunFit:
     """The fit of one run: its parameters, residual, and whether it is kept (and why not).
 
-    ``fs_bracket`` is the ``(low, high)`` (N·m) the run's break-aways put its static friction in.
+    ``fs_bracket`` is the ``(low, high)`` (N·m) the run's first break-away puts its static
+    friction in, set by :func:`learn` with the pooled stiffness.
     """
 
     label: str
@@ -458,7 +454,7 @@ class _Problem:
 
     def __init__(self, runs: list[RunData], start: Parameters):
         self.runs, self.start = runs, start
-        self.segs = [segments(r) for r in runs]
+        self.segs = [r.segments for r in runs]
         self.n = max(max(s.rows for s in segs) for segs in self.segs)
         self.T = runs[0].T
 
@@ -525,16 +521,8 @@ def fit_run(run: RunData, start: Parameters) -> RunFit:
     values["fc"] = prob.fcs(sol.x)[0]
     converged = bool(sol.status > 0 and not at_bound and np.all(np.isfinite(sol.fun)) and values["fc"] > 0)
     why = None if converged else ("reached a bound" if at_bound else f"did not converge ({sol.message})")
-    p = _params(start, {**values, "fc": abs(values["fc"]), "fs": start.fs})
-    return RunFit(
-        run.label,
-        values,
-        float(np.sqrt(np.mean(sol.fun**2))),
-        rows,
-        converged,
-        why,
-        _fs_bracket(run, prob.segs[0], p),
-    )
+    # its fs bracket is read with the pooled stiffness, once the runs are pooled (learn)
+    return RunFit(run.label, values, float(np.sqrt(np.mean(sol.fun**2))), rows, converged, why)
 
 
 def _params(base: Parameters, values: dict) -> Parameters:
@@ -843,7 +831,7 @@ def learn(
     # stretches fit badly (a ramp that broke away late slides briefly) would bias fs low
     pooled = _params(start, {**shared, "fc": float(fcs.mean())})
     with_brackets = [
-        replace(f, fs_bracket=_fs_bracket(r, segments(r), pooled)) for r, f in zip(runs, fits, strict=True)
+        replace(f, fs_bracket=_fs_bracket(r, r.segments, pooled)) for r, f in zip(runs, fits, strict=True)
     ]
     fs, ci["fs"], spread_fs, identified, fs_bound = _fs_estimate(runs, with_brackets, kept)
     if spread_fs is not None:

@@ -76,15 +76,33 @@ def _profile_text(t, u) -> str:
     return "\n".join(rows) + "\n"
 
 
-def _write_json(path: Path, data: dict) -> None:
+def write_text_atomically(path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file beside it and ``os.replace``: never half a file."""
+    path = Path(path)
     tmp = path.with_suffix(path.suffix + ".tmp")
     try:
-        tmp.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
+        tmp.write_text(text)
         os.replace(tmp, path)
-    except OSError:
+    except BaseException:
         with contextlib.suppress(OSError):
             tmp.unlink()  # a half-written copy: the file itself is as it was
         raise
+
+
+def _write_json(path: Path, data: dict) -> None:
+    write_text_atomically(path, json.dumps(data, indent=2, sort_keys=True) + "\n")
+
+
+def undefined_as_null(value):
+    """``value`` with every NaN or infinity as None, through dicts, lists and tuples: JSON says
+    null, never NaN (a measure not defined for a run, an interval not known)."""
+    if isinstance(value, dict):
+        return {k: undefined_as_null(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [undefined_as_null(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
 
 
 def create_runset(
