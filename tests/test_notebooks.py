@@ -19,7 +19,7 @@ def _sources():
 
 def test_notebooks_are_percent_scripts_with_a_parameters_cell():
     paths = _sources()
-    assert [p.name[:2] for p in paths] == ["01", "02", "03", "04", "05", "06"]
+    assert [p.name[:2] for p in paths] == ["01", "02", "03", "04", "05", "06", "07"]
     for p in paths:
         nb = jupytext.read(p)
         assert nb.metadata["jupytext"]["text_representation"]["format_name"] == "percent", p.name

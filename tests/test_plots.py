@@ -19,7 +19,9 @@ pytestmark = [pytest.mark.slow]  # subprocesses of the CLI, or many LPs: not in 
 @pytest.fixture(scope="module")
 def things(table1, tmp_path_factory):
     d = min_time(DesignProblem(table1, theta_f=1.0, umax=3.8e-3), T=5e-3)
-    rs = virtual_experiments(table1, d.u, 5e-3, theta_f=1.0, runs=3, seed=1, out=tmp_path_factory.mktemp("r") / "set")
+    rs = virtual_experiments(
+        table1, d.u, 5e-3, theta_f=1.0, runs=3, seed=1, out=tmp_path_factory.mktemp("r") / "set"
+    )
     return d, rs
 
 
@@ -32,9 +34,23 @@ def _classic_exact():
     return refine(min_time(problem, T=0.05), certify=False)
 
 
+def _loop_result(rs):
+    """Two rounds made of one run set (a loop's plot needs rounds, not a rig)."""
+    from twomass.loop import LoopResult, Round, round_metrics
+    from twomass.runfit import learn
+
+    learned = learn([rs])
+    metrics = round_metrics(rs, 1.0, learned.params.k)
+    rounds = [Round(i, "nominal", rs.tf, rs.path, rs.path, rs.path, learned, metrics) for i in (1, 2)]
+    return LoopResult(rounds, theta_f=1.0)
+
+
 def _cases(table1, d, rs):
     exact = _classic_exact()
+    loop = _loop_result(rs)
     return {
+        "plot_learned": (lambda ax: plots.plot_learned(loop.rounds[0].learned, truth=table1, ax=ax), 1),
+        "plot_loop": (lambda ax: plots.plot_loop(loop, truth=table1, ax=ax), 3),
         "plot_exact": (lambda ax: plots.plot_exact(exact, ax=ax), 1),
         "plot_design": (lambda ax: plots.plot_design(d, ax=ax), 3),
         "plot_trajectory": (lambda ax: plots.plot_trajectory(simulate(table1, d.u, d.T), ax=ax), 3),
@@ -49,17 +65,23 @@ def _cases(table1, d, rs):
             1,
         ),
         "plot_friction_curve": (
-            lambda ax: plots.plot_friction_curve(friction_curve(table1, {"n": (d.u, d.T)}, errors=[0, 0.1], theta_f=1.0), ax=ax),
+            lambda ax: plots.plot_friction_curve(
+                friction_curve(table1, {"n": (d.u, d.T)}, errors=[0, 0.1], theta_f=1.0), ax=ax
+            ),
             1,
         ),
         "plot_reversal": (lambda ax: plots.plot_reversal(_reversal(table1), table1, ax=ax), 2),
-        "plot_omega1": (lambda ax: plots.plot_omega1(table1, {"n": (d.u, d.T)}, ax=ax, floor=1e-3, landing=0.5), 1),
+        "plot_omega1": (
+            lambda ax: plots.plot_omega1(table1, {"n": (d.u, d.T)}, ax=ax, floor=1e-3, landing=0.5),
+            1,
+        ),
         "plot_spread": (lambda ax: plots.plot_spread({"n": per_run(rs)}, ax=ax), 1),
         "plot_run": (lambda ax: plots.plot_run(rs, 0, ax=ax), 3),
         "plot_runs": (lambda ax: plots.plot_runs(rs, ax=ax), 2),
         "plot_sweep": (
             lambda ax: plots.plot_sweep(
-                sweep({"theta_f": [0.5, 1.0]}, params=table1, base={"T": 1e-2, "umax": 3.8e-3}, serial=True), ax=ax
+                sweep({"theta_f": [0.5, 1.0]}, params=table1, base={"T": 1e-2, "umax": 3.8e-3}, serial=True),
+                ax=ax,
             ),
             1,
         ),
@@ -69,7 +91,9 @@ def _cases(table1, d, rs):
 def _reversal(table1):
     from twomass.reversal import min_time_reversal
 
-    return min_time_reversal(DesignProblem(table1, theta_f=1.0, umax=3.8e-3, umin=-3.8e-3, intersample_step=0.025), 0.05)
+    return min_time_reversal(
+        DesignProblem(table1, theta_f=1.0, umax=3.8e-3, umin=-3.8e-3, intersample_step=0.025), 0.05
+    )
 
 
 def test_every_plot_function_keeps_the_contract(table1, things, tmp_path):

@@ -60,7 +60,10 @@ def test_limits_of_a_run():
     stuck = _Limits(cfg, 5e-3, stuck_window=0.02)
     with pytest.raises(RigError, match="stuck encoder"):
         for k in range(10):
-            stuck.check(k * 5e-3, k * 5e-3, k * 0.02, 0.0)  # encoder 2 never moves
+            stuck.check(k * 5e-3, k * 5e-3, k * 0.05, 0.0)  # encoder 2 never moves
+    late = _Limits(cfg, 5e-3, stuck_window=0.02)
+    for k in range(4):  # inertia 1 breaks away in the window's last sample: not yet stuck
+        late.check(k * 5e-3, k * 5e-3, 0.0 if k < 3 else 0.05, 0.0)
     s = _timing_summary([0.0, 0.006, 0.001], [0.0, 0.005, 0.01], 5e-3)
     assert s["overruns"] == 1 and s["lateness_max"] == pytest.approx(0.006)
 

@@ -91,15 +91,19 @@ class LoopResult:
             ],
         }
 
-    def plot(self, truth: Parameters | None = None):
+    def plot(self, truth: Parameters | None = None, ax=None):
         """Each round's final errors as a box, and the learned parameters against ``truth`` when known."""
         from .plots import plot_loop
 
-        return plot_loop(self, truth=truth)
+        return plot_loop(self, truth=truth, ax=ax)
 
 
 def round_metrics(runset, theta_f: float, k: float) -> dict:
     """How one round's runs went: final error (% of ``theta_f``), residual (rad p-p), spring torque (N·m), stops.
+
+    The summary figures come with every complete run's own final error of
+    inertia 1 (``errors1_pct``, %) and residual of inertia 2 (``residuals_rad``,
+    rad peak to peak), in run order, for the boxes of :func:`twomass.plots.plot_loop`.
 
     ``k`` (N·m/rad) turns the measured deflection into spring torque: give the
     same (learned) stiffness for every round so the rounds compare.
@@ -128,6 +132,8 @@ def round_metrics(runset, theta_f: float, k: float) -> dict:
         "median_residual_rad": float(np.median(res)),
         "peak_spring_torque": peak,
         "runs_stopped": int(stopped),
+        "errors1_pct": [float(e) for e in err],
+        "residuals_rad": [float(v) for v in res],
     }
 
 

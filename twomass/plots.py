@@ -602,20 +602,17 @@ def plot_learned(learned, truth=None, ax=None, path=None) -> Plot:
     return _done(ax, lines, path)
 
 
-def plot_loop(result, truth=None, path=None) -> Plot:
+def plot_loop(result, truth=None, ax=None, path=None) -> Plot:
     """The loop's rounds (:class:`twomass.loop.LoopResult`): each round's final errors of inertia 1 as a
-    box, its residual vibration of inertia 2 as a box, and the last learned plant against ``truth``."""
-    from .runs import load, measure
+    box, its residual vibration of inertia 2 as a box, and the last learned plant against ``truth``.
 
-    fig_axes = _panels(None, 3, (7, 8), sharex=False)
-    errs, res, labels = [], [], []
-    for r in result.rounds:
-        rs = load(r.maneuver)
-        k = result.rounds[-1].learned.params.k
-        rows = [measure(run, result.theta_f, rs.tf, k, rs.counts_per_rev or 0) for run in rs.complete_runs]
-        errs.append([m["error1_pct"] for m in rows])
-        res.append([1e3 * m["theta2_p2p"] for m in rows])
-        labels.append(f"round {r.index}\n{r.design_kind}")
+    The boxes are the runs' own figures kept in each round's metrics
+    (:func:`twomass.loop.round_metrics`): nothing is measured again here.
+    """
+    fig_axes = _panels(ax, 3, (7, 8), sharex=False)
+    errs = [r.metrics["errors1_pct"] for r in result.rounds]
+    res = [[1e3 * v for v in r.metrics["residuals_rad"]] for r in result.rounds]
+    labels = [f"round {r.index}\n{r.design_kind}" for r in result.rounds]
     a = fig_axes[0].boxplot(errs, whis=1.5)
     fig_axes[0].set_xticks(range(1, len(labels) + 1), labels)
     fig_axes[0].set_ylabel("final error, inertia 1 (% of theta_f)")
