@@ -42,8 +42,8 @@ from baseline_search import bisect_samples
 
 def naive_min_time(problem, T):
     """Plain bisection on N with the condensed dense LP (the paper's transcription)."""
-    from twomass.lp import solve_condensed
-    from twomass.model import rigid_body_time
+    from twomass.design.lp import solve_condensed
+    from twomass.plant.model import rigid_body_time
 
     solves = 0
 
@@ -64,7 +64,8 @@ def _case(args, queue):
     import clarabel  # noqa: F401  (imports outside the timing, for both paths)
     import cvxpy  # noqa: F401
 
-    from twomass import DesignProblem, min_time, preset, search
+    from twomass import DesignProblem, min_time, preset
+    from twomass.design import search
 
     prob = DesignProblem(preset(), theta_f=1.0, umax=3.8e-3, robust=robust)
     if kind == "1 probe":
@@ -141,7 +142,8 @@ def solve_count_spread(problems, first_probe=None):
     Also returns, per design, whether it is the fixed-N one and how far its first probe lay from the
     answer (``|tf_probe / tf - 1|``).
     """
-    from twomass import min_time, search
+    from twomass import min_time
+    from twomass.design import search
 
     default = search.first_probe
     if first_probe is not None:

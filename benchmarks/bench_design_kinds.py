@@ -5,7 +5,7 @@ Kinds: the paper's sampled LP (velocity at the samples only), ours with the betw
 fc in the band; includes its exact check at the band's four corners), the sensitivity design robust
 to k, and the minimax design over k +-30 % (shortest horizon for a worst residual of 5 mrad; 5
 sampled plants), beside the minimax search as first built (feasibility LPs on HiGHS' interior
-point, doubling then plain bisection on N): the baseline of ``twomass.minimax``'s Clarabel LPs that
+point, doubling then plain bisection on N): the baseline of ``twomass.design.minimax``'s Clarabel LPs that
 minimise the residual and interpolate log(beta) between horizons.
 Each is timed once, in this process, with its tf and LP solves.
 """
@@ -17,7 +17,7 @@ import time
 from baseline_search import bisect_samples
 
 from twomass import DesignProblem, min_time, preset
-from twomass.minimax import min_time_minimax, minimax
+from twomass.design.minimax import min_time_minimax, minimax
 
 
 def minimax_bisection_highs(problem, T, ranges, bound):

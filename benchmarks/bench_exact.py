@@ -1,4 +1,4 @@
-"""Continuous minimum time (``twomass.exact.refine``) beside the sampled design it starts from.
+"""Continuous minimum time (``twomass.design.exact.refine``) beside the sampled design it starts from.
 
 Prints, for the frictionless classic (m1 = m2 = k = 1, |u| <= 1, theta_f = 1; the
 literature: tf* = 4.2179, switch times 1.0027, 2.1089, 3.2152; robust to k
@@ -24,8 +24,8 @@ import time
 import numpy as np
 
 from twomass import DesignProblem, min_time, preset
-from twomass.exact import refine
-from twomass.model import Parameters
+from twomass.design.exact import refine
+from twomass.plant.model import Parameters
 
 CLASSIC = Parameters(J1=1.0, J2=1.0, k=1.0, fc=0.0, fs=0.0)
 LITERATURE = {"classic": (4.2179, [1.0027, 2.1089, 3.2152]), "classic robust k": (5.8660, None)}

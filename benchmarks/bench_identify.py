@@ -2,16 +2,16 @@
 
 Prints, beside a baseline measured in the same run:
 
-1. ``twomass.runfit.learn`` on 25 maneuver runs of the Table I nominal design and 25
+1. ``twomass.identification.runfit.learn`` on 25 maneuver runs of the Table I nominal design and 25
    break-away ramps, recorded on the lockstep virtual rig whose hidden plant is
    k -15 %, J2 +10 %, fc and fs +20 % (friction scatter 10 %, warped disk 5 %):
    seconds and the error of each parameter against the hidden truth (targets: under
    30 s; J1, J2, k within 2 %, fc, fs within 5 %). Baseline: the exact-simulation
-   output-error fit (``twomass.identify.fit``, all five parameters, finite
+   output-error fit (``twomass.identification.identify.fit``, all five parameters, finite
    differences) on one of those maneuver runs, from the same start;
 2. the 95 % intervals' coverage of the truth over 20 seeds (offline virtual runs,
    25 + 25 per seed; target at least 90 %);
-3. one loop (``twomass.loop.run_loop``, 2 rounds of 25 runs) on the lockstep rig:
+3. one loop (``twomass.identification.loop.run_loop``, 2 rounds of 25 runs) on the lockstep rig:
    seconds per round (target: under 2 minutes) and the round-2 / round-1 ratios.
 """
 
@@ -25,11 +25,11 @@ from pathlib import Path
 import numpy as np
 
 from twomass import DesignProblem, min_time, preset
-from twomass.experiments import Variation, virtual_experiments
+from twomass.core.threads import limit_process
+from twomass.identification.runfit import breakaway_profile, learn, run_data
+from twomass.plant.experiments import Variation, virtual_experiments
 from twomass.rig import open_rig
 from twomass.rig.runner import run_experiment
-from twomass.runfit import breakaway_profile, learn, run_data
-from twomass.threads import limit_process
 
 T1 = preset("table1")
 HIDDEN = dataclasses.replace(T1, k=0.85 * T1.k, J2=1.10 * T1.J2, fc=1.2 * T1.fc, fs=1.2 * T1.fs)
@@ -70,8 +70,8 @@ def errors(params) -> str:
 
 
 def baseline(man):
-    """The exact-simulation output-error fit of one maneuver run (the fit twomass.identify had)."""
-    from twomass.identify import fit
+    """The exact-simulation output-error fit of one maneuver run (the fit twomass.identification.identify had)."""
+    from twomass.identification.identify import fit
     from twomass.rig.procedures import Record
 
     rd = run_data([man])[0]
@@ -102,7 +102,7 @@ def coverage(design, seeds=20):
 
 
 def loop_round(tmp: Path):
-    from twomass.loop import run_loop
+    from twomass.identification.loop import run_loop
 
     session = open_rig(None, HIDDEN, seed=7, variation=Variation())
     stamps = []

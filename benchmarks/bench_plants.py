@@ -6,7 +6,7 @@ J2 1e-5, k 0.05, fc 2e-4, fs 3e-4, Umax 2e-3 N·m, 1 rad). Each at its hardware 
 2 ms: about 1/40 of its flexible period or finer) for: nominal, robust to k, friction band
 +-10 %, minimax over k +-30 % and over k +-30 %, J2 +-20 % (residual <= 5 mrad), exact
 (continuous tf* of the nominal design at T/5), reversal allowed (the MILP on a grid 10x coarser, a 20 000-node work limit). Each is
-timed once in this process with one BLAS thread (twomass.threads); the ratio column is the
+timed once in this process with one BLAS thread (twomass.core.threads); the ratio column is the
 time against the same kind on Table I. The exact refinement of a robust design is left out:
 it is the case that ran 29 minutes on the second plant (see README).
 """
@@ -17,9 +17,9 @@ import math
 import time
 
 from twomass import DesignProblem, Parameters, min_time, preset
-from twomass.exact import refine
-from twomass.minimax import min_time_minimax
-from twomass.reversal import min_time_reversal
+from twomass.design.exact import refine
+from twomass.design.minimax import min_time_minimax
+from twomass.design.reversal import min_time_reversal
 
 PLANTS = {
     "Table I": (preset(), 1.0, 3.8e-3, 5e-3),

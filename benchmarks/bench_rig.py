@@ -6,7 +6,7 @@ Prints, in one process, beside a baseline measured in the same run:
    percentile, worst) for the frames of 25 runs of the 5 ms Table I design
    (set-point, two encoder reads per sample; homing between runs) in lockstep;
    and the physics per set-point over the uneven spans a wall clock gives, with
-   the one-step plant (:class:`twomass.stepper.Stepper`) against the baseline
+   the one-step plant (:class:`twomass.plant.stepper.Stepper`) against the baseline
    the rig fell back to before: the full event simulation
    ``simulate(params, [u], dt, x0=x)`` per step;
 2. the wall time of ``twomass rig-sim`` (lockstep) + ``twomass rig run
@@ -30,11 +30,11 @@ from pathlib import Path
 import numpy as np
 
 from twomass import DesignProblem, min_time, preset
+from twomass.plant.simulate import Friction, simulate
+from twomass.plant.stepper import Stepper
 from twomass.rig.config import RigConfig
 from twomass.rig.protocol import frame_command
 from twomass.rig.virtual_rig import VirtualRig
-from twomass.simulate import Friction, simulate
-from twomass.stepper import Stepper
 
 RUNS, SETTLE, PAUSE = 25, 1.0, 2.0
 

@@ -1,8 +1,8 @@
 """Exact stick–slip simulation against solve_ivp with events, and 25 virtual runs.
 
 Prints, in one process: the time to simulate a 1.5 s maneuver of 1 ms input
-samples with :func:`twomass.simulate.simulate` and with the
-:func:`twomass.simulate.simulate_ivp` reference (DOP853, rtol 1e-11), their
+samples with :func:`twomass.plant.simulate.simulate` and with the
+:func:`twomass.plant.simulate.simulate_ivp` reference (DOP853, rtol 1e-11), their
 ratio and largest disagreement, for the design plant (no stops before tf) and
 an off-design plant (friction +20 %: sticks, slips and reverses); then the time
 of 25 virtual runs with the default friction scatter, warped disk and
@@ -18,8 +18,8 @@ import time
 import numpy as np
 
 from twomass import DesignProblem, min_time, preset
-from twomass.experiments import virtual_experiments
-from twomass.simulate import simulate, simulate_ivp
+from twomass.plant.experiments import virtual_experiments
+from twomass.plant.simulate import simulate, simulate_ivp
 
 
 def best_of(fn, n=5):

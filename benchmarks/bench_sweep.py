@@ -14,7 +14,7 @@ import time
 import numpy as np
 
 from twomass import DesignProblem, min_time, preset
-from twomass.sweep import dask_client, monte_carlo, sweep
+from twomass.scale.sweep import dask_client, monte_carlo, sweep
 
 
 def grid(n_theta: int) -> dict:

@@ -16,7 +16,7 @@ matplotlib.use("Agg")
 import numpy as np  # noqa: E402
 
 from twomass import preset  # noqa: E402
-from twomass.widgets import DesignExplorer  # noqa: E402
+from twomass.lab.widgets import DesignExplorer  # noqa: E402
 
 
 def main():

@@ -33,7 +33,7 @@ import matplotlib.pyplot
 import numpy as np
 
 from twomass import DesignProblem, min_time, preset
-from twomass.notebook import Workspace
+from twomass.lab.notebook import Workspace
 
 ws = Workspace(DATA, FIGURES)
 DATA, save = ws.data, ws.save
@@ -45,7 +45,7 @@ print(ws.describe(), f"\nplant: {table1}", sep="")
 
 # %%
 from twomass.rig import open_rig
-from twomass.experiments import Variation
+from twomass.plant.experiments import Variation
 
 # PORT None: a virtual rig in lockstep on a pseudo-terminal (the same data on any machine, under
 # any load); a port: the real rig, with data/rig.toml if present. The code below is the same.
@@ -58,7 +58,7 @@ print(session.describe())
 # Each starts from rest after homing; the motor is at zero torque and disabled at the end of each, whatever happens.
 
 # %%
-from twomass.identify import fit, initial_estimates
+from twomass.identification.identify import fit, initial_estimates
 from twomass.rig.procedures import ramp_breakaway, torque_steps
 
 fs0, ramp = ramp_breakaway(rig, cfg, T=STEP)

@@ -33,7 +33,7 @@ import matplotlib.pyplot
 import numpy as np
 
 from twomass import DesignProblem, min_time, preset
-from twomass.notebook import Workspace
+from twomass.lab.notebook import Workspace
 
 ws = Workspace(DATA, FIGURES)
 DATA, save = ws.data, ws.save
@@ -45,7 +45,7 @@ print(ws.describe(), f"\nplant: {table1}", sep="")
 # The paper writes the terminal state and the velocity at every sample as functions of the inputs alone. The velocity rows are dense (O(N²)); the package solves the equivalent banded LP instead and keeps this form as a check.
 
 # %%
-from twomass.model import condensed, natural_frequencies, rigid_body_time, zoh, state_space
+from twomass.plant.model import condensed, natural_frequencies, rigid_body_time, zoh, state_space
 Ad, Bd = zoh(*state_space(table1), 1e-3)
 c = condensed(Ad, Bd, 8)
 np.set_printoptions(precision=4, suppress=False, linewidth=120)
@@ -109,13 +109,13 @@ for seg in st.segments:
 # %% [markdown]
 # ### The continuous minimum time
 # The LP knows tf only to the sample grid. From its structure the switch times and the creep arc are refined to
-# the continuous optimum tf* (a switch-time programme, `twomass.exact.refine`; `twomass design --exact`), checked
+# the continuous optimum tf* (a switch-time programme, `twomass.design.exact.refine`; `twomass design --exact`), checked
 # by the LP at a horizon 1e-4 shorter (infeasible) and by the exact stick–slip simulation. The frictionless classic
 # (m1 = m2 = k = 1, |u| <= 1, theta_f = 1) is the literature's benchmark: tf* = 4.2179 s, switches 1.0027, 2.1089, 3.2152 s.
 
 # %%
-from twomass.exact import refine
-from twomass.model import Parameters
+from twomass.design.exact import refine
+from twomass.plant.model import Parameters
 
 classic = DesignProblem(Parameters(J1=1, J2=1, k=1, fc=0, fs=0), theta_f=1.0, umax=1.0, umin=-1.0,
                         velocity_constraint=False)
@@ -133,8 +133,8 @@ save(exact1.plot(title="Table I nominal, continuous minimum time").figure, "02_e
 # ## The exact simulation agrees with the LP's prediction
 
 # %%
-from twomass.simulate import simulate
-from twomass.lp import simulate_discrete
+from twomass.plant.simulate import simulate
+from twomass.design.lp import simulate_discrete
 tr = simulate(table1, d1.u, d1.T, t_end=d1.tf + 0.5)
 x_lp = simulate_discrete(problem, d1.T, d1.u)
 gap = np.abs(tr.at(np.arange(d1.N + 1) * d1.T) - x_lp).max()
@@ -144,7 +144,7 @@ print("events:", ", ".join(f"{e.kind} at {e.t:.4f} s" for e in tr.events))
 # %% [markdown]
 # ## Velocity reversal allowed (the paper's ref. [14])
 # Drop "inertia 1 always slides forward": per sample it slides forward, slides backward or sticks
-# (binaries, a mixed-integer LP for HiGHS, `twomass.reversal`), and friction follows the mode. On coarse
+# (binaries, a mixed-integer LP for HiGHS, `twomass.design.reversal`), and friction follows the mode. On coarse
 # grids HiGHS proves the shortest move; the exact stick–slip simulation re-checks each answer. With
 # Table I's forward-only motor reversal does not pay at 50 ms; with a motor that also pulls back
 # (`umin = -Umax`) it does. On finer grids the MILP starts from a coarser grid's modes (`coarse=M`:
@@ -153,7 +153,7 @@ print("events:", ", ".join(f"{e.kind} at {e.t:.4f} s" for e in tr.events))
 # 0.72 s against 0.725 s, confirmed by the exact simulation, not proved.
 
 # %%
-from twomass.reversal import min_time_reversal
+from twomass.design.reversal import min_time_reversal
 
 both_ways = DesignProblem(table1, theta_f=1.0, umax=3.8e-3, umin=-problem.umax, intersample_step=5e-3)
 cases = {"Table I, 50 ms": (DesignProblem(table1, theta_f=1.0, umax=3.8e-3, intersample_step=2.5e-3), 0.05, None),
@@ -177,7 +177,7 @@ save(milp["Umin = -Umax, 20 ms"].plot(table1, title="reversal allowed, Umin = -U
 if WIDGETS:
     from IPython.display import display
 
-    from twomass.widgets import DesignExplorer
+    from twomass.lab.widgets import DesignExplorer
 
     explorer = DesignExplorer(table1, theta_f=problem.theta_f, umax=problem.umax, T=STEP)
     display(explorer)

@@ -33,7 +33,7 @@ import matplotlib.pyplot
 import numpy as np
 
 from twomass import DesignProblem, min_time, preset
-from twomass.notebook import Workspace
+from twomass.lab.notebook import Workspace
 
 ws = Workspace(DATA, FIGURES)
 DATA, save = ws.data, ws.save
@@ -45,7 +45,7 @@ print(ws.describe(), f"\nplant: {table1}", sep="")
 # `xs' = A xs + (dA/dk) x`: the same dynamics, driven by the plant's own spring deflection. Two of the four combinations never move — `J1 θ1s + J2 θ2s = 0` (paper eq. 14) and its derivative — so zero vibration sensitivity, `d(θ1−θ2)/dk = d(ω1−ω2)/dk = 0`, is the paper's whole condition.
 
 # %%
-from twomass.model import sensitivity_system
+from twomass.plant.model import sensitivity_system
 A8, B8 = sensitivity_system(table1, "k")
 print("augmented A (8x8):\n", np.array2string(A8, precision=3))
 robust_problem = DesignProblem(table1, theta_f=1.0, umax=3.8e-3, robust=("k",))
@@ -78,7 +78,7 @@ print("robust: ", r1.structure)
 # Both designs keep `omega1 >= eps` between samples as well as at them (a sub-grid of 0.5 ms), so on the design plant inertia 1 never stops before tf. The minimum-time answers creep at the velocity floor in places; with the paper's floor of 1e-3 rad/s a 10 % stiffness error is enough to stop inertia 1 there, after which friction is no longer the known bias and the first-order robustness is lost by chance of the vertex. A floor of 0.03 rad/s costs no time at 5 ms (0.725 s and 0.770 s either way) and keeps the robust design ahead at ±10 %.
 
 # %%
-from twomass.robustness import robustness_curve
+from twomass.analysis.robustness import robustness_curve
 errors = np.linspace(-0.3, 0.3, 7 if QUICK else 25)
 curve = robustness_curve(table1, {"nominal": (nominal_h.u, nominal_h.T), "robust": (rh.u, rh.T)}, errors=errors)
 save(curve.plot().figure, "03_robustness_curve")
@@ -95,8 +95,8 @@ for e, a, b in zip(errors, curve.vibration["nominal"], curve.vibration["robust"]
 # its own.
 
 # %%
-from twomass import lp
-from twomass.minimax import min_time_minimax
+from twomass.design import lp
+from twomass.design.minimax import min_time_minimax
 
 BOUND = 5e-3  # rad of residual deflection (about 0.05 mN·m of spring torque) at every sampled plant
 mm = min_time_minimax(DesignProblem(table1, theta_f=1.0, umax=3.8e-3), STEP, {"k": 0.3}, bound=BOUND)
@@ -115,7 +115,7 @@ print("worst residual spring torque over ±30 % (mN·m):", ", ".join(f"{k} {v:.4
 # minimax design: inertia 1 never stops before tf.
 
 # %%
-from twomass.plots import plot_omega1
+from twomass.analysis.plots import plot_omega1
 
 art = plot_omega1(table1, {"nominal": (nominal_h.u, STEP), "robust (sensitivity)": (rh.u, STEP),
                            "minimax": (mm.u, STEP)}, floor=MARGIN)
@@ -133,7 +133,8 @@ save(art.figure, "03_velocity_margin")
 # stop in the middle of the move.
 
 # %%
-from twomass.robustness import band_check, friction_curve
+from twomass.analysis.robustness import friction_curve
+from twomass.design.band import band_check
 
 DELTA = 0.1
 band = min_time(DesignProblem(table1, theta_f=1.0, umax=3.8e-3, friction_range=DELTA), T=STEP)
@@ -149,7 +150,7 @@ fcurve = friction_curve(table1, {"nominal": (nominal_h.u, STEP), "robust to k": 
 save(fcurve.plot().figure, "03_friction_curve")
 
 # %%
-from twomass.lp import landing_samples
+from twomass.design.lp import landing_samples
 
 hi = table1.replace(fc=table1.fc * (1 + DELTA), fs=table1.fs * (1 + DELTA))
 landing = (band.N - landing_samples(band.problem, band.N)) * STEP  # s, the band design's window

@@ -33,7 +33,7 @@ import matplotlib.pyplot
 import numpy as np
 
 from twomass import DesignProblem, min_time, preset
-from twomass.notebook import Workspace
+from twomass.lab.notebook import Workspace
 
 ws = Workspace(DATA, FIGURES)
 DATA, save = ws.data, ws.save
@@ -42,7 +42,7 @@ print(ws.describe(), f"\nplant: {table1}", sep="")
 
 # %%
 from twomass.rig import open_rig
-from twomass.experiments import Variation
+from twomass.plant.experiments import Variation
 
 # PORT None: a virtual rig in lockstep on a pseudo-terminal (the same data on any machine, under
 # any load); a port: the real rig, with data/rig.toml if present. The code below is the same.
@@ -51,7 +51,7 @@ rig, cfg, virtual = session.rig, session.config, session.virtual
 print(session.describe())
 
 # %%
-from twomass.progress import run_bar
+from twomass.core.progress import run_bar
 from twomass.rig.runner import run_experiment
 designs = {"nominal": min_time(DesignProblem(table1, theta_f=1.0, umax=3.8e-3), T=STEP),
            "robust": min_time(DesignProblem(table1, theta_f=1.0, umax=3.8e-3, robust=("k",)), T=STEP),
@@ -98,7 +98,7 @@ if virtual is not None:
 if WIDGETS:
     from IPython.display import display
 
-    from twomass.widgets import RunBrowser
+    from twomass.lab.widgets import RunBrowser
 
     browser = RunBrowser(DATA / "runs")
     display(browser)

@@ -33,7 +33,7 @@ import matplotlib.pyplot
 import numpy as np
 
 from twomass import DesignProblem, min_time, preset
-from twomass.notebook import Workspace
+from twomass.lab.notebook import Workspace
 
 ws = Workspace(DATA, FIGURES)
 DATA, save = ws.data, ws.save
@@ -43,9 +43,9 @@ print(ws.describe(), f"\nplant: {table1}", sep="")
 # %%
 import pandas as pd
 
-from twomass.runs import load
-from twomass.stats import compare, per_run
-from twomass import plots
+from twomass.storage.runs import load
+from twomass.analysis.stats import compare, per_run
+from twomass.analysis import plots
 nominal, robust = load(DATA / "runs" / "nominal"), load(DATA / "runs" / "robust")
 print(nominal, robust)
 
@@ -71,7 +71,7 @@ display(Markdown(table.to_markdown()))
 # The same profiles in `virtual_experiments` — no serial link, no timing — against the runs above.
 
 # %%
-from twomass.experiments import virtual_experiments
+from twomass.plant.experiments import virtual_experiments
 pred = {name: per_run(virtual_experiments(table1, rs.profile_u, rs.T, theta_f=rs.theta_f, runs=len(rs.runs), seed=SEED + 100,
                                           out=DATA / "runs" / f"{name}_predicted", progress=WIDGETS))
         for name, rs in (("nominal", nominal), ("robust", robust))}
@@ -106,7 +106,7 @@ print("paper: about +-10-20 % error nominal, +-10 % robust; robust peak spring t
 # a 5 % warped disk, some draws beyond ±10 %), and the band design pays a few ms of `tf` for its margin.
 
 # %%
-from twomass.stats import error_spread
+from twomass.analysis.stats import error_spread
 
 band_rs = load(DATA / "runs" / "friction_band")
 spread = error_spread({"nominal": nominal, "robust to k": robust, "friction band ±10 %": band_rs})

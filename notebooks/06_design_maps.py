@@ -38,7 +38,7 @@ import matplotlib.pyplot
 import numpy as np
 
 from twomass import DesignProblem, min_time, preset
-from twomass.notebook import Workspace
+from twomass.lab.notebook import Workspace
 
 ws = Workspace(DATA, FIGURES)
 DATA, save = ws.data, ws.save
@@ -50,7 +50,7 @@ print(ws.describe(), f"\nplant: {table1}", sep="")
 # One Dask local cluster (a worker process per core) serves every sweep of this notebook.
 
 # %%
-from twomass.sweep import dask_client, monte_carlo, sweep
+from twomass.scale.sweep import dask_client, monte_carlo, sweep
 
 axes = {
     "theta_f": [0.5, 1.0, 2.0] if QUICK else [0.5, 0.75, 1.0, 1.5, 2.0],
@@ -69,7 +69,7 @@ print(f"{len(frame)} cells, {int(frame.feasible.sum())} with a design, "
       f"{frame.lp_solves.mean():.2f} LP solves per cell, {int((frame.stops > 0).sum())} with a stop before tf")
 
 # %%
-from twomass.sweep import SweepResult
+from twomass.scale.sweep import SweepResult
 
 fig, axs = matplotlib.pyplot.subplots(1, 3, figsize=(15, 4), constrained_layout=True)
 for ax, kind in zip(axs[:2], ["", "k"], strict=True):
@@ -91,8 +91,8 @@ print(cost.pivot(index="theta_f", columns="umax", values="robustness cost").roun
 # 5 % warped disk and encoder quantisation).
 
 # %%
-from twomass.runs import load
-from twomass.stats import per_run
+from twomass.storage.runs import load
+from twomass.analysis.stats import per_run
 
 print(mc.summary().round(4).T)
 fig, axs = matplotlib.pyplot.subplots(1, 2, figsize=(12, 3.5), constrained_layout=True)

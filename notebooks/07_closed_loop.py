@@ -16,9 +16,9 @@
 #
 # The paper stops at 25 runs of one design for one model. Here the workbench goes on: it learns
 # *which* plant the rig is, and how much it varies from run to run, from the runs it recorded
-# (`twomass.runfit`: output-error fit of each run's sliding and stuck stretches, per run and pooled;
+# (`twomass.identification.runfit`: output-error fit of each run's sliding and stuck stretches, per run and pooled;
 # `fs` from break-away ramps), designs for that (`design --for-spread`) and runs again
-# (`twomass.loop.run_loop`, the same steps as `twomass loop`).
+# (`twomass.identification.loop.run_loop`, the same steps as `twomass loop`).
 #
 # On the virtual rig (`PORT = None`) the true plant is **hidden** from the loop and differs from
 # Table I: k −15 %, J2 +10 %, fc and fs +20 %, friction scatter 10 % from run to run and a warped
@@ -44,8 +44,8 @@ import matplotlib
 import matplotlib.pyplot
 
 from twomass import preset
-from twomass.experiments import Variation
-from twomass.notebook import Workspace
+from twomass.plant.experiments import Variation
+from twomass.lab.notebook import Workspace
 from twomass.rig import open_rig
 
 ws = Workspace(DATA, FIGURES)
@@ -75,7 +75,7 @@ print(ws.describe(), session.describe(), f"the loop starts from: {table1}", sep=
 # %%
 import time
 
-from twomass.loop import run_loop
+from twomass.identification.loop import run_loop
 
 t0 = time.perf_counter()
 out = ws.fresh(DATA / "loop")  # a new folder: runs are never overwritten

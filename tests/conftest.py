@@ -1,4 +1,4 @@
-from twomass.threads import limit_process
+from twomass.core.threads import limit_process
 
 limit_process()  # one BLAS thread in the suite and its subprocesses (before numpy loads)
 

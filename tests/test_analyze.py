@@ -6,8 +6,8 @@ import math
 import pytest
 
 from twomass import DesignProblem, min_time
-from twomass.experiments import virtual_experiments
-from twomass.runs import RunWriter
+from twomass.plant.experiments import virtual_experiments
+from twomass.storage.runs import RunWriter
 
 pytestmark = [pytest.mark.slow]  # subprocesses of the CLI, or many LPs: not in `make test-fast`
 

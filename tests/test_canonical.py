@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from twomass import DesignProblem, min_time, preset
-from twomass import lp as _lp
-from twomass.profiles import structure
+from twomass.core.profiles import structure
+from twomass.design import lp as _lp
 
 
 def test_structure_splits_a_switch_sample_at_its_impulse():

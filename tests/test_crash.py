@@ -9,8 +9,8 @@ import sys
 import numpy as np
 import pytest
 
-from twomass.runs import RunWriter, create_runset, load
-from twomass.stats import per_run
+from twomass.analysis.stats import per_run
+from twomass.storage.runs import RunWriter, create_runset, load
 
 pytestmark = [pytest.mark.slow]  # a child process per kill
 
@@ -20,7 +20,7 @@ COLUMNS = ("t", "theta1", "theta2", "u")
 #: the CSV's rename and the metadata's write.
 CHILD = r"""
 import os, signal, sys
-import twomass.runs as runs
+import twomass.storage.runs as runs
 path, when = sys.argv[1], sys.argv[2]
 if when == "closing":
     real = os.replace
@@ -86,7 +86,7 @@ def test_a_writer_killed_at_100_instants_leaves_a_loadable_set(base, tmp_path):
 def test_complete_must_be_a_boolean(base, tmp_path):
     import json
 
-    from twomass.runs import RunSetError
+    from twomass.storage.runs import RunSetError
 
     path = tmp_path / "set"
     shutil.copytree(base, path)

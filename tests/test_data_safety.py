@@ -7,9 +7,9 @@ import sys
 import numpy as np
 import pytest
 
-from twomass.experiments import virtual_experiments
-from twomass.model import preset
-from twomass.runs import RunSetError, RunWriter, create_runset, load, next_index, writer_lock
+from twomass.plant.experiments import virtual_experiments
+from twomass.plant.model import preset
+from twomass.storage.runs import RunSetError, RunWriter, create_runset, load, next_index, writer_lock
 
 pytestmark = [pytest.mark.slow]  # subprocesses of the CLI, or many LPs: not in `make test-fast`
 
@@ -68,7 +68,7 @@ def test_foreign_files_and_other_sets_are_left_alone(tmp_path, table1):
 def test_one_writer_per_set(tmp_path):
     path = _set(tmp_path / "s")
     code = (
-        "import sys, time; from twomass.runs import writer_lock\n"
+        "import sys, time; from twomass.storage.runs import writer_lock\n"
         "with writer_lock(sys.argv[1]):\n    print('held', flush=True); time.sleep(30)\n"
     )
     other = subprocess.Popen([sys.executable, "-c", code, str(path)], stdout=subprocess.PIPE, text=True)
@@ -88,7 +88,7 @@ def test_a_killed_writer_leaves_a_loadable_set(tmp_path):
     path = _set(tmp_path / "s")
     _run(path, 0)
     code = (
-        "import os, sys; from twomass.runs import RunWriter\n"
+        "import os, sys; from twomass.storage.runs import RunWriter\n"
         "w = RunWriter(sys.argv[1], 1, flush_every=1)\n"
         "w.append([0, 0, 0, 1e-3]); w.append([0.005, 0.01, 0, 0]); w._f.write('0.01,0.0')\n"
         "w._f.flush(); os._exit(9)  # as SIGKILL: nothing closed\n"

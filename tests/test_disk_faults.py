@@ -9,12 +9,12 @@ import subprocess
 import numpy as np
 import pytest
 
+from twomass.analysis.stats import per_run
 from twomass.rig.config import RigConfig
 from twomass.rig.mvp import MvpRig
 from twomass.rig.runner import run_experiment
 from twomass.rig.virtual_rig import VirtualRig
-from twomass.runs import RunSetError, RunWriter, create_runset, load
-from twomass.stats import per_run
+from twomass.storage.runs import RunSetError, RunWriter, create_runset, load
 
 PROFILE = np.r_[np.full(20, 3.0e-3), np.zeros(20)]  # N·m at 5 ms
 T = 5e-3

@@ -9,8 +9,8 @@ import sys
 import pytest
 
 from twomass import DesignProblem, min_time, preset
-from twomass.exact import refine
-from twomass.model import Parameters
+from twomass.design.exact import refine
+from twomass.plant.model import Parameters
 
 CLASSIC = Parameters(J1=1.0, J2=1.0, k=1.0, fc=0.0, fs=0.0)
 
@@ -65,7 +65,7 @@ def test_an_uncertified_refinement_restarts_and_keeps_the_shortest(monkeypatch):
     At most 40 SLSQP iterations per stage (the 5 ms design's 30 segments took 200 per stage, 80 s):
     the restart's logic is under test here, not its convergence.
     """
-    import twomass.exact as exact
+    import twomass.design.exact as exact
 
     d = min_time(DesignProblem(preset(), theta_f=1.0, umax=3.8e-3), T=5e-3)
     first = refine(d, restarts=False, certify=False, max_iter=40)

@@ -4,7 +4,7 @@ import dataclasses
 import tomllib
 from pathlib import Path
 
-from twomass.model import DESIGN_KEYS, Parameters, design_table
+from twomass.plant.model import DESIGN_KEYS, Parameters, design_table
 from twomass.rig.config import RigConfig
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "docs" / "examples"

@@ -6,10 +6,12 @@ import math
 import numpy as np
 import pytest
 
-from twomass import DesignProblem, lp
-from twomass.lp import friction_error_bound, friction_response, landing_samples, velocity_floors
-from twomass.robustness import band_check, friction_curve
-from twomass.search import min_time
+from twomass import DesignProblem
+from twomass.analysis.robustness import friction_curve
+from twomass.design import lp
+from twomass.design.band import band_check
+from twomass.design.lp import friction_error_bound, friction_response, landing_samples, velocity_floors
+from twomass.design.search import min_time
 
 T5 = 5e-3
 
@@ -96,7 +98,7 @@ def test_bad_band_is_refused_by_name(table1):
 
 
 def test_refine_refuses_a_band(table1):
-    from twomass.exact import refine
+    from twomass.design.exact import refine
 
     d = min_time(DesignProblem(table1, theta_f=1.0, umax=3.8e-3, friction_range=0.1), T=1e-2)
     with pytest.raises(ValueError, match="friction_range = 0.1, must be 0"):

@@ -15,7 +15,7 @@ from twomass.rig.mvp import MvpRig
 from twomass.rig.protocol import ProtocolError, frame_reply, int_to_hex32, parse_reply
 from twomass.rig.runner import run_experiment
 from twomass.rig.virtual_rig import Faults, VirtualRig
-from twomass.runs import load
+from twomass.storage.runs import load
 
 pytestmark = [pytest.mark.rig]
 

@@ -2,9 +2,9 @@ import json
 
 import pytest
 
-from twomass.experiments import Variation
-from twomass.identify import identify
-from twomass.model import Parameters
+from twomass.identification.identify import identify
+from twomass.plant.experiments import Variation
+from twomass.plant.model import Parameters
 from twomass.rig.config import RigConfig
 from twomass.rig.mvp import MvpRig
 from twomass.rig.virtual_rig import VirtualRig

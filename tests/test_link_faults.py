@@ -27,7 +27,7 @@ from twomass.rig.interface import RigError
 from twomass.rig.mvp import MvpRig
 from twomass.rig.runner import run_experiment
 from twomass.rig.virtual_rig import FAULT_KINDS, Faults, VirtualRig
-from twomass.runs import load
+from twomass.storage.runs import load
 
 pytestmark = [pytest.mark.rig]
 

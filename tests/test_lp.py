@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from twomass import lp
-from twomass.lp import DesignProblem
+from twomass.design import lp
+from twomass.design.lp import DesignProblem
 
 T = 10e-3  # coarse step keeps the cvxpy reference quick
 
@@ -95,7 +95,7 @@ def _residual_energy(prob, u, params):
 @pytest.mark.parametrize("step, factor", [(0.0, 0.1), (lp.DEFAULT_INTERSAMPLE_STEP, 0.1)])  # measured <= 0.08
 def test_robust_design_is_less_sensitive_to_stiffness(nominal, robust, step, factor):
     """The paper's LP (step 0), and ours with the between-samples rows, each at its minimum horizon."""
-    from twomass.search import min_time
+    from twomass.design.search import min_time
 
     nominal, robust = nominal.replace(intersample_step=step), robust.replace(intersample_step=step)
     un, ur = min_time(nominal, T=T).u, min_time(robust, T=T).u
@@ -157,7 +157,7 @@ def test_reach_slope_matches_finite_difference(robust):
 @pytest.mark.parametrize("robust", [(), ("k",)])
 def test_between_samples_rows_agree_and_hold(table1, robust):
     """At 5 ms the sampled LP lets inertia 1 stop between samples; the sub-grid rows do not."""
-    from twomass.search import exact_stops
+    from twomass.design.search import exact_stops
 
     T5 = 5e-3
     prob = DesignProblem(table1, theta_f=1.0, umax=3.8e-3, robust=robust)

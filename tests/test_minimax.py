@@ -5,10 +5,11 @@ import json
 import numpy as np
 import pytest
 
-from twomass import DesignProblem, lp
-from twomass.minimax import ENGINES, min_time_minimax, minimax, parse_range, range_models
-from twomass.robustness import robustness_curve
-from twomass.search import exact_stops
+from twomass import DesignProblem
+from twomass.analysis.robustness import robustness_curve
+from twomass.design import lp
+from twomass.design.minimax import ENGINES, min_time_minimax, minimax, parse_range, range_models
+from twomass.design.search import exact_stops
 
 pytestmark = [pytest.mark.slow]  # subprocesses of the CLI, or many LPs: not in `make test-fast`
 
@@ -92,7 +93,7 @@ def test_cli(cli):
 
 
 def test_a_solver_failure_ends_the_search_with_its_horizon(table1, monkeypatch):
-    from twomass.errors import SolverError
+    from twomass.core.errors import SolverError
 
     def broken(lp_):
         raise SolverError("Clarabel stopped with status NumericalError")

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from twomass import model
-from twomass.model import Parameters
+from twomass.plant import model
+from twomass.plant.model import Parameters
 
 
 def test_table1_preset_values(table1):

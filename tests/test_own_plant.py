@@ -6,8 +6,8 @@ import json
 
 import pytest
 
-from twomass.intent import FORMAT, Intent, sidecar
-from twomass.runs import load
+from twomass.design.intent import FORMAT, Intent, sidecar
+from twomass.storage.runs import load
 
 pytestmark = [pytest.mark.slow, pytest.mark.rig]  # CLI subprocesses and the virtual rig on a pty
 
@@ -167,7 +167,7 @@ def test_empty_and_repeated_robust_options_are_refused_not_made_nominal(cli, arg
 def test_the_intersample_step_help_gives_the_default_the_code_uses(cli):
     import re
 
-    from twomass.lp import DEFAULT_INTERSAMPLE_STEP
+    from twomass.design.lp import DEFAULT_INTERSAMPLE_STEP
 
     text = " ".join(_ok(cli("design", "--help")).stdout.split())
     said = re.search(r"sub-grid of this spacing, s \(default ([0-9.e+-]+),", text)

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from twomass import DesignProblem, min_time
-from twomass.experiments import Variation, true_plant, virtual_experiments, virtual_run
-from twomass.simulate import Friction, simulate
+from twomass.plant.experiments import Variation, true_plant, virtual_experiments, virtual_run
+from twomass.plant.simulate import Friction, simulate
 
 
 @pytest.fixture(scope="module")

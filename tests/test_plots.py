@@ -6,12 +6,13 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 
-from twomass import DesignProblem, min_time, plots
-from twomass.experiments import virtual_experiments
-from twomass.robustness import friction_curve, robustness_curve
-from twomass.simulate import simulate
-from twomass.stats import box_over_time, per_run, spring_torque_envelope
-from twomass.sweep import sweep
+from twomass import DesignProblem, min_time
+from twomass.analysis import plots
+from twomass.analysis.robustness import friction_curve, robustness_curve
+from twomass.analysis.stats import box_over_time, per_run, spring_torque_envelope
+from twomass.plant.experiments import virtual_experiments
+from twomass.plant.simulate import simulate
+from twomass.scale.sweep import sweep
 
 pytestmark = [pytest.mark.slow]  # subprocesses of the CLI, or many LPs: not in `make test-fast`
 
@@ -26,8 +27,8 @@ def things(table1, tmp_path_factory):
 
 
 def _classic_exact():
-    from twomass.exact import refine
-    from twomass.model import Parameters
+    from twomass.design.exact import refine
+    from twomass.plant.model import Parameters
 
     classic = Parameters(J1=1.0, J2=1.0, k=1.0, fc=0.0, fs=0.0)
     problem = DesignProblem(classic, theta_f=1.0, umax=1.0, umin=-1.0, velocity_constraint=False)
@@ -36,8 +37,8 @@ def _classic_exact():
 
 def _loop_result(rs):
     """Two rounds made of one run set (a loop's plot needs rounds, not a rig)."""
-    from twomass.loop import LoopResult, Round, round_metrics
-    from twomass.runfit import learn
+    from twomass.identification.loop import LoopResult, Round, round_metrics
+    from twomass.identification.runfit import learn
 
     learned = learn([rs])
     metrics = round_metrics(rs, 1.0, learned.params.k)
@@ -89,7 +90,7 @@ def _cases(table1, d, rs):
 
 
 def _reversal(table1):
-    from twomass.reversal import min_time_reversal
+    from twomass.design.reversal import min_time_reversal
 
     return min_time_reversal(
         DesignProblem(table1, theta_f=1.0, umax=3.8e-3, umin=-3.8e-3, intersample_step=0.025), 0.05
@@ -116,7 +117,7 @@ def test_every_plot_function_keeps_the_contract(table1, things, tmp_path):
 
 
 def test_monte_carlo_plot(table1, things):
-    from twomass.sweep import monte_carlo
+    from twomass.scale.sweep import monte_carlo
 
     d, _ = things
     mc = monte_carlo({"n": (d.u, d.T)}, table1, {"fc": 0.05}, theta_f=1.0, plants=4, serial=True)

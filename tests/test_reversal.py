@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from twomass import DesignProblem
-from twomass.reversal import min_time_reversal, model_violations, repair, solve_milp
-from twomass.search import min_time
+from twomass.design.reversal import min_time_reversal, model_violations, repair, solve_milp
+from twomass.design.search import min_time
 
 T50 = 0.05
 
@@ -114,7 +114,7 @@ def test_cli_allow_reversal(table1):
 
 
 def test_refused_before_any_work(table1):
-    from twomass.errors import SizeLimitError
+    from twomass.core.errors import SizeLimitError
 
     with pytest.raises(SizeLimitError, match="T = 0.0001 s: the move needs at least 6.66e\\+03 samples"):
         min_time_reversal(DesignProblem(table1, theta_f=1.0, umax=3.8e-3), 1e-4)

@@ -26,7 +26,7 @@ from twomass.rig.protocol import (
 )
 from twomass.rig.runner import RunRefused, check_link, run_experiment
 from twomass.rig.virtual_rig import Faults, VirtualRig
-from twomass.runs import load
+from twomass.storage.runs import load
 
 pytestmark = [pytest.mark.rig]
 

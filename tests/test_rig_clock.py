@@ -11,13 +11,13 @@ import numpy as np
 import pytest
 
 from twomass import DesignProblem, min_time
-from twomass.experiments import Variation
+from twomass.plant.experiments import Variation
+from twomass.plant.simulate import simulate
 from twomass.rig.config import RigConfig
 from twomass.rig.mvp import MvpRig
 from twomass.rig.runner import RunRefused, run_experiment
 from twomass.rig.virtual_rig import VirtualRig
-from twomass.runs import load
-from twomass.simulate import simulate
+from twomass.storage.runs import load
 
 pytestmark = [pytest.mark.rig]
 

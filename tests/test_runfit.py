@@ -1,4 +1,4 @@
-"""Learning the plant from recorded runs (twomass.runfit), designing for it, and the loop (twomass.loop)."""
+"""Learning the plant from recorded runs (twomass.identification.runfit), designing for it, and the loop (twomass.identification.loop)."""
 
 from __future__ import annotations
 
@@ -12,8 +12,9 @@ import numpy as np
 import pytest
 
 from twomass import DesignProblem, Parameters, min_time, preset
-from twomass.experiments import Variation, virtual_experiments
-from twomass.runfit import breakaway_profile, learn, read_learned, segments, spread_ranges
+from twomass.identification.runfit import breakaway_profile, learn, segments, spread_ranges
+from twomass.plant.experiments import Variation, virtual_experiments
+from twomass.plant.model import identified_table
 
 TABLE1 = preset("table1")
 #: A hidden plant that is not Table I: k -15 %, J2 +10 %, fc and fs +20 %.
@@ -84,7 +85,7 @@ def test_intervals_cover_the_truth_over_seeds(tmp_path, design):
 
 def test_segments_cut_at_stops_and_reversals(tmp_path, design):
     _, ramp = _sets(tmp_path, design, seed=5, n=1)
-    from twomass.runfit import run_data
+    from twomass.identification.runfit import run_data
 
     rd = run_data([ramp])[0]
     segs = segments(rd)
@@ -106,7 +107,7 @@ def test_the_toml_is_a_plant_the_design_commands_read(tmp_path, design):
     learned.to_toml(path)
     p = Parameters.from_toml(path)
     assert p == learned.params
-    table = read_learned(path)
+    table = identified_table(path)
     assert table["spread"]["k"]["n"] == len(learned.kept)
     assert table["fs_identified"] is True
     note = spread_ranges(path)
@@ -229,7 +230,7 @@ def test_options_of_the_rig_are_refused_with_from_runs(tmp_path, design):
 
 @pytest.mark.slow
 def test_the_loop_halves_error_and_residual_on_a_seeded_virtual_rig(tmp_path):
-    from twomass.loop import run_loop
+    from twomass.identification.loop import run_loop
     from twomass.rig import open_rig
 
     session = open_rig(None, HIDDEN, seed=7, variation=Variation())

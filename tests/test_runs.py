@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 from twomass import DesignProblem, min_time
-from twomass.experiments import Variation, virtual_experiments
-from twomass.runs import RunSetError, RunWriter, create_runset, load
-from twomass.stats import per_run
+from twomass.analysis.stats import per_run
+from twomass.plant.experiments import Variation, virtual_experiments
+from twomass.storage.runs import RunSetError, RunWriter, create_runset, load
 
 
 @pytest.fixture(scope="module")

@@ -6,10 +6,10 @@ import pytest
 from scipy.linalg import expm
 from scipy.optimize import fsolve
 
-from twomass import lp
-from twomass.lp import DesignProblem
-from twomass.model import Parameters, state_space
-from twomass.search import count_pulses, min_time
+from twomass.design import lp
+from twomass.design.lp import DesignProblem
+from twomass.design.search import count_pulses, min_time
+from twomass.plant.model import Parameters, state_space
 
 T = 10e-3
 
@@ -190,7 +190,7 @@ def test_parallel_pair_solves_the_same_lps_in_the_same_order(table1, case):
 
 def test_a_feasible_design_beside_an_optimistic_reach_is_kept(table1, monkeypatch):
     """A pair whose reach is feasible leaves its design as the upper end: never a second solve there."""
-    import twomass.search as search
+    import twomass.design.search as search
 
     monkeypatch.setattr(search, "PAIR_WITHIN", 1.0)  # pair at every prediction, even from afar
     monkeypatch.setattr(search, "COARSE_SAMPLES", 10**9)  # first probe on the grid itself
@@ -205,7 +205,7 @@ def test_a_feasible_design_beside_an_optimistic_reach_is_kept(table1, monkeypatc
 
 def test_coarse_probes_locate_but_never_certify(table1, monkeypatch):
     """The coarse first probe and the coarse cascade change the path, not the answer or its proof."""
-    import twomass.search as search
+    import twomass.design.search as search
 
     prob = DesignProblem(table1, theta_f=1.0, umax=3.8e-3, robust=("k",))
     plain = min_time(prob, T=2e-3, parallel=False, tf_hint=0.8)  # a hint: no coarse probe
@@ -227,7 +227,7 @@ def test_coarse_probes_locate_but_never_certify(table1, monkeypatch):
 
 def test_predict_without_slopes_scales_like_tf_squared():
     """The cvxpy path gives no envelope slope: one point predicts by D ~ tf**2, not by growth."""
-    from twomass.search import _predict
+    from twomass.design.search import _predict
 
     r = _predict([(0.6, 0.64, None)], 1.0, lo=0.5, hi=None, ceiling=10.0)
     assert r == pytest.approx(0.6 * math.sqrt(1.0 / 0.64))

@@ -2,8 +2,8 @@ import numpy as np
 import pytest
 
 from twomass import DesignProblem, min_time
-from twomass.lp import simulate_discrete
-from twomass.simulate import Friction, hold_average, keep_every, simulate, simulate_ivp
+from twomass.design.lp import simulate_discrete
+from twomass.plant.simulate import Friction, hold_average, keep_every, simulate, simulate_ivp
 
 
 @pytest.fixture(scope="module")

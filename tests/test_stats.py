@@ -2,11 +2,11 @@ import numpy as np
 import pytest
 
 from twomass import DesignProblem, min_time
-from twomass.experiments import virtual_experiments
-from twomass.plots import paper_figures
-from twomass.robustness import robustness_curve
-from twomass.runs import RunWriter, create_runset, load
-from twomass.stats import align, box, box_over_time, compare, extremes, spring_torque_envelope
+from twomass.analysis.plots import paper_figures
+from twomass.analysis.robustness import robustness_curve
+from twomass.analysis.stats import align, box, box_over_time, compare, extremes, spring_torque_envelope
+from twomass.plant.experiments import virtual_experiments
+from twomass.storage.runs import RunWriter, create_runset, load
 
 
 def test_box_hand_computed_with_outliers():
@@ -119,7 +119,7 @@ def test_robustness_curve(table1):
 
 
 def test_error_spread_matches_the_per_run_errors(runsets):
-    from twomass.stats import error_spread, per_run
+    from twomass.analysis.stats import error_spread, per_run
 
     df = error_spread(runsets)
     assert list(df.design) == ["nominal", "robust"] and (df.runs == 25).all()

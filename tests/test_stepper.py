@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from twomass import DesignProblem, min_time
-from twomass.simulate import Friction, simulate
-from twomass.stepper import Stepper
+from twomass.plant.simulate import Friction, simulate
+from twomass.plant.stepper import Stepper
 
 
 def _step_through(params, u, T, friction):

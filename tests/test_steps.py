@@ -4,12 +4,12 @@ import numpy as np
 import pytest
 
 from twomass import DesignProblem
-from twomass.errors import RigError, RunRefused
+from twomass.core.errors import RigError, RunRefused
+from twomass.design.search import Design, _Grid, _Search
+from twomass.plant.simulate import _Schedule
 from twomass.rig.config import RigConfig
 from twomass.rig.interface import Rig
 from twomass.rig.runner import _Limits, _timing_summary, resolve_clock
-from twomass.search import Design, _Grid, _Search
-from twomass.simulate import _Schedule
 
 
 def test_schedule_pads_with_zeros_to_t_end():

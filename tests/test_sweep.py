@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from twomass import DesignProblem, min_time
-from twomass.sweep import dask_client, monte_carlo, parse_grid, sweep
+from twomass.scale.sweep import dask_client, monte_carlo, parse_grid, sweep
 
 pytestmark = [pytest.mark.slow]
 

@@ -7,7 +7,7 @@ import sys
 
 import pytest
 
-from twomass import threads
+from twomass.core import threads
 
 #: The key designs, computed by the library alone (no entry point that limits the process): every
 #: certified number as hex floats, and the BLAS threads the process really had outside them.
@@ -16,9 +16,9 @@ import json
 import numpy as np
 from threadpoolctl import threadpool_info
 from twomass import DesignProblem, min_time, preset
-from twomass.exact import refine
-from twomass.minimax import min_time_minimax
-from twomass.reversal import min_time_reversal
+from twomass.design.exact import refine
+from twomass.design.minimax import min_time_minimax
+from twomass.design.reversal import min_time_reversal
 
 def hexes(a):
     return [float(v).hex() for v in np.ravel(a)]

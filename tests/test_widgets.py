@@ -2,8 +2,8 @@ import numpy as np
 import pytest
 
 from twomass import DesignProblem, min_time
-from twomass.experiments import virtual_experiments
-from twomass.widgets import DesignExplorer, RunBrowser
+from twomass.lab.widgets import DesignExplorer, RunBrowser
+from twomass.plant.experiments import virtual_experiments
 
 
 def test_design_explorer_redesigns_on_slider_change(table1):

@@ -13,7 +13,7 @@ import math
 import re
 import sys
 
-from . import limits
+from twomass.core import limits
 
 __all__ = ["main", "build_parser"]
 
@@ -64,7 +64,7 @@ def _add_plant_error_options(p: argparse.ArgumentParser) -> None:
 
 
 def _plant_errors(args) -> dict:
-    """``--plant-error``/``--plant-spread`` as :class:`twomass.experiments.Variation` fields."""
+    """``--plant-error``/``--plant-spread`` as :class:`twomass.plant.experiments.Variation` fields."""
     out = {}
     for option, suffix in (("--plant-error", "offset"), ("--plant-spread", "spread")):
         text = getattr(args, option[2:].replace("-", "_"), None)
@@ -112,7 +112,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _add_loop(sub) -> None:
-    """``twomass loop``: design, runs, identify, redesign, runs (:func:`twomass.loop.run_loop`)."""
+    """``twomass loop``: design, runs, identify, redesign, runs (:func:`twomass.identification.loop.run_loop`)."""
     lp = sub.add_parser(
         "loop", help="close the loop: design, run, learn the plant from the runs, design for it, run again"
     )
@@ -210,7 +210,7 @@ def _add_design(sub) -> None:
         "--allow-reversal",
         action="store_true",
         help="let inertia 1 stick and slide backward: the mixed-integer LP (HiGHS), shortest move on the "
-        "grid of --T, checked by the exact simulation (coarse grids: see twomass.reversal)",
+        "grid of --T, checked by the exact simulation (coarse grids: see twomass.design.reversal)",
     )
     d.add_argument(
         "--time-limit",
@@ -253,7 +253,7 @@ def _add_design(sub) -> None:
         type=float,
         metavar="S",
         help="also keep omega1 >= the floor between samples, on a sub-grid of this spacing, s "
-        "(default 5e-4, twomass.lp.DEFAULT_INTERSAMPLE_STEP; 0: at the samples only, as the paper)",
+        "(default 5e-4, twomass.design.lp.DEFAULT_INTERSAMPLE_STEP; 0: at the samples only, as the paper)",
     )
     d.add_argument(
         "--objective",
@@ -465,8 +465,8 @@ def _add_rig_run(sub) -> None:
 def _analyze(args) -> int:
     import numpy as np
 
-    from .runs import RunSetError, load
-    from .stats import compare, per_run
+    from twomass.analysis.stats import compare, per_run
+    from twomass.storage.runs import RunSetError, load
 
     try:
         loaded = [load(p) for p in args.sets]
@@ -560,8 +560,8 @@ def _analyze(args) -> int:
 
 def _analysis_target(args, sets) -> float:
     """theta_f of the analysis, rad: ``--theta``, else the sets' own, which must agree (with their intents)."""
-    from .intent import disagreements
-    from .runs import RunSetError
+    from twomass.design.intent import disagreements
+    from twomass.storage.runs import RunSetError
 
     if args.theta is not None:
         return _check_theta(args.theta)
@@ -593,7 +593,7 @@ def _analysis_figures(folder, sets, theta_f) -> list[str]:
     matplotlib.use("Agg")
     from pathlib import Path
 
-    from .plots import paper_figures
+    from twomass.analysis.plots import paper_figures
 
     if len(sets) < 2:
         return []
@@ -606,10 +606,10 @@ def _analysis_figures(folder, sets, theta_f) -> list[str]:
 
 
 def _identify_from_runs(args) -> int:
-    """``identify --from-runs``: the plant learned from recorded runs (:func:`twomass.runfit.learn`)."""
-    from . import runs as runstore
-    from .model import Parameters
-    from .runfit import FitError, learn
+    """``identify --from-runs``: the plant learned from recorded runs (:func:`twomass.identification.runfit.learn`)."""
+    from twomass.identification.runfit import FitError, learn
+    from twomass.plant.model import Parameters
+    from twomass.storage import runs as runstore
 
     for name in ("config", "time_factor"):
         if getattr(args, name) is not None:
@@ -644,14 +644,14 @@ def _identify_from_runs(args) -> int:
 
 
 def _loop(args) -> int:
-    """``twomass loop``: the rounds of :func:`twomass.loop.run_loop` and their table."""
+    """``twomass loop``: the rounds of :func:`twomass.identification.loop.run_loop` and their table."""
     from pathlib import Path
 
-    from .loop import run_loop
-    from .model import Parameters
-    from .rig import open_rig
-    from .rig.config import RigConfig
-    from .runfit import FitError
+    from twomass.identification.loop import run_loop
+    from twomass.identification.runfit import FitError
+    from twomass.plant.model import Parameters
+    from twomass.rig import open_rig
+    from twomass.rig.config import RigConfig
 
     start, defaults, source = _params(args)
     args.plant_source = source
@@ -706,10 +706,10 @@ def _identify(args) -> int:
             raise BadInput(f"--{name} applies to --from-runs only")
     if args.skip_incomplete:
         raise BadInput("--skip-incomplete applies to --from-runs only")
-    from .identify import identify
-    from .rig.interface import RigError
-    from .rig.mvp import MvpRig
-    from .rig.runner import RunRefused, safe_stop, signals_raise_once
+    from twomass.identification.identify import identify
+    from twomass.rig.interface import RigError
+    from twomass.rig.mvp import MvpRig
+    from twomass.rig.runner import RunRefused, safe_stop, signals_raise_once
 
     cfg = _rig_config(args)
     _check_writable(args.out)  # before two minutes of experiments, not after
@@ -772,8 +772,8 @@ def _check_writable(path) -> None:
 def _rig_config(args, plant_umax: float | None = None):
     """The rig configuration: ``--config`` and the options; ``torque_limit`` from ``plant_umax``
     (N·m, the design's Umax) unless the file sets it."""
-    from .model import read_toml
-    from .rig.config import RigConfig
+    from twomass.plant.model import read_toml
+    from twomass.rig.config import RigConfig
 
     try:
         cfg = RigConfig.from_toml(args.config) if args.config else RigConfig()
@@ -807,7 +807,7 @@ def _rig_sim(args) -> int:
     import signal
     import time
 
-    from .rig.virtual_rig import Faults, VirtualRig
+    from twomass.rig.virtual_rig import Faults, VirtualRig
 
     if args.duration is not None and not (
         math.isfinite(args.duration) and 0 < args.duration <= MAX_RIG_SIM_DURATION
@@ -824,7 +824,7 @@ def _rig_sim(args) -> int:
         raise BadInput(str(exc)) from None
     import dataclasses
 
-    from .experiments import Variation
+    from twomass.plant.experiments import Variation
 
     variation = Variation.none() if args.no_variation else Variation()
     try:
@@ -863,10 +863,10 @@ def _rig_sim(args) -> int:
 
 
 def _rig_run(args) -> int:
-    from .rig.interface import RigError
-    from .rig.mvp import MvpRig
-    from .rig.runner import RunRefused, check_profile, run_experiment, safe_stop, signals_raise_once
-    from .runs import RunSetError
+    from twomass.rig.interface import RigError
+    from twomass.rig.mvp import MvpRig
+    from twomass.rig.runner import RunRefused, check_profile, run_experiment, safe_stop, signals_raise_once
+    from twomass.storage.runs import RunSetError
 
     u, T, intent = _read_profile_intent(args.profile)
     cfg = _rig_config(args, plant_umax=intent.umax if intent is not None else None)
@@ -880,7 +880,7 @@ def _rig_run(args) -> int:
     except RunRefused as exc:
         raise BadInput(f"refused: {exc}") from None
 
-    from .progress import run_bar
+    from twomass.core.progress import run_bar
 
     progress = run_bar(args.repeat, desc="rig run", notebook=False, file=sys.stderr)
 
@@ -933,7 +933,7 @@ def _rig_run(args) -> int:
 
 
 def _sweep(args) -> int:
-    from .sweep import parse_grid, sweep
+    from twomass.scale.sweep import parse_grid, sweep
 
     params, defaults, source = _params(args)
     try:
@@ -1004,8 +1004,8 @@ def _sweep(args) -> int:
 
 def _design_minimax(args, problem) -> int:
     """``design --robust-range``: the multi-model minimax design (fixed T)."""
-    from .minimax import min_time_minimax, parse_range
-    from .search import exact_stops
+    from twomass.design.minimax import min_time_minimax, parse_range
+    from twomass.design.search import exact_stops
 
     ranges = parse_range(args.robust_range)
     if args.N is not None:
@@ -1048,10 +1048,10 @@ def _design_minimax(args, problem) -> int:
 
 
 def _intent(args, problem, T, kind: str):
-    """What this design is for (:class:`twomass.intent.Intent`): written beside ``--out``, in the JSON.
+    """What this design is for (:class:`twomass.design.intent.Intent`): written beside ``--out``, in the JSON.
 
     None when no step is known (a fixed-N search that found no design)."""
-    from .intent import Intent
+    from twomass.design.intent import Intent
 
     if T is None:
         return None
@@ -1074,7 +1074,7 @@ def _intent_keys(args, problem, intent) -> dict:
 
 def _for_spread(args) -> dict:
     """``design --for-spread``: size the range or band from the learned plant's spread; set it on ``args``."""
-    from .runfit import spread_ranges
+    from twomass.identification.runfit import spread_ranges
 
     if not args.params:
         raise BadInput(
@@ -1115,7 +1115,7 @@ def _emit(args, res, payload: dict, line, problem, kind: str) -> int:
         print(f"twomass design: no design: {res.status}", file=sys.stderr)
         return EXIT_INFEASIBLE
     if args.out:
-        from .search import save_profile
+        from twomass.design.search import save_profile
 
         save_profile(args.out, res.u, res.T)
         intent.save(args.out)
@@ -1178,9 +1178,9 @@ def _first_non_finite(value, where: str = ""):
 
 
 def _undefined_as_null(value):
-    """JSON says null, never NaN (:func:`twomass.runs.undefined_as_null`; a residual after
+    """JSON says null, never NaN (:func:`twomass.storage.runs.undefined_as_null`; a residual after
     ``tf`` of a run cut short before it is not defined)."""
-    from .runs import undefined_as_null
+    from twomass.storage.runs import undefined_as_null
 
     return undefined_as_null(value)
 
@@ -1199,7 +1199,7 @@ def _read_profile_intent(path):
     """Profile CSV and its record of intent (None without a sidecar) -> (u, T, intent)."""
     import numpy as np
 
-    from .intent import Intent, sidecar
+    from twomass.design.intent import Intent, sidecar
 
     u, T = _read_profile(path)
     try:
@@ -1214,7 +1214,7 @@ def _read_profile_intent(path):
         low, high = min(intent.umin, 0.0), intent.umax
         top, where = "Umax", sidecar(path)
     else:
-        low, high, top, where = -limits.MAX_TORQUE, limits.MAX_TORQUE, "the torque limit", "twomass.limits"
+        low, high, top, where = -limits.MAX_TORQUE, limits.MAX_TORQUE, "the torque limit", "twomass.core.limits"
     slack = 1e-6 * max(abs(low), abs(high))
     outside = np.flatnonzero((u > high + slack) | (u < low - slack))
     if outside.size:
@@ -1245,7 +1245,7 @@ def _plant_and_target(args, intent, what: str):
     what they do not give comes from the profile's intent, then from the
     plant file's ``[design]`` table; what is still missing is refused.
     """
-    from .model import Parameters
+    from twomass.plant.model import Parameters
 
     params, design, source = _params(args, default_preset=None)
     if params is None and intent is not None:
@@ -1274,7 +1274,7 @@ def _plant_and_target(args, intent, what: str):
 def _simulate(args) -> int:
     from pathlib import Path
 
-    from .experiments import virtual_experiments
+    from twomass.plant.experiments import virtual_experiments
 
     u, T, intent = _read_profile_intent(args.profile)
     limits.check_wait("--settle", args.settle, limits.MAX_WAIT)
@@ -1294,13 +1294,13 @@ def _simulate(args) -> int:
     if args.runs is not None:
         import tempfile
 
-        from .experiments import Variation
+        from twomass.plant.experiments import Variation
 
         try:
             variation = Variation(settle=args.settle, **errors)
         except ValueError as exc:
             raise BadInput(str(exc)) from None
-        from .stats import per_run
+        from twomass.analysis.stats import per_run
 
         with tempfile.TemporaryDirectory(prefix="twomass-simulate-") as scratch:  # removed on every exit
             rs = virtual_experiments(
@@ -1363,8 +1363,8 @@ def _report_simulation(args, params, u, T, tf, theta_f) -> int:
     """One exact simulation of the profile on the plant: final errors, vibration, events."""
     import pandas as pd
 
-    from .runs import Run, measure
-    from .simulate import simulate
+    from twomass.plant.simulate import simulate
+    from twomass.storage.runs import Run, measure
 
     tr = simulate(params, u, T, t_end=tf + args.settle)
     smp = tr.resample(T)
@@ -1397,7 +1397,7 @@ def _report_simulation(args, params, u, T, tf, theta_f) -> int:
         import matplotlib
 
         matplotlib.use("Agg")
-        from .plots import savefig
+        from twomass.analysis.plots import savefig
 
         savefig(tr.plot(), args.plot)
     return EXIT_OK
@@ -1407,7 +1407,7 @@ def _plot_runs(rs, path):
     import matplotlib
 
     matplotlib.use("Agg")
-    from .plots import plot_runs
+    from twomass.analysis.plots import plot_runs
 
     plot_runs(rs, path=path, title=f"{len(rs.runs)} virtual runs")
 
@@ -1421,7 +1421,7 @@ def _params(args, default_preset: str | None = "table1"):
     ``default_preset=None`` and no plant option the result is ``(None, {}, None)``
     (the caller takes the plant from a profile's intent, or refuses).
     """
-    from .model import Parameters, design_table, preset, preset_design
+    from twomass.plant.model import Parameters, design_table, preset, preset_design
 
     try:
         if args.params:
@@ -1487,7 +1487,7 @@ def _given(args, option: str, attr: str, design: dict, key: str, source, unit: s
 
 
 def _refine_progress(every: float = 2.0):
-    """A progress callback for :func:`twomass.exact.refine`: a line on stderr at most every ``every`` s."""
+    """A progress callback for :func:`twomass.design.exact.refine`: a line on stderr at most every ``every`` s."""
     last = [0.0]
 
     def report(stage, stages, iteration, tf, seconds):
@@ -1514,13 +1514,13 @@ def _exact_line(exact) -> str:
 
 
 def _design(args) -> int:
-    from .lp import DesignProblem
-    from .search import min_time
+    from twomass.design.lp import DesignProblem
+    from twomass.design.search import min_time
 
     params, defaults, source = _params(args)
     args.plant_source = source
     if args.out:  # before any work: the intent goes to PROFILE.json
-        from .intent import check_profile_path
+        from twomass.design.intent import check_profile_path
 
         try:
             check_profile_path(args.out)
@@ -1578,7 +1578,7 @@ def _design(args) -> int:
         raise BadInput(str(exc)) from None
     exact = None
     if args.exact and design.feasible:
-        from .exact import refine
+        from twomass.design.exact import refine
 
         exact = refine(design, time_limit=args.time_limit, progress=_refine_progress())
     kind = design.kind
@@ -1621,7 +1621,7 @@ def _design(args) -> int:
         import matplotlib
 
         matplotlib.use("Agg")
-        from .plots import savefig
+        from twomass.analysis.plots import savefig
 
         savefig(design.plot(), args.plot)
     return EXIT_OK
@@ -1629,7 +1629,7 @@ def _design(args) -> int:
 
 def _design_reversal(args, problem) -> int:
     """``design --allow-reversal``: the mixed-integer LP, arrival minimised (fixed T)."""
-    from .reversal import min_time_reversal
+    from twomass.design.reversal import min_time_reversal
 
     for flag, given in (
         ("--robust", bool(problem.robust)),
@@ -1680,12 +1680,12 @@ def _design_reversal(args, problem) -> int:
 def main(argv=None) -> int:
     parser = build_parser()
     try:
-        from .threads import limit_process
+        from twomass.core.threads import limit_process
 
         limit_process()  # one BLAS thread per process (TWOMASS_BLAS_THREADS to change), before numpy loads
         args = parser.parse_args(argv)
         if args.version:
-            from . import __version__
+            from twomass import __version__
 
             print(__version__)
             return EXIT_OK

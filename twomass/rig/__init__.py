@@ -3,8 +3,8 @@ and the experiment runner.  Hardware specifics stay behind :class:`~twomass.rig.
 the runner uses nothing else, so a lab with another controller writes one small adapter.
 """
 
-from .config import RigConfig
-from .interface import Rig, RigError, RigStatus
-from .session import RigSession, open_rig
+from twomass.rig.config import RigConfig
+from twomass.rig.interface import Rig, RigError, RigStatus
+from twomass.rig.session import RigSession, open_rig
 
 __all__ = ["Rig", "RigError", "RigStatus", "RigConfig", "RigSession", "open_rig"]

@@ -212,7 +212,7 @@ class RigConfig:
 
     @classmethod
     def from_toml(cls, path) -> RigConfig:
-        from ..model import read_toml
+        from twomass.plant.model import read_toml
 
         data = read_toml(path, "rig config")
         fields = {f.name: f for f in dataclasses.fields(cls)}

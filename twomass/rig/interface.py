@@ -5,7 +5,7 @@ from __future__ import annotations
 import abc
 from dataclasses import dataclass, field
 
-from ..errors import RigError
+from twomass.core.errors import RigError
 
 __all__ = ["Rig", "RigError", "RigStatus", "STATUS_BITS"]
 

@@ -22,9 +22,9 @@ from __future__ import annotations
 
 import time
 
-from .config import MAX_COMMAND_UNITS, RigConfig
-from .interface import Rig, RigError, RigStatus
-from .protocol import ProtocolError, frame_command, frame_reply, hex_to_int, parse_reply
+from twomass.rig.config import MAX_COMMAND_UNITS, RigConfig
+from twomass.rig.interface import Rig, RigError, RigStatus
+from twomass.rig.protocol import ProtocolError, frame_command, frame_reply, hex_to_int, parse_reply
 
 __all__ = ["MvpRig", "LinkOutOfStep", "KNOWN_QUERY", "COUNT_DIGITS", "STATUS_DIGITS"]
 

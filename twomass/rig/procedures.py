@@ -3,7 +3,7 @@
 1. **break-away ramp** (:func:`ramp_breakaway`): torque rising slowly until inertia 1 moves;
 2. **constant-torque steps** (:func:`torque_steps`) at two levels, then coasting.
 
-Each returns :class:`Record` s (commands and readings) that :mod:`twomass.identify` fits.
+Each returns :class:`Record` s (commands and readings) that :mod:`twomass.identification.identify` fits.
 They use only the :class:`~twomass.rig.interface.Rig` interface and the runner's pacing.
 """
 
@@ -14,9 +14,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .config import RigConfig
-from .interface import Rig
-from .runner import check_profile, resolve_clock, safe_stop, stream
+from twomass.rig.config import RigConfig
+from twomass.rig.interface import Rig
+from twomass.rig.runner import check_profile, resolve_clock, safe_stop, stream
 
 __all__ = ["Record", "record", "ramp_breakaway", "torque_steps"]
 

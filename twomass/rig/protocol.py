@@ -9,7 +9,7 @@
 
 from __future__ import annotations
 
-from ..errors import ProtocolError
+from twomass.core.errors import ProtocolError
 
 __all__ = [
     "checksum",

@@ -24,10 +24,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import HostOverrun, RunRefused
-from ..runs import RunSet, RunWriter, create_runset, load, next_index, writer_lock
-from .config import RigConfig
-from .interface import Rig, RigError
+from twomass.core.errors import HostOverrun, RunRefused
+from twomass.rig.config import RigConfig
+from twomass.rig.interface import Rig, RigError
+from twomass.storage.runs import RunSet, RunWriter, create_runset, load, next_index, writer_lock
 
 __all__ = [
     "RunRefused",
@@ -146,7 +146,7 @@ def safe_stop(rig: Rig) -> StopReport:
     Signals are held for the duration (they act afterwards) and every
     exception is caught, so each step is tried whatever happens.
     """
-    from ..runs import signals_deferred
+    from twomass.storage.runs import signals_deferred
 
     with signals_deferred():
         problems = []

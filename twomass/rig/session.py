@@ -15,10 +15,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..model import Parameters
-from .config import RigConfig
-from .mvp import MvpRig
-from .virtual_rig import VirtualRig
+from twomass.plant.model import Parameters
+from twomass.rig.config import RigConfig
+from twomass.rig.mvp import MvpRig
+from twomass.rig.virtual_rig import VirtualRig
 
 __all__ = ["RigSession", "open_rig"]
 

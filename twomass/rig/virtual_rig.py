@@ -1,7 +1,7 @@
 """A virtual rig that speaks the MVP 2001 protocol on a pseudo-terminal.
 
-The physics is the exact stick–slip plant (:class:`twomass.stepper.Stepper`,
-checked against :func:`twomass.simulate.simulate`) with per-run friction
+The physics is the exact stick–slip plant (:class:`twomass.plant.stepper.Stepper`,
+checked against :func:`twomass.plant.simulate.simulate`) with per-run friction
 scatter (drawn anew at every ``HO``, seeded) and encoder quantisation.  Its
 clock is one of two:
 
@@ -34,12 +34,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..experiments import PLANT_ERRORS, Variation, draw_friction, true_plant
-from ..model import Parameters
-from ..simulate import Friction
-from ..stepper import Stepper
-from .config import RigConfig
-from .protocol import ProtocolError, frame_reply, int_to_hex32, parse_command
+from twomass.plant.experiments import PLANT_ERRORS, Variation, draw_friction, true_plant
+from twomass.plant.model import Parameters
+from twomass.plant.simulate import Friction
+from twomass.plant.stepper import Stepper
+from twomass.rig.config import RigConfig
+from twomass.rig.protocol import ProtocolError, frame_reply, int_to_hex32, parse_command
 
 __all__ = ["Faults", "FAULT_KINDS", "VirtualRig", "CLOCKS", "DEFAULT_PERIOD"]
 
@@ -158,12 +158,12 @@ class VirtualRig:
     ----------
     params : Parameters
         The plant; the variation's ``k/J1/J2`` offsets and spreads make the
-        true one differ from it (:func:`twomass.experiments.true_plant`).
+        true one differ from it (:func:`twomass.plant.experiments.true_plant`).
     config : RigConfig
         Link settings (baud, node) and conversions; ``time_factor`` speeds the
         wall clock (``clock="wall"`` only).
     variation : Variation, optional
-        Run-to-run friction scatter (default :class:`~twomass.experiments.Variation`).
+        Run-to-run friction scatter (default :class:`~twomass.plant.experiments.Variation`).
     seed : int
         Seed of the friction draws.
     faults : Faults, optional

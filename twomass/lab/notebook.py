@@ -23,7 +23,7 @@ class Workspace:
     """
 
     def __init__(self, data, figures=None):
-        from .threads import limit_process
+        from twomass.core.threads import limit_process
 
         limit_process()  # one BLAS thread: the kernel beside a browser and the notebook's own work
         self.data = Path(data)

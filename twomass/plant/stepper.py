@@ -1,6 +1,6 @@
 """One exact step of the stick–slip plant at a time, fast enough for a 1 ms loop.
 
-:func:`twomass.simulate.simulate` integrates a whole profile; a virtual rig
+:func:`twomass.plant.simulate.simulate` integrates a whole profile; a virtual rig
 needs the opposite shape: the state after *one* held set-point of duration
 ``D`` (s), many thousand times, each in a few tens of microseconds.  The
 physics is the same (sliding forward, sliding backward and stuck are linear
@@ -21,10 +21,10 @@ differently, so the two are an independent check of each other:
    exact solution about its start (degree :data:`TAYLOR_DEGREE`; over 0.5 ms
    the truncation error is below 1e-20 of the state for Table I), its first
    root located with Brent's method, the mode switched as in
-   :func:`twomass.simulate.simulate` (stick, break-away, reversal), and the
+   :func:`twomass.plant.simulate.simulate` (stick, break-away, reversal), and the
    rest of the step continued from the event.
 
-Friction levels come from a :class:`~twomass.simulate.Friction` evaluated at
+Friction levels come from a :class:`~twomass.plant.simulate.Friction` evaluated at
 the angle where the step starts and held for the step, as the simulator holds
 them for each input sample.
 """
@@ -37,10 +37,10 @@ from collections import OrderedDict
 import numpy as np
 from scipy.linalg import expm
 
-from .model import Parameters, state_space
-from .simulate import SLIDE_BACK, SLIDE_FWD, STUCK, Friction, hermite_dip
-from .taylor import DEGREE as TAYLOR_DEGREE
-from .taylor import breakaway_root, first_root, scaled_powers
+from twomass.plant.model import Parameters, state_space
+from twomass.plant.simulate import SLIDE_BACK, SLIDE_FWD, STUCK, Friction, hermite_dip
+from twomass.plant.taylor import DEGREE as TAYLOR_DEGREE
+from twomass.plant.taylor import breakaway_root, first_root, scaled_powers
 
 __all__ = ["Stepper", "SUB_STEP", "TAYLOR_DEGREE"]
 

@@ -6,7 +6,7 @@ use BLAS.  Threads in the BLAS buy nothing on such sizes, and they cost twice:
 on a busy machine they oversubscribe the cores (``twomass design --T 0.001
 --exact`` took 22.8 s wall with OpenBLAS' default threads beside other work,
 3.0 s with one), and a multi-threaded reduction sums in another order, so an
-iterative answer (SLSQP's convergence in :func:`twomass.exact.refine`) can
+iterative answer (SLSQP's convergence in :func:`twomass.design.exact.refine`) can
 change with the thread count.
 
 Two rules, both from here:

@@ -26,9 +26,9 @@ from pathlib import Path
 
 import numpy as np
 
-from . import limits
-from .lp import DesignProblem
-from .model import Parameters
+from twomass.core import limits
+from twomass.design.lp import DesignProblem
+from twomass.plant.model import Parameters
 
 __all__ = [
     "GRID_NAMES",
@@ -106,7 +106,7 @@ def design_cell(values: dict, params: dict, base: dict) -> dict:
     Never raises: a cell that has no design, or bad inputs, reports
     ``feasible`` False with its ``reason``.
     """
-    from .search import min_time
+    from twomass.design.search import min_time
 
     merged = {**base, **values}
     out = dict(values)
@@ -178,7 +178,7 @@ class SweepResult:
 
     def plot(self, value: str = "tf", x: str | None = None, y: str | None = None, ax=None):
         """Heat map of ``value`` over two axes (or a line over one)."""
-        from .plots import plot_sweep
+        from twomass.analysis.plots import plot_sweep
 
         return plot_sweep(self, value=value, x=x, y=y, ax=ax)
 
@@ -242,7 +242,7 @@ def dask_client(scheduler: str | None = None, n_workers: int | None = None, conn
         return
     import os
 
-    from .threads import ENV_VARS
+    from twomass.core.threads import ENV_VARS
 
     workers = n_workers or max(1, os.cpu_count() or 1)
     with (
@@ -453,14 +453,14 @@ class MonteCarlo:
 
     def plot(self, value: str = "error1", ax=None):
         """Histogram of ``value`` per design."""
-        from .plots import plot_monte_carlo
+        from twomass.analysis.plots import plot_monte_carlo
 
         return plot_monte_carlo(self, value=value, ax=ax)
 
 
 def _simulate_batch(designs: dict, draws: list[dict], theta_f: float, settle: float) -> list[dict]:
     """Simulate every design on every drawn plant of one batch (runs on a worker)."""
-    from .simulate import simulate
+    from twomass.plant.simulate import simulate
 
     rows = []
     for draw in draws:

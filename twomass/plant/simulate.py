@@ -27,9 +27,9 @@ import numpy as np
 from scipy.linalg import expm
 from scipy.optimize import brentq
 
-from .model import Parameters, state_space
-from .profiles import hold_average, keep_every  # noqa: F401 - their old home, kept importable
-from .taylor import MAX_RADIUS, breakaway_root, first_root, scaled_powers
+from twomass.core.profiles import hold_average, keep_every  # noqa: F401 - their old home, kept importable
+from twomass.plant.model import Parameters, state_space
+from twomass.plant.taylor import MAX_RADIUS, breakaway_root, first_root, scaled_powers
 
 __all__ = [
     "Friction",
@@ -309,9 +309,9 @@ class Trajectory:
     def plot(self, ax=None, dt: float | None = None, label: str | None = None, path=None):
         """Angles, velocity of inertia 1 (stuck spans shaded) and spring torque against time.
 
-        Returns a :class:`twomass.plots.Plot`.
+        Returns a :class:`twomass.analysis.plots.Plot`.
         """
-        from .plots import plot_trajectory
+        from twomass.analysis.plots import plot_trajectory
 
         return plot_trajectory(self, ax=ax, dt=dt, label=label, path=path)
 
@@ -361,7 +361,7 @@ def _stop_time(flows: _Flows, x_start, w: float, s: int, span: float, w_start: f
     """First time in (0, span] at which s*omega1 reaches zero while sliding, or None.
 
     The Taylor series of the exact flow about the interval's start when it
-    converges fast (:mod:`twomass.taylor`), else matrix exponentials on a grid.
+    converges fast (:mod:`twomass.plant.taylor`), else matrix exponentials on a grid.
     """
     if flows.radius * span <= MAX_RADIUS:
         c = s * (flows.slide_series @ np.append(x_start, w))[:, 2]

@@ -10,10 +10,10 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from .lp import OBJECTIVES, DesignProblem
-from .model import Parameters
-from .plots import DESIGN_FIGSIZE, design_layout, plot_design, plot_run
-from .search import min_time
+from twomass.analysis.plots import DESIGN_FIGSIZE, design_layout, plot_design, plot_run
+from twomass.design.lp import OBJECTIVES, DesignProblem
+from twomass.design.search import min_time
+from twomass.plant.model import Parameters
 
 __all__ = ["DesignExplorer", "RunBrowser"]
 
@@ -193,7 +193,7 @@ class RunBrowser:
     def __init__(self, root: str | Path = "data/runs"):
         import ipywidgets as w
 
-        from .runs import RunSetError, load
+        from twomass.storage.runs import RunSetError, load
 
         self._load, self._error = load, RunSetError
         self.root = Path(root)

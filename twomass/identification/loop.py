@@ -5,10 +5,10 @@ a real one through :func:`twomass.rig.open_rig`):
 
 1. **design** — round 1 for the starting plant (nominal minimum time); every
    later round for the plant learned so far, sized for its spread
-   (:func:`twomass.runfit.spread_ranges`: minimax or friction band);
+   (:func:`twomass.identification.runfit.spread_ranges`: minimax or friction band);
 2. **run** — ``repeat`` runs of the design, and ``repeat`` break-away ramps
-   (:func:`twomass.runfit.breakaway_profile`, for ``fs``), each a run set;
-3. **learn** — :func:`twomass.runfit.learn` from every set of every round so
+   (:func:`twomass.identification.runfit.breakaway_profile`, for ``fs``), each a run set;
+3. **learn** — :func:`twomass.identification.runfit.learn` from every set of every round so
    far (one plant), written as ``plant_rN.toml``;
 4. **measure** — the round's maneuver runs: final error of inertia 1,
    residual vibration of inertia 2, peak spring torque, stops before ``tf``.
@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .model import Parameters
+from twomass.plant.model import Parameters
 
 __all__ = ["Round", "LoopResult", "run_loop", "round_metrics"]
 
@@ -93,7 +93,7 @@ class LoopResult:
 
     def plot(self, truth: Parameters | None = None, ax=None):
         """Each round's final errors as a box, and the learned parameters against ``truth`` when known."""
-        from .plots import plot_loop
+        from twomass.analysis.plots import plot_loop
 
         return plot_loop(self, truth=truth, ax=ax)
 
@@ -103,13 +103,13 @@ def round_metrics(runset, theta_f: float, k: float) -> dict:
 
     The summary figures come with every complete run's own final error of
     inertia 1 (``errors1_pct``, %) and residual of inertia 2 (``residuals_rad``,
-    rad peak to peak), in run order, for the boxes of :func:`twomass.plots.plot_loop`.
+    rad peak to peak), in run order, for the boxes of :func:`twomass.analysis.plots.plot_loop`.
 
     ``k`` (N·m/rad) turns the measured deflection into spring torque: give the
     same (learned) stiffness for every round so the rounds compare.
     """
-    from .runfit import run_data
-    from .runs import measure
+    from twomass.identification.runfit import run_data
+    from twomass.storage.runs import measure
 
     runs = runset.complete_runs
     if not runs:
@@ -142,10 +142,10 @@ def _design(plant: Parameters, plant_file: Path | None, theta_f: float, umax: fl
 
     Returns ``(design, kind, for_spread note, the DesignProblem designed)``.
     """
-    from .lp import DesignProblem
-    from .minimax import min_time_minimax
-    from .runfit import spread_ranges
-    from .search import min_time
+    from twomass.design.lp import DesignProblem
+    from twomass.design.minimax import min_time_minimax
+    from twomass.design.search import min_time
+    from twomass.identification.runfit import spread_ranges
 
     problem = DesignProblem(plant, theta_f=theta_f, umax=umax)
     if plant_file is None:
@@ -198,10 +198,10 @@ def run_loop(
     progress : callable, optional
         ``progress(message)`` at each step.
     """
-    from . import runfit
-    from .intent import Intent
-    from .rig.runner import run_experiment
-    from .runs import undefined_as_null
+    from twomass.design.intent import Intent
+    from twomass.identification import runfit
+    from twomass.rig.runner import run_experiment
+    from twomass.storage.runs import undefined_as_null
 
     for name, v in (("theta_f", theta_f), ("umax", umax), ("T", T)):
         if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v == 0:

@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import RunSetError
+from twomass.core.errors import RunSetError
 
 __all__ = [
     "FORMAT",
@@ -141,7 +141,7 @@ def create_runset(
         another profile, or a non-empty directory that is no run set, is
         always refused.
     """
-    from . import __version__
+    from twomass import __version__
 
     if existing not in ("append", "refuse"):
         raise ValueError(f"existing must be 'append' or 'refuse', got {existing!r}")
@@ -495,7 +495,7 @@ class RunSet:
 
     @property
     def intent(self) -> dict | None:
-        """What the profile was designed for (:mod:`twomass.intent`, as a dict), or None if not recorded."""
+        """What the profile was designed for (:mod:`twomass.design.intent`, as a dict), or None if not recorded."""
         got = self.meta.get("intent")
         return got if isinstance(got, dict) else None
 

@@ -71,7 +71,7 @@ class Intent:
             raise ValueError(f"intent: T must be a positive step (s), got {self.T!r}")
         if not isinstance(self.params, dict):
             raise ValueError(f"intent: params must be a table of plant fields, got {self.params!r}")
-        from .model import Parameters
+        from twomass.plant.model import Parameters
 
         Parameters.from_dict(self.params)  # validated: named errors for a bad plant
         for name in ("plant_source", "kind", "software_version"):
@@ -80,8 +80,8 @@ class Intent:
 
     @classmethod
     def of(cls, problem, T: float, plant_source: str, kind: str) -> Intent:
-        """The intent of a design of ``problem`` (:class:`twomass.lp.DesignProblem`) at step ``T`` (s)."""
-        from . import __version__
+        """The intent of a design of ``problem`` (:class:`twomass.design.lp.DesignProblem`) at step ``T`` (s)."""
+        from twomass import __version__
 
         return cls(
             theta_f=problem.theta_f,

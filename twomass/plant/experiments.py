@@ -4,7 +4,7 @@ Each run draws its own friction (normal scatter of ``fc`` and ``fs`` and a
 warped-disk phase), plays the profile (optionally saturated, with timing
 jitter), and logs what an encoder pair would read (8192 counts/rev) at the
 hardware period.  Runs are written in the same run-set format as hardware
-runs (:mod:`twomass.runs`).  Everything is seeded: run ``i`` of seed ``s``
+runs (:mod:`twomass.storage.runs`).  Everything is seeded: run ``i`` of seed ``s``
 uses ``numpy.random.default_rng([s, i])``, so a set is reproducible run by run.
 """
 
@@ -16,9 +16,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .model import Parameters
-from .runs import RunSet, RunWriter, create_runset, load, next_index, writer_lock
-from .simulate import Friction, Trajectory, simulate
+from twomass.plant.model import Parameters
+from twomass.plant.simulate import Friction, Trajectory, simulate
+from twomass.storage.runs import RunSet, RunWriter, create_runset, load, next_index, writer_lock
 
 __all__ = ["Variation", "draw_friction", "true_plant", "virtual_run", "virtual_experiments", "quantize"]
 
@@ -185,7 +185,7 @@ def virtual_experiments(
     progress : bool
         Show a tqdm bar over the runs (a widget in a notebook).
     intent : dict, optional
-        The profile's record of intent (:meth:`twomass.intent.Intent.to_dict`),
+        The profile's record of intent (:meth:`twomass.design.intent.Intent.to_dict`),
         stored with the set; its ``theta_f`` must be ``theta_f``.
     """
     import tempfile

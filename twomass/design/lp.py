@@ -41,10 +41,10 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.optimize import linprog
 
-from . import limits
-from .errors import SolverError
-from .model import Parameters, sensitivity_system, state_names, state_space, zoh
-from .threads import single_threaded
+from twomass.core import limits
+from twomass.core.errors import SolverError
+from twomass.core.threads import single_threaded
+from twomass.plant.model import Parameters, sensitivity_system, state_names, state_space, zoh
 
 __all__ = [
     "OBJECTIVES",
@@ -119,7 +119,7 @@ class DesignProblem:
         floor by at most ``h**2/8 * max|omega1''|`` (``h`` the spacing); for
         Table I at 0.5 ms that is about 1.2e-4 rad/s, well below the default
         floor of 1e-3 rad/s, so inertia 1 cannot stop (the exact stick–slip
-        check of every design counts stops: :attr:`twomass.search.Design.stops`).  In the last sample,
+        check of every design counts stops: :attr:`twomass.design.search.Design.stops`).  In the last sample,
         where omega1 falls to zero at ``tf``, the sub-grid asks ``omega1 >= 0``.
     objective : str, optional
         One of :data:`OBJECTIVES`: ``feasibility`` (the paper: no cost of its
@@ -1118,7 +1118,7 @@ def solve_condensed(problem: DesignProblem, N: int, T: float, solver=None) -> LP
     """
     import cvxpy as cp
 
-    from .model import condensed
+    from twomass.plant.model import condensed
 
     N, T = check_horizon(N, T)
     t0 = time.perf_counter()

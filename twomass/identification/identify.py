@@ -14,7 +14,7 @@ Experiments, each from rest after homing:
 
 The experiments themselves live with the rig (:mod:`twomass.rig.procedures`); this
 module holds the regression, the fit and :func:`identify`, which chains them.  The result
-is a :class:`~twomass.model.Parameters` the design tools take directly.
+is a :class:`~twomass.plant.model.Parameters` the design tools take directly.
 """
 
 from __future__ import annotations
@@ -25,12 +25,12 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import least_squares
 
-from .model import Parameters
-from .rig.config import RigConfig
-from .rig.interface import Rig
-from .rig.procedures import Record, ramp_breakaway, record, torque_steps
-from .simulate import simulate
-from .threads import single_threaded
+from twomass.core.threads import single_threaded
+from twomass.plant.model import Parameters
+from twomass.plant.simulate import simulate
+from twomass.rig.config import RigConfig
+from twomass.rig.interface import Rig
+from twomass.rig.procedures import Record, ramp_breakaway, record, torque_steps
 
 __all__ = [
     "Record",

@@ -28,10 +28,10 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.optimize import linprog
 
-from .errors import SolverError
-from .lp import DesignProblem, sub_grid
-from .model import Parameters, natural_frequencies, rigid_body_time, state_space, zoh
-from .threads import single_threaded
+from twomass.core.errors import SolverError
+from twomass.core.threads import single_threaded
+from twomass.design.lp import DesignProblem, sub_grid
+from twomass.plant.model import Parameters, natural_frequencies, rigid_body_time, state_space, zoh
 
 __all__ = ["parse_range", "range_models", "MinimaxResult", "minimax", "min_time_minimax"]
 
@@ -245,7 +245,7 @@ def minimax(
     elif math.isfinite(bound):
         hi[-1] = bound
     if engine == "clarabel":
-        from .lp import _LP, _run_clarabel
+        from twomass.design.lp import _LP, _run_clarabel
 
         ok, status, x, _, _ = _run_clarabel(_LP(c, A_eq, b_eq, A_ub, b_ub, lo, hi, 1.0, None))
     else:
@@ -301,7 +301,7 @@ def min_time_minimax(
     else the bracket is halved.  The answer is certified by the horizon one
     sample shorter failing (infeasible, or ``beta > bound``).
     """
-    from .search import check_size, min_time
+    from twomass.design.search import check_size, min_time
 
     if engine not in ENGINES:
         raise ValueError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")

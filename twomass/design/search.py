@@ -11,7 +11,7 @@ fixed ``N`` (the paper's mode)
     within ``rtol`` of each other.
 
 Rather than plain bisection the search uses the *reach* LP
-(:func:`twomass.lp.reach`): the largest rest-to-rest distance ``D(tf)``
+(:func:`twomass.design.lp.reach`): the largest rest-to-rest distance ``D(tf)``
 reachable in a horizon, which grows roughly like ``tf**2``.  Interpolating
 ``sqrt(D)`` predicts the minimum time from one or two solves; the prediction is
 then confirmed by an infeasible reach just below it and a feasible design at
@@ -29,13 +29,13 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from . import limits
-from . import lp as _lp
-from .errors import InfeasibleDesign
-from .lp import DesignProblem, LPResult
-from .model import natural_frequencies, rigid_body_time
-from .profiles import Structure, count_pulses, structure
-from .threads import single_threaded
+from twomass.core import limits
+from twomass.core.errors import InfeasibleDesign
+from twomass.core.profiles import Structure, count_pulses, structure
+from twomass.core.threads import single_threaded
+from twomass.design import lp as _lp
+from twomass.design.lp import DesignProblem, LPResult
+from twomass.plant.model import natural_frequencies, rigid_body_time
 
 __all__ = [
     "Trial",
@@ -133,10 +133,10 @@ class Design:
     friction_error_bound : float or None
         With a friction band: the final angle error of inertia 1 at the
         band's edge, rad, the same for any input of this horizon
-        (:func:`twomass.lp.friction_error_bound`).
+        (:func:`twomass.design.lp.friction_error_bound`).
     band : list of dict or None
         With a friction band: the exact simulation at its four corners
-        (:func:`twomass.robustness.band_check`).
+        (:func:`twomass.design.band.band_check`).
     """
 
     problem: DesignProblem
@@ -188,7 +188,7 @@ class Design:
 
     @property
     def pulses(self) -> int:
-        """Number of saturated torque pulses (see :func:`twomass.profiles.structure`)."""
+        """Number of saturated torque pulses (see :func:`twomass.core.profiles.structure`)."""
         return self.structure.pulses if self.u is not None else 0
 
     @property
@@ -257,18 +257,18 @@ class Design:
         return kind + (f", friction band +-{pr.friction_range:g}" if pr.friction_range else "")
 
     def intent(self, plant_source: str = "given in Python"):
-        """What this design is for (:class:`twomass.intent.Intent`): plant, theta_f, Umax, T, kind."""
-        from .intent import Intent
+        """What this design is for (:class:`twomass.design.intent.Intent`): plant, theta_f, Umax, T, kind."""
+        from twomass.design.intent import Intent
 
         return Intent.of(self.problem, self.T, plant_source, self.kind)
 
     def to_csv(self, path, plant_source: str = "given in Python") -> None:
         """Write the profile as CSV, columns ``t`` (s) and ``u`` (N·m), and its intent beside it.
 
-        The intent (``PROFILE.json``, :mod:`twomass.intent`) tells ``simulate``,
+        The intent (``PROFILE.json``, :mod:`twomass.design.intent`) tells ``simulate``,
         ``rig run`` and ``analyze`` what the profile was designed for.
         """
-        from .intent import check_profile_path
+        from twomass.design.intent import check_profile_path
 
         check_profile_path(path)  # before the CSV is written
         save_profile(path, self.u, self.T)
@@ -286,9 +286,9 @@ class Design:
 
         Returns
         -------
-        twomass.plots.Plot
+        twomass.analysis.plots.Plot
         """
-        from .plots import plot_design
+        from twomass.analysis.plots import plot_design
 
         return plot_design(self, ax=ax, title=title, path=path)
 
@@ -403,7 +403,7 @@ def _predict(points, target, lo, hi, ceiling) -> float:
     ``points`` holds ``(tf, D, dD/dtf)``; ``sqrt(D)`` is nearly linear in
     ``tf``, so Newton steps on it are taken from the points nearest the
     target when the slope is known (envelope theorem, see
-    :func:`twomass.lp.reach`); the first one that lands inside the bracket
+    :func:`twomass.design.lp.reach`); the first one that lands inside the bracket
     ``(lo, hi)`` is used, else a secant across the bracket, else bisection
     (or, without an upper end, growth by half).
     """
@@ -445,10 +445,10 @@ def _predict(points, target, lo, hi, ceiling) -> float:
 def exact_stops(problem: DesignProblem, T: float, u, per_sample: int = 16) -> tuple[float, int]:
     """Smallest omega1 (rad/s) and number of stops of inertia 1 before the last sample.
 
-    From the exact stick–slip simulation (:func:`twomass.simulate.simulate`) of
+    From the exact stick–slip simulation (:func:`twomass.plant.simulate.simulate`) of
     the design plant under ``u`` (N·m, step ``T`` s) — not the LP's model.
     """
-    from .simulate import simulate
+    from twomass.plant.simulate import simulate
 
     u = np.asarray(u, dtype=float)
     end = (len(u) - 1) * T
@@ -460,7 +460,7 @@ def exact_stops(problem: DesignProblem, T: float, u, per_sample: int = 16) -> tu
 
 
 def check_size(problem: DesignProblem, T=None, N=None, tf_max=None, tf_lb: float | None = None) -> None:
-    """Refuse horizons beyond :data:`twomass.limits.MAX_DESIGN_SAMPLES` before any LP is built.
+    """Refuse horizons beyond :data:`twomass.core.limits.MAX_DESIGN_SAMPLES` before any LP is built.
 
     ``tf_lb`` (s) is the rigid-body bound when the caller has it already.
     """
@@ -509,9 +509,9 @@ def min_time(
     N : int, optional
         Fixed number of samples: shrink ``T`` (the paper's mode) to ``rtol``.
     backend : {"highs", "cvxpy"}
-        LP path (see :mod:`twomass.lp`).
+        LP path (see :mod:`twomass.design.lp`).
     engine : str
-        Fast-path solver (see :func:`twomass.lp.solve`).
+        Fast-path solver (see :func:`twomass.design.lp.solve`).
     solver : str, optional
         cvxpy solver for the reference path.
     tf_max : float, optional
@@ -848,7 +848,7 @@ def _finish(design: Design, best: LPResult, certificate: str) -> None:
     design.max_violation, design.violations = check.max_violation, check.violations
     design.omega1_min, design.stops = exact_stops(problem, best.T, best.u)
     if problem.friction_range:
-        from .robustness import band_check
+        from twomass.design.band import band_check
 
         design.friction_error_bound = _lp.friction_error_bound(problem, best.N, best.T)
         design.band = band_check(problem, best.T, best.u)

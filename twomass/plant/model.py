@@ -44,9 +44,9 @@ __all__ = [
 ]
 
 #: The repository's data folder (run sets, identified parameters) in a source checkout.
-DATA_DIR = Path(__file__).resolve().parent.parent / "data"
+DATA_DIR = Path(__file__).resolve().parents[2] / "data"
 #: Parameter presets, shipped inside the package (package data).
-PRESETS_DIR = Path(__file__).resolve().parent / "data"
+PRESETS_DIR = Path(__file__).resolve().parents[1] / "data"
 
 #: Units of each parameter field, used in messages and in saved TOML.
 UNITS = {
@@ -171,9 +171,7 @@ class Parameters:
             elif key == "design":
                 design_table(path)  # checked here too: unknown keys and bad values refused
             elif key == "identified":
-                from .runfit import read_learned
-
-                read_learned(path)  # what identify --from-runs learned: checked, read by --for-spread
+                identified_table(path)  # what identify --from-runs learned: checked, read by --for-spread
             elif not (key in _METADATA_KEYS or key.startswith("ci95_")):
                 raise ValueError(
                     f"params file {path}: unknown key {key!r} (fields: {', '.join(names)}; "
@@ -251,6 +249,38 @@ DESIGN_KEYS = {
     "T": "s",
     "hardware_period": "s",
 }
+
+
+def identified_table(path: str | Path) -> dict:
+    """The ``[identified]`` table of a parameters file (``{}`` when it has none), checked.
+
+    ``twomass identify --from-runs`` writes it
+    (:meth:`twomass.identification.runfit.LearnedPlant.to_toml`); ``design --for-spread``
+    reads its ``spread`` (:func:`twomass.identification.runfit.spread_ranges`).
+
+    Raises
+    ------
+    ValueError
+        When the table is malformed (names the key).
+    """
+    data = read_toml(path, "params file").get("identified", {})
+    if not isinstance(data, dict):
+        raise ValueError(f"params file {path}: [identified] must be a table")
+    spread = data.get("spread", {})
+    for k, s in spread.items():
+        if k not in ("J1", "J2", "k", "fc", "fs") or not isinstance(s, dict) or not {"mean", "std", "n"} <= set(s):
+            raise ValueError(
+                f"params file {path}: [identified.spread.{k}] needs mean, std and n of J1, J2, k, fc, fs"
+            )
+        if not (
+            isinstance(s["std"], int | float)
+            and s["std"] >= 0
+            and isinstance(s["mean"], int | float)
+            and s["mean"] > 0
+        ):
+            raise ValueError(f"params file {path}: [identified.spread.{k}] mean must be > 0 and std >= 0")
+    return data
+
 
 
 def design_table(path: str | Path) -> dict[str, float]:

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 
-from .errors import SizeLimitError
+from twomass.core.errors import SizeLimitError
 
 __all__ = [
     "SizeLimitError",

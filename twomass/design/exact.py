@@ -3,7 +3,7 @@
 The LP answers on a sample grid; its profile says which *structure* the
 time-optimal input has — saturated pulses at ``umax``, coasts at ``umin`` and
 creep arcs on which inertia 1 is held at its velocity floor (see
-:func:`twomass.profiles.structure`).  Given that structure, the continuous
+:func:`twomass.core.profiles.structure`).  Given that structure, the continuous
 optimum is a small nonlinear programme in the segment durations only (the
 switch-time parametrisation of time-optimal control, as in Kim, Kased and
 Singh's time-optimal control with friction):
@@ -27,7 +27,7 @@ Singh's time-optimal control with friction):
 The answer is checked twice: the LP at a horizon ``1e-4`` shorter (with as
 many samples as the design) must be infeasible — a sampled input is a
 special case of a continuous one, so the LP can never beat ``tf*`` — and the
-exact stick–slip simulation (:func:`twomass.simulate.simulate`, creep arcs as
+exact stick–slip simulation (:func:`twomass.plant.simulate.simulate`, creep arcs as
 0.1 ms held pieces of the same impulse) must end at rest at the target
 without inertia 1 stopping before ``tf``.
 """
@@ -42,9 +42,9 @@ import numpy as np
 from scipy.linalg import expm
 from scipy.optimize import minimize
 
-from . import lp as _lp
-from .model import sensitivity_system, state_space
-from .threads import single_threaded
+from twomass.core.threads import single_threaded
+from twomass.design import lp as _lp
+from twomass.plant.model import sensitivity_system, state_space
 
 __all__ = ["ExactDesign", "refine", "CERTIFY_MARGIN"]
 
@@ -132,8 +132,8 @@ class ExactDesign:
         }
 
     def plot(self, ax=None, title: str | None = None, path=None):
-        """The refined torque profile (N·m) over time (s) as a :class:`twomass.plots.Plot`."""
-        from .plots import plot_exact
+        """The refined torque profile (N·m) over time (s) as a :class:`twomass.analysis.plots.Plot`."""
+        from twomass.analysis.plots import plot_exact
 
         return plot_exact(self, ax=ax, title=title, path=path)
 
@@ -309,7 +309,7 @@ def _pieces(flows: _Flows, kinds, d) -> list[tuple[float, float]]:
 
 def _verify(problem: _lp.DesignProblem, pieces, tf: float) -> tuple[float, int]:
     """Terminal error and stops before tf of the exact stick–slip simulation of the pieces."""
-    from .simulate import simulate
+    from twomass.plant.simulate import simulate
 
     u = np.array([p[0] for p in pieces])
     dur = np.array([p[1] for p in pieces])
@@ -451,7 +451,7 @@ def refine(
 
     Parameters
     ----------
-    design : twomass.search.Design
+    design : twomass.design.search.Design
         A feasible design (feasibility objective: its canonical profile gives
         the structure).
     tol : float
@@ -535,7 +535,7 @@ def refine(
 
 def _restart(design, first: ExactDesign, tol: float, max_iter: int) -> ExactDesign:
     """Refine again from the designs at twice and half the step; the shortest converged one, certified."""
-    from .search import check_size, min_time
+    from twomass.design.search import check_size, min_time
 
     best = first
     for T in (2 * design.T, design.T / 2):

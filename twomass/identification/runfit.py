@@ -30,7 +30,7 @@ the Jacobian's and the between-run standard error (Student's t over the kept
 runs), at least ``MODEL_ERROR_FLOOR`` for ``J1, J2, k``.
 
 The result, :class:`LearnedPlant`, is written as a parameters TOML that
-:meth:`twomass.model.Parameters.from_toml` and the design commands read, with
+:meth:`twomass.plant.model.Parameters.from_toml` and the design commands read, with
 an ``[identified]`` table (intervals, the spread, what was left out and why);
 :func:`spread_ranges` sizes ``design --for-spread`` from it.
 """
@@ -46,9 +46,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import TwomassError
-from .model import Parameters
-from .threads import single_threaded
+from twomass.core.errors import TwomassError
+from twomass.core.threads import single_threaded
+from twomass.plant.model import Parameters, identified_table
 
 __all__ = [
     "FitError",
@@ -59,7 +59,6 @@ __all__ = [
     "breakaway_profile",
     "fit_run",
     "learn",
-    "read_learned",
     "segments",
     "spread_ranges",
 ]
@@ -145,7 +144,7 @@ def _physical(meta: dict) -> dict:
     """The settings that give the recorded numbers their meaning (see ``PHYSICAL_CONFIG``).
 
     A rig's set records its ``rig_config``; an offline virtual set
-    (:func:`twomass.experiments.virtual_experiments`) its ``variation``, whose
+    (:func:`twomass.plant.experiments.virtual_experiments`) its ``variation``, whose
     torques are applied as commanded.
     """
     cfg = meta.get("rig_config")
@@ -166,7 +165,7 @@ def _physical(meta: dict) -> dict:
 def _applied(u: np.ndarray, meta: dict) -> np.ndarray:
     """The command as the controller applied it, N·m: rounded to its units by the rig's own
     conversion (:meth:`~twomass.rig.config.RigConfig.torque_to_units`); an offline virtual set's as commanded."""
-    from .rig.config import RigConfig
+    from twomass.rig.config import RigConfig
 
     recorded = meta.get("rig_config")
     if not isinstance(recorded, dict):
@@ -354,7 +353,7 @@ class _Flows:
     def of(cls, p: Parameters, T: float, n: int) -> _Flows:
         from scipy.linalg import expm
 
-        from .model import state_space, zoh
+        from twomass.plant.model import state_space, zoh
 
         A, B = state_space(p)
         Ad, Bd = zoh(A, B, T)
@@ -679,7 +678,7 @@ class LearnedPlant:
         }
 
     def to_toml(self, path=None) -> str:
-        """Parameters TOML with an ``[identified]`` table; :func:`read_learned` reads it back."""
+        """Parameters TOML with an ``[identified]`` table; :func:`twomass.plant.model.identified_table` reads it back."""
         text = self.params.to_toml(
             None, source="twomass identify --from-runs", rms_residual_counts=f"{self.rms_counts:.3g}"
         )
@@ -702,43 +701,14 @@ class LearnedPlant:
 
     def plot(self, truth: Parameters | None = None, ax=None):
         """Per-run estimates and the pooled interval of each parameter, relative to the pooled
-        value (and the ``truth`` when known); see :func:`twomass.plots.plot_learned`."""
-        from .plots import plot_learned
+        value (and the ``truth`` when known); see :func:`twomass.analysis.plots.plot_learned`."""
+        from twomass.analysis.plots import plot_learned
 
         return plot_learned(self, truth=truth, ax=ax)
 
 
 def _q(s: str) -> str:
     return '"' + str(s).replace("\\", "\\\\").replace('"', '\\"') + '"'
-
-
-def read_learned(path) -> dict:
-    """The ``[identified]`` table of a parameters file (``{}`` when it has none), checked.
-
-    Raises
-    ------
-    ValueError
-        When the table is malformed (names the key).
-    """
-    from .model import read_toml
-
-    data = read_toml(path, "params file").get("identified", {})
-    if not isinstance(data, dict):
-        raise ValueError(f"params file {path}: [identified] must be a table")
-    spread = data.get("spread", {})
-    for k, s in spread.items():
-        if k not in (*FITTED, "fs") or not isinstance(s, dict) or not {"mean", "std", "n"} <= set(s):
-            raise ValueError(
-                f"params file {path}: [identified.spread.{k}] needs mean, std and n of J1, J2, k, fc, fs"
-            )
-        if not (
-            isinstance(s["std"], int | float)
-            and s["std"] >= 0
-            and isinstance(s["mean"], int | float)
-            and s["mean"] > 0
-        ):
-            raise ValueError(f"params file {path}: [identified.spread.{k}] mean must be > 0 and std >= 0")
-    return data
 
 
 # -- the whole identification -------------------------------------------------------
@@ -903,9 +873,9 @@ def spread_ranges(path) -> dict:
     ValueError
         When the file has no ``[identified]`` spread (it did not come from ``identify --from-runs``).
     """
-    from .model import Parameters
+    from twomass.plant.model import Parameters
 
-    learned = read_learned(path)
+    learned = identified_table(path)
     spread, ci = learned.get("spread", {}), learned.get("ci95", {})
     if not spread:
         raise ValueError(

@@ -20,8 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .profiles import structure
-from .runs import RunSet, measure
+from twomass.core.profiles import structure
+from twomass.storage.runs import RunSet, measure
 
 __all__ = [
     "Box",
@@ -144,7 +144,7 @@ class BoxEvolution:
     signal: str
 
     def plot(self, ax=None, **kw):
-        from .plots import plot_box_evolution
+        from twomass.analysis.plots import plot_box_evolution
 
         return plot_box_evolution(self, ax=ax, **kw)
 
@@ -162,7 +162,7 @@ def box_over_time(runset: RunSet, signal: str = "theta1", dt: float | None = Non
 
 
 def per_run(runset: RunSet, theta_f: float | None = None) -> list[dict]:
-    """The per-run summary: :func:`twomass.runs.measure` of every run with two samples or more.
+    """The per-run summary: :func:`twomass.storage.runs.measure` of every run with two samples or more.
 
     Errors in rad and % of theta_f, residual vibration (rad, N·m), reversal; virtual runs
     also carry ``reversed_true`` (below one encoder count).
@@ -208,7 +208,7 @@ class SpringTorqueEnvelope:
     tf: float
 
     def plot(self, ax=None, **kw):
-        from .plots import plot_spring_torque
+        from twomass.analysis.plots import plot_spring_torque
 
         return plot_spring_torque(self, ax=ax, **kw)
 

@@ -102,7 +102,7 @@ def savefig(plot, path, dpi: int = 120) -> None:
 
 
 def plot_exact(exact, ax=None, title: str | None = None, path=None) -> Plot:
-    """Torque (mN·m) of a continuous minimum-time profile (:class:`~twomass.exact.ExactDesign`) over time (s)."""
+    """Torque (mN·m) of a continuous minimum-time profile (:class:`~twomass.design.exact.ExactDesign`) over time (s)."""
     axes = _panels(ax, 1, (7, 2.6))
     u = np.array([p[0] for p in exact.pieces])
     t = np.concatenate([[0.0], np.cumsum([p[1] for p in exact.pieces])])
@@ -118,12 +118,12 @@ def plot_exact(exact, ax=None, title: str | None = None, path=None) -> Plot:
 
 
 def plot_reversal(result, params, ax=None, title: str | None = None, path=None) -> Plot:
-    """A reversal MILP design (:class:`~twomass.reversal.ReversalResult`) and its exact simulation.
+    """A reversal MILP design (:class:`~twomass.design.reversal.ReversalResult`) and its exact simulation.
 
     Torque (mN·m) with the backward and stuck samples shaded, and omega1
     (rad/s) of the exact stick–slip simulation of ``params``, over time (s).
     """
-    from .simulate import simulate
+    from twomass.plant.simulate import simulate
 
     axes = _panels(ax, 2, (7, 4))
     T, N = result.T, result.N
@@ -154,7 +154,7 @@ def plot_omega1(params, profiles: dict, ax=None, floor=None, landing=None, ylabe
     ``floor`` (rad/s) draws a velocity floor; ``landing`` (s) draws that instant
     and adds to each label the stops of inertia 1 before it.
     """
-    from .simulate import simulate
+    from twomass.plant.simulate import simulate
 
     ax = _panels(ax, 1, (8, 3))[0]
     lines = []
@@ -177,7 +177,7 @@ def plot_omega1(params, profiles: dict, ax=None, floor=None, landing=None, ylabe
 
 
 def plot_design(design, ax=None, title: str | None = None, label: str | None = None, path=None) -> Plot:
-    """Torque profile (step), predicted angles and spring torque of a :class:`~twomass.search.Design`.
+    """Torque profile (step), predicted angles and spring torque of a :class:`~twomass.design.search.Design`.
 
     Three panels against time (s): torque (mN·m), angles (rad), spring torque (mN·m).
     """
@@ -278,7 +278,7 @@ def plot_profiles(profiles: dict, ax=None, path=None) -> Plot:
 
 def plot_extremes(runset, theta_f: float | None = None, ax=None, path=None) -> Plot:
     """Figs. 3, 4: both angles (rad) of the runs with the largest and smallest steady-state error, and the best."""
-    from .stats import extremes
+    from twomass.analysis.stats import extremes
 
     axes = _panels(ax, 2, (7, 5))
     theta_f = runset.theta_f if theta_f is None else theta_f  # the set's own target unless given
@@ -431,7 +431,7 @@ def paper_figures(nominal, robust, out_dir, theta_f: float | None = None, fmt: s
 
     import matplotlib.pyplot as plt
 
-    from .stats import box_over_time, per_run, spring_torque_envelope
+    from twomass.analysis.stats import box_over_time, per_run, spring_torque_envelope
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -574,7 +574,7 @@ def plot_runs(runset, ax=None, path=None, title: str | None = None) -> Plot:
 
 
 def plot_learned(learned, truth=None, ax=None, path=None) -> Plot:
-    """A learned plant (:class:`twomass.runfit.LearnedPlant`): per-run estimates and the pooled 95 %
+    """A learned plant (:class:`twomass.identification.runfit.LearnedPlant`): per-run estimates and the pooled 95 %
     interval of each parameter, in % of the pooled value; the ``truth`` (a hidden plant) as a cross."""
     ax = _panels(ax, 1, (6, 3.2))[0]
     names = [k for k in ("J1", "J2", "k", "fc", "fs") if k in learned.ci95]
@@ -603,11 +603,11 @@ def plot_learned(learned, truth=None, ax=None, path=None) -> Plot:
 
 
 def plot_loop(result, truth=None, ax=None, path=None) -> Plot:
-    """The loop's rounds (:class:`twomass.loop.LoopResult`): each round's final errors of inertia 1 as a
+    """The loop's rounds (:class:`twomass.identification.loop.LoopResult`): each round's final errors of inertia 1 as a
     box, its residual vibration of inertia 2 as a box, and the last learned plant against ``truth``.
 
     The boxes are the runs' own figures kept in each round's metrics
-    (:func:`twomass.loop.round_metrics`): nothing is measured again here.
+    (:func:`twomass.identification.loop.round_metrics`): nothing is measured again here.
     """
     fig_axes = _panels(ax, 3, (7, 8), sharex=False)
     errs = [r.metrics["errors1_pct"] for r in result.rounds]

@@ -1,6 +1,6 @@
 """Velocity reversal allowed: the minimum-time design as a mixed-integer LP (the paper's ref. [14]).
 
-The LP of :mod:`twomass.lp` keeps inertia 1 sliding forward so that friction
+The LP of :mod:`twomass.design.lp` keeps inertia 1 sliding forward so that friction
 is the known bias ``fc``.  Here inertia 1 may also slide backward or stick,
 one mode per held sample, chosen by binaries:
 
@@ -36,7 +36,7 @@ use big-M.  Solved by HiGHS' branch and bound (through highspy), arrival
 minimised over the positive-velocity design's horizon with that design as
 its first solution; ``optimal`` means HiGHS proved it.  Every design is
 re-checked by the exact stick–slip simulation
-(:func:`twomass.simulate.simulate`), and one whose simulated plant does not
+(:func:`twomass.plant.simulate.simulate`), and one whose simulated plant does not
 end at the target (``exact["verified"]`` False) is reported as such.
 
 Measured here (HiGHS 1.16, sub-grid 5 ms or 2.5 ms): a bidirectional motor
@@ -71,11 +71,11 @@ import scipy.sparse as sp
 from scipy.linalg import expm
 from scipy.optimize import LinearConstraint
 
-from . import limits
-from .errors import SizeLimitError
-from .lp import DesignProblem, check_horizon, sub_grid
-from .model import rigid_body_time, state_space, zoh
-from .threads import single_threaded
+from twomass.core import limits
+from twomass.core.errors import SizeLimitError
+from twomass.core.threads import single_threaded
+from twomass.design.lp import DesignProblem, check_horizon, sub_grid
+from twomass.plant.model import rigid_body_time, state_space, zoh
 
 __all__ = ["STATE_BOX", "ReversalResult", "solve_milp", "min_time_reversal", "model_violations", "repair"]
 
@@ -155,11 +155,11 @@ class ReversalResult:
         return self.N * self.T
 
     def plot(self, params, ax=None, title: str | None = None, path=None):
-        """Torque with the modes shaded and the exact simulation's omega1 (:func:`twomass.plots.plot_reversal`).
+        """Torque with the modes shaded and the exact simulation's omega1 (:func:`twomass.analysis.plots.plot_reversal`).
 
         ``params`` is the plant to simulate (the design's own, or another one).
         """
-        from .plots import plot_reversal
+        from twomass.analysis.plots import plot_reversal
 
         return plot_reversal(self, params, ax=ax, title=title, path=path)
 
@@ -656,7 +656,7 @@ def _highs(cost, rows: _Rows, lo, hi, integrality, time_limit: float, start=None
 
 def exact_check(problem: DesignProblem, T: float, u, settle: float = 1.0) -> dict:
     """The exact stick–slip simulation of ``u``: where the inertias end and what inertia 1 did."""
-    from .simulate import simulate
+    from twomass.plant.simulate import simulate
 
     u = np.asarray(u, dtype=float)
     tf = len(u) * T
@@ -707,7 +707,7 @@ def min_time_reversal(
     fine grid too, so this finds reversal where the fine MILP alone meets
     nothing better in its time; it proves no more than the fine MILP does.
     """
-    from .search import min_time
+    from twomass.design.search import min_time
 
     _, T = check_horizon(1, T)  # a positive, finite step, s
     if coarse is not None and not (isinstance(coarse, int) and not isinstance(coarse, bool) and coarse >= 2):

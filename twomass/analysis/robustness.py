@@ -2,8 +2,8 @@
 
 Residual vibration against a stiffness (or inertia) error
 (:func:`robustness_curve`), final angle error against a friction error
-(:func:`friction_curve`), and the check of a design over its friction band
-(:func:`band_check`).
+(:func:`friction_curve`). The check of a design over its friction band is a
+design check: :func:`twomass.design.band.band_check`.
 """
 
 from __future__ import annotations
@@ -12,8 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .model import Parameters
-from .simulate import simulate
+from twomass.plant.model import Parameters
+from twomass.plant.simulate import simulate
 
 __all__ = [
     "RobustnessCurve",
@@ -22,7 +22,6 @@ __all__ = [
     "FrictionCurve",
     "friction_curve",
     "final_error",
-    "band_check",
 ]
 
 
@@ -44,7 +43,7 @@ class RobustnessCurve:
     vibration: dict  # name -> ndarray
 
     def plot(self, ax=None):
-        from .plots import plot_robustness_curve
+        from twomass.analysis.plots import plot_robustness_curve
 
         return plot_robustness_curve(self, ax=ax)
 
@@ -78,7 +77,7 @@ class FrictionCurve:
 
     Both ``fc`` and ``fs`` are scaled by ``1 + error``.  ``floor`` is the
     input-independent part of the error at each profile's horizon, ``-error
-    fc G_theta1(tf)`` (rad, :func:`twomass.lp.friction_error_bound`): what
+    fc G_theta1(tf)`` (rad, :func:`twomass.design.lp.friction_error_bound`): what
     sliding to the end gives; the difference is stick–slip.
     """
 
@@ -88,7 +87,7 @@ class FrictionCurve:
     theta_f: float  # rad, the move the profiles were designed for
 
     def plot(self, ax=None):
-        from .plots import plot_friction_curve
+        from twomass.analysis.plots import plot_friction_curve
 
         return plot_friction_curve(self, ax=ax)
 
@@ -97,7 +96,7 @@ def friction_curve(
     params: Parameters, profiles: dict, errors=None, *, theta_f: float, settle: float = 1.0
 ) -> FrictionCurve:
     """Final error of each profile ``{name: (u, T)}`` (N·m, s) when friction is off by ``errors`` (relative)."""
-    from .lp import friction_response
+    from twomass.design.lp import friction_response
 
     errors = np.linspace(-0.2, 0.2, 17) if errors is None else np.asarray(errors, dtype=float)
     out, floor = {}, {}
@@ -107,37 +106,3 @@ def friction_curve(
         G = friction_response(params, len(u), T)[-1, 0]
         floor[name] = -errors * params.fc * G
     return FrictionCurve(errors, out, floor, theta_f)
-
-
-def band_check(problem, T: float, u, settle: float = 1.0) -> list[dict]:
-    """Exact simulation of a design at the corners of its friction band.
-
-    For ``fc (1 +- delta)`` with ``fs (1 +- delta)`` (all four corners):
-    ``fc``, ``fs`` (N·m), ``stops`` (times inertia 1 sticks before the
-    landing window, which a band design promises is 0), ``omega1_min``
-    (rad/s, before the window) and ``final_error`` (rad, at rest).
-    """
-    from .lp import landing_samples
-
-    d = problem.friction_range
-    p = problem.params
-    u = np.asarray(u, dtype=float)
-    N = len(u)
-    end = (N - landing_samples(problem, N)) * T
-    out = []
-    for a in (-1, 1):
-        for b in (-1, 1):
-            fc = p.fc * (1 + a * d)
-            q = p.replace(fc=fc, fs=max(p.fs * (1 + b * d), fc))  # a plant keeps fs >= fc
-            tr = simulate(q, u, T, t_end=N * T + settle)
-            times = np.linspace(0.0, end, 16 * max(1, N) + 1)[1:]
-            out.append(
-                {
-                    "fc": q.fc,
-                    "fs": q.fs,
-                    "stops": tr.stops_before(end),
-                    "omega1_min": float(tr.at(times)[:, 2].min()),
-                    "final_error": float(tr.x[-1, 0] - problem.theta_f),
-                }
-            )
-    return out

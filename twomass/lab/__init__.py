@@ -1,0 +1,1 @@
+"""The notebooks' shared set-up (:class:`~twomass.lab.notebook.Workspace`) and the widgets."""
