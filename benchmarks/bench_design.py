@@ -10,14 +10,14 @@ Prints, side by side in one run:
   its dense velocity matrix alone would be N² doubles; it is not run there,
   and the script prints that size instead;
 * at T = 0.1 ms the fast path finds the minimum on a coarse grid first
-  (``search.CASCADE_SAMPLES``); "1 probe" is the same search with that
+  (``search.minimum.CASCADE_SAMPLES``); "1 probe" is the same search with that
   cascade off (one coarse locating probe only), and "serial" with the
   certifying pair solved one after the other (``parallel=False``);
 * every solver module is imported before the clock starts (cvxpy alone takes
   0.7 s to import);
 * average LP solves (and rounds: a pair side by side is one) per design over
   three spreads of cases, beside the same with the first probe at 1.08 times the
-  rigid-body bound (the prior before ``search.first_probe``; spread A is the one
+  rigid-body bound (the prior before ``search.probe.first_probe``; spread A is the one
   that prior was chosen on), and where the solves go: fixed-T against fixed-N
   designs, and designs whose first probe lay within 1 % of the answer against
   the rest.
@@ -69,7 +69,7 @@ def _case(args, queue):
 
     prob = DesignProblem(preset(), theta_f=1.0, umax=3.8e-3, robust=robust)
     if kind == "1 probe":
-        search.CASCADE_SAMPLES = math.inf
+        search.minimum.CASCADE_SAMPLES = math.inf
     t0 = time.perf_counter()
     if kind in ("fast", "1 probe", "serial"):
         d = min_time(prob, T=T, parallel=kind != "serial")
@@ -143,11 +143,12 @@ def solve_count_spread(problems, first_probe=None):
     answer (``|tf_probe / tf - 1|``).
     """
     from twomass import min_time
-    from twomass.design import search
+    from twomass.design.search import minimum, pair, probe
 
-    default = search.first_probe
+    users = (minimum, pair)  # the modules that look first_probe up
     if first_probe is not None:
-        search.first_probe = first_probe
+        for m in users:
+            m.first_probe = first_probe
     try:
         counts, rounds, fixed_n, miss = [], [], [], []
         for prob in problems:
@@ -158,7 +159,8 @@ def solve_count_spread(problems, first_probe=None):
                 fixed_n.append("N" in kw)
                 miss.append(abs(d.history[0].tf / d.tf - 1))
     finally:
-        search.first_probe = default
+        for m in users:
+            m.first_probe = probe.first_probe
     return counts, rounds, fixed_n, miss
 
 

@@ -98,7 +98,7 @@ def test_a_solver_failure_ends_the_search_with_its_horizon(table1, monkeypatch):
     def broken(lp_):
         raise SolverError("Clarabel stopped with status NumericalError")
 
-    monkeypatch.setattr(lp, "_run_clarabel", broken)
+    monkeypatch.setattr(lp.solvers, "_run_clarabel", broken)  # where the solve looks it up
     res = min_time_minimax(DesignProblem(table1, theta_f=1.0, umax=3.8e-3), T5, {"k": 0.3}, bound=5e-3, start=160)
     assert not res.feasible and res.u is None
     assert res.status == "solver failure at N = 161 (0.805 s): Clarabel stopped with status NumericalError"

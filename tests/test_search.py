@@ -192,8 +192,8 @@ def test_a_feasible_design_beside_an_optimistic_reach_is_kept(table1, monkeypatc
     """A pair whose reach is feasible leaves its design as the upper end: never a second solve there."""
     import twomass.design.search as search
 
-    monkeypatch.setattr(search, "PAIR_WITHIN", 1.0)  # pair at every prediction, even from afar
-    monkeypatch.setattr(search, "COARSE_SAMPLES", 10**9)  # first probe on the grid itself
+    monkeypatch.setattr(search.pair, "PAIR_WITHIN", 1.0)  # pair at every prediction, even from afar
+    monkeypatch.setattr(search.probe, "COARSE_SAMPLES", 10**9)  # first probe on the grid itself
     prob = DesignProblem(table1, theta_f=1.0, umax=3.8e-3, robust=("k",))
     d = min_time(prob, T=2e-3)
     plain = min_time(prob, T=2e-3, parallel=False)
@@ -210,7 +210,7 @@ def test_coarse_probes_locate_but_never_certify(table1, monkeypatch):
     prob = DesignProblem(table1, theta_f=1.0, umax=3.8e-3, robust=("k",))
     plain = min_time(prob, T=2e-3, parallel=False, tf_hint=0.8)  # a hint: no coarse probe
     probed = min_time(prob, T=2e-3, parallel=False)  # 359 samples: first probe on a 4 ms grid
-    monkeypatch.setattr(search, "CASCADE_SAMPLES", 300)
+    monkeypatch.setattr(search.minimum, "CASCADE_SAMPLES", 300)
     cascaded = min_time(prob, T=2e-3, parallel=False)  # a whole search on the 4 ms grid first
     for d in (probed, cascaded):
         assert d.feasible and d.N == plain.N and np.allclose(d.u, plain.u, atol=1e-6 * prob.umax)
@@ -227,7 +227,7 @@ def test_coarse_probes_locate_but_never_certify(table1, monkeypatch):
 
 def test_predict_without_slopes_scales_like_tf_squared():
     """The cvxpy path gives no envelope slope: one point predicts by D ~ tf**2, not by growth."""
-    from twomass.design.search import _predict
+    from twomass.design.search.probe import _predict
 
     r = _predict([(0.6, 0.64, None)], 1.0, lo=0.5, hi=None, ceiling=10.0)
     assert r == pytest.approx(0.6 * math.sqrt(1.0 / 0.64))

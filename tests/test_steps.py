@@ -5,7 +5,9 @@ import pytest
 
 from twomass import DesignProblem
 from twomass.core.errors import RigError, RunRefused
-from twomass.design.search import Design, _Grid, _Search
+from twomass.design.search import Design
+from twomass.design.search.pair import _Search
+from twomass.design.search.probe import _Grid
 from twomass.plant.simulate import _Schedule
 from twomass.rig.config import RigConfig
 from twomass.rig.interface import Rig

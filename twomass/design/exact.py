@@ -44,6 +44,7 @@ from scipy.optimize import minimize
 
 from twomass.core.threads import single_threaded
 from twomass.design import lp as _lp
+from twomass.design.lp.assembly import _scales as _lp_scales
 from twomass.plant.model import sensitivity_system, state_space
 
 __all__ = ["ExactDesign", "refine", "CERTIFY_MARGIN"]
@@ -207,7 +208,7 @@ class _Flows:
 
 
 def _scales(problem: _lp.DesignProblem, tf: float) -> np.ndarray:
-    return _lp._scales(problem, 1, tf)
+    return _lp_scales(problem, 1, tf)
 
 
 def _counts(d0) -> list[int]:

@@ -245,7 +245,8 @@ def minimax(
     elif math.isfinite(bound):
         hi[-1] = bound
     if engine == "clarabel":
-        from twomass.design.lp import _LP, _run_clarabel
+        from twomass.design.lp.assembly import _LP
+        from twomass.design.lp.solvers import _run_clarabel
 
         ok, status, x, _, _ = _run_clarabel(_LP(c, A_eq, b_eq, A_ub, b_ub, lo, hi, 1.0, None))
     else:

@@ -277,6 +277,25 @@ def solve_milp(
         machine.  Give it, with ``time_limit=math.inf``, wherever an answer
         must not depend on the machine's speed or load (the tests do).
     """
+    _check_supported(problem, N)
+    t0 = time.perf_counter()
+    milp = _Milp(problem, N, T)
+    for j in range(1, N + 1):
+        milp.sample_rows(j)
+    milp.repair_rows(extra_points or {})
+    milp.arrival_rows()
+    lo, hi, integrality, cost = milp.bounds(fix_modes)
+    start = None if incumbent is None else _start(incumbent, problem, N, milp.nv, milp.S, milp.columns())
+    x, status, feasible, bound = _highs(cost, milp.rows, lo, hi, integrality, time_limit, start, node_limit)
+    out = ReversalResult(feasible, N, T, status=status)
+    if x is not None:
+        milp.unpack(x, out, status, bound)
+        out.exact = exact_check(problem, T, out.u)
+    out.seconds = time.perf_counter() - t0
+    return out
+
+
+def _check_supported(problem: DesignProblem, N: int) -> None:
     if problem.robust or problem.friction_range or problem.objective != "feasibility":
         raise ValueError(
             "the reversal MILP supports the nominal feasibility design only (no robust, no band)"
@@ -285,94 +304,134 @@ def solve_milp(
         raise ValueError("the reversal MILP models friction by mode: velocity_constraint must stay True")
     if N > limits.MAX_MILP_SAMPLES:
         raise SizeLimitError(f"N = {N}: the reversal MILP is limited to {limits.MAX_MILP_SAMPLES} samples")
-    t0 = time.perf_counter()
-    p = problem.params
-    A, B = state_space(p)
-    Ad, Bd = zoh(A, B, T)
-    Ast = expm(_stuck_matrix(p) * T)
-    g = sub_grid(problem, T)
-    stuck_grid = [expm(_stuck_matrix(p) * t) for t in g.tau]
-    theta = abs(problem.theta_f) or 1.0
-    S = np.array([theta, theta, theta / (N * T), theta / (N * T)])
-    umax, fc, fs, eps = problem.umax, p.fc, p.fs, problem.eps
-    # variables per sample j = 1..N: v_j = u_j/umax, s_j, b_j, a(j+1), z(j+1) (4, scaled);
-    # a(j) = 1: at rest at the target from sample j on (the move is over)
-    w = 8
-    nv = N * w
 
-    def V(j):
-        return (j - 1) * w
 
-    def Sb(j):
-        return (j - 1) * w + 1
+class _Milp:
+    """The reversal MILP of ``N`` samples of ``T`` (s), built row by row (:class:`_Rows`).
 
-    def Bb(j):
-        return (j - 1) * w + 2
+    Variables per sample ``j = 1..N``: ``v_j = u_j/umax``, the mode indicators
+    ``s_j`` (forward) and ``b_j`` (backward; stuck is ``1 - s_j - b_j``), the
+    arrival indicator ``a(j+1)`` (at rest at the target from sample ``j+1`` on)
+    and the scaled state ``z(j+1)`` (4); then, per sample, a copy of
+    ``(x(j), v_j)`` per mode scaled by its indicator (the hull formulation).
+    """
 
-    def Ar(j):  # arrived by sample j, j = 2..N+1
-        return (j - 2) * w + 3
+    W = 8  # variables per sample before the copies
+    COPY = 15  # copy variables per sample: 3 modes x (4 states + 1 input)
 
-    def Z(j, i):  # scaled state i of x(j), j = 2..N+1
-        return (j - 2) * w + 4 + i
+    def __init__(self, problem: DesignProblem, N: int, T: float):
+        self.problem, self.N, self.T = problem, N, T
+        p = self.p = problem.params
+        A, B = state_space(p)
+        self.A, self.B = A, B
+        self.Ad, self.Bd = zoh(A, B, T)
+        self.Ast = expm(_stuck_matrix(p) * T)
+        self.g = sub_grid(problem, T)
+        self.stuck_grid = [expm(_stuck_matrix(p) * t) for t in self.g.tau]
+        theta = self.theta = abs(problem.theta_f) or 1.0
+        self.S = np.array([theta, theta, theta / (N * T), theta / (N * T)])
+        self.umax, self.fc, self.fs, self.eps = problem.umax, p.fc, p.fs, problem.eps
+        self.box = STATE_BOX
+        self.nbase = N * self.W
+        self.nv = self.nbase + N * self.COPY
+        self.rows = _Rows(self.nv)
+        self.e2 = np.eye(4)[2]
+        self.dfl = np.array([1.0, -1.0, 0.0, 0.0])
+        g, S, box, umax = self.g, self.S, self.box, self.umax
+        self.Mw = 2 * box * S[2] + (umax + abs(problem.umin) + self.fc) * float(
+            np.abs(g.gam).max(initial=0.0) + abs(self.Bd[2, 0])
+        )
+        self.Mw += box * float(np.max(np.abs(g.phi) @ S, initial=0.0) + np.abs(self.Ad[2]) @ S)
+        self.Mu = umax + abs(problem.umin) + self.fs + p.k * 2 * box * theta
+        # stiction with a margin either side, so that no design rests on the tie |usum| = fs
+        self.hold, self.brk = self.fs * (1 - STICTION_MARGIN), self.fs * (1 + STICTION_MARGIN)
 
-    def state(j, row):
+    # -- columns ---------------------------------------------------------------------
+    def V(self, j):
+        return (j - 1) * self.W
+
+    def Sb(self, j):
+        return (j - 1) * self.W + 1
+
+    def Bb(self, j):
+        return (j - 1) * self.W + 2
+
+    def Ar(self, j):  # arrived by sample j, j = 2..N+1
+        return (j - 2) * self.W + 3
+
+    def Z(self, j, i):  # scaled state i of x(j), j = 2..N+1
+        return (j - 2) * self.W + 4 + i
+
+    def C(self, j, m, i):  # copy of mode m (0 forward, 1 backward, 2 stuck): states i = 0..3, input i = 4
+        return self.nbase + (j - 1) * self.COPY + 5 * m + i
+
+    def columns(self):
+        return self.V, self.Sb, self.Bb, self.Ar, self.Z, self.C
+
+    # -- terms -----------------------------------------------------------------------
+    def state(self, j, row):
         """Terms of ``row @ x(j)`` (physical), as a dict over the scaled variables; x(1) = 0."""
         if j == 1:
             return {}
-        return {Z(j, i): row[i] * S[i] for i in range(4) if row[i] != 0.0}
+        return {self.Z(j, i): row[i] * self.S[i] for i in range(4) if row[i] != 0.0}
 
-    box = STATE_BOX
-    # hull formulation: per sample, a copy of (x(j), v_j) per mode, scaled by its indicator
-    # (forward s_j, backward b_j, stuck 1 - s_j - b_j); x(j), v_j are their sums
-    nbase = nv
-    nv = nbase + N * 15
-
-    def C(j, m, i):  # copy of mode m (0 forward, 1 backward, 2 stuck): states i = 0..3, input i = 4
-        return nbase + (j - 1) * 15 + 5 * m + i
-
-    rows = _Rows(nv)
-    e2 = np.eye(4)[2]
-    dfl = np.array([1.0, -1.0, 0.0, 0.0])
-    Mw = 2 * box * S[2] + (umax + abs(problem.umin) + fc) * float(
-        np.abs(g.gam).max(initial=0.0) + abs(Bd[2, 0])
-    )
-    Mw += box * float(np.max(np.abs(g.phi) @ S, initial=0.0) + np.abs(Ad[2]) @ S)
-    Mu = umax + abs(problem.umin) + fs + p.k * 2 * box * theta
-    # stiction with a margin either side, so that no design rests on the tie |usum| = fs
-    hold, brk = fs * (1 - STICTION_MARGIN), fs * (1 + STICTION_MARGIN)
-
-    def copy(j, m, row):
+    def copy(self, j, m, row):
         """Terms of ``row @ x^m(j)`` (physical units) over the copy variables."""
-        return {C(j, m, i): row[i] * S[i] for i in range(4) if row[i] != 0.0}
+        return {self.C(j, m, i): row[i] * self.S[i] for i in range(4) if row[i] != 0.0}
 
-    def sliding_sign(j, m, phi, gam, margin=0.0):
+    def sliding_sign(self, j, m, phi, gam, margin=0.0):
         """omega1 of sliding copy ``m`` (0 forward, 1 backward) at one instant of sample ``j``,
         ``phi @ x + gam (u -+ fc)``: of the mode's sign, beyond ``margin`` (rad/s) times its indicator."""
-        sign, ind, bias = ((1.0, Sb(j), -fc), (-1.0, Bb(j), fc))[m]
-        terms = _merge(copy(j, m, phi), {C(j, m, 4): gam * umax, ind: gam * bias - sign * margin})
+        sign, ind, bias = ((1.0, self.Sb(j), -self.fc), (-1.0, self.Bb(j), self.fc))[m]
+        terms = _merge(
+            self.copy(j, m, phi), {self.C(j, m, 4): gam * self.umax, ind: gam * bias - sign * margin}
+        )
         if sign > 0:
-            rows.add(terms, 0.0, np.inf)
+            self.rows.add(terms, 0.0, np.inf)
         else:
-            rows.add(terms, -np.inf, 0.0)
+            self.rows.add(terms, -np.inf, 0.0)
 
-    def held(j, F):
+    def held(self, j, F):
         """The stuck copy of sample ``j`` held by static friction where the flow is ``F`` (4x4):
         ``|u - k (theta1 - theta2)| <= hold`` times its indicator ``1 - s - b``."""
-        usum = _merge({C(j, 2, 4): umax}, {k: -p.k * v for k, v in copy(j, 2, dfl @ F).items()})
-        rows.add(_merge(usum, {Sb(j): hold, Bb(j): hold}), -np.inf, hold)
-        rows.add(_merge(usum, {Sb(j): -hold, Bb(j): -hold}), -hold, np.inf)
+        hold = self.hold
+        usum = _merge(
+            {self.C(j, 2, 4): self.umax}, {k: -self.p.k * v for k, v in self.copy(j, 2, self.dfl @ F).items()}
+        )
+        self.rows.add(_merge(usum, {self.Sb(j): hold, self.Bb(j): hold}), -np.inf, hold)
+        self.rows.add(_merge(usum, {self.Sb(j): -hold, self.Bb(j): -hold}), -hold, np.inf)
 
-    for j in range(1, N + 1):
-        sj, bj, vj = Sb(j), Bb(j), V(j)
+    # -- rows ------------------------------------------------------------------------
+    def sample_rows(self, j) -> None:
+        """Every row of sample ``j``: the hull, the flow, the modes' signs and holds, the transitions."""
+        self._hull(j)
+        self._flow(j)
+        # forward / backward copies: the sign of omega1 at the start, the sub-grid and the end
+        for m in (0, 1):
+            self.sliding_sign(j, m, self.e2, 0.0)
+            for k in range(self.g.tau.size):
+                self.sliding_sign(j, m, self.g.phi[k], self.g.gam[k])
+            self.sliding_sign(j, m, self.Ad[2], self.Bd[2, 0])
+        # stuck copy: omega1 = 0, and |u - k (theta1 - theta2)| <= fs at start, sub-grid and end
+        self.rows.add(self.copy(j, 2, self.e2), 0.0, 0.0)
+        for F in [np.eye(4)] + self.stuck_grid + [self.Ast]:
+            self.held(j, F)
+        self._transitions(j)
+
+    def _hull(self, j) -> None:
+        """x(j) and v_j are the sums of their per-mode copies, each boxed by its indicator."""
+        rows, box, C = self.rows, self.box, self.C
+        sj, bj, vj = self.Sb(j), self.Bb(j), self.V(j)
         ind = ({sj: 1.0}, {bj: 1.0}, {sj: -1.0, bj: -1.0})  # indicator of each mode, minus 1 for stuck
         ind_c = (0.0, 0.0, 1.0)  # its constant part
         rows.add({sj: 1.0, bj: 1.0}, -np.inf, 1.0)  # at most one sliding mode
         for i in range(4):  # x(j) = sum of the copies (x(1) = 0)
             terms = {C(j, m, i): 1.0 for m in range(3)}
             if j > 1:
-                terms[Z(j, i)] = -1.0
+                terms[self.Z(j, i)] = -1.0
             rows.add(terms, 0.0, 0.0)
         rows.add(_merge({C(j, m, 4): 1.0 for m in range(3)}, {vj: -1.0}), 0.0, 0.0)
+        lo_u = self.problem.umin / self.umax
         for m in range(3):  # boxes scaled by the indicator
             for i in range(4):
                 rows.add(
@@ -385,99 +444,105 @@ def solve_milp(
                     -box * ind_c[m],
                     np.inf,
                 )
-            lo_u = problem.umin / umax
             rows.add(_merge({C(j, m, 4): 1.0}, {k: -v for k, v in ind[m].items()}), -np.inf, ind_c[m])
             rows.add(
                 _merge({C(j, m, 4): 1.0}, {k: -lo_u * v for k, v in ind[m].items()}), lo_u * ind_c[m], np.inf
             )
-        for i in range(4):  # x(j+1) = sum over modes of the mode's flow of its copy
-            terms = {Z(j + 1, i): S[i]}
-            for m, (Am, bias) in enumerate(((Ad, -fc), (Ad, fc), (Ast, None))):
-                terms = _merge(terms, {k: -v for k, v in copy(j, m, Am[i]).items()})
+
+    def _flow(self, j) -> None:
+        """x(j+1) = the sum over modes of the mode's flow of its copy."""
+        sj, bj, Bd, fc = self.Sb(j), self.Bb(j), self.Bd, self.fc
+        for i in range(4):
+            terms = {self.Z(j + 1, i): self.S[i]}
+            for m, (Am, bias) in enumerate(((self.Ad, -fc), (self.Ad, fc), (self.Ast, None))):
+                terms = _merge(terms, {k: -v for k, v in self.copy(j, m, Am[i]).items()})
                 if bias is not None:
                     terms = _merge(
-                        terms, {C(j, m, 4): -Bd[i, 0] * umax, (sj if m == 0 else bj): -Bd[i, 0] * bias}
+                        terms,
+                        {self.C(j, m, 4): -Bd[i, 0] * self.umax, (sj if m == 0 else bj): -Bd[i, 0] * bias},
                     )
-            rows.add(terms, 0.0, 0.0)
-        # forward / backward copies: the sign of omega1 at the start, the sub-grid and the end
-        for m in (0, 1):
-            sliding_sign(j, m, e2, 0.0)
-            for k in range(g.tau.size):
-                sliding_sign(j, m, g.phi[k], g.gam[k])
-            sliding_sign(j, m, Ad[2], Bd[2, 0])
-        # stuck copy: omega1 = 0, and |u - k (theta1 - theta2)| <= fs at start, sub-grid and end
-        rows.add(copy(j, 2, e2), 0.0, 0.0)
-        for F in [np.eye(4)] + stuck_grid + [Ast]:
-            held(j, F)
-        prev_s = Sb(j - 1) if j > 1 else None
-        prev_b = Bb(j - 1) if j > 1 else None
-        # break-away on entering a sliding mode; |omega1| >= eps when staying in it
-        usum0 = _merge({vj: umax}, {k: -p.k * v for k, v in state(j, dfl).items()})  # at the start
-        Mb = Mu + fs
-        if prev_s is None:  # from rest: entering whatever slides
+            self.rows.add(terms, 0.0, 0.0)
+
+    def _transitions(self, j) -> None:
+        """Break-away on entering a sliding mode; ``|omega1| >= eps`` when staying in it."""
+        rows, sj, bj, brk = self.rows, self.Sb(j), self.Bb(j), self.brk
+        usum0 = _merge({self.V(j): self.umax}, {k: -self.p.k * v for k, v in self.state(j, self.dfl).items()})
+        Mb = self.Mu + self.fs
+        if j == 1:  # from rest: entering whatever slides
             rows.add(_merge(usum0, {sj: -Mb}), brk - Mb, np.inf)
             rows.add(_merge(usum0, {bj: Mb}), -np.inf, Mb - brk)
-        else:
-            rows.add(_merge(usum0, {sj: -Mb, prev_s: Mb}), brk - Mb, np.inf)
-            rows.add(_merge(usum0, {bj: Mb, prev_b: -Mb}), -np.inf, Mb - brk)
-            Me = Mw + eps
-            rows.add(_merge(state(j, e2), {sj: -Me, prev_s: -Me}), eps - 2 * Me, np.inf)
-            rows.add(_merge(state(j, e2), {bj: Me, prev_b: Me}), -np.inf, 2 * Me - eps)
-    for j, taus in (extra_points or {}).items():  # the mode's conditions at given instants (repair)
-        for tau in taus:
-            Adt, Bdt = zoh(A, B, float(tau))
-            for m in (0, 1):
-                sliding_sign(j, m, Adt[2], Bdt[2, 0], margin=eps)
-            held(j, expm(_stuck_matrix(p) * float(tau)))
-    target = problem.target() / S
-    for j in range(2, N + 1):  # arrival: at the target, then no torque and held
-        rows.add({Ar(j): 1.0, Ar(j + 1): -1.0}, -np.inf, 0.0)
+            return
+        prev_s, prev_b, eps = self.Sb(j - 1), self.Bb(j - 1), self.eps
+        rows.add(_merge(usum0, {sj: -Mb, prev_s: Mb}), brk - Mb, np.inf)
+        rows.add(_merge(usum0, {bj: Mb, prev_b: -Mb}), -np.inf, Mb - brk)
+        Me = self.Mw + eps
+        rows.add(_merge(self.state(j, self.e2), {sj: -Me, prev_s: -Me}), eps - 2 * Me, np.inf)
+        rows.add(_merge(self.state(j, self.e2), {bj: Me, prev_b: Me}), -np.inf, 2 * Me - eps)
+
+    def repair_rows(self, extra_points: dict) -> None:
+        """The mode's conditions at given instants inside samples (:func:`repair`)."""
+        for j, taus in extra_points.items():
+            for tau in taus:
+                Adt, Bdt = zoh(self.A, self.B, float(tau))
+                for m in (0, 1):
+                    self.sliding_sign(j, m, Adt[2], Bdt[2, 0], margin=self.eps)
+                self.held(j, expm(_stuck_matrix(self.p) * float(tau)))
+
+    def arrival_rows(self) -> None:
+        """Arrival: at the target, then no torque and held, for good."""
+        rows, box, Ar, umin = self.rows, self.box, self.Ar, self.problem.umin / self.umax
+        target = self.problem.target() / self.S
+        for j in range(2, self.N + 1):
+            rows.add({Ar(j): 1.0, Ar(j + 1): -1.0}, -np.inf, 0.0)
+            for i in range(4):
+                rows.add({self.Z(j, i): 1.0, Ar(j): 2 * box}, -np.inf, target[i] + 2 * box)
+                rows.add({self.Z(j, i): 1.0, Ar(j): -2 * box}, target[i] - 2 * box, np.inf)
+            rows.add({self.V(j): 1.0, Ar(j): 1.0}, -np.inf, 1.0)
+            rows.add({self.V(j): 1.0, Ar(j): umin}, umin, np.inf)
+            rows.add({self.Sb(j): 1.0, self.Bb(j): 1.0, Ar(j): 1.0}, -np.inf, 1.0)
+
+    def bounds(self, fix_modes):
+        """``(lo, hi, integrality, cost)``: the variables' bounds, the binaries, the samples before arrival."""
+        N, nv, box = self.N, self.nv, self.box
+        lo = np.full(nv, -box)
+        hi = np.full(nv, box)
+        integrality = np.zeros(nv)
+        cost = np.zeros(nv)
+        for j in range(1, N + 1):
+            lo[self.V(j)], hi[self.V(j)] = self.problem.umin / self.umax, 1.0
+            for c in (self.Sb(j), self.Bb(j), self.Ar(j + 1)):
+                lo[c], hi[c], integrality[c] = 0.0, 1.0, 1
+            cost[self.Ar(j + 1)] = -1.0  # minimise the samples before arrival
+        lo[self.Ar(N + 1)] = 1.0
+        if fix_modes is not None:  # a given mode sequence: the MILP becomes an LP (tests, warm starts)
+            for j, m in enumerate(fix_modes, start=1):
+                lo[self.Sb(j)] = hi[self.Sb(j)] = float(m == "forward")
+                lo[self.Bb(j)] = hi[self.Bb(j)] = float(m == "backward")
+        target = self.problem.target() / self.S
         for i in range(4):
-            rows.add({Z(j, i): 1.0, Ar(j): 2 * box}, -np.inf, target[i] + 2 * box)
-            rows.add({Z(j, i): 1.0, Ar(j): -2 * box}, target[i] - 2 * box, np.inf)
-        rows.add({V(j): 1.0, Ar(j): 1.0}, -np.inf, 1.0)
-        rows.add({V(j): 1.0, Ar(j): problem.umin / umax}, problem.umin / umax, np.inf)
-        rows.add({Sb(j): 1.0, Bb(j): 1.0, Ar(j): 1.0}, -np.inf, 1.0)
-    lo = np.full(nv, -box)
-    hi = np.full(nv, box)
-    integrality = np.zeros(nv)
-    cost = np.zeros(nv)
-    for j in range(1, N + 1):
-        lo[V(j)], hi[V(j)] = problem.umin / umax, 1.0
-        for c in (Sb(j), Bb(j), Ar(j + 1)):
-            lo[c], hi[c], integrality[c] = 0.0, 1.0, 1
-        cost[Ar(j + 1)] = -1.0  # minimise the samples before arrival
-    lo[Ar(N + 1)] = 1.0
-    if fix_modes is not None:  # a given mode sequence: the MILP becomes an LP (tests, warm starts)
-        for j, m in enumerate(fix_modes, start=1):
-            lo[Sb(j)] = hi[Sb(j)] = float(m == "forward")
-            lo[Bb(j)] = hi[Bb(j)] = float(m == "backward")
-    for i in range(4):
-        lo[Z(N + 1, i)] = hi[Z(N + 1, i)] = target[i]
-    start = None if incumbent is None else _start(incumbent, problem, N, nv, S, (V, Sb, Bb, Ar, Z, C))
-    x, status, feasible, bound = _highs(cost, rows, lo, hi, integrality, time_limit, start, node_limit)
-    out = ReversalResult(feasible, N, T, status=status)
-    if x is not None:
-        arrived = next(j for j in range(2, N + 2) if x[Ar(j)] > 0.5)
+            lo[self.Z(N + 1, i)] = hi[self.Z(N + 1, i)] = target[i]
+        return lo, hi, integrality, cost
+
+    def unpack(self, x, out: ReversalResult, status: str, bound) -> None:
+        """The move cut at its arrival: inputs (N·m), states, modes, optimality, HiGHS' bound."""
+        N, S, Z = self.N, self.S, self.Z
+        arrived = next(j for j in range(2, N + 2) if x[self.Ar(j)] > 0.5)
         n = arrived - 1  # samples of the move
         out.N = n
-        out.u = np.array([x[V(j)] for j in range(1, n + 1)]) * umax
+        out.u = np.array([x[self.V(j)] for j in range(1, n + 1)]) * self.umax
         xs = np.zeros((n + 1, 4))
         for j in range(2, n + 2):
             xs[j - 1] = np.array([x[Z(j, i)] for i in range(4)]) * S
         out.x = xs
         out.modes = [
-            "forward" if x[Sb(j)] > 0.5 else "backward" if x[Bb(j)] > 0.5 else "stuck"
+            "forward" if x[self.Sb(j)] > 0.5 else "backward" if x[self.Bb(j)] > 0.5 else "stuck"
             for j in range(1, n + 1)
         ]
         out.optimal = status == "Optimal"
         out.box_active = bool(
-            np.abs(x[[Z(j, i) for j in range(2, n + 2) for i in range(4)]]).max() >= box * (1 - 1e-6)
+            np.abs(x[[Z(j, i) for j in range(2, n + 2) for i in range(4)]]).max() >= self.box * (1 - 1e-6)
         )
         out.lower_bound_N = None if bound is None else int(np.ceil(N + 1 + bound - 1e-6))
-        out.exact = exact_check(problem, T, out.u)
-    out.seconds = time.perf_counter() - t0
-    return out
 
 
 def _start(incumbent, problem: DesignProblem, N: int, nv: int, S, cols) -> np.ndarray:
@@ -586,7 +651,13 @@ def repair(
         for j, t in new.items():
             extra.setdefault(j, []).append(t)
         again = solve_milp(
-            problem, current.N, T, time_limit, fix_modes=current.modes, extra_points=extra, node_limit=node_limit
+            problem,
+            current.N,
+            T,
+            time_limit,
+            fix_modes=current.modes,
+            extra_points=extra,
+            node_limit=node_limit,
         )
         rounds += 1
         if not again.feasible or again.u is None:

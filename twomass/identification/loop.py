@@ -198,11 +198,31 @@ def run_loop(
     progress : callable, optional
         ``progress(message)`` at each step.
     """
-    from twomass.design.intent import Intent
-    from twomass.identification import runfit
-    from twomass.rig.runner import run_experiment
     from twomass.storage.runs import undefined_as_null
 
+    out = _checked_out(out, theta_f=theta_f, umax=umax, T=T, rounds=rounds, repeat=repeat)
+    out.mkdir(parents=True)
+    say = progress or (lambda msg: None)
+    result = LoopResult(theta_f=theta_f, out=out)
+    plant, plant_file, sets = start, None, []
+    move = (theta_f, umax, T)
+    common = dict(config=session.config, repeat=repeat, pause=pause, settle=settle, existing="refuse")
+    for i in range(1, rounds + 1):
+        here = out / f"round_{i}"
+        rnd = _round(session, i, here, plant, plant_file, sets, move, common, plant_source, say)
+        result.rounds.append(rnd)
+        plant_file = rnd.plant_file
+        plant = rnd.learned.params
+    k = plant.k  # the last learned stiffness, for every round's spring torque
+    for r, s in zip(result.rounds, sets[::2], strict=True):
+        r.metrics = round_metrics(s, theta_f, k)
+    (out / "loop.json").write_text(json.dumps(undefined_as_null(result.to_dict()), indent=1))
+    (out / "loop.md").write_text(result.table() + "\n")
+    return result
+
+
+def _checked_out(out, *, theta_f, umax, T, rounds, repeat) -> Path:
+    """The loop's new folder, after every number is checked (nothing is created before)."""
     for name, v in (("theta_f", theta_f), ("umax", umax), ("T", T)):
         if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v == 0:
             raise ValueError(f"run_loop: {name} must be a finite non-zero number, got {v!r}")
@@ -214,60 +234,56 @@ def run_loop(
         raise ValueError(
             f"run_loop: {out} exists; every loop writes a new folder (runs are never overwritten)"
         )
-    out.mkdir(parents=True)
-    say = progress or (lambda msg: None)
-    result = LoopResult(theta_f=theta_f, out=out)
-    plant, plant_file, sets = start, None, []
-    for i in range(1, rounds + 1):
-        here = out / f"round_{i}"
-        design, kind, note, problem = _design(plant, plant_file, theta_f, umax, T)
-        if not design.feasible:
-            raise RuntimeError(f"round {i}: no {kind} design ({getattr(design, 'status', 'infeasible')})")
-        source = plant_source if plant_file is None else f"file {plant_file}"
-        say(f"round {i}: {kind} design, tf = {design.tf:.4g} s; {repeat} runs")
-        meta = {
-            "design_tf": design.tf,
-            "design_kind": kind,
-            "intent": Intent.of(problem, T, source, kind).to_dict(),
-        }
-        common = dict(config=session.config, repeat=repeat, pause=pause, settle=settle, existing="refuse")
-        man = run_experiment(
-            session.rig,
-            design.u,
-            T,
-            here / "maneuver",
-            params=plant.as_dict(),
-            name=f"round {i}: {kind}",
-            extra_meta=meta,
-            **common,
-        )
-        say(f"round {i}: {repeat} break-away ramps")
-        ramp_u = runfit.breakaway_profile(plant.fs, T, umax)
-        ramp = run_experiment(
-            session.rig,
-            ramp_u,
-            T,
-            here / "ramp",
-            params=plant.as_dict(),
-            name=f"round {i}: break-away ramp",
-            extra_meta={"profile_kind": "breakaway_ramp"},
-            **common,
-        )
-        sets += [man, ramp]
-        say(f"round {i}: identify from {len(sets)} run sets")
-        learned = runfit.learn(sets, start=plant)
-        plant_file = here / "plant.toml"
-        learned.to_toml(plant_file)
-        (here / "design.json").write_text(
-            json.dumps({"kind": kind, "tf": design.tf, "T": T, "for_spread": note}, indent=1)
-        )
-        result.rounds.append(
-            Round(i, kind, float(design.tf), man.path, ramp.path, plant_file, learned, {}, note)
-        )
-        plant = learned.params
-    k = plant.k  # the last learned stiffness, for every round's spring torque
-    for r, s in zip(result.rounds, sets[::2], strict=True):
-        r.metrics = round_metrics(s, theta_f, k)
-    (out / "loop.json").write_text(json.dumps(undefined_as_null(result.to_dict()), indent=1))
-    (out / "loop.md").write_text(result.table() + "\n")
-    return result
+    return out
+
+
+def _round(session, i: int, here: Path, plant, plant_file, sets: list, move, common: dict, plant_source, say):
+    """Round ``i``: design for ``plant``, run it and the break-away ramps, learn from every set so far.
+
+    ``sets`` (every run set of the loop so far) grows by this round's two.
+    """
+    from twomass.design.intent import Intent
+    from twomass.identification import runfit
+    from twomass.rig.runner import run_experiment
+
+    theta_f, umax, T = move
+    repeat = common["repeat"]
+    design, kind, note, problem = _design(plant, plant_file, theta_f, umax, T)
+    if not design.feasible:
+        raise RuntimeError(f"round {i}: no {kind} design ({getattr(design, 'status', 'infeasible')})")
+    source = plant_source if plant_file is None else f"file {plant_file}"
+    say(f"round {i}: {kind} design, tf = {design.tf:.4g} s; {repeat} runs")
+    meta = {
+        "design_tf": design.tf,
+        "design_kind": kind,
+        "intent": Intent.of(problem, T, source, kind).to_dict(),
+    }
+    man = run_experiment(
+        session.rig,
+        design.u,
+        T,
+        here / "maneuver",
+        params=plant.as_dict(),
+        name=f"round {i}: {kind}",
+        extra_meta=meta,
+        **common,
+    )
+    say(f"round {i}: {repeat} break-away ramps")
+    ramp = run_experiment(
+        session.rig,
+        runfit.breakaway_profile(plant.fs, T, umax),
+        T,
+        here / "ramp",
+        params=plant.as_dict(),
+        name=f"round {i}: break-away ramp",
+        extra_meta={"profile_kind": "breakaway_ramp"},
+        **common,
+    )
+    sets += [man, ramp]
+    say(f"round {i}: identify from {len(sets)} run sets")
+    learned = runfit.learn(sets, start=plant)
+    learned.to_toml(here / "plant.toml")
+    (here / "design.json").write_text(
+        json.dumps({"kind": kind, "tf": design.tf, "T": T, "for_spread": note}, indent=1)
+    )
+    return Round(i, kind, float(design.tf), man.path, ramp.path, here / "plant.toml", learned, {}, note)

@@ -372,6 +372,21 @@ def play_run(
         raise
 
 
+def _create_set(out: Path, u, T: float, config: RigConfig, name, params, meta: dict, existing: str) -> None:
+    """The run set's folder and metadata, before the first run (refused if ``out`` holds another profile)."""
+    create_runset(
+        out,
+        name=name,
+        source="rig",
+        profile_t=np.arange(len(u)) * T,
+        profile_u=u,
+        T=T,
+        params=params or {},
+        extra={"rig_config": config.as_dict(), **meta},
+        existing=existing,
+    )
+
+
 def run_experiment(
     rig: Rig,
     u,
@@ -432,25 +447,8 @@ def run_experiment(
     out = Path(out)
     u_all = np.concatenate([u, np.zeros(int(round(settle / T)))])
     n_total = len(u_all)
-    create_runset(
-        out,
-        name=name,
-        source="rig",
-        profile_t=np.arange(len(u)) * T,
-        profile_u=u,
-        T=T,
-        params=params or {},
-        extra={
-            "rig_config": config.as_dict(),
-            "clock": clock,
-            "link": link,
-            "runs_planned": repeat,
-            "pause": pause,
-            "settle": settle,
-            **(extra_meta or {}),
-        },
-        existing=existing,
-    )
+    meta = {"clock": clock, "link": link, "runs_planned": repeat, "pause": pause, "settle": settle}
+    _create_set(out, u, T, config, name, params, {**meta, **(extra_meta or {})}, existing)
     with writer_lock(out), signals_raise_once():
         first = next_index(out)
         for i in range(repeat):

@@ -1,0 +1,98 @@
+"""The ``twomass`` command: one module per command (``add`` its parser, ``run`` its body),
+the option groups they share in :mod:`twomass.cli.options`.
+
+Exit codes (a contract other tools and the tests rely on): 0 a result, 1 no
+design exists (the reason on stderr, or in the JSON), 2 bad input (one line on
+stderr naming the problem).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from twomass.cli import analyze, design, identify, loop, rig_run, rig_sim, simulate, sweep
+from twomass.cli.options import EXIT_BAD_INPUT, EXIT_INFEASIBLE, EXIT_OK, BadInput, Parser
+
+__all__ = ["main", "build_parser"]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = Parser(
+        prog="twomass", description="Rest-to-rest input design for a two-mass oscillator with friction"
+    )
+    parser.add_argument("--version", action="store_true", help="print the version and exit")
+    sub = parser.add_subparsers(dest="command", parser_class=Parser)
+
+    design.add(sub)
+    simulate.add(sub)
+    analyze.add(sub)
+    identify.add(sub)
+    rig_sim.add(sub)
+    sweep.add(sub)
+    rig_run.add(sub)
+    loop.add(sub)
+    return parser
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    try:
+        from twomass.core.threads import limit_process
+
+        limit_process()  # one BLAS thread per process (TWOMASS_BLAS_THREADS to change), before numpy loads
+        args = parser.parse_args(argv)
+        if args.version:
+            from twomass import __version__
+
+            print(__version__)
+            return EXIT_OK
+        if args.command == "design":
+            return design.run(args)
+        if args.command == "simulate":
+            return simulate.run(args)
+        if args.command == "analyze":
+            return analyze.run(args)
+        if args.command == "identify":
+            return identify.run(args)
+        if args.command == "rig-sim":
+            return rig_sim.run(args)
+        if args.command == "sweep":
+            return sweep.run(args)
+        if args.command == "loop":
+            return loop.run(args)
+        if args.command == "rig" and args.rig_command == "run":
+            return rig_run.run(args)
+        parser.print_help()
+        return EXIT_BAD_INPUT
+    except BadInput as exc:
+        print(f"twomass: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except OSError as exc:
+        print(f"twomass: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except ValueError as exc:  # RunSetError and the like: refused before any work, nothing written
+        print(f"twomass: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        # a second Ctrl-C held back during a safe stop lands once it is done: the stop has
+        # already happened and been reported, so end as an abort, not with a traceback
+        print("twomass: interrupted", file=sys.stderr)
+        return EXIT_INFEASIBLE
+    finally:
+        _quiet_exit_after_hardware(argv)
+
+
+def _quiet_exit_after_hardware(argv) -> None:
+    """After a command that drove the motor, ignore Ctrl-C while the process exits.
+
+    The stop is done and reported by then; a late second Ctrl-C must not turn the
+    exit into a traceback or a kill by signal. (Only for the rig commands, which run
+    as their own process: the ``twomass`` command.)
+    """
+    import signal
+    import threading
+
+    words = sys.argv[1:] if argv is None else list(argv)
+    if threading.current_thread() is threading.main_thread() and words[:1] in (["rig"], ["identify"]):
+        signal.signal(signal.SIGINT, signal.SIG_IGN)

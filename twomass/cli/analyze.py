@@ -1,0 +1,203 @@
+"""``twomass analyze``: run sets compared (the paper's §III table and figures)."""
+
+from __future__ import annotations
+
+import json
+
+from twomass.cli.inputs import check_theta
+from twomass.cli.options import EXIT_OK, BadInput
+from twomass.cli.output import undefined_as_null
+
+__all__ = ["add", "run"]
+
+
+def add(sub) -> None:
+    """``twomass analyze``: run sets compared, the paper's figures."""
+    a = sub.add_parser(
+        "analyze", help="compare run sets (each against the first): table and the paper's figures"
+    )
+    a.add_argument(
+        "sets", nargs="+", metavar="RUNSET", help="run set directories: NOMINAL ROBUST (or one, or more)"
+    )
+    a.add_argument(
+        "--theta",
+        type=float,
+        metavar="RAD",
+        help="target angle, rad (default: the run sets' record of intent; sets that disagree are refused)",
+    )
+    a.add_argument("--figures", metavar="DIR", help="write the figures here")
+    a.add_argument(
+        "--include-incomplete",
+        action="store_true",
+        help="also use aborted, overrun or killed runs (default: complete runs only)",
+    )
+    a.add_argument(
+        "--allow-mismatch",
+        action="store_true",
+        help="compare sets whose records of intent differ in Umax, T or plant (theta_f must agree or be given)",
+    )
+    a.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def run(args) -> int:
+    """``twomass analyze``: load the sets, measure, compare, report (text or JSON), draw."""
+    from twomass.analysis.stats import compare
+
+    loaded, used = _load(args)
+    first = used[0]
+    theta_f = _analysis_target(args, used)
+    try:
+        tables = [compare(first, other, theta_f) for other in used[1:]]
+        summary = None if tables else _summary(first, theta_f)
+    except ValueError as exc:
+        raise BadInput(str(exc)) from None
+    figures = _analysis_figures(args.figures, used, theta_f) if args.figures else []
+    sets = [_set_record(full, rs, theta_f) for full, rs in zip(loaded, used, strict=True)]
+    if args.json:
+        _print_json(sets, used, theta_f, figures, tables, summary)
+    else:
+        _print_text(sets, used, theta_f, figures, tables, summary)
+    return EXIT_OK
+
+
+def _load(args):
+    """The run sets as loaded, and as used (complete runs only unless ``--include-incomplete``)."""
+    from twomass.storage.runs import RunSetError, load
+
+    try:
+        loaded = [load(p) for p in args.sets]
+    except RunSetError as exc:
+        raise BadInput(str(exc)) from None
+    used = loaded if args.include_incomplete else [rs.only_complete() for rs in loaded]
+    for full, rs in zip(loaded, used, strict=True):
+        if not rs.runs:
+            raise BadInput(
+                f"run set {full.path}: no complete runs of {len(full.runs)} (--include-incomplete uses them)"
+            )
+    return loaded, used
+
+
+def _summary(runset, theta_f: float) -> dict:
+    """One set alone: its range of final errors (% of theta_f) and median residuals (rad, N·m)."""
+    import numpy as np
+
+    from twomass.analysis.stats import per_run
+
+    rows = per_run(runset, theta_f)
+    e1 = [r["error1_pct"] for r in rows]
+    return {
+        "error1_pct_min": min(e1),
+        "error1_pct_max": max(e1),
+        "theta2_p2p_median": float(np.median([r["theta2_p2p"] for r in rows])),
+        "spring_p2p_median": float(np.median([r["spring_p2p"] for r in rows])),
+    }
+
+
+def _set_record(full, rs, theta_f: float) -> dict:
+    """What one set is and what it was analysed for."""
+    return {
+        "path": str(full.path),
+        "runs_total": len(full.runs),
+        "runs_complete": len(full.complete_runs),
+        "runs_used": len(rs.runs),
+        "theta_f": theta_f,
+        "counts_per_rev": rs.counts_per_rev,
+        "resolution_rad": rs.resolution,
+        "plant_source": rs.meta.get("plant_source"),
+        "kind": (rs.intent or {}).get("kind"),
+    }
+
+
+def _print_json(sets, used, theta_f, figures, tables, summary) -> None:
+    first = used[0]
+    out = {"sets": sets, "theta_f": theta_f, "figures": figures}
+    if tables:  # the two-set contract: nominal, robust, runs, table
+        out.update(
+            nominal=str(first.path), robust=str(used[1].path), runs=[len(first.runs), len(used[1].runs)]
+        )
+        out["table"] = tables[0].to_json()
+        out["comparisons"] = [
+            {"against_first": str(rs.path), "table": t.to_json()}
+            for rs, t in zip(used[1:], tables, strict=True)
+        ]
+    else:
+        out["summary"] = summary
+    print(json.dumps(undefined_as_null(out), allow_nan=False))
+
+
+def _print_text(sets, used, theta_f, figures, tables, summary) -> None:
+    first = used[0]
+    for st in sets:
+        res = st["resolution_rad"]
+        print(
+            f"{st['path']}: {st['runs_complete']}/{st['runs_total']} runs complete, {st['runs_used']} used; "
+            f"{st['kind'] or 'design kind not recorded'}; encoder resolution "
+            + (f"{res:.3g} rad ({st['counts_per_rev']} counts/rev)" if res else "not recorded")
+        )
+    res = min((rs.resolution for rs in used if rs.resolution), default=None)
+    print(
+        f"theta_f {theta_f:g} rad"
+        + (
+            f"; errors below one encoder count ({res:.3g} rad = {100 * res / abs(theta_f):.3g} % of theta_f) "
+            "are not resolved"
+            if res
+            else ""
+        )
+    )
+    for rs, t in zip(used[1:], tables, strict=True):
+        print(f"\n{first.name} ({len(first.runs)} runs) against {rs.name} ({len(rs.runs)} runs)\n")
+        print(t.to_markdown())
+    if summary:
+        print(
+            f"final error inertia 1 {summary['error1_pct_min']:+.1f} .. {summary['error1_pct_max']:+.1f} % of theta_f; "
+            f"median residual spring torque p2p {summary['spring_p2p_median']:.3g} N·m"
+        )
+    if figures:
+        print(f"\nfigures: {', '.join(figures)}")
+
+
+def _analysis_target(args, sets) -> float:
+    """theta_f of the analysis, rad: ``--theta``, else the sets' own, which must agree (with their intents)."""
+    from twomass.design.intent import disagreements
+    from twomass.storage.runs import RunSetError
+
+    if args.theta is not None:
+        return check_theta(args.theta)
+    try:
+        targets = [rs.theta_f for rs in sets]
+    except RunSetError as exc:
+        raise BadInput(str(exc)) from None
+    first = sets[0]
+    for rs, theta in zip(sets[1:], targets[1:], strict=True):
+        if theta != targets[0]:
+            raise BadInput(
+                f"run sets {first.path} and {rs.path} were designed for different moves: theta_f "
+                f"{targets[0]:g} vs {theta:g} rad (--theta RAD analyses both against one target)"
+            )
+        if first.intent is not None and rs.intent is not None and not args.allow_mismatch:
+            differ = disagreements(first.intent, rs.intent, ("umax", "umin", "T", "params"))
+            if differ:
+                raise BadInput(
+                    f"run sets {first.path} and {rs.path} were designed for different problems: "
+                    f"{'; '.join(differ)} (--allow-mismatch compares them all the same)"
+                )
+    return targets[0]
+
+
+def _analysis_figures(folder, sets, theta_f) -> list[str]:
+    """The paper's figures for the first two sets; with more, one folder per set against the first."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from pathlib import Path
+
+    from twomass.analysis.plots import paper_figures
+
+    if len(sets) < 2:
+        return []
+    if len(sets) == 2:
+        return [str(p) for p in paper_figures(sets[0], sets[1], folder, theta_f)]
+    out = []
+    for rs in sets[1:]:
+        out += [str(p) for p in paper_figures(sets[0], rs, Path(folder) / rs.path.name, theta_f)]
+    return out

@@ -1,0 +1,103 @@
+"""``twomass loop``: design -> runs -> identify -> redesign -> runs."""
+
+from __future__ import annotations
+
+import json
+import sys
+
+from twomass.cli.inputs import given_value, read_params
+from twomass.cli.options import EXIT_INFEASIBLE, EXIT_OK, BadInput, add_plant_options
+from twomass.cli.output import undefined_as_null
+from twomass.core import limits
+
+__all__ = ["add", "run"]
+
+
+def add(sub) -> None:
+    """``twomass loop``: design, runs, identify, redesign, runs (:func:`twomass.identification.loop.run_loop`)."""
+    lp = sub.add_parser(
+        "loop", help="close the loop: design, run, learn the plant from the runs, design for it, run again"
+    )
+    add_plant_options(lp)
+    rig = lp.add_mutually_exclusive_group(required=True)
+    rig.add_argument("--port", help="serial port of a real rig")
+    rig.add_argument(
+        "--virtual",
+        metavar="TRUE.toml",
+        help="a virtual rig (lockstep) whose true plant is this file, hidden from the loop",
+    )
+    lp.add_argument(
+        "--theta", type=float, metavar="RAD", help="target angle, rad (default: [design] theta_f)"
+    )
+    lp.add_argument("--umax", type=float, metavar="NM", help="torque limit, N·m (default: [design] umax)")
+    lp.add_argument(
+        "--T", type=float, metavar="S", help="the rig's period, s (default: [design] hardware_period)"
+    )
+    lp.add_argument(
+        "--rounds", type=int, required=True, metavar="R", help="rounds (2: design, learn, redesign)"
+    )
+    lp.add_argument("--repeat", type=int, required=True, metavar="N", help="runs per design and per ramp set")
+    lp.add_argument(
+        "--out", required=True, metavar="DIR", help="a new folder for every round's sets and fits"
+    )
+    lp.add_argument("--seed", type=int, default=0, help="--virtual: seed of its friction draws (default 0)")
+    lp.add_argument(
+        "--pause", type=float, default=0.5, metavar="S", help="rest before each run, s (default 0.5)"
+    )
+    lp.add_argument("--config", metavar="RIG.toml", help="rig configuration")
+    lp.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def run(args) -> int:
+    """``twomass loop``: the rounds of :func:`twomass.identification.loop.run_loop` and their table."""
+    from pathlib import Path
+
+    from twomass.identification.loop import run_loop
+    from twomass.identification.runfit import FitError
+    from twomass.plant.model import Parameters
+    from twomass.rig import open_rig
+    from twomass.rig.config import RigConfig
+
+    start, defaults, source = read_params(args)
+    args.plant_source = source
+    theta_f = given_value(args, "--theta", "theta", defaults, "theta_f", source, "RAD")
+    umax = given_value(args, "--umax", "umax", defaults, "umax", source, "NM")
+    if args.T is None and "hardware_period" in defaults:
+        args.T = defaults["hardware_period"]
+    T = given_value(args, "--T", "T", defaults, "T", source, "S")
+    for name, v in (("--rounds", args.rounds), ("--repeat", args.repeat)):
+        limits.check_count(name, v, 100)
+    limits.check_wait("--pause", args.pause)
+    if Path(args.out).exists():
+        raise BadInput(
+            f"--out {args.out} exists: every loop writes a new folder (runs are never overwritten)"
+        )
+    truth = Parameters.from_toml(args.virtual) if args.virtual else None
+    config = RigConfig.from_toml(args.config) if args.config else None
+    session = open_rig(args.port, truth if truth is not None else start, seed=args.seed, config=config)
+    try:
+        say = None if args.json else (lambda msg: print(f"twomass loop: {msg}", file=sys.stderr))
+        res = run_loop(
+            session,
+            start,
+            theta_f=theta_f,
+            umax=umax,
+            T=T,
+            out=args.out,
+            rounds=args.rounds,
+            repeat=args.repeat,
+            pause=args.pause,
+            plant_source=source,
+            progress=say,
+        )
+    except (FitError, RuntimeError) as exc:
+        print(f"twomass loop: {exc}; the rounds so far are in {args.out}", file=sys.stderr)
+        return EXIT_INFEASIBLE
+    finally:
+        session.close()
+    if args.json:
+        print(json.dumps(undefined_as_null({**res.to_dict(), "out": args.out}), allow_nan=False))
+    else:
+        print(res.table())
+        print(f"every round's run sets, fits (plant.toml) and designs are in {args.out}")
+    return EXIT_OK

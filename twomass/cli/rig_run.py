@@ -1,0 +1,130 @@
+"""``twomass rig run``: a profile played on a rig, repeated, into a run set."""
+
+from __future__ import annotations
+
+import sys
+
+from twomass.cli.inputs import intent_for_runs, plant_and_target, read_profile_intent, rig_config
+from twomass.cli.options import (
+    EXIT_BAD_INPUT,
+    EXIT_INFEASIBLE,
+    EXIT_OK,
+    BadInput,
+    Parser,
+    add_clock_option,
+    add_plant_options,
+)
+from twomass.core import limits
+
+__all__ = ["add", "run"]
+
+
+def add(sub) -> None:
+    """``twomass rig run``: a profile played N times on a rig."""
+    r = sub.add_parser("rig", help="run experiments on a rig")
+    rsub = r.add_subparsers(dest="rig_command", parser_class=Parser)
+    rr = rsub.add_parser("run", help="play a profile N times and store the run set")
+    rr.add_argument("--port", required=True, help="serial port of the rig (or of twomass rig-sim)")
+    rr.add_argument("--profile", required=True, metavar="PROFILE.csv")
+    rr.add_argument("--repeat", type=int, default=25, metavar="N")
+    rr.add_argument("--out", required=True, metavar="DIR", help="run set directory, e.g. data/runs/NOMINAL")
+    rr.add_argument("--config", metavar="RIG.toml", help="rig configuration")
+    rr.add_argument("--time-factor", type=float, metavar="F", help="virtual rigs only: its clock factor")
+    add_clock_option(rr)
+    rr.add_argument(
+        "--max-late",
+        type=float,
+        metavar="PERIODS",
+        help="wall clock: a sample later than this many periods ends the run (default 2)",
+    )
+    rr.add_argument("--pause", type=float, default=2.0, metavar="S", help="rest before each run, s")
+    rr.add_argument("--settle", type=float, default=1.0, metavar="S", help="logging after the profile, s")
+    rr.add_argument(
+        "--theta",
+        type=float,
+        metavar="RAD",
+        help="target angle of the profile, rad (default: from its intent file, PROFILE.json; must agree with it)",
+    )
+    add_plant_options(rr)
+
+
+def run(args) -> int:
+    from twomass.rig.interface import RigError
+    from twomass.rig.mvp import MvpRig
+    from twomass.rig.runner import RunRefused, run_experiment, safe_stop, signals_raise_once
+    from twomass.storage.runs import RunSetError
+
+    u, T, cfg, params, theta_f, source, meta = _checked_inputs(args)
+    from twomass.core.progress import run_bar
+
+    progress = run_bar(args.repeat, desc="rig run", notebook=False, file=sys.stderr)
+
+    with signals_raise_once():
+        try:
+            rig = MvpRig(args.port, cfg)
+        except RigError as exc:
+            print(f"twomass rig run: {exc}", file=sys.stderr)
+            return EXIT_INFEASIBLE
+        try:
+            rs = run_experiment(
+                rig,
+                u,
+                T,
+                args.out,
+                config=cfg,
+                repeat=args.repeat,
+                pause=args.pause,
+                settle=args.settle,
+                params=params.as_dict(),
+                progress=progress,
+                extra_meta=meta,
+            )
+        except (RunRefused, RunSetError) as exc:
+            print(f"twomass rig run: refused: {exc}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        except BaseException as exc:  # noqa: BLE001 - Ctrl-C, SIGTERM, link faults: report any abort the same way
+            stop = safe_stop(rig)  # again, and read back what the drive says
+            what = (
+                "interrupted (Ctrl-C)"
+                if isinstance(exc, KeyboardInterrupt)
+                else f"{type(exc).__name__}: {exc}"
+            )
+            print(
+                f"\ntwomass rig run: aborted: {what}; {stop}; "
+                f"samples so far saved in {args.out}, marked incomplete",
+                file=sys.stderr,
+            )
+            return EXIT_INFEASIBLE
+        finally:
+            rig.close()
+    print(f"{len(rs.complete_runs)} runs in {rs.path} (theta_f {theta_f:g} rad, plant {source})")
+    return EXIT_OK
+
+
+def _checked_inputs(args):
+    """Profile, rig configuration, plant and target, all checked before the port is opened.
+
+    Returns ``(u, T, config, params, theta_f, plant_source, meta)``: ``meta`` is
+    what the run set records of where the profile came from and what it is for.
+    """
+    from twomass.rig.runner import RunRefused, check_profile
+
+    u, T, intent = read_profile_intent(args.profile)
+    cfg = rig_config(args, plant_umax=intent.umax if intent is not None else None)
+    limits.check_count("--repeat", args.repeat)
+    limits.check_wait("--pause", args.pause)
+    limits.check_wait("--settle", args.settle)
+    params, theta_f, source = plant_and_target(args, intent, "rig run")
+    recorded = intent_for_runs(intent, theta_f)
+    try:
+        check_profile(u, cfg)  # before the port is even opened
+    except RunRefused as exc:
+        raise BadInput(f"refused: {exc}") from None
+    meta = {
+        "port": args.port,
+        "profile_file": str(args.profile),
+        "theta_f": theta_f,
+        "plant_source": source,
+        **({"intent": recorded} if recorded is not None else {}),
+    }
+    return u, T, cfg, params, theta_f, source, meta

@@ -1,0 +1,115 @@
+"""``twomass rig-sim``: the virtual rig on a pseudo-terminal."""
+
+from __future__ import annotations
+
+import math
+
+from twomass.cli.inputs import read_params, rig_config
+from twomass.cli.options import EXIT_OK, BadInput, add_plant_error_options, add_plant_options, plant_errors
+from twomass.core import limits
+
+__all__ = ["add", "run"]
+
+
+def add(sub) -> None:
+    """``twomass rig-sim``: the virtual rig on a pseudo-terminal."""
+    v = sub.add_parser("rig-sim", help="serve a virtual MVP 2001 rig on a pseudo-terminal")
+    add_plant_options(v)
+    v.add_argument("--config", metavar="RIG.toml", help="rig configuration (baud, node, commands)")
+    v.add_argument(
+        "--clock",
+        default="lockstep",
+        choices=["lockstep", "wall"],
+        help="lockstep (default): one period of rig time per sample, the same data under any load; "
+        "wall: real time (times --time-factor), to rehearse a real rig's timing",
+    )
+    v.add_argument(
+        "--period",
+        type=float,
+        metavar="S",
+        help="lockstep: fix the period stepped per sample, s (default: as the runner declares it); "
+        "wall: the watchdog's unit (3 periods, default 5 ms)",
+    )
+    v.add_argument("--time-factor", type=float, metavar="F", help="wall clock: run it F times faster")
+    v.add_argument("--seed", type=int, default=0, help="seed of the per-run friction draws")
+    v.add_argument(
+        "--fault",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="inject a fault: drop_byte=P, bad_checksum=P, late_reply=P, late_by=S, "
+        "disconnect_after=N, stuck_encoder=N",
+    )
+    v.add_argument(
+        "--no-variation",
+        action="store_true",
+        help="same friction every run (default: 10 %% scatter of fc, fs and a 5 %% warped disk)",
+    )
+    add_plant_error_options(v)
+    v.add_argument("--port-file", metavar="PATH", help="also write the port path to this file")
+    v.add_argument(
+        "--duration", type=float, metavar="S", help="stop after S wall seconds (default: until killed)"
+    )
+
+
+def run(args) -> int:
+    import signal
+    import time
+
+    from twomass.rig.virtual_rig import Faults, VirtualRig
+
+    if args.duration is not None and not (
+        math.isfinite(args.duration) and 0 < args.duration <= MAX_RIG_SIM_DURATION
+    ):
+        raise BadInput(
+            f"--duration must be from 0 to {MAX_RIG_SIM_DURATION:g} s (30 days), got {args.duration!r}"
+        )
+    limits.check_count("--seed", args.seed, 2**32 - 1, low=0)
+    params, design, _ = read_params(args)
+    cfg = rig_config(args, plant_umax=design.get("umax"))  # the drive's limit: the plant's Umax
+    try:
+        faults = Faults.parse(args.fault)
+    except ValueError as exc:
+        raise BadInput(str(exc)) from None
+    import dataclasses
+
+    from twomass.plant.experiments import Variation
+
+    variation = Variation.none() if args.no_variation else Variation()
+    try:
+        variation = dataclasses.replace(variation, **plant_errors(args))
+    except ValueError as exc:
+        raise BadInput(str(exc)) from None
+    try:
+        rig = VirtualRig(
+            params,
+            cfg,
+            variation=variation,
+            seed=args.seed,
+            faults=faults,
+            clock=args.clock,
+            period=args.period,
+        ).start()
+    except ValueError as exc:
+        raise BadInput(str(exc)) from None
+    print(rig.port, flush=True)
+    if args.port_file:
+        from pathlib import Path
+
+        Path(args.port_file).write_text(rig.port + "\n")
+    stop = {"now": False}
+
+    def handler(signum, frame):
+        stop["now"] = True
+
+    signal.signal(signal.SIGTERM, handler)
+    signal.signal(signal.SIGINT, handler)
+    t_end = time.monotonic() + args.duration if args.duration else None
+    while not stop["now"] and rig.connected and (t_end is None or time.monotonic() < t_end):
+        time.sleep(0.05)
+    rig.stop()
+    return EXIT_OK
+
+
+#: Longest a virtual rig may be asked to serve (rig-sim --duration), s.
+MAX_RIG_SIM_DURATION = 30 * 86400.0

@@ -1,0 +1,129 @@
+"""``twomass sweep``: a design map over a grid, on Dask."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+
+from twomass.cli.inputs import read_params, robust_names
+from twomass.cli.options import EXIT_INFEASIBLE, EXIT_OK, BadInput, add_plant_options
+from twomass.core import limits
+
+__all__ = ["add", "run"]
+
+
+def add(sub) -> None:
+    """``twomass sweep``: design maps on Dask."""
+    w = sub.add_parser("sweep", help="certified minimum-time designs over a grid of inputs, on Dask")
+    add_plant_options(w)
+    w.add_argument(
+        "--grid",
+        action="append",
+        required=True,
+        metavar="NAME=V1,V2,...",
+        help="one axis of the grid (repeat): theta_f, umax, umin, T, J1, J2, k, fc, fs, eps, "
+        "intersample_step, robust (names joined by +, empty for nominal), objective",
+    )
+    w.add_argument(
+        "--theta", type=float, metavar="RAD", help="target angle of every cell, rad (default: [design])"
+    )
+    w.add_argument(
+        "--umax", type=float, metavar="NM", help="torque limit of every cell, N·m (default: [design])"
+    )
+    w.add_argument(
+        "--T",
+        type=float,
+        metavar="S",
+        help="sample time of every cell, s (default: the plant's [design] hardware_period, else T)",
+    )
+    w.add_argument("--robust", metavar="P,...", help="robust to these parameters in every cell")
+    w.add_argument("--out", metavar="DIR", help="cells.jsonl and sweep.parquet here; finished cells are kept")
+    w.add_argument("--scheduler", metavar="ADDRESS", help="a Dask scheduler (default: a local cluster)")
+    w.add_argument("--serial", action="store_true", help="no Dask: one cell after the other")
+    w.add_argument(
+        "--connect-timeout",
+        type=float,
+        default=30.0,
+        metavar="S",
+        help="with --scheduler: seconds for it to answer as a Dask scheduler (default 30)",
+    )
+    w.add_argument("--json", action="store_true", help='print {"cells": [...]}')
+
+
+def run(args) -> int:
+    from twomass.scale.sweep import sweep
+
+    params, axes, base = _grid(args)
+    if not (math.isfinite(args.connect_timeout) and 0 < args.connect_timeout <= 600):
+        raise BadInput(f"--connect-timeout must be 0 .. 600 s, got {args.connect_timeout!r}")
+    if args.connect_timeout != 30.0 and not args.scheduler:
+        raise BadInput("--connect-timeout goes with --scheduler")
+    try:
+        result = sweep(
+            axes,
+            params=params,
+            base=base,
+            out=args.out,
+            scheduler=args.scheduler,
+            serial=args.serial,
+            progress=not args.json,
+            connect_timeout=args.connect_timeout,
+        )
+    except ConnectionError as exc:
+        print(f"twomass sweep: {exc}", file=sys.stderr)
+        return EXIT_INFEASIBLE
+    except KeyboardInterrupt:
+        print(
+            f"twomass sweep: interrupted; finished cells are in {args.out or '(no --out: not kept)'}",
+            file=sys.stderr,
+        )
+        return EXIT_INFEASIBLE
+    frame = result.frame
+    if args.json:
+        print(json.dumps(result.to_json()))
+    else:
+        print(frame.drop(columns=["reason"]).to_string(index=False))
+    feasible = int(frame["feasible"].sum())
+    print(
+        f"twomass sweep: {len(frame)} cells, {feasible} with a design, {result.computed} computed now"
+        + (f"; stored in {result.path}" if result.path else ""),
+        file=sys.stderr,
+    )
+    return EXIT_OK
+
+
+def _grid(args):
+    """``(params, axes, base)``: the plant, the grid's axes and what every cell shares, all checked."""
+    from twomass.scale.sweep import parse_grid
+
+    params, defaults, source = read_params(args)
+    try:
+        axes = parse_grid(args.grid)
+    except ValueError as exc:
+        raise BadInput(str(exc)) from None
+    base = {}
+    # every cell's move: a grid axis, else the option, else the plant's [design] table, else refused
+    for key, attr, option, table_keys, unit in (
+        ("T", "T", "--T", ("hardware_period", "T"), "S"),
+        ("theta_f", "theta", "--theta", ("theta_f",), "RAD"),
+        ("umax", "umax", "--umax", ("umax",), "NM"),
+    ):
+        if key in axes:
+            continue
+        value = getattr(args, attr)
+        if value is None:
+            value = next((defaults[k] for k in table_keys if k in defaults), None)
+        if value is None:
+            raise BadInput(
+                f"{key} of the cells is not given: give {option} {unit}, a --grid {key}=... axis, or "
+                f"{' or '.join(table_keys)} in the plant file's [design] table (plant: {source})"
+            )
+        base[key] = value
+    if args.robust:
+        base["robust"] = "+".join(robust_names(args.robust))
+    cells = 1
+    for values in axes.values():
+        cells *= len(values)
+    limits.check_count("grid cells", cells, 1_000_000)
+    return params, axes, base
