@@ -138,3 +138,15 @@ def test_every_command_body_is_short(path):
         if isinstance(n, ast.FunctionDef) and n.end_lineno - n.lineno + 1 > MAX_COMMAND_LINES
     ]
     assert long == []
+
+
+def test_architecture_md_shows_every_module():
+    """ARCHITECTURE.md draws the tree: every folder and module of the package is in it."""
+    text = (PACKAGE.parent / "ARCHITECTURE.md").read_text()
+    missing = [
+        str(p.relative_to(PACKAGE))
+        for p in _modules()
+        if p.name not in ("__init__.py", "__main__.py") and p.name not in text
+    ]
+    missing += [f"{d}/" for d in LAYERS if f"{d}/" not in text]
+    assert missing == []

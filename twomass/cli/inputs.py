@@ -213,7 +213,7 @@ def read_params(args, default_preset: str | None = "table1"):
 
 
 def with_overrides(args, params, source: str):
-    """``params`` with the ``--J1 .. --fs`` options applied, and ``source`` saying so."""
+    """``params`` with the ``--J1`` to ``--fs`` options applied, and ``source`` saying so."""
     overrides = {
         k: getattr(args, k) for k in ("J1", "J2", "k", "fc", "fs") if getattr(args, k, None) is not None
     }
