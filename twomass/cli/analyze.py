@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 
 from twomass.cli.inputs import check_theta
-from twomass.cli.options import EXIT_OK, BadInput
+from twomass.cli.options import EXIT_OK, BadInput, add_json_option
 from twomass.cli.output import undefined_as_null
 
 __all__ = ["add", "run"]
@@ -36,7 +36,7 @@ def add(sub) -> None:
         action="store_true",
         help="compare sets whose records of intent differ in Umax, T or plant (theta_f must agree or be given)",
     )
-    a.add_argument("--json", action="store_true", help="print one JSON object")
+    add_json_option(a)
 
 
 def run(args) -> int:

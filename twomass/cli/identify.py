@@ -7,7 +7,14 @@ import json
 import sys
 
 from twomass.cli.inputs import check_writable, rig_config
-from twomass.cli.options import EXIT_BAD_INPUT, EXIT_INFEASIBLE, EXIT_OK, BadInput, add_clock_option
+from twomass.cli.options import (
+    EXIT_BAD_INPUT,
+    EXIT_INFEASIBLE,
+    EXIT_OK,
+    BadInput,
+    add_clock_option,
+    add_json_option,
+)
 from twomass.cli.output import undefined_as_null
 
 __all__ = ["add", "run"]
@@ -41,7 +48,7 @@ def add(sub) -> None:
     i.add_argument("--config", metavar="RIG.toml", help="rig configuration")
     i.add_argument("--time-factor", type=float, metavar="F", help="virtual rigs only: its clock factor")
     add_clock_option(i)
-    i.add_argument("--json", action="store_true", help="print one JSON object")
+    add_json_option(i)
 
 
 def run(args) -> int:

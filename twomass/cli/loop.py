@@ -6,7 +6,14 @@ import json
 import sys
 
 from twomass.cli.inputs import given_value, read_params
-from twomass.cli.options import EXIT_INFEASIBLE, EXIT_OK, BadInput, add_plant_options
+from twomass.cli.options import (
+    EXIT_INFEASIBLE,
+    EXIT_OK,
+    BadInput,
+    add_json_option,
+    add_plant_options,
+    add_target_options,
+)
 from twomass.cli.output import undefined_as_null
 from twomass.core import limits
 
@@ -26,10 +33,7 @@ def add(sub) -> None:
         metavar="TRUE.toml",
         help="a virtual rig (lockstep) whose true plant is this file, hidden from the loop",
     )
-    lp.add_argument(
-        "--theta", type=float, metavar="RAD", help="target angle, rad (default: [design] theta_f)"
-    )
-    lp.add_argument("--umax", type=float, metavar="NM", help="torque limit, N·m (default: [design] umax)")
+    add_target_options(lp)
     lp.add_argument(
         "--T", type=float, metavar="S", help="the rig's period, s (default: [design] hardware_period)"
     )
@@ -45,7 +49,7 @@ def add(sub) -> None:
         "--pause", type=float, default=0.5, metavar="S", help="rest before each run, s (default 0.5)"
     )
     lp.add_argument("--config", metavar="RIG.toml", help="rig configuration")
-    lp.add_argument("--json", action="store_true", help="print one JSON object")
+    add_json_option(lp)
 
 
 def run(args) -> int:

@@ -7,6 +7,8 @@ import re
 
 __all__ = [
     "BadInput",
+    "EXIT_BAD_INPUT",
+    "EXIT_INFEASIBLE",
     "EXIT_OK",
     "Parser",
     "add_clock_option",
@@ -38,6 +40,7 @@ class Parser(argparse.ArgumentParser):
 
 
 def add_plant_options(p: argparse.ArgumentParser) -> None:
+    """The plant: ``--preset`` or ``--params``, and ``--J1`` to ``--fs`` overrides in SI units."""
     src = p.add_mutually_exclusive_group()
     src.add_argument(
         "--preset",
@@ -61,6 +64,7 @@ def add_json_option(p: argparse.ArgumentParser, what: str = "one JSON object") -
 
 
 def add_plant_error_options(p: argparse.ArgumentParser) -> None:
+    """The true plant against the design model: ``--plant-error`` (offsets) and ``--plant-spread``."""
     p.add_argument(
         "--plant-error",
         metavar="P=R[,P=R]",
@@ -96,6 +100,7 @@ def plant_errors(args) -> dict:
 
 
 def add_clock_option(p: argparse.ArgumentParser) -> None:
+    """``--clock``: lockstep with a virtual rig, the wall clock, or whichever the rig reports."""
     p.add_argument(
         "--clock",
         choices=["auto", "lockstep", "wall"],

@@ -5,7 +5,14 @@ from __future__ import annotations
 import json
 
 from twomass.cli.inputs import intent_for_runs, plant_and_target, read_profile_intent
-from twomass.cli.options import EXIT_OK, BadInput, add_plant_error_options, add_plant_options, plant_errors
+from twomass.cli.options import (
+    EXIT_OK,
+    BadInput,
+    add_json_option,
+    add_plant_error_options,
+    add_plant_options,
+    plant_errors,
+)
 from twomass.cli.output import check_finite
 from twomass.core import limits
 
@@ -31,7 +38,7 @@ def add(sub) -> None:
     s.add_argument("--runs", type=int, metavar="N", help="virtual runs with friction scatter (the paper: 25)")
     s.add_argument("--seed", type=int, default=0, metavar="S", help="seed of the virtual runs")
     s.add_argument("--out", metavar="DIR", help="write the virtual run set here")
-    s.add_argument("--json", action="store_true", help="print one JSON object")
+    add_json_option(s)
     s.add_argument("--plot", metavar="FIGURE.png", help="write the response (or the runs)")
     add_plant_error_options(s)
 

@@ -7,7 +7,14 @@ import math
 import sys
 
 from twomass.cli.inputs import read_params, robust_names
-from twomass.cli.options import EXIT_INFEASIBLE, EXIT_OK, BadInput, add_plant_options
+from twomass.cli.options import (
+    EXIT_INFEASIBLE,
+    EXIT_OK,
+    BadInput,
+    add_json_option,
+    add_plant_options,
+    add_target_options,
+)
 from twomass.core import limits
 
 __all__ = ["add", "run"]
@@ -25,12 +32,7 @@ def add(sub) -> None:
         help="one axis of the grid (repeat): theta_f, umax, umin, T, J1, J2, k, fc, fs, eps, "
         "intersample_step, robust (names joined by +, empty for nominal), objective",
     )
-    w.add_argument(
-        "--theta", type=float, metavar="RAD", help="target angle of every cell, rad (default: [design])"
-    )
-    w.add_argument(
-        "--umax", type=float, metavar="NM", help="torque limit of every cell, N·m (default: [design])"
-    )
+    add_target_options(w)  # every cell's, unless a --grid axis
     w.add_argument(
         "--T",
         type=float,
@@ -48,7 +50,7 @@ def add(sub) -> None:
         metavar="S",
         help="with --scheduler: seconds for it to answer as a Dask scheduler (default 30)",
     )
-    w.add_argument("--json", action="store_true", help='print {"cells": [...]}')
+    add_json_option(w, 'one JSON object, {"cells": [...]}')
 
 
 def run(args) -> int:
