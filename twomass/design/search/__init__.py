@@ -31,6 +31,7 @@ bound, the exact stick–slip check), :mod:`~twomass.design.search.minimum` (:fu
 from twomass.core.profiles import count_pulses  # noqa: F401 - part of the public names, as before
 from twomass.design.search.certificate import check_size, exact_stops, explain_infeasible
 from twomass.design.search.minimum import min_time
+from twomass.design.search.probe import first_probe
 from twomass.design.search.results import Design, Trial, save_profile
 
 __all__ = [
@@ -42,4 +43,5 @@ __all__ = [
     "count_pulses",
     "save_profile",
     "check_size",
+    "first_probe",
 ]
