@@ -169,9 +169,18 @@ class _Flows:
         return P.reshape(4 * K, 4), G.reshape(4 * K, K), Ps.reshape(4 * K, 4)
 
 
-@lru_cache(maxsize=32)
 def _flows(params: Parameters) -> _Flows:
-    return _Flows(params)
+    """The flows of ``params``' dynamics, shared by every plant with the same J1, J2, k, c, b1.
+
+    The friction (fc, fs) enters the flows only as a bias, so plants that differ
+    in friction alone (a Monte Carlo of friction scatter) share one cache.
+    """
+    return _flows_of(params.J1, params.J2, params.k, params.c, params.b1)
+
+
+@lru_cache(maxsize=32)
+def _flows_of(J1: float, J2: float, k: float, c: float, b1: float) -> _Flows:
+    return _Flows(Parameters(J1=J1, J2=J2, k=k, fc=0.0, fs=0.0, c=c, b1=b1))
 
 
 # -- trajectory ----------------------------------------------------------------
