@@ -10,7 +10,8 @@ rm -rf "$out"
 mkdir -p "$out"
 # the report's own run sets and identified parameters live in reports/data (new each time:
 # runs are never overwritten, so a second report does not mix with the first)
-.venv/bin/python scripts/run_notebooks.py --out "$out" --data "$out/data"
+# two notebooks at a time (dependencies kept, see NEEDS in run_notebooks.py): the same report
+.venv/bin/python scripts/run_notebooks.py --out "$out" --data "$out/data" --jobs 2
 echo
 echo "report: $(pwd)/$out"
 echo "  executed notebooks: $(ls "$out"/*.html | xargs -n1 basename | tr '\n' ' ')"

@@ -37,11 +37,28 @@ def test_no_notebook_outputs_are_committed():
     assert tracked and not [t for t in tracked if t.endswith(".ipynb")], tracked
 
 
+def test_two_at_a_time_keeps_the_order_the_data_needs():
+    """make report runs two notebooks at once: one that reads another's runs waits for it."""
+    sys.path.insert(0, str(ROOT / "scripts"))
+    try:
+        import run_notebooks as rn
+    finally:
+        sys.path.pop(0)
+    assert sorted(rn.PRIORITY) == [p.name[:2] for p in _sources()]
+    assert rn.startable(["04", "05", "06", "07"], {}) == ["04", "07"]
+    assert rn.startable(["05", "06", "07"], {"04": None}) == ["07"]  # 04 still running
+    assert rn.startable(["05", "06"], {"07": None}) == ["05", "06"]
+    assert rn.NEEDS["05"] == {"04"} and rn.NEEDS["06"] == {"04"}  # both load DATA/runs of 04
+
+
 def test_series_runs_in_quick_mode(tmp_path):
+    """The series as make report runs it (two at a time), in quick mode."""
     r = subprocess.run(
         [
             sys.executable,
             str(ROOT / "scripts" / "run_notebooks.py"),
+            "--jobs",
+            "2",
             "--quick",
             "--out",
             str(tmp_path / "report"),
