@@ -124,6 +124,33 @@ def _cli(*args):
     )
 
 
+def test_cli_loop_refuses_a_seed_it_would_not_use(tmp_path):
+    """--seed seeds a virtual rig: with a real port it is refused before the port is opened."""
+    r = _cli(
+        "loop",
+        "--port",
+        tmp_path / "no-such-port",
+        "--seed",
+        3,
+        "--preset",
+        "table1",
+        "--theta",
+        1,
+        "--umax",
+        3.8e-3,
+        "--T",
+        5e-3,
+        "--rounds",
+        1,
+        "--repeat",
+        1,
+        "--out",
+        tmp_path / "loop",
+    )
+    assert r.returncode == 2 and "--seed" in r.stderr and "--virtual" in r.stderr, r.stderr
+    assert not (tmp_path / "loop").exists()
+
+
 def test_cli_identify_from_runs_writes_the_plant_and_json(tmp_path, design):
     man, ramp = _sets(tmp_path, design, seed=8, n=5)
     out = tmp_path / "plant.toml"

@@ -44,7 +44,9 @@ def add(sub) -> None:
     lp.add_argument(
         "--out", required=True, metavar="DIR", help="a new folder for every round's sets and fits"
     )
-    lp.add_argument("--seed", type=int, default=0, help="--virtual: seed of its friction draws (default 0)")
+    lp.add_argument(
+        "--seed", type=int, metavar="S", help="with --virtual: seed of its friction draws (default 0)"
+    )
     lp.add_argument(
         "--pause", type=float, default=0.5, metavar="S", help="rest before each run, s (default 0.5)"
     )
@@ -62,6 +64,8 @@ def run(args) -> int:
     from twomass.rig import open_rig
     from twomass.rig.config import RigConfig
 
+    if args.port is not None and args.seed is not None:
+        raise BadInput("--seed seeds a virtual rig's friction draws: it goes with --virtual, not --port")
     start, defaults, source = read_params(args)
     args.plant_source = source
     theta_f = given_value(args, "--theta", "theta", defaults, "theta_f", source, "RAD")
@@ -78,7 +82,8 @@ def run(args) -> int:
         )
     truth = Parameters.from_toml(args.virtual) if args.virtual else None
     config = RigConfig.from_toml(args.config) if args.config else None
-    session = open_rig(args.port, truth if truth is not None else start, seed=args.seed, config=config)
+    seed = 0 if args.seed is None else args.seed
+    session = open_rig(args.port, truth if truth is not None else start, seed=seed, config=config)
     try:
         say = None if args.json else (lambda msg: print(f"twomass loop: {msg}", file=sys.stderr))
         res = run_loop(
