@@ -110,7 +110,6 @@ def run_parallel(args) -> int:
     base = [sys.executable, __file__, "--out", args.out] + (["--quick"] if args.quick else [])
     base += ["--data", args.data] if args.data else []
     running: dict = {}
-    done: set = set()
     failed = False
     while (todo and not failed) or running:
         ready = startable(todo, running)
@@ -122,7 +121,6 @@ def run_parallel(args) -> int:
             break
         n, proc = _first_finished(running)
         del running[n]
-        done.add(n)
         failed = failed or proc.returncode != 0
     if failed:
         return 1

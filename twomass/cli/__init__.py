@@ -16,6 +16,18 @@ from twomass.cli.options import EXIT_BAD_INPUT, EXIT_INFEASIBLE, EXIT_OK, BadInp
 
 __all__ = ["main", "build_parser"]
 
+#: (command, rig sub-command) -> the module that runs it
+_COMMANDS = {
+    ("design", None): design,
+    ("simulate", None): simulate,
+    ("analyze", None): analyze,
+    ("identify", None): identify,
+    ("rig-sim", None): rig_sim,
+    ("sweep", None): sweep,
+    ("loop", None): loop,
+    ("rig", "run"): rig_run,
+}
+
 
 def build_parser() -> argparse.ArgumentParser:
     parser = Parser(
@@ -24,14 +36,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="store_true", help="print the version and exit")
     sub = parser.add_subparsers(dest="command", parser_class=Parser)
 
-    design.add(sub)
-    simulate.add(sub)
-    analyze.add(sub)
-    identify.add(sub)
-    rig_sim.add(sub)
-    sweep.add(sub)
-    rig_run.add(sub)
-    loop.add(sub)
+    for command in (design, simulate, analyze, identify, rig_sim, sweep, rig_run, loop):
+        command.add(sub)  # in this order in --help
     return parser
 
 
@@ -47,31 +53,14 @@ def main(argv=None) -> int:
 
             print(__version__)
             return EXIT_OK
-        if args.command == "design":
-            return design.run(args)
-        if args.command == "simulate":
-            return simulate.run(args)
-        if args.command == "analyze":
-            return analyze.run(args)
-        if args.command == "identify":
-            return identify.run(args)
-        if args.command == "rig-sim":
-            return rig_sim.run(args)
-        if args.command == "sweep":
-            return sweep.run(args)
-        if args.command == "loop":
-            return loop.run(args)
-        if args.command == "rig" and args.rig_command == "run":
-            return rig_run.run(args)
-        parser.print_help()
-        return EXIT_BAD_INPUT
-    except BadInput as exc:
-        print(f"twomass: error: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except OSError as exc:
-        print(f"twomass: error: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except ValueError as exc:  # RunSetError and the like: refused before any work, nothing written
+        command = _COMMANDS.get((args.command, getattr(args, "rig_command", None)))
+        if command is None:
+            parser.print_help()
+            return EXIT_BAD_INPUT
+        return command.run(args)
+    # BadInput, a file that cannot be read or written, and ValueError (RunSetError and the like):
+    # refused before any work, nothing written; one line, exit 2
+    except (BadInput, OSError, ValueError) as exc:
         print(f"twomass: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
