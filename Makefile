@@ -7,6 +7,9 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 # the tested version of every dependency (make lock refreshes it; make test-newest tries today's releases)
 LOCK := requirements/constraints.txt
+# pytest worker processes (pytest-xdist): the two cores of the reference machine; each worker
+# runs with one BLAS thread (tests/conftest.py). JOBS=0 runs the suite in this one process.
+JOBS ?= 2
 
 .PHONY: setup report test test-fast test-faults test-newest lock docs lab bench clean
 
@@ -24,13 +27,13 @@ report: $(STAMP)
 test: $(STAMP)
 	$(BIN)/ruff check .
 	bash scripts/wheel_smoke.sh
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n $(JOBS) --dist worksteal
 
 test-fast: $(STAMP)   # the unit tests only, in seconds: no rig, notebooks or browser
 	$(BIN)/python -m pytest -q -m "not slow and not rig and not notebooks and not e2e"
 
 test-faults: $(STAMP)   # every link fault at every frame of a run, both clocks, all link modes (about 6 min)
-	$(BIN)/python -m pytest -q -m exhaustive tests/test_link_faults.py
+	$(BIN)/python -m pytest -q -n $(JOBS) --dist worksteal -m exhaustive tests/test_link_faults.py
 
 test-newest:   # the unit tests against the newest releases, in .venv-newest: drift seen the day it happens
 	PY=$(PY) bash scripts/test_newest.sh
