@@ -4,7 +4,7 @@ Prints cells per second of design sweeps (Table I, T = 5 ms, theta_f x umax x ro
 grid sizes, serial and on the local cluster (cluster start-up included, and also without it), and
 the wall time of a Monte Carlo of the two Table I designs on 10 000 plants (10 % friction scatter)
 on the cluster, beside 1 000 plants serially.  Target (issue 14): 10 000 plants well under a
-minute on this 2-core machine.
+minute on this 2-core machine; issue 25: a 2-worker cluster >= 1.6x one process on 64 cells.
 """
 
 from __future__ import annotations
@@ -41,6 +41,11 @@ def main():
             t2 = time.perf_counter()
         t_cluster = time.perf_counter() - t0
         print(f"{cells:>6}{cells / t_serial:>16.2f}{cells / t_cluster:>17.2f}{cells / (t2 - t1):>20.2f}")
+    print(
+        f"{cells}-cell sweep: the 2-worker cluster does {t_serial / (t2 - t1):.2f}x one process's cells/s "
+        f"once started (target >= 1.6x), {t_serial / t_cluster:.2f}x with its start-up "
+        f"({t1 - t0:.1f} s: two worker processes importing Dask, NumPy, SciPy)"
+    )
     dn = min_time(DesignProblem(p, theta_f=1.0, umax=3.8e-3), T=5e-3)
     dr = min_time(DesignProblem(p, theta_f=1.0, umax=3.8e-3, robust=("k",)), T=5e-3)
     designs = {"nominal": (dn.u, dn.T), "robust": (dr.u, dr.T)}

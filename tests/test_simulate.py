@@ -157,3 +157,24 @@ def test_profile_resampling_helpers():
     assert hold_average(u, 5).tolist() == [2.0, 7.0, (10 + 11) / 5]
     with pytest.raises(ValueError, match="positive integer"):
         keep_every(u, 0)
+
+
+@pytest.mark.parametrize("plant", ["table1", "stiff"])
+def test_one_off_flows_are_the_matrix_exponential(table1, plant):
+    """An event's flow (the Taylor sum) is expm's to rounding, on Table I and a stiff, light plant."""
+    from scipy.linalg import expm
+
+    from twomass.plant.simulate import ONCE_RADIUS, _flows
+
+    p = table1 if plant == "table1" else table1.replace(J1=table1.J1 / 4, J2=table1.J2 / 4, k=4 * table1.k)
+    flows = _flows(p)
+    M = np.zeros((5, 5))
+    M[:4, :4], M[:4, 4] = flows.A, flows.B
+    longest = ONCE_RADIUS / flows.radius
+    for tau in (0.0, 1e-9, 0.37 * longest, longest, 3 * longest):  # the last is expm's own
+        E = expm(M * tau)
+        Phi, gam = flows.slide_once(tau)
+        assert np.abs(Phi - E[:4, :4]).max() <= 1e-14 * np.abs(E[:4, :4]).max()
+        assert np.abs(gam - E[:4, 4]).max() <= 1e-14 * np.abs(E[:4, 4]).max()
+        Es = expm(flows.As * tau)
+        assert np.abs(flows.stuck_once(tau) - Es).max() <= 1e-14 * np.abs(Es).max()

@@ -29,7 +29,7 @@ from scipy.optimize import brentq
 
 from twomass.core.profiles import hold_average, keep_every  # noqa: F401 - their old home, kept importable
 from twomass.plant.model import Parameters, state_space
-from twomass.plant.taylor import MAX_RADIUS, breakaway_root, first_root, scaled_powers
+from twomass.plant.taylor import DEGREE, MAX_RADIUS, breakaway_root, first_root, scaled_powers
 
 __all__ = [
     "Friction",
@@ -90,6 +90,12 @@ class Event:
 
 
 # -- exact flows -------------------------------------------------------------
+#: Largest ``spectral radius x duration`` for which a one-off flow is the Taylor series' sum
+#: (truncation ``0.35**15 / 15! ~ 1e-19``, far below rounding); longer ones take ``expm``.
+ONCE_RADIUS = 0.35
+_POWERS = np.arange(DEGREE + 1)
+
+
 class _Flows:
     """Matrix exponentials of the sliding and stuck dynamics, cached by duration."""
 
@@ -106,6 +112,8 @@ class _Flows:
         self.slide_series = scaled_powers(Ma)
         self.stuck_series = scaled_powers(As)
         self.radius = float(max(np.abs(np.linalg.eigvals(A)).max(), np.abs(np.linalg.eigvals(As)).max()))
+        self._slide_flat = self.slide_series.reshape(len(_POWERS), 25)
+        self._stuck_flat = self.stuck_series.reshape(len(_POWERS), 16)
 
     def _room(self):
         if len(self._cache) > 20_000:  # long sessions (the virtual rig): keep memory bounded
@@ -125,12 +133,31 @@ class _Flows:
         return hit
 
     def stuck(self, tau: float):
+        """``Phi``: ``x(tau) = Phi x0`` with inertia 1 stuck; cached by duration."""
         self._room()
         key = ("k", round(tau, 15))
         hit = self._cache.get(key)
         if hit is None:
             hit = self._cache[key] = expm(self.As * tau)
         return hit
+
+    def slide_once(self, tau: float):
+        """:meth:`slide` for a duration met once (an event's, the rest of a sample): not cached.
+
+        Within :data:`ONCE_RADIUS` the Taylor series' sum (one small matrix
+        product, about a tenth of a matrix exponential's cost; exact to
+        rounding, as ``expm`` is), else :meth:`slide`.
+        """
+        if self.radius * tau <= ONCE_RADIUS:
+            E = (tau**_POWERS @ self._slide_flat).reshape(5, 5)
+            return E[:4, :4], E[:4, 4]
+        return self.slide(tau)
+
+    def stuck_once(self, tau: float):
+        """:meth:`stuck` for a duration met once: the Taylor series' sum within :data:`ONCE_RADIUS`."""
+        if self.radius * tau <= ONCE_RADIUS:
+            return (tau**_POWERS @ self._stuck_flat).reshape(4, 4)
+        return self.stuck(tau)
 
     def chunk(self, T: float, K: int):
         """Stacked powers for K steps of T: ``X[1..K] = P x0 + G w``.
@@ -562,7 +589,7 @@ class _Run:
         """Degenerate tangency (|usum| = fs = fc: no net torque): held stuck to the end of the sample."""
         self.hold = False
         self.knot(self.t, self.x, STUCK, 0.0)
-        self.x = self.flows.stuck(t_next - self.t) @ self.x
+        self.x = self.flows.stuck_once(t_next - self.t) @ self.x
         self.t = t_next
         self.j += 1
 
@@ -571,14 +598,14 @@ class _Run:
         p, s, flows, x, j = self.p, self.s, self.flows, self.x, self.j
         if partial:
             n = 1
-            X = (flows.stuck(t_next - self.t) @ x)[None, :]
+            X = (flows.stuck_once(t_next - self.t) @ x)[None, :]
             steps = np.array([t_next - self.t])
         else:
             n = min(self.K, len(s.uu) - j)
             X = (
                 (flows.chunk(s.dd[j], n)[2] @ x).reshape(n, 4)
                 if s.uniform
-                else (flows.stuck(s.dd[j]) @ x)[None, :]
+                else (flows.stuck_once(s.dd[j]) @ x)[None, :]
             )
             steps = s.dd[j : j + n]
         # usum at the start (the input has just changed), middle and end of each interval
@@ -598,7 +625,7 @@ class _Run:
             x_start = self.x.copy()
             tau = _breakaway_time(p, flows, x_start, uk, self.fs, steps[i])
             self.knot(self.t, self.x, STUCK, 0.0)
-            self.x = flows.stuck(tau) @ x_start
+            self.x = flows.stuck_once(tau) @ x_start
             self.t += tau
             # |usum| reached fs here by construction: break away (rounding must not re-stick)
             self.mode, kind = (SLIDE_FWD if _usum(p, uk, self.x) > 0 else SLIDE_BACK), "breakaway"
@@ -612,13 +639,13 @@ class _Run:
         s, flows, x, j, fr = self.s, self.flows, self.x, self.j, self.fr
         if partial:
             wv = np.array([s.uu[j] - sgn * self.fc])
-            Phi, gam = flows.slide(t_next - self.t)
+            Phi, gam = flows.slide_once(t_next - self.t)
             return (Phi @ x + gam * wv[0])[None, :], wv, np.array([t_next - self.t])
         n = min(self.K, len(s.uu) - j)
         wv = s.uu[j : j + n] - sgn * self.fc
         steps = s.dd[j : j + n]
         if not s.uniform:
-            Phi, gam = flows.slide(s.dd[j])
+            Phi, gam = flows.slide_once(s.dd[j])
             return (Phi @ x + gam * wv[0])[None, :], wv, steps
         P, G, _ = flows.chunk(s.dd[j], n)
         X = (P @ x + G @ wv).reshape(n, 4)
@@ -666,7 +693,7 @@ class _Run:
             return
         if tau > 0:
             self.knot(self.t, self.x, sgn, wi)
-            Phi, gam = flows.slide(tau)
+            Phi, gam = flows.slide_once(tau)
             self.x = Phi @ x_start + gam * wi
             self.t += tau
         self.x[2] = 0.0
