@@ -1,10 +1,10 @@
 """A writer killed (SIGKILL) at any instant of a run leaves a set that loads: every complete run
 analysable, the killed one incomplete with the rows that reached the disk."""
 
+import os
 import random
 import shutil
-import subprocess
-import sys
+import signal
 
 import numpy as np
 import pytest
@@ -12,30 +12,44 @@ import pytest
 from twomass.analysis.stats import per_run
 from twomass.storage.runs import RunWriter, create_runset, load
 
-pytestmark = [pytest.mark.slow]  # a child process per kill
+pytestmark = [pytest.mark.slow]  # a forked child per kill
 
 COLUMNS = ("t", "theta1", "theta2", "u")
 
-#: The child: append run 1 to the set and SIGKILL itself after ``rows`` rows, or ("closing") between
-#: the CSV's rename and the metadata's write.
-CHILD = r"""
-import os, signal, sys
-import twomass.storage.runs as runs
-path, when = sys.argv[1], sys.argv[2]
-if when == "closing":
-    real = os.replace
-    def replace_then_die(a, b):  # os.replace also writes the JSON files atomically: the CSV's only
-        real(a, b)
-        if str(b).endswith(".csv"):
-            os.kill(os.getpid(), signal.SIGKILL)
-    runs.os.replace = replace_then_die
-with runs.RunWriter(path, 1, ("t", "theta1", "theta2", "u")) as w:
-    for i in range(300):
-        if when != "closing" and i == int(when):
-            os.kill(os.getpid(), signal.SIGKILL)
-        w.append((i * 5e-3, 1e-3 * i, 1e-3 * i, 2e-3))
-    w.finish({})
-"""
+
+def _killed_writer(path, when) -> int:
+    """Fork a writer that appends run 1 to the set and SIGKILLs itself after ``when`` rows, or
+    (``"closing"``) between the CSV's rename and the metadata's write; its wait status.
+
+    A fork, not a fresh interpreter: the child has the writer loaded already, so a kill costs
+    milliseconds, and it dies by SIGKILL all the same (nothing of Python's runs after it).
+    """
+    import os
+    import signal
+
+    import twomass.storage.runs as runs
+
+    pid = os.fork()
+    if pid:
+        return os.waitpid(pid, 0)[1]
+    try:  # the child: never returns into pytest
+        if when == "closing":
+            real = os.replace
+
+            def replace_then_die(a, b):  # os.replace also writes the JSON files atomically: the CSV's only
+                real(a, b)
+                if str(b).endswith(".csv"):
+                    os.kill(os.getpid(), signal.SIGKILL)
+
+            runs.os.replace = replace_then_die
+        with runs.RunWriter(path, 1, COLUMNS) as w:
+            for i in range(300):
+                if when != "closing" and i == int(when):
+                    os.kill(os.getpid(), signal.SIGKILL)
+                w.append((i * 5e-3, 1e-3 * i, 1e-3 * i, 2e-3))
+            w.finish({})
+    finally:
+        os._exit(3)  # not killed: the parent's check fails on it
 
 
 @pytest.fixture(scope="module")
@@ -66,10 +80,8 @@ def test_a_writer_killed_at_100_instants_leaves_a_loadable_set(base, tmp_path):
     for when in INSTANTS:
         path = tmp_path / f"kill_{when}"
         shutil.copytree(base, path)
-        r = subprocess.run(
-            [sys.executable, "-c", CHILD, str(path), str(when)], capture_output=True, text=True
-        )
-        assert r.returncode == -9, (when, r.stderr)  # killed, not ended
+        status = _killed_writer(path, when)
+        assert os.WIFSIGNALED(status) and os.WTERMSIG(status) == signal.SIGKILL, (when, status)  # killed
         rs = load(path)  # the whole set loads
         assert [run.complete for run in rs.runs] == [True, False], when
         killed = rs.runs[1]
