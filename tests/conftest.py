@@ -66,16 +66,60 @@ def rig_sim(tmp_path):
         proc.wait(timeout=10)
 
 
+#: Commands the ``cli`` fixture runs in the test's own process: they touch no hardware, install no
+#: signal handlers and leave no process state behind. The rig commands, identify, loop and rig-sim
+#: run as real subprocesses, and tests/test_cli.py runs its contract through the entry point.
+IN_PROCESS = ("design", "simulate", "analyze", "sweep")
+
+
+def _in_process(args):
+    """``twomass.cli.main(args)`` here, as a subprocess would see it: exit code, stdout, stderr.
+
+    Python prints a warning on a process's stderr; here it is recorded and written there, so a test
+    of "one line on stderr" sees what a user would. An uncaught exception is a traceback and exit 1.
+    """
+    import contextlib
+    import io
+    import subprocess
+    import traceback
+    import warnings
+
+    from twomass.cli import main
+
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("default")  # what python shows without -W
+            try:
+                code = main(args)
+            except SystemExit as exc:  # argparse's --help and usage errors
+                code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+            except Exception:  # noqa: BLE001 - a crash is the result under test
+                traceback.print_exc()
+                code = 1
+        for w in caught:
+            err.write(warnings.formatwarning(w.message, w.category, w.filename, w.lineno, w.line))
+    return subprocess.CompletedProcess(["twomass", *args], code, out.getvalue(), err.getvalue())
+
+
 @pytest.fixture
 def cli():
-    """Run the ``twomass`` command in a subprocess: ``cli("rig", "run", ...)``."""
+    """Run the ``twomass`` command: ``cli("design", ...)`` gives its returncode, stdout and stderr.
+
+    The :data:`IN_PROCESS` commands run in this process through ``twomass.cli.main``, the function the
+    entry point calls (a fresh interpreter costs seconds of imports on a busy machine); the others in
+    a subprocess, with ``timeout`` s.
+    """
     import os
     import subprocess
     import sys
 
     def run(*args, timeout=120):
+        args = [str(a) for a in args]
+        if args[:1] and args[0] in IN_PROCESS:
+            return _in_process(args)
         return subprocess.run(
-            [sys.executable, "-m", "twomass.cli", *map(str, args)],
+            [sys.executable, "-m", "twomass.cli", *args],
             capture_output=True,
             text=True,
             env=dict(os.environ, MPLBACKEND="Agg"),
