@@ -160,6 +160,8 @@ cases = {"Table I, 50 ms": (DesignProblem(table1, theta_f=1.0, umax=3.8e-3, inte
          "Umin = -Umax, 50 ms": (both_ways, 0.05, None),
          "Umin = -Umax, 20 ms": (both_ways, 0.02, None),
          "Umin = -Umax, 10 ms from 50 ms": (both_ways, 0.01, 5)}
+if QUICK:  # the two cheap cases; tests/test_reversal.py checks Table I at 50 ms, make report runs all four
+    cases = {name: cases[name] for name in ("Umin = -Umax, 50 ms", "Umin = -Umax, 20 ms")}
 milp = {}  # a work limit (branch-and-bound nodes), not a time limit: the same answer on any machine
 for name, (prob, T, coarse) in cases.items():
     milp[name] = r = min_time_reversal(prob, T, time_limit=float("inf"), node_limit=20_000, coarse=coarse)
@@ -193,8 +195,9 @@ assert exact1.converged and exact1.certificate.startswith("LP infeasible") and e
 assert gap < 1e-9
 assert not WIDGETS or explorer.design.feasible
 assert all(r.exact["verified"] for r in milp.values())
-assert milp["Table I, 50 ms"].optimal and milp["Table I, 50 ms"].tf == milp["Table I, 50 ms"].positive_velocity_tf
 assert milp["Umin = -Umax, 20 ms"].tf < milp["Umin = -Umax, 20 ms"].positive_velocity_tf
-fine = milp["Umin = -Umax, 10 ms from 50 ms"]
-assert fine.optimal and fine.tf < milp["Umin = -Umax, 20 ms"].tf and "from the grid of 0.05 s" in fine.certificate
+if not QUICK:
+    assert milp["Table I, 50 ms"].optimal and milp["Table I, 50 ms"].tf == milp["Table I, 50 ms"].positive_velocity_tf
+    fine = milp["Umin = -Umax, 10 ms from 50 ms"]
+    assert fine.optimal and fine.tf < milp["Umin = -Umax, 20 ms"].tf and "from the grid of 0.05 s" in fine.certificate
 print("checks passed")
