@@ -15,7 +15,8 @@ for inside in twomass/rig/mvp.py twomass/rig/virtual_rig.py twomass/data/table1.
     || { echo "wheel smoke: $inside missing from $(basename "$wheel")"; exit 1; }
 done
 python3 -m venv "$work/venv"
-"$work/venv/bin/pip" install --quiet -c "$root/requirements/constraints.txt" "$wheel"
+# --no-compile: byte-compiling every dependency cost a minute; the smoke compiles what it imports
+"$work/venv/bin/pip" install --quiet --no-compile -c "$root/requirements/constraints.txt" "$wheel"
 cd "$work"  # nothing can be imported from the source tree here
 tm="$work/venv/bin/twomass"
 "$tm" design --T 0.005 --out nominal.csv
