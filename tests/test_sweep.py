@@ -32,6 +32,11 @@ def test_local_cluster_equals_serial_cell_for_cell(table1):
     serial = sweep(AXES, params=table1, base={"T": 5e-3, "umax": 3.8e-3}, serial=True)
     with dask_client(n_workers=2) as client:
         assert len(client.scheduler_info()["workers"]) == 2
+        # the workers loaded the design stack as they started, before any task (twomass.scale.worker)
+        loaded = client.run(
+            lambda: __import__("sys").modules.keys() >= {"twomass.design.search", "scipy.optimize"}
+        )
+        assert list(loaded.values()) == [True, True], loaded
         address = client.scheduler.address
         on_cluster = sweep(AXES, params=table1, base={"T": 5e-3, "umax": 3.8e-3}, scheduler=address)
     assert serial.frame[CONTRACT].equals(on_cluster.frame[CONTRACT])

@@ -224,7 +224,8 @@ def dask_client(scheduler: str | None = None, n_workers: int | None = None, conn
     """A Dask client: on the scheduler at ``scheduler`` (an address), or a local cluster of processes.
 
     The local cluster has one single-threaded worker per core (LP solvers and
-    numpy are not made faster by threads here) and no dashboard.  A scheduler
+    numpy are not made faster by threads here), no dashboard, and workers that
+    load the design stack as they start (:mod:`twomass.scale.worker`).  A scheduler
     that does not answer as one within ``connect_timeout`` (s) — nothing
     listening, a listener that never answers, another kind of server — is a
     ``ConnectionError`` naming the address, not a hang.
@@ -252,6 +253,7 @@ def dask_client(scheduler: str | None = None, n_workers: int | None = None, conn
             processes=True,
             dashboard_address=None,
             env={name: "1" for name in ENV_VARS},  # one BLAS thread per worker, set before numpy loads
+            preload=["twomass.scale.worker"],  # the design stack loaded while the cluster starts
         ) as cluster,
         Client(cluster) as client,
     ):
