@@ -32,7 +32,7 @@ test: $(STAMP)
 test-fast: $(STAMP)   # the unit tests only, in seconds: no rig, notebooks or browser
 	$(BIN)/python -m pytest -q -m "not slow and not rig and not notebooks and not e2e"
 
-test-faults: $(STAMP)   # every link fault at every frame of a run, both clocks, all link modes (about 6 min)
+test-faults: $(STAMP)   # every link fault at every frame of a run, both clocks, all link modes (about 3 min on two workers)
 	$(BIN)/python -m pytest -q -n $(JOBS) --dist worksteal -m exhaustive tests/test_link_faults.py
 
 test-newest:   # the unit tests against the newest releases, in .venv-newest: drift seen the day it happens
