@@ -31,7 +31,7 @@ def _killed_writer(path, when) -> int:
 
     pid = os.fork()
     if pid:
-        return os.waitpid(pid, 0)[1]
+        return _reap(pid)
     try:  # the child: never returns into pytest
         if when == "closing":
             real = os.replace
@@ -50,6 +50,21 @@ def _killed_writer(path, when) -> int:
             w.finish({})
     finally:
         os._exit(3)  # not killed: the parent's check fails on it
+
+
+def _reap(pid: int, within: float = 60.0) -> int:
+    """The child's wait status; a child still alive after ``within`` s is killed and the test fails."""
+    import time
+
+    deadline = time.monotonic() + within
+    while time.monotonic() < deadline:
+        done, status = os.waitpid(pid, os.WNOHANG)
+        if done:
+            return status
+        time.sleep(0.002)
+    os.kill(pid, signal.SIGKILL)
+    os.waitpid(pid, 0)
+    pytest.fail(f"the forked writer did not end within {within:g} s (a lock held across the fork?)")
 
 
 @pytest.fixture(scope="module")
