@@ -24,9 +24,6 @@ def _killed_writer(path, when) -> int:
     A fork, not a fresh interpreter: the child has the writer loaded already, so a kill costs
     milliseconds, and it dies by SIGKILL all the same (nothing of Python's runs after it).
     """
-    import os
-    import signal
-
     import twomass.storage.runs as runs
 
     pid = os.fork()
