@@ -46,6 +46,28 @@ def test_agrees_with_solve_ivp(table1, designs, change):
     assert len(tr.events) > 2  # something happened besides start and stop
 
 
+@pytest.mark.parametrize("fc", [1.0, 1.2])
+def test_samples_held_in_pieces_move_as_the_whole_samples(table1, designs, fc):
+    """Each 1 ms sample played as equal pieces (4 of 0.25 ms, 3 of 1/3 ms, or whole, in runs):
+    the non-uniform schedule, whose runs of equal pieces share one stacked flow, gives the
+    uniform simulation's motion, events included (at +20 % friction inertia 1 sticks and slips)."""
+    p = table1.replace(fc=table1.fc * fc)
+    u = designs["nominal"].u
+    split = np.resize([4, 4, 4, 3, 3, 1, 1, 1, 1, 1], len(u))  # runs of each kind of piece
+    split[: len(u) // 3] = 4
+    pieces_u = np.repeat(u, split)
+    pieces_d = np.repeat(1e-3 / split, split)
+    whole = simulate(p, u, 1e-3, t_end=1.2)
+    cut = simulate(p, pieces_u, 1e-3, t_end=1.2, durations=pieces_d)
+    assert [e.kind for e in cut.events] == [e.kind for e in whole.events]
+    assert np.allclose([e.t for e in cut.events], [e.t for e in whole.events], atol=1e-12)
+    t = np.linspace(0.0, 1.2, 2401)
+    x, x_whole = cut.at(t), whole.at(t)
+    assert np.all(np.abs(x - x_whole) <= 1e-11 * np.abs(x_whole).max(axis=0) + 1e-15)
+    if fc != 1.0:
+        assert len(whole.events) > 2  # a stop and a break-away inside the move
+
+
 def test_torque_below_stiction_moves_nothing(table1):
     tr = simulate(table1, np.full(300, 0.99 * table1.fs), 1e-3)
     assert tr.events == [] and np.all(tr.x == 0) and np.all(tr.mode == 0)

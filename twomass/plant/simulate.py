@@ -525,8 +525,18 @@ class _Run:
         self.mode = SLIDE_FWD if self.x[2] > 0 else SLIDE_BACK if self.x[2] < 0 else STUCK
         self.t, self.j, self.hold = 0.0, 0, False
         self.const_fric = fr.warp == 0.0
-        self.K = chunk if sched.uniform else 1
+        self.K = chunk
         self.ts, self.xs, self.ms, self.ws, self.events = [], [], [], [], []
+
+    def span(self, j: int) -> int:
+        """Intervals from ``j`` on that one stacked flow serves: at most the chunk, and with
+        non-uniform durations only those of sample ``j``'s duration (a creep arc's pieces, the tail)."""
+        n = min(self.K, len(self.s.uu) - j)
+        if self.s.uniform or n == 1:
+            return n
+        d = self.s.dd[j : j + n]
+        other = np.flatnonzero(d != d[0])
+        return int(other[0]) if other.size else n
 
     # -- bookkeeping ---------------------------------------------------------------
     def knot(self, tk, xk, mk, wk) -> None:
@@ -601,10 +611,10 @@ class _Run:
             X = (flows.stuck_once(t_next - self.t) @ x)[None, :]
             steps = np.array([t_next - self.t])
         else:
-            n = min(self.K, len(s.uu) - j)
+            n = self.span(j)
             X = (
                 (flows.chunk(s.dd[j], n)[2] @ x).reshape(n, 4)
-                if s.uniform
+                if s.uniform or n > 1
                 else (flows.stuck_once(s.dd[j]) @ x)[None, :]
             )
             steps = s.dd[j : j + n]
@@ -641,10 +651,10 @@ class _Run:
             wv = np.array([s.uu[j] - sgn * self.fc])
             Phi, gam = flows.slide_once(t_next - self.t)
             return (Phi @ x + gam * wv[0])[None, :], wv, np.array([t_next - self.t])
-        n = min(self.K, len(s.uu) - j)
+        n = self.span(j)
         wv = s.uu[j : j + n] - sgn * self.fc
         steps = s.dd[j : j + n]
-        if not s.uniform:
+        if not s.uniform and n == 1:
             Phi, gam = flows.slide_once(s.dd[j])
             return (Phi @ x + gam * wv[0])[None, :], wv, steps
         P, G, _ = flows.chunk(s.dd[j], n)
