@@ -109,3 +109,38 @@ def test_a_time_limit_stops_the_refinement_and_says_so():
     assert len(seen) == 1 and seen[0][0] == 1 and seen[0][2] == 1  # stage 1, iteration 1, then stopped
     assert e.to_json()["exact_stopped"] is True
     assert not refine(d, max_iter=5, certify=False).stopped  # no limit: never stopped by the clock
+
+
+def test_path_flows_are_the_matrix_exponential_and_its_powers():
+    """The path's steps (Taylor sum within STEP_RADIUS, expm beyond) and their powers (by
+    doubling, all segments at once) against scipy's expm and repeated products."""
+    import numpy as np
+    from scipy.linalg import expm
+
+    import twomass.design.exact as exact
+
+    flows = exact._Flows(DesignProblem(preset(), theta_f=1.0, umax=3.8e-3, robust=("k",)))
+    kinds = ("pulse", "creep", "coast", "pulse")
+    taus = np.array([1e-4, 1e-3, exact.STEP_RADIUS / flows.radius["coast"] * 0.99, 0.05])  # the last: expm
+    steps = flows.steps(kinds, taus)
+    for kind, tau, S in zip(kinds, taus, steps, strict=True):
+        E = expm(flows.M[kind] * tau)
+        assert np.abs(S - E).max() <= 1e-14 * np.abs(E).max()
+    counts = [16, 40, 3, 1]
+    for S, c, P in zip(steps, counts, exact._powers(steps, counts), strict=True):
+        assert P.shape == (c + 1, *S.shape)
+        Q = np.eye(len(S))
+        for k in range(c + 1):
+            assert np.abs(P[k] - Q).max() <= 1e-12 * np.abs(Q).max()
+            Q = Q @ S
+
+
+def test_the_users_robust_plant_refines():
+    """The robust design of issue 25's plant at 10 ms ran 29 minutes without an answer: now
+    bounded, converged and certified."""
+    p = Parameters(J1=2e-4, J2=5e-4, k=0.35, fc=1.2e-3, fs=1.6e-3)
+    d = min_time(DesignProblem(p, theta_f=2.0, umax=6e-3, robust=("k",)), T=1e-2)
+    e = refine(d)
+    assert e.converged and e.certificate.startswith("LP infeasible") and not e.stopped
+    assert d.tf - 1e-2 < e.tf < d.tf
+    assert e.stops == 0 and e.final_error < 1e-5

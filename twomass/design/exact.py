@@ -46,6 +46,7 @@ from twomass.core.threads import single_threaded
 from twomass.design import lp as _lp
 from twomass.design.lp.assembly import _scales as _lp_scales
 from twomass.plant.model import sensitivity_system, state_space
+from twomass.plant.taylor import DEGREE, scaled_powers
 
 __all__ = ["ExactDesign", "refine", "CERTIFY_MARGIN"]
 
@@ -64,8 +65,19 @@ COLLAPSED = 1e-8
 #: Solves after the continuation at most, each after dropping collapsed segments.
 POLISH_ROUNDS = 2
 
+#: SLSQP tolerance and iterations of the continuation's stages before the last (the stage at
+#: umax is solved to ``tol``): they only move the start (200 iterations at 1e-10 each took Table
+#: I robust 10 s, 1.4 s this way).
+CONTINUATION_TOL = 1e-6
+CONTINUATION_ITER = 30
+
 #: Creep arcs are played to the exact simulation as held pieces of at most this length, s.
 CREEP_PIECE = 1e-4
+
+#: Largest ``spectral radius x step`` for which a path step is the Taylor series' sum (as
+#: :data:`twomass.plant.simulate.ONCE_RADIUS`: truncation far below rounding); longer steps take ``expm``.
+STEP_RADIUS = 0.35
+_ORDERS = np.arange(DEGREE + 1)
 
 
 @dataclass
@@ -165,6 +177,22 @@ class _Flows:
         M = np.zeros((n + 1, n + 1))
         M[:n, :n] = A + np.outer(b, K)
         self.M["creep"] = M
+        self.radius = {kind: float(np.abs(np.linalg.eigvals(M)).max()) for kind, M in self.M.items()}
+        self.series = {kind: scaled_powers(M).reshape(len(_ORDERS), -1) for kind, M in self.M.items()}
+
+    def steps(self, kinds, taus) -> np.ndarray:
+        """The flows over ``taus[j]`` (s) on segments of ``kinds[j]``, stacked: the Taylor series'
+        sum within :data:`STEP_RADIUS` (a tenth of a matrix exponential's cost, equal to
+        rounding), else ``expm``."""
+        n1 = self.n + 1
+        out = np.empty((len(kinds), n1, n1))
+        for kind in set(kinds):
+            idx = np.array([j for j, k in enumerate(kinds) if k == kind])
+            near = self.radius[kind] * taus[idx] <= STEP_RADIUS
+            out[idx[near]] = (taus[idx[near], None] ** _ORDERS @ self.series[kind]).reshape(-1, n1, n1)
+            for j in idx[~near]:
+                out[j] = expm(self.M[kind] * taus[j])
+        return out
 
     def torque(self, kind: str, z: np.ndarray) -> np.ndarray:
         """Torque, N·m, on a segment at states ``z`` (rows)."""
@@ -183,28 +211,47 @@ class _Flows:
         ``d starts[j] / d d`` (shape ``(n+1, len(d))``), ``dpaths[j]`` has shape
         ``(counts[j]+1, n+1, len(d))``.  A segment's end moves with its own
         duration as ``M z_end`` and with the earlier ones through the flow:
-        one pass, where finite differences need one per duration.
+        one pass, where finite differences need one per duration.  The path
+        points are ``step**k`` (:func:`_powers`) times the segment's start.
         """
         nseg = len(kinds)
         Z = np.zeros((self.n + 1, 1 + nseg))  # [z | dz/dd]
         Z[-1, 0] = 1.0
         starts, dstarts, paths, dpaths = [], [], [], []
-        for j, (kind, dur, m) in enumerate(zip(kinds, d, counts, strict=True)):
+        powers = _powers(self.steps(kinds, np.maximum(d, 0.0) / np.asarray(counts)), counts)
+        for j, (kind, m, P) in enumerate(zip(kinds, counts, powers, strict=True)):
             starts.append(Z[:, 0].copy())
             dstarts.append(Z[:, 1:].copy())
-            M = self.M[kind]
-            step = expm(M * (max(dur, 0.0) / m))
-            pts = np.empty((m + 1, self.n + 1, 1 + nseg))
-            pts[0] = Z
-            for k in range(m):
-                pts[k + 1] = step @ pts[k]
+            pts = (P.reshape(-1, self.n + 1) @ Z).reshape(m + 1, self.n + 1, 1 + nseg)
             # own duration: the point at fraction k/m of the segment moves as (k/m) M p (at d = 0
             # too: the derivative from above, the side the bound d >= 0 leaves open)
-            pts[:, :, 1 + j] += (np.arange(m + 1) / m)[:, None] * (pts[:, :, 0] @ M.T)
+            pts[:, :, 1 + j] += (np.arange(m + 1) / m)[:, None] * (pts[:, :, 0] @ self.M[kind].T)
             paths.append(pts[:, :, 0])
             dpaths.append(pts[:, :, 1:])
             Z = pts[-1]
         return starts, dstarts, paths, dpaths, Z[:, 0], Z[:, 1:]
+
+
+def _powers(steps: np.ndarray, counts) -> list[np.ndarray]:
+    """``steps[j]**k`` for k = 0..counts[j], one ``(counts[j]+1, n, n)`` array per segment: by
+    doubling, a few batched products for all segments at once instead of counts[j] per segment."""
+    counts = np.asarray(counts)
+    order = np.argsort(-counts, kind="stable")  # the segments that need the most powers first
+    need = counts[order]
+    nseg, n, _ = steps.shape
+    m = int(need[0])
+    P = np.empty((nseg, m + 1, n, n))
+    P[:, 0] = np.eye(n)
+    P[:, 1] = steps[order]
+    have = 2
+    while have < m + 1:  # the powers so far times step**(have-1) (powers commute): the next ones
+        take = min(have - 1, m + 1 - have)
+        rows = int(np.count_nonzero(need >= have))  # a prefix: the others have all they need
+        np.matmul(P[:rows, 1 : 1 + take], P[:rows, have - 1 : have], out=P[:rows, have : have + take])
+        have += take
+    at = np.empty(nseg, dtype=int)
+    at[order] = np.arange(nseg)
+    return [P[at[j], : c + 1] for j, c in enumerate(counts)]
 
 
 def _scales(problem: _lp.DesignProblem, tf: float) -> np.ndarray:
@@ -227,7 +274,6 @@ def _constraints(flows: _Flows, kinds, tf0: float, counts=None):
 
     counts = [PATH_POINTS] * len(kinds) if counts is None else counts
     creeps = [j for j, k in enumerate(kinds) if k == "creep"] if problem.velocity_constraint else []
-    eq_counts = [1] * len(kinds)  # the ends of the segments only: one step each
 
     def eq_rows(starts, z, value: bool):
         """Rest at the target, vanishing sensitivities, creep entries at eps: values, or their
@@ -240,12 +286,24 @@ def _constraints(flows: _Flows, kinds, tf0: float, counts=None):
         rows += [((starts[j][2] - (problem.eps if value else 0.0)) / S[2])[None] for j in creeps]
         return np.concatenate(rows)
 
-    def eq(y):  # values from the same pass as the derivatives: SLSQP sees one consistent model
-        starts, _, _, _, z, _ = flows.run_sensitive(kinds, y * tf0, eq_counts)
+    last_pass: dict = {}
+
+    def run(y):
+        """One pass of the flows at ``y`` for all four functions: SLSQP asks for the values and
+        then the derivatives at the same point, and sees one consistent model (a values-only pass
+        rounds differently, and SLSQP's path on this flat optimum follows rounding)."""
+        key = y.tobytes()
+        if key not in last_pass:
+            last_pass.clear()
+            last_pass[key] = flows.run_sensitive(kinds, y * tf0, counts)
+        return last_pass[key]
+
+    def eq(y):
+        starts, _, _, _, z, _ = run(y)
         return eq_rows(starts, z, True)
 
     def eq_jac(y):
-        _, dstarts, _, _, _, dz = flows.run_sensitive(kinds, y * tf0, eq_counts)
+        _, dstarts, _, _, _, dz = run(y)
         return eq_rows(dstarts, dz, False) * tf0  # d/dy = tf0 d/dd
 
     def ineq_rows(paths, value: bool):
@@ -267,12 +325,12 @@ def _constraints(flows: _Flows, kinds, tf0: float, counts=None):
         return np.concatenate(out) if out else None
 
     def ineq(y):
-        _, _, paths, _, _, _ = flows.run_sensitive(kinds, y * tf0, counts)
+        _, _, paths, _, _, _ = run(y)
         out = ineq_rows(paths, True)
         return np.zeros(1) if out is None else out
 
     def ineq_jac(y):
-        _, _, _, dpaths, _, _ = flows.run_sensitive(kinds, y * tf0, counts)
+        _, _, _, dpaths, _, _ = run(y)
         out = ineq_rows(dpaths, False)
         return np.zeros((1, len(kinds))) if out is None else out * tf0
 
@@ -504,15 +562,30 @@ def refine(
     for level in levels:
         budget.stage += 1
         flows = _Flows(problem, level)
-        status, y, resid = _slsqp(flows, kinds, tf0, counts, y, tol, max_iter, budget)
+        # the continuation's stages only carry the start to umax: solved loosely, the last one to tol
+        final = level == levels[-1]
+        status, y, resid = _slsqp(
+            flows,
+            kinds,
+            tf0,
+            counts,
+            y,
+            tol if final else max(tol, CONTINUATION_TOL),
+            max_iter if final else min(max_iter, CONTINUATION_ITER),
+            budget,
+        )
         if budget.stopped:
             break
     # SLSQP's subproblem fails on a segment pressed to zero length (status 4, "inequality
-    # constraints incompatible"; 8 its line search): drop such segments and solve again
+    # constraints incompatible"; 8 its line search): drop such segments and solve again, and so
+    # when it converged with one (the answer reports no segment of zero length)
     for _ in range(POLISH_ROUNDS):
-        if status not in (4, 8) or budget.stopped:
+        if budget.stopped:
             break
-        kinds, y, counts = _drop_collapsed(kinds, y, counts)
+        fewer = _drop_collapsed(kinds, y, counts)
+        if status not in (4, 8) and len(fewer[0]) == len(kinds):
+            break
+        kinds, y, counts = fewer
         status, y, resid = _slsqp(flows, kinds, tf0, counts, y, tol, max_iter, budget)
     success = status == 0 and not budget.stopped
     d = y * tf0
