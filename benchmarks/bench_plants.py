@@ -5,10 +5,11 @@ k 0.35, fc 1.2e-3, fs 1.6e-3, Umax 6e-3 N·m, a 2 rad move) and a stiff, light o
 J2 1e-5, k 0.05, fc 2e-4, fs 3e-4, Umax 2e-3 N·m, 1 rad). Each at its hardware period (5, 10,
 2 ms: about 1/40 of its flexible period or finer) for: nominal, robust to k, friction band
 +-10 %, minimax over k +-30 % and over k +-30 %, J2 +-20 % (residual <= 5 mrad), exact
-(continuous tf* of the nominal design at T/5), reversal allowed (the MILP on a grid 10x coarser, a 20 000-node work limit). Each is
-timed once in this process with one BLAS thread (twomass.core.threads); the ratio column is the
-time against the same kind on Table I. The exact refinement of a robust design is left out:
-it is the case that ran 29 minutes on the second plant (see README).
+(continuous tf* of the nominal and of the robust design at T/5; tf printed as nan when the
+refinement did not converge or was not certified), reversal allowed (the MILP on a grid 10x
+coarser, a 20 000-node work limit). Each is timed once in this process with one BLAS thread
+(twomass.core.threads); the ratio column is the time against the same kind on Table I. The
+robust refinement is the case that ran 29 minutes on the second plant at 10 ms (see README).
 """
 
 from __future__ import annotations
@@ -39,9 +40,9 @@ def kinds(p, theta, umax, T):
         m = min_time_minimax(DesignProblem(p, theta_f=theta, umax=umax), T, ranges, bound=5e-3)
         return m.tf, m.lp_solves
 
-    def exact_():  # from the design at T/5 (Table I: 1 ms; at 5 ms its 30 segments take minutes)
-        e = refine(min_time(DesignProblem(p, theta_f=theta, umax=umax), T=T / 5))
-        return e.tf if e.converged else math.nan, 0
+    def exact_(robust=()):  # from the design at T/5 (Table I: 1 ms; at 5 ms it has 30 segments)
+        e = refine(min_time(DesignProblem(p, theta_f=theta, umax=umax, robust=robust), T=T / 5))
+        return e.tf if e.converged and e.certificate.startswith("LP infeasible") else math.nan, 0
 
     def reversal_():
         prob = DesignProblem(p, theta_f=theta, umax=umax, intersample_step=T)
@@ -55,6 +56,7 @@ def kinds(p, theta, umax, T):
         ("minimax k +-30 %", lambda: minimax_({"k": 0.3})),
         ("minimax k 30, J2 20 %", lambda: minimax_({"k": 0.3, "J2": 0.2})),
         ("exact (nominal, T/5)", exact_),
+        ("exact (robust k, T/5)", lambda: exact_(("k",))),
         ("reversal (MILP, 10 T)", reversal_),
     ]
 

@@ -60,7 +60,8 @@ def test_table1_robust_is_certified():
 
 @pytest.mark.slow
 def test_an_uncertified_refinement_restarts_and_keeps_the_shortest(monkeypatch):
-    """When the LP beats the refined tf, refine starts again from the designs at 2T and T/2.
+    """When the LP beats the refined tf, refine solves again with every continuation stage to
+    tol, then starts from the designs at 2T and T/2, and keeps the shortest converged answer.
 
     At most 40 SLSQP iterations per stage (the 5 ms design's 30 segments took 200 per stage, 80 s):
     the restart's logic is under test here, not its convergence.
@@ -69,8 +70,8 @@ def test_an_uncertified_refinement_restarts_and_keeps_the_shortest(monkeypatch):
 
     d = min_time(DesignProblem(preset(), theta_f=1.0, umax=3.8e-3), T=5e-3)
     first = refine(d, restarts=False, certify=False, max_iter=40)
-    tried = []
-    real_refine = exact.refine
+    tried, solves = [], []
+    real_refine, real_solve = exact.refine, exact._solve
 
     def spy(design, *a, **kw):
         out = real_refine(design, *a, **kw)
@@ -78,11 +79,21 @@ def test_an_uncertified_refinement_restarts_and_keeps_the_shortest(monkeypatch):
             tried.append((design.T, out))
         return out
 
+    def spy_solve(design, tol, max_iter, budget, stage_tol, stage_iter):
+        out = real_solve(design, tol, max_iter, budget, stage_tol, stage_iter)
+        if design is d:
+            solves.append((stage_tol, out))
+        return out
+
     monkeypatch.setattr(exact, "_certify", lambda problem, tf, N: "NOT certified (test)")
     monkeypatch.setattr(exact, "refine", spy)
+    monkeypatch.setattr(exact, "_solve", spy_solve)
     e = real_refine(d, max_iter=40)
+    assert [t for t, _ in solves] == [exact.CONTINUATION_TOL, 1e-10]  # loose stages, then tight ones
+    assert solves[0][1].tf == pytest.approx(first.tf, rel=1e-12)
     assert sorted(T for T, _ in tried) == pytest.approx([2.5e-3, 1e-2])
-    best = min([first.tf] + [c.tf for _, c in tried if c.converged])
+    candidates = [solves[1][1]] + [c for _, c in tried]
+    best = min([first.tf] + [c.tf for c in candidates if c.converged])
     assert e.tf == pytest.approx(best, rel=1e-9)
 
 

@@ -521,13 +521,13 @@ def refine(
         Run the shorter-horizon LP and the exact simulation.
     restarts : bool
         When the answer is not certified (SLSQP found a local optimum of the
-        structure read at this step), start again from the minimum-time
-        designs at twice and half the step, and keep the shortest converged
-        answer; it is then certified against this design's ``N``.  (Table I
-        robust to k with finite-difference Jacobians stopped at a local
-        optimum from 1 ms, 0.767855 s, which the 768-sample LP beats; with the
-        exact Jacobians of :meth:`_Flows.run_sensitive` it reaches 0.767723 s,
-        certified, without a restart.)
+        structure read at this step), solve again with every continuation
+        stage to ``tol`` (the first solve takes the stages before umax to
+        :data:`CONTINUATION_TOL` only), then from the minimum-time designs at
+        twice and half the step, and keep the shortest converged answer; it is
+        then certified against this design's ``N``.  (The stiff, light plant of
+        ``benchmarks/bench_plants.py``, robust at 0.4 ms: 0.425028 s first, not
+        certified; 0.424967 s certified after the tight solve.)
     time_limit : float, optional
         Wall-clock limit of the refinement, s — an explicit mode whose answer
         depends on the machine's speed and load: past it SLSQP stops, no
@@ -551,6 +551,29 @@ def refine(
         )
     t0 = time.perf_counter()
     problem = design.problem
+    budget = _Budget(time_limit, progress, 0)
+    out = _solve(design, tol, max_iter, budget, CONTINUATION_TOL, CONTINUATION_ITER)
+    if certify:
+        out.certificate = _certify(problem, out.tf, design.N)
+        if restarts and out.certificate.startswith("NOT") and not budget.stopped:
+            out = _restart(design, out, tol, max_iter, budget)
+        out.final_error, out.stops = _verify(problem, out.pieces, out.tf)
+    if out.stopped:
+        out.certificate = (
+            f"stopped at the time limit ({time_limit:g} s, stage {budget.stage} of {budget.stages}): "
+            f"best so far, not converged; {out.certificate}"
+        )
+    out.seconds = time.perf_counter() - t0
+    return out
+
+
+def _solve(
+    design, tol: float, max_iter: int, budget: _Budget, stage_tol: float, stage_iter: int
+) -> ExactDesign:
+    """The switch-time programme from the design's structure: the continuation in peak torque
+    (its stages before umax solved to ``stage_tol`` in ``stage_iter`` iterations at most, the
+    last to ``tol``), then collapsed segments dropped; not certified."""
+    problem = design.problem
     kinds, d0, peak = _initial(design)
     tf0 = float(d0.sum())
     # the canonical profile's pulses sit at s* umax: start there, where the LP's durations
@@ -558,11 +581,10 @@ def refine(
     y = d0 / tf0
     counts = _counts(d0)
     levels = _levels(peak, problem.umax)
-    budget = _Budget(time_limit, progress, len(levels))
+    budget.stage, budget.stages = 0, len(levels)
     for level in levels:
         budget.stage += 1
         flows = _Flows(problem, level)
-        # the continuation's stages only carry the start to umax: solved loosely, the last one to tol
         final = level == levels[-1]
         status, y, resid = _slsqp(
             flows,
@@ -570,8 +592,8 @@ def refine(
             tf0,
             counts,
             y,
-            tol if final else max(tol, CONTINUATION_TOL),
-            max_iter if final else min(max_iter, CONTINUATION_ITER),
+            tol if final else max(tol, stage_tol),
+            max_iter if final else min(max_iter, stage_iter),
             budget,
         )
         if budget.stopped:
@@ -589,29 +611,29 @@ def refine(
         status, y, resid = _slsqp(flows, kinds, tf0, counts, y, tol, max_iter, budget)
     success = status == 0 and not budget.stopped
     d = y * tf0
-    tf = float(d.sum())
-    out = ExactDesign(tf, kinds, d, tf0, bool(success and resid < 1e-6), resid)
+    out = ExactDesign(float(d.sum()), kinds, d, tf0, bool(success and resid < 1e-6), resid)
     out.stopped = budget.stopped
     out.pieces = tuple(_pieces(flows, kinds, d))
-    if certify:
-        out.certificate = _certify(problem, tf, design.N)
-        if restarts and out.certificate.startswith("NOT") and not budget.stopped:
-            out = _restart(design, out, tol, max_iter)
-        out.final_error, out.stops = _verify(problem, out.pieces, out.tf)
-    if out.stopped:
-        out.certificate = (
-            f"stopped at the time limit ({time_limit:g} s, stage {budget.stage} of {budget.stages}): "
-            f"best so far, not converged; {out.certificate}"
-        )
-    out.seconds = time.perf_counter() - t0
     return out
 
 
-def _restart(design, first: ExactDesign, tol: float, max_iter: int) -> ExactDesign:
-    """Refine again from the designs at twice and half the step; the shortest converged one, certified."""
+def _restart(design, first: ExactDesign, tol: float, max_iter: int, budget: _Budget) -> ExactDesign:
+    """Refine again when ``first`` is not certified: with every continuation stage solved to
+    ``tol`` from the same design, then from the designs at twice and half the step; the shortest
+    converged answer, certified against this design's ``N``."""
     from twomass.design.search import check_size, min_time
 
-    best = first
+    best, how = first, ""
+    tight = _solve(design, tol, max_iter, budget, tol, max_iter)
+    if tight.stopped:
+        first.stopped = True
+        return first
+    if tight.converged and tight.tf < best.tf * (1 - 1e-9):
+        best, how = tight, " (restarted with every continuation stage solved to tol)"
+        best.certificate = _certify(design.problem, best.tf, design.N)
+        if not best.certificate.startswith("NOT"):
+            best.certificate += how
+            return best
     for T in (2 * design.T, design.T / 2):
         try:
             check_size(design.problem, T)
@@ -622,9 +644,7 @@ def _restart(design, first: ExactDesign, tol: float, max_iter: int) -> ExactDesi
             continue
         cand = refine(other, tol, max_iter, certify=False, restarts=False)
         if cand.converged and cand.tf < best.tf * (1 - 1e-9):
-            best = cand
+            best, how = cand, f" (restarted from T = {2 * design.T:g} / {design.T / 2:g} s)"
     if best is not first:
-        best.certificate = _certify(design.problem, best.tf, design.N) + (
-            f" (restarted from T = {2 * design.T:g} / {design.T / 2:g} s)"
-        )
+        best.certificate = _certify(design.problem, best.tf, design.N) + how
     return best
