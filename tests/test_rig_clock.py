@@ -2,6 +2,7 @@
 
 import hashlib
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -113,35 +114,54 @@ def test_wall_watchdog_cuts_torque_within_a_few_periods(table1):
         rig.disable()
 
 
-def test_host_stall_ends_the_run_safely(tmp_path, table1, profile):
-    """SIGSTOP the runner for 0.5 s mid-run: the run ends on the overrun, never at the angle limit."""
-    csv = tmp_path / "p.csv"
-    profile.to_csv(csv)
-    cfg = RigConfig()
-    with VirtualRig(table1, cfg, clock="wall") as vr:
+def _stalled_run(tmp_path, table1, csv):
+    """One wall-clock run SIGSTOPped for 0.5 s after 20 reads of encoder 2: (returncode, stderr,
+    the drive's torque during the stall, watchdog trips), or None when the run ended before."""
+    with VirtualRig(table1, RigConfig(), clock="wall") as vr:
         proc = subprocess.Popen(
             [sys.executable, "-m", "twomass.cli", "rig", "run", "--port", vr.port, "--profile", str(csv)]
-            + ["--repeat", "2", "--out", str(tmp_path / "t"), "--pause", "0.1"],
+            + ["--repeat", "2", "--out", str(tmp_path), "--pause", "0.1"],
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
             text=True,
             env=dict(os.environ, MPLBACKEND="Agg"),
         )
         deadline = time.monotonic() + 30
-        while vr.log.count("POS2") < 20 and time.monotonic() < deadline:
+        while vr.log.count("POS2") < 20 and time.monotonic() < deadline and proc.poll() is None:
             time.sleep(0.005)
+        if proc.poll() is not None:
+            proc.communicate()
+            return None
         os.kill(proc.pid, signal.SIGSTOP)
         time.sleep(0.5)
         trips, u_during = vr.watchdog_trips, vr.u
         os.kill(proc.pid, signal.SIGCONT)
-        out, err = proc.communicate(timeout=30)
-        assert proc.returncode == 1, err
-        assert "host overrun" in err
+        _, err = proc.communicate(timeout=30)
         assert vr.u == 0.0 and not vr.enabled
-        # no torque acted during the stall: the drive's watchdog cut it within three periods (or the
-        # last set-point was already 0; the watchdog itself: test_wall_watchdog_cuts_torque...)
-        assert u_during == 0.0, trips
-    run = load(tmp_path / "t").runs[0]
+        return proc.returncode, err, u_during, trips
+
+
+def test_host_stall_ends_the_run_safely(tmp_path, table1, profile):
+    """SIGSTOP the runner for 0.5 s mid-run: the run ends on the overrun, never at the angle limit.
+
+    The overrun must be the stall's (hundreds of ms late). A run that ended before the stall (on
+    a loaded machine the wall clock can overrun on its own) is tried again, three times at most.
+    """
+    csv = tmp_path / "p.csv"
+    profile.to_csv(csv)
+    for attempt in range(3):
+        got = _stalled_run(tmp_path / f"t{attempt}", table1, csv)
+        if got is not None:
+            break
+    assert got is not None, "every run ended before the stall"
+    code, err, u_during, trips = got
+    assert code == 1, err
+    late = re.search(r"would go out ([0-9.]+) ms late", err)
+    assert late and float(late.group(1)) > 200, err  # the 0.5 s stall, not a scheduling hiccup
+    # no torque acted during the stall: the drive's watchdog cut it within three periods (or the
+    # last set-point was already 0; the watchdog itself: test_wall_watchdog_cuts_torque...)
+    assert u_during == 0.0, trips
+    run = load(tmp_path / f"t{attempt}").runs[-1]
     assert not run.complete and "host overrun" in run.meta["reason"] and "ms late" in run.meta["reason"]
     assert np.abs(run.data[["theta1", "theta2"]].to_numpy()).max() < 2.0  # no run-away
 

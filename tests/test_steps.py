@@ -104,3 +104,48 @@ def test_resolve_clock(reported, wanted, result):
     else:
         with pytest.raises(RunRefused, match=result):
             resolve_clock(rig, 5e-3, cfg)
+
+
+def test_the_progress_bar_is_drawn_before_a_run_not_in_its_first_period(tmp_path):
+    """A bar's first draw takes milliseconds (tqdm sets up its monitor): on the wall clock at 5 ms
+    it made sample 1 go out 10-17 ms late and aborted most runs. The runner draws it before each
+    run (before the motor is enabled) and then every 50 samples, never at sample 0."""
+    from twomass.rig.runner import run_experiment
+
+    calls = []
+
+    class Recording(_FakeRig):
+        def enable(self):
+            calls.append(("enable",))
+
+        def set_torque(self, torque):
+            calls.append(("torque", torque))
+
+        def read_angles(self):
+            return 0.0, 0.0
+
+        def bytes_per_sample(self):
+            return 30
+
+        def status(self):
+            from twomass.rig.interface import RigStatus
+
+            return RigStatus.decode(1 << 8)  # motor power off: the stop is verified
+
+    rig = Recording(5e-3)  # a lockstep clock: no pacing in the test
+    run_experiment(
+        rig,
+        [1e-3] * 120,
+        5e-3,
+        tmp_path / "set",
+        config=RigConfig(),
+        repeat=2,
+        settle=0.0,
+        progress=lambda run, k, n: calls.append(("progress", run, k)),
+    )
+    enables = [i for i, c in enumerate(calls) if c[0] == "enable"]
+    assert len(enables) == 2
+    for run, at in enumerate(enables):
+        assert calls[at - 1] == ("progress", run, 0)  # drawn before the motor is enabled
+    during = [c for c in calls if c[0] == "progress" and c[2] not in (0, 120)]
+    assert [c[2] for c in during] == [50, 100, 50, 100]

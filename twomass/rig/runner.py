@@ -458,8 +458,11 @@ def run_experiment(
                 time.sleep(pause / config.time_factor)
 
             def on_sample(k, i=i):
-                if progress and k % 50 == 0:
+                if progress and k and k % 50 == 0:
                     progress(i, k, n_total)
+
+            if progress:  # before the run, not in its first period: a bar's first draw takes ms
+                progress(i, 0, n_total)
 
             with RunWriter(out, first + i, COLUMNS, meta={"link": link, "clock": clock}) as w:
                 play_run(

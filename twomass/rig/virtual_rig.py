@@ -491,9 +491,9 @@ class VirtualRig:
         buf = b""
         while not self._stop.is_set():
             r, _, _ = select.select([self.master], [], [], 0.01)
-            with self._lock:
-                self._advance()
-            if not r:
+            if not r:  # idle: the physics (and the watchdog) move on; a command advances them itself
+                with self._lock:
+                    self._advance()
                 continue
             try:
                 data = os.read(self.master, 4096)
