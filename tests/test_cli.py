@@ -123,6 +123,21 @@ def test_bad_input_exit_2_one_line(args, words):
     assert r.stdout == ""
 
 
+@pytest.mark.parametrize("command", [["design"], ["sweep", "--grid", "theta_f=1"], ["loop", "--rounds", "1"]])
+def test_a_bad_period_is_refused_before_the_design_stack_loads(command):
+    """``--T`` is checked as the arguments are read: exit 2, one line, and neither SciPy nor the
+    design stack imported (they take about a second)."""
+    code = (
+        "import sys; from twomass.cli import main; "
+        f"rc = main({command + ['--T', '-1']!r}); "
+        "heavy = [m for m in ('scipy', 'twomass.design.lp', 'twomass.plant.model') if m in sys.modules]; "
+        "print(rc, heavy)"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.stdout.strip() == "2 []", r.stdout + r.stderr
+    assert r.stderr.strip() == "twomass: error: argument --T: T must be a positive step in seconds, got -1.0"
+
+
 @pytest.fixture(scope="module")
 def profile_csv(tmp_path_factory):
     path = tmp_path_factory.mktemp("prof") / "nominal.csv"

@@ -15,6 +15,7 @@ from twomass.cli.options import (
     add_json_option,
     add_plant_options,
     add_target_options,
+    step_seconds,
 )
 from twomass.core import limits
 
@@ -39,7 +40,7 @@ def _add_problem_options(d) -> None:
     )
     h = d.add_mutually_exclusive_group()
     h.add_argument(
-        "--T", type=float, metavar="S", help="fixed sample time, s: search N (default: [design] T)"
+        "--T", type=step_seconds, metavar="S", help="fixed sample time, s: search N (default: [design] T)"
     )
     h.add_argument(
         "--N", type=int, metavar="COUNT", help="fixed number of samples: shrink T (the paper's mode)"

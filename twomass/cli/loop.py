@@ -13,6 +13,7 @@ from twomass.cli.options import (
     add_json_option,
     add_plant_options,
     add_target_options,
+    step_seconds,
 )
 from twomass.cli.output import undefined_as_null
 from twomass.core import limits
@@ -35,7 +36,7 @@ def add(sub) -> None:
     )
     add_target_options(lp)
     lp.add_argument(
-        "--T", type=float, metavar="S", help="the rig's period, s (default: [design] hardware_period)"
+        "--T", type=step_seconds, metavar="S", help="the rig's period, s (default: [design] hardware_period)"
     )
     lp.add_argument(
         "--rounds", type=int, required=True, metavar="R", help="rounds (2: design, learn, redesign)"

@@ -39,6 +39,21 @@ class Parser(argparse.ArgumentParser):
         raise BadInput(message)
 
 
+def step_seconds(text: str) -> float:
+    """``--T``'s type: a positive sample time, s, refused while the arguments are read (before
+    the design stack is imported, which takes about a second)."""
+    from twomass.core import limits
+
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"invalid float value: {text!r}") from None
+    try:
+        return limits.check_step(value)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
 def add_plant_options(p: argparse.ArgumentParser) -> None:
     """The plant: ``--preset`` or ``--params``, and ``--J1`` to ``--fs`` overrides in SI units."""
     src = p.add_mutually_exclusive_group()

@@ -14,6 +14,7 @@ from twomass.cli.options import (
     add_json_option,
     add_plant_options,
     add_target_options,
+    step_seconds,
 )
 from twomass.core import limits
 
@@ -35,7 +36,7 @@ def add(sub) -> None:
     add_target_options(w)  # every cell's, unless a --grid axis
     w.add_argument(
         "--T",
-        type=float,
+        type=step_seconds,
         metavar="S",
         help="sample time of every cell, s (default: the plant's [design] hardware_period, else T)",
     )

@@ -31,6 +31,7 @@ __all__ = [
     "check_plant_step",
     "check_count",
     "check_wait",
+    "check_step",
 ]
 
 #: Longest design horizon, samples (about 2.5 GB of LP for a robust design).
@@ -52,6 +53,14 @@ MAX_TORQUE = 1_000.0
 MAX_SUB_GRID_POINTS = 10_000
 #: Largest ratio of the reversal search's coarse period to the design period.
 MAX_COARSE_FACTOR = 1_000
+
+
+def check_step(T) -> float:
+    """A sample time, s: finite and positive (the one rule the design stack and the command line share)."""
+    T = float(T)
+    if not (math.isfinite(T) and T > 0):
+        raise ValueError(f"T must be a positive step in seconds, got {T!r}")
+    return T
 
 
 def check_design_horizon(field: str, value, samples: float, what: str) -> None:

@@ -318,10 +318,7 @@ def check_horizon(N, T) -> tuple[int, float]:
     """``(N, T)`` validated: a positive whole number of samples and a positive step, s."""
     if isinstance(N, bool) or int(N) != N or N < 1:
         raise ValueError(f"N must be a positive integer number of samples, got {N!r}")
-    T = float(T)
-    if not (math.isfinite(T) and T > 0):
-        raise ValueError(f"T must be a positive step in seconds, got {T!r}")
-    return int(N), T
+    return int(N), limits.check_step(T)
 
 
 def _continuous(problem: DesignProblem):
