@@ -123,16 +123,17 @@ def test_a_time_limit_stops_the_refinement_and_says_so():
 
 
 def test_path_flows_are_the_matrix_exponential_and_its_powers():
-    """The path's steps (Taylor sum within STEP_RADIUS, expm beyond) and their powers (by
+    """The path's steps (Taylor sum within SUM_RADIUS, expm beyond) and their powers (by
     doubling, all segments at once) against scipy's expm and repeated products."""
     import numpy as np
     from scipy.linalg import expm
 
     import twomass.design.exact as exact
+    from twomass.plant.taylor import SUM_RADIUS
 
     flows = exact._Flows(DesignProblem(preset(), theta_f=1.0, umax=3.8e-3, robust=("k",)))
     kinds = ("pulse", "creep", "coast", "pulse")
-    taus = np.array([1e-4, 1e-3, exact.STEP_RADIUS / flows.radius["coast"] * 0.99, 0.05])  # the last: expm
+    taus = np.array([1e-4, 1e-3, SUM_RADIUS / flows.radius["coast"] * 0.99, 0.05])  # the last: expm
     steps = flows.steps(kinds, taus)
     for kind, tau, S in zip(kinds, taus, steps, strict=True):
         E = expm(flows.M[kind] * tau)

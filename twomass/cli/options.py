@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import re
 
+from twomass.core import limits
+
 __all__ = [
     "BadInput",
     "EXIT_BAD_INPUT",
@@ -42,8 +44,6 @@ class Parser(argparse.ArgumentParser):
 def step_seconds(text: str) -> float:
     """``--T``'s type: a positive sample time, s, refused while the arguments are read (before
     the design stack is imported, which takes about a second)."""
-    from twomass.core import limits
-
     try:
         value = float(text)
     except ValueError:

@@ -46,7 +46,7 @@ from twomass.core.threads import single_threaded
 from twomass.design import lp as _lp
 from twomass.design.lp.assembly import _scales as _lp_scales
 from twomass.plant.model import sensitivity_system, state_space
-from twomass.plant.taylor import DEGREE, scaled_powers
+from twomass.plant.taylor import DEGREE, SUM_RADIUS, scaled_powers, series_sum
 
 __all__ = ["ExactDesign", "refine", "CERTIFY_MARGIN"]
 
@@ -73,11 +73,6 @@ CONTINUATION_ITER = 30
 
 #: Creep arcs are played to the exact simulation as held pieces of at most this length, s.
 CREEP_PIECE = 1e-4
-
-#: Largest ``spectral radius x step`` for which a path step is the Taylor series' sum (as
-#: :data:`twomass.plant.simulate.ONCE_RADIUS`: truncation far below rounding); longer steps take ``expm``.
-STEP_RADIUS = 0.35
-_ORDERS = np.arange(DEGREE + 1)
 
 
 @dataclass
@@ -178,18 +173,18 @@ class _Flows:
         M[:n, :n] = A + np.outer(b, K)
         self.M["creep"] = M
         self.radius = {kind: float(np.abs(np.linalg.eigvals(M)).max()) for kind, M in self.M.items()}
-        self.series = {kind: scaled_powers(M).reshape(len(_ORDERS), -1) for kind, M in self.M.items()}
+        self.series = {kind: scaled_powers(M).reshape(DEGREE + 1, -1) for kind, M in self.M.items()}
 
     def steps(self, kinds, taus) -> np.ndarray:
         """The flows over ``taus[j]`` (s) on segments of ``kinds[j]``, stacked: the Taylor series'
-        sum within :data:`STEP_RADIUS` (a tenth of a matrix exponential's cost, equal to
-        rounding), else ``expm``."""
+        sum within :data:`~twomass.plant.taylor.SUM_RADIUS` (:func:`~twomass.plant.taylor.series_sum`),
+        else ``expm``."""
         n1 = self.n + 1
         out = np.empty((len(kinds), n1, n1))
         for kind in set(kinds):
             idx = np.array([j for j, k in enumerate(kinds) if k == kind])
-            near = self.radius[kind] * taus[idx] <= STEP_RADIUS
-            out[idx[near]] = (taus[idx[near], None] ** _ORDERS @ self.series[kind]).reshape(-1, n1, n1)
+            near = self.radius[kind] * taus[idx] <= SUM_RADIUS
+            out[idx[near]] = series_sum(self.series[kind], taus[idx[near], None]).reshape(-1, n1, n1)
             for j in idx[~near]:
                 out[j] = expm(self.M[kind] * taus[j])
         return out
@@ -645,6 +640,8 @@ def _restart(design, first: ExactDesign, tol: float, max_iter: int, budget: _Bud
         cand = refine(other, tol, max_iter, certify=False, restarts=False)
         if cand.converged and cand.tf < best.tf * (1 - 1e-9):
             best, how = cand, f" (restarted from T = {2 * design.T:g} / {design.T / 2:g} s)"
-    if best is not first:
+    if best is tight:  # its certificate is already this design's (not certified, or it returned above)
+        best.certificate += how
+    elif best is not first:
         best.certificate = _certify(design.problem, best.tf, design.N) + how
     return best

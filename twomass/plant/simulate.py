@@ -29,7 +29,15 @@ from scipy.optimize import brentq
 
 from twomass.core.profiles import hold_average, keep_every  # noqa: F401 - their old home, kept importable
 from twomass.plant.model import Parameters, state_space
-from twomass.plant.taylor import DEGREE, MAX_RADIUS, breakaway_root, first_root, scaled_powers
+from twomass.plant.taylor import (
+    DEGREE,
+    MAX_RADIUS,
+    SUM_RADIUS,
+    breakaway_root,
+    first_root,
+    scaled_powers,
+    series_sum,
+)
 
 __all__ = [
     "Friction",
@@ -90,10 +98,8 @@ class Event:
 
 
 # -- exact flows -------------------------------------------------------------
-#: Largest ``spectral radius x duration`` for which a one-off flow is the Taylor series' sum
-#: (truncation ``0.35**15 / 15! ~ 1e-19``, far below rounding); longer ones take ``expm``.
-ONCE_RADIUS = 0.35
-_POWERS = np.arange(DEGREE + 1)
+#: Largest ``spectral radius x duration`` for which a one-off flow is the Taylor series' sum.
+ONCE_RADIUS = SUM_RADIUS
 
 
 class _Flows:
@@ -112,8 +118,8 @@ class _Flows:
         self.slide_series = scaled_powers(Ma)
         self.stuck_series = scaled_powers(As)
         self.radius = float(max(np.abs(np.linalg.eigvals(A)).max(), np.abs(np.linalg.eigvals(As)).max()))
-        self._slide_flat = self.slide_series.reshape(len(_POWERS), 25)
-        self._stuck_flat = self.stuck_series.reshape(len(_POWERS), 16)
+        self._slide_flat = self.slide_series.reshape(DEGREE + 1, 25)
+        self._stuck_flat = self.stuck_series.reshape(DEGREE + 1, 16)
 
     def _room(self):
         if len(self._cache) > 20_000:  # long sessions (the virtual rig): keep memory bounded
@@ -149,14 +155,14 @@ class _Flows:
         rounding, as ``expm`` is), else :meth:`slide`.
         """
         if self.radius * tau <= ONCE_RADIUS:
-            E = (tau**_POWERS @ self._slide_flat).reshape(5, 5)
+            E = series_sum(self._slide_flat, tau).reshape(5, 5)
             return E[:4, :4], E[:4, 4]
         return self.slide(tau)
 
     def stuck_once(self, tau: float):
         """:meth:`stuck` for a duration met once: the Taylor series' sum within :data:`ONCE_RADIUS`."""
         if self.radius * tau <= ONCE_RADIUS:
-            return (tau**_POWERS @ self._stuck_flat).reshape(4, 4)
+            return series_sum(self._stuck_flat, tau).reshape(4, 4)
         return self.stuck(tau)
 
     def chunk(self, T: float, K: int):

@@ -15,14 +15,26 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import brentq
 
-__all__ = ["DEGREE", "MAX_RADIUS", "scaled_powers", "first_root", "breakaway_root"]
+__all__ = [
+    "DEGREE",
+    "MAX_RADIUS",
+    "SUM_RADIUS",
+    "scaled_powers",
+    "series_sum",
+    "first_root",
+    "breakaway_root",
+]
 
 #: Degree of the series.
 DEGREE = 14
 #: Largest ``spectral radius x span`` for which the series is used (else callers fall back).
 MAX_RADIUS = 0.6
+#: Largest ``spectral radius x duration`` for which a flow is taken as the series' sum
+#: (:func:`series_sum`; truncation ``0.35**15 / 15! ~ 1e-19``, far below rounding); longer ones take ``expm``.
+SUM_RADIUS = 0.35
 #: Fine grid of the root search (points), as the simulator's.
 FINE = 33
+_ORDERS = np.arange(DEGREE + 1)
 
 
 def scaled_powers(M: np.ndarray, degree: int = DEGREE) -> np.ndarray:
@@ -33,6 +45,16 @@ def scaled_powers(M: np.ndarray, degree: int = DEGREE) -> np.ndarray:
         out[j] = P
         P = P @ M / (j + 1)
     return out
+
+
+def series_sum(flat: np.ndarray, tau) -> np.ndarray:
+    """The flow over ``tau`` (s), flattened: ``sum_j (M^j / j!) tau^j`` from ``flat =
+    scaled_powers(M).reshape(DEGREE + 1, -1)``; ``tau`` a number, or a column of them (one row each).
+
+    About a tenth of a matrix exponential's cost, and equal to it to rounding within
+    :data:`SUM_RADIUS`.
+    """
+    return tau**_ORDERS @ flat
 
 
 def first_root(c: np.ndarray, h: float):
