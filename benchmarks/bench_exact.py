@@ -72,7 +72,34 @@ def main(argv=None):
             err = np.max(np.abs(sw / np.asarray(lit[1]) - 1))
             print(f"{'':<18}switch times {np.round(sw, 4).tolist()} (literature {lit[1]}, worst {err:.1e})")
         print(f"{'':<18}{exact.certificate}")
+    _neighbours()
     print("targets: tf* within 1e-5 of the literature; refinement at most 2x the design at the same T")
+
+
+def _neighbours():
+    """Table I robust at 1 ms and its eight neighbours (theta_f -10 % / +10 %, Umax -5 % / +5 %),
+    once each: SLSQP's path follows rounding, so one case's ratio is one draw; the spread says
+    what a user's problem near Table I costs."""
+    ratios, certified, worst = [], 0, ("", 0.0)
+    print("Table I robust k at 1 ms and its neighbours, once each:")
+    print(f"{'theta_f':>9}{'Umax':>9}{'tf*':>12}{'design s':>10}{'refine s':>10}{'ratio':>7}  certified")
+    for theta_f in (0.9, 1.0, 1.1):
+        for umax in (3.6e-3, 3.8e-3, 4.0e-3):
+            problem = DesignProblem(preset(), theta_f=theta_f, umax=umax, robust=("k",))
+            design, t_design = _median_time(lambda p=problem: min_time(p, T=1e-3), 1)
+            exact, t_refine = _median_time(lambda d=design: refine(d), 1)
+            ok = not exact.certificate.startswith("NOT")
+            certified += ok
+            ratios.append(t_refine / t_design)
+            if ratios[-1] > worst[1]:
+                worst = (f"theta_f {theta_f:g}, Umax {umax:g}", ratios[-1])
+            print(
+                f"{theta_f:>9g}{umax:>9g}{exact.tf:>12.6f}{t_design:>10.3f}{t_refine:>10.3f}{ratios[-1]:>6.1f}x  {ok}"
+            )
+    print(
+        f"neighbours: ratio median {statistics.median(ratios):.1f}x, mean {statistics.mean(ratios):.1f}x, "
+        f"worst {worst[1]:.1f}x ({worst[0]}); certified {certified} of {len(ratios)}"
+    )
 
 
 if __name__ == "__main__":
