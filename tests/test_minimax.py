@@ -102,3 +102,29 @@ def test_a_solver_failure_ends_the_search_with_its_horizon(table1, monkeypatch):
     res = min_time_minimax(DesignProblem(table1, theta_f=1.0, umax=3.8e-3), T5, {"k": 0.3}, bound=5e-3, start=160)
     assert not res.feasible and res.u is None
     assert res.status == "solver failure at N = 161 (0.805 s): Clarabel stopped with status NumericalError"
+
+
+def test_a_friction_band_on_every_plant_of_the_range(table1, cli):
+    """Minimax over k +-10 % with a friction band +-10 %: every sampled plant keeps sliding until
+    the landing window at every corner of the band (exact simulation); the minimax design without
+    the band stops at some of them, and the band costs horizon, not residual."""
+    from twomass.design.minimax import band_corners
+
+    problem = DesignProblem(table1, theta_f=1.0, umax=3.8e-3)
+    plain = min_time_minimax(problem, T5, {"k": 0.1})
+    both = min_time_minimax(problem.replace(friction_range=0.1), T5, {"k": 0.1})
+    assert plain.feasible and both.feasible and both.N >= plain.N
+    assert plain.band is None and both.friction_range == 0.1
+    assert len(both.band) == 4 * len(both.models) and both.band_stops == 0
+    corners = band_corners(problem.replace(friction_range=0.1), T5, plain.u, {"k": 0.1})
+    assert max(c["stops"] for c in corners) > 0
+    r = cli(
+        "design", "--preset", "table1", "--theta", "1", "--umax", "3.8e-3", "--T", str(T5),
+        "--robust-range", "k=0.1", "--friction-range", "0.1", "--json",
+        timeout=300,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    assert out["N"] == both.N and out["friction_range"] == 0.1 and out["band_stops"] == 0
+    assert out["friction_error_bound"] > 0 and len(out["band"]) == 20
+    assert "friction band +-0.1" in out["intent"]["kind"]

@@ -287,3 +287,28 @@ def test_the_loop_halves_error_and_residual_on_a_seeded_virtual_rig(tmp_path):
         tmp_path / "loop" / "round_2" / "plant.toml"
     ).exists()
     assert "| 2 |" in res.table()
+
+
+def test_for_spread_designs_for_the_plant_range_and_the_friction_band_together(tmp_path, design):
+    """A plant whose stiffness varies by 3 % from run to run and whose friction scatters: the
+    learned spread gives a k range of 2 % or more and a friction band, and --for-spread applies
+    both (minimax over k, the band on every sampled plant), as its JSON says; so does the loop's
+    redesign."""
+    from twomass.identification.loop import _design
+
+    man, ramp = _sets(tmp_path, design, seed=11, n=10, variation=Variation(k_spread=0.03))
+    path = tmp_path / "plant.toml"
+    learn([man, ramp], start=TABLE1).to_toml(path)
+    note = spread_ranges(path)
+    assert note["applied"] == "robust_range+friction_range", note["why"]
+    assert note["robust_range"]["k"] >= 0.02 and note["friction_range"] > 0
+    assert "on every plant of the range" in note["why"]["applied"]
+    d = _cli("design", "--params", path, "--for-spread", "--theta", 1, "--umax", 3.8e-3, "--T", T, "--json")
+    assert d.returncode == 0, d.stderr
+    dj = json.loads(d.stdout)
+    assert dj["feasible"] and dj["robust_range"] == note["robust_range"]
+    assert dj["friction_range"] == note["friction_range"] and dj["band_stops"] == 0
+    assert dj["for_spread"]["applied"] == "robust_range+friction_range"
+    res, kind, _, problem = _design(Parameters.from_toml(path), path, 1.0, 3.8e-3, T)
+    assert res.N == dj["N"] and res.band_stops == 0 and problem.friction_range == note["friction_range"]
+    assert kind.startswith("minimax k +-") and "friction band" in kind

@@ -235,9 +235,8 @@ def _refuse_unpaired_options(args) -> None:
         raise BadInput("--coarse-factor goes with --allow-reversal")
     if args.node_limit is not None:
         raise BadInput("--node-limit goes with --allow-reversal")
-    if args.friction_range and (args.exact or args.robust_range):
-        other = "--exact" if args.exact else "--robust-range"
-        raise BadInput(f"--friction-range does not combine with {other} (its LP has no friction band)")
+    if args.friction_range and args.exact:
+        raise BadInput("--friction-range does not combine with --exact (its programme has no friction band)")
     if args.exact and args.objective != "feasibility":
         raise BadInput(
             f"--exact refines the canonical profile: objective must be feasibility, got {args.objective!r}"
@@ -311,9 +310,13 @@ def _design_minimax(args, problem) -> int:
         raise BadInput(f"--residual-bound must be a positive deflection (rad), got {args.residual_bound!r}")
     T = args.T
     res = min_time_minimax(problem.replace(robust=()), T, ranges, args.residual_bound)
-    stops, w_min = (None, None)
+    stops, w_min, edge = (None, None, None)
     if res.feasible:
         w_min, stops = exact_stops(problem, T, res.u)
+        if problem.friction_range:
+            from twomass.design.lp import friction_error_bound
+
+            edge = friction_error_bound(problem, res.N, T)
     out = {
         "feasible": res.feasible,
         "reason": None if res.feasible else res.status,
@@ -328,8 +331,22 @@ def _design_minimax(args, problem) -> int:
         "lp_solves": res.lp_solves,
         "stops": stops,
         "omega1_min": w_min,
+        "friction_range": problem.friction_range,
+        "friction_error_bound": edge,
+        "band_stops": res.band_stops,
+        "band": res.band,
         "u": None if res.u is None else [float(v) for v in res.u],
     }
+    band = (
+        f"; friction band +-{problem.friction_range:g} on every plant: {res.band_stops} stops before the "
+        f"landing window at its corners (exact simulation), final error at its edge +-{edge:.4g} rad "
+        "whatever the input"
+        if res.band is not None
+        else ""
+    )
+    kind = "minimax over " + ", ".join(f"{k} +-{100 * r:g} %" for k, r in ranges.items())
+    if problem.friction_range:
+        kind += f", friction band +-{problem.friction_range:g}"
     return _emit(
         args,
         res,
@@ -337,10 +354,10 @@ def _design_minimax(args, problem) -> int:
         lambda: (
             f"minimax design over {', '.join(f'{k} +-{100 * r:g} %' for k, r in ranges.items())}: tf = {res.tf:.6g} s "
             f"(N = {res.N}, T = {T:g} s), worst residual deflection {res.beta:.3g} rad over {len(res.models)} plants, "
-            f"{res.lp_solves} LPs, {res.seconds:.3g} s; exact stick-slip check: {stops} stops"
+            f"{res.lp_solves} LPs, {res.seconds:.3g} s; exact stick-slip check: {stops} stops{band}"
         ),
         problem,
-        "minimax over " + ", ".join(f"{k} +-{100 * r:g} %" for k, r in ranges.items()),
+        kind,
     )
 
 
@@ -416,9 +433,9 @@ def _for_spread(args) -> dict:
         note = spread_ranges(args.params)
     except ValueError as exc:
         raise BadInput(str(exc)) from None
-    if note["applied"] == "robust_range":
+    if note["robust_range"]:
         args.robust_range = ",".join(f"{k}={r:g}" for k, r in note["robust_range"].items())
-    elif note["friction_range"] > 0:
+    if note["friction_range"] > 0:
         args.friction_range = note["friction_range"]
     if not args.json:
         print(f"for the spread of {args.params}: {note['why']['applied']}")

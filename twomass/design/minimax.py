@@ -15,6 +15,13 @@ banded: the cost grows with the number of models.
 
 The mean motion is left to the nominal model: a stiffness error does not change
 it at all, and an inertia error changes it whatever the input does.
+
+With a friction band (``DesignProblem.friction_range``) every sampled plant gets
+the band's margin on its velocity floors (:func:`twomass.design.lp.velocity_floors`,
+with that plant's own friction response) and the first sample breaks the band's
+highest static friction: inertia 1 keeps sliding until the landing window for
+every sampled plant and every constant friction in the band.  :func:`band_corners`
+checks it by exact simulation.
 """
 
 from __future__ import annotations
@@ -30,10 +37,10 @@ from scipy.optimize import linprog
 
 from twomass.core.errors import SolverError
 from twomass.core.threads import single_threaded
-from twomass.design.lp import DesignProblem, sub_grid
+from twomass.design.lp import DesignProblem, sub_grid, velocity_floors
 from twomass.plant.model import Parameters, natural_frequencies, rigid_body_time, state_space, zoh
 
-__all__ = ["parse_range", "range_models", "MinimaxResult", "minimax", "min_time_minimax"]
+__all__ = ["parse_range", "range_models", "MinimaxResult", "minimax", "min_time_minimax", "band_corners"]
 
 RANGE_FIELDS = ("k", "J1", "J2")
 
@@ -98,6 +105,11 @@ class MinimaxResult:
         :func:`min_time_minimax`).
     history : list of dict
         The search's LPs in order: ``N``, ``feasible``, ``beta`` (rad or None), ``seconds``.
+    friction_range : float
+        The friction band every sampled plant was designed for (relative half-width; 0: none).
+    band : list of dict or None
+        With a friction band: the exact simulation of every sampled plant at the band's four
+        corners (:func:`twomass.design.band.band_check`, each entry with the plant's ``errors``).
     """
 
     feasible: bool
@@ -110,6 +122,13 @@ class MinimaxResult:
     status: str = ""
     lp_solves: int = 1
     history: list = field(default_factory=list)
+    friction_range: float = 0.0
+    band: list | None = None
+
+    @property
+    def band_stops(self) -> int | None:
+        """Most stops before the landing window at any corner of any sampled plant (None: no band)."""
+        return None if self.band is None else max(c["stops"] for c in self.band)
 
     @property
     def tf(self) -> float:
@@ -169,12 +188,13 @@ def _blocks(problem: DesignProblem, models, N: int, T: float):
     q = 0
     for m, (_, plant) in enumerate(models):
         if problem.velocity_constraint:
-            for j in range(2, N + 1):
-                lo[col_x(j, m) + 2] = max(lo[col_x(j, m) + 2], problem.eps / S[2])
+            # eps, plus the friction band's margin for this plant outside the landing window
+            at_floor, inside_floor = velocity_floors(problem.replace(params=plant), N, T)
+            for jj, j in enumerate(range(2, N + 1)):
+                lo[col_x(j, m) + 2] = max(lo[col_x(j, m) + 2], at_floor[jj] / S[2])
             g = grids[m]
-            floor = np.full(N - 1, problem.eps)
-            floor[-1] = 0.0
             for i in range(g.tau.size):  # omega1 inside sample j from x(j), v_j (j = 2..N)
+                floor = inside_floor[:, i]
                 for jj, j in enumerate(range(2, N + 1)):
                     for c in range(4):
                         ub_rows.append(q)
@@ -222,7 +242,8 @@ def minimax(
     Parameters
     ----------
     problem : DesignProblem
-        Nominal problem (its ``robust`` is ignored: the range replaces it).
+        Nominal problem (its ``robust`` is ignored: the range replaces it; its
+        ``friction_range`` applies to every sampled plant).
     ranges : dict
         Relative half-widths, e.g. ``{"k": 0.3}`` (see :func:`parse_range`).
     per_axis : int
@@ -265,7 +286,9 @@ def minimax(
             },
         )
         ok, status, x = res.status == 0, res.message, res.x
-    out = MinimaxResult(ok, N, T, models=[e for e, _ in models], status=status)
+    out = MinimaxResult(
+        ok, N, T, models=[e for e, _ in models], status=status, friction_range=problem.friction_range
+    )
     if ok:
         out.u = x[:N] * problem.umax
         out.beta = max(float(x[-1]), 0.0)
@@ -336,7 +359,21 @@ def min_time_minimax(
                 lo = n
     except SolverError as exc:
         return search.failed(n, f"solver failure at N = {n} ({n * T:.6g} s): {exc}")
-    return search.result(hi)
+    out = search.result(hi)
+    if problem.friction_range:
+        out.band = band_corners(problem, T, out.u, ranges, per_axis)
+    return out
+
+
+def band_corners(problem: DesignProblem, T: float, u, ranges: dict, per_axis: int = 5) -> list[dict]:
+    """The friction band's four corners (:func:`twomass.design.band.band_check`) for every plant
+    sampled over ``ranges``: each corner's dict with the plant's relative ``errors``."""
+    from twomass.design.band import band_check
+
+    out = []
+    for errors, plant in range_models(problem.params, ranges, per_axis):
+        out += [{"errors": errors, **c} for c in band_check(problem.replace(params=plant), T, u)]
+    return out
 
 
 #: First growth step of :func:`min_time_minimax`, as a fraction of the nominal minimum's samples.
@@ -396,7 +433,9 @@ class _MinimaxSearch:
 
     def failed(self, n: int, why: str) -> MinimaxResult:
         """No answer: ``why``, with the whole search's time and LPs."""
-        return self._with_search(MinimaxResult(False, n, self.T, status=why))
+        return self._with_search(
+            MinimaxResult(False, n, self.T, status=why, friction_range=self.problem.friction_range)
+        )
 
     def _with_search(self, out: MinimaxResult) -> MinimaxResult:
         out.seconds = sum(h["seconds"] for h in self.history)

@@ -151,14 +151,14 @@ def _design(plant: Parameters, plant_file: Path | None, theta_f: float, umax: fl
     if plant_file is None:
         return min_time(problem, T=T), "nominal", None, problem
     note = spread_ranges(plant_file)
-    if note["applied"] == "robust_range":
-        res = min_time_minimax(problem, T, note["robust_range"])
-        kind = "minimax " + ", ".join(f"{k} +-{100 * r:g} %" for k, r in note["robust_range"].items())
-        return res, kind, note, problem
     band = note["friction_range"]
     if band > 0:
         problem = problem.replace(friction_range=band)
     kind = f"friction band +-{100 * band:.3g} %" if band > 0 else "nominal"
+    if note["robust_range"]:
+        res = min_time_minimax(problem, T, note["robust_range"])
+        ranges = ", ".join(f"{k} +-{100 * r:g} %" for k, r in note["robust_range"].items())
+        return res, f"minimax {ranges}" + (f", {kind}" if band > 0 else ""), note, problem
     return min_time(problem, T=T), kind, note, problem
 
 

@@ -857,15 +857,17 @@ def spread_ranges(path) -> dict:
     95 % of the runs' plants lie), at least the pooled 95 % interval, at most
     ``MAX_SPREAD_RANGE``. The friction band: two standard deviations of the
     per-run ``fc`` (and of ``fs`` when identified), the larger. A minimax
-    design over the plant ranges is chosen when one of them reaches
-    ``MINIMAX_MIN_RANGE``; otherwise the friction band (the LP takes one or
-    the other, not both: the JSON says which was applied and which not).
+    design over the plant ranges is used when one of them reaches
+    ``MINIMAX_MIN_RANGE``, with the friction band on every sampled plant when
+    the band is not 0 (:mod:`twomass.design.minimax`); the JSON says which was
+    applied and why.
 
     Returns
     -------
     dict
         ``robust_range`` ({name: relative half-width}), ``friction_range``
-        (relative), ``applied`` (``"robust_range"`` or ``"friction_range"``),
+        (relative), ``applied`` (``"robust_range"``, ``"friction_range"``, both
+        as ``"robust_range+friction_range"``, or ``"nominal"``),
         ``why`` (one sentence per range) and ``source`` (the file).
 
     Raises
@@ -905,17 +907,25 @@ def spread_ranges(path) -> dict:
         ", ".join(f"2 x {k} std {100 * v / 2:.2g} %" for k, v in band_terms.items()) or "no spread"
     )
     robust = {k: r for k, r in ranges.items() if r >= MINIMAX_MIN_RANGE}
-    applied = "robust_range" if robust else "friction_range"
-    if applied == "robust_range":
-        why["applied"] = (
+    applied = (
+        "+".join(name for name, used in (("robust_range", robust), ("friction_range", friction > 0)) if used)
+        or "nominal"
+    )
+    parts = []
+    if robust:
+        parts.append(
             f"the plant varies by {', '.join(f'{k} +-{100 * r:g} %' for k, r in robust.items())} "
-            f"(>= {100 * MINIMAX_MIN_RANGE:g} %): minimax over it; the friction band is not applied "
-            "(the minimax LP has none)"
+            f"(>= {100 * MINIMAX_MIN_RANGE:g} %): minimax over it"
         )
     else:
-        why["applied"] = (
-            f"no plant parameter varies by {100 * MINIMAX_MIN_RANGE:g} % or more: the friction band +-{100 * friction:g} %"
+        parts.append(f"no plant parameter varies by {100 * MINIMAX_MIN_RANGE:g} % or more: no minimax range")
+    if friction > 0:
+        parts.append(
+            f"the friction band +-{100 * friction:g} %" + (" on every plant of the range" if robust else "")
         )
+    else:
+        parts.append("no friction spread: no band")
+    why["applied"] = "; ".join(parts)
     return {
         "source": str(path),
         "robust_range": robust,
