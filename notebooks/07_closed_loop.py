@@ -70,7 +70,8 @@ print(ws.describe(), session.describe(), f"the loop starts from: {table1}", sep=
 # Round 1 designs for Table I (nominal minimum time at the rig's period) and plays it `RUNS` times,
 # then `RUNS` slow break-away ramps (for the static friction: a minimum-time maneuver breaks away at
 # its first sample, which brackets `fs` by nothing). The plant is learned from every set so far and
-# round 2 designs for it and for its spread.
+# round 2 designs for it and for its spread, with the spring torque capped at what round 1's design
+# puts on the learned plant (so the redesign loads the shaft no more).
 
 # %%
 import time
@@ -133,8 +134,6 @@ if truth is not None and not QUICK:
         assert abs(getattr(first.params, k) / getattr(truth, k) - 1) < tol, k
     assert m2["median_abs_error_pct"] <= 0.5 * m1["median_abs_error_pct"], (m1, m2)
     assert m2["median_residual_rad"] <= 0.5 * m1["median_residual_rad"], (m1, m2)
-    assert (
-        m2["runs_stopped"] <= m1["runs_stopped"]
-        and m2["peak_spring_torque"] <= 1.05 * m1["peak_spring_torque"]
-    )
+    assert m2["runs_stopped"] <= m1["runs_stopped"], (m1, m2)
+    assert m2["peak_spring_torque"] <= m1["peak_spring_torque"], (m1, m2)
 print("checks passed")

@@ -257,7 +257,7 @@ def test_options_of_the_rig_are_refused_with_from_runs(tmp_path, design):
 
 @pytest.mark.slow
 def test_the_loop_halves_error_and_residual_on_a_seeded_virtual_rig(tmp_path):
-    from twomass.identification.loop import run_loop
+    from twomass.identification.loop import run_loop, spring_cap
     from twomass.rig import open_rig
 
     session = open_rig(None, HIDDEN, seed=7, variation=Variation())
@@ -280,6 +280,13 @@ def test_the_loop_halves_error_and_residual_on_a_seeded_virtual_rig(tmp_path):
     assert m2["median_abs_error_pct"] <= 0.5 * m1["median_abs_error_pct"], (m1, m2)
     assert m2["median_residual_rad"] <= 0.5 * m1["median_residual_rad"], (m1, m2)
     assert m2["runs_stopped"] <= m1["runs_stopped"]
+    # nothing worse on the shaft: round 2 is capped at what round 1's design puts on the learned plant
+    assert res.rounds[0].spring_torque_max is None
+    assert res.rounds[1].spring_torque_max == pytest.approx(
+        spring_cap(res.rounds[0].learned.params, res.rounds[0].u, T), rel=1e-12
+    )
+    assert "spring torque <=" in res.rounds[1].design_kind
+    assert m2["peak_spring_torque"] <= m1["peak_spring_torque"], (m1, m2)
     first = res.rounds[0].learned.params
     for k, tol in (("J1", 0.02), ("J2", 0.02), ("k", 0.02), ("fc", 0.05), ("fs", 0.05)):
         assert getattr(first, k) == pytest.approx(getattr(HIDDEN, k), rel=tol), k

@@ -106,11 +106,18 @@ def _add_range_options(d) -> None:
         "e.g. 0.1) until the landing window (the last DELTA of the move), and u(1) breaks fs (1 + DELTA)",
     )
     d.add_argument(
+        "--max-spring-torque",
+        type=float,
+        metavar="NM",
+        help="cap on the torsional spring torque |k (theta1 - theta2)| at every sample, N·m (the shaft's "
+        "limit; the minimum time grows where it binds); with the LP and minimax designs",
+    )
+    d.add_argument(
         "--for-spread",
         action="store_true",
         help="with --params of a plant learned by identify --from-runs: the pooled plant as nominal, the "
-        "minimax range sized from its run-to-run spread of k, J1, J2, else the friction band from its "
-        "fc/fs spread (the JSON key for_spread says which and why)",
+        "minimax range sized from its run-to-run spread of k, J1, J2 with the friction band from its "
+        "fc/fs spread on every plant (the JSON key for_spread says which and why)",
     )
 
 
@@ -222,6 +229,7 @@ def _problem(args):
         **({"eps": args.min_velocity} if args.min_velocity is not None else {}),
         **({"intersample_step": args.intersample_step} if args.intersample_step is not None else {}),
         **({"friction_range": args.friction_range} if args.friction_range is not None else {}),
+        **({"spring_torque_max": args.max_spring_torque} if args.max_spring_torque is not None else {}),
     )
 
 
@@ -237,6 +245,10 @@ def _refuse_unpaired_options(args) -> None:
         raise BadInput("--node-limit goes with --allow-reversal")
     if args.friction_range and args.exact:
         raise BadInput("--friction-range does not combine with --exact (its programme has no friction band)")
+    if args.max_spring_torque is not None and args.exact:
+        raise BadInput(
+            "--max-spring-torque does not combine with --exact (its programme has no spring torque cap)"
+        )
     if args.exact and args.objective != "feasibility":
         raise BadInput(
             f"--exact refines the canonical profile: objective must be feasibility, got {args.objective!r}"
@@ -301,7 +313,6 @@ def _write(args, design) -> None:
 def _design_minimax(args, problem) -> int:
     """``design --robust-range``: the multi-model minimax design (fixed T)."""
     from twomass.design.minimax import min_time_minimax, parse_range
-    from twomass.design.search import exact_stops
 
     ranges = parse_range(args.robust_range)
     if args.N is not None:
@@ -310,14 +321,44 @@ def _design_minimax(args, problem) -> int:
         raise BadInput(f"--residual-bound must be a positive deflection (rad), got {args.residual_bound!r}")
     T = args.T
     res = min_time_minimax(problem.replace(robust=()), T, ranges, args.residual_bound)
-    stops, w_min, edge = (None, None, None)
+    out = _minimax_payload(args, problem, res, ranges)
+
+    def line():
+        band = (
+            f"; friction band +-{problem.friction_range:g} on every plant: {res.band_stops} stops before "
+            f"the landing window at its corners (exact simulation), final error at its edge "
+            f"+-{out['friction_error_bound']:.4g} rad whatever the input"
+            if res.band is not None
+            else ""
+        )
+        return (
+            f"minimax design over {', '.join(f'{k} +-{100 * r:g} %' for k, r in ranges.items())}: tf = {res.tf:.6g} s "
+            f"(N = {res.N}, T = {T:g} s), worst residual deflection {res.beta:.3g} rad over {len(res.models)} plants, "
+            f"{res.lp_solves} LPs, {res.seconds:.3g} s; exact stick-slip check: {out['stops']} stops{band}"
+        )
+
+    kind = "minimax over " + ", ".join(f"{k} +-{100 * r:g} %" for k, r in ranges.items())
+    if problem.friction_range:
+        kind += f", friction band +-{problem.friction_range:g}"
+    if problem.spring_torque_max is not None:
+        kind += f", spring torque <= {problem.spring_torque_max:.4g} N·m"
+    return _emit(args, res, out, line, problem, kind)
+
+
+def _minimax_payload(args, problem, res, ranges: dict) -> dict:
+    """The JSON of a minimax design, with the exact stick–slip check of its nominal plant."""
+    from twomass.design.search import exact_stops, sampled_spring_torque
+
+    T = res.T
+    stops, w_min, edge, peak = (None, None, None, None)
     if res.feasible:
         w_min, stops = exact_stops(problem, T, res.u)
+        peak = float(abs(sampled_spring_torque(problem.params, res.u, T)).max())
         if problem.friction_range:
             from twomass.design.lp import friction_error_bound
 
             edge = friction_error_bound(problem, res.N, T)
-    out = {
+    return {
         "feasible": res.feasible,
         "reason": None if res.feasible else res.status,
         "tf": res.tf if res.feasible else None,
@@ -335,30 +376,10 @@ def _design_minimax(args, problem) -> int:
         "friction_error_bound": edge,
         "band_stops": res.band_stops,
         "band": res.band,
+        "spring_torque_max": problem.spring_torque_max,
+        "peak_spring_torque": peak,
         "u": None if res.u is None else [float(v) for v in res.u],
     }
-    band = (
-        f"; friction band +-{problem.friction_range:g} on every plant: {res.band_stops} stops before the "
-        f"landing window at its corners (exact simulation), final error at its edge +-{edge:.4g} rad "
-        "whatever the input"
-        if res.band is not None
-        else ""
-    )
-    kind = "minimax over " + ", ".join(f"{k} +-{100 * r:g} %" for k, r in ranges.items())
-    if problem.friction_range:
-        kind += f", friction band +-{problem.friction_range:g}"
-    return _emit(
-        args,
-        res,
-        out,
-        lambda: (
-            f"minimax design over {', '.join(f'{k} +-{100 * r:g} %' for k, r in ranges.items())}: tf = {res.tf:.6g} s "
-            f"(N = {res.N}, T = {T:g} s), worst residual deflection {res.beta:.3g} rad over {len(res.models)} plants, "
-            f"{res.lp_solves} LPs, {res.seconds:.3g} s; exact stick-slip check: {stops} stops{band}"
-        ),
-        problem,
-        kind,
-    )
 
 
 def _design_reversal(args, problem) -> int:
@@ -370,6 +391,7 @@ def _design_reversal(args, problem) -> int:
         ("--exact", args.exact),
         ("--robust-range", bool(args.robust_range)),
         ("--friction-range", bool(problem.friction_range)),
+        ("--max-spring-torque", problem.spring_torque_max is not None),
         ("--N", args.N is not None),
     ):
         if given:

@@ -600,6 +600,11 @@ def refine(
         raise ValueError(
             f"refine does not model a friction band: friction_range = {design.problem.friction_range!r}, must be 0"
         )
+    if design.problem.spring_torque_max is not None:
+        raise ValueError(
+            "refine does not model a spring torque cap: spring_torque_max = "
+            f"{design.problem.spring_torque_max!r} N·m, must be None"
+        )
     t0 = time.perf_counter()
     problem = design.problem
     budget = _Budget(time_limit, progress, 0)

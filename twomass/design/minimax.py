@@ -21,7 +21,8 @@ the band's margin on its velocity floors (:func:`twomass.design.lp.velocity_floo
 with that plant's own friction response) and the first sample breaks the band's
 highest static friction: inertia 1 keeps sliding until the landing window for
 every sampled plant and every constant friction in the band.  :func:`band_corners`
-checks it by exact simulation.
+checks it by exact simulation.  A spring torque cap
+(``DesignProblem.spring_torque_max``) holds at the samples for every sampled plant.
 """
 
 from __future__ import annotations
@@ -204,6 +205,14 @@ def _blocks(problem: DesignProblem, models, N: int, T: float):
                     ub_cols.append(col_v[j - 1])
                     ub_vals.append(-g.gam[i] * problem.umax / S[2])
                     b_ub.append((-floor[jj] - g.gam[i] * fc) / S[2])
+                    q += 1
+        if problem.spring_torque_max is not None:  # +-(theta1 - theta2) <= cap / k at samples 2..N
+            for j in range(2, N + 1):
+                for sign in (1.0, -1.0):
+                    ub_rows += [q, q]
+                    ub_cols += [col_x(j, m), col_x(j, m) + 1]
+                    ub_vals += [sign, -sign]
+                    b_ub.append(problem.spring_torque_max / (plant.k * S[0]))
                     q += 1
         if m == 0:
             continue

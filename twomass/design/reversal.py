@@ -296,9 +296,15 @@ def solve_milp(
 
 
 def _check_supported(problem: DesignProblem, N: int) -> None:
-    if problem.robust or problem.friction_range or problem.objective != "feasibility":
+    if (
+        problem.robust
+        or problem.friction_range
+        or problem.spring_torque_max is not None
+        or problem.objective != "feasibility"
+    ):
         raise ValueError(
-            "the reversal MILP supports the nominal feasibility design only (no robust, no band)"
+            "the reversal MILP supports the nominal feasibility design only (no robust, no band, "
+            "no spring torque cap)"
         )
     if not problem.velocity_constraint:
         raise ValueError("the reversal MILP models friction by mode: velocity_constraint must stay True")

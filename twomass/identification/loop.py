@@ -5,7 +5,9 @@ a real one through :func:`twomass.rig.open_rig`):
 
 1. **design** — round 1 for the starting plant (nominal minimum time); every
    later round for the plant learned so far, sized for its spread
-   (:func:`twomass.identification.runfit.spread_ranges`: minimax or friction band);
+   (:func:`twomass.identification.runfit.spread_ranges`: minimax and/or friction
+   band), with the spring torque capped at what the last round's design puts on
+   the learned plant (:func:`spring_cap`: the redesign loads the shaft no more);
 2. **run** — ``repeat`` runs of the design, and ``repeat`` break-away ramps
    (:func:`twomass.identification.runfit.breakaway_profile`, for ``fs``), each a run set;
 3. **learn** — :func:`twomass.identification.runfit.learn` from every set of every round so
@@ -29,7 +31,7 @@ import numpy as np
 
 from twomass.plant.model import Parameters
 
-__all__ = ["Round", "LoopResult", "run_loop", "round_metrics"]
+__all__ = ["Round", "LoopResult", "run_loop", "round_metrics", "spring_cap"]
 
 
 @dataclass
@@ -45,6 +47,8 @@ class Round:
     learned: object  # LearnedPlant
     metrics: dict
     for_spread: dict | None = None
+    u: np.ndarray | None = None  # the round's design, N·m per sample
+    spring_torque_max: float | None = None  # its spring torque cap, N·m (None: round 1, no cap)
 
 
 @dataclass
@@ -86,6 +90,7 @@ class LoopResult:
                     "learned": r.learned.to_dict(),
                     "metrics": r.metrics,
                     "for_spread": r.for_spread,
+                    "spring_torque_max": r.spring_torque_max,
                 }
                 for r in self.rounds
             ],
@@ -137,8 +142,20 @@ def round_metrics(runset, theta_f: float, k: float) -> dict:
     }
 
 
-def _design(plant: Parameters, plant_file: Path | None, theta_f: float, umax: float, T: float):
-    """Round 1: the nominal design of ``plant``; later rounds: the design for the learned spread.
+def spring_cap(plant: Parameters, previous_u, T: float) -> float:
+    """The redesign's spring torque cap, N·m: the peak ``|k (theta1 - theta2)|`` at the samples
+    that the last round's design ``previous_u`` (N·m per sample of ``T`` s) puts on ``plant``
+    (:func:`twomass.design.search.sampled_spring_torque`)."""
+    from twomass.design.search import sampled_spring_torque
+
+    return float(np.abs(sampled_spring_torque(plant, previous_u, T)).max())
+
+
+def _design(
+    plant: Parameters, plant_file: Path | None, theta_f: float, umax: float, T: float, previous_u=None
+):
+    """Round 1: the nominal design of ``plant``; later rounds: the design for the learned spread,
+    its spring torque capped at :func:`spring_cap` of ``previous_u`` when given.
 
     Returns ``(design, kind, for_spread note, the DesignProblem designed)``.
     """
@@ -154,12 +171,15 @@ def _design(plant: Parameters, plant_file: Path | None, theta_f: float, umax: fl
     band = note["friction_range"]
     if band > 0:
         problem = problem.replace(friction_range=band)
-    kind = f"friction band +-{100 * band:.3g} %" if band > 0 else "nominal"
+    parts = [f"friction band +-{100 * band:.3g} %"] if band > 0 else []
+    if previous_u is not None:
+        problem = problem.replace(spring_torque_max=spring_cap(plant, previous_u, T))
+        parts.append(f"spring torque <= {1e3 * problem.spring_torque_max:.3g} mN·m")
     if note["robust_range"]:
         res = min_time_minimax(problem, T, note["robust_range"])
         ranges = ", ".join(f"{k} +-{100 * r:g} %" for k, r in note["robust_range"].items())
-        return res, f"minimax {ranges}" + (f", {kind}" if band > 0 else ""), note, problem
-    return min_time(problem, T=T), kind, note, problem
+        return res, ", ".join([f"minimax {ranges}", *parts]), note, problem
+    return min_time(problem, T=T), ", ".join(parts or ["nominal"]), note, problem
 
 
 def run_loop(
@@ -209,7 +229,8 @@ def run_loop(
     common = dict(config=session.config, repeat=repeat, pause=pause, settle=settle, existing="refuse")
     for i in range(1, rounds + 1):
         here = out / f"round_{i}"
-        rnd = _round(session, i, here, plant, plant_file, sets, move, common, plant_source, say)
+        previous_u = result.rounds[-1].u if result.rounds else None
+        rnd = _round(session, i, here, plant, plant_file, sets, move, common, plant_source, say, previous_u)
         result.rounds.append(rnd)
         plant_file = rnd.plant_file
         plant = rnd.learned.params
@@ -237,10 +258,23 @@ def _checked_out(out, *, theta_f, umax, T, rounds, repeat) -> Path:
     return out
 
 
-def _round(session, i: int, here: Path, plant, plant_file, sets: list, move, common: dict, plant_source, say):
+def _round(
+    session,
+    i: int,
+    here: Path,
+    plant,
+    plant_file,
+    sets: list,
+    move,
+    common: dict,
+    plant_source,
+    say,
+    previous_u,
+):
     """Round ``i``: design for ``plant``, run it and the break-away ramps, learn from every set so far.
 
-    ``sets`` (every run set of the loop so far) grows by this round's two.
+    ``sets`` (every run set of the loop so far) grows by this round's two; ``previous_u`` is the
+    last round's design (None in round 1).
     """
     from twomass.design.intent import Intent
     from twomass.identification import runfit
@@ -248,7 +282,7 @@ def _round(session, i: int, here: Path, plant, plant_file, sets: list, move, com
 
     theta_f, umax, T = move
     repeat = common["repeat"]
-    design, kind, note, problem = _design(plant, plant_file, theta_f, umax, T)
+    design, kind, note, problem = _design(plant, plant_file, theta_f, umax, T, previous_u)
     if not design.feasible:
         raise RuntimeError(f"round {i}: no {kind} design ({getattr(design, 'status', 'infeasible')})")
     source = plant_source if plant_file is None else f"file {plant_file}"
@@ -284,6 +318,21 @@ def _round(session, i: int, here: Path, plant, plant_file, sets: list, move, com
     learned = runfit.learn(sets, start=plant)
     learned.to_toml(here / "plant.toml")
     (here / "design.json").write_text(
-        json.dumps({"kind": kind, "tf": design.tf, "T": T, "for_spread": note}, indent=1)
+        json.dumps(
+            {
+                "kind": kind,
+                "tf": design.tf,
+                "T": T,
+                "for_spread": note,
+                "spring_torque_max": problem.spring_torque_max,
+                "spring_torque_max_why": None
+                if problem.spring_torque_max is None
+                else "the peak spring torque at the samples of the last round's design on this round's plant",
+            },
+            indent=1,
+        )
     )
-    return Round(i, kind, float(design.tf), man.path, ramp.path, here / "plant.toml", learned, {}, note)
+    cap = problem.spring_torque_max
+    return Round(
+        i, kind, float(design.tf), man.path, ramp.path, here / "plant.toml", learned, {}, note, design.u, cap
+    )

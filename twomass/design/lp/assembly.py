@@ -237,6 +237,22 @@ def _aux(problem: DesignProblem, N: int, r: int, S: np.ndarray, T: float):
     raise ValueError(f"objective must be one of {', '.join(OBJECTIVES)}, got {obj!r}")
 
 
+def _spring_cap_rows(problem: DesignProblem, co: _Coordinates, N: int, nmain: int):
+    """Rows ``+-(theta1 - theta2)(j) <= cap / (k S_theta)``, j = 2..N (scaled states; the rest at
+    N+1 has no deflection): the spring torque cap at the samples.  ``(None, None)`` without one."""
+    cap = problem.spring_torque_max
+    if cap is None or N < 2:
+        return None, None
+    w = co.Ad.shape[0] + 1
+    blocks = np.arange(N - 1) * w  # block j-2 holds xi(j), j = 2..N
+    m = N - 1
+    rows = np.concatenate([np.arange(m), np.arange(m), m + np.arange(m), m + np.arange(m)])
+    cols = np.concatenate([blocks + 1, blocks + 2, blocks + 1, blocks + 2])
+    vals = np.concatenate([np.ones(m), -np.ones(m), -np.ones(m), np.ones(m)])
+    A = sp.csr_array((vals, (rows, cols)), shape=(2 * m, nmain))
+    return A, np.full(2 * m, cap / (problem.params.k * co.S[0]))
+
+
 def _pm_rows(terms, bound, ncols, signs=(1.0,)):
     """Rows ``+-(sum_i signs[i]*x[terms[i]]) - x[bound] <= 0`` (index -1 = absent)."""
     m = len(bound)
@@ -284,6 +300,10 @@ def _assemble(problem: DesignProblem, N: int, T: float, reach_mode: bool) -> _LP
         A_eq = sp.vstack([A_eq, vib], format="csr")
         b_eq = np.concatenate([b_eq, np.zeros(vib.shape[0])])
     sub_A, sub_b = _intersample_rows(problem, co, N, T, nmain, inside_floor)
+    cap_A, cap_b = _spring_cap_rows(problem, co, N, nmain)
+    if cap_A is not None:
+        sub_A = cap_A if sub_A is None else sp.vstack([sub_A, cap_A], format="csr")
+        sub_b = cap_b if sub_b is None else np.concatenate([sub_b, cap_b])
     if reach_mode:
         term = (N - 1) * (r + 1) + 1
         lo[term : term + 2] = -np.inf

@@ -95,6 +95,11 @@ class DesignProblem:
         and on the sub-grid) until the *landing window*, the last
         ``ceil(delta N)`` samples, and every static friction up to ``fs (1 +
         delta)`` is broken at the first sample.  See *Friction band* below.
+    spring_torque_max : float, optional
+        Cap on the torsional spring torque ``|k (theta1 - theta2)|``, N·m, at
+        every sample (default None: no cap).  The shaft's limit, or "no more
+        than the last design put on it" (the loop's redesign); the minimum
+        time grows where the cap binds.
 
     Notes
     -----
@@ -125,6 +130,7 @@ class DesignProblem:
     objective: str = "feasibility"
     intersample_step: float = DEFAULT_INTERSAMPLE_STEP
     friction_range: float = 0.0
+    spring_torque_max: float | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.params, Parameters):
@@ -154,6 +160,15 @@ class DesignProblem:
             )
         if self.friction_range and not self.velocity_constraint:
             raise ValueError("friction_range needs the velocity constraint (it is a margin on omega1 >= eps)")
+        if self.spring_torque_max is not None:
+            cap = self.spring_torque_max
+            if (
+                isinstance(cap, bool)
+                or not isinstance(cap, int | float)
+                or not (math.isfinite(cap) and cap > 0)
+            ):
+                raise ValueError(f"spring_torque_max must be a positive torque (N·m) or None, got {cap!r}")
+            object.__setattr__(self, "spring_torque_max", float(cap))
         if self.objective not in OBJECTIVES:
             raise ValueError(f"objective must be one of {', '.join(OBJECTIVES)}, got {self.objective!r}")
         robust = (self.robust,) if isinstance(self.robust, str) else tuple(self.robust)

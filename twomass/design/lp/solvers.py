@@ -263,6 +263,8 @@ def _cvxpy_problem(problem: DesignProblem, N: int, T: float, kind: str):
         g = sub_grid(problem, T)
         for i in range(g.tau.size):  # between samples: omega1 of sample j from x(j), u(j)
             cons += [g.phi[i] @ x[:4, 1:N] + g.gam[i] * (u[1:N] - p.fc) >= floor[:, i]]
+    if problem.spring_torque_max is not None and N > 1:  # the spring torque cap at samples 2..N
+        cons += [cp.abs(p.k * (x[0, 1:N] - x[1, 1:N])) <= problem.spring_torque_max]
     for i in range(len(problem.robust)):  # vibration sensitivities vanish at the end
         b = 4 * (i + 1)
         cons += [x[b, N] == x[b + 1, N], x[b + 2, N] == x[b + 3, N]]

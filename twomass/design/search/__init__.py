@@ -29,7 +29,12 @@ bound, the exact stick–slip check), :mod:`~twomass.design.search.minimum` (:fu
 """
 
 from twomass.core.profiles import count_pulses  # noqa: F401 - part of the public names, as before
-from twomass.design.search.certificate import check_size, exact_stops, explain_infeasible
+from twomass.design.search.certificate import (
+    check_size,
+    exact_stops,
+    explain_infeasible,
+    sampled_spring_torque,
+)
 from twomass.design.search.minimum import min_time
 from twomass.design.search.probe import first_probe
 from twomass.design.search.results import Design, Trial, save_profile
@@ -39,6 +44,7 @@ __all__ = [
     "Design",
     "explain_infeasible",
     "exact_stops",
+    "sampled_spring_torque",
     "min_time",
     "count_pulses",
     "save_profile",

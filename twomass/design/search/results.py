@@ -201,6 +201,8 @@ class Design:
             "friction_error_bound": self.friction_error_bound,
             "band_stops": None if self.band is None else max(c["stops"] for c in self.band),
             "band": self.band,
+            "spring_torque_max": self.problem.spring_torque_max,
+            "peak_spring_torque": None if self.x is None else float(np.abs(self.spring_torque()).max()),
             "u": None if self.u is None else [float(v) for v in self.u],
         }
 
@@ -217,10 +219,12 @@ class Design:
 
     @property
     def kind(self) -> str:
-        """The design in words: ``nominal``, ``robust to k``, with its friction band if any."""
+        """The design in words: ``nominal``, ``robust to k``, with its friction band and spring
+        torque cap if any."""
         pr = self.problem
         kind = f"robust to {', '.join(pr.robust)}" if pr.robust else "nominal"
-        return kind + (f", friction band +-{pr.friction_range:g}" if pr.friction_range else "")
+        kind += f", friction band +-{pr.friction_range:g}" if pr.friction_range else ""
+        return kind + (f", spring torque <= {pr.spring_torque_max:.4g} N·m" if pr.spring_torque_max else "")
 
     def intent(self, plant_source: str = "given in Python"):
         """What this design is for (:class:`twomass.design.intent.Intent`): plant, theta_f, Umax, T, kind."""
