@@ -123,9 +123,8 @@ def test_a_time_limit_stops_the_refinement_and_says_so():
 
 
 def test_path_flows_are_the_matrix_exponential_and_its_powers():
-    """The path's steps (Taylor sum within SUM_RADIUS, expm beyond), their powers and the watched
-    rows along each segment (by doubling, all segments at once) against scipy's expm and
-    repeated products."""
+    """The path's steps (Taylor sum within SUM_RADIUS, expm beyond) and their powers (by
+    doubling, all segments at once) against scipy's expm and repeated products."""
     import numpy as np
     from scipy.linalg import expm
 
@@ -146,15 +145,6 @@ def test_path_flows_are_the_matrix_exponential_and_its_powers():
         for k in range(c + 1):
             assert np.abs(P[k] - Q).max() <= 1e-12 * np.abs(Q).max()
             Q = Q @ S
-    # the watched rows and the end flow of each segment, as run_sensitive takes them
-    W = np.stack([flows.watched[kind] for kind in kinds])
-    R, E = exact._row_powers(steps, W, counts)
-    for S, w, c, rows, end in zip(steps, W, counts, R, E, strict=True):
-        end_ref = np.linalg.matrix_power(S, c)
-        assert np.abs(end - end_ref).max() <= 1e-12 * np.abs(end_ref).max()
-        for k in range(c + 1):
-            ref = w @ np.linalg.matrix_power(S, k)
-            assert np.abs(rows[:, k] - ref).max() <= 1e-12 * max(1.0, np.abs(ref).max())
 
 
 def test_the_users_robust_plant_refines():
@@ -170,7 +160,7 @@ def test_the_users_robust_plant_refines():
 
 def test_the_constraint_jacobians_are_the_derivatives_of_the_constraints():
     """The one-pass derivatives of the switch-time programme (rest, sensitivities, creep entries,
-    the watched rows along every segment) against central differences of the values."""
+    velocity and creep torque at every path point) against central differences of the values."""
     import numpy as np
 
     import twomass.design.exact as exact

@@ -37,6 +37,15 @@ def test_local_cluster_equals_serial_cell_for_cell(table1):
             lambda: __import__("sys").modules.keys() >= {"twomass.design.search", "scipy.optimize"}
         )
         assert list(loaded.values()) == [True, True], loaded
+        # the workers run without Dask's profiler thread and with glibc's own malloc thresholds
+        settings = client.run(
+            lambda: (
+                __import__("dask").config.get("distributed.worker.profile.enabled"),
+                "MALLOC_TRIM_THRESHOLD_" in __import__("os").environ,
+                __import__("os").environ.get("OPENBLAS_NUM_THREADS"),
+            )
+        )
+        assert list(settings.values()) == [(False, False, "1")] * 2, settings
         address = client.scheduler.address
         on_cluster = sweep(AXES, params=table1, base={"T": 5e-3, "umax": 3.8e-3}, scheduler=address)
     assert serial.frame[CONTRACT].equals(on_cluster.frame[CONTRACT])
@@ -171,3 +180,17 @@ def test_a_scheduler_that_never_answers_ends_within_the_connect_timeout(cli):
     assert r.returncode == 1 and "did not answer as a Dask scheduler within 2 s" in r.stderr, r.stderr
     last = r.stderr.strip().splitlines()[-1]  # after the progress bar: one line, no traceback
     assert took < 30 and last.startswith("twomass sweep: scheduler") and "Traceback" not in r.stderr
+
+
+def test_the_dearest_cells_are_started_first(table1):
+    """The cluster starts cells by expected cost (samples at the rigid-body time, times the
+    sensitivity blocks), so the last cells even out the workers; a bad cell costs 0 (it reports
+    itself when it runs)."""
+    from twomass.scale.sweep import _cost
+
+    params, base = table1.as_dict(), {"T": 5e-3, "umax": 3.8e-3}
+    nominal = _cost({"theta_f": 1.0, "robust": ""}, params, base)
+    assert _cost({"theta_f": 1.0, "robust": "k"}, params, base) == pytest.approx(2 * nominal)
+    assert _cost({"theta_f": 2.0, "robust": ""}, params, base) > nominal > 0
+    assert _cost({"theta_f": 1.0, "umax": 3.0e-3, "robust": ""}, params, base) > nominal
+    assert _cost({"theta_f": "x"}, params, base) == 0.0

@@ -173,9 +173,6 @@ class _Flows:
         M[:n, :n] = A + np.outer(b, K)
         self.M["creep"] = M
         self.radius = {kind: float(np.abs(np.linalg.eigvals(M)).max()) for kind, M in self.M.items()}
-        self.watched = {
-            kind: np.stack([self.watch(kind), M.T @ self.watch(kind)]) for kind, M in self.M.items()
-        }
         self.series = {kind: scaled_powers(M).reshape(DEGREE + 1, -1) for kind, M in self.M.items()}
 
     def steps(self, kinds, taus) -> np.ndarray:
@@ -201,98 +198,55 @@ class _Flows:
             return np.full(len(z), p.umin)
         return p.params.fc + z[:, : self.n] @ self.K
 
-    def watch(self, kind: str) -> np.ndarray:
-        """The row that the path constraints watch on a segment of ``kind``: the creep's torque
-        minus fc (N·m, ``K``), else the velocity of inertia 1 (rad/s)."""
-        w = np.zeros(self.n + 1)
-        if kind == "creep":
-            w[: self.n] = self.K
-        else:
-            w[2] = 1.0
-        return w
-
     def run_sensitive(self, kinds, d, counts):
-        """States at the segment starts and at the end, and the watched row (:meth:`watch`) at
-        ``counts[j]`` equal steps through each segment, with their derivatives with respect to
-        the durations.
+        """States at the segment starts, at ``counts[j]`` equal steps through each segment and at
+        the end, with their derivatives with respect to the durations.
 
-        Returns ``starts, dstarts, rows, z, dz``: ``starts`` has shape ``(nseg, n+1)`` and
-        ``dstarts[j] = d starts[j] / d d`` shape ``(n+1, nseg)``; ``rows[j, k]`` is the watched
-        row at point k of segment j (zero past ``counts[j]``) and then its derivatives, shape
-        ``(nseg, max(counts)+1, 1+nseg)``.  A segment's end moves with its own duration as
-        ``M z_end`` and with the earlier ones through the flow: one pass, where finite
-        differences need one per duration.  The watched rows at the path points are
-        ``w step**k`` (:func:`_row_powers`) times the segment's start, and the point at
-        fraction k/m moves with the segment's own duration as ``(k/m) w M p``.
+        Returns ``starts, dstarts, paths, dpaths, z, dz``: ``dstarts[j]`` is
+        ``d starts[j] / d d`` (shape ``(n+1, len(d))``), ``dpaths[j]`` has shape
+        ``(counts[j]+1, n+1, len(d))``.  A segment's end moves with its own
+        duration as ``M z_end`` and with the earlier ones through the flow:
+        one pass, where finite differences need one per duration.  The path
+        points are ``step**k`` (:func:`_powers`) times the segment's start.
         """
         nseg = len(kinds)
-        counts = np.asarray(counts)
-        W = np.stack([self.watched[kind] for kind in kinds])
-        R, E = _row_powers(self.steps(kinds, np.maximum(d, 0.0) / counts), W, counts)
-        Zs = np.empty((nseg, self.n + 1, 1 + nseg))  # [z | dz/dd] at each segment's start
-        Z = np.zeros((self.n + 1, 1 + nseg))
+        Z = np.zeros((self.n + 1, 1 + nseg))  # [z | dz/dd]
         Z[-1, 0] = 1.0
-        for j, kind in enumerate(kinds):
-            Zs[j] = Z
-            Z = E[j] @ Z
-            Z[:, 1 + j] += (
-                self.M[kind] @ Z[:, 0]
-            )  # own duration (at d = 0 too: from above, the side d >= 0 leaves open)
-        V = np.zeros((nseg, R.shape[2], 1 + nseg))  # w p with its derivatives
-        for j, m in enumerate(counts):
-            np.matmul(R[j, 0, : m + 1], Zs[j], out=V[j, : m + 1])
-            V[j, : m + 1, 1 + j] += (
-                np.arange(m + 1) / m * (R[j, 1, : m + 1] @ Zs[j, :, 0])
-            )  # own duration: w M p
-        return Zs[:, :, 0], Zs[:, :, 1:], V, Z[:, 0], Z[:, 1:]
+        starts, dstarts, paths, dpaths = [], [], [], []
+        powers = _powers(self.steps(kinds, np.maximum(d, 0.0) / np.asarray(counts)), counts)
+        for j, (kind, m, P) in enumerate(zip(kinds, counts, powers, strict=True)):
+            starts.append(Z[:, 0].copy())
+            dstarts.append(Z[:, 1:].copy())
+            pts = (P.reshape(-1, self.n + 1) @ Z).reshape(m + 1, self.n + 1, 1 + nseg)
+            # own duration: the point at fraction k/m of the segment moves as (k/m) M p (at d = 0
+            # too: the derivative from above, the side the bound d >= 0 leaves open)
+            pts[:, :, 1 + j] += (np.arange(m + 1) / m)[:, None] * (pts[:, :, 0] @ self.M[kind].T)
+            paths.append(pts[:, :, 0])
+            dpaths.append(pts[:, :, 1:])
+            Z = pts[-1]
+        return starts, dstarts, paths, dpaths, Z[:, 0], Z[:, 1:]
 
 
-def _row_powers(steps: np.ndarray, W: np.ndarray, counts) -> tuple[np.ndarray, np.ndarray]:
-    """``W[j] @ steps[j]**k`` for k = 0..counts[j], and ``steps[j]**counts[j]``, for all segments
-    at once, by doubling.
-
-    Returns ``R`` of shape ``(nseg, r, max(counts)+1, n)`` with ``R[j, :, k] = W[j] @
-    steps[j]**k`` (past ``counts[j]``: not path points, zero or further powers) and ``E`` of
-    shape ``(nseg, n, n)``.  Each round ``R[..., h:2h, :] = R[..., :h, :] @ steps**h`` and
-    squares ``steps**h``, for the segments that need that many powers (sorted by count: a
-    prefix); ``E`` is the product of the squares that ``counts`` has bits for.  A few batched
-    products of rows and one square of ``n × n`` matrices per round, where every power in full
-    costs ``n`` times the rows.
-    """
+def _powers(steps: np.ndarray, counts) -> list[np.ndarray]:
+    """``steps[j]**k`` for k = 0..counts[j], one ``(counts[j]+1, n, n)`` array per segment: by
+    doubling, a few batched products for all segments at once instead of counts[j] per segment."""
     counts = np.asarray(counts)
     order = np.argsort(-counts, kind="stable")  # the segments that need the most powers first
     need = counts[order]
     nseg, n, _ = steps.shape
-    r = W.shape[1]
-    top = int(need[0]) + 1
-    R = np.zeros((nseg, top, r, n))
-    R[:, 0] = W[order]
-    E = np.broadcast_to(np.eye(n), steps.shape).copy()
-    Q, h = steps[order], 1  # Q[:rows] = steps**h
-    while True:
-        rows = int(np.count_nonzero(need >= h))  # the others have all the powers they need
-        bit = np.flatnonzero(need[:rows] & h)
-        if len(bit):
-            E[bit] = E[bit] @ Q[bit]
-        take = min(h, top - h)
-        # the rows of all the powers so far as one matrix per segment: one product per round
-        np.matmul(R[:rows, :take].reshape(rows, -1, n), Q, out=R[:rows, h : h + take].reshape(rows, -1, n))
-        h += take
-        if h >= top:
-            break
-        rows = int(np.count_nonzero(need >= h))
-        Q = Q[:rows] @ Q[:rows]
+    m = int(need[0])
+    P = np.empty((nseg, m + 1, n, n))
+    P[:, 0] = np.eye(n)
+    P[:, 1] = steps[order]
+    have = 2
+    while have < m + 1:  # the powers so far times step**(have-1) (powers commute): the next ones
+        take = min(have - 1, m + 1 - have)
+        rows = int(np.count_nonzero(need >= have))  # a prefix: the others have all they need
+        np.matmul(P[:rows, 1 : 1 + take], P[:rows, have - 1 : have], out=P[:rows, have : have + take])
+        have += take
     at = np.empty(nseg, dtype=int)
     at[order] = np.arange(nseg)
-    return R[at].transpose(0, 2, 1, 3), E[at]
-
-
-def _powers(steps: np.ndarray, counts) -> list[np.ndarray]:
-    """``steps[j]**k`` for k = 0..counts[j], one ``(counts[j]+1, n, n)`` array per segment (the
-    identity's rows through :func:`_row_powers`): the reference the tests hold the rows to."""
-    n = steps.shape[1]
-    R, _ = _row_powers(steps, np.broadcast_to(np.eye(n), steps.shape), counts)
-    return [np.moveaxis(R[j, :, : c + 1], 1, 0) for j, c in enumerate(np.asarray(counts))]
+    return [P[at[j], : c + 1] for j, c in enumerate(counts)]
 
 
 def _scales(problem: _lp.DesignProblem, tf: float) -> np.ndarray:
@@ -340,45 +294,40 @@ def _constraints(flows: _Flows, kinds, tf0: float, counts=None):
         return last_pass[key]
 
     def eq(y):
-        starts, _, _, z, _ = run(y)
+        starts, _, _, _, z, _ = run(y)
         return eq_rows(starts, z, True)
 
     def eq_jac(y):
-        _, dstarts, _, _, dz = run(y)
+        _, dstarts, _, _, _, dz = run(y)
         return eq_rows(dstarts, dz, False) * tf0  # d/dy = tf0 d/dd
 
-    # the path rows, as (segment, point, sign, offset, scale): value sign (r - offset) / scale
-    picks = []
-    for i, (kind, c) in enumerate(zip(kinds, counts, strict=True)):
-        k = np.arange(c + 1)
-        if kind == "creep":  # r: the torque - fc, within [umin, umax]
-            picks += [
-                (i, k, 1.0, problem.umin - problem.params.fc, du),
-                (i, k, -1.0, problem.umax - problem.params.fc, du),
-            ]
-        elif problem.velocity_constraint:
-            # interior points and the end (not the start: rest at t = 0, or a creep's own floor;
-            # not the end before a creep either, which its entry condition pins at eps)
-            stop = c if i < last and kinds[i + 1] == "creep" else c + 1
-            picks.append((i, k[1:stop], 1.0, 0.0 if i == last else problem.eps, S[2]))
-    if picks:
-        at_seg = np.concatenate([np.full(len(k), i) for i, k, *_ in picks])
-        at_k = np.concatenate([k for _, k, *_ in picks])
-        sign = np.concatenate([np.full(len(k), s) for _, k, s, _, _ in picks])
-        offset = np.concatenate([np.full(len(k), o) for _, k, _, o, _ in picks])
-        gain = sign / np.concatenate([np.full(len(k), sc) for _, k, _, _, sc in picks])
+    def ineq_rows(paths, value: bool):
+        out = []
+        for i, (kind, pts) in enumerate(zip(kinds, paths, strict=True)):
+            if kind == "creep":
+                u = np.moveaxis(pts[:, : flows.n], 1, -1) @ flows.K  # torque (or its derivatives) - fc
+                if value:
+                    u = u + problem.params.fc
+                    out += [(u - problem.umin) / du, (problem.umax - u) / du]
+                else:
+                    out += [u / du, -u / du]
+            elif problem.velocity_constraint:
+                # interior points and the end (not the start: rest at t = 0, or a creep's own floor;
+                # not the end before a creep either, which its entry condition pins at eps)
+                floor = (0.0 if i == last else problem.eps) if value else 0.0
+                stop = -1 if i < last and kinds[i + 1] == "creep" else None
+                out.append((pts[1:stop, 2] - floor) / S[2])
+        return np.concatenate(out) if out else None
 
     def ineq(y):
-        rows = run(y)[2]
-        if not picks:
-            return np.zeros(1)
-        return gain * (rows[at_seg, at_k, 0] - offset)
+        _, _, paths, _, _, _ = run(y)
+        out = ineq_rows(paths, True)
+        return np.zeros(1) if out is None else out
 
     def ineq_jac(y):
-        rows = run(y)[2]
-        if not picks:
-            return np.zeros((1, len(kinds)))
-        return gain[:, None] * rows[at_seg, at_k, 1:] * tf0
+        _, _, _, dpaths, _, _ = run(y)
+        out = ineq_rows(dpaths, False)
+        return np.zeros((1, len(kinds))) if out is None else out * tf0
 
     eq.jac, ineq.jac = eq_jac, ineq_jac
     if not problem.velocity_constraint and "creep" not in kinds:
@@ -514,15 +463,10 @@ def _slsqp(flows: _Flows, kinds, tf0: float, counts, y, tol: float, max_iter: in
         callback=None if budget is None else budget.callback,
     )
     y = np.clip(res.x, 0.0, None)
-    return int(res.status), y, _residual(eq, ineq, y)
-
-
-def _residual(eq, ineq, y) -> float:
-    """The largest violation of the programme's constraints at ``y`` (scaled units)."""
     resid = float(np.abs(eq(y)).max())
     if ineq is not None:
         resid = max(resid, float(max(0.0, -ineq(y).min())))
-    return resid
+    return int(res.status), y, resid
 
 
 def _drop_collapsed(kinds, y, counts):
@@ -628,7 +572,7 @@ def _solve(
 ) -> ExactDesign:
     """The switch-time programme from the design's structure: the continuation in peak torque
     (its stages before umax solved to ``stage_tol`` in ``stage_iter`` iterations at most, the
-    last to ``tol``), each stage past its subproblem's failures (:func:`_stage`); not certified."""
+    last to ``tol``), then collapsed segments dropped; not certified."""
     problem = design.problem
     kinds, d0, peak = _initial(design)
     tf0 = float(d0.sum())
@@ -642,7 +586,7 @@ def _solve(
         budget.stage += 1
         flows = _Flows(problem, level)
         final = level == levels[-1]
-        kinds, y, counts, status, resid = _stage(
+        status, y, resid = _slsqp(
             flows,
             kinds,
             tf0,
@@ -654,43 +598,23 @@ def _solve(
         )
         if budget.stopped:
             break
+    # SLSQP's subproblem fails on a segment pressed to zero length (status 4, "inequality
+    # constraints incompatible"; 8 its line search): drop such segments and solve again, and so
+    # when it converged with one (the answer reports no segment of zero length)
+    for _ in range(POLISH_ROUNDS):
+        if budget.stopped:
+            break
+        fewer = _drop_collapsed(kinds, y, counts)
+        if status not in (4, 8) and len(fewer[0]) == len(kinds):
+            break
+        kinds, y, counts = fewer
+        status, y, resid = _slsqp(flows, kinds, tf0, counts, y, tol, max_iter, budget)
     success = status == 0 and not budget.stopped
     d = y * tf0
     out = ExactDesign(float(d.sum()), kinds, d, tf0, bool(success and resid < 1e-6), resid)
     out.stopped = budget.stopped
     out.pieces = tuple(_pieces(flows, kinds, d))
     return out
-
-
-def _stage(flows: _Flows, kinds, tf0: float, counts, y, tol: float, max_iter: int, budget: _Budget):
-    """One SLSQP solve, and up to :data:`POLISH_ROUNDS` more where its subproblem failed;
-    ``(kinds, y, counts, status, residual)``, no segment of zero length left.
-
-    SLSQP's subproblem fails (status 4, "inequality constraints incompatible"; 8 its line
-    search) on a segment pressed to zero length, whose path points all repeat one state: such
-    segments are dropped and the stage solved again.  A converged answer with one is the same
-    motion without it, and still a KKT point (the duration sat on its bound): it is kept as it
-    is when it meets the constraints without it.  With nothing to drop the same point fails the
-    same way: it is solved again with the path watched at other points (one more per segment).
-    """
-    status, y, resid = _slsqp(flows, kinds, tf0, counts, y, tol, max_iter, budget)
-    for _ in range(POLISH_ROUNDS):
-        if budget.stopped:
-            break
-        fewer = _drop_collapsed(kinds, y, counts)
-        stuck = len(fewer[0]) == len(kinds)
-        if status not in (4, 8) and stuck:
-            break
-        if status == 0 and resid < 1e-6:
-            resid_fewer = _residual(*_constraints(flows, fewer[0], tf0, fewer[2]), fewer[1])
-            if resid_fewer < 1e-6:
-                (kinds, y, counts), resid = fewer, resid_fewer
-                break
-        kinds, y, counts = fewer
-        if stuck:
-            counts = [c + 1 for c in counts]
-        status, y, resid = _slsqp(flows, kinds, tf0, counts, y, tol, max_iter, budget)
-    return kinds, y, counts, status, resid
 
 
 def _restart(design, first: ExactDesign, tol: float, max_iter: int, budget: _Budget) -> ExactDesign:

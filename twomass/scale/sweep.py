@@ -219,6 +219,27 @@ def _connect(Client, scheduler: str, timeout: float):
     )
 
 
+#: Dask settings for the local cluster's workers (the nannies hand this process's configuration to
+#: them): no statistical profiler (a thread that samples every task's stack every 10 ms) and the
+#: event loop's watchdogs at a slower pace (its tick every 20 ms, the system monitor every 0.5 s):
+#: they took the GIL from the tasks, whose CPU per cell was 40 % above one process's.
+WORKER_CONFIG = {
+    # Dask's default also sets MALLOC_TRIM_THRESHOLD_, which fixes glibc's mmap threshold at 128 KiB:
+    # every array above it is mapped and unmapped afresh (page faults), where one process's malloc
+    # raises the threshold and reuses the memory; left out, the BLAS threads stay at one
+    "distributed.nanny.pre-spawn-environ": {
+        "OMP_NUM_THREADS": 1,
+        "MKL_NUM_THREADS": 1,
+        "OPENBLAS_NUM_THREADS": 1,
+    },
+    "distributed.worker.profile.enabled": False,
+    "distributed.worker.memory.monitor-interval": "1s",
+    "distributed.admin.tick.interval": "500ms",
+    "distributed.admin.system-monitor.interval": "2s",
+    "distributed.admin.system-monitor.gil.enabled": False,
+}
+
+
 @contextlib.contextmanager
 def dask_client(scheduler: str | None = None, n_workers: int | None = None, connect_timeout: float = 30.0):
     """A Dask client: on the scheduler at ``scheduler`` (an address), or a local cluster of processes.
@@ -243,10 +264,13 @@ def dask_client(scheduler: str | None = None, n_workers: int | None = None, conn
         return
     import os
 
+    import dask
+
     from twomass.core.threads import ENV_VARS
 
     workers = n_workers or max(1, os.cpu_count() or 1)
     with (
+        dask.config.set(WORKER_CONFIG),
         LocalCluster(
             n_workers=workers,
             threads_per_worker=1,
@@ -416,9 +440,33 @@ def _compute(todo, pdict, base, scheduler, serial, n_workers, connect_timeout=30
     from dask.distributed import as_completed
 
     with dask_client(scheduler, n_workers, connect_timeout) as client:
-        futures = {client.submit(design_cell, values, pdict, base, pure=False): values for values in todo}
+        futures = {
+            client.submit(
+                design_cell, values, pdict, base, pure=False, priority=_cost(values, pdict, base)
+            ): values
+            for values in todo
+        }
         for fut in as_completed(futures):
             yield futures[fut], fut.result()
+
+
+def _cost(values: dict, params: dict, base: dict) -> float:
+    """A cell's expected cost, to start the dearest first (the last cells then even out the
+    workers): its samples at the rigid-body time, times its sensitivity blocks; 0 when the cell's
+    inputs do not give one (the cell itself says why)."""
+    from twomass.plant.model import rigid_body_time
+
+    merged = {**base, **values}
+    try:
+        plant = Parameters.from_dict({**params, **{k: merged[k] for k in PLANT_FIELDS if k in merged}})
+        robust = merged.get("robust", ())
+        blocks = 1 + len([r for r in robust.split("+") if r] if isinstance(robust, str) else robust)
+        samples = rigid_body_time(plant, abs(float(merged["theta_f"])), float(merged["umax"])) / float(
+            merged["T"]
+        )
+        return float(samples * blocks)
+    except Exception:  # noqa: BLE001 - only an order: a bad cell reports itself when it runs
+        return 0.0
 
 
 # -- Monte Carlo -----------------------------------------------------------------
