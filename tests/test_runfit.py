@@ -283,7 +283,8 @@ def test_the_loop_halves_error_and_residual_on_a_seeded_virtual_rig(tmp_path):
     # nothing worse on the shaft: round 2 is capped at what round 1's design puts on the learned plant
     assert res.rounds[0].spring_torque_max is None
     assert res.rounds[1].spring_torque_max == pytest.approx(
-        spring_cap(res.rounds[0].learned.params, res.rounds[0].u, T), rel=1e-12
+        spring_cap(DesignProblem(res.rounds[0].learned.params, theta_f=1.0, umax=3.8e-3), res.rounds[0].u, T),
+        rel=1e-12,
     )
     assert "spring torque <=" in res.rounds[1].design_kind
     assert m2["peak_spring_torque"] <= m1["peak_spring_torque"], (m1, m2)

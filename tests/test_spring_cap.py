@@ -40,7 +40,7 @@ def test_the_cap_holds_at_every_sample_and_the_minimum_time_never_shrinks(table1
         tf = capped.tf
         assert np.abs(capped.spring_torque()).max() <= share * peak * (1 + 1e-7)
         # the design model's own simulation of the profile, independent of the LP's states
-        assert np.abs(sampled_spring_torque(plant, capped.u, T)).max() <= share * peak * (1 + 1e-6)
+        assert np.abs(sampled_spring_torque(problem, capped.u, T)).max() <= share * peak * (1 + 1e-6)
         assert capped.to_json()["spring_torque_max"] == pytest.approx(share * peak)
         assert "spring torque <=" in capped.kind
         # the sparse LP and cvxpy agree: feasible at N, infeasible at N - 1
@@ -56,7 +56,9 @@ def test_minimax_caps_every_sampled_plant(table1):
     assert res.feasible
     for factor in (0.9, 0.95, 1.0, 1.05, 1.1):
         plant = table1.replace(k=table1.k * factor)
-        assert np.abs(sampled_spring_torque(plant, res.u, T5)).max() <= 1.6e-3 * (1 + 1e-6)
+        assert np.abs(sampled_spring_torque(problem.replace(params=plant), res.u, T5)).max() <= 1.6e-3 * (
+            1 + 1e-6
+        )
 
 
 def test_bad_caps_and_the_kinds_without_one_are_refused(table1, cli):

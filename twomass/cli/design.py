@@ -353,7 +353,7 @@ def _minimax_payload(args, problem, res, ranges: dict) -> dict:
     stops, w_min, edge, peak = (None, None, None, None)
     if res.feasible:
         w_min, stops = exact_stops(problem, T, res.u)
-        peak = float(abs(sampled_spring_torque(problem.params, res.u, T)).max())
+        peak = float(abs(sampled_spring_torque(problem, res.u, T)).max())
         if problem.friction_range:
             from twomass.design.lp import friction_error_bound
 

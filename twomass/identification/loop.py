@@ -142,13 +142,14 @@ def round_metrics(runset, theta_f: float, k: float) -> dict:
     }
 
 
-def spring_cap(plant: Parameters, previous_u, T: float) -> float:
+def spring_cap(problem, previous_u, T: float) -> float:
     """The redesign's spring torque cap, N·m: the peak ``|k (theta1 - theta2)|`` at the samples
-    that the last round's design ``previous_u`` (N·m per sample of ``T`` s) puts on ``plant``
-    (:func:`twomass.design.search.sampled_spring_torque`)."""
+    that the last round's design ``previous_u`` (N·m per sample of ``T`` s) puts on the plant of
+    ``problem`` (a :class:`~twomass.design.lp.DesignProblem`;
+    :func:`twomass.design.search.sampled_spring_torque`)."""
     from twomass.design.search import sampled_spring_torque
 
-    return float(np.abs(sampled_spring_torque(plant, previous_u, T)).max())
+    return float(np.abs(sampled_spring_torque(problem, previous_u, T)).max())
 
 
 def _design(
@@ -173,7 +174,7 @@ def _design(
         problem = problem.replace(friction_range=band)
     parts = [f"friction band +-{100 * band:.3g} %"] if band > 0 else []
     if previous_u is not None:
-        problem = problem.replace(spring_torque_max=spring_cap(plant, previous_u, T))
+        problem = problem.replace(spring_torque_max=spring_cap(problem, previous_u, T))
         parts.append(f"spring torque <= {1e3 * problem.spring_torque_max:.3g} mN·m")
     if note["robust_range"]:
         res = min_time_minimax(problem, T, note["robust_range"])

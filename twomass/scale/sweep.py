@@ -100,6 +100,17 @@ def _cell_key(values: dict, params: dict, base: dict) -> str:
     return hashlib.sha256(json.dumps(inputs, sort_keys=True, default=str).encode()).hexdigest()
 
 
+def _cell_inputs(merged: dict, params: dict) -> tuple[Parameters, dict]:
+    """A cell's plant and its :class:`DesignProblem` keywords from its merged inputs (``robust``
+    given as ``"k+J2"`` becomes a tuple); raises on a bad plant."""
+    plant = Parameters.from_dict({**params, **{k: merged[k] for k in PLANT_FIELDS if k in merged}})
+    kw = {k: merged[k] for k in PROBLEM_FIELDS if k in merged}
+    robust = kw.get("robust", ())
+    if isinstance(robust, str):
+        kw["robust"] = tuple(r for r in robust.split("+") if r)
+    return plant, kw
+
+
 def design_cell(values: dict, params: dict, base: dict) -> dict:
     """One cell: the certified minimum-time design for ``base`` with ``values`` changed.
 
@@ -112,11 +123,7 @@ def design_cell(values: dict, params: dict, base: dict) -> dict:
     out = dict(values)
     t0 = time.perf_counter()
     try:
-        plant = Parameters.from_dict({**params, **{k: merged[k] for k in PLANT_FIELDS if k in merged}})
-        kw = {k: merged[k] for k in PROBLEM_FIELDS if k in merged}
-        robust = kw.get("robust", ())
-        if isinstance(robust, str):
-            kw["robust"] = tuple(r for r in robust.split("+") if r)
+        plant, kw = _cell_inputs(merged, params)
         # parallel=False: the sweep keeps every core busy with cells already
         missing = [k for k in ("theta_f", "umax", "T") if k not in merged]
         if missing:  # the move is the user's: given on the grid or in base, never defaulted
@@ -458,9 +465,8 @@ def _cost(values: dict, params: dict, base: dict) -> float:
 
     merged = {**base, **values}
     try:
-        plant = Parameters.from_dict({**params, **{k: merged[k] for k in PLANT_FIELDS if k in merged}})
-        robust = merged.get("robust", ())
-        blocks = 1 + len([r for r in robust.split("+") if r] if isinstance(robust, str) else robust)
+        plant, kw = _cell_inputs(merged, params)
+        blocks = 1 + len(kw.get("robust", ()))
         samples = rigid_body_time(plant, abs(float(merged["theta_f"])), float(merged["umax"])) / float(
             merged["T"]
         )

@@ -63,20 +63,13 @@ def exact_stops(problem: DesignProblem, T: float, u, per_sample: int = 16) -> tu
     return float(tr.at(times)[:, 2].min()), tr.stops_before(end)
 
 
-def sampled_spring_torque(params, u, T: float) -> np.ndarray:
-    """Spring torque ``k (theta1 - theta2)`` (N·m) at samples 1..N+1 of the design model under ``u``
-    (N·m, step ``T`` s), inertia 1 sliding (friction the bias ``fc``): what the LP's spring torque
-    cap (``DesignProblem.spring_torque_max``) bounds."""
-    from twomass.plant.model import state_space, zoh
-
-    A, B = state_space(params)
-    Ad, Bd = zoh(A, B, float(T))
-    x = np.zeros(4)
-    out = [0.0]
-    for v in np.asarray(u, dtype=float):
-        x = Ad @ x + Bd[:, 0] * (v - params.fc)
-        out.append(params.k * (x[0] - x[1]))
-    return np.array(out)
+def sampled_spring_torque(problem: DesignProblem, u, T: float) -> np.ndarray:
+    """Spring torque ``k (theta1 - theta2)`` (N·m) at samples 1..N+1 of ``problem``'s plant under
+    ``u`` (N·m, step ``T`` s), inertia 1 sliding (friction the bias ``fc``;
+    :func:`twomass.design.lp.simulate_discrete`): what the LP's spring torque cap
+    (``DesignProblem.spring_torque_max``) bounds."""
+    x = _lp.simulate_discrete(problem.replace(robust=()), T, u)
+    return problem.params.k * (x[:, 0] - x[:, 1])
 
 
 def check_size(problem: DesignProblem, T=None, N=None, tf_max=None, tf_lb: float | None = None) -> None:
