@@ -138,6 +138,28 @@ def test_a_bad_period_is_refused_before_the_design_stack_loads(command):
     assert r.stderr.strip() == "twomass: error: argument --T: T must be a positive step in seconds, got -1.0"
 
 
+@pytest.mark.parametrize(
+    "args, words",
+    [
+        (["--J1", "-1"], "J1 must be positive (N·m·s²), got -1.0"),
+        (["--k", "nan"], "k must be finite, got nan"),
+        (["--umax", "-1"], "umax must be positive (N·m), got -1.0"),
+        (["--max-spring-torque", "0"], "--max-spring-torque must be a positive torque in N·m, got 0.0"),
+    ],
+)
+def test_a_bad_plant_or_problem_value_is_refused_before_scipy_loads(args, words):
+    """Values the plant and the design problem judge are checked with NumPy alone: exit 2, one
+    line naming the field, and SciPy (about a second to import) not loaded."""
+    code = (
+        "import sys; from twomass.cli import main; "
+        f"rc = main({['design', '--T', '0.005', *args]!r}); "
+        "print(rc, [m for m in sys.modules if m == 'scipy' or m.startswith('scipy.')][:3])"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.stdout.strip() == "2 []", r.stdout + r.stderr
+    assert words in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
 @pytest.fixture(scope="module")
 def profile_csv(tmp_path_factory):
     path = tmp_path_factory.mktemp("prof") / "nominal.csv"

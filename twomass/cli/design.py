@@ -218,6 +218,9 @@ def _problem(args):
     umax = given_value(args, "--umax", "umax", defaults, "umax", source, "NM")
     if args.N is None:
         args.T = given_value(args, "--T", "T", defaults, "T", source, "S")
+    cap = args.max_spring_torque
+    if cap is not None and not (math.isfinite(cap) and cap > 0):
+        raise BadInput(f"--max-spring-torque must be a positive torque in N·m, got {cap!r}")
     return DesignProblem(
         params,
         theta_f=theta_f,

@@ -24,7 +24,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy.linalg import expm
 
 __all__ = [
     "Parameters",
@@ -268,7 +267,11 @@ def identified_table(path: str | Path) -> dict:
         raise ValueError(f"params file {path}: [identified] must be a table")
     spread = data.get("spread", {})
     for k, s in spread.items():
-        if k not in ("J1", "J2", "k", "fc", "fs") or not isinstance(s, dict) or not {"mean", "std", "n"} <= set(s):
+        if (
+            k not in ("J1", "J2", "k", "fc", "fs")
+            or not isinstance(s, dict)
+            or not {"mean", "std", "n"} <= set(s)
+        ):
             raise ValueError(
                 f"params file {path}: [identified.spread.{k}] needs mean, std and n of J1, J2, k, fc, fs"
             )
@@ -280,7 +283,6 @@ def identified_table(path: str | Path) -> dict:
         ):
             raise ValueError(f"params file {path}: [identified.spread.{k}] mean must be > 0 and std >= 0")
     return data
-
 
 
 def design_table(path: str | Path) -> dict[str, float]:
@@ -305,7 +307,9 @@ def design_table(path: str | Path) -> dict[str, float]:
                 f"params file {path}: [design] {key} must be a finite number ({DESIGN_KEYS[key]}), got {value!r}"
             )
         if key in ("umax", "T", "hardware_period") and not value > 0:
-            raise ValueError(f"params file {path}: [design] {key} must be positive ({DESIGN_KEYS[key]}), got {value!r}")
+            raise ValueError(
+                f"params file {path}: [design] {key} must be positive ({DESIGN_KEYS[key]}), got {value!r}"
+            )
         out[key] = float(value)
     return out
 
@@ -397,6 +401,8 @@ def zoh(A: np.ndarray, B: np.ndarray, T: float) -> tuple[np.ndarray, np.ndarray]
     """
     if not (math.isfinite(T) and T > 0):
         raise ValueError(f"T must be a positive step in seconds, got {T!r}")
+    from scipy.linalg import expm  # here, not at the top: the CLI checks Parameters before SciPy loads
+
     n, m = B.shape
     M = np.zeros((n + m, n + m))
     M[:n, :n] = A

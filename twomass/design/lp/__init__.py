@@ -34,7 +34,6 @@ sparse LP), :mod:`~twomass.design.lp.solvers` (HiGHS, Clarabel, the cvxpy refere
 condensed LP) and :mod:`~twomass.design.lp.checks` (the plain re-check of a design).
 """
 
-from twomass.design.lp.checks import CHECK_TOL, Check, verify
 from twomass.design.lp.problem import (
     DEFAULT_EPS,
     DEFAULT_INTERSAMPLE_STEP,
@@ -50,7 +49,20 @@ from twomass.design.lp.problem import (
     sub_grid,
     velocity_floors,
 )
-from twomass.design.lp.solvers import ENGINES, LPResult, peak, reach, solve, solve_condensed
+
+#: Names of the solver and check modules, loaded when first used (PEP 562): the problem's own
+#: checks run without SciPy's optimisers (the command line refuses bad values before they load).
+_LAZY = {
+    "CHECK_TOL": "checks",
+    "Check": "checks",
+    "verify": "checks",
+    "ENGINES": "solvers",
+    "LPResult": "solvers",
+    "peak": "solvers",
+    "reach": "solvers",
+    "solve": "solvers",
+    "solve_condensed": "solvers",
+}
 
 __all__ = [
     "OBJECTIVES",
@@ -76,3 +88,17 @@ __all__ = [
     "ENGINES",
     "solve_condensed",
 ]
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        import importlib
+
+        value = getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
+        globals()[name] = value  # once
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_LAZY))
