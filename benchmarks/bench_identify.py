@@ -8,9 +8,13 @@ Prints, beside a baseline measured in the same run:
    seconds and the error of each parameter against the hidden truth (targets: under
    30 s; J1, J2, k within 2 %, fc, fs within 5 %). Baseline: the exact-simulation
    output-error fit (``twomass.identification.identify.fit``, all five parameters, finite
-   differences) on one of those maneuver runs, from the same start;
+   differences) on one of those maneuver runs, from the same start. Beside fc and fs, the
+   mean of what the rig actually drew for the runs they are learned from (``VirtualRig.drawn``):
+   with 10 % scatter, 25 draws' own mean is off the hidden plant's by about 2 % (one standard
+   error) before any estimate is made, so the line tells the estimator's error from the sample's;
 2. the 95 % intervals' coverage of the truth over 20 seeds (offline virtual runs,
-   25 + 25 per seed; target at least 90 %);
+   25 + 25 per seed; target at least 90 %), the largest error against the truth and against
+   each seed's own draws;
 3. one loop (``twomass.identification.loop.run_loop``, 2 rounds of 25 runs) on the lockstep rig:
    seconds per round (target: under 2 minutes) and the round-2 / round-1 ratios.
 """
@@ -60,13 +64,28 @@ def record(tmp: Path, design):
             **common,
             extra_meta={"profile_kind": "breakaway_ramp"},
         )
-        return man, ramp, time.perf_counter() - t0
+        return man, ramp, time.perf_counter() - t0, list(session.virtual.drawn)
     finally:
         session.close()
 
 
 def errors(params) -> str:
     return ", ".join(f"{k} {100 * (getattr(params, k) / getattr(HIDDEN, k) - 1):+.2f} %" for k in NAMES)
+
+
+def drawn_mean(draws, name: str) -> float:
+    """The mean of what the virtual rig (or the offline runs) drew for ``name`` over these runs."""
+    return float(np.mean([d[name] for d in draws]))
+
+
+def against_draws(params, draws: dict) -> str:
+    """fc, fs of the estimate against the mean their runs actually drew (``draws[name]``: the
+    runs each is learned from), and that mean against the hidden plant (the scatter's own sample)."""
+    return "; ".join(
+        f"{k}: the runs drew {100 * (drawn_mean(draws[k], k) / getattr(HIDDEN, k) - 1):+.2f} % on average, "
+        f"the estimate is {100 * (getattr(params, k) / drawn_mean(draws[k], k) - 1):+.2f} % from that"
+        for k in ("fc", "fs")
+    )
 
 
 def baseline(man):
@@ -83,6 +102,7 @@ def baseline(man):
 
 def coverage(design, seeds=20):
     hits, worst = dict.fromkeys(NAMES, 0), dict.fromkeys(NAMES, 0.0)
+    worst_drawn = dict.fromkeys(("fc", "fs"), 0.0)  # against the mean the seed's runs drew
     ramp_u = breakaway_profile(T1.fs, T, 3.8e-3)
     times = []
     for seed in range(seeds):
@@ -98,7 +118,11 @@ def coverage(design, seeds=20):
             v, t = getattr(lp.params, k), getattr(HIDDEN, k)
             hits[k] += abs(v - t) <= lp.ci95[k]
             worst[k] = max(worst[k], abs(v / t - 1))
-    return hits, worst, times
+        draws = {"fc": [r.meta["friction"] for r in (*a.runs, *b.runs)]}
+        draws["fs"] = draws["fc"][len(a.runs) :]  # fs from the ramps only
+        for k in worst_drawn:
+            worst_drawn[k] = max(worst_drawn[k], abs(getattr(lp.params, k) / drawn_mean(draws[k], k) - 1))
+    return hits, worst, worst_drawn, times
 
 
 def loop_round(tmp: Path):
@@ -132,7 +156,7 @@ def main() -> None:
     design = min_time(DesignProblem(T1, theta_f=1.0, umax=3.8e-3), T=T)
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        man, ramp, rec_s = record(tmp, design)
+        man, ramp, rec_s, draws = record(tmp, design)
         print(f"recorded 25 maneuver + 25 ramp runs on the lockstep rig in {rec_s:.1f} s")
         t0 = time.perf_counter()
         lp = learn([man, ramp], start=T1)
@@ -143,6 +167,12 @@ def main() -> None:
         print(
             f"  fs identified: {lp.fs_identified}; runs left out: {len(lp.left_out)}; rms {lp.rms_counts:.2f} counts"
         )
+        # the rig's friction scatters 10 % from run to run: the 25 ramps' own mean fs is off the
+        # hidden plant's by about 2 % (one standard error) before any estimate is made
+        print(
+            f"  against the rig's own draws (fc: all 50 runs, fs: the 25 ramps): "
+            f"{against_draws(lp.params, {'fc': draws, 'fs': draws[25:]})}"
+        )
         lp25 = learn([man], start=T1)
         print(f"learn, the 25 maneuver runs alone: {lp25.seconds:.1f} s; {errors(lp25.params)} (fs: bound)")
         base_s, base = baseline(man)
@@ -150,7 +180,7 @@ def main() -> None:
             f"baseline identify.fit (exact simulation, finite differences), ONE maneuver run: {base_s:.1f} s; "
             f"{errors(base.params)}; rms {base.rms_counts:.1f} counts"
         )
-        hits, worst, times = coverage(design)
+        hits, worst, worst_drawn, times = coverage(design)
         print(
             "coverage of the 95 % intervals over 20 seeds (target >= 90 %): "
             + ", ".join(f"{k} {100 * hits[k] / 20:.0f} %" for k in NAMES)
@@ -159,6 +189,10 @@ def main() -> None:
             "largest error over the 20 seeds: "
             + ", ".join(f"{k} {100 * worst[k]:.2f} %" for k in NAMES)
             + f"; learn median {np.median(times):.1f} s"
+        )
+        print(
+            "largest error against the mean each seed's runs drew: "
+            + ", ".join(f"{k} {100 * v:.2f} %" for k, v in worst_drawn.items())
         )
         res, total, stamps = loop_round(tmp)
         print(

@@ -244,7 +244,10 @@ class VirtualRig:
         self.frames = 0
         self.enable_count = 0
         self.watchdog_trips = 0
-        self.log: list[str] = []
+        self.log = collections.deque(maxlen=10_000)  # the last commands, for debugging (bounded)
+        # every run's draw (fc, fs in N·m, warp, phase in rad, k, J1, J2): what the driver never sees,
+        # the truth a benchmark compares its estimates with
+        self.drawn: list[dict] = []
         self.service_times: list[float] = []  # wall s from a frame's arrival to its reply being ready
         self.answers = collections.deque(maxlen=200_000)  # (encoder 1 or 2, counts) of every reading sent
         # physics state
@@ -431,6 +434,11 @@ class VirtualRig:
         if any(getattr(self.variation, f"{name}_spread") for name in PLANT_ERRORS):
             self.plant = true_plant(self.params, self.variation, self.rng)  # this run's plant
             self.stepper = Stepper(self.plant)
+        fr = self.friction
+        self.drawn.append(
+            {"fc": fr.fc, "fs": fr.fs, "warp": fr.warp, "phase": fr.phase}
+            | {name: getattr(self.plant, name) for name in PLANT_ERRORS}
+        )
         return self._ok()
 
     def _reset(self, arg) -> None:
