@@ -350,14 +350,12 @@ def _pieces(flows: _Flows, kinds, d) -> list[tuple[float, float]]:
         n = max(1, math.ceil(dur / CREEP_PIECE))
         h = dur / n
         sub = expm(flows.M[kind] * (h / 8))
-        for _ in range(n):  # impulse of the piece by Simpson's rule over 8 sub-steps
-            pts = [z]
-            for _ in range(8):
-                pts.append(sub @ pts[-1])
-            u = flows.torque(kind, np.array(pts))
-            w = np.array([1, 4, 2, 4, 2, 4, 2, 4, 1]) / 24.0
-            out.append((float(w @ u), h))
-            z = pts[-1]
+        pts = _powers(sub[None], [8 * n])[0] @ z  # the states every h/8 along the arc, all at once
+        u = flows.torque(kind, pts)
+        # each piece's impulse by Simpson's rule over its 8 sub-steps (points 8i .. 8i + 8)
+        impulse = u[8 * np.arange(n)[:, None] + np.arange(9)] @ (np.array([1, 4, 2, 4, 2, 4, 2, 4, 1]) / 24.0)
+        out += [(float(v), h) for v in impulse]
+        z = pts[-1]
     return out
 
 
@@ -374,15 +372,27 @@ def _verify(problem: _lp.DesignProblem, pieces, tf: float) -> tuple[float, int]:
 
 
 def _certify(problem: _lp.DesignProblem, tf: float, N: int) -> str:
-    """The LP (reach) at ``tf (1 - CERTIFY_MARGIN)`` with ``N`` samples must fall short of theta_f."""
+    """The LP (reach) at ``tf (1 - CERTIFY_MARGIN)`` with ``N`` samples must fall short of theta_f.
+
+    Asked first without the between-samples velocity rows: a relaxation (fewer constraints reach
+    at least as far), so where it falls short the design LP does too, at about 70 % of the LP's
+    time (Table I robust, 1 ms: 0.19 s against 0.27 s); only where it reaches is the design LP
+    itself asked.
+    """
     short = tf * (1 - CERTIFY_MARGIN)
-    r = _lp.reach(problem, N, short / N)
-    D = r.objective_value if r.feasible else None
-    if D is None or abs(D) < abs(problem.theta_f):
-        got = (
-            "no rest-to-rest move" if D is None else f"reach {abs(D):.6g} rad < {abs(problem.theta_f):g} rad"
-        )
-        return f"LP infeasible at tf*(1 - {CERTIFY_MARGIN:g}) = {short:.6g} s, N = {N} ({got})"
+    lps = [(problem, "")]
+    if problem.velocity_constraint and problem.intersample_step > 0:
+        lps.insert(0, (problem.replace(intersample_step=0), ", velocity kept at the samples"))
+    for p, what in lps:
+        r = _lp.reach(p, N, short / N)
+        D = r.objective_value if r.feasible else None
+        if D is None or abs(D) < abs(problem.theta_f):
+            got = (
+                "no rest-to-rest move"
+                if D is None
+                else f"reach {abs(D):.6g} rad < {abs(problem.theta_f):g} rad"
+            )
+            return f"LP infeasible at tf*(1 - {CERTIFY_MARGIN:g}) = {short:.6g} s, N = {N} ({got}{what})"
     return f"NOT certified: the LP reaches {abs(D):.6g} rad at {short:.6g} s"
 
 
