@@ -320,3 +320,22 @@ def test_for_spread_designs_for_the_plant_range_and_the_friction_band_together(t
     res, kind, _, problem = _design(Parameters.from_toml(path), path, 1.0, 3.8e-3, T)
     assert res.N == dj["N"] and res.band_stops == 0 and problem.friction_range == note["friction_range"]
     assert kind.startswith("minimax k +-") and "friction band" in kind
+    # the loop's round 2: the same, its spring torque capped at what round 1 put on the learned
+    # plant. No sampled plant of the range carries more than the cap (the LP's rows); and here
+    # none carries more than round 1 gave it either (the minimax move is gentler: 1.39-1.47
+    # against 1.86-1.97 mN·m), which the cap alone does not promise where round 1 stayed under it
+    from twomass.design.search import sampled_spring_torque
+    from twomass.identification.loop import spring_cap
+
+    capped, kind, _, problem = _design(Parameters.from_toml(path), path, 1.0, 3.8e-3, T, previous_u=design.u)
+    assert capped.feasible and "spring torque <=" in kind and kind.startswith("minimax k +-")
+    assert problem.spring_torque_max == spring_cap(problem, design.u, T)
+    assert len(capped.models) >= 3
+    for errors in capped.models:
+        plant = dataclasses.replace(
+            problem.params, **{k: getattr(problem.params, k) * (1 + e) for k, e in errors.items()}
+        )
+        on = problem.replace(params=plant)
+        peak = np.abs(sampled_spring_torque(on, capped.u, T)).max()
+        assert peak <= problem.spring_torque_max * (1 + 1e-6), errors
+        assert peak <= np.abs(sampled_spring_torque(on, design.u, T)).max() * (1 + 1e-6), errors
