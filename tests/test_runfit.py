@@ -59,6 +59,35 @@ def test_recovers_a_hidden_plant_from_maneuvers_and_ramps(tmp_path, design):
     assert np.allclose(fc_fit, fc_true, rtol=0.06)
 
 
+def test_the_exact_simulation_replays_the_runs_on_the_learned_plant(tmp_path, design):
+    """Every kept run, simulated exactly on the learned plant with its own friction, lies within a
+    few counts of its record (the warped disk, not modelled, is most of what is left); the same
+    runs on a plant 2 % stiffer are several times farther off, so the check can fail."""
+    from twomass.identification.runfit import _replays, run_data
+
+    man, ramp = _sets(tmp_path, design, seed=3)
+    learned = learn([man, ramp], start=TABLE1)
+    summary = learned.replay_summary()
+    assert summary["runs"] == len(learned.kept) == len(learned.replays)
+    assert summary["median_rms_counts"] < 4, summary  # the worst (a ramp's grazing stop) is named
+    assert summary["max_rms_counts"] == max(r.rms_counts for r in learned.replays)
+    runs = [r for r, f in zip(run_data([man, ramp]), learned.runs, strict=True) if f.why_left_out is None]
+    fcs = [f.values["fc"] for f in learned.kept]
+    stiffer = dataclasses.replace(learned.params, k=1.02 * learned.params.k)
+    off = np.median([r.rms_counts for r in _replays(runs, learned.kept, stiffer, fcs)])
+    assert off > 4 * summary["median_rms_counts"], (off, summary)
+    text = learned.to_toml()
+    assert "[identified.replay]" in text and f'worst_run = "{summary["worst_run"]}"' in text
+    assert identified_table_of(text, tmp_path)["replay"]["runs"] == summary["runs"]
+
+
+def identified_table_of(text: str, tmp_path):
+    path = tmp_path / "learned.toml"
+    path.write_text(text)
+    Parameters.from_toml(path)  # the plant file with its replay table is still a plant the tools read
+    return identified_table(path)
+
+
 def test_fs_is_a_bound_when_no_run_excites_it(tmp_path, design):
     man, _ = _sets(tmp_path, design, seed=4, n=6)
     learned = learn([man], start=TABLE1)
@@ -166,8 +195,12 @@ def test_cli_identify_from_runs_writes_the_plant_and_json(tmp_path, design):
         "runs_used",
         "left_out",
         "out",
+        "replay",
     }
     assert got["runs_used"] == 10 and Parameters.from_toml(out).k == pytest.approx(got["params"]["k"])
+    assert got["replay"]["runs"] == 10 and got["replay"]["median_rms_counts"] < 4
+    text = _cli("identify", "--from-runs", man.path, ramp.path, "--out", tmp_path / "again.toml")
+    assert text.returncode == 0 and "replayed by the exact stick–slip simulation" in text.stdout, text.stderr
     d = _cli("design", "--params", out, "--for-spread", "--theta", 1, "--umax", 3.8e-3, "--T", T, "--json")
     assert d.returncode == 0, d.stderr
     dj = json.loads(d.stdout)

@@ -144,4 +144,10 @@ def _identify_from_runs(args) -> int:
         print(
             f"{len(res.kept)} runs fitted in {res.seconds:.1f} s, rms residual {res.rms_counts:.3g} counts; written to {args.out}"
         )
+        rp = res.replay_summary()
+        print(
+            f"replayed by the exact stick–slip simulation on this plant (each run with its own friction): "
+            f"median rms {rp['median_rms_counts']:.3g} counts, worst {rp['max_rms_counts']:.3g} ({rp['worst_run']}), "
+            f"median |final error| {rp['median_abs_final_error_counts']:.3g} counts"
+        )
     return EXIT_OK

@@ -21,7 +21,12 @@ angles of every complete run of one or more run sets, residuals in encoder count
    ``fs`` (a slow ramp, :func:`breakaway_profile`, to one ramp step). A
    maneuver that breaks away at its first sample brackets it by nothing:
    without tight brackets ``fs`` is reported as the bound the runs give
-   (``fs_identified = false``), never as an estimate.
+   (``fs_identified = false``), never as an estimate;
+5. **replay** — every kept run simulated whole by the exact stick–slip
+   simulation on the learned plant, with its own friction, against its record
+   (:func:`replay`): the check by the model the designs use, which finds its
+   own events. On virtual runs of a known plant: about 2 counts rms median; a
+   plant 2 % stiffer, about 19.
 
 The noise model: encoder readings quantised to one count (variance 1/12
 count², the floor of the residual variance), the torque as the controller
@@ -597,6 +602,52 @@ def _pooled(runs: list[RunData], fits: list[RunFit], start: Parameters):
     return shared, np.array(prob.fcs(sol.x)), rel, float(np.sqrt(np.mean(sol.fun**2)))
 
 
+# -- the replay: the learned plant's exact stick–slip simulation of every kept run ----------
+@dataclass(frozen=True)
+class Replay:
+    """One run replayed by the exact stick–slip simulation on the learned plant.
+
+    Attributes
+    ----------
+    label : str
+        ``SET/run_NNN``.
+    rms_counts : float
+        Rms of simulated minus recorded angle over every row of both encoders, counts.
+    final_error_counts : float
+        Inertia 1's simulated minus recorded angle at the last row, counts.
+    """
+
+    label: str
+    rms_counts: float
+    final_error_counts: float
+
+
+def replay(run: RunData, params: Parameters, fc: float, fs: float) -> Replay:
+    """The whole run simulated exactly (:func:`twomass.plant.simulate.simulate`) from rest under
+    its applied torque with ``params`` and the run's own friction ``fc``, ``fs`` (N·m), against
+    its record: the check of the learned plant by the model the designs rely on, independent of
+    the fit's stretches (no events given: the simulation finds its own stops and break-aways)."""
+    from twomass.plant.simulate import Friction, simulate
+
+    n = len(run.u)
+    rows = np.arange(n) * run.T  # row j: the state before u[j] is applied (the fit's convention)
+    tr = simulate(params, run.u, run.T, t_end=rows[-1], friction=Friction(fc, max(fs, fc)))
+    x = tr.at(rows)
+    r = np.concatenate([x[:, 0] - run.theta1, x[:, 1] - run.theta2]) / run.q
+    return Replay(run.label, float(np.sqrt(np.mean(r**2))), float((x[-1, 0] - run.theta1[-1]) / run.q))
+
+
+def _replays(runs: list[RunData], fits: list, params: Parameters, fcs) -> list[Replay]:
+    """Every kept run replayed with its own fc and, where its break-away brackets it tightly, its
+    own fs (else the pooled one)."""
+    out = []
+    for run, f, fc in zip(runs, fits, fcs, strict=True):
+        b = f.fs_bracket
+        tight = b is not None and b[1] > b[0] and (b[1] - b[0]) <= FS_BRACKET * 0.5 * (b[0] + b[1])
+        out.append(replay(run, params, float(fc), 0.5 * (b[0] + b[1]) if tight else params.fs))
+    return out
+
+
 # -- the result -------------------------------------------------------------------
 @dataclass
 class LearnedPlant:
@@ -623,6 +674,8 @@ class LearnedPlant:
         Rms residual of the pooled fit, counts.
     seconds : float
         Wall time of the whole identification, s.
+    replays : list of Replay
+        Every kept run simulated exactly on the learned plant (:func:`replay`).
     """
 
     params: Parameters
@@ -635,6 +688,23 @@ class LearnedPlant:
     rms_counts: float = math.nan
     seconds: float = math.nan
     start: dict = field(default_factory=dict)
+    replays: list = field(default_factory=list)
+
+    def replay_summary(self) -> dict:
+        """The replays in brief: median and largest rms (counts), the worst run, median |final error| (counts)."""
+        if not self.replays:
+            return {}
+        rms = np.array([r.rms_counts for r in self.replays])
+        worst = self.replays[int(np.argmax(rms))]
+        return {
+            "runs": len(self.replays),
+            "median_rms_counts": float(np.median(rms)),
+            "max_rms_counts": float(rms.max()),
+            "worst_run": worst.label,
+            "median_abs_final_error_counts": float(
+                np.median([abs(r.final_error_counts) for r in self.replays])
+            ),
+        }
 
     @property
     def kept(self) -> list[RunFit]:
@@ -675,6 +745,7 @@ class LearnedPlant:
             "rms_residual_counts": self.rms_counts,
             "seconds": self.seconds,
             "start": dict(self.start),
+            "replay": self.replay_summary(),
         }
 
     def to_toml(self, path=None) -> str:
@@ -694,6 +765,10 @@ class LearnedPlant:
             lines += [f"{key} = {val!r}" for key, val in s.items()]
         lines.append("[identified.left_out]")
         lines += [f"{_q(f.label)} = {_q(f.why_left_out)}" for f in self.left_out]
+        summary = self.replay_summary()
+        if summary:
+            lines.append("[identified.replay]  # every kept run simulated exactly on this plant, counts")
+            lines += [f"{k} = {_q(v) if isinstance(v, str) else repr(v)}" for k, v in summary.items()]
         text = "\n".join(lines) + "\n"
         if path is not None:
             Path(path).write_text(text)
@@ -807,6 +882,7 @@ def learn(
     if spread_fs is not None:
         spread["fs"] = spread_fs
     params = Parameters(**{**start.as_dict(), **shared, "fc": fc, "fs": max(fs, fc)})
+    replays = _replays([runs[i] for i in kept_i], [with_brackets[i] for i in kept_i], params, fcs)
     return LearnedPlant(
         params,
         ci,
@@ -818,6 +894,7 @@ def learn(
         rms,
         time.perf_counter() - t0,
         start.as_dict(),
+        replays,
     )
 
 
