@@ -117,6 +117,11 @@ matplotlib.pyplot.show()
 # %%
 first = loop.rounds[0].learned
 print(first.table())
+rp = first.replay_summary()  # every kept run simulated exactly on the learned plant, its own friction
+print(
+    f"replayed: median rms {rp['median_rms_counts']:.3g} counts, worst {rp['max_rms_counts']:.3g} "
+    f"({rp['worst_run']}) of {rp['runs']} runs"
+)
 if truth is not None:
     for k in ("J1", "J2", "k", "fc", "fs"):
         v, t = getattr(first.params, k), getattr(truth, k)
