@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from twomass import DesignProblem, min_time
-from twomass.rig import RigError
 from twomass.plant.experiments import draw_friction
+from twomass.rig import RigError
 from twomass.rig.config import RigConfig
 from twomass.rig.interface import RigStatus
 from twomass.rig.mvp import MvpRig
