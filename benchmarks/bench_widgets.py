@@ -21,19 +21,19 @@ from twomass.lab.widgets import DesignExplorer  # noqa: E402
 
 def main():
     ex = DesignExplorer(preset(), theta_f=1.0, umax=3.8e-3, T=5e-3)
-    moves = (
+    moves = (  # SI units (rad, N·m/rad, N·m)
         [("theta_f", v) for v in (0.8, 1.2, 1.5)]
-        + [("k", v) for v in (0.8, 1.5)]
-        + [("fc", v) for v in (3.0, 6.0)]
-        + [("umax", v) for v in (3.0, 5.0)]
+        + [("k", v) for v in (0.8e-2, 1.5e-2)]
+        + [("fc", v) for v in (3.0e-4, 6.0e-4)]
+        + [("umax", v) for v in (3.0e-3, 5.0e-3)]
     )
-    moves += [("robust", True)] + [("theta_f", v) for v in (0.9, 1.1)] + [("k", 1.2)]
+    moves += [("robust", True)] + [("theta_f", v) for v in (0.9, 1.1)] + [("k", 1.2e-2)]
     total, design_only = [], []
     for name, v in moves:
         if name == "robust":
             ex.robust.value = v
         else:
-            ex.sliders[name].value = v
+            ex.set(name, v)
         total.append(ex.seconds)
         t0 = time.perf_counter()
         ex._draw = False

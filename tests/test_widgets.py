@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from twomass import DesignProblem, min_time
+from twomass import DesignProblem, Parameters, min_time
 from twomass.lab.widgets import DesignExplorer, RunBrowser
 from twomass.plant.experiments import virtual_experiments
 
@@ -20,9 +20,36 @@ def test_design_explorer_redesigns_on_slider_change(table1):
     assert ex.design.problem.robust == ("k",) and np.allclose(ex.design.x[-1, 4:] * table1.k, 0, atol=1e-5)
     ex.objective.value = "fuel"
     assert ex.design.problem.objective == "fuel" and ex.design.feasible
-    ex.sliders["umax"].value = 1.0  # mN·m: below fs
+    ex.set("umax", 1.0e-3)  # N·m: below fs
     assert not ex.design.feasible and "cannot break away" in ex.status.value
     assert ex.seconds < 5
+
+
+@pytest.mark.parametrize(
+    "params, theta_f, umax, T",
+    [
+        (Parameters(J1=2e-4, J2=5e-4, k=0.35, fc=1.2e-3, fs=1.6e-3), 2.0, 6e-3, 1e-2),  # heavier, stiffer
+        (Parameters(J1=5e-6, J2=1e-5, k=0.05, fc=2e-4, fs=3e-4), 1.0, 2e-3, 2e-3),  # stiff and light
+    ],
+)
+def test_the_explorer_starts_at_the_users_problem_whatever_its_plant(params, theta_f, umax, T):
+    """Plants far from Table I (J1 15x, k 35x): the sliders' ranges are built around the given
+    problem, so the first design is exactly the user's (no value clamped to Table I's ranges),
+    a move from code is in SI units, and a value outside the range is refused, not clamped."""
+    ex = DesignExplorer(params, theta_f=theta_f, umax=umax, T=T, draw=False)
+    problem = ex.problem()
+    assert problem.params == params and (problem.theta_f, problem.umax, ex.value("T")) == (theta_f, umax, T)
+    assert (
+        ex.design.feasible
+        and ex.design.N == min_time(DesignProblem(params, theta_f=theta_f, umax=umax), T=T).N
+    )
+    for name, s in ex.sliders.items():
+        assert s.min <= s.value <= s.max and s.min < s.max, name
+    ex.set("k", 1.2 * params.k)
+    assert ex.design.problem.params.k == 1.2 * params.k and ex.design.feasible
+    with pytest.raises(ValueError, match="outside the explorer's range"):
+        ex.set("J1", 100 * params.J1)
+    assert ex.design.problem.params.J1 == params.J1  # nothing moved
 
 
 def test_run_browser(tmp_path, table1):

@@ -7,6 +7,7 @@ Figures are drawn into an ``Output`` with the inline backend (no ipympl needed).
 
 from __future__ import annotations
 
+import math
 import time
 from pathlib import Path
 
@@ -17,17 +18,54 @@ from twomass.plant.model import Parameters
 
 __all__ = ["DesignExplorer", "RunBrowser"]
 
-#: slider fields: (name, description, scale shown, min, max, step) in display units
+#: The sliders: (name, label, unit, (low, high) as multiples of the starting value). The range is
+#: built around the user's problem, whatever its plant, so no starting value is ever clamped.
 _SLIDERS = (
-    ("J1", "J1 (1e-5 N·m·s²)", 1e-5, 0.3, 5.0, 0.05),
-    ("J2", "J2 (1e-5 N·m·s²)", 1e-5, 1.0, 20.0, 0.1),
-    ("k", "k (1e-2 N·m/rad)", 1e-2, 0.2, 5.0, 0.05),
-    ("fc", "fc (1e-4 N·m)", 1e-4, 0.0, 15.0, 0.1),
-    ("fs", "fs (1e-4 N·m)", 1e-4, 0.0, 30.0, 0.1),
-    ("umax", "Umax (1e-3 N·m)", 1e-3, 1.0, 8.0, 0.05),
-    ("theta_f", "theta_f (rad)", 1.0, 0.1, 5.0, 0.05),
-    ("T", "T (ms)", 1e-3, 1.0, 20.0, 0.5),
+    ("J1", "J1", "N·m·s²", (0.2, 5.0)),
+    ("J2", "J2", "N·m·s²", (0.2, 5.0)),
+    ("k", "k", "N·m/rad", (0.2, 5.0)),
+    ("fc", "fc", "N·m", (0.0, 4.0)),
+    ("fs", "fs", "N·m", (0.0, 4.0)),
+    ("umax", "Umax", "N·m", (0.25, 4.0)),
+    ("theta_f", "theta_f", "rad", (0.1, 5.0)),
+    ("T", "T", "s", (0.2, 4.0)),
 )
+
+#: Positions per slider (its step is the range over this, rounded to one significant digit).
+_POSITIONS = 400
+
+
+def _decade(value: float) -> float:
+    """The power of ten at or below ``value`` (> 0): the unit a slider shows its value in."""
+    return 10.0 ** math.floor(math.log10(value))
+
+
+def _slider_spec(name: str, values: dict) -> tuple[float, float, float, float]:
+    """``(scale, low, high, step)`` of one slider, the last three in units of ``scale``.
+
+    J1, J2, k, Umax, theta_f, T: from ``low x`` to ``high x`` their starting value; fc and fs
+    share a scale and a range (from 0 to 4 times the larger; half of Umax for a frictionless
+    plant); T is shown in ms and theta_f in rad.
+    """
+    lo_x, hi_x = next(r for n, _, _, r in _SLIDERS if n == name)
+    if name in ("fc", "fs"):
+        top = max(values["fc"], values["fs"]) or 0.5 * values["umax"]
+        scale = _decade(top)
+        low, high = 0.0, hi_x * top / scale
+    else:
+        scale = {"theta_f": 1.0, "T": 1e-3}.get(name) or _decade(abs(values[name]))
+        low, high = sorted((lo_x * values[name] / scale, hi_x * values[name] / scale))  # theta_f < 0 too
+    raw = (high - low) / _POSITIONS
+    step = float(f"{raw:.0e}")
+    return scale, low, high, step
+
+
+def _label(label: str, unit: str, scale: float) -> str:
+    if unit == "s":
+        return f"{label} (ms)"
+    if scale == 1.0:
+        return f"{label} ({unit})"
+    return f"{label} (1e{round(math.log10(scale))} {unit})"
 
 
 class DesignExplorer:
@@ -47,16 +85,22 @@ class DesignExplorer:
     def __init__(self, params: Parameters, *, theta_f: float, umax: float, T: float, draw: bool = True):
         import ipywidgets as w
 
-        # the starting point is the user's problem (plant, rad, N·m, s): nothing defaults to Table I
+        # the starting point is the user's problem (plant, rad, N·m, s): nothing defaults to Table I,
+        # and the sliders' ranges are built around it (a plant of any size starts where it is)
         values = {**params.as_dict(), "umax": umax, "theta_f": theta_f, "T": T}
+        DesignProblem(params, theta_f=theta_f, umax=umax)  # refuses a bad problem before any widget
+        if not (math.isfinite(T) and T > 0):
+            raise ValueError(f"T must be a positive step in seconds, got {T!r}")
         self.sliders = {}
-        for name, desc, scale, lo, hi, step in _SLIDERS:
+        self._scale = {}
+        for name, label, unit, _ in _SLIDERS:
+            scale, lo, hi, step = _slider_spec(name, values)
             s = w.FloatSlider(
                 value=values[name] / scale,
                 min=lo,
                 max=hi,
                 step=step,
-                description=desc,
+                description=_label(label, unit, scale),
                 continuous_update=False,
                 readout_format=".3g",
                 style={"description_width": "130px"},
@@ -64,7 +108,10 @@ class DesignExplorer:
             )
             s.observe(self._changed, names="value")
             self.sliders[name] = s
-        self._scale = {name: scale for name, _, scale, *_ in _SLIDERS}
+            self._scale[name] = scale
+        # (shown, SI) of every slider's last value set from code: the SI value is returned exactly
+        # while the slider shows it (value / scale * scale need not round-trip)
+        self._exact = {name: (self.sliders[name].value, float(values[name])) for name in self.sliders}
         self.robust = w.Checkbox(value=False, description="robust to k")
         self.objective = w.Dropdown(options=list(OBJECTIVES), value="feasibility", description="objective")
         self.robust.observe(self._changed, names="value")
@@ -81,8 +128,27 @@ class DesignExplorer:
         self.update()
 
     def value(self, name: str) -> float:
-        """Slider value in SI units."""
-        return self.sliders[name].value * self._scale[name]
+        """Slider value in SI units (exactly the value given, until the slider is moved)."""
+        shown, si = self._exact[name]
+        v = self.sliders[name].value
+        return si if v == shown else v * self._scale[name]
+
+    def set(self, name: str, value: float) -> None:
+        """Move slider ``name`` to ``value`` in SI units (N·m·s², N·m/rad, N·m, rad, s): redesigns.
+
+        Raises
+        ------
+        ValueError
+            When ``value`` lies outside the slider's range (a slider would clamp it silently).
+        """
+        s, scale = self.sliders[name], self._scale[name]
+        if not (s.min * scale <= value <= s.max * scale):
+            raise ValueError(
+                f"{name} = {value!r} is outside the explorer's range {s.min * scale:.4g} … {s.max * scale:.4g} "
+                "(built around the starting problem): start a DesignExplorer there"
+            )
+        self._exact[name] = (value / scale, float(value))
+        s.value = value / scale
 
     def _changed(self, change) -> None:
         self.update()
@@ -133,7 +199,9 @@ class DesignExplorer:
             FigureCanvasAgg(self._figure)
             design_layout(self._figure)
         axes = self._figure.axes
-        for a in axes:  # remove the artists, keep the axes: their tick objects are reused (cla would rebuild them)
+        for a in (
+            axes
+        ):  # remove the artists, keep the axes: their tick objects are reused (cla would rebuild them)
             for art in [*a.lines, *a.collections, *a.texts, *a.patches]:
                 art.remove()
             if a.get_legend() is not None:
