@@ -73,6 +73,7 @@ def main(argv=None):
             print(f"{'':<18}switch times {np.round(sw, 4).tolist()} (literature {lit[1]}, worst {err:.1e})")
         print(f"{'':<18}{exact.certificate}")
     _neighbours()
+    _paper_period()
     print("targets: tf* within 1e-5 of the literature; refinement at most 2x the design at the same T")
 
 
@@ -88,7 +89,7 @@ def _neighbours():
             problem = DesignProblem(preset(), theta_f=theta_f, umax=umax, robust=("k",))
             design, t_design = _median_time(lambda p=problem: min_time(p, T=1e-3), 1)
             exact, t_refine = _median_time(lambda d=design: refine(d), 1)
-            ok = not exact.certificate.startswith("NOT")
+            ok = exact.converged and exact.certificate.startswith("LP infeasible")
             certified += ok
             ratios.append(t_refine / t_design)
             if ratios[-1] > worst[1]:
@@ -100,6 +101,21 @@ def _neighbours():
         f"neighbours: ratio median {statistics.median(ratios):.1f}x, mean {statistics.mean(ratios):.1f}x, "
         f"worst {worst[1]:.1f}x ({worst[0]}); certified {certified} of {len(ratios)}"
     )
+
+
+def _paper_period():
+    """Table I at the paper's 5 ms (145 samples, 42 a flexible period): the refinement reads the
+    structure from a design at a whole fraction of the step (``start_T``); before, its 30 segments
+    took 8.4 s nominal, and robust 17 s to an answer 0.3 % long, not certified."""
+    print("Table I at the paper's T = 5 ms (the refinement includes its finer start design):")
+    for name, robust in (("nominal", ()), ("robust k", ("k",))):
+        design = min_time(DesignProblem(preset(), theta_f=1.0, umax=3.8e-3, robust=robust), T=5e-3)
+        exact, t_refine = _median_time(lambda d=design: refine(d), 1)
+        ok = exact.converged and exact.certificate.startswith("LP infeasible")
+        print(
+            f"  {name:<9} tf* {exact.tf:.6f} s in {t_refine:.2f} s, structure from T = {exact.start_T:g} s "
+            f"(N = {exact.start_N}); certified {ok}"
+        )
 
 
 if __name__ == "__main__":

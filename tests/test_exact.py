@@ -61,40 +61,59 @@ def test_table1_robust_is_certified():
 @pytest.mark.slow
 def test_an_uncertified_refinement_restarts_and_keeps_the_shortest(monkeypatch):
     """When the LP beats the refined tf, refine solves again with every continuation stage to
-    tol, then starts from the designs at 2T and T/2, and keeps the shortest converged answer.
+    tol, then from the designs at 2T and T/2, and keeps the shortest converged answer.
 
-    At most 40 SLSQP iterations per stage (the 5 ms design's 30 segments took 200 per stage, 80 s):
-    the restart's logic is under test here, not its convergence.
+    At most 40 SLSQP iterations per stage: the restart's logic is under test here, not its
+    convergence.
     """
     import twomass.design.exact as exact
 
-    d = min_time(DesignProblem(preset(), theta_f=1.0, umax=3.8e-3), T=5e-3)
+    d = min_time(DesignProblem(preset(), theta_f=1.0, umax=3.8e-3), T=1e-3)
     first = refine(d, restarts=False, certify=False, max_iter=40)
-    tried, solves = [], []
-    real_refine, real_solve = exact.refine, exact._solve
-
-    def spy(design, *a, **kw):
-        out = real_refine(design, *a, **kw)
-        if design is not d:
-            tried.append((design.T, out))
-        return out
+    solves = []
+    real_solve = exact._solve
 
     def spy_solve(design, tol, max_iter, budget, stage_tol, stage_iter):
         out = real_solve(design, tol, max_iter, budget, stage_tol, stage_iter)
-        if design is d:
-            solves.append((stage_tol, out))
+        solves.append((design.T, stage_tol, out))
         return out
 
     monkeypatch.setattr(exact, "_certify", lambda problem, tf, N: "NOT certified (test)")
-    monkeypatch.setattr(exact, "refine", spy)
     monkeypatch.setattr(exact, "_solve", spy_solve)
-    e = real_refine(d, max_iter=40)
-    assert [t for t, _ in solves] == [exact.CONTINUATION_TOL, 1e-10]  # loose stages, then tight ones
-    assert solves[0][1].tf == pytest.approx(first.tf, rel=1e-12)
-    assert sorted(T for T, _ in tried) == pytest.approx([2.5e-3, 1e-2])
-    candidates = [solves[1][1]] + [c for _, c in tried]
-    best = min([first.tf] + [c.tf for c in candidates if c.converged])
+    e = exact.refine(d, max_iter=40)
+    # loose stages, then tight ones, from the design itself (721 samples: fine enough to start from)
+    assert [(T, tol) for T, tol, _ in solves[:2]] == [(1e-3, exact.CONTINUATION_TOL), (1e-3, 1e-10)]
+    assert solves[0][2].tf == pytest.approx(first.tf, rel=1e-12)
+    assert sorted(T for T, _, _ in solves[2:]) == pytest.approx([5e-4, 2e-3])  # then 2T and T/2
+    best = min([first.tf] + [out.tf for _, _, out in solves[1:] if out.converged])
     assert e.tf == pytest.approx(best, rel=1e-9)
+    assert e.certificate.startswith("NOT certified (test)")
+
+
+@pytest.mark.slow
+def test_a_coarse_design_is_refined_from_a_finer_grid():
+    """At the paper's 5 ms (145 samples, 42 a flexible period) the canonical profile loses the
+    creep arcs, and refining its 30 segments took 17 s to a local optimum 0.3 % long, not
+    certified: the structure is now read from the design at a whole fraction of the step (here
+    1.25 ms, 615 samples), and the answer is the 1 ms one, certified, saying where it started."""
+    d = min_time(DesignProblem(preset(), theta_f=1.0, umax=3.8e-3, robust=("k",)), T=5e-3)
+    e = refine(d)
+    assert e.converged and e.certificate.startswith("LP infeasible")
+    assert e.start_T == pytest.approx(1.25e-3) and e.start_N == 615 and f"N = {e.start_N}" in e.certificate
+    assert e.tf == pytest.approx(0.767720, abs=5e-6)
+    assert "creep" in e.kinds and e.stops == 0 and e.final_error < 1e-5
+    assert e.to_json()["exact_start_T"] == e.start_T
+
+
+@pytest.mark.slow
+def test_a_polish_that_wanders_keeps_the_converged_answer():
+    """Table I robust, theta_f 0.9 rad at 1 ms: the last stage converges with a segment shorter
+    than COLLAPSED; the polish without it wandered 200 iterations (2.5 s) and ended not
+    converged. The polish is bounded by POLISH_ITER, and the converged answer stands."""
+    d = min_time(DesignProblem(preset(), theta_f=0.9, umax=3.8e-3, robust=("k",)), T=1e-3)
+    e = refine(d)
+    assert e.converged and e.residual < 1e-6 and e.certificate.startswith("LP infeasible")
+    assert e.tf == pytest.approx(0.747233, abs=5e-6)
 
 
 @pytest.mark.slow
@@ -154,6 +173,7 @@ def test_the_users_robust_plant_refines():
     d = min_time(DesignProblem(p, theta_f=2.0, umax=6e-3, robust=("k",)), T=1e-2)
     e = refine(d)
     assert e.converged and e.certificate.startswith("LP infeasible") and not e.stopped
+    assert e.start_T == pytest.approx(2.5e-3)  # 175 samples, 13 a flexible period: read finer
     assert d.tf - 1e-2 < e.tf < d.tf
     assert e.stops == 0 and e.final_error < 1e-5
 

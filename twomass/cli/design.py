@@ -488,7 +488,8 @@ def _exact_line(exact) -> str:
     switches = ", ".join(f"{t:.6g}" for t in exact.switch_times)
     state = "converged" if exact.converged else f"NOT converged (residual {exact.residual:.2g})"
     return (
-        f"continuous minimum time tf* = {exact.tf:.8g} s ({state}, {exact.seconds:.3g} s); "
+        f"continuous minimum time tf* = {exact.tf:.8g} s ({state}, {exact.seconds:.3g} s; structure read "
+        f"from the LP design at T = {exact.start_T:g} s, N = {exact.start_N}); "
         f"switch times [{switches}] s; {exact.certificate}; exact stick-slip check: final error "
         f"{exact.final_error:.2g}, {exact.stops} stops before tf*"
     )

@@ -24,8 +24,11 @@ Singh's time-optimal control with friction):
   creep arcs at 16 points per segment and at least one per millisecond, ``d >= 0`` — solved by SLSQP from the
   LP's durations.
 
-The answer is checked twice: the LP at a horizon ``1e-4`` shorter (with as
-many samples as the design) must be infeasible — a sampled input is a
+The structure is read from a design fine enough (:data:`START_SAMPLES` over the
+move or :data:`PERIOD_SAMPLES` per flexible period): a coarser one is designed
+again at a whole fraction of its step first.  The
+answer is checked twice: the LP at a horizon ``1e-4`` shorter (with as
+many samples as that design) must be infeasible — a sampled input is a
 special case of a continuous one, so the LP can never beat ``tf*`` — and the
 exact stick–slip simulation (:func:`twomass.plant.simulate.simulate`, creep arcs as
 0.1 ms held pieces of the same impulse) must end at rest at the target
@@ -45,7 +48,7 @@ from scipy.optimize import minimize
 from twomass.core.threads import single_threaded
 from twomass.design import lp as _lp
 from twomass.design.lp.assembly import _scales as _lp_scales
-from twomass.plant.model import sensitivity_system, state_space
+from twomass.plant.model import natural_frequencies, sensitivity_system, state_space
 from twomass.plant.taylor import DEGREE, SUM_RADIUS, scaled_powers, series_sum
 
 __all__ = ["ExactDesign", "refine", "CERTIFY_MARGIN"]
@@ -65,11 +68,30 @@ COLLAPSED = 1e-8
 #: Solves after the continuation at most, each after dropping collapsed segments.
 POLISH_ROUNDS = 2
 
+#: SLSQP iterations of a polish that only tidies a converged answer (drops its collapsed
+#: segments): it starts at the optimum, so it converges in a few iterations or not at all (Table
+#: I robust at 1 ms, 1 to 55 over the benchmarks' cases; theta_f 0.9 wandered 200 and was not
+#: converged at 2.5 s); past them the converged answer stands.
+POLISH_ITER = 60
+
+#: The largest residual (scaled) of a converged answer.
+CONVERGED_RESIDUAL = 1e-6
+
 #: SLSQP tolerance and iterations of the continuation's stages before the last (the stage at
 #: umax is solved to ``tol``): they only move the start (200 iterations at 1e-10 each took Table
 #: I robust 10 s, 1.4 s this way).
 CONTINUATION_TOL = 1e-6
 CONTINUATION_ITER = 30
+
+#: The structure (which segments, in which order) is read from an LP design fine enough in one
+#: of two senses: at least START_SAMPLES samples over the move, or at least PERIOD_SAMPLES per
+#: period of the flexible mode. On a coarser grid the canonical profile's samples between umin
+#: and umax read as many short pulse-coast pairs and the creep arcs are lost: Table I at 5 ms
+#: (145 samples, 42 a period) gave 30 segments and no creep arc, 8.4 s to refine nominal, and
+#: robust 17 s for a local optimum 0.3 % long, not certified; from 1 ms, 0.35 s and 1.1 s, both
+#: certified at the 1 ms design's answers.
+START_SAMPLES = 600
+PERIOD_SAMPLES = 200
 
 #: Creep arcs are played to the exact simulation as held pieces of at most this length, s.
 CREEP_PIECE = 1e-4
@@ -88,7 +110,7 @@ class ExactDesign:
     durations : ndarray
         Segment durations, s.
     sampled_tf : float
-        The LP design's final time, s, for comparison.
+        The final time, s, of the LP design the structure was read from, for comparison.
     converged : bool
         SLSQP met every constraint to its tolerance.
     residual : float
@@ -100,9 +122,16 @@ class ExactDesign:
     stops : int
         Stops of inertia 1 before ``tf`` in that simulation.
     seconds : float
-        Wall time of the refinement, s (the LP design not included).
+        Wall time of the refinement, s (the given LP design not included; the finer one it
+        starts from, when it needs one, included).
     stopped : bool
         The refinement ended at its ``time_limit`` (:func:`refine`), not by converging.
+    start_T : float
+        Sample step, s, of the LP design the structure was read from: the given design's, or a
+        whole fraction of it (:data:`START_SAMPLES`; the certificate's LP has that design's
+        samples), or after a restart the design the answer came from.
+    start_N : int
+        Its number of samples.
     """
 
     tf: float
@@ -116,6 +145,8 @@ class ExactDesign:
     stops: int = -1
     seconds: float = 0.0
     stopped: bool = False
+    start_T: float = math.nan
+    start_N: int = 0
     pieces: tuple = field(default=(), repr=False)  # (u, duration) held pieces, N·m and s
 
     @property
@@ -137,6 +168,8 @@ class ExactDesign:
             "exact_stops": self.stops,
             "exact_seconds": self.seconds,
             "exact_stopped": self.stopped,
+            "exact_start_T": self.start_T,
+            "exact_start_N": self.start_N,
         }
 
     def plot(self, ax=None, title: str | None = None, path=None):
@@ -517,7 +550,9 @@ def refine(
     ----------
     design : twomass.design.search.Design
         A feasible design (feasibility objective: its canonical profile gives
-        the structure).
+        the structure). On a grid coarser than :data:`START_SAMPLES` and
+        :data:`PERIOD_SAMPLES` the structure is read from the design at a
+        whole fraction of its step instead (``start_T`` of the answer).
     tol : float
         SLSQP tolerance on the scaled final time.
     max_iter : int
@@ -562,19 +597,41 @@ def refine(
     t0 = time.perf_counter()
     problem = design.problem
     budget = _Budget(time_limit, progress, 0)
-    out = _solve(design, tol, max_iter, budget, CONTINUATION_TOL, CONTINUATION_ITER)
+    start = _start_design(design)
+    out = _solve(start, tol, max_iter, budget, CONTINUATION_TOL, CONTINUATION_ITER)
     if certify:
-        out.certificate = _certify(problem, out.tf, design.N)
+        out.certificate = _certify(problem, out.tf, start.N)
         if restarts and out.certificate.startswith("NOT") and not budget.stopped:
-            out = _restart(design, out, tol, max_iter, budget)
+            out = _restart(start, out, tol, max_iter, budget)
         out.final_error, out.stops = _verify(problem, out.pieces, out.tf)
     if out.stopped:
         out.certificate = (
             f"stopped at the time limit ({time_limit:g} s, stage {budget.stage} of {budget.stages}): "
-            f"best so far, not converged; {out.certificate}"
+            f"best so far{'' if out.converged else ', not converged'}; {out.certificate}"
         )
     out.seconds = time.perf_counter() - t0
     return out
+
+
+def _start_design(design):
+    """The design the structure is read from: ``design`` when it is fine enough
+    (:data:`START_SAMPLES`, :data:`PERIOD_SAMPLES`), else the minimum-time design at its step
+    divided by the least whole number that makes it so (every profile on the coarse grid is one
+    on the fine grid, so the fine LP's certificate covers the coarse one's); ``design`` itself
+    when that grid is refused or infeasible."""
+    period = 2 * math.pi / float(natural_frequencies(design.problem.params)[1])
+    factor = min(math.ceil(START_SAMPLES / design.N), math.ceil(PERIOD_SAMPLES * design.T / period))
+    if factor <= 1:
+        return design
+    from twomass.design.search import check_size, min_time
+
+    T = design.T / factor
+    try:
+        check_size(design.problem, T)
+    except ValueError:
+        return design
+    fine = min_time(design.problem, T=T)
+    return fine if fine.feasible else design
 
 
 def _solve(
@@ -617,20 +674,29 @@ def _solve(
         fewer = _drop_collapsed(kinds, y, counts)
         if status not in (4, 8) and len(fewer[0]) == len(kinds):
             break
+        tidy = status == 0 and resid < CONVERGED_RESIDUAL  # converged, with a collapsed segment
+        before = kinds, y, counts, status, resid
         kinds, y, counts = fewer
-        status, y, resid = _slsqp(flows, kinds, tf0, counts, y, tol, max_iter, budget)
+        status, y, resid = _slsqp(
+            flows, kinds, tf0, counts, y, tol, POLISH_ITER if tidy else max_iter, budget
+        )
+        if tidy and not (status == 0 and resid < CONVERGED_RESIDUAL):
+            kinds, y, counts, status, resid = before  # the tidy-up wandered: the converged answer stands
+            break
     success = status == 0 and not budget.stopped
     d = y * tf0
-    out = ExactDesign(float(d.sum()), kinds, d, tf0, bool(success and resid < 1e-6), resid)
+    out = ExactDesign(float(d.sum()), kinds, d, tf0, bool(success and resid < CONVERGED_RESIDUAL), resid)
     out.stopped = budget.stopped
+    out.start_T, out.start_N = design.T, design.N
     out.pieces = tuple(_pieces(flows, kinds, d))
     return out
 
 
 def _restart(design, first: ExactDesign, tol: float, max_iter: int, budget: _Budget) -> ExactDesign:
     """Refine again when ``first`` is not certified: with every continuation stage solved to
-    ``tol`` from the same design, then from the designs at twice and half the step; the shortest
-    converged answer, certified against this design's ``N``."""
+    ``tol`` from the same design, then from the designs at twice and half the step (their
+    structure read as it is, under the same ``budget``); the shortest converged answer, certified
+    against this design's ``N``."""
     from twomass.design.search import check_size, min_time
 
     best, how = first, ""
@@ -652,7 +718,10 @@ def _restart(design, first: ExactDesign, tol: float, max_iter: int, budget: _Bud
         other = min_time(design.problem, T=T)
         if not other.feasible:
             continue
-        cand = refine(other, tol, max_iter, certify=False, restarts=False)
+        cand = _solve(other, tol, max_iter, budget, CONTINUATION_TOL, CONTINUATION_ITER)
+        if cand.stopped:
+            best.stopped = True  # the time limit ended the restarts: the best so far, said so
+            break
         if cand.converged and cand.tf < best.tf * (1 - 1e-9):
             best, how = cand, f" (restarted from T = {2 * design.T:g} / {design.T / 2:g} s)"
     if best is tight:  # its certificate is already this design's (not certified, or it returned above)
