@@ -1,13 +1,12 @@
 """Design explorer: time per slider update (redesign + redraw), T = 5 ms.
 
 Prints the time of each update for a sweep of slider moves (Agg backend, the
-figure drawn to a canvas as the notebook would), beside the design alone, so the
-drawing share is visible. Target (issue 11): median under 100 ms per update on this machine.
+figure drawn to a canvas as the notebook would) and the design's share of that
+same update (``DesignExplorer.design_seconds``), so the drawing share is visible.
+Target (issue 11): median under 100 ms per update on this machine.
 """
 
 from __future__ import annotations
-
-import time
 
 import matplotlib
 
@@ -35,18 +34,15 @@ def main():
         else:
             ex.set(name, v)
         total.append(ex.seconds)
-        t0 = time.perf_counter()
-        ex._draw = False
-        ex.update()
-        ex._draw = True
-        design_only.append(time.perf_counter() - t0)
+        design_only.append(ex.design_seconds)
         print(
-            f"{name:>8} = {v!s:<5} update {ex.seconds * 1e3:6.0f} ms (design alone {design_only[-1] * 1e3:5.0f} ms)"
-            f"  {'robust' if ex.robust.value else 'nominal'} tf = {ex.design.tf}"
+            f"{name:>8} = {v!s:<6} update {total[-1] * 1e3:6.0f} ms (design {design_only[-1] * 1e3:5.0f} ms, "
+            f"drawing {(total[-1] - design_only[-1]) * 1e3:5.0f} ms)  "
+            f"{'robust' if ex.robust.value else 'nominal'} tf = {ex.design.tf:.4g} s"
         )
     print(
         f"per update: median {np.median(total) * 1e3:.0f} ms (target < 100 ms), max {max(total) * 1e3:.0f} ms "
-        f"(design alone: median {np.median(design_only) * 1e3:.0f} ms)"
+        f"(its design: median {np.median(design_only) * 1e3:.0f} ms)"
     )
 
 

@@ -80,6 +80,8 @@ class DesignExplorer:
         The last design (possibly infeasible, with its reason).
     seconds : float
         Wall time of the last update (design and drawing), s.
+    design_seconds : float
+        The design's share of it, s.
     """
 
     def __init__(self, params: Parameters, *, theta_f: float, umax: float, T: float, draw: bool = True):
@@ -122,7 +124,7 @@ class DesignExplorer:
         self._figure = None  # one figure for the explorer's life, redrawn in place
         self.png = b""
         self.design = None
-        self.seconds = 0.0
+        self.seconds = self.design_seconds = 0.0
         controls = w.VBox([*self.sliders.values(), w.HBox([self.robust, self.objective]), self.status])
         self.widget = w.HBox([controls, self.out])
         self.update()
@@ -181,6 +183,7 @@ class DesignExplorer:
         except ValueError as exc:
             self.design = None
             self.status.value = f"<b>bad input</b>: {exc}"
+        self.design_seconds = time.perf_counter() - t0
         if self._draw:
             self.redraw()
         self.seconds = time.perf_counter() - t0
