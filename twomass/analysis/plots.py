@@ -201,10 +201,8 @@ def plot_design(design, ax=None, title: str | None = None, label: str | None = N
     axes[0].axhline(p.umax * 1e3, color="0.6", lw=0.8, ls="--")
     axes[0].axhline(p.params.fs * 1e3, color="0.6", lw=0.8, ls=":")
     axes[0].set_ylabel("torque u (mN·m)")
-    # plain-text labels: the explorer redraws this figure on every slider move, and a mathtext
-    # legend took a quarter of its drawing (78 -> 61 ms per draw)
-    lines += axes[1].plot(t, design.x[:, 0], label="θ₁")
-    lines += axes[1].plot(t, design.x[:, 1], label="θ₂")
+    lines += axes[1].plot(t, design.x[:, 0], label=r"$\theta_1$")
+    lines += axes[1].plot(t, design.x[:, 1], label=r"$\theta_2$")
     axes[1].axhline(p.theta_f, color="0.6", lw=0.8, ls="--")
     axes[1].set_ylabel("angle (rad)")
     axes[1].legend(loc="lower right")

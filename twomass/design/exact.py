@@ -616,9 +616,8 @@ def refine(
 def _start_design(design):
     """The design the structure is read from: ``design`` when it is fine enough
     (:data:`START_SAMPLES`, :data:`PERIOD_SAMPLES`), else the minimum-time design at its step
-    divided by the least whole number that makes it so (every profile on the coarse grid is one
-    on the fine grid, so the fine LP's certificate covers the coarse one's); ``design`` itself
-    when that grid is refused or infeasible."""
+    divided by the least whole number that makes it so (the certificate's LP then has its
+    samples, and says so); ``design`` itself when that grid is refused or infeasible."""
     period = 2 * math.pi / float(natural_frequencies(design.problem.params)[1])
     factor = min(math.ceil(START_SAMPLES / design.N), math.ceil(PERIOD_SAMPLES * design.T / period))
     if factor <= 1:
