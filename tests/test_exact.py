@@ -73,9 +73,12 @@ def test_an_uncertified_refinement_restarts_and_keeps_the_shortest(monkeypatch):
     solves = []
     real_solve = exact._solve
 
+    budgets = []
+
     def spy_solve(design, tol, max_iter, budget, stage_tol, stage_iter):
         out = real_solve(design, tol, max_iter, budget, stage_tol, stage_iter)
         solves.append((design.T, stage_tol, out))
+        budgets.append(budget)
         return out
 
     monkeypatch.setattr(exact, "_certify", lambda problem, tf, N: "NOT certified (test)")
@@ -88,6 +91,7 @@ def test_an_uncertified_refinement_restarts_and_keeps_the_shortest(monkeypatch):
     best = min([first.tf] + [out.tf for _, _, out in solves[1:] if out.converged])
     assert e.tf == pytest.approx(best, rel=1e-9)
     assert e.certificate.startswith("NOT certified (test)")
+    assert all(b is budgets[0] for b in budgets)  # one time limit for the whole refinement, restarts too
 
 
 @pytest.mark.slow
