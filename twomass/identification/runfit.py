@@ -691,7 +691,7 @@ class LearnedPlant:
     replays: list = field(default_factory=list)
 
     def replay_summary(self) -> dict:
-        """The replays in brief: median and largest rms (counts), the worst run, median |final error| (counts)."""
+        """The replays in brief: median and largest rms (counts), the worst run, median absolute final error (counts)."""
         if not self.replays:
             return {}
         rms = np.array([r.rms_counts for r in self.replays])
