@@ -372,3 +372,36 @@ def test_for_spread_designs_for_the_plant_range_and_the_friction_band_together(t
         peak = np.abs(sampled_spring_torque(on, capped.u, T)).max()
         assert peak <= problem.spring_torque_max * (1 + 1e-6), errors
         assert peak <= np.abs(sampled_spring_torque(on, design.u, T)).max() * (1 + 1e-6), errors
+
+
+def test_reads_that_lag_their_samples_are_fitted_with_the_read_delay(design):
+    """On the wall clock the angles of row j are read after u[j] went out (2.4 ms at 5 ms on the
+    virtual rig): fitted as if read at the sample, J1 comes out 3.5 % low on a run read 1.5 ms
+    late; with the read delay learned beside J1, J2, k, within 0.3 % and the delay within 0.1 ms.
+    Reads at their samples (lockstep) are fitted without one, as before."""
+    import math
+
+    from twomass.identification.runfit import RunData, fit_run, replay
+    from twomass.plant.simulate import Friction, simulate
+
+    u = np.concatenate([design.u, np.zeros(100)])  # the maneuver and 0.5 s of free swing
+    q = 2 * math.pi / 4000
+
+    def run(delay, lag):
+        rows = np.arange(len(u)) * T + delay
+        tr = simulate(HIDDEN, u, T, t_end=rows[-1], friction=Friction(HIDDEN.fc, HIDDEN.fs))
+        th = np.round(tr.at(rows)[:, :2] / q) * q  # the encoders' counts
+        return RunData("synthetic/run_000", T, u, np.arange(len(u)) * T + lag, th[:, 0], th[:, 1], q)
+
+    at_sample = fit_run(run(1.5e-3, 0.0), TABLE1)  # read late, recorded as if at the sample
+    assert at_sample.read_delay == 0.0 and at_sample.values["J1"] / HIDDEN.J1 - 1 < -0.02
+    late = run(1.5e-3, 2.4e-3)  # the record says the reads lag (t_read): the delay is fitted
+    fit = fit_run(late, TABLE1)
+    assert fit.converged and fit.read_delay == pytest.approx(1.5e-3, abs=1e-4)
+    for k in ("J1", "J2", "k"):
+        assert fit.values[k] == pytest.approx(getattr(HIDDEN, k), rel=3e-3), k
+    p = dataclasses.replace(HIDDEN, **{k: fit.values[k] for k in ("J1", "J2", "k")})
+    with_delay = replay(late, p, fit.values["fc"], HIDDEN.fs, fit.read_delay).rms_counts
+    at_samples = replay(late, p, fit.values["fc"], HIDDEN.fs).rms_counts  # the same plant, read at the sample
+    assert with_delay < 1.0 and with_delay < 0.7 * at_samples  # 0.81 against 1.64 counts
+    assert fit_run(run(0.0, 0.0), TABLE1).read_delay == 0.0

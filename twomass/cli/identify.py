@@ -144,6 +144,11 @@ def _identify_from_runs(args) -> int:
         print(
             f"{len(res.kept)} runs fitted in {res.seconds:.1f} s, rms residual {res.rms_counts:.3g} counts; written to {args.out}"
         )
+        if res.read_delay > 0:
+            print(
+                f"the runs' reads lag their samples (wall clock): read {res.read_delay * 1e3:.3g} ms after "
+                "each sample's torque, learned with J1, J2, k"
+            )
         rp = res.replay_summary()
         print(
             f"replayed by the exact stick–slip simulation on this plant (each run with its own friction): "

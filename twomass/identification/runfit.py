@@ -98,6 +98,12 @@ OUTLIER_MIN_REL = 0.02
 MODEL_ERROR_FLOOR = 0.005
 #: How far (factor) a fitted parameter may go from its starting value before the fit counts as diverged.
 BOUND_FACTOR = 4.0
+#: Runs whose reads lag their samples by more than this (s, :attr:`RunData.read_lag`) are fitted
+#: with a read delay: the angles of row j are the state a time ``delay`` (0 to one period, learned
+#: with J1, J2, k) after u[j] went out, not at its instant. On the wall-clock virtual rig the reads
+#: come 2.4 ms after the command at 5 ms; fitted at the instant, J1 was 1.4 % off and the replays
+#: 11.6 counts rms median (lockstep: 0.02 % and 3.0).
+READ_DELAY = 1e-6
 
 
 class FitError(TwomassError, ValueError):
@@ -136,6 +142,13 @@ class RunData:
     def segments(self) -> list[Segment]:
         """The run's stretches under one linear model each (:func:`segments`), found once."""
         return segments(self)
+
+    @property
+    def read_lag(self) -> float:
+        """Median time from each row's nominal instant ``j T`` to its read, s: 0 in lockstep,
+        where every read is at its sample; on the wall clock the angles are read after the
+        torque goes out (the fit then learns the delay, :data:`READ_DELAY`)."""
+        return float(np.median(self.t_read - np.arange(len(self.t_read)) * self.T))
 
     @property
     def breakaway_row(self) -> int | None:
@@ -353,9 +366,13 @@ class _Flows:
     P: np.ndarray  # (n, 4, 4): Ad^j
     H: np.ndarray  # (n, 4): Ad^j Bd
     S: np.ndarray  # (n, 4, 4): Es^j
+    G: np.ndarray | None = None  # (4,): the read delay's own input column, None without a delay
 
     @classmethod
-    def of(cls, p: Parameters, T: float, n: int) -> _Flows:
+    def of(cls, p: Parameters, T: float, n: int, delay: float = 0.0) -> _Flows:
+        """The flows over ``n`` periods ``T`` (s), read ``delay`` (s) after each sample's torque
+        goes out: the state at the read is ``E(delay) x_j + G (u_j - fc)`` (sliding) or
+        ``Es(delay) x_j`` (held), folded into the powers."""
         from scipy.linalg import expm
 
         from twomass.plant.model import state_space, zoh
@@ -371,7 +388,10 @@ class _Flows:
         for j in range(n):
             P[j], H[j], S[j] = Pi, hi, Si
             Pi, hi, Si = Ad @ Pi, Ad @ hi, Es @ Si
-        return cls(P, H, S)
+        if delay <= 0.0:
+            return cls(P, H, S)
+        Ed, Gd = zoh(A, B, delay)
+        return cls(Ed @ P, H @ Ed.T, expm(As * delay) @ S, Gd[:, 0].copy())
 
 
 def _columns(run: RunData, seg: Segment, fl: _Flows):
@@ -390,6 +410,9 @@ def _columns(run: RunData, seg: Segment, fl: _Flows):
         h = fl.H[:L, s]
         known[s * L + 1 : (s + 1) * L] = np.convolve(h, u)[: L - 1]
         fc_col[s * L + 1 : (s + 1) * L] = -seg.direction * np.cumsum(h)[: L - 1]
+        if fl.G is not None:  # read after the delay: u_j has acted on row j already
+            known[s * L : (s + 1) * L] += fl.G[s] * u
+            fc_col[s * L : (s + 1) * L] -= seg.direction * fl.G[s]
     if seg.anchored:
         return known, np.zeros((2 * L, 0)), fc_col
     M = np.concatenate([fl.P[:L, 0, :], fl.P[:L, 1, :]])
@@ -440,6 +463,7 @@ class RunFit:
     converged: bool
     why_left_out: str | None = None
     fs_bracket: tuple | None = None
+    read_delay: float = 0.0  # s: the learned read delay (READ_DELAY), 0 for runs read at their samples
 
 
 def _shared_params(start: Parameters, x) -> Parameters:
@@ -461,13 +485,33 @@ class _Problem:
         self.segs = [r.segments for r in runs]
         self.n = max(max(s.rows for s in segs) for segs in self.segs)
         self.T = runs[0].T
+        #: the runs' reads lag their samples (wall clock): the read delay is fitted too, as the
+        #: last entry of ``x`` in periods
+        self.delayed = any(r.read_lag > READ_DELAY for r in runs)
+
+    def x0(self, shared: dict, delay: float | None = None) -> np.ndarray:
+        """The starting point: log ``J1, J2, k`` and, when delayed, the delay in periods (default
+        the runs' median read lag)."""
+        x = np.log([shared[k] for k in SHARED])
+        if not self.delayed:
+            return x
+        if delay is None:
+            delay = float(np.median([r.read_lag for r in self.runs]))
+        return np.append(x, min(max(delay / self.T, 0.0), 0.99))
+
+    def delay(self, x) -> float:
+        """The read delay at ``x``, s (0 when not delayed)."""
+        return float(x[len(SHARED)] * self.T) if self.delayed else 0.0
+
+    def flows(self, x) -> _Flows:
+        return _Flows.of(_shared_params(self.start, x[: len(SHARED)]), self.T, self.n, self.delay(x))
 
     def residuals(self, x) -> np.ndarray:
-        fl = _Flows.of(_shared_params(self.start, x), self.T, self.n)
+        fl = self.flows(x)
         return np.concatenate([_projected(r, s, fl)[0] for r, s in zip(self.runs, self.segs, strict=True)])
 
     def fcs(self, x) -> list[float]:
-        fl = _Flows.of(_shared_params(self.start, x), self.T, self.n)
+        fl = self.flows(x)
         return [_projected(r, s, fl)[1] for r, s in zip(self.runs, self.segs, strict=True)]
 
     def solve(self, x0):
@@ -486,7 +530,16 @@ class _Problem:
     @property
     def bounds(self):
         s0 = np.log([getattr(self.start, k) for k in SHARED])
-        return s0 - math.log(BOUND_FACTOR), s0 + math.log(BOUND_FACTOR)
+        lo, hi = s0 - math.log(BOUND_FACTOR), s0 + math.log(BOUND_FACTOR)
+        if self.delayed:  # the read comes before the next sample's torque: within one period
+            lo, hi = np.append(lo, 0.0), np.append(hi, 0.999)
+        return lo, hi
+
+    def at_bound(self, x) -> bool:
+        """``J1, J2`` or ``k`` at a bound (the delay may rest at 0: a read at the sample)."""
+        lo, hi = self.bounds
+        m = len(SHARED)
+        return bool(np.any(np.isclose(x[:m], lo[:m], atol=1e-6) | np.isclose(x[:m], hi[:m], atol=1e-6)))
 
 
 def _fs_bracket(run: RunData, segs: list[Segment], p: Parameters) -> tuple[float, float] | None:
@@ -518,15 +571,15 @@ def fit_run(run: RunData, start: Parameters) -> RunFit:
         return RunFit(
             run.label, {}, math.nan, rows, False, f"{rows} rows under linear models, too few to fit"
         )
-    sol = prob.solve(np.log([getattr(start, k) for k in SHARED]))
-    lo, hi = prob.bounds
-    at_bound = bool(np.any(np.isclose(sol.x, lo, atol=1e-6) | np.isclose(sol.x, hi, atol=1e-6)))
-    values = dict(zip(SHARED, map(float, np.exp(sol.x)), strict=True))
+    sol = prob.solve(prob.x0(start.as_dict()))
+    at_bound = prob.at_bound(sol.x)
+    values = dict(zip(SHARED, map(float, np.exp(sol.x[: len(SHARED)])), strict=True))
     values["fc"] = prob.fcs(sol.x)[0]
     converged = bool(sol.status > 0 and not at_bound and np.all(np.isfinite(sol.fun)) and values["fc"] > 0)
     why = None if converged else ("reached a bound" if at_bound else f"did not converge ({sol.message})")
     # its fs bracket is read with the pooled stiffness, once the runs are pooled (learn)
-    return RunFit(run.label, values, float(np.sqrt(np.mean(sol.fun**2))), rows, converged, why)
+    rms = float(np.sqrt(np.mean(sol.fun**2)))
+    return RunFit(run.label, values, rms, rows, converged, why, read_delay=prob.delay(sol.x))
 
 
 def _params(base: Parameters, values: dict) -> Parameters:
@@ -580,26 +633,23 @@ def _fit_all(runs: list[RunData], start: Parameters, progress=None) -> list[RunF
 
 @single_threaded
 def _pooled(runs: list[RunData], fits: list[RunFit], start: Parameters):
-    """One ``J1, J2, k`` for the kept runs (each with its own fc); returns (shared, fcs, rel. std errors, rms)."""
+    """One ``J1, J2, k`` (and read delay) for the kept runs (each with its own fc); returns
+    (shared, fcs, rel. std errors of J1, J2, k, rms, read delay in s)."""
     prob = _Problem(runs, start)
-    x0 = np.log([float(np.median([f.values[k] for f in fits])) for k in SHARED])
-    sol = prob.solve(x0)
+    medians = {k: float(np.median([f.values[k] for f in fits])) for k in SHARED}
+    sol = prob.solve(prob.x0(medians, float(np.median([f.read_delay for f in fits]))))
     m, p = sol.fun.size, sol.x.size
     s2 = max(float(sol.fun @ sol.fun) / max(m - p, 1), 1.0 / 12.0)  # counts²: quantisation at least
     try:
         rel = np.sqrt(np.clip(np.diag(np.linalg.inv(sol.jac.T @ sol.jac)) * s2, 0, None))
     except np.linalg.LinAlgError:
         rel = np.full(p, np.inf)
-    lo, hi = prob.bounds
-    ok = (
-        sol.status > 0
-        and np.all(np.isfinite(sol.x))
-        and not np.any(np.isclose(sol.x, lo) | np.isclose(sol.x, hi))
-    )
+    ok = sol.status > 0 and np.all(np.isfinite(sol.x)) and not prob.at_bound(sol.x)
     if not ok:
         raise FitError(f"the pooled fit diverged ({sol.message})")
-    shared = dict(zip(SHARED, map(float, np.exp(sol.x)), strict=True))
-    return shared, np.array(prob.fcs(sol.x)), rel, float(np.sqrt(np.mean(sol.fun**2)))
+    shared = dict(zip(SHARED, map(float, np.exp(sol.x[: len(SHARED)])), strict=True))
+    rms = float(np.sqrt(np.mean(sol.fun**2)))
+    return shared, np.array(prob.fcs(sol.x)), rel[: len(SHARED)], rms, prob.delay(sol.x)
 
 
 # -- the replay: the learned plant's exact stick–slip simulation of every kept run ----------
@@ -622,29 +672,30 @@ class Replay:
     final_error_counts: float
 
 
-def replay(run: RunData, params: Parameters, fc: float, fs: float) -> Replay:
+def replay(run: RunData, params: Parameters, fc: float, fs: float, delay: float = 0.0) -> Replay:
     """The whole run simulated exactly (:func:`twomass.plant.simulate.simulate`) from rest under
     its applied torque with ``params`` and the run's own friction ``fc``, ``fs`` (N·m), against
     its record: the check of the learned plant by the model the designs rely on, independent of
-    the fit's stretches (no events given: the simulation finds its own stops and break-aways)."""
+    the fit's stretches (no events given: the simulation finds its own stops and break-aways).
+    Row j is the state ``delay`` s (the learned read delay) after u[j] went out."""
     from twomass.plant.simulate import Friction, simulate
 
     n = len(run.u)
-    rows = np.arange(n) * run.T  # row j: the state before u[j] is applied (the fit's convention)
+    rows = np.arange(n) * run.T + delay  # row j: the state when it was read (the fit's convention)
     tr = simulate(params, run.u, run.T, t_end=rows[-1], friction=Friction(fc, max(fs, fc)))
     x = tr.at(rows)
     r = np.concatenate([x[:, 0] - run.theta1, x[:, 1] - run.theta2]) / run.q
     return Replay(run.label, float(np.sqrt(np.mean(r**2))), float((x[-1, 0] - run.theta1[-1]) / run.q))
 
 
-def _replays(runs: list[RunData], fits: list, params: Parameters, fcs) -> list[Replay]:
+def _replays(runs: list[RunData], fits: list, params: Parameters, fcs, delay: float = 0.0) -> list[Replay]:
     """Every kept run replayed with its own fc and, where its break-away brackets it tightly, its
     own fs (else the pooled one)."""
     out = []
     for run, f, fc in zip(runs, fits, fcs, strict=True):
         b = f.fs_bracket
         tight = b is not None and b[1] > b[0] and (b[1] - b[0]) <= FS_BRACKET * 0.5 * (b[0] + b[1])
-        out.append(replay(run, params, float(fc), 0.5 * (b[0] + b[1]) if tight else params.fs))
+        out.append(replay(run, params, float(fc), 0.5 * (b[0] + b[1]) if tight else params.fs, delay))
     return out
 
 
@@ -676,6 +727,9 @@ class LearnedPlant:
         Wall time of the whole identification, s.
     replays : list of Replay
         Every kept run simulated exactly on the learned plant (:func:`replay`).
+    read_delay : float
+        Time from a sample's torque to its angles' read, s, learned with ``J1, J2, k`` when the
+        runs' reads lag their samples (the wall clock, :data:`READ_DELAY`); 0 when they do not.
     """
 
     params: Parameters
@@ -689,6 +743,7 @@ class LearnedPlant:
     seconds: float = math.nan
     start: dict = field(default_factory=dict)
     replays: list = field(default_factory=list)
+    read_delay: float = 0.0
 
     def replay_summary(self) -> dict:
         """The replays in brief: median and largest rms (counts), the worst run, median absolute final error (counts)."""
@@ -746,6 +801,7 @@ class LearnedPlant:
             "seconds": self.seconds,
             "start": dict(self.start),
             "replay": self.replay_summary(),
+            "read_delay_s": self.read_delay,
         }
 
     def to_toml(self, path=None) -> str:
@@ -757,6 +813,9 @@ class LearnedPlant:
         lines.append(f"runs_used = {len(self.kept)}")
         lines.append(f"fs_identified = {'true' if self.fs_identified else 'false'}")
         lines.append(f"fs_bound = [{self.fs_bound[0]!r}, {self.fs_bound[1]!r}]  # N·m")
+        lines.append(
+            f"read_delay = {self.read_delay!r}  # s, from a sample's torque to its read (0: at the sample)"
+        )
         lines.append("sources = [" + ", ".join(_q(s) for s in self.sources) + "]")
         lines.append("[identified.ci95]  # half-width of the 95 % interval, same units")
         lines += [f"{k} = {v!r}" for k, v in self.ci95.items()]
@@ -862,7 +921,7 @@ def learn(
         why = "; ".join(f"{f.label}: {f.why_left_out}" for f in fits[:3])
         raise FitError(f"the fit diverged: {len(kept_i)} of {len(fits)} runs fitted ({why})")
     kept = [fits[i] for i in kept_i]
-    shared, fcs, rel, rms = _pooled([runs[i] for i in kept_i], kept, start)
+    shared, fcs, rel, rms, delay = _pooled([runs[i] for i in kept_i], kept, start)
     n, t95 = len(kept), _t95(len(kept))
     spread = {k: _summary([f.values[k] for f in kept]) for k in FITTED}
     ci = {}
@@ -882,7 +941,7 @@ def learn(
     if spread_fs is not None:
         spread["fs"] = spread_fs
     params = Parameters(**{**start.as_dict(), **shared, "fc": fc, "fs": max(fs, fc)})
-    replays = _replays([runs[i] for i in kept_i], [with_brackets[i] for i in kept_i], params, fcs)
+    replays = _replays([runs[i] for i in kept_i], [with_brackets[i] for i in kept_i], params, fcs, delay)
     return LearnedPlant(
         params,
         ci,
@@ -895,6 +954,7 @@ def learn(
         time.perf_counter() - t0,
         start.as_dict(),
         replays,
+        delay,
     )
 
 
