@@ -16,11 +16,18 @@ Prints, beside a baseline measured in the same run:
    25 + 25 per seed; target at least 90 %), the largest error against the truth and against
    each seed's own draws;
 3. one loop (``twomass.identification.loop.run_loop``, 2 rounds of 25 runs) on the lockstep rig:
-   seconds per round (target: under 2 minutes) and the round-2 / round-1 ratios.
+   seconds per round (target: under 2 minutes) and the round-2 / round-1 ratios;
+4. with ``--wall-clock`` (about 95 s more: the runs take their real time), the same 25 + 25
+   runs recorded on the wall-clock virtual rig, whose reads lag their samples: the learned read
+   delay and each parameter's error, beside the fit that takes every read at its sample (the
+   baseline, as before the read delay was learned).
+
+Run: ``python benchmarks/bench_identify.py [--wall-clock]``.
 """
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import tempfile
 import time
@@ -41,8 +48,8 @@ NAMES = ("J1", "J2", "k", "fc", "fs")
 T = 5e-3
 
 
-def record(tmp: Path, design):
-    session = open_rig(None, HIDDEN, seed=11, variation=Variation())
+def record(tmp: Path, design, clock: str = "lockstep"):
+    session = open_rig(None, HIDDEN, seed=11, variation=Variation(), clock=clock)
     try:
         common = dict(config=session.config, repeat=25, pause=0.0, settle=1.0, params=T1.as_dict())
         t0 = time.perf_counter()
@@ -151,9 +158,42 @@ def loop_round(tmp: Path):
     return res, total, stamps
 
 
-def main() -> None:
+def wall_clock(design) -> None:
+    """Section 4: the recording on the wall-clock rig, learned with and without the read delay."""
+    import twomass.identification.runfit as runfit
+
+    with tempfile.TemporaryDirectory() as tmp:
+        man, ramp, rec_s, draws = record(Path(tmp), design, clock="wall")
+        lag = np.median([r.data["t_read"].to_numpy() - r.data["t"].to_numpy() for r in man.runs])
+        print(
+            f"recorded the same 25 + 25 runs on the wall-clock rig in {rec_s:.0f} s (reads {lag * 1e3:.2f} ms after the torque)"
+        )
+        lp = learn([man, ramp], start=T1)
+        summary = lp.replay_summary()
+        print(
+            f"  learned read delay {lp.read_delay * 1e3:.3f} ms; {errors(lp.params)}; "
+            f"replay median {summary['median_rms_counts']:.3g} counts"
+        )
+        real = runfit.READ_DELAY
+        runfit.READ_DELAY = float("inf")  # every read taken at its sample: the fit before the delay
+        try:
+            base = learn([man, ramp], start=T1)
+        finally:
+            runfit.READ_DELAY = real
+        print(
+            f"  baseline, every read at its sample: {errors(base.params)}; "
+            f"replay median {base.replay_summary()['median_rms_counts']:.3g} counts"
+        )
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--wall-clock", action="store_true", help="also record and learn on the wall-clock rig")
+    args = ap.parse_args(argv)
     limit_process()
     design = min_time(DesignProblem(T1, theta_f=1.0, umax=3.8e-3), T=T)
+    if args.wall_clock:
+        wall_clock(design)
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         man, ramp, rec_s, draws = record(tmp, design)
