@@ -100,9 +100,10 @@ MODEL_ERROR_FLOOR = 0.005
 BOUND_FACTOR = 4.0
 #: Runs whose reads lag their samples by more than this (s, :attr:`RunData.read_lag`) are fitted
 #: with a read delay: the angles of row j are the state a time ``delay`` (0 to one period, learned
-#: with J1, J2, k) after u[j] went out, not at its instant. On the wall-clock virtual rig the reads
-#: come 2.4 ms after the command at 5 ms; fitted at the instant, J1 was 1.4 % off and the replays
-#: 11.6 counts rms median (lockstep: 0.02 % and 3.0).
+#: with J1, J2, k) after u[j] went out, not at its instant. A synthetic run read 1.5 ms late: J1
+#: -3.5 % fitted at the instant, -0.16 % with the delay. On the wall-clock virtual rig (reads 2.3 ms
+#: after the command at 5 ms, a learned delay of 0.39 ms): J1 -1.38 % -> -0.66 %; J2, k (-0.7 %)
+#: and the replays (about 11 counts, 3 in lockstep) are not changed by it (README).
 READ_DELAY = 1e-6
 
 
