@@ -325,3 +325,39 @@ def test_two_terminals(tmp_path, profile, rig_sim, cli):
     )
     assert bad.returncode == 2 and "rig config not found" in bad.stderr
     assert port.startswith("/dev/pts/")
+
+
+def test_a_wall_clock_run_holds_the_garbage_collector_off(tmp_path, table1, profile):
+    """A full collection paused a wall-clock run 175-184 ms (a host overrun) in a process that had
+    just recorded and fitted 50 runs: on the wall clock the collector runs before each run and is
+    held off during it, then enabled again, also when the run aborts; lockstep leaves it alone."""
+    import gc
+
+    from twomass.rig.runner import collector_held
+
+    cfg = RigConfig(time_factor=FAST)
+    seen = []
+    with VirtualRig(table1, cfg, seed=5, clock="wall") as vr, MvpRig(vr.port, cfg) as rig:
+        try:
+            run_experiment(
+                rig,
+                profile.u,
+                profile.T,
+                tmp_path / "w",
+                config=cfg,
+                repeat=1,
+                pause=0.1,
+                settle=0.2,
+                progress=lambda run, k, n: seen.append((0 < k < n, gc.isenabled())),
+            )
+        except RigError as exc:  # a busy machine may end it by the overrun bound: still held
+            assert "host overrun" in str(exc)
+    assert seen[0] == (False, True)  # before the run
+    assert all(not enabled for during, enabled in seen if during)  # every report from inside it
+    assert gc.isenabled()
+    with pytest.raises(RuntimeError), collector_held("wall"):
+        assert not gc.isenabled()
+        raise RuntimeError("an aborted run")
+    assert gc.isenabled()
+    with collector_held("lockstep"):
+        assert gc.isenabled()

@@ -15,6 +15,7 @@ does an encoder that reads a constant while the other one moves.
 from __future__ import annotations
 
 import contextlib
+import gc
 import math
 import signal
 import threading
@@ -332,6 +333,28 @@ def _abort_reason(exc: BaseException, stop_problem: str | None) -> str:
     return reason
 
 
+@contextlib.contextmanager
+def collector_held(clock: str):
+    """On the wall clock, Python's cyclic garbage collector runs before the run and is held off
+    during it (re-enabled however the run ends).
+
+    A full collection in a long-lived process stops every thread for a while: after 50 lockstep
+    runs and a fit in the same process, a wall-clock run paused 175–184 ms mid-maneuver, twice,
+    and ended as a host overrun (the bound: 2 periods of 5 ms); with the collector held, the same
+    sequence ran clean. Reference counting still frees everything that forms no cycle. In lockstep
+    nothing waits on the clock, and the collector is left alone.
+    """
+    if clock != "wall" or not gc.isenabled():
+        yield
+        return
+    gc.collect()
+    gc.disable()
+    try:
+        yield
+    finally:
+        gc.enable()
+
+
 def play_run(
     rig: Rig,
     u_all: np.ndarray,
@@ -346,8 +369,14 @@ def play_run(
     """Enable, stream ``u_all``, log each sample to ``writer``, stop; the run finished or aborted.
 
     Every exit zeroes the torque and disables the motor; an exception marks the
-    run incomplete with its reason (and is raised again).
+    run incomplete with its reason (and is raised again). On the wall clock the garbage
+    collector is held off for the run (:func:`collector_held`).
     """
+    with collector_held(clock):
+        _play(rig, u_all, T, writer, config=config, clock=clock, limits=limits, on_sample=on_sample)
+
+
+def _play(rig: Rig, u_all, T: float, writer: RunWriter, *, config, clock, limits, on_sample) -> None:
     lateness, times = [], []
     max_late = config.max_late_periods * T
     try:
