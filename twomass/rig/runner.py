@@ -348,8 +348,8 @@ def collector_held(clock: str):
         yield
         return
     gc.collect()
-    gc.disable()
-    try:
+    try:  # disabled inside the try: a signal raised at any point leaves it enabled again
+        gc.disable()
         yield
     finally:
         gc.enable()
