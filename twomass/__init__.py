@@ -22,6 +22,7 @@ The names below are loaded when first used (PEP 562), so ``import twomass`` and 
 
 from twomass.core.errors import *  # noqa: F403 - every exception, see twomass.core.errors
 from twomass.core.errors import __all__ as _error_names
+from twomass.core.lazy import lazy_attributes
 
 __version__ = "0.1.0"
 
@@ -42,15 +43,4 @@ _LAZY = {
 __all__ = [*_LAZY, "__version__", *_error_names]
 
 
-def __getattr__(name: str):
-    if name in _LAZY:
-        import importlib
-
-        value = getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
-        globals()[name] = value  # once
-        return value
-    raise AttributeError(f"module 'twomass' has no attribute {name!r}")
-
-
-def __dir__():
-    return sorted(set(globals()) | set(_LAZY))
+__getattr__, __dir__ = lazy_attributes(__name__, _LAZY, globals())

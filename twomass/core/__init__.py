@@ -1,2 +1,2 @@
 """The base layer: the exception hierarchy, input limits checked before work, BLAS thread
-discipline, progress bars and the pulse structure of a profile. Imports nothing of twomass."""
+discipline, progress bars, the pulse structure of a profile and lazily loaded package names. Imports nothing of twomass."""

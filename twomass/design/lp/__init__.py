@@ -34,6 +34,7 @@ sparse LP), :mod:`~twomass.design.lp.solvers` (HiGHS, Clarabel, the cvxpy refere
 condensed LP) and :mod:`~twomass.design.lp.checks` (the plain re-check of a design).
 """
 
+from twomass.core.lazy import lazy_attributes
 from twomass.design.lp.problem import (
     DEFAULT_EPS,
     DEFAULT_INTERSAMPLE_STEP,
@@ -90,15 +91,4 @@ __all__ = [
 ]
 
 
-def __getattr__(name: str):
-    if name in _LAZY:
-        import importlib
-
-        value = getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
-        globals()[name] = value  # once
-        return value
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def __dir__():
-    return sorted(set(globals()) | set(_LAZY))
+__getattr__, __dir__ = lazy_attributes(__name__, _LAZY, globals())
