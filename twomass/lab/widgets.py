@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 
 from twomass.analysis.plots import DESIGN_FIGSIZE, design_layout, plot_design, plot_run
+from twomass.core.limits import check_step
 from twomass.design.lp import OBJECTIVES, DesignProblem
 from twomass.design.search import min_time
 from twomass.plant.model import Parameters
@@ -91,8 +92,7 @@ class DesignExplorer:
         # and the sliders' ranges are built around it (a plant of any size starts where it is)
         values = {**params.as_dict(), "umax": umax, "theta_f": theta_f, "T": T}
         DesignProblem(params, theta_f=theta_f, umax=umax)  # refuses a bad problem before any widget
-        if not (math.isfinite(T) and T > 0):
-            raise ValueError(f"T must be a positive step in seconds, got {T!r}")
+        check_step(T)
         self.sliders = {}
         self._scale = {}
         for name, label, unit, _ in _SLIDERS:
