@@ -689,13 +689,19 @@ def replay(run: RunData, params: Parameters, fc: float, fs: float, delay: float 
     return Replay(run.label, float(np.sqrt(np.mean(r**2))), float((x[-1, 0] - run.theta1[-1]) / run.q))
 
 
+def _tight(bracket: tuple) -> bool:
+    """A break-away bracket ``(low, high)`` (N·m) that identifies ``fs``: within ``FS_BRACKET`` of its middle."""
+    low, high = bracket
+    return high > low and (high - low) <= FS_BRACKET * 0.5 * (low + high)
+
+
 def _replays(runs: list[RunData], fits: list, params: Parameters, fcs, delay: float = 0.0) -> list[Replay]:
     """Every kept run replayed with its own fc and, where its break-away brackets it tightly, its
     own fs (else the pooled one)."""
     out = []
     for run, f, fc in zip(runs, fits, fcs, strict=True):
         b = f.fs_bracket
-        tight = b is not None and b[1] > b[0] and (b[1] - b[0]) <= FS_BRACKET * 0.5 * (b[0] + b[1])
+        tight = b is not None and _tight(b)
         out.append(replay(run, params, float(fc), 0.5 * (b[0] + b[1]) if tight else params.fs, delay))
     return out
 
@@ -874,7 +880,7 @@ def _fs_estimate(runs: list[RunData], bracketed: list[RunFit], kept: list[RunFit
     ``fc`` or ``low``.
     """
     brackets = [b for b in (f.fs_bracket for f in bracketed) if b is not None]
-    tight = [b for b in brackets if b[1] > b[0] and (b[1] - b[0]) <= FS_BRACKET * 0.5 * (b[0] + b[1])]
+    tight = [b for b in brackets if _tight(b)]
     if len(tight) >= 2:
         s = _summary([0.5 * (a + b) for a, b in tight])
         half = max(0.5 * (b - a) for a, b in tight)
