@@ -89,7 +89,7 @@ def _neighbours():
             problem = DesignProblem(preset(), theta_f=theta_f, umax=umax, robust=("k",))
             design, t_design = _median_time(lambda p=problem: min_time(p, T=1e-3), 1)
             exact, t_refine = _median_time(lambda d=design: refine(d), 1)
-            ok = exact.converged and exact.certificate.startswith("LP infeasible")
+            ok = exact.certified
             certified += ok
             ratios.append(t_refine / t_design)
             if ratios[-1] > worst[1]:
@@ -111,7 +111,7 @@ def _paper_period():
     for name, robust in (("nominal", ()), ("robust k", ("k",))):
         design = min_time(DesignProblem(preset(), theta_f=1.0, umax=3.8e-3, robust=robust), T=5e-3)
         exact, t_refine = _median_time(lambda d=design: refine(d), 1)
-        ok = exact.converged and exact.certificate.startswith("LP infeasible")
+        ok = exact.certified
         print(
             f"  {name:<9} tf* {exact.tf:.6f} s in {t_refine:.2f} s, structure from T = {exact.start_T:g} s "
             f"(N = {exact.start_N}); certified {ok}"

@@ -42,7 +42,7 @@ def kinds(p, theta, umax, T):
 
     def exact_(robust=()):  # from the design at T/5 (Table I: 1 ms; at 5 ms it has 30 segments)
         e = refine(min_time(DesignProblem(p, theta_f=theta, umax=umax, robust=robust), T=T / 5))
-        return e.tf if e.converged and e.certificate.startswith("LP infeasible") else math.nan, 0
+        return e.tf if e.certified else math.nan, 0
 
     def reversal_():
         prob = DesignProblem(p, theta_f=theta, umax=umax, intersample_step=T)

@@ -272,7 +272,7 @@ def _print_json(args, problem, intent, design, exact) -> None:
     out.update(_intent_keys(args, problem, intent))
     if args.exact:
         # tf_exact only when refined, converged and certified; the details either way
-        good = exact is not None and exact.converged and exact.certificate.startswith("LP infeasible")
+        good = exact is not None and exact.certified
         out.update(exact.to_json() if exact is not None else {})
         out["tf_exact"] = exact.tf if good else None
         if exact is not None and not good:

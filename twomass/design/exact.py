@@ -150,6 +150,11 @@ class ExactDesign:
     pieces: tuple = field(default=(), repr=False)  # (u, duration) held pieces, N·m and s
 
     @property
+    def certified(self) -> bool:
+        """Converged, and the LP at ``tf* (1 - CERTIFY_MARGIN)`` falls short (:func:`refine`)."""
+        return self.converged and self.certificate.startswith("LP infeasible")
+
+    @property
     def switch_times(self) -> list[float]:
         """Times between segments, s (segments of zero length dropped)."""
         keep = self.durations > 1e-12 * self.tf
