@@ -113,11 +113,55 @@ def test_a_coarse_design_is_refined_from_a_finer_grid():
 def test_a_polish_that_wanders_keeps_the_converged_answer():
     """Table I robust, theta_f 0.9 rad at 1 ms: the last stage converges with a segment shorter
     than COLLAPSED; the polish without it wandered 200 iterations (2.5 s) and ended not
-    converged. The polish is bounded by POLISH_ITER, and the converged answer stands."""
+    converged, then bounded by POLISH_ITER it wandered 59 (0.6 s). Now the answer with the
+    segment dropped as it is stays feasible, and no polish runs: its iterations are the stages'."""
+    import twomass.design.exact as exact
+
     d = min_time(DesignProblem(preset(), theta_f=0.9, umax=3.8e-3, robust=("k",)), T=1e-3)
-    e = refine(d)
-    assert e.converged and e.residual < 1e-6 and e.certificate.startswith("LP infeasible")
+    stages = []
+    e = refine(d, progress=lambda stage, stages_, it, tf, s: stages.append(stage))
+    assert e.converged and e.residual < exact.CONVERGED_RESIDUAL and e.certificate.startswith("LP infeasible")
     assert e.tf == pytest.approx(0.747233, abs=5e-6)
+    assert e.durations.min() > exact.COLLAPSED * e.tf  # the collapsed segment is gone
+    last = [s for s in stages if s == max(stages)]
+    assert len(last) < exact.POLISH_ITER  # the last stage alone, no polish after it
+
+
+def test_slsqp_iterates_that_stall_at_a_feasible_point_end_the_solve():
+    """SLSQP's own test also wants a short step: on the flat optimum its iterates can sit at the
+    answer while it steps on to its iteration limit. Five feasible iterates in a row whose final
+    times agree to the tolerance end the solve (an infeasible one starts the count again)."""
+    import numpy as np
+    from scipy.optimize import OptimizeResult
+
+    import twomass.design.exact as exact
+
+    feasible = {"yes": True}
+
+    def eq(y):
+        return np.zeros(2) if feasible["yes"] else np.array([1e-3, 0.0])
+
+    def ineq(y):
+        return np.ones(3)
+
+    stall = exact._Stall(eq, ineq, tol=1e-10)
+    y = np.array([0.4, 0.6])
+    wobble = [0.0, 3e-11, -2e-11, 1e-11]
+    for w in wobble:
+        stall.callback(OptimizeResult(x=y + [w, 0.0]))
+    feasible["yes"] = False
+    stall.callback(OptimizeResult(x=y))  # infeasible: the count starts again
+    feasible["yes"] = True
+    for w in wobble:
+        stall.callback(OptimizeResult(x=y + [w, 0.0]))
+    assert not stall.stalled
+    with pytest.raises(StopIteration):
+        stall.callback(OptimizeResult(x=y))
+    assert stall.stalled
+    moving = exact._Stall(eq, ineq, tol=1e-10)
+    for k in range(3 * exact.STALL_ITER):  # final times that still fall by 1e-9 an iteration
+        moving.callback(OptimizeResult(x=y - [1e-9 * k, 0.0]))
+    assert not moving.stalled
 
 
 @pytest.mark.slow

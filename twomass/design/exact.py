@@ -74,6 +74,10 @@ POLISH_ROUNDS = 2
 #: converged at 2.5 s); past them the converged answer stands.
 POLISH_ITER = 60
 
+#: SLSQP's iterates have stalled at an answer when this many in a row are feasible to its
+#: tolerance and their final times lie within it (:class:`_Stall`).
+STALL_ITER = 5
+
 #: The largest residual (scaled) of a converged answer.
 CONVERGED_RESIDUAL = 1e-6
 
@@ -302,8 +306,6 @@ def _constraints(flows: _Flows, kinds, tf0: float, counts=None):
     S = _scales(problem, tf0)
     target = problem.target()
     m = len(problem.robust)
-    last = len(kinds) - 1
-    du = problem.umax - problem.umin
 
     counts = [PATH_POINTS] * len(kinds) if counts is None else counts
     creeps = [j for j, k in enumerate(kinds) if k == "creep"] if problem.velocity_constraint else []
@@ -339,23 +341,10 @@ def _constraints(flows: _Flows, kinds, tf0: float, counts=None):
         _, dstarts, _, _, _, dz = run(y)
         return eq_rows(dstarts, dz, False) * tf0  # d/dy = tf0 d/dd
 
+    rows = _PathRows(flows, kinds, counts)
+
     def ineq_rows(paths, value: bool):
-        out = []
-        for i, (kind, pts) in enumerate(zip(kinds, paths, strict=True)):
-            if kind == "creep":
-                u = np.moveaxis(pts[:, : flows.n], 1, -1) @ flows.K  # torque (or its derivatives) - fc
-                if value:
-                    u = u + problem.params.fc
-                    out += [(u - problem.umin) / du, (problem.umax - u) / du]
-                else:
-                    out += [u / du, -u / du]
-            elif problem.velocity_constraint:
-                # interior points and the end (not the start: rest at t = 0, or a creep's own floor;
-                # not the end before a creep either, which its entry condition pins at eps)
-                floor = (0.0 if i == last else problem.eps) if value else 0.0
-                stop = -1 if i < last and kinds[i + 1] == "creep" else None
-                out.append((pts[1:stop, 2] - floor) / S[2])
-        return np.concatenate(out) if out else None
+        return rows(paths, value, S[2])
 
     def ineq(y):
         _, _, paths, _, _, _ = run(y)
@@ -371,6 +360,70 @@ def _constraints(flows: _Flows, kinds, tf0: float, counts=None):
     if not problem.velocity_constraint and "creep" not in kinds:
         return eq, None  # no path constraint at all (the frictionless classic)
     return eq, ineq
+
+
+class _PathRows:
+    """The path rows of the switch-time programme, gathered from all segments at once.
+
+    Segment by segment: on a creep arc ``(u - umin) / du`` then ``(umax - u) / du`` at every
+    point (``du = umax - umin``); on a pulse or coast ``(omega1 - floor) / scale`` at the
+    interior points and the end (not the start: rest at t = 0, or a creep's own floor; not the
+    end before a creep either, which its entry condition pins at eps), the floor eps (0 on the
+    last segment). Each row is the same arithmetic on the same numbers as segment by segment,
+    so the values are the same to the bit, in one gather instead of a few array operations per
+    segment.
+    """
+
+    def __init__(self, flows: _Flows, kinds, counts):
+        problem = flows.problem
+        self.n, self.K, self.fc = flows.n, flows.K, problem.params.fc
+        self.umin, self.umax, self.du = problem.umin, problem.umax, problem.umax - problem.umin
+        last = len(kinds) - 1
+        creep, speed, floor = [], [], []  # point indices into the flattened paths; the floors
+        pos = {"lo": [], "hi": [], "speed": []}  # where each gathered row goes
+        point = row = 0
+        for i, (kind, m) in enumerate(zip(kinds, counts, strict=True)):
+            points = point + np.arange(m + 1)
+            if kind == "creep":
+                creep.append(points)
+                pos["lo"].append(row + np.arange(m + 1))
+                pos["hi"].append(row + m + 1 + np.arange(m + 1))
+                row += 2 * (m + 1)
+            elif problem.velocity_constraint:
+                stop = m if i < last and kinds[i + 1] == "creep" else m + 1
+                speed.append(points[1:stop])
+                floor.append(np.full(stop - 1, 0.0 if i == last else problem.eps))
+                pos["speed"].append(row + np.arange(stop - 1))
+                row += stop - 1
+            point += m + 1
+        self.total = row
+
+        def join(parts, dtype=int):
+            return np.concatenate(parts) if parts else np.zeros(0, dtype=dtype)
+
+        self.creep, self.speed, self.floor = join(creep), join(speed), join(floor, float)
+        self.pos = {what: join(p) for what, p in pos.items()}
+
+    def __call__(self, paths, value: bool, scale: float):
+        """The rows at the points ``paths`` (:meth:`_Flows.run_sensitive`): values, or their
+        derivatives (one column per duration) when ``value`` is False; ``scale`` is omega1's
+        (rad/s). None when there is no row."""
+        if self.total == 0:
+            return None
+        flat = np.concatenate(paths)
+        out = np.empty((self.total, *flat.shape[2:]))
+        if len(self.creep):
+            u = np.moveaxis(flat[self.creep, : self.n], 1, -1) @ self.K  # torque (or its derivatives) - fc
+            if value:
+                u = u + self.fc
+                out[self.pos["lo"]] = (u - self.umin) / self.du
+                out[self.pos["hi"]] = (self.umax - u) / self.du
+            else:
+                out[self.pos["lo"]] = u / self.du
+                out[self.pos["hi"]] = -u / self.du
+        if len(self.speed):
+            out[self.pos["speed"]] = (flat[self.speed, 2] - (self.floor if value else 0.0)) / scale
+        return out
 
 
 def _pieces(flows: _Flows, kinds, d) -> list[tuple[float, float]]:
@@ -485,7 +538,7 @@ class _Budget:
         self.stopped = False
 
     def callback(self, intermediate_result) -> None:
-        """SLSQP's per-iteration callback: report, and stop past the deadline (SLSQP status 99)."""
+        """SLSQP's per-iteration callback: report, and stop past the deadline."""
         self.iteration += 1
         if self.progress is not None:
             tf = float(np.sum(intermediate_result.x))
@@ -495,10 +548,40 @@ class _Budget:
             raise StopIteration
 
 
-def _slsqp(flows: _Flows, kinds, tf0: float, counts, y, tol: float, max_iter: int, budget=None):
+class _Stall:
+    """SLSQP's iterates watched for a stall: the last :data:`STALL_ITER` feasible to ``tol`` and
+    their final times within ``tol`` of each other. SLSQP's own test also wants its step under
+    ``tol``, and on the flat optimum its steps stay long while the line search keeps the iterate
+    where it is (Table I robust, theta_f 1, Umax 4e-3 at 1 ms: at its answer from iteration 83,
+    to 1e-12, stopped by the iteration limit at 200)."""
+
+    def __init__(self, eq, ineq, tol: float):
+        self.eq, self.ineq, self.tol = eq, ineq, tol
+        self.recent: list[float] = []
+        self.stalled = False
+
+    def callback(self, intermediate_result) -> None:
+        y = intermediate_result.x
+        if _residual(self.eq, self.ineq, y) > self.tol:
+            self.recent.clear()
+            return
+        self.recent = [*self.recent[1 - STALL_ITER :], float(y.sum())]
+        if len(self.recent) == STALL_ITER and max(self.recent) - min(self.recent) <= self.tol:
+            self.stalled = True
+            raise StopIteration
+
+
+def _slsqp(flows: _Flows, kinds, tf0: float, counts, y, tol: float, max_iter: int, budget: _Budget):
     """One SLSQP solve of the switch-time NLP from scaled durations ``y``; ``(status, y, residual)``
-    (SLSQP's exit status: 0 success, 99 stopped by ``budget``'s time limit)."""
+    (SLSQP's exit status: 0 success, also when its iterates stalled at a feasible point
+    (:class:`_Stall`), 9 its iteration limit; ``budget.stopped`` when its time limit ended it)."""
     eq, ineq = _constraints(flows, kinds, tf0, counts)
+    stall = _Stall(eq, ineq, tol)
+
+    def callback(intermediate_result):
+        budget.callback(intermediate_result)
+        stall.callback(intermediate_result)
+
     res = minimize(
         lambda y: float(y.sum()),
         y,
@@ -508,13 +591,18 @@ def _slsqp(flows: _Flows, kinds, tf0: float, counts, y, tol: float, max_iter: in
         constraints=[{"type": "eq", "fun": eq, "jac": eq.jac}]
         + ([{"type": "ineq", "fun": ineq, "jac": ineq.jac}] if ineq else []),
         options={"ftol": tol, "maxiter": max_iter},
-        callback=None if budget is None else budget.callback,
+        callback=callback,
     )
     y = np.clip(res.x, 0.0, None)
+    return 0 if stall.stalled else int(res.status), y, _residual(eq, ineq, y)
+
+
+def _residual(eq, ineq, y) -> float:
+    """Worst scaled violation at ``y`` of the equalities and inequalities of :func:`_constraints`."""
     resid = float(np.abs(eq(y)).max())
     if ineq is not None:
         resid = max(resid, float(max(0.0, -ineq(y).min())))
-    return int(res.status), y, resid
+    return resid
 
 
 def _drop_collapsed(kinds, y, counts):
@@ -681,6 +769,10 @@ def _solve(
         tidy = status == 0 and resid < CONVERGED_RESIDUAL  # converged, with a collapsed segment
         before = kinds, y, counts, status, resid
         kinds, y, counts = fewer
+        if tidy:  # the collapsed segments dropped, as they are: often the converged answer still
+            resid = _residual(*_constraints(flows, kinds, tf0, counts), y)
+            if resid < CONVERGED_RESIDUAL:
+                break
         status, y, resid = _slsqp(
             flows, kinds, tf0, counts, y, tol, POLISH_ITER if tidy else max_iter, budget
         )
