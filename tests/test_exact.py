@@ -250,3 +250,50 @@ def test_the_constraint_jacobians_are_the_derivatives_of_the_constraints():
             dn[j] -= h
             fd[:, j] = (fn(up) - fn(dn)) / (2 * h)
         assert np.abs(J - fd).max() <= 1e-5 * np.abs(fd).max()
+
+
+def test_the_path_rows_are_the_rows_segment_by_segment():
+    """The path rows, gathered from all segments at once (exact._PathRows), against the same rows
+    built segment by segment: creep torque within [umin, umax] at every point, omega1 above its
+    floor at a pulse's or coast's interior points and end (not before a creep; 0 on the last)."""
+    import numpy as np
+
+    import twomass.design.exact as exact
+
+    problem = DesignProblem(preset(), theta_f=1.0, umax=3.8e-3, robust=("k",))
+    flows = exact._Flows(problem)
+    kinds = ("pulse", "coast", "creep", "pulse", "coast", "creep", "coast", "pulse")
+    d = np.array([0.026, 0.04, 0.087, 0.015, 0.067, 0.03, 0.02, 0.005])
+    counts = exact._counts(d)
+    _, _, paths, dpaths, _, _ = flows.run_sensitive(kinds, d, counts)
+    S2 = exact._scales(problem, float(d.sum()))[2]
+    du = problem.umax - problem.umin
+
+    def by_segment(pts_list, value):
+        out = []
+        for i, (kind, pts) in enumerate(zip(kinds, pts_list, strict=True)):
+            if kind == "creep":
+                u = np.moveaxis(pts[:, : flows.n], 1, -1) @ flows.K
+                if value:
+                    u = u + problem.params.fc
+                    out += [(u - problem.umin) / du, (problem.umax - u) / du]
+                else:
+                    out += [u / du, -u / du]
+            else:
+                floor = (0.0 if i == len(kinds) - 1 else problem.eps) if value else 0.0
+                stop = -1 if i < len(kinds) - 1 and kinds[i + 1] == "creep" else None
+                out.append((pts[1:stop, 2] - floor) / S2)
+        return np.concatenate(out)
+
+    rows = exact._PathRows(flows, kinds, counts)
+    for pts, value in ((paths, True), (dpaths, False)):
+        want = by_segment(pts, value)
+        got = rows(pts, value, S2)
+        assert got.shape == want.shape
+        np.testing.assert_allclose(got, want, rtol=1e-15, atol=1e-15 * np.abs(want).max())
+    assert (
+        exact._PathRows(
+            exact._Flows(problem.replace(velocity_constraint=False)), ("pulse", "coast"), [16, 16]
+        ).total
+        == 0
+    )

@@ -369,9 +369,9 @@ class _PathRows:
     point (``du = umax - umin``); on a pulse or coast ``(omega1 - floor) / scale`` at the
     interior points and the end (not the start: rest at t = 0, or a creep's own floor; not the
     end before a creep either, which its entry condition pins at eps), the floor eps (0 on the
-    last segment). Each row is the same arithmetic on the same numbers as segment by segment,
-    so the values are the same to the bit, in one gather instead of a few array operations per
-    segment.
+    last segment). Each row is the same arithmetic on the same numbers as segment by segment
+    (on this machine the same values to the bit, so SLSQP's path is the same), in one gather
+    instead of a few array operations per segment.
     """
 
     def __init__(self, flows: _Flows, kinds, counts):
