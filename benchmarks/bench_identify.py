@@ -171,7 +171,8 @@ def wall_clock(design) -> None:
         lp = learn([man, ramp], start=T1)
         summary = lp.replay_summary()
         print(
-            f"  learned read delay {lp.read_delay * 1e3:.3f} ms; {errors(lp.params)}; "
+            f"  learned read delays {lp.read_delay[0] * 1e3:.3f} ms (encoder 1), {lp.read_delay[1] * 1e3:.3f} ms "
+            f"(encoder 2); {errors(lp.params)}; "
             f"replay median {summary['median_rms_counts']:.3g} counts"
         )
         real = runfit.READ_DELAY

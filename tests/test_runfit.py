@@ -199,6 +199,8 @@ def test_cli_identify_from_runs_writes_the_plant_and_json(tmp_path, design):
     }
     assert got["runs_used"] == 10 and Parameters.from_toml(out).k == pytest.approx(got["params"]["k"])
     assert got["replay"]["runs"] == 10 and got["replay"]["median_rms_counts"] < 4
+    # lockstep runs are read at their samples: no delay for either encoder, said in both files
+    assert got["read_delay_s"] == [0.0, 0.0] and identified_table(out)["read_delay"] == [0.0, 0.0]
     text = _cli("identify", "--from-runs", man.path, ramp.path, "--out", tmp_path / "again.toml")
     assert text.returncode == 0 and "replayed by the exact stick–slip simulation" in text.stdout, text.stderr
     d = _cli("design", "--params", out, "--for-spread", "--theta", 1, "--umax", 3.8e-3, "--T", T, "--json")
@@ -276,6 +278,23 @@ def test_cli_bad_data_each_a_reason_exit_1_nothing_written(tmp_path, design):
         f.with_suffix(".json").write_text(json.dumps(meta))
     r = _cli("identify", "--from-runs", wild, "--out", out)
     assert r.returncode == 1 and "diverged" in r.stderr and not out.exists(), r.stderr
+    # runs read late (as on the wall clock) beside runs read at their samples: one delay cannot fit both
+    late = tmp_path / "late"
+    shutil.copytree(man.path, late)
+    for f in late.glob("run_*.csv"):
+        import hashlib
+
+        import pandas as pd
+
+        df = pd.read_csv(f)
+        df["t_read"] = df["t"] + 2.3e-3
+        df.to_csv(f, index=False)
+        meta = json.loads(f.with_suffix(".json").read_text())
+        meta["sha256"] = hashlib.sha256(f.read_bytes()).hexdigest()
+        f.with_suffix(".json").write_text(json.dumps(meta))
+    r = _cli("identify", "--from-runs", man.path, late, "--out", out)
+    assert r.returncode == 1 and "not one timing" in r.stderr and not out.exists(), r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
     # --skip-incomplete leaves the cut run out, and the plant is written
     r = _cli("identify", "--from-runs", cut, ramp.path, "--out", out, "--skip-incomplete", "--json")
     assert r.returncode == 0, r.stderr
@@ -374,11 +393,14 @@ def test_for_spread_designs_for_the_plant_range_and_the_friction_band_together(t
         assert peak <= np.abs(sampled_spring_torque(on, design.u, T)).max() * (1 + 1e-6), errors
 
 
-def test_reads_that_lag_their_samples_are_fitted_with_the_read_delay(design):
+def test_reads_that_lag_their_samples_are_fitted_with_the_read_delays(design):
     """On the wall clock the angles of row j are read after u[j] went out (2.4 ms at 5 ms on the
-    virtual rig): fitted as if read at the sample, J1 comes out 3.5 % low on a run read 1.5 ms
-    late; with the read delay learned beside J1, J2, k, within 0.3 % and the delay within 0.1 ms.
-    Reads at their samples (lockstep) are fitted without one, as before."""
+    virtual rig), encoder 2 one query after encoder 1: fitted as if read at the sample, J1 comes
+    out 3.5 % low on a run read 1.5 ms late; with each encoder's read delay learned beside J1, J2,
+    k, within 0.3 % and the delays within 0.2 ms (encoder 2's, on its slower swing, is the looser:
+    1.37 ms for 1.5 on this one run). With encoder 2 read 0.7 ms after encoder 1, one
+    delay for both left J2 -0.57 %, k -0.75 %, fc +1.4 % (the wall-clock rig's bias): two find
+    them. Reads at their samples (lockstep) are fitted without one, as before."""
     import math
 
     from twomass.identification.runfit import RunData, fit_run, replay
@@ -387,21 +409,27 @@ def test_reads_that_lag_their_samples_are_fitted_with_the_read_delay(design):
     u = np.concatenate([design.u, np.zeros(100)])  # the maneuver and 0.5 s of free swing
     q = 2 * math.pi / 4000
 
-    def run(delay, lag):
-        rows = np.arange(len(u)) * T + delay
-        tr = simulate(HIDDEN, u, T, t_end=rows[-1], friction=Friction(HIDDEN.fc, HIDDEN.fs))
-        th = np.round(tr.at(rows)[:, :2] / q) * q  # the encoders' counts
-        return RunData("synthetic/run_000", T, u, np.arange(len(u)) * T + lag, th[:, 0], th[:, 1], q)
+    def run(d1, d2, lag):
+        at = np.arange(len(u)) * T
+        tr = simulate(HIDDEN, u, T, t_end=at[-1] + d2, friction=Friction(HIDDEN.fc, HIDDEN.fs))
+        th1 = np.round(tr.at(at + d1)[:, 0] / q) * q  # the encoders' counts, each at its read
+        th2 = np.round(tr.at(at + d2)[:, 1] / q) * q
+        return RunData("synthetic/run_000", T, u, at + lag, th1, th2, q)
 
-    at_sample = fit_run(run(1.5e-3, 0.0), TABLE1)  # read late, recorded as if at the sample
-    assert at_sample.read_delay == 0.0 and at_sample.values["J1"] / HIDDEN.J1 - 1 < -0.02
-    late = run(1.5e-3, 2.4e-3)  # the record says the reads lag (t_read): the delay is fitted
+    at_sample = fit_run(run(1.5e-3, 1.5e-3, 0.0), TABLE1)  # read late, recorded as if at the sample
+    assert at_sample.read_delay == (0.0, 0.0) and at_sample.values["J1"] / HIDDEN.J1 - 1 < -0.02
+    late = run(1.5e-3, 1.5e-3, 2.4e-3)  # the record says the reads lag (t_read): the delays are fitted
     fit = fit_run(late, TABLE1)
-    assert fit.converged and fit.read_delay == pytest.approx(1.5e-3, abs=1e-4)
+    assert fit.converged and fit.read_delay == pytest.approx((1.5e-3, 1.5e-3), abs=2e-4)
     for k in ("J1", "J2", "k"):
         assert fit.values[k] == pytest.approx(getattr(HIDDEN, k), rel=3e-3), k
     p = dataclasses.replace(HIDDEN, **{k: fit.values[k] for k in ("J1", "J2", "k")})
     with_delay = replay(late, p, fit.values["fc"], HIDDEN.fs, fit.read_delay).rms_counts
     at_samples = replay(late, p, fit.values["fc"], HIDDEN.fs).rms_counts  # the same plant, read at the sample
     assert with_delay < 1.0 and with_delay < 0.7 * at_samples  # 0.81 against 1.64 counts
-    assert fit_run(run(0.0, 0.0), TABLE1).read_delay == 0.0
+    apart = fit_run(run(0.3e-3, 1.0e-3, 2.4e-3), TABLE1)  # encoder 2 read one query after encoder 1
+    assert apart.converged and apart.read_delay == pytest.approx((0.3e-3, 1.0e-3), abs=2e-4)
+    for k in ("J1", "J2", "k"):
+        assert apart.values[k] == pytest.approx(getattr(HIDDEN, k), rel=3e-3), k
+    assert apart.values["fc"] == pytest.approx(HIDDEN.fc, rel=5e-3)
+    assert fit_run(run(0.0, 0.0, 0.0), TABLE1).read_delay == (0.0, 0.0)

@@ -144,10 +144,11 @@ def _identify_from_runs(args) -> int:
         print(
             f"{len(res.kept)} runs fitted in {res.seconds:.1f} s, rms residual {res.rms_counts:.3g} counts; written to {args.out}"
         )
-        if res.read_delay > 0:
+        if max(res.read_delay) > 0:
+            d1, d2 = (d * 1e3 for d in res.read_delay)
             print(
-                f"the runs' reads lag their samples (wall clock): read {res.read_delay * 1e3:.3g} ms after "
-                "each sample's torque, learned with J1, J2, k"
+                f"the runs' reads lag their samples (wall clock): encoder 1 read {d1:.3g} ms and encoder 2 "
+                f"{d2:.3g} ms after each sample's torque, learned with J1, J2, k"
             )
         rp = res.replay_summary()
         print(

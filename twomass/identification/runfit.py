@@ -99,11 +99,11 @@ MODEL_ERROR_FLOOR = 0.005
 #: How far (factor) a fitted parameter may go from its starting value before the fit counts as diverged.
 BOUND_FACTOR = 4.0
 #: Runs whose reads lag their samples by more than this (s, :attr:`RunData.read_lag`) are fitted
-#: with a read delay: the angles of row j are the state a time ``delay`` (0 to one period, learned
-#: with J1, J2, k) after u[j] went out, not at its instant. A synthetic run read 1.5 ms late: J1
-#: -3.5 % fitted at the instant, -0.16 % with the delay. On the wall-clock virtual rig (reads 2.3 ms
-#: after the command at 5 ms, a learned delay of 0.39 ms): J1 -1.38 % -> -0.66 %; J2, k (-0.7 %)
-#: and the replays (about 11 counts, 3 in lockstep) are not changed by it (README).
+#: with read delays: encoder 1's angle of row j is the state a time ``d1`` after u[j] went out,
+#: encoder 2's a time ``d2`` (each 0 to one period, learned with J1, J2, k), not at its instant.
+#: Two, because the encoders are read by two queries, one round trip apart. A synthetic run read
+#: 1.5 ms late: J1 -3.5 % fitted at the instant, -0.16 % with the delay. Encoder 2 read 0.7 ms after
+#: encoder 1: one shared delay leaves J2 -0.57 %, k -0.75 %, fc +1.4 % (tests/test_runfit.py).
 READ_DELAY = 1e-6
 
 
@@ -201,8 +201,9 @@ def run_data(runsets, skip_incomplete: bool = False) -> list[RunData]:
     ------
     FitError
         An incomplete run (unless ``skip_incomplete``), sets recorded under
-        different physical rig settings (``PHYSICAL_CONFIG``), a set with no
-        complete run, or a run that never breaks away.
+        different physical rig settings (``PHYSICAL_CONFIG``), runs read at their
+        samples beside runs read late (lockstep beside the wall clock), a set with
+        no complete run, or a run that never breaks away.
     """
     runsets = list(runsets)
     if not runsets:
@@ -230,7 +231,20 @@ def run_data(runsets, skip_incomplete: bool = False) -> list[RunData]:
             raise FitError(f"run set {rs.path} has no complete run")
         for r in good:
             out.append(_one_run(rs, r, cfg))
+    _same_timing(out)
     return out
+
+
+def _same_timing(runs: list[RunData]) -> None:
+    """Refuse runs read at their samples (lockstep) beside runs whose reads lag (the wall clock):
+    the pooled fit has one pair of read delays for all (:data:`READ_DELAY`)."""
+    late = [r for r in runs if r.read_lag > READ_DELAY]
+    prompt = [r for r in runs if r.read_lag <= READ_DELAY]
+    if late and prompt:
+        raise FitError(
+            f"run {late[0].label} was read {late[0].read_lag * 1e3:.3g} ms after its samples (wall clock), "
+            f"run {prompt[0].label} at its samples (lockstep): not one timing; learn them apart"
+        )
 
 
 def _one_run(rs, r, cfg: dict) -> RunData:
@@ -367,13 +381,14 @@ class _Flows:
     P: np.ndarray  # (n, 4, 4): Ad^j
     H: np.ndarray  # (n, 4): Ad^j Bd
     S: np.ndarray  # (n, 4, 4): Es^j
-    G: np.ndarray | None = None  # (4,): the read delay's own input column, None without a delay
+    G: np.ndarray | None = None  # (4,): the read delays' own input column, None without a delay
 
     @classmethod
-    def of(cls, p: Parameters, T: float, n: int, delay: float = 0.0) -> _Flows:
-        """The flows over ``n`` periods ``T`` (s), read ``delay`` (s) after each sample's torque
-        goes out: the state at the read is ``E(delay) x_j + G (u_j - fc)`` (sliding) or
-        ``Es(delay) x_j`` (held), folded into the powers."""
+    def of(cls, p: Parameters, T: float, n: int, delay=(0.0, 0.0)) -> _Flows:
+        """The flows over ``n`` periods ``T`` (s), encoder 1 read ``delay[0]`` and encoder 2
+        ``delay[1]`` (s) after each sample's torque goes out: the state at a read ``d`` late is
+        ``E(d) x_j + G(d) (u_j - fc)`` (sliding) or ``Es(d) x_j`` (held), folded into the powers,
+        each angle's row from its own encoder's delay (only the angles' rows are used)."""
         from scipy.linalg import expm
 
         from twomass.plant.model import state_space, zoh
@@ -389,10 +404,27 @@ class _Flows:
         for j in range(n):
             P[j], H[j], S[j] = Pi, hi, Si
             Pi, hi, Si = Ad @ Pi, Ad @ hi, Es @ Si
-        if delay <= 0.0:
+        delays = _pair(delay)
+        if max(delays) <= 0.0:
             return cls(P, H, S)
-        Ed, Gd = zoh(A, B, delay)
-        return cls(Ed @ P, H @ Ed.T, expm(As * delay) @ S, Gd[:, 0].copy())
+        Pd, Hd, Sd, G = np.empty_like(P), np.empty_like(H), np.empty_like(S), np.zeros(4)
+        for angle, d in enumerate(delays):
+            if d > 0.0:
+                Ed, Gd = zoh(A, B, d)
+                Esd, g = expm(As * d), Gd[:, 0]
+            else:
+                Ed, Esd, g = np.eye(4), np.eye(4), np.zeros(4)
+            Pd[:, angle] = (Ed @ P)[:, angle]
+            Hd[:, angle] = (H @ Ed.T)[:, angle]
+            Sd[:, angle] = (Esd @ S)[:, angle]
+            G[angle] = g[angle]
+        return cls(Pd, Hd, Sd, G)
+
+
+def _pair(delay) -> tuple[float, float]:
+    """Read delays of encoders 1 and 2, s, from one (both alike) or two."""
+    d = np.broadcast_to(np.asarray(delay, dtype=float), (2,))
+    return float(d[0]), float(d[1])
 
 
 def _columns(run: RunData, seg: Segment, fl: _Flows):
@@ -464,7 +496,8 @@ class RunFit:
     converged: bool
     why_left_out: str | None = None
     fs_bracket: tuple | None = None
-    read_delay: float = 0.0  # s: the learned read delay (READ_DELAY), 0 for runs read at their samples
+    #: s, encoders 1 and 2: the learned read delays (READ_DELAY), 0 at the samples
+    read_delay: tuple = (0.0, 0.0)
 
 
 def _shared_params(start: Parameters, x) -> Parameters:
@@ -486,23 +519,26 @@ class _Problem:
         self.segs = [r.segments for r in runs]
         self.n = max(max(s.rows for s in segs) for segs in self.segs)
         self.T = runs[0].T
-        #: the runs' reads lag their samples (wall clock): the read delay is fitted too, as the
-        #: last entry of ``x`` in periods
+        #: the runs' reads lag their samples (wall clock): the read delays of encoders 1 and 2 are
+        #: fitted too, as the last two entries of ``x`` in periods
         self.delayed = any(r.read_lag > READ_DELAY for r in runs)
 
-    def x0(self, shared: dict, delay: float | None = None) -> np.ndarray:
-        """The starting point: log ``J1, J2, k`` and, when delayed, the delay in periods (default
-        the runs' median read lag)."""
+    def x0(self, shared: dict, delay=None) -> np.ndarray:
+        """The starting point: log ``J1, J2, k`` and, when delayed, the two delays in periods
+        (default both the runs' median read lag)."""
         x = np.log([shared[k] for k in SHARED])
         if not self.delayed:
             return x
         if delay is None:
             delay = float(np.median([r.read_lag for r in self.runs]))
-        return np.append(x, min(max(delay / self.T, 0.0), 0.99))
+        return np.append(x, [min(max(d / self.T, 0.0), 0.99) for d in _pair(delay)])
 
-    def delay(self, x) -> float:
-        """The read delay at ``x``, s (0 when not delayed)."""
-        return float(x[len(SHARED)] * self.T) if self.delayed else 0.0
+    def delay(self, x) -> tuple[float, float]:
+        """The read delays of encoders 1 and 2 at ``x``, s (0 when not delayed)."""
+        if not self.delayed:
+            return 0.0, 0.0
+        m = len(SHARED)
+        return float(x[m] * self.T), float(x[m + 1] * self.T)
 
     def flows(self, x) -> _Flows:
         return _Flows.of(_shared_params(self.start, x[: len(SHARED)]), self.T, self.n, self.delay(x))
@@ -532,12 +568,12 @@ class _Problem:
     def bounds(self):
         s0 = np.log([getattr(self.start, k) for k in SHARED])
         lo, hi = s0 - math.log(BOUND_FACTOR), s0 + math.log(BOUND_FACTOR)
-        if self.delayed:  # the read comes before the next sample's torque: within one period
-            lo, hi = np.append(lo, 0.0), np.append(hi, 0.999)
+        if self.delayed:  # each read comes before the next sample's torque: within one period
+            lo, hi = np.append(lo, [0.0, 0.0]), np.append(hi, [0.999, 0.999])
         return lo, hi
 
     def at_bound(self, x) -> bool:
-        """``J1, J2`` or ``k`` at a bound (the delay may rest at 0: a read at the sample)."""
+        """``J1, J2`` or ``k`` at a bound (a delay may rest at 0: a read at the sample)."""
         lo, hi = self.bounds
         m = len(SHARED)
         return bool(np.any(np.isclose(x[:m], lo[:m], atol=1e-6) | np.isclose(x[:m], hi[:m], atol=1e-6)))
@@ -634,11 +670,11 @@ def _fit_all(runs: list[RunData], start: Parameters, progress=None) -> list[RunF
 
 @single_threaded
 def _pooled(runs: list[RunData], fits: list[RunFit], start: Parameters):
-    """One ``J1, J2, k`` (and read delay) for the kept runs (each with its own fc); returns
-    (shared, fcs, rel. std errors of J1, J2, k, rms, read delay in s)."""
+    """One ``J1, J2, k`` (and read delays) for the kept runs (each with its own fc); returns
+    (shared, fcs, rel. std errors of J1, J2, k, rms, read delays of encoders 1 and 2 in s)."""
     prob = _Problem(runs, start)
     medians = {k: float(np.median([f.values[k] for f in fits])) for k in SHARED}
-    sol = prob.solve(prob.x0(medians, float(np.median([f.read_delay for f in fits]))))
+    sol = prob.solve(prob.x0(medians, np.median([f.read_delay for f in fits], axis=0)))
     m, p = sol.fun.size, sol.x.size
     s2 = max(float(sol.fun @ sol.fun) / max(m - p, 1), 1.0 / 12.0)  # counts²: quantisation at least
     try:
@@ -673,20 +709,21 @@ class Replay:
     final_error_counts: float
 
 
-def replay(run: RunData, params: Parameters, fc: float, fs: float, delay: float = 0.0) -> Replay:
+def replay(run: RunData, params: Parameters, fc: float, fs: float, delay=(0.0, 0.0)) -> Replay:
     """The whole run simulated exactly (:func:`twomass.plant.simulate.simulate`) from rest under
     its applied torque with ``params`` and the run's own friction ``fc``, ``fs`` (N·m), against
     its record: the check of the learned plant by the model the designs rely on, independent of
     the fit's stretches (no events given: the simulation finds its own stops and break-aways).
-    Row j is the state ``delay`` s (the learned read delay) after u[j] went out."""
+    Row j's angles are the states ``delay`` (s: the learned read delays of encoders 1 and 2, or
+    one for both) after u[j] went out."""
     from twomass.plant.simulate import Friction, simulate
 
-    n = len(run.u)
-    rows = np.arange(n) * run.T + delay  # row j: the state when it was read (the fit's convention)
-    tr = simulate(params, run.u, run.T, t_end=rows[-1], friction=Friction(fc, max(fs, fc)))
-    x = tr.at(rows)
-    r = np.concatenate([x[:, 0] - run.theta1, x[:, 1] - run.theta2]) / run.q
-    return Replay(run.label, float(np.sqrt(np.mean(r**2))), float((x[-1, 0] - run.theta1[-1]) / run.q))
+    d1, d2 = _pair(delay)
+    at = np.arange(len(run.u)) * run.T  # row j: the states when its angles were read (the fit's convention)
+    tr = simulate(params, run.u, run.T, t_end=at[-1] + max(d1, d2), friction=Friction(fc, max(fs, fc)))
+    th1, th2 = tr.at(at + d1)[:, 0], tr.at(at + d2)[:, 1]
+    r = np.concatenate([th1 - run.theta1, th2 - run.theta2]) / run.q
+    return Replay(run.label, float(np.sqrt(np.mean(r**2))), float((th1[-1] - run.theta1[-1]) / run.q))
 
 
 def _tight(bracket: tuple) -> bool:
@@ -695,7 +732,7 @@ def _tight(bracket: tuple) -> bool:
     return high > low and (high - low) <= FS_BRACKET * 0.5 * (low + high)
 
 
-def _replays(runs: list[RunData], fits: list, params: Parameters, fcs, delay: float = 0.0) -> list[Replay]:
+def _replays(runs: list[RunData], fits: list, params: Parameters, fcs, delay=(0.0, 0.0)) -> list[Replay]:
     """Every kept run replayed with its own fc and, where its break-away brackets it tightly, its
     own fs (else the pooled one)."""
     out = []
@@ -734,9 +771,10 @@ class LearnedPlant:
         Wall time of the whole identification, s.
     replays : list of Replay
         Every kept run simulated exactly on the learned plant (:func:`replay`).
-    read_delay : float
-        Time from a sample's torque to its angles' read, s, learned with ``J1, J2, k`` when the
-        runs' reads lag their samples (the wall clock, :data:`READ_DELAY`); 0 when they do not.
+    read_delay : tuple of float
+        Time from a sample's torque to the reads of encoders 1 and 2, s, learned with ``J1, J2,
+        k`` when the runs' reads lag their samples (the wall clock, :data:`READ_DELAY`); 0 when
+        they do not.
     """
 
     params: Parameters
@@ -750,7 +788,7 @@ class LearnedPlant:
     seconds: float = math.nan
     start: dict = field(default_factory=dict)
     replays: list = field(default_factory=list)
-    read_delay: float = 0.0
+    read_delay: tuple = (0.0, 0.0)
 
     def replay_summary(self) -> dict:
         """The replays in brief: median and largest rms (counts), the worst run, median absolute final error (counts)."""
@@ -808,7 +846,7 @@ class LearnedPlant:
             "seconds": self.seconds,
             "start": dict(self.start),
             "replay": self.replay_summary(),
-            "read_delay_s": self.read_delay,
+            "read_delay_s": list(self.read_delay),
         }
 
     def to_toml(self, path=None) -> str:
@@ -820,8 +858,9 @@ class LearnedPlant:
         lines.append(f"runs_used = {len(self.kept)}")
         lines.append(f"fs_identified = {'true' if self.fs_identified else 'false'}")
         lines.append(f"fs_bound = [{self.fs_bound[0]!r}, {self.fs_bound[1]!r}]  # N·m")
+        d1, d2 = self.read_delay
         lines.append(
-            f"read_delay = {self.read_delay!r}  # s, from a sample's torque to its read (0: at the sample)"
+            f"read_delay = [{d1!r}, {d2!r}]  # s, from a sample's torque to the reads of encoders 1, 2 (0: at the sample)"
         )
         lines.append("sources = [" + ", ".join(_q(s) for s in self.sources) + "]")
         lines.append("[identified.ci95]  # half-width of the 95 % interval, same units")
