@@ -120,7 +120,9 @@ def spreads():
             DesignProblem(p, theta_f=1.0, umax=3e-3),
             DesignProblem(p, umax=3.8e-3, theta_f=0.3, robust=("k",)),
             DesignProblem(p, theta_f=1.0, umax=3.8e-3, umin=-3.8e-3),
-            DesignProblem(free, theta_f=1.0, umax=3.8e-3, umin=-3.8e-3, velocity_constraint=False, robust=("k",)),
+            DesignProblem(
+                free, theta_f=1.0, umax=3.8e-3, umin=-3.8e-3, velocity_constraint=False, robust=("k",)
+            ),
             DesignProblem(p.replace(k=4e-2), theta_f=1.0, umax=3.8e-3, robust=("J2",)),
         ],
         "C": [

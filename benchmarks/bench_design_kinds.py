@@ -45,7 +45,10 @@ def main():
     for T in (5e-3, 1e-3):
         rows = []
         for name, prob in (
-            ("plain (the paper's: samples only)", DesignProblem(p, theta_f=1.0, umax=3.8e-3, intersample_step=0.0)),
+            (
+                "plain (the paper's: samples only)",
+                DesignProblem(p, theta_f=1.0, umax=3.8e-3, intersample_step=0.0),
+            ),
             ("between-samples rows (default)", DesignProblem(p, theta_f=1.0, umax=3.8e-3)),
             ("velocity floor 0.03 rad/s", DesignProblem(p, theta_f=1.0, umax=3.8e-3, eps=0.03)),
             ("friction band +-10 %", DesignProblem(p, theta_f=1.0, umax=3.8e-3, friction_range=0.1)),
@@ -59,7 +62,9 @@ def main():
         fast = time.perf_counter() - t0
         rows.append(("minimax k +-30 %, residual <= 5 mrad", mm.tf, mm.lp_solves, fast))
         t0 = time.perf_counter()
-        n_base, solves = minimax_bisection_highs(DesignProblem(p, theta_f=1.0, umax=3.8e-3), T, {"k": 0.3}, 5e-3)
+        n_base, solves = minimax_bisection_highs(
+            DesignProblem(p, theta_f=1.0, umax=3.8e-3), T, {"k": 0.3}, 5e-3
+        )
         base = time.perf_counter() - t0
         rows.append(("  as first built (HiGHS, bisection)", n_base * T, solves, base))
         for name, tf, solves, sec in rows:

@@ -17,7 +17,9 @@ def sets(tmp_path_factory, table1):
     root = tmp_path_factory.mktemp("sets")
     out = {}
     for name, robust in (("nominal", ()), ("robust", ("k",)), ("other", ())):
-        d = min_time(DesignProblem(table1, umax=3.8e-3, robust=robust, theta_f=1.0 if name != "other" else 0.8), T=5e-3)
+        d = min_time(
+            DesignProblem(table1, umax=3.8e-3, robust=robust, theta_f=1.0 if name != "other" else 0.8), T=5e-3
+        )
         out[name] = virtual_experiments(table1, d.u, 5e-3, theta_f=1.0, runs=3, seed=1, out=root / name).path
     with RunWriter(out["nominal"], 3, ("t", "theta1", "theta2", "u")) as w:  # an aborted half-run
         w.extend([[0, 0, 0, 3.8e-3], [0.005, 0.5, 0.4, 0.0], [0.01, 0.6, 0.5, 0.0]])

@@ -19,7 +19,9 @@ T5 = 5e-3
 def test_floors_are_eps_without_a_band_and_add_the_margin_with_one(table1):
     N = 140
     at0, in0 = velocity_floors(DesignProblem(table1, theta_f=1.0, umax=3.8e-3), N, T5)
-    assert np.all(at0 == DesignProblem(table1, theta_f=1.0, umax=3.8e-3).eps) and np.all(in0[:-1] == DesignProblem(table1, theta_f=1.0, umax=3.8e-3).eps)
+    assert np.all(at0 == DesignProblem(table1, theta_f=1.0, umax=3.8e-3).eps) and np.all(
+        in0[:-1] == DesignProblem(table1, theta_f=1.0, umax=3.8e-3).eps
+    )
     assert np.all(in0[-1] == 0.0)
     band = DesignProblem(table1, theta_f=1.0, umax=3.8e-3, friction_range=0.1)
     at, inside = velocity_floors(band, N, T5)
@@ -42,7 +44,9 @@ def test_friction_response_is_input_independent(table1):
     d = 0.07 * table1.fc
     for _ in range(2):
         x0 = lp.simulate_discrete(DesignProblem(table1, theta_f=1.0, umax=3.8e-3), T5, u)
-        x1 = lp.simulate_discrete(DesignProblem(table1.replace(fc=table1.fc + d), theta_f=1.0, umax=3.8e-3), T5, u)
+        x1 = lp.simulate_discrete(
+            DesignProblem(table1.replace(fc=table1.fc + d), theta_f=1.0, umax=3.8e-3), T5, u
+        )
         np.testing.assert_allclose(x1[:, :4] - x0[:, :4], -d * G, atol=1e-12)
         u = rng.uniform(0, 3.8e-3, 60)
 
@@ -85,7 +89,9 @@ def test_fast_and_cvxpy_paths_agree_on_a_band_design(table1):
     ref = lp.solve(band, N, 1e-2, backend="cvxpy")
     assert fast.feasible and ref.feasible
     np.testing.assert_allclose(fast.u, ref.u, atol=2e-4 * band.umax)
-    assert not lp.solve(band, N - 1, 1e-2).feasible and not lp.solve(band, N - 1, 1e-2, backend="cvxpy").feasible
+    assert (
+        not lp.solve(band, N - 1, 1e-2).feasible and not lp.solve(band, N - 1, 1e-2, backend="cvxpy").feasible
+    )
     assert lp.verify(band, 1e-2, fast.u).ok
 
 

@@ -49,7 +49,9 @@ def test_engines_agree(nominal, engine):
 
 @pytest.mark.parametrize("robust", [(), ("k",)])
 def test_condensed_paper_lp_agrees(table1, robust):
-    prob = DesignProblem(table1, theta_f=1.0, umax=3.8e-3, robust=robust, intersample_step=0.0)  # the paper's constraints
+    prob = DesignProblem(
+        table1, theta_f=1.0, umax=3.8e-3, robust=robust, intersample_step=0.0
+    )  # the paper's constraints
     for N in (72, 73, 76, 77):
         assert lp.solve_condensed(prob, N, T).feasible == lp.solve(prob, N, T).feasible
 
@@ -137,7 +139,9 @@ def test_objectives(nominal):
 
 def test_bidirectional_fuel_uses_absolute_value(table1):
     p = table1.replace(fc=0, fs=0)
-    prob = DesignProblem(p, theta_f=1.0, umax=3.8e-3, umin=-3.8e-3, velocity_constraint=False, objective="fuel")
+    prob = DesignProblem(
+        p, theta_f=1.0, umax=3.8e-3, umin=-3.8e-3, velocity_constraint=False, objective="fuel"
+    )
     fast, ref = lp.solve(prob, 120, T), lp.solve(prob, 120, T, backend="cvxpy")
     assert fast.u.min() < 0  # braking needs negative torque without friction
     assert fast.objective_value == pytest.approx(np.abs(fast.u).sum() * T, rel=1e-6)

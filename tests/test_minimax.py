@@ -32,7 +32,9 @@ def test_beats_the_sensitivity_design_over_the_range(table1):
     mm = minimax(DesignProblem(table1, theta_f=1.0, umax=3.8e-3), N, T5, {"k": 0.3})
     sens = lp.solve(DesignProblem(table1, theta_f=1.0, umax=3.8e-3, robust=("k",)), N, T5)
     assert mm.feasible and mm.beta < 1e-3  # rad, over every sampled plant
-    assert exact_stops(DesignProblem(table1, theta_f=1.0, umax=3.8e-3), T5, mm.u)[1] == 0  # the nominal plant never stops before tf
+    assert (
+        exact_stops(DesignProblem(table1, theta_f=1.0, umax=3.8e-3), T5, mm.u)[1] == 0
+    )  # the nominal plant never stops before tf
     errors = np.linspace(-0.3, 0.3, 7)
     curve = robustness_curve(table1, {"sens": (sens.u, T5), "minimax": (mm.u, T5)}, errors=errors)
     assert curve.vibration["minimax"].max() < 0.1 * curve.vibration["sens"].max()
@@ -46,7 +48,9 @@ def test_beats_the_sensitivity_design_over_the_range(table1):
 def test_shortest_move_for_a_bound_is_certified(table1):
     res = min_time_minimax(DesignProblem(table1, theta_f=1.0, umax=3.8e-3), T5, {"k": 0.3}, bound=5e-3)
     assert res.feasible and res.beta <= 5e-3 + 1e-9
-    assert not minimax(DesignProblem(table1, theta_f=1.0, umax=3.8e-3), res.N - 1, T5, {"k": 0.3}, bound=5e-3).feasible
+    assert not minimax(
+        DesignProblem(table1, theta_f=1.0, umax=3.8e-3), res.N - 1, T5, {"k": 0.3}, bound=5e-3
+    ).feasible
     # the search's own record: one sample fewer failed (infeasible, or a worst residual over the bound)
     assert res.lp_solves == len(res.history) >= 2
     below = [h for h in res.history if h["N"] == res.N - 1]
@@ -99,7 +103,9 @@ def test_a_solver_failure_ends_the_search_with_its_horizon(table1, monkeypatch):
         raise SolverError("Clarabel stopped with status NumericalError")
 
     monkeypatch.setattr(lp.solvers, "_run_clarabel", broken)  # where the solve looks it up
-    res = min_time_minimax(DesignProblem(table1, theta_f=1.0, umax=3.8e-3), T5, {"k": 0.3}, bound=5e-3, start=160)
+    res = min_time_minimax(
+        DesignProblem(table1, theta_f=1.0, umax=3.8e-3), T5, {"k": 0.3}, bound=5e-3, start=160
+    )
     assert not res.feasible and res.u is None
     assert res.status == "solver failure at N = 161 (0.805 s): Clarabel stopped with status NumericalError"
 

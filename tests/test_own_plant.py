@@ -176,4 +176,6 @@ def test_the_intersample_step_help_gives_the_default_the_code_uses(cli):
 
 def test_settings_that_would_be_ignored_are_refused(cli):
     _refused(cli("rig-sim", "--time-factor", "2", "--duration", "1"), "--time-factor goes with --clock wall")
-    _refused(cli("sweep", "--grid", "theta_f=nan,1", "--T", "0.005"), "values must be finite numbers, got nan")
+    _refused(
+        cli("sweep", "--grid", "theta_f=nan,1", "--T", "0.005"), "values must be finite numbers, got nan"
+    )

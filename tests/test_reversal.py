@@ -59,7 +59,12 @@ def test_repair_confirms_a_move_that_dips_between_sub_grid_points(table1):
     assert fixed is not raw and fixed.N == raw.N and fixed.modes == raw.modes
     assert fixed.repaired_points >= 1 and fixed.solves >= 1
     ex = fixed.exact
-    assert ex["verified"] and ex["reversals"] >= 1 and ex["stops_before_tf"] == 0 and abs(ex["final_error1"]) < 1e-6
+    assert (
+        ex["verified"]
+        and ex["reversals"] >= 1
+        and ex["stops_before_tf"] == 0
+        and abs(ex["final_error1"]) < 1e-6
+    )
 
 
 def test_coarse_grid_seeds_the_fine_milp(table1):
@@ -95,12 +100,37 @@ def test_table1_reversal_does_not_pay(table1):
 def test_cli_allow_reversal(table1):
     from test_cli import run
 
-    r = run("design", "--allow-reversal", "--T", "0.05", "--umin", "-0.0038", "--intersample-step", "0.005", "--json")
+    r = run(
+        "design",
+        "--allow-reversal",
+        "--T",
+        "0.05",
+        "--umin",
+        "-0.0038",
+        "--intersample-step",
+        "0.005",
+        "--json",
+    )
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)  # stdout is JSON only (HiGHS' banner kept off it)
-    for key in ("tf", "N", "T", "optimal", "positive_velocity_tf", "modes", "reversal", "exact", "u", "certificate"):
+    for key in (
+        "tf",
+        "N",
+        "T",
+        "optimal",
+        "positive_velocity_tf",
+        "modes",
+        "reversal",
+        "exact",
+        "u",
+        "certificate",
+    ):
         assert key in out
-    assert out["reversal"] is True and out["exact"]["verified"] is True and out["tf"] < out["positive_velocity_tf"]
+    assert (
+        out["reversal"] is True
+        and out["exact"]["verified"] is True
+        and out["tf"] < out["positive_velocity_tf"]
+    )
     for bad, msg in (
         (("--T", "0.05", "--robust"), "does not combine with --robust"),
         (("--N", "10"), "does not combine with --N"),

@@ -49,7 +49,9 @@ def test_quantisation_to_encoder_counts(tmp_path, table1, profiles):
 
 def test_no_variation_reproduces_the_design(tmp_path, table1, profiles):
     d = profiles["nominal"]
-    rs = virtual_experiments(table1, d.u, d.T, theta_f=1.0, runs=2, variation=Variation.none(), out=tmp_path / "n")
+    rs = virtual_experiments(
+        table1, d.u, d.T, theta_f=1.0, runs=2, variation=Variation.none(), out=tmp_path / "n"
+    )
     m = per_run(rs)
     assert abs(m[0]["error1"]) < 2e-3 and m[0] == {**m[1], "index": 0}
 

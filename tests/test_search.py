@@ -19,7 +19,9 @@ def _cases(table1):
     return {
         "nominal": DesignProblem(table1, theta_f=1.0, umax=3.8e-3),
         "robust": DesignProblem(table1, theta_f=1.0, umax=3.8e-3, robust=("k",)),
-        "frictionless-bidirectional": DesignProblem(free, theta_f=1.0, umax=3.8e-3, umin=-3.8e-3, velocity_constraint=False),
+        "frictionless-bidirectional": DesignProblem(
+            free, theta_f=1.0, umax=3.8e-3, umin=-3.8e-3, velocity_constraint=False
+        ),
         "friction-bidirectional": DesignProblem(table1, theta_f=1.0, umax=3.8e-3, umin=-3.8e-3),
         "robust-k-J2": DesignProblem(table1, theta_f=1.0, umax=3.8e-3, robust=("k", "J2")),
     }

@@ -71,7 +71,9 @@ def runsets(table1, tmp_path_factory):
     sets = {}
     for name, robust in (("nominal", ()), ("robust", ("k",))):
         d = min_time(DesignProblem(table1, theta_f=1.0, umax=3.8e-3, robust=robust), T=1e-3)
-        sets[name] = virtual_experiments(table1, d.u, d.T, theta_f=1.0, runs=25, seed=4, out=out / name, name=name)
+        sets[name] = virtual_experiments(
+            table1, d.u, d.T, theta_f=1.0, runs=25, seed=4, out=out / name, name=name
+        )
     return sets
 
 
@@ -126,7 +128,11 @@ def test_error_spread_matches_the_per_run_errors(runsets):
     for name, rs in runsets.items():
         e = np.array([m["error1_pct"] for m in per_run(rs)])  # independent of the table's code path
         row = df[df.design == name].iloc[0]
-        assert row["min"] == e.min() and row["max"] == e.max() and row["range"] == pytest.approx(e.max() - e.min())
+        assert (
+            row["min"] == e.min()
+            and row["max"] == e.max()
+            and row["range"] == pytest.approx(e.max() - e.min())
+        )
         q1, q3 = np.quantile(e, [0.25, 0.75])
         assert row["iqr"] == pytest.approx(q3 - q1) and row["std"] == pytest.approx(np.std(e, ddof=1))
         assert row["tf"] == pytest.approx(rs.tf)

@@ -101,7 +101,9 @@ def friction_curve(
     errors = np.linspace(-0.2, 0.2, 17) if errors is None else np.asarray(errors, dtype=float)
     out, floor = {}, {}
     for name, (u, T) in profiles.items():
-        plants = [params.replace(fc=params.fc * (1 + e), fs=params.fs * (1 + e)) for e in errors]  # fs/fc kept
+        plants = [
+            params.replace(fc=params.fc * (1 + e), fs=params.fs * (1 + e)) for e in errors
+        ]  # fs/fc kept
         out[name] = np.array([final_error(q, u, T, theta_f, settle) for q in plants])
         G = friction_response(params, len(u), T)[-1, 0]
         floor[name] = -errors * params.fc * G

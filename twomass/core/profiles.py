@@ -149,7 +149,9 @@ def structure(u, T: float, low: float = 0.0, peak: float | None = None, rtol: fl
             pieces.append([kind, t0, t1])
     fixed = {"pulse": peak, "coast": float(low)}
     segments = tuple(
-        Segment(kind, float(t0), float(t1), fixed[kind] if kind in fixed else _impulse(u, T, t0, t1) / (t1 - t0))
+        Segment(
+            kind, float(t0), float(t1), fixed[kind] if kind in fixed else _impulse(u, T, t0, t1) / (t1 - t0)
+        )
         for kind, t0, t1 in pieces
     )
     return Structure(segments, peak, float(low))

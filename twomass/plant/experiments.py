@@ -72,10 +72,18 @@ class Variation:
     def __post_init__(self):
         for name in PLANT_ERRORS:
             v = getattr(self, f"{name}_offset")
-            if isinstance(v, bool) or not isinstance(v, int | float) or not (math.isfinite(v) and -0.9 < v <= 10):
+            if (
+                isinstance(v, bool)
+                or not isinstance(v, int | float)
+                or not (math.isfinite(v) and -0.9 < v <= 10)
+            ):
                 raise ValueError(f"{name}_offset must be a relative error in (-0.9, 10], got {v!r}")
             v = getattr(self, f"{name}_spread")
-            if isinstance(v, bool) or not isinstance(v, int | float) or not (math.isfinite(v) and 0 <= v <= 0.3):
+            if (
+                isinstance(v, bool)
+                or not isinstance(v, int | float)
+                or not (math.isfinite(v) and 0 <= v <= 0.3)
+            ):
                 raise ValueError(f"{name}_spread must be a relative deviation in [0, 0.3], got {v!r}")
         for name in ("fc_spread", "fs_spread", "warp", "jitter", "settle"):
             v = getattr(self, name)
@@ -191,12 +199,19 @@ def virtual_experiments(
     import tempfile
 
     variation = variation or Variation()
-    if isinstance(theta_f, bool) or not isinstance(theta_f, int | float) or not math.isfinite(theta_f) or theta_f == 0:
+    if (
+        isinstance(theta_f, bool)
+        or not isinstance(theta_f, int | float)
+        or not math.isfinite(theta_f)
+        or theta_f == 0
+    ):
         raise ValueError(f"theta_f must be a finite, non-zero target angle (rad), got {theta_f!r}")
     if not (isinstance(runs, int) and runs >= 1):
         raise ValueError(f"runs must be a positive integer, got {runs!r}")
     if intent is not None and intent.get("theta_f") != theta_f:
-        raise ValueError(f"theta_f = {theta_f!r} rad, but the profile was designed for {intent.get('theta_f')!r} rad")
+        raise ValueError(
+            f"theta_f = {theta_f!r} rad, but the profile was designed for {intent.get('theta_f')!r} rad"
+        )
     u = np.asarray(u, dtype=float)
     log_period = log_period or T
     out = Path(out) if out is not None else Path(tempfile.mkdtemp(prefix="twomass-virtual-"))
