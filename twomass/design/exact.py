@@ -769,7 +769,7 @@ def _solve(
         tidy = status == 0 and resid < CONVERGED_RESIDUAL  # converged, with a collapsed segment
         before = kinds, y, counts, status, resid
         kinds, y, counts = fewer
-        if tidy:  # the collapsed segments dropped, as they are: often the converged answer still
+        if tidy:  # the collapsed segments dropped as they are: when that is still feasible, no polish
             resid = _residual(*_constraints(flows, kinds, tf0, counts), y)
             if resid < CONVERGED_RESIDUAL:
                 break
