@@ -150,6 +150,23 @@ def virtual_run(params: Parameters, u, T: float, variation: Variation, rng) -> t
     return traj, drawn
 
 
+def _check_set(theta_f, runs, intent: dict | None) -> None:
+    """Refuse a run set's target angle (rad), run count or record of intent before any work."""
+    if (
+        isinstance(theta_f, bool)
+        or not isinstance(theta_f, int | float)
+        or not math.isfinite(theta_f)
+        or theta_f == 0
+    ):
+        raise ValueError(f"theta_f must be a finite, non-zero target angle (rad), got {theta_f!r}")
+    if not (isinstance(runs, int) and runs >= 1):
+        raise ValueError(f"runs must be a positive integer, got {runs!r}")
+    if intent is not None and intent.get("theta_f") != theta_f:
+        raise ValueError(
+            f"theta_f = {theta_f!r} rad, but the profile was designed for {intent.get('theta_f')!r} rad"
+        )
+
+
 def virtual_experiments(
     params: Parameters,
     u,
@@ -199,19 +216,7 @@ def virtual_experiments(
     import tempfile
 
     variation = variation or Variation()
-    if (
-        isinstance(theta_f, bool)
-        or not isinstance(theta_f, int | float)
-        or not math.isfinite(theta_f)
-        or theta_f == 0
-    ):
-        raise ValueError(f"theta_f must be a finite, non-zero target angle (rad), got {theta_f!r}")
-    if not (isinstance(runs, int) and runs >= 1):
-        raise ValueError(f"runs must be a positive integer, got {runs!r}")
-    if intent is not None and intent.get("theta_f") != theta_f:
-        raise ValueError(
-            f"theta_f = {theta_f!r} rad, but the profile was designed for {intent.get('theta_f')!r} rad"
-        )
+    _check_set(theta_f, runs, intent)
     u = np.asarray(u, dtype=float)
     log_period = log_period or T
     out = Path(out) if out is not None else Path(tempfile.mkdtemp(prefix="twomass-virtual-"))
