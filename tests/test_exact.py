@@ -110,21 +110,23 @@ def test_a_coarse_design_is_refined_from_a_finer_grid():
 
 
 @pytest.mark.slow
-def test_a_polish_that_wanders_keeps_the_converged_answer():
+def test_a_polish_that_wanders_keeps_the_converged_answer(monkeypatch):
     """Table I robust, theta_f 0.9 rad at 1 ms: the last stage converges with a segment shorter
     than COLLAPSED; the polish without it wandered 200 iterations (2.5 s) and ended not
     converged, then bounded by POLISH_ITER it wandered 59 (0.6 s). Now the answer with the
-    segment dropped as it is stays feasible, and no polish runs: its iterations are the stages'."""
+    segment dropped as it is stays feasible, and no polish runs: one SLSQP solve per stage."""
     import twomass.design.exact as exact
 
     d = min_time(DesignProblem(preset(), theta_f=0.9, umax=3.8e-3, robust=("k",)), T=1e-3)
+    solves = []
+    slsqp = exact._slsqp
+    monkeypatch.setattr(exact, "_slsqp", lambda *a, **k: solves.append(1) or slsqp(*a, **k))
     stages = []
-    e = refine(d, progress=lambda stage, stages_, it, tf, s: stages.append(stage))
+    e = refine(d, progress=lambda stage, of, it, tf, s: stages.append(of))
     assert e.converged and e.residual < exact.CONVERGED_RESIDUAL and e.certificate.startswith("LP infeasible")
     assert e.tf == pytest.approx(0.747233, abs=5e-6)
     assert e.durations.min() > exact.COLLAPSED * e.tf  # the collapsed segment is gone
-    last = [s for s in stages if s == max(stages)]
-    assert len(last) < exact.POLISH_ITER  # the last stage alone, no polish after it
+    assert len(solves) == stages[-1]  # the continuation's stages, no polish after them
 
 
 def test_slsqp_iterates_that_stall_at_a_feasible_point_end_the_solve():
