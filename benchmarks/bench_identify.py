@@ -19,8 +19,8 @@ Prints, beside a baseline measured in the same run:
    seconds per round (target: under 2 minutes) and the round-2 / round-1 ratios;
 4. with ``--wall-clock`` (about 95 s more: the runs take their real time), the same 25 + 25
    runs recorded on the wall-clock virtual rig, whose reads lag their samples: the learned read
-   delay and each parameter's error, beside the fit that takes every read at its sample (the
-   baseline, as before the read delay was learned).
+   delays (encoders 1 and 2, read by two queries) and each parameter's error, beside the fit
+   that takes every read at its sample (the baseline, as before the read delays were learned).
 
 Run: ``python benchmarks/bench_identify.py [--wall-clock]``.
 """
@@ -159,7 +159,7 @@ def loop_round(tmp: Path):
 
 
 def wall_clock(design) -> None:
-    """Section 4: the recording on the wall-clock rig, learned with and without the read delay."""
+    """Section 4: the recording on the wall-clock rig, learned with and without the read delays."""
     import twomass.identification.runfit as runfit
 
     with tempfile.TemporaryDirectory() as tmp:
