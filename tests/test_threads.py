@@ -86,3 +86,37 @@ def test_child_env_and_a_bad_override(monkeypatch):
         threads.blas_threads()
     monkeypatch.setenv(threads.OVERRIDE_VAR, "2")
     assert threads.blas_threads() == 2 and os.environ[threads.OVERRIDE_VAR] == "2"
+
+
+#: Table I robust at 1 ms and the neighbour that was not certified under other BLAS kernels
+#: (theta_f 0.9: 435 iterations, 4.1 s and not certified with Sandy Bridge's before the tidy-up
+#: and the stall test), refined as another machine's OpenBLAS would round them.
+KERNEL_SCRIPT = r"""
+import json
+from twomass import DesignProblem, min_time, preset
+from twomass.design.exact import refine
+
+out = {}
+for theta in (1.0, 0.9):
+    d = min_time(DesignProblem(preset("table1"), theta_f=theta, umax=3.8e-3, robust=("k",)), T=1e-3)
+    e = refine(d)
+    out[str(theta)] = {"tf": e.tf, "certified": e.certified, "stops": e.stops}
+print(json.dumps(out))
+"""
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("kernel", ["Sandybridge", "Nehalem"])
+def test_the_refinement_is_certified_with_another_machines_blas_kernels(kernel):
+    """OpenBLAS picks its kernels by CPU, and SLSQP's path follows their rounding: the number of
+    iterations differs from machine to machine (Table I robust: 65 here, 44 and 114 with these),
+    but each answer is certified and within 1e-5 of this machine's."""
+    env = {**threads.child_env(threads=1), "OPENBLAS_CORETYPE": kernel}
+    r = subprocess.run(
+        [sys.executable, "-c", KERNEL_SCRIPT], env=env, capture_output=True, text=True, timeout=600
+    )
+    assert r.returncode == 0, r.stderr[-2000:]
+    out = json.loads(r.stdout)
+    for theta, tf in (("1.0", 0.7677194526), ("0.9", 0.7472330909)):
+        assert out[theta]["certified"] and out[theta]["stops"] == 0, (kernel, theta, out[theta])
+        assert out[theta]["tf"] == pytest.approx(tf, rel=1e-5)
