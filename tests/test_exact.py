@@ -130,39 +130,38 @@ def test_a_polish_that_wanders_keeps_the_converged_answer(monkeypatch):
 
 
 def test_slsqp_iterates_that_stall_at_a_feasible_point_end_the_solve():
-    """SLSQP's own test also wants a short step: on the flat optimum its iterates can sit at the
-    answer while it steps on to its iteration limit. Five feasible iterates in a row whose final
-    times agree to the tolerance end the solve (an infeasible one starts the count again)."""
+    """SLSQP's own test also wants a short step: on the flat optimum its iterates can bounce about
+    the answer while it steps on to its iteration limit. STALL_ITER iterations in which the
+    shortest iterate feasible to the tolerance has not become shorter by more than it end the
+    solve at that iterate; a shorter feasible one starts the count again, infeasible ones do not
+    count as progress."""
     import numpy as np
     from scipy.optimize import OptimizeResult
 
     import twomass.design.exact as exact
 
-    feasible = {"yes": True}
-
     def eq(y):
-        return np.zeros(2) if feasible["yes"] else np.array([1e-3, 0.0])
+        return np.array([y[1] - 0.6])  # feasible where y[1] = 0.6
 
     def ineq(y):
         return np.ones(3)
 
+    def feed(stall, ys):
+        for y in ys:
+            stall.callback(OptimizeResult(x=np.array(y)))
+
     stall = exact._Stall(eq, ineq, tol=1e-10)
-    y = np.array([0.4, 0.6])
-    wobble = [0.0, 3e-11, -2e-11, 1e-11]
-    for w in wobble:
-        stall.callback(OptimizeResult(x=y + [w, 0.0]))
-    feasible["yes"] = False
-    stall.callback(OptimizeResult(x=y))  # infeasible: the count starts again
-    feasible["yes"] = True
-    for w in wobble:
-        stall.callback(OptimizeResult(x=y + [w, 0.0]))
+    feed(stall, [[0.5, 0.7]] * 3)  # infeasible: nothing to stop at yet
+    feed(stall, [[0.40, 0.6]])  # the first feasible iterate: the count starts
+    feed(stall, [[0.30, 0.5], [0.35, 0.6]])  # infeasible and shorter; feasible and shorter: again
+    bounce = [[0.35 + 3e-11, 0.6], [0.2, 0.9], [0.35 - 2e-11, 0.6]]  # about the answer, within tol
+    feed(stall, (bounce * 3)[: exact.STALL_ITER - 1])
     assert not stall.stalled
     with pytest.raises(StopIteration):
-        stall.callback(OptimizeResult(x=y))
-    assert stall.stalled
+        feed(stall, [[0.2, 0.9]])
+    assert stall.stalled and stall.best[1] == pytest.approx([0.35 - 2e-11, 0.6], abs=0)
     moving = exact._Stall(eq, ineq, tol=1e-10)
-    for k in range(3 * exact.STALL_ITER):  # final times that still fall by 1e-9 an iteration
-        moving.callback(OptimizeResult(x=y - [1e-9 * k, 0.0]))
+    feed(moving, [[0.4 - 1e-9 * k, 0.6] for k in range(3 * exact.STALL_ITER)])  # still falling
     assert not moving.stalled
 
 

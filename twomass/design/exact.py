@@ -74,9 +74,9 @@ POLISH_ROUNDS = 2
 #: converged at 2.5 s); past them the converged answer stands.
 POLISH_ITER = 60
 
-#: SLSQP's iterates have stalled at an answer when this many in a row are feasible to its
-#: tolerance and their final times lie within it (:class:`_Stall`).
-STALL_ITER = 5
+#: SLSQP's iterates have stalled at an answer when for this many iterations the shortest one
+#: feasible to its tolerance has not become shorter by more than it (:class:`_Stall`).
+STALL_ITER = 10
 
 #: The largest residual (scaled) of a converged answer.
 CONVERGED_RESIDUAL = 1e-6
@@ -549,24 +549,30 @@ class _Budget:
 
 
 class _Stall:
-    """SLSQP's iterates watched for a stall: the last :data:`STALL_ITER` feasible to ``tol`` and
-    their final times within ``tol`` of each other. SLSQP's own test also wants its step under
-    ``tol``, and on the flat optimum its steps stay long while the line search keeps the iterate
-    where it is (Table I robust, theta_f 1, Umax 4e-3 at 1 ms: at its answer from iteration 83,
-    to 1e-12, stopped by the iteration limit at 200)."""
+    """SLSQP's iterates watched for a stall: :data:`STALL_ITER` iterations in which the shortest
+    iterate feasible to ``tol`` has not become shorter by more than ``tol``; the solve then ends
+    at that iterate. SLSQP's own test also wants its step under ``tol``, and on the flat optimum
+    its steps stay long while the line search keeps the iterates about the answer (Table I
+    robust, theta_f 1, Umax 4e-3 at 1 ms: at its answer from iteration 83, to 1e-12, stopped by
+    the iteration limit at 200; under other BLAS kernels Table I robust itself bounced between
+    residuals of 1e-12 and 1e-4 for 50 iterations, its feasible final times within 2e-10)."""
 
     def __init__(self, eq, ineq, tol: float):
         self.eq, self.ineq, self.tol = eq, ineq, tol
-        self.recent: list[float] = []
+        self.best: tuple | None = None  # (final time, durations) of the shortest feasible iterate
+        self.since = 0  # iterations since it last became shorter by more than tol
         self.stalled = False
 
     def callback(self, intermediate_result) -> None:
         y = intermediate_result.x
-        if _residual(self.eq, self.ineq, y) > self.tol:
-            self.recent.clear()
-            return
-        self.recent = [*self.recent[1 - STALL_ITER :], float(y.sum())]
-        if len(self.recent) == STALL_ITER and max(self.recent) - min(self.recent) <= self.tol:
+        self.since += 1
+        if _residual(self.eq, self.ineq, y) <= self.tol:
+            tf = float(y.sum())
+            if self.best is None or tf < self.best[0] - self.tol:
+                self.since = 0
+            if self.best is None or tf < self.best[0]:
+                self.best = tf, np.array(y)
+        if self.best is not None and self.since >= STALL_ITER:
             self.stalled = True
             raise StopIteration
 
@@ -593,7 +599,7 @@ def _slsqp(flows: _Flows, kinds, tf0: float, counts, y, tol: float, max_iter: in
         options={"ftol": tol, "maxiter": max_iter},
         callback=callback,
     )
-    y = np.clip(res.x, 0.0, None)
+    y = np.clip(stall.best[1] if stall.stalled else res.x, 0.0, None)
     return 0 if stall.stalled else int(res.status), y, _residual(eq, ineq, y)
 
 
