@@ -152,6 +152,11 @@ class RunData:
         return float(np.median(self.t_read - np.arange(len(self.t_read)) * self.T))
 
     @property
+    def read_late(self) -> bool:
+        """Its reads lag its samples by more than :data:`READ_DELAY` (the wall clock)."""
+        return self.read_lag > READ_DELAY
+
+    @property
     def breakaway_row(self) -> int | None:
         """First row whose encoder-1 reading has left the start by two counts (None: never)."""
         moved = np.flatnonzero(np.abs(self.theta1 - self.theta1[0]) >= 1.5 * self.q)
@@ -238,8 +243,8 @@ def run_data(runsets, skip_incomplete: bool = False) -> list[RunData]:
 def _same_timing(runs: list[RunData]) -> None:
     """Refuse runs read at their samples (lockstep) beside runs whose reads lag (the wall clock):
     the pooled fit has one pair of read delays for all (:data:`READ_DELAY`)."""
-    late = [r for r in runs if r.read_lag > READ_DELAY]
-    prompt = [r for r in runs if r.read_lag <= READ_DELAY]
+    late = [r for r in runs if r.read_late]
+    prompt = [r for r in runs if not r.read_late]
     if late and prompt:
         raise FitError(
             f"run {late[0].label} was read {late[0].read_lag * 1e3:.3g} ms after its samples (wall clock), "
@@ -414,9 +419,9 @@ class _Flows:
                 Esd, g = expm(As * d), Gd[:, 0]
             else:
                 Ed, Esd, g = np.eye(4), np.eye(4), np.zeros(4)
-            Pd[:, angle] = (Ed @ P)[:, angle]
-            Hd[:, angle] = (H @ Ed.T)[:, angle]
-            Sd[:, angle] = (Esd @ S)[:, angle]
+            Pd[:, angle] = Ed[angle] @ P  # only this angle's row of E(d) P, H E(d)^T, Es(d) S
+            Hd[:, angle] = H @ Ed[angle]
+            Sd[:, angle] = Esd[angle] @ S
             G[angle] = g[angle]
         return cls(Pd, Hd, Sd, G)
 
@@ -521,7 +526,7 @@ class _Problem:
         self.T = runs[0].T
         #: the runs' reads lag their samples (wall clock): the read delays of encoders 1 and 2 are
         #: fitted too, as the last two entries of ``x`` in periods
-        self.delayed = any(r.read_lag > READ_DELAY for r in runs)
+        self.delayed = any(r.read_late for r in runs)
 
     def x0(self, shared: dict, delay=None) -> np.ndarray:
         """The starting point: log ``J1, J2, k`` and, when delayed, the two delays in periods
