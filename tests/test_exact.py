@@ -94,6 +94,32 @@ def test_an_uncertified_refinement_restarts_and_keeps_the_shortest(monkeypatch):
     assert all(b is budgets[0] for b in budgets)  # one time limit for the whole refinement, restarts too
 
 
+def test_a_refinement_that_did_not_converge_restarts_and_keeps_a_converged_answer(monkeypatch):
+    """A first solve that ends unconverged (its iteration limit) restarts although the LP does
+    not beat it, and a converged answer replaces it even when longer. (Table I robust, theta_f
+    0.9, under Nehalem's BLAS kernels: residual 3e-4 after 200 iterations, 0.7472359 s, reported
+    not certified before; certified at 0.7472335 s after the restart with tight stages.)"""
+    import twomass.design.exact as exact
+
+    d = min_time(DesignProblem(preset(), theta_f=1.0, umax=3.8e-3), T=1e-3)
+    real_solve = exact._solve
+    solves = []
+
+    def first_unconverged(design, tol, max_iter, budget, stage_tol, stage_iter):
+        out = real_solve(design, tol, max_iter, budget, stage_tol, stage_iter)
+        if not solves:  # the first solve: as if it had hit its iteration limit, a little shorter
+            out.converged, out.tf = False, out.tf * (1 - 1e-6)
+        solves.append(out)
+        return out
+
+    monkeypatch.setattr(exact, "_solve", first_unconverged)
+    e = exact.refine(d)
+    assert len(solves) >= 2  # restarted: with the old rule (only when the LP beats it) it returned the first
+    assert e.converged and e.certified and e is not solves[0]
+    assert e.tf > solves[0].tf  # the converged answer, though longer than the unconverged one
+    assert "restarted" in e.certificate
+
+
 @pytest.mark.slow
 def test_a_coarse_design_is_refined_from_a_finer_grid():
     """At the paper's 5 ms (145 samples, 42 a flexible period) the canonical profile loses the

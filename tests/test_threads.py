@@ -109,8 +109,9 @@ print(json.dumps(out))
 @pytest.mark.parametrize("kernel", ["Sandybridge", "Nehalem"])
 def test_the_refinement_is_certified_with_another_machines_blas_kernels(kernel):
     """OpenBLAS picks its kernels by CPU, and SLSQP's path follows their rounding: the number of
-    iterations differs from machine to machine (Table I robust: 65 here, 44 and 114 with these),
-    but each answer is certified and within 1e-5 of this machine's."""
+    iterations differs from machine to machine (Table I robust: 65 here, 44 and 64 with these),
+    but each answer is certified and within 1e-5 of this machine's (theta_f 0.9 under Nehalem's:
+    its first solve ends unconverged at its iteration limit, and the restart certifies it)."""
     env = {**threads.child_env(threads=1), "OPENBLAS_CORETYPE": kernel}
     r = subprocess.run(
         [sys.executable, "-c", KERNEL_SCRIPT], env=env, capture_output=True, text=True, timeout=600

@@ -660,11 +660,14 @@ def refine(
         Run the shorter-horizon LP and the exact simulation.
     restarts : bool
         When the answer is not certified (SLSQP found a local optimum of the
-        structure read at this step), solve again with every continuation
+        structure read at this step, or did not converge in ``max_iter``:
+        Table I robust, theta_f 0.9, under Nehalem's BLAS kernels, residual
+        3e-4 after 200 iterations), solve again with every continuation
         stage to ``tol`` (the first solve takes the stages before umax to
         :data:`CONTINUATION_TOL` only), then from the minimum-time designs at
-        twice and half the step, and keep the shortest converged answer; it is
-        then certified against this design's ``N``.  (The stiff, light plant of
+        twice and half the step, and keep the shortest converged answer (any
+        converged one over an answer that is not); it is then certified
+        against this design's ``N``.  (The stiff, light plant of
         ``benchmarks/bench_plants.py``, robust at 0.4 ms: 0.425028 s first, not
         certified; 0.424967 s certified after the tight solve.)
     time_limit : float, optional
@@ -700,7 +703,7 @@ def refine(
     out = _solve(start, tol, max_iter, budget, CONTINUATION_TOL, CONTINUATION_ITER)
     if certify:
         out.certificate = _certify(problem, out.tf, start.N)
-        if restarts and out.certificate.startswith("NOT") and not budget.stopped:
+        if restarts and not out.certified and not budget.stopped:
             out = _restart(start, out, tol, max_iter, budget)
         out.final_error, out.stops = _verify(problem, out.pieces, out.tf)
     if out.stopped:
@@ -794,8 +797,13 @@ def _solve(
     return out
 
 
+def _better(cand: ExactDesign, best: ExactDesign) -> bool:
+    """``cand`` converged, and ``best`` did not or is longer (by more than 1e-9 relative)."""
+    return cand.converged and (not best.converged or cand.tf < best.tf * (1 - 1e-9))
+
+
 def _restart(design, first: ExactDesign, tol: float, max_iter: int, budget: _Budget) -> ExactDesign:
-    """Refine again when ``first`` is not certified: with every continuation stage solved to
+    """Refine again when ``first`` is not certified (or did not converge): with every continuation stage solved to
     ``tol`` from the same design, then from the designs at twice and half the step (their
     structure read as it is, under the same ``budget``); the shortest converged answer, certified
     against this design's ``N``."""
@@ -806,7 +814,7 @@ def _restart(design, first: ExactDesign, tol: float, max_iter: int, budget: _Bud
     if tight.stopped:
         first.stopped = True
         return first
-    if tight.converged and tight.tf < best.tf * (1 - 1e-9):
+    if _better(tight, best):
         best, how = tight, " (restarted with every continuation stage solved to tol)"
         best.certificate = _certify(design.problem, best.tf, design.N)
         if not best.certificate.startswith("NOT"):
@@ -824,7 +832,7 @@ def _restart(design, first: ExactDesign, tol: float, max_iter: int, budget: _Bud
         if cand.stopped:
             best.stopped = True  # the time limit ended the restarts: the best so far, said so
             break
-        if cand.converged and cand.tf < best.tf * (1 - 1e-9):
+        if _better(cand, best):
             best, how = cand, f" (restarted from T = {2 * design.T:g} / {design.T / 2:g} s)"
     if best is tight:  # its certificate is already this design's (not certified, or it returned above)
         best.certificate += how
