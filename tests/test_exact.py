@@ -292,7 +292,8 @@ def test_the_path_rows_are_the_rows_segment_by_segment():
     kinds = ("pulse", "coast", "creep", "pulse", "coast", "creep", "coast", "pulse")
     d = np.array([0.026, 0.04, 0.087, 0.015, 0.067, 0.03, 0.02, 0.005])
     counts = exact._counts(d)
-    _, _, paths, dpaths, _, _ = flows.run_sensitive(kinds, d, counts)
+    one = flows.run_sensitive(kinds, d, counts)
+    paths, dpaths = (np.split(a, np.cumsum(np.add(counts, 1))[:-1]) for a in (one.paths, one.dpaths))
     S2 = exact._scales(problem, float(d.sum()))[2]
     du = problem.umax - problem.umin
 
@@ -313,9 +314,9 @@ def test_the_path_rows_are_the_rows_segment_by_segment():
         return np.concatenate(out)
 
     rows = exact._PathRows(flows, kinds, counts)
-    for pts, value in ((paths, True), (dpaths, False)):
+    for pts, flat, value in ((paths, one.paths, True), (dpaths, one.dpaths, False)):
         want = by_segment(pts, value)
-        got = rows(pts, value, S2)
+        got = rows(flat, value, S2)
         assert got.shape == want.shape
         np.testing.assert_allclose(got, want, rtol=1e-15, atol=1e-15 * np.abs(want).max())
     assert (

@@ -37,6 +37,7 @@ without inertia 1 stopping before ``tf``.
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from dataclasses import dataclass, field
@@ -240,38 +241,81 @@ class _Flows:
             return np.full(len(z), p.umin)
         return p.params.fc + z[:, : self.n] @ self.K
 
-    def run_sensitive(self, kinds, d, counts):
+    def run_sensitive(self, kinds, d, counts) -> _Pass:
         """States at the segment starts, at ``counts[j]`` equal steps through each segment and at
-        the end, with their derivatives with respect to the durations.
+        the end, with their derivatives with respect to the durations (:class:`_Pass`).
 
-        Returns ``starts, dstarts, paths, dpaths, z, dz``: ``dstarts[j]`` is
-        ``d starts[j] / d d`` (shape ``(n+1, len(d))``), ``dpaths[j]`` has shape
-        ``(counts[j]+1, n+1, len(d))``.  A segment's end moves with its own
-        duration as ``M z_end`` and with the earlier ones through the flow:
-        one pass, where finite differences need one per duration.  The path
-        points are ``step**k`` (:func:`_powers`) times the segment's start.
+        A segment's end moves with its own duration as ``M z_end`` and with the earlier ones
+        through the flow: one pass, where finite differences need one per duration.  The path
+        points are ``step**k`` (:func:`_powers`) times the segment's start, written segment
+        after segment into one array (the path rows read it without gathering the segments).
         """
-        nseg = len(kinds)
-        Z = np.zeros((self.n + 1, 1 + nseg))  # [z | dz/dd]
+        nseg, n1 = len(kinds), self.n + 1
+        Z = np.zeros((n1, 1 + nseg))  # [z | dz/dd]
         Z[-1, 0] = 1.0
-        starts, dstarts, paths, dpaths = [], [], [], []
+        starts, dstarts = [], []
+        points = np.empty((sum(counts) + nseg, n1, 1 + nseg))
         powers = _powers(self.steps(kinds, np.maximum(d, 0.0) / np.asarray(counts)), counts)
+        a = 0
         for j, (kind, m, P) in enumerate(zip(kinds, counts, powers, strict=True)):
             starts.append(Z[:, 0].copy())
             dstarts.append(Z[:, 1:].copy())
-            pts = (P.reshape(-1, self.n + 1) @ Z).reshape(m + 1, self.n + 1, 1 + nseg)
+            pts = points[a : a + m + 1]
+            np.matmul(P.reshape(-1, n1), Z, out=pts.reshape(-1, 1 + nseg))
             # own duration: the point at fraction k/m of the segment moves as (k/m) M p (at d = 0
             # too: the derivative from above, the side the bound d >= 0 leaves open)
-            pts[:, :, 1 + j] += (np.arange(m + 1) / m)[:, None] * (pts[:, :, 0] @ self.M[kind].T)
-            paths.append(pts[:, :, 0])
-            dpaths.append(pts[:, :, 1:])
+            pts[:, :, 1 + j] += _fractions(m) * (pts[:, :, 0] @ self.M[kind].T)
             Z = pts[-1]
-        return starts, dstarts, paths, dpaths, Z[:, 0], Z[:, 1:]
+            a += m + 1
+        return _Pass(starts, dstarts, points, Z[:, 0], Z[:, 1:])
+
+
+@functools.lru_cache(maxsize=256)
+def _fractions(m: int) -> np.ndarray:
+    """``k / m`` for k = 0..m as a column, read-only (a segment's path points, as fractions of it)."""
+    out = (np.arange(m + 1) / m)[:, None]
+    out.flags.writeable = False
+    return out
+
+
+@dataclass
+class _Pass:
+    """One pass of the flows (:meth:`_Flows.run_sensitive`) over a switch-time profile.
+
+    Attributes
+    ----------
+    starts, dstarts : list of ndarray
+        The (augmented) state at each segment's start, ``(n+1,)``, and its derivatives with
+        respect to the durations, ``(n+1, nseg)`` (rad, rad/s and their sensitivities; per s).
+    points : ndarray
+        Every path point, segment after segment (``counts[j] + 1`` each, both ends included):
+        ``(points, n+1, 1 + nseg)``, the state then its derivatives.
+    z, dz : ndarray
+        The state at the end and its derivatives.
+    """
+
+    starts: list
+    dstarts: list
+    points: np.ndarray
+    z: np.ndarray
+    dz: np.ndarray
+
+    @property
+    def paths(self) -> np.ndarray:
+        """The states at the path points, ``(points, n+1)``."""
+        return self.points[:, :, 0]
+
+    @property
+    def dpaths(self) -> np.ndarray:
+        """Their derivatives with respect to the durations, ``(points, n+1, nseg)``."""
+        return self.points[:, :, 1:]
 
 
 def _powers(steps: np.ndarray, counts) -> list[np.ndarray]:
     """``steps[j]**k`` for k = 0..counts[j], one ``(counts[j]+1, n, n)`` array per segment: by
-    doubling, a few batched products for all segments at once instead of counts[j] per segment."""
+    doubling, the powers so far stacked into one tall matrix times the last, one product per
+    segment per doubling (the same dot products as one matrix at a time: on this machine the same
+    values to the bit over 200 random profiles, so SLSQP's path is the same)."""
     counts = np.asarray(counts)
     order = np.argsort(-counts, kind="stable")  # the segments that need the most powers first
     need = counts[order]
@@ -284,7 +328,11 @@ def _powers(steps: np.ndarray, counts) -> list[np.ndarray]:
     while have < m + 1:  # the powers so far times step**(have-1) (powers commute): the next ones
         take = min(have - 1, m + 1 - have)
         rows = int(np.count_nonzero(need >= have))  # a prefix: the others have all they need
-        np.matmul(P[:rows, 1 : 1 + take], P[:rows, have - 1 : have], out=P[:rows, have : have + take])
+        np.matmul(
+            P[:rows, 1 : 1 + take].reshape(rows, take * n, n),
+            P[:rows, have - 1],
+            out=P[:rows, have : have + take].reshape(rows, take * n, n),
+        )
         have += take
     at = np.empty(nseg, dtype=int)
     at[order] = np.arange(nseg)
@@ -334,12 +382,12 @@ def _constraints(flows: _Flows, kinds, tf0: float, counts=None):
         return last_pass[key]
 
     def eq(y):
-        starts, _, _, _, z, _ = run(y)
-        return eq_rows(starts, z, True)
+        one = run(y)
+        return eq_rows(one.starts, one.z, True)
 
     def eq_jac(y):
-        _, dstarts, _, _, _, dz = run(y)
-        return eq_rows(dstarts, dz, False) * tf0  # d/dy = tf0 d/dd
+        one = run(y)
+        return eq_rows(one.dstarts, one.dz, False) * tf0  # d/dy = tf0 d/dd
 
     rows = _PathRows(flows, kinds, counts)
 
@@ -347,13 +395,11 @@ def _constraints(flows: _Flows, kinds, tf0: float, counts=None):
         return rows(paths, value, S[2])
 
     def ineq(y):
-        _, _, paths, _, _, _ = run(y)
-        out = ineq_rows(paths, True)
+        out = ineq_rows(run(y).paths, True)
         return np.zeros(1) if out is None else out
 
     def ineq_jac(y):
-        _, _, _, dpaths, _, _ = run(y)
-        out = ineq_rows(dpaths, False)
+        out = ineq_rows(run(y).dpaths, False)
         return np.zeros((1, len(kinds))) if out is None else out * tf0
 
     eq.jac, ineq.jac = eq_jac, ineq_jac
@@ -404,13 +450,12 @@ class _PathRows:
         self.creep, self.speed, self.floor = join(creep), join(speed), join(floor, float)
         self.pos = {what: join(p) for what, p in pos.items()}
 
-    def __call__(self, paths, value: bool, scale: float):
-        """The rows at the points ``paths`` (:meth:`_Flows.run_sensitive`): values, or their
-        derivatives (one column per duration) when ``value`` is False; ``scale`` is omega1's
-        (rad/s). None when there is no row."""
+    def __call__(self, flat, value: bool, scale: float):
+        """The rows at the path points ``flat`` (:attr:`_Pass.paths`, or :attr:`_Pass.dpaths` when
+        ``value`` is False: then their derivatives, one column per duration); ``scale`` is
+        omega1's (rad/s). None when there is no row."""
         if self.total == 0:
             return None
-        flat = np.concatenate(paths)
         out = np.empty((self.total, *flat.shape[2:]))
         if len(self.creep):
             u = np.moveaxis(flat[self.creep, : self.n], 1, -1) @ self.K  # torque (or its derivatives) - fc
