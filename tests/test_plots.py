@@ -123,3 +123,16 @@ def test_monte_carlo_plot(table1, things):
     mc = monte_carlo({"n": (d.u, d.T)}, table1, {"fc": 0.05}, theta_f=1.0, plants=4, serial=True)
     p = mc.plot()
     assert isinstance(p, plots.Plot) and p.lines and np.atleast_1d(p.axes).size == 1
+
+
+def test_a_design_figure_names_the_design_kind(table1):
+    """The title and the torque's legend say what the design is (Design.kind): a friction-band
+    design says its band, not only "nominal" (they were built apart from Design.kind before)."""
+    d = min_time(DesignProblem(table1, theta_f=1.0, umax=3.8e-3, friction_range=0.1), T=5e-3)
+    art = plots.plot_design(d)
+    try:
+        title = art.axes[0].get_title()
+        assert title.startswith(d.kind + ":") and "friction band +-0.1" in title
+        assert art.lines[0].get_label() == d.kind
+    finally:
+        plt.close(art.figure)

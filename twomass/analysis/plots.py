@@ -196,7 +196,7 @@ def plot_design(design, ax=None, title: str | None = None, label: str | None = N
         return _done(axes, lines, path)
     t = design.t
     p = design.problem
-    label = label or ("robust (" + ",".join(p.robust) + ")" if p.robust else "nominal")
+    label = label or design.kind  # nominal, robust to k, with its friction band or spring torque cap
     lines += axes[0].step(t[:-1], design.u * 1e3, where="post", label=label)
     axes[0].axhline(p.umax * 1e3, color="0.6", lw=0.8, ls="--")
     axes[0].axhline(p.params.fs * 1e3, color="0.6", lw=0.8, ls=":")
