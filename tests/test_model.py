@@ -82,6 +82,9 @@ def test_zoh_matches_python_control(table1):
     sysd = control.c2d(control.ss(A, B, np.eye(4), 0), T, method="zoh")
     assert np.allclose(Ad, sysd.A, rtol=1e-12, atol=1e-15)
     assert np.allclose(Bd, sysd.B, rtol=1e-10, atol=1e-12)
+    for bad in (0.0, -1e-3, float("nan"), float("inf")):  # the one step rule, limits.check_step
+        with pytest.raises(ValueError, match=r"T must be a positive step in seconds, got"):
+            model.zoh(A, B, bad)
 
 
 def test_statespace_export(table1):

@@ -25,6 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
+from twomass.core.limits import check_step
+
 __all__ = [
     "Parameters",
     "DATA_DIR",
@@ -399,8 +401,7 @@ def zoh(A: np.ndarray, B: np.ndarray, T: float) -> tuple[np.ndarray, np.ndarray]
 
     Uses the block matrix exponential ``expm([[A, B], [0, 0]] T)``.
     """
-    if not (math.isfinite(T) and T > 0):
-        raise ValueError(f"T must be a positive step in seconds, got {T!r}")
+    T = check_step(T)
     from scipy.linalg import expm  # here, not at the top: the CLI checks Parameters before SciPy loads
 
     n, m = B.shape

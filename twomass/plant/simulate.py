@@ -27,6 +27,7 @@ import numpy as np
 from scipy.linalg import expm
 from scipy.optimize import brentq
 
+from twomass.core.limits import check_step
 from twomass.core.profiles import hold_average, keep_every  # noqa: F401 - their old home, kept importable
 from twomass.plant.model import Parameters, state_space
 from twomass.plant.taylor import (
@@ -492,8 +493,7 @@ class _Schedule:
 
     @classmethod
     def of(cls, u: np.ndarray, T: float, t_end, durations) -> _Schedule:
-        if not (math.isfinite(T) and T > 0):
-            raise ValueError(f"T must be a positive step in seconds, got {T!r}")
+        T = check_step(T)
         if not np.all(np.isfinite(u)):
             raise ValueError("u must be finite")
         if durations is None:
