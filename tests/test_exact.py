@@ -120,6 +120,29 @@ def test_a_refinement_that_did_not_converge_restarts_and_keeps_a_converged_answe
     assert "restarted" in e.certificate
 
 
+def test_a_solve_out_of_iterations_is_not_polished(monkeypatch):
+    """A stage at umax that ends at SLSQP's iteration limit (status 9) with a collapsed segment is
+    returned unconverged for the restart, not solved again for another max_iter (under Nehalem's
+    BLAS kernels the polish of theta_f 0.9 took 199 more iterations to the same residual, 3e-4)."""
+    import numpy as np
+
+    import twomass.design.exact as exact
+
+    d = min_time(DesignProblem(preset(), theta_f=1.0, umax=3.8e-3), T=1e-3)
+    calls = []
+
+    def out_of_iterations(flows, kinds, tf0, counts, y, tol, max_iter, budget):
+        calls.append(len(kinds))
+        y = np.array(y, dtype=float)
+        y[1] = 0.0  # a collapsed segment
+        return 9, y, 1e-3
+
+    monkeypatch.setattr(exact, "_slsqp", out_of_iterations)
+    out = exact._solve(d, 1e-10, 200, exact._Budget(None, None, 0), exact.CONTINUATION_TOL, 30)
+    assert len(calls) == len(exact._levels(exact._initial(d)[2], d.problem.umax))  # one per stage, no polish
+    assert not out.converged
+
+
 @pytest.mark.slow
 def test_a_coarse_design_is_refined_from_a_finer_grid():
     """At the paper's 5 ms (145 samples, 42 a flexible period) the canonical profile loses the

@@ -813,12 +813,14 @@ def _solve(
             break
     # SLSQP's subproblem fails on a segment pressed to zero length (status 4, "inequality
     # constraints incompatible"; 8 its line search): drop such segments and solve again, and so
-    # when it converged with one (the answer reports no segment of zero length)
+    # when it converged with one (the answer reports no segment of zero length); a solve that ran
+    # out of iterations is not polished (Table I robust, theta_f 0.9, under Nehalem's BLAS kernels:
+    # 200 iterations to a residual of 3e-4, and the polish 199 more to the same) but restarted
     for _ in range(POLISH_ROUNDS):
         if budget.stopped:
             break
         fewer = _drop_collapsed(kinds, y, counts)
-        if status not in (4, 8) and len(fewer[0]) == len(kinds):
+        if status == 9 or (status not in (4, 8) and len(fewer[0]) == len(kinds)):
             break
         tidy = status == 0 and resid < CONVERGED_RESIDUAL  # converged, with a collapsed segment
         before = kinds, y, counts, status, resid
