@@ -850,10 +850,11 @@ def _better(cand: ExactDesign, best: ExactDesign) -> bool:
 
 
 def _restart(design, first: ExactDesign, tol: float, max_iter: int, budget: _Budget) -> ExactDesign:
-    """Refine again when ``first`` is not certified (or did not converge): with every continuation stage solved to
-    ``tol`` from the same design, then from the designs at twice and half the step (their
-    structure read as it is, under the same ``budget``); the shortest converged answer, certified
-    against this design's ``N``."""
+    """Refine again when ``first`` is not certified (or did not converge): with every continuation
+    stage solved to ``tol`` from the same design, then from the designs at twice and half the step
+    (their structure read as it is, under the same ``budget``); the shortest converged answer (any
+    converged one over an unconverged ``first``, :func:`_better`), certified against this design's
+    ``N``."""
     from twomass.design.search import check_size, min_time
 
     best, how = first, ""
