@@ -25,6 +25,32 @@ def test_design_explorer_redesigns_on_slider_change(table1):
     assert ex.seconds < 5
 
 
+def test_the_explorer_draws_what_a_fresh_design_figure_shows(table1):
+    """The explorer's image, after updates on its one reused figure and with its title at the fixed
+    default height, is pixel for pixel a design figure drawn afresh the ordinary way (automatic
+    title placement), for a nominal and a robust design."""
+    import io
+
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    from PIL import Image
+
+    from twomass.analysis.plots import DESIGN_FIGSIZE, design_layout, plot_design
+
+    def pixels(png):
+        return np.asarray(Image.open(io.BytesIO(png)).convert("RGB"))
+
+    ex = DesignExplorer(table1, theta_f=1.0, umax=3.8e-3, T=5e-3)
+    for change in (lambda: ex.set("theta_f", 1.5), lambda: setattr(ex.robust, "value", True)):
+        change()
+        fig = Figure(figsize=DESIGN_FIGSIZE, dpi=72)
+        FigureCanvasAgg(fig)
+        plot_design(ex.design, ax=design_layout(fig))
+        fig.canvas.draw()
+        fresh = np.asarray(fig.canvas.buffer_rgba())[..., :3]
+        assert np.array_equal(pixels(ex.png), fresh)
+
+
 @pytest.mark.parametrize(
     "params, theta_f, umax, T",
     [

@@ -193,6 +193,8 @@ class DesignExplorer:
         """Draw the design to a PNG and show it in the output area (any backend, no ipympl)."""
         if self.design is None:
             return
+        import matplotlib
+
         if self._figure is None:
             from matplotlib.backends.backend_agg import FigureCanvasAgg
             from matplotlib.figure import Figure
@@ -212,7 +214,11 @@ class DesignExplorer:
             a.relim()
             a.set_autoscale_on(True)
             a.set_prop_cycle(None)  # the same colours as a fresh figure
-        plot_design(self.design, ax=axes)
+        # the title at its default height (y = 1) rather than placed clear of the top panel's x tick
+        # labels, which this layout does not draw: matplotlib measures the row's tick labels to place
+        # an automatic title (3 ms of a 70 ms draw, 60 paired draws); the same pixels (tested)
+        with matplotlib.rc_context({"axes.titley": 1.0}):
+            plot_design(self.design, ax=axes)
         self.png = _agg_png(self._figure)
         self.out.clear_output(wait=True)
         with self.out:
