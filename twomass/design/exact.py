@@ -865,7 +865,7 @@ def _restart(design, first: ExactDesign, tol: float, max_iter: int, budget: _Bud
     if _better(tight, best):
         best, how = tight, " (restarted with every continuation stage solved to tol)"
         best.certificate = _certify(design.problem, best.tf, design.N)
-        if not best.certificate.startswith("NOT"):
+        if best.certified:  # converged (_better) and the LP falls short
             best.certificate += how
             return best
     for T in (2 * design.T, design.T / 2):
