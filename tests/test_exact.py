@@ -158,24 +158,102 @@ def test_a_coarse_design_is_refined_from_a_finer_grid():
     assert e.to_json()["exact_start_T"] == e.start_T
 
 
-@pytest.mark.slow
 def test_a_polish_that_wanders_keeps_the_converged_answer(monkeypatch):
-    """Table I robust, theta_f 0.9 rad at 1 ms: the last stage converges with a segment shorter
-    than COLLAPSED; the polish without it wandered 200 iterations (2.5 s) and ended not
-    converged, then bounded by POLISH_ITER it wandered 59 (0.6 s). Now the answer with the
-    segment dropped as it is stays feasible, and no polish runs: one SLSQP solve per stage."""
+    """The stage at umax converges with a segment shorter than COLLAPSED; dropped as it is the
+    answer is no longer feasible, so a polish (POLISH_ITER iterations) solves without it, and
+    when the polish wanders (Table I robust, theta_f 0.9 rad: 200 iterations, 2.5 s, not
+    converged) the converged answer stands, collapsed segment and all. SLSQP is replaced here:
+    the logic is under test, not SLSQP's path."""
+    import numpy as np
+
     import twomass.design.exact as exact
 
-    d = min_time(DesignProblem(preset(), theta_f=0.9, umax=3.8e-3, robust=("k",)), T=1e-3)
-    solves = []
-    slsqp = exact._slsqp
-    monkeypatch.setattr(exact, "_slsqp", lambda *a, **k: solves.append(1) or slsqp(*a, **k))
-    stages = []
-    e = refine(d, progress=lambda stage, of, it, tf, s: stages.append(of))
-    assert e.converged and e.residual < exact.CONVERGED_RESIDUAL and e.certificate.startswith("LP infeasible")
-    assert e.tf == pytest.approx(0.747233, abs=5e-6)
-    assert e.durations.min() > exact.COLLAPSED * e.tf  # the collapsed segment is gone
-    assert len(solves) == stages[-1]  # the continuation's stages, no polish after them
+    d = min_time(DesignProblem(preset(), theta_f=1.0, umax=3.8e-3), T=1e-3)
+    kinds0 = exact._initial(d)[0]
+    stages = len(exact._levels(exact._initial(d)[2], d.problem.umax))
+    calls, answers = [], []
+
+    def fake(flows, kinds, tf0, counts, y, tol, max_iter, budget):
+        calls.append((len(kinds), max_iter))
+        if len(calls) <= stages:  # each stage converges, with its second segment collapsed
+            y = np.array(y, dtype=float)
+            y[1] = 0.0
+            answers.append(y)
+            return 0, y, 1e-12
+        return 9, np.array(y) * 1.1, 1e-3  # the polish wanders to its iteration limit
+
+    monkeypatch.setattr(exact, "_slsqp", fake)
+    monkeypatch.setattr(exact, "_residual", lambda eq, ineq, y: 1e-3)  # infeasible without the segment
+    out = exact._solve(d, 1e-10, 200, exact._Budget(None, None, 0), exact.CONTINUATION_TOL, 30)
+    assert calls[:stages] == [(len(kinds0), 30)] * (stages - 1) + [(len(kinds0), 200)]
+    assert calls[stages:] == [(len(kinds0) - 2, exact.POLISH_ITER)]  # one polish, the neighbours merged
+    assert out.converged and out.kinds == kinds0
+    np.testing.assert_array_equal(out.durations, answers[-1] * out.sampled_tf)
+
+
+def test_a_solve_that_crawled_is_solved_again_from_where_it_stopped(monkeypatch):
+    """A stage at umax whose iterates crawled (status 8, no collapsed segment) is solved again
+    from its latest iterate, with SLSQP's Hessian estimate started afresh, and that answer is
+    the refinement's when it converges."""
+    import numpy as np
+
+    import twomass.design.exact as exact
+
+    d = min_time(DesignProblem(preset(), theta_f=1.0, umax=3.8e-3), T=1e-3)
+    stages = len(exact._levels(exact._initial(d)[2], d.problem.umax))
+    calls = []
+
+    def fake(flows, kinds, tf0, counts, y, tol, max_iter, budget):
+        calls.append((len(kinds), max_iter, np.array(y)))
+        if len(calls) < stages:
+            return 0, np.array(y), 1e-12
+        if len(calls) == stages:
+            return 8, np.array(y) * 0.999, 5e-6  # crawled, infeasible
+        return 0, np.array(y) * 1.0005, 1e-12
+
+    monkeypatch.setattr(exact, "_slsqp", fake)
+    out = exact._solve(d, 1e-10, 200, exact._Budget(None, None, 0), exact.CONTINUATION_TOL, 30)
+    assert len(calls) == stages + 1 and calls[-1][:2] == (calls[-2][0], 200)
+    np.testing.assert_array_equal(calls[-1][2], calls[-2][2] * 0.999)  # from where the crawl stopped
+    assert out.converged and out.tf == pytest.approx(float((calls[-1][2] * 1.0005).sum() * out.sampled_tf))
+
+
+def test_slsqp_iterates_that_crawl_end_the_solve():
+    """STALL_ITER iterations in a row, before any iterate is feasible to tol, each infeasible and
+    moving the final time by tol at most, end the solve at the latest iterate (crawled); an
+    iteration that moves it further starts the count again, and once an iterate has been
+    feasible the stall rule applies instead."""
+    import numpy as np
+    from scipy.optimize import OptimizeResult
+
+    import twomass.design.exact as exact
+
+    def eq(y):
+        return np.array([y[1] - 0.6])  # feasible where y[1] = 0.6
+
+    def ineq(y):
+        return np.ones(3)
+
+    def feed(stall, ys):
+        for y in ys:
+            stall.callback(OptimizeResult(x=np.array(y)))
+
+    crawl = [[0.4 - 5e-11 * k, 0.6 + 5e-6] for k in range(exact.STALL_ITER + 1)]  # 5e-6 off, creeping
+    stall = exact._Stall(eq, ineq, tol=1e-10)
+    feed(stall, crawl[:-1])
+    feed(stall, [[0.3, 0.6 + 5e-6]])  # a longer step: the count starts again
+    feed(stall, [[0.3 - 5e-11 * k, 0.6 + 5e-6] for k in range(1, exact.STALL_ITER)])
+    assert not stall.crawled
+    with pytest.raises(StopIteration):
+        feed(stall, [[0.3 - 5e-10, 0.6 + 5e-6]])
+    assert (
+        stall.crawled and not stall.stalled and stall.last == pytest.approx([0.3 - 5e-10, 0.6 + 5e-6], abs=0)
+    )
+    after = exact._Stall(eq, ineq, tol=1e-10)
+    feed(after, [[0.5, 0.6]])  # feasible once: then not a crawl
+    with pytest.raises(StopIteration):
+        feed(after, crawl)
+    assert after.stalled and not after.crawled and after.best[1] == pytest.approx([0.5, 0.6], abs=0)
 
 
 def test_slsqp_iterates_that_stall_at_a_feasible_point_end_the_solve():
@@ -305,7 +383,8 @@ def test_the_constraint_jacobians_are_the_derivatives_of_the_constraints():
 def test_the_path_rows_are_the_rows_segment_by_segment():
     """The path rows, gathered from all segments at once (exact._PathRows), against the same rows
     built segment by segment: creep torque within [umin, umax] at every point, omega1 above its
-    floor at a pulse's or coast's interior points and end (not before a creep; 0 on the last)."""
+    floor at a pulse's or coast's interior points and end (not before a creep, nor the move's end,
+    which its rest pins; the floor 0 on the last segment)."""
     import numpy as np
 
     import twomass.design.exact as exact
@@ -332,7 +411,7 @@ def test_the_path_rows_are_the_rows_segment_by_segment():
                     out += [u / du, -u / du]
             else:
                 floor = (0.0 if i == len(kinds) - 1 else problem.eps) if value else 0.0
-                stop = -1 if i < len(kinds) - 1 and kinds[i + 1] == "creep" else None
+                stop = -1 if i == len(kinds) - 1 or kinds[i + 1] == "creep" else None
                 out.append((pts[1:stop, 2] - floor) / S2)
         return np.concatenate(out)
 

@@ -106,18 +106,20 @@ print(json.dumps(out))
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("kernel", ["Sandybridge", "Nehalem"])
-def test_the_refinement_is_certified_with_another_machines_blas_kernels(kernel):
-    """OpenBLAS picks its kernels by CPU, and SLSQP's path follows their rounding: the number of
-    iterations differs from machine to machine (Table I robust: 65 here, 44 and 64 with these),
-    but each answer is certified and within 1e-5 of this machine's (theta_f 0.9 under Nehalem's:
-    its first solve ends unconverged at its iteration limit, and the restart certifies it)."""
+@pytest.mark.parametrize("kernel", ["Haswell", "Sandybridge", "Nehalem"])
+def test_the_refinement_gives_the_same_answer_with_another_machines_blas_kernels(kernel):
+    """OpenBLAS picks its kernels by CPU (an AVX-512 machine SkylakeX's, Haswell's an AVX2 one),
+    and SLSQP's path follows their rounding: the number of iterations differs from machine to
+    machine (Table I robust 46 under each of these four today), but each answer is certified and
+    the same to 1e-9 (measured: 1e-14). Before the path rows left out the move's end and crawls
+    were solved again (``exact._PathRows``, ``exact._Stall``) they agreed to 1e-5 only (Table I
+    robust at 5 ms: 0.7677976 s under SkylakeX's, 0.7677258 s under Haswell's)."""
     env = {**threads.child_env(threads=1), "OPENBLAS_CORETYPE": kernel}
     r = subprocess.run(
         [sys.executable, "-c", KERNEL_SCRIPT], env=env, capture_output=True, text=True, timeout=600
     )
     assert r.returncode == 0, r.stderr[-2000:]
     out = json.loads(r.stdout)
-    for theta, tf in (("1.0", 0.7677194526), ("0.9", 0.7472330909)):
+    for theta, tf in (("1.0", 0.76771944144), ("0.9", 0.74723309033)):
         assert out[theta]["certified"] and out[theta]["stops"] == 0, (kernel, theta, out[theta])
-        assert out[theta]["tf"] == pytest.approx(tf, rel=1e-5)
+        assert out[theta]["tf"] == pytest.approx(tf, rel=1e-9)

@@ -414,8 +414,11 @@ class _PathRows:
     Segment by segment: on a creep arc ``(u - umin) / du`` then ``(umax - u) / du`` at every
     point (``du = umax - umin``); on a pulse or coast ``(omega1 - floor) / scale`` at the
     interior points and the end (not the start: rest at t = 0, or a creep's own floor; not the
-    end before a creep either, which its entry condition pins at eps), the floor eps (0 on the
-    last segment). Each row is the same arithmetic on the same numbers as segment by segment
+    end before a creep either, which its entry condition pins at eps, nor the move's end, which
+    rest at the target pins at 0), the floor eps (0 on the last segment). A row at a point an
+    equality pins repeats that equality: two dependent active rows, on which SLSQP's subproblem
+    wandered (the user's plant of ``benchmarks/bench_plants.py``, robust at 2 ms, with a row at
+    the move's end: 869 iterations, its restarts included, and 4.1 s; without it 57 and 0.15 s). Each row is the same arithmetic on the same numbers as segment by segment
     (on this machine the same values to the bit, so SLSQP's path is the same), in one gather
     instead of a few array operations per segment.
     """
@@ -436,7 +439,7 @@ class _PathRows:
                 pos["hi"].append(row + m + 1 + np.arange(m + 1))
                 row += 2 * (m + 1)
             elif problem.velocity_constraint:
-                stop = m if i < last and kinds[i + 1] == "creep" else m + 1
+                stop = m if i == last or kinds[i + 1] == "creep" else m + 1
                 speed.append(points[1:stop])
                 floor.append(np.full(stop - 1, 0.0 if i == last else problem.eps))
                 pos["speed"].append(row + np.arange(stop - 1))
@@ -600,18 +603,38 @@ class _Stall:
     its steps stay long while the line search keeps the iterates about the answer (Table I
     robust, theta_f 1, Umax 4e-3 at 1 ms: at its answer from iteration 83, to 1e-12, stopped by
     the iteration limit at 200; under other BLAS kernels Table I robust itself bounced between
-    residuals of 1e-12 and 1e-4 for 50 iterations, its feasible final times within 2e-10)."""
+    residuals of 1e-12 and 1e-4 for 50 iterations, its feasible final times within 2e-10).
+
+    And for a crawl: :data:`STALL_ITER` iterations in a row, before any iterate is feasible to
+    ``tol``, each infeasible and moving the final time by ``tol`` at most. SLSQP's line search
+    then takes ever shorter steps from a point it cannot leave (Table I nominal at 1 ms: residual
+    5e-6 for 190 iterations, the final time falling by 1e-12 an iteration); the solve ends at
+    the latest iterate (``crawled``), and a fresh solve from there, with SLSQP's Hessian
+    estimate started again, converges in a few iterations (2 there). Over the 16 cases of
+    ``benchmarks/bench_kernels.py``: 650 iterations in all, against 1835 without this rule (2613
+    before the path rows left out the move's end, :class:`_PathRows`), and the answers under four
+    kinds of BLAS kernels the same to 1e-13 on 15 of them (they differed by up to 1e-4)."""
 
     def __init__(self, eq, ineq, tol: float):
         self.eq, self.ineq, self.tol = eq, ineq, tol
         self.best: tuple | None = None  # (final time, durations) of the shortest feasible iterate
         self.since = 0  # iterations since it last became shorter by more than tol
         self.stalled = False
+        self.last: np.ndarray | None = None  # the latest iterate
+        self.crawl = 0  # iterations in a row that moved the final time by tol at most, infeasible
+        self.crawled = False
 
     def callback(self, intermediate_result) -> None:
         y = intermediate_result.x
         self.since += 1
-        if _residual(self.eq, self.ineq, y) <= self.tol:
+        resid = _residual(self.eq, self.ineq, y)
+        slow = self.last is not None and abs(float(y.sum() - self.last.sum())) <= self.tol
+        self.crawl = self.crawl + 1 if slow and resid > self.tol else 0
+        self.last = np.array(y)
+        if self.crawl >= STALL_ITER and self.best is None:
+            self.crawled = True
+            raise StopIteration
+        if resid <= self.tol:
             tf = float(y.sum())
             if self.best is None or tf < self.best[0] - self.tol:
                 self.since = 0
@@ -625,7 +648,9 @@ class _Stall:
 def _slsqp(flows: _Flows, kinds, tf0: float, counts, y, tol: float, max_iter: int, budget: _Budget):
     """One SLSQP solve of the switch-time NLP from scaled durations ``y``; ``(status, y, residual)``
     (SLSQP's exit status: 0 success, also when its iterates stalled at a feasible point
-    (:class:`_Stall`), 9 its iteration limit; ``budget.stopped`` when its time limit ended it)."""
+    (:class:`_Stall`), 8 its line search's failure, also when its iterates crawled
+    (:class:`_Stall`: the latest iterate, to be solved again from), 9 its iteration limit;
+    ``budget.stopped`` when its time limit ended it)."""
     eq, ineq = _constraints(flows, kinds, tf0, counts)
     stall = _Stall(eq, ineq, tol)
 
@@ -644,6 +669,9 @@ def _slsqp(flows: _Flows, kinds, tf0: float, counts, y, tol: float, max_iter: in
         options={"ftol": tol, "maxiter": max_iter},
         callback=callback,
     )
+    if stall.crawled:
+        y = np.clip(stall.last, 0.0, None)
+        return 8, y, _residual(eq, ineq, y)
     y = np.clip(stall.best[1] if stall.stalled else res.x, 0.0, None)
     return 0 if stall.stalled else int(res.status), y, _residual(eq, ineq, y)
 
@@ -713,8 +741,10 @@ def refine(
         twice and half the step, and keep the shortest converged answer (any
         converged one over an answer that is not); it is then certified
         against this design's ``N``.  (The stiff, light plant of
-        ``benchmarks/bench_plants.py``, robust at 0.4 ms: 0.425028 s first, not
-        certified; 0.424967 s certified after the tight solve.)
+        ``benchmarks/bench_plants.py``, robust at 0.4 ms, before the path rows
+        left out the move's end: 0.425028 s first, not certified; 0.424967 s
+        certified after the tight solve. Now 0.424967 s at once, and none of the
+        16 cases of ``benchmarks/bench_kernels.py`` restarts.)
     time_limit : float, optional
         Wall-clock limit of the refinement, s — an explicit mode whose answer
         depends on the machine's speed and load: past it SLSQP stops, no
