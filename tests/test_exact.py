@@ -49,12 +49,17 @@ def test_table1_nominal_refines_below_the_sample_grid():
 
 @pytest.mark.slow
 def test_table1_robust_is_certified():
-    """Robust to k at 1 ms: the refinement is certified; SLSQP paths land within 5e-6 s of 0.767720 s."""
+    """Robust to k at 1 ms: the refinement is certified at 0.7677194 s (the same to 1e-13 under four
+    kinds of BLAS kernels, ``benchmarks/bench_kernels.py``), with 12 switches and no segment
+    shorter than COLLAPSED of the move (at 1e-8 it kept a 16 ns pulse and a 74 ns coast)."""
+    import twomass.design.exact as exact
+
     d = min_time(DesignProblem(preset(), theta_f=1.0, umax=3.8e-3, robust=("k",)), T=1e-3)
     e = refine(d)
     assert e.converged and e.certificate.startswith("LP infeasible")
     assert d.tf - 1e-3 < e.tf < d.tf
-    assert e.tf == pytest.approx(0.767720, abs=5e-6)
+    assert e.tf == pytest.approx(0.76771944144, rel=1e-9)
+    assert len(e.switch_times) == 12 and e.durations.min() > exact.COLLAPSED * e.tf
     assert e.stops == 0 and e.final_error < 1e-5
 
 

@@ -63,8 +63,12 @@ PATH_POINTS = 16
 #: ... and at least one per this span of the segment's initial duration, s.
 PATH_SPACING = 1e-3
 
-#: A segment shorter than this fraction of the move is dropped when SLSQP does not converge with it.
-COLLAPSED = 1e-8
+#: A segment shorter than this fraction of the move (0.77 µs on Table I, where a drive's period is
+#: 1 ms) is dropped: when SLSQP does not converge with it, the programme is solved again without
+#: it; when it did, the answer without it stands if it is still converged (else a short polish).
+#: At 1e-8 Table I robust's answer kept a 16 ns pulse and a 74 ns coast (14 switch times, three
+#: the same to 6 digits; the same tf* to 2e-12 without them).
+COLLAPSED = 1e-6
 
 #: Solves after the continuation at most, each after dropping collapsed segments.
 POLISH_ROUNDS = 2
