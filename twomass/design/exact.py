@@ -422,9 +422,10 @@ class _PathRows:
     rest at the target pins at 0), the floor eps (0 on the last segment). A row at a point an
     equality pins repeats that equality: two dependent active rows, on which SLSQP's subproblem
     wandered (the user's plant of ``benchmarks/bench_plants.py``, robust at 2 ms, with a row at
-    the move's end: 869 iterations, its restarts included, and 4.1 s; without it 57 and 0.15 s). Each row is the same arithmetic on the same numbers as segment by segment
-    (on this machine the same values to the bit, so SLSQP's path is the same), in one gather
-    instead of a few array operations per segment.
+    the move's end: 869 iterations, its restarts included, and 4.1 s; without it 57 and 0.15 s).
+    Each row is the same arithmetic on the same numbers as segment by segment (on this machine
+    the same values to the bit, so SLSQP's path is the same), in one gather instead of a few
+    array operations per segment.
     """
 
     def __init__(self, flows: _Flows, kinds, counts):
@@ -615,9 +616,10 @@ class _Stall:
     5e-6 for 190 iterations, the final time falling by 1e-12 an iteration); the solve ends at
     the latest iterate (``crawled``), and a fresh solve from there, with SLSQP's Hessian
     estimate started again, converges in a few iterations (2 there). Over the 16 cases of
-    ``benchmarks/bench_kernels.py``: 650 iterations in all, against 1835 without this rule (2613
-    before the path rows left out the move's end, :class:`_PathRows`), and the answers under four
-    kinds of BLAS kernels the same to 1e-13 on 15 of them (they differed by up to 1e-4)."""
+    ``benchmarks/bench_kernels.py`` on an AVX-512 machine, :data:`COLLAPSED` then 1e-8: 650
+    iterations in all, against 1835 without this rule and 2613 without it and before the path
+    rows left out the move's end (:class:`_PathRows`); with both, the answers under four kinds of
+    BLAS kernels are the same to 1e-13 on 15 of the cases (they differed by up to 1e-4)."""
 
     def __init__(self, eq, ineq, tol: float):
         self.eq, self.ineq, self.tol = eq, ineq, tol
