@@ -223,26 +223,36 @@ def test_a_solve_that_crawled_is_solved_again_from_where_it_stopped(monkeypatch)
     assert out.converged and out.tf == pytest.approx(float((calls[-1][2] * 1.0005).sum() * out.sampled_tf))
 
 
+def _toy_eq(y):
+    """A stand-in for the switch-time equalities: feasible where y[1] = 0.6."""
+    import numpy as np
+
+    return np.array([y[1] - 0.6])
+
+
+def _toy_ineq(y):
+    import numpy as np
+
+    return np.ones(3)
+
+
+def _feed(stall, ys):
+    """Hand ``ys`` to a :class:`twomass.design.exact._Stall` as SLSQP's iterates."""
+    import numpy as np
+    from scipy.optimize import OptimizeResult
+
+    for y in ys:
+        stall.callback(OptimizeResult(x=np.array(y)))
+
+
 def test_slsqp_iterates_that_crawl_end_the_solve():
     """STALL_ITER iterations in a row, before any iterate is feasible to tol, each infeasible and
     moving the final time by tol at most, end the solve at the latest iterate (crawled); an
     iteration that moves it further starts the count again, and once an iterate has been
     feasible the stall rule applies instead."""
-    import numpy as np
-    from scipy.optimize import OptimizeResult
-
     import twomass.design.exact as exact
 
-    def eq(y):
-        return np.array([y[1] - 0.6])  # feasible where y[1] = 0.6
-
-    def ineq(y):
-        return np.ones(3)
-
-    def feed(stall, ys):
-        for y in ys:
-            stall.callback(OptimizeResult(x=np.array(y)))
-
+    eq, ineq, feed = _toy_eq, _toy_ineq, _feed
     crawl = [[0.4 - 5e-11 * k, 0.6 + 5e-6] for k in range(exact.STALL_ITER + 1)]  # 5e-6 off, creeping
     stall = exact._Stall(eq, ineq, tol=1e-10)
     feed(stall, crawl[:-1])
@@ -267,21 +277,9 @@ def test_slsqp_iterates_that_stall_at_a_feasible_point_end_the_solve():
     shortest iterate feasible to the tolerance has not become shorter by more than it end the
     solve at that iterate; a shorter feasible one starts the count again, infeasible ones do not
     count as progress."""
-    import numpy as np
-    from scipy.optimize import OptimizeResult
-
     import twomass.design.exact as exact
 
-    def eq(y):
-        return np.array([y[1] - 0.6])  # feasible where y[1] = 0.6
-
-    def ineq(y):
-        return np.ones(3)
-
-    def feed(stall, ys):
-        for y in ys:
-            stall.callback(OptimizeResult(x=np.array(y)))
-
+    eq, ineq, feed = _toy_eq, _toy_ineq, _feed
     stall = exact._Stall(eq, ineq, tol=1e-10)
     feed(stall, [[0.5, 0.7]] * 3)  # infeasible: nothing to stop at yet
     feed(stall, [[0.40, 0.6]])  # the first feasible iterate: the count starts
