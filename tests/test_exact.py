@@ -49,7 +49,7 @@ def test_table1_nominal_refines_below_the_sample_grid():
 
 @pytest.mark.slow
 def test_table1_robust_is_certified():
-    """Robust to k at 1 ms: the refinement is certified at 0.7677194 s (the same to 1e-13 under four
+    """Robust to k at 1 ms: the refinement is certified at 0.7677194 s (the same to 2.3e-12 under four
     kinds of BLAS kernels, ``benchmarks/bench_kernels.py``), with 12 switches and no segment
     shorter than COLLAPSED of the move (at 1e-8 it kept a 16 ns pulse and a 74 ns coast)."""
     import twomass.design.exact as exact
