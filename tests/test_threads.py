@@ -111,9 +111,10 @@ def test_the_refinement_gives_the_same_answer_with_another_machines_blas_kernels
     """OpenBLAS picks its kernels by CPU (an AVX-512 machine SkylakeX's, Haswell's an AVX2 one),
     and SLSQP's path follows their rounding: the number of iterations differs from machine to
     machine (Table I robust: 37 under SkylakeX's, 46, 37 and 37 under these), but each answer is
-    certified and the same to 1e-9 (measured: 2e-12 at most). Before the path rows left out the move's end and crawls
-    were solved again (``exact._PathRows``, ``exact._Stall``) they agreed to 1e-5 only (Table I
-    robust at 5 ms: 0.7677976 s under SkylakeX's, 0.7677258 s under Haswell's)."""
+    certified and the same to 1e-9 (measured: 2e-12 at most). Before the path rows left out the
+    move's end and crawls were solved again (``exact._PathRows``, ``exact._Stall``) they agreed
+    to 1e-5 only (Table I robust at 5 ms: 0.7677976 s under SkylakeX's, 0.7677258 s under
+    Haswell's)."""
     env = {**threads.child_env(threads=1), "OPENBLAS_CORETYPE": kernel}
     r = subprocess.run(
         [sys.executable, "-c", KERNEL_SCRIPT], env=env, capture_output=True, text=True, timeout=600

@@ -676,10 +676,13 @@ def _slsqp(flows: _Flows, kinds, tf0: float, counts, y, tol: float, max_iter: in
         callback=callback,
     )
     if stall.crawled:
-        y = np.clip(stall.last, 0.0, None)
-        return 8, y, _residual(eq, ineq, y)
-    y = np.clip(stall.best[1] if stall.stalled else res.x, 0.0, None)
-    return 0 if stall.stalled else int(res.status), y, _residual(eq, ineq, y)
+        status, y = 8, stall.last
+    elif stall.stalled:
+        status, y = 0, stall.best[1]
+    else:
+        status, y = int(res.status), res.x
+    y = np.clip(y, 0.0, None)
+    return status, y, _residual(eq, ineq, y)
 
 
 def _residual(eq, ineq, y) -> float:
