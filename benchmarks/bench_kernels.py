@@ -16,7 +16,7 @@ child process with one BLAS thread, and prints per case:
 * whether each answer is certified.
 
 Run: ``python benchmarks/bench_kernels.py [--kernels native,Haswell,Sandybridge,Nehalem]``
-(about a minute).
+(about 20 s).
 """
 
 from __future__ import annotations
@@ -26,40 +26,49 @@ import json
 import os
 import subprocess
 import sys
+import time
 
 from twomass.core import threads
 
-CHILD = r"""
-import json, sys, time
-from twomass import DesignProblem, Parameters, min_time, preset
-from twomass.design.exact import refine
 
-T1 = preset()
-USER = Parameters(J1=2e-4, J2=5e-4, k=0.35, fc=1.2e-3, fs=1.6e-3)
-STIFF = Parameters(J1=5e-6, J2=1e-5, k=0.05, fc=2e-4, fs=3e-4)
-cases = [
-    (f"Table I robust {th:g} rad {um * 1e3:.1f} mN·m", T1, th, um, ("k",), 1e-3)
-    for th in (0.9, 1.0, 1.1) for um in (3.6e-3, 3.8e-3, 4.0e-3)
-]
-cases += [
-    ("Table I nominal", T1, 1.0, 3.8e-3, (), 1e-3),
-    ("user nominal 2 ms", USER, 2.0, 6e-3, (), 2e-3),
-    ("user robust 2 ms", USER, 2.0, 6e-3, ("k",), 2e-3),
-    ("user robust 10 ms", USER, 2.0, 6e-3, ("k",), 1e-2),
-    ("stiff nominal 0.4 ms", STIFF, 1.0, 2e-3, (), 4e-4),
-    ("stiff robust 0.4 ms", STIFF, 1.0, 2e-3, ("k",), 4e-4),
-    ("Table I robust 5 ms", T1, 1.0, 3.8e-3, ("k",), 5e-3),
-]
-for name, plant, theta, umax, robust, T in cases:
-    t0 = time.perf_counter()
-    design = min_time(DesignProblem(plant, theta_f=theta, umax=umax, robust=robust), T=T)
-    t1 = time.perf_counter()
-    iterations = []
-    e = refine(design, progress=lambda *a: iterations.append(1))
-    t2 = time.perf_counter()
-    print(json.dumps({"case": name, "tf": e.tf, "certified": e.certified, "iterations": len(iterations),
-                      "design_s": t1 - t0, "refine_s": t2 - t1}), flush=True)
-"""
+def cases() -> list[tuple]:
+    """``(name, plant, theta_f rad, umax N·m, robust, T s)`` of the 16 refinements; the plants and
+    their hardware periods are ``bench_plants.PLANTS``."""
+    from bench_plants import PLANTS
+
+    t1, _, _, t1_T = PLANTS["Table I"]
+    out = [
+        (f"Table I robust {th:g} rad {um * 1e3:.1f} mN·m", t1, th, um, ("k",), 1e-3)
+        for th in (0.9, 1.0, 1.1)
+        for um in (3.6e-3, 3.8e-3, 4.0e-3)
+    ]
+    out.append(("Table I nominal", t1, 1.0, 3.8e-3, (), 1e-3))
+    for name, short in (("user plant (issue 22)", "user"), ("stiff and light", "stiff")):
+        plant, theta, umax, T = PLANTS[name]
+        out += [
+            (f"{short} {kind} {T / 5 * 1e3:g} ms", plant, theta, umax, robust, T / 5)
+            for kind, robust in (("nominal", ()), ("robust", ("k",)))
+        ]
+        if short == "user":  # the case that ran 29 minutes at its hardware period
+            out.append((f"user robust {T * 1e3:g} ms", plant, theta, umax, ("k",), T))
+    out.append((f"Table I robust {t1_T * 1e3:g} ms", t1, 1.0, 3.8e-3, ("k",), t1_T))
+    return out
+
+
+def child() -> None:
+    """Refine every case in this process, one JSON line each."""
+    from twomass import DesignProblem, min_time
+    from twomass.design.exact import refine
+
+    for name, plant, theta, umax, robust, T in cases():
+        t0 = time.perf_counter()
+        design = min_time(DesignProblem(plant, theta_f=theta, umax=umax, robust=robust), T=T)
+        t1 = time.perf_counter()
+        iterations = []
+        e = refine(design, progress=lambda *a, its=iterations: its.append(1))
+        t2 = time.perf_counter()
+        row = {"case": name, "tf": e.tf, "certified": e.certified, "iterations": len(iterations)}
+        print(json.dumps({**row, "design_s": t1 - t0, "refine_s": t2 - t1}), flush=True)
 
 
 def run_kernel(kernel: str) -> dict:
@@ -68,7 +77,8 @@ def run_kernel(kernel: str) -> dict:
     env.pop("OPENBLAS_CORETYPE", None)
     if kernel != "native":
         env["OPENBLAS_CORETYPE"] = kernel
-    r = subprocess.run([sys.executable, "-c", CHILD], env=env, capture_output=True, text=True, check=False)
+    cmd = [sys.executable, __file__, "--child"]
+    r = subprocess.run(cmd, env=env, capture_output=True, text=True, check=False)
     if r.returncode != 0:
         raise SystemExit(f"kernel {kernel}: the child failed\n{r.stderr[-2000:]}")
     return {row["case"]: row for row in map(json.loads, r.stdout.splitlines())}
@@ -77,7 +87,10 @@ def run_kernel(kernel: str) -> dict:
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--kernels", default="native,Haswell,Sandybridge,Nehalem")
+    ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    if args.child:
+        return child()
     kernels = args.kernels.split(",")
     if kernels[0] != "native":
         kernels.insert(0, "native")
