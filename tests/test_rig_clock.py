@@ -120,7 +120,7 @@ def _stalled_run(tmp_path, table1, csv):
     with VirtualRig(table1, RigConfig(), clock="wall") as vr:
         proc = subprocess.Popen(
             [sys.executable, "-m", "twomass.cli", "rig", "run", "--port", vr.port, "--profile", str(csv)]
-            + ["--repeat", "2", "--out", str(tmp_path), "--pause", "0.1"],
+            + ["--repeat", "2", "--out", str(tmp_path), "--pause", "0.1", "--max-late", "40"],
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
             text=True,
@@ -144,8 +144,10 @@ def _stalled_run(tmp_path, table1, csv):
 def test_host_stall_ends_the_run_safely(tmp_path, table1, profile):
     """SIGSTOP the runner for 0.5 s mid-run: the run ends on the overrun, never at the angle limit.
 
-    The overrun must be the stall's (hundreds of ms late). A run that ended before the stall (on
-    a loaded machine the wall clock can overrun on its own) is tried again, three times at most.
+    The bound is 40 periods (200 ms), far above what scheduling produces on a loaded machine (tens
+    of ms) and far below the stall's 500 ms, so the overrun that ends the run is the stall's. A run
+    that ended before the stall anyway (a host that cannot hold even that) is tried again, three
+    times at most.
     """
     csv = tmp_path / "p.csv"
     profile.to_csv(csv)
