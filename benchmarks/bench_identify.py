@@ -82,7 +82,7 @@ def errors(params) -> str:
 
 def drawn_mean(draws, name: str) -> float:
     """The mean of what the virtual rig (or the offline runs) drew for ``name`` over these runs."""
-    return float(np.mean([d[name] for d in draws]))
+    return float(np.mean([d["friction"][name] if "friction" in d else d[name] for d in draws]))
 
 
 def against_draws(params, draws: dict) -> str:

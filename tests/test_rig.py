@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from twomass import DesignProblem, min_time
-from twomass.plant.experiments import draw_friction
+from twomass.plant.experiments import draw_run, run_rng
 from twomass.rig import RigError
 from twomass.rig.config import RigConfig
 from twomass.rig.interface import RigStatus
@@ -176,12 +176,13 @@ def test_full_25_run_set_lands_on_disk(tmp_path, table1, profile):
                 params=table1.as_dict(),
             )
         assert not vr.enabled and vr.u == 0.0  # disabled at zero torque afterwards
-        # the rig keeps what it drew, one draw per run, the seeded sequence (the truth benchmarks
-        # compare with), and only the last commands of its debugging log
-        rng = np.random.default_rng(5)
-        expected = [draw_friction(table1, vr.variation, rng) for _ in range(25)]
-        assert [(d["fc"], d["fs"], d["phase"]) for d in vr.drawn] == [(f.fc, f.fs, f.phase) for f in expected]
-        assert all(d["k"] == table1.k for d in vr.drawn)  # no plant scatter asked for
+        # the rig keeps what it drew, one draw per run: run i's draws are run_rng(seed, i)'s, as in
+        # virtual_experiments (the truth benchmarks compare with); and only the last commands of
+        # its debugging log
+        expected = [draw_run(table1, vr.variation, run_rng(5, i))[2] for i in range(25)]
+        assert [d["friction"] for d in vr.drawn] == expected
+        assert [d["seed"] for d in vr.drawn] == [[5, i] for i in range(25)]
+        assert all("k" not in d["friction"] for d in vr.drawn)  # no plant error asked for
         assert len(vr.log) == vr.log.maxlen < vr.frames
     again = load(tmp_path / "nominal")
     assert len(again.complete_runs) == 25 and len(rs.runs) == 25

@@ -6,6 +6,12 @@ jitter), and logs what an encoder pair would read (8192 counts/rev) at the
 hardware period.  Runs are written in the same run-set format as hardware
 runs (:mod:`twomass.storage.runs`).  Everything is seeded: run ``i`` of seed ``s``
 uses ``numpy.random.default_rng([s, i])``, so a set is reproducible run by run.
+
+Common random numbers: a run's draws (:func:`draw_run`) are a function of the seed and the
+run's index in its set, never of its place in one stream.  Run ``i`` of every profile played
+with one seed — here, or on the virtual rig (:class:`twomass.rig.virtual_rig.VirtualRig`) —
+meets the same friction and plant, so two designs can be compared run by run
+(:mod:`twomass.analysis.paired`).
 """
 
 from __future__ import annotations
@@ -20,7 +26,15 @@ from twomass.plant.model import Parameters
 from twomass.plant.simulate import Friction, Trajectory, simulate
 from twomass.storage.runs import RunSet, RunWriter, create_runset, load, next_index, writer_lock
 
-__all__ = ["Variation", "draw_friction", "true_plant", "virtual_run", "virtual_experiments", "quantize"]
+__all__ = [
+    "Variation",
+    "draw_friction",
+    "draw_run",
+    "true_plant",
+    "virtual_run",
+    "virtual_experiments",
+    "quantize",
+]
 
 #: Plant parameters a virtual run may get wrong (``Variation.<name>_offset`` / ``_spread``).
 PLANT_ERRORS = ("k", "J1", "J2")
@@ -130,10 +144,30 @@ def true_plant(params: Parameters, variation: Variation, rng=None) -> Parameters
     return params.replace(**changes) if changes else params
 
 
-def virtual_run(params: Parameters, u, T: float, variation: Variation, rng) -> tuple[Trajectory, dict]:
-    """Simulate one run; returns the trajectory and what was drawn for it."""
+def draw_run(params: Parameters, variation: Variation, rng) -> tuple[Friction, Parameters, dict]:
+    """One run's draws from ``rng``: its friction, its true plant, and both as a record.
+
+    The order is fixed (friction levels, warp phase, then the plant's scatter), so the same
+    generator state gives the same run wherever it is played.  The record holds ``fc``, ``fs``
+    (N·m), ``warp``, ``phase`` (rad) and, when the plant differs from ``params``, its ``k``
+    (N·m/rad), ``J1`` and ``J2`` (kg·m²).
+    """
     fr = draw_friction(params, variation, rng)
-    plant = true_plant(params, variation, rng)  # after the friction: old sets draw as before
+    plant = true_plant(params, variation, rng)
+    drawn = {"fc": fr.fc, "fs": fr.fs, "warp": fr.warp, "phase": fr.phase}
+    if plant is not params:
+        drawn.update({name: getattr(plant, name) for name in PLANT_ERRORS})
+    return fr, plant, drawn
+
+
+def run_rng(seed: int, index: int):
+    """The generator of run ``index`` of a set played with ``seed``: ``default_rng([seed, index])``."""
+    return np.random.default_rng([int(seed), int(index)])
+
+
+def virtual_run(params: Parameters, u, T: float, variation: Variation, rng) -> tuple[Trajectory, dict]:
+    """Simulate one run; returns the trajectory and what was drawn for it (:func:`draw_run`)."""
+    fr, plant, drawn = draw_run(params, variation, rng)
     u = np.asarray(u, dtype=float)
     if variation.saturation is not None:
         u = np.clip(u, -variation.saturation, variation.saturation)
@@ -144,9 +178,6 @@ def virtual_run(params: Parameters, u, T: float, variation: Variation, rng) -> t
         durations = np.round(durations / (0.01 * T)) * (0.01 * T)  # a grid of T/100 keeps expm cached
     t_end = (durations.sum() if durations is not None else len(u) * T) + variation.settle
     traj = simulate(plant, u, T, t_end=t_end, friction=fr, durations=durations)
-    drawn = {"fc": fr.fc, "fs": fr.fs, "warp": fr.warp, "phase": fr.phase}
-    if plant is not params:
-        drawn.update({name: getattr(plant, name) for name in PLANT_ERRORS})
     return traj, drawn
 
 
@@ -249,8 +280,7 @@ def virtual_experiments(
 
             indices = tqdm(indices, desc=name or out.name, unit="run")
         for i in indices:
-            rng = np.random.default_rng([seed, i])
-            traj, drawn = virtual_run(params, u, T, variation, rng)
+            traj, drawn = virtual_run(params, u, T, variation, run_rng(seed, i))
             smp = traj.resample(log_period)
             th1 = quantize(smp.x[:, 0], variation.counts_per_rev)
             th2 = quantize(smp.x[:, 1], variation.counts_per_rev)

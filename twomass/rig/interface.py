@@ -90,6 +90,21 @@ class Rig(abc.ABC):
         Real rigs, and the wall clock: nothing to do (the default)."""
         return None
 
+    def declare_run(self, index: int) -> None:
+        """A virtual rig: the next ``home`` starts run ``index`` of its set, whose random draws
+        (friction, warp phase, plant scatter) are run ``index``'s (common random numbers).
+        Real rigs: nothing to do (the default)."""
+        return None
+
+    def virtual_draw(self) -> dict | None:
+        """A virtual rig: what it drew for the latest run (``{"seed": [s, i], "friction": {...}}``);
+        None on a real rig (the default), whose friction nobody knows."""
+        return None
+
+    def virtual_identity(self) -> dict | None:
+        """A virtual rig: its seed, model and true plant and variation; None on a real rig."""
+        return None
+
     def bytes_per_sample(self) -> int:
         """Bytes on the link for one sample (set torque + read both angles); 0 if unknown."""
         return 0

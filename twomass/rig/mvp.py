@@ -44,6 +44,12 @@ def _not_sample(payload: str, k: int) -> str | None:
     return None if got == k else f"the rig stands at sample {got}, not {k}"
 
 
+def _not_run(payload: str, index: int) -> str | None:
+    """What is wrong with a ``VR`` reply naming run ``payload`` when ``index`` was declared."""
+    got = hex_to_int(payload)
+    return None if got == index else f"the rig declared run {got}, not {index}"
+
+
 def _is_pseudo_terminal(port: str) -> bool:
     """A pty (``/dev/pts/N``: the virtual rig), not a serial adapter."""
     return str(port).startswith("/dev/pts/")
@@ -66,6 +72,7 @@ class MvpRig(Rig):
         self.exchanges = 0
         self.retried = 0
         self.lockstep = False  # set by virtual_clock() when a lockstep virtual rig answers
+        self.virtual = False  # set by virtual_clock() when a virtual rig (either clock) answers
         self._open()
         self.setup_link()
 
@@ -282,6 +289,7 @@ class MvpRig(Rig):
         except (RigError, ValueError):
             return None
         self.lockstep = us > 0
+        self.virtual = True
         return us * 1e-6
 
     def begin_sample(self, k: int) -> None:
@@ -290,6 +298,33 @@ class MvpRig(Rig):
         if not self.lockstep:
             return
         self._send("VS", k, expect=COUNT_DIGITS, accept=lambda p: _not_sample(p, k))
+
+    def declare_run(self, index: int) -> None:
+        """A virtual rig: ``VR index`` (the next ``HO`` draws run ``index``'s friction); the reply
+        must name it.  Nothing is sent to a rig that did not answer ``VC``."""
+        if not self.virtual:
+            return
+        self._send("VR", int(index), expect=8, accept=lambda p: _not_run(p, int(index)))
+
+    def virtual_draw(self) -> dict | None:
+        """A virtual rig: its draws for the latest run (``VD``); None for a real rig."""
+        return self._virtual_json("VD") if self.virtual else None
+
+    def virtual_identity(self) -> dict | None:
+        """A virtual rig: its seed, plants and variation (``VI``); None for a real rig."""
+        return self._virtual_json("VI") if self.virtual else None
+
+    def _virtual_json(self, cmd: str) -> dict:
+        import json
+
+        def not_json(payload: str) -> str | None:
+            try:
+                json.loads(bytes.fromhex(payload))
+            except ValueError:
+                return "not the hex of a JSON object"
+            return None
+
+        return json.loads(bytes.fromhex(self._send(cmd, expect="value", accept=not_json)))
 
     def enable(self) -> None:
         self._set("AB")  # EN fails unless AB came first

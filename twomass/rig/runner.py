@@ -416,6 +416,15 @@ def _create_set(out: Path, u, T: float, config: RigConfig, name, params, meta: d
     )
 
 
+def _start_run(rig: Rig, index: int) -> dict:
+    """Home the rig for run ``index`` of its set; a virtual rig is told the index first, so the run
+    draws run ``index``'s friction and plant (common random numbers), and what it drew is returned
+    for the run's JSON (``seed``, ``friction``); a real rig: nothing."""
+    rig.declare_run(index)
+    rig.home()
+    return rig.virtual_draw() or {}
+
+
 def run_experiment(
     rig: Rig,
     u,
@@ -477,23 +486,26 @@ def run_experiment(
     u_all = np.concatenate([u, np.zeros(int(round(settle / T)))])
     n_total = len(u_all)
     meta = {"clock": clock, "link": link, "runs_planned": repeat, "pause": pause, "settle": settle}
+    identity = rig.virtual_identity()  # a virtual rig says what it serves; a real rig: None
+    if identity is not None:
+        meta["virtual_rig"] = identity
     _create_set(out, u, T, config, name, params, {**meta, **(extra_meta or {})}, existing)
     with writer_lock(out), signals_raise_once():
         first = next_index(out)
         for i in range(repeat):
             _safe_stop(rig)
-            rig.home()
-            if clock == "wall":
-                time.sleep(pause / config.time_factor)
 
             def on_sample(k, i=i):
                 if progress and k and k % 50 == 0:
                     progress(i, k, n_total)
 
-            if progress:  # before the run, not in its first period: a bar's first draw takes ms
-                progress(i, 0, n_total)
-
             with RunWriter(out, first + i, COLUMNS, meta={"link": link, "clock": clock}) as w:
+                # inside the run's record: a link fault from here on is this run's, named in its JSON
+                w.meta.update(_start_run(rig, first + i))
+                if clock == "wall":
+                    time.sleep(pause / config.time_factor)
+                if progress:  # before the run, not in its first period: a bar's first draw takes ms
+                    progress(i, 0, n_total)
                 play_run(
                     rig,
                     u_all,

@@ -34,7 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from twomass.plant.experiments import PLANT_ERRORS, Variation, draw_friction, true_plant
+from twomass.plant.experiments import Variation, draw_run, run_rng, true_plant
 from twomass.plant.model import Parameters
 from twomass.plant.simulate import Friction
 from twomass.plant.stepper import Stepper
@@ -147,6 +147,13 @@ class Faults:
 #: Clock modes of the virtual rig.
 CLOCKS = ("lockstep", "wall")
 
+def _json_hex(data: dict) -> str:
+    """``data`` as upper-case hex of its compact JSON (a reply payload is hex digits only)."""
+    import json
+
+    return json.dumps(data, separators=(",", ":"), sort_keys=True).encode().hex().upper()
+
+
 #: Period a lockstep rig steps per sample until the runner declares its own, s.
 DEFAULT_PERIOD = 5e-3
 
@@ -228,7 +235,9 @@ class VirtualRig:
         self.watchdog = 3 * self.period if watchdog is None else watchdog
         self.saturation = saturation
         self.rest_on_home = rest_on_home
-        self.rng = np.random.default_rng(seed)  # friction draws
+        self.seed = int(seed)  # run i of a set draws from run_rng(seed, i): common random numbers
+        self.declared_run = None  # the run index the runner declared (VR i) for the next HO
+        self.undeclared = 0  # HOs that came without a VR: drawn from keys of their own
         self.fault_rng = np.random.default_rng([seed, 1])  # faults: a faulty link draws the same friction
         self.master, self.slave = pty.openpty()
         tty.setraw(self.slave)
@@ -335,6 +344,9 @@ class VirtualRig:
             "SD": lambda arg: self._ok(),
             "VC": self._virtual_clock,
             "VS": self._virtual_sample,
+            "VR": self._virtual_run,
+            "VD": self._virtual_draw,
+            "VI": self._virtual_identity,
             "POS": self._encoder1,
             c.encoder1_command: self._encoder1,
             c.encoder2_command: self._encoder2,
@@ -430,16 +442,26 @@ class VirtualRig:
         if self.homed:
             return self._ok()
         self.homed = True
-        self.friction = draw_friction(self.params, self.variation, self.rng)
-        if any(getattr(self.variation, f"{name}_spread") for name in PLANT_ERRORS):
-            self.plant = true_plant(self.params, self.variation, self.rng)  # this run's plant
-            self.stepper = Stepper(self.plant)
-        fr = self.friction
-        self.drawn.append(
-            {"fc": fr.fc, "fs": fr.fs, "warp": fr.warp, "phase": fr.phase}
-            | {name: getattr(self.plant, name) for name in PLANT_ERRORS}
-        )
+        self._draw_run()
         return self._ok()
+
+    def _draw_run(self) -> None:
+        """This run's friction and plant: from ``run_rng(seed, i)`` for the declared run ``i``
+        (``VR i``), the same draws :func:`~twomass.plant.experiments.virtual_experiments` makes
+        for its run ``i``; a run nobody declared draws from keys ``[seed, n, 1]`` of its own."""
+        if self.declared_run is not None:
+            key = [self.seed, self.declared_run]
+            rng = run_rng(self.seed, self.declared_run)
+        else:
+            key = [self.seed, self.undeclared, 1]
+            rng = np.random.default_rng(key)
+            self.undeclared += 1
+        self.declared_run = None
+        self.friction, plant, drawn = draw_run(self.params, self.variation, rng)
+        if plant != self.plant:
+            self.plant = plant  # this run's plant
+            self.stepper = Stepper(plant)
+        self.drawn.append({"seed": key, "friction": drawn})
 
     def _reset(self, arg) -> None:
         self.enabled = self.aborted = self.ck = self.ack = False
@@ -468,6 +490,37 @@ class VirtualRig:
                 self.period = us * 1e-6
         self.sample = 0
         return self._value(int_to_hex32(int(round(self.period * 1e6))))
+
+    def _virtual_run(self, arg) -> bytes:
+        """``VR i``: the next ``HO`` starts run ``i`` of its set (its draws are run ``i``'s); reply ``i``."""
+        try:
+            index = int(arg)
+        except (TypeError, ValueError):
+            return self._value(int_to_hex32(-1))
+        if not 0 <= index < 2**31:
+            return self._value(int_to_hex32(-1))
+        self.declared_run = index
+        return self._value(int_to_hex32(index))
+
+    def _virtual_draw(self, arg) -> bytes:
+        """``VD``: the latest run's draws (:meth:`drawn`), as hex of their JSON."""
+        return self._value(_json_hex(self.drawn[-1] if self.drawn else {}))
+
+    def _virtual_identity(self, arg) -> bytes:
+        """``VI``: what this rig serves, as hex of its JSON (:meth:`identity`)."""
+        return self._value(_json_hex(self.identity()))
+
+    def identity(self) -> dict:
+        """The virtual rig's seed, the plant it was given, its true plant and its variation."""
+        from dataclasses import asdict
+
+        return {
+            "seed": self.seed,
+            "model_plant": self.params.as_dict(),
+            "true_plant": true_plant(self.params, self.variation).as_dict(),
+            "variation": asdict(self.variation),
+            "clock": self.clock,
+        }
 
     def _value(self, payload: str) -> bytes:
         return frame_reply(self.cfg.node, payload, self.ck)
