@@ -8,6 +8,7 @@ import pytest
 
 from twomass import DesignProblem, min_time
 from twomass.analysis import plots
+from twomass.analysis.paired import changes
 from twomass.analysis.robustness import friction_curve, robustness_curve
 from twomass.analysis.stats import box_over_time, per_run, spring_torque_envelope
 from twomass.plant.experiments import virtual_experiments
@@ -79,6 +80,7 @@ def _cases(table1, d, rs):
         "plot_spread": (lambda ax: plots.plot_spread({"n": per_run(rs)}, ax=ax), 1),
         "plot_run": (lambda ax: plots.plot_run(rs, 0, ax=ax), 3),
         "plot_runs": (lambda ax: plots.plot_runs(rs, ax=ax), 2),
+        "plot_changes": (lambda ax: plots.plot_changes(changes(rs, rs), ax=ax), 1),
         "plot_sweep": (
             lambda ax: plots.plot_sweep(
                 sweep({"theta_f": [0.5, 1.0]}, params=table1, base={"T": 1e-2, "umax": 3.8e-3}, serial=True),

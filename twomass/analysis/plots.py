@@ -38,6 +38,7 @@ __all__ = [
     "paper_figures",
     "plot_learned",
     "plot_loop",
+    "plot_changes",
 ]
 
 
@@ -624,3 +625,31 @@ def plot_loop(result, truth=None, ax=None, path=None) -> Plot:
         axis.grid(True, alpha=0.3)
     plot_learned(result.rounds[-1].learned, truth=truth, ax=fig_axes[2])
     return _done(fig_axes, a["boxes"] + b["boxes"], path)
+
+
+def plot_changes(changes, ax=None, path=None) -> Plot:
+    """B against A, one row per measure: the change in % of A's value with its 95 % interval.
+
+    Green: better (the interval is below zero), red: worse, grey: no clear change. The title says
+    whether the runs were paired (:class:`twomass.analysis.paired.Changes`).
+    """
+    colours = {"better": "tab:green", "worse": "tab:red", "no clear change": "0.45", "too few runs": "0.75"}
+    axes = _panels(ax, 1, (7.5, 0.45 * len(changes.rows) + 1.6))
+    a = axes[0]
+    lines = []
+    for y, r in enumerate(changes.rows):
+        scale = 100.0 / abs(r.a) if r.a else np.nan
+        lo, mid, hi = (v * scale for v in (r.low, r.change, r.high))
+        colour = colours[r.verdict]
+        lines += a.plot([lo, hi], [y, y], color=colour, lw=2.5, solid_capstyle="butt")
+        lines += a.plot([mid], [y], "o", color=colour)
+    for verdict, colour in colours.items():  # one legend entry per verdict
+        a.plot([], [], "o-", color=colour, label=verdict)
+    a.axvline(0.0, color="k", lw=0.8)
+    a.set_yticks(range(len(changes.rows)), [r.measure for r in changes.rows], fontsize=8)
+    a.invert_yaxis()
+    a.set_xlabel(f"change of {changes.b_name} against {changes.a_name} (% of {changes.a_name}), 95 % interval")
+    a.set_title(f"{'paired' if changes.paired else 'unpaired'}: {changes.n_pairs or changes.n_b} runs", fontsize=9)
+    a.legend(loc="best", fontsize=8)
+    a.grid(alpha=0.3, axis="x")
+    return _done(axes, lines, path)

@@ -227,15 +227,18 @@ def spring_torque_envelope(runset: RunSet, dt: float | None = None) -> SpringTor
 class Comparison:
     """Nominal against robust: the paper's comparison, as a table."""
 
-    rows: list  # (quantity, unit, nominal, robust, change %)
+    rows: list  # (quantity, unit, nominal, robust, change %); a range is a (low, high) pair
 
     def to_frame(self):
+        """The rows as a frame, SI numbers (a range as a ``(low, high)`` pair); :meth:`to_markdown`
+        is the table as a reader sees it."""
         import pandas as pd
 
         return pd.DataFrame(self.rows, columns=["quantity", "unit", "nominal", "robust", "change %"])
 
     def to_json(self) -> list[dict]:
-        """The rows as dicts; a change that is not defined (from zero, 0/0) is None (JSON null)."""
+        """The rows as dicts, numbers as numbers (a range as ``[low, high]``); a change that is
+        not defined (from zero, 0/0) is None (JSON null)."""
         out = []
         for q, unit, a, b, c in self.rows:
             undefined = c is None or (isinstance(c, float) and not math.isfinite(c))
@@ -243,24 +246,45 @@ class Comparison:
                 {
                     "quantity": q,
                     "unit": unit,
-                    "nominal": a,
-                    "robust": b,
+                    "nominal": list(a) if isinstance(a, tuple) else a,
+                    "robust": list(b) if isinstance(b, tuple) else b,
                     "change_pct": None if undefined else c,
                 }
             )
         return out
 
+    def value(self, quantity: str, column: str, unit: str | None = None):
+        """The number (or ``(low, high)``) of one row, SI units: ``value("designed tf", "robust")``."""
+        for q, u, a, b, _ in self.rows:
+            if q == quantity and (unit is None or u == unit):
+                return a if column == "nominal" else b
+        raise KeyError(f"no row {quantity!r}" + (f" in {unit}" if unit else ""))
+
     def to_markdown(self) -> str:
         lines = ["| quantity | unit | nominal | robust | change |", "|---|---|---|---|---|"]
         for q, unit, a, b, c in self.rows:
-            fa = a if isinstance(a, str) else f"{a:.4g}"
-            fb = b if isinstance(b, str) else f"{b:.4g}"
             fc = "" if c is None or (isinstance(c, float) and not math.isfinite(c)) else f"{c:+.0f} %"
-            lines.append(f"| {q} | {unit} | {fa} | {fb} | {fc} |")
+            lines.append(f"| {q} | {_unit_shown(unit)} | {_value_text(a, unit)} | {_value_text(b, unit)} | {fc} |")
         return "\n".join(lines)
 
     def __str__(self) -> str:
         return self.to_markdown()
+
+
+def _unit_shown(unit: str) -> str:
+    from twomass.core.quantity import DISPLAY
+
+    return DISPLAY.get(unit, (unit, 1.0))[0]
+
+
+def _value_text(v, unit: str) -> str:
+    """A table cell: a number or a range in the unit shown, 4 significant digits."""
+    from twomass.core.quantity import DISPLAY, number
+
+    factor = DISPLAY.get(unit, (unit, 1.0))[1]
+    if isinstance(v, tuple):
+        return f"{number(v[0] * factor, 3, True)} … {number(v[1] * factor, 3, True)}"
+    return number(v * factor)
 
 
 def _pct(a, b):
@@ -295,8 +319,8 @@ def compare(nominal: RunSet, robust: RunSet, theta_f: float | None = None) -> Co
                 (
                     f"{label}: range",
                     unit,
-                    f"{a0:+.3g} .. {a1:+.3g}",
-                    f"{b0:+.3g} .. {b1:+.3g}",
+                    (a0, a1),
+                    (b0, b1),
                     _pct(a1 - a0, b1 - b0),
                 )
             )

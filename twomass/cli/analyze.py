@@ -32,6 +32,17 @@ def add(sub) -> None:
         help="also use aborted, overrun or killed runs (default: complete runs only)",
     )
     a.add_argument(
+        "--while-recording",
+        action="store_true",
+        help="also analyse a set another process is still writing (default: refused, naming it)",
+    )
+    a.add_argument(
+        "--unpaired",
+        action="store_true",
+        help="compare the sets as independent samples even when their runs met the same draws "
+        "(default: paired when every run of both records the same seed and friction draw)",
+    )
+    a.add_argument(
         "--allow-mismatch",
         action="store_true",
         help="compare sets whose records of intent differ in Umax, T or plant (theta_f must agree or be given)",
@@ -41,6 +52,7 @@ def add(sub) -> None:
 
 def run(args) -> int:
     """``twomass analyze``: load the sets, measure, compare, report (text or JSON), draw."""
+    from twomass.analysis.paired import changes
     from twomass.analysis.stats import compare
 
     loaded, used = _load(args)
@@ -48,22 +60,45 @@ def run(args) -> int:
     theta_f = _analysis_target(args, used)
     try:
         tables = [compare(first, other, theta_f) for other in used[1:]]
+        paired = [changes(first, other, theta_f, paired=False if args.unpaired else None) for other in used[1:]]
         summary = None if tables else _summary(first, theta_f)
     except ValueError as exc:
         raise BadInput(str(exc)) from None
     figures = _analysis_figures(args.figures, used, theta_f) if args.figures else []
+    figures += _changes_figures(args.figures, used, paired) if args.figures else []
     sets = [_set_record(full, rs, theta_f) for full, rs in zip(loaded, used, strict=True)]
     if args.json:
-        _print_json(sets, used, theta_f, figures, tables, summary)
+        _print_json(sets, used, theta_f, figures, tables, summary, paired)
     else:
-        _print_text(sets, used, theta_f, figures, tables, summary)
+        _print_text(sets, used, theta_f, figures, tables, summary, paired)
     return EXIT_OK
+
+
+def _changes_figures(folder, sets, paired) -> list[str]:
+    """One figure of the changes with their intervals per set against the first."""
+    from pathlib import Path
+
+    out = []
+    for rs, c in zip(sets[1:], paired, strict=True):  # beside the paper's figures of that pair
+        where = Path(folder) if len(sets) == 2 else Path(folder) / rs.path.name
+        where.mkdir(parents=True, exist_ok=True)
+        path = where / "changes.png"
+        c.plot(path=path)
+        out.append(str(path))
+    return out
 
 
 def _load(args):
     """The run sets as loaded, and as used (complete runs only unless ``--include-incomplete``)."""
-    from twomass.storage.runs import RunSetError, load
+    from twomass.storage.runs import RunSetError, being_written, load
 
+    for p in args.sets:
+        pid = being_written(p)
+        if pid is not None and not args.while_recording:
+            raise BadInput(
+                f"run set {p} is still being written (process {pid}): its runs so far would be "
+                "compared as if it were done; wait for it, or --while-recording"
+            )
     try:
         loaded = [load(p) for p in args.sets]
     except RunSetError as exc:
@@ -108,7 +143,7 @@ def _set_record(full, rs, theta_f: float) -> dict:
     }
 
 
-def _print_json(sets, used, theta_f, figures, tables, summary) -> None:
+def _print_json(sets, used, theta_f, figures, tables, summary, paired) -> None:
     first = used[0]
     out = {"sets": sets, "theta_f": theta_f, "figures": figures}
     if tables:  # the two-set contract: nominal, robust, runs, table
@@ -120,12 +155,13 @@ def _print_json(sets, used, theta_f, figures, tables, summary) -> None:
             {"against_first": str(rs.path), "table": t.to_json()}
             for rs, t in zip(used[1:], tables, strict=True)
         ]
+        out["changes"] = [c.to_json() for c in paired]
     else:
         out["summary"] = summary
     print(json.dumps(undefined_as_null(out), allow_nan=False))
 
 
-def _print_text(sets, used, theta_f, figures, tables, summary) -> None:
+def _print_text(sets, used, theta_f, figures, tables, summary, paired) -> None:
     first = used[0]
     for st in sets:
         res = st["resolution_rad"]
@@ -144,9 +180,11 @@ def _print_text(sets, used, theta_f, figures, tables, summary) -> None:
             else ""
         )
     )
-    for rs, t in zip(used[1:], tables, strict=True):
+    for rs, t, c in zip(used[1:], tables, paired, strict=True):
         print(f"\n{first.name} ({len(first.runs)} runs) against {rs.name} ({len(rs.runs)} runs)\n")
         print(t.to_markdown())
+        print()
+        print(c.to_markdown())
     if summary:
         print(
             f"final error inertia 1 {summary['error1_pct_min']:+.1f} .. {summary['error1_pct_max']:+.1f} % of theta_f; "

@@ -43,6 +43,7 @@ __all__ = [
     "create_runset",
     "next_index",
     "writer_lock",
+    "being_written",
     "signals_deferred",
     "profile_sha256",
     "load",
@@ -247,6 +248,25 @@ def next_index(path) -> int:
     """The index a new run of the set in ``path`` gets: one past every run file there."""
     found = [int(m.group(1)) for f in Path(path).glob("run_*") if (m := _RUN_NAME.match(f.name))]
     return max(found) + 1 if found else 0
+
+
+def being_written(path) -> str | None:
+    """The pid (as text) of the process that holds ``path``'s writer lock now, or None.
+
+    Read-only: it opens the lock file only if it exists and releases at once what it takes.
+    """
+    import fcntl
+
+    lock = Path(path) / ".lock"
+    if not lock.is_file():
+        return None
+    with open(lock) as f:
+        try:
+            fcntl.flock(f.fileno(), fcntl.LOCK_SH | fcntl.LOCK_NB)
+        except BlockingIOError:
+            return f.read().strip() or "unknown"
+        fcntl.flock(f.fileno(), fcntl.LOCK_UN)
+    return None
 
 
 @contextlib.contextmanager
