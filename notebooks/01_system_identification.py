@@ -38,7 +38,7 @@ from twomass.lab.notebook import Workspace
 ws = Workspace(DATA, FIGURES)
 DATA, save = ws.data, ws.save
 table1 = preset("table1")
-print(ws.describe(), f"\nplant: {table1}", sep="")
+print(ws.describe(), f"\nplant (Table I): {table1}", sep="")
 
 # %% [markdown]
 # On the virtual rig identification runs in lockstep — each sample one period of rig time, whatever the host is doing — and with the same friction every run: with run-to-run scatter there is no single true friction to recover.
@@ -85,7 +85,8 @@ print("initial estimates (regression on the equations of motion):")
 print({k: f"{v:.3g}" for k, v in init.items()})
 print(res.table())
 print(f"rms residual {res.rms_counts:.2f} encoder counts; reading lags {res.lags[0]*1e3:.2f} and {res.lags[1]*1e3:.2f} ms")
-res.to_toml(DATA / "identified.toml")
+_ = res.to_toml(DATA / "identified.toml")
+print(f"identified plant: {res.params}; written to {ws.shown(DATA / 'identified.toml')}")
 
 # %% [markdown]
 # The confidence intervals come from the Jacobian and the residual noise; they do not cover model error (timing of the serial link, quantisation), so the true error can be larger than the interval — compare with Table I below.

@@ -33,12 +33,13 @@ import matplotlib.pyplot
 import numpy as np
 
 from twomass import DesignProblem, min_time, preset
+from twomass.core.quantity import fmt
 from twomass.lab.notebook import Workspace
 
 ws = Workspace(DATA, FIGURES)
 DATA, save = ws.data, ws.save
 table1 = preset("table1")
-print(ws.describe(), f"\nplant: {table1}", sep="")
+print(ws.describe(), f"\nplant (Table I): {table1}", sep="")
 
 # %% [markdown]
 # ## The condensed ("ARMA") matrices of eqs. 3–7
@@ -83,7 +84,7 @@ ax.legend()
 ax.grid(alpha=0.3)
 save(fig, "02_history")
 for h in d1.history:
-    print(f"{h.kind:>6} N = {h.N:4d}  T = {h.T * 1e3:g} ms  feasible = {h.feasible!s:5}  reach = {h.reach}  {h.seconds*1e3:.0f} ms ({h.engine})")
+    print(f"{h.kind:>6} N = {h.N:4d}  T = {h.T * 1e3:g} ms  feasible = {h.feasible!s:5}  reach = {fmt(h.reach, 'rad')}  {h.seconds*1e3:.0f} ms ({h.engine})")
 
 # %% [markdown]
 # ## The pulse profile and the predicted response
@@ -121,7 +122,7 @@ classic = DesignProblem(Parameters(J1=1, J2=1, k=1, fc=0, fs=0), theta_f=1.0, um
                         velocity_constraint=False)
 for name, d in (("classic", min_time(classic, T=0.01)), ("Table I nominal", d1)):
     e = refine(d)
-    print(f"{name}: LP tf = {d.tf:.6g} s -> tf* = {e.tf:.8g} s; switches {[round(t, 5) for t in e.switch_times]}")
+    print(f"{name}: LP tf = {fmt(d.tf, 's', 6)} -> tf* = {fmt(e.tf, 's', 6)}; switches (s) {[round(t, 5) for t in e.switch_times]}")
     print(f"   {e.certificate}; exact simulation: final error {e.final_error:.1e}, {e.stops} stops")
 exact1 = e
 save(exact1.plot(title="Table I nominal, continuous minimum time").figure, "02_exact")

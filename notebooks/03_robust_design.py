@@ -38,7 +38,7 @@ from twomass.lab.notebook import Workspace
 ws = Workspace(DATA, FIGURES)
 DATA, save = ws.data, ws.save
 table1 = preset("table1")
-print(ws.describe(), f"\nplant: {table1}", sep="")
+print(ws.describe(), f"\nplant (Table I): {table1}", sep="")
 
 # %% [markdown]
 # ## The sensitivity states

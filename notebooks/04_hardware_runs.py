@@ -33,12 +33,13 @@ import matplotlib.pyplot
 import numpy as np
 
 from twomass import DesignProblem, min_time, preset
+from twomass.core.quantity import fmt
 from twomass.lab.notebook import Workspace
 
 ws = Workspace(DATA, FIGURES)
 DATA, save = ws.data, ws.save
 table1 = preset("table1")
-print(ws.describe(), f"\nplant: {table1}", sep="")
+print(ws.describe(), f"\nplant (Table I): {table1}", sep="")
 
 # %%
 from twomass.rig import open_rig
@@ -90,7 +91,7 @@ if virtual is not None:
             extra_meta={"intent": d.intent("preset table1").to_dict(), "design_tf": d.tf,
                         "true_plant": soft.virtual.plant.as_dict()},
             existing="refuse")
-        print(k_offset[name], "true k", soft.virtual.plant.k)
+        print(k_offset[name], "true k", fmt(soft.virtual.plant.k, "N·m/rad"))
     assert soft.virtual.u == 0.0 and not soft.virtual.enabled
     soft.close()
 
@@ -105,6 +106,8 @@ if WIDGETS:
 else:  # a batch run (papermill): no live widgets, the run sets' summaries instead
     for rs in runsets.values():
         print(rs, "final errors (rad):", ", ".join(f"{r.theta1[-1] - rs.theta_f:+.4f}" for r in rs.runs))
+    from twomass.analysis import plots
+    save(plots.plot_runs(runsets["robust"], title="robust design: every run").figure, "04_robust_runs")
 
 # %%
 # checks

@@ -33,12 +33,13 @@ import matplotlib.pyplot
 import numpy as np
 
 from twomass import DesignProblem, min_time, preset
+from twomass.core.quantity import fmt
 from twomass.lab.notebook import Workspace
 
 ws = Workspace(DATA, FIGURES)
 DATA, save = ws.data, ws.save
 table1 = preset("table1")
-print(ws.describe(), f"\nplant: {table1}", sep="")
+print(ws.describe(), f"\nplant (Table I): {table1}", sep="")
 
 # %%
 import pandas as pd
@@ -84,17 +85,23 @@ save(art.figure, "05_spread")
 # ## Our numbers against the paper's
 # The paper reports steady-state errors of about ±10–20 % (non-robust) and ±10 % (robust), less residual vibration for the robust design and a peak spring torque about 17 % lower. The cell below states what these runs show, computed from the table. On the virtual rig the spread comes from the friction scatter we chose (10 % on fc and fs, a 5 % warped disk), which no design can desensitise (DESIGN.md §3); where our runs do not reproduce a claim of the paper, this is where it shows.
 
+# %% [markdown]
+# Each claim is a measurement: the change of the robust design against the nominal one with its 95 %
+# interval. Notebook 04 played both designs on one virtual rig with one seed, so run *i* of both met
+# the same friction draw: the runs are **paired** (a bootstrap over the pairs, Wilcoxon's signed-rank
+# test). A change is called better or worse only where its interval excludes zero.
+
 # %%
-df = table.to_frame().set_index("quantity")
-for q in ("residual vibration, theta2 peak-to-peak (median)", "peak spring torque magnitude, all runs",
-          "mean spring torque magnitude during the maneuver", "mean spring torque magnitude after tf",
-          "steady-state error inertia 1: range"):
-    row = df.loc[q]
-    if isinstance(row, pd.DataFrame):
-        row = row.iloc[-1]  # the % of theta_f line
-    c = row["change %"]
-    word = "smaller" if c < 0 else "larger"
-    print(f"{q}: nominal {row.nominal}, robust {row.robust} {row.unit}: robust {abs(c):.0f} % {word}")
+from twomass.analysis.paired import changes
+from twomass.core.quantity import fmt_range
+
+paired = changes(nominal, robust)
+display(Markdown(paired.to_markdown()))
+save(paired.plot().figure, "05_changes")
+for r in paired.rows:
+    print(f"{r.measure}: robust against nominal {r.relative:+.0f} % of nominal's, {r.verdict}")
+for name in ("nominal", "robust"):
+    print(f"final error of inertia 1, {name}: {fmt_range(*table.value('steady-state error inertia 1: range', name, '% of theta_f'), '% of theta_f', 3)}")
 print("paper: about +-10-20 % error nominal, +-10 % robust; robust peak spring torque about 17 % lower")
 
 # %% [markdown]
@@ -126,6 +133,8 @@ if (DATA / "runs" / "nominal_k-10").exists():  # virtual rigs only (notebook 04)
     soft_pair = {name: load(DATA / "runs" / f"{name}_k-10") for name in ("nominal", "robust")}
     soft_table = compare(soft_pair["nominal"], soft_pair["robust"])
     display(Markdown(soft_table.to_markdown()))
+    soft_changes = changes(soft_pair["nominal"], soft_pair["robust"])
+    display(Markdown(soft_changes.to_markdown()))
     residual = {name: float(np.median([r["theta2_p2p"] for r in per_run(rs)])) for name, rs in soft_pair.items()}
     print("median residual theta2 peak-to-peak with k -10 %: "
           + ", ".join(f"{name} {v:.4g} rad" for name, v in residual.items()))
@@ -141,7 +150,8 @@ assert len(band_rs.runs) == len(nominal.runs) and spread["range"].notna().all()
 assert band_rs.tf >= nominal.tf  # the margin is paid in time, never free
 df = table.to_frame()
 after = df[df.quantity == "mean spring torque magnitude after tf"].iloc[0]
-print(f"{after.quantity}: nominal {float(after.nominal):.4g}, robust {float(after.robust):.4g} {after.unit}")
+print(f"{after.quantity}: nominal {fmt(after.nominal, after.unit)}, robust {fmt(after.robust, after.unit)}")
+assert paired.paired and paired.n_pairs == len(nominal.runs)  # one rig session, one seed: common draws
 assert len(nominal.runs) == len(robust.runs) > 0
 assert np.isfinite(df[df.quantity.str.startswith("peak")].iloc[0].nominal)
 print("checks passed")

@@ -43,7 +43,7 @@ from twomass.lab.notebook import Workspace
 ws = Workspace(DATA, FIGURES)
 DATA, save = ws.data, ws.save
 table1 = preset("table1")
-print(ws.describe(), f"\nplant: {table1}", sep="")
+print(ws.describe(), f"\nplant (Table I): {table1}", sep="")
 
 # %% [markdown]
 # ## Minimum time over (theta_f, Umax), nominal and robust
@@ -91,10 +91,15 @@ print(cost.pivot(index="theta_f", columns="umax", values="robustness cost").roun
 # 5 % warped disk and encoder quantisation).
 
 # %%
+from IPython.display import display
+
 from twomass.storage.runs import load
 from twomass.analysis.stats import per_run
 
-print(mc.summary().round(4).T)
+summary = mc.summary()
+counts = [c for c in summary.columns if c in ("plants", "runs_with_stops")]
+summary[counts] = summary[counts].astype(int)
+display(summary.T.style.format(lambda v: v if isinstance(v, str) else f"{v:.4g}"))
 fig, axs = matplotlib.pyplot.subplots(1, 2, figsize=(12, 3.5), constrained_layout=True)
 for ax, name in zip(axs, ["nominal", "robust"], strict=True):
     group = mc.frame[mc.frame.design == name]

@@ -95,7 +95,7 @@ loop = run_loop(
 )
 session_seconds = time.perf_counter() - t0
 session.close()
-print(f"{ROUNDS} rounds in {session_seconds:.0f} s; everything is in {out}")
+print(f"{ROUNDS} rounds in {session_seconds:.0f} s; everything is in {ws.shown(out)}")
 
 # %% [markdown]
 # ## The rounds compared

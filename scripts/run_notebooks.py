@@ -67,6 +67,13 @@ def _write_html(executed: Path) -> None:
     executed.with_suffix(".html").write_text(html)
 
 
+def _from_notebooks(path: Path) -> str:
+    """``path`` relative to the notebooks' folder, where the kernel runs."""
+    import os
+
+    return os.path.relpath(path, NOTEBOOKS)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="QUICK = True (small, for CI)")
@@ -85,9 +92,11 @@ def main(argv=None) -> int:
     # WIDGETS False: no ipywidgets in a batch run. A cell that creates widgets can leave nbclient
     # waiting for a reply the kernel already sent (jupyter/nbclient#312; seen here under load, with
     # and without displaying them), so batch runs show figures and text progress instead
-    parameters = {"QUICK": args.quick, "FIGURES": str(out / "figures"), "WIDGETS": False}
+    # paths relative to the notebooks' folder (the kernel's cwd): a page names no folder of the
+    # machine that built it
+    parameters = {"QUICK": args.quick, "FIGURES": _from_notebooks(out / "figures"), "WIDGETS": False}
     if args.data:
-        parameters["DATA"] = str(Path(args.data).resolve())
+        parameters["DATA"] = _from_notebooks(Path(args.data).resolve())
     for p in series(args.only):
         t0 = time.perf_counter()
         try:

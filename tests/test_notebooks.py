@@ -1,5 +1,6 @@
 """Executed notebooks are regression tests: the whole series, quick mode, in order."""
 
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -87,6 +88,11 @@ def test_series_runs_in_quick_mode(tmp_path):
         )
         assert "checks passed" in text, name
         assert not report_clutter(nb), (name, report_clutter(nb))
+        # every page shows its figures, prints no raw float and names no folder of this machine
+        assert figures_shown(nb) >= 1, f"{name} shows no figure"
+        assert "<img" in html.read_text(), f"{name}.html shows no figure"
+        assert not raw_numbers(nb), (name, raw_numbers(nb)[:5])
+        assert not machine_paths(nb, (str(ROOT), str(tmp_path))), (name, machine_paths(nb, (str(ROOT), str(tmp_path))))
     assert (tmp_path / "data" / "identified.toml").exists()
     assert len(list((tmp_path / "data" / "runs" / "robust").glob("run_*.csv"))) == 3
     assert len(list((tmp_path / "report" / "figures").glob("*.png"))) >= 10
@@ -104,3 +110,51 @@ def report_clutter(nb) -> list[str]:
             text = o.get("text", "") + str(o.get("data", {}).get("text/plain", ""))
             found += [f"{mark!r} in: {text.strip()[:120]}" for mark in CLUTTER if mark in text]
     return found
+
+
+def _texts(nb) -> list[str]:
+    """Every text a reader sees in a notebook's outputs: streams, plain text, Markdown, HTML."""
+    out = []
+    for c in nb.cells:
+        for o in c.get("outputs", []) if c.cell_type == "code" else []:
+            data = o.get("data", {})
+            out.append(o.get("text", "") + str(o.get("evalue", "")))
+            out += [str(data[kind]) for kind in ("text/plain", "text/markdown", "text/html") if kind in data]
+    return out
+
+
+def figures_shown(nb) -> int:
+    """Figures a notebook shows in its page (PNG outputs)."""
+    return sum(
+        "image/png" in o.get("data", {})
+        for c in nb.cells
+        if c.cell_type == "code"
+        for o in c.get("outputs", [])
+    )
+
+
+#: A decimal number standing alone (not part of a name, a hash or a longer number).
+NUMBER = re.compile(r"(?<![\w.])[-+]?(\d+\.\d*|\.\d+|\d+)(?:[eE][-+]?\d+)?(?![\w.])")
+
+
+def significant_digits(mantissa: str) -> int:
+    """Digits of ``"0.0023393207"`` that carry information (7 here; ``"200.0000"``: 7 as printed)."""
+    return len(mantissa.replace(".", "").lstrip("0"))
+
+
+def raw_numbers(nb, limit: int = 6) -> list[str]:
+    """Numbers in the outputs printed with more than ``limit`` significant digits (integers and
+    counts too: ``"200.0000"`` is a count printed as a float)."""
+    found = []
+    for text in _texts(nb):
+        text = re.sub(r"<style.*?</style>", "", text, flags=re.S)
+        for m in NUMBER.finditer(text):
+            if "." in m.group(1) and significant_digits(m.group(1)) > limit:
+                found.append(m.group(0))
+    return found
+
+
+def machine_paths(nb, roots) -> list[str]:
+    """Outputs naming a folder of the machine that ran the notebook (any of ``roots``, or a
+    ``PosixPath`` repr)."""
+    return [t.strip()[:160] for t in _texts(nb) if "PosixPath(" in t or any(r in t for r in roots)]

@@ -221,6 +221,7 @@ def _problem(args):
     cap = args.max_spring_torque
     if cap is not None and not (math.isfinite(cap) and cap > 0):
         raise BadInput(f"--max-spring-torque must be a positive torque in N·m, got {cap!r}")
+    _warn_unit_slips(params, theta_f, umax, args.T)
     return DesignProblem(
         params,
         theta_f=theta_f,
@@ -234,6 +235,14 @@ def _problem(args):
         **({"friction_range": args.friction_range} if args.friction_range is not None else {}),
         **({"spring_torque_max": args.max_spring_torque} if args.max_spring_torque is not None else {}),
     )
+
+
+def _warn_unit_slips(params, theta_f: float, umax: float, T) -> None:
+    """The usual unit slips (degrees for radians, ms for s), on stderr before any work."""
+    from twomass.design.slips import unit_slips
+
+    for text in unit_slips(params, theta_f, umax, T):
+        print(f"twomass design: warning: {text}", file=sys.stderr)
 
 
 def _refuse_unpaired_options(args) -> None:
@@ -281,10 +290,13 @@ def _print_json(args, problem, intent, design, exact) -> None:
 
 
 def _print_text(problem, intent, design, exact) -> None:
+    from twomass.core.quantity import fmt
+
     print(
         f"{design.kind} design: tf = {design.tf:.6g} s  (N = {design.N}, T = {design.T:.6g} s), "
         f"{design.pulses} saturated pulses, {len(design.structure.creeps)} creep segments, peak "
-        f"{design.peak_torque:.6g} N·m; {design.lp_solves} LP solves ({design.lp_rounds} rounds) in {design.seconds:.3g} s; "
+        f"{fmt(design.peak_torque, 'N·m')}; {design.lp_solves} LP solves ({design.lp_rounds} rounds) "
+        f"in {design.seconds:.3g} s; "
         f"rigid-body bound {design.lower_bound_tf:.6g} s; worst re-check violation {design.max_violation:.2g}; "
         f"N-1 infeasible by {design.certificate}; exact stick-slip check: {design.stops} stops, "
         f"smallest omega1 {design.omega1_min:.3g} rad/s"

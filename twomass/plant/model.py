@@ -125,6 +125,20 @@ class Parameters:
         if self.fs < self.fc:
             raise ValueError(f"fs must be at least fc: fs = {self.fs!r} N·m < fc = {self.fc!r} N·m")
 
+    def __str__(self) -> str:
+        """The fields with their units, 4 significant digits (``repr`` keeps every digit)."""
+        from twomass.core.quantity import fmt
+
+        shown = [
+            f"{f.name} {fmt(getattr(self, f.name), UNITS[f.name])}"
+            for f in dataclasses.fields(self)
+            if f.name in ("J1", "J2", "k", "fc", "fs") or getattr(self, f.name)
+        ]
+        return ", ".join(shown)
+
+    def _repr_pretty_(self, printer, cycle) -> None:  # IPython: a cell's value reads as __str__
+        printer.text(str(self))
+
     # -- convenience -----------------------------------------------------
     @property
     def J(self) -> float:

@@ -265,9 +265,12 @@ class Design:
     def __repr__(self) -> str:
         if not self.feasible:
             return f"Design(feasible=False, reason={self.reason!r})"
+        from twomass.core.quantity import fmt
+
         return (
-            f"Design(tf={self.tf:.6g} s, N={self.N}, T={self.T:.6g} s, robust={list(self.problem.robust)}, "
-            f"objective={self.problem.objective!r}, lp_solves={self.lp_solves}, pulses={self.pulses})"
+            f"Design(tf={fmt(self.tf, 's', 6)}, N={self.N}, T={fmt(self.T, 's', 6)}, "
+            f"robust={list(self.problem.robust)}, objective={self.problem.objective!r}, "
+            f"lp_solves={self.lp_solves}, pulses={self.pulses})"
         )
 
 

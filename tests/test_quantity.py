@@ -1,0 +1,39 @@
+"""One way to print a physical quantity, and the unit slips said before any work."""
+
+import math
+
+from twomass import Parameters
+from twomass.core.quantity import fmt, fmt_range, number
+from twomass.design.slips import unit_slips
+
+
+def test_quantities_print_with_significant_digits_and_their_unit():
+    assert fmt(0.0023393207015270003, "N·m") == "2.339 mN·m"  # torques in mN·m, as on the axes
+    assert fmt(0.15569904996999995, "rad") == "0.1557 rad"
+    assert fmt(0.009000000000000001, "N·m/rad") == "0.009 N·m/rad"
+    assert fmt(-0.0, "rad") == "0 rad" and fmt(None, "rad") == "–" and fmt(math.nan, "s") == "–"
+    assert fmt(0.72038426, "s", 6) == "0.720384 s"
+    assert fmt_range(-0.182, 0.426, "%") == "-0.182 … +0.426 %"
+    assert number(math.inf) == "inf" and number(3.0, signed=True) == "+3"
+
+
+def test_a_plant_prints_its_units_and_keeps_every_digit_in_its_repr():
+    p = Parameters(J1=3.1e-4, J2=1.6e-4, k=0.035, fc=1.2e-3, fs=2.0e-3)
+    assert str(p) == "J1 0.00031 N·m·s², J2 0.00016 N·m·s², k 0.035 N·m/rad, fc 1.2 mN·m, fs 2 mN·m"
+    assert eval(repr(p), {"Parameters": Parameters}) == p
+
+
+def test_degrees_and_milliseconds_are_warned_about(table1):
+    light = Parameters(J1=3.1e-4, J2=1.6e-4, k=0.035, fc=1.2e-3, fs=2.0e-3)
+    assert unit_slips(light, 2.5, 8e-3, 4e-3) == []  # the light plant's own move: nothing to say
+    deg = unit_slips(table1, 143.24, 3.8e-3, 1e-3)
+    assert len(deg) == 1 and "degrees meant?" in deg[0] and "2.5 rad" in deg[0]
+    ms = unit_slips(table1, 1.0, 3.8e-3, 4.0)
+    assert len(ms) == 1 and "milliseconds meant?" in ms[0]
+    assert unit_slips(table1, 1.0, 3.8e-3, 0.05) == []  # a coarse grid of 13 samples, not a slip
+    assert len(unit_slips(table1, 1.0, 3.8e-3, 0.07)) == 1  # a tenth of the 0.666 s bound
+
+
+def test_the_design_command_warns_before_any_work(cli):
+    r = cli("design", "--theta", "1", "--umax", "3.8e-3", "--T", "4")
+    assert "milliseconds meant?" in r.stderr and r.stderr.index("warning") < r.stderr.index("no design")
