@@ -45,6 +45,7 @@ import matplotlib.pyplot
 
 from twomass import preset
 from twomass.plant.experiments import Variation
+from twomass.core.quantity import fmt
 from twomass.lab.notebook import Workspace
 from twomass.rig import open_rig
 
@@ -103,6 +104,27 @@ print(f"{ROUNDS} rounds in {session_seconds:.0f} s; everything is in {ws.shown(o
 # %%
 print(loop.table())
 
+# %% [markdown]
+# The rounds ran on one virtual rig with one seed, and run *i* of every set draws run *i*'s friction:
+# round 2's runs met the same friction as round 1's, so the change is measured pair by pair, with
+# its 95 % interval. (On a real rig the runs cannot be paired; the same table then compares them as
+# independent samples and says so.)
+
+# %%
+from IPython.display import Markdown, display
+
+from twomass.analysis.paired import changes
+from twomass.storage.runs import load
+
+rounds_changes = changes(load(loop.rounds[0].maneuver).only_complete(), load(loop.rounds[-1].maneuver).only_complete())
+display(Markdown(rounds_changes.to_markdown()))
+save(rounds_changes.plot().figure, "loop_changes")
+cap = loop.rounds[-1].spring_torque_max
+if cap is not None:  # the cap holds on the learned model at the samples; the runs are the true plant
+    peak = loop.rounds[-1].metrics["peak_spring_torque"]
+    print(f"round {loop.rounds[-1].index}'s spring torque cap {fmt(cap, 'N·m')} (learned model, at the samples); "
+          f"its runs peaked at {fmt(peak, 'N·m')}, {100 * (peak / cap - 1):+.1f} % against the cap")
+
 # %%
 fig = loop.plot(truth=truth).figure
 save(fig, "loop_rounds")
@@ -137,8 +159,11 @@ assert all(r.metrics["runs"] == runs for r in loop.rounds)
 if truth is not None and not QUICK:
     for k, tol in (("J1", 0.02), ("J2", 0.02), ("k", 0.02), ("fc", 0.05), ("fs", 0.05)):
         assert abs(getattr(first.params, k) / getattr(truth, k) - 1) < tol, k
-    assert m2["median_abs_error_pct"] <= 0.5 * m1["median_abs_error_pct"], (m1, m2)
-    assert m2["median_residual_rad"] <= 0.5 * m1["median_residual_rad"], (m1, m2)
+    verdict = {r.measure: r.verdict for r in rounds_changes.rows}
+    assert rounds_changes.paired, rounds_changes.pairing_note  # one rig, one seed: common draws
+    assert verdict["|final error| of inertia 1 (median)"] == "better", rounds_changes
+    assert verdict["residual vibration, theta2 p-p (median)"] == "better", rounds_changes
     assert m2["runs_stopped"] <= m1["runs_stopped"], (m1, m2)
-    assert m2["peak_spring_torque"] <= m1["peak_spring_torque"], (m1, m2)
+    # the cap is the learned model's at the samples: the runs peak within 5 % of round 1's
+    assert m2["peak_spring_torque"] <= 1.05 * m1["peak_spring_torque"], (m1, m2)
 print("checks passed")

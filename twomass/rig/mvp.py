@@ -314,17 +314,23 @@ class MvpRig(Rig):
         """A virtual rig: its seed, plants and variation (``VI``); None for a real rig."""
         return self._virtual_json("VI") if self.virtual else None
 
-    def _virtual_json(self, cmd: str) -> dict:
+    def _virtual_json(self, cmd: str, max_chunks: int = 256) -> dict:
+        """A JSON object read in chunks (``cmd 0``, ``cmd 1``, ... of 64 hex digits each, the last
+        padded with NUL bytes): short replies, each retried like any other query."""
         import json
 
-        def not_json(payload: str) -> str | None:
-            try:
-                json.loads(bytes.fromhex(payload))
-            except ValueError:
-                return "not the hex of a JSON object"
-            return None
-
-        return json.loads(bytes.fromhex(self._send(cmd, expect="value", accept=not_json)))
+        text = b""
+        for n in range(max_chunks):
+            part = bytes.fromhex(self._send(cmd, n, expect=64))
+            text += part.split(b"\0", 1)[0]
+            if b"\0" in part:
+                break
+        else:
+            raise RigError(f"{cmd}: no end of its JSON after {max_chunks} chunks")
+        try:
+            return json.loads(text)
+        except ValueError:
+            raise RigError(f"{cmd}: the rig's answer is not JSON ({text[:60]!r})") from None
 
     def enable(self) -> None:
         self._set("AB")  # EN fails unless AB came first

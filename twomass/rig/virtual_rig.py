@@ -147,11 +147,26 @@ class Faults:
 #: Clock modes of the virtual rig.
 CLOCKS = ("lockstep", "wall")
 
-def _json_hex(data: dict) -> str:
-    """``data`` as upper-case hex of its compact JSON (a reply payload is hex digits only)."""
+#: Bytes of JSON per ``VD``/``VI`` reply (as 64 hex digits): a short reply, retried like any other.
+CHUNK = 32
+
+
+def json_chunk(data: dict, arg) -> str:
+    """Chunk ``arg`` (0, 1, ...) of ``data``'s compact JSON, as :data:`CHUNK` bytes in hex.
+
+    The text is padded with NUL bytes (never in JSON) to a whole number of chunks, at least one
+    NUL: the chunk that holds a NUL is the last. A chunk beyond the end is all NULs.
+    """
     import json
 
-    return json.dumps(data, separators=(",", ":"), sort_keys=True).encode().hex().upper()
+    text = json.dumps(data, separators=(",", ":"), sort_keys=True).encode()
+    text += b"\0" * (CHUNK - len(text) % CHUNK)
+    try:
+        n = int(arg)
+    except (TypeError, ValueError):
+        n = 0
+    part = text[n * CHUNK : (n + 1) * CHUNK] if n >= 0 else b""
+    return (part + b"\0" * (CHUNK - len(part))).hex().upper()
 
 
 #: Period a lockstep rig steps per sample until the runner declares its own, s.
@@ -503,12 +518,12 @@ class VirtualRig:
         return self._value(int_to_hex32(index))
 
     def _virtual_draw(self, arg) -> bytes:
-        """``VD``: the latest run's draws (:meth:`drawn`), as hex of their JSON."""
-        return self._value(_json_hex(self.drawn[-1] if self.drawn else {}))
+        """``VD n``: chunk ``n`` of the latest run's draws (:attr:`drawn`) as JSON (:func:`json_chunk`)."""
+        return self._value(json_chunk(self.drawn[-1] if self.drawn else {}, arg))
 
     def _virtual_identity(self, arg) -> bytes:
-        """``VI``: what this rig serves, as hex of its JSON (:meth:`identity`)."""
-        return self._value(_json_hex(self.identity()))
+        """``VI n``: chunk ``n`` of what this rig serves (:meth:`identity`) as JSON (:func:`json_chunk`)."""
+        return self._value(json_chunk(self.identity(), arg))
 
     def identity(self) -> dict:
         """The virtual rig's seed, the plant it was given, its true plant and its variation."""
