@@ -416,6 +416,16 @@ def _create_set(out: Path, u, T: float, config: RigConfig, name, params, meta: d
     )
 
 
+def _identity(rig: Rig) -> dict | None:
+    """What a virtual rig says it serves (None: a real rig). A link fault in this exchange is not
+    the set's end: the set records that the identity could not be read, and the first run's
+    exchanges meet the fault again, inside that run's record (kept incomplete, the fault named)."""
+    try:
+        return rig.virtual_identity()
+    except RigError as exc:
+        return {"unavailable": str(exc)}
+
+
 def _start_run(rig: Rig, index: int) -> dict:
     """Home the rig for run ``index`` of its set; a virtual rig is told the index first, so the run
     draws run ``index``'s friction and plant (common random numbers), and what it drew is returned
@@ -486,7 +496,7 @@ def run_experiment(
     u_all = np.concatenate([u, np.zeros(int(round(settle / T)))])
     n_total = len(u_all)
     meta = {"clock": clock, "link": link, "runs_planned": repeat, "pause": pause, "settle": settle}
-    identity = rig.virtual_identity()  # a virtual rig says what it serves; a real rig: None
+    identity = _identity(rig)
     if identity is not None:
         meta["virtual_rig"] = identity
     _create_set(out, u, T, config, name, params, {**meta, **(extra_meta or {})}, existing)
