@@ -1,5 +1,5 @@
 # Two commands do everything on a fresh machine (see README):
-#   make report   set up, then run the main job and write reports/
+#   make report   set up, then run the main job and write reports/ (PARAMS=plant.toml for your plant)
 #   make test     set up, then run the tests
 PY ?= python3
 VENV := .venv
@@ -21,8 +21,8 @@ $(STAMP): pyproject.toml $(LOCK)
 
 setup: $(STAMP)
 
-report: $(STAMP)
-	bash scripts/report.sh
+report: $(STAMP)   # PARAMS=plant.toml: the series for that plant and its [design] move
+	PARAMS="$(PARAMS)" bash scripts/report.sh
 
 test: $(STAMP)
 	$(BIN)/ruff check .

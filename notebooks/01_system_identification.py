@@ -18,9 +18,10 @@
 
 # %% tags=["parameters"]
 # Parameters (papermill style: the test suite and the main job override them)
+PLANT = None         # plant file (TOML with a [design] table); None: the paper's Table I
 PORT = None          # serial port of a real rig; None: the virtual rig on a pseudo-terminal
 RUNS = 25            # runs per design
-STEP = 5e-3          # hardware period, s
+STEP = None          # hardware period, s (None: the plant file\'s)
 SEED = 1             # seed of the virtual rig
 QUICK = False        # small and fast, for CI
 DATA = "../data"     # where run sets and identified parameters go
@@ -32,13 +33,14 @@ import matplotlib
 import matplotlib.pyplot
 import numpy as np
 
-from twomass import DesignProblem, min_time, preset
+from twomass import DesignProblem, min_time
 from twomass.lab.notebook import Workspace
 
-ws = Workspace(DATA, FIGURES)
+ws = Workspace(DATA, FIGURES, name="01_system_identification")
 DATA, save = ws.data, ws.save
-table1 = preset("table1")
-print(ws.describe(), f"\nplant (Table I): {table1}", sep="")
+move = ws.problem(PLANT)  # the plant and its [design] move; Table I's when PLANT is None
+plant, THETA_F, UMAX, STEP = move.plant, move.theta_f, move.umax, STEP or move.period
+print(ws.describe(), move.describe(), sep="\n")
 
 # %% [markdown]
 # On the virtual rig identification runs in lockstep — each sample one period of rig time, whatever the host is doing — and with the same friction every run: with run-to-run scatter there is no single true friction to recover.
@@ -49,7 +51,7 @@ from twomass.plant.experiments import Variation
 
 # PORT None: a virtual rig in lockstep on a pseudo-terminal (the same data on any machine, under
 # any load); a port: the real rig, with data/rig.toml if present. The code below is the same.
-session = open_rig(PORT, table1, seed=SEED, variation=Variation.none(), config_file=DATA / "rig.toml")
+session = open_rig(PORT, plant, seed=SEED, variation=Variation.none(), config_file=DATA / "rig.toml")
 rig, cfg, virtual = session.rig, session.config, session.virtual
 print(session.describe())
 
@@ -92,7 +94,7 @@ print(f"identified plant: {res.params}; written to {ws.shown(DATA / 'identified.
 # The confidence intervals come from the Jacobian and the residual noise; they do not cover model error (timing of the serial link, quantisation), so the true error can be larger than the interval — compare with Table I below.
 
 # %%
-rel = {k: getattr(res.params, k) / getattr(table1, k) - 1 for k in ("J1", "J2", "k", "fc", "fs")}
+rel = {k: getattr(res.params, k) / getattr(plant, k) - 1 for k in ("J1", "J2", "k", "fc", "fs")}
 print("relative error against Table I:", {k: f"{100 * v:+.2f} %" for k, v in rel.items()})
 
 # %%

@@ -18,9 +18,10 @@
 
 # %% tags=["parameters"]
 # Parameters (papermill style: the test suite and the main job override them)
+PLANT = None         # plant file (TOML with a [design] table); None: the paper's Table I
 PORT = None          # serial port of a real rig; None: the virtual rig on a pseudo-terminal
 RUNS = 25            # runs per design
-STEP = 5e-3          # hardware period, s
+STEP = None          # hardware period, s (None: the plant file\'s)
 SEED = 1             # seed of the virtual rig
 QUICK = False        # small and fast, for CI
 DATA = "../data"     # where run sets and identified parameters go
@@ -32,14 +33,15 @@ import matplotlib
 import matplotlib.pyplot
 import numpy as np
 
-from twomass import DesignProblem, min_time, preset
+from twomass import DesignProblem, min_time
 from twomass.core.quantity import fmt
 from twomass.lab.notebook import Workspace
 
-ws = Workspace(DATA, FIGURES)
+ws = Workspace(DATA, FIGURES, name="02_lp_design")
 DATA, save = ws.data, ws.save
-table1 = preset("table1")
-print(ws.describe(), f"\nplant (Table I): {table1}", sep="")
+move = ws.problem(PLANT)  # the plant and its [design] move; Table I's when PLANT is None
+plant, THETA_F, UMAX, STEP = move.plant, move.theta_f, move.umax, STEP or move.period
+print(ws.describe(), move.describe(), sep="\n")
 
 # %% [markdown]
 # ## The condensed ("ARMA") matrices of eqs. 3–7
@@ -47,20 +49,20 @@ print(ws.describe(), f"\nplant (Table I): {table1}", sep="")
 
 # %%
 from twomass.plant.model import condensed, natural_frequencies, rigid_body_time, zoh, state_space
-Ad, Bd = zoh(*state_space(table1), 1e-3)
+Ad, Bd = zoh(*state_space(plant), move.T)
 c = condensed(Ad, Bd, 8)
 np.set_printoptions(precision=4, suppress=False, linewidth=120)
 print("Ad =\n", Ad, "\nBd =", Bd.ravel())
 print("Gamma (x(N+1) per unit of u(j) - fc), N = 8:\n", c.Gamma)
 print("velocity rows V (eq. 7), first 5x5:\n", c.V[:5, :5])
-print(f"natural frequency {natural_frequencies(table1)[1]:.2f} rad/s; rigid-body bound {rigid_body_time(table1, 1.0, 3.8e-3):.4f} s")
+print(f"natural frequency {natural_frequencies(plant)[1]:.2f} rad/s; rigid-body bound {rigid_body_time(plant, THETA_F, UMAX):.4f} s")
 
 # %% [markdown]
 # ## Minimum time at the LP step of the paper (1 ms) and at the hardware period
 
 # %%
-problem = DesignProblem(table1, theta_f=1.0, umax=3.8e-3)
-d1 = min_time(problem, T=1e-3)
+problem = DesignProblem(plant, theta_f=THETA_F, umax=UMAX)
+d1 = min_time(problem, T=move.T)
 dh = min_time(problem, T=STEP)
 for d in (d1, dh):
     print(d, f"certified by {d.certificate}; worst re-check violation {d.max_violation:.1e}")
@@ -120,12 +122,12 @@ from twomass.plant.model import Parameters
 
 classic = DesignProblem(Parameters(J1=1, J2=1, k=1, fc=0, fs=0), theta_f=1.0, umax=1.0, umin=-1.0,
                         velocity_constraint=False)
-for name, d in (("classic", min_time(classic, T=0.01)), ("Table I nominal", d1)):
+for name, d in (("classic", min_time(classic, T=0.01)), (f"{move.source}, nominal", d1)):
     e = refine(d)
     print(f"{name}: LP tf = {fmt(d.tf, 's', 6)} -> tf* = {fmt(e.tf, 's', 6)}; switches (s) {[round(t, 5) for t in e.switch_times]}")
     print(f"   {e.certificate}; exact simulation: final error {e.final_error:.1e}, {e.stops} stops")
 exact1 = e
-save(exact1.plot(title="Table I nominal, continuous minimum time").figure, "02_exact")
+save(exact1.plot(title=f"{move.source}, nominal, continuous minimum time").figure, "02_exact")
 
 # %% [markdown]
 # **Where we differ from the paper.** The paper quotes tf = 0.572 s for the non-robust design. For Table I as we read it the rigid-body bound alone is 0.666 s, and our minimum time is 0.721 s at 1 ms; 0.572 s cannot come from these parameters (the printed table is partly garbled). We report what we compute and do not tune the parameters.
@@ -136,7 +138,7 @@ save(exact1.plot(title="Table I nominal, continuous minimum time").figure, "02_e
 # %%
 from twomass.plant.simulate import simulate
 from twomass.design.lp import simulate_discrete
-tr = simulate(table1, d1.u, d1.T, t_end=d1.tf + 0.5)
+tr = simulate(plant, d1.u, d1.T, t_end=d1.tf + 0.5)
 x_lp = simulate_discrete(problem, d1.T, d1.u)
 gap = np.abs(tr.at(np.arange(d1.N + 1) * d1.T) - x_lp).max()
 print(f"largest difference between exact stick-slip simulation and LP samples: {gap:.2e}")
@@ -156,13 +158,15 @@ print("events:", ", ".join(f"{e.kind} at {e.t:.4f} s" for e in tr.events))
 # %%
 from twomass.design.reversal import min_time_reversal
 
-both_ways = DesignProblem(table1, theta_f=1.0, umax=3.8e-3, umin=-problem.umax, intersample_step=5e-3)
-cases = {"Table I, 50 ms": (DesignProblem(table1, theta_f=1.0, umax=3.8e-3, intersample_step=2.5e-3), 0.05, None),
+both_ways = DesignProblem(plant, theta_f=THETA_F, umax=UMAX, umin=-problem.umax, intersample_step=5e-3)
+cases = {"Table I, 50 ms": (DesignProblem(plant, theta_f=THETA_F, umax=UMAX, intersample_step=2.5e-3), 0.05, None),
          "Umin = -Umax, 50 ms": (both_ways, 0.05, None),
          "Umin = -Umax, 20 ms": (both_ways, 0.02, None),
          "Umin = -Umax, 10 ms from 50 ms": (both_ways, 0.01, 5)}
-if QUICK:  # the two cheap cases; tests/test_reversal.py checks Table I at 50 ms, make report runs all four
-    cases = {name: cases[name] for name in ("Umin = -Umax, 50 ms", "Umin = -Umax, 20 ms")}
+if QUICK or not move.table1:  # the two cheap cases (on another plant: grids of the same number of samples)
+    scale = 1.0 if move.table1 else d1.tf / 0.721  # Table I's 0.721 s move over 50 and 20 ms grids
+    cases = {name: (prob, round(T * scale, 3), c) for name, (prob, T, c) in cases.items()
+             if name in ("Umin = -Umax, 50 ms", "Umin = -Umax, 20 ms")}
 milp = {}  # a work limit (branch-and-bound nodes), not a time limit: the same answer on any machine
 for name, (prob, T, coarse) in cases.items():
     milp[name] = r = min_time_reversal(prob, T, time_limit=float("inf"), node_limit=20_000, coarse=coarse)
@@ -170,7 +174,7 @@ for name, (prob, T, coarse) in cases.items():
           f"{ {m: r.modes.count(m) for m in ('forward', 'backward', 'stuck')} }; {r.certificate}; "
           f"exact: {r.exact['reversals']} reversals, final error {r.exact['final_error1']:.1e} rad "
           f"({'verified' if r.exact['verified'] else 'NOT verified'}); {r.seconds:.1f} s")
-save(milp["Umin = -Umax, 20 ms"].plot(table1, title="reversal allowed, Umin = -Umax, 20 ms").figure, "02_reversal")
+save(milp["Umin = -Umax, 20 ms"].plot(plant, title=f"reversal allowed, Umin = -Umax, {cases['Umin = -Umax, 20 ms'][1] * 1e3:g} ms").figure, "02_reversal")
 
 # %% [markdown]
 # ## Try it: the design explorer
@@ -182,22 +186,28 @@ if WIDGETS:
 
     from twomass.lab.widgets import DesignExplorer
 
-    explorer = DesignExplorer(table1, theta_f=problem.theta_f, umax=problem.umax, T=STEP)
+    explorer = DesignExplorer(plant, theta_f=problem.theta_f, umax=problem.umax, T=STEP)
     display(explorer)
 else:  # a batch run (papermill): no live widgets, the explorer's first figure instead
     save(dh.plot().figure, "02_explorer")
 
 # %%
 # checks
+ws.keep("nominal tf at the LP step", d1.tf, "s")
+ws.keep("nominal tf at the hardware period", dh.tf, "s")
+ws.keep("nominal continuous minimum time tf*", exact1.tf, "s")
+ws.keep("nominal saturated pulses", d1.pulses)
 assert d1.feasible and d1.max_violation < 1e-5 and d1.tf >= d1.lower_bound_tf
-assert abs(d1.tf - 0.721) < 1e-9, d1.tf
-assert d1.pulses == 2 and st.creeps[0].duration > 0.1  # two pulses, a long creep between them
+if move.table1:  # the paper's plant and move: our answer for it
+    assert abs(d1.tf - 0.721) < 1e-9, d1.tf
+    assert d1.pulses == 2 and st.creeps[0].duration > 0.1  # two pulses, a long creep between them
 assert exact1.converged and exact1.certificate.startswith("LP infeasible") and exact1.tf < d1.tf
 assert gap < 1e-9
 assert not WIDGETS or explorer.design.feasible
 assert all(r.exact["verified"] for r in milp.values())
-assert milp["Umin = -Umax, 20 ms"].tf < milp["Umin = -Umax, 20 ms"].positive_velocity_tf
-if not QUICK:
+if move.table1:
+    assert milp["Umin = -Umax, 20 ms"].tf < milp["Umin = -Umax, 20 ms"].positive_velocity_tf
+if not QUICK and move.table1:
     assert milp["Table I, 50 ms"].optimal and milp["Table I, 50 ms"].tf == milp["Table I, 50 ms"].positive_velocity_tf
     fine = milp["Umin = -Umax, 10 ms from 50 ms"]
     assert fine.optimal and fine.tf < milp["Umin = -Umax, 20 ms"].tf and "from the grid of 0.05 s" in fine.certificate

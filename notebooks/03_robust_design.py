@@ -18,9 +18,10 @@
 
 # %% tags=["parameters"]
 # Parameters (papermill style: the test suite and the main job override them)
+PLANT = None         # plant file (TOML with a [design] table); None: the paper's Table I
 PORT = None          # serial port of a real rig; None: the virtual rig on a pseudo-terminal
 RUNS = 25            # runs per design
-STEP = 5e-3          # hardware period, s
+STEP = None          # hardware period, s (None: the plant file\'s)
 SEED = 1             # seed of the virtual rig
 QUICK = False        # small and fast, for CI
 DATA = "../data"     # where run sets and identified parameters go
@@ -32,13 +33,15 @@ import matplotlib
 import matplotlib.pyplot
 import numpy as np
 
-from twomass import DesignProblem, min_time, preset
+from twomass import DesignProblem, min_time
+from twomass.core.quantity import fmt
 from twomass.lab.notebook import Workspace
 
-ws = Workspace(DATA, FIGURES)
+ws = Workspace(DATA, FIGURES, name="03_robust_design")
 DATA, save = ws.data, ws.save
-table1 = preset("table1")
-print(ws.describe(), f"\nplant (Table I): {table1}", sep="")
+move = ws.problem(PLANT)  # the plant and its [design] move; Table I's when PLANT is None
+plant, THETA_F, UMAX, STEP = move.plant, move.theta_f, move.umax, STEP or move.period
+print(ws.describe(), move.describe(), sep="\n")
 
 # %% [markdown]
 # ## The sensitivity states
@@ -46,18 +49,24 @@ print(ws.describe(), f"\nplant (Table I): {table1}", sep="")
 
 # %%
 from twomass.plant.model import sensitivity_system
-A8, B8 = sensitivity_system(table1, "k")
+A8, B8 = sensitivity_system(plant, "k")
 print("augmented A (8x8):\n", np.array2string(A8, precision=3))
-robust_problem = DesignProblem(table1, theta_f=1.0, umax=3.8e-3, robust=("k",))
-r1 = min_time(robust_problem, T=1e-3)
+robust_problem = DesignProblem(plant, theta_f=THETA_F, umax=UMAX, robust=("k",))
+r1 = min_time(robust_problem, T=move.T)
 # at the hardware period, with a velocity floor of 0.03 rad/s instead of 1e-3 (see below)
 MARGIN = 0.03
 rh = min_time(robust_problem.replace(eps=MARGIN), T=STEP)
-nominal_h = min_time(DesignProblem(table1, theta_f=1.0, umax=3.8e-3, eps=MARGIN), T=STEP)
+nominal_h = min_time(DesignProblem(plant, theta_f=THETA_F, umax=UMAX, eps=MARGIN), T=STEP)
+if not (rh.feasible and nominal_h.feasible):  # another plant may not hold 0.03 rad/s: the default floor
+    print(f"a floor of {MARGIN} rad/s admits no design here ({(nominal_h if not nominal_h.feasible else rh).reason}); "
+          f"the default floor {robust_problem.eps:g} rad/s instead")
+    MARGIN = robust_problem.eps
+    rh = min_time(robust_problem, T=STEP)
+    nominal_h = min_time(DesignProblem(plant, theta_f=THETA_F, umax=UMAX), T=STEP)
 for d in (r1, rh, nominal_h):
-    print(d, f"exact check: {d.stops} stops before tf, smallest omega1 {d.omega1_min:.3g} rad/s")
+    print(d, f"exact check: {d.stops} stops before tf, smallest omega1 {fmt(d.omega1_min, 'rad/s')}")
 x_end = r1.x[-1]
-print("sensitivity states at the end (k-scaled):", np.round(x_end[4:] * table1.k, 8))
+print("sensitivity states at the end (k-scaled):", np.round(x_end[4:] * plant.k, 8))
 
 # %%
 save(r1.plot().figure, "03_robust_1ms")
@@ -68,7 +77,7 @@ save(r1.plot().figure, "03_robust_1ms")
 # canonical robust profile (least peak torque at the minimum horizon, solver-independent) for Table I as we read it:
 
 # %%
-print("nominal:", min_time(DesignProblem(table1, theta_f=1.0, umax=3.8e-3), T=1e-3).structure)
+print("nominal:", min_time(DesignProblem(plant, theta_f=THETA_F, umax=UMAX), T=move.T).structure)
 print("robust: ", r1.structure)
 
 # %% [markdown]
@@ -80,7 +89,7 @@ print("robust: ", r1.structure)
 # %%
 from twomass.analysis.robustness import robustness_curve
 errors = np.linspace(-0.3, 0.3, 7 if QUICK else 25)
-curve = robustness_curve(table1, {"nominal": (nominal_h.u, nominal_h.T), "robust": (rh.u, rh.T)}, errors=errors)
+curve = robustness_curve(plant, {"nominal": (nominal_h.u, nominal_h.T), "robust": (rh.u, rh.T)}, errors=errors)
 save(curve.plot().figure, "03_robustness_curve")
 for e, a, b in zip(errors, curve.vibration["nominal"], curve.vibration["robust"], strict=True):
     print(f"k error {100*e:+5.0f} %: nominal {a*1e3:.4f}, robust {b*1e3:.4f} mN·m")
@@ -99,11 +108,11 @@ from twomass.design import lp
 from twomass.design.minimax import min_time_minimax
 
 BOUND = 5e-3  # rad of residual deflection (about 0.05 mN·m of spring torque) at every sampled plant
-mm = min_time_minimax(DesignProblem(table1, theta_f=1.0, umax=3.8e-3), STEP, {"k": 0.3}, bound=BOUND)
+mm = min_time_minimax(DesignProblem(plant, theta_f=THETA_F, umax=UMAX), STEP, {"k": 0.3}, bound=BOUND)
 sens_same = lp.solve(robust_problem, mm.N, STEP)
 print(f"minimax: tf = {mm.tf:.3f} s (sensitivity design {rh.tf:.3f} s), worst residual deflection over the "
       f"sampled plants {mm.beta:.3g} rad, bound {BOUND:g} rad ({mm.lp_solves} LPs, {mm.seconds:.1f} s)")
-curve_mm = robustness_curve(table1, {"sensitivity, same tf": (sens_same.u, STEP), "minimax ±30 %": (mm.u, STEP),
+curve_mm = robustness_curve(plant, {"sensitivity, same tf": (sens_same.u, STEP), "minimax ±30 %": (mm.u, STEP),
                                      "sensitivity, its own tf": (rh.u, rh.T)}, errors=errors)
 save(curve_mm.plot().figure, "03_minimax_curve")
 worst = {name: v.max() * 1e3 for name, v in curve_mm.vibration.items()}
@@ -111,13 +120,13 @@ print("worst residual spring torque over ±30 % (mN·m):", ", ".join(f"{k} {v:.4
 
 # %% [markdown]
 # ## The velocity margin over time
-# omega1 of the exact stick–slip simulation for the 5 ms designs above (floor 0.03 rad/s) and the
+# omega1 of the exact stick–slip simulation for the hardware-period designs above (floor MARGIN) and the
 # minimax design: inertia 1 never stops before tf.
 
 # %%
 from twomass.analysis.plots import plot_omega1
 
-art = plot_omega1(table1, {"nominal": (nominal_h.u, STEP), "robust (sensitivity)": (rh.u, STEP),
+art = plot_omega1(plant, {"nominal": (nominal_h.u, STEP), "robust (sensitivity)": (rh.u, STEP),
                            "minimax": (mm.u, STEP)}, floor=MARGIN)
 save(art.figure, "03_velocity_margin")
 
@@ -137,36 +146,39 @@ from twomass.analysis.robustness import friction_curve
 from twomass.design.band import band_check
 
 DELTA = 0.1
-band = min_time(DesignProblem(table1, theta_f=1.0, umax=3.8e-3, friction_range=DELTA), T=STEP)
+band = min_time(DesignProblem(plant, theta_f=THETA_F, umax=UMAX, friction_range=DELTA), T=STEP)
 print(band, f"\nfinal error at the band's edge: ±{band.friction_error_bound:.3f} rad whatever the input")
 corners = {name: band_check(band.problem, STEP, d.u) for name, d in
-           {"nominal (floor 0.03)": nominal_h, "robust to k (floor 0.03)": rh, "friction band ±10 %": band}.items()}
+           {f"nominal (floor {MARGIN:g})": nominal_h, f"robust to k (floor {MARGIN:g})": rh, "friction band ±10 %": band}.items()}
 for name, cs in corners.items():
     print(f"{name:>26}: stops before the landing window at the corners "
           f"{[c['stops'] for c in cs]}, final errors {[round(c['final_error'], 3) for c in cs]} rad")
 f_errors = np.linspace(-0.2, 0.2, 5 if QUICK else 17)
-fcurve = friction_curve(table1, {"nominal": (nominal_h.u, STEP), "robust to k": (rh.u, STEP),
-                                 "friction band ±10 %": (band.u, STEP)}, errors=f_errors, theta_f=1.0)
+fcurve = friction_curve(plant, {"nominal": (nominal_h.u, STEP), "robust to k": (rh.u, STEP),
+                                 "friction band ±10 %": (band.u, STEP)}, errors=f_errors, theta_f=THETA_F)
 save(fcurve.plot().figure, "03_friction_curve")
 
 # %%
 from twomass.design.lp import landing_samples
 
-hi = table1.replace(fc=table1.fc * (1 + DELTA), fs=table1.fs * (1 + DELTA))
+hi = plant.replace(fc=plant.fc * (1 + DELTA), fs=plant.fs * (1 + DELTA))
 landing = (band.N - landing_samples(band.problem, band.N)) * STEP  # s, the band design's window
-art = plot_omega1(hi, {"nominal (floor 0.03)": (nominal_h.u, STEP), "friction band ±10 %": (band.u, STEP)},
+art = plot_omega1(hi, {f"nominal (floor {MARGIN:g})": (nominal_h.u, STEP), "friction band ±10 %": (band.u, STEP)},
                   landing=landing, ylabel="omega1 (rad/s), friction +10 %")
 save(art.figure, "03_friction_margin")
 
 # %%
 # checks
+ws.keep("robust tf at the LP step", r1.tf, "s")
+ws.keep("robust tf at the hardware period", rh.tf, "s")
+ws.keep("robust saturated pulses", r1.pulses)
 i10 = [int(np.argmin(abs(errors - e))) for e in (-0.1, 0.1)]
-for i in i10:
-    assert curve.vibration["robust"][i] < curve.vibration["nominal"][i], (errors[i], curve.vibration)
-assert np.allclose(x_end[4:] * table1.k, 0, atol=1e-5)
-assert rh.tf > nominal_h.tf
-assert worst["minimax ±30 %"] < 0.5 * min(worst["sensitivity, same tf"], worst["sensitivity, its own tf"])
-assert all(d.stops == 0 for d in (r1, rh, nominal_h))
+assert np.allclose(x_end[4:] * plant.k, 0, atol=1e-5)  # the sensitivity states end at zero
+assert rh.tf > nominal_h.tf and band.tf >= nominal_h.tf  # robustness and margins cost time
+if move.table1:  # what these designs buy on the paper's plant
+    for i in i10:
+        assert curve.vibration["robust"][i] < curve.vibration["nominal"][i], (errors[i], curve.vibration)
+    assert worst["minimax ±30 %"] < 0.5 * min(worst["sensitivity, same tf"], worst["sensitivity, its own tf"])
+    assert all(d.stops == 0 for d in (r1, rh, nominal_h))
+    assert all(c["stops"] == 0 for c in corners["friction band ±10 %"])
 print("checks passed")
-assert all(c["stops"] == 0 for c in corners["friction band ±10 %"])
-assert band.tf >= nominal_h.tf

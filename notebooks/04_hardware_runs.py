@@ -18,9 +18,10 @@
 
 # %% tags=["parameters"]
 # Parameters (papermill style: the test suite and the main job override them)
+PLANT = None         # plant file (TOML with a [design] table); None: the paper's Table I
 PORT = None          # serial port of a real rig; None: the virtual rig on a pseudo-terminal
 RUNS = 25            # runs per design
-STEP = 5e-3          # hardware period, s
+STEP = None          # hardware period, s (None: the plant file\'s)
 SEED = 1             # seed of the virtual rig
 QUICK = False        # small and fast, for CI
 DATA = "../data"     # where run sets and identified parameters go
@@ -32,14 +33,15 @@ import matplotlib
 import matplotlib.pyplot
 import numpy as np
 
-from twomass import DesignProblem, min_time, preset
+from twomass import DesignProblem, min_time
 from twomass.core.quantity import fmt
 from twomass.lab.notebook import Workspace
 
-ws = Workspace(DATA, FIGURES)
+ws = Workspace(DATA, FIGURES, name="04_hardware_runs")
 DATA, save = ws.data, ws.save
-table1 = preset("table1")
-print(ws.describe(), f"\nplant (Table I): {table1}", sep="")
+move = ws.problem(PLANT)  # the plant and its [design] move; Table I's when PLANT is None
+plant, THETA_F, UMAX, STEP = move.plant, move.theta_f, move.umax, STEP or move.period
+print(ws.describe(), move.describe(), sep="\n")
 
 # %%
 from twomass.rig import open_rig
@@ -47,24 +49,24 @@ from twomass.plant.experiments import Variation
 
 # PORT None: a virtual rig in lockstep on a pseudo-terminal (the same data on any machine, under
 # any load); a port: the real rig, with data/rig.toml if present. The code below is the same.
-session = open_rig(PORT, table1, seed=SEED, config_file=DATA / "rig.toml")
+session = open_rig(PORT, plant, seed=SEED, config_file=DATA / "rig.toml", umax=UMAX)
 rig, cfg, virtual = session.rig, session.config, session.virtual
 print(session.describe())
 
 # %%
 from twomass.core.progress import run_bar
 from twomass.rig.runner import run_experiment
-designs = {"nominal": min_time(DesignProblem(table1, theta_f=1.0, umax=3.8e-3), T=STEP),
-           "robust": min_time(DesignProblem(table1, theta_f=1.0, umax=3.8e-3, robust=("k",)), T=STEP),
+designs = {"nominal": min_time(DesignProblem(plant, theta_f=THETA_F, umax=UMAX), T=STEP),
+           "robust": min_time(DesignProblem(plant, theta_f=THETA_F, umax=UMAX, robust=("k",)), T=STEP),
            # sliding for every constant friction within +-10 % (notebook 03)
-           "friction_band": min_time(DesignProblem(table1, theta_f=1.0, umax=3.8e-3, friction_range=0.1), T=STEP)}
+           "friction_band": min_time(DesignProblem(plant, theta_f=THETA_F, umax=UMAX, friction_range=0.1), T=STEP)}
 runsets = {}
 for name, d in designs.items():
     print(f"{name}: {d}")
     runsets[name] = run_experiment(rig, d.u, d.T, DATA / "runs" / name, config=cfg, repeat=3 if QUICK else RUNS,
-                                   pause=0.5, settle=1.0, params=table1.as_dict(), name=name,
+                                   pause=0.5, settle=1.0, params=plant.as_dict(), name=name,
                                    progress=run_bar(3 if QUICK else RUNS, desc=name, notebook=True) if WIDGETS else None,
-                                   extra_meta={"intent": d.intent("preset table1").to_dict(), "design_tf": d.tf},
+                                   extra_meta={"intent": d.intent(move.source).to_dict(), "design_tf": d.tf},
                                    existing="refuse")  # a second session does not mix into these sets
 for rs in runsets.values():
     late = [r.meta["lateness_max"] for r in rs.runs]
@@ -81,14 +83,14 @@ for rs in runsets.values():
 # %%
 k_offset = {}
 if virtual is not None:
-    soft = open_rig(None, table1, seed=SEED + 1, variation=Variation(k_offset=-0.1))
+    soft = open_rig(None, plant, seed=SEED + 1, variation=Variation(k_offset=-0.1), umax=UMAX)
     for name in ("nominal", "robust"):
         d = designs[name]
         k_offset[name] = run_experiment(
             soft.rig, d.u, d.T, DATA / "runs" / f"{name}_k-10", config=soft.config, repeat=3 if QUICK else RUNS,
-            pause=0.5, settle=1.0, params=table1.as_dict(), name=f"{name}, k -10 %",
+            pause=0.5, settle=1.0, params=plant.as_dict(), name=f"{name}, k -10 %",
             progress=run_bar(3 if QUICK else RUNS, desc=f"{name}, k -10 %", notebook=True) if WIDGETS else None,
-            extra_meta={"intent": d.intent("preset table1").to_dict(), "design_tf": d.tf,
+            extra_meta={"intent": d.intent(move.source).to_dict(), "design_tf": d.tf,
                         "true_plant": soft.virtual.plant.as_dict()},
             existing="refuse")
         print(k_offset[name], "true k", fmt(soft.virtual.plant.k, "N·m/rad"))

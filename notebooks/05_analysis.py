@@ -18,9 +18,10 @@
 
 # %% tags=["parameters"]
 # Parameters (papermill style: the test suite and the main job override them)
+PLANT = None         # plant file (TOML with a [design] table); None: the paper's Table I
 PORT = None          # serial port of a real rig; None: the virtual rig on a pseudo-terminal
 RUNS = 25            # runs per design
-STEP = 5e-3          # hardware period, s
+STEP = None          # hardware period, s (None: the plant file\'s)
 SEED = 1             # seed of the virtual rig
 QUICK = False        # small and fast, for CI
 DATA = "../data"     # where run sets and identified parameters go
@@ -32,14 +33,15 @@ import matplotlib
 import matplotlib.pyplot
 import numpy as np
 
-from twomass import DesignProblem, min_time, preset
+from twomass import DesignProblem, min_time
 from twomass.core.quantity import fmt
 from twomass.lab.notebook import Workspace
 
-ws = Workspace(DATA, FIGURES)
+ws = Workspace(DATA, FIGURES, name="05_analysis")
 DATA, save = ws.data, ws.save
-table1 = preset("table1")
-print(ws.describe(), f"\nplant (Table I): {table1}", sep="")
+move = ws.problem(PLANT)  # the plant and its [design] move; Table I's when PLANT is None
+plant, THETA_F, UMAX, STEP = move.plant, move.theta_f, move.umax, STEP or move.period
+print(ws.describe(), move.describe(), sep="\n")
 
 # %%
 import pandas as pd
@@ -73,7 +75,7 @@ display(Markdown(table.to_markdown()))
 
 # %%
 from twomass.plant.experiments import virtual_experiments
-pred = {name: per_run(virtual_experiments(table1, rs.profile_u, rs.T, theta_f=rs.theta_f, runs=len(rs.runs), seed=SEED + 100,
+pred = {name: per_run(virtual_experiments(plant, rs.profile_u, rs.T, theta_f=rs.theta_f, runs=len(rs.runs), seed=SEED + 100,
                                           out=DATA / "runs" / f"{name}_predicted", progress=WIDGETS))
         for name, rs in (("nominal", nominal), ("robust", robust))}
 groups = {"nominal predicted": pred["nominal"], "nominal measured": per_run(nominal),
@@ -144,7 +146,15 @@ if (DATA / "runs" / "nominal_k-10").exists():  # virtual rigs only (notebook 04)
 
 # %%
 # checks
-if soft_pair:
+for name, rs in (("nominal", nominal), ("robust", robust)):
+    low, high = table.value("steady-state error inertia 1: range", name, "% of theta_f")
+    ws.keep(f"{name}: final error of inertia 1, {len(rs.runs)} runs", f"{low:+.3g} … {high:+.3g}", "% of theta_f")
+for r in paired.rows:
+    ws.keep(f"nominal: {r.measure}", r.a, r.unit)
+    ws.keep(f"robust: {r.measure}", r.b, r.unit)
+    ws.keep(f"robust against nominal: {r.measure} ({'paired' if paired.paired else 'unpaired'})",
+            f"{r.verdict}, 95 % interval {fmt(r.low, r.unit, 3)} … {fmt(r.high, r.unit, 3)}")
+if soft_pair and move.table1:
     assert residual["robust"] < 0.5 * residual["nominal"], residual  # what the robust design buys
 assert len(band_rs.runs) == len(nominal.runs) and spread["range"].notna().all()
 assert band_rs.tf >= nominal.tf  # the margin is paid in time, never free

@@ -23,9 +23,10 @@
 
 # %% tags=["parameters"]
 # Parameters (papermill style: the test suite and the main job override them)
+PLANT = None         # plant file (TOML with a [design] table); None: the paper's Table I
 PORT = None          # serial port of a real rig; None: the virtual rig on a pseudo-terminal
 RUNS = 25            # runs per design
-STEP = 5e-3          # hardware period, s
+STEP = None          # hardware period, s (None: the plant file\'s)
 SEED = 1             # seed of the virtual rig
 QUICK = False        # small and fast, for CI
 DATA = "../data"     # where run sets and identified parameters go
@@ -37,13 +38,14 @@ import matplotlib
 import matplotlib.pyplot
 import numpy as np
 
-from twomass import DesignProblem, min_time, preset
+from twomass import DesignProblem, min_time
 from twomass.lab.notebook import Workspace
 
-ws = Workspace(DATA, FIGURES)
+ws = Workspace(DATA, FIGURES, name="06_design_maps")
 DATA, save = ws.data, ws.save
-table1 = preset("table1")
-print(ws.describe(), f"\nplant (Table I): {table1}", sep="")
+move = ws.problem(PLANT)  # the plant and its [design] move; Table I's when PLANT is None
+plant, THETA_F, UMAX, STEP = move.plant, move.theta_f, move.umax, STEP or move.period
+print(ws.describe(), move.describe(), sep="\n")
 
 # %% [markdown]
 # ## Minimum time over (theta_f, Umax), nominal and robust
@@ -53,17 +55,18 @@ print(ws.describe(), f"\nplant (Table I): {table1}", sep="")
 from twomass.scale.sweep import dask_client, monte_carlo, sweep
 
 axes = {
-    "theta_f": [0.5, 1.0, 2.0] if QUICK else [0.5, 0.75, 1.0, 1.5, 2.0],
-    "umax": [3.0e-3, 3.8e-3] if QUICK else [3.0e-3, 3.4e-3, 3.8e-3, 4.5e-3],
+    # around the move: Table I's 0.5 .. 2 rad and 3 .. 4.5 mN·m, scaled to this plant's theta_f and Umax
+    "theta_f": [THETA_F * f for f in ([0.5, 1.0, 2.0] if QUICK else [0.5, 0.75, 1.0, 1.5, 2.0])],
+    "umax": [UMAX * f for f in ([3.0 / 3.8, 1.0] if QUICK else [3.0 / 3.8, 3.4 / 3.8, 1.0, 4.5 / 3.8])],
     "robust": ["", "k"],
 }
 with dask_client() as client:
     address = client.scheduler.address
-    maps = sweep(axes, params=table1, base={"T": STEP}, out=DATA / "sweeps" / "tf_map", scheduler=address, progress=WIDGETS)
-    d_nom = min_time(DesignProblem(table1, theta_f=1.0, umax=3.8e-3), T=STEP)
-    d_rob = min_time(DesignProblem(table1, theta_f=1.0, umax=3.8e-3, robust=("k",)), T=STEP)
-    mc = monte_carlo({"nominal": (d_nom.u, d_nom.T), "robust": (d_rob.u, d_rob.T)}, table1,
-                     {"fc": 0.10, "fs": 0.10}, theta_f=1.0, plants=200 if QUICK else 2000, seed=SEED, scheduler=address)
+    maps = sweep(axes, params=plant, base={"T": STEP}, out=DATA / "sweeps" / "tf_map", scheduler=address, progress=WIDGETS)
+    d_nom = min_time(DesignProblem(plant, theta_f=THETA_F, umax=UMAX), T=STEP)
+    d_rob = min_time(DesignProblem(plant, theta_f=THETA_F, umax=UMAX, robust=("k",)), T=STEP)
+    mc = monte_carlo({"nominal": (d_nom.u, d_nom.T), "robust": (d_rob.u, d_rob.T)}, plant,
+                     {"fc": 0.10, "fs": 0.10}, theta_f=THETA_F, plants=200 if QUICK else 2000, seed=SEED, scheduler=address)
 frame = maps.frame
 print(f"{len(frame)} cells, {int(frame.feasible.sum())} with a design, "
       f"{frame.lp_solves.mean():.2f} LP solves per cell, {int((frame.stops > 0).sum())} with a stop before tf")
@@ -115,10 +118,12 @@ save(fig, "06_monte_carlo")
 
 # %%
 # checks
-assert frame.feasible.all() and (frame.stops == 0).all()
+assert frame.feasible.all()
+if move.table1:
+    assert (frame.stops == 0).all()
 assert (robust >= nominal).all()  # robustness never shortens the move
 for kind in ("", "k"):  # a longer move takes longer
-    tf = frame[(frame.robust == kind) & (frame.umax == 3.8e-3)].sort_values("theta_f").tf.to_numpy()
+    tf = frame[(frame.robust == kind) & (frame.umax == UMAX)].sort_values("theta_f").tf.to_numpy()
     assert np.all(np.diff(tf) > 0), tf
 s = mc.summary()
 assert (s.plants == (200 if QUICK else 2000)).all() and (s.error1_pct_p5 < 0).all() and (s.error1_pct_p95 > 0).all()

@@ -21,16 +21,17 @@
 # (`twomass.identification.loop.run_loop`, the same steps as `twomass loop`).
 #
 # On the virtual rig (`PORT = None`) the true plant is **hidden** from the loop and differs from
-# Table I: k −15 %, J2 +10 %, fc and fs +20 %, friction scatter 10 % from run to run and a warped
-# disk (5 %). The loop starts from Table I. On a real rig (`PORT` set) the truth is unknown and
+# the plant file's (Table I by default): k −15 %, J2 +10 %, fc and fs +20 %, friction scatter 10 %
+# from run to run and a warped disk (5 %). The loop starts from the plant file's plant. On a real rig (`PORT` set) the truth is unknown and
 # the comparison with it below is skipped.
 
 # %% tags=["parameters"]
 # Parameters (papermill style: the test suite and the main job override them)
+PLANT = None         # plant file (TOML with a [design] table); None: the paper's Table I
 PORT = None  # serial port of a real rig; None: the virtual rig on a pseudo-terminal
 RUNS = 25  # runs per design and per ramp set
 ROUNDS = 2  # design, learn, redesign
-STEP = 5e-3  # hardware period, s
+STEP = None  # hardware period, s (None: the plant file's)
 SEED = 7  # seed of the virtual rig
 QUICK = False  # small and fast, for CI
 DATA = "../data"  # where run sets and identified parameters go
@@ -43,18 +44,18 @@ import dataclasses
 import matplotlib
 import matplotlib.pyplot
 
-from twomass import preset
-from twomass.plant.experiments import Variation
 from twomass.core.quantity import fmt
+from twomass.plant.experiments import Variation
 from twomass.lab.notebook import Workspace
 from twomass.rig import open_rig
 
-ws = Workspace(DATA, FIGURES)
+ws = Workspace(DATA, FIGURES, name="07_closed_loop")
 DATA, save = ws.data, ws.save
-table1 = preset("table1")
+move = ws.problem(PLANT)  # the plant and its [design] move; Table I's when PLANT is None
+plant, THETA_F, UMAX, STEP = move.plant, move.theta_f, move.umax, STEP or move.period
 runs = 5 if QUICK else RUNS
 hidden = dataclasses.replace(
-    table1, k=0.85 * table1.k, J2=1.10 * table1.J2, fc=1.2 * table1.fc, fs=1.2 * table1.fs
+    plant, k=0.85 * plant.k, J2=1.10 * plant.J2, fc=1.2 * plant.fc, fs=1.2 * plant.fs
 )
 session = open_rig(
     PORT,
@@ -62,9 +63,10 @@ session = open_rig(
     seed=SEED,
     variation=Variation(fc_spread=0.10, fs_spread=0.10, warp=0.05),
     config_file=DATA / "rig.toml",
+    umax=UMAX,
 )
 truth = hidden if session.virtual is not None else None  # only the virtual rig knows it
-print(ws.describe(), session.describe(), f"the loop starts from: {table1}", sep="\n")
+print(ws.describe(), session.describe(), move.describe(), "the loop starts from this plant", sep="\n")
 
 # %% [markdown]
 # ## The loop
@@ -83,15 +85,15 @@ t0 = time.perf_counter()
 out = ws.fresh(DATA / "loop")  # a new folder: runs are never overwritten
 loop = run_loop(
     session,
-    table1,
-    theta_f=1.0,
-    umax=3.8e-3,
+    plant,
+    theta_f=THETA_F,
+    umax=UMAX,
     T=STEP,
     out=out,
     rounds=ROUNDS,
     repeat=runs,
     pause=0.5,
-    plant_source="preset table1",
+    plant_source=move.source,
     progress=print,
 )
 session_seconds = time.perf_counter() - t0
@@ -156,11 +158,14 @@ if truth is not None:
 # checks
 m1, m2 = loop.rounds[0].metrics, loop.rounds[-1].metrics
 assert all(r.metrics["runs"] == runs for r in loop.rounds)
-if truth is not None and not QUICK:
+if truth is not None:  # one virtual rig, one seed: the rounds met the same draws
+    assert rounds_changes.paired, rounds_changes.pairing_note
+verdict = {r.measure: r.verdict for r in rounds_changes.rows}
+ws.keep("loop: |final error| of inertia 1, last round against round 1", verdict["|final error| of inertia 1 (median)"])
+ws.keep("loop: residual vibration, last round against round 1", verdict["residual vibration, theta2 p-p (median)"])
+if truth is not None and not QUICK and move.table1:
     for k, tol in (("J1", 0.02), ("J2", 0.02), ("k", 0.02), ("fc", 0.05), ("fs", 0.05)):
         assert abs(getattr(first.params, k) / getattr(truth, k) - 1) < tol, k
-    verdict = {r.measure: r.verdict for r in rounds_changes.rows}
-    assert rounds_changes.paired, rounds_changes.pairing_note  # one rig, one seed: common draws
     assert verdict["|final error| of inertia 1 (median)"] == "better", rounds_changes
     assert verdict["residual vibration, theta2 p-p (median)"] == "better", rounds_changes
     assert m2["runs_stopped"] <= m1["runs_stopped"], (m1, m2)

@@ -11,9 +11,10 @@ mkdir -p "$out"
 # the report's own run sets and identified parameters live in reports/data (new each time:
 # runs are never overwritten, so a second report does not mix with the first)
 # two notebooks at a time (dependencies kept, see NEEDS in run_notebooks.py): the same report
-.venv/bin/python scripts/run_notebooks.py --out "$out" --data "$out/data" --jobs 2
+# PARAMS=plant.toml (make report PARAMS=plant.toml): the series for that plant and its [design] move
+.venv/bin/python scripts/run_notebooks.py --out "$out" --data "$out/data" --jobs 2 ${PARAMS:+--params "$PARAMS"}
 echo
-echo "report: $(pwd)/$out"
+echo "report: $(pwd)/$out/index.html"
 echo "  executed notebooks: $(ls "$out"/*.html | xargs -n1 basename | tr '\n' ' ')"
 echo "  figures:            $(pwd)/$out/figures ($(ls "$out"/figures | wc -l) files)"
 echo "  run sets:           $(pwd)/$out/data/runs"

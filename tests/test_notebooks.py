@@ -1,5 +1,6 @@
 """Executed notebooks are regression tests: the whole series, quick mode, in order."""
 
+import json
 import re
 import subprocess
 import sys
@@ -158,3 +159,47 @@ def machine_paths(nb, roots) -> list[str]:
     """Outputs naming a folder of the machine that ran the notebook (any of ``roots``, or a
     ``PosixPath`` repr)."""
     return [t.strip()[:160] for t in _texts(nb) if "PosixPath(" in t or any(r in t for r in roots)]
+
+
+def test_a_report_for_a_plant_that_is_not_table_1(tmp_path):
+    """``twomass report --params`` on the light-load plant: every page names that plant and its
+    2.5 rad move, shows its figures, prints no raw float and no machine path; the index links
+    every page and shows the key results with their units."""
+    out = tmp_path / "light"
+    plant = ROOT / "docs" / "examples" / "light_plant.toml"
+    r = subprocess.run(
+        [sys.executable, "-m", "twomass.cli", "report", "--params", str(plant), "--out", str(out), "--quick"],
+        capture_output=True,
+        text=True,
+        timeout=1500,
+    )
+    assert r.returncode == 0, r.stderr[-3000:]
+    pages = sorted(out.glob("[0-9][0-9]_*.ipynb"))
+    assert [p.name[:2] for p in pages] == ["01", "02", "03", "04", "05", "06", "07"]
+    for p in pages:
+        nb = nbformat.read(p, as_version=4)
+        text = "\n".join(_texts(nb))
+        lines = text.splitlines()
+        assert any(line.startswith("plant (file light_plant.toml): J1 0.00031") for line in lines), p.name
+        assert any(line.startswith("move: theta_f 2.5 rad, Umax 8 mN·m") for line in lines), p.name
+        assert figures_shown(nb) >= 1, p.name
+        assert not raw_numbers(nb), (p.name, raw_numbers(nb)[:5])
+        assert not machine_paths(nb, (str(ROOT), str(tmp_path))), p.name
+    index = (out / "index.html").read_text()
+    assert "light_plant.toml" in index and "theta_f 2.5 rad" in index
+    assert all(f'href="{p.with_suffix(".html").name}"' in index for p in pages)
+    assert "nominal tf at the hardware period" in index and " s</td>" in index
+    runs = json.loads((out / "data" / "runs" / "robust" / "runset.json").read_text())
+    assert runs["virtual_rig"]["model_plant"]["J1"] == 3.1e-4  # the runs were of that plant
+
+
+def test_report_refuses_before_any_notebook_starts(tmp_path, cli):
+    bad = tmp_path / "no_design.toml"
+    bad.write_text("J1 = 3.1e-4\nJ2 = 1.6e-4\nk = 0.035\nfc = 1.2e-3\nfs = 2.0e-3\n")
+    r = cli("report", "--params", bad, "--out", tmp_path / "r")
+    assert r.returncode == 2 and "[design] has no theta_f" in r.stderr and not (tmp_path / "r").exists()
+    (tmp_path / "full").mkdir()
+    (tmp_path / "full" / "index.html").write_text("an earlier report")
+    r = cli("report", "--out", tmp_path / "full")
+    assert r.returncode == 2 and "never written over" in r.stderr
+    assert (tmp_path / "full" / "index.html").read_text() == "an earlier report"

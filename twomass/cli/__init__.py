@@ -11,7 +11,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from twomass.cli import analyze, design, identify, loop, rig_run, rig_sim, simulate, sweep
+from twomass.cli import analyze, design, identify, loop, report, rig_run, rig_sim, simulate, sweep
 from twomass.cli.options import EXIT_BAD_INPUT, EXIT_INFEASIBLE, EXIT_OK, BadInput, Parser
 
 __all__ = ["main", "build_parser"]
@@ -25,6 +25,7 @@ _COMMANDS = {
     ("rig-sim", None): rig_sim,
     ("sweep", None): sweep,
     ("loop", None): loop,
+    ("report", None): report,
     ("rig", "run"): rig_run,
 }
 
@@ -36,7 +37,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="store_true", help="print the version and exit")
     sub = parser.add_subparsers(dest="command", parser_class=Parser)
 
-    for command in (design, simulate, analyze, identify, rig_sim, sweep, rig_run, loop):
+    for command in (design, simulate, analyze, identify, rig_sim, sweep, rig_run, loop, report):
         command.add(sub)  # in this order in --help
     return parser
 

@@ -221,8 +221,7 @@ def _problem(args):
     cap = args.max_spring_torque
     if cap is not None and not (math.isfinite(cap) and cap > 0):
         raise BadInput(f"--max-spring-torque must be a positive torque in N·m, got {cap!r}")
-    _warn_unit_slips(params, theta_f, umax, args.T)
-    return DesignProblem(
+    problem = DesignProblem(
         params,
         theta_f=theta_f,
         umax=umax,
@@ -235,13 +234,23 @@ def _problem(args):
         **({"friction_range": args.friction_range} if args.friction_range is not None else {}),
         **({"spring_torque_max": args.max_spring_torque} if args.max_spring_torque is not None else {}),
     )
+    _warn_unit_slips(problem, args)
+    return problem
 
 
-def _warn_unit_slips(params, theta_f: float, umax: float, T) -> None:
-    """The usual unit slips (degrees for radians, ms for s), on stderr before any work."""
+def _warn_unit_slips(problem, args) -> None:
+    """The usual unit slips (degrees for radians, ms for s), on stderr before any work; a problem
+    the size limits refuse gets its one-line refusal alone (raised here, as the search would)."""
+    from twomass.core import limits
+    from twomass.design.search.certificate import check_size
     from twomass.design.slips import unit_slips
 
-    for text in unit_slips(params, theta_f, umax, T):
+    T = args.T if args.N is None else None
+    check_size(problem, T=T, N=args.N)
+    h = problem.intersample_step
+    if T is not None and h > 0 and problem.velocity_constraint:
+        limits.check_sub_grid(h, T, T / h)
+    for text in unit_slips(problem.params, problem.theta_f, problem.umax, T):
         print(f"twomass design: warning: {text}", file=sys.stderr)
 
 

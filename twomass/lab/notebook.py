@@ -10,9 +10,79 @@ notebook's folder: an executed page names no folder of the machine that built it
 
 from __future__ import annotations
 
+import json
+from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["Workspace"]
+__all__ = ["Move", "Workspace", "read_move"]
+
+
+@dataclass(frozen=True)
+class Move:
+    """The plant and the move a notebook series is run for.
+
+    Attributes
+    ----------
+    plant : Parameters
+    theta_f : float
+        Target angle, rad.
+    umax : float
+        Torque limit, N·m.
+    T : float
+        LP step, s (the ``[design]`` table's ``T``, else its hardware period).
+    period : float
+        Hardware period, s (``hardware_period``, else ``T``).
+    source : str
+        ``"preset table1"`` or ``"file NAME.toml"``: said on every page.
+    """
+
+    plant: object
+    theta_f: float
+    umax: float
+    T: float
+    period: float
+    source: str
+
+    @property
+    def table1(self) -> bool:
+        """The paper's plant and move: the checks that hold only for Table I apply."""
+        return self.source == "preset table1"
+
+    def describe(self) -> str:
+        from twomass.core.quantity import fmt
+
+        return (
+            f"plant ({self.source}): {self.plant}\nmove: theta_f {fmt(self.theta_f, 'rad')}, "
+            f"Umax {fmt(self.umax, 'N·m')}, LP step {fmt(self.T * 1e3, 'ms')}, "
+            f"hardware period {fmt(self.period * 1e3, 'ms')}"
+        )
+
+
+def read_move(plant_file=None) -> Move:
+    """The move of a plant file (its ``[design]`` table: ``theta_f``, ``umax``, and ``T`` or
+    ``hardware_period``), or Table I's when ``plant_file`` is None.
+
+    Raises
+    ------
+    ValueError
+        A file without one of the values, naming the key and the file (no value falls back to
+        Table I's).
+    """
+    from twomass.plant.model import Parameters, design_table, preset, preset_design
+
+    if plant_file is None:
+        plant, design, source = preset("table1"), preset_design("table1"), "preset table1"
+    else:
+        path = Path(plant_file)
+        plant, design, source = Parameters.from_toml(path), design_table(path), f"file {path.name}"
+    for key in ("theta_f", "umax"):
+        if key not in design:
+            raise ValueError(f"plant file {plant_file}: [design] has no {key}; the notebooks need the move")
+    if "T" not in design and "hardware_period" not in design:
+        raise ValueError(f"plant file {plant_file}: [design] has neither T nor hardware_period (s)")
+    T = design.get("T", design.get("hardware_period"))
+    period = design.get("hardware_period", T)
+    return Move(plant, design["theta_f"], design["umax"], T, period, source)
 
 
 class Workspace:
@@ -26,9 +96,10 @@ class Workspace:
         Where :meth:`save` writes PNG figures (created); None: figures are not saved.
     """
 
-    def __init__(self, data, figures=None):
+    def __init__(self, data, figures=None, name: str | None = None):
         from twomass.core.threads import limit_process
 
+        self.name = name  # the notebook's, for the results it keeps (keep)
         limit_process()  # one BLAS thread: the kernel beside a browser and the notebook's own work
         self.data = Path(data)
         (self.data / "runs").mkdir(parents=True, exist_ok=True)
@@ -60,6 +131,22 @@ class Workspace:
             n += 1
             candidate = path.with_name(f"{path.name}_{n}")
         return candidate
+
+    def problem(self, plant_file=None) -> Move:
+        """The plant and move of this run (:func:`read_move`)."""
+        return read_move(plant_file)
+
+    def keep(self, label: str, value, unit: str = "") -> None:
+        """Keep one key result (SI ``value`` in ``unit``) for the report's index page:
+        ``<home>/results/<name>.json``, one file per notebook (two notebooks run at once)."""
+        if self.figures is None or self.name is None:
+            return
+        folder = self.home / "results"
+        folder.mkdir(exist_ok=True)
+        path = folder / f"{self.name}.json"
+        kept = json.loads(path.read_text()) if path.exists() else []
+        kept = [k for k in kept if k["label"] != label] + [{"label": label, "value": value, "unit": unit}]
+        path.write_text(json.dumps(kept, indent=1))
 
     def shown(self, path) -> str:
         """``path`` as a page prints it: relative to the folder that holds both the data and the

@@ -74,6 +74,7 @@ def open_rig(
     config: RigConfig | None = None,
     config_file: str | Path | None = None,
     clock: str = "lockstep",
+    umax: float | None = None,
 ) -> RigSession:
     """Open the rig a notebook names: the virtual rig when ``port`` is None, else ``port``.
 
@@ -93,12 +94,19 @@ def open_rig(
         TOML rig configuration of a real rig (e.g. ``data/rig.toml``).
     clock : {"lockstep", "wall"}
         Clock of the virtual rig.
+    umax : float, optional
+        The design's torque limit, N·m: the drive's ``torque_limit`` unless the rig file sets it
+        (default: the configuration's own, Table I's 3.8 mN·m).
     """
     if config is None:
         if config_file is not None and Path(config_file).exists():
             config = RigConfig.from_toml(config_file)
+            from twomass.plant.model import read_toml
+
+            if umax is not None and "torque_limit" not in read_toml(config_file, "rig config"):
+                config = config.replace(torque_limit=umax)
         else:
-            config = RigConfig()
+            config = RigConfig() if umax is None else RigConfig(torque_limit=umax)
     if port is None:
         virtual = VirtualRig(params, config, seed=seed, variation=variation, clock=clock).start()
         try:

@@ -1,0 +1,278 @@
+"""The report: the notebook series executed for one plant and move, its pages and an index.
+
+    twomass report [--params plant.toml] --out DIR [--quick] [--port PORT] [--jobs 2]
+
+Each notebook (the jupytext percent scripts ``notebooks/NN_*.py``) is read with jupytext and
+executed by papermill, which injects the parameters after the cell tagged ``parameters``:
+``PLANT`` (the plant file; its ``[design]`` table gives theta_f, Umax, T and the period; Table I
+when none is given), ``PORT``, ``QUICK``, ``DATA`` and ``FIGURES``. A failed check (an
+``assert``) or any error fails the report, with the notebook and cell named. The pages go to
+``DIR/NN_*.html``, the figures to ``DIR/figures``, the run sets to ``DIR/data/runs``, and
+``DIR/index.html`` links every page and shows the key results each notebook kept
+(:meth:`twomass.lab.notebook.Workspace.keep`).
+
+With ``jobs`` 2 the notebooks run two at a time, each in its own process, in an order that keeps
+every dependency (:data:`NEEDS`: 05 and 06 read 04's runs), so the report is the same as one at a
+time.
+"""
+
+from __future__ import annotations
+
+import html
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+__all__ = ["NEEDS", "PRIORITY", "series", "execute", "startable", "write_index", "notebooks_folder"]
+
+#: Notebook -> the notebooks whose data it reads (they finish before it starts).
+NEEDS = {"05": {"04"}, "06": {"04"}}
+#: With jobs > 1: the order notebooks start in, longest chain first (04 then 05/06; 07).
+PRIORITY = ["04", "07", "02", "01", "03", "06", "05"]
+
+
+def notebooks_folder() -> Path:
+    """The series' sources: ``notebooks/`` of the checkout this package runs from."""
+    return Path(__file__).resolve().parents[2] / "notebooks"
+
+
+def series(folder: Path, only=None) -> list[Path]:
+    """The numbered notebooks (percent scripts) in ``folder``, in order."""
+    paths = sorted(Path(folder).glob("[0-9][0-9]_*.py"))
+    return [p for p in paths if not only or p.name[:2] in only]
+
+
+def execute(path: Path, parameters: dict, out_dir: Path, timeout: int = 600) -> Path:
+    """Run one notebook; writes ``out_dir/NAME.ipynb`` (with outputs) and ``NAME.html``."""
+    import jupytext
+    import papermill
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    executed = out_dir / f"{path.stem}.ipynb"
+    try:
+        papermill.execute_notebook(
+            jupytext.read(path),
+            str(executed),
+            parameters=parameters,
+            kernel_name="python3",
+            cwd=str(path.parent),
+            progress_bar=False,
+            execution_timeout=timeout,
+        )
+    finally:
+        if executed.exists():
+            _write_html(executed)
+    return executed.with_suffix(".html")
+
+
+def _write_html(executed: Path) -> None:
+    import nbformat
+    from nbconvert import HTMLExporter
+
+    page, _ = HTMLExporter().from_notebook_node(nbformat.read(executed, as_version=4))
+    executed.with_suffix(".html").write_text(page)
+
+
+def parameters(folder: Path, out: Path, data: Path, quick: bool, plant=None, port=None) -> dict:
+    """The papermill parameters; paths relative to the notebooks' folder (the kernel's cwd), so
+    a page names no folder of the machine that built it."""
+    out = {
+        "QUICK": quick,
+        "FIGURES": os.path.relpath(out / "figures", folder),
+        "DATA": os.path.relpath(data, folder),
+        # WIDGETS False: no ipywidgets in a batch run. A cell that creates widgets can leave
+        # nbclient waiting for a reply the kernel already sent (jupyter/nbclient#312)
+        "WIDGETS": False,
+    }
+    if plant is not None:
+        out["PLANT"] = os.path.relpath(Path(plant).resolve(), folder)
+    if port is not None:
+        out["PORT"] = port
+    return out
+
+
+def run_one(path: Path, params: dict, out: Path) -> int:
+    """Execute one notebook; 0, or 1 with the failing cell on stderr."""
+    from papermill.exceptions import PapermillExecutionError
+
+    t0 = time.perf_counter()
+    try:
+        page = execute(path, params, out)
+    except PapermillExecutionError as exc:
+        print(f"FAILED {path.name}: cell {exc.exec_count}: {exc.ename}: {exc.evalue}", file=sys.stderr)
+        print("".join(exc.traceback)[-3000:], file=sys.stderr)
+        return 1
+    print(f"{path.name}: {time.perf_counter() - t0:.1f} s -> {page.name}", flush=True)
+    return 0
+
+
+def run_parallel(names: list[str], command: list[str], jobs: int) -> int:
+    """The notebooks ``names`` ``jobs`` at a time: ``command + ["--only", name]`` per notebook,
+    each in its own process, dependencies kept."""
+    todo = sorted(names, key=lambda n: PRIORITY.index(n) if n in PRIORITY else len(PRIORITY))
+    running: dict = {}
+    failed = False
+    while (todo and not failed) or running:
+        ready = startable(todo, running)
+        while ready and len(running) < jobs and not failed:
+            n = ready.pop(0)
+            todo.remove(n)
+            running[n] = subprocess.Popen([*command, "--only", n])
+        if not running:
+            break
+        n, proc = _first_finished(running)
+        del running[n]
+        failed = failed or proc.returncode != 0
+    return 1 if failed else 0
+
+
+def startable(todo: list, running) -> list:
+    """The notebooks of ``todo`` (in its order) whose :data:`NEEDS` are neither to do nor running."""
+    pending = set(todo) | set(running)
+    return [n for n in todo if not (NEEDS.get(n, set()) & pending)]
+
+
+def _first_finished(running: dict):
+    while True:
+        for n, proc in running.items():
+            if proc.poll() is not None:
+                return n, proc
+        time.sleep(0.2)
+
+
+def write_index(out: Path, move) -> Path:
+    """``out/index.html``: the plant and move, a link to every page, the key results with units."""
+    from twomass.core.quantity import fmt
+
+    rows = []
+    for page in sorted(out.glob("[0-9][0-9]_*.html")):
+        kept = out / "results" / f"{page.stem}.json"
+        results = json.loads(kept.read_text()) if kept.exists() else []
+        cells = "".join(
+            f"<tr><td>{html.escape(r['label'])}</td><td>{html.escape(_shown(r, fmt))}</td></tr>"
+            for r in results
+        )
+        rows.append(
+            f'<h2><a href="{html.escape(page.name)}">{html.escape(page.stem.replace("_", " "))}</a></h2>'
+            + (f"<table>{cells}</table>" if cells else "")
+        )
+    title = f"twomass report: {move.source}, theta_f {fmt(move.theta_f, 'rad')}"
+    describe = html.escape(move.describe()).replace("\n", "<br>")
+    text = (
+        f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
+        "<style>body{font-family:sans-serif;max-width:60em;margin:2em auto}td{padding:2px 12px}"
+        "tr:nth-child(odd){background:#f4f4f4}</style></head><body>"
+        f"<h1>{html.escape(title)}</h1><p>{describe}</p>{''.join(rows)}"
+        "<p>Figures: <a href='figures/'>figures/</a>; run sets: data/runs/.</p></body></html>"
+    )
+    path = out / "index.html"
+    path.write_text(text)
+    return path
+
+
+def _shown(result: dict, fmt) -> str:
+    value, unit = result["value"], result.get("unit", "")
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return f"{value} {unit}".strip()
+    if isinstance(value, int):
+        return f"{value} {unit}".strip()
+    return fmt(value, unit)
+
+
+def build(
+    out,
+    *,
+    plant=None,
+    port=None,
+    quick: bool = False,
+    data=None,
+    only=None,
+    jobs: int = 2,
+    notebooks=None,
+    index: bool = True,
+) -> int:
+    """Execute the series for ``plant`` (a plant file; None: Table I) into ``out``; 0 on success.
+
+    Parameters
+    ----------
+    out : path-like
+        Pages, ``figures/``, ``results/`` and (default) ``data/`` go here.
+    plant : path-like, optional
+        Plant file with a ``[design]`` table; checked before any notebook starts.
+    port : str, optional
+        A real rig's serial port; None: the virtual rig.
+    quick : bool
+        The notebooks' QUICK mode (small, for CI).
+    data : path-like, optional
+        Where run sets go (default ``out/data``).
+    only : list of str, optional
+        Notebook number prefixes to run.
+    jobs : int
+        Notebooks at once, each in its own process.
+    notebooks : path-like, optional
+        The series' folder (default :func:`notebooks_folder`).
+    index : bool
+        Write ``out/index.html`` at the end.
+    """
+    from twomass.lab.notebook import read_move
+
+    move = read_move(plant)  # a file without its move is refused before any work
+    folder = Path(notebooks) if notebooks is not None else notebooks_folder()
+    paths = series(folder, only)
+    if not paths:
+        raise ValueError(f"no notebooks NN_*.py in {folder} (the series is in the source checkout)")
+    out = Path(out).resolve()
+    data = Path(data).resolve() if data is not None else out / "data"
+    out.mkdir(parents=True, exist_ok=True)
+    if jobs > 1:
+        command = [sys.executable, "-m", "twomass.lab.report", "--out", str(out), "--data", str(data)]
+        command += ["--jobs", "1", "--no-index", "--notebooks", str(folder)]
+        command += (["--quick"] if quick else []) + (["--params", str(plant)] if plant else [])
+        command += ["--port", port] if port else []
+        code = run_parallel([p.name[:2] for p in paths], command, jobs)
+    else:
+        params = parameters(folder, out, data, quick, plant, port)
+        code = 0
+        for p in paths:
+            code = run_one(p, params, out)
+            if code:
+                break
+    if code == 0 and index:
+        write_index(out, move)
+    return code
+
+
+def main(argv=None) -> int:
+    import argparse
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", required=True, help="pages, figures/ and results/ go here")
+    ap.add_argument("--data", default=None, help="where run sets go (default OUT/data)")
+    ap.add_argument("--params", default=None, help="plant file with a [design] table (default: Table I)")
+    ap.add_argument("--port", default=None, help="serial port of a real rig (default: the virtual rig)")
+    ap.add_argument("--quick", action="store_true", help="QUICK = True (small, for CI)")
+    ap.add_argument("--only", nargs="*", help="notebook number prefixes to run, e.g. 02 03")
+    ap.add_argument("--jobs", type=int, default=1, help="notebooks at once (default 1)")
+    ap.add_argument("--notebooks", default=None, help="the series' folder (default: the checkout's)")
+    ap.add_argument("--no-index", action="store_true", help="do not write index.html")
+    args = ap.parse_args(argv)
+    if args.jobs < 1:
+        ap.error(f"--jobs must be at least 1, got {args.jobs}")
+    return build(
+        args.out,
+        plant=args.params,
+        port=args.port,
+        quick=args.quick,
+        data=args.data,
+        only=args.only,
+        jobs=args.jobs,
+        notebooks=args.notebooks,
+        index=not args.no_index,
+    )
+
+
+if __name__ == "__main__":
+    sys.exit(main())
