@@ -62,8 +62,8 @@ class Plot:
     lines: list = field(default_factory=list)
 
     def savefig(self, path, dpi: int = 120):
-        """Save the figure (PNG, SVG, PDF by suffix); returns ``path``."""
-        self.figure.savefig(path, dpi=dpi)
+        """Save the figure (PNG, SVG, PDF by suffix), nothing clipped; returns ``path``."""
+        self.figure.savefig(path, dpi=dpi, bbox_inches="tight")
         return path
 
     def __getitem__(self, i):
@@ -99,7 +99,7 @@ def savefig(plot, path, dpi: int = 120) -> None:
     fig = getattr(plot, "figure", None)
     if fig is None:
         fig = np.atleast_1d(plot)[0].figure
-    fig.savefig(path, dpi=dpi)
+    fig.savefig(path, dpi=dpi, bbox_inches="tight")
 
 
 def plot_exact(exact, ax=None, title: str | None = None, path=None) -> Plot:
@@ -199,20 +199,21 @@ def plot_design(design, ax=None, title: str | None = None, label: str | None = N
     p = design.problem
     label = label or design.kind  # nominal, robust to k, with its friction band or spring torque cap
     lines += axes[0].step(t[:-1], design.u * 1e3, where="post", label=label)
-    axes[0].axhline(p.umax * 1e3, color="0.6", lw=0.8, ls="--")
-    axes[0].axhline(p.params.fs * 1e3, color="0.6", lw=0.8, ls=":")
+    axes[0].axhline(p.umax * 1e3, color="0.6", lw=0.8, ls="--", label="Umax")
+    axes[0].axhline(p.params.fs * 1e3, color="0.6", lw=0.8, ls=":", label="fs (break-away)")
     axes[0].set_ylabel("torque u (mN·m)")
     lines += axes[1].plot(t, design.x[:, 0], label=r"$\theta_1$")
     lines += axes[1].plot(t, design.x[:, 1], label=r"$\theta_2$")
-    axes[1].axhline(p.theta_f, color="0.6", lw=0.8, ls="--")
+    axes[1].axhline(p.theta_f, color="0.6", lw=0.8, ls="--", label="theta_f")
     axes[1].set_ylabel("angle (rad)")
-    axes[1].legend(loc="lower right")
     lines += axes[2].plot(t, design.spring_torque() * 1e3)
     axes[2].set_ylabel("spring torque (mN·m)")
     axes[2].set_xlabel("time (s)")
-    for a in axes:
-        a.axvline(design.tf, color="0.3", lw=0.8, ls="-.")
+    for i, a in enumerate(axes):
+        a.axvline(design.tf, color="0.3", lw=0.8, ls="-.", label="tf" if i == 0 else None)
         a.grid(True, alpha=0.3)
+    axes[0].legend(loc="upper right", fontsize=7)
+    axes[1].legend(loc="lower right", fontsize=7)
     axes[0].set_title(title or f"{label}: tf = {design.tf:.4g} s, N = {design.N}, T = {design.T:g} s")
     return _done(axes, lines, path)
 
@@ -293,9 +294,9 @@ def plot_extremes(runset, theta_f: float | None = None, ax=None, path=None) -> P
         r = runs[idx]
         artists += axes[0].plot(r.t, r.theta1, color=style[key], label=f"{label[key]} (run {idx})")
         artists += axes[1].plot(r.t, r.theta2, color=style[key])
-    for a, name in zip(axes, (r"$\theta_1$ (rad)", r"$\theta_2$ (rad)"), strict=True):
-        a.axhline(theta_f, color="0.5", ls="--", lw=0.8)
-        a.axvline(runset.tf, color="0.3", ls="-.", lw=0.8)
+    for i, (a, name) in enumerate(zip(axes, (r"$\theta_1$ (rad)", r"$\theta_2$ (rad)"), strict=True)):
+        a.axhline(theta_f, color="0.5", ls="--", lw=0.8, label="theta_f" if i == 0 else None)
+        a.axvline(runset.tf, color="0.3", ls="-.", lw=0.8, label="designed tf" if i == 0 else None)
         a.set_ylabel(name)
         a.grid(True, alpha=0.3)
     axes[0].legend(fontsize=8)
@@ -334,14 +335,26 @@ def plot_box_evolution(
         art.append(a.plot(evo.t, evo.mean, color="k", lw=0.8, label="mean")[0])
         return art
 
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+    from matplotlib.ticker import MaxNLocator
+
     idx = np.arange(0, evo.t.size, max(1, every))
     width = 0.6 * every * (evo.t[1] - evo.t[0]) if evo.t.size > 1 else 0.01
     artists = draw(ax, idx, width)
     ax.set_xlabel("time (s)")
     ax.set_ylabel(f"{evo.signal} (rad)")
     ax.grid(True, alpha=0.3)
+    key = [
+        Line2D([], [], color="k", lw=0.8, label="mean"),
+        Line2D([], [], color="k", lw=0.8, marker="_", ls="none", ms=8, label="median"),
+        Patch(facecolor=color, alpha=0.35, edgecolor=color, label="quartiles"),
+        Line2D([], [], color=color, lw=0.6, label="whiskers (1.5 IQR)"),
+        Line2D([], [], color="tab:red", marker=".", ls="none", ms=4, label="outliers"),
+    ]
+    ax.legend(handles=key, loc="upper left", fontsize=7)
     if inset:
-        ins = ax.inset_axes([0.55, 0.08, 0.42, 0.42])
+        ins = ax.inset_axes([0.55, 0.17, 0.42, 0.38])  # clear of the main x tick labels
         first = np.nonzero(evo.t <= inset)[0]
         step = max(1, len(first) // 40)
         w = 0.6 * step * (evo.t[1] - evo.t[0]) if evo.t.size > 1 else 0.01
@@ -349,7 +362,10 @@ def plot_box_evolution(
         ins.set_xlim(0, inset)
         ins.set_ylim(np.nanmin(evo.low[first]), np.nanmax(evo.high[first]) * 1.05 + 1e-6)
         ins.tick_params(labelsize=7)
-        ins.set_title("initial motion", fontsize=7)
+        ins.xaxis.set_major_locator(MaxNLocator(4))
+        ins.set_xlabel("time (s)", fontsize=7, labelpad=1)
+        ins.text(0.03, 0.95, f"initial motion, first {inset:g} s", transform=ins.transAxes, fontsize=7,
+                 va="top", bbox={"facecolor": "white", "edgecolor": "none", "alpha": 0.8})
     return _done(ax, artists, path)
 
 
@@ -358,7 +374,7 @@ def plot_spring_torque(st, ax=None, path=None, label: str = "") -> Plot:
     ax = _panels(ax, 1, (7, 3))[0]
     art = ax.plot(st.t, st.maximum * 1e3, label=f"{label} max".strip())
     art += ax.plot(st.t, st.mean * 1e3, label=f"{label} mean".strip())
-    art.append(ax.axvline(st.tf, color="0.3", ls="-.", lw=0.8))
+    art.append(ax.axvline(st.tf, color="0.3", ls="-.", lw=0.8, label="designed tf"))
     ax.set_xlabel("time (s)")
     ax.set_ylabel("|spring torque| (mN·m)")
     ax.legend(fontsize=8)
@@ -410,7 +426,7 @@ SPREAD_LABELS = {
 }
 
 
-def plot_spread(groups: dict, key: str = "error1_pct", ax=None, path=None) -> Plot:
+def plot_spread(groups: dict, key: str = "error1_pct", ax=None, path=None, title: str | None = None) -> Plot:
     """Predicted (virtual) against measured spread: one box per group of per-run measures.
 
     ``lines`` are the boxes; the whole matplotlib boxplot dict is ``plot.boxplot``.
@@ -420,6 +436,9 @@ def plot_spread(groups: dict, key: str = "error1_pct", ax=None, path=None) -> Pl
     art = ax.boxplot(data, whis=1.5)
     ax.set_xticks(range(1, len(groups) + 1), list(groups), rotation=15)
     ax.set_ylabel(SPREAD_LABELS.get(key, key.replace("_pct", " (% of theta_f)")))
+    ax.set_xlabel("run set")
+    what = SPREAD_LABELS.get(key, key).split(" (")[0]
+    ax.set_title(title or f"{what}: one box per run set ({sum(map(len, data))} runs)", fontsize=9)
     ax.grid(True, alpha=0.3)
     plot = _done(ax, art["boxes"], path)
     plot.boxplot = art
@@ -551,9 +570,10 @@ def plot_run(runset, index: int, ax=None, path=None) -> Plot:
     lines += axes[2].plot(r.t, k * (r.theta1 - r.theta2) * 1e3)
     axes[2].set_ylabel("spring (mN·m)")
     axes[2].set_xlabel("time (s)")
-    for a in axes:
-        a.axvline(runset.tf, color="0.3", ls="-.", lw=0.8)
+    for i, a in enumerate(axes):
+        a.axvline(runset.tf, color="0.3", ls="-.", lw=0.8, label="designed tf" if i == 0 else None)
         a.grid(True, alpha=0.3)
+    axes[0].legend(fontsize=7)
     return _done(axes, lines, path)
 
 
@@ -567,9 +587,10 @@ def plot_runs(runset, ax=None, path=None, title: str | None = None) -> Plot:
     axes[0].set_ylabel(r"$\theta_1$ (rad)")
     axes[1].set_ylabel(r"$\theta_2$ (rad)")
     axes[1].set_xlabel("time (s)")
-    for a in axes:
-        a.axvline(runset.tf, color="0.3", ls="-.", lw=0.8)
+    for i, a in enumerate(axes):
+        a.axvline(runset.tf, color="0.3", ls="-.", lw=0.8, label="designed tf" if i == 0 else None)
         a.grid(True, alpha=0.3)
+    axes[0].legend(fontsize=7, loc="lower right")
     axes[0].set_title(title or f"{len(runset.runs)} runs of {runset.name}")
     return _done(axes, lines, path)
 
@@ -613,14 +634,16 @@ def plot_loop(result, truth=None, ax=None, path=None) -> Plot:
     fig_axes = _panels(ax, 3, (7, 8), sharex=False)
     errs = [r.metrics["errors1_pct"] for r in result.rounds]
     res = [[1e3 * v for v in r.metrics["residuals_rad"]] for r in result.rounds]
-    labels = [f"round {r.index}\n{r.design_kind}" for r in result.rounds]
+    import textwrap
+
+    labels = [f"round {r.index}\n" + "\n".join(textwrap.wrap(r.design_kind, 34)) for r in result.rounds]
     a = fig_axes[0].boxplot(errs, whis=1.5)
-    fig_axes[0].set_xticks(range(1, len(labels) + 1), labels)
-    fig_axes[0].set_ylabel("final error, inertia 1 (% of theta_f)")
+    fig_axes[0].set_xticks(range(1, len(labels) + 1), labels, fontsize=8)
+    fig_axes[0].set_ylabel("final error, inertia 1\n(% of theta_f)")
     fig_axes[0].axhline(0, color="k", lw=0.5)
     b = fig_axes[1].boxplot(res, whis=1.5)
-    fig_axes[1].set_xticks(range(1, len(labels) + 1), labels)
-    fig_axes[1].set_ylabel("residual vibration, inertia 2 (mrad p-p)")
+    fig_axes[1].set_xticks(range(1, len(labels) + 1), labels, fontsize=8)
+    fig_axes[1].set_ylabel("residual vibration,\ninertia 2 (mrad p-p)")
     for axis in fig_axes[:2]:
         axis.grid(True, alpha=0.3)
     plot_learned(result.rounds[-1].learned, truth=truth, ax=fig_axes[2])

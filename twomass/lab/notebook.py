@@ -116,7 +116,7 @@ class Workspace:
         import io
 
         buffer = io.BytesIO()
-        fig.savefig(buffer, format="png", dpi=dpi)
+        fig.savefig(buffer, format="png", dpi=dpi, bbox_inches="tight")  # nothing clipped
         png = buffer.getvalue()
         if self.figures is not None:
             (self.figures / f"{name}.png").write_bytes(png)
