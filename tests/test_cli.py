@@ -211,3 +211,99 @@ def test_simulate_bad_profile(tmp_path, content, words):
     f.write_text(content)
     r = run("simulate", "--profile", str(f))
     assert r.returncode == 2 and words in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
+def _options(parser, name="twomass"):
+    """(command, option, action) of every option of every command."""
+    import argparse
+
+    for a in parser._actions:
+        if isinstance(a, argparse._SubParsersAction):
+            for sub, p in a.choices.items():
+                yield from _options(p, f"{name} {sub}")
+        elif not isinstance(a, argparse._HelpAction) and a.dest != "version":
+            yield name, a.option_strings or [a.dest], a
+
+
+def test_every_option_says_what_it_is_and_its_default():
+    import argparse
+
+    from twomass.cli import build_parser
+
+    silent = [(c, o) for c, o, a in _options(build_parser()) if not a.help or a.help == argparse.SUPPRESS]
+    assert not silent, silent
+    unsaid = [
+        (c, o, a.default)
+        for c, o, a in _options(build_parser())
+        if a.default not in (None, False, []) and "default" not in a.help
+    ]
+    assert not unsaid, unsaid
+
+
+def test_a_closed_pipe_ends_quietly(monkeypatch, capsys):
+    """``twomass design | head``: the reader went away; no traceback, no error line, exit 1."""
+    import sys
+
+    from twomass.cli import main
+
+    class Gone:
+        def write(self, text):
+            raise BrokenPipeError(32, "Broken pipe")
+
+        def flush(self):
+            raise BrokenPipeError(32, "Broken pipe")
+
+    monkeypatch.setattr(sys, "stdout", Gone())
+    assert main(["design", "--T", "0.005"]) == 1
+    assert capsys.readouterr().err == ""
+
+
+@pytest.mark.rig
+def test_rig_sim_says_what_it_serves_and_a_plant_mismatch_is_named(rig_sim, tmp_path):
+    """rig-sim serving Table I, a profile designed for another plant: the abort names the mismatch."""
+    import subprocess
+    import sys
+
+    light = tmp_path / "light.toml"
+    light.write_text(
+        "J1 = 3.1e-4\nJ2 = 1.6e-4\nk = 0.035\nfc = 1.2e-3\nfs = 2.0e-3\n"
+        "[design]\ntheta_f = 2.5\numax = 8.0e-3\nT = 4.0e-3\n"
+    )
+    profile = tmp_path / "light.csv"
+    assert main_code("design", "--params", str(light), "--out", str(profile)) == 0
+    sim = subprocess.run(
+        [sys.executable, "-m", "twomass.cli", "rig-sim", "--plant-error", "k=-0.1", "--duration", "0.5"],
+        capture_output=True, text=True, timeout=60,
+    )
+    first, serving = sim.stdout.splitlines()[:2]
+    assert first.startswith("/dev/pts/")
+    assert serving.startswith("serving: plant (preset table1") and "plant error: k -10 %" in serving
+    port = rig_sim()
+    r = subprocess.run(
+        [sys.executable, "-m", "twomass.cli", "rig", "run", "--port", port, "--profile", str(profile)]
+        + ["--repeat", "1", "--pause", "0", "--out", str(tmp_path / "runs")],
+        capture_output=True, text=True, timeout=120,
+    )
+    assert r.returncode == 1 and "aborted" in r.stderr, r.stderr
+    assert "the virtual rig serves another plant" in r.stderr and "--params" in r.stderr, r.stderr
+
+
+def main_code(*args) -> int:
+    from twomass.cli import main
+
+    return main(list(args))
+
+
+def test_exact_out_writes_the_continuous_profile_and_says_what_it_wrote(cli, tmp_path):
+    import pandas as pd
+
+    out = tmp_path / "p.csv"
+    r = cli("design", "--T", "0.005", "--exact", "--out", out, "--json")
+    assert r.returncode == 0, r.stderr
+    tf = json.loads(r.stdout)["tf_exact"]
+    pieces = pd.read_csv(tmp_path / "p.exact.csv")
+    assert list(pieces.columns) == ["t_start", "duration", "u"]
+    assert pieces.duration.sum() == pytest.approx(tf, rel=1e-12) and pieces.u.max() <= 3.8e-3 + 1e-15
+    sampled = pd.read_csv(out)
+    assert len(sampled) == 145  # the LP profile at 5 ms is still what p.csv holds, as the line says
+    assert "the LP profile sampled every 0.005 s" in r.stderr and "p.exact.csv: the continuous profile" in r.stderr

@@ -58,7 +58,14 @@ def main(argv=None) -> int:
         if command is None:
             parser.print_help()
             return EXIT_BAD_INPUT
-        return command.run(args)
+        code = command.run(args)
+        sys.stdout.flush()  # inside the try: a reader that went away is met here, not at exit
+        return code
+    except BrokenPipeError:
+        # the reader of stdout went away (| head): end quietly, no traceback and no error line;
+        # the rest of the output goes nowhere, and exit 1 says the output was cut short
+        _stdout_to_devnull()
+        return EXIT_INFEASIBLE
     # BadInput, a file that cannot be read or written, and ValueError (RunSetError and the like):
     # refused before any work, nothing written; one line, exit 2
     except (BadInput, OSError, ValueError) as exc:
@@ -71,6 +78,16 @@ def main(argv=None) -> int:
         return EXIT_INFEASIBLE
     finally:
         _quiet_exit_after_hardware(argv)
+
+
+def _stdout_to_devnull() -> None:
+    import os
+
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError, AttributeError):  # no file descriptor (a captured stdout)
+        pass
 
 
 def _quiet_exit_after_hardware(argv) -> None:

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import math
 import sys
+from pathlib import Path
 
 from twomass.cli.inputs import given_value, read_params, robust_names
 from twomass.cli.options import (
@@ -81,6 +82,8 @@ def _add_problem_options(d) -> None:
         "--objective",
         default="feasibility",
         choices=["feasibility", "fuel", "peak-spring", "smooth", "peak-torque"],
+        help="what the LP minimises at the shortest horizon (default feasibility: the canonical "
+        "profile of least peak torque); fuel, peak-spring, smooth or peak-torque",
     )
 
 
@@ -193,7 +196,7 @@ def run(args) -> int:
     if not design.feasible:
         print(f"twomass design: no design: {design.reason}", file=sys.stderr)
         return EXIT_INFEASIBLE
-    _write(args, design)
+    _write(args, design, exact)
     return EXIT_OK
 
 
@@ -321,10 +324,24 @@ def _print_text(problem, intent, design, exact) -> None:
     print(f"designed for: {intent.line()}")
 
 
-def _write(args, design) -> None:
-    """``--out`` (the profile and its intent) and ``--plot``."""
+def exact_path(out) -> Path:
+    """Where ``--exact --out PROFILE.csv`` writes the continuous profile: ``PROFILE.exact.csv``."""
+    out = Path(out)
+    return out.with_name(out.stem + ".exact.csv")
+
+
+def _write(args, design, exact=None) -> None:
+    """``--out`` (the profile and its intent; with ``--exact`` the continuous one beside it) and ``--plot``."""
     if args.out:
         design.to_csv(args.out, plant_source=args.plant_source)
+    if args.out and exact is not None and exact.pieces:
+        exact.to_csv(exact_path(args.out))
+        print(
+            f"twomass design: wrote {args.out}: the LP profile sampled every {design.T:g} s (what a rig "
+            f"plays), and {exact_path(args.out)}: the continuous profile, tf* {exact.tf:.6g} s "
+            "(held pieces: t_start, duration, u)",
+            file=sys.stderr,
+        )
     if args.plot:
         import matplotlib
 

@@ -34,7 +34,9 @@ def add(sub) -> None:
         metavar="SET",
         help="run set directories to fit (maneuvers; a break-away ramp set for fs), one rig configuration",
     )
-    i.add_argument("--out", required=True, metavar="PARAMS.toml")
+    i.add_argument(
+        "--out", required=True, metavar="PARAMS.toml", help="the learned plant file to write (a new file)"
+    )
     i.add_argument(
         "--start",
         metavar="PARAMS.toml",

@@ -25,8 +25,10 @@ def add(sub) -> None:
     rsub = r.add_subparsers(dest="rig_command", parser_class=Parser)
     rr = rsub.add_parser("run", help="play a profile N times and store the run set")
     rr.add_argument("--port", required=True, help="serial port of the rig (or of twomass rig-sim)")
-    rr.add_argument("--profile", required=True, metavar="PROFILE.csv")
-    rr.add_argument("--repeat", type=int, default=25, metavar="N")
+    rr.add_argument(
+        "--profile", required=True, metavar="PROFILE.csv", help="t (s), u (N·m) as twomass design --out writes it"
+    )
+    rr.add_argument("--repeat", type=int, default=25, metavar="N", help="runs to play (default 25, as the paper)")
     rr.add_argument("--out", required=True, metavar="DIR", help="run set directory, e.g. data/runs/NOMINAL")
     rr.add_argument("--config", metavar="RIG.toml", help="rig configuration")
     rr.add_argument("--time-factor", type=float, metavar="F", help="virtual rigs only: its clock factor")
@@ -37,8 +39,8 @@ def add(sub) -> None:
         metavar="PERIODS",
         help="wall clock: a sample later than this many periods ends the run (default 2)",
     )
-    rr.add_argument("--pause", type=float, default=2.0, metavar="S", help="rest before each run, s")
-    rr.add_argument("--settle", type=float, default=1.0, metavar="S", help="logging after the profile, s")
+    rr.add_argument("--pause", type=float, default=2.0, metavar="S", help="rest before each run, s (default 2; no wall time in lockstep)")
+    rr.add_argument("--settle", type=float, default=1.0, metavar="S", help="logging after the profile, torque zero, s (default 1)")
     rr.add_argument(
         "--theta",
         type=float,
@@ -91,7 +93,7 @@ def run(args) -> int:
             )
             print(
                 f"\ntwomass rig run: aborted: {what}; {stop}; "
-                f"samples so far saved in {args.out}, marked incomplete",
+                f"samples so far saved in {args.out}, marked incomplete{_plant_mismatch(args.out, params)}",
                 file=sys.stderr,
             )
             return EXIT_INFEASIBLE
@@ -99,6 +101,28 @@ def run(args) -> int:
             rig.close()
     print(f"{len(rs.complete_runs)} runs in {rs.path} (theta_f {theta_f:g} rad, plant {source})")
     return EXIT_OK
+
+
+def _plant_mismatch(out, params) -> str:
+    """A hint when the virtual rig serves another plant than the profile was designed for
+    (read from the set's ``virtual_rig`` record); "" otherwise or on a real rig."""
+    import json
+    from pathlib import Path
+
+    from twomass.plant.model import Parameters
+
+    try:
+        served = json.loads((Path(out) / "runset.json").read_text())["virtual_rig"]["model_plant"]
+        served = Parameters.from_dict(served)
+    except (OSError, ValueError, KeyError, TypeError):
+        return ""
+    if served == params:
+        return ""
+    return (
+        f"; note: the virtual rig serves another plant ({served}) than the profile was designed for "
+        f"({params}): a limit it trips may be the plant's; start twomass rig-sim with the profile's "
+        "--params or --preset"
+    )
 
 
 def _checked_inputs(args):

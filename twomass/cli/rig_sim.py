@@ -65,7 +65,7 @@ def run(args) -> int:
             f"--duration must be from 0 to {MAX_RIG_SIM_DURATION:g} s (30 days), got {args.duration!r}"
         )
     limits.check_count("--seed", args.seed, 2**32 - 1, low=0)
-    params, design, _ = read_params(args)
+    params, design, args.plant_source = read_params(args)
     cfg = rig_config(args, plant_umax=design.get("umax"))  # the drive's limit: the plant's Umax
     try:
         faults = Faults.parse(args.fault)
@@ -92,7 +92,8 @@ def run(args) -> int:
         ).start()
     except ValueError as exc:
         raise BadInput(str(exc)) from None
-    print(rig.port, flush=True)
+    print(rig.port, flush=True)  # the first line is the port, for scripts: $(twomass rig-sim | head -1)
+    print(_serving(rig, args), flush=True)
     if args.port_file:
         from pathlib import Path
 
@@ -109,6 +110,19 @@ def run(args) -> int:
         time.sleep(0.05)
     rig.stop()
     return EXIT_OK
+
+
+def _serving(rig, args) -> str:
+    """What the virtual rig serves, in one line: plant, its source, plant error, scatter, seed, clock."""
+    v = rig.variation
+    errors = [f"{n} {100 * getattr(v, n + '_offset'):+g} %" for n in ("k", "J1", "J2") if getattr(v, n + "_offset")]
+    spreads = [f"{n} ±{100 * getattr(v, n + '_spread'):g} % per run" for n in ("k", "J1", "J2") if getattr(v, n + "_spread")]
+    source = args.plant_source if getattr(args, "plant_source", None) else "the plant options"
+    return (
+        f"serving: plant ({source}): {rig.params}; plant error: {', '.join(errors + spreads) or 'none'}; "
+        f"friction scatter fc ±{100 * v.fc_spread:g} %, fs ±{100 * v.fs_spread:g} %, warp {100 * v.warp:g} %; "
+        f"seed {rig.seed}; {rig.clock} clock"
+    )
 
 
 #: Longest a virtual rig may be asked to serve (rig-sim --duration), s.

@@ -33,7 +33,7 @@ def add(sub) -> None:
         help="target angle, rad (default: the profile's intent file, PROFILE.json, else the plant file's [design])",
     )
     s.add_argument(
-        "--settle", type=float, default=1.0, metavar="S", help="time simulated after the profile, s"
+        "--settle", type=float, default=1.0, metavar="S", help="time simulated after the profile, s (default 1)"
     )
     s.add_argument("--runs", type=int, metavar="N", help="virtual runs with friction scatter (the paper: 25)")
     s.add_argument("--seed", type=int, default=0, metavar="S", help="seed of the virtual runs")

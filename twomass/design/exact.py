@@ -186,6 +186,17 @@ class ExactDesign:
             "exact_start_N": self.start_N,
         }
 
+    def to_csv(self, path) -> None:
+        """The continuous profile as CSV: one row per held piece, ``t_start`` and ``duration`` (s)
+        and the torque ``u`` (N·m) held over it (a creep arc is its pieces). The switch times are
+        where ``u`` changes; a rig that plays samples plays the LP profile instead."""
+        import pandas as pd
+
+        u = np.array([p[0] for p in self.pieces], dtype=float)
+        d = np.array([p[1] for p in self.pieces], dtype=float)
+        start = np.concatenate([[0.0], np.cumsum(d)[:-1]])
+        pd.DataFrame({"t_start": start, "duration": d, "u": u}).to_csv(path, index=False, float_format="%.17g")
+
     def plot(self, ax=None, title: str | None = None, path=None):
         """The refined torque profile (N·m) over time (s) as a :class:`twomass.analysis.plots.Plot`."""
         from twomass.analysis.plots import plot_exact
