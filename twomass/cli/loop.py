@@ -63,7 +63,7 @@ def run(args) -> int:
     from twomass.identification.runfit import FitError
     from twomass.plant.model import Parameters
     from twomass.rig import open_rig
-    from twomass.rig.config import RigConfig
+    from twomass.rig.interface import RigError
 
     if args.port is not None and args.seed is not None:
         raise BadInput("--seed seeds a virtual rig's friction draws: it goes with --virtual, not --port")
@@ -82,9 +82,16 @@ def run(args) -> int:
             f"--out {args.out} exists: every loop writes a new folder (runs are never overwritten)"
         )
     truth = Parameters.from_toml(args.virtual) if args.virtual else None
-    config = RigConfig.from_toml(args.config) if args.config else None
+    if args.config and not Path(args.config).is_file():
+        raise BadInput(f"--config {args.config}: no such file")
     seed = 0 if args.seed is None else args.seed
-    session = open_rig(args.port, truth if truth is not None else start, seed=seed, config=config)
+    try:  # the drive's torque limit follows the design's Umax unless the rig file sets it
+        session = open_rig(
+            args.port, truth if truth is not None else start, seed=seed, config_file=args.config, umax=umax
+        )
+    except RigError as exc:
+        print(f"twomass loop: {exc}", file=sys.stderr)
+        return EXIT_INFEASIBLE
     try:
         say = None if args.json else (lambda msg: print(f"twomass loop: {msg}", file=sys.stderr))
         res = run_loop(
@@ -101,7 +108,8 @@ def run(args) -> int:
             progress=say,
         )
     except (FitError, RuntimeError) as exc:
-        print(f"twomass loop: {exc}; the rounds so far are in {args.out}", file=sys.stderr)
+        where = _left_behind(Path(args.out))
+        print(f"twomass loop: {exc}; {where}", file=sys.stderr)
         return EXIT_INFEASIBLE
     finally:
         session.close()
@@ -111,3 +119,16 @@ def run(args) -> int:
         print(res.table())
         print(f"every round's run sets, fits (plant.toml) and designs are in {args.out}")
     return EXIT_OK
+
+
+def _left_behind(out) -> str:
+    """After a failed loop: a folder that holds no recorded run is removed (a failed start leaves
+    nothing, so the same command can be given again); one with runs is kept and named."""
+    import shutil
+
+    if not out.exists():
+        return "nothing was written"
+    if any(out.rglob("run_*.csv")) or any(out.rglob("run_*.part")):
+        return f"the rounds so far are in {out}"
+    shutil.rmtree(out)
+    return f"no run was recorded, and {out} was removed"
