@@ -94,7 +94,8 @@ def test_fs_is_a_bound_when_no_run_excites_it(tmp_path, design):
     assert not learned.fs_identified
     low, high = learned.fs_bound
     assert low < HIDDEN.fs < high  # the truth lies in the bound the maneuvers give
-    assert learned.params.fs == high  # written as the bound, never as an estimate
+    # not measured: the prior value is kept (inside the bound), never the bound passed off as a value
+    assert learned.params.fs == min(max(TABLE1.fs, low), high)
     assert "fs" not in learned.spread and "fs_identified = false" in learned.to_toml()
 
 
@@ -436,3 +437,40 @@ def test_reads_that_lag_their_samples_are_fitted_with_the_read_delays(design):
         assert apart.values[k] == pytest.approx(getattr(HIDDEN, k), rel=3e-3), k
     assert apart.values["fc"] == pytest.approx(HIDDEN.fc, rel=5e-3)
     assert fit_run(run(0.0, 0.0, 0.0), TABLE1).read_delay == (0.0, 0.0)
+
+
+def test_sets_of_two_plants_are_refused_naming_the_one_that_disagrees(tmp_path, design):
+    """The issue's case: sets from two plants (J2 16 % apart) used to be pooled into a plant of
+    neither; now the pooled replay names the sets that miss, and nothing is learned."""
+    from twomass.identification.runfit import FitError
+
+    man, ramp = _sets(tmp_path, design, seed=3, n=6)
+    other = dataclasses.replace(HIDDEN, J2=0.84 * HIDDEN.J2)
+    far = virtual_experiments(other, design.u, T, theta_f=1.0, runs=6, seed=9, out=tmp_path / "other_plant")
+    with pytest.raises(FitError, match="cannot be one plant") as exc:
+        learn([man, ramp, far], start=TABLE1)
+    assert "other_plant" in str(exc.value) and "m3 (" not in str(exc.value)
+
+
+def test_a_set_given_twice_counts_once_and_few_runs_are_said(tmp_path, design):
+    man, ramp = _sets(tmp_path, design, seed=3, n=4)
+    once = learn([man, ramp], start=TABLE1)
+    twice = learn([man, ramp, man], start=TABLE1)
+    assert twice.ci95 == once.ci95 and twice.params == once.params  # not sqrt(2) too narrow
+    assert any("more than once: counted once" in n for n in twice.notes)
+    assert any("only" in n and "runs fitted" in n for n in once.notes) is (len(once.kept) < 5)
+
+
+def test_identify_from_two_plants_sets_exits_1_in_one_line(tmp_path, design):
+    man, ramp = _sets(tmp_path, design, seed=3, n=6)
+    other = dataclasses.replace(HIDDEN, J2=0.84 * HIDDEN.J2)
+    far = virtual_experiments(other, design.u, T, theta_f=1.0, runs=6, seed=9, out=tmp_path / "other_plant")
+    r = subprocess.run(
+        [sys.executable, "-m", "twomass.cli", "identify", "--from-runs", str(man.path), str(ramp.path), str(far.path)]
+        + ["--out", str(tmp_path / "learned.toml")],
+        capture_output=True, text=True, timeout=300,
+    )
+    assert r.returncode == 1, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "cannot be one plant" in lines[0] and "other_plant" in lines[0]
+    assert not (tmp_path / "learned.toml").exists()

@@ -133,10 +133,13 @@ def _identify_from_runs(args) -> int:
     runstore.write_text_atomically(args.out, res.to_toml())
     for f in res.left_out:
         print(f"twomass identify: left out {f.label}: {f.why_left_out}", file=sys.stderr)
+    for note in res.notes:
+        print(f"twomass identify: {note}", file=sys.stderr)
     if not res.fs_identified:
         print(
-            f"twomass identify: fs not excited by these runs (no slow break-away); written as its bound "
-            f"{res.fs_bound[1]:.4g} N·m (at least {res.fs_bound[0]:.4g}); add a break-away ramp set to identify it",
+            f"twomass identify: fs not identified by these runs (no slow break-away): the prior value "
+            f"{res.params.fs:.4g} N·m is kept, marked fs_identified = false, beside the bound the runs "
+            f"give ({res.fs_bound[0]:.4g} .. {res.fs_bound[1]:.4g} N·m); add a break-away ramp set to identify it",
             file=sys.stderr,
         )
     if args.json:

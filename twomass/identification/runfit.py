@@ -105,6 +105,14 @@ BOUND_FACTOR = 4.0
 #: 1.5 ms late: J1 -3.5 % fitted at the instant, -0.16 % with the delay. Encoder 2 read 0.7 ms after
 #: encoder 1: one shared delay leaves J2 -0.57 %, k -0.75 %, fc +1.4 % (tests/test_runfit.py).
 READ_DELAY = 1e-6
+#: A run set whose runs replay on the pooled plant with a median rms above this many counts ...
+REPLAY_SET_LIMIT = 25.0
+#: ... and this many times the kept runs' own fits' median rms is not the plant the others are:
+#: the sets cannot be one plant (on virtual runs of one plant the median replay is about 2 counts;
+#: a plant 2 % stiffer about 19; two plants of J2 16 % apart several hundred).
+REPLAY_SET_FACTOR = 5.0
+#: Fewer kept runs than this: their intervals are said to rest on few runs.
+FEW_RUNS = 5
 
 
 class FitError(TwomassError, ValueError):
@@ -763,7 +771,8 @@ class LearnedPlant:
         Per-run estimates of each parameter: ``{"mean", "std", "min", "max", "n"}`` (SI units).
     fs_identified : bool
         False when no break-away ramp was among the runs: ``fs`` is then the
-        upper bound the maneuvers give (the smallest torque they broke away under).
+        prior value (``start``'s), kept inside the bound the runs give, and marked not
+        identified; ``fs_bound`` gives the bound.
     fs_bound : tuple
         ``(low, high)`` the runs bracket ``fs`` in, N·m.
     runs : list of RunFit
@@ -794,6 +803,7 @@ class LearnedPlant:
     start: dict = field(default_factory=dict)
     replays: list = field(default_factory=list)
     read_delay: tuple = (0.0, 0.0)
+    notes: list = field(default_factory=list)  # what a reader must know: sets counted once, few runs
 
     def replay_summary(self) -> dict:
         """The replays in brief: median and largest rms (counts), the worst run, median absolute final error (counts)."""
@@ -962,7 +972,7 @@ def learn(
         On bad data (see :func:`run_data`), when fewer than two runs fit, or when the pooled fit diverges.
     """
     t0 = time.perf_counter()
-    runsets = list(runsets)
+    runsets, repeated = _once(runsets)
     runs = run_data(runsets, skip_incomplete)
     if start is None:
         start = Parameters.from_dict(runsets[0].meta["params"])
@@ -971,6 +981,7 @@ def learn(
     if len(kept_i) < 2:
         why = "; ".join(f"{f.label}: {f.why_left_out}" for f in fits[:3])
         raise FitError(f"the fit diverged: {len(kept_i)} of {len(fits)} runs fitted ({why})")
+    _refuse_sets_left_out(fits)
     kept = [fits[i] for i in kept_i]
     shared, fcs, rel, rms, delay = _pooled([runs[i] for i in kept_i], kept, start)
     n, t95 = len(kept), _t95(len(kept))
@@ -991,9 +1002,12 @@ def learn(
     fs, ci["fs"], spread_fs, identified, fs_bound = _fs_estimate(runs, with_brackets, kept)
     if spread_fs is not None:
         spread["fs"] = spread_fs
+    if not identified:  # the runs bound fs but do not measure it: the prior value stays, inside the bound
+        fs = min(max(start.fs, fs_bound[0]), fs_bound[1])
     params = Parameters(**{**start.as_dict(), **shared, "fc": fc, "fs": max(fs, fc)})
     replays = _replays([runs[i] for i in kept_i], [with_brackets[i] for i in kept_i], params, fcs, delay)
-    return LearnedPlant(
+    _refuse_other_plants(replays, [f.rms_counts for f in kept])
+    result = LearnedPlant(
         params,
         ci,
         spread,
@@ -1007,6 +1021,66 @@ def learn(
         replays,
         delay,
     )
+    result.notes = [f"{p} was given more than once: counted once" for p in repeated]
+    if n < FEW_RUNS:
+        result.notes.append(
+            f"only {n} runs fitted: the 95 % intervals rest on {n} runs (Student's t with {n - 1} "
+            f"degrees of freedom) and are wide; {FEW_RUNS} or more are advised"
+        )
+    return result
+
+
+def _once(runsets) -> tuple[list, list]:
+    """The sets with each folder once (a set given twice would count every run twice and make the
+    intervals sqrt(2) too narrow), and the folders given more than once."""
+    seen, out, repeated = set(), [], []
+    for rs in runsets:
+        key = Path(rs.path).resolve()
+        if key in seen:
+            repeated.append(str(rs.path))
+            continue
+        seen.add(key)
+        out.append(rs)
+    return out, repeated
+
+
+def _refuse_sets_left_out(fits: list) -> None:
+    """FitError when every run of a set is left out for parameters far from the other runs': that
+    set is another plant, not an outlier run (:func:`_leave_out_outliers`)."""
+    by_set: dict = {}
+    for f in fits:
+        by_set.setdefault(f.label.rsplit("/", 1)[0], []).append(f)
+    far = {
+        name: fs
+        for name, fs in by_set.items()
+        if len(by_set) > 1 and all(f.why_left_out and "from the runs' median" in f.why_left_out for f in fs)
+    }
+    if far:
+        named = "; ".join(f"{name} ({fs[0].why_left_out})" for name, fs in sorted(far.items()))
+        raise FitError(
+            f"these run sets cannot be one plant: every run of {named} is far from the other sets' "
+            "runs; identify each plant's sets apart"
+        )
+
+
+def _refuse_other_plants(replays: list, fit_rms: list) -> None:
+    """FitError naming the sets whose runs replay far worse on the pooled plant than the fits'
+    noise: the sets are not one plant (:data:`REPLAY_SET_LIMIT`, :data:`REPLAY_SET_FACTOR`)."""
+    by_set: dict = {}
+    for r in replays:
+        by_set.setdefault(r.label.rsplit("/", 1)[0], []).append(r.rms_counts)
+    noise = float(np.median(fit_rms)) if fit_rms else 0.0
+    limit = max(REPLAY_SET_LIMIT, REPLAY_SET_FACTOR * noise)
+    medians = {name: float(np.median(v)) for name, v in by_set.items()}
+    bad = {name: m for name, m in medians.items() if m > limit}
+    if bad:
+        named = ", ".join(f"{name} ({m:.3g} counts)" for name, m in sorted(bad.items()))
+        good = ", ".join(f"{name} ({m:.3g})" for name, m in sorted(medians.items()) if name not in bad) or "none"
+        raise FitError(
+            f"these run sets cannot be one plant: replayed on the pooled plant, the runs of {named} "
+            f"miss their records by a median rms above {limit:.3g} counts (the fits' noise is "
+            f"{noise:.3g} counts; the others: {good}); identify each plant's sets apart"
+        )
 
 
 # -- break-away ramps ----------------------------------------------------------------
