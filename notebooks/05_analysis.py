@@ -102,6 +102,12 @@ display(Markdown(paired.to_markdown()))
 save(paired.plot().figure, "05_changes")
 for r in paired.rows:
     print(f"{r.measure}: robust against nominal {r.relative:+.0f} % of nominal's, {r.verdict}")
+from twomass.analysis.budget import error_budget
+
+budgets = {name: error_budget(rs) for name, rs in (("nominal", nominal), ("robust", robust))}
+for b in budgets.values():  # None on a real rig: it records no friction draw
+    if b is not None:
+        print(b)
 for name in ("nominal", "robust"):
     print(f"final error of inertia 1, {name}: {fmt_range(*table.value('steady-state error inertia 1: range', name, '% of theta_f'), '% of theta_f', 3)}")
 print("paper: about +-10-20 % error nominal, +-10 % robust; robust peak spring torque about 17 % lower")

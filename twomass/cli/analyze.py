@@ -52,6 +52,7 @@ def add(sub) -> None:
 
 def run(args) -> int:
     """``twomass analyze``: load the sets, measure, compare, report (text or JSON), draw."""
+    from twomass.analysis.budget import error_budget
     from twomass.analysis.paired import changes
     from twomass.analysis.stats import compare
 
@@ -67,6 +68,9 @@ def run(args) -> int:
     figures = _analysis_figures(args.figures, used, theta_f) if args.figures else []
     figures += _changes_figures(args.figures, used, paired) if args.figures else []
     sets = [_set_record(full, rs, theta_f) for full, rs in zip(loaded, used, strict=True)]
+    budgets = [error_budget(rs, theta_f) for rs in used]
+    for record, b in zip(sets, budgets, strict=True):
+        record["error_budget"] = b.to_json() if b is not None else None
     if args.json:
         _print_json(sets, used, theta_f, figures, tables, summary, paired)
     else:
@@ -190,6 +194,11 @@ def _print_text(sets, used, theta_f, figures, tables, summary, paired) -> None:
             f"final error inertia 1 {summary['error1_pct_min']:+.1f} .. {summary['error1_pct_max']:+.1f} % of theta_f; "
             f"median residual spring torque p2p {summary['spring_p2p_median']:.3g} N·m"
         )
+    budgets = [st["error_budget"] for st in sets if st["error_budget"]]
+    if budgets:
+        print("\nerror budget (the runs' recorded friction draws replayed on the model):")
+        for b in budgets:
+            print(f"  {b['statement']}")
     if figures:
         print(f"\nfigures: {', '.join(figures)}")
 

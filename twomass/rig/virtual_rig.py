@@ -195,9 +195,10 @@ class VirtualRig:
     saturation : float, optional
         Amplifier limit, N·m.
     rest_on_home : bool
-        ``HO`` also brings the structure to rest with the spring relaxed, as an
-        operator or a homing routine would (Table I has no damping: left alone,
-        inertia 2 would swing on for ever between runs).
+        ``HO`` also brings the structure to rest at the disk's index mark (angle 0) with the
+        spring relaxed, as a homing routine would (Table I has no damping: left alone,
+        inertia 2 would swing on for ever between runs). Every run then starts at the same
+        disk angle, so the warp it meets is set by its drawn phase alone.
     clock : {"lockstep", "wall"}
         ``"lockstep"``: rig time advances by exactly one period at each sample
         the runner declares (``VS k``; the torque held since the last one acts
@@ -450,8 +451,10 @@ class VirtualRig:
         Idempotent: an ``HO`` again before the motor was enabled (a resend
         after a lost ``Ok``) homes again but draws no new run.
         """
-        if self.rest_on_home:  # the homing routine leaves the structure at rest
-            self.x = np.array([self.x[0], self.x[0], 0.0, 0.0])
+        if self.rest_on_home:  # the homing routine brings the disk to its index mark, at rest, the
+            # spring relaxed: every run starts at the same disk angle, so the warp a run meets is its
+            # drawn phase's alone (run i of two designs meets the same friction along its path)
+            self.x = np.zeros(4)
         self.home_offset = self.x[:2].copy()
         self.sample = 0
         if self.homed:

@@ -1,0 +1,124 @@
+"""The final error's spread of a run set, split: the drawn friction alone, and what model error adds.
+
+>>> b = error_budget(load("runs/robust"))   # doctest: +SKIP
+>>> print(b)                                # doctest: +SKIP
+
+Each run's recorded draw (its friction levels and warp phase, ``run.meta["friction"]``: the
+virtual rig and ``twomass simulate`` record it) is replayed by the exact stick–slip simulation on
+the model the set was played for (its ``params``), under the set's profile. That gives the final
+error that friction alone produces. The recorded final errors then hold the rest: the plant's
+error against the model (a drawn ``k``, ``J1`` or ``J2`` differs from it), quantisation and
+timing.
+
+While inertia 1 slides, a friction deviation ``d`` moves every state by ``-d G(t)``, ``G`` the
+plant's response to a unit torque, the same for every input (DESIGN.md §3). So the friction part
+of the spread is set by the move's duration and the friction's scatter, not by the profile: no
+open-loop profile of that duration narrows it. The budget says so when that part dominates.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from twomass.plant.model import Parameters
+from twomass.storage.runs import RunSet
+
+__all__ = ["ErrorBudget", "error_budget"]
+
+#: The friction alone is "most" of the spread when it carries at least this share of the variance.
+MOSTLY = 0.5
+
+
+@dataclass(frozen=True)
+class ErrorBudget:
+    """The spread (standard deviation over the runs) of inertia 1's final error, % of theta_f.
+
+    Attributes
+    ----------
+    name : str
+    runs : int
+        Runs with a recorded draw.
+    total : float
+        Std of the recorded final errors.
+    friction : float
+        Std of the final errors that the runs' drawn friction gives on the set's model alone.
+    model : float
+        Std of the recorded minus the friction-alone errors: what model error, quantisation
+        and timing add.
+    """
+
+    name: str
+    runs: int
+    total: float
+    friction: float
+    model: float
+
+    @property
+    def friction_share(self) -> float:
+        """The friction-alone variance as a share of the total variance (may exceed 1 when model
+        error happens to cancel part of it)."""
+        return self.friction**2 / self.total**2 if self.total else math.nan
+
+    def statement(self) -> str:
+        """The budget in words, with the plain conclusion about open-loop profiles."""
+        from twomass.core.quantity import fmt
+
+        parts = (
+            f"{self.name}: final-error spread {fmt(self.total, '% of theta_f', 3)} (std over {self.runs} runs); "
+            f"the drawn friction alone gives {fmt(self.friction, '%', 3)} on the model, model error and "
+            f"quantisation add {fmt(self.model, '%', 3)} (std of the difference)"
+        )
+        if self.friction_share >= MOSTLY:
+            return (
+                parts + f". Friction carries {100 * min(self.friction_share, 1):.0f} % of the variance: "
+                "while inertia 1 slides its effect does not depend on the input, so no open-loop profile "
+                "of this duration can narrow it (feedback can)"
+            )
+        return parts + ". Most of it is model error: a better model (identify, then redesign) can narrow it"
+
+    def __str__(self) -> str:
+        return self.statement()
+
+    def to_json(self) -> dict:
+        return {
+            "name": self.name,
+            "runs": self.runs,
+            "total_std_pct": self.total,
+            "friction_std_pct": self.friction,
+            "model_std_pct": self.model,
+            "friction_share": self.friction_share,
+            "statement": self.statement(),
+        }
+
+
+def error_budget(runset: RunSet, theta_f: float | None = None) -> ErrorBudget | None:
+    """The budget of ``runset`` (complete runs with a recorded draw); None when fewer than two
+    runs record their draw (a real rig records none)."""
+    from twomass.plant.simulate import Friction, simulate
+
+    theta_f = runset.theta_f if theta_f is None else theta_f
+    model = Parameters.from_dict(runset.meta["params"])
+    u = np.asarray(runset.profile_u, dtype=float)
+    recorded, alone = [], []
+    for r in runset.complete_runs:
+        drawn = r.meta.get("friction")
+        if not isinstance(drawn, dict) or len(r.theta1) < 2:
+            continue
+        friction = Friction(drawn["fc"], drawn["fs"], drawn.get("warp", 0.0), drawn.get("phase", 0.0))
+        t_end = float(r.t[-1])
+        x = simulate(model, u, runset.T, t_end=t_end, friction=friction).at(np.array([t_end]))
+        alone.append(100.0 * (x[0, 0] - theta_f) / theta_f)
+        recorded.append(100.0 * (float(r.theta1[-1]) - theta_f) / theta_f)
+    if len(recorded) < 2:
+        return None
+    recorded, alone = np.array(recorded), np.array(alone)
+    return ErrorBudget(
+        runset.name,
+        len(recorded),
+        float(np.std(recorded, ddof=1)),
+        float(np.std(alone, ddof=1)),
+        float(np.std(recorded - alone, ddof=1)),
+    )
