@@ -78,24 +78,32 @@ for rs in runsets.values():
 # The robust design exists for stiffness error. On the virtual rig the true spring can be made softer
 # than the design model (`Variation(k_offset=-0.1)`, `twomass rig-sim --plant-error k=-0.1`); the same
 # two profiles, 25 runs each, show what the robust design buys on the runs themselves (notebook 05).
-# On a real rig (`PORT` set) the plant error is whatever it is, so this pair is virtual only.
+#
+# The second pair is the **paper's rig**: the deviation that best reproduces the paper's 25-run ranges
+# (`Variation.paper()`, `twomass rig-sim --paper-rig`: the spring 10 % softer and 5 % friction scatter,
+# found by `scripts/search_paper_rig.py`). It is what the paper's picture needs to hold; the default
+# rig above (the model's spring, 10 % scatter) is what holds without it. Played with the search's seed,
+# the rig's runs are the search's simulated runs: common draws, the same plant run by run.
+# On a real rig (`PORT` set) the plant error is whatever it is, so these pairs are virtual only.
 
 # %%
-k_offset = {}
+deviations = {"k-10": ("k -10 %", Variation(k_offset=-0.1), SEED + 1),
+              "paper": ("paper's rig", Variation.paper(), SEED)}
+deviated = {}
 if virtual is not None:
-    soft = open_rig(None, plant, seed=SEED + 1, variation=Variation(k_offset=-0.1), umax=UMAX)
-    for name in ("nominal", "robust"):
-        d = designs[name]
-        k_offset[name] = run_experiment(
-            soft.rig, d.u, d.T, DATA / "runs" / f"{name}_k-10", config=soft.config, repeat=3 if QUICK else RUNS,
-            pause=0.5, settle=1.0, params=plant.as_dict(), name=f"{name}, k -10 %",
-            progress=run_bar(3 if QUICK else RUNS, desc=f"{name}, k -10 %", notebook=True) if WIDGETS else None,
-            extra_meta={"intent": d.intent(move.source).to_dict(), "design_tf": d.tf,
-                        "true_plant": soft.virtual.plant.as_dict()},
-            existing="refuse")
-        print(k_offset[name], "true k", fmt(soft.virtual.plant.k, "N·m/rad"))
-    assert soft.virtual.u == 0.0 and not soft.virtual.enabled
-    soft.close()
+    for key, (label, variation, seed) in deviations.items():
+        other = open_rig(None, plant, seed=seed, variation=variation, umax=UMAX)
+        for name in ("nominal", "robust"):
+            d = designs[name]
+            deviated[name, key] = run_experiment(
+                other.rig, d.u, d.T, DATA / "runs" / f"{name}_{key}", config=other.config,
+                repeat=3 if QUICK else RUNS, pause=0.5, settle=1.0, params=plant.as_dict(), name=f"{name}, {label}",
+                progress=run_bar(3 if QUICK else RUNS, desc=f"{name}, {label}", notebook=True) if WIDGETS else None,
+                extra_meta={"intent": d.intent(move.source).to_dict(), "design_tf": d.tf},
+                existing="refuse")
+            print(deviated[name, key], "true k", fmt(other.virtual.plant.k, "N·m/rad"))
+        assert other.virtual.u == 0.0 and not other.virtual.enabled
+        other.close()
 
 # %%
 if WIDGETS:

@@ -150,6 +150,44 @@ if (DATA / "runs" / "nominal_k-10").exists():  # virtual rigs only (notebook 04)
                             key="theta2_p2p")
     save(art.figure, "05_spread_k_offset")
 
+# %% [markdown]
+# ## What the paper's claim needs, and what holds without it
+# The paper reports final errors of about −10 … +20 % for the nominal design and about ±10 % for the
+# robust one. On the default virtual rig (the model's spring, 10 % friction scatter) the robust design
+# does not narrow the range: friction decides it. Notebook 04 also played both designs on the **paper's
+# rig** (`Variation.paper()`: the spring 10 % softer, 5 % friction scatter), the deviation a small search
+# (`scripts/search_paper_rig.py`) found closest to the paper's ranges. Each pair is paired run by run.
+
+# %%
+from twomass.plant.experiments import Variation
+
+settings = {"default rig": ("nominal", "robust")}
+if (DATA / "runs" / "nominal_paper").exists():  # virtual rigs only (notebook 04)
+    settings["paper's rig"] = ("nominal_paper", "robust_paper")
+pv = Variation.paper()
+print(f"paper's rig: the true spring {100 * pv.k_offset:+g} % against the model, fc and fs scatter "
+      f"{100 * pv.fc_spread:g} %, warped disk {100 * pv.warp:g} %")
+spreads = {}
+for label, (a_name, b_name) in settings.items():
+    a, b = load(DATA / "runs" / a_name), load(DATA / "runs" / b_name)
+    ch = changes(a, b)
+    spreads[label] = next(r for r in ch.rows if r.measure.startswith("final error of inertia 1: spread"))
+    for name, rs in (("nominal", a), ("robust", b)):
+        e = [m["error1_pct"] for m in per_run(rs)]
+        print(f"{label}, {name}: final error {fmt_range(min(e), max(e), '% of theta_f', 3)} over {len(e)} runs")
+    r = spreads[label]
+    print(f"{label}: spread (std) {fmt(r.a, '%', 3)} → {fmt(r.b, '%', 3)}, change {fmt(r.change, '%', 3, True)} "
+          f"({fmt(r.low, '', 3, True)} … {fmt(r.high, '', 3, True)}), {r.verdict}")
+    budget = error_budget(b)
+    if budget is not None:
+        print(f"  {budget}")
+print("paper: nominal about -10 … +20 %, robust about ±10 % of theta_f")
+if len(settings) > 1:
+    groups = {f"{name}, {label}": per_run(load(DATA / "runs" / n))
+              for label, names in settings.items() for name, n in zip(("nominal", "robust"), names, strict=True)}
+    save(plots.plot_spread(groups, title="final error of inertia 1: the default rig and the paper's").figure,
+         "05_spread_paper_rig")
+
 # %%
 # checks
 for name, rs in (("nominal", nominal), ("robust", robust)):

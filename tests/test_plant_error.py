@@ -97,3 +97,27 @@ def test_cli_plant_error_options(cli, tmp_path):
     ):
         r = cli("simulate", "--profile", tmp_path / "n.csv", *args)
         assert r.returncode == 2 and words in r.stderr, r.stderr
+
+
+def test_the_paper_rig_is_the_searched_deviation_and_rig_sim_serves_it():
+    """Variation.paper(): the spring 10 % softer, 5 % friction scatter (scripts/search_paper_rig.py);
+    rig-sim --paper-rig serves it and refuses a second setting of the same thing."""
+    import subprocess
+    import sys
+
+    from twomass.plant.experiments import Variation
+
+    v = Variation.paper()
+    assert (v.k_offset, v.fc_spread, v.fs_spread, v.warp) == (-0.1, 0.05, 0.05, 0.05)
+
+    def sim(*args):
+        return subprocess.run(
+            [sys.executable, "-m", "twomass.cli", "rig-sim", *args, "--duration", "0.3"],
+            capture_output=True, text=True, timeout=60,
+        )
+
+    served = sim("--paper-rig").stdout.splitlines()[1]
+    assert "plant error: k -10 %" in served and "fc ±5 %" in served
+    for other in (("--no-variation",), ("--plant-error", "k=-0.2")):
+        r = sim("--paper-rig", *other)
+        assert r.returncode == 2 and "--paper-rig" in r.stderr

@@ -45,6 +45,12 @@ def add(sub) -> None:
         action="store_true",
         help="same friction every run (default: 10 %% scatter of fc, fs and a 5 %% warped disk)",
     )
+    v.add_argument(
+        "--paper-rig",
+        action="store_true",
+        help="the deviation that reproduces the paper's ranges: spring 10 %% softer than the model, "
+        "5 %% friction scatter (Variation.paper; default: the model's spring, 10 %% scatter)",
+    )
     add_plant_error_options(v)
     v.add_argument("--port-file", metavar="PATH", help="also write the port path to this file")
     v.add_argument(
@@ -75,7 +81,11 @@ def run(args) -> int:
 
     from twomass.plant.experiments import Variation
 
-    variation = Variation.none() if args.no_variation else Variation()
+    if args.paper_rig and args.no_variation:
+        raise BadInput("--paper-rig and --no-variation are two settings of the scatter: give one")
+    if args.paper_rig and plant_errors(args):
+        raise BadInput("--paper-rig sets the plant error (k -10 %): it does not combine with --plant-error or --plant-spread")
+    variation = Variation.none() if args.no_variation else Variation.paper() if args.paper_rig else Variation()
     try:
         variation = dataclasses.replace(variation, **plant_errors(args))
     except ValueError as exc:

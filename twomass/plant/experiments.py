@@ -109,6 +109,20 @@ class Variation:
             raise ValueError(f"counts_per_rev must be non-negative, got {self.counts_per_rev!r}")
 
     @classmethod
+    def paper(cls) -> Variation:
+        """The virtual rig that reproduces the paper's 25-run ranges: the true spring 10 % softer
+        than the design model, friction scatter 5 % (fc and fs), the 5 % warped disk.
+
+        Found by ``scripts/search_paper_rig.py``, a grid of stiffness errors (-15 … +5 %) and
+        scatters (0 … 10 %), Table I at 5 ms, seed 1, 25 runs per design: nominal -7.3 … +21.3 %
+        and robust -11.0 … +14.7 % of theta_f, against the paper's about -10 … +20 % and ±10 %
+        (9.7 points in all from them; the default rig, 10 % scatter and the model's spring: 47).
+        What the paper's picture needs to hold: a spring error the robust design is for, and less
+        friction scatter than the default's.
+        """
+        return cls(fc_spread=0.05, fs_spread=0.05, k_offset=-0.1)
+
+    @classmethod
     def none(cls) -> Variation:
         """No variation at all: the virtual run is the nominal simulation."""
         return cls(0.0, 0.0, 0.0, 0, None, 0.0)
