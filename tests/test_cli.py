@@ -307,3 +307,12 @@ def test_exact_out_writes_the_continuous_profile_and_says_what_it_wrote(cli, tmp
     sampled = pd.read_csv(out)
     assert len(sampled) == 145  # the LP profile at 5 ms is still what p.csv holds, as the line says
     assert "the LP profile sampled every 0.005 s" in r.stderr and "p.exact.csv: the continuous profile" in r.stderr
+
+
+def test_the_search_ceiling_says_how_to_lift_it(cli):
+    """A very soft spring (k = 1e-5, T = 10 ms): no horizon under the default ceiling, and the
+    refusal names --tf-max; with it the tool finds N = 861, the independent LP's answer."""
+    r = cli("design", "--k", "1e-5", "--T", "0.01")
+    assert r.returncode == 1 and "--tf-max" in r.stderr
+    r = cli("design", "--k", "1e-5", "--T", "0.01", "--tf-max", "20", "--json")
+    assert r.returncode == 0 and json.loads(r.stdout)["N"] == 861

@@ -128,3 +128,35 @@ def test_presets_are_names_not_paths(tmp_path):
         with pytest.raises(ValueError, match="preset must be a name"):
             preset(bad)
     assert np.isclose(preset("table1").k, 0.01)
+
+
+@pytest.mark.slow
+def test_no_command_writes_over_a_run_or_a_device(tmp_path, cli):
+    """identify --out used to rename its temporary file over whatever the path was: a device node
+    became a regular file, a recorded run or runset.json was replaced (exit 0). Now every writing
+    command refuses a path inside a run set, and anything that exists but is not a regular file."""
+    import os
+    import subprocess
+    import sys
+
+    from twomass import DesignProblem, min_time, preset
+    from twomass.plant.experiments import virtual_experiments
+
+    d = min_time(DesignProblem(preset("table1"), theta_f=1.0, umax=3.8e-3), T=5e-3)
+    rs = virtual_experiments(preset("table1"), d.u, d.T, theta_f=1.0, runs=2, seed=1, out=tmp_path / "rs")
+    before = {p.name: p.read_bytes() for p in (tmp_path / "rs").iterdir() if p.is_file()}
+    os.mkfifo(tmp_path / "pipe")
+    targets = [tmp_path / "rs" / "run_000.csv", tmp_path / "rs" / "runset.json", tmp_path / "rs" / "new.toml"]
+    for target in [*targets, tmp_path / "pipe"]:
+        r = subprocess.run(
+            [sys.executable, "-m", "twomass.cli", "identify", "--from-runs", str(rs.path), "--out", str(target)],
+            capture_output=True, text=True, timeout=120,
+        )
+        assert r.returncode == 2 and "Traceback" not in r.stderr, (target, r.stderr)
+        assert ("inside the run set" in r.stderr) or ("not a regular file" in r.stderr), r.stderr
+    r = cli("design", "--T", "0.005", "--out", tmp_path / "rs" / "p.csv")
+    assert r.returncode == 2 and "inside the run set" in r.stderr
+    r = cli("analyze", rs.path, "--figures", tmp_path / "rs" / "figs")
+    assert r.returncode == 2 and "inside the run set" in r.stderr
+    assert {p.name: p.read_bytes() for p in (tmp_path / "rs").iterdir() if p.is_file()} == before
+    assert (tmp_path / "pipe").is_fifo()

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-from twomass.cli.inputs import check_theta
+from twomass.cli.inputs import check_theta, check_writable
 from twomass.cli.options import EXIT_OK, BadInput, add_json_option
 from twomass.cli.output import undefined_as_null
 
@@ -56,6 +56,8 @@ def run(args) -> int:
     from twomass.analysis.paired import changes
     from twomass.analysis.stats import compare
 
+    if args.figures:
+        check_writable(args.figures, "--figures", folder_ok=True)
     loaded, used = _load(args)
     first = used[0]
     theta_f = _analysis_target(args, used)

@@ -8,7 +8,7 @@ import math
 import sys
 from pathlib import Path
 
-from twomass.cli.inputs import given_value, read_params, robust_names
+from twomass.cli.inputs import check_writable, given_value, read_params, robust_names
 from twomass.cli.options import (
     EXIT_INFEASIBLE,
     EXIT_OK,
@@ -213,6 +213,9 @@ def _problem(args):
             check_profile_path(args.out)
         except ValueError as exc:
             raise BadInput(f"--out: {exc}") from None
+        check_writable(args.out)
+    if args.plot:
+        check_writable(args.plot, "--plot")
     args.spread_note = _for_spread(args) if args.for_spread else None
     robust = robust_names(args.robust)
     if args.robust_range is not None and not args.robust_range.strip():

@@ -23,17 +23,27 @@ __all__ = [
 ]
 
 
-def check_writable(path) -> None:
-    """BadInput unless ``path`` can be written (its folder exists and takes files)."""
+def check_writable(path, option: str = "--out", folder_ok: bool = False) -> None:
+    """BadInput unless ``path`` may be written: new or a regular file (a folder with ``folder_ok``),
+    outside every run set, in a folder that takes files. Checked before any work."""
     import os
     from pathlib import Path
 
+    from twomass.storage.runs import enclosing_runset
+
     target = Path(path)
     folder = target.parent if str(target.parent) else Path(".")
-    if target.is_dir():
-        raise BadInput(f"--out {path} is a directory; give a file name")
-    if not folder.is_dir() or not os.access(folder, os.W_OK):
-        raise BadInput(f"--out {path}: cannot write into {folder}")
+    if target.is_dir() and not folder_ok:
+        raise BadInput(f"{option} {path} is a directory; give a file name")
+    if target.exists() and not (target.is_file() or (folder_ok and target.is_dir())):
+        raise BadInput(f"{option} {path} exists and is not a regular file (a device, a pipe?): refused")
+    runset = enclosing_runset(target)
+    if runset is not None:
+        raise BadInput(
+            f"{option} {path} is inside the run set {runset}: nothing but its runs is written there"
+        )
+    if not folder_ok and (not folder.is_dir() or not os.access(folder, os.W_OK)):
+        raise BadInput(f"{option} {path}: cannot write into {folder}")
 
 
 def rig_config(args, plant_umax: float | None = None):

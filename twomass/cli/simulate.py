@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-from twomass.cli.inputs import intent_for_runs, plant_and_target, read_profile_intent
+from twomass.cli.inputs import check_writable, intent_for_runs, plant_and_target, read_profile_intent
 from twomass.cli.options import (
     EXIT_OK,
     BadInput,
@@ -49,6 +49,8 @@ def run(args) -> int:
     from twomass.plant.experiments import virtual_experiments
 
     u, T, intent = read_profile_intent(args.profile)
+    if args.plot:
+        check_writable(args.plot, "--plot")
     limits.check_wait("--settle", args.settle, limits.MAX_WAIT)
     limits.check_count("--seed", args.seed, 2**32 - 1, low=0)
     tf = len(u) * T

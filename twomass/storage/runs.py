@@ -77,6 +77,15 @@ def _profile_text(t, u) -> str:
     return "\n".join(rows) + "\n"
 
 
+def enclosing_runset(path) -> Path | None:
+    """The run set folder ``path`` lies in (a folder above it holds ``runset.json``), or None."""
+    here = Path(path).absolute()
+    for folder in (here, *here.parents) if here.is_dir() else here.parents:
+        if (folder / "runset.json").is_file():
+            return folder
+    return None
+
+
 def write_text_atomically(path, text: str) -> None:
     """Write ``text`` to ``path`` through a temporary file beside it and ``os.replace``: never half a file."""
     path = Path(path)

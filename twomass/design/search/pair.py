@@ -103,7 +103,8 @@ class _Search:
         if tf > self.ceiling * (1 + 1e-9):
             return (
                 f"no feasible horizon up to the search ceiling tf_max = {self.ceiling:.6g} s "
-                f"(rigid-body bound {self.tf_lb:.6g} s)"
+                f"(rigid-body bound {self.tf_lb:.6g} s); a higher ceiling may find one "
+                "(twomass design --tf-max S, min_time(tf_max=))"
             )
         if self.design.lp_solves + solves > self.max_solves:
             return f"search gave up after {self.max_solves} LP solves (bracket {self.lo:.6g}..{self.hi} s)"
