@@ -316,3 +316,18 @@ def test_the_search_ceiling_says_how_to_lift_it(cli):
     assert r.returncode == 1 and "--tf-max" in r.stderr
     r = cli("design", "--k", "1e-5", "--T", "0.01", "--tf-max", "20", "--json")
     assert r.returncode == 0 and json.loads(r.stdout)["N"] == 861
+
+
+def test_a_ctrl_c_while_the_command_loads_is_an_interruption_not_a_traceback():
+    """Ctrl-C in the first tenths of a second (the command's modules still importing) used to end
+    in a KeyboardInterrupt traceback; held from the moment twomass.cli loads, main answers it."""
+    import subprocess
+    import sys
+
+    code = (
+        "import os, signal, sys; sys.argv = ['twomass', 'design', '--T', '0.005']; "
+        "import twomass.cli as c; os.kill(os.getpid(), signal.SIGINT); sys.exit(c.main())"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 1 and "Traceback" not in r.stderr
+    assert "interrupted (before the command started; nothing was done)" in r.stderr and r.stdout == ""

@@ -213,3 +213,37 @@ def test_no_accepted_configuration_can_command_past_the_controllers_integers():
         units_per_volt=top["units_per_volt"], volts_per_newton_metre=1.0, torque_limit=MAX_SETPOINT_VOLTS
     )
     assert abs(cfg.torque_to_units(cfg.torque_limit)) < MAX_COMMAND_UNITS
+
+
+@pytest.mark.parametrize(
+    "spread, words",
+    [
+        ("spread = 3", "spread must be a table"),
+        ("[identified.spread.k]\nmean = 0.01\nstd = inf\nn = 25", "std must be a finite number"),
+        ("[identified.spread.k]\nmean = 0.01\nstd = 0.001\nn = 0", "n must be an integer of at least 2"),
+        ('[identified.spread.k]\nmean = 0.01\nstd = 0.001\nn = "four"', "n must be an integer"),
+        ("[identified.spread.k]\nmean = true\nstd = 0.001\nn = 25", "mean must be a positive finite"),
+        ("[identified.spread.k]\nmean = 1e300\nstd = 0.001\nn = 25", "not within x10 of the plant's k"),
+    ],
+)
+def test_a_malformed_identified_spread_is_refused_by_name(tmp_path, cli, spread, words):
+    path = tmp_path / "p.toml"
+    path.write_text(
+        "J1 = 1.35e-5\nJ2 = 7.13e-5\nk = 0.01\nfc = 4.32e-4\nfs = 1.58e-3\n"
+        "[design]\ntheta_f = 1.0\numax = 3.8e-3\nT = 5e-3\n[identified]\n" + spread + "\n"
+    )
+    _one_line_refusal(cli("design", "--params", path, "--for-spread"), words)
+
+
+def test_a_run_set_whose_profile_record_is_not_a_table_is_refused(tmp_path, cli):
+    import json
+
+    from twomass import DesignProblem, min_time, preset
+    from twomass.plant.experiments import virtual_experiments
+
+    d = min_time(DesignProblem(preset("table1"), theta_f=1.0, umax=3.8e-3), T=5e-3)
+    rs = virtual_experiments(preset("table1"), d.u, d.T, theta_f=1.0, runs=1, seed=1, out=tmp_path / "rs")
+    meta = json.loads((rs.path / "runset.json").read_text())
+    meta["profile"] = "profile.csv"
+    (rs.path / "runset.json").write_text(json.dumps(meta))
+    _one_line_refusal(cli("analyze", rs.path), "profile must be a table")

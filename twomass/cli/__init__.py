@@ -9,10 +9,27 @@ stderr naming the problem).
 from __future__ import annotations
 
 import argparse
+import os
+import signal
 import sys
+import threading
 
-from twomass.cli import analyze, design, identify, loop, report, rig_run, rig_sim, simulate, sweep
-from twomass.cli.options import EXIT_BAD_INPUT, EXIT_INFEASIBLE, EXIT_OK, BadInput, Parser
+#: A Ctrl-C that came while the command was still loading (before main can answer it).
+_EARLY_INTERRUPT = []
+
+
+def _hold_early_interrupt(signum, frame) -> None:
+    _EARLY_INTERRUPT.append(signum)
+
+
+# The command's own process (the console script, or python -m twomass.cli): from here until main
+# takes over, a Ctrl-C is held and answered by main as an interruption, not a traceback from the
+# middle of an import. (A library importing twomass.cli keeps its own handler.)
+if os.path.basename(sys.argv[0]) in ("twomass", "-m") and threading.current_thread() is threading.main_thread():
+    signal.signal(signal.SIGINT, _hold_early_interrupt)
+
+from twomass.cli import analyze, design, identify, loop, report, rig_run, rig_sim, simulate, sweep  # noqa: E402
+from twomass.cli.options import EXIT_BAD_INPUT, EXIT_INFEASIBLE, EXIT_OK, BadInput, Parser  # noqa: E402
 
 __all__ = ["main", "build_parser"]
 
@@ -43,6 +60,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
+    if signal.getsignal(signal.SIGINT) is _hold_early_interrupt:  # main answers Ctrl-C from here on
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    if _EARLY_INTERRUPT:
+        print("twomass: interrupted (before the command started; nothing was done)", file=sys.stderr)
+        return EXIT_INFEASIBLE
     parser = build_parser()
     try:
         from twomass.core.threads import limit_process

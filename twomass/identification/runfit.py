@@ -1154,10 +1154,16 @@ def spread_ranges(path) -> dict:
             continue
         rel_std = float(s["std"]) / float(s["mean"])
         rel_ci = float(ci.get(k, 0.0)) / getattr(params, k)
-        r = min(MAX_SPREAD_RANGE, max(2 * rel_std, rel_ci))
+        wanted = max(2 * rel_std, rel_ci)
+        r = min(MAX_SPREAD_RANGE, wanted)
         ranges[k] = round(r, 4)
         why[k] = (
             f"2 x run-to-run std {100 * rel_std:.2g} % (95 % interval {100 * rel_ci:.2g} %) over {s['n']} runs"
+        ) + (
+            f"; capped at {100 * MAX_SPREAD_RANGE:g} % (the runs ask ±{100 * wanted:.3g} %: a spread this wide "
+            "is more than one plant, or a fit that failed)"
+            if wanted > MAX_SPREAD_RANGE
+            else ""
         )
     band_terms = {}
     for k in ("fc", "fs"):

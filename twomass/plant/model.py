@@ -282,6 +282,9 @@ def identified_table(path: str | Path) -> dict:
     if not isinstance(data, dict):
         raise ValueError(f"params file {path}: [identified] must be a table")
     spread = data.get("spread", {})
+    if not isinstance(spread, dict):
+        raise ValueError(f"params file {path}: [identified] spread must be a table of J1, J2, k, fc, fs")
+    plant = read_toml(path, "params file")
     for k, s in spread.items():
         if (
             k not in ("J1", "J2", "k", "fc", "fs")
@@ -291,14 +294,29 @@ def identified_table(path: str | Path) -> dict:
             raise ValueError(
                 f"params file {path}: [identified.spread.{k}] needs mean, std and n of J1, J2, k, fc, fs"
             )
-        if not (
-            isinstance(s["std"], int | float)
-            and s["std"] >= 0
-            and isinstance(s["mean"], int | float)
-            and s["mean"] > 0
-        ):
-            raise ValueError(f"params file {path}: [identified.spread.{k}] mean must be > 0 and std >= 0")
+        _check_spread(path, k, s, plant.get(k))
     return data
+
+
+def _check_spread(path, k: str, s: dict, value) -> None:
+    """One ``[identified.spread.K]``: a positive finite mean within x10 of the plant's own ``K``, a
+    finite std >= 0, and ``n`` an integer of at least 2 (a std needs two runs)."""
+    where = f"params file {path}: [identified.spread.{k}]"
+
+    def number(x) -> bool:
+        return not isinstance(x, bool) and isinstance(x, int | float) and math.isfinite(x)
+
+    if not (number(s["mean"]) and s["mean"] > 0):
+        raise ValueError(f"{where} mean must be a positive finite number ({UNITS[k]}), got {s['mean']!r}")
+    if not (number(s["std"]) and s["std"] >= 0):
+        raise ValueError(f"{where} std must be a finite number >= 0 ({UNITS[k]}), got {s['std']!r}")
+    if isinstance(s["n"], bool) or not isinstance(s["n"], int) or s["n"] < 2:
+        raise ValueError(f"{where} n must be an integer of at least 2 (runs), got {s['n']!r}")
+    if number(value) and value > 0 and not 0.1 <= s["mean"] / value <= 10:
+        raise ValueError(
+            f"{where} mean {s['mean']!r} is not within x10 of the plant's {k} = {value!r} {UNITS[k]}: "
+            "a spread of another plant"
+        )
 
 
 def design_table(path: str | Path) -> dict[str, float]:

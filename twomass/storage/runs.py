@@ -644,6 +644,7 @@ def load(path, allow_incomplete: bool = True) -> RunSet:
     meta = _load_json(path / "runset.json", RUNSET_KEYS)
     if meta["format"] != FORMAT:
         raise RunSetError(f"{path / 'runset.json'}: format {meta['format']!r}, expected {FORMAT!r}")
+    _check_profile_record(path, meta)
     if meta["profile"].get("file", "profile.csv") != "profile.csv":
         raise RunSetError(f"{path / 'runset.json'}: profile file must be profile.csv inside the set")
     prof = _load_csv(path / "profile.csv", ("t", "u"))
@@ -657,6 +658,22 @@ def load(path, allow_incomplete: bool = True) -> RunSet:
             raise RunSetError(f"{mp}: run {run.index} is incomplete ({run.meta.get('reason', 'no reason')})")
         runs.append(run)
     return RunSet(path, meta, prof["t"].to_numpy(), prof["u"].to_numpy(), runs)
+
+
+def _check_profile_record(path: Path, meta: dict) -> None:
+    """``runset.json``'s ``profile`` and ``params`` as the tool writes them: tables, with the
+    profile's ``T`` (s) a positive number and ``samples`` a count; RunSetError naming the key."""
+    where = path / "runset.json"
+    prof = meta["profile"]
+    if not isinstance(prof, dict):
+        raise RunSetError(f"{where}: profile must be a table (file, sha256, T, samples), got {prof!r:.60}")
+    T, n = prof.get("T"), prof.get("samples")
+    if isinstance(T, bool) or not isinstance(T, int | float) or not (math.isfinite(T) and T > 0):
+        raise RunSetError(f"{where}: profile T must be a positive period in s, got {T!r}")
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise RunSetError(f"{where}: profile samples must be a positive count, got {n!r}")
+    if not isinstance(meta["params"], dict):
+        raise RunSetError(f"{where}: params must be a table of the plant (J1, J2, k, fc, fs)")
 
 
 def _load_run(path: Path, mp: Path) -> Run:
