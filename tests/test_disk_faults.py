@@ -187,3 +187,31 @@ def test_a_set_is_appended_to_from_another_session_and_port(cli, table1, tmp_pat
             )
             assert r.returncode == 0, r.stderr
     assert len(load(tmp_path / "s").runs) == 2
+
+
+@pytest.mark.rig
+def test_a_full_disk_during_rig_run_is_an_abort_said_on_stderr(table1, tmp_path, disk_fills_in_run, capsys):
+    """``twomass rig run`` used to call a disk that filled mid-run a refusal of its input (exit 2);
+    it is an abort (exit 1), said on stderr with the file, and the motor is stopped."""
+    import signal
+
+    import pandas as pd
+
+    from twomass.cli import main
+
+    csv = tmp_path / "p.csv"
+    pd.DataFrame({"t": np.arange(len(PROFILE)) * T, "u": PROFILE}).to_csv(csv, index=False)
+    disk_fills_in_run.update(which=1, room=700)
+    held = signal.getsignal(signal.SIGINT)
+    try:
+        with VirtualRig(table1, RigConfig()) as vr:
+            code = main(
+                ["rig", "run", "--port", vr.port, "--profile", str(csv), "--theta", "0.1", "--preset", "table1"]
+                + ["--repeat", "3", "--pause", "0", "--out", str(tmp_path / "runs")]
+            )
+            assert vr.u == 0.0 and not vr.enabled
+    finally:
+        signal.signal(signal.SIGINT, held)  # main ignores Ctrl-C after a rig command, as its process exits
+    err = capsys.readouterr().err
+    assert code == 1 and "aborted" in err and "No space left on device" in err and "motor was stopped" in err
+    assert "Traceback" not in err

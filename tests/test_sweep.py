@@ -177,7 +177,7 @@ def test_a_scheduler_that_never_answers_ends_within_the_connect_timeout(cli):
             timeout=60,
         )
         took = time.monotonic() - t0
-    assert r.returncode == 1 and "did not answer as a Dask scheduler within 2 s" in r.stderr, r.stderr
+    assert r.returncode == 1 and "did not answer within 2 s (--connect-timeout)" in r.stderr, r.stderr
     last = r.stderr.strip().splitlines()[-1]  # after the progress bar: one line, no traceback
     assert took < 30 and last.startswith("twomass sweep: scheduler") and "Traceback" not in r.stderr
 
@@ -194,3 +194,29 @@ def test_the_dearest_cells_are_started_first(table1):
     assert _cost({"theta_f": 2.0, "robust": ""}, params, base) > nominal > 0
     assert _cost({"theta_f": 1.0, "umax": 3.0e-3, "robust": ""}, params, base) > nominal
     assert _cost({"theta_f": "x"}, params, base) == 0.0
+
+
+def test_a_server_that_answers_garbage_is_named_for_what_it_is(cli):
+    """A listener that answers with bytes no Dask scheduler sends: refused when its answer is,
+    and the message says so (it used to name the 30 s timeout after 3 s)."""
+    import socket
+    import threading
+
+    with socket.create_server(("127.0.0.1", 0)) as server:
+        port = server.getsockname()[1]
+        server.settimeout(20)
+
+        def answer_garbage():
+            for _ in range(5):  # a bounded number of connections
+                try:
+                    conn, _ = server.accept()
+                except OSError:
+                    return
+                with conn:
+                    conn.sendall(b"HTTP/1.0 200 OK\r\n\r\nnot dask" * 10)
+
+        threading.Thread(target=answer_garbage, daemon=True).start()
+        r = cli("sweep", "--grid", "theta_f=1", "--T", "0.005", "--scheduler", f"tcp://127.0.0.1:{port}",
+                "--connect-timeout", "20", timeout=60)
+    assert r.returncode == 1 and "is not a Dask scheduler" in r.stderr, r.stderr
+    assert "Traceback" not in r.stderr

@@ -54,7 +54,7 @@ def run(args) -> int:
     from twomass.rig.interface import RigError
     from twomass.rig.mvp import MvpRig
     from twomass.rig.runner import RunRefused, run_experiment, safe_stop, signals_raise_once
-    from twomass.storage.runs import RunSetError
+    from twomass.storage.runs import DiskError, RunSetError
 
     u, T, cfg, params, theta_f, source, meta = _checked_inputs(args)
     from twomass.core.progress import run_bar
@@ -81,6 +81,13 @@ def run(args) -> int:
                 progress=progress,
                 extra_meta=meta,
             )
+        except DiskError as exc:  # mid-run: not bad input, an abort; the runner stopped the motor
+            print(
+                f"\ntwomass rig run: aborted: {exc}; the motor was stopped (torque zero, disabled); "
+                f"the runs before are kept in {args.out}",
+                file=sys.stderr,
+            )
+            return EXIT_INFEASIBLE
         except (RunRefused, RunSetError) as exc:
             print(f"twomass rig run: refused: {exc}", file=sys.stderr)
             return EXIT_BAD_INPUT

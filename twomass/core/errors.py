@@ -22,6 +22,7 @@ __all__ = [
     "TwomassError",
     "SizeLimitError",
     "RunSetError",
+    "DiskError",
     "ProtocolError",
     "RunRefused",
     "SolverError",
@@ -41,6 +42,10 @@ class SizeLimitError(TwomassError, ValueError):
 
 class RunSetError(TwomassError, ValueError):
     """A run set or run file is missing, corrupt or inconsistent, or would be overwritten."""
+
+
+class DiskError(RunSetError):
+    """A write of a run failed (a full disk, a lost mount): the run ends, what reached the disk stays."""
 
 
 class ProtocolError(TwomassError, ValueError):

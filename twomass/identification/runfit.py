@@ -976,10 +976,15 @@ def learn(
     runs = run_data(runsets, skip_incomplete)
     if start is None:
         start = Parameters.from_dict(runsets[0].meta["params"])
+    if len(runs) < 2:
+        raise FitError(
+            f"{len(runs)} run to learn from: a fit needs two runs or more (its intervals come from "
+            f"their spread); record more runs ({FEW_RUNS} or more are advised)"
+        )
     fits = _fit_all(runs, start, progress)
     kept_i = [i for i, f in enumerate(fits) if f.why_left_out is None]
     if len(kept_i) < 2:
-        why = "; ".join(f"{f.label}: {f.why_left_out}" for f in fits[:3])
+        why = "; ".join(f"{f.label}: {f.why_left_out}" for f in fits if f.why_left_out)[:300]
         raise FitError(f"the fit diverged: {len(kept_i)} of {len(fits)} runs fitted ({why})")
     _refuse_sets_left_out(fits)
     kept = [fits[i] for i in kept_i]

@@ -215,15 +215,22 @@ def _connect(Client, scheduler: str, timeout: float):
         except BaseException as exc:  # noqa: BLE001 - OSError, TimeoutError, a foreign server's garbage
             box["error"] = exc
 
+    import time
+
     thread = threading.Thread(target=connect, name="dask-connect", daemon=True)
+    t0 = time.monotonic()
     thread.start()
     thread.join(timeout)
     if "client" in box:
         return box["client"]
-    why = type(box["error"]).__name__ if "error" in box else "no answer"
-    raise ConnectionError(
-        f"scheduler {scheduler} did not answer as a Dask scheduler within {timeout:g} s ({why})"
-    )
+    waited = time.monotonic() - t0
+    if "error" in box:  # it answered, with something that is not a Dask scheduler's handshake
+        exc = box["error"]
+        raise ConnectionError(
+            f"scheduler {scheduler} is not a Dask scheduler: its answer was refused after {waited:.3g} s "
+            f"({type(exc).__name__}: {str(exc)[:120]})"
+        )
+    raise ConnectionError(f"scheduler {scheduler} did not answer within {timeout:g} s (--connect-timeout)")
 
 
 #: Dask settings for the local cluster's workers (the nannies hand this process's configuration to

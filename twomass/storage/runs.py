@@ -32,11 +32,12 @@ from pathlib import Path
 
 import numpy as np
 
-from twomass.core.errors import RunSetError
+from twomass.core.errors import DiskError, RunSetError
 
 __all__ = [
     "FORMAT",
     "RunSetError",
+    "DiskError",
     "Run",
     "RunSet",
     "RunWriter",
@@ -366,7 +367,7 @@ class RunWriter:
                 with contextlib.suppress(OSError):
                     p.unlink()
             self.closed = True
-            raise RunSetError(
+            raise DiskError(
                 f"{self.part}: cannot write ({exc.strerror or exc}); this run was not started"
             ) from None
 
@@ -386,7 +387,7 @@ class RunWriter:
 
     def _write_failed(self, exc: OSError) -> RunSetError:
         self.write_error = exc
-        return RunSetError(f"{self.part}: cannot write ({exc.strerror or exc}); the run stops here")
+        return DiskError(f"{self.part}: cannot write ({exc.strerror or exc}); the run stops here")
 
     def extend(self, rows) -> None:
         for row in rows:
@@ -415,7 +416,7 @@ class RunWriter:
             self.meta["sha256"] = _sha256(self.final)
             _write_json(self.meta_path, self.meta)
         except OSError as exc:  # the set still loads: this run as one whose writer died
-            raise RunSetError(
+            raise DiskError(
                 f"{self.meta_path}: cannot write ({exc.strerror or exc}); the run's rows are kept, "
                 "and it loads as incomplete"
             ) from None
