@@ -107,6 +107,19 @@ print(f"{ROUNDS} rounds in {session_seconds:.0f} s; everything is in {ws.shown(o
 print(loop.table())
 
 # %% [markdown]
+# ### What each step of the redesign buys
+# Round 2's design is three steps at once: the identified plant, a friction band sized from the
+# runs' friction scatter, and a spring torque cap. The loop also played (a) the nominal design for the
+# identified plant and (b) the same with the band, on round 1's draws like the kept design (c), so each
+# step is measured against round 1 pair by pair. The cap column says how far the runs' peak spring
+# torque lies from the cap the kept design holds on the learned model.
+
+# %%
+from IPython.display import Markdown, display
+
+display(Markdown(loop.ablation_table()))
+
+# %% [markdown]
 # The rounds ran on one virtual rig with one seed, and run *i* of every set draws run *i*'s friction:
 # round 2's runs met the same friction as round 1's, so the change is measured pair by pair, with
 # its 95 % interval. (On a real rig the runs cannot be paired; the same table then compares them as

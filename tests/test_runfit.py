@@ -351,6 +351,10 @@ def test_the_loop_halves_error_and_residual_on_a_seeded_virtual_rig(tmp_path):
         tmp_path / "loop" / "round_2" / "plant.toml"
     ).exists()
     assert "| 2 |" in res.table()
+    # the redesign taken apart on round 1's draws: (a) the identified plant, (b) + band, (c) kept
+    steps = [a["step"] for a in res.rounds[1].ablation]
+    assert steps[0] == "(a)" and steps[-1] == "(c)" and all(a["paired"] for a in res.rounds[1].ablation)
+    assert "The loop keeps (c)" in res.ablation_table()
 
 
 def test_for_spread_designs_for_the_plant_range_and_the_friction_band_together(tmp_path, design):

@@ -52,6 +52,12 @@ def add(sub) -> None:
         "--pause", type=float, default=0.5, metavar="S", help="rest before each run, s (default 0.5)"
     )
     lp.add_argument("--config", metavar="RIG.toml", help="rig configuration")
+    lp.add_argument(
+        "--no-ablation",
+        action="store_true",
+        help="do not play the redesign's steps apart (default: from round 2 on, (a) nominal for the "
+        "learned plant and (b) + friction band are also played on round 1's draws and compared)",
+    )
     add_json_option(lp)
 
 
@@ -106,6 +112,7 @@ def run(args) -> int:
             pause=args.pause,
             plant_source=source,
             progress=say,
+            ablation=not args.no_ablation,
         )
     except (FitError, RuntimeError) as exc:
         where = _left_behind(Path(args.out))
@@ -117,6 +124,9 @@ def run(args) -> int:
         print(json.dumps(undefined_as_null({**res.to_dict(), "out": args.out}), allow_nan=False))
     else:
         print(res.table())
+        if res.ablation_table():
+            print("\nwhat each step of the redesign buys, on round 1's draws (paired):\n")
+            print(res.ablation_table())
         print(f"every round's run sets, fits (plant.toml) and designs are in {args.out}")
     return EXIT_OK
 

@@ -49,6 +49,7 @@ class Round:
     for_spread: dict | None = None
     u: np.ndarray | None = None  # the round's design, N·m per sample
     spring_torque_max: float | None = None  # its spring torque cap, N·m (None: round 1, no cap)
+    ablation: list = field(default_factory=list)  # what each step of the redesign buys (ablation_rows)
 
 
 @dataclass
@@ -76,6 +77,34 @@ class LoopResult:
             )
         return "\n".join(rows)
 
+    def ablation_table(self) -> str:
+        """Markdown: each later round's redesign taken apart, every step played on round 1's draws
+        (common random numbers) and compared with round 1 pair by pair: (a) the nominal design for
+        the identified plant, (b) the same with the friction band, (c) the design the loop kept (with
+        the spring torque cap, and the minimax ranges when any). Empty when none was played."""
+        rows = []
+        for r in self.rounds:
+            for a in r.ablation:
+                rows.append(
+                    f"| {r.index} | {a['step']} | {a['kind']} | {a['tf']:.4g} | {a['error_change']} | "
+                    f"{a['error_verdict']} | {a['residual_change']} | {a['residual_verdict']} | "
+                    f"{a['peak_spring_torque_mNm']:.3g} | {a['against_cap']} |"
+                )
+        if not rows:
+            return ""
+        head = (
+            "| round | step | design | tf (s) | median |final error| change against round 1 (% of theta_f, 95 %) | "
+            "verdict | median residual change (rad, 95 %) | verdict | peak spring torque (mN·m) | against the cap |"
+        )
+        why = (
+            "\n\nThe loop keeps (c): the design for the learned spread, the friction band sized from the "
+            "runs' friction scatter and the spring torque capped at what round 1's design puts on the "
+            "learned plant; (a) and (b) show what the identified plant and the band buy on their own. "
+            "The cap holds on the learned model at the samples; the last column is the runs' peak "
+            "against it."
+        )
+        return "\n".join([head, "|" + "---|" * 10, *rows]) + why
+
     def to_dict(self) -> dict:
         return {
             "theta_f": self.theta_f,
@@ -91,6 +120,7 @@ class LoopResult:
                     "metrics": r.metrics,
                     "for_spread": r.for_spread,
                     "spring_torque_max": r.spring_torque_max,
+                    "ablation": r.ablation,
                 }
                 for r in self.rounds
             ],
@@ -197,6 +227,7 @@ def run_loop(
     settle: float = 1.0,
     plant_source: str = "given",
     progress=None,
+    ablation: bool = True,
 ) -> LoopResult:
     """Design → runs → identify → redesign → runs, ``rounds`` times, on ``session``'s rig.
 
@@ -218,6 +249,11 @@ def run_loop(
         What ``start`` is, for the designs' records of intent (e.g. ``"preset table1"``).
     progress : callable, optional
         ``progress(message)`` at each step.
+    ablation : bool
+        From round 2 on, also play (a) the nominal design for the identified plant and (b) the same
+        with the friction band, ``repeat`` runs each on the same draws as round 1, and compare each
+        step with round 1 pair by pair (:meth:`LoopResult.ablation_table`). Identification uses
+        the kept design's runs only.
     """
     from twomass.storage.runs import undefined_as_null
 
@@ -232,6 +268,8 @@ def run_loop(
         here = out / f"round_{i}"
         previous_u = result.rounds[-1].u if result.rounds else None
         rnd = _round(session, i, here, plant, plant_file, sets, move, common, plant_source, say, previous_u)
+        if ablation and i > 1:
+            rnd.ablation = _ablation(session, rnd, plant, move, common, say, result.rounds[0].maneuver)
         result.rounds.append(rnd)
         plant_file = rnd.plant_file
         plant = rnd.learned.params
@@ -239,8 +277,68 @@ def run_loop(
     for r, s in zip(result.rounds, sets[::2], strict=True):
         r.metrics = round_metrics(s, theta_f, k)
     (out / "loop.json").write_text(json.dumps(undefined_as_null(result.to_dict()), indent=1))
-    (out / "loop.md").write_text(result.table() + "\n")
+    (out / "loop.md").write_text(result.table() + "\n\n" + result.ablation_table() + "\n")
     return result
+
+
+def _ablation(session, rnd, plant, move, common, say, first) -> list[dict]:
+    """Round ``rnd``'s redesign step by step on round 1's draws: (a) nominal for the identified
+    ``plant``, (b) + the friction band, (c) the kept design; each against round 1 (``first``)."""
+    from twomass.design.intent import Intent
+    from twomass.design.lp import DesignProblem
+    from twomass.design.search import min_time
+    from twomass.rig.runner import run_experiment
+    from twomass.storage.runs import load
+
+    theta_f, umax, T = move
+    band = (rnd.for_spread or {}).get("friction_range", 0.0)
+    nominal = DesignProblem(plant, theta_f=theta_f, umax=umax)
+    steps = [("(a)", "nominal for the identified plant", nominal)]
+    if band > 0:
+        steps.append(("(b)", f"(a) + friction band +-{100 * band:.3g} %", nominal.replace(friction_range=band)))
+    played = []
+    for step, kind, problem in steps:
+        d = min_time(problem, T=T)
+        if not d.feasible:
+            say(f"round {rnd.index}, ablation {step}: no design ({d.reason})")
+            continue
+        say(f"round {rnd.index}, ablation {step}: {kind}, tf = {d.tf:.4g} s; {common['repeat']} runs")
+        folder = rnd.maneuver.parent / f"ablation_{step.strip('()')}"
+        intent = Intent.of(problem, T, f"file {rnd.plant_file}", kind).to_dict()
+        rs = run_experiment(
+            session.rig, d.u, T, folder, params=plant.as_dict(), name=f"round {rnd.index} {step}: {kind}",
+            extra_meta={"design_tf": d.tf, "design_kind": kind, "intent": intent}, **common,
+        )
+        played.append((step, kind, d.tf, rs))
+    played.append(("(c)", f"kept: {rnd.design_kind}", rnd.tf, load(rnd.maneuver)))
+    base = load(first).only_complete()
+    return [_ablation_row(step, kind, tf, rs.only_complete(), base, rnd, theta_f) for step, kind, tf, rs in played]
+
+
+def _ablation_row(step, kind, tf, rs, base, rnd, theta_f: float) -> dict:
+    """One step against round 1: the paired changes of |final error| and residual, the peak spring
+    torque of its runs and how far above the kept design's cap it is."""
+    from twomass.analysis.paired import changes, run_measures
+
+    c = changes(base, rs, theta_f)
+    by = {r.measure: r for r in c.rows}
+    err, res = by["|final error| of inertia 1 (median)"], by["residual vibration, theta2 p-p (median)"]
+    peak = max(m["peak_spring"] for m in run_measures(rs, theta_f).values())
+    cap = rnd.spring_torque_max
+    return {
+        "step": step,
+        "kind": kind,
+        "tf": float(tf),
+        "set": str(rs.path),
+        "paired": c.paired,
+        "error_change": f"{err.change:+.3g} ({err.low:+.3g} … {err.high:+.3g})",
+        "error_verdict": err.verdict,
+        "residual_change": f"{res.change:+.3g} ({res.low:+.3g} … {res.high:+.3g})",
+        "residual_verdict": res.verdict,
+        "peak_spring_torque_mNm": 1e3 * peak,
+        "against_cap": "no cap" if cap is None else f"{100 * (peak / cap - 1):+.1f} %",
+        "changes": c.to_json(),
+    }
 
 
 def _checked_out(out, *, theta_f, umax, T, rounds, repeat) -> Path:
