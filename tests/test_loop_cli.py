@@ -37,3 +37,32 @@ def test_a_loop_that_fails_before_its_first_run_leaves_nothing_and_can_be_given_
     r = _loop("--virtual", LIGHT, "--params", LIGHT, "--umax", "0.0019", "--rounds", "1", "--repeat", "3", "--out", out)
     assert r.returncode == 1 and "no run was recorded" in r.stderr and not out.exists(), r.stderr
     assert _loop("--virtual", LIGHT, "--params", LIGHT, "--rounds", "1", "--repeat", "3", "--out", out).returncode == 0
+
+
+def test_a_stopped_loop_resumes_to_the_same_rounds(tmp_path):
+    """A loop stopped in round 2 (its state remade here: round 2 after two maneuver runs) is
+    continued by --resume with the options it was started with, and ends with the rounds of a loop
+    that was never stopped: the same designs, runs and fits (lockstep rig, draws by run index)."""
+    import json
+    import shutil
+
+    args = ["--virtual", LIGHT, "--params", LIGHT, "--rounds", "2", "--repeat", "3", "--seed", "4"]
+    assert _loop(*args, "--out", tmp_path / "whole").returncode == 0
+    stopped = tmp_path / "stopped"  # the same loop, then taken back to where a kill would leave it
+    assert _loop(*args, "--out", stopped).returncode == 0
+    for path in ["loop.json", "loop.md", "round_2/plant.toml", "round_2/design.json"]:
+        (stopped / path).unlink()
+    for folder in ["round_2/ramp", "round_2/ablation_a", "round_2/ablation_b"]:
+        shutil.rmtree(stopped / folder, ignore_errors=True)
+    for f in (stopped / "round_2" / "maneuver").glob("run_002.*"):
+        f.unlink()
+    refused = _loop("--resume", stopped, "--rounds", "3")
+    assert refused.returncode == 2 and "give no other" in refused.stderr
+    r = _loop("--resume", stopped)
+    assert r.returncode == 0, r.stderr
+    whole, resumed = (json.loads((tmp_path / n / "loop.json").read_text()) for n in ("whole", "stopped"))
+    for a, b in zip(whole["rounds"], resumed["rounds"], strict=True):
+        assert a["tf"] == b["tf"] and a["metrics"] == b["metrics"] and a["design"] == b["design"]
+        assert a["learned"]["params"] == b["learned"]["params"]
+    again = _loop("--resume", stopped)
+    assert again.returncode == 2 and "complete" in again.stderr

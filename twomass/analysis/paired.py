@@ -216,8 +216,9 @@ def pairing(a: RunSet, b: RunSet) -> tuple[list[int], str]:
     """The run indices that met the same draws in both sets (empty: unpaired), and why, in words.
 
     A run is matched when both sets hold a run of that index whose recorded ``seed`` and
-    ``friction`` draws are equal. The sets are paired when every run of the smaller one is matched;
-    sets of different sizes are paired on their common runs and the note names both sizes.
+    ``friction`` draws are equal. The sets are paired when every index both sets hold is matched;
+    runs only one set holds (sets of different sizes, a run left out as incomplete, runs a resumed
+    loop appended) are left out of the pairs, and the note names how many.
     """
     ra, rb = {r.index: r for r in a.runs}, {r.index: r for r in b.runs}
     sizes = f"{a.name}: {len(ra)} runs, {b.name}: {len(rb)} runs"
@@ -225,10 +226,10 @@ def pairing(a: RunSet, b: RunSet) -> tuple[list[int], str]:
         return [], f"unpaired: not every run records its draws (a real rig does not), {sizes}"
     common = sorted(set(ra) & set(rb))
     same = [i for i in common if _draw(ra[i]) == _draw(rb[i])]
-    if not same or len(same) < len(common) or len(same) < min(len(ra), len(rb)):
+    if not same or len(same) < len(common):
         return [], f"unpaired: the runs met different random draws (other seeds or rigs), {sizes}"
-    if len(ra) != len(rb):
-        return same, f"paired on the {len(same)} runs both sets have ({sizes})"
+    if len(same) < max(len(ra), len(rb)):
+        return same, f"paired on the {len(same)} runs both sets hold ({sizes})"
     return same, f"{len(same)} pairs: run i of both sets met the same friction and plant"
 
 

@@ -27,7 +27,7 @@ def add(sub) -> None:
         "loop", help="close the loop: design, run, learn the plant from the runs, design for it, run again"
     )
     add_plant_options(lp)
-    rig = lp.add_mutually_exclusive_group(required=True)
+    rig = lp.add_mutually_exclusive_group()
     rig.add_argument("--port", help="serial port of a real rig")
     rig.add_argument(
         "--virtual",
@@ -39,11 +39,15 @@ def add(sub) -> None:
         "--T", type=step_seconds, metavar="S", help="the rig's period, s (default: [design] hardware_period)"
     )
     lp.add_argument(
-        "--rounds", type=int, required=True, metavar="R", help="rounds (2: design, learn, redesign)"
+        "--rounds", type=int, metavar="R", help="rounds (2: design, learn, redesign); required"
     )
-    lp.add_argument("--repeat", type=int, required=True, metavar="N", help="runs per design and per ramp set")
+    lp.add_argument("--repeat", type=int, metavar="N", help="runs per design and per ramp set; required")
+    lp.add_argument("--out", metavar="DIR", help="a new folder for every round's sets and fits; required")
     lp.add_argument(
-        "--out", required=True, metavar="DIR", help="a new folder for every round's sets and fits"
+        "--resume",
+        metavar="DIR",
+        help="continue the loop a kill or a lost link stopped in DIR, with the options it was started "
+        "with (DIR/loop_args.json): complete sets are kept, the runs a set lacks are appended",
     )
     lp.add_argument(
         "--seed", type=int, metavar="S", help="with --virtual: seed of its friction draws (default 0)"
@@ -61,15 +65,75 @@ def add(sub) -> None:
     add_json_option(lp)
 
 
+#: The options a loop is started with, kept in OUT/loop_args.json for --resume.
+RESUMABLE = (
+    "port", "virtual", "preset", "params", "J1", "J2", "k", "fc", "fs", "theta", "umax", "T",
+    "rounds", "repeat", "seed", "pause", "config", "no_ablation",
+)
+
+
 def run(args) -> int:
     """``twomass loop``: the rounds of :func:`twomass.identification.loop.run_loop` and their table."""
     from pathlib import Path
 
-    from twomass.identification.loop import run_loop
     from twomass.identification.runfit import FitError
-    from twomass.plant.model import Parameters
-    from twomass.rig import open_rig
     from twomass.rig.interface import RigError
+
+    resume = _resumed(args)
+    start, source, move, truth = _inputs(args, resume)
+    try:
+        session = _session(args, start, truth, move[1])
+    except RigError as exc:
+        print(f"twomass loop: {exc}", file=sys.stderr)
+        return EXIT_INFEASIBLE
+    try:
+        res = _rounds(args, session, start, source, move, resume)
+    except (FitError, RuntimeError) as exc:
+        where = f"the rounds so far are in {args.out}; twomass loop --resume {args.out} continues"
+        where = where if resume else _left_behind(Path(args.out))
+        print(f"twomass loop: {exc}; {where}", file=sys.stderr)
+        return EXIT_INFEASIBLE
+    finally:
+        session.close()
+    _print(args, res)
+    return EXIT_OK
+
+
+def _resumed(args) -> bool:
+    """``--resume DIR``: the options the loop was started with, from DIR/loop_args.json (no other
+    option may be given: the rounds must be the ones the loop was playing)."""
+    if args.resume is None:
+        missing = [f"--{n}" for n in ("rounds", "repeat", "out") if getattr(args, n) is None]
+        if args.port is None and args.virtual is None:
+            missing.append("--port or --virtual")
+        if missing:
+            raise BadInput(f"twomass loop needs {', '.join(missing)} (or --resume DIR)")
+        return False
+    given = [n for n in (*RESUMABLE, "out") if getattr(args, n, None) not in (None, False, 0.5 if n == "pause" else None)]
+    if given:
+        raise BadInput(
+            f"--resume takes the loop's options from {args.resume}/loop_args.json: give no other "
+            f"(got {', '.join('--' + g.replace('_', '-') for g in given)})"
+        )
+    from pathlib import Path
+
+    record = Path(args.resume) / "loop_args.json"
+    if (Path(args.resume) / "loop.json").is_file():
+        raise BadInput(f"--resume {args.resume}: this loop is complete (loop.json); nothing to continue")
+    if not record.is_file():
+        raise BadInput(f"--resume {args.resume}: no loop_args.json; it is not a loop's folder to continue")
+    for name, value in json.loads(record.read_text()).items():
+        if name in RESUMABLE:
+            setattr(args, name, value)
+    args.out = args.resume
+    return True
+
+
+def _inputs(args, resume: bool):
+    """The starting plant, its source, the move (theta_f rad, Umax N·m, T s) and the hidden truth."""
+    from pathlib import Path
+
+    from twomass.plant.model import Parameters
 
     if args.port is not None and args.seed is not None:
         raise BadInput("--seed seeds a virtual rig's friction draws: it goes with --virtual, not --port")
@@ -83,52 +147,59 @@ def run(args) -> int:
     for name, v in (("--rounds", args.rounds), ("--repeat", args.repeat)):
         limits.check_count(name, v, 100)
     limits.check_wait("--pause", args.pause)
-    if Path(args.out).exists():
+    if Path(args.out).exists() and not resume:
         raise BadInput(
-            f"--out {args.out} exists: every loop writes a new folder (runs are never overwritten)"
+            f"--out {args.out} exists: every loop writes a new folder (runs are never overwritten); "
+            "twomass loop --resume DIR continues a stopped one"
         )
-    truth = Parameters.from_toml(args.virtual) if args.virtual else None
     if args.config and not Path(args.config).is_file():
         raise BadInput(f"--config {args.config}: no such file")
+    truth = Parameters.from_toml(args.virtual) if args.virtual else None
+    return start, source, (theta_f, umax, T), truth
+
+
+def _session(args, start, truth, umax: float):
+    """The rig: the drive's torque limit follows the design's Umax unless the rig file sets it."""
+    from twomass.rig import open_rig
+
     seed = 0 if args.seed is None else args.seed
-    try:  # the drive's torque limit follows the design's Umax unless the rig file sets it
-        session = open_rig(
-            args.port, truth if truth is not None else start, seed=seed, config_file=args.config, umax=umax
-        )
-    except RigError as exc:
-        print(f"twomass loop: {exc}", file=sys.stderr)
-        return EXIT_INFEASIBLE
-    try:
-        say = None if args.json else (lambda msg: print(f"twomass loop: {msg}", file=sys.stderr))
-        res = run_loop(
-            session,
-            start,
-            theta_f=theta_f,
-            umax=umax,
-            T=T,
-            out=args.out,
-            rounds=args.rounds,
-            repeat=args.repeat,
-            pause=args.pause,
-            plant_source=source,
-            progress=say,
-            ablation=not args.no_ablation,
-        )
-    except (FitError, RuntimeError) as exc:
-        where = _left_behind(Path(args.out))
-        print(f"twomass loop: {exc}; {where}", file=sys.stderr)
-        return EXIT_INFEASIBLE
-    finally:
-        session.close()
+    return open_rig(args.port, truth if truth is not None else start, seed=seed, config_file=args.config, umax=umax)
+
+
+def _rounds(args, session, start, source, move, resume: bool):
+    from pathlib import Path
+
+    from twomass.identification.loop import run_loop
+
+    theta_f, umax, T = move
+    say = None if args.json else (lambda msg: print(f"twomass loop: {msg}", file=sys.stderr))
+    record = {n: _absolute(n, getattr(args, n, None)) for n in RESUMABLE}
+    return run_loop(
+        session, start, theta_f=theta_f, umax=umax, T=T, out=args.out, rounds=args.rounds,
+        repeat=args.repeat, pause=args.pause, plant_source=source, progress=say,
+        ablation=not args.no_ablation, resume=resume,
+        on_start=lambda out: (Path(out) / "loop_args.json").write_text(json.dumps(record, indent=1)),
+    )
+
+
+def _absolute(name: str, value):
+    """A file option as an absolute path (a resumed loop may run from another folder)."""
+    from pathlib import Path
+
+    if name in ("virtual", "params", "config") and value is not None:
+        return str(Path(value).resolve())
+    return value
+
+
+def _print(args, res) -> None:
     if args.json:
         print(json.dumps(undefined_as_null({**res.to_dict(), "out": args.out}), allow_nan=False))
-    else:
-        print(res.table())
-        if res.ablation_table():
-            print("\nwhat each step of the redesign buys, on round 1's draws (paired):\n")
-            print(res.ablation_table())
-        print(f"every round's run sets, fits (plant.toml) and designs are in {args.out}")
-    return EXIT_OK
+        return
+    print(res.table())
+    if res.ablation_table():
+        print("\nwhat each step of the redesign buys, on round 1's draws (paired):\n")
+        print(res.ablation_table())
+    print(f"every round's run sets, fits (plant.toml) and designs are in {args.out}")
 
 
 def _left_behind(out) -> str:

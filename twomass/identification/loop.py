@@ -228,6 +228,8 @@ def run_loop(
     plant_source: str = "given",
     progress=None,
     ablation: bool = True,
+    resume: bool = False,
+    on_start=None,
 ) -> LoopResult:
     """Design → runs → identify → redesign → runs, ``rounds`` times, on ``session``'s rig.
 
@@ -254,16 +256,35 @@ def run_loop(
         with the friction band, ``repeat`` runs each on the same draws as round 1, and compare each
         step with round 1 pair by pair (:meth:`LoopResult.ablation_table`). Identification uses
         the kept design's runs only.
+    resume : bool
+        ``out`` holds a loop that was stopped (killed, a lost link): every set that already has
+        ``repeat`` complete runs is used as it is, a set with fewer gets the runs it lacks appended
+        (an interrupted run stays, marked incomplete; nothing is replaced), and the rounds are
+        designed and learned again from the same runs, so the designs are the ones the loop was
+        playing (a set refuses runs of another profile).
+    on_start : callable, optional
+        ``on_start(out)`` once the folder is there, before the first run (the command writes
+        what it was started with there, for ``--resume``).
     """
     from twomass.storage.runs import undefined_as_null
 
-    out = _checked_out(out, theta_f=theta_f, umax=umax, T=T, rounds=rounds, repeat=repeat)
-    out.mkdir(parents=True)
+    if resume:
+        out = Path(out)
+        if not out.is_dir():
+            raise ValueError(f"run_loop: resume: {out} is not a loop's folder")
+        _checked_out(out / ".resume-check", theta_f=theta_f, umax=umax, T=T, rounds=rounds, repeat=repeat)
+    else:
+        out = _checked_out(out, theta_f=theta_f, umax=umax, T=T, rounds=rounds, repeat=repeat)
+        out.mkdir(parents=True)
+        if on_start is not None:
+            on_start(out)
     say = progress or (lambda msg: None)
     result = LoopResult(theta_f=theta_f, out=out)
     plant, plant_file, sets = start, None, []
     move = (theta_f, umax, T)
-    common = dict(config=session.config, repeat=repeat, pause=pause, settle=settle, existing="refuse")
+    common = dict(
+        config=session.config, repeat=repeat, pause=pause, settle=settle, existing="append" if resume else "refuse"
+    )
     for i in range(1, rounds + 1):
         here = out / f"round_{i}"
         previous_u = result.rounds[-1].u if result.rounds else None
@@ -281,13 +302,27 @@ def run_loop(
     return result
 
 
+def _play(session, u, T: float, folder: Path, common: dict, **kw):
+    """``common["repeat"]`` complete runs of ``u`` in ``folder``: on a resumed loop, only the runs
+    the set still lacks are played (appended after its last; nothing is replaced)."""
+    from twomass.rig.runner import run_experiment
+    from twomass.storage.runs import load
+
+    done = 0
+    if common["existing"] == "append" and (folder / "runset.json").is_file():
+        done = len(load(folder).complete_runs)
+    left = common["repeat"] - done
+    if left <= 0:
+        return load(folder)
+    return run_experiment(session.rig, u, T, folder, **{**common, "repeat": left}, **kw)
+
+
 def _ablation(session, rnd, plant, move, common, say, first) -> list[dict]:
     """Round ``rnd``'s redesign step by step on round 1's draws: (a) nominal for the identified
     ``plant``, (b) + the friction band, (c) the kept design; each against round 1 (``first``)."""
     from twomass.design.intent import Intent
     from twomass.design.lp import DesignProblem
     from twomass.design.search import min_time
-    from twomass.rig.runner import run_experiment
     from twomass.storage.runs import load
 
     theta_f, umax, T = move
@@ -305,9 +340,9 @@ def _ablation(session, rnd, plant, move, common, say, first) -> list[dict]:
         say(f"round {rnd.index}, ablation {step}: {kind}, tf = {d.tf:.4g} s; {common['repeat']} runs")
         folder = rnd.maneuver.parent / f"ablation_{step.strip('()')}"
         intent = Intent.of(problem, T, f"file {rnd.plant_file}", kind).to_dict()
-        rs = run_experiment(
-            session.rig, d.u, T, folder, params=plant.as_dict(), name=f"round {rnd.index} {step}: {kind}",
-            extra_meta={"design_tf": d.tf, "design_kind": kind, "intent": intent}, **common,
+        rs = _play(
+            session, d.u, T, folder, common, params=plant.as_dict(), name=f"round {rnd.index} {step}: {kind}",
+            extra_meta={"design_tf": d.tf, "design_kind": kind, "intent": intent},
         )
         played.append((step, kind, d.tf, rs))
     played.append(("(c)", f"kept: {rnd.design_kind}", rnd.tf, load(rnd.maneuver)))
@@ -377,7 +412,6 @@ def _round(
     """
     from twomass.design.intent import Intent
     from twomass.identification import runfit
-    from twomass.rig.runner import run_experiment
 
     theta_f, umax, T = move
     repeat = common["repeat"]
@@ -391,26 +425,14 @@ def _round(
         "design_kind": kind,
         "intent": Intent.of(problem, T, source, kind).to_dict(),
     }
-    man = run_experiment(
-        session.rig,
-        design.u,
-        T,
-        here / "maneuver",
-        params=plant.as_dict(),
-        name=f"round {i}: {kind}",
+    man = _play(
+        session, design.u, T, here / "maneuver", common, params=plant.as_dict(), name=f"round {i}: {kind}",
         extra_meta=meta,
-        **common,
     )
     say(f"round {i}: {repeat} break-away ramps")
-    ramp = run_experiment(
-        session.rig,
-        runfit.breakaway_profile(plant.fs, T, umax),
-        T,
-        here / "ramp",
-        params=plant.as_dict(),
-        name=f"round {i}: break-away ramp",
-        extra_meta={"profile_kind": "breakaway_ramp"},
-        **common,
+    ramp = _play(
+        session, runfit.breakaway_profile(plant.fs, T, umax), T, here / "ramp", common,
+        params=plant.as_dict(), name=f"round {i}: break-away ramp", extra_meta={"profile_kind": "breakaway_ramp"},
     )
     sets += [man, ramp]
     say(f"round {i}: identify from {len(sets)} run sets")

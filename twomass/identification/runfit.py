@@ -872,23 +872,23 @@ class LearnedPlant:
         lines = [text.rstrip("\n"), "", "[identified]"]
         lines.append(f"runs_used = {len(self.kept)}")
         lines.append(f"fs_identified = {'true' if self.fs_identified else 'false'}")
-        lines.append(f"fs_bound = [{self.fs_bound[0]!r}, {self.fs_bound[1]!r}]  # N·m")
-        d1, d2 = self.read_delay
+        lines.append(f"fs_bound = [{_toml_number(self.fs_bound[0])}, {_toml_number(self.fs_bound[1])}]  # N·m")
+        d1, d2 = (_toml_number(d) for d in self.read_delay)
         lines.append(
-            f"read_delay = [{d1!r}, {d2!r}]  # s, from a sample's torque to the reads of encoders 1, 2 (0: at the sample)"
+            f"read_delay = [{d1}, {d2}]  # s, from a sample's torque to the reads of encoders 1, 2 (0: at the sample)"
         )
         lines.append("sources = [" + ", ".join(_q(s) for s in self.sources) + "]")
         lines.append("[identified.ci95]  # half-width of the 95 % interval, same units")
-        lines += [f"{k} = {v!r}" for k, v in self.ci95.items()]
+        lines += [f"{k} = {_toml_number(v)}" for k, v in self.ci95.items()]
         for k, s in self.spread.items():
             lines.append(f"[identified.spread.{k}]  # per-run estimates")
-            lines += [f"{key} = {val!r}" for key, val in s.items()]
+            lines += [f"{key} = {_toml_number(val)}" for key, val in s.items()]
         lines.append("[identified.left_out]")
         lines += [f"{_q(f.label)} = {_q(f.why_left_out)}" for f in self.left_out]
         summary = self.replay_summary()
         if summary:
             lines.append("[identified.replay]  # every kept run simulated exactly on this plant, counts")
-            lines += [f"{k} = {_q(v) if isinstance(v, str) else repr(v)}" for k, v in summary.items()]
+            lines += [f"{k} = {_q(v) if isinstance(v, str) else _toml_number(v)}" for k, v in summary.items()]
         text = "\n".join(lines) + "\n"
         if path is not None:
             Path(path).write_text(text)
@@ -1033,6 +1033,21 @@ def learn(
             f"degrees of freedom) and are wide; {FEW_RUNS} or more are advised"
         )
     return result
+
+
+def _toml_number(v) -> str:
+    """A number as TOML writes it: an int as an int, every float (numpy's too) as its shortest repr,
+    ``nan``/``inf`` as TOML spells them."""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int | np.integer):
+        return str(int(v))
+    v = float(v)
+    if math.isnan(v):
+        return "nan"
+    if math.isinf(v):
+        return "inf" if v > 0 else "-inf"
+    return repr(v)
 
 
 def _once(runsets) -> tuple[list, list]:
