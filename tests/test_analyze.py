@@ -33,6 +33,8 @@ def test_two_sets_keep_the_contract_and_leave_out_incomplete_runs(cli, sets):
     out = json.loads(r.stdout)
     assert out["nominal"] == str(sets["nominal"]) and out["robust"] == str(sets["robust"])
     assert out["runs"] == [3, 3] and out["table"] and len(out["comparisons"]) == 1
+    budget = out["sets"][0].pop("error_budget")  # the runs record their draws: the budget is there
+    assert budget["runs"] == 3 and budget["model_std_pct"] >= 0 and "friction" in budget["statement"]
     assert out["sets"][0] == {
         "path": str(sets["nominal"]),
         "runs_total": 4,

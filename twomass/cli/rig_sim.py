@@ -77,19 +77,7 @@ def run(args) -> int:
         faults = Faults.parse(args.fault)
     except ValueError as exc:
         raise BadInput(str(exc)) from None
-    import dataclasses
-
-    from twomass.plant.experiments import Variation
-
-    if args.paper_rig and args.no_variation:
-        raise BadInput("--paper-rig and --no-variation are two settings of the scatter: give one")
-    if args.paper_rig and plant_errors(args):
-        raise BadInput("--paper-rig sets the plant error (k -10 %): it does not combine with --plant-error or --plant-spread")
-    variation = Variation.none() if args.no_variation else Variation.paper() if args.paper_rig else Variation()
-    try:
-        variation = dataclasses.replace(variation, **plant_errors(args))
-    except ValueError as exc:
-        raise BadInput(str(exc)) from None
+    variation = _variation(args)
     try:
         rig = VirtualRig(
             params,
@@ -120,6 +108,25 @@ def run(args) -> int:
         time.sleep(0.05)
     rig.stop()
     return EXIT_OK
+
+
+def _variation(args):
+    """The scatter and plant error the rig serves: the default, none, the paper's, plus --plant-error."""
+    import dataclasses
+
+    from twomass.plant.experiments import Variation
+
+    if args.paper_rig and args.no_variation:
+        raise BadInput("--paper-rig and --no-variation are two settings of the scatter: give one")
+    if args.paper_rig and plant_errors(args):
+        raise BadInput(
+            "--paper-rig sets the plant error (k -10 %): it does not combine with --plant-error or --plant-spread"
+        )
+    variation = Variation.none() if args.no_variation else Variation.paper() if args.paper_rig else Variation()
+    try:
+        return dataclasses.replace(variation, **plant_errors(args))
+    except ValueError as exc:
+        raise BadInput(str(exc)) from None
 
 
 def _serving(rig, args) -> str:
