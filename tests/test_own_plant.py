@@ -59,7 +59,7 @@ def test_design_honours_the_files_design_table_and_records_its_intent(cli, plant
     assert json.loads(sidecar(tmp_path / "b.csv").read_text())["format"] == FORMAT
     # the command line overrides the file, and says so
     line = _ok(cli("design", "--params", plant, "--theta", "1.5", "--k", "0.3")).stdout
-    assert "theta_f 1.5 rad, Umax 0.006 N·m, T 0.01 s" in line and "+ overrides k" in line
+    assert "theta_f 1.5 rad, Umax 6 mN·m, T 0.01 s" in line and "+ overrides k" in line
 
 
 @pytest.mark.parametrize(

@@ -489,14 +489,14 @@ def paper_figures(nominal, robust, out_dir, theta_f: float | None = None, fmt: s
 #: Sweep grid inputs and results with their units, for axis and colour-bar labels.
 SWEEP_LABELS = {
     "theta_f": "theta_f (rad)",
-    "umax": "Umax (N·m)",
-    "umin": "Umin (N·m)",
+    "umax": "Umax (mN·m)",
+    "umin": "Umin (mN·m)",
     "T": "T (s)",
     "J1": "J1 (N·m·s²)",
     "J2": "J2 (N·m·s²)",
     "k": "k (N·m/rad)",
-    "fc": "fc (N·m)",
-    "fs": "fs (N·m)",
+    "fc": "fc (mN·m)",
+    "fs": "fs (mN·m)",
     "eps": "velocity floor eps (rad/s)",
     "intersample_step": "sub-grid step (s)",
     "tf": "minimum time tf (s)",
@@ -510,6 +510,17 @@ def _sweep_label(name) -> str:
     return SWEEP_LABELS.get(name, str(name))
 
 
+#: Sweep axes shown in mN·m (their values are N·m): torques on plot axes are in mN·m.
+TORQUE_AXES = ("umax", "umin", "fc", "fs")
+
+
+def _tick(name, v) -> str:
+    """A grid value as a tick label, in the axis's display unit."""
+    if not isinstance(v, float):
+        return str(v)
+    return f"{v * 1e3:g}" if name in TORQUE_AXES else f"{v:g}"
+
+
 def plot_sweep(
     result, value: str = "tf", x: str | None = None, y: str | None = None, ax=None, path=None
 ) -> Plot:
@@ -518,17 +529,16 @@ def plot_sweep(
     table = result.map(value, x, y)
     lines = []
     if getattr(table, "ndim", 1) == 1:
-        lines += ax.plot(table.index, table.to_numpy(dtype=float), "o-")
+        xs = np.asarray(table.index, dtype=float) * 1e3 if table.index.name in TORQUE_AXES else table.index
+        lines += ax.plot(xs, table.to_numpy(dtype=float), "o-")
         ax.set_xlabel(_sweep_label(table.index.name))
         ax.set_ylabel(_sweep_label(value))
     else:
         data = table.to_numpy(dtype=float)
         im = ax.imshow(data, origin="lower", aspect="auto", cmap="viridis")
         lines.append(im)
-        ax.set_xticks(
-            range(len(table.columns)), [f"{v:g}" if isinstance(v, float) else v for v in table.columns]
-        )
-        ax.set_yticks(range(len(table.index)), [f"{v:g}" if isinstance(v, float) else v for v in table.index])
+        ax.set_xticks(range(len(table.columns)), [_tick(table.columns.name, v) for v in table.columns])
+        ax.set_yticks(range(len(table.index)), [_tick(table.index.name, v) for v in table.index])
         ax.set_xlabel(_sweep_label(table.columns.name))
         ax.set_ylabel(_sweep_label(table.index.name))
         for (i, j), v in np.ndenumerate(data):

@@ -136,9 +136,11 @@ class Intent:
         return cls.from_dict(data, where=f"intent {path}")
 
     def line(self) -> str:
-        """One line for outputs: what this was computed for."""
+        """One line for outputs: what this was computed for (torques in mN·m, as everywhere)."""
+        from twomass.core.quantity import fmt
+
         return (
-            f"theta_f {self.theta_f:g} rad, Umax {self.umax:g} N·m, T {self.T:g} s, "
+            f"theta_f {self.theta_f:g} rad, Umax {fmt(self.umax, 'N·m')}, T {self.T:g} s, "
             f"plant {self.plant_source}, {self.kind}"
         )
 
