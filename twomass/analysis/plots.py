@@ -683,6 +683,6 @@ def plot_changes(changes, ax=None, path=None) -> Plot:
     a.invert_yaxis()
     a.set_xlabel(f"change of {changes.b_name} against {changes.a_name} (% of {changes.a_name}), 95 % interval")
     a.set_title(f"{'paired' if changes.paired else 'unpaired'}: {changes.n_pairs or changes.n_b} runs", fontsize=9)
-    a.legend(loc="best", fontsize=8)
+    a.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, title="verdict", title_fontsize=8)
     a.grid(alpha=0.3, axis="x")
     return _done(axes, lines, path)
