@@ -109,7 +109,10 @@ def _resumed(args) -> bool:
         if missing:
             raise BadInput(f"twomass loop needs {', '.join(missing)} (or --resume DIR)")
         return False
-    given = [n for n in (*RESUMABLE, "out") if getattr(args, n, None) not in (None, False, 0.5 if n == "pause" else None)]
+    defaults = {"pause": 0.5, "no_ablation": False}  # the parser's, for options that have one
+    given = [
+        n for n in (*RESUMABLE, "out") if getattr(args, n, None) is not None and getattr(args, n) != defaults.get(n)
+    ]
     if given:
         raise BadInput(
             f"--resume takes the loop's options from {args.resume}/loop_args.json: give no other "
