@@ -82,11 +82,10 @@ def run(args) -> int:
 
 def _changes_figures(folder, sets, paired) -> list[str]:
     """One figure of the changes with their intervals per set against the first."""
-    from pathlib import Path
 
     out = []
     for rs, c in zip(sets[1:], paired, strict=True):  # beside the paper's figures of that pair
-        where = Path(folder) if len(sets) == 2 else Path(folder) / rs.path.name
+        where = _pair_folder(folder, sets, rs)
         where.mkdir(parents=True, exist_ok=True)
         path = where / "changes.png"
         c.plot(path=path)
@@ -238,15 +237,17 @@ def _analysis_figures(folder, sets, theta_f) -> list[str]:
     import matplotlib
 
     matplotlib.use("Agg")
-    from pathlib import Path
-
     from twomass.analysis.plots import paper_figures
 
-    if len(sets) < 2:
-        return []
-    if len(sets) == 2:
-        return [str(p) for p in paper_figures(sets[0], sets[1], folder, theta_f)]
     out = []
     for rs in sets[1:]:
-        out += [str(p) for p in paper_figures(sets[0], rs, Path(folder) / rs.path.name, theta_f)]
+        out += [str(p) for p in paper_figures(sets[0], rs, _pair_folder(folder, sets, rs), theta_f)]
     return out
+
+
+def _pair_folder(folder, sets, rs):
+    """Where the figures of ``rs`` against the first set go: ``folder`` for two sets, else
+    ``folder/<rs's name>``."""
+    from pathlib import Path
+
+    return Path(folder) if len(sets) == 2 else Path(folder) / rs.path.name
