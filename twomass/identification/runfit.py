@@ -1064,12 +1064,18 @@ def _once(runsets) -> tuple[list, list]:
     return out, repeated
 
 
+def _by_set(items) -> dict:
+    """Fits or replays grouped by their run set's name (the ``SET`` of their ``SET/run_NNN`` label)."""
+    out: dict = {}
+    for item in items:
+        out.setdefault(item.label.rsplit("/", 1)[0], []).append(item)
+    return out
+
+
 def _refuse_sets_left_out(fits: list) -> None:
     """FitError when every run of a set is left out for parameters far from the other runs': that
     set is another plant, not an outlier run (:func:`_leave_out_outliers`)."""
-    by_set: dict = {}
-    for f in fits:
-        by_set.setdefault(f.label.rsplit("/", 1)[0], []).append(f)
+    by_set = _by_set(fits)
     far = {
         name: fs
         for name, fs in by_set.items()
@@ -1086,9 +1092,7 @@ def _refuse_sets_left_out(fits: list) -> None:
 def _refuse_other_plants(replays: list, fit_rms: list) -> None:
     """FitError naming the sets whose runs replay far worse on the pooled plant than the fits'
     noise: the sets are not one plant (:data:`REPLAY_SET_LIMIT`, :data:`REPLAY_SET_FACTOR`)."""
-    by_set: dict = {}
-    for r in replays:
-        by_set.setdefault(r.label.rsplit("/", 1)[0], []).append(r.rms_counts)
+    by_set = {name: [r.rms_counts for r in rs] for name, rs in _by_set(replays).items()}
     noise = float(np.median(fit_rms)) if fit_rms else 0.0
     limit = max(REPLAY_SET_LIMIT, REPLAY_SET_FACTOR * noise)
     medians = {name: float(np.median(v)) for name, v in by_set.items()}
