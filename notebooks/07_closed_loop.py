@@ -131,7 +131,9 @@ from IPython.display import Markdown, display
 from twomass.analysis.paired import changes
 from twomass.storage.runs import load
 
-rounds_changes = changes(load(loop.rounds[0].maneuver).only_complete(), load(loop.rounds[-1].maneuver).only_complete())
+# the spring torques of both rounds with one stiffness: the last learned one (as the rounds' table)
+rounds_changes = changes(load(loop.rounds[0].maneuver).only_complete(), load(loop.rounds[-1].maneuver).only_complete(),
+                         k=loop.rounds[-1].learned.params.k)
 display(Markdown(rounds_changes.to_markdown()))
 save(rounds_changes.plot().figure, "loop_changes")
 cap = loop.rounds[-1].spring_torque_max

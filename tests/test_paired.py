@@ -156,3 +156,22 @@ def test_bootstrap_interval_covers_a_known_shift():
     noisy = {i: {"v": v - 1.0 + rng.normal(0, 0.2)} for i, v in enumerate(x)}
     c = _change("v", "v", "rad", "median", ma, noisy, list(ma))
     assert c.low < -1.0 < c.high and c.verdict == "better"
+
+
+def test_both_sets_torques_come_from_one_stiffness(tmp_path, table1, designs):
+    """Sets recorded for different model plants (a loop's rounds): the spring torque of both is
+    k (theta1 - theta2) with one k, A's unless given, never each set's own model's."""
+    import numpy as np
+
+    from twomass.analysis.paired import run_measures
+
+    soft = table1.replace(k=0.85 * table1.k)
+    d = designs["nominal"]
+    a = virtual_experiments(table1, d.u, d.T, theta_f=1.0, runs=6, seed=3, out=tmp_path / "a")
+    b = virtual_experiments(soft, d.u, d.T, theta_f=1.0, runs=6, seed=3, out=tmp_path / "b")
+    peak = {r.measure: r for r in changes(a, b).rows}["peak spring torque (median)"]
+    with_a = np.median([m["peak_spring"] for m in run_measures(b, k=table1.k).values()])
+    with_own = np.median([m["peak_spring"] for m in run_measures(b).values()])
+    assert peak.b == pytest.approx(with_a) and peak.b != pytest.approx(with_own)
+    given = {r.measure: r for r in changes(a, b, k=soft.k).rows}["peak spring torque (median)"]
+    assert given.b == pytest.approx(with_own)

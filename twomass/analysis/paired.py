@@ -188,14 +188,14 @@ def _interval_text(r: Change) -> str:
     return f"{change} ({low} … {high}) {shown}"
 
 
-def run_measures(runset: RunSet, theta_f: float | None = None) -> dict[int, dict]:
+def run_measures(runset: RunSet, theta_f: float | None = None, k: float | None = None) -> dict[int, dict]:
     """Every run's measures of :data:`MEASURES`, by run index (runs with two samples or more).
 
-    ``peak_spring`` is the largest ``|k (theta1 - theta2)|`` of the run (N·m, the set's model
-    ``k``).
+    Spring torques are ``k (theta1 - theta2)`` with ``k`` (N·m/rad; default the set's model
+    ``k``); ``peak_spring`` is the run's largest magnitude.
     """
     theta_f = runset.theta_f if theta_f is None else theta_f
-    k = float(runset.meta["params"]["k"])
+    k = float(runset.meta["params"]["k"]) if k is None else float(k)
     cpr = runset.counts_per_rev or 0
     out = {}
     for r in runset.runs:
@@ -240,7 +240,9 @@ def _draw(run):
     return (tuple(seed) if isinstance(seed, list) else seed, tuple(sorted(friction.items())))
 
 
-def changes(a: RunSet, b: RunSet, theta_f: float | None = None, paired: bool | None = None) -> Changes:
+def changes(
+    a: RunSet, b: RunSet, theta_f: float | None = None, paired: bool | None = None, k: float | None = None
+) -> Changes:
     """Every measure of :data:`MEASURES`, B against A, with its 95 % interval.
 
     Parameters
@@ -252,13 +254,18 @@ def changes(a: RunSet, b: RunSet, theta_f: float | None = None, paired: bool | N
     paired : bool, optional
         None (default): paired when the runs' recorded draws match (:func:`pairing`); False:
         unpaired whatever they record. True is refused when the draws do not match.
+    k : float, optional
+        Stiffness that turns both sets' deflections into spring torque, N·m/rad (default A's model
+        ``k``): one stiffness for both, so that sets designed for different plants (a loop's
+        rounds) compare torque, not each its own model's.
     """
     pairs, note = pairing(a, b)
     if paired is True and not pairs:
         raise ValueError(f"cannot pair {a.path} and {b.path}: {note}")
     if paired is False:
         pairs, note = [], "unpaired as asked"
-    ma, mb = run_measures(a, theta_f), run_measures(b, theta_f)
+    k = float(a.meta["params"]["k"]) if k is None else float(k)
+    ma, mb = run_measures(a, theta_f, k), run_measures(b, theta_f, k)
     pairs = [i for i in pairs if i in ma and i in mb]
     rows = [_change(key, label, unit, stat, ma, mb, pairs) for key, label, unit, stat in MEASURES]
     return Changes(a.name, b.name, bool(pairs), note, len(ma), len(mb), len(pairs), rows)

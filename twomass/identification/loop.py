@@ -355,10 +355,11 @@ def _ablation_row(step, kind, tf, rs, base, rnd, theta_f: float) -> dict:
     torque of its runs and how far above the kept design's cap it is."""
     from twomass.analysis.paired import changes, run_measures
 
-    c = changes(base, rs, theta_f)
+    k = float(rs.meta["params"]["k"])  # the identified plant's, for both sets (its cap is on it)
+    c = changes(base, rs, theta_f, k=k)
     by = {r.measure: r for r in c.rows}
     err, res = by["|final error| of inertia 1 (median)"], by["residual vibration, theta2 p-p (median)"]
-    peak = max(m["peak_spring"] for m in run_measures(rs, theta_f).values())
+    peak = max(m["peak_spring"] for m in run_measures(rs, theta_f, k).values())
     cap = rnd.spring_torque_max
     return {
         "step": step,
