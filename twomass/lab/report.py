@@ -79,7 +79,7 @@ def _write_html(executed: Path) -> None:
 def parameters(folder: Path, out: Path, data: Path, quick: bool, plant=None, port=None) -> dict:
     """The papermill parameters; paths relative to the notebooks' folder (the kernel's cwd), so
     a page names no folder of the machine that built it."""
-    out = {
+    params = {
         "QUICK": quick,
         "FIGURES": os.path.relpath(out / "figures", folder),
         "DATA": os.path.relpath(data, folder),
@@ -88,10 +88,10 @@ def parameters(folder: Path, out: Path, data: Path, quick: bool, plant=None, por
         "WIDGETS": False,
     }
     if plant is not None:
-        out["PLANT"] = os.path.relpath(Path(plant).resolve(), folder)
+        params["PLANT"] = os.path.relpath(Path(plant).resolve(), folder)
     if port is not None:
-        out["PORT"] = port
-    return out
+        params["PORT"] = port
+    return params
 
 
 def run_one(path: Path, params: dict, out: Path) -> int:
