@@ -247,15 +247,14 @@ def _problem(args):
 def _warn_unit_slips(problem, args) -> None:
     """The usual unit slips (degrees for radians, ms for s), on stderr before any work; a problem
     the size limits refuse gets its one-line refusal alone (raised here, as the search would)."""
-    from twomass.core import limits
+    from twomass.design.lp.problem import sub_grid
     from twomass.design.search.certificate import check_size
     from twomass.design.slips import unit_slips
 
     T = args.T if args.N is None else None
     check_size(problem, T=T, N=args.N)
-    h = problem.intersample_step
-    if T is not None and h > 0 and problem.velocity_constraint:
-        limits.check_sub_grid(h, T, T / h)
+    if T is not None:
+        sub_grid(problem, T)  # its own limit check; cached, the search takes it from there
     for text in unit_slips(problem.params, problem.theta_f, problem.umax, T):
         print(f"twomass design: warning: {text}", file=sys.stderr)
 
