@@ -38,16 +38,15 @@ class LinkOutOfStep(RigError):
     """The link could not be proved back in step after a fault: no later reply can be trusted."""
 
 
-def _not_sample(payload: str, k: int) -> str | None:
-    """What is wrong with a ``VS`` reply naming sample ``payload`` when ``k`` was asked (None: nothing)."""
-    got = hex_to_int(payload)
-    return None if got == k else f"the rig stands at sample {got}, not {k}"
+def _echoes(want: int, what: str):
+    """An ``accept`` for a reply that must name ``want`` back (``VS k``: "stands at sample",
+    ``VR i``: "declared run"): what is wrong with it, or None."""
 
+    def wrong(payload: str) -> str | None:
+        got = hex_to_int(payload)
+        return None if got == want else f"the rig {what} {got}, not {want}"
 
-def _not_run(payload: str, index: int) -> str | None:
-    """What is wrong with a ``VR`` reply naming run ``payload`` when ``index`` was declared."""
-    got = hex_to_int(payload)
-    return None if got == index else f"the rig declared run {got}, not {index}"
+    return wrong
 
 
 def _is_pseudo_terminal(port: str) -> bool:
@@ -297,14 +296,14 @@ class MvpRig(Rig):
         after a lost reply steps nothing) and check the sample it names in reply."""
         if not self.lockstep:
             return
-        self._send("VS", k, expect=COUNT_DIGITS, accept=lambda p: _not_sample(p, k))
+        self._send("VS", k, expect=COUNT_DIGITS, accept=_echoes(k, "stands at sample"))
 
     def declare_run(self, index: int) -> None:
         """A virtual rig: ``VR index`` (the next ``HO`` draws run ``index``'s friction); the reply
         must name it.  Nothing is sent to a rig that did not answer ``VC``."""
         if not self.virtual:
             return
-        self._send("VR", int(index), expect=8, accept=lambda p: _not_run(p, int(index)))
+        self._send("VR", int(index), expect=8, accept=_echoes(int(index), "declared run"))
 
     def virtual_draw(self) -> dict | None:
         """A virtual rig: its draws for the latest run (``VD``); None for a real rig."""
