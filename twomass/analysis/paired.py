@@ -181,9 +181,9 @@ class Changes:
 
 def _interval_text(r: Change) -> str:
     """``+1.2 (-0.3 … +2.7) unit``: the change and its interval in the display unit."""
-    from twomass.core.quantity import DISPLAY, number
+    from twomass.core.quantity import display_unit, number
 
-    shown, factor = DISPLAY.get(r.unit, (r.unit, 1.0))
+    shown, factor = display_unit(r.unit)
     change, low, high = (number(v * factor, 3, signed=True) for v in (r.change, r.low, r.high))
     return f"{change} ({low} … {high}) {shown}"
 

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from twomass.core.profiles import structure
+from twomass.core.quantity import display_unit
 from twomass.storage.runs import RunSet, measure
 
 __all__ = [
@@ -264,24 +265,19 @@ class Comparison:
         lines = ["| quantity | unit | nominal | robust | change |", "|---|---|---|---|---|"]
         for q, unit, a, b, c in self.rows:
             fc = "" if c is None or (isinstance(c, float) and not math.isfinite(c)) else f"{c:+.0f} %"
-            lines.append(f"| {q} | {_unit_shown(unit)} | {_value_text(a, unit)} | {_value_text(b, unit)} | {fc} |")
+            shown = display_unit(unit)[0]
+            lines.append(f"| {q} | {shown} | {_value_text(a, unit)} | {_value_text(b, unit)} | {fc} |")
         return "\n".join(lines)
 
     def __str__(self) -> str:
         return self.to_markdown()
 
 
-def _unit_shown(unit: str) -> str:
-    from twomass.core.quantity import DISPLAY
-
-    return DISPLAY.get(unit, (unit, 1.0))[0]
-
-
 def _value_text(v, unit: str) -> str:
     """A table cell: a number or a range in the unit shown, 4 significant digits."""
-    from twomass.core.quantity import DISPLAY, number
+    from twomass.core.quantity import number
 
-    factor = DISPLAY.get(unit, (unit, 1.0))[1]
+    factor = display_unit(unit)[1]
     if isinstance(v, tuple):
         return f"{number(v[0] * factor, 3, True)} … {number(v[1] * factor, 3, True)}"
     return number(v * factor)

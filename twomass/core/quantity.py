@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["DISPLAY", "fmt", "fmt_range", "number"]
+__all__ = ["DISPLAY", "display_unit", "fmt", "fmt_range", "number"]
 
 #: SI unit -> (unit shown, factor): what a reader sees instead of the SI value.
 DISPLAY = {"N·m": ("mN·m", 1e3)}
@@ -44,7 +44,8 @@ def number(value, digits: int = DIGITS, signed: bool = False) -> str:
     return text
 
 
-def _shown(unit: str) -> tuple[str, float]:
+def display_unit(unit: str) -> tuple[str, float]:
+    """The unit a reader sees for SI ``unit`` and the factor to it: ``("mN·m", 1e3)`` for N·m."""
     return DISPLAY.get(unit, (unit, 1.0))
 
 
@@ -63,14 +64,14 @@ def fmt(value, unit: str = "", digits: int = DIGITS, signed: bool = False) -> st
     signed : bool
         A ``+`` before positive values (changes, offsets).
     """
-    shown, factor = _shown(unit)
+    shown, factor = display_unit(unit)
     text = number(None if value is None else float(value) * factor, digits, signed)
     return f"{text} {shown}" if shown and text != "–" else text
 
 
 def fmt_range(low, high, unit: str = "", digits: int = DIGITS) -> str:
     """A range ``low … high`` in one display unit, signs shown: ``"-0.18 … +0.43 %"``."""
-    shown, factor = _shown(unit)
+    shown, factor = display_unit(unit)
     lo = number(None if low is None else float(low) * factor, digits, signed=True)
     hi = number(None if high is None else float(high) * factor, digits, signed=True)
     return f"{lo} … {hi}" + (f" {shown}" if shown else "")
