@@ -285,8 +285,8 @@ def _change(key, label, unit, stat, ma: dict, mb: dict, pairs: list) -> Change:
     low, high = _interval(xa, xb, f, bool(pairs), stat)
     a, b = float(f(xa)), float(f(xb))
     change = float(np.median(xb - xa)) if pairs and stat == "median" else b - a
-    tiny = 1e-9 * max(abs(a), abs(b))  # bootstrap limits that are rounding of zero print as zero
-    low, high = (0.0 if abs(v) < tiny else v for v in (low, high))
+    tiny = 1e-9 * max(abs(a), abs(b))  # a change or limit that is rounding of zero is zero
+    change, low, high = (0.0 if abs(v) < tiny else v for v in (change, low, high))
     p = None if stat == "std" else _p_value(xa, xb, bool(pairs))
     verdict = "too few runs" if min(xa.size, xb.size) < MIN_RUNS else _verdict(low, high, p)
     return Change(label, unit, a, b, change, low, high, p, verdict)
