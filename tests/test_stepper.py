@@ -60,3 +60,18 @@ def test_long_and_uneven_steps(table1):
 def test_bad_duration_refused(table1):
     with pytest.raises(ValueError, match="D must be a positive duration"):
         Stepper(table1).advance(np.zeros(4), 0.0, 0.0)
+
+
+def test_static_friction_equal_to_coulomb_does_not_chatter():
+    """A run whose drawn fs was clipped to its fc (the virtual rig does so when the draw falls
+    below): after the profile the spring winds |usum| up through fs = fc at zero velocity. The
+    step used to chatter there between stick and break-away (more than 64 events in one 5 ms step,
+    the rig's thread died); it slides on, as the whole-profile simulator does."""
+    from twomass import Parameters
+
+    plant = Parameters(J1=2e-4, J2=5.35e-4, k=0.308, fc=1.38e-3, fs=1.73e-3)  # not Table I: heavy
+    d = min_time(DesignProblem(Parameters(J1=2e-4, J2=5e-4, k=0.35, fc=1.2e-3, fs=1.6e-3), theta_f=2.0, umax=6e-3), T=5e-3)
+    u = np.concatenate([d.u, np.zeros(200)])
+    fr = Friction(0.001365166295012226, 0.001365166295012226, warp=0.05, phase=0.7692409499564071)
+    ref = simulate(plant, u, 5e-3, friction=fr).at(np.arange(len(u) + 1) * 5e-3)
+    assert np.abs(_step_through(plant, u, 5e-3, fr) - ref).max() < 1e-10

@@ -199,7 +199,7 @@ class Stepper:
         h = R / n
         w = s * np.concatenate([[x[2]], Z[:, 2]])
         a = s * (np.vstack([z, Z]) @ M[2])  # omega1' at the sub-step ends
-        if w[0] == 0.0 and a[0] <= 0.0:
+        if w[0] == 0.0 and a[0] <= 0.0 and not self._pushed_on(z, s, a[0], fc):
             return 0.0, x.copy()  # at zero velocity and not pushed on: an event right here
         suspect = (w[1:] <= 0) | hermite_dip(w[:-1], w[1:], a[:-1], a[1:], h)
         for q in np.nonzero(suspect)[0]:
@@ -211,6 +211,15 @@ class Stepper:
                 return q * h + tau, zz[:4].copy()
         self._end = Z[-1, :4].copy()
         return None
+
+    def _pushed_on(self, z, s: int, a0: float, fc: float) -> bool:
+        """At zero velocity with no net torque to rounding (``fs = fc``: a break-away leaves exactly
+        none), yet the net torque growing (the spring winding on): the slide goes on. Without this
+        the step chattered between stick and break-away at one instant (a heavy plant's run whose
+        drawn fs was clipped to fc: more than 64 events in one step)."""
+        p = self.params
+        tol = 1e-9 * max(fc, abs(z[4] + s * fc), 1e-300) / p.J1  # rad/s², a billionth of the torques
+        return abs(a0) <= tol and s * self._taylor(SLIDE_FWD, z)[2, 2] > 0
 
     def _stuck_until_event(self, x, u, R, fs):
         """Stay stuck for ``R`` s; the first time |usum| reaches fs, or None (then ``_end``)."""
