@@ -100,7 +100,10 @@ def test_fs_is_a_bound_when_no_run_excites_it(tmp_path, design):
 
 
 def test_intervals_cover_the_truth_over_seeds(tmp_path, design):
-    """Coverage of the 95 % intervals over 20 seeds (small sets): at least 90 % for every parameter."""
+    """Coverage of the 95 % intervals over 20 seeds (small sets, 8 + 8 runs): at least 16 of 20 for
+    every parameter. A calibrated interval misses that in 0.3 % of such tests (binomial, 95 %); the
+    read-at-the-first-count fs interval covered 0-10 %. The 90-98 % target over 50 seeds on three
+    plants is benchmarks/bench_coverage.py's."""
     hits = {k: 0 for k in ("J1", "J2", "k", "fc", "fs")}
     seeds = range(20)
     for seed in seeds:
@@ -110,7 +113,7 @@ def test_intervals_cover_the_truth_over_seeds(tmp_path, design):
             hits[k] += abs(getattr(learned.params, k) - getattr(HIDDEN, k)) <= learned.ci95[k]
         shutil.rmtree(man.path)
         shutil.rmtree(ramp.path)
-    assert all(v >= 0.9 * len(seeds) for v in hits.values()), hits
+    assert all(v >= 16 for v in hits.values()), hits
 
 
 def test_segments_cut_at_stops_and_reversals(tmp_path, design):

@@ -432,7 +432,7 @@ def _round(
     )
     say(f"round {i}: {repeat} break-away ramps")
     ramp = _play(
-        session, runfit.breakaway_profile(plant.fs, T, umax), T, here / "ramp", common,
+        session, runfit.breakaway_for(plant, T, umax), T, here / "ramp", common,
         params=plant.as_dict(), name=f"round {i}: break-away ramp", extra_meta={"profile_kind": "breakaway_ramp"},
     )
     sets += [man, ramp]

@@ -30,9 +30,12 @@ angles of every complete run of one or more run sets, residuals in encoder count
 
 The noise model: encoder readings quantised to one count (variance 1/12
 count², the floor of the residual variance), the torque as the controller
-applied it (the command rounded to its units). 95 % intervals are the larger of
-the Jacobian's and the between-run standard error (Student's t over the kept
-runs), at least ``MODEL_ERROR_FLOOR`` for ``J1, J2, k``.
+applied it (the command rounded to its units). The 95 % intervals of ``J1, J2,
+k`` are the pooled fit's standard errors clustered by run (a sandwich over the
+runs' scores, :func:`_clustered_std`; a run's residuals are correlated, runs are
+not), those of ``fc`` and ``fs`` the per-run values' standard error, each with
+Student's t over the kept runs. Their coverage of a hidden plant's values is
+measured over 50 seeds on three plants by ``benchmarks/bench_coverage.py``.
 
 The result, :class:`LearnedPlant`, is written as a parameters TOML that
 :meth:`twomass.plant.model.Parameters.from_toml` and the design commands read, with
@@ -61,6 +64,7 @@ __all__ = [
     "RunFit",
     "LearnedPlant",
     "run_data",
+    "breakaway_for",
     "breakaway_profile",
     "fit_run",
     "learn",
@@ -83,19 +87,16 @@ PHYSICAL_CONFIG = (
 )
 #: A run moving less than this many counts on encoder 1 breaks away nowhere: nothing to identify.
 MIN_TRAVEL_COUNTS = 20
-#: A per-run fit whose rms residual is above this many times the median of the runs is left out.
+#: A per-run fit whose rms residual is above this many times the median of its set's runs is left out.
 OUTLIER_RMS_FACTOR = 3.0
 #: ... and above this many counts in any case (quantisation alone gives 0.29).
 OUTLIER_RMS_FLOOR = 2.0
 #: A run's break-aways identify its fs when they bracket it this tightly (relative width).
-FS_BRACKET = 0.05
+FS_BRACKET = 0.15
 #: A run's J1, J2 or k this many robust deviations (1.4826 MAD) from the runs' median is left out ...
 OUTLIER_MADS = 6.0
 #: ... when it is also at least this far (relative).
 OUTLIER_MIN_REL = 0.02
-#: Smallest 95 % half-width of J1, J2, k (relative): the model has no warped disk, whose friction
-#: varying with angle biases them by up to 0.3 % on the virtual rig (20 seeds, tests/test_runfit.py).
-MODEL_ERROR_FLOOR = 0.005
 #: How far (factor) a fitted parameter may go from its starting value before the fit counts as diverged.
 BOUND_FACTOR = 4.0
 #: Runs whose reads lag their samples by more than this (s, :attr:`RunData.read_lag`) are fitted
@@ -111,6 +112,15 @@ REPLAY_SET_LIMIT = 25.0
 #: the sets cannot be one plant (on virtual runs of one plant the median replay is about 2 counts;
 #: a plant 2 % stiffer about 19; two plants of J2 16 % apart several hundred).
 REPLAY_SET_FACTOR = 5.0
+#: The break-away's sample is found from the rows its slide crosses counts in (:func:`_fs_bracket`;
+#: False: read at the first crossing instead, which puts fs +4 % high on the light plant) ...
+BREAKAWAY_TIMED = True
+#: ... the counts its slide is followed over ...
+BREAKAWAY_COUNTS = 8
+#: ... the local friction's range around the run's fc (relative) ...
+BREAKAWAY_FC = 0.1
+#: ... and how far (counts) a candidate sample's crossings may miss beside the best one's.
+BREAKAWAY_SLACK = 0.1
 #: Fewer kept runs than this: their intervals are said to rest on few runs.
 FEW_RUNS = 5
 
@@ -535,6 +545,8 @@ class _Problem:
         #: the runs' reads lag their samples (wall clock): the read delays of encoders 1 and 2 are
         #: fitted too, as the last two entries of ``x`` in periods
         self.delayed = any(r.read_late for r in runs)
+        #: residual rows of each run (both encoders over its segments), in the order of ``residuals``
+        self.rows_per_run = [2 * sum(s.rows for s in segs) for segs in self.segs]
 
     def x0(self, shared: dict, delay=None) -> np.ndarray:
         """The starting point: log ``J1, J2, k`` and, when delayed, the two delays in periods
@@ -592,7 +604,9 @@ class _Problem:
         return bool(np.any(np.isclose(x[:m], lo[:m], atol=1e-6) | np.isclose(x[:m], hi[:m], atol=1e-6)))
 
 
-def _fs_bracket(run: RunData, segs: list[Segment], p: Parameters) -> tuple[float, float] | None:
+def _fs_bracket(
+    run: RunData, segs: list[Segment], p: Parameters, fc: float | None = None
+) -> tuple[float, float] | None:
     """Where the run's break-away from rest puts its static friction, N·m: ``(low, high)``, or None.
 
     Only the first break-away counts: later ones happen at other angles of the
@@ -610,7 +624,58 @@ def _fs_bracket(run: RunData, segs: list[Segment], p: Parameters) -> tuple[float
     if last + 1 >= len(run.u) or last < 1:
         return None
     usum = np.abs(run.u[: last + 1] - p.k * (run.theta1[: last + 1] - run.theta2[: last + 1]))
-    return float(np.max(usum[:last])), float(usum[last])
+    if not BREAKAWAY_TIMED:  # read at the first crossing: the baseline of benchmarks/bench_coverage.py
+        j_low = j_high = last
+    else:
+        j_low, j_high = _breakaway_samples(run, last, p, fc if fc is not None else p.fc)
+    return float(np.max(usum[:j_low])) if j_low > 0 else 0.0, float(usum[j_high])
+
+
+def _breakaway_samples(run: RunData, last: int, p: Parameters, fc: float) -> tuple[int, int]:
+    """The samples in which inertia 1 can have broken away, ``(first, last)``: those whose slide
+    from rest reproduces the rows in which it then crossed each count.
+
+    Encoder 1 reads its starting count until row ``last``, but a slide from rest reaches the next
+    count some samples after it started (half a count at an acceleration ``(fs - fc)/J1`` takes
+    several periods): reading the break-away at ``last`` puts ``fs`` that many ramp steps high.
+    Under a held torque the break-away is at a sample's start (the spring is still while inertia 1
+    is held). For each candidate sample ``j`` (its torque above the friction) the slide from rest
+    under ``u[j:] - fc'`` (the sliding linear model on ``p``) must cross each count in the row it
+    was read to, from an unknown start within the first count (0 to 1 count before its edge), for
+    some local friction ``fc'`` within ``BREAKAWAY_FC`` of the run's ``fc`` (the disk's warp makes
+    the friction at the start differ from the run's mean). The candidates whose crossings fit as
+    well as the best (within ``BREAKAWAY_SLACK`` counts) are kept.
+    """
+    from twomass.plant.model import state_space, zoh
+
+    c = np.round(run.theta1 / run.q).astype(np.int64)
+    step = int(np.sign(c[last + 1] - c[last]))
+    moved = step * (c - c[0])
+    end = last + 1
+    while end + 1 < len(c) and moved[end] < BREAKAWAY_COUNTS and moved[end + 1] >= moved[end]:
+        end += 1  # rows until BREAKAWAY_COUNTS counts are crossed, while it goes one way
+    A, B = state_space(p)
+    Ad, Bd = zoh(A, B, run.T)
+    h, x = np.empty(end + 1), Bd[:, 0].copy()
+    for i in range(end + 1):  # inertia 1's angle i periods after a unit torque sample, rad
+        h[i] = x[0]
+        x = Ad @ x
+    gain = np.concatenate([[0.0], np.cumsum(h)])  # the angle after i periods of a unit held torque
+    worst = np.full(last + 1, np.inf)
+    for j in range(last + 1):
+        m = moved[j : end + 1]
+        drive = np.concatenate([[0.0], np.convolve(h, run.u[j:end])[: end - j]])
+        for f in fc * (1.0 + BREAKAWAY_FC * np.linspace(-1.0, 1.0, 9)):
+            if step * run.u[j] <= f:
+                continue  # the torque at j cannot move inertia 1 past its friction
+            slide = step * (drive - step * f * gain[: end - j + 1]) / run.q  # counts, rows j..end
+            low = np.max(np.where(m >= 1, slide - m, slide))  # the first count's edge lies above these
+            high = np.min(np.where(m >= 1, slide - m + 1, np.inf))  # ... and at or below these
+            worst[j] = min(worst[j], max(low - min(high, 1.0), 0.0))
+    if not np.isfinite(worst.min()):
+        return last, last
+    fit = np.flatnonzero(worst <= worst.min() + BREAKAWAY_SLACK)
+    return int(fit[0]), int(fit[-1])
 
 
 def fit_run(run: RunData, start: Parameters) -> RunFit:
@@ -638,14 +703,26 @@ def _params(base: Parameters, values: dict) -> Parameters:
     return Parameters(**v)
 
 
+def _rms_limits(fits: list[RunFit]) -> dict:
+    """Each run set's rms limit, counts: ``OUTLIER_RMS_FACTOR`` times the median of its converged
+    runs, at least ``OUTLIER_RMS_FLOOR``. Per set, since a profile sets its own residual: a heavy
+    plant's maneuvers fit to about 4 counts (the disk's warp over a long slide) where its ramps fit
+    to 0.4, and one limit for both left out every maneuver."""
+    limits = {}
+    for name, fs in _by_set(fits).items():
+        rms = [f.rms_counts for f in fs if f.converged]
+        limits[name] = max(OUTLIER_RMS_FLOOR, OUTLIER_RMS_FACTOR * float(np.median(rms))) if rms else math.inf
+    return limits
+
+
 def _leave_out_outliers(fits: list[RunFit]) -> list[RunFit]:
-    """Mark as left out: the unconverged; runs fitting far worse than the others (``OUTLIER_RMS_*``);
-    runs whose ``J1``, ``J2`` or ``k`` lies far from the others' (``OUTLIER_MADS`` robust deviations,
-    at least ``OUTLIER_MIN_REL``): a fit in another minimum is not averaged in."""
-    rms = [f.rms_counts for f in fits if f.converged]
-    limit = max(OUTLIER_RMS_FLOOR, OUTLIER_RMS_FACTOR * float(np.median(rms))) if rms else math.inf
+    """Mark as left out: the unconverged; runs fitting far worse than the others of their set
+    (``OUTLIER_RMS_*``); runs whose ``J1``, ``J2`` or ``k`` lies far from the others' (``OUTLIER_MADS``
+    robust deviations, at least ``OUTLIER_MIN_REL``): a fit in another minimum is not averaged in."""
+    limits = _rms_limits(fits)
     out = []
     for f in fits:
+        limit = limits[f.label.rsplit("/", 1)[0]]
         if f.why_left_out is None and not f.converged:
             f = replace(f, why_left_out="did not converge")
         elif f.why_left_out is None and f.rms_counts > limit:
@@ -688,18 +765,47 @@ def _pooled(runs: list[RunData], fits: list[RunFit], start: Parameters):
     prob = _Problem(runs, start)
     medians = {k: float(np.median([f.values[k] for f in fits])) for k in SHARED}
     sol = prob.solve(prob.x0(medians, np.median([f.read_delay for f in fits], axis=0)))
-    m, p = sol.fun.size, sol.x.size
-    s2 = max(float(sol.fun @ sol.fun) / max(m - p, 1), 1.0 / 12.0)  # counts²: quantisation at least
-    try:
-        rel = np.sqrt(np.clip(np.diag(np.linalg.inv(sol.jac.T @ sol.jac)) * s2, 0, None))
-    except np.linalg.LinAlgError:
-        rel = np.full(p, np.inf)
+    rel = _clustered_std(sol.jac, sol.fun, prob.rows_per_run)
+    rel_rows = _rows_std(sol.jac, sol.fun)
     ok = sol.status > 0 and np.all(np.isfinite(sol.x)) and not prob.at_bound(sol.x)
     if not ok:
         raise FitError(f"the pooled fit diverged ({sol.message})")
     shared = dict(zip(SHARED, map(float, np.exp(sol.x[: len(SHARED)])), strict=True))
     rms = float(np.sqrt(np.mean(sol.fun**2)))
-    return shared, np.array(prob.fcs(sol.x)), rel[: len(SHARED)], rms, prob.delay(sol.x)
+    m = len(SHARED)
+    return shared, np.array(prob.fcs(sol.x)), (rel[:m], rel_rows[:m]), rms, prob.delay(sol.x)
+
+
+def _rows_std(jac: np.ndarray, res: np.ndarray) -> np.ndarray:
+    """The Jacobian's standard errors as if every row were independent, ``s² (JᵀJ)⁻¹``, ``s²`` at
+    least the quantisation's 1/12 count²: far too narrow (kept for comparison, :attr:`LearnedPlant.ci95_rows`)."""
+    m, p = jac.shape
+    s2 = max(float(res @ res) / max(m - p, 1), 1.0 / 12.0)
+    try:
+        return np.sqrt(np.clip(np.diag(np.linalg.inv(jac.T @ jac)) * s2, 0, None))
+    except np.linalg.LinAlgError:
+        return np.full(p, np.inf)
+
+
+def _clustered_std(jac: np.ndarray, res: np.ndarray, rows: list[int]) -> np.ndarray:
+    """Standard errors of the pooled fit's unknowns (log ``J1, J2, k``: relative), clustered by run.
+
+    The sandwich ``A⁻¹ B A⁻¹ n/(n-1)`` with ``A = JᵀJ`` and ``B`` the sum over runs of each run's
+    score outer product ``(J_iᵀ r_i)(J_iᵀ r_i)ᵀ``: a run's residuals are correlated in time (a
+    count's quantisation error lasts many rows) and each run has its own friction warp, so rows are
+    not independent but runs are. The Jacobian's own ``s² A⁻¹`` treats every row as independent and
+    is far too narrow; the spread of per-run fits over √n is far too wide (each run alone
+    identifies ``J2`` and ``k`` poorly, the pooled fit weighs the runs that do).
+    """
+    n, p = len(rows), jac.shape[1]
+    try:
+        A_inv = np.linalg.inv(jac.T @ jac)
+    except np.linalg.LinAlgError:
+        return np.full(p, np.inf)
+    bounds = np.cumsum([0, *rows])
+    scores = np.array([jac[a:b].T @ res[a:b] for a, b in zip(bounds[:-1], bounds[1:], strict=True)])
+    cov = A_inv @ (scores.T @ scores) @ A_inv * (n / max(n - 1, 1))
+    return np.sqrt(np.clip(np.diag(cov), 0, None))
 
 
 # -- the replay: the learned plant's exact stick–slip simulation of every kept run ----------
@@ -804,6 +910,9 @@ class LearnedPlant:
     replays: list = field(default_factory=list)
     read_delay: tuple = (0.0, 0.0)
     notes: list = field(default_factory=list)  # what a reader must know: sets counted once, few runs
+    #: J1, J2, k: the 95 % half-widths as if every residual row were independent (the Jacobian's
+    #: ``s² (JᵀJ)⁻¹``), same units; for comparison with ``ci95`` only: they cover far too rarely
+    ci95_rows: dict = field(default_factory=dict)
 
     def replay_summary(self) -> dict:
         """The replays in brief: median and largest rms (counts), the worst run, median absolute final error (counts)."""
@@ -988,13 +1097,13 @@ def learn(
         raise FitError(f"the fit diverged: {len(kept_i)} of {len(fits)} runs fitted ({why})")
     _refuse_sets_left_out(fits)
     kept = [fits[i] for i in kept_i]
-    shared, fcs, rel, rms, delay = _pooled([runs[i] for i in kept_i], kept, start)
+    shared, fcs, (rel, rel_rows), rms, delay = _pooled([runs[i] for i in kept_i], kept, start)
     n, t95 = len(kept), _t95(len(kept))
     spread = {k: _summary([f.values[k] for f in kept]) for k in FITTED}
     ci = {}
-    for i, k in enumerate(SHARED):  # the larger of the Jacobian's and the between-run standard error
-        between = spread[k]["std"] / math.sqrt(n)
-        ci[k] = max(t95 * max(shared[k] * rel[i], between), MODEL_ERROR_FLOOR * shared[k])
+    for i, k in enumerate(SHARED):  # clustered by run (_clustered_std)
+        ci[k] = t95 * shared[k] * rel[i]
+    ci_rows = {k: t95 * shared[k] * rel_rows[i] for i, k in enumerate(SHARED)}
     spread["fc"] = _summary(fcs)
     ci["fc"] = t95 * spread["fc"]["std"] / math.sqrt(n)
     fc = float(fcs.mean())
@@ -1002,7 +1111,8 @@ def learn(
     # stretches fit badly (a ramp that broke away late slides briefly) would bias fs low
     pooled = _params(start, {**shared, "fc": float(fcs.mean())})
     with_brackets = [
-        replace(f, fs_bracket=_fs_bracket(r, r.segments, pooled)) for r, f in zip(runs, fits, strict=True)
+        replace(f, fs_bracket=_fs_bracket(r, r.segments, pooled, run_fc))
+        for r, f, run_fc in zip(runs, fits, _each_fc(runs, pooled, delay), strict=True)
     ]
     fs, ci["fs"], spread_fs, identified, fs_bound = _fs_estimate(runs, with_brackets, kept)
     if spread_fs is not None:
@@ -1026,6 +1136,7 @@ def learn(
         replays,
         delay,
     )
+    result.ci95_rows = ci_rows
     result.notes = [f"{p} was given more than once: counted once" for p in repeated]
     if n < FEW_RUNS:
         result.notes.append(
@@ -1033,6 +1144,14 @@ def learn(
             f"degrees of freedom) and are wide; {FEW_RUNS} or more are advised"
         )
     return result
+
+
+def _each_fc(runs: list[RunData], p: Parameters, delay) -> list[float]:
+    """Each run's own Coulomb friction on the pooled ``J1, J2, k`` (N·m), kept or left out: a run's
+    own fit, where it identifies ``J2`` poorly (a ramp), drags its ``fc`` with it."""
+    n = max((s.rows for r in runs for s in r.segments), default=1)
+    fl = _Flows.of(p, runs[0].T, n, delay)
+    return [_projected(r, r.segments, fl)[1] if r.segments else p.fc for r in runs]
 
 
 def _toml_number(v) -> str:
@@ -1108,25 +1227,60 @@ def _refuse_other_plants(replays: list, fit_rms: list) -> None:
 
 
 # -- break-away ramps ----------------------------------------------------------------
+#: Fewest samples of a default break-away ramp (:func:`breakaway_profile`).
+RAMP_SAMPLES = 100
+#: How far a run of :func:`breakaway_for` that breaks away at the ramp's top slides at least, rad.
+RAMP_TRAVEL = 0.1
+
 def breakaway_profile(
-    fs_guess: float, T: float, umax: float, duration: float = 0.5, top: float = 1.6
+    fs_guess: float,
+    T: float,
+    umax: float,
+    duration: float | None = None,
+    top: float = 1.6,
+    hold: float = 0.0,
 ) -> np.ndarray:
-    """A torque ramp from 0 to ``min(top * fs_guess, umax)`` over ``duration`` s, sampled every ``T`` s, N·m.
+    """A torque ramp from 0 to ``min(top * fs_guess, umax)`` over ``duration`` s, then that top
+    held ``hold`` s, sampled every ``T`` s, N·m.
+
+    ``duration`` defaults to 0.5 s or ``RAMP_SAMPLES`` periods, the longer, so the ramp's steps
+    stay 1.6 % of ``fs_guess`` or finer at any period. :func:`breakaway_for` sizes ``hold`` from
+    the plant.
 
     Played as a run set, each run brackets its static friction to one ramp step
-    (1.6 % of ``fs_guess`` at the defaults and 5 ms), and its slide and stop
+    (1.6 % of ``fs_guess`` at the defaults), and its slide and stop
     (one break-away, one stop under zero torque, then the free swing of
     inertia 2) fit ``J1, J2, k, fc`` without the grazing stops of a
     minimum-time maneuver. A static friction above ``top * fs_guess`` never
     breaks away: the run says so.
     """
+    if duration is None and isinstance(T, int | float) and not isinstance(T, bool):
+        duration = max(0.5, RAMP_SAMPLES * T)
     for name, v in (("fs_guess", fs_guess), ("T", T), ("umax", umax), ("duration", duration), ("top", top)):
         if isinstance(v, bool) or not isinstance(v, int | float) or not (math.isfinite(v) and v > 0):
             raise ValueError(f"breakaway_profile: {name} must be a positive number, got {v!r}")
+    if isinstance(hold, bool) or not isinstance(hold, int | float) or not (math.isfinite(hold) and hold >= 0):
+        raise ValueError(f"breakaway_profile: hold must be a number of seconds >= 0, got {hold!r}")
     if duration < 20 * T:
         raise ValueError(f"breakaway_profile: duration {duration} s is under 20 samples of {T} s")
-    n = int(round(duration / T))
-    return np.linspace(0.0, min(top * fs_guess, umax), n + 1)[1:]
+    n, held = int(round(duration / T)), int(round(hold / T))
+    peak = min(top * fs_guess, umax)
+    return np.concatenate([np.linspace(0.0, peak, n + 1)[1:], np.full(held, peak)])
+
+
+def breakaway_for(params: Parameters, T: float, umax: float, travel: float = RAMP_TRAVEL) -> np.ndarray:
+    """:func:`breakaway_profile` for ``params``' static friction, its top held long enough that a
+    run breaking away at the top still slides ``travel`` rad (the two inertias as one under the
+    top torque less ``fc``), N·m per sample of ``T`` s.
+
+    Without the hold a heavy plant's runs that break away late slide too little to fit (J1 2e-4,
+    J2 5e-4 kg·m²: some moved under 20 counts); held for a fixed time instead, a light one's slide
+    so far that the disk's warp, which the model lacks, spoils their replay.
+    """
+    top = min(1.6 * params.fs, umax)
+    excess = top - params.fc
+    hold = math.sqrt(2 * travel * (params.J1 + params.J2) / excess) if excess > 0 else 0.0
+    return breakaway_profile(params.fs, T, umax, hold=hold)
 
 
 # -- designing for what was learned ---------------------------------------------------
