@@ -62,6 +62,8 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_rig.py
 	$(BIN)/python benchmarks/bench_sweep.py
 	$(BIN)/python benchmarks/bench_identify.py
+	$(BIN)/python benchmarks/bench_coverage.py
+	$(BIN)/python benchmarks/bench_loop.py
 
 clean:
 	rm -rf $(VENV) .venv-newest reports .pytest_cache data/runs data/figures data/identified.toml docs/_build docs/_executed docs/_api
