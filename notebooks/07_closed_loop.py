@@ -138,7 +138,9 @@ display(Markdown(rounds_changes.to_markdown()))
 save(rounds_changes.plot().figure, "loop_changes")
 cap = loop.rounds[-1].spring_torque_max
 if cap is not None:  # the cap holds on the learned model at the samples; the runs are the true plant
-    peak = loop.rounds[-1].metrics["peak_spring_torque"]
+    # the runs' peak with the stiffness the cap was set on (the plant this round designed for),
+    # as the ablation table's last column
+    peak = 1e-3 * next(a for a in loop.rounds[-1].ablation if a["step"] == "(c)")["peak_spring_torque_mNm"]
     print(f"round {loop.rounds[-1].index}'s spring torque cap {fmt(cap, 'N·m')} (learned model, at the samples); "
           f"its runs peaked at {fmt(peak, 'N·m')}, {100 * (peak / cap - 1):+.1f} % against the cap")
 
