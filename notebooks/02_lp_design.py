@@ -65,7 +65,7 @@ problem = DesignProblem(plant, theta_f=THETA_F, umax=UMAX)
 d1 = min_time(problem, T=move.T)
 dh = min_time(problem, T=STEP)
 for d in (d1, dh):
-    print(d, f"certified by {d.certificate}; worst re-check violation {d.max_violation:.1e}")
+    print(d, f"certified by {d.certificate}; worst re-check violation {d.max_violation:.1e} of its tolerance")
 
 # %% [markdown]
 # ### The search history
@@ -197,7 +197,7 @@ ws.keep("nominal tf at the LP step", d1.tf, "s")
 ws.keep("nominal tf at the hardware period", dh.tf, "s")
 ws.keep("nominal continuous minimum time tf*", exact1.tf, "s")
 ws.keep("nominal saturated pulses", d1.pulses)
-assert d1.feasible and d1.max_violation < 1e-5 and d1.tf >= d1.lower_bound_tf
+assert d1.feasible and d1.max_violation <= 1 and d1.tf >= d1.lower_bound_tf
 if move.table1:  # the paper's plant and move: our answer for it
     assert abs(d1.tf - 0.721) < 1e-9, d1.tf
     assert d1.pulses == 2 and st.creeps[0].duration > 0.1  # two pulses, a long creep between them

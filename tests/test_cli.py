@@ -43,7 +43,13 @@ def test_default_is_table1_nominal():
     assert JSON_KEYS <= set(out)
     assert out["feasible"] and out["T"] == 1e-3 and out["N"] == 721 and out["robust"] == []
     assert out["objective"] == "feasibility" and len(out["u"]) == 721
-    assert out["max_violation"] < 1e-5 and out["lower_bound_tf"] < out["tf"]
+    assert out["max_violation"] <= 1.0 and out["lower_bound_tf"] < out["tf"]  # a fraction of its tolerance
+    assert out["acceptance"]["terminal_angle"] == {
+        "violation": out["acceptance"]["terminal_angle"]["violation"],
+        "tolerance": 1e-5,
+        "unit": "rad",
+    }
+    assert all(v["violation"] <= v["tolerance"] for v in out["acceptance"].values())
 
 
 def test_robust_alone_means_k_and_files(tmp_path):

@@ -67,10 +67,10 @@ def test_verify_catches_a_wrong_profile(nominal):
     assert not check.ok and check.violations["terminal_angle"] > 1e-3
     bad = d.u.copy()
     bad[0] = nominal.params.fs * 0.5
-    assert lp.verify(nominal, T, bad).violations["u1>=fs"] > 0.1
+    assert lp.verify(nominal, T, bad).violations["u1>=fs"] == pytest.approx(0.5 * nominal.params.fs)  # N·m
     over = d.u.copy()
     over[5] = nominal.umax * 1.2
-    assert lp.verify(nominal, T, over).violations["umax"] == pytest.approx(0.2)
+    assert lp.verify(nominal, T, over).violations["umax"] == pytest.approx(0.2 * nominal.umax)
 
 
 def test_design_satisfies_every_constraint(robust):

@@ -43,7 +43,7 @@ def test_fast_and_reference_agree_on_minimum_time(table1, case):
 def test_minimum_is_certified_independently(table1, case):
     prob = _cases(table1)[case]
     d = min_time(prob, T=T)
-    assert d.feasible and d.max_violation <= lp.CHECK_TOL
+    assert d.feasible and d.max_violation <= 1.0  # every violation within its physical tolerance
     # the reference path and the paper's condensed LP: feasible at N, infeasible at N-1
     assert lp.solve(prob, d.N, T, backend="cvxpy").feasible
     assert not lp.solve(prob, d.N - 1, T, backend="cvxpy").feasible

@@ -311,7 +311,7 @@ def _print_text(problem, intent, design, exact) -> None:
         f"{design.pulses} saturated pulses, {len(design.structure.creeps)} creep segments, peak "
         f"{fmt(design.peak_torque, 'N·m')}; {design.lp_solves} LP solves ({design.lp_rounds} rounds) "
         f"in {design.seconds:.3g} s; "
-        f"rigid-body bound {design.lower_bound_tf:.6g} s; worst re-check violation {design.max_violation:.2g}; "
+        f"rigid-body bound {design.lower_bound_tf:.6g} s; worst re-check violation {design.max_violation:.2g} of its tolerance; "
         f"N-1 infeasible by {design.certificate}; exact stick-slip check: {design.stops} stops, "
         f"smallest omega1 {design.omega1_min:.3g} rad/s"
     )

@@ -31,7 +31,9 @@ search uses ``D`` both to predict the horizon and to certify infeasibility.
 The package's modules are the steps: :mod:`~twomass.design.lp.problem` (what a move must
 achieve, the sub-grid and friction margins), :mod:`~twomass.design.lp.assembly` (the banded
 sparse LP), :mod:`~twomass.design.lp.solvers` (HiGHS, Clarabel, the cvxpy reference and the
-condensed LP) and :mod:`~twomass.design.lp.checks` (the plain re-check of a design).
+condensed LP), :mod:`~twomass.design.lp.checks` (the plain re-check of a design against
+acceptance in physical units) and :mod:`~twomass.design.lp.refinement` (an answer the solver left
+short of it, corrected on its free samples, or refused).
 """
 
 from twomass.core.lazy import lazy_attributes
@@ -54,9 +56,12 @@ from twomass.design.lp.problem import (
 #: Names of the solver and check modules, loaded when first used (PEP 562): the problem's own
 #: checks run without SciPy's optimisers (the command line refuses bad values before they load).
 _LAZY = {
-    "CHECK_TOL": "checks",
     "Check": "checks",
     "verify": "checks",
+    "acceptance": "checks",
+    "accept": "refinement",
+    "repair": "refinement",
+    "REFUSED": "refinement",
     "ENGINES": "solvers",
     "LPResult": "solvers",
     "peak": "solvers",
@@ -85,7 +90,10 @@ __all__ = [
     "friction_error_bound",
     "DEFAULT_EPS",
     "DEFAULT_INTERSAMPLE_STEP",
-    "CHECK_TOL",
+    "acceptance",
+    "accept",
+    "repair",
+    "REFUSED",
     "ENGINES",
     "solve_condensed",
 ]

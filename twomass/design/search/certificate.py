@@ -10,6 +10,7 @@ import numpy as np
 from twomass.core import limits
 from twomass.design import lp as _lp
 from twomass.design.lp import DesignProblem, LPResult
+from twomass.design.lp.checks import unit_of
 from twomass.design.search.results import Design
 from twomass.plant.model import rigid_body_time
 
@@ -111,11 +112,12 @@ def _finish(design: Design, best: LPResult, certificate: str) -> None:
 
         design.friction_error_bound = _lp.friction_error_bound(problem, best.N, best.T)
         design.band = band_check(problem, best.T, best.u)
+    design.tolerances = check.tolerances
     if check.ok:
         design.feasible = True
     else:
-        worst = max(check.violations, key=check.violations.get)
+        worst = check.worst
         design.reason = (
-            f"re-check failed: worst violation {check.max_violation:.3g} (scaled) in {worst}, "
-            f"tolerance {check.tol:g}"
+            f"re-check failed: {worst} {check.violations[worst]:.3g} against the acceptance "
+            f"{check.tolerances[worst]:.3g} ({unit_of(worst)})"
         )

@@ -142,7 +142,9 @@ class _Search:
             n, step = self.grid.horizon(tf)
         fn = _lp.solve if kind == "design" else _lp.reach
         which = self.probe_problem if (kind != "design" and self.relaxed) else self.problem
-        return fn(which, n, step, backend=self.backend, solver=self.solver, engine=self.engine)
+        res = fn(which, n, step, backend=self.backend, solver=self.solver, engine=self.engine)
+        # a design counts only within the acceptance (repaired where the solver left it short)
+        return _lp.accept(self.problem, res) if kind == "design" else res
 
     def log(self, kind: str, res: LPResult, round_: int) -> Trial:
         """Note a solve in the design's history."""
@@ -188,7 +190,13 @@ class _Search:
                 self.relaxed = False
                 self.points.clear()
                 self.hi = self.best_tf
-        self.lo, self.lo_why = tf, "design LP"
+        refused = res.status.startswith(_lp.REFUSED)
+        self.lo, self.lo_why = tf, (
+            "design LP's answer refused by the acceptance after repair (not shown infeasible: the "
+            "minimum is not certified)"
+            if refused
+            else "design LP"
+        )
         if self.hi is not None and self.grid.same(self.hi, tf):
             self.hi = self.best_tf  # the relaxed reach was optimistic: back to the known design
 

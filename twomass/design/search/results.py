@@ -80,9 +80,13 @@ class Design:
     lower_bound_tf : float
         Rigid-body lower bound on the final time, s.
     max_violation : float or None
-        Worst scaled constraint violation found by the re-check.
+        The re-check's worst violation as a fraction of its tolerance (1 or less: accepted).
     violations : dict
-        Worst violation per constraint group.
+        Worst violation per constraint group, in its physical unit
+        (:data:`twomass.design.lp.checks.UNITS`).
+    tolerances : dict
+        The acceptance of each group, same units (:func:`twomass.design.lp.acceptance`): it does
+        not depend on theta_f, N or the velocity scale.
     objective_value : float or None
         Objective of the final design in its unit (see :class:`DesignProblem`).
     certificate : str
@@ -117,6 +121,7 @@ class Design:
     lower_bound_tf: float = math.nan
     max_violation: float | None = None
     violations: dict = field(default_factory=dict)
+    tolerances: dict = field(default_factory=dict)
     objective_value: float | None = None
     certificate: str = ""
     mode: str = "fixed-T"
@@ -173,6 +178,8 @@ class Design:
 
     def to_json(self) -> dict:
         """Summary as plain JSON types (the ``twomass design --json`` contract)."""
+        from twomass.design.lp.checks import unit_of
+
         st = self.structure
         return {
             "feasible": self.feasible,
@@ -189,6 +196,10 @@ class Design:
             "seconds": self.seconds,
             "lower_bound_tf": self.lower_bound_tf,
             "max_violation": self.max_violation,
+            "acceptance": {
+                k: {"violation": self.violations.get(k), "tolerance": v, "unit": unit_of(k)}
+                for k, v in self.tolerances.items()
+            },
             "certificate": self.certificate,
             "pulses": 0 if st is None else st.pulses,
             "peak_torque": self.peak_torque,

@@ -1,0 +1,78 @@
+"""Acceptance in physical units, and the repair of an LP answer the solver left short of it
+(twomass.design.lp.checks, twomass.design.lp.refinement)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from twomass import DesignProblem, Parameters, min_time, preset
+from twomass.design import lp
+from twomass.design.lp import checks
+from twomass.design.lp.refinement import accept, repair
+
+TABLE1 = preset("table1")
+
+
+def test_acceptance_does_not_depend_on_the_move_or_its_length():
+    """The same rad, rad/s and N·m whatever theta_f: the old relative re-check let theta_f = 1e4
+    miss by 0.1 rad (1e-5 of theta_f)."""
+    small = checks.acceptance(DesignProblem(TABLE1, theta_f=1.0, umax=3.8e-3))
+    large = checks.acceptance(DesignProblem(TABLE1, theta_f=1e4, umax=3.8e-3))
+    assert small == large
+    assert small["terminal_angle"] == checks.TARGET_TOL == 1e-5
+    assert small["terminal_velocity"] == checks.REST_TOL
+    assert small["omega1>=eps"] == min(checks.FLOOR_TOL, 0.01 * 1e-3)
+    assert checks.unit_of("terminal_vibration_sensitivity_k").startswith("rad per unit")
+
+
+def test_the_large_move_answer_that_misses_its_target_is_refused():
+    """theta_f = 1e4 rad at 10 ms, N = 6656: an independent LP finds it infeasible. The solver's
+    answer, run through the plain recursion, ends 0.018 rad short. The relative re-check passed it;
+    the physical one, even after repair, does not."""
+    prob = DesignProblem(TABLE1, theta_f=1e4, umax=3.8e-3)
+    res = lp.solve(prob, 6656, 0.01)
+    assert res.feasible  # the solver says so
+    check = lp.verify(prob, 0.01, res.u)
+    assert not check.ok and check.violations["terminal_angle"] > 1e-3
+    assert check.violations["terminal_angle"] / 1e4 < 1e-5  # what the old relative rule accepted
+    refused = accept(prob, res)
+    assert not refused.feasible and refused.status.startswith(lp.REFUSED), refused.status
+
+
+def test_classic_robust_benchmark_at_1_ms_is_the_first_step_above_its_continuous_minimum():
+    """m1 = m2 = k = 1, |u| <= 1, robust to k, T = 1 ms: tf* = 5.86596 s (the literature's
+    5.8660), so N = 5866. The solver's answer there misses the sensitivity by 2.8e-5; the old
+    check refused it and the search answered 5867. Repaired, it meets every tolerance."""
+    p = Parameters(J1=1.0, J2=1.0, k=1.0, fc=0.0, fs=0.0)
+    prob = DesignProblem(p, theta_f=1.0, umax=1.0, umin=-1.0, velocity_constraint=False, robust=("k",))
+    d = min_time(prob, T=1e-3)
+    assert d.feasible and d.N == math.ceil(5.865958 / 1e-3) == 5866
+    assert d.max_violation <= 1.0 and "refused" not in d.certificate
+    x = lp.simulate_discrete(prob, 1e-3, d.u)  # independent of the LP: the plain recursion
+    assert np.abs(x[-1, :4] - prob.target()).max() < 1e-5
+    assert abs(x[-1, 4] - x[-1, 5]) < 1e-5 and abs(x[-1, 6] - x[-1, 7]) < 1e-5
+
+
+def test_repair_mends_a_perturbed_answer_and_keeps_its_floors():
+    """Table I at 1 ms: the answer with its free samples nudged 1e-5 of Umax misses the target;
+    the repair brings it back within every tolerance, the velocity floor included."""
+    prob = DesignProblem(TABLE1, theta_f=1.0, umax=3.8e-3)
+    u = min_time(prob, T=1e-3).u.copy()
+    inside = np.flatnonzero((u > 1e-6) & (u < prob.umax - 1e-6))
+    u[inside[: len(inside) // 2]] += 1e-5 * prob.umax
+    assert not lp.verify(prob, 1e-3, u).ok
+    fixed, check, rounds = repair(prob, 1e-3, u)
+    assert check.ok and rounds >= 1, check.violations
+    assert check.violations["omega1>=eps between samples"] <= check.tolerances["omega1>=eps between samples"]
+    assert fixed.max() <= prob.umax and fixed.min() >= prob.umin - check.tolerances["umin"]
+
+
+@pytest.mark.parametrize("theta", [1.0, 3.0])
+def test_a_good_answer_passes_untouched(theta):
+    prob = DesignProblem(TABLE1, theta_f=theta, umax=3.8e-3)
+    d = min_time(prob, T=1e-3)
+    u, check, rounds = repair(prob, 1e-3, d.u)
+    assert check.ok and rounds == 0 and np.array_equal(u, d.u)

@@ -1,0 +1,173 @@
+"""An LP answer brought within the acceptance by a correction of its free samples, or refused.
+
+An LP solver meets its rows to a tolerance relative to the LP's scales. Over thousands of
+samples, or where the velocity scale is large (theta_f = 1e4 rad over 67 s: 150 rad/s), the
+states the plain recursion gives from the solver's torques can miss what the LP's own states
+meet by more than the physical acceptance of :mod:`~twomass.design.lp.checks` (1e-5 rad at the
+target, 1e-5 rad/s of the floor). The repair measures what the recursion says the profile misses.
+It then moves only the :data:`CANDIDATES` samples furthest inside their torque bounds, by the least
+change (sum of |du|, N·m, a small LP) that zeroes the terminal errors (the robust sensitivities
+too) and keeps omega1 on every floor, at the samples and between them. It takes a few rounds, each
+re-measured. The classic benchmark robust to k at 1 ms (N = 5866) goes from 2.8e-5 to 1e-14.
+
+What it cannot bring within the acceptance stays refused: :func:`accept` then counts that horizon
+infeasible. The search goes on to a longer horizon and says that the minimum is not certified.
+Table I at theta_f = 1e4 rad and 10 ms is such a case: the answers at 6657 (the minimum an
+independent LP finds) and those the search tried up to 7351 samples miss by up to 0.17 rad, and
+the repair cannot mend them: the search answers 7352, not certified minimal.
+Before, the re-check was relative and accepted 6656, which misses the target by 0.018 rad.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from twomass.design.lp.checks import Check, verify
+from twomass.design.lp.problem import DesignProblem, discrete_system, sub_grid, velocity_floors
+
+__all__ = ["repair", "accept", "REPAIR_ROUNDS", "REFUSED"]
+
+#: How the status of an LP answer refused by the acceptance begins.
+REFUSED = "the LP's answer misses the acceptance"
+
+#: Rounds of correction, each measured again by the plain recursion.
+REPAIR_ROUNDS = 4
+#: Samples the correction may move: this many, the furthest inside their bounds.
+CANDIDATES = 256
+#: Between the samples, only the floors omega1 passes within this of (rad/s) are rows of the repair.
+NEAR_FLOOR = 0.5
+
+
+def _responses(problem: DesignProblem, T: float, N: int) -> np.ndarray:
+    """``H[m] = Ad^m Bd``: the states ``m`` samples after a unit torque sample, shape (N, n)."""
+    Ad, Bd = discrete_system(problem, T)
+    H = np.empty((N, Ad.shape[0]))
+    h = Bd[:, 0].copy()
+    for m in range(N):
+        H[m] = h
+        h = Ad @ h
+    return H
+
+
+def _terminal_rows(problem: DesignProblem, check: Check, H: np.ndarray, free: np.ndarray):
+    """Rows (per unit torque of each free sample) and errors of the terminal conditions, each
+    divided by its tolerance."""
+    N = H.shape[0]
+    n = H.shape[1]
+    tol = check.tolerances
+    C, scale = [], []
+    for i in range(4):  # theta1, theta2, omega1, omega2 at tf
+        row = np.zeros(n)
+        row[i] = 1.0
+        C.append(row)
+        scale.append(tol["terminal_angle"] if i < 2 else tol["terminal_velocity"])
+    for i, p in enumerate(problem.robust):
+        b, v = 4 * (i + 1), getattr(problem.params, p)
+        for off, key in ((0, "terminal_vibration_sensitivity_"), (2, "terminal_vibration_sensitivity_rate_")):
+            row = np.zeros(n)
+            row[b + off], row[b + off + 1] = v, -v
+            C.append(row)
+            scale.append(tol[key + p])
+    C, scale = np.array(C), np.array(scale)
+    target = np.zeros(n)
+    target[:4] = problem.target()
+    G = (H[N - 1 - free] @ C.T).T / scale[:, None]
+    err = C @ (check.x[-1] - target) / scale
+    return G, err
+
+
+def _floor_rows(problem: DesignProblem, T: float, u, check: Check, H: np.ndarray, free: np.ndarray):
+    """Every velocity floor as rows ``G du >= need`` over the free samples (rad/s per N·m, and what
+    each floor lacks: negative where omega1 is above it), at the samples 1..N-1 and between them."""
+    N = len(u)
+    if not problem.velocity_constraint or N < 2:
+        return np.zeros((0, free.size)), np.zeros(0)
+    x = check.x
+    at, inside = velocity_floors(problem, N, T)
+    i = np.arange(1, N)[:, None]
+    lag = i - 1 - free[None, :]  # samples from each free one to row i's state
+    past = lag >= 0
+    G = np.where(past, H[np.clip(lag, 0, None), 2], 0.0)
+    rows, need = [G], [at - x[1:N, 2]]
+    g = sub_grid(problem, T)
+    if g.tau.size:
+        fc = problem.params.fc
+        omega = x[1:N, :4] @ g.phi.T + np.outer(u[1:N] - fc, g.gam)  # (N-1, m)
+        resp = H[np.clip(lag, 0, None), :4] @ g.phi.T  # (N-1, f, m)
+        resp = np.where(past[:, :, None], resp, 0.0) + (i == free[None, :])[:, :, None] * g.gam[None, None, :]
+        near = (omega - inside).reshape(-1) < NEAR_FLOOR  # rows the correction could reach
+        rows.append(resp.transpose(0, 2, 1).reshape(-1, free.size)[near])
+        need.append((inside - omega).reshape(-1)[near])
+    return np.vstack(rows), np.concatenate(need)
+
+
+def _bounds(problem: DesignProblem, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each sample's torque bounds, N·m: ``umin..umax``, the first at fs or above."""
+    lo = np.full(u.size, problem.umin)
+    hi = np.full(u.size, problem.umax)
+    if problem.velocity_constraint:
+        lo[0] = max(lo[0], problem.fs_first)
+    return lo, np.maximum(hi, lo)
+
+
+def _correction(problem: DesignProblem, lo, hi, G_eq, e_eq, G_floor, need) -> np.ndarray | None:
+    """The least change (sum of |du|, N·m) of the free samples, within ``lo..hi`` (the room each
+    has, N·m), that zeroes the terminal errors (rows per tolerance) and keeps omega1 on or above
+    every floor: a small LP (HiGHS dual simplex) over only the free samples; None when it has none."""
+    from scipy.optimize import linprog
+
+    k, scale = lo.size, problem.umax  # unknowns du / umax, split into up and down parts
+    A_eq = np.hstack([G_eq, -G_eq]) * scale
+    A_ub = np.hstack([-G_floor, G_floor]) * scale if G_floor.size else None
+    bounds = [(0.0, max(h, 0.0) / scale) for h in hi] + [(0.0, max(-v, 0.0) / scale) for v in lo]
+    res = linprog(
+        np.ones(2 * k), A_ub=A_ub, b_ub=-need if G_floor.size else None, A_eq=A_eq, b_eq=-e_eq,
+        bounds=bounds, method="highs-ds",
+    )
+    return None if res.status != 0 else (res.x[:k] - res.x[k:]) * scale
+
+
+def repair(problem: DesignProblem, T: float, u) -> tuple[np.ndarray, Check, int]:
+    """``(u, check, rounds)``: the profile (N·m) after at most :data:`REPAIR_ROUNDS` corrections of
+    its free samples, its re-check, and the rounds taken (0: it passed as given)."""
+    u = np.array(u, dtype=float)
+    check = verify(problem, T, u)
+    if check.ok:
+        return u, check, 0
+    lo, hi = _bounds(problem, u)
+    room = np.minimum(u - lo, hi - u)
+    inside = np.flatnonzero(room > 0)
+    free = np.sort(inside[np.argsort(-room[inside], kind="stable")[:CANDIDATES]])
+    H = _responses(problem, T, len(u))
+    rounds = 0
+    while not check.ok and free.size and rounds < REPAIR_ROUNDS:
+        rounds += 1
+        G_eq, e_eq = _terminal_rows(problem, check, H, free)
+        G_floor, need = _floor_rows(problem, T, u, check, H, free)
+        step = _correction(problem, lo[free] - u[free], hi[free] - u[free], G_eq, e_eq, G_floor, need)
+        if step is None:
+            break
+        u[free] = np.clip(u[free] + step, lo[free], hi[free])
+        check = verify(problem, T, u)
+    return u, check, rounds
+
+
+def accept(problem: DesignProblem, res):
+    """An LP result within the acceptance (repaired where needed, the rounds in ``extra``), or the
+    same result marked infeasible with what it misses: the LP's answer is not taken on trust."""
+    if not res.feasible or res.u is None:
+        return res
+    u, check, rounds = repair(problem, res.T, res.u)
+    if check.ok:
+        return dataclasses.replace(res, u=u, extra={**res.extra, "repair_rounds": rounds})
+    worst = check.worst
+    return dataclasses.replace(
+        res,
+        feasible=False,
+        status=(
+            f"{REFUSED} after {rounds} repair rounds: {worst} "
+            f"{check.violations[worst]:.3g} against {check.tolerances[worst]:.3g}"
+        ),
+    )
