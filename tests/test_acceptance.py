@@ -42,6 +42,23 @@ def test_the_large_move_answer_that_misses_its_target_is_refused():
     assert not refused.feasible and refused.status.startswith(lp.REFUSED), refused.status
 
 
+def test_the_large_move_is_repaired_at_its_true_minimum():
+    """The same move at N = 6657, the first horizon an independent LP finds feasible: the solver's
+    answer misses by 0.17 rad; repaired it meets every tolerance, and the exact stick–slip
+    simulation (not the LP's model) lands it without a stop."""
+    from twomass.design.search.certificate import exact_stops
+
+    prob = DesignProblem(TABLE1, theta_f=1e4, umax=3.8e-3)
+    res = lp.solve(prob, 6657, 0.01)
+    assert lp.verify(prob, 0.01, res.u).violations["terminal_angle"] > 0.01
+    fixed = accept(prob, res)
+    assert fixed.feasible and fixed.extra["repair_rounds"] >= 1
+    check = lp.verify(prob, 0.01, fixed.u)
+    assert check.ok and check.violations["terminal_angle"] < 1e-6, check.violations
+    omega_min, stops = exact_stops(prob, 0.01, fixed.u)
+    assert stops == 0 and omega_min > 0.9 * prob.eps
+
+
 def test_classic_robust_benchmark_at_1_ms_is_the_first_step_above_its_continuous_minimum():
     """m1 = m2 = k = 1, |u| <= 1, robust to k, T = 1 ms: tf* = 5.86596 s (the literature's
     5.8660), so N = 5866. The solver's answer there misses the sensitivity by 2.8e-5; the old

@@ -49,16 +49,18 @@ def test_table1_nominal_refines_below_the_sample_grid():
 
 @pytest.mark.slow
 def test_table1_robust_is_certified():
-    """Robust to k at 1 ms: the refinement is certified at 0.7677194 s (the same to 2.3e-12 under four
-    kinds of BLAS kernels, ``benchmarks/bench_kernels.py``), with 12 switches and no segment
-    shorter than COLLAPSED of the move (at 1e-8 it kept a 16 ns pulse and a 74 ns coast)."""
+    """Robust to k at 1 ms: the refinement is certified at 0.7677197 s, with 12 switches and no
+    segment shorter than COLLAPSED of the move (at 1e-8 it kept a 16 ns pulse and a 74 ns coast).
+    The floor holds over every segment's minimum, within 1 % of eps: with it held at the path
+    points only, omega1 dipped to 9.47e-4 rad/s between them and tf* was 0.7677194 s."""
     import twomass.design.exact as exact
 
     d = min_time(DesignProblem(preset(), theta_f=1.0, umax=3.8e-3, robust=("k",)), T=1e-3)
     e = refine(d)
     assert e.converged and e.certificate.startswith("LP infeasible")
     assert d.tf - 1e-3 < e.tf < d.tf
-    assert e.tf == pytest.approx(0.76771944144, rel=1e-9)
+    assert e.tf == pytest.approx(0.76771968569, rel=1e-9)
+    assert e.floor_dip <= 0.01 * d.problem.eps
     assert len(e.switch_times) == 12 and e.durations.min() > exact.COLLAPSED * e.tf
     assert e.stops == 0 and e.final_error < 1e-5
 
@@ -191,7 +193,11 @@ def test_a_polish_that_wanders_keeps_the_converged_answer(monkeypatch):
     monkeypatch.setattr(exact, "_residual", lambda eq, ineq, y: 1e-3)  # infeasible without the segment
     out = exact._solve(d, 1e-10, 200, exact._Budget(None, None, 0), exact.CONTINUATION_TOL, 30)
     assert calls[:stages] == [(len(kinds0), 30)] * (stages - 1) + [(len(kinds0), 200)]
-    assert calls[stages:] == [(len(kinds0) - 2, exact.POLISH_ITER)]  # one polish, the neighbours merged
+    # one polish, the neighbours merged (then, where omega1 dips between the path points, the
+    # denser solves, which wander too: the converged answer stands)
+    assert calls[stages] == (len(kinds0) - 2, exact.POLISH_ITER)
+    assert all(c == (len(kinds0), 200) for c in calls[stages + 1 :])
+    assert len(calls) <= stages + 1 + exact.FLOOR_ROUNDS
     assert out.converged and out.kinds == kinds0
     np.testing.assert_array_equal(out.durations, answers[-1] * out.sampled_tf)
 
@@ -430,3 +436,25 @@ def test_the_path_rows_are_the_rows_segment_by_segment():
         ).total
         == 0
     )
+
+
+def test_the_floor_holds_over_each_segment_not_only_at_its_points():
+    """Table I nominal at 1 ms: omega1 used to dip to 9.19e-4 rad/s (8 % under the 1e-3 floor)
+    between the path points. Each segment's exact minimum (segment_minima: a dense grid, then
+    the bounded minimiser) is now within 1 % of the floor, and an independent dense evaluation
+    of the held pieces by the exact simulation agrees."""
+    import numpy as np
+
+    from twomass.plant.simulate import Friction, simulate
+
+    d = min_time(DesignProblem(preset(), theta_f=1.0, umax=3.8e-3), T=1e-3)
+    e = refine(d)
+    assert e.converged and e.floor_dip <= 0.01 * d.problem.eps
+    u = np.array([p[0] for p in e.pieces])
+    dur = np.array([p[1] for p in e.pieces])
+    tr = simulate(d.problem.params, u, 1.0, durations=dur, friction=Friction.of(d.problem.params))
+    t = np.linspace(0.0, e.tf, 200_001)
+    w = tr.at(t)[:, 2]
+    after = t >= t[np.argmax(w >= d.problem.eps)]  # from the first time the floor is reached
+    last = t < e.tf - e.durations[-1]  # the last coast comes to rest at tf
+    assert w[after & last].min() >= 0.99 * d.problem.eps

@@ -121,6 +121,6 @@ def test_the_refinement_gives_the_same_answer_with_another_machines_blas_kernels
     )
     assert r.returncode == 0, r.stderr[-2000:]
     out = json.loads(r.stdout)
-    for theta, tf in (("1.0", 0.76771944144), ("0.9", 0.74723309033)):
+    for theta, tf in (("1.0", 0.76771968569), ("0.9", 0.74723309033)):
         assert out[theta]["certified"] and out[theta]["stops"] == 0, (kernel, theta, out[theta])
         assert out[theta]["tf"] == pytest.approx(tf, rel=1e-9)

@@ -63,6 +63,16 @@ PATH_POINTS = 16
 #: ... and at least one per this span of the segment's initial duration, s.
 PATH_SPACING = 1e-3
 
+#: Points of the dense grid on which each segment's least omega1 is first located (:func:`segment_minima`).
+MINIMUM_GRID = 65
+#: The floor holds over a segment when its least omega1 is at most this fraction of eps under it
+#: (the LP's acceptance, twomass.design.lp.checks.FLOOR_TOL, is 1 % of the default floor) ...
+FLOOR_SLACK = 0.01
+#: ... else the path points are multiplied by this and the programme solved again, at most
+#: FLOOR_ROUNDS times.
+FLOOR_DENSER = 4
+FLOOR_ROUNDS = 3
+
 #: A segment shorter than this fraction of the move (0.77 µs on Table I, where a drive's period is
 #: 1 ms) is dropped: when SLSQP does not converge with it, the programme is solved again without
 #: it; when it did, the answer without it stands if it is still converged (else a short polish).
@@ -157,6 +167,9 @@ class ExactDesign:
     start_T: float = math.nan
     start_N: int = 0
     pieces: tuple = field(default=(), repr=False)  # (u, duration) held pieces, N·m and s
+    #: rad/s: how far omega1 falls under its floor inside any segment but the last, found at each
+    #: segment's exact minimum (:func:`floor_dip`), not at the path points only
+    floor_dip: float = math.nan
 
     @property
     def certified(self) -> bool:
@@ -180,6 +193,7 @@ class ExactDesign:
             "exact_certificate": self.certificate,
             "exact_final_error": self.final_error,
             "exact_stops": self.stops,
+            "exact_floor_dip": self.floor_dip,
             "exact_seconds": self.seconds,
             "exact_stopped": self.stopped,
             "exact_start_T": self.start_T,
@@ -512,6 +526,68 @@ def _pieces(flows: _Flows, kinds, d) -> list[tuple[float, float]]:
         out += [(float(v), h) for v in impulse]
         z = pts[-1]
     return out
+
+
+def segment_minima(flows: _Flows, kinds, d, floor: float = 0.0) -> np.ndarray:
+    """The least ``omega1`` (rad/s) over each segment of the durations ``d`` (s), found exactly: the
+    design model's flow over a dense grid of :data:`MINIMUM_GRID` points, then the bounded scalar
+    minimiser around the lowest (the flow is smooth inside a segment). A creep holds ``omega1`` at
+    its floor by construction: its minimum is its start's. Until ``omega1`` first reaches
+    ``floor`` (rad/s; the break-away from rest) nothing counts, as in the LP, whose floor starts at
+    its second sample."""
+    from scipy.optimize import minimize_scalar
+
+    z = np.zeros(flows.n + 1)
+    z[-1] = 1.0
+    out = np.empty(len(kinds))
+    for j, (kind, dur) in enumerate(zip(kinds, d, strict=True)):
+        M = flows.M[kind]
+        if dur <= 0 or kind == "creep":
+            out[j] = z[2]
+            z = expm(M * max(dur, 0.0)) @ z
+            continue
+        grid = np.linspace(0.0, dur, MINIMUM_GRID)
+        step = expm(M * (dur / (MINIMUM_GRID - 1)))
+        pts = _powers(step[None], [MINIMUM_GRID - 1])[0] @ z
+        w = pts[:, 2].copy()
+        if j == 0:  # from rest: the floor holds once omega1 has first reached it
+            reached = np.flatnonzero(w >= floor)
+            w[: reached[0] if reached.size else w.size] = np.inf
+            if not reached.size:
+                out[j], z = np.inf, pts[-1]
+                continue
+        i = int(np.argmin(w))
+        lo, hi = grid[max(i - 1, 0)], grid[min(i + 1, MINIMUM_GRID - 1)]
+        best = float(w[i])
+        if 0 < i < MINIMUM_GRID - 1 and np.isfinite(w[i - 1]):
+            r = minimize_scalar(
+                lambda t, M=M, z=z: (expm(M * t) @ z)[2],
+                bounds=(lo, hi),
+                method="bounded",
+                options={"xatol": 1e-12 * max(dur, 1e-300)},
+            )
+            best = min(best, float(r.fun))
+        out[j] = best
+        z = pts[-1]
+    return out
+
+
+def floor_dip(problem: _lp.DesignProblem, flows: _Flows, kinds, d) -> float:
+    """How far (rad/s) omega1 falls under its floor inside any segment but the last (where it
+    comes to rest at tf): 0 when the floor holds over every segment, not only at the path points."""
+    if not problem.velocity_constraint or len(kinds) < 2:
+        return 0.0
+    minima = segment_minima(flows, kinds, d, problem.eps)[:-1]
+    return float(max(0.0, problem.eps - minima.min()))
+
+
+def _dipping(problem: _lp.DesignProblem, flows: _Flows, kinds, d) -> np.ndarray:
+    """Which segments (all but the last) let omega1 fall more than ``FLOOR_SLACK`` of eps under it."""
+    dips = np.zeros(len(kinds), dtype=bool)
+    if problem.velocity_constraint and len(kinds) > 1:
+        minima = segment_minima(flows, kinds, d, problem.eps)
+        dips[:-1] = minima[:-1] < problem.eps * (1 - FLOOR_SLACK)
+    return dips
 
 
 def _verify(problem: _lp.DesignProblem, pieces, tf: float) -> tuple[float, int]:
@@ -885,10 +961,25 @@ def _solve(
         if tidy and not (status == 0 and resid < CONVERGED_RESIDUAL):
             kinds, y, counts, status, resid = before  # the tidy-up wandered: the converged answer stands
             break
+    # the floor holds at the path points; between them omega1 can dip (Table I nominal: 8 % under
+    # eps with 16 points a segment): more points until it holds over each segment's minimum
+    solved = status == 0 and resid < CONVERGED_RESIDUAL
+    kept = counts, status, y, resid  # the last converged answer (only a converged one is densified)
+    for _ in range(FLOOR_ROUNDS if solved else 0):
+        dips = _dipping(problem, flows, kinds, y * tf0)
+        if budget.stopped or not dips.any():
+            break
+        counts = [FLOOR_DENSER * c if dip else c for c, dip in zip(counts, dips, strict=True)]
+        status, y, resid = _slsqp(flows, kinds, tf0, counts, y, tol, max_iter, budget)
+        if status == 0 and resid < CONVERGED_RESIDUAL:
+            kept = counts, status, y, resid
+    counts, status, y, resid = kept  # a denser solve that did not converge leaves the answer it had,
+    # its dip reported (ExactDesign.floor_dip)
     success = status == 0 and not budget.stopped
     d = y * tf0
     out = ExactDesign(float(d.sum()), kinds, d, tf0, bool(success and resid < CONVERGED_RESIDUAL), resid)
     out.stopped = budget.stopped
+    out.floor_dip = floor_dip(problem, flows, kinds, d)
     out.start_T, out.start_N = design.T, design.N
     out.pieces = tuple(_pieces(flows, kinds, d))
     return out

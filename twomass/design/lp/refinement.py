@@ -1,21 +1,27 @@
-"""An LP answer brought within the acceptance by a correction of its free samples, or refused.
+"""An LP answer brought within the acceptance by a correction of its samples, or refused.
 
 An LP solver meets its rows to a tolerance relative to the LP's scales. Over thousands of
 samples, or where the velocity scale is large (theta_f = 1e4 rad over 67 s: 150 rad/s), the
 states the plain recursion gives from the solver's torques can miss what the LP's own states
 meet by more than the physical acceptance of :mod:`~twomass.design.lp.checks` (1e-5 rad at the
-target, 1e-5 rad/s of the floor). The repair measures what the recursion says the profile misses.
-It then moves only the :data:`CANDIDATES` samples furthest inside their torque bounds, by the least
-change (sum of |du|, N·m, a small LP) that zeroes the terminal errors (the robust sensitivities
-too) and keeps omega1 on every floor, at the samples and between them. It takes a few rounds, each
-re-measured. The classic benchmark robust to k at 1 ms (N = 5866) goes from 2.8e-5 to 1e-14.
+target, 1e-5 rad/s of the floor): the dynamics rows' small residuals add up over the samples.
 
-What it cannot bring within the acceptance stays refused: :func:`accept` then counts that horizon
-infeasible. The search goes on to a longer horizon and says that the minimum is not certified.
-Table I at theta_f = 1e4 rad and 10 ms is such a case: the answers at 6657 (the minimum an
-independent LP finds) and those the search tried up to 7351 samples miss by up to 0.17 rad, and
-the repair cannot mend them: the search answers 7352, not certified minimal.
-Before, the re-check was relative and accepted 6656, which misses the target by 0.018 rad.
+The repair measures what the recursion says the profile misses. It then moves the samples (all
+of them, up to :data:`CANDIDATES`) by the least change (sum of |du|, N·m) that zeroes the
+terminal errors (the robust sensitivities too) within the torque bounds, keeping omega1 on every
+floor it passes near, at the samples and between them. That change is a small LP in the
+correction alone (HiGHS dual simplex; its rows are the exact responses of the recursion, scaled by
+the tolerances), so its own tolerance applies to the error, not to the move. It takes a few rounds,
+each re-measured. Examples:
+
+- Table I, theta_f = 1e4 rad, 10 ms: the answer at N = 6657 misses by 0.17 rad, and repaired
+  meets the target to 2e-10 rad; at 6656, which an independent LP finds infeasible, the correction
+  has no solution.
+- The classic benchmark robust to k at 1 ms, N = 5866: its sensitivity goes from 2.8e-5 to 1e-14.
+
+What it cannot bring within the acceptance stays refused. :func:`accept` then counts that
+horizon infeasible, the search goes on to a longer horizon, and the certificate says that the
+shorter one was refused, not shown infeasible.
 """
 
 from __future__ import annotations
@@ -34,8 +40,9 @@ REFUSED = "the LP's answer misses the acceptance"
 
 #: Rounds of correction, each measured again by the plain recursion.
 REPAIR_ROUNDS = 4
-#: Samples the correction may move: this many, the furthest inside their bounds.
-CANDIDATES = 256
+#: Samples the correction may move: all of them up to this many (each round's rows then take
+#: 8 bytes per sample and near floor: 160 MB at 1 000 such floors).
+CANDIDATES = 20_000
 #: Between the samples, only the floors omega1 passes within this of (rad/s) are rows of the repair.
 NEAR_FLOOR = 0.5
 
@@ -79,27 +86,28 @@ def _terminal_rows(problem: DesignProblem, check: Check, H: np.ndarray, free: np
 
 
 def _floor_rows(problem: DesignProblem, T: float, u, check: Check, H: np.ndarray, free: np.ndarray):
-    """Every velocity floor as rows ``G du >= need`` over the free samples (rad/s per N·m, and what
-    each floor lacks: negative where omega1 is above it), at the samples 1..N-1 and between them."""
+    """The velocity floors omega1 passes within :data:`NEAR_FLOOR` of, as rows ``G du >= need`` over
+    the free samples (rad/s per N·m, and what each floor lacks: negative where omega1 is above it),
+    at the samples 1..N-1 and between them. A floor further off is out of the correction's reach
+    this round; if a round brings omega1 near it, the next round has its row."""
     N = len(u)
     if not problem.velocity_constraint or N < 2:
         return np.zeros((0, free.size)), np.zeros(0)
     x = check.x
     at, inside = velocity_floors(problem, N, T)
-    i = np.arange(1, N)[:, None]
-    lag = i - 1 - free[None, :]  # samples from each free one to row i's state
-    past = lag >= 0
-    G = np.where(past, H[np.clip(lag, 0, None), 2], 0.0)
-    rows, need = [G], [at - x[1:N, 2]]
+    ns = np.flatnonzero(x[1:N, 2] - at < NEAR_FLOOR)  # row ns is sample ns + 1
+    lag = ns[:, None] - free[None, :]  # periods from each free sample to the row's state
+    rows = [np.where(lag >= 0, H[np.clip(lag, 0, None), 2], 0.0)]
+    need = [at[ns] - x[ns + 1, 2]]
     g = sub_grid(problem, T)
     if g.tau.size:
-        fc = problem.params.fc
-        omega = x[1:N, :4] @ g.phi.T + np.outer(u[1:N] - fc, g.gam)  # (N-1, m)
-        resp = H[np.clip(lag, 0, None), :4] @ g.phi.T  # (N-1, f, m)
-        resp = np.where(past[:, :, None], resp, 0.0) + (i == free[None, :])[:, :, None] * g.gam[None, None, :]
-        near = (omega - inside).reshape(-1) < NEAR_FLOOR  # rows the correction could reach
-        rows.append(resp.transpose(0, 2, 1).reshape(-1, free.size)[near])
-        need.append((inside - omega).reshape(-1)[near])
+        omega = x[1:N, :4] @ g.phi.T + np.outer(u[1:N] - problem.params.fc, g.gam)  # (N-1, m)
+        ni, nt = np.nonzero(omega - inside < NEAR_FLOOR)
+        lag = ni[:, None] - free[None, :]
+        resp = np.einsum("rfk,rk->rf", H[np.clip(lag, 0, None), :4], g.phi[nt])
+        resp = np.where(lag >= 0, resp, 0.0) + (lag == -1) * g.gam[nt][:, None]  # its own sample's torque
+        rows.append(resp)
+        need.append(inside[ni, nt] - omega[ni, nt])
     return np.vstack(rows), np.concatenate(need)
 
 
@@ -110,6 +118,15 @@ def _bounds(problem: DesignProblem, u: np.ndarray) -> tuple[np.ndarray, np.ndarr
     if problem.velocity_constraint:
         lo[0] = max(lo[0], problem.fs_first)
     return lo, np.maximum(hi, lo)
+
+
+def _candidates(u: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """The samples the correction may move: every one (the LP's bounds say which way each can go),
+    or, past :data:`CANDIDATES`, that many, the furthest inside their bounds first."""
+    if u.size <= CANDIDATES:
+        return np.arange(u.size)
+    room = np.maximum(np.minimum(u - lo, hi - u), 0.0)
+    return np.sort(np.argsort(-room, kind="stable")[:CANDIDATES])
 
 
 def _correction(problem: DesignProblem, lo, hi, G_eq, e_eq, G_floor, need) -> np.ndarray | None:
@@ -137,9 +154,7 @@ def repair(problem: DesignProblem, T: float, u) -> tuple[np.ndarray, Check, int]
     if check.ok:
         return u, check, 0
     lo, hi = _bounds(problem, u)
-    room = np.minimum(u - lo, hi - u)
-    inside = np.flatnonzero(room > 0)
-    free = np.sort(inside[np.argsort(-room[inside], kind="stable")[:CANDIDATES]])
+    free = _candidates(u, lo, hi)
     H = _responses(problem, T, len(u))
     rounds = 0
     while not check.ok and free.size and rounds < REPAIR_ROUNDS:
