@@ -159,6 +159,12 @@ def _add_reversal_options(d) -> None:
 def _add_output_options(d) -> None:
     """What is reported and written."""
     d.add_argument(
+        "--shaper",
+        choices=["zv", "zvd", "ei"],
+        help="instead of the LP: the rigid-body move at the torque limit with friction fed forward, shaped "
+        "for the flexible mode (ZV, ZVD or EI), checked by the exact simulation (default: the LP)",
+    )
+    d.add_argument(
         "--exact",
         action="store_true",
         help="refine to the continuous minimum time tf* and its switch times (JSON: tf_exact, switch_times)",
@@ -173,6 +179,8 @@ def run(args) -> int:
     """``twomass design``: read the problem, refuse what does not apply, search, report, write."""
     try:
         problem = _problem(args)
+        if args.shaper:
+            return _design_shaper(args, problem)
         if args.allow_reversal:
             return _design_reversal(args, problem)
         _refuse_unpaired_options(args)
@@ -474,6 +482,46 @@ def _design_reversal(args, problem) -> int:
         )
 
     return _emit(args, res, res.to_json(), line, problem, "reversal allowed")
+
+
+def _design_shaper(args, problem) -> int:
+    """``design --shaper``: the shaped rigid-body move (:mod:`twomass.design.shapers`), checked by
+    the exact stick–slip simulation; the options of the LP are refused."""
+    from twomass.design.shapers import shaped_move
+
+    for flag, given in (
+        ("--robust", bool(problem.robust)),
+        ("--exact", args.exact),
+        ("--allow-reversal", args.allow_reversal),
+        ("--robust-range", bool(args.robust_range)),
+        ("--residual-bound", args.residual_bound is not None),
+        ("--friction-range", bool(problem.friction_range)),
+        ("--max-spring-torque", problem.spring_torque_max is not None),
+        ("--N", args.N is not None),
+        ("--tf-max", args.tf_max is not None),
+        ("--min-velocity", args.min_velocity is not None),
+        ("--intersample-step", args.intersample_step is not None),
+        ("--no-velocity-constraint", not problem.velocity_constraint),
+        ("--objective", problem.objective != "feasibility"),
+        ("--time-limit", args.time_limit is not None),
+        ("--plot", args.plot is not None),
+    ):
+        if given:
+            raise BadInput(f"--shaper does not combine with {flag} (a shaped move is not an LP design)")
+    move = shaped_move(problem, args.T, args.shaper)
+
+    def line():
+        verdict = "no stop" if move.stops == 0 else f"{move.stops} stops"
+        if move.omega1_min < 0:
+            verdict += ", inertia 1 turns back"
+        return (
+            f"{move.kind}: tf = {move.tf:.6g} s (N = {move.N}, T = {move.T:g} s), impulses at "
+            f"{', '.join(f'{t:.4g}' for t in move.shaper.times)} s; exact simulation: {verdict}, final error "
+            f"{move.final_error:+.3g} rad ({100 * move.final_error / problem.theta_f:+.3g} % of theta_f), "
+            f"residual vibration {move.residual:.3g} rad p-p"
+        )
+
+    return _emit(args, move, move.to_json(), line, problem, move.kind)
 
 
 def _for_spread(args) -> dict:
