@@ -87,16 +87,20 @@ def test_link_budget():
 
 def test_enable_needs_abort_first_and_watchdog(table1):
     cfg = RigConfig(time_factor=FAST)
-    with VirtualRig(table1, cfg, watchdog=0.05, clock="wall") as vr:
+    # a watchdog of 0.5 s: a loaded host can stall 50 ms between a set-point and the check (the
+    # watchdog of 0.05 s this test had then dropped the torque first: it failed beside CPU burners)
+    with VirtualRig(table1, cfg, watchdog=0.5, clock="wall") as vr:
         rig = MvpRig(vr.port, cfg)
         rig._set("EN")  # without AB: the MVP stays off
         assert not rig.status().enabled
         rig.enable()  # AB then EN
         assert rig.status().enabled
         rig.set_torque(2e-3)
-        time.sleep(0.02)
+        deadline = time.monotonic() + 0.4
+        while vr.u == 0.0 and time.monotonic() < deadline:  # the rig's thread applies it
+            time.sleep(0.005)
         assert vr.u == pytest.approx(2e-3, rel=1e-3)
-        time.sleep(0.2)  # no set-points: the watchdog drops the torque
+        time.sleep(1.0)  # no set-points: the watchdog drops the torque
         rig.read_angles()
         assert vr.u == 0.0 and vr.watchdog_trips >= 1
         with pytest.raises(RigError, match="torque_limit"):
