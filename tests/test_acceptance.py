@@ -93,3 +93,13 @@ def test_a_good_answer_passes_untouched(theta):
     d = min_time(prob, T=1e-3)
     u, check, rounds = repair(prob, 1e-3, d.u)
     assert check.ok and rounds == 0 and np.array_equal(u, d.u)
+
+
+def test_an_answer_with_a_spring_torque_cap_is_not_moved():
+    """The correction has no rows for the cap: a capped design's answer is taken or refused as given."""
+    prob = DesignProblem(TABLE1, theta_f=1.0, umax=3.8e-3, spring_torque_max=2e-3)
+    d = min_time(prob, T=1e-3)
+    u = d.u.copy()
+    u[len(u) // 2] += 1e-4  # misses the target now
+    fixed, check, rounds = repair(prob, 1e-3, u)
+    assert not check.ok and rounds == 0 and np.array_equal(fixed, u)

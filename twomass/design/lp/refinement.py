@@ -148,11 +148,12 @@ def _correction(problem: DesignProblem, lo, hi, G_eq, e_eq, G_floor, need) -> np
 
 def repair(problem: DesignProblem, T: float, u) -> tuple[np.ndarray, Check, int]:
     """``(u, check, rounds)``: the profile (N·m) after at most :data:`REPAIR_ROUNDS` corrections of
-    its free samples, its re-check, and the rounds taken (0: it passed as given)."""
+    its free samples, its re-check, and the rounds taken (0: it passed as given, or it has a spring
+    torque cap, which the correction does not model: such an answer stands or falls as given)."""
     u = np.array(u, dtype=float)
     check = verify(problem, T, u)
-    if check.ok:
-        return u, check, 0
+    if check.ok or problem.spring_torque_max is not None:
+        return u, check, 0  # a capped spring torque has no rows here: such an answer is not moved
     lo, hi = _bounds(problem, u)
     free = _candidates(u, lo, hi)
     H = _responses(problem, T, len(u))
