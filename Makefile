@@ -42,7 +42,7 @@ lock:          # refresh $(LOCK) from the newest releases; then make clean test 
 	PY=$(PY) bash scripts/lock.sh
 
 docs: $(STAMP)   # the documentation site: API reference and the executed notebooks, warnings are errors
-	rm -rf docs/_build docs/_executed docs/_api
+	rm -rf docs/_build docs/_executed docs/_api docs/results
 	MPLBACKEND=Agg $(BIN)/python scripts/run_notebooks.py --quick --out docs/_executed --data docs/_build/data
 	MPLBACKEND=Agg $(BIN)/sphinx-build -W --keep-going -q -b html docs docs/_build/html
 	@echo "docs: $(CURDIR)/docs/_build/html/index.html"
@@ -68,4 +68,4 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_shapers.py
 
 clean:
-	rm -rf $(VENV) .venv-newest reports .pytest_cache data/runs data/figures data/identified.toml docs/_build docs/_executed docs/_api
+	rm -rf $(VENV) .venv-newest reports .pytest_cache data/runs data/figures data/identified.toml docs/_build docs/_executed docs/_api docs/results
