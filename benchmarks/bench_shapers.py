@@ -12,13 +12,8 @@ Run: ``python benchmarks/bench_shapers.py`` (about 10 s).
 
 from __future__ import annotations
 
-import math
-
-import numpy as np
-
 from twomass import DesignProblem, Parameters, min_time, preset
-from twomass.design.shapers import SHAPERS, shaped_move
-from twomass.plant.model import natural_frequencies
+from twomass.design.shapers import SHAPERS, played, shaped_move
 from twomass.plant.simulate import simulate
 
 PLANTS = {
@@ -27,13 +22,11 @@ PLANTS = {
 }
 
 
-def played(p: Parameters, u, T: float, theta_f: float) -> tuple[float, float, int]:
+def played_on(p: Parameters, u, T: float, theta_f: float) -> tuple[float, float, int]:
     """(final error % of theta_f, residual rad p-p, stops before tf) of ``u`` on plant ``p``."""
-    tf = len(u) * T
-    settle = 3 * 2 * math.pi / float(natural_frequencies(p)[1])
-    tr = simulate(p, u, T, t_end=tf + settle)
-    x = tr.at(np.linspace(tf, tf + settle, 2001))
-    return 100 * (x[-1, 0] - theta_f) / theta_f, float(np.ptp(x[:, 1])), tr.stops_before(tf - T)
+    err, res = played(p, u, T, theta_f)
+    stops = simulate(p, u, T, t_end=len(u) * T).stops_before(len(u) * T - T)
+    return 100 * err / theta_f, res, stops
 
 
 def main() -> None:
@@ -47,7 +40,7 @@ def main() -> None:
             *[(f"{s.upper()} shaper", shaped_move(prob, T, s).u) for s in SHAPERS],
         ]
         for label, u in profiles:
-            err, res, stops = played(p, u, T, theta_f)
+            err, res, stops = played_on(p, u, T, theta_f)
             off = [played(p.replace(k=p.k * (1 + d)), u, T, theta_f)[1] for d in (-0.1, 0.1)]
             print(
                 f"| {name} | {label} | {len(u) * T:.4g} | {stops} | {err:+.3g} | {res:.2g} | "

@@ -572,22 +572,24 @@ def segment_minima(flows: _Flows, kinds, d, floor: float = 0.0) -> np.ndarray:
     return out
 
 
+def _floored_minima(problem: _lp.DesignProblem, flows: _Flows, kinds, d) -> np.ndarray:
+    """:func:`segment_minima` of every segment the floor applies to, rad/s: all but the last, where
+    omega1 comes to rest at tf (``inf`` for each where it applies to none)."""
+    out = np.full(len(kinds), np.inf)
+    if problem.velocity_constraint and len(kinds) > 1:
+        out[:-1] = segment_minima(flows, kinds, d, problem.eps)[:-1]
+    return out
+
+
 def floor_dip(problem: _lp.DesignProblem, flows: _Flows, kinds, d) -> float:
     """How far (rad/s) omega1 falls under its floor inside any segment but the last (where it
     comes to rest at tf): 0 when the floor holds over every segment, not only at the path points."""
-    if not problem.velocity_constraint or len(kinds) < 2:
-        return 0.0
-    minima = segment_minima(flows, kinds, d, problem.eps)[:-1]
-    return float(max(0.0, problem.eps - minima.min()))
+    return float(max(0.0, problem.eps - _floored_minima(problem, flows, kinds, d).min()))
 
 
 def _dipping(problem: _lp.DesignProblem, flows: _Flows, kinds, d) -> np.ndarray:
-    """Which segments (all but the last) let omega1 fall more than ``FLOOR_SLACK`` of eps under it."""
-    dips = np.zeros(len(kinds), dtype=bool)
-    if problem.velocity_constraint and len(kinds) > 1:
-        minima = segment_minima(flows, kinds, d, problem.eps)
-        dips[:-1] = minima[:-1] < problem.eps * (1 - FLOOR_SLACK)
-    return dips
+    """Which segments let omega1 fall more than ``FLOOR_SLACK`` of eps under its floor."""
+    return _floored_minima(problem, flows, kinds, d) < problem.eps * (1 - FLOOR_SLACK)
 
 
 def _verify(problem: _lp.DesignProblem, pieces, tf: float) -> tuple[float, int]:

@@ -32,7 +32,7 @@ import numpy as np
 from twomass.design.lp.problem import DesignProblem
 from twomass.plant.model import natural_frequencies
 
-__all__ = ["SHAPERS", "EI_TOLERANCE", "Shaper", "ShapedMove", "shaper", "shaped_move"]
+__all__ = ["SHAPERS", "EI_TOLERANCE", "Shaper", "ShapedMove", "shaper", "shaped_move", "played"]
 
 SHAPERS = ("zv", "zvd", "ei")
 #: The EI shaper's residual tolerance at the design frequency (fraction of the unshaped vibration).
@@ -186,7 +186,6 @@ def shaped_move(problem: DesignProblem, T: float, name: str) -> ShapedMove:
     the exact stick–slip simulation (:func:`twomass.plant.simulate.simulate`)."""
     from twomass.core import limits
     from twomass.design.search.certificate import exact_stops
-    from twomass.plant.simulate import simulate
 
     T = limits.check_step(T)
     omega = float(natural_frequencies(problem.params)[1])
@@ -194,11 +193,18 @@ def shaped_move(problem: DesignProblem, T: float, name: str) -> ShapedMove:
     t_acc, t_dec = rigid_body_move(problem)
     u = _sampled(problem, sh, t_acc, t_dec, T)
     move = ShapedMove(problem, sh, T, u, t_acc, t_dec, len(u) * T)
-    settle = SETTLE_PERIODS * 2 * math.pi / omega
-    tr = simulate(problem.params, u, T, t_end=move.tf + settle)
-    after = np.linspace(move.tf, move.tf + settle, 2001)
-    x = tr.at(after)
-    move.final_error = float(x[-1, 0] - problem.theta_f)
-    move.residual = float(np.ptp(x[:, 1]))
+    move.final_error, move.residual = played(problem.params, u, T, problem.theta_f)
     move.omega1_min, move.stops = exact_stops(problem, T, u)
     return move
+
+
+def played(params, u, T: float, theta_f: float) -> tuple[float, float]:
+    """``(final_error, residual)``, rad, of the profile ``u`` (N·m per sample of ``T`` s) on the
+    plant ``params`` by the exact stick–slip simulation: theta1 at rest less ``theta_f``, and
+    theta2 peak to peak over the SETTLE_PERIODS flexible periods after the profile ends."""
+    from twomass.plant.simulate import simulate
+
+    tf = len(u) * T
+    settle = SETTLE_PERIODS * 2 * math.pi / float(natural_frequencies(params)[1])
+    x = simulate(params, u, T, t_end=tf + settle).at(np.linspace(tf, tf + settle, 2001))
+    return float(x[-1, 0] - theta_f), float(np.ptp(x[:, 1]))
