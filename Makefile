@@ -66,6 +66,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_loop.py
 	$(BIN)/python benchmarks/bench_large_n.py
 	$(BIN)/python benchmarks/bench_shapers.py
+	$(BIN)/python benchmarks/bench_tradeoff.py
 
 clean:
 	rm -rf $(VENV) .venv-newest reports .pytest_cache data/runs data/figures data/identified.toml docs/_build docs/_executed docs/_api docs/results

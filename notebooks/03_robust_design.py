@@ -32,6 +32,7 @@ WIDGETS = True       # live widgets and progress bars; batch runs (papermill) us
 import matplotlib
 import matplotlib.pyplot
 import numpy as np
+from IPython.display import Markdown, display
 
 from twomass import DesignProblem, min_time
 from twomass.core.quantity import fmt
@@ -167,6 +168,27 @@ art = plot_omega1(hi, {f"nominal (floor {MARGIN:g})": (nominal_h.u, STEP), "fric
                   landing=landing, ylabel="omega1 (rad/s), friction +10 %")
 save(art.figure, "03_friction_margin")
 
+# %% [markdown]
+# ## Time against robustness: the LP's designs beside the input shapers
+# What an engineer tries first is an input shaper (ZV, ZVD, EI) on the rigid-body move. Here every design
+# kind for this plant and move is played by the exact stick–slip simulation on 9 stiffnesses over k ±10 %
+# and ±20 %: move time against the worst residual vibration (θ2 peak to peak after the move). Beside the
+# first-order robust design, the second order (`robust_order=2`: d²/dk² of the vibration zero at tf too,
+# the LP's analogue of ZVD) and the shortest move whose residual over k ±10 % stays under the best valid
+# shaper's (`design --residual-max R --over k=0.1`). A design that stops, turns back or misses the target
+# on the nominal plant is *invalid* (hollow marker) and never dominates; `twomass compare` prints the same
+# table.
+
+# %%
+from twomass.analysis.tradeoff import markdown as tradeoff_table
+from twomass.analysis.tradeoff import tradeoff
+
+trade = tradeoff(DesignProblem(plant, theta_f=THETA_F, umax=UMAX), STEP, plant=move.source)
+save(trade.plot().figure, "03_tradeoff")
+display(Markdown(tradeoff_table(trade)))
+for note in trade.notes:
+    print("note:", note)
+
 # %%
 # checks
 ws.keep("robust tf at the LP step", r1.tf, "s")
@@ -181,4 +203,11 @@ if move.table1:  # what these designs buy on the paper's plant
     assert worst["minimax ±30 %"] < 0.5 * min(worst["sensitivity, same tf"], worst["sensitivity, its own tf"])
     assert all(d.stops == 0 for d in (r1, rh, nominal_h))
     assert all(c["stops"] == 0 for c in corners["friction band ±10 %"])
+points = {p.name: p for p in trade.points}
+ws.keep("robust order 2 tf at the hardware period", points["robust k, order 2"].tf, "s")
+ws.keep("robust order 2 worst residual over k ±10 %", points["robust k, order 2"].worst[0.1], "rad")
+assert all(p.valid for p in trade.points if p.family == "LP")  # every LP design holds on the exact simulation
+if move.table1:  # the heavy load and fs = 3.7 fc: the shapers stop between their impulses
+    assert not any(p.valid for p in trade.points if p.family == "shaper")
+    assert points["robust k, order 2"].worst[0.1] < points["robust k"].worst[0.1]
 print("checks passed")

@@ -686,3 +686,33 @@ def plot_changes(changes, ax=None, path=None) -> Plot:
     a.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, title="verdict", title_fontsize=8)
     a.grid(alpha=0.3, axis="x")
     return _done(axes, lines, path)
+
+
+def plot_tradeoff(t, ax=None, path=None, title: str | None = None) -> Plot:
+    """Move time (s) against worst residual vibration (theta2 peak to peak after the move, rad, log
+    scale), one panel per range of k; LP designs round, shapers square, invalid designs hollow and
+    named so, the non-dominated valid designs joined as the front (:class:`twomass.analysis.tradeoff.Tradeoff`)."""
+    axes = _panels(ax, len(t.ranges), (6.5, 3.2 * len(t.ranges)), sharex=True)
+    art = []
+    for a, r in zip(axes, t.ranges, strict=True):
+        dominated = t.dominated(r)
+        for p in t.points:
+            y = max(p.worst[r], 1e-9)
+            marker = "o" if p.family == "LP" else "s"
+            face = "none" if not p.valid else ("0.6" if p.name in dominated else "C0" if p.family == "LP" else "C1")
+            art += a.plot([p.tf], [y], marker=marker, markerfacecolor=face, markeredgecolor="k", linestyle="none")
+            label = p.name + ("" if p.valid else " (invalid)")
+            a.annotate(label, (p.tf, y), textcoords="offset points", xytext=(5, 3), fontsize=7)
+        front = sorted((p for p in t.points if p.valid and p.name not in dominated), key=lambda p: p.tf)
+        if front:
+            art += a.step([p.tf for p in front], [max(p.worst[r], 1e-9) for p in front], where="post",
+                          color="C2", alpha=0.6, label="front (not dominated)")
+            a.legend(fontsize=7, loc="upper right")
+        a.set_yscale("log")
+        a.set_ylabel(f"worst residual over k ±{100 * r:g} % (rad p-p)")
+        a.grid(True, which="both", alpha=0.3)
+    axes[-1].set_xlabel("move time tf (s)")
+    axes[0].set_title(
+        title or f"time against robustness: theta_f {t.theta_f:g} rad, Umax {1e3 * t.umax:.3g} mN·m, "
+        f"T {1e3 * t.T:g} ms ({t.plant})", fontsize=9)
+    return _done(axes, art, path)

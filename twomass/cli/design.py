@@ -28,6 +28,7 @@ def add(sub) -> None:
     d = sub.add_parser("design", help="minimum-time design (nominal or robust)")
     add_plant_options(d)
     _add_problem_options(d)
+    _add_robust_options(d)
     _add_range_options(d)
     _add_reversal_options(d)
     _add_output_options(d)
@@ -45,14 +46,6 @@ def _add_problem_options(d) -> None:
     )
     h.add_argument(
         "--N", type=int, metavar="COUNT", help="fixed number of samples: shrink T (the paper's mode)"
-    )
-    d.add_argument(
-        "--robust",
-        nargs="?",
-        const="k",
-        default=None,
-        metavar="P,...",
-        help="robust to these parameters (J1, J2, k); alone: k",
     )
     d.add_argument(
         "--no-velocity-constraint",
@@ -84,6 +77,39 @@ def _add_problem_options(d) -> None:
         choices=["feasibility", "fuel", "peak-spring", "smooth", "peak-torque"],
         help="what the LP minimises at the shortest horizon (default feasibility: the canonical "
         "profile of least peak torque); fuel, peak-spring, smooth or peak-torque",
+    )
+
+
+def _add_robust_options(d) -> None:
+    """Robustness to the plant's parameters: sensitivities at tf, or a residual bound checked by simulation."""
+    d.add_argument(
+        "--robust",
+        nargs="?",
+        const="k",
+        default=None,
+        metavar="P,...",
+        help="robust to these parameters (J1, J2, k); alone: k",
+    )
+    d.add_argument(
+        "--robust-order",
+        type=int,
+        choices=(1, 2),
+        default=None,
+        metavar="{1,2}",
+        help="with --robust: 1 (default) zeroes the first-order vibration sensitivities at tf, 2 the "
+        "second-order ones too (residual cubic in the parameter error, as a ZVD shaper's)",
+    )
+    d.add_argument(
+        "--residual-max",
+        type=float,
+        metavar="RAD",
+        help="the shortest move whose residual vibration (theta2 peak to peak after the move, by the "
+        "exact stick-slip simulation) stays at most this on a grid of plants over --over",
+    )
+    d.add_argument(
+        "--over",
+        metavar="P=R[,P=R]",
+        help="with --residual-max: the range it holds over, k (and J1, J2) within +-R, e.g. k=0.1",
     )
 
 
@@ -184,6 +210,8 @@ def run(args) -> int:
         if args.allow_reversal:
             return _design_reversal(args, problem)
         _refuse_unpaired_options(args)
+        if args.residual_max is not None or args.over is not None:
+            return _design_residual(args, problem)
         if args.robust_range:
             return _design_minimax(args, problem)
         if args.residual_bound is not None:
@@ -226,6 +254,10 @@ def _problem(args):
         check_writable(args.plot, "--plot")
     args.spread_note = _for_spread(args) if args.for_spread else None
     robust = robust_names(args.robust)
+    if args.robust_order is not None and not robust:
+        raise BadInput("--robust-order goes with --robust (the parameters whose sensitivities vanish)")
+    if robust and args.robust_range:
+        raise BadInput("--robust does not combine with --robust-range (the minimax design samples the range instead)")
     if args.robust_range is not None and not args.robust_range.strip():
         raise BadInput("--robust-range is empty: give P=R[,P=R], e.g. --robust-range k=0.3")
     theta_f = given_value(args, "--theta", "theta", defaults, "theta_f", source, "RAD")
@@ -241,6 +273,7 @@ def _problem(args):
         umax=umax,
         umin=args.umin if args.umin is not None else defaults.get("umin", 0.0),
         robust=robust,
+        robust_order=args.robust_order or 1,
         velocity_constraint=not args.no_velocity_constraint,
         objective=args.objective,
         **({"eps": args.min_velocity} if args.min_velocity is not None else {}),
@@ -368,6 +401,10 @@ def _design_minimax(args, problem) -> int:
     ranges = parse_range(args.robust_range)
     if args.N is not None:
         raise BadInput("--robust-range searches the number of samples: give --T, not --N")
+    if args.tf_max is not None:
+        raise BadInput("--tf-max does not combine with --robust-range (its search ceiling is 10 times the rigid-body bound)")
+    if problem.objective != "feasibility":
+        raise BadInput(f"--robust-range minimises the worst residual: objective must be feasibility, got {problem.objective!r}")
     if args.residual_bound is not None and not (args.residual_bound > 0):
         raise BadInput(f"--residual-bound must be a positive deflection (rad), got {args.residual_bound!r}")
     T = args.T
@@ -441,6 +478,7 @@ def _design_reversal(args, problem) -> int:
         ("--robust", bool(problem.robust)),
         ("--exact", args.exact),
         ("--robust-range", bool(args.robust_range)),
+        ("--residual-max", args.residual_max is not None or args.over is not None),
         ("--friction-range", bool(problem.friction_range)),
         ("--max-spring-torque", problem.spring_torque_max is not None),
         ("--N", args.N is not None),
@@ -495,6 +533,7 @@ def _design_shaper(args, problem) -> int:
         ("--allow-reversal", args.allow_reversal),
         ("--robust-range", bool(args.robust_range)),
         ("--residual-bound", args.residual_bound is not None),
+        ("--residual-max", args.residual_max is not None or args.over is not None),
         ("--friction-range", bool(problem.friction_range)),
         ("--max-spring-torque", problem.spring_torque_max is not None),
         ("--N", args.N is not None),
@@ -524,6 +563,43 @@ def _design_shaper(args, problem) -> int:
     return _emit(args, move, move.to_json(), line, problem, move.kind)
 
 
+def _design_residual(args, problem) -> int:
+    """``design --residual-max R --over k=0.1``: the shortest move whose exact-simulation residual stays
+    under R over the range (:mod:`twomass.design.residual`); options it does not apply are refused."""
+    from twomass.design.minimax import parse_range
+    from twomass.design.residual import min_time_residual
+
+    if args.residual_max is None or args.over is None:
+        raise BadInput("--residual-max and --over go together, e.g. --residual-max 0.003 --over k=0.1")
+    if not (math.isfinite(args.residual_max) and args.residual_max > 0):
+        raise BadInput(f"--residual-max must be a positive peak-to-peak residual (rad), got {args.residual_max!r}")
+    for flag, given in (
+        ("--robust", bool(problem.robust)),
+        ("--robust-range", bool(args.robust_range)),
+        ("--residual-bound", args.residual_bound is not None),
+        ("--exact", args.exact),
+        ("--N", args.N is not None),
+        ("--tf-max", args.tf_max is not None),
+        ("--objective", problem.objective != "feasibility"),
+        ("--time-limit", args.time_limit is not None),
+        ("--plot", args.plot is not None),
+        ("--friction-range", bool(problem.friction_range)),
+        ("--for-spread", args.for_spread),
+    ):
+        if given:
+            raise BadInput(f"--residual-max does not combine with {flag}")
+    res = min_time_residual(problem, args.T, parse_range(args.over), args.residual_max)
+
+    def line():
+        rounds = ", ".join(f"N {h['N']}: {h['worst']:.3g} rad" for h in res.history if h["N"])
+        return (
+            f"{res.kind}: tf = {res.tf:.6g} s (N = {res.N}, T = {res.T:g} s); worst residual {res.worst:.3g} "
+            f"rad p-p on {len(res.checked)} plants by exact simulation; rounds {rounds}; {res.seconds:.3g} s"
+        )
+
+    return _emit(args, res, res.to_json(), line, problem, res.kind)
+
+
 def _for_spread(args) -> dict:
     """``design --for-spread``: size the range or band from the learned plant's spread; set it on ``args``."""
     from twomass.identification.runfit import spread_ranges
@@ -537,6 +613,7 @@ def _for_spread(args) -> dict:
             raise BadInput(f"--for-spread sizes the ranges from the plant's spread: do not give {opt} too")
     for opt, value in (
         ("--robust", args.robust),
+        ("--residual-max", args.residual_max),
         ("--allow-reversal", args.allow_reversal or None),
         ("--exact", args.exact or None),
     ):

@@ -226,7 +226,7 @@ class _Flows:
         self.peak = problem.umax if peak is None else float(peak)
         A4, B4 = state_space(p)
         if problem.robust:
-            A, B = sensitivity_system(p, problem.robust)
+            A, B = sensitivity_system(p, problem.robust, problem.robust_order)
         else:
             A, B = A4, B4
         n = A.shape[0]
@@ -382,7 +382,7 @@ def _constraints(flows: _Flows, kinds, tf0: float, counts=None):
     problem = flows.problem
     S = _scales(problem, tf0)
     target = problem.target()
-    m = len(problem.robust)
+    m = len(problem.blocks)
 
     counts = [PATH_POINTS] * len(kinds) if counts is None else counts
     creeps = [j for j, k in enumerate(kinds) if k == "creep"] if problem.velocity_constraint else []

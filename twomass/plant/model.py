@@ -41,6 +41,7 @@ __all__ = [
     "rigid_body_time",
     "SENSITIVITY_PARAMETERS",
     "sensitivity_system",
+    "sensitivity_blocks",
     "state_names",
 ]
 
@@ -382,11 +383,11 @@ def state_space(params: Parameters) -> tuple[np.ndarray, np.ndarray]:
     return _matrices(p.J1, p.J2, p.k, p.c, p.b1)
 
 
-def state_names(wrt: tuple[str, ...] = ()) -> list[str]:
-    """Names of the (possibly sensitivity-augmented) state vector."""
+def state_names(wrt: tuple[str, ...] = (), order: int = 1) -> list[str]:
+    """Names of the (possibly sensitivity-augmented) state vector (blocks as :func:`sensitivity_blocks`)."""
     names = list(STATE_NAMES)
-    for p in wrt:
-        names += [f"d{s}/d{p}" for s in STATE_NAMES]
+    for p, q in sensitivity_blocks(wrt, order):
+        names += [f"d{s}/d{p}" if q == 1 else f"d2{s}/d{p}2" for s in STATE_NAMES]
     return names
 
 
@@ -532,22 +533,53 @@ def _derivative(params: Parameters, name: str) -> tuple[np.ndarray, np.ndarray]:
     return A.imag / h, B.imag / h
 
 
-def sensitivity_system(
-    params: Parameters, wrt: str | tuple[str, ...] | list[str] = ("k",)
-) -> tuple[np.ndarray, np.ndarray]:
-    """Plant augmented with sensitivity states ``xs_p = dx/dp`` (DESIGN.md §3).
+def _second_derivative(params: Parameters, name: str) -> tuple[np.ndarray, np.ndarray]:
+    """Exact d²A/dp² and d²B/dp²: A and B are linear in k (zero), and each entry that holds an
+    inertia J is ``a / J``, whose second derivative is ``-2/J`` times its first."""
+    dA, dB = _derivative(params, name)
+    if name == "k":
+        return np.zeros_like(dA), np.zeros_like(dB)
+    J = getattr(params, name)
+    return -2.0 * dA / J, -2.0 * dB / J
 
-    ``xs_p' = A xs_p + (dA/dp) x + (dB/dp)(u - fc)`` for each parameter p.
+
+#: Orders of sensitivity the augmentation builds: 1 (dx/dp) or 2 (dx/dp and d²x/dp²).
+SENSITIVITY_ORDERS = (1, 2)
+
+
+def sensitivity_blocks(wrt: tuple[str, ...] | list[str] = (), order: int = 1) -> list[tuple[str, int]]:
+    """The augmented model's sensitivity blocks, in state order: ``(p, 1)`` for every parameter,
+    then ``(p, 2)`` for every parameter at order 2.  Block ``i`` (1-based) holds states
+    ``4 i .. 4 i + 3``."""
+    if order not in SENSITIVITY_ORDERS:
+        raise ValueError(f"robust order must be 1 or 2, got {order!r}")
+    wrt = (wrt,) if isinstance(wrt, str) else tuple(wrt)
+    return [(p, 1) for p in wrt] + ([(p, 2) for p in wrt] if order == 2 else [])
+
+
+def sensitivity_system(
+    params: Parameters, wrt: str | tuple[str, ...] | list[str] = ("k",), order: int = 1
+) -> tuple[np.ndarray, np.ndarray]:
+    """Plant augmented with sensitivity states ``xs_p = dx/dp`` (DESIGN.md §3), and at order 2
+    ``xss_p = d²x/dp²``.
+
+    ``xs_p' = A xs_p + (dA/dp) x + (dB/dp)(u - fc)`` for each parameter p, and
+    ``xss_p' = A xss_p + 2 (dA/dp) xs_p + (d²A/dp²) x + (d²B/dp²)(u - fc)``.  Both stay linear in
+    ``u``: zeroing the second-order vibration at tf too is the LP's analogue of a ZVD shaper
+    (residual third order in the error of p instead of second).
 
     Parameters
     ----------
     params : Parameters
     wrt : str or sequence of str
         Parameters among ``J1``, ``J2``, ``k``; several give a block for each.
+    order : int, optional
+        1 (default) or 2; the blocks are :func:`sensitivity_blocks`.
 
     Returns
     -------
     A_aug : ndarray, shape (4*(1+m), 4*(1+m))
+        ``m`` blocks: the number of parameters, twice it at order 2.
     B_aug : ndarray, shape (4*(1+m), 1)
     """
     wrt = (wrt,) if isinstance(wrt, str) else tuple(wrt)
@@ -558,17 +590,24 @@ def sensitivity_system(
             )
     if len(set(wrt)) != len(wrt):
         raise ValueError(f"robust parameters repeat: {', '.join(wrt)}")
+    blocks = sensitivity_blocks(wrt, order)
     A, B = state_space(params)
-    m = len(wrt)
-    n = 4 * (1 + m)
+    n = 4 * (1 + len(blocks))
     A_aug = np.zeros((n, n))
     B_aug = np.zeros((n, 1))
     A_aug[:4, :4] = A
     B_aug[:4] = B
-    for i, name in enumerate(wrt, start=1):
-        dA, dB = _derivative(params, name)
+    for i, (name, q) in enumerate(blocks, start=1):
         sl = slice(4 * i, 4 * i + 4)
         A_aug[sl, sl] = A
-        A_aug[sl, :4] = dA
+        if q == 1:
+            dA, dB = _derivative(params, name)
+            A_aug[sl, :4] = dA
+        else:
+            first = 4 * (1 + wrt.index(name))
+            dA, _ = _derivative(params, name)
+            ddA, dB = _second_derivative(params, name)
+            A_aug[sl, first : first + 4] = 2.0 * dA
+            A_aug[sl, :4] = ddA
         B_aug[sl] = dB
     return A_aug, B_aug

@@ -25,7 +25,7 @@ def _scales(problem: DesignProblem, N: int, T: float) -> np.ndarray:
     theta = abs(problem.theta_f) or 1.0
     omega = theta / (N * T)
     base = np.array([theta, theta, omega, omega])
-    blocks = [base] + [base / getattr(problem.params, p) for p in problem.robust]
+    blocks = [base] + [base / getattr(problem.params, p) ** q for p, q in problem.blocks]
     return np.concatenate(blocks)
 
 
@@ -81,7 +81,7 @@ def _coordinates(problem: DesignProblem, N: int, T: float) -> _Coordinates:
     Qp = np.linalg.pinv(Q)
     zt = problem.target() / S[:4]
     # vibration sensitivities d(theta1-theta2)/dp and d(omega1-omega2)/dp, per block
-    m = len(problem.robust)
+    m = len(problem.blocks)
     vib = np.zeros((2 * m, n))
     for i in range(m):
         b = 4 * (i + 1)

@@ -9,7 +9,7 @@ import numpy as np
 
 from twomass.design.lp.problem import DesignProblem, simulate_discrete, sub_grid, velocity_floors
 
-__all__ = ["Check", "verify", "acceptance", "unit_of", "UNITS", "TARGET_TOL", "REST_TOL", "FLOOR_TOL", "TORQUE_TOL"]
+__all__ = ["Check", "verify", "acceptance", "sensitivity_groups", "unit_of", "UNITS", "TARGET_TOL", "REST_TOL", "FLOOR_TOL", "TORQUE_TOL"]
 
 
 #: A design reaches its target when both inertias end within this of theta_f, rad, whatever
@@ -39,13 +39,25 @@ def acceptance(problem: DesignProblem) -> dict:
         "umin": torque,
         "u1>=fs": torque,
     }
-    for p in problem.robust:
-        tol[f"terminal_vibration_sensitivity_{p}"] = TARGET_TOL
-        tol[f"terminal_vibration_sensitivity_rate_{p}"] = REST_TOL
+    for _, _, angle, rate in sensitivity_groups(problem):
+        tol[angle] = TARGET_TOL
+        tol[rate] = REST_TOL
     if problem.velocity_constraint:
         tol["omega1>=eps"] = floor
         tol["omega1>=eps between samples"] = floor
     return tol
+
+
+def sensitivity_groups(problem: DesignProblem) -> list[tuple[int, float, str, str]]:
+    """Each sensitivity block's first state, its scale ``p**order`` and the names of its two
+    groups: ``terminal_vibration_sensitivity[_rate]_p`` at order 1,
+    ``terminal_vibration_second_sensitivity[_rate]_p`` at order 2 (``p² |d²(theta1-theta2)/dp²|``:
+    rad per unit relative change squared)."""
+    out = []
+    for i, (p, q) in enumerate(problem.blocks, start=1):
+        kind = "terminal_vibration_sensitivity" if q == 1 else "terminal_vibration_second_sensitivity"
+        out.append((4 * i, getattr(problem.params, p) ** q, f"{kind}_{p}", f"{kind}_rate_{p}"))
+    return out
 
 
 #: Unit of each constraint group's violation and tolerance.
@@ -57,6 +69,8 @@ UNITS = {
     "u1>=fs": "N·m",
     "terminal_vibration_sensitivity": "rad per unit relative change of the parameter",
     "terminal_vibration_sensitivity_rate": "rad/s per unit relative change of the parameter",
+    "terminal_vibration_second_sensitivity": "rad per unit relative change of the parameter, squared",
+    "terminal_vibration_second_sensitivity_rate": "rad/s per unit relative change of the parameter, squared",
     "omega1>=eps": "rad/s",
     "omega1>=eps between samples": "rad/s",
 }
@@ -77,7 +91,7 @@ class Check:
         Worst violation of each constraint group in its unit (:data:`UNITS`): terminal angle error
         of either inertia, rad; terminal velocity, rad/s; torque beyond a bound, N·m; for each
         robust parameter ``p``, ``p |d(theta1 - theta2)/dp|`` at tf, rad, and the same of the
-        velocities, rad/s; how far omega1 falls under its floor at and between the samples, rad/s.
+        velocities, rad/s (at order 2 also ``p² |d²(theta1 - theta2)/dp²|``); how far omega1 falls under its floor at and between the samples, rad/s.
     tolerances : dict
         The acceptance of each group, same units (:func:`acceptance`).
     max_violation : float
@@ -118,10 +132,9 @@ def verify(problem: DesignProblem, T: float, u: np.ndarray) -> Check:
         "umin": float(max(0.0, (problem.umin - u).max())),
         "u1>=fs": float(max(0.0, problem.fs_first - u[0])),
     }
-    for i, p in enumerate(problem.robust):
-        b, scale = 4 * (i + 1), getattr(problem.params, p)
-        viol[f"terminal_vibration_sensitivity_{p}"] = float(abs(x[-1, b] - x[-1, b + 1]) * scale)
-        viol[f"terminal_vibration_sensitivity_rate_{p}"] = float(abs(x[-1, b + 2] - x[-1, b + 3]) * scale)
+    for b, scale, angle, rate in sensitivity_groups(problem):
+        viol[angle] = float(abs(x[-1, b] - x[-1, b + 1]) * scale)
+        viol[rate] = float(abs(x[-1, b + 2] - x[-1, b + 3]) * scale)
     if problem.velocity_constraint:
         viol["omega1>=eps"] = viol["omega1>=eps between samples"] = 0.0
         if N > 1:

@@ -10,7 +10,14 @@ from functools import lru_cache
 import numpy as np
 
 from twomass.core import limits
-from twomass.plant.model import Parameters, sensitivity_system, state_names, state_space, zoh
+from twomass.plant.model import (
+    Parameters,
+    sensitivity_blocks,
+    sensitivity_system,
+    state_names,
+    state_space,
+    zoh,
+)
 
 __all__ = [
     "OBJECTIVES",
@@ -64,6 +71,11 @@ class DesignProblem:
         For an inertia the sensitivity of the final *mean* angle cannot be
         zero (more inertia, same torque: a shorter move), so only the
         vibration part is asked for.
+    robust_order : int, optional
+        1 (default: the paper's first-order sensitivities) or 2: the second-order vibration
+        sensitivities ``d²(theta1-theta2)/dp²`` and ``d²(omega1-omega2)/dp²`` end at zero too, so
+        the residual vibration grows as the cube of the error in p instead of its square (the LP's
+        analogue of a ZVD shaper).  Needs ``robust``.
     velocity_constraint : bool, optional
         Keep ``omega1 >= eps`` at samples 2..N and ``u(1) >= fs`` (default True).
         Switch off only for plants without friction or classic checks.
@@ -125,6 +137,7 @@ class DesignProblem:
     umax: float
     umin: float = 0.0
     robust: tuple[str, ...] = ()
+    robust_order: int = 1
     velocity_constraint: bool = True
     eps: float = DEFAULT_EPS
     objective: str = "feasibility"
@@ -174,11 +187,21 @@ class DesignProblem:
         robust = (self.robust,) if isinstance(self.robust, str) else tuple(self.robust)
         object.__setattr__(self, "robust", robust)
         sensitivity_system(self.params, robust)  # validates the names
+        if isinstance(self.robust_order, bool) or self.robust_order not in (1, 2):
+            raise ValueError(f"robust_order must be 1 or 2, got {self.robust_order!r}")
+        if self.robust_order == 2 and not robust:
+            raise ValueError("robust_order 2 needs robust parameters (robust=('k',), ...)")
+
+    @property
+    def blocks(self) -> list[tuple[str, int]]:
+        """Sensitivity blocks ``(p, order)`` of the design model, in state order (block ``i``,
+        1-based, holds states ``4 i .. 4 i + 3``)."""
+        return sensitivity_blocks(self.robust, self.robust_order)
 
     @property
     def nstates(self) -> int:
         """Number of states of the design model (4 per block)."""
-        return 4 * (1 + len(self.robust))
+        return 4 * (1 + len(self.blocks))
 
     @property
     def fs_first(self) -> float:
@@ -192,11 +215,14 @@ class DesignProblem:
         return np.array([self.theta_f, self.theta_f, 0.0, 0.0])
 
     def state_names(self) -> list[str]:
-        return state_names(self.robust)
+        return state_names(self.robust, self.robust_order)
 
     def replace(self, **changes) -> DesignProblem:
+        """A copy with ``changes``; ``robust=()`` alone also drops the robust order to 1."""
         import dataclasses
 
+        if "robust" in changes and not changes["robust"]:
+            changes.setdefault("robust_order", 1)
         return dataclasses.replace(self, **changes)
 
 
@@ -338,16 +364,16 @@ def check_horizon(N, T) -> tuple[int, float]:
 
 def _continuous(problem: DesignProblem):
     if problem.robust:
-        return sensitivity_system(problem.params, problem.robust)
+        return sensitivity_system(problem.params, problem.robust, problem.robust_order)
     return state_space(problem.params)
 
 
 def discrete_system(problem: DesignProblem, T: float) -> tuple[np.ndarray, np.ndarray]:
     """ZOH matrices of the (augmented) design model for step ``T`` (s); cached, read-only."""
-    return _discrete(problem.params, problem.robust, float(T))
+    return _discrete(problem.params, problem.robust, problem.robust_order, float(T))
 
 
 @lru_cache(maxsize=128)
-def _discrete(params: Parameters, robust: tuple, T: float):
-    Ac, Bc = sensitivity_system(params, robust) if robust else state_space(params)
+def _discrete(params: Parameters, robust: tuple, order: int, T: float):
+    Ac, Bc = sensitivity_system(params, robust, order) if robust else state_space(params)
     return _frozen(*zoh(Ac, Bc, T))

@@ -30,7 +30,7 @@ import dataclasses
 
 import numpy as np
 
-from twomass.design.lp.checks import Check, verify
+from twomass.design.lp.checks import Check, sensitivity_groups, verify
 from twomass.design.lp.problem import DesignProblem, discrete_system, sub_grid, velocity_floors
 
 __all__ = ["repair", "accept", "REPAIR_ROUNDS", "REFUSED"]
@@ -70,13 +70,12 @@ def _terminal_rows(problem: DesignProblem, check: Check, H: np.ndarray, free: np
         row[i] = 1.0
         C.append(row)
         scale.append(tol["terminal_angle"] if i < 2 else tol["terminal_velocity"])
-    for i, p in enumerate(problem.robust):
-        b, v = 4 * (i + 1), getattr(problem.params, p)
-        for off, key in ((0, "terminal_vibration_sensitivity_"), (2, "terminal_vibration_sensitivity_rate_")):
+    for b, v, angle, rate in sensitivity_groups(problem):
+        for off, key in ((0, angle), (2, rate)):
             row = np.zeros(n)
             row[b + off], row[b + off + 1] = v, -v
             C.append(row)
-            scale.append(tol[key + p])
+            scale.append(tol[key])
     C, scale = np.array(C), np.array(scale)
     target = np.zeros(n)
     target[:4] = problem.target()

@@ -265,7 +265,7 @@ def _cvxpy_problem(problem: DesignProblem, N: int, T: float, kind: str):
             cons += [g.phi[i] @ x[:4, 1:N] + g.gam[i] * (u[1:N] - p.fc) >= floor[:, i]]
     if problem.spring_torque_max is not None and N > 1:  # the spring torque cap at samples 2..N
         cons += [cp.abs(p.k * (x[0, 1:N] - x[1, 1:N])) <= problem.spring_torque_max]
-    for i in range(len(problem.robust)):  # vibration sensitivities vanish at the end
+    for i in range(len(problem.blocks)):  # vibration sensitivities vanish at the end
         b = 4 * (i + 1)
         cons += [x[b, N] == x[b + 1, N], x[b + 2, N] == x[b + 3, N]]
     if reach_mode:
@@ -416,7 +416,7 @@ def solve_condensed(problem: DesignProblem, N: int, T: float, solver=None) -> LP
     v = cp.Variable(N)
     u = problem.umax * v
     cons = [c.Gamma[:4] @ (u - fc) == problem.target()]
-    for i in range(len(problem.robust)):
+    for i in range(len(problem.blocks)):
         b = 4 * (i + 1)
         cons += [
             (c.Gamma[b] - c.Gamma[b + 1]) @ (u - fc) == 0,

@@ -143,4 +143,4 @@ def first_probe(problem: DesignProblem, tf_lb: float) -> float:
     ``tf_lb`` is the rigid-body bound, s.
     """
     period = 2 * math.pi / natural_frequencies(problem.params)[1]
-    return tf_lb + FIRST_PROBE_PERIODS * period * (2 if problem.robust else 1)
+    return tf_lb + FIRST_PROBE_PERIODS * period * (1 + problem.robust_order if problem.robust else 1)

@@ -189,6 +189,7 @@ class Design:
             "T": self.T,
             "mode": self.mode,
             "robust": list(self.problem.robust),
+            "robust_order": self.problem.robust_order if self.problem.robust else None,
             "objective": self.problem.objective,
             "objective_value": self.objective_value,
             "lp_solves": self.lp_solves,
@@ -234,6 +235,7 @@ class Design:
         torque cap if any."""
         pr = self.problem
         kind = f"robust to {', '.join(pr.robust)}" if pr.robust else "nominal"
+        kind += " (second order)" if pr.robust_order == 2 else ""
         kind += f", friction band +-{pr.friction_range:g}" if pr.friction_range else ""
         return kind + (f", spring torque <= {pr.spring_torque_max:.4g} N·m" if pr.spring_torque_max else "")
 

@@ -1,0 +1,74 @@
+"""``twomass compare``: every design kind on one plant, move time against worst residual vibration over
+k ±10 % and ±20 % by the exact simulation, and which designs are dominated
+(:mod:`twomass.analysis.tradeoff`)."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+
+from twomass.cli.inputs import check_writable, given_value, read_params
+from twomass.cli.options import (
+    EXIT_OK,
+    BadInput,
+    add_json_option,
+    add_plant_options,
+    add_target_options,
+    step_seconds,
+)
+
+__all__ = ["add", "run"]
+
+
+def add(sub) -> None:
+    c = sub.add_parser(
+        "compare",
+        help="LP designs against input shapers: move time against worst residual over k ±10 %% and ±20 %%",
+    )
+    add_plant_options(c)
+    add_target_options(c)
+    c.add_argument("--T", type=step_seconds, metavar="S", help="sample period, s (default: [design] T)")
+    c.add_argument(
+        "--residual-max",
+        type=float,
+        metavar="RAD",
+        help="bound of the residual-bounded LP design over k ±10 %%, rad p-p (default: the best valid "
+        "input shaper's worst residual, so that the LP is asked to match it)",
+    )
+    c.add_argument("--plot", metavar="FILE.png", help="draw the trade-off (PNG, SVG or PDF by suffix)")
+    add_json_option(c)
+
+
+def run(args) -> int:
+    from twomass.analysis.tradeoff import markdown, tradeoff
+    from twomass.design.lp import DesignProblem
+
+    params, defaults, source = read_params(args)
+    theta_f = given_value(args, "--theta", "theta", defaults, "theta_f", source, "RAD")
+    umax = given_value(args, "--umax", "umax", defaults, "umax", source, "NM")
+    T = given_value(args, "--T", "T", defaults, "T", source, "S")
+    if args.residual_max is not None and not (math.isfinite(args.residual_max) and args.residual_max > 0):
+        raise BadInput(f"--residual-max must be a positive peak-to-peak residual (rad), got {args.residual_max!r}")
+    if args.plot:
+        check_writable(args.plot, "--plot")
+    try:
+        problem = DesignProblem(params, theta_f=theta_f, umax=umax, umin=defaults.get("umin", 0.0))
+        result = tradeoff(problem, T, residual_max=args.residual_max, plant=source)
+    except ValueError as exc:
+        raise BadInput(str(exc)) from None
+    if args.plot:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        result.plot(path=args.plot)
+    if args.json:
+        print(json.dumps(result.to_json()))
+        return EXIT_OK
+    print(f"for: theta_f {theta_f:g} rad, Umax {1e3 * umax:.4g} mN·m, T {T:g} s, plant {source}")
+    print(markdown(result))
+    for note in result.notes:
+        print(f"note: {note}")
+    if args.plot:
+        print(f"figure: {args.plot}", file=sys.stderr)
+    return EXIT_OK
