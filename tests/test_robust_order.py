@@ -133,3 +133,28 @@ def test_command(cli):
     both = cli("design", "--preset", "table1", "--theta", "1", "--umax", "3.8e-3", "--T", "0.005",
                "--robust", "--robust-range", "k=0.1")
     assert both.returncode == 2 and "--robust does not combine with --robust-range" in both.stderr
+
+
+def test_auto_engine_hands_a_stalled_interior_point_to_highs(table1, monkeypatch):
+    """With ``auto`` an LP on which Clarabel stalls is decided by HiGHS; a named engine's failure is
+    raised (Table I robust to J2 at second order, 1 ms, stalled Clarabel at N = 812 and 813)."""
+    from twomass.core.errors import SolverError
+    from twomass.design.lp import solvers
+
+    prob = DesignProblem(table1, 1.0, 3.8e-3, robust=("J2",), robust_order=2)
+    want = lp.reach(prob, 160, 0.005)
+
+    def stalls(lp_):
+        raise SolverError("Clarabel stopped with status InsufficientProgress")
+
+    monkeypatch.setattr(solvers, "_run_clarabel", stalls)
+    got = lp.reach(prob, 160, 0.005)
+    assert got.objective_value == pytest.approx(want.objective_value, rel=1e-6)
+    with pytest.raises(SolverError, match="InsufficientProgress"):
+        lp.reach(prob, 160, 0.005, engine="clarabel")
+
+
+def test_second_order_in_j2_at_1ms(table1):
+    d = min_time(DesignProblem(table1, 1.0, 3.8e-3, robust=("J2",), robust_order=2), T=0.001)
+    assert d.feasible and d.stops == 0 and "reach" in d.certificate
+    assert lp.verify(d.problem, 0.001, d.u).violations["terminal_vibration_second_sensitivity_J2"] <= 1e-5

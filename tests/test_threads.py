@@ -25,13 +25,16 @@ def hexes(a):
 
 p = preset("table1")
 out = {"blas_threads": sorted({i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"})}
-for name, robust in (("nominal", ()), ("robust", ("k",))):
-    d = min_time(DesignProblem(p, theta_f=1.0, umax=3.8e-3, robust=robust), T=1e-3)
+for name, robust, order in (("nominal", (), 1), ("robust", ("k",), 1), ("robust2", ("k",), 2)):
+    d = min_time(DesignProblem(p, theta_f=1.0, umax=3.8e-3, robust=robust, robust_order=order), T=1e-3)
     e = refine(d)
     out[name] = {"N": d.N, "u": hexes(d.u), "tf_exact": e.tf.hex(), "switch_times": hexes(e.switch_times),
                  "converged": e.converged, "certificate": e.certificate}
 m = min_time_minimax(DesignProblem(p, theta_f=1.0, umax=3.8e-3), 5e-3, {"k": 0.3}, 5e-3)
 out["minimax"] = {"N": m.N, "beta": float(m.beta).hex(), "u": hexes(m.u)}
+from twomass.design.residual import min_time_residual
+b = min_time_residual(DesignProblem(p, theta_f=1.0, umax=3.8e-3), 5e-3, {"k": 0.1}, 0.01)
+out["residual"] = {"N": b.N, "worst": float(b.worst).hex(), "u": hexes(b.u)}
 r = min_time_reversal(DesignProblem(p, theta_f=1.0, umax=3.8e-3, umin=-3.8e-3, intersample_step=5e-3), 0.05,
                       time_limit=float("inf"), node_limit=20_000)
 out["reversal"] = {"N": r.N, "optimal": r.optimal, "u": hexes(r.u)}
@@ -53,7 +56,7 @@ def test_certified_results_are_the_same_with_1_2_and_4_blas_threads():
     for n, out in runs.items():
         # the process really had n threads outside the designs (OpenBLAS gives no more than the cores)
         assert out.pop("blas_threads") == [min(n, os.cpu_count())]
-    for kind in ("nominal", "robust"):
+    for kind in ("nominal", "robust", "robust2"):
         assert runs[1][kind]["converged"] and runs[1][kind]["certificate"].startswith("LP infeasible")
     assert runs[1]["reversal"]["optimal"]
     assert runs[2] == runs[1] and runs[4] == runs[1]  # bit for bit: N, profiles, tf*, switch times

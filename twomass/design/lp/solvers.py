@@ -171,10 +171,18 @@ def _run_clarabel(lp_: _LP):
 
 
 def _run(lp_: _LP, engine: str, reach_mode: bool):
-    engine = _engine(engine, lp_, reach_mode)
-    if engine == "clarabel":
-        return engine, *_run_clarabel(lp_)
-    return engine, *_run_highs(lp_, engine)
+    """``(engine used, feasible, status, x, value, duals)``. With ``auto``, an LP on which Clarabel
+    stalls (InsufficientProgress: Table I robust to J2 at second order, 1 ms) goes to HiGHS's
+    interior point with crossover, which decides it; a named engine's failure is raised."""
+    chosen = _engine(engine, lp_, reach_mode)
+    if chosen == "clarabel":
+        try:
+            return chosen, *_run_clarabel(lp_)
+        except SolverError:
+            if engine != "auto":
+                raise
+            chosen = "highs-ipm"
+    return chosen, *_run_highs(lp_, chosen)
 
 
 def _unpack(co: _Coordinates, N: int, umax: float, sol: np.ndarray):
