@@ -45,6 +45,7 @@ def test_two_sets_keep_the_contract_and_leave_out_incomplete_runs(cli, sets):
         "resolution_rad": pytest.approx(2 * math.pi / 8192),
         "plant_source": None,
         "kind": None,
+        "feedback": None,  # an open-loop set
     }
     r = cli("analyze", sets["nominal"], sets["robust"], "--json", "--include-incomplete")
     assert json.loads(r.stdout)["runs"] == [4, 3]

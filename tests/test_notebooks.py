@@ -21,7 +21,7 @@ def _sources():
 
 def test_notebooks_are_percent_scripts_with_a_parameters_cell():
     paths = _sources()
-    assert [p.name[:2] for p in paths] == ["01", "02", "03", "04", "05", "06", "07"]
+    assert [p.name[:2] for p in paths] == ["01", "02", "03", "04", "05", "06", "07", "08"]
     for p in paths:
         nb = jupytext.read(p)
         assert nb.metadata["jupytext"]["text_representation"]["format_name"] == "percent", p.name
@@ -80,6 +80,7 @@ def test_series_runs_in_quick_mode(tmp_path):
         "05_analysis",
         "06_design_maps",
         "07_closed_loop",
+        "08_feedback",
     ):
         html = tmp_path / "report" / f"{name}.html"
         assert html.stat().st_size > 50_000, name
@@ -175,7 +176,7 @@ def test_a_report_for_a_plant_that_is_not_table_1(tmp_path):
     )
     assert r.returncode == 0, r.stderr[-3000:]
     pages = sorted(out.glob("[0-9][0-9]_*.ipynb"))
-    assert [p.name[:2] for p in pages] == ["01", "02", "03", "04", "05", "06", "07"]
+    assert [p.name[:2] for p in pages] == ["01", "02", "03", "04", "05", "06", "07", "08"]
     for p in pages:
         nb = nbformat.read(p, as_version=4)
         text = "\n".join(_texts(nb))

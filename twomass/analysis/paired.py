@@ -274,6 +274,18 @@ def changes(
 _STATS = {"median": np.median, "std": lambda x, axis=None: np.std(x, axis=axis, ddof=1)}
 
 
+def paired_change(label: str, unit: str, xa, xb, stat: str = "median") -> Change:
+    """B against A for one measure on paired runs (``xa[i]`` and ``xb[i]`` met the same draw): the
+    median of the differences with its 95 % bootstrap interval, the signed-rank test and the
+    verdict, as :func:`changes` gives them for run sets."""
+    xa, xb = np.asarray(xa, dtype=float), np.asarray(xb, dtype=float)
+    if xa.shape != xb.shape:
+        raise ValueError(f"paired_change: {xa.size} and {xb.size} runs: pairs need the same runs")
+    pairs = list(range(xa.size))
+    return _change("x", label, unit, stat, {i: {"x": v} for i, v in enumerate(xa)},
+                   {i: {"x": v} for i, v in enumerate(xb)}, pairs)
+
+
 def _change(key, label, unit, stat, ma: dict, mb: dict, pairs: list) -> Change:
     f = _STATS[stat]
     if pairs:

@@ -716,3 +716,19 @@ def plot_tradeoff(t, ax=None, path=None, title: str | None = None) -> Plot:
         title or f"time against robustness: theta_f {t.theta_f:g} rad, Umax {1e3 * t.umax:.3g} mN·m, "
         f"T {1e3 * t.T:g} ms ({t.plant})", fontsize=9)
     return _done(axes, art, path)
+
+
+def plot_closed_loop_boxes(study, row: str, k_error: float = 0.0, path=None, title: str | None = None) -> Plot:
+    """Figs. 5, 6 for one row of a :class:`twomass.analysis.feedback.FeedbackStudy`: box-and-whisker
+    over time of theta1 and theta2 as the encoders read them (rad), over its paired runs."""
+    from twomass.analysis.stats import box_evolution
+
+    runs = study.runs[k_error][row]
+    axes = _panels(None, 2, (7, 6))
+    art = []
+    for i, (a, signal) in enumerate(zip(axes, ("theta1", "theta2"), strict=True)):
+        vals = np.array([r.y[:, i] for r in runs])
+        art += plot_box_evolution(box_evolution(runs[0].t, vals, signal), ax=a, every=10, inset=None).lines
+    what = f"k {100 * k_error:+g} %" if k_error else "at the design stiffness"
+    axes[0].set_title(title or f"{row}: {len(runs)} runs on paired draws, {what}", fontsize=9)
+    return _done(axes, art, path)

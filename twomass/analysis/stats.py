@@ -153,6 +153,12 @@ class BoxEvolution:
 def box_over_time(runset: RunSet, signal: str = "theta1", dt: float | None = None) -> BoxEvolution:
     """Box-and-whisker of ``signal`` (a run column) at each time of the common base."""
     t, vals = align(runset, signal, dt)
+    return box_evolution(t, vals, signal)
+
+
+def box_evolution(t, vals, signal: str) -> BoxEvolution:
+    """Box-and-whisker at each time ``t`` (s) of ``vals`` (shape (runs, len(t)); NaN: no value)."""
+    t, vals = np.asarray(t, dtype=float), np.asarray(vals, dtype=float)
     boxes = [box(vals[:, j]) for j in range(t.size)]
     get = {
         f: np.array([getattr(b, f) for b in boxes])
@@ -162,20 +168,60 @@ def box_over_time(runset: RunSet, signal: str = "theta1", dt: float | None = Non
     return BoxEvolution(t, outliers=outliers, signal=signal, **get)
 
 
+def held(runset: RunSet) -> float:
+    """How long a feedback law held the target after the profile, s (0: an open-loop set)."""
+    law = runset.meta.get("feedback")
+    return float(law.get("settle", 0.0)) if isinstance(law, dict) else 0.0
+
+
+def feedback_summary(runset: RunSet) -> dict | None:
+    """What a feedback law did in a set played with one (None: an open-loop set).
+
+    Returns ``hold_s`` (the law's hold after the profile, s), the correction's share of the torque
+    per run (``sum |u - u*| / sum |u|``, fraction: ``share_median``, ``share_max``), and how long
+    after the profile the correction stayed above 1 % of the law's range (``active_s_median``,
+    ``active_s_max``, s: the part of the hold the law worked in)."""
+    law = runset.meta.get("feedback")
+    if not isinstance(law, dict):
+        return None
+    T, tf, umax = runset.T, runset.tf, float(law["umax"])
+    shares, active = [], []
+    for r in runset.runs:
+        u = np.asarray(r.data["u"], dtype=float)
+        u_star = np.zeros(u.size)
+        n = min(u.size, runset.profile_u.size)
+        u_star[:n] = runset.profile_u[:n]
+        corr = np.abs(u - u_star)
+        shares.append(float(corr.sum() / np.abs(u).sum()) if np.abs(u).sum() else 0.0)
+        after = np.nonzero((r.t >= tf) & (corr > 0.01 * umax))[0]
+        active.append(float(r.t[after[-1]] + T - tf) if after.size else 0.0)
+    return {
+        "hold_s": held(runset),
+        "share_median": float(np.median(shares)),
+        "share_max": float(np.max(shares)),
+        "active_s_median": float(np.median(active)),
+        "active_s_max": float(np.max(active)),
+    }
+
+
 def per_run(runset: RunSet, theta_f: float | None = None) -> list[dict]:
     """The per-run summary: :func:`twomass.storage.runs.measure` of every run with two samples or more.
+
+    The residual vibration is read after the profile's end, or for a set played with a feedback
+    law (its metadata's ``feedback``) after the law's hold, once the law is off.
 
     Errors in rad and % of theta_f, residual vibration (rad, N·m), reversal; virtual runs
     also carry ``reversed_true`` (below one encoder count).
     """
     theta_f = theta_f if theta_f is not None else runset.theta_f  # recorded with the set, or refused
     k = float(runset.meta["params"]["k"])
+    tf = runset.tf + held(runset)  # with a feedback law, the residual is read once it is off
     cpr = runset.counts_per_rev or 0  # unknown: reversals judged without an encoder count
     out = []
     for r in runset.runs:
         if len(r.data) < 2:
             continue
-        row = {"index": r.index, "complete": r.complete, **measure(r, theta_f, runset.tf, k, cpr)}
+        row = {"index": r.index, "complete": r.complete, **measure(r, theta_f, tf, k, cpr)}
         if "reversed_true" in r.meta:  # virtual runs know the truth below one encoder count
             row["reversed_true"] = bool(r.meta["reversed_true"])
         out.append(row)
@@ -229,6 +275,8 @@ class Comparison:
     """Nominal against robust: the paper's comparison, as a table."""
 
     rows: list  # (quantity, unit, nominal, robust, change %); a range is a (low, high) pair
+    #: the two sets' names, the table's column heads (the JSON keys stay "nominal" and "robust")
+    names: tuple = ("nominal", "robust")
 
     def to_frame(self):
         """The rows as a frame, SI numbers (a range as a ``(low, high)`` pair); :meth:`to_markdown`
@@ -262,7 +310,7 @@ class Comparison:
         raise KeyError(f"no row {quantity!r}" + (f" in {unit}" if unit else ""))
 
     def to_markdown(self) -> str:
-        lines = ["| quantity | unit | nominal | robust | change |", "|---|---|---|---|---|"]
+        lines = [f"| quantity | unit | {self.names[0]} | {self.names[1]} | change |", "|---|---|---|---|---|"]
         for q, unit, a, b, c in self.rows:
             fc = "" if c is None or (isinstance(c, float) and not math.isfinite(c)) else f"{c:+.0f} %"
             shown = display_unit(unit)[0]
@@ -355,7 +403,7 @@ def compare(nominal: RunSet, robust: RunSet, theta_f: float | None = None) -> Co
         )
     )
     rows.append(("designed tf", "s", nominal.tf, robust.tf, _pct(nominal.tf, robust.tf)))
-    return Comparison(rows)
+    return Comparison(rows, (nominal.name, robust.name))
 
 
 def error_spread(runsets: dict, theta_f: float | None = None):

@@ -28,7 +28,19 @@ def _hold_early_interrupt(signum, frame) -> None:
 if os.path.basename(sys.argv[0]) in ("twomass", "-m") and threading.current_thread() is threading.main_thread():
     signal.signal(signal.SIGINT, _hold_early_interrupt)
 
-from twomass.cli import analyze, compare, design, identify, loop, report, rig_run, rig_sim, simulate, sweep  # noqa: E402
+from twomass.cli import (  # noqa: E402
+    analyze,
+    compare,
+    design,
+    feedback,
+    identify,
+    loop,
+    report,
+    rig_run,
+    rig_sim,
+    simulate,
+    sweep,
+)
 from twomass.cli.options import EXIT_BAD_INPUT, EXIT_INFEASIBLE, EXIT_OK, BadInput, Parser  # noqa: E402
 
 __all__ = ["main", "build_parser"]
@@ -37,6 +49,7 @@ __all__ = ["main", "build_parser"]
 _COMMANDS = {
     ("design", None): design,
     ("compare", None): compare,
+    ("feedback", None): feedback,
     ("simulate", None): simulate,
     ("analyze", None): analyze,
     ("identify", None): identify,
@@ -55,7 +68,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="store_true", help="print the version and exit")
     sub = parser.add_subparsers(dest="command", parser_class=Parser)
 
-    for command in (design, compare, simulate, analyze, identify, rig_sim, sweep, rig_run, loop, report):
+    for command in (design, compare, feedback, simulate, analyze, identify, rig_sim, sweep, rig_run, loop, report):
         command.add(sub)  # in this order in --help
     return parser
 

@@ -134,7 +134,9 @@ def _summary(runset, theta_f: float) -> dict:
 
 
 def _set_record(full, rs, theta_f: float) -> dict:
-    """What one set is and what it was analysed for."""
+    """What one set is and what it was analysed for (with a feedback law: what the law did)."""
+    from twomass.analysis.stats import feedback_summary
+
     return {
         "path": str(full.path),
         "runs_total": len(full.runs),
@@ -145,6 +147,7 @@ def _set_record(full, rs, theta_f: float) -> dict:
         "resolution_rad": rs.resolution,
         "plant_source": rs.meta.get("plant_source"),
         "kind": (rs.intent or {}).get("kind"),
+        "feedback": feedback_summary(rs),
     }
 
 
@@ -175,6 +178,13 @@ def _print_text(sets, used, theta_f, figures, tables, summary, paired) -> None:
             f"{st['kind'] or 'design kind not recorded'}; encoder resolution "
             + (f"{res:.3g} rad ({st['counts_per_rev']} counts/rev)" if res else "not recorded")
         )
+        fb = st["feedback"]
+        if fb:
+            print(
+                f"  with a feedback law: the correction is {100 * fb['share_median']:.1f} % of the torque (median; "
+                f"at most {100 * fb['share_max']:.1f} %); it held {fb['hold_s']:g} s after the profile and worked "
+                f"{fb['active_s_median']:.3g} s of it (median; at most {fb['active_s_max']:.3g} s)"
+            )
     res = min((rs.resolution for rs in used if rs.resolution), default=None)
     print(
         f"theta_f {theta_f:g} rad"

@@ -57,6 +57,11 @@ def add(sub) -> None:
     )
     lp.add_argument("--config", metavar="RIG.toml", help="rig configuration")
     lp.add_argument(
+        "--feedback",
+        metavar="LAW.toml",
+        help="play every maneuver with this feedback law (twomass feedback --out); its period must be --T",
+    )
+    lp.add_argument(
         "--no-ablation",
         action="store_true",
         help="do not play the redesign's steps apart (default: from round 2 on, (a) nominal for the "
@@ -68,7 +73,7 @@ def add(sub) -> None:
 #: The options a loop is started with, kept in OUT/loop_args.json for --resume.
 RESUMABLE = (
     "port", "virtual", "preset", "params", "J1", "J2", "k", "fc", "fs", "theta", "umax", "T",
-    "rounds", "repeat", "seed", "pause", "config", "no_ablation",
+    "rounds", "repeat", "seed", "pause", "config", "no_ablation", "feedback",
 )
 
 
@@ -157,8 +162,24 @@ def _inputs(args, resume: bool):
         )
     if args.config and not Path(args.config).is_file():
         raise BadInput(f"--config {args.config}: no such file")
+    args.law = _law(args, T) if args.feedback else None
     truth = Parameters.from_toml(args.virtual) if args.virtual else None
     return start, source, (theta_f, umax, T), truth
+
+
+def _law(args, T: float):
+    """``--feedback``: the law, checked (stable at k ±30 %, with one more sample of delay, margins
+    kept) and for the loop's period, before the rig is opened."""
+    from twomass.design.feedback import FeedbackLaw, check
+
+    try:
+        law = FeedbackLaw.from_toml(args.feedback)
+        check(law)
+    except ValueError as exc:
+        raise BadInput(f"--feedback: {exc}") from None
+    if abs(law.T - T) > 1e-9 * T:
+        raise BadInput(f"--feedback: the law is for a period of {law.T:g} s, the loop's is {T:g} s")
+    return law
 
 
 def _session(args, start, truth, umax: float):
@@ -180,7 +201,7 @@ def _rounds(args, session, start, source, move, resume: bool):
     return run_loop(
         session, start, theta_f=theta_f, umax=umax, T=T, out=args.out, rounds=args.rounds,
         repeat=args.repeat, pause=args.pause, plant_source=source, progress=say,
-        ablation=not args.no_ablation, resume=resume,
+        ablation=not args.no_ablation, resume=resume, feedback=args.law,
         on_start=lambda out: (Path(out) / "loop_args.json").write_text(json.dumps(record, indent=1)),
     )
 
@@ -189,7 +210,7 @@ def _absolute(name: str, value):
     """A file option as an absolute path (a resumed loop may run from another folder)."""
     from pathlib import Path
 
-    if name in ("virtual", "params", "config") and value is not None:
+    if name in ("virtual", "params", "config", "feedback") and value is not None:
         return str(Path(value).resolve())
     return value
 

@@ -47,6 +47,12 @@ def add(sub) -> None:
         metavar="RAD",
         help="target angle of the profile, rad (default: from its intent file, PROFILE.json; must agree with it)",
     )
+    rr.add_argument(
+        "--feedback",
+        metavar="LAW.toml",
+        help="play the profile with this feedback law (twomass feedback --out): the torque of each sample "
+        "is the profile's plus the law's correction, within the law's range and the rig's torque_limit",
+    )
     add_plant_options(rr)
 
 
@@ -57,6 +63,7 @@ def run(args) -> int:
     from twomass.storage.runs import DiskError, RunSetError
 
     u, T, cfg, params, theta_f, source, meta = _checked_inputs(args)
+    controller = meta.pop("_controller", None)  # --feedback: a fresh tracker per run
     from twomass.core.progress import run_bar
 
     progress = run_bar(args.repeat, desc="rig run", notebook=False, file=sys.stderr)
@@ -80,6 +87,7 @@ def run(args) -> int:
                 params=params.as_dict(),
                 progress=progress,
                 extra_meta=meta,
+                controller=controller,
             )
         except DiskError as exc:  # mid-run: not bad input, an abort; the runner stopped the motor
             print(
@@ -158,4 +166,29 @@ def _checked_inputs(args):
         "plant_source": source,
         **({"intent": recorded} if recorded is not None else {}),
     }
+    if args.feedback:
+        meta.update(_feedback(args, u, T, cfg, theta_f))
     return u, T, cfg, params, theta_f, source, meta
+
+
+def _feedback(args, u, T: float, cfg, theta_f: float) -> dict:
+    """``--feedback``: the law read and checked against the profile and the rig before the port opens;
+    ``feedback`` (what the set records of it) and ``_controller`` (a fresh tracker per run)."""
+    import math
+
+    from twomass.design.closed_loop import Tracker, law_record, reference
+    from twomass.design.feedback import FeedbackLaw, check
+
+    try:
+        law = FeedbackLaw.from_toml(args.feedback)
+        check(law)  # stable at k ±30 % and with one more sample of delay, margins kept
+    except ValueError as exc:
+        raise BadInput(f"--feedback: {exc}") from None
+    if abs(law.T - T) > 1e-9 * T:
+        raise BadInput(f"--feedback: the law is for a period of {law.T:g} s, the profile's is {T:g} s")
+    if law.umax > cfg.torque_limit * (1 + 1e-12):
+        raise BadInput(f"--feedback: the law's torque range ±{law.umax:.4g} N·m exceeds the rig's torque_limit "
+                       f"{cfg.torque_limit:.4g} N·m")
+    x_star = reference(law.plant, u, T, theta_f, len(u) + math.ceil((law.settle + args.settle) / T))
+    return {"feedback": {**law_record(law), "file": str(args.feedback)},
+            "_controller": lambda: Tracker(law, u, x_star)}

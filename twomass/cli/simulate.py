@@ -40,6 +40,12 @@ def add(sub) -> None:
     s.add_argument("--out", metavar="DIR", help="write the virtual run set here")
     add_json_option(s)
     s.add_argument("--plot", metavar="FIGURE.png", help="write the response (or the runs)")
+    s.add_argument(
+        "--feedback",
+        metavar="LAW.toml",
+        help="play the profile with this feedback law (twomass feedback --out), on the same friction draws "
+        "as the open-loop runs of the same --seed",
+    )
     add_plant_error_options(s)
 
 
@@ -65,6 +71,7 @@ def run(args) -> int:
         raise BadInput(
             "--plant-error and --plant-spread go with --runs (virtual runs); for one run use --k, --J1, --J2"
         )
+    law = _read_law(args, T) if args.feedback else None
     if args.runs is not None:
         import tempfile
 
@@ -77,19 +84,58 @@ def run(args) -> int:
         from twomass.analysis.stats import per_run
 
         with tempfile.TemporaryDirectory(prefix="twomass-simulate-") as scratch:  # removed on every exit
-            rs = virtual_experiments(
-                params,
-                u,
-                T,
-                runs=args.runs,
-                seed=args.seed,
-                theta_f=theta_f,
-                out=args.out if args.out else Path(scratch) / "runs",
-                variation=variation,
-                intent=intent_for_runs(intent, theta_f),
-            )
+            common = dict(runs=args.runs, seed=args.seed, theta_f=theta_f, variation=variation,
+                          out=args.out if args.out else Path(scratch) / "runs", intent=intent_for_runs(intent, theta_f))
+            if law is not None:
+                from twomass.design.closed_loop import closed_loop_experiments
+
+                rs = closed_loop_experiments(law, params, u, **common)
+            else:
+                rs = virtual_experiments(params, u, T, **common)
             return _report_virtual_runs(args, rs, per_run(rs, theta_f), T, tf, theta_f)
+    if law is not None:
+        return _report_closed_loop(args, law, params, u, T, tf, theta_f)
     return _report_simulation(args, params, u, T, tf, theta_f)
+
+
+def _read_law(args, T: float):
+    """The ``--feedback`` law, refused unless it was designed for the profile's period."""
+    from twomass.design.feedback import FeedbackLaw
+
+    try:
+        law = FeedbackLaw.from_toml(args.feedback)
+    except ValueError as exc:
+        raise BadInput(f"--feedback: {exc}") from None
+    if abs(law.T - T) > 1e-9 * T:
+        raise BadInput(f"--feedback: the law is for a period of {law.T:g} s, the profile's is {T:g} s")
+    return law
+
+
+def _report_closed_loop(args, law, params, u, T, tf, theta_f) -> int:
+    """One run of the profile with the law on the plant with its nominal friction: the hold, then
+    ``--settle`` s with the law off, where the final errors and the residual are read."""
+    import numpy as np
+
+    from twomass.design.closed_loop import play
+
+    r = play(law, params, u, theta_f, after=law.settle + args.settle)
+    after = r.t >= tf + law.settle
+    out = {
+        "T": T, "tf": tf, "theta_f": theta_f, "plant_source": args.plant_source, "feedback": args.feedback,
+        "settle": law.settle,
+        "final_error": {"theta1": float(r.x[-1, 0] - theta_f), "theta2": float(r.x[after, 1].mean() - theta_f)},
+        "residual_vibration": {"theta2_p2p": float(np.ptp(r.x[after, 1]))},
+        "feedback_share": r.feedback_share, "peak_torque": float(np.abs(r.u).max()),
+    }
+    check_finite(out, "simulate")
+    if args.json:
+        print(json.dumps(out))
+    else:
+        print(f"plant {args.plant_source}, theta_f {theta_f:g} rad, with {args.feedback}: final error theta1 "
+              f"{out['final_error']['theta1']:+.5f} rad, theta2 {out['final_error']['theta2']:+.5f} rad after the "
+              f"{law.settle:g} s hold; residual theta2 p2p {out['residual_vibration']['theta2_p2p']:.4g} rad; "
+              f"feedback {100 * r.feedback_share:.1f} % of the torque, peak {1e3 * out['peak_torque']:.4g} mN·m")
+    return EXIT_OK
 
 
 def _report_virtual_runs(args, rs, per, T, tf, theta_f) -> int:

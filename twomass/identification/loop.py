@@ -230,6 +230,7 @@ def run_loop(
     ablation: bool = True,
     resume: bool = False,
     on_start=None,
+    feedback=None,
 ) -> LoopResult:
     """Design → runs → identify → redesign → runs, ``rounds`` times, on ``session``'s rig.
 
@@ -265,6 +266,10 @@ def run_loop(
     on_start : callable, optional
         ``on_start(out)`` once the folder is there, before the first run (the command writes
         what it was started with there, for ``--resume``).
+    feedback : twomass.design.feedback.FeedbackLaw, optional
+        Play every maneuver (the kept designs and the ablation's) with this law beside the profile,
+        tracking each design's predicted trajectory on the plant it was designed for; the ramps
+        are played open loop. Each set records the law (``feedback``).
     """
     from twomass.storage.runs import undefined_as_null
 
@@ -285,6 +290,8 @@ def run_loop(
     common = dict(
         config=session.config, repeat=repeat, pause=pause, settle=settle, existing="append" if resume else "refuse"
     )
+    if feedback is not None:
+        common["feedback"] = feedback
     for i in range(1, rounds + 1):
         here = out / f"round_{i}"
         previous_u = result.rounds[-1].u if result.rounds else None
@@ -314,7 +321,24 @@ def _play(session, u, T: float, folder: Path, common: dict, **kw):
     left = common["repeat"] - done
     if left <= 0:
         return load(folder)
+    common = dict(common)
+    law, plant = common.pop("feedback", None), kw.pop("design_plant", None)
+    if law is not None and plant is not None:  # a maneuver: the law tracks its design's prediction
+        kw.update(_with_law(law, plant, u, T, common["settle"], kw))
     return run_experiment(session.rig, u, T, folder, **{**common, "repeat": left}, **kw)
+
+
+def _with_law(law, plant: Parameters, u, T: float, settle: float, kw: dict) -> dict:
+    """``run_experiment``'s ``controller`` for ``u`` with ``law`` (the reference: the design's
+    prediction on ``plant``), and the set's record of the law."""
+    import math
+
+    from twomass.design.closed_loop import Tracker, law_record, reference
+
+    theta_f = kw["extra_meta"]["intent"]["theta_f"]
+    x_star = reference(plant, u, T, theta_f, len(u) + math.ceil((law.settle + settle) / T))
+    extra = {**kw.get("extra_meta", {}), "feedback": law_record(law)}
+    return {"controller": lambda: Tracker(law, u, x_star), "extra_meta": extra}
 
 
 def _ablation(session, rnd, plant, move, common, say, first) -> list[dict]:
@@ -342,7 +366,7 @@ def _ablation(session, rnd, plant, move, common, say, first) -> list[dict]:
         intent = Intent.of(problem, T, f"file {rnd.plant_file}", kind).to_dict()
         rs = _play(
             session, d.u, T, folder, common, params=plant.as_dict(), name=f"round {rnd.index} {step}: {kind}",
-            extra_meta={"design_tf": d.tf, "design_kind": kind, "intent": intent},
+            extra_meta={"design_tf": d.tf, "design_kind": kind, "intent": intent}, design_plant=plant,
         )
         played.append((step, kind, d.tf, rs))
     played.append(("(c)", f"kept: {rnd.design_kind}", rnd.tf, load(rnd.maneuver)))
@@ -428,7 +452,7 @@ def _round(
     }
     man = _play(
         session, design.u, T, here / "maneuver", common, params=plant.as_dict(), name=f"round {i}: {kind}",
-        extra_meta=meta,
+        extra_meta=meta, design_plant=plant,
     )
     say(f"round {i}: {repeat} break-away ramps")
     ramp = _play(

@@ -277,13 +277,16 @@ def _one_run(rs, r, cfg: dict) -> RunData:
     t_read = r.data["t_read"].to_numpy() if "t_read" in r.data else t
     if len(t) < 10:
         raise FitError(f"{label}: {len(t)} samples, too short to fit")
+    # a feedback law's hold (its break-aways at a few counts, each set by the local friction and
+    # warp a replay does not know) is left out: the run is fitted up to the profile's end
+    rows = t <= rs.tf + 1e-9 if isinstance(rs.meta.get("feedback"), dict) else np.ones(len(t), dtype=bool)
     run = RunData(
         label,
         rs.T,
-        _applied(r.u, rs.meta),
-        t_read - t[0],
-        r.theta1 - r.theta1[0],
-        r.theta2 - r.theta2[0],
+        _applied(r.u[rows], rs.meta),
+        t_read[rows] - t[0],
+        r.theta1[rows] - r.theta1[0],
+        r.theta2[rows] - r.theta2[0],
         q,
     )
     if np.max(np.abs(run.theta1)) < MIN_TRAVEL_COUNTS * q:

@@ -31,7 +31,7 @@ __all__ = ["NEEDS", "PRIORITY", "series", "execute", "startable", "write_index",
 #: Notebook -> the notebooks whose data it reads (they finish before it starts).
 NEEDS = {"05": {"04"}, "06": {"04"}}
 #: With jobs > 1: the order notebooks start in, longest chain first (04 then 05/06; 07).
-PRIORITY = ["04", "07", "02", "01", "03", "06", "05"]
+PRIORITY = ["04", "07", "02", "01", "03", "08", "06", "05"]
 
 
 def notebooks_folder() -> Path:

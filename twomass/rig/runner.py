@@ -221,8 +221,13 @@ def stream(
     time_factor: float = 1.0,
     clock: str = "wall",
     max_late: float | None = None,
+    controller=None,
 ):
     """Play ``u`` (N·m) at period ``T`` (s, rig time) and read both angles each sample.
+
+    With a ``controller`` (:class:`twomass.design.closed_loop.Tracker`) the torque of sample ``k``
+    is its ``torque(k)`` instead of ``u[k]`` (``u`` then only sets the number of samples); the
+    caller hands it each reading (``observe``) after checking it.
 
     Yields ``(t_cmd, t_read, theta1, theta2, u, lateness)`` per sample: the rig
     times (s, from the first sample) of the set-point and of the read, the angles
@@ -235,9 +240,11 @@ def stream(
     ``k * T`` and no sample is late.
     """
     u = np.asarray(u, dtype=float)
+    torque = controller.torque if controller is not None else None
     if clock == "lockstep":
         for k, uk in enumerate(u):
             rig.begin_sample(k)  # the rig's clock moves on here, once per sample, resends or not
+            uk = torque(k) if torque is not None else uk
             rig.set_torque(float(uk))
             th1, th2 = rig.read_angles()
             yield k * T, k * T, th1, th2, float(uk), 0.0
@@ -245,6 +252,7 @@ def stream(
     F = time_factor
     t0 = time.monotonic()
     for k, uk in enumerate(u):
+        uk = torque(k) if torque is not None else uk  # before the pacing: the law's work is not late
         target = t0 + k * T / F
         _sleep_until(target)
         t_cmd = time.monotonic()
@@ -365,28 +373,33 @@ def play_run(
     clock: str,
     limits: _Limits,
     on_sample=None,
+    controller=None,
 ) -> None:
-    """Enable, stream ``u_all``, log each sample to ``writer``, stop; the run finished or aborted.
+    """Enable, stream ``u_all`` (or ``controller``'s torques), log each sample to ``writer``, stop;
+    the run finished or aborted.
 
     Every exit zeroes the torque and disables the motor; an exception marks the
     run incomplete with its reason (and is raised again). On the wall clock the garbage
     collector is held off for the run (:func:`collector_held`).
     """
     with collector_held(clock):
-        _play(rig, u_all, T, writer, config=config, clock=clock, limits=limits, on_sample=on_sample)
+        _play(rig, u_all, T, writer, config=config, clock=clock, limits=limits, on_sample=on_sample,
+              controller=controller)
 
 
-def _play(rig: Rig, u_all, T: float, writer: RunWriter, *, config, clock, limits, on_sample) -> None:
+def _play(rig: Rig, u_all, T: float, writer: RunWriter, *, config, clock, limits, on_sample, controller=None) -> None:
     lateness, times = [], []
     max_late = config.max_late_periods * T
     try:
         rig.enable()
-        samples = stream(rig, u_all, T, config.time_factor, clock=clock, max_late=max_late)
+        samples = stream(rig, u_all, T, config.time_factor, clock=clock, max_late=max_late, controller=controller)
         for k, (t_cmd, t_read, th1, th2, uk, late) in enumerate(samples):
             writer.append([t_cmd, th1, th2, uk, t_read, late])
             lateness.append(late)
             times.append(t_cmd)
             limits.check(t_cmd, t_read, th1, th2)
+            if controller is not None:  # only a reading the limits passed reaches the law
+                controller.observe(k, th1, th2)
             if on_sample is not None:
                 on_sample(k)
         problem = _safe_stop(rig)
@@ -399,6 +412,23 @@ def _play(rig: Rig, u_all, T: float, writer: RunWriter, *, config, clock, limits
             _abort_reason(exc, stop_problem), {"overruns": _timing_summary(lateness, times, T)["overruns"]}
         )
         raise
+
+
+def _with_controller(controller, u, T: float, settle: float, config: RigConfig) -> np.ndarray:
+    """Check a feedback controller before anything is enabled: its clamp within the rig's torque
+    limit, its law for the profile's period and length. Returns the run's samples as zeros: the
+    tracker's (the profile, the law's hold, then ``settle`` with the law off), at least the
+    profile's and ``settle``."""
+    probe = controller()
+    if probe.limit > config.torque_limit * (1 + 1e-12):
+        raise RunRefused(
+            f"the feedback law's torque range ±{probe.limit:.4g} N·m exceeds the rig's torque_limit "
+            f"{config.torque_limit:.4g} N·m (design the law with --umax within it)"
+        )
+    if abs(probe.law.T - T) > 1e-9 * T or probe.N != len(u):
+        raise RunRefused(f"the feedback law is for {probe.N} samples of {probe.law.T:g} s, the profile has "
+                         f"{len(u)} of {T:g} s")
+    return np.zeros(max(probe.samples, len(u) + int(round(settle / T))))
 
 
 def _create_set(out: Path, u, T: float, config: RigConfig, name, params, meta: dict, existing: str) -> None:
@@ -451,6 +481,7 @@ def run_experiment(
     stuck_window: float = 0.25,
     extra_meta: dict | None = None,
     existing: str = "append",
+    controller=None,
 ) -> RunSet:
     """Play ``u`` (N·m, step ``T`` s) ``repeat`` times and store the run set in ``out``.
 
@@ -480,6 +511,8 @@ def run_experiment(
         A set of this profile already in ``out``: add the new runs after its
         last one, or refuse.  No run is ever replaced; one writer at a time
         holds the set (a lock), a second is refused.
+    controller : callable, optional
+        Feedback: a fresh :class:`twomass.design.closed_loop.Tracker` per run, sent instead of ``u``.
 
     Returns
     -------
@@ -494,6 +527,7 @@ def run_experiment(
     clock = resolve_clock(rig, T, config)
     out = Path(out)
     u_all = np.concatenate([u, np.zeros(int(round(settle / T)))])
+    u_all = u_all if controller is None else _with_controller(controller, u, T, settle, config)
     n_total = len(u_all)
     meta = {"clock": clock, "link": link, "runs_planned": repeat, "pause": pause, "settle": settle}
     identity = _identity(rig)
@@ -525,6 +559,7 @@ def run_experiment(
                     clock=clock,
                     limits=_Limits(config, T, stuck_window),
                     on_sample=on_sample,
+                    controller=controller() if controller is not None else None,
                 )
             if progress:
                 progress(i, n_total, n_total)

@@ -7,7 +7,7 @@ meet by more than the physical acceptance of :mod:`~twomass.design.lp.checks` (1
 target, 1e-5 rad/s of the floor): the dynamics rows' small residuals add up over the samples.
 
 The repair measures what the recursion says the profile misses. It then moves the samples (all
-of them, up to :data:`CANDIDATES`) by the least change (sum of |du|, N·m) that zeroes the
+of them, up to :data:`CANDIDATES`) by the least change (sum of ``abs(du)``, N·m) that zeroes the
 terminal errors (the robust sensitivities too) within the torque bounds, keeping omega1 on every
 floor it passes near, at the samples and between them. That change is a small LP in the
 correction alone (HiGHS dual simplex; its rows are the exact responses of the recursion, scaled by
@@ -129,7 +129,7 @@ def _candidates(u: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
 
 
 def _correction(problem: DesignProblem, lo, hi, G_eq, e_eq, G_floor, need) -> np.ndarray | None:
-    """The least change (sum of |du|, N·m) of the free samples, within ``lo..hi`` (the room each
+    """The least change (sum of ``abs(du)``, N·m) of the free samples, within ``lo..hi`` (the room each
     has, N·m), that zeroes the terminal errors (rows per tolerance) and keeps omega1 on or above
     every floor: a small LP (HiGHS dual simplex) over only the free samples; None when it has none."""
     from scipy.optimize import linprog

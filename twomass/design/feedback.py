@@ -1,0 +1,410 @@
+"""Feedback beside the feedforward profile: a tracking law in the host's sample loop.
+
+At every sample ``k`` of period ``T`` (s) the motor torque is the profile's ``u*(k)`` plus a
+correction from the measured state against the design's predicted trajectory ``x*(k)`` (the exact
+model with nominal friction; after the move, rest at the target):
+
+    u(k) = clip(u*(k) + d(k), -umax, umax),    d(k + 1) = -K [e^(k), d(k), q(k)]
+
+- ``e^`` estimates the tracking error ``x - x*`` (rad, rad/s) from both encoders by a steady-state
+  Kalman observer on the sliding model, whose measurement noise is the encoders' quantisation
+  (a count ``q`` gives variance ``q²/12``) and whose process noise is the friction's scatter
+  (a torque of :data:`FRICTION_SCATTER` ``fc``).
+- ``d`` is the correction being applied: computed at ``k - 1`` and applied during sample ``k``
+  (the one-sample computation delay is part of the model the gains are designed on).
+- ``q`` (rad·s) integrates theta1's error as the encoder reads it (not the estimate, which the
+  sliding model leads astray while inertia 1 is stuck): the integral action that breaks static
+  friction near the target. It is held while the torque is clipped (anti-windup), and the correction is the one
+  applied (``d = u - u*``).
+- ``K`` is the LQR gain (python-control ``dlqr``) of that augmented model, from weights on the
+  angle errors, velocity errors, the integral and the torque, each relative to a natural scale.
+
+After ``tf + settle`` the law is off: the motor gets zero torque and friction holds inertia 1.
+The law's stability on the nominal plant, at k ±30 %, and with one extra sample of delay, and its
+gain, phase and delay margins (loop broken at the plant input), are :func:`assess`'s; a law that
+is unstable on any of them, or whose margins are below :data:`MIN_GAIN_MARGIN` and
+:data:`MIN_PHASE_MARGIN`, is refused by :func:`check`.
+
+The model is linear only while inertia 1 slides forward; whether the law holds on the plant with
+friction is what :func:`twomass.design.closed_loop.play` (the exact stick–slip stepper, one sample
+at a time, the encoders quantised) measures.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from twomass.plant.model import Parameters, natural_frequencies, state_space, zoh
+
+__all__ = [
+    "Weights",
+    "FeedbackLaw",
+    "design_law",
+    "assess",
+    "check",
+    "MIN_GAIN_MARGIN",
+    "MIN_PHASE_MARGIN",
+    "K_RANGE",
+]
+
+#: The friction's run-to-run scatter the observer expects, as a fraction of fc (torque noise).
+FRICTION_SCATTER = 0.1
+#: A law must keep at least this gain margin (ratio) and phase margin (degrees) on the nominal plant.
+MIN_GAIN_MARGIN = 2.0
+MIN_PHASE_MARGIN = 30.0
+#: ... and be stable with the stiffness off by this relative amount either way.
+K_RANGE = 0.3
+#: Encoder counts per revolution the rig's encoders have (RIG.md), for the observer's noise.
+COUNTS_PER_REV = 8192
+
+
+@dataclass(frozen=True)
+class Weights:
+    """LQR weights, each on its quantity over its natural scale (dimensionless).
+
+    The defaults were chosen on a grid of 24 around them (``benchmarks/bench_feedback.py``
+    measures them): on Table I at 5 ms and on the light plant at 4 ms they keep gain margins of 2.6
+    and 3.9, phase margins of 49 and 38 degrees, stability with 2 and 4 extra samples of delay, and
+    the final errors of 25 runs within 0.7 % and 0.15 % of theta_f at k and k ±10 %.
+
+    Attributes
+    ----------
+    angle : float
+        On theta1 and theta2 errors over ``angle_scale`` (rad).
+    velocity : float
+        On omega1 and omega2 errors over ``angle_scale / period`` (rad/s, ``period`` the flexible mode's).
+    integral : float
+        On the integral of theta1's error over ``angle_scale * period`` (rad·s).
+    torque : float
+        On the correction over ``umax`` (N·m).
+    angle_scale : float
+        rad (default 0.01: errors of 1 % of a radian).
+    observer : float
+        The observer's process noise relative to :data:`FRICTION_SCATTER` ``fc`` (larger: a faster
+        observer that trusts the encoders more).
+    """
+
+    angle: float = 0.3
+    velocity: float = 0.1
+    integral: float = 0.3
+    torque: float = 1.0
+    angle_scale: float = 0.01
+    observer: float = 1.0
+
+    def __post_init__(self):
+        for name in ("angle", "velocity", "integral", "torque", "angle_scale", "observer"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v < 0:
+                raise ValueError(f"weight {name} must be a non-negative number, got {v!r}")
+        if self.torque <= 0 or self.angle_scale <= 0 or self.observer <= 0:
+            raise ValueError(f"weights torque and angle_scale must be positive, got {self.torque!r}, {self.angle_scale!r}")
+
+    @classmethod
+    def parse(cls, text: str) -> Weights:
+        """``"angle=1,torque=0.5"`` -> Weights (the others at their defaults)."""
+        out = {}
+        names = {f for f in cls.__dataclass_fields__}
+        for item in str(text).split(","):
+            key, sep, value = item.partition("=")
+            key = key.strip()
+            if not sep or key not in names:
+                raise ValueError(f"weights must be NAME=VALUE[,...] with NAME in {', '.join(sorted(names))}, got {item!r}")
+            try:
+                out[key] = float(value)
+            except ValueError:
+                raise ValueError(f"weight {key}: {value!r} is not a number") from None
+        return cls(**out)
+
+
+@dataclass(frozen=True)
+class FeedbackLaw:
+    """A designed tracking law (:func:`design_law`); numbers in SI units.
+
+    Attributes
+    ----------
+    T : float
+        Sample period, s.
+    umax : float
+        The motor's torque range is ``-umax .. umax``, N·m.
+    K : ndarray, shape (6,)
+        Gains on ``[e_theta1, e_theta2 (rad), e_omega1, e_omega2 (rad/s), d (N·m), q (rad·s)]``,
+        N·m per unit.
+    L : ndarray, shape (4, 2)
+        Observer gain, per rad of each encoder's innovation.
+    settle : float
+        After the move the law holds the target this long, s, then is off (zero torque).
+    plant : Parameters
+        The plant the law was designed on.
+    weights : Weights
+    source : str
+        Where the plant came from.
+    """
+
+    T: float
+    umax: float
+    K: np.ndarray
+    L: np.ndarray
+    settle: float
+    plant: Parameters
+    weights: Weights = field(default_factory=Weights)
+    source: str = "given in Python"
+
+    def to_toml(self) -> str:
+        """The law as TOML: ``[law]`` (T, umax, settle, K, L), ``[weights]`` and ``[plant]``."""
+        def arr(a):
+            return "[" + ", ".join(repr(float(v)) for v in np.ravel(a)) + "]"
+
+        w = self.weights
+        lines = [
+            "# A feedback law designed by twomass feedback: u = clip(u* + d, -umax, umax) (SI units)",
+            "[law]",
+            f"T = {self.T!r}          # s",
+            f"umax = {self.umax!r}    # N·m, the motor's range is -umax .. umax",
+            f"settle = {self.settle!r}  # s held after the move, then off",
+            f"K = {arr(self.K)}  # on e_theta1, e_theta2 (rad), e_omega1, e_omega2 (rad/s), d (N·m), q (rad·s)",
+            f"L = {arr(self.L)}  # observer gain, 4 x 2 by rows",
+            f'source = "{self.source}"',
+            "",
+            "[weights]",
+            *(f"{name} = {getattr(w, name)!r}" for name in w.__dataclass_fields__),
+            "",
+            "[plant]",
+            *(f"{k} = {v!r}" for k, v in self.plant.as_dict().items() if isinstance(v, int | float)),
+        ]
+        return "\n".join(lines) + "\n"
+
+    @classmethod
+    def from_toml(cls, path) -> FeedbackLaw:
+        """Read a law written by :meth:`to_toml`; every key is checked, unknown ones refused."""
+        import tomllib
+        from pathlib import Path
+
+        try:
+            data = tomllib.loads(Path(path).read_text())
+        except (OSError, tomllib.TOMLDecodeError) as exc:
+            raise ValueError(f"feedback law {path}: {exc}") from None
+        extra = set(data) - {"law", "weights", "plant"}
+        if extra or "law" not in data or "plant" not in data:
+            raise ValueError(f"feedback law {path}: needs [law] and [plant] tables only (got {sorted(data)})")
+        law = data["law"]
+        unknown = set(law) - {"T", "umax", "settle", "K", "L", "source"}
+        if unknown:
+            raise ValueError(f"feedback law {path}: unknown [law] keys {sorted(unknown)}")
+        for key in ("T", "umax", "settle", "K", "L"):
+            if key not in law:
+                raise ValueError(f"feedback law {path}: [law] has no {key}")
+        K, L = np.asarray(law["K"], dtype=float), np.asarray(law["L"], dtype=float)
+        if K.shape != (6,) or L.size != 8 or not (np.isfinite(K).all() and np.isfinite(L).all()):
+            raise ValueError(f"feedback law {path}: K must be 6 finite numbers and L 8, got {K.size} and {L.size}")
+        for key, lo in (("T", 0.0), ("umax", 0.0), ("settle", -1.0)):
+            v = law[key]
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v <= lo:
+                raise ValueError(f"feedback law {path}: [law] {key} = {v!r} must be a number above {lo:g}")
+        plant = Parameters(**{k: v for k, v in data["plant"].items() if k != "name"})
+        return cls(float(law["T"]), float(law["umax"]), K, L.reshape(4, 2), float(law["settle"]), plant,
+                   Weights(**data.get("weights", {})), str(law.get("source", f"file {path}")))
+
+
+# -- the model the gains are designed on ----------------------------------------------------------
+def _period(params: Parameters) -> float:
+    return 2 * math.pi / float(natural_frequencies(params)[1])
+
+
+def augmented(params: Parameters, T: float):
+    """``(A, B)`` of ``z = [e (4), d, q]`` over one sample: ``e' = Ad e + Bd d``, ``d' = v``,
+    ``q' = q + T e_theta1``; ``v`` the new correction (N·m)."""
+    Ad, Bd = zoh(*state_space(params), T)
+    A = np.zeros((6, 6))
+    A[:4, :4] = Ad
+    A[:4, 4] = Bd[:, 0]
+    A[5, 0] = T
+    A[5, 5] = 1.0
+    B = np.zeros((6, 1))
+    B[4, 0] = 1.0
+    return A, B
+
+
+def design_law(
+    params: Parameters, T: float, umax: float, weights: Weights | None = None, *, settle: float = 1.0,
+    counts_per_rev: int = COUNTS_PER_REV, source: str = "given in Python",
+) -> FeedbackLaw:
+    """The LQR tracking law for ``params`` at period ``T`` (s) with torque range ``±umax`` (N·m).
+
+    Parameters
+    ----------
+    weights : Weights, optional
+        The LQR weights (default :class:`Weights` ()).
+    settle : float
+        Hold after the move, s, then off.
+    counts_per_rev : int
+        The encoders' resolution, for the observer's measurement noise.
+    """
+    import control
+
+    from twomass.core import limits
+
+    T = limits.check_step(T)
+    if not (isinstance(umax, int | float) and math.isfinite(umax) and umax > 0):
+        raise ValueError(f"umax must be a positive torque (N·m), got {umax!r}")
+    if not (isinstance(settle, int | float) and math.isfinite(settle) and settle >= 0):
+        raise ValueError(f"settle must be a non-negative duration (s), got {settle!r}")
+    w = weights or Weights()
+    period = _period(params)
+    a, v = w.angle_scale, w.angle_scale / period
+    Q = np.diag([w.angle / a**2, w.angle / a**2, w.velocity / v**2, w.velocity / v**2, 0.0,
+                 w.integral / (a * period) ** 2])
+    R = np.array([[w.torque / umax**2]])
+    A, B = augmented(params, T)
+    Ad, Bd = zoh(*state_space(params), T)
+    C = np.array([[1.0, 0, 0, 0], [0, 1.0, 0, 0]])
+    quant = (2 * math.pi / counts_per_rev) ** 2 / 12 if counts_per_rev else 1e-12
+    noise = (w.observer * FRICTION_SCATTER * max(params.fc, 1e-3 * umax)) ** 2
+    RN = quant * np.eye(2)
+    try:
+        K, _, _ = control.dlqr(A, B, Q, R)
+        _, P, _ = control.dlqe(Ad, Bd, C, np.array([[noise]]), RN)  # P: the prediction's error covariance
+    except (control.ControlArgument, ValueError, np.linalg.LinAlgError) as exc:
+        raise ValueError(f"no feedback law for these weights ({w}): {exc}") from None
+    L = P @ C.T @ np.linalg.inv(C @ P @ C.T + RN)  # the current estimator's gain (the reading of this sample)
+    return FeedbackLaw(T, float(umax), np.asarray(K, dtype=float)[0], np.asarray(L, dtype=float), float(settle),
+                       params, w, source)
+
+
+# -- stability and margins --------------------------------------------------------------------------
+def _controller(law: FeedbackLaw):
+    """The law as a discrete state-space map from the encoders' errors (rad) to the correction d
+    (N·m), on the design plant: states ``[e^ (4), d, q]`` (estimator in its current form)."""
+    import control
+
+    Ad, Bd = zoh(*state_space(law.plant), law.T)
+    C = np.array([[1.0, 0, 0, 0], [0, 1.0, 0, 0]])
+    L, K = law.L, law.K
+    # e^(k) = (I - L C)(Ad e^(k-1) + Bd d(k-1)) + L y(k); d(k) = -K [e^(k-1)..]: written with the
+    # prediction p(k) = Ad e^(k-1) + Bd d(k-1) as the state
+    n = 6
+    Ac = np.zeros((n, n))
+    Bc = np.zeros((n, 2))
+    IL = np.eye(4) - L @ C
+    # state s = [p (4), d, q]; e^ = IL p + L y
+    Ke, kd, kq = K[:4], K[4], K[5]
+    # d' = -(Ke e^ + kd d + kq q);  p' = Ad e^ + Bd d ;  q' = q + T e^_theta1
+    Ac[:4, :4] = Ad @ IL
+    Ac[:4, 4] = Bd[:, 0]
+    Bc[:4] = Ad @ L
+    Ac[4, :4] = -Ke @ IL
+    Ac[4, 4] = -kd
+    Ac[4, 5] = -kq
+    Bc[4] = -Ke @ L
+    Ac[5, 5] = 1.0  # q integrates the reading of theta1 (not the estimate)
+    Bc[5, 0] = law.T
+    Cc = np.zeros((1, n))
+    Cc[0, 4] = 1.0
+    return control.ss(Ac, Bc, Cc, np.zeros((1, 2)), law.T)
+
+
+def _plant(params: Parameters, T: float, delay: int = 0):
+    """The sliding plant from torque (N·m) to the encoders (rad) at period T, with ``delay`` extra samples."""
+    import control
+
+    Ad, Bd = zoh(*state_space(params), T)
+    C = np.array([[1.0, 0, 0, 0], [0, 1.0, 0, 0]])
+    P = control.ss(Ad, Bd, C, np.zeros((2, 1)), T)
+    if delay:
+        z = control.tf([1], [1] + [0] * delay, T)
+        P = P * control.ss(z)
+    return P
+
+
+def _radius(law: FeedbackLaw, params: Parameters, delay: int = 0, gain: float = 1.0) -> float:
+    """Largest closed-loop pole magnitude of the law (its correction times ``gain``) on the sliding
+    plant ``params`` with ``delay`` extra samples (below 1: stable)."""
+    import control
+
+    loop = control.feedback(_plant(params, law.T, delay), _controller(law) * gain, sign=+1)  # u = +d
+    return float(np.abs(np.linalg.eigvals(loop.A)).max())
+
+
+def _gain_margin(law: FeedbackLaw) -> tuple[float, float]:
+    """``(upper, lower)``: the factors on the correction at which the nominal loop turns unstable,
+    by bisection on the closed-loop poles (``upper`` inf: none up to 100; ``lower`` 0: none down to 0.01)."""
+    def stable(g):
+        return _radius(law, law.plant, 0, g) < 1
+
+    out = []
+    for lo, hi in ((1.0, 100.0), (1.0, 0.01)):
+        if stable(hi):
+            out.append(math.inf if hi > 1 else 0.0)
+            continue
+        for _ in range(24):
+            mid = math.sqrt(lo * hi)
+            lo, hi = (mid, hi) if stable(mid) else (lo, mid)
+        out.append(hi)
+    return out[0], out[1]
+
+
+def _phase_margin(law: FeedbackLaw) -> tuple[float, float, float]:
+    """``(phase margin (degrees), crossover (rad/s), delay margin (s))``: at every frequency up to
+    Nyquist where the loop gain ``G = -C P`` (broken at the plant input, negative-feedback sign)
+    crosses 1, the distance of its phase from -180 degrees; the least of them, its frequency, and
+    the least of each crossing's distance over its frequency (inf: no crossover)."""
+    import control
+
+    G = -(_controller(law) * _plant(law.plant, law.T))
+    w = np.geomspace(1e-2, math.pi / law.T, 20000)
+    resp = control.frequency_response(G, w)
+    h = np.asarray(resp.complex).ravel()
+    mag = np.abs(h)
+    cross = np.nonzero(np.diff(np.sign(mag - 1.0)))[0]
+    if cross.size == 0:
+        return math.inf, math.nan, math.inf
+    pm = 180.0 - np.degrees(np.abs(np.angle(h[cross])))
+    i = int(np.argmin(pm))
+    return float(pm[i]), float(w[cross[i]]), float((np.radians(pm) / w[cross]).min())
+
+
+def assess(law: FeedbackLaw) -> dict:
+    """The law's stability and margins, from the closed-loop poles and the loop's frequency response.
+
+    Returns a dict: ``spectral_radius`` (largest closed-loop pole magnitude per case: ``nominal``,
+    ``k-30%``, ``k+30%``, ``delay+1`` (one extra sample); below 1 is stable), ``stable`` (all four),
+    ``gain_margin`` and ``gain_margin_lower`` (factors on the correction that turn the nominal loop
+    unstable, ratio), ``phase_margin`` (degrees) at ``crossover`` (rad/s), ``delay_margin`` (s:
+    the least of each crossover's phase margin over its frequency) and ``delay_samples`` (extra samples the nominal loop
+    stands, up to 10)."""
+    cases = {
+        "nominal": (law.plant, 0),
+        f"k-{100 * K_RANGE:g}%": (law.plant.replace(k=law.plant.k * (1 - K_RANGE)), 0),
+        f"k+{100 * K_RANGE:g}%": (law.plant.replace(k=law.plant.k * (1 + K_RANGE)), 0),
+        "delay+1": (law.plant, 1),
+    }
+    radius = {name: _radius(law, p, delay) for name, (p, delay) in cases.items()}
+    upper, lower = _gain_margin(law)
+    pm, wc, delay = _phase_margin(law)
+    samples = next((n - 1 for n in range(1, 11) if _radius(law, law.plant, n) >= 1), 10)
+    return {
+        "spectral_radius": radius,
+        "stable": all(r < 1 for r in radius.values()),
+        "gain_margin": upper,
+        "gain_margin_lower": lower,
+        "phase_margin": pm,
+        "crossover": wc,
+        "delay_margin": delay,
+        "delay_samples": samples,
+    }
+
+
+def check(law: FeedbackLaw) -> dict:
+    """:func:`assess`, or ValueError naming the case and the figure when the law is unstable or its
+    margins are below :data:`MIN_GAIN_MARGIN` and :data:`MIN_PHASE_MARGIN`."""
+    a = assess(law)
+    bad = [f"{name}: spectral radius {r:.4f} >= 1" for name, r in a["spectral_radius"].items() if r >= 1]
+    if math.isfinite(a["gain_margin"]) and a["gain_margin"] < MIN_GAIN_MARGIN:
+        bad.append(f"gain margin {a['gain_margin']:.3g} < {MIN_GAIN_MARGIN:g}")
+    if a["phase_margin"] < MIN_PHASE_MARGIN:
+        bad.append(f"phase margin {a['phase_margin']:.3g} deg < {MIN_PHASE_MARGIN:g} deg")
+    if bad:
+        raise ValueError("feedback law refused: " + "; ".join(bad))
+    return a
