@@ -65,3 +65,25 @@ def test_one_set_and_three_sets(cli, sets, tmp_path):
 def test_bad_sets_are_refused(cli, sets, tmp_path):
     r = cli("analyze", tmp_path / "none")
     assert r.returncode == 2 and "not a run set directory" in r.stderr
+
+
+def test_runs_identify_left_out_are_left_out_and_named(cli, sets, tmp_path):
+    """``--identified PLANT.toml``: the runs its fit left out (``[identified.left_out]``, labels
+    ``SET/run_NNN``) are not analysed, and each is named with the fit's reason."""
+    name = sets["nominal"].name
+    plant = tmp_path / "plant.toml"
+    plant.write_text(
+        "J1 = 1.35e-5\nJ2 = 7.13e-5\nk = 0.01\nfc = 4.32e-4\nfs = 1.58e-3\n"
+        "[identified]\nruns = 5\n"
+        f'[identified.left_out]\n"{name}/run_001" = "rms residual 40 counts > 3.1"\n"other/run_000" = "did not converge"\n'
+    )
+    r = cli("analyze", sets["nominal"], "--identified", plant, "--json")
+    assert r.returncode == 0, r.stderr
+    st = json.loads(r.stdout)["sets"][0]
+    assert st["runs_used"] == 2 and st["left_out_by_identify"] == {f"{name}/run_001": "rms residual 40 counts > 3.1"}
+    text = cli("analyze", sets["nominal"], "--identified", plant).stdout
+    assert f"left out, as identify did: {name}/run_001 (rms residual 40 counts > 3.1)" in text
+    bare = tmp_path / "bare.toml"
+    bare.write_text("J1 = 1.35e-5\nJ2 = 7.13e-5\nk = 0.01\nfc = 4.32e-4\nfs = 1.58e-3\n")
+    refused = cli("analyze", sets["nominal"], "--identified", bare)
+    assert refused.returncode == 2 and "no [identified] table" in refused.stderr

@@ -130,8 +130,9 @@ class Changes:
         ]
         for r in self.rows:
             p = "–" if r.p_value is None else number(r.p_value, 2)
+            measure = r.measure.replace("|", "\\|")  # a magnitude's bars are not the table's
             lines.append(
-                f"| {r.measure} | {fmt(r.a, r.unit, 3)} | {fmt(r.b, r.unit, 3)} | {_interval_text(r)} "
+                f"| {measure} | {fmt(r.a, r.unit, 3)} | {fmt(r.b, r.unit, 3)} | {_interval_text(r)} "
                 f"| {p} | {r.verdict} |"
             )
         return "\n".join(lines)

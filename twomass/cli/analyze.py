@@ -47,6 +47,12 @@ def add(sub) -> None:
         action="store_true",
         help="compare sets whose records of intent differ in Umax, T or plant (theta_f must agree or be given)",
     )
+    a.add_argument(
+        "--identified",
+        metavar="PLANT.toml",
+        help="a plant identify --from-runs learned from these sets: the runs its fit left out "
+        "([identified.left_out]) are left out here too, each named with the fit's reason",
+    )
     add_json_option(a)
 
 
@@ -73,6 +79,10 @@ def run(args) -> int:
     budgets = [error_budget(rs, theta_f) for rs in used]
     for record, b in zip(sets, budgets, strict=True):
         record["error_budget"] = b.to_json() if b is not None else None
+    if args.identified:  # which runs the fit left out, per set, with its reasons
+        for record, rs in zip(sets, used, strict=True):
+            mine = {k: v for k, v in args.left_out.items() if k.startswith(f"{rs.path.name}/")}
+            record["left_out_by_identify"] = mine
     if args.json:
         _print_json(sets, used, theta_f, figures, tables, summary, paired)
     else:
@@ -109,12 +119,40 @@ def _load(args):
     except RunSetError as exc:
         raise BadInput(str(exc)) from None
     used = loaded if args.include_incomplete else [rs.only_complete() for rs in loaded]
+    args.left_out = {}
+    if args.identified:
+        used, args.left_out = _as_identified(args.identified, used)
     for full, rs in zip(loaded, used, strict=True):
         if not rs.runs:
             raise BadInput(
                 f"run set {full.path}: no complete runs of {len(full.runs)} (--include-incomplete uses them)"
             )
     return loaded, used
+
+
+def _as_identified(path, used):
+    """The sets without the runs the fit of ``path`` left out (its ``[identified.left_out]``, labels
+    ``SET/run_NNN``), and those runs: label -> the fit's reason."""
+    import tomllib
+    from pathlib import Path
+
+    try:
+        data = tomllib.loads(Path(path).read_text())
+    except (OSError, tomllib.TOMLDecodeError) as exc:
+        raise BadInput(f"--identified {path}: {exc}") from None
+    table = data.get("identified")
+    if not isinstance(table, dict):
+        raise BadInput(f"--identified {path}: no [identified] table; give a plant identify --from-runs wrote")
+    left = table.get("left_out", {})
+    if not isinstance(left, dict) or not all(isinstance(v, str) for v in left.values()):
+        raise BadInput(f"--identified {path}: [identified.left_out] must map run labels to reasons")
+    out, dropped = [], {}
+    for rs in used:
+        here = {r.index: f"{rs.path.name}/run_{r.index:03d}" for r in rs.runs}
+        gone = [i for i, label in here.items() if label in left]
+        dropped.update({here[i]: left[here[i]] for i in gone})
+        out.append(rs.without(gone))
+    return out, dropped
 
 
 def _summary(runset, theta_f: float) -> dict:
@@ -178,6 +216,8 @@ def _print_text(sets, used, theta_f, figures, tables, summary, paired) -> None:
             f"{st['kind'] or 'design kind not recorded'}; encoder resolution "
             + (f"{res:.3g} rad ({st['counts_per_rev']} counts/rev)" if res else "not recorded")
         )
+        for label, why in st.get("left_out_by_identify", {}).items():
+            print(f"  left out, as identify did: {label} ({why})")
         fb = st["feedback"]
         if fb:
             print(

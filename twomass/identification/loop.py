@@ -93,7 +93,7 @@ class LoopResult:
         if not rows:
             return ""
         head = (
-            "| round | step | design | tf (s) | median |final error| change against round 1 (% of theta_f, 95 %) | "
+            "| round | step | design | tf (s) | median abs. final error change against round 1 (% of theta_f, 95 %) | "
             "verdict | median residual change (rad, 95 %) | verdict | peak spring torque (mN·m) | against the cap |"
         )
         why = (

@@ -579,6 +579,11 @@ class RunSet:
         """The same set with its incomplete (aborted, overrun, killed) runs left out."""
         return RunSet(self.path, self.meta, self.profile_t, self.profile_u, self.complete_runs)
 
+    def without(self, indices) -> RunSet:
+        """The same set with the runs of these indices left out."""
+        drop = set(indices)
+        return RunSet(self.path, self.meta, self.profile_t, self.profile_u, [r for r in self.runs if r.index not in drop])
+
     def __len__(self) -> int:
         return len(self.runs)
 
