@@ -51,6 +51,7 @@ def test_stable_with_margins_and_the_sample_loop_agrees(law, table1):
     a = check(law)
     assert a["stable"] and a["gain_margin"] >= 2 and a["phase_margin"] >= 30 and a["delay_samples"] >= 1
     assert set(a["spectral_radius"]) == {"nominal", "k-30%", "k+30%", "delay+1"}
+    assert all(m["gain_margin"] >= 2 and m["phase_margin"] >= 30 for m in a["margins_off"].values())
     # the closed-loop poles (python-control's feedback of the state-space law) against the Tracker's
     # own loop: the same decay rate, and the gain margin where the loop really turns unstable
     assert _linear_decay(law, table1, 1.0) == pytest.approx(a["spectral_radius"]["nominal"], abs=2e-3)

@@ -84,7 +84,9 @@ def _text(law, a: dict) -> str:
         f"largest closed-loop pole |z|: {radius} ({'all stable' if a['stable'] else 'NOT all stable'})\n"
         f"margins on the nominal plant: gain x{a['gain_margin']:.3g} (down to x{a['gain_margin_lower']:.3g}), "
         f"phase {a['phase_margin']:.3g} deg at {a['crossover']:.3g} rad/s, delay {1e3 * a['delay_margin']:.3g} ms; "
-        f"stable with {a['delay_samples']} extra samples of delay"
+        f"stable with {a['delay_samples']} extra samples of delay\n"
+        + "; ".join(f"at {k}: gain x{m['gain_margin']:.3g}, phase {m['phase_margin']:.3g} deg"
+                    for k, m in a["margins_off"].items())
     )
 
 

@@ -21,9 +21,9 @@ model with nominal friction; after the move, rest at the target):
 
 After ``tf + settle`` the law is off: the motor gets zero torque and friction holds inertia 1.
 The law's stability on the nominal plant, at k ±30 %, and with one extra sample of delay, and its
-gain, phase and delay margins (loop broken at the plant input), are :func:`assess`'s; a law that
-is unstable on any of them, or whose margins are below :data:`MIN_GAIN_MARGIN` and
-:data:`MIN_PHASE_MARGIN`, is refused by :func:`check`.
+gain, phase and delay margins (loop broken at the plant input; on the nominal plant and at k
+±30 %), are :func:`assess`'s; a law that is unstable on any of them, or whose margins are below
+:data:`MIN_GAIN_MARGIN` and :data:`MIN_PHASE_MARGIN`, is refused by :func:`check`.
 
 The model is linear only while inertia 1 slides forward; whether the law holds on the plant with
 friction is what :func:`twomass.design.closed_loop.play` (the exact stick–slip stepper, one sample
@@ -52,7 +52,7 @@ __all__ = [
 
 #: The friction's run-to-run scatter the observer expects, as a fraction of fc (torque noise).
 FRICTION_SCATTER = 0.1
-#: A law must keep at least this gain margin (ratio) and phase margin (degrees) on the nominal plant.
+#: A law must keep at least this gain margin (ratio) and phase margin (degrees), on the plant and at k ±K_RANGE.
 MIN_GAIN_MARGIN = 2.0
 MIN_PHASE_MARGIN = 30.0
 #: ... and be stable with the stiffness off by this relative amount either way.
@@ -327,11 +327,14 @@ def _radius(law: FeedbackLaw, params: Parameters, delay: int = 0, gain: float = 
     return float(np.abs(np.linalg.eigvals(loop.A)).max())
 
 
-def _gain_margin(law: FeedbackLaw) -> tuple[float, float]:
-    """``(upper, lower)``: the factors on the correction at which the nominal loop turns unstable,
-    by bisection on the closed-loop poles (``upper`` inf: none up to 100; ``lower`` 0: none down to 0.01)."""
+def _gain_margin(law: FeedbackLaw, params: Parameters | None = None) -> tuple[float, float]:
+    """``(upper, lower)``: the factors on the correction at which the loop on ``params`` (default the
+    law's plant) turns unstable, by bisection on the closed-loop poles (``upper`` inf: none up to
+    100; ``lower`` 0: none down to 0.01)."""
+    params = params or law.plant
+
     def stable(g):
-        return _radius(law, law.plant, 0, g) < 1
+        return _radius(law, params, 0, g) < 1
 
     out = []
     for lo, hi in ((1.0, 100.0), (1.0, 0.01)):
@@ -345,14 +348,14 @@ def _gain_margin(law: FeedbackLaw) -> tuple[float, float]:
     return out[0], out[1]
 
 
-def _phase_margin(law: FeedbackLaw) -> tuple[float, float, float]:
+def _phase_margin(law: FeedbackLaw, params: Parameters | None = None) -> tuple[float, float, float]:
     """``(phase margin (degrees), crossover (rad/s), delay margin (s))``: at every frequency up to
     Nyquist where the loop gain ``G = -C P`` (broken at the plant input, negative-feedback sign)
     crosses 1, the distance of its phase from -180 degrees; the least of them, its frequency, and
     the least of each crossing's distance over its frequency (inf: no crossover)."""
     import control
 
-    G = -(_controller(law) * _plant(law.plant, law.T))
+    G = -(_controller(law) * _plant(params or law.plant, law.T))
     w = np.geomspace(1e-2, math.pi / law.T, 20000)
     resp = control.frequency_response(G, w)
     h = np.asarray(resp.complex).ravel()
@@ -372,8 +375,9 @@ def assess(law: FeedbackLaw) -> dict:
     ``k-30%``, ``k+30%``, ``delay+1`` (one extra sample); below 1 is stable), ``stable`` (all four),
     ``gain_margin`` and ``gain_margin_lower`` (factors on the correction that turn the nominal loop
     unstable, ratio), ``phase_margin`` (degrees) at ``crossover`` (rad/s), ``delay_margin`` (s:
-    the least of each crossover's phase margin over its frequency) and ``delay_samples`` (extra samples the nominal loop
-    stands, up to 10)."""
+    the least of each crossover's phase margin over its frequency), ``delay_samples`` (extra
+    samples the nominal loop stands, up to 10) and ``margins_off`` (``gain_margin`` and
+    ``phase_margin`` of the loop on the plants with k ``±K_RANGE``)."""
     cases = {
         "nominal": (law.plant, 0),
         f"k-{100 * K_RANGE:g}%": (law.plant.replace(k=law.plant.k * (1 - K_RANGE)), 0),
@@ -384,6 +388,10 @@ def assess(law: FeedbackLaw) -> dict:
     upper, lower = _gain_margin(law)
     pm, wc, delay = _phase_margin(law)
     samples = next((n - 1 for n in range(1, 11) if _radius(law, law.plant, n) >= 1), 10)
+    off = {}
+    for name in list(cases)[1:3]:  # the margins that remain with the stiffness off
+        p = cases[name][0]
+        off[name] = {"gain_margin": _gain_margin(law, p)[0], "phase_margin": _phase_margin(law, p)[0]}
     return {
         "spectral_radius": radius,
         "stable": all(r < 1 for r in radius.values()),
@@ -393,18 +401,25 @@ def assess(law: FeedbackLaw) -> dict:
         "crossover": wc,
         "delay_margin": delay,
         "delay_samples": samples,
+        "margins_off": off,
     }
 
 
 def check(law: FeedbackLaw) -> dict:
-    """:func:`assess`, or ValueError naming the case and the figure when the law is unstable or its
-    margins are below :data:`MIN_GAIN_MARGIN` and :data:`MIN_PHASE_MARGIN`."""
+    """:func:`assess`, or ValueError naming the case and the figure when the law is unstable (on the
+    plant, at k ±30 %, with one extra sample of delay) or its margins, on the plant or at k ±30 %,
+    are below :data:`MIN_GAIN_MARGIN` and :data:`MIN_PHASE_MARGIN`."""
     a = assess(law)
     bad = [f"{name}: spectral radius {r:.4f} >= 1" for name, r in a["spectral_radius"].items() if r >= 1]
     if math.isfinite(a["gain_margin"]) and a["gain_margin"] < MIN_GAIN_MARGIN:
         bad.append(f"gain margin {a['gain_margin']:.3g} < {MIN_GAIN_MARGIN:g}")
     if a["phase_margin"] < MIN_PHASE_MARGIN:
         bad.append(f"phase margin {a['phase_margin']:.3g} deg < {MIN_PHASE_MARGIN:g} deg")
+    for name, m in a["margins_off"].items():
+        if math.isfinite(m["gain_margin"]) and m["gain_margin"] < MIN_GAIN_MARGIN:
+            bad.append(f"{name}: gain margin {m['gain_margin']:.3g} < {MIN_GAIN_MARGIN:g}")
+        if m["phase_margin"] < MIN_PHASE_MARGIN:
+            bad.append(f"{name}: phase margin {m['phase_margin']:.3g} deg < {MIN_PHASE_MARGIN:g} deg")
     if bad:
         raise ValueError("feedback law refused: " + "; ".join(bad))
     return a
