@@ -191,3 +191,24 @@ def test_dual_simplex_decides_an_infeasible_robust_lp(table1):
     robust = DesignProblem(table1, theta_f=1.0, umax=3.8e-3, robust=("k",))
     for engine in ("highs-ds", "highs-ipm", "clarabel"):
         assert not lp.solve(robust, 145, 5e-3, engine=engine).feasible, engine
+
+
+@pytest.mark.parametrize("robust", [(), ("k",)])
+def test_lazy_between_samples_rows_give_the_full_lps_answers(table1, robust, monkeypatch):
+    """Rows added as the answer needs them (large LPs, ``LAZY_ROWS``) against every row at once, on
+    Table I at 1 ms: the same feasibility at the minimum and one sample under it, the same reach and
+    its derivative in T, the same canonical profile."""
+    from twomass.design.lp import solvers
+
+    prob = DesignProblem(table1, theta_f=1.0, umax=3.8e-3, robust=robust)
+    n = 721 if not robust else 768
+    full = {N: (lp.solve(prob, N, 1e-3), lp.reach(prob, N, 1e-3)) for N in (n - 1, n)}
+    monkeypatch.setattr(solvers, "LAZY_ROWS", 0)
+    for N, (design, reach) in full.items():
+        lazy, lazy_reach = lp.solve(prob, N, 1e-3), lp.reach(prob, N, 1e-3)
+        assert lazy.feasible == design.feasible == (N == n)
+        assert lazy_reach.objective_value == pytest.approx(reach.objective_value, rel=1e-7)
+        assert lazy_reach.extra["dD_dT"] == pytest.approx(reach.extra["dD_dT"], rel=1e-4)
+        if design.feasible:
+            assert np.abs(lazy.u - design.u).max() < 1e-5 * prob.umax  # to the interior point's tolerance
+            assert lp.verify(prob, 1e-3, lazy.u).ok

@@ -286,6 +286,9 @@ class _LP:
     unit: float
     co: _Coordinates
     canonical: bool = False  # least peak torque: a unique optimum, any solver lands on it
+    #: rows ``start:stop`` of ``A_ub`` are the between-samples floors, sub-point by sub-point, each
+    #: over the samples 2..N (``stop - start`` a multiple of N - 1); (0, 0): none
+    sub_rows: tuple = (0, 0)
 
 
 def _assemble(problem: DesignProblem, N: int, T: float, reach_mode: bool) -> _LP:
@@ -300,6 +303,7 @@ def _assemble(problem: DesignProblem, N: int, T: float, reach_mode: bool) -> _LP
         A_eq = sp.vstack([A_eq, vib], format="csr")
         b_eq = np.concatenate([b_eq, np.zeros(vib.shape[0])])
     sub_A, sub_b = _intersample_rows(problem, co, N, T, nmain, inside_floor)
+    n_sub = 0 if sub_A is None else sub_A.shape[0]
     cap_A, cap_b = _spring_cap_rows(problem, co, N, nmain)
     if cap_A is not None:
         sub_A = cap_A if sub_A is None else sp.vstack([sub_A, cap_A], format="csr")
@@ -321,7 +325,7 @@ def _assemble(problem: DesignProblem, N: int, T: float, reach_mode: bool) -> _LP
         hi = np.append(hi, np.inf)
         if sub_A is not None:
             sub_A = sp.hstack([sub_A, sp.csr_array((sub_A.shape[0], 1))], format="csr")
-        return _LP(c, A_eq, b_eq, sub_A, sub_b, lo, hi, co.S[0], co)
+        return _LP(c, A_eq, b_eq, sub_A, sub_b, lo, hi, co.S[0], co, sub_rows=(0, n_sub))
     c_main, c_aux, A_ub, aux_hi, unit = _aux(problem, N, r, co.S, T)
     naux = c_aux.size
     b_ub = None if A_ub is None else np.zeros(A_ub.shape[0])
@@ -329,10 +333,12 @@ def _assemble(problem: DesignProblem, N: int, T: float, reach_mode: bool) -> _LP
         A_eq = sp.hstack([A_eq, sp.csr_array((A_eq.shape[0], naux))], format="csr")
         lo = np.concatenate([lo, np.zeros(naux)])
         hi = np.concatenate([hi, aux_hi])
+    first = 0 if A_ub is None else A_ub.shape[0]
     if sub_A is not None:
         if naux:
             sub_A = sp.hstack([sub_A, sp.csr_array((sub_A.shape[0], naux))], format="csr")
         A_ub = sub_A if A_ub is None else sp.vstack([A_ub, sub_A], format="csr")
         b_ub = sub_b if b_ub is None else np.concatenate([b_ub, sub_b])
     canonical = problem.objective in ("feasibility", "peak-torque")
-    return _LP(np.concatenate([c_main, c_aux]), A_eq, b_eq, A_ub, b_ub, lo, hi, unit, co, canonical)
+    return _LP(np.concatenate([c_main, c_aux]), A_eq, b_eq, A_ub, b_ub, lo, hi, unit, co, canonical,
+               sub_rows=(first, first + n_sub))

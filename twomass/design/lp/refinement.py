@@ -30,7 +30,7 @@ import dataclasses
 
 import numpy as np
 
-from twomass.design.lp.checks import Check, sensitivity_groups, verify
+from twomass.design.lp.checks import TORQUE_TOL, Check, sensitivity_groups, verify
 from twomass.design.lp.problem import DesignProblem, discrete_system, sub_grid, velocity_floors
 
 __all__ = ["repair", "accept", "REPAIR_ROUNDS", "REFUSED"]
@@ -132,17 +132,33 @@ def _correction(problem: DesignProblem, lo, hi, G_eq, e_eq, G_floor, need) -> np
     """The least change (sum of ``abs(du)``, N·m) of the free samples, within ``lo..hi`` (the room each
     has, N·m), that zeroes the terminal errors (rows per tolerance) and keeps omega1 on or above
     every floor: a small LP (HiGHS dual simplex) over only the free samples; None when it has none."""
+    import scipy.sparse as sp
     from scipy.optimize import linprog
 
     k, scale = lo.size, problem.umax  # unknowns du / umax, split into up and down parts
-    A_eq = np.hstack([G_eq, -G_eq]) * scale
-    A_ub = np.hstack([-G_floor, G_floor]) * scale if G_floor.size else None
-    bounds = [(0.0, max(h, 0.0) / scale) for h in hi] + [(0.0, max(-v, 0.0) / scale) for v in lo]
+    up_room, down_room = np.maximum(hi, 0.0) / scale, np.maximum(-lo, 0.0) / scale
+    # a part with no room (a sample on its bound, within the acceptance's 1e-6 of Umax, cannot go
+    # further that way) is no column at all: at large N most samples sit on a bound
+    ups, downs = np.flatnonzero(up_room > TORQUE_TOL), np.flatnonzero(down_room > TORQUE_TOL)
+    if ups.size + downs.size == 0:
+        return None
+
+    def columns(G):
+        return sp.csr_array(np.hstack([G[:, ups], -G[:, downs]]) * scale)
+
+    A_ub = -columns(G_floor) if G_floor.size else None
     res = linprog(
-        np.ones(2 * k), A_ub=A_ub, b_ub=-need if G_floor.size else None, A_eq=A_eq, b_eq=-e_eq,
-        bounds=bounds, method="highs-ds",
+        np.ones(ups.size + downs.size), A_ub=A_ub, b_ub=-need if G_floor.size else None,
+        A_eq=columns(G_eq), b_eq=-e_eq, bounds=np.column_stack(
+            [np.zeros(ups.size + downs.size), np.concatenate([up_room[ups], down_room[downs]])]),
+        method="highs-ds",
     )
-    return None if res.status != 0 else (res.x[:k] - res.x[k:]) * scale
+    if res.status != 0:
+        return None
+    du = np.zeros(k)
+    du[ups] += res.x[: ups.size]
+    du[downs] -= res.x[ups.size :]
+    return du * scale
 
 
 def repair(problem: DesignProblem, T: float, u) -> tuple[np.ndarray, Check, int]:

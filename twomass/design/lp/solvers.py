@@ -170,6 +170,46 @@ def _run_clarabel(lp_: _LP):
     raise SolverError(f"Clarabel stopped with status {status}")
 
 
+#: An LP with more between-samples floor rows than this is solved with the ones its answer needs:
+#: first with none, then adding the rows the answer violates (with their samples' neighbours),
+#: until every row holds (a subset infeasible is the whole infeasible; a subset's optimum that
+#: meets every row is the whole's). Table I over 1e4 rad at 10 ms has 126 000 of them.
+LAZY_ROWS = 50_000
+#: Violation (scaled velocity, omega1 over its scale) under which a left-out row holds.
+LAZY_TOL = 1e-9
+#: Rounds of adding rows before the LP is solved with all of them.
+LAZY_ROUNDS = 8
+#: Samples on each side of a violated one whose rows come in with it.
+LAZY_NEIGHBOURS = 2
+
+
+def _run_lazy(lp_: _LP, engine: str, reach_mode: bool, N: int):
+    """:func:`_run` with the between-samples rows added as they are needed (:data:`LAZY_ROWS`);
+    the duals of the rows left out are zero (they hold, and are not binding)."""
+    import dataclasses
+
+    start, stop = lp_.sub_rows
+    A, b = lp_.A_ub, lp_.b_ub
+    keep = np.ones(A.shape[0], dtype=bool)
+    keep[start:stop] = False
+    n = max(N - 1, 1)
+    for _ in range(LAZY_ROUNDS):
+        trial = dataclasses.replace(lp_, A_ub=A[keep] if keep.any() else None, b_ub=b[keep] if keep.any() else None)
+        used, ok, status, sol, fun, duals = _run(trial, engine, reach_mode)
+        if not ok:
+            return used, ok, status, sol, fun, duals
+        bad = np.nonzero(((A @ sol - b) > LAZY_TOL) & ~keep)[0]
+        if bad.size == 0:
+            full = np.zeros(A.shape[0])
+            full[keep] = duals[1] if duals[1].size else 0.0
+            return used, ok, status, sol, fun, (duals[0], full)
+        samples = np.unique((bad - start) % n)
+        near = np.unique(np.clip(samples[:, None] + np.arange(-LAZY_NEIGHBOURS, LAZY_NEIGHBOURS + 1), 0, n - 1))
+        points = (stop - start) // n
+        keep[start + (np.arange(points)[:, None] * n + near[None, :]).ravel()] = True
+    return _run(lp_, engine, reach_mode)
+
+
 def _run(lp_: _LP, engine: str, reach_mode: bool):
     """``(engine used, feasible, status, x, value, duals)``. With ``auto``, an LP on which Clarabel
     stalls (InsufficientProgress: Table I robust to J2 at second order, 1 ms) goes to HiGHS's
@@ -227,7 +267,9 @@ def _solve_fast(problem: DesignProblem, N: int, T: float, kind: str, engine: str
         lp_.hi[np.arange(N) * (lp_.co.Ad.shape[0] + 1)] = np.inf  # torque unbounded above
     else:
         lp_ = _assemble(problem, N, T, reach_mode)
-    used, ok, status, sol, fun, duals = _run(lp_, engine, kind != "design")
+    start, stop = lp_.sub_rows
+    run = _run_lazy if stop - start > LAZY_ROWS else (lambda lp_, e, r, N: _run(lp_, e, r))
+    used, ok, status, sol, fun, duals = run(lp_, engine, kind != "design", N)
     out = LPResult(ok, status, N, T, backend=used, kind=kind)
     if ok:
         out.u, out.x = _unpack(lp_.co, N, problem.umax, sol)

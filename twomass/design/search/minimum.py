@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import replace
 
@@ -14,7 +15,7 @@ from twomass.design.search.certificate import _finish, check_size, explain_infea
 from twomass.design.search.pair import PARALLEL, _Search
 from twomass.design.search.probe import _coarse_step, _Grid, first_probe
 from twomass.design.search.results import Design
-from twomass.plant.model import rigid_body_time
+from twomass.plant.model import natural_frequencies, rigid_body_time
 
 __all__ = ["min_time", "CASCADE_SAMPLES"]
 
@@ -122,6 +123,10 @@ def min_time(
 #: starts from its answer (0.1 ms, same run: nominal 1.0 s against 1.3 s with one coarse probe
 #: only, robust 1.9 s either way; benchmarks/bench_design.py).
 CASCADE_SAMPLES = 1500
+#: ... unless that coarse step is over this fraction of the flexible period: Table I over 1e4 rad
+#: at 10 ms would take steps of 0.44 s (two periods), 880 sub-grid points each, and its 20 LPs
+#: took 2/3 of the search without a certified answer to hint with.
+COARSE_PERIODS = 0.5
 
 
 def _coarse_hint(problem, T, design, tf_lb, ceiling, max_solves, solver_args, parallel) -> float | None:
@@ -134,6 +139,8 @@ def _coarse_hint(problem, T, design, tf_lb, ceiling, max_solves, solver_args, pa
     if first / T < CASCADE_SAMPLES:
         return None
     step = _coarse_step(T, first)
+    if step is None or step > COARSE_PERIODS * 2 * math.pi / natural_frequencies(problem.params)[1]:
+        return None  # a grid that cannot follow the flexible mode is no hint (and its sub-grid is huge)
     scratch = Design(problem, False)
     coarse = _Search(
         problem, _Grid(step, None, 0.0), scratch, tf_lb, ceiling, max_solves, solver_args, parallel
