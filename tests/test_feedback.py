@@ -35,8 +35,8 @@ def _linear_decay(law, params, gain: float, steps: int = 4000) -> float:
     error, the actuator's gain ``gain`` (the plant gets ``gain`` times the torque the law sends and
     believes): the error's growth per sample over the last 1000."""
     Ad, Bd = zoh(*state_space(params), law.T)
-    unclamped = FeedbackLaw(law.T, 1e9, law.K, law.L, 1e9, law.plant, law.weights)
-    tr = Tracker(unclamped, np.zeros(steps), np.zeros((steps, 4)))
+    unclamped = FeedbackLaw(law.T, 1e9, law.K, law.L, steps * law.T, law.plant, law.weights)  # on throughout
+    tr = Tracker(unclamped, np.zeros(steps), np.zeros((2 * steps + 1, 4)))
     x = np.array([0.01, -0.01, 0.0, 0.0])
     norms = []
     for k in range(steps):
@@ -121,7 +121,7 @@ def test_anti_windup_holds_the_integral_while_clipped(law):
 
 
 def test_garbage_never_reaches_the_law(law):
-    tr = Tracker(law, np.zeros(10), np.zeros((100, 4)))
+    tr = Tracker(law, np.zeros(10), np.zeros((300, 4)))
     tr.torque(0)
     with pytest.raises(ValueError, match="not finite"):
         tr.observe(0, float("nan"), 0.0)
@@ -298,3 +298,8 @@ def _table1_file():
     from twomass.plant.model import _preset_path
 
     return _preset_path("table1")
+
+
+def test_a_reference_shorter_than_the_hold_is_refused(law):
+    with pytest.raises(ValueError, match="x_star has 100 samples; the profile and the law's hold need 210"):
+        Tracker(law, np.zeros(10), np.zeros((100, 4)))

@@ -101,6 +101,10 @@ class Tracker:
         self.u_ff[: self.N] = u_star
         self.limit = law.umax if limit is None else min(law.umax, float(limit))
         self.off = self.N + math.ceil(law.settle / law.T - 1e-9)  # the first sample with the law off
+        if self.samples < self.off:
+            raise ValueError(
+                f"x_star has {self.samples} samples; the profile and the law's hold need {self.off}"
+            )
         self._Ad, self._Bd = zoh(*state_space(law.plant), law.T)
         self._p, self._d, self._q, self._applied, self._u = np.zeros(4), 0.0, 0.0, 0.0, 0.0
         self._last, self._same = math.nan, 0  # theta1's last reading, and how many readings it held
