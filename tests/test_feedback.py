@@ -145,6 +145,10 @@ def test_law_file_round_trip_and_refusals(law, tmp_path):
         FeedbackLaw.from_toml(bad)
     with pytest.raises(ValueError, match="weights must be NAME=VALUE"):
         Weights.parse("speed=3")
+    odd = tmp_path / "odd.toml"
+    odd.write_text(law.to_toml().replace("[plant]", "[plant]\nmass = 3"))
+    with pytest.raises(ValueError, match=r"\[plant\] or \[weights\]"):
+        FeedbackLaw.from_toml(odd)
 
 
 def test_a_plant_that_is_not_table1(nominal):

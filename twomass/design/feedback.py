@@ -203,9 +203,13 @@ class FeedbackLaw:
             v = law[key]
             if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v <= lo:
                 raise ValueError(f"feedback law {path}: [law] {key} = {v!r} must be a number above {lo:g}")
-        plant = Parameters(**{k: v for k, v in data["plant"].items() if k != "name"})
+        try:
+            plant = Parameters(**{k: v for k, v in data["plant"].items() if k != "name"})
+            weights = Weights(**data.get("weights", {}))
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"feedback law {path}: [plant] or [weights]: {exc}") from None
         return cls(float(law["T"]), float(law["umax"]), K, L.reshape(4, 2), float(law["settle"]), plant,
-                   Weights(**data.get("weights", {})), str(law.get("source", f"file {path}")))
+                   weights, str(law.get("source", f"file {path}")))
 
 
 # -- the model the gains are designed on ----------------------------------------------------------
