@@ -192,11 +192,17 @@ def closed_loop_experiments(
     is refused (the law's sample loop is the clock), and the variation's saturation clips the torque
     as on the open-loop runs."""
     import tempfile
-    from dataclasses import asdict
     from pathlib import Path
 
-    from twomass.plant.experiments import Variation, _check_set, draw_run, run_rng
-    from twomass.storage.runs import RunWriter, create_runset, load, next_index, writer_lock
+    from twomass.plant.experiments import (
+        Variation,
+        _check_set,
+        draw_run,
+        new_run_indices,
+        run_rng,
+        virtual_set_meta,
+    )
+    from twomass.storage.runs import RunWriter, create_runset, load, writer_lock
 
     variation = variation or Variation()
     if variation.jitter:
@@ -208,24 +214,14 @@ def closed_loop_experiments(
     create_runset(
         out, name=name, source="virtual", profile_t=np.arange(len(u)) * T, profile_u=u, T=T,
         params=params.as_dict(),
-        extra={
-            "variation": asdict(variation), "seed": seed, "theta_f": theta_f, "tf_design": len(u) * T,
-            "log_period": T, "runs_planned": runs, "feedback": law_record(law),
-            **({"intent": dict(intent)} if intent is not None else {}),
-        },
+        extra={**virtual_set_meta(variation, seed, theta_f, len(u) * T, T, runs, intent), "feedback": law_record(law)},
         existing=existing,
     )
     cols = ("t", "theta1", "theta2", "u", "u_profile", "theta1_true", "theta2_true", "omega1", "omega2")
     after = law.settle + variation.settle  # the hold, then the variation's settle with the law off
     x_star = reference(law.plant, u, T, theta_f, len(u) + max(1, math.ceil(after / T)))
     with writer_lock(out):
-        first = next_index(out)
-        indices = range(first, first + runs)
-        if progress:
-            from tqdm.auto import tqdm
-
-            indices = tqdm(indices, desc=name or out.name, unit="run")
-        for i in indices:
+        for i in new_run_indices(out, runs, progress, name):
             fr, plant, drawn = draw_run(params, variation, run_rng(seed, i))
             r = play(law, plant, u, theta_f, friction=fr, counts_per_rev=variation.counts_per_rev,
                      after=after, x_star=x_star, saturation=variation.saturation)

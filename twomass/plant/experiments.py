@@ -33,6 +33,8 @@ __all__ = [
     "true_plant",
     "virtual_run",
     "virtual_experiments",
+    "virtual_set_meta",
+    "new_run_indices",
     "quantize",
 ]
 
@@ -212,6 +214,33 @@ def _check_set(theta_f, runs, intent: dict | None) -> None:
         )
 
 
+def virtual_set_meta(variation: Variation, seed: int, theta_f: float, tf: float, log_period: float, runs: int,
+                     intent: dict | None) -> dict:
+    """What a virtual run set records beside its profile: the variation, the seed, the move (rad),
+    the designed end (s), the logging period (s), the runs planned and the record of intent."""
+    return {
+        "variation": asdict(variation),
+        "seed": seed,
+        "theta_f": theta_f,
+        "tf_design": tf,
+        "log_period": log_period,
+        "runs_planned": runs,
+        **({"intent": dict(intent)} if intent is not None else {}),
+    }
+
+
+def new_run_indices(out: Path, runs: int, progress: bool = False, name: str | None = None):
+    """The indices of ``runs`` new runs after the last one in ``out`` (call it holding the set's
+    writer lock), under a tqdm bar with ``progress``."""
+    first = next_index(out)
+    indices = range(first, first + runs)
+    if progress:
+        from tqdm.auto import tqdm
+
+        indices = tqdm(indices, desc=name or out.name, unit="run")
+    return indices
+
+
 def virtual_experiments(
     params: Parameters,
     u,
@@ -274,26 +303,12 @@ def virtual_experiments(
         profile_u=u,
         T=T,
         params=params.as_dict(),
-        extra={
-            "variation": asdict(variation),
-            "seed": seed,
-            "theta_f": theta_f,
-            "tf_design": tf,
-            "log_period": log_period,
-            "runs_planned": runs,
-            **({"intent": dict(intent)} if intent is not None else {}),
-        },
+        extra=virtual_set_meta(variation, seed, theta_f, tf, log_period, runs, intent),
         existing=existing,
     )
     cols = ("t", "theta1", "theta2", "u", "theta1_true", "theta2_true", "omega1", "omega2")
     with writer_lock(out):
-        first = next_index(out)
-        indices = range(first, first + runs)
-        if progress:
-            from tqdm.auto import tqdm
-
-            indices = tqdm(indices, desc=name or out.name, unit="run")
-        for i in indices:
+        for i in new_run_indices(out, runs, progress, name):
             traj, drawn = virtual_run(params, u, T, variation, run_rng(seed, i))
             smp = traj.resample(log_period)
             th1 = quantize(smp.x[:, 0], variation.counts_per_rev)
