@@ -196,14 +196,15 @@ def study(
         "nominal + feedback": (law, nominal.u, None, nominal.tf),
         "robust + feedback": (law, robust.u, None, robust.tf),
     }
+    for row, (lw, u, xs, tf) in plays.items():  # each row's reference, once for every stiffness
+        if xs is None and row in rows:
+            plays[row] = (lw, u, reference(params, u, T, theta_f, len(u) + math.ceil(after / T)), tf)
     out = FeedbackStudy({}, tuple(k_errors), theta_f, umax, T, plant,
                         tf={"nominal": nominal.tf, "robust": robust.tf})
     for e in k_errors:
         out.measures[e], out.runs[e] = {}, {}
         for row in rows:
             lw, u, xs, tf = plays[row]
-            if xs is None:
-                xs = reference(params, u, T, theta_f, len(u) + math.ceil(after / T))
             off = tf + lw.settle
             ms, rs = [], []
             for i in range(runs):
