@@ -80,3 +80,13 @@ def test_bad_caps_and_the_kinds_without_one_are_refused(table1, cli):
     out = json.loads(r.stdout)
     assert out["spring_torque_max"] == 2e-3 and out["peak_spring_torque"] <= 2e-3 * (1 + 1e-7)
     assert "spring torque <= 0.002 N·m" in out["intent"]["kind"]
+
+
+def test_the_reach_slope_with_a_cap_reads_the_between_samples_duals(table1):
+    # the cap's rows come after the between-samples rows in A_ub and do not depend on T: the
+    # slope must read the duals of the latter (reading the last rows gave 450.6 against 445.5)
+    problem = DesignProblem(table1, theta_f=1.0, umax=3.8e-3, robust=("k",), spring_torque_max=1.2e-3)
+    N, h = 120, 1e-6  # the slope bends: a step of 1e-5 s is off by 0.5 %
+    r = lp.reach(problem, N, T5)
+    up, dn = lp.reach(problem, N, T5 + h), lp.reach(problem, N, T5 - h)
+    assert r.extra["dD_dT"] == pytest.approx((up.objective_value - dn.objective_value) / (2 * h), rel=2e-3)

@@ -251,11 +251,12 @@ def _dV_dT(lp_: _LP, N: int, sol: np.ndarray, duals, problem: DesignProblem, T: 
     g = co.dbias[None, :] + xi @ co.dAd.T + v[:, None] * co.dBu[None, :]
     out = float(eq[: N * r] @ g.ravel())
     grid = sub_grid(problem, T)
-    if grid.tau.size and N > 1 and ub.size:
+    if grid.tau.size and N > 1 and ub.size and lp_.sub_rows[1] > lp_.sub_rows[0]:
         x = xi[1:, :4] * co.S[:4]  # physical x(2..N)
         du = v[1:] * problem.umax - problem.params.fc
         g_ub = (x @ grid.dphi.T + np.outer(du, grid.dgam)).T / co.S[2]  # (m, N-1), rows in order
-        out += float(ub[-g_ub.size :] @ g_ub.ravel())
+        start, stop = lp_.sub_rows  # the spring torque cap's rows, if any, come after them
+        out += float(ub[start:stop] @ g_ub.ravel())
     return out
 
 
