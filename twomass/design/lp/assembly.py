@@ -160,27 +160,23 @@ def _intersample_rows(
     m = g.tau.size
     if m == 0 or N < 2:
         return None, None
-    r = co.Ad.shape[0]
-    w = r + 1
+    w = co.Ad.shape[0] + 1
     S, umax, fc = co.S, problem.umax, problem.params.fc
-    j = np.arange(2, N + 1)  # samples with a free starting state
-    rows, cols, vals, rhs = [], [], [], []
-    nrow = 0
-    for i in range(m):
-        row = nrow + np.arange(j.size)
-        for c in range(4):  # -phi . S z_j
-            rows.append(row)
-            cols.append((j - 2) * w + 1 + c)
-            vals.append(np.full(j.size, -g.phi[i, c] * S[c] / S[2]))
-        rows.append(row)  # -gam * umax * v_j
-        cols.append((j - 1) * w)
-        vals.append(np.full(j.size, -g.gam[i] * umax / S[2]))
-        rhs.append((-floor[:, i] - g.gam[i] * fc) / S[2])
-        nrow += j.size
+    # row (i, j) for sub-point i and sample j = 2..N: -phi_i . S z_j - gam_i umax v_j, in columns
+    # 1..4 of block j-2 (z_j) and column 0 of block j-1 (v_j), which come in that order: the CSR
+    # arrays are written directly (five entries a row), without a coordinate list to sort
+    nrow = m * (N - 1)
+    start = (np.arange(N - 1) * w)[None, :, None]  # block j-2
+    cols = np.broadcast_to(start + np.array([1, 2, 3, 4, w])[None, None, :], (m, N - 1, 5))
+    coef = np.hstack([-g.phi[:, :4] * S[:4] / S[2], -g.gam[:, None] * umax / S[2]])  # (m, 5)
+    vals = np.broadcast_to(coef[:, None, :], (m, N - 1, 5))
+    index = np.int32 if ncols < np.iinfo(np.int32).max else np.int64
     A = sp.csr_array(
-        (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(nrow, ncols)
+        (vals.ravel(), cols.astype(index).ravel(), np.arange(0, 5 * nrow + 1, 5, dtype=index)),
+        shape=(nrow, ncols),
     )
-    return A, np.concatenate(rhs)
+    rhs = ((-floor - np.outer(fc * np.ones(N - 1), g.gam)) / S[2]).T.ravel()  # sub-point by sub-point
+    return A, rhs
 
 
 def _terminal_rows(co: _Coordinates, N: int, ncols: int):
