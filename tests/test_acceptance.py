@@ -103,3 +103,22 @@ def test_an_answer_with_a_spring_torque_cap_is_not_moved():
     u[len(u) // 2] += 1e-4  # misses the target now
     fixed, check, rounds = repair(prob, 1e-3, u)
     assert not check.ok and rounds == 0 and np.array_equal(fixed, u)
+
+
+def test_the_floors_a_correction_would_break_come_in_as_it_needs_them(monkeypatch):
+    """With no floor among the correction's rows at the start, the rounds that add the floors it
+    would push omega1 under still end on every floor; with one round (no floor rows at all) the
+    correction breaks them: the added rows are what holds them."""
+    from twomass.design.lp import refinement
+
+    prob = DesignProblem(TABLE1, theta_f=1.0, umax=3.8e-3)
+    u = min_time(prob, T=1e-3).u.copy()
+    inside = np.flatnonzero((u > 1e-6) & (u < prob.umax - 1e-6))
+    u[inside[: len(inside) // 2]] += 1e-5 * prob.umax
+    monkeypatch.setattr(refinement, "NEAR_FLOOR", -math.inf)
+    fixed, check, rounds = repair(prob, 1e-3, u)
+    assert check.ok and rounds >= 1, check.violations
+    monkeypatch.setattr(refinement, "FLOOR_ROUNDS", 1)
+    _, blind, _ = repair(prob, 1e-3, u)
+    assert not blind.ok
+    assert blind.violations["omega1>=eps between samples"] > blind.tolerances["omega1>=eps between samples"]

@@ -9,10 +9,12 @@ target, 1e-5 rad/s of the floor): the dynamics rows' small residuals add up over
 The repair measures what the recursion says the profile misses. It then moves the samples (all
 of them, up to :data:`CANDIDATES`) by the least change (sum of ``abs(du)``, N·m) that zeroes the
 terminal errors (the robust sensitivities too) within the torque bounds, keeping omega1 on every
-floor it passes near, at the samples and between them. That change is a small LP in the
-correction alone (HiGHS dual simplex; its rows are the exact responses of the recursion, scaled by
-the tolerances), so its own tolerance applies to the error, not to the move. It takes a few rounds,
-each re-measured. Examples:
+floor, at the samples and between them. That change is a small LP in the correction alone (HiGHS
+dual simplex; its rows are the exact responses of the recursion, scaled by the tolerances), so its
+own tolerance applies to the error, not to the move. Its floor rows come in as it needs them: those
+omega1 passes near, then those the correction would break, until it breaks none (Table I over
+1e4 rad: 30 to 38 of its 133 000, where all those within 0.5 rad/s took 257 rows and 170 MB). It
+takes a few rounds, each re-measured. Examples:
 
 - Table I, theta_f = 1e4 rad, 10 ms: the answer at N = 6657 misses by 0.17 rad, and repaired
   meets the target to 2e-10 rad; at 6656, which an independent LP finds infeasible, the correction
@@ -27,11 +29,18 @@ shorter one was refused, not shown infeasible.
 from __future__ import annotations
 
 import dataclasses
+from dataclasses import dataclass
 
 import numpy as np
 
 from twomass.design.lp.checks import TORQUE_TOL, Check, sensitivity_groups, verify
-from twomass.design.lp.problem import DesignProblem, discrete_system, sub_grid, velocity_floors
+from twomass.design.lp.problem import (
+    DesignProblem,
+    discrete_system,
+    simulate_discrete,
+    sub_grid,
+    velocity_floors,
+)
 
 __all__ = ["repair", "accept", "REPAIR_ROUNDS", "REFUSED"]
 
@@ -41,10 +50,16 @@ REFUSED = "the LP's answer misses the acceptance"
 #: Rounds of correction, each measured again by the plain recursion.
 REPAIR_ROUNDS = 4
 #: Samples the correction may move: all of them up to this many (each round's rows then take
-#: 8 bytes per sample and near floor: 160 MB at 1 000 such floors).
+#: 8 bytes per sample and floor in the correction: 160 MB at 1 000 such floors).
 CANDIDATES = 20_000
-#: Between the samples, only the floors omega1 passes within this of (rad/s) are rows of the repair.
-NEAR_FLOOR = 0.5
+#: The velocity floors omega1 passes within this of (rad/s) are rows of each round's correction
+#: from the start; the others come in only if the correction would push omega1 under them.
+NEAR_FLOOR = 1e-2
+#: Times a round's correction is solved again with the floors it would break added.
+FLOOR_ROUNDS = 10
+#: How far under a floor left out of the correction (rad/s) brings it in: a tenth of the
+#: acceptance's :data:`~twomass.design.lp.checks.FLOOR_TOL`.
+FLOOR_SLACK = 1e-6
 
 
 def _responses(problem: DesignProblem, T: float, N: int) -> np.ndarray:
@@ -84,30 +99,69 @@ def _terminal_rows(problem: DesignProblem, check: Check, H: np.ndarray, free: np
     return G, err
 
 
-def _floor_rows(problem: DesignProblem, T: float, u, check: Check, H: np.ndarray, free: np.ndarray):
-    """The velocity floors omega1 passes within :data:`NEAR_FLOOR` of, as rows ``G du >= need`` over
-    the free samples (rad/s per N·m, and what each floor lacks: negative where omega1 is above it),
-    at the samples 1..N-1 and between them. A floor further off is out of the correction's reach
-    this round; if a round brings omega1 near it, the next round has its row."""
+@dataclass(frozen=True)
+class _Floors:
+    """How far omega1 stands above its floors, rad/s: at the samples 2..N (``at``, shape (N-1,))
+    and at the sub-grid points between them (``inside``, shape (N-1, m)); negative under a floor."""
+
+    at: np.ndarray
+    inside: np.ndarray
+
+    def below(self, eps: float) -> np.ndarray:
+        """Which floors the margin falls under ``eps`` at (flat: the samples, then the points)."""
+        return np.concatenate([self.at, self.inside.ravel()]) < eps
+
+
+def _margins(problem: DesignProblem, T: float, u: np.ndarray, x: np.ndarray) -> _Floors:
+    """omega1 above each of its floors (:class:`_Floors`) for torques ``u`` (N·m) and the states
+    ``x`` they give at the samples (rad, rad/s)."""
     N = len(u)
-    if not problem.velocity_constraint or N < 2:
-        return np.zeros((0, free.size)), np.zeros(0)
-    x = check.x
     at, inside = velocity_floors(problem, N, T)
-    ns = np.flatnonzero(x[1:N, 2] - at < NEAR_FLOOR)  # row ns is sample ns + 1
-    lag = ns[:, None] - free[None, :]  # periods from each free sample to the row's state
-    rows = [np.where(lag >= 0, H[np.clip(lag, 0, None), 2], 0.0)]
-    need = [at[ns] - x[ns + 1, 2]]
     g = sub_grid(problem, T)
-    if g.tau.size:
-        omega = x[1:N, :4] @ g.phi.T + np.outer(u[1:N] - problem.params.fc, g.gam)  # (N-1, m)
-        ni, nt = np.nonzero(omega - inside < NEAR_FLOOR)
+    omega = x[1:N, :4] @ g.phi.T + np.outer(u[1:N] - problem.params.fc, g.gam)  # (N-1, m)
+    return _Floors(x[1:N, 2] - at, omega - inside)
+
+
+def _floor_rows(problem: DesignProblem, T: float, H: np.ndarray, free: np.ndarray, floors: _Floors, rows):
+    """The floors ``rows`` (flat indices of :meth:`_Floors.below`) as rows ``G du >= need`` over the
+    free samples: rad/s per N·m, and what each floor lacks (rad/s, negative where omega1 is above)."""
+    n = floors.at.size
+    at, pt = rows[rows < n], rows[rows >= n] - n
+    lag = at[:, None] - free[None, :]  # periods from each free sample to the floor's state
+    G = [np.where(lag >= 0, H[np.clip(lag, 0, None), 2], 0.0)]
+    need = [-floors.at[at]]
+    if pt.size:
+        g = sub_grid(problem, T)
+        ni, nt = np.divmod(pt, floors.inside.shape[1])
         lag = ni[:, None] - free[None, :]
-        resp = np.einsum("rfk,rk->rf", H[np.clip(lag, 0, None), :4], g.phi[nt])
-        resp = np.where(lag >= 0, resp, 0.0) + (lag == -1) * g.gam[nt][:, None]  # its own sample's torque
-        rows.append(resp)
-        need.append(inside[ni, nt] - omega[ni, nt])
-    return np.vstack(rows), np.concatenate(need)
+        resp = (H[:, :4] @ g.phi.T)[np.clip(lag, 0, None), nt[:, None]]  # each point's omega1 response
+        G.append(np.where(lag >= 0, resp, 0.0) + (lag == -1) * g.gam[nt][:, None])  # its own sample's torque
+        need.append(-floors.inside[ni, nt])
+    return np.vstack(G), np.concatenate(need)
+
+
+def _step(problem: DesignProblem, T: float, u, check: Check, H: np.ndarray, free: np.ndarray, lo, hi):
+    """One round's correction of the free samples (N·m), or None where there is none: the floors
+    come in as the correction needs them. First those omega1 passes within :data:`NEAR_FLOOR` of;
+    then, for up to :data:`FLOOR_ROUNDS`, those the correction so far would push omega1 under
+    (the plain recursion of the corrected torques says which), until it pushes it under none."""
+    G_eq, e_eq = _terminal_rows(problem, check, H, free)
+    if not problem.velocity_constraint or len(u) < 2:
+        return _correction(problem, lo, hi, G_eq, e_eq, np.zeros((0, free.size)), np.zeros(0))
+    floors = _margins(problem, T, u, check.x)
+    active = floors.below(NEAR_FLOOR)
+    for _ in range(FLOOR_ROUNDS):
+        G_floor, need = _floor_rows(problem, T, H, free, floors, np.flatnonzero(active))
+        step = _correction(problem, lo, hi, G_eq, e_eq, G_floor, need)
+        if step is None:
+            return None
+        trial = u.copy()
+        trial[free] += step
+        after = _margins(problem, T, trial, simulate_discrete(problem, T, trial)).below(-FLOOR_SLACK)
+        if not (after & ~active).any():
+            return step
+        active |= after
+    return step
 
 
 def _bounds(problem: DesignProblem, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -175,9 +229,7 @@ def repair(problem: DesignProblem, T: float, u) -> tuple[np.ndarray, Check, int]
     rounds = 0
     while not check.ok and free.size and rounds < REPAIR_ROUNDS:
         rounds += 1
-        G_eq, e_eq = _terminal_rows(problem, check, H, free)
-        G_floor, need = _floor_rows(problem, T, u, check, H, free)
-        step = _correction(problem, lo[free] - u[free], hi[free] - u[free], G_eq, e_eq, G_floor, need)
+        step = _step(problem, T, u, check, H, free, lo[free] - u[free], hi[free] - u[free])
         if step is None:
             break
         u[free] = np.clip(u[free] + step, lo[free], hi[free])
