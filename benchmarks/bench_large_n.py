@@ -48,14 +48,20 @@ EXPECTED = {"baseline": 721, "theta_f 1e4": 6657, "classic robust, 1 ms": 5866}
 def main() -> None:
     print("| case | N (expected) | tf (s) | LP solves | designs not taken | worst / tolerance | seconds | peak MB |")
     print("|---|---|---|---|---|---|---|---|")
+    out = {}
     for name, expected in EXPECTED.items():
         r = subprocess.run([sys.executable, "-c", CASE, name], capture_output=True, text=True, check=True)
-        o = json.loads(r.stdout)
+        o = out[name] = json.loads(r.stdout)
         print(
             f"| {name} | {o['N']} ({expected}) | {o['tf']:.6g} | {o['solves']} | {o['designs_not_taken']} | "
             f"{o['worst']:.2g} | {o['seconds']:.1f} | {o['MB']:.0f} |"
         )
-    print("targets for theta_f 1e4: under 20 s and 200 MB (issue 38)")
+    big = out["theta_f 1e4"]
+    met = big["seconds"] < 20 and big["MB"] < 200 and big["N"] == EXPECTED["theta_f 1e4"]
+    print(
+        f"theta_f 1e4: {big['seconds']:.1f} s and {big['MB']:.0f} MB against the targets of 20 s and "
+        f"200 MB (issue 38): {'met' if met else 'NOT met'}"
+    )
 
 
 if __name__ == "__main__":

@@ -190,6 +190,20 @@ def test_parallel_pair_solves_the_same_lps_in_the_same_order(table1, case):
         assert par.lp_rounds == par.lp_solves - pairs and pairs >= 1
 
 
+def test_a_pair_whose_design_adds_rows_lazily_runs_in_turn(table1, monkeypatch):
+    """A design that takes its between-samples rows as it needs them is several solves in a row:
+    its pair runs one LP after the other (no shared round), and the answer is the same."""
+    from twomass.design.lp import solvers
+
+    prob = DesignProblem(table1, theta_f=1.0, umax=3.8e-3)
+    side = min_time(prob, T=2e-3, parallel=True)
+    monkeypatch.setattr(solvers, "LAZY_ROWS", 10)
+    turn = min_time(prob, T=2e-3, parallel=True)
+    assert side.lp_rounds < side.lp_solves  # a pair side by side
+    assert turn.lp_rounds == turn.lp_solves  # one after the other
+    assert turn.N == side.N and np.allclose(turn.u, side.u, atol=1e-5 * prob.umax)
+
+
 def test_a_feasible_design_beside_an_optimistic_reach_is_kept(table1, monkeypatch):
     """A pair whose reach is feasible leaves its design as the upper end: never a second solve there."""
     import twomass.design.search as search

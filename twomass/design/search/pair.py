@@ -10,6 +10,7 @@ import numpy as np
 from twomass.core.errors import SolverError
 from twomass.design import lp as _lp
 from twomass.design.lp import LPResult
+from twomass.design.lp import solvers as _solvers
 from twomass.design.search.probe import _coarse_step, _predict, first_probe
 from twomass.design.search.results import Trial
 
@@ -25,7 +26,10 @@ PARALLEL = True
 
 
 #: Longer pairs are solved one after the other: two LPs at once would double the peak memory
-#: (a robust LP of 100 000 samples takes about 2.5 GB).
+#: (a robust LP of 100 000 samples takes about 2.5 GB). So is a pair whose design takes its
+#: between-samples rows as it needs them (:data:`twomass.design.lp.solvers.LAZY_ROWS`): that design
+#: is several solves in a row, the one reach beside it saves little, and the two LPs' memory adds
+#: (Table I over 1e4 rad at 10 ms: 6.5 s and 236 MB side by side, 6.9 s and 167 MB in turn).
 PARALLEL_MAX_SAMPLES = 20_000
 
 
@@ -112,8 +116,7 @@ class _Search:
 
     def solve_all(self, steps) -> list[tuple[LPResult, Trial]]:
         """The LPs of ``steps`` (``(kind, tf)`` pairs), side by side when parallel; logged in order."""
-        parallel = len(steps) > 1 and self.parallel
-        parallel = parallel and self.grid.horizon(steps[-1][1])[0] <= PARALLEL_MAX_SAMPLES
+        parallel = len(steps) > 1 and self.parallel and self._side_by_side(steps[-1][1])
         if parallel:
             from concurrent.futures import ThreadPoolExecutor
 
@@ -128,6 +131,15 @@ class _Search:
         return [
             (res, self.log(kind, res, r)) for (kind, _), res, r in zip(steps, results, rounds, strict=True)
         ]
+
+    def _side_by_side(self, tf: float) -> bool:
+        """Whether the pair ending in a design at ``tf`` (s) may run in two threads
+        (:data:`PARALLEL_MAX_SAMPLES`)."""
+        n, step = self.grid.horizon(tf)
+        if n > PARALLEL_MAX_SAMPLES:
+            return False
+        rows = (n - 1) * _lp.sub_grid(self.problem, step).tau.size
+        return rows <= _solvers.LAZY_ROWS
 
     def coarse_step(self, tf: float) -> float | None:
         """The step of a first probe on a coarser grid (s), None where the grid is short already."""
