@@ -269,6 +269,8 @@ def test_sigterm_stops_a_cli_run_safely(tmp_path, table1, profile):
                 str(tmp_path / "t"),
                 "--pause",
                 "0.1",
+                "--settle",
+                "30",  # 6 000 samples of logging: the signal lands inside the first run, whatever the load
             ],
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
@@ -284,7 +286,7 @@ def test_sigterm_stops_a_cli_run_safely(tmp_path, table1, profile):
         time.sleep(0.1)
         assert proc.returncode == 1 and "marked incomplete" in err
         assert vr.u == 0.0 and not vr.enabled
-    run = load(tmp_path / "t").runs[-1]  # the run SIGTERM ended
+    (run,) = load(tmp_path / "t").runs  # the run SIGTERM ended, the first
     assert not run.complete and "SIGTERM" in run.meta["reason"] and len(run.data) > 0
 
 
