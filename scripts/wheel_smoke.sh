@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The wheel as a user gets it: build it, install it (not editable) into a fresh virtual
 # environment, and run every command from there, away from the source tree:
-# design, simulate, rig-sim + rig run --repeat 2, analyze.
+# design, simulate, compare, feedback, rig-sim + rig run --repeat 2 (and once with the law), analyze.
 set -euo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
 work="$(mktemp -d)"
@@ -30,6 +30,16 @@ b, r = json.load(open('band.json')), json.load(open('reversal.json'))
 assert b['feasible'] and b['band_stops'] == 0, b
 assert r['optimal'] and r['exact']['verified'] and r['tf'] < r['positive_velocity_tf'], r
 "
+"$tm" compare --T 0.005 --json >compare.json
+"$tm" feedback --T 0.005 --out law.toml >/dev/null
+"$tm" simulate --profile nominal.csv --runs 2 --feedback law.toml --out simfb --json >simfb.json
+"$work/venv/bin/python" -c "
+import json
+c, s = json.load(open('compare.json')), json.load(open('simfb.json'))
+names = {d['name'] for d in c['designs']}
+assert {'nominal', 'ZV', 'ZVD', 'EI'} <= names and all('worst_residual' in d for d in c['designs']), names
+assert len(s['runs']) == 2 and all(r['complete'] and abs(r['error2_pct']) < 2 for r in s['runs']), s['runs']
+"
 if "$tm" design --friction-range 1.5 2>err.txt; then echo "wheel smoke: bad --friction-range accepted"; exit 1; fi
 grep -q "friction_range must lie in" err.txt
 "$tm" rig-sim --port-file port --duration 300 >/dev/null &
@@ -37,6 +47,13 @@ sim=$!
 for _ in $(seq 200); do [ -s port ] && break; sleep 0.05; done
 "$tm" rig run --port "$(cat port)" --profile nominal.csv --repeat 2 --out runs/nominal 2>/dev/null
 "$tm" rig run --port "$(cat port)" --profile robust.csv --repeat 2 --out runs/robust 2>/dev/null
+"$tm" rig run --port "$(cat port)" --profile nominal.csv --feedback law.toml --repeat 1 --out runs/feedback 2>/dev/null
 "$tm" analyze runs/nominal runs/robust --json >analyze.json
-"$work/venv/bin/python" -c "import json; t = json.load(open('analyze.json')); assert t['runs'] == [2, 2] and t['table']"
-echo "wheel smoke: $(basename "$wheel") installed in a fresh venv; design (band, reversal), simulate, rig-sim + rig run, analyze passed"
+"$tm" analyze runs/feedback --json >analyze_fb.json
+"$work/venv/bin/python" -c "
+import json
+t, f = json.load(open('analyze.json')), json.load(open('analyze_fb.json'))
+assert t['runs'] == [2, 2] and t['table']
+assert f['runs'] == [1] and 'feedback' in json.dumps(f), f.keys()
+"
+echo "wheel smoke: $(basename "$wheel") installed in a fresh venv; design (band, reversal), simulate (with a law), compare, feedback, rig-sim + rig run (with a law), analyze passed"

@@ -44,3 +44,32 @@ def test_runs_without_draws_have_no_budget(tmp_path, table1, robust):
     from twomass.storage.runs import load
 
     assert error_budget(load(tmp_path / "r")) is None
+
+
+def test_a_set_played_with_a_law_is_replayed_with_it(tmp_path, table1):
+    """Runs of profile plus law on the design plant: the budget replays each draw with the same law
+    (from the set's record), gets each final error again within two encoder counts, and does not
+    tell the reader that feedback would narrow the spread. Replayed open loop, the friction alone
+    would claim a spread over fifty times what the runs show (73 times here)."""
+    import math
+
+    from twomass.analysis.budget import ErrorBudget, friction_alone
+    from twomass.design.closed_loop import closed_loop_experiments
+    from twomass.design.feedback import design_law
+
+    nominal = min_time(DesignProblem(table1, theta_f=1.0, umax=3.8e-3), T=5e-3)
+    law = design_law(table1, 5e-3, 3.8e-3)
+    rs = closed_loop_experiments(law, table1, nominal.u, theta_f=1.0, runs=6, seed=4, out=tmp_path / "fb")
+    b = error_budget(rs)
+    assert isinstance(b, ErrorBudget) and b.closed_loop and b.runs == 6
+    count = 100 * 2 * math.pi / 8192  # one encoder count, % of theta_f = 1 rad
+    assert b.model < 2 * count, b
+    assert "what the law leaves" in b.statement() or "model error" in b.statement()
+    assert "feedback can" not in b.statement()
+    for r in rs.complete_runs:  # run by run, not only the spread
+        again = friction_alone(rs, r.meta["friction"], float(r.t[-1]), 1.0)
+        assert abs(again - float(r.theta1[-1])) <= 2 * 2 * math.pi / 8192
+    open_loop = rs.meta.pop("feedback")  # what the budget said before: the profile alone
+    naive = error_budget(rs)
+    rs.meta["feedback"] = open_loop
+    assert not naive.closed_loop and naive.friction > 50 * b.total

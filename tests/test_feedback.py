@@ -307,3 +307,18 @@ def _table1_file():
 def test_a_reference_shorter_than_the_hold_is_refused(law):
     with pytest.raises(ValueError, match="x_star has 100 samples; the profile and the law's hold need 210"):
         Tracker(law, np.zeros(10), np.zeros((100, 4)))
+
+
+def test_the_record_a_set_keeps_reads_back_as_the_law(law):
+    from twomass.design.closed_loop import law_record
+
+    back = FeedbackLaw.from_record(law_record(law))
+    assert np.array_equal(back.K, law.K) and np.array_equal(back.L, law.L)
+    assert (back.T, back.umax, back.settle, back.plant, back.weights) == (
+        law.T, law.umax, law.settle, law.plant, law.weights)
+    with pytest.raises(ValueError, match="must be tables"):
+        FeedbackLaw.from_record({**law_record(law), "plant": "table1"})
+    with pytest.raises(ValueError, match="has no K"):
+        FeedbackLaw.from_record({k: v for k, v in law_record(law).items() if k != "K"})
+    with pytest.raises(ValueError, match="must be a table"):
+        FeedbackLaw.from_record("a law")

@@ -14,6 +14,10 @@ While inertia 1 slides, a friction deviation ``d`` moves every state by ``-d G(t
 plant's response to a unit torque, the same for every input (DESIGN.md §3). So the friction part
 of the spread is set by the move's duration and the friction's scatter, not by the profile: no
 open-loop profile of that duration narrows it. The budget says so when that part dominates.
+
+A set played with a feedback law (its metadata's ``feedback``) is replayed with the same law: the
+closed loop on the model, its encoders read in whole counts, with the run's drawn friction. Its
+friction part is then what the law leaves of the friction's effect.
 """
 
 from __future__ import annotations
@@ -26,7 +30,7 @@ import numpy as np
 from twomass.plant.model import Parameters
 from twomass.storage.runs import RunSet
 
-__all__ = ["ErrorBudget", "error_budget"]
+__all__ = ["ErrorBudget", "error_budget", "friction_alone"]
 
 #: The friction alone is "most" of the spread when it carries at least this share of the variance.
 MOSTLY = 0.5
@@ -48,6 +52,8 @@ class ErrorBudget:
     model : float
         Std of the recorded minus the friction-alone errors: what model error, quantisation
         and timing add.
+    closed_loop : bool
+        The set was played with a feedback law, and the friction alone was replayed with it.
     """
 
     name: str
@@ -55,6 +61,7 @@ class ErrorBudget:
     total: float
     friction: float
     model: float
+    closed_loop: bool = False
 
     @property
     def friction_share(self) -> float:
@@ -71,9 +78,16 @@ class ErrorBudget:
             f"the drawn friction alone gives {fmt(self.friction, '%', 3)} on the model, model error and "
             f"quantisation add {fmt(self.model, '%', 3)} (std of the difference)"
         )
+        share = f"{100 * min(self.friction_share, 1):.0f} %"
+        if self.closed_loop:
+            parts = parts.replace("alone gives", "alone gives, with the law,", 1)
+            if self.friction_share >= MOSTLY:
+                return parts + f". Friction carries {share} of the variance: it is what the law leaves of it"
+            return parts + (". Most of it is model error: the law and the profile were designed on the model "
+                            "(identify, then redesign both)")
         if self.friction_share >= MOSTLY:
             return (
-                parts + f". Friction carries {100 * min(self.friction_share, 1):.0f} % of the variance: "
+                parts + f". Friction carries {share} of the variance: "
                 "while inertia 1 slides its effect does not depend on the input, so no open-loop profile "
                 "of this duration can narrow it (feedback can)"
             )
@@ -90,27 +104,22 @@ class ErrorBudget:
             "friction_std_pct": self.friction,
             "model_std_pct": self.model,
             "friction_share": self.friction_share,
+            "closed_loop": self.closed_loop,
             "statement": self.statement(),
         }
 
 
 def error_budget(runset: RunSet, theta_f: float | None = None) -> ErrorBudget | None:
     """The budget of ``runset`` (complete runs with a recorded draw); None when fewer than two
-    runs record their draw (a real rig records none)."""
-    from twomass.plant.simulate import Friction, simulate
-
+    runs record their draw (a real rig records none). A set played with a feedback law is replayed
+    with that law (:func:`friction_alone`)."""
     theta_f = runset.theta_f if theta_f is None else theta_f
-    model = Parameters.from_dict(runset.meta["params"])
-    u = np.asarray(runset.profile_u, dtype=float)
     recorded, alone = [], []
     for r in runset.complete_runs:
         drawn = r.meta.get("friction")
         if not isinstance(drawn, dict) or len(r.theta1) < 2:
             continue
-        friction = Friction(drawn["fc"], drawn["fs"], drawn.get("warp", 0.0), drawn.get("phase", 0.0))
-        t_end = float(r.t[-1])
-        x = simulate(model, u, runset.T, t_end=t_end, friction=friction).at(np.array([t_end]))
-        alone.append(100.0 * (x[0, 0] - theta_f) / theta_f)
+        alone.append(100.0 * (friction_alone(runset, drawn, float(r.t[-1]), theta_f) - theta_f) / theta_f)
         recorded.append(100.0 * (float(r.theta1[-1]) - theta_f) / theta_f)
     if len(recorded) < 2:
         return None
@@ -121,4 +130,28 @@ def error_budget(runset: RunSet, theta_f: float | None = None) -> ErrorBudget | 
         float(np.std(recorded, ddof=1)),
         float(np.std(alone, ddof=1)),
         float(np.std(recorded - alone, ddof=1)),
+        closed_loop=isinstance(runset.meta.get("feedback"), dict),
     )
+
+
+def friction_alone(runset: RunSet, drawn: dict, t_end: float, theta_f: float) -> float:
+    """theta1 at ``t_end`` (s), rad: the set's profile on the set's model (its ``params``) with only
+    the run's drawn friction (``drawn``: ``fc``, ``fs`` in N·m, the warp and its phase) by the exact
+    stick–slip simulation; for a set played with a feedback law, the profile with the same law
+    (:func:`twomass.design.closed_loop.play`, the encoders in the set's counts per turn)."""
+    from twomass.plant.simulate import Friction, simulate
+
+    model = Parameters.from_dict(runset.meta["params"])
+    u = np.asarray(runset.profile_u, dtype=float)
+    friction = Friction(drawn["fc"], drawn["fs"], drawn.get("warp", 0.0), drawn.get("phase", 0.0))
+    record = runset.meta.get("feedback")
+    if not isinstance(record, dict):
+        return float(simulate(model, u, runset.T, t_end=t_end, friction=friction).at(np.array([t_end]))[0, 0])
+    from twomass.design.closed_loop import play
+    from twomass.design.feedback import COUNTS_PER_REV, FeedbackLaw
+
+    law = FeedbackLaw.from_record(record)
+    k_end = round(t_end / law.T)  # the run's last sample
+    run = play(law, model, u, theta_f, friction=friction, counts_per_rev=runset.counts_per_rev or COUNTS_PER_REV,
+               after=(k_end + 0.5 - len(u)) * law.T)
+    return float(run.x[min(k_end, len(run.x) - 1), 0])

@@ -186,10 +186,27 @@ class FeedbackLaw:
             data = tomllib.loads(Path(path).read_text())
         except (OSError, tomllib.TOMLDecodeError) as exc:
             raise ValueError(f"feedback law {path}: {exc}") from None
+        return cls._from_tables(data, path)
+
+    @classmethod
+    def from_record(cls, record: dict) -> FeedbackLaw:
+        """The law a run set recorded (:func:`twomass.design.closed_loop.law_record`), checked as a
+        file is."""
+        if not isinstance(record, dict):
+            raise ValueError(f"the run set's feedback record must be a table, got {type(record).__name__}")
+        law = {k: record[k] for k in ("T", "umax", "settle", "K", "L", "source") if k in record}
+        data = {"law": law, "plant": record.get("plant", {}), "weights": record.get("weights", {})}
+        return cls._from_tables(data, "the run set's feedback record")
+
+    @classmethod
+    def _from_tables(cls, data: dict, path) -> FeedbackLaw:
+        """The law from its ``[law]``, ``[plant]`` and ``[weights]`` tables, every key checked."""
         extra = set(data) - {"law", "weights", "plant"}
         if extra or "law" not in data or "plant" not in data:
             raise ValueError(f"feedback law {path}: needs [law] and [plant] tables only (got {sorted(data)})")
         law = data["law"]
+        if not all(isinstance(data.get(t, {}), dict) for t in ("law", "plant", "weights")):
+            raise ValueError(f"feedback law {path}: [law], [plant] and [weights] must be tables")
         unknown = set(law) - {"T", "umax", "settle", "K", "L", "source"}
         if unknown:
             raise ValueError(f"feedback law {path}: unknown [law] keys {sorted(unknown)}")
