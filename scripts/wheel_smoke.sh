@@ -54,6 +54,7 @@ for _ in $(seq 200); do [ -s port ] && break; sleep 0.05; done
 import json
 t, f = json.load(open('analyze.json')), json.load(open('analyze_fb.json'))
 assert t['runs'] == [2, 2] and t['table']
-assert f['runs'] == [1] and 'feedback' in json.dumps(f), f.keys()
+(fb,) = f['sets']
+assert fb['runs_complete'] == 1 and fb['feedback']['hold_s'] > 0, fb
 "
 echo "wheel smoke: $(basename "$wheel") installed in a fresh venv; design (band, reversal), simulate (with a law), compare, feedback, rig-sim + rig run (with a law), analyze passed"

@@ -19,7 +19,10 @@ def test_parse_grid():
         "theta_f": [0.5, 1.0, 2.0],
         "robust": ["", "k+J2"],
     }
+    assert parse_grid(["robust_order=1,2"]) == {"robust_order": [1, 2]}
+    assert all(type(v) is int for v in parse_grid(["robust_order=1,2"])["robust_order"])
     for bad, words in (
+        (["robust_order=1,3"], "must be 1 or 2, got 3"),
         (["speed=1"], "NAME in"),
         (["umax=a,b"], "must be numbers"),
         (["T=0.005", "T=0.001"], "given twice"),
@@ -220,3 +223,28 @@ def test_a_server_that_answers_garbage_is_named_for_what_it_is(cli):
                 "--connect-timeout", "20", timeout=60)
     assert r.returncode == 1 and "is not a Dask scheduler" in r.stderr, r.stderr
     assert "Traceback" not in r.stderr
+
+
+def test_the_robust_cells_at_second_order_and_what_every_cell_was_for(cli, tmp_path, table1):
+    """``--robust-order 2``: the robust cells are the order-2 designs, the nominal cells unchanged;
+    the JSON and ``sweep.json`` say what every cell shares (plant, T, theta_f, umax, the order)."""
+    r = cli("sweep", "--T", "0.005", "--theta", "1", "--umax", "3.8e-3", "--grid", "robust=,k",
+            "--robust-order", "2", "--serial", "--json", "--out", str(tmp_path / "s"), timeout=300)
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    by = {c["robust"]: c for c in out["cells"]}
+    problem = DesignProblem(table1, theta_f=1.0, umax=3.8e-3)
+    assert by[""]["N"] == min_time(problem, T=5e-3).N
+    assert by["k"]["N"] == min_time(problem.replace(robust=("k",), robust_order=2), T=5e-3).N
+    assert by["k"]["N"] > min_time(problem.replace(robust=("k",)), T=5e-3).N  # order 2 costs time
+    assert out["base"] == {"T": 0.005, "theta_f": 1.0, "umax": 3.8e-3, "robust_order": 2}
+    assert out["params"]["k"] == table1.k and "table1" in out["plant_source"]
+    record = json.loads((tmp_path / "s" / "sweep.json").read_text())
+    assert record["base"] == out["base"] and record["axes"] == {"robust": ["", "k"]}
+    for args, words in (
+        (["--robust-order", "2"], "no cell here is robust"),
+        (["--grid", "robust_order=1,2"], "no cell here is robust"),
+        (["--robust", "k", "--robust-order", "2", "--grid", "robust_order=1,2"], "give one of them"),
+    ):
+        bad = cli("sweep", "--T", "0.005", "--theta", "1", "--umax", "3.8e-3", "--grid", "theta_f=1", *args)
+        assert bad.returncode == 2 and words in bad.stderr, bad.stderr

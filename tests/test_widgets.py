@@ -18,6 +18,13 @@ def test_design_explorer_redesigns_on_slider_change(table1):
     ex.robust.value = True
     # robust: its k-sensitivity states vanish at tf (the pulse count depends on the LP vertex)
     assert ex.design.problem.robust == ("k",) and np.allclose(ex.design.x[-1, 4:] * table1.k, 0, atol=1e-5)
+    assert not ex.robust_order.disabled
+    robust_tf = ex.design.tf
+    ex.robust_order.value = 2  # the second sensitivities vanish too, and the move is longer
+    assert ex.design.problem.robust_order == 2 and ex.design.tf > robust_tf
+    ex.robust.value = False  # nominal: no order, the choice greyed out
+    assert ex.robust_order.disabled and ex.design.problem.robust_order == 1
+    ex.robust.value = True
     ex.objective.value = "fuel"
     assert ex.design.problem.objective == "fuel" and ex.design.feasible
     ex.set("umax", 1.0e-3)  # N·m: below fs

@@ -114,7 +114,8 @@ def run(args) -> int:
             return EXIT_INFEASIBLE
         finally:
             rig.close()
-    print(f"{len(rs.complete_runs)} runs in {rs.path} (theta_f {theta_f:g} rad, plant {source})")
+    n = len(rs.complete_runs)
+    print(f"{n} run{'' if n == 1 else 's'} in {rs.path} (theta_f {theta_f:g} rad, plant {source})")
     return EXIT_OK
 
 

@@ -31,7 +31,7 @@ def add(sub) -> None:
         required=True,
         metavar="NAME=V1,V2,...",
         help="one axis of the grid (repeat): theta_f, umax, umin, T, J1, J2, k, fc, fs, eps, "
-        "intersample_step, robust (names joined by +, empty for nominal), objective",
+        "intersample_step, robust (names joined by +, empty for nominal), robust_order (1 or 2), objective",
     )
     add_target_options(w)  # every cell's, unless a --grid axis
     w.add_argument(
@@ -41,6 +41,12 @@ def add(sub) -> None:
         help="sample time of every cell, s (default: the plant's [design] hardware_period, else T)",
     )
     w.add_argument("--robust", metavar="P,...", help="robust to these parameters in every cell")
+    w.add_argument(
+        "--robust-order",
+        type=int,
+        choices=(1, 2),
+        help="the robust cells' sensitivities vanish to this order (default 1; 2: second derivatives too)",
+    )
     w.add_argument("--out", metavar="DIR", help="cells.jsonl and sweep.parquet here; finished cells are kept")
     w.add_argument("--scheduler", metavar="ADDRESS", help="a Dask scheduler (default: a local cluster)")
     w.add_argument("--serial", action="store_true", help="no Dask: one cell after the other")
@@ -57,7 +63,7 @@ def add(sub) -> None:
 def run(args) -> int:
     from twomass.scale.sweep import sweep
 
-    params, axes, base = _grid(args)
+    params, axes, base, source = _grid(args)
     if not (math.isfinite(args.connect_timeout) and 0 < args.connect_timeout <= 600):
         raise BadInput(f"--connect-timeout must be 0 .. 600 s, got {args.connect_timeout!r}")
     if args.connect_timeout != 30.0 and not args.scheduler:
@@ -84,8 +90,9 @@ def run(args) -> int:
         return EXIT_INFEASIBLE
     frame = result.frame
     if args.json:
-        print(json.dumps(result.to_json()))
+        print(json.dumps({**result.to_json(), "plant_source": source}))
     else:
+        print(f"plant: {source}; " + result.describe())
         print(frame.drop(columns=["reason"]).to_string(index=False))
     feasible = int(frame["feasible"].sum())
     print(
@@ -97,7 +104,8 @@ def run(args) -> int:
 
 
 def _grid(args):
-    """``(params, axes, base)``: the plant, the grid's axes and what every cell shares, all checked."""
+    """``(params, axes, base, source)``: the plant, the grid's axes, what every cell shares, all checked,
+    and where the plant came from."""
     from twomass.scale.sweep import parse_grid
 
     params, defaults, source = read_params(args)
@@ -125,8 +133,24 @@ def _grid(args):
         base[key] = value
     if args.robust:
         base["robust"] = "+".join(robust_names(args.robust))
+    _robust_order(args, axes, base)
     cells = 1
     for values in axes.values():
         cells *= len(values)
     limits.check_count("grid cells", cells, 1_000_000)
-    return params, axes, base
+    return params, axes, base, source
+
+
+def _robust_order(args, axes: dict, base: dict) -> None:
+    """``--robust-order`` into ``base``; it, or a robust_order axis, is refused where no cell is robust."""
+    if args.robust_order is not None:
+        if "robust_order" in axes:
+            raise BadInput("--robust-order and a --grid robust_order=... axis: give one of them")
+        base["robust_order"] = args.robust_order
+    if "robust_order" in axes or args.robust_order is not None:
+        robust_cells = bool(base.get("robust")) or any(axes.get("robust", []))
+        if not robust_cells:
+            raise BadInput(
+                "--robust-order (or a robust_order axis) goes with --robust or a --grid robust=... axis "
+                "naming parameters: no cell here is robust"
+            )

@@ -76,6 +76,8 @@ class DesignExplorer:
     ----------
     sliders : dict of ipywidgets.FloatSlider
     robust : ipywidgets.Checkbox
+    robust_order : ipywidgets.Dropdown
+        1 or 2: the order to which the sensitivities to k vanish (enabled with ``robust``).
     objective : ipywidgets.Dropdown
     design : Design
         The last design (possibly infeasible, with its reason).
@@ -115,8 +117,11 @@ class DesignExplorer:
         # while the slider shows it (value / scale * scale need not round-trip)
         self._exact = {name: (self.sliders[name].value, float(values[name])) for name in self.sliders}
         self.robust = w.Checkbox(value=False, description="robust to k")
+        self.robust_order = w.Dropdown(options=[("order 1", 1), ("order 2", 2)], value=1, disabled=True,
+                                       description="robust", layout=w.Layout(width="180px"))
         self.objective = w.Dropdown(options=list(OBJECTIVES), value="feasibility", description="objective")
-        self.robust.observe(self._changed, names="value")
+        self.robust.observe(self._robust_changed, names="value")
+        self.robust_order.observe(self._changed, names="value")
         self.objective.observe(self._changed, names="value")
         self.status = w.HTML()
         self.out = w.Output()
@@ -125,7 +130,8 @@ class DesignExplorer:
         self.png = b""
         self.design = None
         self.seconds = self.design_seconds = 0.0
-        controls = w.VBox([*self.sliders.values(), w.HBox([self.robust, self.objective]), self.status])
+        controls = w.VBox([*self.sliders.values(), w.HBox([self.robust, self.robust_order]), self.objective,
+                           self.status])
         self.widget = w.HBox([controls, self.out])
         self.update()
 
@@ -155,6 +161,10 @@ class DesignExplorer:
     def _changed(self, change) -> None:
         self.update()
 
+    def _robust_changed(self, change) -> None:
+        self.robust_order.disabled = not self.robust.value  # a nominal design has no order
+        self.update()
+
     def problem(self) -> DesignProblem:
         v = {n: self.value(n) for n in self.sliders}
         params = Parameters(J1=v["J1"], J2=v["J2"], k=v["k"], fc=v["fc"], fs=max(v["fs"], v["fc"]))
@@ -163,6 +173,7 @@ class DesignExplorer:
             theta_f=v["theta_f"],
             umax=v["umax"],
             robust=("k",) if self.robust.value else (),
+            robust_order=self.robust_order.value if self.robust.value else 1,
             objective=self.objective.value,
         )
 

@@ -12,6 +12,7 @@ On disk (``out``)::
 
     cells.jsonl     one JSON object per finished cell, appended as it finishes
     sweep.parquet   the whole table once the sweep ends (also sweep.csv)
+    sweep.json      what every cell was computed for: the plant, the fixed inputs, the axes
 """
 
 from __future__ import annotations
@@ -43,7 +44,7 @@ __all__ = [
 ]
 
 PLANT_FIELDS = ("J1", "J2", "k", "fc", "fs")
-PROBLEM_FIELDS = ("theta_f", "umax", "umin", "robust", "objective", "eps", "intersample_step")
+PROBLEM_FIELDS = ("theta_f", "umax", "umin", "robust", "robust_order", "objective", "eps", "intersample_step")
 #: Names a grid axis may take.
 GRID_NAMES = (*PROBLEM_FIELDS, "T", *PLANT_FIELDS)
 #: What each finished cell reports besides its grid values.
@@ -54,7 +55,8 @@ def parse_grid(items) -> dict:
     """``["theta_f=0.5,1,2", "robust=,k"]`` -> ``{"theta_f": [0.5, 1.0, 2.0], "robust": ["", "k"]}``.
 
     Numbers for numeric inputs; ``robust`` takes names joined by ``+`` (``k+J2``)
-    and the empty string for nominal; ``objective`` takes objective names.
+    and the empty string for nominal; ``robust_order`` 1 or 2 (the robust cells' order);
+    ``objective`` takes objective names.
     """
     axes: dict = {}
     for item in items:
@@ -77,6 +79,11 @@ def parse_grid(items) -> dict:
             bad = [v for v, x in zip(raw, axes[name], strict=True) if not math.isfinite(x)]
             if bad:  # nan/inf would make no design and invalid JSON (NaN, Infinity)
                 raise ValueError(f"grid axis {name}: values must be finite numbers, got {', '.join(bad)}")
+            if name == "robust_order":
+                bad = [v for v, x in zip(raw, axes[name], strict=True) if x not in (1, 2)]
+                if bad:
+                    raise ValueError(f"grid axis robust_order: values must be 1 or 2, got {', '.join(bad)}")
+                axes[name] = [int(x) for x in axes[name]]
         if not raw or (name not in ("robust",) and "" in raw):
             raise ValueError(f"grid axis {name}: give at least one value")
     return axes
@@ -108,6 +115,8 @@ def _cell_inputs(merged: dict, params: dict) -> tuple[Parameters, dict]:
     robust = kw.get("robust", ())
     if isinstance(robust, str):
         kw["robust"] = tuple(r for r in robust.split("+") if r)
+    if "robust_order" in kw:  # the order of the robust cells; a nominal cell has no sensitivities
+        kw["robust_order"] = int(kw["robust_order"]) if kw.get("robust") else 1
     return plant, kw
 
 
@@ -160,19 +169,37 @@ class SweepResult:
         Where it is stored.
     computed : int
         Cells computed in this call (the rest came from disk).
+    params : dict or None
+        The plant every cell starts from (N·m·s², N·m/rad, N·m), before its own axes.
+    base : dict or None
+        The inputs every cell shares (``T`` s, ``theta_f`` rad, ``umax`` N·m, ``robust`` ...).
     """
 
     frame: object
     axes: dict
     path: Path | None = None
     computed: int = 0
+    params: dict | None = None
+    base: dict | None = None
 
     def to_json(self) -> dict:
-        """``{"cells": [...]}``: each cell's grid values and its N, tf, feasible, reason (the CLI contract)."""
+        """``{"cells": [...]}``: each cell's grid values and its N, tf, feasible, reason (the CLI
+        contract); beside it ``params`` and ``base``, what every cell was computed for, when known."""
         cells = []
         for row in self.frame.to_dict("records"):
             cells.append({k: _plain(v) for k, v in row.items()})
-        return {"cells": cells}
+        out = {"cells": cells}
+        if self.params is not None:
+            out["params"] = dict(self.params)
+        if self.base is not None:
+            out["base"] = {k: _plain(v) for k, v in self.base.items()}
+        return out
+
+    def describe(self) -> str:
+        """One line: what every cell shares (the plant and the fixed inputs)."""
+        plant = ", ".join(f"{k} {v:.4g}" for k, v in (self.params or {}).items() if isinstance(v, int | float))
+        fixed = ", ".join(f"{k} {v if isinstance(v, str) else format(v, '.4g')}" for k, v in (self.base or {}).items())
+        return f"every cell: plant {plant or '(not recorded)'}; {fixed or 'no fixed inputs'} (SI units)"
 
     def map(self, value: str = "tf", x: str | None = None, y: str | None = None):
         """``value`` as a 2-D table over two axes (rows ``y``, columns ``x``), other axes fixed."""
@@ -436,11 +463,13 @@ def sweep(
     frame = pd.DataFrame([done[key] for key in keys])
     if path is not None:
         frame.to_csv(path / "sweep.csv", index=False)
+        record = {"schema": CELL_SCHEMA, "params": pdict, "base": base, "axes": axes}
+        (path / "sweep.json").write_text(json.dumps(record, indent=1, default=_plain) + "\n")
         with contextlib.suppress(ImportError):
             frame.assign(reason=frame["reason"].astype("string")).to_parquet(
                 path / "sweep.parquet", index=False
             )
-    return SweepResult(frame, axes, path, len(todo))
+    return SweepResult(frame, axes, path, len(todo), params=pdict, base=base)
 
 
 def _compute(todo, pdict, base, scheduler, serial, n_workers, connect_timeout=30.0):
@@ -473,7 +502,7 @@ def _cost(values: dict, params: dict, base: dict) -> float:
     merged = {**base, **values}
     try:
         plant, kw = _cell_inputs(merged, params)
-        blocks = 1 + len(kw.get("robust", ()))
+        blocks = 1 + len(kw.get("robust", ())) * kw.get("robust_order", 1)
         samples = rigid_body_time(plant, abs(float(merged["theta_f"])), float(merged["umax"])) / float(
             merged["T"]
         )
