@@ -114,9 +114,12 @@ def run(args) -> int:
             return EXIT_INFEASIBLE
         finally:
             rig.close()
-    n = len(rs.complete_runs)
-    print(f"{n} run{'' if n == 1 else 's'} in {rs.path} (theta_f {theta_f:g} rad, plant {source})")
+    print(f"{_runs(len(rs.complete_runs))} in {rs.path} (theta_f {theta_f:g} rad, plant {source})")
     return EXIT_OK
+
+
+def _runs(n: int) -> str:
+    return f"{n} run" if n == 1 else f"{n} runs"
 
 
 def _plant_mismatch(out, params) -> str:
