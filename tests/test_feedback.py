@@ -322,3 +322,73 @@ def test_the_record_a_set_keeps_reads_back_as_the_law(law):
         FeedbackLaw.from_record({k: v for k, v in law_record(law).items() if k != "K"})
     with pytest.raises(ValueError, match="must be a table"):
         FeedbackLaw.from_record("a law")
+
+
+def test_a_pid_law_is_checked_played_and_kept_like_the_lqr(law, table1, nominal, tmp_path):
+    """``pid_law``: K is [kp, 0, kd, 0, 0, ki] beside the Kalman observer; gains that keep the margins
+    pass, gains that do not are refused with their numbers. On the open-loop runs' draws the PID
+    narrows the worst final error (open loop: over 10 %) and the LQR law narrows it further.
+    The file and the run set's record read back as the same PID; a K that is not the PID's, or an
+    LQR weight in a PID file, is refused."""
+    from twomass.design.closed_loop import law_record
+    from twomass.design.feedback import assess, pid_law
+
+    pid = pid_law(table1, T, 3.8e-3, 0.002, 0.003, 0.001)
+    assert pid.K.tolist() == [0.002, 0.0, 0.001, 0.0, 0.0, 0.003] and np.array_equal(pid.L, law.L)
+    a = check(pid)
+    assert a["gain_margin"] > 2 and a["phase_margin"] > 30
+    assert a["spectral_radius"]["nominal"] > assess(law)["spectral_radius"]["nominal"]  # slower than the LQR
+    with pytest.raises(ValueError, match="spectral radius"):
+        check(pid_law(table1, T, 3.8e-3, 0.04, 0.1, 0.004))
+    with pytest.raises(ValueError, match="kp and ki are both 0"):
+        pid_law(table1, T, 3.8e-3, 0.0, 0.0, 0.001)
+
+    var = Variation(settle=1.0)
+    runs = 10
+    open_rs = virtual_experiments(table1, nominal.u, T, theta_f=1.0, runs=runs, seed=3, variation=var)
+    worst = {"open": max(abs(r.theta1[-1] - 1.0) for r in open_rs.runs)}
+    for name, lw in (("pid", pid), ("lqr", law)):
+        rs = closed_loop_experiments(lw, table1, nominal.u, theta_f=1.0, runs=runs, seed=3, variation=var)
+        worst[name] = max(abs(r.data["theta1_true"].iloc[-1] - 1.0) for r in rs.runs)
+        assert max(np.abs(r.u).max() for r in rs.runs) <= lw.umax
+    assert worst["open"] > 0.1 and worst["pid"] < 0.5 * worst["open"] and worst["lqr"] < worst["pid"], worst
+
+    path = tmp_path / "pid.toml"
+    path.write_text(pid.to_toml())
+    back = FeedbackLaw.from_toml(path)
+    assert back.pid == (0.002, 0.003, 0.001) and np.array_equal(back.K, pid.K)
+    assert FeedbackLaw.from_record(law_record(pid)).pid == pid.pid
+    text = pid.to_toml()
+    bad = tmp_path / "bad.toml"
+    bad.write_text(text.replace("K = [0.002,", "K = [0.003,"))
+    with pytest.raises(ValueError, match="is not the PID's"):
+        FeedbackLaw.from_toml(bad)
+    (tmp_path / "bad2.toml").write_text(text.replace("[weights]\n", "[weights]\nangle = 1.0\n"))
+    with pytest.raises(ValueError, match="only the observer weight"):
+        FeedbackLaw.from_toml(tmp_path / "bad2.toml")
+
+
+def test_a_pid_law_on_a_plant_that_is_not_table1():
+    """The light plant at 4 ms: gains that keep the margins there (found on a grid of 75) pass."""
+    from twomass.design.feedback import pid_law
+
+    a = check(pid_law(LIGHT, 4e-3, 6e-3, 0.01, 0.01, 0.005))
+    assert a["stable"] and a["gain_margin"] > 2 and a["phase_margin"] > 30
+
+
+def test_the_study_adds_a_row_per_further_law(table1, law):
+    """``study(others={"PID": ...})``: a row ``robust + PID`` on the same draws as the others; a
+    further law with another hold is refused (every row is logged over the same window)."""
+    from twomass.analysis.feedback import study
+    from twomass.design.feedback import pid_law
+
+    pid = pid_law(table1, T, 3.8e-3, 0.002, 0.003, 0.001)
+    s = study(table1, 1.0, 3.8e-3, T, law, runs=4, k_errors=(0.0,), rows=("robust + feedback",),
+              others={"PID": pid})
+    assert list(s.measures[0.0]) == ["robust + feedback", "robust + PID"]
+    a, b = s.runs[0.0]["robust + feedback"][0], s.runs[0.0]["robust + PID"][0]
+    assert np.array_equal(a.u_star, b.u_star) and not np.array_equal(a.u, b.u)
+    assert "| robust + PID |" in s.table(0.0)
+    slow = pid_law(table1, T, 3.8e-3, 0.002, 0.003, 0.001, settle=2.0)
+    with pytest.raises(ValueError, match="PID: the law holds 2 s"):
+        study(table1, 1.0, 3.8e-3, T, law, runs=2, k_errors=(0.0,), others={"PID": slow})

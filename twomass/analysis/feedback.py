@@ -8,7 +8,9 @@ Rows (:data:`ROWS`):
 - ``open-loop nominal`` / ``open-loop robust``: the LP's minimum-time profiles, nothing else;
 - ``feedback alone``: no profile; the same law tracks a rigid-body move of the nominal profile's
   duration (both inertias on a smooth quintic from 0 to theta_f, at rest at both ends);
-- ``nominal + feedback`` / ``robust + feedback``: each profile with the law tracking its prediction.
+- ``nominal + feedback`` / ``robust + feedback``: each profile with the law tracking its prediction;
+- ``robust + NAME`` for each further law given to :func:`study` (``others``, e.g. a PID law of
+  :func:`twomass.design.feedback.pid_law`): the robust profile with that law, on the same draws.
 
 Measures per run (SI units): ``error1`` (theta1 at the end less theta_f, rad), ``error2`` (theta2's
 mean over the last whole periods of its swing about a held inertia 1, less theta_f, rad),
@@ -167,21 +169,26 @@ class FeedbackStudy:
 
 def study(
     params: Parameters, theta_f: float, umax: float, T: float, law, *, runs: int = 25, seed: int = 1,
-    variation=None, k_errors=(0.0, -0.1, 0.1), plant: str = "given in Python", rows=ROWS,
+    variation=None, k_errors=(0.0, -0.1, 0.1), plant: str = "given in Python", rows=ROWS, others=None,
 ) -> FeedbackStudy:
     """Every row of :data:`ROWS` on ``runs`` paired draws of ``variation`` (default
     :class:`twomass.plant.experiments.Variation` ()), at each relative error of the true stiffness.
 
     ``law`` (:class:`twomass.design.feedback.FeedbackLaw`) must be for ``T``; the profiles are
-    designed for ``params`` at ``T`` (nominal and robust to k)."""
+    designed for ``params`` at ``T`` (nominal and robust to k). ``others`` (name to law, each for
+    ``T``) adds a row ``robust + NAME`` per law."""
     from twomass.design.closed_loop import play, reference
     from twomass.design.feedback import FeedbackLaw
     from twomass.design.lp import DesignProblem
     from twomass.design.search import min_time
     from twomass.plant.experiments import Variation, draw_run, run_rng
 
-    if abs(law.T - T) > 1e-9 * T:
-        raise ValueError(f"the law is for a period of {law.T:g} s, the study's is {T:g} s")
+    others = dict(others or {})
+    for name, lw in {"law": law, **others}.items():
+        if abs(lw.T - T) > 1e-9 * T:
+            raise ValueError(f"{name}: the law is for a period of {lw.T:g} s, the study's is {T:g} s")
+        if lw.settle != law.settle:  # every row is logged over the same window
+            raise ValueError(f"{name}: the law holds {lw.settle:g} s, the study's law {law.settle:g} s")
     variation = variation or Variation()
     nominal = min_time(DesignProblem(params, theta_f, umax), T=T)
     robust = min_time(DesignProblem(params, theta_f, umax, robust=("k",)), T=T)
@@ -195,7 +202,9 @@ def study(
                            nominal.tf),
         "nominal + feedback": (law, nominal.u, None, nominal.tf),
         "robust + feedback": (law, robust.u, None, robust.tf),
+        **{f"robust + {name}": (lw, robust.u, None, robust.tf) for name, lw in others.items()},
     }
+    rows = (*rows, *(f"robust + {name}" for name in others))
     for row, (lw, u, xs, tf) in plays.items():  # each row's reference, once for every stiffness
         if xs is None and row in rows:
             plays[row] = (lw, u, reference(params, u, T, theta_f, len(u) + math.ceil(after / T)), tf)

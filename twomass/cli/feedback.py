@@ -20,7 +20,7 @@ __all__ = ["add", "run"]
 
 
 def add(sub) -> None:
-    f = sub.add_parser("feedback", help="design the feedback law played beside a profile (LQR with observer)")
+    f = sub.add_parser("feedback", help="design the feedback law played beside a profile (LQR or PID, with observer)")
     add_plant_options(f)
     f.add_argument("--umax", type=float, metavar="NM",
                    help="the motor's torque range is -umax .. umax, N·m (default: [design] umax)")
@@ -29,6 +29,9 @@ def add(sub) -> None:
     f.add_argument("--weights", metavar="NAME=V[,...]",
                    help="LQR and observer weights: angle, velocity, integral, torque, angle_scale (rad), "
                    "observer (defaults in twomass.design.feedback.Weights)")
+    f.add_argument("--pid", metavar="KP,KI,KD",
+                   help="a PID law on inertia 1 in place of the LQR: kp N·m/rad, ki N·m/(rad·s), kd N·m·s/rad "
+                   "(kd on the observer's velocity estimate); checked like any law")
     f.add_argument("--settle", type=float, metavar="S", default=None,
                    help="hold the target this long after the move, then off (zero torque); default 1 s")
     f.add_argument("--out", metavar="LAW.toml", help="write the law (TOML); refused if the law fails its checks")
@@ -36,7 +39,7 @@ def add(sub) -> None:
 
 
 def run(args) -> int:
-    from twomass.design.feedback import Weights, assess, check, design_law
+    from twomass.design.feedback import assess, check
 
     params, defaults, source = read_params(args)
     umax = given_value(args, "--umax", "umax", defaults, "umax", source, "NM")
@@ -50,8 +53,7 @@ def run(args) -> int:
         if Path(args.out).exists():
             raise BadInput(f"--out {args.out} exists: a law is never written over another file")
     try:
-        weights = Weights.parse(args.weights) if args.weights else Weights()
-        law = design_law(params, T, umax, weights, settle=1.0 if args.settle is None else args.settle, source=source)
+        law = _law(args, params, T, umax, source)
         figures = assess(law)
     except ValueError as exc:
         raise BadInput(str(exc)) from None
@@ -59,6 +61,8 @@ def run(args) -> int:
         from dataclasses import asdict
 
         print(json.dumps({"T": law.T, "umax": law.umax, "settle": law.settle, "plant_source": source,
+                          "form": "pid" if law.pid is not None else "lqr",
+                          **({"pid": list(law.pid)} if law.pid is not None else {}),
                           "K": law.K.tolist(), "weights": asdict(law.weights), **figures}))
     else:
         print(_text(law, figures))
@@ -74,10 +78,28 @@ def run(args) -> int:
     return EXIT_OK
 
 
+def _law(args, params, T: float, umax: float, source: str):
+    """The LQR law for ``--weights``, or with ``--pid`` the PID law (which takes only the observer weight)."""
+    from twomass.design.feedback import Weights, design_law, pid_law
+
+    weights = Weights.parse(args.weights) if args.weights else Weights()
+    settle = 1.0 if args.settle is None else args.settle
+    if args.pid is None:
+        return design_law(params, T, umax, weights, settle=settle, source=source)
+    others = sorted(k.partition("=")[0].strip() for k in args.weights.split(",")) if args.weights else []
+    if set(others) - {"observer"}:
+        raise ValueError(f"--weights {args.weights}: with --pid only the observer weight applies (got {others})")
+    from twomass.design.feedback import _pid_gains
+
+    kp, ki, kd = _pid_gains(args.pid, "--pid")
+    return pid_law(params, T, umax, kp, ki, kd, settle=settle, observer=weights.observer, source=source)
+
+
 def _text(law, a: dict) -> str:
     radius = ", ".join(f"{k} {v:.4f}" for k, v in a["spectral_radius"].items())
     return (
-        f"feedback law for {law.source}: T {law.T:g} s, torque -{1e3 * law.umax:.4g} .. {1e3 * law.umax:.4g} mN·m, "
+        f"{'PID' if law.pid is not None else 'LQR'} feedback law for {law.source}: T {law.T:g} s, "
+        f"torque -{1e3 * law.umax:.4g} .. {1e3 * law.umax:.4g} mN·m, "
         f"hold {law.settle:g} s then off\n"
         f"gains K: {', '.join(f'{v:.4g}' for v in law.K)} (theta1, theta2 N·m/rad; omega1, omega2 N·m·s/rad; "
         f"d 1; q N·m/(rad·s))\n"

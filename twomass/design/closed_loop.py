@@ -172,7 +172,9 @@ def law_record(law: FeedbackLaw) -> dict:
 
     return {
         "T": law.T, "umax": law.umax, "settle": law.settle, "K": law.K.tolist(), "L": law.L.tolist(),
-        "weights": asdict(law.weights), "source": law.source, "plant": law.plant.as_dict(),
+        "weights": asdict(law.weights) if law.pid is None else {"observer": law.weights.observer},
+        "source": law.source, "plant": law.plant.as_dict(),
+        **({"pid": list(law.pid)} if law.pid is not None else {}),
     }
 
 

@@ -43,6 +43,8 @@ __all__ = [
     "Weights",
     "FeedbackLaw",
     "design_law",
+    "pid_law",
+    "observer_gain",
     "assess",
     "check",
     "MIN_GAIN_MARGIN",
@@ -141,6 +143,10 @@ class FeedbackLaw:
     weights : Weights
     source : str
         Where the plant came from.
+    pid : tuple of float, optional
+        ``(kp, ki, kd)`` for a PID law (:func:`pid_law`): N·m/rad on theta1's error, N·m/(rad·s) on
+        its integral, N·m·s/rad on omega1's estimated error; then ``K`` is ``[kp, 0, kd, 0, 0, ki]``
+        and only the observer weight applies. None for the LQR law.
     """
 
     T: float
@@ -151,6 +157,7 @@ class FeedbackLaw:
     plant: Parameters
     weights: Weights = field(default_factory=Weights)
     source: str = "given in Python"
+    pid: tuple | None = None
 
     def to_toml(self) -> str:
         """The law as TOML: ``[law]`` (T, umax, settle, K, L), ``[weights]`` and ``[plant]``."""
@@ -167,9 +174,12 @@ class FeedbackLaw:
             f"K = {arr(self.K)}  # on e_theta1, e_theta2 (rad), e_omega1, e_omega2 (rad/s), d (N·m), q (rad·s)",
             f"L = {arr(self.L)}  # observer gain, 4 x 2 by rows",
             f'source = "{self.source}"',
+            *([f"pid = {arr(self.pid)}  # kp N·m/rad, ki N·m/(rad·s), kd N·m·s/rad: K is these gains"]
+              if self.pid is not None else []),
             "",
             "[weights]",
-            *(f"{name} = {getattr(w, name)!r}" for name in w.__dataclass_fields__),
+            *(f"{name} = {getattr(w, name)!r}" for name in
+              (("observer",) if self.pid is not None else w.__dataclass_fields__)),
             "",
             "[plant]",
             *(f"{k} = {v!r}" for k, v in self.plant.as_dict().items() if isinstance(v, int | float)),
@@ -194,7 +204,7 @@ class FeedbackLaw:
         file is."""
         if not isinstance(record, dict):
             raise ValueError(f"the run set's feedback record must be a table, got {type(record).__name__}")
-        law = {k: record[k] for k in ("T", "umax", "settle", "K", "L", "source") if k in record}
+        law = {k: record[k] for k in ("T", "umax", "settle", "K", "L", "source", "pid") if k in record and record[k] is not None}
         data = {"law": law, "plant": record.get("plant", {}), "weights": record.get("weights", {})}
         return cls._from_tables(data, "the run set's feedback record")
 
@@ -207,7 +217,7 @@ class FeedbackLaw:
         law = data["law"]
         if not all(isinstance(data.get(t, {}), dict) for t in ("law", "plant", "weights")):
             raise ValueError(f"feedback law {path}: [law], [plant] and [weights] must be tables")
-        unknown = set(law) - {"T", "umax", "settle", "K", "L", "source"}
+        unknown = set(law) - {"T", "umax", "settle", "K", "L", "source", "pid"}
         if unknown:
             raise ValueError(f"feedback law {path}: unknown [law] keys {sorted(unknown)}")
         for key in ("T", "umax", "settle", "K", "L"):
@@ -225,8 +235,17 @@ class FeedbackLaw:
             weights = Weights(**data.get("weights", {}))
         except (TypeError, ValueError) as exc:
             raise ValueError(f"feedback law {path}: [plant] or [weights]: {exc}") from None
+        pid = None
+        if "pid" in law:
+            pid = _pid_gains(law["pid"], f"feedback law {path}: [law] pid")
+            if set(data.get("weights", {})) - {"observer"}:
+                raise ValueError(f"feedback law {path}: a PID law takes only the observer weight, got "
+                                 f"{sorted(data['weights'])}")
+            if not np.array_equal(K, _pid_K(*pid)):
+                raise ValueError(f"feedback law {path}: K {K.tolist()} is not the PID's [kp, 0, kd, 0, 0, ki] "
+                                 f"for pid {list(pid)}")
         return cls(float(law["T"]), float(law["umax"]), K, L.reshape(4, 2), float(law["settle"]), plant,
-                   weights, str(law.get("source", f"file {path}")))
+                   weights, str(law.get("source", f"file {path}")), pid)
 
 
 # -- the model the gains are designed on ----------------------------------------------------------
@@ -279,19 +298,85 @@ def design_law(
                  w.integral / (a * period) ** 2])
     R = np.array([[w.torque / umax**2]])
     A, B = augmented(params, T)
+    try:
+        K, _, _ = control.dlqr(A, B, Q, R)
+    except (control.ControlArgument, ValueError, np.linalg.LinAlgError) as exc:
+        raise ValueError(f"no feedback law for these weights ({w}): {exc}") from None
+    L = observer_gain(params, T, umax, w.observer, counts_per_rev)
+    return FeedbackLaw(T, float(umax), np.asarray(K, dtype=float)[0], L, float(settle), params, w, source)
+
+
+def observer_gain(params: Parameters, T: float, umax: float, observer: float = 1.0,
+                  counts_per_rev: int = COUNTS_PER_REV) -> np.ndarray:
+    """The current estimator's gain (4 x 2, per rad of each encoder's innovation): a steady-state
+    Kalman filter on the sliding model at period ``T`` (s), measurement noise the quantisation of
+    ``counts_per_rev`` counts a turn, process noise ``observer`` times :data:`FRICTION_SCATTER` fc
+    (N·m; at least 1e-3 of ``umax``)."""
+    import control
+
     Ad, Bd = zoh(*state_space(params), T)
     C = np.array([[1.0, 0, 0, 0], [0, 1.0, 0, 0]])
     quant = (2 * math.pi / counts_per_rev) ** 2 / 12 if counts_per_rev else 1e-12
-    noise = (w.observer * FRICTION_SCATTER * max(params.fc, 1e-3 * umax)) ** 2
+    noise = (observer * FRICTION_SCATTER * max(params.fc, 1e-3 * umax)) ** 2
     RN = quant * np.eye(2)
     try:
-        K, _, _ = control.dlqr(A, B, Q, R)
         _, P, _ = control.dlqe(Ad, Bd, C, np.array([[noise]]), RN)  # P: the prediction's error covariance
     except (control.ControlArgument, ValueError, np.linalg.LinAlgError) as exc:
-        raise ValueError(f"no feedback law for these weights ({w}): {exc}") from None
-    L = P @ C.T @ np.linalg.inv(C @ P @ C.T + RN)  # the current estimator's gain (the reading of this sample)
-    return FeedbackLaw(T, float(umax), np.asarray(K, dtype=float)[0], np.asarray(L, dtype=float), float(settle),
-                       params, w, source)
+        raise ValueError(f"no observer for observer weight {observer!r}: {exc}") from None
+    return np.asarray(P @ C.T @ np.linalg.inv(C @ P @ C.T + RN), dtype=float)  # with this sample's reading
+
+
+def _pid_gains(value, what: str) -> tuple[float, float, float]:
+    """``(kp, ki, kd)`` checked: three finite, non-negative numbers, kp or ki above zero."""
+    if isinstance(value, str):
+        value = value.split(",")
+    try:
+        gains = tuple(float(v) for v in value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{what} must be three numbers KP,KI,KD, got {value!r}") from None
+    if len(gains) != 3 or not all(math.isfinite(g) and g >= 0 for g in gains):
+        raise ValueError(f"{what} must be three finite non-negative numbers KP,KI,KD, got {value!r}")
+    if gains[0] == 0 and gains[1] == 0:
+        raise ValueError(f"{what}: kp and ki are both 0, so nothing holds the target ({value!r})")
+    return gains
+
+
+def _pid_K(kp: float, ki: float, kd: float) -> np.ndarray:
+    """The PID as the law's gains on ``[e_theta1, e_theta2, e_omega1, e_omega2, d, q]``."""
+    return np.array([kp, 0.0, kd, 0.0, 0.0, ki])
+
+
+def pid_law(
+    params: Parameters, T: float, umax: float, kp: float, ki: float, kd: float, *, settle: float = 1.0,
+    observer: float = 1.0, counts_per_rev: int = COUNTS_PER_REV, source: str = "given in Python",
+) -> FeedbackLaw:
+    """A PID law on inertia 1 played like the LQR law (:class:`twomass.design.closed_loop.Tracker`):
+    ``d = -(kp e_theta1 + kd e^_omega1 + ki q)``, with ``e^_omega1`` the observer's estimate
+    (:func:`observer_gain`) and ``q`` the integral of theta1's reading against the reference.
+
+    Parameters
+    ----------
+    kp : float
+        N·m/rad.
+    ki : float
+        N·m/(rad·s).
+    kd : float
+        N·m·s/rad.
+
+    Its margins are :func:`assess`'s as for any law; :func:`check` refuses one that fails them.
+    Table I at 5 ms, for example: kp 0.002, ki 0.003, kd 0.001 keeps a gain margin of 2.4 and 47°
+    of phase, slower than the LQR law (largest pole 0.995 against 0.980)."""
+    from twomass.core import limits
+
+    T = limits.check_step(T)
+    if not (isinstance(umax, int | float) and math.isfinite(umax) and umax > 0):
+        raise ValueError(f"umax must be a positive torque (N·m), got {umax!r}")
+    if not (isinstance(settle, int | float) and math.isfinite(settle) and settle >= 0):
+        raise ValueError(f"settle must be a non-negative duration (s), got {settle!r}")
+    gains = _pid_gains((kp, ki, kd), "pid")
+    L = observer_gain(params, T, umax, observer, counts_per_rev)
+    return FeedbackLaw(T, float(umax), _pid_K(*gains), L, float(settle), params, Weights(observer=observer),
+                       source, gains)
 
 
 # -- stability and margins --------------------------------------------------------------------------
