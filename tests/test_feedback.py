@@ -244,6 +244,25 @@ def test_commands(cli, tmp_path):
     assert cli("design", "--T", "0.01", "--out", str(slow)).returncode == 0
     wrong = cli("simulate", "--profile", str(slow), "--feedback", str(law_path))
     assert wrong.returncode == 2 and "period of 0.005 s, the profile's is 0.01 s" in wrong.stderr
+    # a PID in place of the LQR: written with its gains, played by simulate, its budget replayed with it
+    pid_path = tmp_path / "pid.toml"
+    pid = cli("feedback", "--pid", "0.002,0.003,0.001", "--out", str(pid_path), "--json")
+    assert pid.returncode == 0, pid.stderr
+    got = json.loads(pid.stdout)
+    assert got["form"] == "pid" and got["pid"] == [0.002, 0.003, 0.001] and got["K"][5] == 0.003
+    assert "pid = [0.002, 0.003, 0.001]" in pid_path.read_text()
+    sim = cli("simulate", "--profile", str(profile), "--feedback", str(pid_path), "--runs", "3", "--json",
+              "--out", str(tmp_path / "pid_runs"))
+    assert sim.returncode == 0, sim.stderr
+    seen = json.loads(cli("analyze", str(tmp_path / "pid_runs"), "--json").stdout)["sets"][0]
+    assert seen["error_budget"]["closed_loop"] and seen["feedback"]["hold_s"] == 1.0
+    for args, code, words in (
+        (["--pid", "0.04,0.1,0.004"], 1, "spectral radius"),
+        (["--pid", "0.04,0.1"], 2, "three finite non-negative numbers"),
+        (["--pid", "0.002,0.003,0.001", "--weights", "angle=1"], 2, "only the observer weight"),
+    ):
+        bad = cli("feedback", *args)
+        assert bad.returncode == code and words in bad.stderr, bad.stderr
 
 
 def test_the_study_compares_rows_on_the_same_draws(table1, law):
