@@ -57,9 +57,10 @@ CANDIDATES = 20_000
 NEAR_FLOOR = 1e-2
 #: Times a round's correction is solved again with the floors it would break added.
 FLOOR_ROUNDS = 10
-#: How far under a floor left out of the correction (rad/s) brings it in: a tenth of the
-#: acceptance's :data:`~twomass.design.lp.checks.FLOOR_TOL`.
-FLOOR_SLACK = 1e-6
+#: How far under a floor left out of the correction brings it in, as a fraction of the floor's
+#: tolerance in the acceptance (:func:`~twomass.design.lp.checks.acceptance`: 1e-5 rad/s, or 1 % of
+#: a smaller floor).
+FLOOR_SLACK = 0.1
 
 
 def _responses(problem: DesignProblem, T: float, N: int) -> np.ndarray:
@@ -150,6 +151,7 @@ def _step(problem: DesignProblem, T: float, u, check: Check, H: np.ndarray, free
         return _correction(problem, lo, hi, G_eq, e_eq, np.zeros((0, free.size)), np.zeros(0))
     floors = _margins(problem, T, u, check.x)
     active = floors.below(NEAR_FLOOR)
+    slack = FLOOR_SLACK * check.tolerances["omega1>=eps"]  # rad/s
     for _ in range(FLOOR_ROUNDS):
         G_floor, need = _floor_rows(problem, T, H, free, floors, np.flatnonzero(active))
         step = _correction(problem, lo, hi, G_eq, e_eq, G_floor, need)
@@ -157,7 +159,7 @@ def _step(problem: DesignProblem, T: float, u, check: Check, H: np.ndarray, free
             return None
         trial = u.copy()
         trial[free] += step
-        after = _margins(problem, T, trial, simulate_discrete(problem, T, trial)).below(-FLOOR_SLACK)
+        after = _margins(problem, T, trial, simulate_discrete(problem, T, trial)).below(-slack)
         if not (after & ~active).any():
             return step
         active |= after
