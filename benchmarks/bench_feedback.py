@@ -12,8 +12,8 @@ For Table I (1 rad, 3.8 mN·m, 5 ms) and the light plant (2.5 rad, 8 mN·m, 4 ms
   change with its 95 % interval);
 - torque within its range in every sample; the move no longer than the profile and the law's hold.
 
-A row ``robust + PID`` plays the robust profile with a PID on inertia 1 (:data:`PID`,
-:func:`twomass.design.feedback.pid_law`) that keeps the same margins; its final error is compared,
+A row ``robust + PID`` plays the robust profile with a PID on inertia 1 that keeps the same margins
+(:func:`twomass.design.feedback.tune_pid`: the fastest on its grid); its final error is compared,
 run by run, with the open loop's and the LQR law's.
 
 Run: ``python benchmarks/bench_feedback.py`` (about 30 s).
@@ -26,15 +26,12 @@ import warnings
 
 from twomass import Parameters, preset
 from twomass.analysis.feedback import study
-from twomass.design.feedback import check, design_law, pid_law
+from twomass.design.feedback import check, design_law, tune_pid
 
 PLANTS = {
     "Table I": (preset("table1"), 1.0, 3.8e-3, 5e-3),
     "light plant": (Parameters(J1=3.1e-4, J2=1.6e-4, k=0.035, fc=1.2e-3, fs=2.0e-3), 2.5, 8e-3, 4e-3),
 }
-#: A PID on inertia 1 per plant (kp N·m/rad, ki N·m/(rad·s), kd N·m·s/rad): among the gains of a grid
-#: (144 on Table I, 75 on the light plant) that pass check, one of the fastest (least largest pole).
-PID = {"Table I": (0.002, 0.003, 0.001), "light plant": (0.02, 0.03, 0.005)}
 
 
 def main() -> None:
@@ -46,9 +43,10 @@ def main() -> None:
         print(f"## {name}: theta_f {theta_f:g} rad, Umax {1e3 * umax:g} mN·m, T {1e3 * T:g} ms\n")
         print(f"law: poles |z| {', '.join(f'{k} {v:.4f}' for k, v in a['spectral_radius'].items())}; gain margin "
               f"x{a['gain_margin']:.3g}, phase {a['phase_margin']:.3g} deg, {a['delay_samples']} extra samples of delay\n")
-        pid = pid_law(p, T, umax, *PID[name])
+        pid = tune_pid(p, T, umax)
         b = check(pid)
-        print(f"PID {PID[name]}: poles |z| nominal {b['spectral_radius']['nominal']:.4f}; gain margin "
+        gains = ", ".join(f"{g:.3g}" for g in pid.pid)
+        print(f"PID (tune_pid) kp, ki, kd {gains}: poles |z| nominal {b['spectral_radius']['nominal']:.4f}; gain margin "
               f"x{b['gain_margin']:.3g}, phase {b['phase_margin']:.3g} deg\n")
         s = study(p, theta_f, umax, T, law, runs=25, plant=name, others={"PID": pid})
         for e in s.k_errors:

@@ -32,7 +32,7 @@ QUICK = False        # small and fast, for CI
 DATA = "../data"     # where run sets and identified parameters go
 FIGURES = None       # directory for the figures (None: not saved)
 WIDGETS = True       # live widgets and progress bars; batch runs (papermill) use none (nbclient#312)
-PID = (0.002, 0.003, 0.001)  # kp N·m/rad, ki N·m/(rad·s), kd N·m·s/rad of the PID row (None: no PID row)
+PID = "auto"         # the PID row: "auto" (the fastest that keeps the margins), (kp, ki, kd) in SI, or None
 
 # %%
 import matplotlib
@@ -85,19 +85,22 @@ display(Markdown(here.changes("open-loop robust", "robust + feedback").to_markdo
 
 # %% [markdown]
 # ### A PID in place of the LQR
-# A PID on inertia 1 (`twomass feedback --pid KP,KI,KD`), its derivative on the observer's velocity estimate, held to
-# the same margins. The default gains keep them on Table I; on another plant they may not, and the row is then left out
-# with the reason. Same draws, the robust profile under both laws.
+# A PID on inertia 1 (`twomass feedback --pid auto` or `--pid KP,KI,KD`), its derivative on the observer's velocity
+# estimate, held to the same margins. `auto` takes the fastest on a grid around the LQR's own gains that keeps them;
+# gains of your own that do not keep them leave the row out, with the reason. Same draws, the robust profile under
+# both laws.
 
 # %%
-from twomass.design.feedback import pid_law
+from twomass.design.feedback import pid_law, tune_pid
 
 pid = None
 if PID is not None:
-    pid = pid_law(plant, STEP, UMAX, *PID, source=move.source)
     try:
+        pid = tune_pid(plant, STEP, UMAX, source=move.source) if PID == "auto" else pid_law(
+            plant, STEP, UMAX, *PID, source=move.source)
         b = check(pid)
-        print(f"PID {PID}: largest pole |z| {b['spectral_radius']['nominal']:.4f} (LQR "
+        print(f"PID kp {fmt(pid.pid[0], 'N·m/rad')}, ki {fmt(pid.pid[1], 'N·m/(rad·s)')}, kd "
+              f"{fmt(pid.pid[2], 'N·m·s/rad')}: largest pole |z| {b['spectral_radius']['nominal']:.4f} (LQR "
               f"{a['spectral_radius']['nominal']:.4f}); gain x{b['gain_margin']:.3g}, phase {b['phase_margin']:.3g} deg")
     except ValueError as exc:
         print(f"PID {PID} left out: {exc}")
@@ -174,7 +177,7 @@ if move.table1:  # what the issue asks on the paper's plant, at the hardware per
     assert all(here.worst(e, best, "error1") < 0.03 * THETA_F for e in (-0.1, 0.1))
     fb_res, ol_res = here.median(0.0, "robust + feedback", "residual"), here.median(0.0, "open-loop robust", "residual")
     assert fb_res <= ol_res
-    assert pid is not None  # the default gains keep the margins on Table I
+    assert pid is not None  # a PID that keeps the margins exists on Table I
 if pid is not None:
     ws.keep("robust + PID: worst final error of inertia 1", pct * versus.worst(0.0, "robust + PID", "error1"), "%")
     assert all(versus.worst(0.0, r, "peak_torque") <= UMAX * (1 + 1e-12) for r in versus.measures[0.0])

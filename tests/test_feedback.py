@@ -411,3 +411,39 @@ def test_the_study_adds_a_row_per_further_law(table1, law):
     slow = pid_law(table1, T, 3.8e-3, 0.002, 0.003, 0.001, settle=2.0)
     with pytest.raises(ValueError, match="PID: the law holds 2 s"):
         study(table1, 1.0, 3.8e-3, T, law, runs=2, k_errors=(0.0,), others={"PID": slow})
+
+
+def test_tune_pid_finds_the_fastest_pid_on_its_grid_that_keeps_the_margins(table1):
+    """On Table I and on the light plant: the answer passes check, no faster stable candidate of the
+    grid does, and it is the same when asked again (the grid and its order are fixed)."""
+    from twomass.design.feedback import PID_GRID, _pid_K, _radius, assess, tune_pid
+
+    for plant, step, umax in ((table1, T, 3.8e-3), (LIGHT, 4e-3, 8e-3)):
+        pid = tune_pid(plant, step, umax)
+        a = check(pid)
+        assert pid.pid is not None and np.array_equal(pid.K, _pid_K(*pid.pid))
+        assert a["gain_margin"] >= 2 and a["phase_margin"] >= 30
+        again = tune_pid(plant, step, umax)
+        assert again.pid == pid.pid
+        # one grid step faster in each gain (where there is one) is either unstable or refused
+        lqr = design_law(plant, step, umax)
+        r = _radius(pid, plant)
+        for i in range(3):
+            faster = list(pid.pid)
+            faster[i] *= 2
+            if faster[i] > [lqr.K[0] + lqr.K[1], lqr.K[5], lqr.K[2] + lqr.K[3]][i] * PID_GRID[0] * (1 + 1e-12):
+                continue
+            law = FeedbackLaw(step, umax, _pid_K(*faster), pid.L, pid.settle, plant, pid.weights, "", tuple(faster))
+            if _radius(law, plant) < r:
+                fig = assess(law)
+                refused = (not fig["stable"] or fig["gain_margin"] < 2 or fig["phase_margin"] < 30
+                           or any(m["gain_margin"] < 2 or m["phase_margin"] < 30 for m in fig["margins_off"].values()))
+                assert refused, (plant, faster)
+
+
+def test_tune_pid_says_when_its_grid_has_no_pid_that_keeps_the_margins(table1, monkeypatch):
+    from twomass.design import feedback
+
+    monkeypatch.setattr(feedback, "PID_GRID", (1.0,))  # the LQR's own scale only: too fast for a PID
+    with pytest.raises(ValueError, match="no PID on the grid keeps the margins"):
+        feedback.tune_pid(table1, T, 3.8e-3)

@@ -31,7 +31,8 @@ def add(sub) -> None:
                    "observer (defaults in twomass.design.feedback.Weights)")
     f.add_argument("--pid", metavar="KP,KI,KD",
                    help="a PID law on inertia 1 in place of the LQR: kp N·m/rad, ki N·m/(rad·s), kd N·m·s/rad "
-                   "(kd on the observer's velocity estimate); checked like any law")
+                   "(kd on the observer's velocity estimate), or 'auto': the fastest on a grid around the LQR's "
+                   "gains that keeps the margins; checked like any law")
     f.add_argument("--settle", type=float, metavar="S", default=None,
                    help="hold the target this long after the move, then off (zero torque); default 1 s")
     f.add_argument("--out", metavar="LAW.toml", help="write the law (TOML); refused if the law fails its checks")
@@ -89,8 +90,10 @@ def _law(args, params, T: float, umax: float, source: str):
     others = sorted(k.partition("=")[0].strip() for k in args.weights.split(",")) if args.weights else []
     if set(others) - {"observer"}:
         raise ValueError(f"--weights {args.weights}: with --pid only the observer weight applies (got {others})")
-    from twomass.design.feedback import _pid_gains
+    from twomass.design.feedback import _pid_gains, tune_pid
 
+    if args.pid == "auto":
+        return tune_pid(params, T, umax, settle=settle, observer=weights.observer, source=source)
     kp, ki, kd = _pid_gains(args.pid, "--pid")
     return pid_law(params, T, umax, kp, ki, kd, settle=settle, observer=weights.observer, source=source)
 

@@ -44,6 +44,7 @@ __all__ = [
     "FeedbackLaw",
     "design_law",
     "pid_law",
+    "tune_pid",
     "observer_gain",
     "assess",
     "check",
@@ -377,6 +378,51 @@ def pid_law(
     L = observer_gain(params, T, umax, observer, counts_per_rev)
     return FeedbackLaw(T, float(umax), _pid_K(*gains), L, float(settle), params, Weights(observer=observer),
                        source, gains)
+
+
+#: The grid :func:`tune_pid` searches: each gain at the LQR law's own scale times 2**-j, j = 0..7
+#: (kd also 0).
+PID_GRID = tuple(2.0**-j for j in range(8))
+#: ... and how many of its stable candidates, fastest first, it checks before it gives up.
+PID_CHECKS = 40
+
+
+def tune_pid(
+    params: Parameters, T: float, umax: float, *, settle: float = 1.0, observer: float = 1.0,
+    counts_per_rev: int = COUNTS_PER_REV, source: str = "given in Python",
+) -> FeedbackLaw:
+    """The fastest PID on a grid that passes :func:`check` (its margins, at k ±30 % too).
+
+    The grid is around the LQR law's own gains for the same plant (:func:`design_law`): kp at the
+    sum of its two angle gains, kd at the sum of its two velocity gains, ki at its integral gain,
+    each times :data:`PID_GRID`. The stable candidates are taken by their largest closed-loop pole,
+    least first, and the first that passes :func:`check` is the answer; ValueError when none of the
+    first :data:`PID_CHECKS` does. Table I at 5 ms: kp 2.8e-3, ki 6.1e-3, kd 7.4e-4, largest pole
+    0.990 (the LQR's 0.980)."""
+    import itertools
+
+    lqr = design_law(params, T, umax, Weights(observer=observer), settle=settle, counts_per_rev=counts_per_rev)
+    K = lqr.K
+    scale = (abs(K[0] + K[1]), abs(K[5]), abs(K[2] + K[3]))  # kp, ki, kd
+    stable = []
+    for i, (a, b, c) in enumerate(itertools.product(PID_GRID, PID_GRID, (*PID_GRID, 0.0))):
+        gains = (scale[0] * a, scale[1] * b, scale[2] * c)
+        law = FeedbackLaw(lqr.T, lqr.umax, _pid_K(*gains), lqr.L, lqr.settle, params, Weights(observer=observer),
+                          f"{source}; PID tuned on a grid around the LQR gains", gains)
+        r = _radius(law, params)
+        if r < 1:
+            stable.append((r, i, law))
+    stable.sort(key=lambda t: (t[0], t[1]))
+    for _, _, law in stable[:PID_CHECKS]:
+        try:
+            check(law)
+        except ValueError:
+            continue
+        return law
+    raise ValueError(
+        f"no PID on the grid keeps the margins ({len(stable)} of {len(PID_GRID) ** 2 * (len(PID_GRID) + 1)} stable, "
+        f"the {min(len(stable), PID_CHECKS)} fastest checked): give --pid KP,KI,KD, or use the LQR law"
+    )
 
 
 # -- stability and margins --------------------------------------------------------------------------
