@@ -341,6 +341,9 @@ def test_the_record_a_set_keeps_reads_back_as_the_law(law):
         FeedbackLaw.from_record({k: v for k, v in law_record(law).items() if k != "K"})
     with pytest.raises(ValueError, match="must be a table"):
         FeedbackLaw.from_record("a law")
+    for key, value in (("settle", -0.5), ("T", 0.0), ("umax", -1.0)):  # a negative hold was let through
+        with pytest.raises(ValueError, match=f"{key} = {value!r} must be a"):
+            FeedbackLaw.from_record({**law_record(law), key: value})
 
 
 def test_a_pid_law_is_checked_played_and_kept_like_the_lqr(law, table1, nominal, tmp_path):

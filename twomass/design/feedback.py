@@ -227,10 +227,12 @@ class FeedbackLaw:
         K, L = np.asarray(law["K"], dtype=float), np.asarray(law["L"], dtype=float)
         if K.shape != (6,) or L.size != 8 or not (np.isfinite(K).all() and np.isfinite(L).all()):
             raise ValueError(f"feedback law {path}: K must be 6 finite numbers and L 8, got {K.size} and {L.size}")
-        for key, lo in (("T", 0.0), ("umax", 0.0), ("settle", -1.0)):
+        for key, positive in (("T", True), ("umax", True), ("settle", False)):
             v = law[key]
-            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v <= lo:
-                raise ValueError(f"feedback law {path}: [law] {key} = {v!r} must be a number above {lo:g}")
+            if (isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v)
+                    or v < 0 or (positive and v == 0)):
+                raise ValueError(f"feedback law {path}: [law] {key} = {v!r} must be a "
+                                 f"{'positive' if positive else 'non-negative'} number")
         try:
             plant = Parameters(**{k: v for k, v in data["plant"].items() if k != "name"})
             weights = Weights(**data.get("weights", {}))
