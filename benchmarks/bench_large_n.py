@@ -9,8 +9,8 @@ Cases, each in its own process (peak memory is the child's maximum resident set)
   the first step above tf* = 5.86596 s.
 
 For each: N, tf, LP solves, how many design LPs were infeasible or refused by the acceptance
-(``twomass.design.lp.refinement``), the worst violation as a fraction of its tolerance, seconds
-and peak MB. Run: ``python benchmarks/bench_large_n.py`` (about a minute).
+(``twomass.design.lp.refinement``), whether the minimum is certified (N - 1 shown infeasible), the
+worst violation as a fraction of its tolerance, seconds and peak MB. Run: ``python benchmarks/bench_large_n.py`` (about a minute).
 """
 
 from __future__ import annotations
@@ -46,14 +46,15 @@ EXPECTED = {"baseline": 721, "theta_f 1e4": 6657, "classic robust, 1 ms": 5866}
 
 
 def main() -> None:
-    print("| case | N (expected) | tf (s) | LP solves | designs not taken | worst / tolerance | seconds | peak MB |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("| case | N (expected) | tf (s) | LP solves | designs not taken | certified | worst / tolerance | seconds | peak MB |")
+    print("|---|---|---|---|---|---|---|---|---|")
     out = {}
     for name, expected in EXPECTED.items():
         r = subprocess.run([sys.executable, "-c", CASE, name], capture_output=True, text=True, check=True)
         o = out[name] = json.loads(r.stdout)
         print(
             f"| {name} | {o['N']} ({expected}) | {o['tf']:.6g} | {o['solves']} | {o['designs_not_taken']} | "
+            f"{'no' if 'not certified' in o['certificate'] else 'yes'} | "
             f"{o['worst']:.2g} | {o['seconds']:.1f} | {o['MB']:.0f} |"
         )
     big = out["theta_f 1e4"]

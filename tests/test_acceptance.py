@@ -122,3 +122,39 @@ def test_the_floors_a_correction_would_break_come_in_as_it_needs_them(monkeypatc
     _, blind, _ = repair(prob, 1e-3, u)
     assert not blind.ok
     assert blind.violations["omega1>=eps between samples"] > blind.tolerances["omega1>=eps between samples"]
+
+
+def test_the_large_move_search_is_certified_by_a_reach_in_full():
+    """The whole search over 1e4 rad at 10 ms: N = 6657, the independent LP's answer. Its design at
+    6656 is refused by the acceptance, and a reach LP in full (every between-samples row) then
+    shows 6656 cannot reach theta_f, so the minimum is certified."""
+    from twomass.design.search.pair import REFUSED_PROVED
+
+    d = min_time(DesignProblem(TABLE1, theta_f=1e4, umax=3.8e-3), T=1e-2)
+    assert d.feasible and d.N == 6657 and d.certificate == REFUSED_PROVED
+    last = d.history[-1]
+    assert last.kind == "reach" and last.N == 6656 and not last.feasible and last.reach < 1e4 - 1.0
+
+
+def test_a_refused_design_that_a_full_reach_cannot_disprove_stays_uncertified(monkeypatch):
+    """Table I at 1 ms with the acceptance made to refuse N = 721 (which is feasible): the search
+    answers 722, the reach in full at 721 reaches theta_f, and the certificate says the minimum
+    is not certified."""
+    from twomass.design.lp import refinement
+    from twomass.design.search import pair
+
+    real = refinement.accept
+
+    def refuse_721(problem, res):
+        out = real(problem, res)
+        if res.N == 721 and out.feasible:
+            import dataclasses
+
+            return dataclasses.replace(out, feasible=False, status=f"{lp.REFUSED} (made so by the test)")
+        return out
+
+    monkeypatch.setattr(pair._lp, "accept", refuse_721)
+    d = min_time(DesignProblem(TABLE1, theta_f=1.0, umax=3.8e-3), T=1e-3)
+    assert d.feasible and d.N == 722 and d.certificate == pair.REFUSED_WHY
+    full = [h for h in d.history if h.kind == "reach" and h.N == 721]
+    assert full and full[-1].feasible  # the reach in full reaches theta_f at 721: nothing proved

@@ -39,6 +39,15 @@ PARALLEL_MAX_SAMPLES = 20_000
 PAIR_WITHIN = 0.02
 
 
+#: Why the horizon under the answer counts infeasible when its design LP's answer was refused by
+#: the acceptance and nothing proved more.
+REFUSED_WHY = (
+    "design LP's answer refused by the acceptance after repair (not shown infeasible: the minimum is not certified)"
+)
+#: ... and when a reach LP in full (its between-samples rows in) then proved it.
+REFUSED_PROVED = "reach LP in full (the design LP's answer there had missed the acceptance)"
+
+
 class _Search:
     """The search's state and its named steps: solve, record a reach, record a design, choose the next.
 
@@ -96,8 +105,23 @@ class _Search:
                 else:
                     self.record_design(tf, res)
             if self.certified():
+                self.prove_refused()
                 return
             action = self.next_action()
+
+    def prove_refused(self) -> None:
+        """Where the horizon under the answer counts infeasible only because its design LP's answer
+        was refused by the acceptance, a reach LP in full may still prove it: if even the largest
+        distance it reaches falls short of theta_f, the minimum is certified (Table I over 1e4 rad
+        at 10 ms: 9998.4 rad at N = 6656, where the relaxed reach said 10000.04)."""
+        if self.lo_why != REFUSED_WHY or self.design.lp_solves + 1 > self.max_solves:
+            return
+        try:
+            ((_, trial),) = self.solve_all([("full reach", self.lo)])
+        except SolverError:
+            return  # the minimum stays uncertified, as the reason says
+        if not trial.feasible:
+            self.lo_why = REFUSED_PROVED
 
     def certified(self) -> bool:
         """A design is known at the shortest horizon not shown infeasible."""
@@ -129,7 +153,8 @@ class _Search:
         rounds = [first] * len(steps) if parallel else list(range(first, first + len(steps)))
         self.rounds = rounds[-1]
         return [
-            (res, self.log(kind, res, r)) for (kind, _), res, r in zip(steps, results, rounds, strict=True)
+            (res, self.log("reach" if kind == "full reach" else kind, res, r))
+            for (kind, _), res, r in zip(steps, results, rounds, strict=True)
         ]
 
     def _side_by_side(self, tf: float) -> bool:
@@ -146,14 +171,15 @@ class _Search:
         return None if self.grid.T is None else _coarse_step(self.grid.T, tf)
 
     def _lp(self, kind: str, tf: float) -> LPResult:
-        """One LP (reach, design, or a reach on the coarse grid) at ``tf``."""
+        """One LP (reach, design, a reach on the coarse grid, or a "full reach" with every row) at ``tf``."""
         if kind == "coarse":
             step = self.coarse_step(tf)
             n = max(1, round(tf / step))
         else:
             n, step = self.grid.horizon(tf)
         fn = _lp.solve if kind == "design" else _lp.reach
-        which = self.probe_problem if (kind != "design" and self.relaxed) else self.problem
+        relaxed = self.relaxed and kind in ("reach", "coarse")  # a "full reach" keeps every row
+        which = self.probe_problem if relaxed else self.problem
         res = fn(which, n, step, backend=self.backend, solver=self.solver, engine=self.engine)
         # a design counts only within the acceptance (repaired where the solver left it short)
         return _lp.accept(self.problem, res) if kind == "design" else res
@@ -202,13 +228,7 @@ class _Search:
                 self.relaxed = False
                 self.points.clear()
                 self.hi = self.best_tf
-        refused = res.status.startswith(_lp.REFUSED)
-        self.lo, self.lo_why = tf, (
-            "design LP's answer refused by the acceptance after repair (not shown infeasible: the "
-            "minimum is not certified)"
-            if refused
-            else "design LP"
-        )
+        self.lo, self.lo_why = tf, REFUSED_WHY if res.status.startswith(_lp.REFUSED) else "design LP"
         if self.hi is not None and self.grid.same(self.hi, tf):
             self.hi = self.best_tf  # the relaxed reach was optimistic: back to the known design
 
