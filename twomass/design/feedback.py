@@ -433,6 +433,12 @@ def _controller(law: FeedbackLaw):
     (N·m), on the design plant: states ``[e^ (4), d, q]`` (estimator in its current form)."""
     import control
 
+    Ac, Bc, Cc = _controller_arrays(law)
+    return control.ss(Ac, Bc, Cc, np.zeros((1, 2)), law.T)
+
+
+def _controller_arrays(law: FeedbackLaw):
+    """``(Ac, Bc, Cc)`` of :func:`_controller` (no feedthrough)."""
     Ad, Bd = zoh(*state_space(law.plant), law.T)
     C = np.array([[1.0, 0, 0, 0], [0, 1.0, 0, 0]])
     L, K = law.L, law.K
@@ -456,7 +462,7 @@ def _controller(law: FeedbackLaw):
     Bc[5, 0] = law.T
     Cc = np.zeros((1, n))
     Cc[0, 4] = 1.0
-    return control.ss(Ac, Bc, Cc, np.zeros((1, 2)), law.T)
+    return Ac, Bc, Cc
 
 
 def _plant(params: Parameters, T: float, delay: int = 0):
@@ -475,10 +481,17 @@ def _plant(params: Parameters, T: float, delay: int = 0):
 def _radius(law: FeedbackLaw, params: Parameters, delay: int = 0, gain: float = 1.0) -> float:
     """Largest closed-loop pole magnitude of the law (its correction times ``gain``) on the sliding
     plant ``params`` with ``delay`` extra samples (below 1: stable)."""
-    import control
+    if delay:
+        import control
 
-    loop = control.feedback(_plant(params, law.T, delay), _controller(law) * gain, sign=+1)  # u = +d
-    return float(np.abs(np.linalg.eigvals(loop.A)).max())
+        loop = control.feedback(_plant(params, law.T, delay), _controller(law) * gain, sign=+1)  # u = +d
+        return float(np.abs(np.linalg.eigvals(loop.A)).max())
+    # without extra delay, the loop's matrix directly: x' = Ad x + Bd gain d, s' = Ac s + Bc C x
+    Ad, Bd = zoh(*state_space(params), law.T)
+    Ac, Bc, Cc = _controller_arrays(law)
+    C = np.array([[1.0, 0, 0, 0], [0, 1.0, 0, 0]])
+    A = np.block([[Ad, gain * Bd @ Cc], [Bc @ C, Ac]])
+    return float(np.abs(np.linalg.eigvals(A)).max())
 
 
 def _gain_margin(law: FeedbackLaw, params: Parameters | None = None) -> tuple[float, float]:
