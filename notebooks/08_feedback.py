@@ -66,6 +66,24 @@ print(f"margins: gain x{a['gain_margin']:.3g}, phase {a['phase_margin']:.3g} deg
       f"delay {fmt(a['delay_margin'], 's')}; stable with {a['delay_samples']} extra samples of delay")
 
 # %% [markdown]
+# The loop broken at the plant input, for python-control's tools (`loop_gain`): its Bode plot, the crossover that
+# sets the phase margin marked. (`control.stability_margins(G, method="frd")` gives the margins above; its default
+# polynomial method finds spurious crossovers on this loop.)
+
+# %%
+import control
+import numpy as np
+
+from twomass.design.feedback import loop_gain
+
+bode = control.bode_plot(loop_gain(law), omega=np.geomspace(0.1, 0.8 * np.pi / STEP, 2000),  # short of Nyquist
+                         title=f"loop gain of the law, {move.source}")
+for ax in np.ravel(bode.axes):
+    ax.axvline(a["crossover"], color="0.5", lw=0.8, ls="--")
+np.ravel(bode.axes)[0].axhline(1.0, color="0.5", lw=0.8)  # |G| = 1
+save(bode.figure, "08_loop_bode")
+
+# %% [markdown]
 # ## Five rows on paired draws
 # Open-loop nominal and robust; the law alone (tracking a rigid-body move of the nominal profile's duration, no
 # profile); and each profile with the law. At the design stiffness and with the true spring 10 % softer and stiffer.

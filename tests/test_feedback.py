@@ -72,6 +72,21 @@ def test_phase_margin_matches_python_controls_where_it_is_well_posed(table1):
     assert wc == pytest.approx(wc_ref, rel=2e-3) and pm == pytest.approx(pm_ref, abs=0.2)
 
 
+def test_the_margins_agree_with_python_controls_on_the_default_law_too(law):
+    """Table I's default law crosses 1 at three frequencies: python-control's stability_margins on
+    ``loop_gain`` (its frequency-response method) gives the same gain and phase margins as assess."""
+    import control
+
+    from twomass.design.feedback import assess, loop_gain
+
+    G = loop_gain(law)
+    assert G.dt == law.T and (G.ninputs, G.noutputs) == (1, 1)
+    gm_ref, pm_ref, _, _, wc_ref, _ = control.stability_margins(G, method="frd")
+    a = assess(law)
+    assert a["gain_margin"] == pytest.approx(gm_ref, rel=1e-3)
+    assert a["phase_margin"] == pytest.approx(pm_ref, abs=0.2) and a["crossover"] == pytest.approx(wc_ref, rel=2e-3)
+
+
 def test_an_unstable_law_is_refused_with_its_numbers(law):
     hot = FeedbackLaw(law.T, law.umax, law.K * 5, law.L, law.settle, law.plant, law.weights)
     with pytest.raises(ValueError, match=r"refused: nominal: spectral radius \d+\.\d+ >= 1"):

@@ -46,6 +46,7 @@ __all__ = [
     "pid_law",
     "tune_pid",
     "observer_gain",
+    "loop_gain",
     "assess",
     "check",
     "MIN_GAIN_MARGIN",
@@ -515,6 +516,19 @@ def _gain_margin(law: FeedbackLaw, params: Parameters | None = None) -> tuple[fl
     return out[0], out[1]
 
 
+def loop_gain(law: FeedbackLaw, params: Parameters | None = None):
+    """The loop broken at the plant input, ``G = -C P`` (negative-feedback sign), as a python-control
+    discrete state-space system (torque N·m in, N·m out; period ``law.T``): the law ``C`` on the
+    sliding plant ``P`` of ``params`` (default the law's own).
+
+    For python-control's tools: ``control.bode_plot(loop_gain(law))``, ``control.nyquist_plot``.
+    Its margins are :func:`assess`'s. ``control.stability_margins(G, method="frd")`` agrees with
+    them (Table I's default law: gain 2.572 and phase 48.8° both ways); its default method finds
+    crossovers by polynomial roots, which on this loop of order 10 gives spurious ones (gain 0.78,
+    phase -2.8° at 15.6 rad/s, where ``abs(G)`` is 0.25; python-control issue #523)."""
+    return -(_controller(law) * _plant(params or law.plant, law.T))
+
+
 def _phase_margin(law: FeedbackLaw, params: Parameters | None = None) -> tuple[float, float, float]:
     """``(phase margin (degrees), crossover (rad/s), delay margin (s))``: at every frequency up to
     Nyquist where the loop gain ``G = -C P`` (broken at the plant input, negative-feedback sign)
@@ -522,7 +536,7 @@ def _phase_margin(law: FeedbackLaw, params: Parameters | None = None) -> tuple[f
     the least of each crossing's distance over its frequency (inf: no crossover)."""
     import control
 
-    G = -(_controller(law) * _plant(params or law.plant, law.T))
+    G = loop_gain(law, params)
     w = np.geomspace(1e-2, math.pi / law.T, 20000)
     resp = control.frequency_response(G, w)
     h = np.asarray(resp.complex).ravel()
