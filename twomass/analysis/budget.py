@@ -114,12 +114,13 @@ def error_budget(runset: RunSet, theta_f: float | None = None) -> ErrorBudget | 
     runs record their draw (a real rig records none). A set played with a feedback law is replayed
     with that law (:func:`friction_alone`)."""
     theta_f = runset.theta_f if theta_f is None else theta_f
+    replay = _Replay(runset, theta_f)  # the model, the profile and the law, read once for the set
     recorded, alone = [], []
     for r in runset.complete_runs:
         drawn = r.meta.get("friction")
         if not isinstance(drawn, dict) or len(r.theta1) < 2:
             continue
-        alone.append(100.0 * (friction_alone(runset, drawn, float(r.t[-1]), theta_f) - theta_f) / theta_f)
+        alone.append(100.0 * (replay.theta1_at(drawn, float(r.t[-1])) - theta_f) / theta_f)
         recorded.append(100.0 * (float(r.theta1[-1]) - theta_f) / theta_f)
     if len(recorded) < 2:
         return None
@@ -130,7 +131,7 @@ def error_budget(runset: RunSet, theta_f: float | None = None) -> ErrorBudget | 
         float(np.std(recorded, ddof=1)),
         float(np.std(alone, ddof=1)),
         float(np.std(recorded - alone, ddof=1)),
-        closed_loop=isinstance(runset.meta.get("feedback"), dict),
+        closed_loop=replay.law is not None,
     )
 
 
@@ -139,19 +140,40 @@ def friction_alone(runset: RunSet, drawn: dict, t_end: float, theta_f: float) ->
     the run's drawn friction (``drawn``: ``fc``, ``fs`` in N·m, the warp and its phase) by the exact
     stick–slip simulation; for a set played with a feedback law, the profile with the same law
     (:func:`twomass.design.closed_loop.play`, the encoders in the set's counts per turn)."""
-    from twomass.plant.simulate import Friction, simulate
+    return _Replay(runset, theta_f).theta1_at(drawn, t_end)
 
-    model = Parameters.from_dict(runset.meta["params"])
-    u = np.asarray(runset.profile_u, dtype=float)
-    friction = Friction(drawn["fc"], drawn["fs"], drawn.get("warp", 0.0), drawn.get("phase", 0.0))
-    record = runset.meta.get("feedback")
-    if not isinstance(record, dict):
-        return float(simulate(model, u, runset.T, t_end=t_end, friction=friction).at(np.array([t_end]))[0, 0])
-    from twomass.design.closed_loop import play
-    from twomass.design.feedback import COUNTS_PER_REV, FeedbackLaw
 
-    law = FeedbackLaw.from_record(record)
-    k_end = round(t_end / law.T)  # the run's last sample
-    run = play(law, model, u, theta_f, friction=friction, counts_per_rev=runset.counts_per_rev or COUNTS_PER_REV,
-               after=(k_end + 0.5 - len(u)) * law.T)
-    return float(run.x[min(k_end, len(run.x) - 1), 0])
+class _Replay:
+    """A set's profile replayed on its model with one run's friction (:func:`friction_alone`): the
+    model, the profile, the law and the law's reference trajectory are read or computed once."""
+
+    def __init__(self, runset: RunSet, theta_f: float):
+        from twomass.design.feedback import COUNTS_PER_REV, FeedbackLaw
+
+        self.model = Parameters.from_dict(runset.meta["params"])
+        self.u = np.asarray(runset.profile_u, dtype=float)
+        self.T, self.theta_f = runset.T, theta_f
+        record = runset.meta.get("feedback")
+        self.law = FeedbackLaw.from_record(record) if isinstance(record, dict) else None
+        self.counts = runset.counts_per_rev or COUNTS_PER_REV
+        self._x_star = {}  # the law's reference, by the run's last sample
+
+    def theta1_at(self, drawn: dict, t_end: float) -> float:
+        """theta1 at ``t_end`` (s), rad, with the friction ``drawn``."""
+        from twomass.plant.simulate import Friction, simulate
+
+        friction = Friction(drawn["fc"], drawn["fs"], drawn.get("warp", 0.0), drawn.get("phase", 0.0))
+        if self.law is None:
+            traj = simulate(self.model, self.u, self.T, t_end=t_end, friction=friction)
+            return float(traj.at(np.array([t_end]))[0, 0])
+        from twomass.design.closed_loop import play, reference
+
+        law = self.law
+        k_end = round(t_end / law.T)  # the run's last sample
+        after = (k_end + 0.5 - len(self.u)) * law.T
+        if k_end not in self._x_star:  # play's own reference for this length, computed once
+            n = len(self.u) + max(1, math.ceil(max(after, law.settle) / law.T))
+            self._x_star[k_end] = reference(law.plant, self.u, law.T, self.theta_f, n)
+        run = play(law, self.model, self.u, self.theta_f, friction=friction, counts_per_rev=self.counts,
+                   after=after, x_star=self._x_star[k_end])
+        return float(run.x[min(k_end, len(run.x) - 1), 0])
