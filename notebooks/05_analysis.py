@@ -90,10 +90,15 @@ save(art.figure, "05_spread")
 # %% [markdown]
 # Each claim is a measurement: the change of the robust design against the nominal one with its 95 %
 # interval. Notebook 04 played both designs on one virtual rig with one seed, so run *i* of both met
-# the same friction draw: the runs are **paired** (a bootstrap over the pairs, Wilcoxon's signed-rank
-# test). A change is called better or worse only where its interval excludes zero.
+# the same friction draw: the runs are **paired**. For a median the change is the median of the
+# paired differences, with the sign test's interval; for the spread, std(robust) − std(nominal) with a
+# BCa bootstrap interval (given from 20 pairs: with fewer it is not calibrated). The verdict is exactly
+# "the interval excludes zero"; the `holm` column says whether it holds after Holm's adjustment across
+# the five measures. How often these intervals hold the true value is measured in
+# `benchmarks/bench_stat_coverage.py`.
 
 # %%
+from twomass.analysis import inference
 from twomass.analysis.paired import changes
 from twomass.core.quantity import fmt_range
 
@@ -176,8 +181,8 @@ for label, (a_name, b_name) in settings.items():
         e = [m["error1_pct"] for m in per_run(rs)]
         print(f"{label}, {name}: final error {fmt_range(min(e), max(e), '% of theta_f', 3)} over {len(e)} runs")
     r = spreads[label]
-    print(f"{label}: spread (std) {fmt(r.a, '%', 3)} → {fmt(r.b, '%', 3)}, change {fmt(r.change, '%', 3, True)} "
-          f"({fmt(r.low, '', 3, True)} … {fmt(r.high, '', 3, True)}), {r.verdict}")
+    print(f"{label}: spread (std) {fmt(r.a, '%', 3)} → {fmt(r.b, '%', 3)}, std(robust) − std(nominal) "
+          f"{r.text()}, {r.verdict}")
     budget = error_budget(b)
     if budget is not None:
         print(f"  {budget}")
@@ -196,8 +201,9 @@ for name, rs in (("nominal", nominal), ("robust", robust)):
 for r in paired.rows:
     ws.keep(f"nominal: {r.measure}", r.a, r.unit)
     ws.keep(f"robust: {r.measure}", r.b, r.unit)
-    ws.keep(f"robust against nominal: {r.measure} ({'paired' if paired.paired else 'unpaired'})",
-            f"{r.verdict}, 95 % interval {fmt(r.low, r.unit, 3)} … {fmt(r.high, r.unit, 3)}")
+    ws.keep(f"robust against nominal: {r.measure} ({'paired' if paired.paired else 'unpaired'}), "
+            f"{inference.ESTIMANDS[r.estimand]}",
+            f"{r.text()}, {r.verdict}" + ("" if r.holm == "–" else f", {r.holm} after Holm"))
 if soft_pair and move.table1:
     assert residual["robust"] < 0.5 * residual["nominal"], residual  # what the robust design buys
 assert len(band_rs.runs) == len(nominal.runs) and spread["range"].notna().all()

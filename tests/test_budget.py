@@ -30,6 +30,21 @@ def test_a_wrong_model_adds_its_share(tmp_path, table1, robust):
     b = error_budget(rs)
     assert b.model > 0.5, b
     assert b.to_json()["model_std_pct"] == b.model
+    # the parts add up to what was measured: friction, the rest and their interaction (issue 49)
+    assert b.friction**2 + b.model**2 + b.interaction == pytest.approx(b.total**2, rel=1e-9)
+    assert b.friction_share + b.model_share + b.interaction_share == pytest.approx(1.0, rel=1e-9)
+    assert "their interaction" in b.statement() and "add up to 100 %" in b.statement()
+
+
+def test_a_friction_share_above_one_is_shown_with_its_cancelling_interaction():
+    """Friction alone gives more variance than was measured (the rest cancels part of it): the
+    statement shows the share above 100 % and a negative interaction, never a capped 100 %."""
+    from twomass.analysis.budget import ErrorBudget
+
+    b = ErrorBudget("s", 25, total=1.0, friction=1.2, model=0.5, interaction=1.0 - 1.44 - 0.25)
+    assert b.friction_share == pytest.approx(1.44) and b.interaction_share == pytest.approx(-0.69)
+    text = b.statement()
+    assert "friction alone 144 %" in text and "interaction -69 %" in text and "144 % of the measured" in text
 
 
 def test_runs_without_draws_have_no_budget(tmp_path, table1, robust):

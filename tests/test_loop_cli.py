@@ -66,3 +66,21 @@ def test_a_stopped_loop_resumes_to_the_same_rounds(tmp_path):
         assert a["learned"]["params"] == b["learned"]["params"]
     again = _loop("--resume", stopped)
     assert again.returncode == 2 and "complete" in again.stderr
+
+
+def test_no_ablation_keeps_the_comparison_with_round_1(tmp_path):
+    """--no-ablation plays no ablation step, but round 2's kept design is still compared with round
+    1's on their runs: every measure's change, interval, verdict and Holm's line (issue 49)."""
+    import json
+
+    out = tmp_path / "l"
+    r = _loop("--virtual", LIGHT, "--params", LIGHT, "--rounds", "2", "--repeat", "3", "--seed", "4",
+              "--no-ablation", "--out", out)
+    assert r.returncode == 0, r.stderr
+    assert not (out / "round_2" / "ablation_a").exists()
+    second = json.loads((out / "loop.json").read_text())["rounds"][1]
+    assert second["ablation"] == [] and second["against_round_1"] is not None
+    ch = second["against_round_1"]
+    assert len(ch["measures"]) == 5 and all("estimand" in m for m in ch["measures"])
+    assert all(m["verdict"] == "too few runs" for m in ch["measures"])  # 3 runs a set
+    assert "Round 2 against round 1" in (out / "loop.md").read_text() and "Holm" in r.stdout

@@ -1,6 +1,7 @@
 """Common random numbers and paired comparisons: run i of every set of one seed meets one plant."""
 
 import json
+import math
 
 import numpy as np
 import pytest
@@ -85,7 +86,7 @@ def test_other_draws_are_compared_unpaired(tmp_path, table1, designs):
     b = _simulated(table1, {"robust": designs["robust"]}, tmp_path / "b", seed=4)["robust"]
     c = changes(a, b)
     assert not c.paired and c.n_pairs == 0 and "different random draws" in c.pairing_note
-    assert "Mann-Whitney" in c.method
+    assert "Mann–Whitney" in c.method and all(r.estimand in ("hodges_lehmann_shift", "std_difference") for r in c.rows)
     with pytest.raises(ValueError, match="cannot pair"):
         changes(a, b, paired=True)
 
@@ -118,8 +119,12 @@ def test_too_few_runs_get_no_verdict(tmp_path, table1, designs):
 def test_a_set_against_itself_shows_no_change(tmp_path, table1, designs):
     a = _simulated(table1, {"nominal": designs["nominal"]}, tmp_path, seed=3)["nominal"]
     c = changes(a, load(a.path))
-    assert all(r.change == 0 and r.low == 0 and r.high == 0 for r in c.rows)
-    assert {r.verdict for r in c.rows} == {"no clear change"}
+    location = [r for r in c.rows if r.estimand != "std_difference"]
+    assert all(r.change == 0 and r.low == 0 and r.high == 0 for r in location)
+    assert {r.verdict for r in location} == {"no clear change"}
+    spread = next(r for r in c.rows if r.estimand == "std_difference")  # 8 runs: no interval is calibrated
+    assert spread.change == 0 and math.isnan(spread.low) and spread.verdict == "too few runs"
+    assert "no interval; a spread's needs 20 runs a side" in c.to_markdown()
 
 
 def test_analyze_shows_the_paired_table_and_refuses_a_set_being_written(tmp_path, table1, designs, cli):
@@ -129,10 +134,16 @@ def test_analyze_shows_the_paired_table_and_refuses_a_set_being_written(tmp_path
     out = json.loads(r.stdout)
     ch = out["changes"][0]
     assert ch["paired"] and ch["pairs"] == 8 and len(ch["measures"]) == 5
-    assert all(isinstance(v, float) for m in ch["measures"] for v in m["ci95"])
+    location = [m for m in ch["measures"] if m["estimand"] == "median_paired_difference"]
+    assert len(location) == 4 and all(isinstance(v, float) for m in location for v in m["ci95"])
+    spread = next(m for m in ch["measures"] if m["estimand"] == "std_difference")
+    assert spread["ci95"] == [None, None] and spread["verdict"] == "too few runs"  # 8 runs: none calibrated
+    assert all(m["verdict"] in ("better", "worse") or m["holm"] == "–" for m in ch["measures"])
+    assert ch["family"]["adjustment"] == "holm" and ch["family"]["measures"] == 5
     assert all(isinstance(row["nominal"], list) for row in out["table"] if row["quantity"].endswith("range"))
     text = cli("analyze", sets["nominal"].path, sets["robust"].path).stdout
-    assert "95 % interval" in text and "paired" in text
+    assert "95 % interval" in text and "paired" in text and "median of paired differences B − A" in text
+    assert "Holm's adjustment" in text
     with writer_lock(sets["robust"].path):
         assert being_written(sets["robust"].path) is not None
         r = cli("analyze", sets["nominal"].path, sets["robust"].path)
@@ -143,19 +154,17 @@ def test_analyze_shows_the_paired_table_and_refuses_a_set_being_written(tmp_path
     assert not un["changes"][0]["paired"]
 
 
-def test_bootstrap_interval_covers_a_known_shift():
+def test_paired_interval_covers_a_known_shift():
     """The paired machinery on numbers with a known answer: B = A - 1 exactly gives -1 with a zero-width
     interval; noise around a shift of -1 gives an interval that holds -1."""
-    from twomass.analysis.paired import _change
+    from twomass.analysis.paired import paired_change
 
     rng = np.random.default_rng(0)
     x = rng.normal(5.0, 1.0, 30)
-    ma = {i: {"v": v} for i, v in enumerate(x)}
-    exact = _change("v", "v", "rad", "median", ma, {i: {"v": v - 1.0} for i, v in enumerate(x)}, list(ma))
+    exact = paired_change("v", "rad", x, x - 1.0)
     assert exact.change == pytest.approx(-1.0) and exact.low == pytest.approx(-1.0) and exact.high == pytest.approx(-1.0)
-    noisy = {i: {"v": v - 1.0 + rng.normal(0, 0.2)} for i, v in enumerate(x)}
-    c = _change("v", "v", "rad", "median", ma, noisy, list(ma))
-    assert c.low < -1.0 < c.high and c.verdict == "better"
+    c = paired_change("v", "rad", x, x - 1.0 + rng.normal(0, 0.2, x.size))
+    assert c.low < -1.0 < c.high and c.verdict == "better" and c.estimand == "median_paired_difference"
 
 
 def test_both_sets_torques_come_from_one_stiffness(tmp_path, table1, designs):

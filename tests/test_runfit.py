@@ -358,6 +358,11 @@ def test_the_loop_halves_error_and_residual_on_a_seeded_virtual_rig(tmp_path):
     steps = [a["step"] for a in res.rounds[1].ablation]
     assert steps[0] == "(a)" and steps[-1] == "(c)" and all(a["paired"] for a in res.rounds[1].ablation)
     assert "The loop keeps (c)" in res.ablation_table()
+    # the kept design against round 1's, paired, whatever the ablation: the residual is clearly smaller
+    vs = res.rounds[1].against_first
+    assert vs.paired and vs.n_pairs == 25 and "Round 2 against round 1" in res.comparison_table()
+    residual = next(r for r in vs.rows if r.measure.startswith("residual vibration"))
+    assert residual.verdict == "better" and residual.high < 0 and residual.estimand == "median_paired_difference"
 
 
 def test_for_spread_designs_for_the_plant_range_and_the_friction_band_together(tmp_path, design):

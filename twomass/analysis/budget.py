@@ -54,6 +54,9 @@ class ErrorBudget:
         and timing add.
     closed_loop : bool
         The set was played with a feedback law, and the friction alone was replayed with it.
+    interaction : float
+        ``2 cov(friction alone, recorded - friction alone)``, (% of theta_f)²: with it the parts
+        add up to what was measured, ``total² = friction² + model² + interaction``.
     """
 
     name: str
@@ -63,11 +66,30 @@ class ErrorBudget:
     model: float
     closed_loop: bool = False
 
+    interaction: float = 0.0
+
     @property
     def friction_share(self) -> float:
         """The friction-alone variance as a share of the total variance (may exceed 1 when model
-        error happens to cancel part of it)."""
+        error happens to cancel part of it: :attr:`interaction_share` is then negative)."""
         return self.friction**2 / self.total**2 if self.total else math.nan
+
+    @property
+    def model_share(self) -> float:
+        """The variance of what model error, quantisation and timing add, as a share of the total."""
+        return self.model**2 / self.total**2 if self.total else math.nan
+
+    @property
+    def interaction_share(self) -> float:
+        """``2 cov(friction alone, the rest)`` as a share of the total variance: the three shares
+        add up to 1 exactly (negative: the two parts partly cancel; positive: they add)."""
+        return self.interaction / self.total**2 if self.total else math.nan
+
+    def shares_text(self) -> str:
+        """The variance split in words: the three shares, adding up to 100 %."""
+        return (f"of the variance, friction alone {100 * self.friction_share:.0f} %, the rest "
+                f"{100 * self.model_share:.0f} %, their interaction {100 * self.interaction_share:+.0f} % "
+                f"(2 cov of the two; the three add up to 100 %)")
 
     def statement(self) -> str:
         """The budget in words, with the plain conclusion about open-loop profiles."""
@@ -78,16 +100,17 @@ class ErrorBudget:
             f"the drawn friction alone gives {fmt(self.friction, '%', 3)} on the model, model error and "
             f"quantisation add {fmt(self.model, '%', 3)} (std of the difference)"
         )
-        share = f"{100 * min(self.friction_share, 1):.0f} %"
+        parts += f"; {self.shares_text()}"
+        share = f"{100 * self.friction_share:.0f} %"
         if self.closed_loop:
             parts = parts.replace("alone gives", "alone gives, with the law,", 1)
             if self.friction_share >= MOSTLY:
-                return parts + f". Friction carries {share} of the variance: it is what the law leaves of it"
+                return parts + f". Friction alone gives {share} of the measured variance: it is what the law leaves of it"
             return parts + (". Most of it is model error: the law and the profile were designed on the model "
                             "(identify, then redesign both)")
         if self.friction_share >= MOSTLY:
             return (
-                parts + f". Friction carries {share} of the variance: "
+                parts + f". Friction alone gives {share} of the measured variance: "
                 "while inertia 1 slides its effect does not depend on the input, so no open-loop profile "
                 "of this duration can narrow it (feedback can)"
             )
@@ -103,7 +126,10 @@ class ErrorBudget:
             "total_std_pct": self.total,
             "friction_std_pct": self.friction,
             "model_std_pct": self.model,
+            "interaction_var_pct2": self.interaction,
             "friction_share": self.friction_share,
+            "model_share": self.model_share,
+            "interaction_share": self.interaction_share,
             "closed_loop": self.closed_loop,
             "statement": self.statement(),
         }
@@ -125,13 +151,15 @@ def error_budget(runset: RunSet, theta_f: float | None = None) -> ErrorBudget | 
     if len(recorded) < 2:
         return None
     recorded, alone = np.array(recorded), np.array(alone)
+    rest = recorded - alone
     return ErrorBudget(
         runset.name,
         len(recorded),
         float(np.std(recorded, ddof=1)),
         float(np.std(alone, ddof=1)),
-        float(np.std(recorded - alone, ddof=1)),
+        float(np.std(rest, ddof=1)),
         closed_loop=replay.law is not None,
+        interaction=float(2.0 * np.cov(alone, rest, ddof=1)[0, 1]),
     )
 
 

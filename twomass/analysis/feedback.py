@@ -115,8 +115,8 @@ class FeedbackStudy:
 
     def change(self, k_error: float, a: str, b: str, key: str, absolute: bool = True):
         """Row ``b`` against row ``a`` on the same draws: the median of the run-by-run differences
-        of the measure (of its magnitude with ``absolute``) with a 95 % bootstrap interval and the
-        signed-rank test (:class:`twomass.analysis.paired.Change`)."""
+        of the measure (of its magnitude with ``absolute``) with its sign-test interval
+        (:class:`twomass.analysis.paired.Change`)."""
         from twomass.analysis.paired import paired_change
 
         xa = np.array([m[key] for m in self.measures[k_error][a]])
@@ -129,14 +129,14 @@ class FeedbackStudy:
     def changes(self, a: str, b: str, k_error: float = 0.0):
         """Row ``b`` against row ``a`` on the same draws, every measure that both rows share the
         meaning of (:class:`twomass.analysis.paired.Changes`: a table in a notebook)."""
-        from twomass.analysis.paired import Changes
+        from twomass.analysis.paired import Changes, with_holm
 
         n = len(self.measures[k_error][a])
         rows = [self.change(k_error, a, b, key, absolute=key in ("error1", "error2"))
                 for key in ("error1", "error2", "residual", "peak_spring", "torque_used")]
         what = f"at k {100 * k_error:+g} %" if k_error else "at the design stiffness"
         return Changes(a, b, True, f"{n} pairs: run i of both rows met the same friction and plant, {what}",
-                       n, n, n, rows)
+                       n, n, n, with_holm(rows))
 
     def table(self, k_error: float = 0.0) -> str:
         """Markdown: per row the worst absolute final errors (% of theta_f), the median residual (mrad),

@@ -6,34 +6,32 @@
 Runs are **paired** when both sets record the same random draws for the same run index
 (``seed`` and ``friction`` in each run's JSON: :func:`twomass.plant.experiments.draw_run`, the
 virtual rig and ``twomass simulate`` with one seed). Then run *i* of A and run *i* of B met the
-same friction and plant, and the interval comes from a bootstrap over the *pairs* and the test is
-Wilcoxon's signed-rank test; otherwise (a real rig, other seeds) the sets are resampled apart and
-the test is Mann–Whitney's. Every measure is smaller-is-better; a change is called ``better`` or
-``worse`` only when its interval excludes zero and its test agrees (p < 0.05), else ``no clear
-change``; with fewer than :data:`MIN_RUNS` runs a side it is ``too few runs`` (a signed-rank test
-of five pairs cannot reach p < 0.05, and a bootstrap of three pairs has three values to draw).
+same friction and plant; otherwise (a real rig, other seeds) the sets are compared apart.
 
-The bootstrap is seeded (:data:`BOOTSTRAP_SEED`): the same runs give the same intervals on any
-machine.
+Each measure's change, its interval and its verdict come from one procedure of
+:mod:`twomass.analysis.inference` (its ``estimand`` says which quantity the change is): paired
+medians, the median of the paired differences with the sign-test interval; unpaired medians, the
+Hodges–Lehmann shift with Mann–Whitney's interval; the spread, ``std(B) - std(A)`` with a BCa
+bootstrap interval. The verdict is exactly "the interval excludes zero" (every measure is
+smaller-is-better): ``better``, ``worse`` or ``no clear change``; with fewer than
+:data:`MIN_RUNS` runs a side it is ``too few runs``. The measures of one comparison are a family:
+each change also says whether it holds after Holm's adjustment across them (``holm``).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from twomass.analysis import inference
 from twomass.storage.runs import RunSet, measure
 
 __all__ = ["Change", "Changes", "changes", "pairing", "run_measures", "MEASURES"]
 
-#: Resamples of the bootstrap, and its seed (fixed: intervals are reproducible).
-BOOTSTRAP_RESAMPLES = 4000
-BOOTSTRAP_SEED = 20261224
-
 #: Fewest runs a side (pairs, when paired) for a verdict.
-MIN_RUNS = 6
+MIN_RUNS = inference.MIN_RUNS
 
 #: ``(key, label, unit, statistic)`` of every measure compared; all are smaller-is-better.
 MEASURES = (
@@ -56,18 +54,26 @@ class Change:
     ----------
     measure, unit : str
     a, b : float
-        The statistic (median, std or mean over runs) of each set, in ``unit``.
+        The statistic (median or std over runs) of each set, in ``unit``.
     change : float
-        Paired medians: the median of the run-by-run differences ``b_i - a_i`` (what the
-        signed-rank test is about); otherwise ``b - a``; in ``unit``.
+        The estimate of ``estimand`` (in ``unit``): the median of the paired differences, the
+        Hodges–Lehmann shift (unpaired) or ``std(B) - std(A)``. It is not in general ``b - a``
+        for a median: the median of differences is not the difference of medians.
     low, high : float
-        95 % bootstrap interval of ``change``.
+        The interval of ``change`` from the same procedure (NaN where the runs give none).
     p_value : float or None
-        Signed-rank (paired) or Mann–Whitney (unpaired) p; None for the spread and where the
-        differences are all zero.
+        The same procedure's p-value: the smallest ``1 - confidence`` whose interval excludes zero.
     verdict : str
-        ``"better"`` (interval below zero and p < 0.05), ``"worse"`` (above), ``"no clear change"``
-        or ``"too few runs"`` (fewer than :data:`MIN_RUNS` a side).
+        ``"better"`` (the interval is below zero), ``"worse"`` (above), ``"no clear change"`` or
+        ``"too few runs"`` (fewer than :data:`MIN_RUNS` a side, or no interval).
+    estimand : str
+        Key of :data:`twomass.analysis.inference.ESTIMANDS`.
+    confidence : float
+        The interval's confidence (95 %, or the step above it an exact interval reaches).
+    method : str
+        The procedure, in words.
+    holm_p : float or None
+        ``p_value`` adjusted by Holm across the measures of the comparison.
     """
 
     measure: str
@@ -79,11 +85,51 @@ class Change:
     high: float
     p_value: float | None
     verdict: str
+    estimand: str = "median_paired_difference"
+    confidence: float = math.nan
+    method: str = ""
+    holm_p: float | None = None
 
     @property
     def relative(self) -> float:
         """``change / a`` in %, NaN when ``a`` is 0."""
         return 100.0 * self.change / abs(self.a) if self.a else math.nan
+
+    @property
+    def holds_family_wise(self) -> bool:
+        """A better or worse verdict that Holm's adjustment across the comparison keeps."""
+        return self.verdict in ("better", "worse") and self.holm_p is not None and self.holm_p <= 0.05
+
+    @property
+    def holm(self) -> str:
+        """``"holds"``, ``"does not hold"`` (a verdict that Holm's adjustment takes back) or ``"–"``."""
+        if self.verdict not in ("better", "worse"):
+            return "–"
+        return "holds" if self.holds_family_wise else "does not hold"
+
+    def text(self) -> str:
+        """``+1.2 (-0.3 … +2.7) unit``: the change and its interval in one display unit."""
+        return _interval_text(self)
+
+    def to_json(self) -> dict:
+        """One change of ``--json``: its estimand named, the interval with its confidence."""
+        return {
+            "measure": self.measure,
+            "unit": self.unit,
+            "a": self.a,
+            "b": self.b,
+            "statistic": "std" if self.estimand == "std_difference" else "median",
+            "estimand": self.estimand,
+            "estimand_text": inference.ESTIMANDS.get(self.estimand, self.estimand),
+            "change": self.change,
+            "ci95": [self.low, self.high],
+            "confidence": self.confidence,
+            "method": self.method,
+            "p_value": self.p_value,
+            "holm_p": self.holm_p,
+            "verdict": self.verdict,
+            "holm": self.holm,
+        }
 
 
 @dataclass
@@ -114,9 +160,25 @@ class Changes:
     @property
     def method(self) -> str:
         return (
-            "paired: bootstrap over run pairs, signed-rank test"
+            "paired: median of the paired differences, sign-test interval"
             if self.paired
-            else "unpaired: bootstrap of each set, Mann-Whitney test"
+            else "unpaired: Hodges–Lehmann shift, Mann–Whitney interval"
+        ) + "; spread: BCa bootstrap"
+
+    @property
+    def change_column(self) -> str:
+        """What the change column holds, named in its header."""
+        location = "median of paired differences B − A" if self.paired else "Hodges–Lehmann shift B − A"
+        return f"change: {location}; spread: std(B) − std(A) (95 % interval)"
+
+    @property
+    def holm_line(self) -> str:
+        """One line: the family the adjustment ran over, and what it kept."""
+        shown = [r for r in self.rows if r.verdict in ("better", "worse")]
+        kept = sum(r.holds_family_wise for r in shown)
+        return (
+            f"{len(self.rows)} measures compared at once: Holm's adjustment across them keeps "
+            f"{kept} of the {len(shown)} changes whose interval excludes zero (column holm)."
         )
 
     def to_markdown(self) -> str:
@@ -125,17 +187,18 @@ class Changes:
         lines = [
             f"{self.b_name} against {self.a_name}, {self.method}; {self.pairing_note}",
             "",
-            f"| measure | {self.a_name} | {self.b_name} | change (95 % interval) | p | verdict |",
-            "|---|---|---|---|---|---|",
+            f"| measure | statistic | {self.a_name} | {self.b_name} | {self.change_column} | p | verdict | holm |",
+            "|---|---|---|---|---|---|---|---|",
         ]
         for r in self.rows:
             p = "–" if r.p_value is None else number(r.p_value, 2)
             measure = r.measure.replace("|", "\\|")  # a magnitude's bars are not the table's
+            stat = "std" if r.estimand == "std_difference" else "median"
             lines.append(
-                f"| {measure} | {fmt(r.a, r.unit, 3)} | {fmt(r.b, r.unit, 3)} | {_interval_text(r)} "
-                f"| {p} | {r.verdict} |"
+                f"| {measure} | {stat} | {fmt(r.a, r.unit, 3)} | {fmt(r.b, r.unit, 3)} | {_interval_text(r)} "
+                f"| {p} | {r.verdict} | {r.holm} |"
             )
-        return "\n".join(lines)
+        return "\n".join(lines + ["", self.holm_line])
 
     def __str__(self) -> str:
         return self.to_markdown()
@@ -155,22 +218,12 @@ class Changes:
             "b": self.b_name,
             "paired": self.paired,
             "method": self.method,
+            "change_is": self.change_column,
             "pairing": self.pairing_note,
             "runs": [self.n_a, self.n_b],
             "pairs": self.n_pairs,
-            "measures": [
-                {
-                    "measure": r.measure,
-                    "unit": r.unit,
-                    "a": r.a,
-                    "b": r.b,
-                    "change": r.change,
-                    "ci95": [r.low, r.high],
-                    "p_value": r.p_value,
-                    "verdict": r.verdict,
-                }
-                for r in self.rows
-            ],
+            "measures": [r.to_json() for r in self.rows],
+            "family": {"adjustment": "holm", "measures": len(self.rows), "statement": self.holm_line},
         }
 
     def plot(self, ax=None, path=None):
@@ -186,6 +239,9 @@ def _interval_text(r: Change) -> str:
 
     shown, factor = display_unit(r.unit)
     change, low, high = (number(v * factor, 3, signed=True) for v in (r.change, r.low, r.high))
+    if not (math.isfinite(r.low) and math.isfinite(r.high)):
+        need = f"; a spread's needs {inference.SPREAD_MIN_RUNS} runs a side" if r.estimand == "std_difference" else ""
+        return f"{change} {shown} (no interval{need})"
     return f"{change} ({low} … {high}) {shown}"
 
 
@@ -244,7 +300,7 @@ def _draw(run):
 def changes(
     a: RunSet, b: RunSet, theta_f: float | None = None, paired: bool | None = None, k: float | None = None
 ) -> Changes:
-    """Every measure of :data:`MEASURES`, B against A, with its 95 % interval.
+    """Every measure of :data:`MEASURES`, B against A, with its 95 % interval (module doc).
 
     Parameters
     ----------
@@ -268,8 +324,9 @@ def changes(
     k = float(a.meta["params"]["k"]) if k is None else float(k)
     ma, mb = run_measures(a, theta_f, k), run_measures(b, theta_f, k)
     pairs = [i for i in pairs if i in ma and i in mb]
-    rows = [_change(key, label, unit, stat, ma, mb, pairs) for key, label, unit, stat in MEASURES]
-    return Changes(a.name, b.name, bool(pairs), note, len(ma), len(mb), len(pairs), rows)
+    rows = [_change(label, unit, stat, *_measure_arrays(key, ma, mb, pairs), bool(pairs))
+            for key, label, unit, stat in MEASURES]
+    return Changes(a.name, b.name, bool(pairs), note, len(ma), len(mb), len(pairs), with_holm(rows))
 
 
 _STATS = {"median": np.median, "std": lambda x, axis=None: np.std(x, axis=axis, ddof=1)}
@@ -277,70 +334,42 @@ _STATS = {"median": np.median, "std": lambda x, axis=None: np.std(x, axis=axis, 
 
 def paired_change(label: str, unit: str, xa, xb, stat: str = "median") -> Change:
     """B against A for one measure on paired runs (``xa[i]`` and ``xb[i]`` met the same draw): the
-    median of the differences with its 95 % bootstrap interval, the signed-rank test and the
-    verdict, as :func:`changes` gives them for run sets."""
+    estimate, its interval and its verdict as :func:`changes` gives them for run sets (one
+    measure: no family to adjust, so ``holm_p`` is its own p-value)."""
     xa, xb = np.asarray(xa, dtype=float), np.asarray(xb, dtype=float)
     if xa.shape != xb.shape:
         raise ValueError(f"paired_change: {xa.size} and {xb.size} runs: pairs need the same runs")
-    pairs = list(range(xa.size))
-    return _change("x", label, unit, stat, {i: {"x": v} for i, v in enumerate(xa)},
-                   {i: {"x": v} for i, v in enumerate(xb)}, pairs)
+    return with_holm([_change(label, unit, stat, xa, xb, True)])[0]
 
 
-def _change(key, label, unit, stat, ma: dict, mb: dict, pairs: list) -> Change:
-    f = _STATS[stat]
+def with_holm(rows: list) -> list:
+    """``rows`` with ``holm_p`` set: Holm's adjustment of their p-values as one family."""
+    adjusted = inference.holm([r.p_value for r in rows])
+    return [replace(r, holm_p=p) for r, p in zip(rows, adjusted, strict=True)]
+
+
+def _measure_arrays(key, ma: dict, mb: dict, pairs: list):
+    """The measure of every run (of every pair both of whose runs have it, when paired): a run
+    that cannot give it (an incomplete run ends before tf: no residual) is left out of it."""
     if pairs:
         xa = np.array([ma[i][key] for i in pairs], dtype=float)
         xb = np.array([mb[i][key] for i in pairs], dtype=float)
+        both = np.isfinite(xa) & np.isfinite(xb)
+        return xa[both], xb[both]
+    xa = np.array([m[key] for m in ma.values()], dtype=float)
+    xb = np.array([m[key] for m in mb.values()], dtype=float)
+    return xa[np.isfinite(xa)], xb[np.isfinite(xb)]
+
+
+def _change(label, unit, stat, xa, xb, paired: bool) -> Change:
+    """One measure: the estimate, its interval and its verdict from one procedure (:mod:`inference`)."""
+    f = _STATS[stat]
+    if stat == "std":
+        e = inference.spread_difference(xa, xb, paired)
     else:
-        xa = np.array([m[key] for m in ma.values()], dtype=float)
-        xb = np.array([m[key] for m in mb.values()], dtype=float)
-    low, high = _interval(xa, xb, f, bool(pairs), stat)
-    a, b = float(f(xa)), float(f(xb))
-    change = float(np.median(xb - xa)) if pairs and stat == "median" else b - a
-    tiny = 1e-9 * max(abs(a), abs(b))  # a change or limit that is rounding of zero is zero
-    change, low, high = (0.0 if abs(v) < tiny else v for v in (change, low, high))
-    p = None if stat == "std" else _p_value(xa, xb, bool(pairs))
-    verdict = "too few runs" if min(xa.size, xb.size) < MIN_RUNS else _verdict(low, high, p)
-    return Change(label, unit, a, b, change, low, high, p, verdict)
-
-
-def _interval(xa, xb, f, paired: bool, stat: str) -> tuple[float, float]:
-    """The 95 % percentile interval of the change over bootstrap resamples: of the median of the
-    run-by-run differences (paired medians), else of ``f(B) - f(A)`` (pairs drawn jointly when
-    paired)."""
-    if min(xa.size, xb.size) < 2:
-        return math.nan, math.nan
-    rng = np.random.default_rng(BOOTSTRAP_SEED)
-    ia = rng.integers(0, xa.size, (BOOTSTRAP_RESAMPLES, xa.size))
-    ib = ia if paired else rng.integers(0, xb.size, (BOOTSTRAP_RESAMPLES, xb.size))
-    if paired and stat == "median":
-        d = np.median(xb[ib] - xa[ia], axis=1)
-    else:
-        d = f(xb[ib], axis=1) - f(xa[ia], axis=1)
-    low, high = np.percentile(d, [2.5, 97.5])
-    return float(low), float(high)
-
-
-def _p_value(xa, xb, paired: bool) -> float | None:
-    from scipy import stats
-
-    if paired:
-        d = xb - xa
-        if not np.any(d):
-            return None
-        return float(stats.wilcoxon(xb, xa).pvalue)
-    if min(xa.size, xb.size) < 1:
-        return None
-    return float(stats.mannwhitneyu(xb, xa, alternative="two-sided").pvalue)
-
-
-def _verdict(low: float, high: float, p: float | None) -> str:
-    """Better or worse when the interval excludes zero and the test (where there is one) agrees."""
-    if p is not None and not p < 0.05:
-        return "no clear change"
-    if high < 0:
-        return "better"
-    if low > 0:
-        return "worse"
-    return "no clear change"
+        e = inference.compare_location(xa, xb, paired)
+    a, b = (float(f(x)) if x.size >= (2 if stat == "std" else 1) else math.nan for x in (xa, xb))
+    tiny = 1e-9 * max(abs(a), abs(b)) if math.isfinite(a) and math.isfinite(b) else 0.0
+    change, low, high = (0.0 if abs(v) < tiny else v for v in (e.estimate, e.low, e.high))
+    verdict = "too few runs" if min(xa.size, xb.size) < MIN_RUNS else e.verdict
+    return Change(label, unit, a, b, change, low, high, e.p_value, verdict, e.estimand, e.confidence, e.method)

@@ -664,7 +664,8 @@ def plot_changes(changes, ax=None, path=None) -> Plot:
     """B against A, one row per measure: the change in % of A's value with its 95 % interval.
 
     Green: better (the interval is below zero), red: worse, grey: no clear change. The title says
-    whether the runs were paired (:class:`twomass.analysis.paired.Changes`).
+    whether the runs were paired and the Holm adjustment's result
+    (:class:`twomass.analysis.paired.Changes`); a row whose runs give no interval says so.
     """
     colours = {"better": "tab:green", "worse": "tab:red", "no clear change": "0.45", "too few runs": "0.75"}
     axes = _panels(ax, 1, (7.5, 0.45 * len(changes.rows) + 1.6))
@@ -679,10 +680,17 @@ def plot_changes(changes, ax=None, path=None) -> Plot:
     for verdict, colour in colours.items():  # one legend entry per verdict
         a.plot([], [], "o-", color=colour, label=verdict)
     a.axvline(0.0, color="k", lw=0.8)
-    a.set_yticks(range(len(changes.rows)), [r.measure for r in changes.rows], fontsize=8)
+    names = [r.measure + ("" if np.isfinite(r.low) and np.isfinite(r.high) else " (no interval)")
+             for r in changes.rows]
+    a.set_yticks(range(len(changes.rows)), names, fontsize=8)
     a.invert_yaxis()
-    a.set_xlabel(f"change of {changes.b_name} against {changes.a_name} (% of {changes.a_name}), 95 % interval")
-    a.set_title(f"{'paired' if changes.paired else 'unpaired'}: {changes.n_pairs or changes.n_b} runs", fontsize=9)
+    location = "median of paired differences" if changes.paired else "Hodges–Lehmann shift"
+    a.set_xlabel(f"change of {changes.b_name} against {changes.a_name} (% of {changes.a_name}'s value):\n"
+                 f"{location}; spread: std difference; 95 % interval", fontsize=8)
+    kept = sum(r.holds_family_wise for r in changes.rows)
+    clear = sum(r.verdict in ("better", "worse") for r in changes.rows)
+    a.set_title(f"{'paired' if changes.paired else 'unpaired'}: {changes.n_pairs or changes.n_b} runs; "
+                f"{kept} of {clear} clear changes hold after Holm", fontsize=9)
     a.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, title="verdict", title_fontsize=8)
     a.grid(alpha=0.3, axis="x")
     return _done(axes, lines, path)

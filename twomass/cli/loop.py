@@ -220,6 +220,9 @@ def _print(args, res) -> None:
         print(json.dumps(undefined_as_null({**res.to_dict(), "out": args.out}), allow_nan=False))
         return
     print(res.table())
+    if res.comparison_table():
+        print("\nthe kept designs against round 1's:\n")
+        print(res.comparison_table())
     if res.ablation_table():
         print("\nwhat each step of the redesign buys, on round 1's draws (paired):\n")
         print(res.ablation_table())

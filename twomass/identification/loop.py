@@ -50,6 +50,7 @@ class Round:
     u: np.ndarray | None = None  # the round's design, N·m per sample
     spring_torque_max: float | None = None  # its spring torque cap, N·m (None: round 1, no cap)
     ablation: list = field(default_factory=list)  # what each step of the redesign buys (ablation_rows)
+    against_first: object = None  # Changes: this round's kept design against round 1's, paired runs
 
 
 @dataclass
@@ -105,6 +106,16 @@ class LoopResult:
         )
         return "\n".join([head, "|" + "---|" * 10, *rows]) + why
 
+    def comparison_table(self) -> str:
+        """Markdown: every later round's kept design against round 1's, every measure with its
+        change, interval and verdict from one procedure (:mod:`twomass.analysis.inference`), and
+        Holm's adjustment across the measures. Made whether or not the ablation was played."""
+        parts = []
+        for r in self.rounds:
+            if r.against_first is not None:
+                parts.append(f"**Round {r.index} against round 1**\n\n{r.against_first.to_markdown()}")
+        return "\n\n".join(parts)
+
     def to_dict(self) -> dict:
         return {
             "theta_f": self.theta_f,
@@ -121,6 +132,7 @@ class LoopResult:
                     "for_spread": r.for_spread,
                     "spring_torque_max": r.spring_torque_max,
                     "ablation": r.ablation,
+                    "against_round_1": None if r.against_first is None else r.against_first.to_json(),
                 }
                 for r in self.rounds
             ],
@@ -304,9 +316,24 @@ def run_loop(
     k = plant.k  # the last learned stiffness, for every round's spring torque
     for r, s in zip(result.rounds, sets[::2], strict=True):
         r.metrics = round_metrics(s, theta_f, k)
+    _compare_with_first(result.rounds, theta_f, k)
     (out / "loop.json").write_text(json.dumps(undefined_as_null(result.to_dict()), indent=1))
-    (out / "loop.md").write_text(result.table() + "\n\n" + result.ablation_table() + "\n")
+    tables = (result.table(), result.comparison_table(), result.ablation_table())
+    (out / "loop.md").write_text("\n\n".join(t for t in tables if t) + "\n")
     return result
+
+
+def _compare_with_first(rounds: list, theta_f: float, k: float) -> None:
+    """Each later round's kept design against round 1's on their paired runs (``against_first``),
+    spring torques at one stiffness ``k`` (N·m/rad) for both."""
+    from twomass.analysis.paired import changes
+    from twomass.storage.runs import load
+
+    if len(rounds) < 2:
+        return
+    first = load(rounds[0].maneuver).only_complete()
+    for r in rounds[1:]:
+        r.against_first = changes(first, load(r.maneuver).only_complete(), theta_f, k=k)
 
 
 def _play(session, u, T: float, folder: Path, common: dict, **kw):
