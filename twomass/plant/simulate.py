@@ -532,12 +532,15 @@ class _Run:
         self.t, self.j, self.hold = 0.0, 0, False
         self.const_fric = fr.warp == 0.0
         self.K = chunk
+        # intervals that end by t_end: a chunk never runs past it (the one t_end cuts is its own)
+        self.whole = int(np.searchsorted(sched.edges, sched.t_end + 1e-15, side="right")) - 1
         self.ts, self.xs, self.ms, self.ws, self.events = [], [], [], [], []
 
     def span(self, j: int) -> int:
-        """Intervals from ``j`` on that one stacked flow serves: at most the chunk, and with
-        non-uniform durations only those of sample ``j``'s duration (a creep arc's pieces, the tail)."""
-        n = min(self.K, len(self.s.uu) - j)
+        """Intervals from ``j`` on that one stacked flow serves: at most the chunk, none past
+        ``t_end``, and with non-uniform durations only those of sample ``j``'s duration (a creep
+        arc's pieces, the tail)."""
+        n = min(self.K, len(self.s.uu) - j, max(1, self.whole - j))
         if self.s.uniform or n == 1:
             return n
         d = self.s.dd[j : j + n]
