@@ -35,6 +35,7 @@ from twomass.cli import (  # noqa: E402
     feedback,
     identify,
     loop,
+    monte_carlo,
     report,
     rig_run,
     rig_sim,
@@ -55,6 +56,7 @@ _COMMANDS = {
     ("identify", None): identify,
     ("rig-sim", None): rig_sim,
     ("sweep", None): sweep,
+    ("monte-carlo", None): monte_carlo,
     ("loop", None): loop,
     ("report", None): report,
     ("rig", "run"): rig_run,
@@ -68,7 +70,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="store_true", help="print the version and exit")
     sub = parser.add_subparsers(dest="command", parser_class=Parser)
 
-    for command in (design, compare, feedback, simulate, analyze, identify, rig_sim, sweep, rig_run, loop, report):
+    for command in (design, compare, feedback, simulate, analyze, identify, rig_sim, sweep, monte_carlo, rig_run,
+                    loop, report):
         command.add(sub)  # in this order in --help
     return parser
 

@@ -6,7 +6,7 @@ The experiment runner reports ``progress(run, sample, samples_per_run)``;
 
 from __future__ import annotations
 
-__all__ = ["run_bar", "RunBar"]
+__all__ = ["run_bar", "RunBar", "Ticker"]
 
 
 class RunBar:
@@ -56,3 +56,49 @@ class RunBar:
 def run_bar(runs: int, desc: str = "runs", **kw) -> RunBar:
     """A tqdm progress callback for :func:`twomass.rig.runner.run_experiment` (see :class:`RunBar`)."""
     return RunBar(runs, desc, **kw)
+
+
+class Ticker:
+    """``progress(done, total)`` for long work: a tqdm bar when ``stream`` is a terminal, else one
+    line every ``every`` seconds (and at the end), so a log shows it is moving.
+
+    Parameters
+    ----------
+    desc : str
+        What is counted (``"plants"``).
+    stream : file, optional
+        Where it writes (default ``sys.stderr``).
+    every : float
+        Seconds between lines when not on a terminal.
+    """
+
+    def __init__(self, desc: str, stream=None, every: float = 5.0):
+        import sys
+        import time
+
+        self.desc, self.stream, self.every = desc, stream or sys.stderr, every
+        self._clock = time.monotonic
+        self._last = None
+        self.bar = None
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+
+    def __call__(self, done: int, total: int) -> None:
+        if self.tty:
+            if self.bar is None:
+                from tqdm import tqdm
+
+                self.bar = tqdm(total=total, desc=self.desc, unit=self.desc.split()[-1], file=self.stream)
+            self.bar.n = done
+            self.bar.refresh()
+            if done >= total:
+                self.close()
+            return
+        now = self._clock()
+        if self._last is None or now - self._last >= self.every or done >= total:
+            print(f"{self.desc}: {done} of {total} ({100 * done / total:.0f} %)", file=self.stream, flush=True)
+            self._last = now
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None

@@ -54,10 +54,10 @@ _CODE = {k: i for i, k in enumerate(EVENT_KINDS)}
 #: Fields of a plant that set its flows (the friction enters only as a bias).
 DYNAMICS = ("J1", "J2", "k", "c", "b1")
 FIELDS = (*DYNAMICS, "fc", "fs", "warp", "phase")
-#: Bisection steps of a root inside a sample (its bracket is a 32nd of the sample), then Newton
-#: steps kept inside the bracket (the simple root converges quadratically: to rounding in three).
-BISECTIONS = 8
-NEWTON = 4
+#: Steps that polish a root inside a sample from its bracket (a 32nd of the sample): Newton's,
+#: kept inside the bracket and bisecting where they would leave it (a simple root converges
+#: quadratically, to rounding in five or six).
+NEWTON = 6
 
 
 @dataclass(frozen=True)
@@ -370,16 +370,16 @@ def _first_roots(C: np.ndarray, h: np.ndarray):
     rows = rows[vals[rows, q[rows] - 1] > 0]
     lo, hi = grid[rows, q[rows] - 1], grid[rows, q[rows]]
     Cr = C[rows]
-    for _ in range(BISECTIONS):
-        mid = 0.5 * (lo + hi)
-        above = _horner(Cr, mid[:, None])[:, 0] > 0
-        lo, hi = np.where(above, mid, lo), np.where(above, hi, mid)
     dC = Cr[:, 1:] * np.arange(1, Cr.shape[1])  # the derivative's coefficients
     tau = 0.5 * (lo + hi)
-    for _ in range(NEWTON):  # from a bracket 2^-8 of a 32nd of the sample: quadratic to rounding
+    for _ in range(NEWTON):  # Newton kept inside the bracket, which every step narrows
         f, df = _horner(Cr, tau[:, None])[:, 0], _horner(dC, tau[:, None])[:, 0]
-        step = np.where(df != 0, f / np.where(df != 0, df, 1.0), 0.0)
-        tau = np.clip(tau - step, lo, hi)
+        above = f > 0
+        lo, hi = np.where(above, tau, lo), np.where(above, hi, tau)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            new = tau - f / df
+        inside = np.isfinite(new) & (new >= lo) & (new <= hi)
+        tau = np.where(f == 0, tau, np.where(inside, new, 0.5 * (lo + hi)))  # a zero found stays
     out[rows] = tau
     return out
 
@@ -408,6 +408,7 @@ class _Step:
         self.mode = np.full(self.B, STUCK, dtype=np.int8)
         self.fc, self.fs = plants.fc.copy(), plants.fs.copy()
         self.warped = bool(np.any(plants.warp != 0))
+        self._seen = np.full(self.B, np.nan)  # theta1 where fc, fs were last evaluated (NaN: never)
         self.ev_plant, self.ev_t, self.ev_kind = [], [], []
         self.fallbacks = 0
         self.keep = np.empty((self.B, len(durations) + 1, 4)) if keep_states else None
@@ -464,10 +465,19 @@ class _Step:
         self.x = X
 
     def _friction_here(self) -> None:
-        """Each plant's fc and fs at its angle now, held for the sample (a warped disk)."""
-        if self.warped:
+        """Each plant's fc and fs at its angle now, held for the sample (a warped disk); only
+        where inertia 1 has moved since they were last evaluated (a stuck disk keeps its own)."""
+        if not self.warped:
+            return
+        moved = self.x[0] != self._seen
+        if moved.all():
             g = 1.0 + self.p.warp * np.sin(self.x[0] + self.p.phase)
             self.fc, self.fs = self.p.fc * g, self.p.fs * g
+        elif moved.any():
+            i = np.nonzero(moved)[0]
+            g = 1.0 + self.p.warp[i] * np.sin(self.x[0, i] + self.p.phase[i])
+            self.fc[i], self.fs[i] = self.p.fc[i] * g, self.p.fs[i] * g
+        self._seen = self.x[0].copy()
 
     def _break_at_start(self, uj: float, t0: float) -> None:
         """Stuck plants whose |usum| is at fs or more when the input changes: they break away
@@ -655,7 +665,9 @@ class _Step:
         return run.x.copy()
 
 
-def simulate_batch(plants: PlantBatch, u, T: float, t_end: float | None = None, states: bool = True) -> BatchResult:
+def simulate_batch(
+    plants: PlantBatch, u, T: float, t_end: float | None = None, states: bool = True, after: float | None = None
+) -> BatchResult:
     """Simulate every plant of ``plants`` from rest under the held input ``u`` (N·m, step ``T`` s)
     to ``t_end`` (s, default the end of the input; zeros after it), exactly.
 
@@ -672,6 +684,11 @@ def simulate_batch(plants: PlantBatch, u, T: float, t_end: float | None = None, 
     states : bool
         Keep every plant's state at every sample instant (``B (M + 1) 4`` floats); False keeps
         only the final states and the events (memory bounded by the batch).
+    after : float, optional
+        From this time on (s; the move's end ``tf``), follow at the sample instants each plant's
+        peak-to-peak theta2 (rad) and spring torque ``k (theta1 - theta2)`` (N·m), and over all
+        samples its peak spring torque magnitude (N·m): ``extra["theta2_p2p"]``,
+        ``extra["spring_p2p"]``, ``extra["peak_spring"]`` (without keeping the states).
 
     Returns
     -------
@@ -684,18 +701,47 @@ def simulate_batch(plants: PlantBatch, u, T: float, t_end: float | None = None, 
     dd = dd[: int(np.count_nonzero(dd > 1e-15))]
     step = _Step(plants, sched.uu[: dd.size], T, dd, states)
     step.start()
+    watch = _Watch(plants.k, after) if after is not None else None
+    if watch is not None:
+        watch.see(step.x, 0.0)
     t0 = 0.0
     for j in range(dd.size):
         step.sample(j, t0)
         t0 += dd[j]
         if step.keep is not None:
             step.keep[:, j + 1] = step.x.T
+        if watch is not None:
+            watch.see(step.x, t0)
     t = np.concatenate([[0.0], np.cumsum(dd)])
     ev_plant, ev_t, ev_kind = (_joined(step.ev_plant, np.int64), _joined(step.ev_t, float),
                                _joined(step.ev_kind, np.int8))
     order = np.lexsort((ev_t, ev_plant))
     return BatchResult(t, step.keep, step.x.T.copy(), step.mode.copy(), ev_plant[order], ev_t[order],
-                       ev_kind[order], step.fallbacks)
+                       ev_kind[order], step.fallbacks, watch.result() if watch is not None else {})
+
+
+class _Watch:
+    """Running extremes at the sample instants: theta2 and the spring torque from ``after`` on,
+    the spring torque's magnitude throughout."""
+
+    def __init__(self, k: np.ndarray, after: float):
+        self.k, self.after = k, float(after)
+        n = k.size
+        self.lo2, self.hi2 = np.full(n, np.inf), np.full(n, -np.inf)
+        self.lo_s, self.hi_s = np.full(n, np.inf), np.full(n, -np.inf)
+        self.peak = np.zeros(n)
+
+    def see(self, x: np.ndarray, t: float) -> None:
+        spring = self.k * (x[0] - x[1])
+        np.maximum(self.peak, np.abs(spring), out=self.peak)
+        if t >= self.after - 1e-12:
+            np.minimum(self.lo2, x[1], out=self.lo2)
+            np.maximum(self.hi2, x[1], out=self.hi2)
+            np.minimum(self.lo_s, spring, out=self.lo_s)
+            np.maximum(self.hi_s, spring, out=self.hi_s)
+
+    def result(self) -> dict:
+        return {"theta2_p2p": self.hi2 - self.lo2, "spring_p2p": self.hi_s - self.lo_s, "peak_spring": self.peak}
 
 
 def _joined(parts: list, dtype) -> np.ndarray:

@@ -551,30 +551,29 @@ class MonteCarlo:
 
 
 def _simulate_batch(designs: dict, draws: list[dict], theta_f: float, settle: float) -> list[dict]:
-    """Simulate every design on every drawn plant of one batch (runs on a worker)."""
-    from twomass.plant.simulate import simulate
+    """Simulate every design on every drawn plant of one batch (runs on a worker): all plants of
+    the batch at once, by the batched exact simulator (:func:`twomass.plant.batch.simulate_batch`)."""
+    from twomass.plant.batch import FIELDS, PlantBatch, simulate_batch
 
+    arrays = {f: np.array([float(d.get(f, 0.0)) for d in draws]) for f in FIELDS}
+    plants = PlantBatch(**arrays)
     rows = []
-    for draw in draws:
-        plant = Parameters.from_dict(draw)
-        for name, (u, T) in designs.items():
-            u = np.asarray(u, dtype=float)
-            tf = len(u) * T
-            tr = simulate(plant, u, T, t_end=tf + settle)
-            smp = tr.resample(T)
-            spring = plant.k * (smp.x[:, 0] - smp.x[:, 1])
-            after = smp.t >= tf
-            stops = tr.stops_before(tf - T)
+    for name, (u, T) in designs.items():
+        u = np.asarray(u, dtype=float)
+        tf = len(u) * T
+        out = simulate_batch(plants, u, T, t_end=tf + settle, states=False, after=tf)
+        stops = out.stops_before(tf - T)
+        for i, draw in enumerate(draws):
             rows.append(
                 {
                     "design": name,
                     "plant": draw["plant"],
                     **{k: draw[k] for k in PLANT_FIELDS},
-                    "error1": float(tr.x[-1, 0] - theta_f),
-                    "error2": float(smp.x[-1, 1] - theta_f),
-                    "spring_p2p": float(np.ptp(spring[after])),
-                    "peak_spring": float(np.abs(spring).max()),
-                    "stops": stops,
+                    "error1": float(out.final[i, 0] - theta_f),
+                    "error2": float(out.final[i, 1] - theta_f),
+                    "spring_p2p": float(out.extra["spring_p2p"][i]),
+                    "peak_spring": float(out.extra["peak_spring"][i]),
+                    "stops": int(stops[i]),
                 }
             )
     return rows
