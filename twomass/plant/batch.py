@@ -9,18 +9,22 @@ Every plant of a batch sees the same held input (one profile) from rest, each wi
 inertias, stiffness, damping, friction levels and warp. One step advances every plant over one
 input sample with the exact zero-order-hold flow of its mode (sliding: ``x' = A x + B w``, ``w = u
 - s fc``; stuck: inertia 1 held), computed once per plant from the Taylor series of the matrix
-exponential with scaling and squaring (equal to :func:`scipy.linalg.expm` to rounding). The
-checks that decide whether anything happens inside a sample are the one-plant simulator's: the
-velocity of inertia 1 at both ends and its Hermite cubic in between, ``|usum|`` against ``fs`` at
-the start, middle and end of a stuck sample. Where something happens, the two common events are
-located for all such plants at once by the same Taylor series the one-plant simulator roots
-(:mod:`twomass.plant.taylor`), by bisection to 1e-20 s: a sliding inertia 1 that stops and stays
-stuck for the rest of the sample, and a stuck one that breaks away and slides for the rest of it.
-Anything else inside one sample (a reversal, a touch, a second event, a flow too long for the
-series) is handed, for that plant and that sample only, to the one-plant simulator itself
-(``_Run``). So the sequence of modes is the one-plant simulator's, and the states agree with it
-to rounding (``tests/test_batch.py``: 1e-9 rad and rad/s relative to theta_f on 10^3 plants of
-wide spreads, every event the same).
+exponential with its velocities scaled by the plant's spectral radius and scaling and squaring
+(equal to :func:`scipy.linalg.expm` to rounding). The checks that decide whether anything happens
+inside a sample are the one-plant simulator's: the velocity of inertia 1 at both ends and its
+Hermite cubic in between, ``|usum|`` against ``fs`` at the start, middle and end of a stuck sample.
+Where something happens, the common events are located for all such plants at once on the same
+Taylor series the one-plant simulator roots (:mod:`twomass.plant.taylor`), its first crossing on
+the same 33-point grid polished by Newton's method inside the bracket: a sliding inertia 1 that
+stops and stays stuck, or is pushed on (a reversal or a touch), for the rest of the sample; a stuck
+one that breaks away and slides for the rest of it. Anything else inside one sample (a second
+event, a series too long for its bound) is handed, for that plant and that sample only, to the
+one-plant simulator itself (``_Run``). So the sequence of modes is the one-plant simulator's, and
+the states agree with it to rounding (``tests/test_batch.py``: within 1e-9 rad and rad/s relative
+to theta_f on 10^3 plants of wide spreads, every event the same).
+
+Every product is written out entry by entry, so a plant's numbers are the same to the bit
+whatever batch it is simulated in (its size, its other plants, on one process or a Dask worker).
 
 Timing jitter is not batched (each plant's samples would have their own durations): simulate
 such runs one by one.
@@ -28,7 +32,6 @@ such runs one by one.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -193,24 +196,10 @@ class BatchResult:
 
 
 # -- flows of the batch -------------------------------------------------------------------------
-def _expm_series(M: np.ndarray, t: float) -> np.ndarray:
-    """``exp(M t)`` for a stack of matrices: the Taylor series of degree :data:`DEGREE` with
-    scaling and squaring so that every scaled norm stays within :data:`SUM_RADIUS`."""
-    norm = float(np.max(np.abs(M).sum(axis=-1).max(axis=-1))) * t if M.size else 0.0
-    s = max(0, math.ceil(math.log2(norm / SUM_RADIUS))) if norm > SUM_RADIUS else 0
-    X = M * (t / 2**s)
-    eye = np.broadcast_to(np.eye(M.shape[-1]), M.shape)
-    E = eye.copy()
-    for j in range(DEGREE, 0, -1):  # Horner: I + X/1 (I + X/2 (I + ...))
-        E = eye + (X @ E) / j
-    for _ in range(s):
-        E = E @ E
-    return E
-
-
 def _expm_columns(M: np.ndarray, t: float, radius: np.ndarray) -> np.ndarray:
-    """:func:`_expm_series` for matrices stored as columns, ``M`` of shape (n, n, B): the same
-    series, each small product written as sums over B-long rows (fast for many plants).
+    """``exp(M t)`` for matrices stored as columns, ``M`` of shape (n, n, B): the Taylor series of
+    degree :data:`DEGREE` with scaling and squaring, each small product written as sums over
+    B-long rows (fast for many plants, and the same sums for every plant).
 
     The velocities are scaled by each plant's spectral radius ``r`` (``D = diag(1, 1, 1/r, 1/r,
     ...)``, ``exp(M t) = D^-1 exp(D M D^-1 t) D``), so that the scaled matrix's norm is about ``2
@@ -219,15 +208,21 @@ def _expm_columns(M: np.ndarray, t: float, radius: np.ndarray) -> np.ndarray:
     d = np.ones((n, M.shape[2]))
     d[2:4] = 1.0 / np.maximum(radius, 1e-300)
     Mb = M * d[:, None, :] / d[None, :, :]
-    norm = float(np.abs(Mb[:, :4]).sum(axis=1).max()) * t if M.size else 0.0  # the input column aside
-    s = max(0, math.ceil(math.log2(norm / SUM_RADIUS))) if norm > SUM_RADIUS else 0
-    X = Mb * (t / 2**s)
-    eye = np.eye(n)[:, :, None]
-    E = np.broadcast_to(eye, M.shape).copy()
-    for j in range(DEGREE, 0, -1):
-        E = eye + _matmul_columns(X, E) / j
-    for _ in range(s):
-        E = _matmul_columns(E, E)
+    # each plant's own number of squarings (its norm, the input column aside): a plant's flows do
+    # not depend on the plants it is batched with
+    norm = np.abs(Mb[:, :4]).sum(axis=1).max(axis=0) * t
+    squarings = np.where(norm > SUM_RADIUS, np.ceil(np.log2(np.maximum(norm, 1e-300) / SUM_RADIUS)), 0).astype(int)
+    E = np.empty_like(M)
+    for s in np.unique(squarings):
+        sel = squarings == s
+        X = Mb[:, :, sel] * (t / 2.0**s)
+        eye = np.eye(n)[:, :, None]
+        Es = np.broadcast_to(eye, X.shape).copy()
+        for j in range(DEGREE, 0, -1):
+            Es = eye + _matmul_columns(X, Es) / j
+        for _ in range(s):
+            Es = _matmul_columns(Es, Es)
+        E[:, :, sel] = Es
     return E / d[:, None, :] * d[None, :, :]
 
 
@@ -239,16 +234,6 @@ def _matmul_columns(X: np.ndarray, Y: np.ndarray) -> np.ndarray:
     for i in range(n):
         for m in np.nonzero(nonzero[i])[0]:
             out[i] += X[i, m] * Y[m]
-    return out
-
-
-def _powers(M: np.ndarray) -> np.ndarray:
-    """Stacked ``M^j / j!`` for j = 0..DEGREE: shape (b, DEGREE + 1, n, n)."""
-    out = np.empty((M.shape[0], DEGREE + 1, *M.shape[1:]))
-    P = np.broadcast_to(np.eye(M.shape[-1]), M.shape).copy()
-    for j in range(DEGREE + 1):
-        out[:, j] = P
-        P = P @ M / (j + 1)
     return out
 
 
@@ -284,42 +269,46 @@ class _BatchFlows:
         M[:, 2, 4] = 1.0 / J1
         self.A, self.As, self.M, self.k, self.c = A, As, M, k, c
         self.radius = _radius(dyn, A, As)
+        # the entries that are not zero for some plant: the products the Taylor terms need
+        self._patterns = {stuck: [tuple(ij) for ij in np.argwhere(np.any(m != 0, axis=0))]
+                          for stuck, m in ((False, M), (True, As))}
         self.step = {}
         self.for_step(T)
 
     def for_step(self, T: float):
-        """``(Ad, bd, Es)`` over ``T`` s (cached): one (1, ...) set when shared, else per plant as
-        columns, shapes (4, 4, B), (4, B) and (4, 4, B)."""
+        """``(Ad, bd, Es)`` over ``T`` s (cached), as columns: shapes (4, 4, b), (4, b), (4, 4, b),
+        ``b`` 1 when the dynamics are shared (it broadcasts over the plants). The same series for
+        every plant, shared or not: a plant's numbers do not depend on the plants beside it."""
         key = round(T, 15)
         if key not in self.step:
-            if self.shared:  # one plant's flows: scipy's expm, as the one-plant simulator's
-                from scipy.linalg import expm
-
-                E, Es = expm(self.M[0] * T)[None], expm(self.As[0] * T)[None]
-                self.step[key] = (E[:, :4, :4], E[:, :4, 4], Es)
-            else:
-                E = _expm_columns(np.moveaxis(self.M, 0, -1), T, self.radius)
-                Es = _expm_columns(np.moveaxis(self.As, 0, -1), T, self.radius)
-                self.step[key] = (np.ascontiguousarray(E[:4, :4]), np.ascontiguousarray(E[:4, 4]), Es)
+            E = _expm_columns(np.moveaxis(self.M, 0, -1), T, self.radius)
+            Es = _expm_columns(np.moveaxis(self.As, 0, -1), T, self.radius)
+            self.step[key] = (np.ascontiguousarray(E[:4, :4]), np.ascontiguousarray(E[:4, 4]), Es)
         return self.step[key]
 
     def _matrix(self, stuck: bool, who):
         M = self.As if stuck else self.M
         return M[0] if self.shared else M[who]
 
-    def _times(self, M, v):
-        """``M v`` per plant (``M`` one matrix when shared, else one per row of ``v``)."""
-        return v @ M.T if M.ndim == 2 else np.einsum("bij,bj->bi", M, v)
+    def _times(self, M, v, pattern):
+        """``M v`` per plant (``M`` one matrix when shared, else one per row of ``v``), written out
+        entry by entry over the nonzero ``pattern``: the same sums in the same order whatever the
+        number of plants."""
+        out = np.zeros_like(v)
+        for i, j in pattern:
+            out[:, i] += (M[i, j] if M.ndim == 2 else M[:, i, j]) * v[:, j]
+        return out
 
     def terms(self, who: np.ndarray, z: np.ndarray, stuck: bool) -> np.ndarray:
         """The Taylor terms ``M^j z / j!``, j = 0..DEGREE, of the plants ``who`` (rows of ``z``):
         shape (b, DEGREE + 1, n); the flow's state at ``tau`` is ``sum_j terms_j tau^j``."""
         M = self._matrix(stuck, who)
+        pattern = self._patterns[stuck]
         out = np.empty((z.shape[0], DEGREE + 1, z.shape[1]))
         v = z
         for j in range(DEGREE + 1):
             out[:, j] = v
-            v = self._times(M, v) / (j + 1)
+            v = self._times(M, v, pattern) / (j + 1)
         return out
 
     def omega1_coefficients(self, who: np.ndarray, z: np.ndarray) -> np.ndarray:
@@ -341,7 +330,11 @@ class _BatchFlows:
         stuck: ``x``): the Taylor sum where ``radius tau`` is within :data:`SUM_RADIUS` (as the
         one-plant simulator's ``slide_once``/``stuck_once``), else scaled and squared."""
         terms = self.terms(who, z, stuck)
-        out = np.einsum("bj,bjn->bn", tau[:, None] ** np.arange(DEGREE + 1), terms)
+        out = np.zeros((z.shape[0], z.shape[1]))
+        power = np.ones_like(tau)
+        for j in range(DEGREE + 1):  # written out: the same sums for every plant, any batch
+            out += power[:, None] * terms[:, j]
+            power = power * tau
         rows = self.rows(who)
         M = self.As if stuck else self.M
         far = np.nonzero(self.radius[rows] * tau > SUM_RADIUS)[0]
@@ -497,20 +490,14 @@ class _Step:
         self.event(who, t0, "breakaway")
 
     def _advance(self, Ad, bd, Es, w, sliding) -> np.ndarray:
-        """Every plant over the whole sample in its present mode."""
-        x, shared = self.x, self.flows.shared
-
-        def slide():
-            return (Ad[0] @ x + np.outer(bd[0], w)) if shared else _apply(Ad, x) + bd * w
-
-        def stay():
-            return (Es[0] @ x) if shared else _apply(Es, x)
-
+        """Every plant over the whole sample in its present mode (products written out entry by
+        entry, :func:`_apply`: the same sums in the same order for every plant)."""
+        x = self.x
         if sliding.all():
-            return slide()
+            return _apply(Ad, x) + bd * w
         if not sliding.any():
-            return stay()
-        return np.where(sliding, slide(), stay())
+            return _apply(Es, x)
+        return np.where(sliding, _apply(Ad, x) + bd * w, _apply(Es, x))
 
     def _acc(self, w, Y, sel):
         p = self.p
@@ -749,7 +736,8 @@ def _joined(parts: list, dtype) -> np.ndarray:
 
 
 def _apply(M: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """``M[:, :, b] @ x[:, b]`` for every plant: ``M`` as (4, 4, B) columns, ``x`` as (4, B)."""
+    """``M[:, :, b] @ x[:, b]`` for every plant: ``M`` as (4, 4, B) (or (4, 4, 1), one for all)
+    columns, ``x`` as (4, B)."""
     out = np.empty_like(x)
     for i in range(4):
         out[i] = M[i, 0] * x[0] + M[i, 1] * x[1] + M[i, 2] * x[2] + M[i, 3] * x[3]

@@ -39,7 +39,7 @@ SPREAD_FIELDS = ("k", "J1", "J2")
 MEASURES = {
     "error1_pct": ("final error of disk 1", "% of theta_f"),
     "error2_pct": ("final error of disk 2", "% of theta_f"),
-    "residual_rad": ("residual vibration of disk 2, theta2 p-p after tf", "rad"),
+    "residual_rad": ("residual vibration of disk 2, θ₂ p-p after tf", "rad"),
     "spring_p2p": ("residual spring torque p-p after tf", "N·m"),
     "peak_spring": ("peak spring torque", "N·m"),
 }
