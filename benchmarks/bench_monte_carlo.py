@@ -102,22 +102,25 @@ def main() -> None:
           f"{1e6 * t_k / (n_k * n_prof):.1f} µs a plant and design")
 
     n_d = args.dask_plants
-    t0 = time.perf_counter()
-    same = monte_carlo(profiles, p, plants=n_d, seed=1, batch=args.batch)
-    t_serial = time.perf_counter() - t0
     from twomass.scale.sweep import dask_client
 
+    serial, dask = [], []
     t0 = time.perf_counter()
     with dask_client(None, 2) as client:
         t_start = time.perf_counter() - t0
         monte_carlo(profiles, p, plants=2 * args.batch, seed=2, batch=args.batch, scheduler=client)  # warm
-        t0 = time.perf_counter()
-        dask = monte_carlo(profiles, p, plants=n_d, seed=1, batch=args.batch, scheduler=client)
-        t_dask = time.perf_counter() - t0
-    equal = dask.table.equals(same.table)
-    print(f"Dask, 2 workers: {n_d} plants in {t_dask:.1f} s against {t_serial:.1f} s in one process: "
-          f"{t_serial / t_dask:.2f}x (the cluster's start, {t_start:.1f} s, and one warm-up batch pair aside); "
-          f"the same table: {equal}")
+        for _ in range(3):  # in turn, so that both sides meet the same machine
+            t0 = time.perf_counter()
+            same = monte_carlo(profiles, p, plants=n_d, seed=1, batch=args.batch)
+            serial.append(time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            on = monte_carlo(profiles, p, plants=n_d, seed=1, batch=args.batch, scheduler=client)
+            dask.append(time.perf_counter() - t0)
+    ratios = sorted(s / d for s, d in zip(serial, dask, strict=True))
+    print(f"Dask, 2 workers: {n_d} plants, 3 times each in turn: median {np.median(dask):.1f} s against "
+          f"{np.median(serial):.1f} s in one process; speed-up {ratios[1]:.2f}x (range {ratios[0]:.2f} … "
+          f"{ratios[-1]:.2f}; the cluster's start, {t_start:.1f} s, and a warm-up aside); the same table: "
+          f"{on.table.equals(same.table)}")
 
 
 if __name__ == "__main__":

@@ -41,6 +41,7 @@ def _agree(plants: PlantBatch, u, T: float, t_end: float, theta_f: float) -> dic
         # below a sample, and the states after it are held to 1e-9 above
         t_gap = max([abs(a - b) for (a, _), (b, _) in zip(one, many, strict=True)], default=0.0)
         assert t_gap <= 1e-6, (i, one, many)
+        assert out.reversed()[i] == tr.reversed() and out.events_count()[i] == len(one)
         events += len(one)
         kinds |= {k for _, k in one}
     return {"worst": worst, "events": events, "kinds": kinds, "fallbacks": out.fallbacks}
@@ -104,3 +105,31 @@ def test_bad_batches_are_refused_by_name(table1):
     with pytest.raises(ValueError, match="fc has 3 values where J1 has 2"):
         PlantBatch(**{f: np.ones(2) for f in ("J1", "J2", "k", "c", "b1", "fs", "warp", "phase")},
                    fc=np.ones(3))
+
+
+@pytest.mark.parametrize("variation", ["default", "paper, saturated, plant scatter"])
+def test_virtual_runs_simulated_together_are_the_runs_simulated_one_by_one(tmp_path, table1, variation, monkeypatch):
+    """virtual_experiments plays a set's runs by the batched simulator where it can (no jitter, logged
+    at the period): the files hold what the one-by-one path writes — the same draws, the readings in
+    the same counts, the true states within 1e-9, the same event counts."""
+    import pandas as pd
+
+    import twomass.plant.experiments as ex
+    from twomass.plant.experiments import Variation, virtual_experiments
+
+    v = Variation() if variation == "default" else Variation(
+        fc_spread=0.05, fs_spread=0.05, k_offset=-0.1, k_spread=0.05, J2_spread=0.05, saturation=3.0e-3)
+    d = min_time(DesignProblem(table1, theta_f=1.0, umax=3.8e-3), T=5e-3)
+    together = virtual_experiments(table1, d.u, 5e-3, theta_f=1.0, runs=12, seed=7, variation=v, out=tmp_path / "b")
+    monkeypatch.setattr(ex, "_batchable", lambda *a: False)
+    apart = virtual_experiments(table1, d.u, 5e-3, theta_f=1.0, runs=12, seed=7, variation=v, out=tmp_path / "o")
+    for a, b in zip(together.runs, apart.runs, strict=True):
+        assert a.meta["friction"] == b.meta["friction"] and a.meta["seed"] == b.meta["seed"]
+        fa, fb = pd.read_csv(tmp_path / "b" / f"run_{a.index:03d}.csv"), pd.read_csv(tmp_path / "o" / f"run_{b.index:03d}.csv")
+        assert list(fa.columns) == list(fb.columns) and len(fa) == len(fb)
+        assert np.array_equal(fa.t, fb.t) and np.array_equal(fa.u, fb.u)
+        for col in ("theta1_true", "theta2_true", "omega1", "omega2"):
+            assert np.abs(fa[col] - fb[col]).max() <= 1e-9, col
+        count = 2 * math.pi / 8192
+        assert np.abs(fa.theta1 - fb.theta1).max() <= count * 1.01  # a reading on a count's edge may differ by one
+        assert a.meta["events"] == b.meta["events"] and a.meta["reversed_true"] == b.meta["reversed_true"]

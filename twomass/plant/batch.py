@@ -166,9 +166,9 @@ class BatchResult:
         States at ``t_end``.
     mode : ndarray, shape (B,)
         Mode at ``t_end`` (1 sliding forward, 0 stuck, -1 sliding backward).
-    event_plant, event_t, event_kind : ndarray
-        Every event of every plant: its plant index, time (s) and kind code (:data:`EVENT_KINDS`),
-        in time order per plant.
+    event_plant, event_t, event_kind, event_mode : ndarray
+        Every event of every plant: its plant index, time (s), kind code (:data:`EVENT_KINDS`) and
+        the mode it enters, in time order per plant.
     fallbacks : int
         Plant-samples handed to the one-plant simulator.
     """
@@ -182,6 +182,16 @@ class BatchResult:
     event_kind: np.ndarray
     fallbacks: int = 0
     extra: dict = field(default_factory=dict)
+    event_mode: np.ndarray | None = None
+
+    def events_count(self) -> np.ndarray:
+        """Per plant, its events."""
+        return np.bincount(self.event_plant, minlength=self.final.shape[0])
+
+    def reversed(self) -> np.ndarray:
+        """Per plant: inertia 1 slid backward at some time (an event entered mode -1)."""
+        back = self.event_plant[self.event_mode == SLIDE_BACK]
+        return np.bincount(back, minlength=self.final.shape[0]) > 0
 
     def events_of(self, i: int) -> list[tuple[float, str]]:
         """Plant ``i``'s events as ``(t, kind)``, in time order."""
@@ -402,19 +412,23 @@ class _Step:
         self.fc, self.fs = plants.fc.copy(), plants.fs.copy()
         self.warped = bool(np.any(plants.warp != 0))
         self._seen = np.full(self.B, np.nan)  # theta1 where fc, fs were last evaluated (NaN: never)
-        self.ev_plant, self.ev_t, self.ev_kind = [], [], []
+        self.ev_plant, self.ev_t, self.ev_kind, self.ev_mode = [], [], [], []
         self.fallbacks = 0
         self.keep = np.empty((self.B, len(durations) + 1, 4)) if keep_states else None
         if keep_states:
             self.keep[:, 0] = 0.0
 
     # bookkeeping
-    def event(self, plants, t, kind) -> None:
+    def event(self, plants, t, kind, mode=None) -> None:
+        """Record events of ``kind`` at ``t`` (s); ``mode``: the mode each enters (default the
+        plants' mode now: call it once that is set)."""
         plants = np.atleast_1d(np.asarray(plants))
         if plants.size:
             self.ev_plant.append(plants.astype(np.int64))
             self.ev_t.append(np.broadcast_to(np.asarray(t, dtype=float), plants.shape).copy())
             self.ev_kind.append(np.full(plants.size, _CODE[kind], dtype=np.int8))
+            entered = self.mode[plants] if mode is None else np.broadcast_to(mode, plants.shape)
+            self.ev_mode.append(np.asarray(entered, dtype=np.int8).copy())
 
     def usum(self, u, x, sel=slice(None)):
         """Torque on inertia 1 other than friction, N·m (``x``: columns of the plants ``sel``)."""
@@ -600,7 +614,7 @@ class _Step:
         ok = ~self._slide_alarm(xs, Xr, wv, new, rest, who[st])
         for kind, same in (("touch", True), ("reversal", False)):
             sel = ok & ((new == old) == same)
-            self.event(who[st[sel]], t0 + tst[sel], kind)
+            self.event(who[st[sel]], t0 + tst[sel], kind, mode=new[sel])
         st, Xr, new = st[ok], Xr[:, ok], new[ok]
         self.mode[who[st]] = new.astype(np.int8)
         X[:, st] = Xr
@@ -647,7 +661,7 @@ class _Step:
         run.mode = int(self.mode[i])
         run.integrate()
         for e in run.events:
-            self.event(np.array([i]), t0 + e.t, e.kind)
+            self.event(np.array([i]), t0 + e.t, e.kind, mode=e.mode)
         self.mode[i] = run.mode
         return run.x.copy()
 
@@ -700,11 +714,12 @@ def simulate_batch(
         if watch is not None:
             watch.see(step.x, t0)
     t = np.concatenate([[0.0], np.cumsum(dd)])
-    ev_plant, ev_t, ev_kind = (_joined(step.ev_plant, np.int64), _joined(step.ev_t, float),
-                               _joined(step.ev_kind, np.int8))
+    ev_plant, ev_t, ev_kind, ev_mode = (_joined(step.ev_plant, np.int64), _joined(step.ev_t, float),
+                                        _joined(step.ev_kind, np.int8), _joined(step.ev_mode, np.int8))
     order = np.lexsort((ev_t, ev_plant))
     return BatchResult(t, step.keep, step.x.T.copy(), step.mode.copy(), ev_plant[order], ev_t[order],
-                       ev_kind[order], step.fallbacks, watch.result() if watch is not None else {})
+                       ev_kind[order], step.fallbacks, watch.result() if watch is not None else {},
+                       ev_mode[order])
 
 
 class _Watch:

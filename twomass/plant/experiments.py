@@ -306,15 +306,58 @@ def virtual_experiments(
         extra=virtual_set_meta(variation, seed, theta_f, tf, log_period, runs, intent),
         existing=existing,
     )
-    cols = ("t", "theta1", "theta2", "u", "theta1_true", "theta2_true", "omega1", "omega2")
     with writer_lock(out):
-        for i in new_run_indices(out, runs, progress, name):
-            traj, drawn = virtual_run(params, u, T, variation, run_rng(seed, i))
-            smp = traj.resample(log_period)
-            th1 = quantize(smp.x[:, 0], variation.counts_per_rev)
-            th2 = quantize(smp.x[:, 1], variation.counts_per_rev)
-            with RunWriter(out, i, cols, meta={"seed": [seed, i], "friction": drawn}) as w:
-                w.extend(np.column_stack([smp.t, th1, th2, smp.u, smp.x]))
-                w.finish({"events": len(traj.events), "reversed_true": traj.reversed()})
+        indices = new_run_indices(out, runs, progress, name)
+        if _batchable(variation, log_period, T, tf):
+            _batched_runs(out, indices, params, u, T, variation, seed)
+        else:
+            for i in indices:
+                traj, drawn = virtual_run(params, u, T, variation, run_rng(seed, i))
+                smp = traj.resample(log_period)
+                _write_run(out, i, seed, drawn, smp.t, smp.x, smp.u, len(traj.events), traj.reversed(), variation)
     rs = load(out)
     return rs
+
+
+#: The columns of a virtual run's CSV.
+RUN_COLUMNS = ("t", "theta1", "theta2", "u", "theta1_true", "theta2_true", "omega1", "omega2")
+
+
+def _write_run(out, i, seed, drawn, t, x, u_held, events: int, reversed_true: bool, variation) -> None:
+    th1 = quantize(x[:, 0], variation.counts_per_rev)
+    th2 = quantize(x[:, 1], variation.counts_per_rev)
+    with RunWriter(out, i, RUN_COLUMNS, meta={"seed": [seed, i], "friction": drawn}) as w:
+        w.extend(np.column_stack([t, th1, th2, u_held, x]))
+        w.finish({"events": int(events), "reversed_true": bool(reversed_true)})
+
+
+def _batchable(variation: Variation, log_period: float, T: float, tf: float) -> bool:
+    """Runs the batched simulator serves: no timing jitter (every run on one grid), logged at the
+    sample period, ending on a sample (the logged instants are the batch's)."""
+    steps = (tf + variation.settle) / T
+    return (not variation.jitter and abs(log_period - T) <= 1e-12 * T
+            and abs(steps - round(steps)) <= 1e-9 * max(steps, 1.0))
+
+
+def _batched_runs(out, indices, params, u, T, variation, seed) -> None:
+    """Every run's draws as virtual_run takes them, all runs simulated at once
+    (:func:`twomass.plant.batch.simulate_batch`), then written one by one (the bar counts those)."""
+    from twomass.plant.batch import PlantBatch, simulate_batch
+
+    draws = [draw_run(params, variation, run_rng(seed, i)) for i in _plain(indices)]
+    if not draws:
+        return
+    uu = np.clip(u, -variation.saturation, variation.saturation) if variation.saturation is not None else u
+    plants = PlantBatch.of([plant for _, plant, _ in draws], [fr for fr, _, _ in draws])
+    res = simulate_batch(plants, uu, T, t_end=len(u) * T + variation.settle)
+    held = np.zeros(res.t.size)
+    held[: min(len(uu), res.t.size)] = uu[: res.t.size]
+    counts, back = res.events_count(), res.reversed()
+    t = np.arange(res.t.size) * T  # the logged instants as resample(T) gives them
+    for b, i in enumerate(indices):
+        _write_run(out, i, seed, draws[b][2], t, res.x[b], held, counts[b], back[b], variation)
+
+
+def _plain(indices):
+    """The run indices without a progress bar's counting (the bar counts the writes)."""
+    return list(getattr(indices, "iterable", indices))
