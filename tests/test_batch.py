@@ -109,8 +109,8 @@ def test_bad_batches_are_refused_by_name(table1):
 
 @pytest.mark.parametrize("variation", ["default", "paper, saturated, plant scatter"])
 def test_virtual_runs_simulated_together_are_the_runs_simulated_one_by_one(tmp_path, table1, variation, monkeypatch):
-    """virtual_experiments plays a set's runs by the batched simulator where it can (no jitter, logged
-    at the period): the files hold what the one-by-one path writes — the same draws, the readings in
+    """virtual_experiments plays a large set's runs by the batched simulator where it can (no jitter,
+    logged at the period; the size threshold lowered here): the files hold what the one-by-one path writes — the same draws, the readings in
     the same counts, the true states within 1e-9, the same event counts."""
     import pandas as pd
 
@@ -120,6 +120,7 @@ def test_virtual_runs_simulated_together_are_the_runs_simulated_one_by_one(tmp_p
     v = Variation() if variation == "default" else Variation(
         fc_spread=0.05, fs_spread=0.05, k_offset=-0.1, k_spread=0.05, J2_spread=0.05, saturation=3.0e-3)
     d = min_time(DesignProblem(table1, theta_f=1.0, umax=3.8e-3), T=5e-3)
+    monkeypatch.setattr(ex, "BATCHED_RUNS", 1)
     together = virtual_experiments(table1, d.u, 5e-3, theta_f=1.0, runs=12, seed=7, variation=v, out=tmp_path / "b")
     monkeypatch.setattr(ex, "_batchable", lambda *a: False)
     apart = virtual_experiments(table1, d.u, 5e-3, theta_f=1.0, runs=12, seed=7, variation=v, out=tmp_path / "o")

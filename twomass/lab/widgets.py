@@ -201,11 +201,12 @@ class DesignExplorer:
         self.status.value += f" <small>({self.seconds * 1e3:.0f} ms)</small>"
 
     def redraw(self) -> None:
-        """Draw the design to a PNG and show it in the output area (any backend, no ipympl)."""
+        """Draw the design to a PNG and show it in the output area (any backend, no ipympl).
+
+        A design like the last one drawn (feasible, the same kind) moves the existing artists' data
+        and limits (:meth:`_move_artists`); anything else draws the panels anew on the one figure."""
         if self.design is None:
             return
-        import matplotlib
-
         if self._figure is None:
             from matplotlib.backends.backend_agg import FigureCanvasAgg
             from matplotlib.figure import Figure
@@ -214,10 +215,22 @@ class DesignExplorer:
             self._figure = Figure(figsize=DESIGN_FIGSIZE, dpi=72)
             FigureCanvasAgg(self._figure)
             design_layout(self._figure)
+        if not self._move_artists():
+            self._draw_afresh()
+        self.png = _agg_png(self._figure)
+        self.out.clear_output(wait=True)
+        with self.out:
+            from IPython.display import Image, display
+
+            display(Image(data=self.png))
+
+    def _draw_afresh(self) -> None:
+        """Remove the artists, keep the axes (their tick objects are reused: cla would rebuild
+        them), and draw the design with :func:`plot_design`."""
+        import matplotlib
+
         axes = self._figure.axes
-        for a in (
-            axes
-        ):  # remove the artists, keep the axes: their tick objects are reused (cla would rebuild them)
+        for a in axes:
             for art in [*a.lines, *a.collections, *a.texts, *a.patches]:
                 art.remove()
             if a.get_legend() is not None:
@@ -230,12 +243,35 @@ class DesignExplorer:
         # an automatic title (3 ms of a 70 ms draw, 60 paired draws); the same pixels (tested)
         with matplotlib.rc_context({"axes.titley": 1.0}):
             plot_design(self.design, ax=axes)
-        self.png = _agg_png(self._figure)
-        self.out.clear_output(wait=True)
-        with self.out:
-            from IPython.display import Image, display
+        self._drawn_kind = self.design.kind if self.design.feasible else None
 
-            display(Image(data=self.png))
+    def _move_artists(self) -> bool:
+        """The last drawing's lines given this design's data, the limits and title redone: what
+        :func:`plot_design` would draw, without making its artists and legends again (they are
+        most of a redraw). False where that cannot be (nothing drawn yet, an infeasible design or
+        the last one, another kind: its legend's label)."""
+        d = self.design
+        if not d.feasible or getattr(self, "_drawn_kind", None) != d.kind:
+            return False
+        a0, a1, a2 = self._figure.axes
+        t, p = d.t, d.problem
+        step, umax, fs, tf0 = a0.lines
+        step.set_data(t[:-1], d.u * 1e3)
+        umax.set_ydata([p.umax * 1e3] * 2)
+        fs.set_ydata([p.params.fs * 1e3] * 2)
+        th1, th2, target, tf1 = a1.lines
+        th1.set_data(t, d.x[:, 0])
+        th2.set_data(t, d.x[:, 1])
+        target.set_ydata([p.theta_f] * 2)
+        spring, tf2 = a2.lines
+        spring.set_data(t, d.spring_torque() * 1e3)
+        for line in (tf0, tf1, tf2):
+            line.set_xdata([d.tf] * 2)
+        for a in (a0, a1, a2):
+            a.relim()
+            a.autoscale_view()
+        a0.set_title(f"{d.kind}: tf = {d.tf:.4g} s, N = {d.N}, T = {d.T:g} s")
+        return True
 
     def _ipython_display_(self):
         from IPython.display import display

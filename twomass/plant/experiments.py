@@ -308,7 +308,7 @@ def virtual_experiments(
     )
     with writer_lock(out):
         indices = new_run_indices(out, runs, progress, name)
-        if _batchable(variation, log_period, T, tf):
+        if runs >= BATCHED_RUNS and _batchable(variation, log_period, T, tf):
             _batched_runs(out, indices, params, u, T, variation, seed)
         else:
             for i in indices:
@@ -318,6 +318,11 @@ def virtual_experiments(
     rs = load(out)
     return rs
 
+
+#: Sets of this many runs or more are simulated together (:func:`twomass.plant.batch.simulate_batch`):
+#: below it one by one is as fast (Table I, 5 ms: 8 runs 175 ms one by one, 265 ms together; 25
+#: runs 478 and 450 ms; the batch's cost is per sample, the one-by-one path's per run).
+BATCHED_RUNS = 50
 
 #: The columns of a virtual run's CSV.
 RUN_COLUMNS = ("t", "theta1", "theta2", "u", "theta1_true", "theta2_true", "omega1", "omega2")
