@@ -8,16 +8,12 @@ exclude zero) and the verdict, which is exactly "the interval excludes zero".
 
 The procedures are the classical distribution-free ones:
 
-===========================  ==============================================  =====================
-runs                         estimand                                        interval
-===========================  ==============================================  =====================
-paired, a location measure   median of the paired differences ``b_i - a_i``  sign test (binomial
-                                                                             order statistics)
-unpaired, a location measure Hodges–Lehmann shift: median of all ``b_j -     Mann–Whitney (exact
-                             a_i``                                           null distribution)
-paired or not, a spread      ``std(B) - std(A)`` (ddof 1)                    BCa bootstrap
-                                                                             (``scipy.stats``)
-===========================  ==============================================  =====================
+- paired runs, a location measure (a median): the median of the paired differences ``b_i - a_i``,
+  with the sign test's interval (binomial order statistics);
+- unpaired sets, a location measure: the Hodges–Lehmann shift, the median of all ``b_j - a_i``,
+  with Mann–Whitney's interval (its exact null distribution);
+- a spread, paired or not: ``std(B) - std(A)`` (ddof 1), with a BCa bootstrap interval
+  (``scipy.stats.bootstrap``).
 
 The sign-test interval holds its confidence for any distribution of the differences (no symmetry
 assumed); the Mann–Whitney interval for a shift between two distributions of one shape; both are
@@ -175,8 +171,8 @@ def paired_median(xa, xb, level: float = LEVEL) -> Estimate:
 
 
 def mann_whitney_cdf(n: int, m: int) -> np.ndarray:
-    """``P(U <= u)`` for ``u = 0 .. n m`` under the null hypothesis (no ties): the exact
-    distribution of Mann–Whitney's U for sets of ``n`` and ``m``.
+    """The exact null distribution of Mann–Whitney's U for sets of ``n`` and ``m`` (no ties):
+    ``P(U <= u)`` for every ``u`` from 0 to ``n m``.
 
     The counts of U are the coefficients of the Gaussian binomial ``[n + m choose n]_q``, built
     as ``prod_{i=1..n} (1 - q^(m+i)) / (1 - q^i)`` (exact in integers for these sizes).
