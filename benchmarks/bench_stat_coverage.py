@@ -22,9 +22,13 @@ The baseline, measured in the same run on the same replications: the previous re
 procedure, the percentile bootstrap (4000 resamples) of the median of paired differences, of the
 difference of the medians when unpaired, and of the difference of the stds.
 
-Run: ``python benchmarks/bench_stat_coverage.py [--pool 2000] [--reps 300] [--plant table1|light]``
-(about 3 minutes on two cores at the defaults). The same arguments give the same figures on any
-machine.
+Run: ``python benchmarks/bench_stat_coverage.py [--pool 2000] [--reps 1000] [--plant table1|light]``
+(about 2 minutes at the defaults). The same arguments give the same figures on any machine.
+
+A spread's interval is given from :data:`twomass.analysis.inference.SPREAD_MIN_RUNS` runs a side
+only; below, the row says so (and the baseline's coverage shows why). A column gives the share of
+the population's differences that equal its value exactly: encoder counts tie, and where many do,
+any interval that holds 95 % for continuous data holds more here.
 """
 
 from __future__ import annotations
@@ -122,33 +126,49 @@ def coverage(a: dict, b: dict, reps: int) -> list[dict]:
                     draws.append((rng.choice(half, n, replace=False), half + rng.choice(pool - half, n, replace=False)))
             for key, label, _unit, stat in MEASURES:
                 truth = population(a[key], b[key], stat, paired)
-                held = held_base = 0
+                held = held_base = given = 0
                 conf = []
                 brng = np.random.default_rng([SEED, n, paired, 7])
                 for ia, ib in draws:
                     lo, hi, c = interval(a[key][ia], b[key][ib], stat, paired)
-                    held += lo <= truth <= hi
-                    conf.append(c)
+                    if math.isfinite(lo) and math.isfinite(hi):
+                        given += 1
+                        held += lo <= truth <= hi
+                        conf.append(c)
                     blo, bhi = baseline(a[key][ia], b[key][ib], stat, paired, brng)
                     held_base += blo <= truth <= bhi
                 rows.append({"paired": paired, "n": n, "measure": label, "truth": truth, "held": held,
-                             "reps": reps, "confidence": float(np.median(conf)), "baseline": held_base})
+                             "given": given, "reps": reps, "baseline": held_base,
+                             "confidence": float(np.median(conf)) if conf else math.nan,
+                             "ties": ties(a[key], b[key], stat, paired, truth)})
     return rows
 
 
+def ties(a, b, stat: str, paired: bool, truth: float) -> float:
+    """The share of the population's differences equal to its value (an atom: encoder counts)."""
+    if stat == "std":
+        return 0.0
+    if paired:
+        return float(np.mean((b - a) == truth))
+    half = a.size // 2
+    return float(np.mean((b[half:][None, :] - a[:half][:, None]) == truth))
+
+
 def verdict(row) -> str:
-    share = row["held"] / row["reps"]
+    if not row["given"]:
+        return "no interval"
+    share = row["held"] / row["given"]
     if share < 0.93:
         return "UNDER"
     if share > 0.99:
-        return "too wide"
+        return "too wide" + (" (ties)" if row["ties"] > 0.05 else "")
     return "ok"
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--pool", type=int, default=2000, help="paired runs per design (the population)")
-    ap.add_argument("--reps", type=int, default=300, help="replications per size")
+    ap.add_argument("--reps", type=int, default=1000, help="replications per size")
     ap.add_argument("--plant", choices=sorted(PLANTS), default="table1")
     args = ap.parse_args()
     limit_process()
@@ -160,18 +180,27 @@ def main() -> None:
     print(f"# coverage of the 95 % intervals, robust against nominal, {what}; virtual rig k -10 %, "
           f"friction scatter 5 %; population: {args.pool} paired runs; {args.reps} replications a row")
     print(f"# pool {t_pool:.0f} s, replications {time.perf_counter() - t0 - t_pool:.0f} s\n")
-    print("| runs | n | measure | stated confidence | held (95 % Wilson) | | baseline: percentile bootstrap |")
-    print("|---|---|---|---|---|---|---|")
+    print("| runs | n | measure | stated confidence | held (95 % Wilson) | | ties at the value | "
+          "baseline: percentile bootstrap |")
+    print("|---|---|---|---|---|---|---|---|")
     for r in rows:
-        lo, hi = wilson(r["held"], r["reps"])
-        share = r["held"] / r["reps"]
-        print(f"| {'paired' if r['paired'] else 'unpaired'} | {r['n']} | {r['measure']} | "
-              f"{100 * r['confidence']:.1f} % | {100 * share:.1f} % ({100 * lo:.1f} … {100 * hi:.1f}) | "
-              f"{verdict(r)} | {100 * r['baseline'] / r['reps']:.1f} % |")
-    bad = [r for r in rows if verdict(r) != "ok"]
-    print(f"\n{len(rows) - len(bad)} of {len(rows)} rows within 93–99 %" + (
-        "; outside: " + "; ".join(f"{'paired' if r['paired'] else 'unpaired'} n={r['n']} {r['measure']} "
-                                  f"{100 * r['held'] / r['reps']:.1f} %" for r in bad) if bad else ""))
+        side = "paired" if r["paired"] else "unpaired"
+        base = f"{100 * r['baseline'] / r['reps']:.1f} %"
+        if not r["given"]:
+            print(f"| {side} | {r['n']} | {r['measure'].replace('|', '∣')} | – | no interval (fewer than "
+                  f"{inference.SPREAD_MIN_RUNS} runs a side) | – | – | {base} |")
+            continue
+        lo, hi = wilson(r["held"], r["given"])
+        share = r["held"] / r["given"]
+        print(f"| {side} | {r['n']} | {r['measure'].replace('|', '∣')} | {100 * r['confidence']:.1f} % | "
+              f"{100 * share:.1f} % ({100 * lo:.1f} … {100 * hi:.1f}) | {verdict(r)} | {100 * r['ties']:.0f} % | "
+              f"{base} |")
+    given = [r for r in rows if r["given"]]
+    bad = [r for r in given if verdict(r) != "ok"]
+    print(f"\n{len(given) - len(bad)} of {len(given)} rows with an interval within 93–99 %"
+          f" ({len(rows) - len(given)} rows give none)" + (
+              "; outside: " + "; ".join(f"{'paired' if r['paired'] else 'unpaired'} n={r['n']} {r['measure']} "
+                                        f"{100 * r['held'] / r['given']:.1f} %" for r in bad) if bad else ""))
 
 
 if __name__ == "__main__":
