@@ -12,7 +12,7 @@ both on the same draws (one seed). The pool is the population: every measure's p
 Each replication then draws ``n`` pairs (paired), or ``n`` runs of A and ``n`` other runs of B
 (unpaired: disjoint halves of the pool, so no run meets its own draw), without replacement, and
 asks :func:`twomass.analysis.paired.changes`' procedures for the interval. Printed, for paired and
-unpaired sets of 5, 10 and 25 runs and every measure: how often the interval held the population
+unpaired sets of 5, 10, 25 and 50 runs and every measure: how often the interval held the population
 value, with its own 95 % Wilson interval over the replications, and the interval's stated
 confidence. Target: at least 93 %, and not far above 97 % (an interval much too wide also fails
 the reader). Five pairs cannot give a 95 % sign-test interval: the widest, a 93.75 % one, is
@@ -52,7 +52,7 @@ PLANTS = {
     "table1": (preset("table1"), 1.0, 3.8e-3, 5e-3),
     "light": (Parameters(J1=3.1e-4, J2=1.6e-4, k=0.035, fc=1.2e-3, fs=2.0e-3), 2.5, 8e-3, 4e-3),
 }
-SIZES = (5, 10, 25)
+SIZES = (5, 10, 25, 50)
 SEED = 49
 
 
@@ -187,8 +187,9 @@ def main() -> None:
         side = "paired" if r["paired"] else "unpaired"
         base = f"{100 * r['baseline'] / r['reps']:.1f} %"
         if not r["given"]:
+            fewest = inference.SPREAD_MIN_RUNS if r["paired"] else inference.SPREAD_MIN_RUNS_UNPAIRED
             print(f"| {side} | {r['n']} | {r['measure'].replace('|', '∣')} | – | no interval (fewer than "
-                  f"{inference.SPREAD_MIN_RUNS} runs a side) | – | – | {base} |")
+                  f"{fewest} runs a side) | – | – | {base} |")
             continue
         lo, hi = wilson(r["held"], r["given"])
         share = r["held"] / r["given"]

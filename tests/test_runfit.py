@@ -464,6 +464,21 @@ def test_sets_of_two_plants_are_refused_naming_the_one_that_disagrees(tmp_path, 
     assert "other_plant" in str(exc.value) and "m3 (" not in str(exc.value)
 
 
+def test_a_set_of_a_spring_5_percent_stiffer_is_refused_by_the_runs_own_fits(tmp_path, design):
+    """Sets whose replays stay under the old fixed 25 counts: the runs' own fits of k differ, and the
+    rank test (Holm over every set and parameter, 1 % family-wise) names the stiffer set's k first
+    (its offset is against the other sets' runs, the stiffer set's own among them)."""
+    from twomass.identification.runfit import FitError
+
+    man, ramp = _sets(tmp_path, design, seed=3, n=6)
+    stiffer = dataclasses.replace(HIDDEN, k=1.05 * HIDDEN.k)
+    far = virtual_experiments(stiffer, design.u, T, theta_f=1.0, runs=6, seed=9, out=tmp_path / "stiffer")
+    with pytest.raises(FitError, match="the runs' own fits differ") as exc:
+        learn([man, ramp, far], start=TABLE1)
+    named = str(exc.value).split("other sets' (")[1]
+    assert named.startswith("stiffer: k +") and "refused 1 % of the time" in str(exc.value)
+
+
 def test_a_set_given_twice_counts_once_and_few_runs_are_said(tmp_path, design):
     man, ramp = _sets(tmp_path, design, seed=3, n=4)
     once = learn([man, ramp], start=TABLE1)

@@ -22,8 +22,9 @@ narrow. Their confidence moves in steps: the module takes the narrowest interval
 is at least the one asked and reports the confidence it reaches (``confidence``). Five pairs
 cannot reach 95 % (the widest sign-test interval, from the smallest to the largest difference, is
 a 93.75 % interval): it is given with that confidence, and :data:`MIN_RUNS` keeps its verdict at
-"too few runs". A spread's bootstrap interval is given from :data:`SPREAD_MIN_RUNS` runs a side
-only: with fewer it under-covers (measured), and the change is printed without one. The bootstrap is seeded (:data:`BOOTSTRAP_SEED`): the same runs give the same
+"too few runs". A spread's bootstrap interval is given from :data:`SPREAD_MIN_RUNS` pairs, or
+:data:`SPREAD_MIN_RUNS_UNPAIRED` runs a side of unpaired sets, only: with fewer it under-covers
+(measured), and the change is printed without one. The bootstrap is seeded (:data:`BOOTSTRAP_SEED`): the same runs give the same
 interval on any machine.
 
 Several measures of one comparison are adjusted together by Holm's step-down method
@@ -52,6 +53,7 @@ __all__ = [
     "ESTIMANDS",
     "MIN_RUNS",
     "SPREAD_MIN_RUNS",
+    "SPREAD_MIN_RUNS_UNPAIRED",
     "LEVEL",
 ]
 
@@ -59,10 +61,13 @@ __all__ = [
 LEVEL = 0.95
 #: Fewest runs a side (pairs, when paired) for a verdict: five pairs cannot reach 95 %.
 MIN_RUNS = 6
-#: Fewest runs a side (pairs) for a spread's interval: below it the BCa interval of std(B) - std(A)
-#: held the population value in 64-85 % of replications (5 and 10 runs, the coverage benchmark),
-#: so none is given; at 25 runs it held it in 93-96 %.
+#: Fewest pairs for a spread's interval: below it the BCa interval of std(B) - std(A) held the
+#: population value in 64-85 % of replications (5 and 10 pairs, the coverage benchmark), so none
+#: is given; at 25 pairs it held it in 95.4 % ...
 SPREAD_MIN_RUNS = 20
+#: ... and the fewest runs a side of unpaired sets: at 25 a side it held it in 91.8 % of 1000
+#: replications (89.9 … 93.3 %), short of the 93 % a reader may take for granted.
+SPREAD_MIN_RUNS_UNPAIRED = 40
 #: Resamples of the BCa bootstrap, and its seed (fixed: intervals are reproducible).
 BOOTSTRAP_RESAMPLES = 4000
 BOOTSTRAP_SEED = 20261224
@@ -244,7 +249,8 @@ def spread_difference(xa, xb, paired: bool, level: float = LEVEL, with_p: bool =
     n = int(a.size if paired else min(a.size, b.size))
     est = float(_std_difference(a, b)) if min(a.size, b.size) >= 2 else math.nan
     method = "BCa bootstrap of std(B) − std(A)" + (", pairs resampled together" if paired else "")
-    if min(a.size, b.size) < SPREAD_MIN_RUNS or not math.isfinite(est):  # no calibrated interval
+    fewest = SPREAD_MIN_RUNS if paired else SPREAD_MIN_RUNS_UNPAIRED
+    if min(a.size, b.size) < fewest or not math.isfinite(est):  # no calibrated interval
         return Estimate("std_difference", est, math.nan, math.nan, math.nan, None, method, n)
     boot = _Bootstrap(a, b, paired)
     low, high = boot.interval(level)

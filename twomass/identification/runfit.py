@@ -106,6 +106,13 @@ BOUND_FACTOR = 4.0
 #: 1.5 ms late: J1 -3.5 % fitted at the instant, -0.16 % with the delay. Encoder 2 read 0.7 ms after
 #: encoder 1: one shared delay leaves J2 -0.57 %, k -0.75 %, fc +1.4 % (tests/test_runfit.py).
 READ_DELAY = 1e-6
+#: The one-plant check (:func:`_refuse_other_plants`): sets of one plant are refused at most this
+#: often (family-wise over every set and J1, J2, k: Mann–Whitney tests of the runs' own fits of
+#: each set against the other sets', Holm-adjusted) ...
+ONE_PLANT_ALPHA = 0.01
+#: ... where every set has at least this many kept runs (fewer cannot reach it); sets of fewer
+#: runs are checked by their replays instead:
+ONE_PLANT_RUNS = 5
 #: A run set whose runs replay on the pooled plant with a median rms above this many counts ...
 REPLAY_SET_LIMIT = 25.0
 #: ... and this many times the kept runs' own fits' median rms is not the plant the others are:
@@ -1124,7 +1131,7 @@ def learn(
         fs = min(max(start.fs, fs_bound[0]), fs_bound[1])
     params = Parameters(**{**start.as_dict(), **shared, "fc": fc, "fs": max(fs, fc)})
     replays = _replays([runs[i] for i in kept_i], [with_brackets[i] for i in kept_i], params, fcs, delay)
-    _refuse_other_plants(replays, [f.rms_counts for f in kept])
+    _refuse_other_plants(kept, replays, [f.rms_counts for f in kept])
     result = LearnedPlant(
         params,
         ci,
@@ -1211,9 +1218,21 @@ def _refuse_sets_left_out(fits: list) -> None:
         )
 
 
-def _refuse_other_plants(replays: list, fit_rms: list) -> None:
-    """FitError naming the sets whose runs replay far worse on the pooled plant than the fits'
-    noise: the sets are not one plant (:data:`REPLAY_SET_LIMIT`, :data:`REPLAY_SET_FACTOR`)."""
+def _refuse_other_plants(kept: list, replays: list, fit_rms: list) -> None:
+    """FitError naming the sets that are not the plant the other sets are.
+
+    With :data:`ONE_PLANT_RUNS` kept runs or more in every set, the test is on the runs' own
+    fits of J1, J2 and k: each set's against the other sets' (Mann–Whitney, two-sided), Holm's
+    adjustment over every set and parameter, refused at :data:`ONE_PLANT_ALPHA`. Its yardstick is
+    the runs' own scatter (encoder resolution, friction scatter and the run's length all act
+    through it), so a set of one plant is refused at most that often, whatever the plant and the
+    move; a stiffness 5 % apart is refused from five runs a set (``bench_mixed_plants.py``).
+    Smaller sets are checked by their replays on the pooled plant instead: a median rms above
+    :data:`REPLAY_SET_LIMIT` counts and :data:`REPLAY_SET_FACTOR` times the fits' noise."""
+    by_fit = _by_set(kept)
+    if len(by_fit) > 1 and min(len(v) for v in by_fit.values()) >= ONE_PLANT_RUNS:
+        _refuse_by_ranks(by_fit)
+        return
     by_set = {name: [r.rms_counts for r in rs] for name, rs in _by_set(replays).items()}
     noise = float(np.median(fit_rms)) if fit_rms else 0.0
     limit = max(REPLAY_SET_LIMIT, REPLAY_SET_FACTOR * noise)
@@ -1226,6 +1245,33 @@ def _refuse_other_plants(replays: list, fit_rms: list) -> None:
             f"these run sets cannot be one plant: replayed on the pooled plant, the runs of {named} "
             f"miss their records by a median rms above {limit:.3g} counts (the fits' noise is "
             f"{noise:.3g} counts; the others: {good}); identify each plant's sets apart"
+        )
+
+
+def _refuse_by_ranks(by_fit: dict) -> None:
+    """The ranks half of :func:`_refuse_other_plants`: FitError naming every set whose runs' own
+    J1, J2 or k differ from the other sets' runs beyond the family-wise :data:`ONE_PLANT_ALPHA`."""
+    from scipy import stats
+
+    from twomass.analysis.inference import holm
+
+    tests = []
+    for name, fits in sorted(by_fit.items()):
+        others = [f for other, fs in by_fit.items() if other != name for f in fs]
+        for key in SHARED:
+            mine = np.array([f.values[key] for f in fits])
+            rest = np.array([f.values[key] for f in others])
+            p = float(stats.mannwhitneyu(mine, rest, alternative="two-sided").pvalue)
+            tests.append((name, key, p, float(np.median(mine) / np.median(rest) - 1.0)))
+    adjusted = holm([t[2] for t in tests])
+    far = sorted(((t, q) for t, q in zip(tests, adjusted, strict=True) if q <= ONE_PLANT_ALPHA),
+                 key=lambda tq: (tq[1], tq[0][2]))  # the clearest first
+    if far:
+        named = "; ".join(f"{name}: {key} {100 * off:+.2g} % (p {q:.2g})" for (name, key, _, off), q in far)
+        raise FitError(
+            f"these run sets cannot be one plant: the runs' own fits differ from the other sets' ({named}; "
+            f"Mann–Whitney of each set against the others, Holm-adjusted over {len(tests)} tests: sets of "
+            f"one plant are refused {100 * ONE_PLANT_ALPHA:g} % of the time); identify each plant's sets apart"
         )
 
 
