@@ -187,9 +187,9 @@ def main() -> None:
         side = "paired" if r["paired"] else "unpaired"
         base = f"{100 * r['baseline'] / r['reps']:.1f} %"
         if not r["given"]:
-            fewest = inference.SPREAD_MIN_RUNS if r["paired"] else inference.SPREAD_MIN_RUNS_UNPAIRED
-            print(f"| {side} | {r['n']} | {r['measure'].replace('|', '∣')} | – | no interval (fewer than "
-                  f"{fewest} runs a side) | – | – | {base} |")
+            why = (f"fewer than {inference.SPREAD_MIN_RUNS} pairs" if r["paired"]
+                   else "none for unpaired sets: measured under, 91.5–91.8 %")
+            print(f"| {side} | {r['n']} | {r['measure'].replace('|', '∣')} | – | no interval ({why}) | – | – | {base} |")
             continue
         lo, hi = wilson(r["held"], r["given"])
         share = r["held"] / r["given"]

@@ -94,7 +94,7 @@ def test_ties_make_intervals_conservative_not_narrow():
 def test_spread_interval_and_its_p_value_agree():
     rng = np.random.default_rng(2)
     a = rng.normal(0, 1, 25)
-    wide = spread_difference(rng.normal(0, 1, 45), rng.normal(0, 3, 45), paired=False)
+    wide = spread_difference(a, 3 * a + rng.normal(0, 0.1, 25), paired=True)
     assert wide.low > 0 and wide.verdict == "worse" and wide.p_value <= 0.05 and wide.estimand == "std_difference"
     same = spread_difference(a, a + rng.normal(0, 0.01, 25), paired=True)
     assert same.low < 0 < same.high and same.verdict == "no clear change" and same.p_value > 0.05
@@ -103,10 +103,10 @@ def test_spread_interval_and_its_p_value_agree():
 
 
 def test_spread_of_few_runs_has_no_interval():
-    """Below SPREAD_MIN_RUNS pairs (SPREAD_MIN_RUNS_UNPAIRED runs a side unpaired) the bootstrap
-    under-covers (the coverage benchmark): no interval, the change alone."""
+    """Below SPREAD_MIN_RUNS pairs, and for unpaired sets of any size, the bootstrap under-covers
+    (the coverage benchmark): no interval, the change alone."""
     rng = np.random.default_rng(3)
-    for paired, n in ((True, inference.SPREAD_MIN_RUNS - 1), (False, inference.SPREAD_MIN_RUNS_UNPAIRED - 1)):
+    for paired, n in ((True, inference.SPREAD_MIN_RUNS - 1), (False, 200)):  # unpaired: never (measured)
         e = spread_difference(rng.normal(size=n), rng.normal(0, 5, n), paired=paired)
         assert math.isnan(e.low) and math.isnan(e.high) and e.p_value is None and e.verdict == "too few runs"
         assert e.estimate > 0

@@ -124,7 +124,7 @@ def test_a_set_against_itself_shows_no_change(tmp_path, table1, designs):
     assert {r.verdict for r in location} == {"no clear change"}
     spread = next(r for r in c.rows if r.estimand == "std_difference")  # 8 runs: no interval is calibrated
     assert spread.change == 0 and math.isnan(spread.low) and spread.verdict == "too few runs"
-    assert "no interval; a spread's needs 20 pairs or 40 runs a side" in c.to_markdown()
+    assert "no interval; a spread's needs 20 paired runs" in c.to_markdown()
 
 
 def test_analyze_shows_the_paired_table_and_refuses_a_set_being_written(tmp_path, table1, designs, cli):

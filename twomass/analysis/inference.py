@@ -22,8 +22,8 @@ narrow. Their confidence moves in steps: the module takes the narrowest interval
 is at least the one asked and reports the confidence it reaches (``confidence``). Five pairs
 cannot reach 95 % (the widest sign-test interval, from the smallest to the largest difference, is
 a 93.75 % interval): it is given with that confidence, and :data:`MIN_RUNS` keeps its verdict at
-"too few runs". A spread's bootstrap interval is given from :data:`SPREAD_MIN_RUNS` pairs, or
-:data:`SPREAD_MIN_RUNS_UNPAIRED` runs a side of unpaired sets, only: with fewer it under-covers
+"too few runs". A spread's bootstrap interval is given from :data:`SPREAD_MIN_RUNS` pairs only,
+and not at all for unpaired sets (:data:`SPREAD_MIN_RUNS_UNPAIRED`): there it under-covers
 (measured), and the change is printed without one. The bootstrap is seeded (:data:`BOOTSTRAP_SEED`): the same runs give the same
 interval on any machine.
 
@@ -65,9 +65,9 @@ MIN_RUNS = 6
 #: population value in 64-85 % of replications (5 and 10 pairs, the coverage benchmark), so none
 #: is given; at 25 pairs it held it in 95.4 % ...
 SPREAD_MIN_RUNS = 20
-#: ... and the fewest runs a side of unpaired sets: at 25 a side it held it in 91.8 % of 1000
-#: replications (89.9 … 93.3 %), short of the 93 % a reader may take for granted.
-SPREAD_MIN_RUNS_UNPAIRED = 40
+#: ... and unpaired sets get none at any size: their BCa interval held the population value in
+#: 91.8 % (25 a side) and 91.5 % (50 a side) of 1000 replications, short of what "95 %" promises.
+SPREAD_MIN_RUNS_UNPAIRED = math.inf
 #: Resamples of the BCa bootstrap, and its seed (fixed: intervals are reproducible).
 BOOTSTRAP_RESAMPLES = 4000
 BOOTSTRAP_SEED = 20261224

@@ -241,9 +241,8 @@ def _interval_text(r: Change) -> str:
     change, low, high = (number(v * factor, 3, signed=True) for v in (r.change, r.low, r.high))
     if not (math.isfinite(r.low) and math.isfinite(r.high)):
         need = ""
-        if r.estimand == "std_difference":
-            need = (f"; a spread's needs {inference.SPREAD_MIN_RUNS} pairs or "
-                    f"{inference.SPREAD_MIN_RUNS_UNPAIRED} runs a side")
+        if r.estimand == "std_difference":  # paired: from SPREAD_MIN_RUNS pairs; unpaired: none calibrated
+            need = f"; a spread's needs {inference.SPREAD_MIN_RUNS} paired runs"
         return f"{change} {shown} (no interval{need})"
     return f"{change} ({low} … {high}) {shown}"
 
