@@ -60,14 +60,47 @@ def test_paired_verdict_is_exactly_the_interval_excluding_zero():
 
 
 def test_unpaired_verdict_is_exactly_the_interval_excluding_zero():
+    """Below ten runs a side Mann–Whitney's exact interval (p = scipy's exact p); from ten,
+    Brunner–Munzel's inverted over the shift (p = scipy's at zero shift). Either way the verdict is
+    exactly p <= 1 - confidence."""
+    import warnings
+
     rng = np.random.default_rng(5)
     for _ in range(200):
         n, m = (int(v) for v in rng.integers(6, 20, 2))
-        a, b = rng.normal(size=n), rng.normal(rng.normal(0, 1), 1.0, m)
+        a, b = rng.normal(size=n), rng.normal(rng.normal(0, 1), rng.uniform(0.3, 2.0), m)
         e = hodges_lehmann(a, b)
         assert (e.p_value <= 1 - e.confidence + 1e-12) == e.excludes_zero
-        assert e.p_value == pytest.approx(stats.mannwhitneyu(b, a, method="exact").pvalue, abs=1e-12)
         assert e.estimate == pytest.approx(np.median(np.subtract.outer(b, a))) and e.confidence >= 0.95
+        if min(n, m) < inference.BRUNNER_MUNZEL_RUNS:
+            assert e.p_value == pytest.approx(stats.mannwhitneyu(b, a, method="exact").pvalue, abs=1e-12)
+        else:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                p = stats.brunnermunzel(a, b).pvalue
+            assert e.p_value == (pytest.approx(p, rel=1e-12) if np.isfinite(p) else 0.0)  # full separation
+            assert "Brunner–Munzel" in e.method
+
+
+def test_the_brunner_munzel_interval_is_every_shift_the_test_keeps():
+    """The bisection finds what trying every cell between distinct differences finds, on tied data."""
+    import warnings
+
+    rng = np.random.default_rng(8)
+    for _ in range(40):
+        n, m = (int(v) for v in rng.integers(10, 25, 2))
+        a = np.round(rng.normal(0, 1, n), 1)
+        b = np.round(rng.normal(rng.normal(0, 1), rng.uniform(0.3, 2.0), m), 1)
+        u = np.unique(np.subtract.outer(b, a))
+        kept = []
+        for i in range(1, u.size):
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                p = stats.brunnermunzel(a, b - 0.5 * (u[i - 1] + u[i])).pvalue
+            if np.isfinite(p) and p > 0.05:
+                kept.append(i)
+        e = hodges_lehmann(a, b)
+        assert (e.low, e.high) == (u[min(kept) - 1], u[max(kept)])
 
 
 def test_hodges_lehmann_interval_of_a_known_shift():

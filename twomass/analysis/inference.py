@@ -11,14 +11,17 @@ The procedures are the classical distribution-free ones:
 - paired runs, a location measure (a median): the median of the paired differences ``b_i - a_i``,
   with the sign test's interval (binomial order statistics);
 - unpaired sets, a location measure: the Hodges–Lehmann shift, the median of all ``b_j - a_i``,
-  with Mann–Whitney's interval (its exact null distribution);
+  with Brunner–Munzel's test inverted over the shift (no equal shapes assumed) from ten runs a side,
+  Mann–Whitney's exact interval below;
 - a spread, paired or not: ``std(B) - std(A)`` (ddof 1), with a BCa bootstrap interval
   (``scipy.stats.bootstrap``).
 
 The sign-test interval holds its confidence for any distribution of the differences (no symmetry
 assumed); the Mann–Whitney interval for a shift between two distributions of one shape; both are
 closed intervals between order statistics, so ties (encoder counts) make them conservative, never
-narrow. Their confidence moves in steps: the module takes the narrowest interval whose confidence
+narrow. Brunner–Munzel's (``scipy.stats.brunnermunzel``) does not assume one shape: where the robust
+design narrows the residual as well as moving it, Mann–Whitney's held the true shift in 92.4 % of
+replications, Brunner–Munzel's in 94.5–96 %. Their confidence moves in steps: the module takes the narrowest interval whose confidence
 is at least the one asked and reports the confidence it reaches (``confidence``). Five pairs
 cannot reach 95 % (the widest sign-test interval, from the smallest to the largest difference, is
 a 93.75 % interval): it is given with that confidence, and :data:`MIN_RUNS` keeps its verdict at
@@ -45,6 +48,7 @@ __all__ = [
     "Estimate",
     "paired_median",
     "hodges_lehmann",
+    "mann_whitney_shift",
     "spread_difference",
     "compare_location",
     "holm",
@@ -204,11 +208,101 @@ def _divide_by_one_minus_q_power(poly: list, i: int) -> list:
     return out[: len(out) - i]
 
 
+#: Fewest runs a side for the Brunner–Munzel interval of the shift (its t approximation wants ten;
+#: fewer take Mann–Whitney's exact interval).
+BRUNNER_MUNZEL_RUNS = 10
+
+
 def hodges_lehmann(xa, xb, level: float = LEVEL) -> Estimate:
+    """The Hodges–Lehmann shift of B against A (the median of every ``b_j - a_i``; its population
+    value is the median of B − A for independent draws) with its interval: Brunner–Munzel's test
+    inverted over the shift from :data:`BRUNNER_MUNZEL_RUNS` runs a side (no equal shapes assumed:
+    a design that narrows a distribution as well as moving it is covered), else Mann–Whitney's
+    exact interval (:func:`mann_whitney_shift`)."""
+    a, b = _finite(xa, "A"), _finite(xb, "B")
+    if min(a.size, b.size) < BRUNNER_MUNZEL_RUNS:
+        return mann_whitney_shift(a, b, level)
+    return _brunner_munzel_shift(a, b, level)
+
+
+def _brunner_munzel_shift(a, b, level: float) -> Estimate:
+    """The shifts Brunner–Munzel's test does not reject at ``1 - level``: between two consecutive
+    distinct differences the test's statistic is constant, so each such cell is tried at its
+    midpoint, by bisection from the estimate outwards (the p-value falls away from it), and the
+    interval is closed on the accepted cells' ends. The p-value is the test's at zero shift (the
+    larger of the two cells beside zero when zero is itself a difference: the closed interval
+    holds it then), so ``p <= 1 - level`` exactly when the interval excludes zero."""
+    d = np.sort((b[None, :] - a[:, None]).ravel())
+    u = np.unique(d)
+    est = float(np.median(d))
+    method = "Hodges–Lehmann shift, Brunner–Munzel interval"
+    n = int(min(a.size, b.size))
+    if u.size == 1:  # every difference the same: the shift is known exactly
+        return Estimate("hodges_lehmann_shift", est, est, est, level, 1.0 if est == 0 else 0.0, method, n)
+    alpha = 1.0 - level
+
+    def p_at(delta: float) -> float:
+        return _brunner_munzel_p(a, b - delta)
+
+    def accepted(i: int) -> bool:  # the open cell (u[i-1], u[i])
+        return p_at(0.5 * (u[i - 1] + u[i])) > alpha
+
+    c = int(np.clip(np.searchsorted(u, est), 1, u.size - 1))
+    low = u[0] if accepted(1) else u[_first_accepted(accepted, 1, c)]
+    high = u[-1] if accepted(u.size - 1) else u[_last_accepted(accepted, c, u.size - 1)]
+    p = _p_at_zero(u, p_at)
+    return Estimate("hodges_lehmann_shift", est, float(low), float(high), level, p, method, n)
+
+
+def _first_accepted(accepted, lo: int, hi: int) -> int:
+    """The start index (into the distinct differences) of the lowest accepted cell in [lo, hi]."""
+    if not accepted(hi):
+        return hi  # the estimate's own cell refused: the interval is that point
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        lo, hi = (lo, mid) if accepted(mid) else (mid, hi)
+    return hi - 1
+
+
+def _last_accepted(accepted, lo: int, hi: int) -> int:
+    """The end index of the highest accepted cell in [lo, hi]."""
+    if not accepted(lo):
+        return lo - 1
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        lo, hi = (mid, hi) if accepted(mid) else (lo, mid)
+    return lo
+
+
+def _p_at_zero(u: np.ndarray, p_at) -> float:
+    """Brunner–Munzel's p-value at zero shift, on the cell that holds zero (both cells' larger
+    when zero is one of the distinct differences ``u``)."""
+    i = int(np.searchsorted(u, 0.0))
+    if i < u.size and u[i] == 0.0:
+        sides = [0.5 * (u[j - 1] + u[j]) for j in (i, i + 1) if 1 <= j < u.size]
+        return max(p_at(x) for x in sides) if sides else 1.0
+    return p_at(0.0)
+
+
+def _brunner_munzel_p(a, b) -> float:
+    """scipy's two-sided Brunner–Munzel p-value (a separation it cannot estimate counts as 0)."""
+    import warnings
+
+    from scipy import stats
+
+    with warnings.catch_warnings():  # its small-sample note and a zero variance at full separation
+        warnings.simplefilter("ignore")
+        p = float(stats.brunnermunzel(a, b).pvalue)
+    return p if math.isfinite(p) else 0.0
+
+
+def mann_whitney_shift(xa, xb, level: float = LEVEL) -> Estimate:
     """The Hodges–Lehmann shift of B against A (median of every ``b_j - a_i``) with the interval
     from Mann–Whitney's exact distribution: ``[D_(c+1), D_(nm-c)]`` (1-based order statistics of
     the ``nm`` differences), ``c`` the largest with ``2 P(U <= c) <= 1 - level`` (where none is,
-    ``c = 0``: the whole range of the differences, with the confidence it has)."""
+    ``c = 0``: the whole range of the differences, with the confidence it has). It assumes the two
+    distributions differ by a shift: with ten runs a side or more :func:`hodges_lehmann` takes
+    Brunner–Munzel's interval, which does not."""
     a, b = _finite(xa, "A"), _finite(xb, "B")
     if a.size == 0 or b.size == 0:
         return Estimate("hodges_lehmann_shift", math.nan, math.nan, math.nan, math.nan, None,

@@ -11,8 +11,8 @@ same friction and plant; otherwise (a real rig, other seeds) the sets are compar
 Each measure's change, its interval and its verdict come from one procedure of
 :mod:`twomass.analysis.inference` (its ``estimand`` says which quantity the change is): paired
 medians, the median of the paired differences with the sign-test interval; unpaired medians, the
-Hodges–Lehmann shift with Mann–Whitney's interval; the spread, ``std(B) - std(A)`` with a BCa
-bootstrap interval. The verdict is exactly "the interval excludes zero" (every measure is
+Hodges–Lehmann shift with Brunner–Munzel's interval (Mann–Whitney's below ten runs a side); the
+spread, ``std(B) - std(A)`` with a BCa bootstrap interval (paired runs only). The verdict is exactly "the interval excludes zero" (every measure is
 smaller-is-better): ``better``, ``worse`` or ``no clear change``; with fewer than
 :data:`MIN_RUNS` runs a side it is ``too few runs``. The measures of one comparison are a family:
 each change also says whether it holds after Holm's adjustment across them (``holm``).
@@ -162,7 +162,7 @@ class Changes:
         return (
             "paired: median of the paired differences, sign-test interval"
             if self.paired
-            else "unpaired: Hodges–Lehmann shift, Mann–Whitney interval"
+            else "unpaired: Hodges–Lehmann shift, Brunner–Munzel interval (Mann–Whitney's below 10 runs a side)"
         ) + "; spread: BCa bootstrap"
 
     @property
