@@ -8,7 +8,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pandas as pd
@@ -161,12 +160,11 @@ def test_ctrl_c_keeps_the_batches_done(tmp_path, profile_files):
          "--plants", "400000", "--batch", "20000", "--out", str(out)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env={**os.environ, "PYTHONUNBUFFERED": "1"},
     )
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline and not (out.exists() and proc.poll() is None):
-        time.sleep(0.1)
-    time.sleep(4.0)  # a batch or more done
+    first = proc.stderr.readline()  # the progress line after the first batch (no terminal: a line)
+    assert first.startswith("monte-carlo plants: 20000 of 400000"), first
     proc.send_signal(signal.SIGINT)
-    stdout, stderr = proc.communicate(timeout=60)
+    stdout, rest = proc.communicate(timeout=120)
+    stderr = first + rest
     assert proc.returncode == 1, stderr
     assert "interrupted after" in stderr and "Traceback" not in stderr
     table = pd.read_parquet(out / "montecarlo.parquet")
