@@ -17,18 +17,22 @@ The procedures are the classical distribution-free ones:
   (``scipy.stats.bootstrap``).
 
 The sign-test interval holds its confidence for any distribution of the differences (no symmetry
-assumed); the Mann–Whitney interval for a shift between two distributions of one shape; both are
+assumed), the Mann–Whitney interval for a shift between two distributions of one shape; both are
 closed intervals between order statistics, so ties (encoder counts) make them conservative, never
-narrow. Brunner–Munzel's (``scipy.stats.brunnermunzel``) does not assume one shape: where the robust
-design narrows the residual as well as moving it, Mann–Whitney's held the true shift in 92.4 % of
-replications, Brunner–Munzel's in 94.5–96 %. Their confidence moves in steps: the module takes the narrowest interval whose confidence
-is at least the one asked and reports the confidence it reaches (``confidence``). Five pairs
-cannot reach 95 % (the widest sign-test interval, from the smallest to the largest difference, is
-a 93.75 % interval): it is given with that confidence, and :data:`MIN_RUNS` keeps its verdict at
-"too few runs". A spread's bootstrap interval is given from :data:`SPREAD_MIN_RUNS` pairs only,
-and not at all for unpaired sets (:data:`SPREAD_MIN_RUNS_UNPAIRED`): there it under-covers
-(measured), and the change is printed without one. The bootstrap is seeded (:data:`BOOTSTRAP_SEED`): the same runs give the same
-interval on any machine.
+narrow. Their confidence moves in steps: the module takes the narrowest such interval whose
+confidence is at least the one asked and reports the confidence it reaches (``confidence``). Five
+pairs cannot reach 95 % (the widest sign-test interval, from the smallest to the largest
+difference, is a 93.75 % interval): it is given with that confidence, and :data:`MIN_RUNS` keeps
+its verdict at "too few runs".
+
+Brunner–Munzel's test (``scipy.stats.brunnermunzel``) does not assume one shape: where the robust
+design narrows the residual as well as moving it, Mann–Whitney's interval held the true shift in
+92.4 % of replications, Brunner–Munzel's in 94.5–96 %.
+
+A spread's bootstrap interval is given from :data:`SPREAD_MIN_RUNS` pairs only, and not at all for
+unpaired sets (:data:`SPREAD_MIN_RUNS_UNPAIRED`): there it under-covers (measured), and the change
+is printed without one. The bootstrap is seeded (:data:`BOOTSTRAP_SEED`): the same runs give the
+same interval on any machine.
 
 Several measures of one comparison are adjusted together by Holm's step-down method
 (:func:`holm`): a change holds "family-wise" when its Holm-adjusted p-value is at most 5 %.
