@@ -40,6 +40,14 @@ names = {d['name'] for d in c['designs']}
 assert {'nominal', 'ZV', 'ZVD', 'EI'} <= names and all('worst_residual' in d for d in c['designs']), names
 assert len(s['runs']) == 2 and all(r['complete'] and abs(r['error2_pct']) < 2 for r in s['runs']), s['runs']
 "
+"$tm" monte-carlo --profile nominal.csv --profile robust.csv --plants 300 --plant-spread k=0.03 --json --out mc >mc.json
+"$work/venv/bin/python" -c "
+import json
+import pandas as pd
+m = json.load(open('mc.json'))
+assert m['complete'] and m['plants'] == 300 and [p['profile'] for p in m['profiles']] == ['nominal', 'robust'], m
+assert len(pd.read_parquet('mc/montecarlo.parquet')) == 600 and len(pd.read_parquet('mc/plants.parquet')) == 300
+"
 if "$tm" design --friction-range 1.5 2>err.txt; then echo "wheel smoke: bad --friction-range accepted"; exit 1; fi
 grep -q "friction_range must lie in" err.txt
 "$tm" rig-sim --port-file port --duration 300 >/dev/null &
@@ -57,4 +65,4 @@ assert t['runs'] == [2, 2] and t['table']
 (fb,) = f['sets']
 assert fb['runs_complete'] == 1 and fb['feedback']['hold_s'] > 0, fb
 "
-echo "wheel smoke: $(basename "$wheel") installed in a fresh venv; design (band, reversal), simulate (with a law), compare, feedback, rig-sim + rig run (with a law), analyze passed"
+echo "wheel smoke: $(basename "$wheel") installed in a fresh venv; design (band, reversal), simulate (with a law), compare, feedback, monte-carlo, rig-sim + rig run (with a law), analyze passed"
