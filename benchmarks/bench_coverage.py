@@ -107,12 +107,11 @@ def one_seed(task) -> dict:
 
 
 def wilson(hits: int, n: int) -> tuple[float, float]:
-    """95 % Wilson interval of a proportion ``hits / n``."""
-    z = 1.959964
-    p = hits / n
-    mid = (p + z * z / (2 * n)) / (1 + z * z / n)
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    return mid - half, mid + half
+    """95 % Wilson interval of a proportion ``hits / n`` (scipy's)."""
+    from scipy import stats
+
+    ci = stats.binomtest(hits, n).proportion_ci(method="wilson")
+    return float(ci.low), float(ci.high)
 
 
 def covered(results, err_key: str, ci_key: str, k: str) -> tuple[int, int]:

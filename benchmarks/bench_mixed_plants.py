@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import math
 import tempfile
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -84,11 +83,12 @@ def one(job):
         return refused, verdicts.get("old", refused)  # refused before the replays: by both rules
 
 
-def wilson(k: int, n: int) -> tuple[float, float]:
-    z = 1.959964
-    c = (k + z * z / 2) / (n + z * z)
-    h = z * math.sqrt(k * (n - k) / n + z * z / 4) / (n + z * z)
-    return c - h, c + h
+def wilson(hits: int, n: int) -> tuple[float, float]:
+    """95 % Wilson interval of a proportion ``hits / n`` (scipy's)."""
+    from scipy import stats
+
+    ci = stats.binomtest(hits, n).proportion_ci(method="wilson")
+    return float(ci.low), float(ci.high)
 
 
 def main() -> None:

@@ -103,11 +103,12 @@ def baseline(xa, xb, stat: str, paired: bool, rng) -> tuple[float, float]:
     return float(lo), float(hi)
 
 
-def wilson(k: int, n: int) -> tuple[float, float]:
-    z = 1.959964
-    centre = (k + z * z / 2) / (n + z * z)
-    half = z * math.sqrt(k * (n - k) / n + z * z / 4) / (n + z * z)
-    return centre - half, centre + half
+def wilson(hits: int, n: int) -> tuple[float, float]:
+    """95 % Wilson interval of a proportion ``hits / n`` (scipy's)."""
+    from scipy import stats
+
+    ci = stats.binomtest(hits, n).proportion_ci(method="wilson")
+    return float(ci.low), float(ci.high)
 
 
 def coverage(a: dict, b: dict, reps: int) -> list[dict]:

@@ -107,6 +107,11 @@ class Change:
             return "–"
         return "holds" if self.holds_family_wise else "does not hold"
 
+    @property
+    def statistic(self) -> str:
+        """What ``a`` and ``b`` are: ``"std"`` for the spread, else ``"median"``."""
+        return "std" if self.estimand == "std_difference" else "median"
+
     def text(self) -> str:
         """``+1.2 (-0.3 … +2.7) unit``: the change and its interval in one display unit."""
         return _interval_text(self)
@@ -118,7 +123,7 @@ class Change:
             "unit": self.unit,
             "a": self.a,
             "b": self.b,
-            "statistic": "std" if self.estimand == "std_difference" else "median",
+            "statistic": self.statistic,
             "estimand": self.estimand,
             "estimand_text": inference.ESTIMANDS.get(self.estimand, self.estimand),
             "change": self.change,
@@ -193,9 +198,8 @@ class Changes:
         for r in self.rows:
             p = "–" if r.p_value is None else number(r.p_value, 2)
             measure = r.measure.replace("|", "\\|")  # a magnitude's bars are not the table's
-            stat = "std" if r.estimand == "std_difference" else "median"
             lines.append(
-                f"| {measure} | {stat} | {fmt(r.a, r.unit, 3)} | {fmt(r.b, r.unit, 3)} | {_interval_text(r)} "
+                f"| {measure} | {r.statistic} | {fmt(r.a, r.unit, 3)} | {fmt(r.b, r.unit, 3)} | {_interval_text(r)} "
                 f"| {p} | {r.verdict} | {r.holm} |"
             )
         return "\n".join(lines + ["", self.holm_line])
@@ -373,5 +377,5 @@ def _change(label, unit, stat, xa, xb, paired: bool) -> Change:
     a, b = (float(f(x)) if x.size >= (2 if stat == "std" else 1) else math.nan for x in (xa, xb))
     tiny = 1e-9 * max(abs(a), abs(b)) if math.isfinite(a) and math.isfinite(b) else 0.0
     change, low, high = (0.0 if abs(v) < tiny else v for v in (e.estimate, e.low, e.high))
-    verdict = "too few runs" if min(xa.size, xb.size) < MIN_RUNS else e.verdict
-    return Change(label, unit, a, b, change, low, high, e.p_value, verdict, e.estimand, e.confidence, e.method)
+    e = replace(e, estimate=change, low=low, high=high)  # the verdict read off the interval as printed
+    return Change(label, unit, a, b, change, low, high, e.p_value, e.verdict, e.estimand, e.confidence, e.method)

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -144,7 +144,6 @@ class MonteCarloResult:
     complete: bool = True
     seconds: float = math.nan
     batches_done: int = 0
-    extra: dict = field(default_factory=dict)
 
     def percentiles(self):
         """Per profile and measure: the percentiles of :data:`PERCENTILES` over the plants done,
@@ -165,7 +164,7 @@ class MonteCarloResult:
                 for name, g in self.table.groupby("profile", sort=False)}
 
     def to_json(self) -> dict:
-        per = self.percentiles()
+        per, sticks = self.percentiles(), self.sticks()
         return {
             **self.meta,
             "complete": self.complete,
@@ -175,13 +174,13 @@ class MonteCarloResult:
             "profiles": [
                 {
                     "profile": name,
-                    "sticks_before_tf": self.sticks()[name][0],
+                    "sticks_before_tf": sticks[name][0],
                     "measures": [
                         {"measure": r["measure"], "unit": r["unit"], **{f"p{p}": r[f"p{p}"] for p in PERCENTILES}}
                         for _, r in per[per.profile == name].iterrows()
                     ],
                 }
-                for name in self.sticks()
+                for name in sticks
             ],
         }
 
