@@ -151,9 +151,10 @@ def test_an_existing_out_and_a_profile_without_intent_are_refused(tmp_path, prof
 
 
 @pytest.mark.slow
-def test_ctrl_c_keeps_the_batches_done(tmp_path, profile_files):
-    """SIGINT while batches run: the command ends at once with exit 1, saying how many batches it
-    kept, and --out holds them as a loadable table."""
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_ctrl_c_keeps_the_batches_done(tmp_path, profile_files, signum):
+    """SIGINT or SIGTERM while batches run: the command ends at once with exit 1, saying how many
+    batches it kept, and --out holds them as a loadable table."""
     out = tmp_path / "mc"
     proc = subprocess.Popen(
         [sys.executable, "-m", "twomass.cli", "monte-carlo", "--profile", str(profile_files[0]),
@@ -162,7 +163,7 @@ def test_ctrl_c_keeps_the_batches_done(tmp_path, profile_files):
     )
     first = proc.stderr.readline()  # the progress line after the first batch (no terminal: a line)
     assert first.startswith("monte-carlo plants: 20000 of 400000"), first
-    proc.send_signal(signal.SIGINT)
+    proc.send_signal(signum)
     stdout, rest = proc.communicate(timeout=120)
     stderr = first + rest
     assert proc.returncode == 1, stderr

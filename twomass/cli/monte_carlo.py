@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
+import signal
 import sys
+import threading
 from pathlib import Path
 
 from twomass.cli.inputs import read_params, read_profile_intent, with_overrides
@@ -56,11 +59,12 @@ def run(args) -> int:
     variation, spread = _scatter(args)
     out = _new_folder(args.out) if args.out else None
     tick = None if args.json else _ticker()
-    result = monte_carlo(
-        profiles, params, plants=args.plants, seed=args.seed, spread=spread, variation=variation,
-        settle=args.settle, batch=args.batch, scheduler="local" if args.workers else args.scheduler,
-        n_workers=args.workers, progress=tick,
-    )
+    with _terminate_as_interrupt():  # SIGTERM, like Ctrl-C, stops between batches and keeps them
+        result = monte_carlo(
+            profiles, params, plants=args.plants, seed=args.seed, spread=spread, variation=variation,
+            settle=args.settle, batch=args.batch, scheduler="local" if args.workers else args.scheduler,
+            n_workers=args.workers, progress=tick,
+        )
     result.meta.update({"plant_source": source, "profiles": [str(p) for p in args.profile],
                         "designed_for": designed_for})
     if out is not None:
@@ -126,6 +130,27 @@ def _scatter(args):
         if not 0 <= v <= 0.3:
             raise BadInput(f"--plant-spread: {name}={v!r} is outside 0 .. 0.3 (a relative standard deviation)")
     return variation, spread
+
+
+@contextlib.contextmanager
+def _terminate_as_interrupt():
+    """SIGTERM raises KeyboardInterrupt, once (a second one waits for the batches done to be
+    written), while the batches run (main thread only; elsewhere as it was)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    fired = []
+
+    def handler(signum, frame):
+        if not fired:
+            fired.append(signum)
+            raise KeyboardInterrupt
+
+    old = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
 
 
 def _new_folder(out) -> Path:
