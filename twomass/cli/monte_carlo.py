@@ -100,7 +100,9 @@ def _inputs(args):
         if first is None:
             raise BadInput("monte-carlo: no plant: no profile has a record of its design (a .json beside it); "
                            "give --preset NAME or --params FILE")
-        params, source = with_overrides(args, Parameters.from_dict(first.params), f"intent of {read[0][0]}")
+        where = next(path for path, _, _, intent in read if intent is first)
+        params, source = with_overrides(args, Parameters.from_dict(first.params),
+                                        f"intent of {where} ({first.plant_source})")
     profiles, designed_for = [], {}
     for path, u, T, intent in read:
         limits.check_plant_step(params, T)
@@ -184,6 +186,9 @@ def _report(args, result, source: str, out) -> None:
     print(f"plant: {source}; {args.plants} plants drawn (seed {args.seed}): friction scatter fc "
           f"{100 * fr['fc_spread']:g} %, fs {100 * fr['fs_spread']:g} %, warp {100 * fr['warp']:g} %; "
           f"plant spreads: {spreads}; {result.seconds:.1f} s")
+    print("moves: " + "; ".join(f"{p['name']}: theta_f {p['theta_f']:g} rad, T {p['T']:g} s, tf {p['tf']:.4g} s"
+                                for p in result.meta["profiles_played"])
+          + f"; each simulated {args.settle:g} s past its tf, in batches of {args.batch} plants")
     print()
     print(result.to_text())
     if out is not None:
