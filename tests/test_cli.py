@@ -111,7 +111,7 @@ def test_no_design_exit_1_with_reason():
 @pytest.mark.parametrize(
     "args, words",
     [
-        (["--J1", "-1"], "J1 must be positive"),
+        (["--J1", "-1"], "J1 = -1.0: must be positive"),
         (["--fs", "1e-4"], "fs must be at least fc"),
         (["--T", "abc"], "--T: invalid float value: 'abc'"),
         (["--T", "0"], "T must be a positive step"),
@@ -147,8 +147,8 @@ def test_a_bad_period_is_refused_before_the_design_stack_loads(command):
 @pytest.mark.parametrize(
     "args, words",
     [
-        (["--J1", "-1"], "J1 must be positive (N·m·s²), got -1.0"),
-        (["--k", "nan"], "k must be finite, got nan"),
+        (["--J1", "-1"], "J1 = -1.0: must be positive (N·m·s²)"),
+        (["--k", "nan"], "k = nan: must be a finite number"),
         (["--umax", "-1"], "umax must be positive (N·m), got -1.0"),
         (["--max-spring-torque", "0"], "--max-spring-torque must be a positive torque in N·m, got 0.0"),
     ],

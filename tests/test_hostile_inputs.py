@@ -31,7 +31,7 @@ def _one_line_refusal(r, *words):
         (["--T", "1e-7"], ["6.66e+06 samples", "limit 100000"]),
         (["--N", "10000000"], ["N = 10000000", "limit 100000"]),
         (["--J1", "1e300"], ["samples", "limit 100000"]),
-        (["--J2", "-1e-5"], ["J2 must be positive", "-1e-05"]),
+        (["--J2", "-1e-5"], ["J2 = -1e-05: must be positive"]),
         (["--tf-max", "-1"], ["tf_max must be a positive time"]),
         (["--preset", "../../x"], ["preset must be a name", "'../../x'"]),
         (["--min-velocity", "-1"], ["eps must be non-negative"]),
@@ -76,10 +76,10 @@ def test_bad_profile_cells(cli, tmp_path):
 @pytest.mark.parametrize(
     "text, words",
     [
-        ("J1 = true\nJ2 = 7.13e-5\nk = 0.01\nfc = 4.32e-4\nfs = 1.58e-3\n", ["J1 must be a number", "True"]),
+        ("J1 = true\nJ2 = 7.13e-5\nk = 0.01\nfc = 4.32e-4\nfs = 1.58e-3\n", ["J1 = True: must be a number"]),
         (
             "J1 = 1.35e-5\nJ2 = 7.13e-5\nk = 0.01\nfc = 4.32e-4\nfs = 1.58e-3\nb_1 = 0\n",
-            ["unknown key 'b_1'"],
+            ["unknown key b_1"],
         ),
     ],
 )
@@ -92,11 +92,11 @@ def test_strict_parameter_files(cli, tmp_path, text, words):
 @pytest.mark.parametrize(
     "text, words",
     [
-        ('checksum = "no"\n', ["checksum must be true or false", "'no'"]),
-        ("retries = 2.5\n", ["retries must be a whole number", "2.5"]),
+        ('checksum = "no"\n', ["checksum = 'no': must be true or false", "'no'"]),
+        ("retries = 2.5\n", ["retries = 2.5: must be a whole number", "2.5"]),
         ("torque_limit = 100\n", ["torque_limit 100", "limit 10 V"]),
-        ("enable_wait = 1e6\n", ["enable_wait must be 0..10 s"]),
-        ("timeout = true\n", ["timeout must be a number"]),
+        ("enable_wait = 1e6\n", ["enable_wait = 1000000.0: must be at most 10 s"]),
+        ("timeout = true\n", ["timeout = True: must be a number"]),
     ],
 )
 def test_strict_rig_config(cli, tmp_path, profile_csv, text, words):
@@ -193,10 +193,10 @@ def test_rig_sim_refusals(cli, args, words):
 @pytest.mark.parametrize(
     "change, words",
     [
-        ({"velocity_limit": 1e9}, "velocity_limit must be at most 10000 rad/s"),
-        ({"angle_limit": 1e300}, "angle_limit must be at most 10000 rad"),
-        ({"units_per_volt": 1e7}, "units_per_volt must be at most 1e+06"),
-        ({"reply_delay": -1}, "reply_delay must be 0 or more"),
+        ({"velocity_limit": 1e9}, "velocity_limit = 1000000000.0: must be at most 10000 rad/s"),
+        ({"angle_limit": 1e300}, "angle_limit = 1e+300: must be at most 10000 rad"),
+        ({"units_per_volt": 1e7}, "units_per_volt = 10000000.0: must be at most 1e+06"),
+        ({"reply_delay": -1}, "reply_delay = -1: must be non-negative"),
     ],
 )
 def test_rig_config_has_physical_upper_bounds(change, words):
@@ -205,9 +205,9 @@ def test_rig_config_has_physical_upper_bounds(change, words):
 
 
 def test_no_accepted_configuration_can_command_past_the_controllers_integers():
-    from twomass.rig.config import _UPPER_BOUNDS, MAX_COMMAND_UNITS, MAX_SETPOINT_VOLTS
+    from twomass.core.schema.rig import MAX_COMMAND_UNITS, MAX_SETPOINT_VOLTS, RigFields
 
-    top = dict((name, value) for name, value, _ in _UPPER_BOUNDS)
+    top = {"units_per_volt": next(m.le for m in RigFields.model_fields["units_per_volt"].metadata if hasattr(m, "le"))}
     assert MAX_SETPOINT_VOLTS * top["units_per_volt"] < MAX_COMMAND_UNITS
     cfg = RigConfig(
         units_per_volt=top["units_per_volt"], volts_per_newton_metre=1.0, torque_limit=MAX_SETPOINT_VOLTS
@@ -218,11 +218,11 @@ def test_no_accepted_configuration_can_command_past_the_controllers_integers():
 @pytest.mark.parametrize(
     "spread, words",
     [
-        ("spread = 3", "spread must be a table"),
-        ("[identified.spread.k]\nmean = 0.01\nstd = inf\nn = 25", "std must be a finite number"),
-        ("[identified.spread.k]\nmean = 0.01\nstd = 0.001\nn = 0", "n must be an integer of at least 2"),
-        ('[identified.spread.k]\nmean = 0.01\nstd = 0.001\nn = "four"', "n must be an integer"),
-        ("[identified.spread.k]\nmean = true\nstd = 0.001\nn = 25", "mean must be a positive finite"),
+        ("spread = 3", "[identified] spread = 3: must be a table"),
+        ("[identified.spread.k]\nmean = 0.01\nstd = inf\nn = 25", "[identified.spread.k] std = inf: must be a finite number"),
+        ("[identified.spread.k]\nmean = 0.01\nstd = 0.001\nn = 0", "[identified.spread.k] n = 0: must be at least 2"),
+        ('[identified.spread.k]\nmean = 0.01\nstd = 0.001\nn = "four"', "n = 'four': must be a whole number"),
+        ("[identified.spread.k]\nmean = true\nstd = 0.001\nn = 25", "[identified.spread.k] mean = True: must be a number"),
         ("[identified.spread.k]\nmean = 1e300\nstd = 0.001\nn = 25", "not within x10 of the plant's k"),
     ],
 )

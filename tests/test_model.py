@@ -26,12 +26,12 @@ def test_table1_preset_values(table1):
 @pytest.mark.parametrize(
     "field, value, words",
     [
-        ("J1", 0.0, "J1 must be positive"),
-        ("J2", -1.0, "J2 must be positive"),
-        ("k", float("nan"), "k must be finite"),
-        ("fc", -1e-4, "fc must be non-negative"),
-        ("c", float("inf"), "c must be finite"),
-        ("J1", "heavy", "J1 must be a number"),
+        ("J1", 0.0, r"J1 = 0.0: must be positive \(N·m·s²\)"),
+        ("J2", -1.0, "J2 = -1.0: must be positive"),
+        ("k", float("nan"), "k = nan: must be a finite number"),
+        ("fc", -1e-4, r"fc = -0.0001: must be non-negative \(N·m\)"),
+        ("c", float("inf"), "c = inf: must be a finite number"),
+        ("J1", "heavy", "J1 = 'heavy': must be a number"),
     ],
 )
 def test_bad_parameters_name_field_and_value(table1, field, value, words):
@@ -65,7 +65,7 @@ def test_toml_errors_are_value_errors(tmp_path):
     with pytest.raises(ValueError, match="not valid TOML"):
         Parameters.from_toml(bad)
     bad.write_text("J1 = 1.0\n")
-    with pytest.raises(ValueError, match="missing parameter field"):
+    with pytest.raises(ValueError, match="J2 is missing"):
         Parameters.from_toml(bad)
 
 

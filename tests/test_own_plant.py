@@ -65,9 +65,9 @@ def test_design_honours_the_files_design_table_and_records_its_intent(cli, plant
 @pytest.mark.parametrize(
     "design, words",
     [
-        ("theta = 2\n", ["unknown key 'theta' in [design]", "plant.toml"]),
-        ("theta_f = true\n", ["[design] theta_f must be a finite number", "True"]),
-        ("T = -0.01\n", ["[design] T must be positive"]),
+        ("theta = 2\n", ["unknown key [design] theta", "plant.toml"]),
+        ("theta_f = true\n", ["[design] theta_f = True: must be a number"]),
+        ("T = -0.01\n", ["[design] T = -0.01: must be positive"]),
     ],
 )
 def test_a_bad_design_table_is_refused(cli, tmp_path, design, words):

@@ -70,10 +70,10 @@ def test_config_units_and_toml(tmp_path):
     cfg.replace(baud=19200, checksum=True).to_toml(f)
     assert RigConfig.from_toml(f) == cfg.replace(baud=19200, checksum=True)
     assert "check against your controller" in f.read_text()
-    with pytest.raises(ValueError, match="node must be 1..64"):
+    with pytest.raises(ValueError, match="node = 99: must be at most 64"):
         RigConfig(node=99)
     f.write_text("baud = 9600\nbogus = 1\n")
-    with pytest.raises(ValueError, match="unknown setting"):
+    with pytest.raises(ValueError, match="unknown key bogus"):
         RigConfig.from_toml(f)
 
 

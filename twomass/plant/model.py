@@ -19,13 +19,13 @@ from __future__ import annotations
 import dataclasses
 import math
 import re
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from twomass.core.limits import check_step
+from twomass.core.schema.plant import PLANT_UNITS
 
 __all__ = [
     "Parameters",
@@ -51,18 +51,7 @@ DATA_DIR = Path(__file__).resolve().parents[2] / "data"
 PRESETS_DIR = Path(__file__).resolve().parents[1] / "data"
 
 #: Units of each parameter field, used in messages and in saved TOML.
-UNITS = {
-    "J1": "N·m·s²",
-    "J2": "N·m·s²",
-    "k": "N·m/rad",
-    "fc": "N·m",
-    "fs": "N·m",
-    "c": "N·m·s/rad",
-    "b1": "N·m·s/rad",
-}
-
-#: Top-level TOML keys a parameters file may carry besides the fields.
-_METADATA_KEYS = frozenset({"name", "description", "source", "rms_residual_counts"})
+UNITS = PLANT_UNITS
 
 #: Parameters the sensitivity augmentation accepts.
 SENSITIVITY_PARAMETERS = ("J1", "J2", "k")
@@ -108,23 +97,13 @@ class Parameters:
     b1: float = 0.0
 
     def __post_init__(self) -> None:
-        for f in dataclasses.fields(self):
-            value = getattr(self, f.name)
-            try:
-                value = float(value)
-            except (TypeError, ValueError):
-                raise ValueError(f"{f.name} must be a number, got {value!r}") from None
-            if not math.isfinite(value):
-                raise ValueError(f"{f.name} must be finite, got {value!r}")
-            object.__setattr__(self, f.name, value)
-        for name in ("J1", "J2", "k"):
-            if getattr(self, name) <= 0:
-                raise ValueError(f"{name} must be positive ({UNITS[name]}), got {getattr(self, name)!r}")
-        for name in ("fc", "fs", "c", "b1"):
-            if getattr(self, name) < 0:
-                raise ValueError(f"{name} must be non-negative ({UNITS[name]}), got {getattr(self, name)!r}")
-        if self.fs < self.fc:
-            raise ValueError(f"fs must be at least fc: fs = {self.fs!r} N·m < fc = {self.fc!r} N·m")
+        from twomass.core.schema.base import validate
+        from twomass.core.schema.plant import PlantFields
+
+        given = {f.name: _plain(getattr(self, f.name)) for f in dataclasses.fields(self)}
+        checked = validate(PlantFields, given, "plant")  # the one declaration of the fields' rules
+        for name in given:
+            object.__setattr__(self, name, float(getattr(checked, name)))
 
     def __str__(self) -> str:
         """The fields with their units, 4 significant digits (``repr`` keeps every digit)."""
@@ -168,32 +147,15 @@ class Parameters:
 
     @classmethod
     def from_toml(cls, path: str | Path) -> Parameters:
-        """Load parameters from a TOML file (top-level keys J1, J2, k, fc, fs, ...), strictly.
+        """Load parameters from a plant file (:class:`twomass.core.schema.plant.PlantFile`), strictly.
 
         Every field must be a number (``true`` is not 1.0); other keys must be
         the known metadata (``name``, ``description``, ``source``, the
         identification's ``ci95_*`` and ``rms_residual_counts``, the
         ``[design]`` table, the ``[identified]`` table of ``identify --from-runs``);
-        anything else is refused, naming the key.
+        anything else is refused, naming the file and the key.
         """
-        data = read_toml(path, "params file")
-        names = [f.name for f in dataclasses.fields(cls)]
-        for key, value in data.items():
-            if key in names:
-                if isinstance(value, bool) or not isinstance(value, int | float):
-                    raise ValueError(
-                        f"params file {path}: {key} must be a number ({UNITS[key]}), got {value!r}"
-                    )
-            elif key == "design":
-                design_table(path)  # checked here too: unknown keys and bad values refused
-            elif key == "identified":
-                identified_table(path)  # what identify --from-runs learned: checked, read by --for-spread
-            elif not (key in _METADATA_KEYS or key.startswith("ci95_")):
-                raise ValueError(
-                    f"params file {path}: unknown key {key!r} (fields: {', '.join(names)}; "
-                    f"metadata: {', '.join(sorted(_METADATA_KEYS))}, ci95_*, [design], [identified])"
-                )
-        return cls.from_dict(data)
+        return cls(**plant_file(path).fields())
 
     def to_toml(self, path: str | Path | None = None, **extra: str) -> str:
         """Write the parameters as TOML (and return the text).
@@ -216,13 +178,22 @@ class Parameters:
 
 def read_toml(path: str | Path, what: str) -> dict:
     """Parse a TOML file; ``ValueError`` naming ``what`` and the path when missing or invalid."""
-    path = Path(path)
-    try:
-        return tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise ValueError(f"{what} not found: {path}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"{what} {path} is not valid TOML: {exc}") from None
+    from twomass.core.schema.base import read_toml as read
+
+    return read(path, what)
+
+
+def plant_file(path: str | Path):
+    """The plant file at ``path``, validated (:class:`twomass.core.schema.plant.PlantFile`)."""
+    from twomass.core.schema.base import validate
+    from twomass.core.schema.plant import PlantFile
+
+    return validate(PlantFile, read_toml(path, "params file"), f"params file {path}")
+
+
+def _plain(value):
+    """A numpy scalar as the Python number it holds (the schema takes Python numbers)."""
+    return value.item() if isinstance(value, np.generic) else value
 
 
 def _toml_str(value: str) -> str:
@@ -277,47 +248,13 @@ def identified_table(path: str | Path) -> dict:
     Raises
     ------
     ValueError
-        When the table is malformed (names the key).
+        When the table is malformed (names the file and the key).
     """
-    data = read_toml(path, "params file").get("identified", {})
-    if not isinstance(data, dict):
-        raise ValueError(f"params file {path}: [identified] must be a table")
-    spread = data.get("spread", {})
-    if not isinstance(spread, dict):
-        raise ValueError(f"params file {path}: [identified] spread must be a table of J1, J2, k, fc, fs")
-    plant = read_toml(path, "params file")
-    for k, s in spread.items():
-        if (
-            k not in ("J1", "J2", "k", "fc", "fs")
-            or not isinstance(s, dict)
-            or not {"mean", "std", "n"} <= set(s)
-        ):
-            raise ValueError(
-                f"params file {path}: [identified.spread.{k}] needs mean, std and n of J1, J2, k, fc, fs"
-            )
-        _check_spread(path, k, s, plant.get(k))
-    return data
-
-
-def _check_spread(path, k: str, s: dict, value) -> None:
-    """One ``[identified.spread.K]``: a positive finite mean within x10 of the plant's own ``K``, a
-    finite std >= 0, and ``n`` an integer of at least 2 (a std needs two runs)."""
-    where = f"params file {path}: [identified.spread.{k}]"
-
-    def number(x) -> bool:
-        return not isinstance(x, bool) and isinstance(x, int | float) and math.isfinite(x)
-
-    if not (number(s["mean"]) and s["mean"] > 0):
-        raise ValueError(f"{where} mean must be a positive finite number ({UNITS[k]}), got {s['mean']!r}")
-    if not (number(s["std"]) and s["std"] >= 0):
-        raise ValueError(f"{where} std must be a finite number >= 0 ({UNITS[k]}), got {s['std']!r}")
-    if isinstance(s["n"], bool) or not isinstance(s["n"], int) or s["n"] < 2:
-        raise ValueError(f"{where} n must be an integer of at least 2 (runs), got {s['n']!r}")
-    if number(value) and value > 0 and not 0.1 <= s["mean"] / value <= 10:
-        raise ValueError(
-            f"{where} mean {s['mean']!r} is not within x10 of the plant's {k} = {value!r} {UNITS[k]}: "
-            "a spread of another plant"
-        )
+    table = plant_file(path).identified
+    return {
+        **table.model_dump(exclude_none=True, exclude={"spread"}),
+        **({"spread": {k: s.model_dump(exclude_none=True) for k, s in table.spread.items()}} if table.spread else {}),
+    }
 
 
 def design_table(path: str | Path) -> dict[str, float]:
@@ -325,28 +262,11 @@ def design_table(path: str | Path) -> dict[str, float]:
 
     Keys: ``theta_f`` (target angle, rad), ``umax`` and ``umin`` (torque
     limits, N·m), ``T`` (LP step, s) and ``hardware_period`` (the rig's
-    period, s).  Each must be a finite number (``T``, ``hardware_period`` and
-    ``umax`` positive); any other key is refused, naming it and the file.
+    period, s) (:class:`twomass.core.schema.plant.DesignTable`).  Each must be a
+    finite number (``T``, ``hardware_period`` and ``umax`` positive); any other
+    key is refused, naming it and the file.
     """
-    data = read_toml(path, "params file").get("design", {})
-    if not isinstance(data, dict):
-        raise ValueError(f"params file {path}: [design] must be a table")
-    out = {}
-    for key, value in data.items():
-        if key not in DESIGN_KEYS:
-            raise ValueError(
-                f"params file {path}: unknown key {key!r} in [design] (keys: {', '.join(DESIGN_KEYS)})"
-            )
-        if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-            raise ValueError(
-                f"params file {path}: [design] {key} must be a finite number ({DESIGN_KEYS[key]}), got {value!r}"
-            )
-        if key in ("umax", "T", "hardware_period") and not value > 0:
-            raise ValueError(
-                f"params file {path}: [design] {key} must be positive ({DESIGN_KEYS[key]}), got {value!r}"
-            )
-        out[key] = float(value)
-    return out
+    return plant_file(path).design.given()
 
 
 # -- state space -------------------------------------------------------------

@@ -15,26 +15,6 @@ from pathlib import Path
 
 __all__ = ["RigConfig", "CLOCK_MODES"]
 
-_KIND_WORDS = {bool: "true or false", int: "a whole number", float: "a number", str: "a string"}
-
-#: Largest set-point voltage the runner will ever command, V (amplifier inputs are +-10 V).
-MAX_SETPOINT_VOLTS = 10.0
-
-#: Largest command argument the controller's integers hold (32-bit signed).
-MAX_COMMAND_UNITS = 2**31 - 1
-
-#: Physical upper bounds of the settings (a value past them is a typo, not a rig).
-_UPPER_BOUNDS = (
-    ("baud", 10_000_000, "bit/s"),
-    ("counts_per_rev", 10**9, "counts"),
-    ("angle_limit", 1e4, "rad"),
-    ("velocity_limit", 1e4, "rad/s"),
-    ("units_per_volt", 1e6, "units/V"),
-    ("volts_per_newton_metre", 1e6, "V/(N·m)"),
-    ("time_factor", 1e3, ""),
-    ("max_late_periods", 1e6, "periods"),
-    ("reply_delay", 10_000, ""),
-)
 
 #: Pacing modes of the runner (see :attr:`RigConfig.clock`).
 CLOCK_MODES = ("auto", "lockstep", "wall")
@@ -128,57 +108,10 @@ class RigConfig:
     max_late_periods: float = 2.0
 
     def __post_init__(self):
-        for f in dataclasses.fields(self):
-            v = getattr(self, f.name)
-            if isinstance(v, float | int) and not isinstance(v, bool) and not math.isfinite(v):
-                raise ValueError(f"{f.name} must be finite, got {v!r}")
-        if not 1 <= self.node <= 64:
-            raise ValueError(f"node must be 1..64, got {self.node!r}")
-        for name in ("baud", "counts_per_rev"):
-            if getattr(self, name) <= 0:
-                raise ValueError(f"{name} must be positive, got {getattr(self, name)!r}")
-        for name in (
-            "timeout",
-            "resync_budget",
-            "volts_per_newton_metre",
-            "units_per_volt",
-            "torque_limit",
-            "angle_limit",
-            "velocity_limit",
-            "time_factor",
-        ):
-            if getattr(self, name) <= 0:
-                raise ValueError(f"{name} must be positive, got {getattr(self, name)!r}")
-        if self.clock not in CLOCK_MODES:
-            raise ValueError(f"clock must be one of {', '.join(CLOCK_MODES)}, got {self.clock!r}")
-        if not self.max_late_periods > 0:
-            raise ValueError(f"max_late_periods must be positive, got {self.max_late_periods!r}")
-        if not 0 <= self.retries <= 100:
-            raise ValueError(f"retries must be 0..100, got {self.retries!r}")
-        for name, top in (("enable_wait", 10.0), ("timeout", 10.0), ("resync_budget", 60.0)):
-            if not 0 <= getattr(self, name) <= top:
-                raise ValueError(f"{name} must be 0..{top:g} s, got {getattr(self, name)!r}")
-        if not 0 <= self.reply_delay:
-            raise ValueError(f"reply_delay must be 0 or more, got {self.reply_delay!r}")
-        for name, top, unit in _UPPER_BOUNDS:
-            if getattr(self, name) > top:
-                raise ValueError(f"{name} must be at most {top:g} {unit}, got {getattr(self, name)!r}")
-        volts = self.torque_limit * self.volts_per_newton_metre
-        if volts > MAX_SETPOINT_VOLTS:
-            raise ValueError(
-                f"torque_limit {self.torque_limit!r} N·m needs a {volts:.4g} V set-point at "
-                f"{self.volts_per_newton_metre:.4g} V/(N·m); limit {MAX_SETPOINT_VOLTS:g} V"
-            )
-        units = abs(self.torque_to_units(self.torque_limit))
-        if units > MAX_COMMAND_UNITS:
-            raise ValueError(
-                f"torque_limit {self.torque_limit!r} N·m is {units} command units at units_per_volt "
-                f"{self.units_per_volt!r}; the controller's integers stop at {MAX_COMMAND_UNITS}"
-            )
-        for name in ("torque_command", "encoder1_command", "encoder2_command", "home_command"):
-            v = getattr(self, name)
-            if not (isinstance(v, str) and v.isalnum() and v.isupper()):
-                raise ValueError(f"{name} must be an upper-case mnemonic, got {v!r}")
+        from twomass.core.schema.base import validate
+        from twomass.core.schema.rig import RigFields
+
+        validate(RigFields, self.as_dict(), "rig config")  # the one declaration of the settings' rules
 
     # -- unit conversions, in one place --------------------------------------
     @property
@@ -212,27 +145,14 @@ class RigConfig:
 
     @classmethod
     def from_toml(cls, path) -> RigConfig:
-        from twomass.plant.model import read_toml
+        """A rig file: the settings it gives over the defaults, each checked
+        (:class:`twomass.core.schema.rig.RigFields`); unknown keys refused."""
+        from twomass.core.schema.base import read_toml, validate
+        from twomass.core.schema.rig import RigFields
 
         data = read_toml(path, "rig config")
-        fields = {f.name: f for f in dataclasses.fields(cls)}
-        unknown = set(data) - set(fields)
-        if unknown:
-            raise ValueError(f"rig config {path}: unknown setting(s) {', '.join(sorted(unknown))}")
-        for key, value in data.items():  # typed: "no" is no bool, 2.5 no count, true no number
-            kind = type(getattr(cls(), key))
-            ok = (
-                isinstance(value, bool)
-                if kind is bool
-                else (isinstance(value, int) and not isinstance(value, bool))
-                if kind is int
-                else (isinstance(value, int | float) and not isinstance(value, bool))
-                if kind is float
-                else isinstance(value, str)
-            )
-            if not ok:
-                raise ValueError(f"rig config {path}: {key} must be {_KIND_WORDS[kind]}, got {value!r}")
-        return cls(**data)
+        checked = validate(RigFields, {**cls().as_dict(), **data}, f"rig config {path}")
+        return cls(**{name: getattr(checked, name) for name in data})
 
     def to_toml(self, path=None) -> str:
         lines = ["# twomass rig configuration; commands marked * : check against your controller's manual"]

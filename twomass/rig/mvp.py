@@ -22,7 +22,8 @@ from __future__ import annotations
 
 import time
 
-from twomass.rig.config import MAX_COMMAND_UNITS, RigConfig
+from twomass.core.schema.rig import MAX_COMMAND_UNITS
+from twomass.rig.config import RigConfig
 from twomass.rig.interface import Rig, RigError, RigStatus
 from twomass.rig.protocol import ProtocolError, frame_command, frame_reply, hex_to_int, parse_reply
 
