@@ -156,13 +156,13 @@ def test_law_file_round_trip_and_refusals(law, tmp_path):
     assert back.plant == law.plant and back.weights == law.weights
     bad = tmp_path / "bad.toml"
     bad.write_text(law.to_toml().replace("[law]", "[law]\ngain = 2"))
-    with pytest.raises(ValueError, match="unknown \\[law\\] keys \\['gain'\\]"):
+    with pytest.raises(ValueError, match=r"unknown key \[law\] gain"):
         FeedbackLaw.from_toml(bad)
     with pytest.raises(ValueError, match="weights must be NAME=VALUE"):
         Weights.parse("speed=3")
     odd = tmp_path / "odd.toml"
     odd.write_text(law.to_toml().replace("[plant]", "[plant]\nmass = 3"))
-    with pytest.raises(ValueError, match=r"\[plant\] or \[weights\]"):
+    with pytest.raises(ValueError, match=r"unknown key \[plant\] mass"):
         FeedbackLaw.from_toml(odd)
 
 
@@ -350,14 +350,14 @@ def test_the_record_a_set_keeps_reads_back_as_the_law(law):
     assert np.array_equal(back.K, law.K) and np.array_equal(back.L, law.L)
     assert (back.T, back.umax, back.settle, back.plant, back.weights) == (
         law.T, law.umax, law.settle, law.plant, law.weights)
-    with pytest.raises(ValueError, match="must be tables"):
+    with pytest.raises(ValueError, match="plant must be a table"):
         FeedbackLaw.from_record({**law_record(law), "plant": "table1"})
-    with pytest.raises(ValueError, match="has no K"):
+    with pytest.raises(ValueError, match=r"\[law\] K is missing"):
         FeedbackLaw.from_record({k: v for k, v in law_record(law).items() if k != "K"})
     with pytest.raises(ValueError, match="must be a table"):
         FeedbackLaw.from_record("a law")
     for key, value in (("settle", -0.5), ("T", 0.0), ("umax", -1.0)):  # a negative hold was let through
-        with pytest.raises(ValueError, match=f"{key} = {value!r} must be a"):
+        with pytest.raises(ValueError, match=rf"\[law\] {key} = {value!r}: must be (non-negative|positive)"):
             FeedbackLaw.from_record({**law_record(law), key: value})
 
 

@@ -131,8 +131,8 @@ def test_rig_config_rejects_torques_beyond_the_amplifier():
     "args, words",
     [
         (
-            ["--T", "1e6"],
-            ["intersample_step (--intersample-step) = 0.0005 s", "2e+09 check points", "limit 10000"],
+            ["--T", "1e6"],  # refused as a period no move has a sample in, before the sub-grid's own limit
+            ["T = 1e+06 s: a rest-to-rest move needs at least 4 samples", "for 1e+06 ms give --T 1000"],
         ),
         (["--T", "0.005", "--intersample-step", "1e-12"], ["1e-12 s", "5e+09 check points", "limit 10000"]),
         (

@@ -31,11 +31,12 @@ def test_a_port_that_is_no_rig_ends_in_one_line_and_leaves_nothing(tmp_path):
 
 
 def test_a_loop_that_fails_before_its_first_run_leaves_nothing_and_can_be_given_again(tmp_path):
-    """Umax below the plant's break-away torque: no design in round 1, so no run; the folder goes,
-    and the same --out is accepted by the next command."""
+    """Umax below the plant's break-away torque: refused before any work (it used to fail in round 1's
+    design); nothing is left, and the same --out is accepted by the next command."""
     out = tmp_path / "l"
     r = _loop("--virtual", LIGHT, "--params", LIGHT, "--umax", "0.0019", "--rounds", "1", "--repeat", "3", "--out", out)
-    assert r.returncode == 1 and "no run was recorded" in r.stderr and not out.exists(), r.stderr
+    assert r.returncode == 2 and "not above the static friction fs = 0.002 N·m" in r.stderr, r.stderr
+    assert not out.exists()
     assert _loop("--virtual", LIGHT, "--params", LIGHT, "--rounds", "1", "--repeat", "3", "--out", out).returncode == 0
 
 
@@ -84,3 +85,47 @@ def test_no_ablation_keeps_the_comparison_with_round_1(tmp_path):
     assert len(ch["measures"]) == 5 and all("estimand" in m for m in ch["measures"])
     assert all(m["verdict"] == "too few runs" for m in ch["measures"])  # 3 runs a set
     assert "Round 2 against round 1" in (out / "loop.md").read_text() and "Holm" in r.stdout
+
+
+@pytest.mark.slow
+def test_a_loop_killed_at_any_point_resumes_from_another_folder(tmp_path):
+    """SIGKILL at points drawn at random (seeded), then --resume with a relative path from another
+    working folder: the loop ends with every round, each set holding its runs complete (a run the
+    kill cut short is kept, marked incomplete, and left out of the fits), round 1's design as the
+    never-stopped loop's, and no run set left with a .lock. It used to refuse twice: the round's
+    plant was named by a path that read differently from the new folder, and the cut run stopped the
+    fit with advice to use an option the loop does not have (--skip-incomplete)."""
+    import json
+    import os
+    import random
+    import signal
+    import time
+
+    from twomass.storage.runs import load
+
+    args = ["--virtual", LIGHT, "--params", LIGHT, "--rounds", "2", "--repeat", "3", "--seed", "4"]
+    assert _loop(*args, "--out", tmp_path / "whole").returncode == 0
+    whole = json.loads((tmp_path / "whole" / "loop.json").read_text())
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    for i, delay in enumerate(random.Random(7).uniform(1.0, 12.0) for _ in range(2)):
+        name = f"killed_{i}"
+        proc = subprocess.Popen([sys.executable, "-m", "twomass.cli", "loop", *map(str, args), "--out", name],
+                                cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        time.sleep(delay)
+        if proc.poll() is None:
+            os.kill(proc.pid, signal.SIGKILL)
+        proc.wait()
+        if not (tmp_path / name / "loop_args.json").exists():
+            continue  # killed before the loop began: nothing to resume, nothing left half-done
+        if not (tmp_path / name / "loop.json").exists():
+            r = subprocess.run([sys.executable, "-m", "twomass.cli", "loop", "--resume", f"../{name}"],
+                               cwd=elsewhere, capture_output=True, text=True, timeout=300)
+            assert r.returncode == 0, (delay, r.stderr)
+        resumed = json.loads((tmp_path / name / "loop.json").read_text())
+        assert len(resumed["rounds"]) == 2, delay
+        assert resumed["rounds"][0]["tf"] == whole["rounds"][0]["tf"], delay
+        assert resumed["rounds"][0]["design"] == whole["rounds"][0]["design"], delay
+        for runset in (tmp_path / name).glob("round_*/*/runset.json"):
+            assert len(load(runset.parent).complete_runs) == 3, (delay, runset)
+        assert not list((tmp_path / name).rglob(".lock")), delay

@@ -2,6 +2,8 @@
 
 import math
 
+import pytest
+
 from twomass import Parameters
 from twomass.core.quantity import fmt, fmt_range, number
 from twomass.design.slips import unit_slips
@@ -35,5 +37,30 @@ def test_degrees_and_milliseconds_are_warned_about(table1):
 
 
 def test_the_design_command_warns_before_any_work(cli):
-    r = cli("design", "--theta", "1", "--umax", "3.8e-3", "--T", "4")
+    r = cli("design", "--theta", "1", "--umax", "3.8e-3", "--T", "0.2")
     assert "milliseconds meant?" in r.stderr and r.stderr.index("warning") < r.stderr.index("no design")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("command", ["design", "compare", "feedback"])
+def test_a_period_longer_than_any_move_is_refused_in_every_command(cli, command):
+    """``--T 4`` (ms meant): four samples are more than the search ceiling; refused in one line
+    saying what to give, before any work (it was "negative dimensions are not allowed" in compare)."""
+    r = cli(command, "--umax", "3.8e-3", "--T", "4")
+    assert r.returncode == 2 and "T = 4 s: a rest-to-rest move needs at least 4 samples" in r.stderr
+    assert "for 4 ms give --T 0.004" in r.stderr and "Traceback" not in r.stderr
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("args", [["compare"], ["design", "--shaper", "zv"], ["loop", "--virtual", "x.toml",
+                                  "--rounds", "1", "--repeat", "1", "--out", "new"]])
+def test_a_torque_limit_that_cannot_break_friction_loose_is_refused_before_any_design(cli, args):
+    r = cli(*args, "--umax", "1.2e-3")  # Table I: fc 0.432 < 1.2 < fs 1.58 mN·m (a shaper used to exit 0, -100 %)
+    assert r.returncode == 2 and "not above the static friction fs = 0.00158 N·m" in r.stderr, r.stderr
+
+
+def test_degrees_and_a_far_too_soft_spring_are_warned_about_in_compare_too(table1):
+    deg = unit_slips(table1, 90.0, 3.8e-3, 1e-3)
+    assert len(deg) == 1 and "For 90° give 1.571 rad" in deg[0]
+    soft = unit_slips(table1.replace(k=1e-9), 1.0, 3.8e-3, 1e-3)
+    assert len(soft) == 1 and "vibration period 669 s" in soft[0] and "check k = 1e-09 N·m/rad" in soft[0]

@@ -8,7 +8,7 @@ import json
 import math
 import sys
 
-from twomass.cli.inputs import check_writable, given_value, read_params
+from twomass.cli.inputs import check_move, check_theta, check_writable, given_value, read_params
 from twomass.cli.options import (
     EXIT_OK,
     BadInput,
@@ -48,6 +48,7 @@ def run(args) -> int:
     theta_f = given_value(args, "--theta", "theta", defaults, "theta_f", source, "RAD")
     umax = given_value(args, "--umax", "umax", defaults, "umax", source, "NM")
     T = given_value(args, "--T", "T", defaults, "T", source, "S")
+    check_move("compare", params, check_theta(theta_f), umax, T)
     if args.residual_max is not None and not (math.isfinite(args.residual_max) and args.residual_max > 0):
         raise BadInput(f"--residual-max must be a positive peak-to-peak residual (rad), got {args.residual_max!r}")
     if args.plot:

@@ -8,7 +8,7 @@ import math
 import sys
 from pathlib import Path
 
-from twomass.cli.inputs import check_writable, given_value, read_params, robust_names
+from twomass.cli.inputs import check_move, check_writable, given_value, read_params, robust_names, warn_slips
 from twomass.cli.options import (
     EXIT_INFEASIBLE,
     EXIT_OK,
@@ -286,18 +286,19 @@ def _problem(args):
 
 
 def _warn_unit_slips(problem, args) -> None:
-    """The usual unit slips (degrees for radians, ms for s), on stderr before any work; a problem
-    the size limits refuse gets its one-line refusal alone (raised here, as the search would)."""
+    """A move no design can make refused, the usual unit slips (degrees for radians, ms for s)
+    warned about, on stderr before any work; a problem the size limits refuse gets its one-line
+    refusal alone (raised here, as the search would)."""
     from twomass.design.lp.problem import sub_grid
     from twomass.design.search.certificate import check_size
-    from twomass.design.slips import unit_slips
 
     T = args.T if args.N is None else None
+    check_move("design", problem.params, problem.theta_f, problem.umax, T, warn=False,
+               break_away=bool(args.shaper), ceiling=args.tf_max, forward=False)  # the LP's search says why itself
     check_size(problem, T=T, N=args.N)
     if T is not None:
         sub_grid(problem, T)  # its own limit check; cached, the search takes it from there
-    for text in unit_slips(problem.params, problem.theta_f, problem.umax, T):
-        print(f"twomass design: warning: {text}", file=sys.stderr)
+    warn_slips("design", problem.params, problem.theta_f, problem.umax, T)
 
 
 def _refuse_unpaired_options(args) -> None:

@@ -7,7 +7,7 @@ from __future__ import annotations
 import json
 import sys
 
-from twomass.cli.inputs import check_writable, given_value, read_params
+from twomass.cli.inputs import check_move, check_writable, given_value, read_params
 from twomass.cli.options import (
     EXIT_OK,
     BadInput,
@@ -15,6 +15,7 @@ from twomass.cli.options import (
     add_plant_options,
     step_seconds,
 )
+from twomass.core import limits
 
 __all__ = ["add", "run"]
 
@@ -47,6 +48,9 @@ def run(args) -> int:
     if args.T is None and "hardware_period" in defaults:
         args.T = defaults["hardware_period"]
     T = given_value(args, "--T", "T", defaults, "T", source, "S")
+    check_move("feedback", params, defaults.get("theta_f"), umax, T)
+    if args.settle is not None:
+        limits.check_wait("--settle", args.settle)
     if args.out:
         from pathlib import Path
 

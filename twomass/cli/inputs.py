@@ -9,11 +9,14 @@ from twomass.cli.options import BadInput
 from twomass.core import limits
 
 __all__ = [
+    "check_move",
     "check_theta",
     "check_writable",
+    "warn_slips",
     "given_value",
     "intent_for_runs",
     "plant_and_target",
+    "read_law",
     "read_params",
     "read_profile",
     "read_profile_intent",
@@ -182,7 +185,8 @@ def plant_and_target(args, intent, what: str):
             "give --preset NAME or --params FILE"
         )
     if args.theta is not None:
-        theta_f = args.theta
+        theta_f = check_theta(args.theta)
+        intent_for_runs(intent, theta_f)  # a profile makes the move it was designed for
     elif intent is not None:
         theta_f = intent.theta_f
     elif "theta_f" in design:
@@ -242,6 +246,31 @@ def check_theta(theta_f) -> float:
     return theta_f
 
 
+def check_move(command: str, params, theta_f=None, umax=None, T=None, *, break_away: bool = True,
+               ceiling: float | None = None, forward: bool = True, warn: bool = True) -> None:
+    """The move checked before any work, the same way in every command: a move no design can make
+    (a torque limit that cannot break friction loose, a period longer than the move) refused;
+    the usual unit slips (degrees, milliseconds) warned about on stderr. ``forward``: a target that is
+    not positive is refused (every design but ``design --no-velocity-constraint`` moves forward)."""
+    from twomass.design.slips import move_refusal
+
+    why = move_refusal(params, theta_f, umax, T, break_away=break_away, ceiling=ceiling, forward=forward)
+    if why is not None:
+        raise BadInput(why)
+    if warn:
+        warn_slips(command, params, theta_f, umax, T)
+
+
+def warn_slips(command: str, params, theta_f=None, umax=None, T=None) -> None:
+    """The usual unit slips of a move (degrees, milliseconds, a far too soft spring), on stderr."""
+    import sys
+
+    from twomass.design.slips import unit_slips
+
+    for text in unit_slips(params, theta_f, umax, T):
+        print(f"twomass {command}: warning: {text}", file=sys.stderr)
+
+
 def robust_names(text) -> tuple:
     """``--robust k,J2`` -> ``("k", "J2")``; an empty name (``--robust ,,``) is refused, not dropped."""
     if text is None:
@@ -267,3 +296,41 @@ def given_value(args, option: str, attr: str, design: dict, key: str, source, un
     raise BadInput(
         f"{option} is not given and {where}: give {option} {unit} (or {key} in the file's [design] table)"
     )
+
+
+def read_law(args, T: float, params, u=None, *, stability: bool = False):
+    """The ``--feedback`` law, read and checked against what it will drive, before any work.
+
+    Refused when its period is not ``T`` (s), when its torque range would clip the profile ``u``
+    (N·m), and when it was designed on another plant than ``params`` unless ``--allow-other-plant``
+    (then said on stderr). ``stability``: also :func:`twomass.design.feedback.check` (stable at
+    k ±30 %, with one more sample of delay, margins kept), as hardware needs.
+    """
+    import sys
+
+    import numpy as np
+
+    from twomass.design.feedback import FeedbackLaw, check, plant_differences
+
+    try:
+        law = FeedbackLaw.from_toml(args.feedback)
+        if stability:
+            check(law)
+    except ValueError as exc:
+        raise BadInput(f"--feedback: {exc}") from None
+    if abs(law.T - T) > 1e-9 * T:
+        raise BadInput(f"--feedback: the law is for a period of {law.T:g} s, the profile's is {T:g} s")
+    peak = float(np.max(np.abs(u))) if u is not None and len(u) else 0.0
+    if peak > law.umax * (1 + 1e-9):
+        raise BadInput(
+            f"--feedback: the law's torque range ±{law.umax:.4g} N·m would clip the profile's peak "
+            f"{peak:.4g} N·m; design the law for the profile's Umax (twomass feedback --umax)"
+        )
+    differences = plant_differences(law.plant, params)
+    if differences:
+        line = (f"--feedback: the law was designed on another plant than the one it would drive "
+                f"({'; '.join(differences)})")
+        if not getattr(args, "allow_other_plant", False):
+            raise BadInput(f"{line}; design it for this plant, or give --allow-other-plant to play it anyway")
+        print(f"twomass {args.command}: warning: {line}; played anyway (--allow-other-plant)", file=sys.stderr)
+    return law

@@ -5,11 +5,12 @@ from __future__ import annotations
 import json
 import sys
 
-from twomass.cli.inputs import given_value, read_params
+from twomass.cli.inputs import check_move, check_theta, given_value, read_law, read_params
 from twomass.cli.options import (
     EXIT_INFEASIBLE,
     EXIT_OK,
     BadInput,
+    add_feedback_options,
     add_json_option,
     add_plant_options,
     add_target_options,
@@ -56,10 +57,8 @@ def add(sub) -> None:
         "--pause", type=float, default=0.5, metavar="S", help="rest before each run, s (default 0.5)"
     )
     lp.add_argument("--config", metavar="RIG.toml", help="rig configuration")
-    lp.add_argument(
-        "--feedback",
-        metavar="LAW.toml",
-        help="play every maneuver with this feedback law (twomass feedback --out); its period must be --T",
+    add_feedback_options(
+        lp, "play every maneuver with this feedback law (twomass feedback --out); its period must be --T"
     )
     lp.add_argument(
         "--no-ablation",
@@ -73,7 +72,7 @@ def add(sub) -> None:
 #: The options a loop is started with, kept in OUT/loop_args.json for --resume.
 RESUMABLE = (
     "port", "virtual", "preset", "params", "J1", "J2", "k", "fc", "fs", "theta", "umax", "T",
-    "rounds", "repeat", "seed", "pause", "config", "no_ablation", "feedback",
+    "rounds", "repeat", "seed", "pause", "config", "no_ablation", "feedback", "allow_other_plant",
 )
 
 
@@ -114,7 +113,7 @@ def _resumed(args) -> bool:
         if missing:
             raise BadInput(f"twomass loop needs {', '.join(missing)} (or --resume DIR)")
         return False
-    defaults = {"pause": 0.5, "no_ablation": False}  # the parser's, for options that have one
+    defaults = {"pause": 0.5, "no_ablation": False, "allow_other_plant": False}  # the parser's, for options that have one
     given = [
         n for n in (*RESUMABLE, "out") if getattr(args, n, None) is not None and getattr(args, n) != defaults.get(n)
     ]
@@ -130,9 +129,15 @@ def _resumed(args) -> bool:
         raise BadInput(f"--resume {args.resume}: this loop is complete (loop.json); nothing to continue")
     if not record.is_file():
         raise BadInput(f"--resume {args.resume}: no loop_args.json; it is not a loop's folder to continue")
-    for name, value in json.loads(record.read_text()).items():
-        if name in RESUMABLE:
-            setattr(args, name, value)
+    from twomass.core.schema.base import SchemaError, read_json, validate
+    from twomass.core.schema.loop_args import LoopArgs
+
+    try:
+        recorded = validate(LoopArgs, read_json(record, "loop record"), f"--resume: {record}")
+    except SchemaError as exc:
+        raise BadInput(f"{exc}; it was not written by twomass loop, or was edited") from None
+    for name in RESUMABLE:
+        setattr(args, name, getattr(recorded, name))
     args.out = args.resume
     return True
 
@@ -152,6 +157,7 @@ def _inputs(args, resume: bool):
     if args.T is None and "hardware_period" in defaults:
         args.T = defaults["hardware_period"]
     T = given_value(args, "--T", "T", defaults, "T", source, "S")
+    check_move("loop", start, check_theta(theta_f), umax, T)
     for name, v in (("--rounds", args.rounds), ("--repeat", args.repeat)):
         limits.check_count(name, v, 100)
     limits.check_wait("--pause", args.pause)
@@ -162,24 +168,15 @@ def _inputs(args, resume: bool):
         )
     if args.config and not Path(args.config).is_file():
         raise BadInput(f"--config {args.config}: no such file")
-    args.law = _law(args, T) if args.feedback else None
+    args.law = _law(args, T, start, umax) if args.feedback else None
     truth = Parameters.from_toml(args.virtual) if args.virtual else None
     return start, source, (theta_f, umax, T), truth
 
 
-def _law(args, T: float):
+def _law(args, T: float, start, umax: float):
     """``--feedback``: the law, checked (stable at k ±30 %, with one more sample of delay, margins
-    kept) and for the loop's period, before the rig is opened."""
-    from twomass.design.feedback import FeedbackLaw, check
-
-    try:
-        law = FeedbackLaw.from_toml(args.feedback)
-        check(law)
-    except ValueError as exc:
-        raise BadInput(f"--feedback: {exc}") from None
-    if abs(law.T - T) > 1e-9 * T:
-        raise BadInput(f"--feedback: the law is for a period of {law.T:g} s, the loop's is {T:g} s")
-    return law
+    kept), for the loop's period, the starting plant and its Umax, before the rig is opened."""
+    return read_law(args, T, start, [umax], stability=True)
 
 
 def _session(args, start, truth, umax: float):

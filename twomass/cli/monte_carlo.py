@@ -9,7 +9,7 @@ import sys
 import threading
 from pathlib import Path
 
-from twomass.cli.inputs import read_params, read_profile_intent, with_overrides
+from twomass.cli.inputs import check_theta, intent_for_runs, read_params, read_profile_intent, with_overrides
 from twomass.cli.options import (
     EXIT_INFEASIBLE,
     EXIT_OK,
@@ -108,6 +108,9 @@ def _inputs(args):
         limits.check_plant_step(params, T)
         limits.check_samples("--settle", args.settle, (len(u) * T + args.settle) / T)
         theta = args.theta if args.theta is not None else (intent.theta_f if intent is not None else None)
+        if args.theta is not None:
+            check_theta(args.theta)
+            intent_for_runs(intent, args.theta)  # a profile makes the move it was designed for
         if theta is None:
             raise BadInput(f"--profile {path}: no target angle (no intent file beside it); give --theta RAD")
         name = Path(path).stem

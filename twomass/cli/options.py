@@ -14,6 +14,7 @@ __all__ = [
     "EXIT_OK",
     "Parser",
     "add_clock_option",
+    "add_feedback_options",
     "add_json_option",
     "add_target_options",
     "add_plant_error_options",
@@ -52,6 +53,16 @@ def step_seconds(text: str) -> float:
         return limits.check_step(value)
     except ValueError as exc:
         raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def add_feedback_options(p: argparse.ArgumentParser, help: str) -> None:
+    """``--feedback LAW.toml`` and ``--allow-other-plant`` (play a law designed on another plant)."""
+    p.add_argument("--feedback", metavar="LAW.toml", help=help)
+    p.add_argument(
+        "--allow-other-plant",
+        action="store_true",
+        help="play a --feedback law designed on another plant than this one (refused otherwise), with a warning",
+    )
 
 
 def add_plant_options(p: argparse.ArgumentParser) -> None:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 
-from twomass.cli.inputs import intent_for_runs, plant_and_target, read_profile_intent, rig_config
+from twomass.cli.inputs import intent_for_runs, plant_and_target, read_law, read_profile_intent, rig_config
 from twomass.cli.options import (
     EXIT_BAD_INPUT,
     EXIT_INFEASIBLE,
@@ -12,6 +12,7 @@ from twomass.cli.options import (
     BadInput,
     Parser,
     add_clock_option,
+    add_feedback_options,
     add_plant_options,
 )
 from twomass.core import limits
@@ -47,10 +48,9 @@ def add(sub) -> None:
         metavar="RAD",
         help="target angle of the profile, rad (default: from its intent file, PROFILE.json; must agree with it)",
     )
-    rr.add_argument(
-        "--feedback",
-        metavar="LAW.toml",
-        help="play the profile with this feedback law (twomass feedback --out): the torque of each sample "
+    add_feedback_options(
+        rr,
+        "play the profile with this feedback law (twomass feedback --out): the torque of each sample "
         "is the profile's plus the law's correction, within the law's range and the rig's torque_limit",
     )
     add_plant_options(rr)
@@ -171,25 +171,18 @@ def _checked_inputs(args):
         **({"intent": recorded} if recorded is not None else {}),
     }
     if args.feedback:
-        meta.update(_feedback(args, u, T, cfg, theta_f))
+        meta.update(_feedback(args, u, T, cfg, theta_f, params))
     return u, T, cfg, params, theta_f, source, meta
 
 
-def _feedback(args, u, T: float, cfg, theta_f: float) -> dict:
+def _feedback(args, u, T: float, cfg, theta_f: float, params) -> dict:
     """``--feedback``: the law read and checked against the profile and the rig before the port opens;
     ``feedback`` (what the set records of it) and ``_controller`` (a fresh tracker per run)."""
     import math
 
     from twomass.design.closed_loop import Tracker, law_record, reference
-    from twomass.design.feedback import FeedbackLaw, check
 
-    try:
-        law = FeedbackLaw.from_toml(args.feedback)
-        check(law)  # stable at k ±30 % and with one more sample of delay, margins kept
-    except ValueError as exc:
-        raise BadInput(f"--feedback: {exc}") from None
-    if abs(law.T - T) > 1e-9 * T:
-        raise BadInput(f"--feedback: the law is for a period of {law.T:g} s, the profile's is {T:g} s")
+    law = read_law(args, T, params, u, stability=True)  # stable at k ±30 %, one more sample of delay, margins kept
     if law.umax > cfg.torque_limit * (1 + 1e-12):
         raise BadInput(f"--feedback: the law's torque range ±{law.umax:.4g} N·m exceeds the rig's torque_limit "
                        f"{cfg.torque_limit:.4g} N·m")

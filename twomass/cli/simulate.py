@@ -4,10 +4,17 @@ from __future__ import annotations
 
 import json
 
-from twomass.cli.inputs import check_writable, intent_for_runs, plant_and_target, read_profile_intent
+from twomass.cli.inputs import (
+    check_writable,
+    intent_for_runs,
+    plant_and_target,
+    read_law,
+    read_profile_intent,
+)
 from twomass.cli.options import (
     EXIT_OK,
     BadInput,
+    add_feedback_options,
     add_json_option,
     add_plant_error_options,
     add_plant_options,
@@ -40,10 +47,9 @@ def add(sub) -> None:
     s.add_argument("--out", metavar="DIR", help="write the virtual run set here")
     add_json_option(s)
     s.add_argument("--plot", metavar="FIGURE.png", help="write the response (or the runs)")
-    s.add_argument(
-        "--feedback",
-        metavar="LAW.toml",
-        help="play the profile with this feedback law (twomass feedback --out), on the same friction draws "
+    add_feedback_options(
+        s,
+        "play the profile with this feedback law (twomass feedback --out), on the same friction draws "
         "as the open-loop runs of the same --seed",
     )
     add_plant_error_options(s)
@@ -71,7 +77,7 @@ def run(args) -> int:
         raise BadInput(
             "--plant-error and --plant-spread go with --runs (virtual runs); for one run use --k, --J1, --J2"
         )
-    law = _read_law(args, T) if args.feedback else None
+    law = read_law(args, T, params, u) if args.feedback else None
     if args.runs is not None:
         import tempfile
 
@@ -96,19 +102,6 @@ def run(args) -> int:
     if law is not None:
         return _report_closed_loop(args, law, params, u, T, tf, theta_f)
     return _report_simulation(args, params, u, T, tf, theta_f)
-
-
-def _read_law(args, T: float):
-    """The ``--feedback`` law, refused unless it was designed for the profile's period."""
-    from twomass.design.feedback import FeedbackLaw
-
-    try:
-        law = FeedbackLaw.from_toml(args.feedback)
-    except ValueError as exc:
-        raise BadInput(f"--feedback: {exc}") from None
-    if abs(law.T - T) > 1e-9 * T:
-        raise BadInput(f"--feedback: the law is for a period of {law.T:g} s, the profile's is {T:g} s")
-    return law
 
 
 def _report_closed_loop(args, law, params, u, T, tf, theta_f) -> int:

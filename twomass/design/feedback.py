@@ -49,6 +49,7 @@ __all__ = [
     "loop_gain",
     "assess",
     "check",
+    "plant_differences",
     "MIN_GAIN_MARGIN",
     "MIN_PHASE_MARGIN",
     "K_RANGE",
@@ -190,15 +191,11 @@ class FeedbackLaw:
 
     @classmethod
     def from_toml(cls, path) -> FeedbackLaw:
-        """Read a law written by :meth:`to_toml`; every key is checked, unknown ones refused."""
-        import tomllib
-        from pathlib import Path
+        """Read a law written by :meth:`to_toml` (:class:`twomass.core.schema.law.LawFile`): every
+        key checked, unknown ones refused."""
+        from twomass.core.schema.base import read_toml
 
-        try:
-            data = tomllib.loads(Path(path).read_text())
-        except (OSError, tomllib.TOMLDecodeError) as exc:
-            raise ValueError(f"feedback law {path}: {exc}") from None
-        return cls._from_tables(data, path)
+        return cls._from_tables(read_toml(path, "feedback law"), f"feedback law {path}")
 
     @classmethod
     def from_record(cls, record: dict) -> FeedbackLaw:
@@ -207,49 +204,31 @@ class FeedbackLaw:
         if not isinstance(record, dict):
             raise ValueError(f"the run set's feedback record must be a table, got {type(record).__name__}")
         law = {k: record[k] for k in ("T", "umax", "settle", "K", "L", "source", "pid") if k in record and record[k] is not None}
+        if isinstance(law.get("L"), list) and all(isinstance(row, list) for row in law["L"]):
+            law["L"] = [v for row in law["L"] for v in row]  # recorded 4 x 2, filed by rows
         data = {"law": law, "plant": record.get("plant", {}), "weights": record.get("weights", {})}
         return cls._from_tables(data, "the run set's feedback record")
 
     @classmethod
-    def _from_tables(cls, data: dict, path) -> FeedbackLaw:
-        """The law from its ``[law]``, ``[plant]`` and ``[weights]`` tables, every key checked."""
-        extra = set(data) - {"law", "weights", "plant"}
-        if extra or "law" not in data or "plant" not in data:
-            raise ValueError(f"feedback law {path}: needs [law] and [plant] tables only (got {sorted(data)})")
-        law = data["law"]
-        if not all(isinstance(data.get(t, {}), dict) for t in ("law", "plant", "weights")):
-            raise ValueError(f"feedback law {path}: [law], [plant] and [weights] must be tables")
-        unknown = set(law) - {"T", "umax", "settle", "K", "L", "source", "pid"}
-        if unknown:
-            raise ValueError(f"feedback law {path}: unknown [law] keys {sorted(unknown)}")
-        for key in ("T", "umax", "settle", "K", "L"):
-            if key not in law:
-                raise ValueError(f"feedback law {path}: [law] has no {key}")
-        K, L = np.asarray(law["K"], dtype=float), np.asarray(law["L"], dtype=float)
-        if K.shape != (6,) or L.size != 8 or not (np.isfinite(K).all() and np.isfinite(L).all()):
-            raise ValueError(f"feedback law {path}: K must be 6 finite numbers and L 8, got {K.size} and {L.size}")
-        for key, positive in (("T", True), ("umax", True), ("settle", False)):
-            v = law[key]
-            if (isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v)
-                    or v < 0 or (positive and v == 0)):
-                raise ValueError(f"feedback law {path}: [law] {key} = {v!r} must be a "
-                                 f"{'positive' if positive else 'non-negative'} number")
-        try:
-            plant = Parameters(**{k: v for k, v in data["plant"].items() if k != "name"})
-            weights = Weights(**data.get("weights", {}))
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"feedback law {path}: [plant] or [weights]: {exc}") from None
+    def _from_tables(cls, data: dict, where: str) -> FeedbackLaw:
+        """The law from its ``[law]``, ``[plant]`` and ``[weights]`` tables, checked against the schema."""
+        from twomass.core.schema.base import SchemaError, validate
+        from twomass.core.schema.law import LawFile
+
+        checked = validate(LawFile, data, where)
+        law, K = checked.law, np.array(checked.law.K, dtype=float)
+        plant = Parameters(**checked.plant.model_dump(exclude={"name"}))
         pid = None
-        if "pid" in law:
-            pid = _pid_gains(law["pid"], f"feedback law {path}: [law] pid")
-            if set(data.get("weights", {})) - {"observer"}:
-                raise ValueError(f"feedback law {path}: a PID law takes only the observer weight, got "
-                                 f"{sorted(data['weights'])}")
+        if law.pid is not None:
+            pid = _pid_gains(law.pid, f"{where}: [law] pid")
             if not np.array_equal(K, _pid_K(*pid)):
-                raise ValueError(f"feedback law {path}: K {K.tolist()} is not the PID's [kp, 0, kd, 0, 0, ki] "
-                                 f"for pid {list(pid)}")
-        return cls(float(law["T"]), float(law["umax"]), K, L.reshape(4, 2), float(law["settle"]), plant,
-                   weights, str(law.get("source", f"file {path}")), pid)
+                raise SchemaError(f"{where}: K {K.tolist()} is not the PID's [kp, 0, kd, 0, 0, ki] for pid {list(pid)}")
+        try:
+            weights = Weights(**checked.weights.given())
+        except ValueError as exc:
+            raise SchemaError(f"{where}: [weights]: {exc}") from None
+        return cls(float(law.T), float(law.umax), K, np.array(law.L, dtype=float).reshape(4, 2),
+                   float(law.settle), plant, weights, law.source or where, pid)
 
 
 # -- the model the gains are designed on ----------------------------------------------------------
@@ -296,11 +275,16 @@ def design_law(
     if not (isinstance(settle, int | float) and math.isfinite(settle) and settle >= 0):
         raise ValueError(f"settle must be a non-negative duration (s), got {settle!r}")
     w = weights or Weights()
-    period = _period(params)
-    a, v = w.angle_scale, w.angle_scale / period
-    Q = np.diag([w.angle / a**2, w.angle / a**2, w.velocity / v**2, w.velocity / v**2, 0.0,
-                 w.integral / (a * period) ** 2])
-    R = np.array([[w.torque / umax**2]])
+    try:
+        period = _period(params)
+        a, v = w.angle_scale, w.angle_scale / period
+        Q = np.diag([w.angle / a**2, w.angle / a**2, w.velocity / v**2, w.velocity / v**2, 0.0,
+                     w.integral / (a * period) ** 2])
+        R = np.array([[w.torque / umax**2]])
+    except (OverflowError, ZeroDivisionError) as exc:  # a plant or a torque far outside any rig's range
+        raise ValueError(f"no feedback law for this plant and umax = {umax!r} N·m: its weights overflow ({exc})") from None
+    if not (np.isfinite(Q).all() and np.isfinite(R).all() and R[0, 0] > 0):
+        raise ValueError(f"no feedback law for this plant and umax = {umax!r} N·m: its weights are not finite")
     A, B = augmented(params, T)
     try:
         K, _, _ = control.dlqr(A, B, Q, R)
@@ -328,6 +312,18 @@ def observer_gain(params: Parameters, T: float, umax: float, observer: float = 1
     except (control.ControlArgument, ValueError, np.linalg.LinAlgError) as exc:
         raise ValueError(f"no observer for observer weight {observer!r}: {exc}") from None
     return np.asarray(P @ C.T @ np.linalg.inv(C @ P @ C.T + RN), dtype=float)  # with this sample's reading
+
+
+def plant_differences(a: Parameters, b: Parameters, rel: float = 1e-9) -> list[str]:
+    """The fields in which two plants differ (beyond ``rel``), each as ``"k 0.01 vs 0.02 N·m/rad"``."""
+    from twomass.plant.model import UNITS
+
+    out = []
+    for name, x in a.as_dict().items():
+        y = getattr(b, name)
+        if not math.isclose(x, y, rel_tol=rel, abs_tol=0.0):
+            out.append(f"{name} {x:.4g} vs {y:.4g} {UNITS[name]}")
+    return out
 
 
 def _pid_gains(value, what: str) -> tuple[float, float, float]:

@@ -19,10 +19,9 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["FORMAT", "Intent", "check_profile_path", "sidecar", "disagreements"]
+from twomass.core.schema.intent import FORMAT
 
-#: The sidecar's ``format`` key: a JSON file without it is not read as an intent.
-FORMAT = "twomass-intent/1"
+__all__ = ["FORMAT", "Intent", "check_profile_path", "sidecar", "disagreements"]
 
 #: Fields compared between run sets (``analyze``) and between a set and a new profile (``rig run``).
 COMPARED = ("theta_f", "umax", "umin", "T", "params")
@@ -62,21 +61,12 @@ class Intent:
     software_version: str = ""
 
     def __post_init__(self) -> None:
-        for name in ("theta_f", "umax", "umin", "T"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-                raise ValueError(f"intent: {name} must be a finite number, got {value!r}")
-            object.__setattr__(self, name, float(value))
-        if not self.T > 0:
-            raise ValueError(f"intent: T must be a positive step (s), got {self.T!r}")
-        if not isinstance(self.params, dict):
-            raise ValueError(f"intent: params must be a table of plant fields, got {self.params!r}")
-        from twomass.plant.model import Parameters
+        from twomass.core.schema.base import validate
+        from twomass.core.schema.intent import IntentRecord
 
-        Parameters.from_dict(self.params)  # validated: named errors for a bad plant
-        for name in ("plant_source", "kind", "software_version"):
-            if not isinstance(getattr(self, name), str):
-                raise ValueError(f"intent: {name} must be text, got {getattr(self, name)!r}")
+        checked = validate(IntentRecord, self.to_dict(), "intent")  # the one declaration of its rules
+        for name in ("theta_f", "umax", "umin", "T"):
+            object.__setattr__(self, name, float(getattr(checked, name)))
 
     @classmethod
     def of(cls, problem, T: float, plant_source: str, kind: str) -> Intent:
@@ -99,23 +89,16 @@ class Intent:
 
     @classmethod
     def from_dict(cls, data: dict, where: str = "intent") -> Intent:
-        """Build from :meth:`to_dict`'s form; refuses another format and unknown or missing keys."""
+        """Build from :meth:`to_dict`'s form (:class:`twomass.core.schema.intent.IntentRecord`);
+        refuses another format and unknown, missing or bad keys, naming them."""
+        from twomass.core.schema.base import SchemaError, validate
+        from twomass.core.schema.intent import IntentRecord
+
         if not isinstance(data, dict) or data.get("format") != FORMAT:
             got = data.get("format") if isinstance(data, dict) else type(data).__name__
-            raise ValueError(f"{where}: not a twomass intent (format {got!r}, expected {FORMAT!r})")
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - names - {"format"})
-        if unknown:
-            raise ValueError(f"{where}: unknown key(s) {', '.join(unknown)}")
-        missing = [
-            f.name for f in dataclasses.fields(cls) if f.name not in data and f.name != "software_version"
-        ]
-        if missing:
-            raise ValueError(f"{where}: missing key(s) {', '.join(missing)}")
-        try:
-            return cls(**{k: v for k, v in data.items() if k in names})
-        except ValueError as exc:
-            raise ValueError(f"{where}: {exc}") from None
+            raise SchemaError(f"{where}: not a twomass intent (format {got!r}, expected {FORMAT!r})")
+        checked = validate(IntentRecord, data, where)
+        return cls(**{**checked.model_dump(exclude={"format", "params"}), "params": checked.params.model_dump()})
 
     def save(self, profile) -> Path:
         """Write the sidecar of ``profile`` (a CSV path); returns its path."""
@@ -129,11 +112,9 @@ class Intent:
         path = sidecar(profile)
         if not path.exists():
             return None
-        try:
-            data = json.loads(path.read_text())
-        except (OSError, ValueError) as exc:
-            raise ValueError(f"intent {path}: not readable JSON ({exc})") from None
-        return cls.from_dict(data, where=f"intent {path}")
+        from twomass.core.schema.base import read_json
+
+        return cls.from_dict(read_json(path, "intent"), where=f"intent {path}")
 
     def line(self) -> str:
         """One line for outputs: what this was computed for (torques in mN·m, as everywhere)."""

@@ -344,7 +344,12 @@ def min_time_minimax(
         bound = None  # no bound: the shortest feasible horizon
     check_size(problem, T)
     search = _MinimaxSearch(problem, T, ranges, bound, per_axis, engine)
-    lo = (start or min_time(problem.replace(robust=()), T=T).N) - 1  # infeasible: below the nominal minimum
+    if start is None:
+        nominal = min_time(problem.replace(robust=()), T=T)
+        if not nominal.feasible:  # no plant of the range is easier than none at all
+            return search.failed(0, f"the nominal design is infeasible: {nominal.reason}")
+        start = nominal.N
+    lo = start - 1  # infeasible: below the nominal minimum
     ceiling = 10 * rigid_body_time(problem.params, abs(problem.theta_f), problem.umax, problem.umin)
     step, hi, n = max(1, math.ceil(GROWTH * (lo + 1))), None, lo
     try:

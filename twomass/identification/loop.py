@@ -390,7 +390,7 @@ def _ablation(session, rnd, plant, move, common, say, first) -> list[dict]:
             continue
         say(f"round {rnd.index}, ablation {step}: {kind}, tf = {d.tf:.4g} s; {common['repeat']} runs")
         folder = rnd.maneuver.parent / f"ablation_{step.strip('()')}"
-        intent = Intent.of(problem, T, f"file {rnd.plant_file}", kind).to_dict()
+        intent = Intent.of(problem, T, _source_of(rnd.plant_file), kind).to_dict()
         rs = _play(
             session, d.u, T, folder, common, params=plant.as_dict(), name=f"round {rnd.index} {step}: {kind}",
             extra_meta={"design_tf": d.tf, "design_kind": kind, "intent": intent}, design_plant=plant,
@@ -470,7 +470,7 @@ def _round(
     design, kind, note, problem = _design(plant, plant_file, theta_f, umax, T, previous_u)
     if not design.feasible:
         raise RuntimeError(f"round {i}: no {kind} design ({getattr(design, 'status', 'infeasible')})")
-    source = plant_source if plant_file is None else f"file {plant_file}"
+    source = plant_source if plant_file is None else _source_of(plant_file)
     say(f"round {i}: {kind} design, tf = {design.tf:.4g} s; {repeat} runs")
     meta = {
         "design_tf": design.tf,
@@ -488,7 +488,7 @@ def _round(
     )
     sets += [man, ramp]
     say(f"round {i}: identify from {len(sets)} run sets")
-    learned = runfit.learn(sets, start=plant)
+    learned = runfit.learn(sets, start=plant, skip_incomplete=True)  # a run a kill or a lost link cut short is kept, not used
     learned.to_toml(here / "plant.toml")
     (here / "design.json").write_text(
         json.dumps(
@@ -509,3 +509,10 @@ def _round(
     return Round(
         i, kind, float(design.tf), man.path, ramp.path, here / "plant.toml", learned, {}, note, design.u, cap
     )
+
+
+def _source_of(plant_file: Path) -> str:
+    """A round's learned plant as a source, ``file LOOP/round_1/plant.toml``: named from the loop's
+    folder, so that the same loop reads the same from any working folder (a resume from elsewhere)."""
+    p = Path(plant_file).resolve()
+    return f"file {p.parents[1].name}/{p.parent.name}/{p.name}"

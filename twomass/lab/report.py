@@ -18,6 +18,7 @@ time.
 
 from __future__ import annotations
 
+import contextlib
 import html
 import json
 import os
@@ -26,7 +27,11 @@ import sys
 import time
 from pathlib import Path
 
-__all__ = ["NEEDS", "PRIORITY", "series", "execute", "startable", "write_index", "notebooks_folder"]
+__all__ = [
+    "NEEDS", "PRIORITY", "Interrupted", "series", "execute", "startable", "write_index", "notebooks_folder",
+    "Record",
+    "read_record",
+]
 
 #: Notebook -> the notebooks whose data it reads (they finish before it starts).
 NEEDS = {"05": {"04"}, "06": {"04"}}
@@ -42,7 +47,7 @@ def notebooks_folder() -> Path:
 def series(folder: Path, only=None) -> list[Path]:
     """The numbered notebooks (percent scripts) in ``folder``, in order."""
     paths = sorted(Path(folder).glob("[0-9][0-9]_*.py"))
-    return [p for p in paths if not only or p.name[:2] in only]
+    return [p for p in paths if only is None or p.name[:2] in only]
 
 
 def execute(path: Path, parameters: dict, out_dir: Path, timeout: int = 600) -> Path:
@@ -105,28 +110,125 @@ def run_one(path: Path, params: dict, out: Path) -> int:
         print(f"FAILED {path.name}: cell {exc.exec_count}: {exc.ename}: {exc.evalue}", file=sys.stderr)
         print("".join(exc.traceback)[-3000:], file=sys.stderr)
         return 1
+    except (KeyboardInterrupt, SystemExit):
+        raise
+    except Exception as exc:  # the notebook could not be read or started: its name and why, no traceback
+        print(f"FAILED {path.name}: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return 1
     print(f"{path.name}: {time.perf_counter() - t0:.1f} s -> {page.name}", flush=True)
     return 0
 
 
-def run_parallel(names: list[str], command: list[str], jobs: int) -> int:
+def run_parallel(names: list[str], command: list[str], jobs: int, on_done=None) -> int:
     """The notebooks ``names`` ``jobs`` at a time: ``command + ["--only", name]`` per notebook,
-    each in its own process, dependencies kept."""
+    each in its own process (and its own session, so a Ctrl-C reaches this process only), dependencies
+    kept. On SIGINT or SIGTERM every running notebook is stopped with its kernel, and
+    :class:`Interrupted` is raised naming the notebooks that finished."""
     todo = sorted(names, key=lambda n: PRIORITY.index(n) if n in PRIORITY else len(PRIORITY))
     running: dict = {}
-    failed = False
-    while (todo and not failed) or running:
-        ready = startable(todo, running)
-        while ready and len(running) < jobs and not failed:
-            n = ready.pop(0)
-            todo.remove(n)
-            running[n] = subprocess.Popen([*command, "--only", n])
-        if not running:
-            break
-        n, proc = _first_finished(running)
-        del running[n]
-        failed = failed or proc.returncode != 0
+    failed, done = False, []
+    with _stop_on_signals():
+        try:
+            while (todo and not failed) or running:
+                ready = startable(todo, running)
+                while ready and len(running) < jobs and not failed:
+                    n = ready.pop(0)
+                    todo.remove(n)
+                    running[n] = subprocess.Popen([*command, "--only", n], start_new_session=True)
+                if not running:
+                    break
+                n, proc = _first_finished(running)
+                del running[n]
+                failed = failed or proc.returncode != 0
+                if proc.returncode == 0:
+                    done.append(n)
+                    if on_done is not None:
+                        on_done(n)
+        except KeyboardInterrupt:
+            _stop(running.values())
+            raise Interrupted(done) from None
     return 1 if failed else 0
+
+
+class Interrupted(Exception):
+    """The report was stopped by SIGINT or SIGTERM; ``done``: the notebooks that finished."""
+
+    def __init__(self, done: list[str]):
+        super().__init__(f"stopped after {len(done)} notebook(s)")
+        self.done = done
+
+
+@contextlib.contextmanager
+def _stop_on_signals(worker: bool = False):
+    """SIGTERM as SIGINT (a KeyboardInterrupt) while the workers run (main thread only).
+
+    ``worker``: a notebook's process, stopped by the report. It ends its kernel at once (the kernel
+    runs in a session of its own, which a signal to the worker's group does not reach), and what
+    it would still print while unwinding goes to /dev/null: the report says in one line what stopped.
+    """
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def interrupt(signum, frame):
+        if worker:
+            _end_children()
+            _quiet()
+        raise KeyboardInterrupt
+
+    old = signal.signal(signal.SIGTERM, interrupt)
+    old_int = signal.signal(signal.SIGINT, interrupt) if worker else None
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
+        if worker:
+            signal.signal(signal.SIGINT, old_int)
+
+
+def _end_children() -> None:
+    """SIGKILL to the process group of every child of this process (its kernel), from /proc (Linux)."""
+    import signal
+
+    me = os.getpid()
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except (OSError, IndexError):
+            continue
+        if int(fields[1]) == me:  # fields after the name: state, ppid, pgrp, ...
+            with contextlib.suppress(ProcessLookupError, PermissionError):
+                os.killpg(int(fields[2]), signal.SIGKILL)
+
+
+def _quiet() -> None:
+    """stdout and stderr to /dev/null (a stopped worker's unwinding prints nothing)."""
+    with contextlib.suppress(OSError):
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, 1)
+        os.dup2(devnull, 2)
+
+
+def _stop(procs, grace: float = 0.5) -> None:
+    """SIGTERM to each worker's process group (the worker ends its kernel), SIGKILL after ``grace`` s."""
+    import os
+    import signal
+
+    procs = [p for p in procs if p.poll() is None]
+    for p in procs:
+        with contextlib.suppress(ProcessLookupError, PermissionError):
+            os.killpg(p.pid, signal.SIGTERM)
+    deadline = time.monotonic() + grace
+    for p in procs:
+        try:
+            p.wait(timeout=max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            with contextlib.suppress(ProcessLookupError, PermissionError):
+                os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
 
 
 def startable(todo: list, running) -> list:
@@ -222,17 +324,18 @@ def build(
     move = read_move(plant)  # a file without its move is refused before any work
     folder = Path(notebooks) if notebooks is not None else notebooks_folder()
     paths = series(folder, only)
-    if not paths:
+    if not paths and only is None:
         raise ValueError(f"no notebooks NN_*.py in {folder} (the series is in the source checkout)")
     out = Path(out).resolve()
     data = Path(data).resolve() if data is not None else out / "data"
     out.mkdir(parents=True, exist_ok=True)
+    record = Record(out, plant, port, quick, folder) if index else None  # the top-level build keeps it
     if jobs > 1:
         command = [sys.executable, "-m", "twomass.lab.report", "--out", str(out), "--data", str(data)]
         command += ["--jobs", "1", "--no-index", "--notebooks", str(folder)]
         command += (["--quick"] if quick else []) + (["--params", str(plant)] if plant else [])
         command += ["--port", port] if port else []
-        code = run_parallel([p.name[:2] for p in paths], command, jobs)
+        code = run_parallel([p.name[:2] for p in paths], command, jobs, on_done=record.done if record else None)
     else:
         params = parameters(folder, out, data, quick, plant, port)
         code = 0
@@ -240,9 +343,49 @@ def build(
             code = run_one(p, params, out)
             if code:
                 break
+            if record is not None:
+                record.done(p.name[:2])
     if code == 0 and index:
         write_index(out, move)
+        record.finish()
     return code
+
+
+class Record:
+    """``OUT/report.json`` (:class:`twomass.core.schema.report.ReportRecord`): the report's options
+    and the notebooks done so far, so that ``twomass report --resume OUT`` runs only the rest."""
+
+    def __init__(self, out: Path, plant, port, quick: bool, folder: Path):
+        self.path = out / "report.json"
+        old = read_record(out) if self.path.exists() else None
+        self.data = {
+            "format": "twomass-report/1", "params": str(Path(plant).resolve()) if plant else None,
+            "port": port, "quick": bool(quick), "notebooks": str(Path(folder).resolve()),
+            "done": old["done"] if old else [], "complete": False,
+        }
+        self._write()
+
+    def done(self, name: str) -> None:
+        self.data["done"] = sorted(set(self.data["done"]) | {name})
+        self._write()
+
+    def finish(self) -> None:
+        self.data["complete"] = True
+        self._write()
+
+    def _write(self) -> None:
+        tmp = self.path.with_suffix(".json.tmp")
+        tmp.write_text(json.dumps(self.data, indent=1) + "\n")
+        os.replace(tmp, self.path)
+
+
+def read_record(out) -> dict:
+    """The checked ``report.json`` of a report folder (SchemaError naming the file and the key)."""
+    from twomass.core.schema.base import read_json, validate
+    from twomass.core.schema.report import ReportRecord
+
+    path = Path(out) / "report.json"
+    return validate(ReportRecord, read_json(path, "report record"), f"report record {path}").model_dump()
 
 
 def main(argv=None) -> int:
@@ -261,6 +404,14 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if args.jobs < 1:
         ap.error(f"--jobs must be at least 1, got {args.jobs}")
+    try:
+        with _stop_on_signals(worker=args.no_index):  # a worker stopped by the report ends its kernel, quietly
+            return _build_from(args)
+    except (KeyboardInterrupt, Interrupted):
+        return 130
+
+
+def _build_from(args) -> int:
     return build(
         args.out,
         plant=args.params,

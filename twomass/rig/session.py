@@ -20,7 +20,7 @@ from twomass.rig.config import RigConfig
 from twomass.rig.mvp import MvpRig
 from twomass.rig.virtual_rig import VirtualRig
 
-__all__ = ["RigSession", "open_rig"]
+__all__ = ["RigSession", "open_rig", "check_port"]
 
 
 @dataclass
@@ -115,3 +115,10 @@ def open_rig(
             virtual.stop()
             raise
     return RigSession(MvpRig(port, config), config, port)
+
+
+def check_port(port: str, config_file: str | Path | None = None) -> None:
+    """Open ``port`` and set up the link as a run would (no motor command), then close it:
+    :class:`~twomass.rig.interface.RigError` naming the port when no rig answers there."""
+    config = RigConfig.from_toml(config_file) if config_file is not None else RigConfig()
+    MvpRig(port, config).close()

@@ -281,26 +281,48 @@ def being_written(path) -> str | None:
 
 @contextlib.contextmanager
 def writer_lock(path):
-    """Hold the one-writer lock of a run set (``.lock``, flock); RunSetError if another holds it."""
-    import fcntl
+    """Hold the one-writer lock of a run set (``.lock``, flock); RunSetError if another holds it.
 
+    The lock file is removed when the writer is done, so a finished set holds no ``.lock``; one left
+    by a killed writer holds no lock (the kernel released it) and goes with the next writer.
+    """
     path = Path(path)
     path.mkdir(parents=True, exist_ok=True)
-    f = open(path / ".lock", "a+")
+    f = _locked(path / ".lock")
     try:
-        try:
-            fcntl.flock(f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            f.seek(0)
-            holder = f.read().strip() or "unknown"
-            raise RunSetError(f"{path}: another writer holds this run set (pid {holder})") from None
         f.seek(0)
         f.truncate()
         f.write(str(os.getpid()))
         f.flush()
         yield path
     finally:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(path / ".lock")  # while still held: a writer waiting on this file retries
         f.close()
+
+
+def _locked(lock: Path):
+    """The lock file opened and flocked, on the file that is at ``lock`` now (not one unlinked by
+    the writer before); RunSetError naming the holder when another process holds it."""
+    import fcntl
+
+    for _ in range(100):
+        f = open(lock, "a+")
+        try:
+            fcntl.flock(f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            f.seek(0)
+            holder = f.read().strip() or "unknown"
+            f.close()
+            raise RunSetError(f"{lock.parent}: another writer holds this run set (pid {holder})") from None
+        try:
+            same = os.fstat(f.fileno()).st_ino == os.stat(lock).st_ino
+        except FileNotFoundError:
+            same = False
+        if same:
+            return f
+        f.close()  # the last writer removed this file between our open and our lock: take the new one
+    raise RunSetError(f"{lock.parent}: its lock file keeps changing; another writer is starting and stopping")
 
 
 @contextlib.contextmanager

@@ -8,6 +8,7 @@ file, the key, what is expected and the value given.
 - :mod:`~twomass.core.schema.law`: a feedback law file.
 - :mod:`~twomass.core.schema.intent`: a profile's record of intent.
 - :mod:`~twomass.core.schema.loop_args`: a loop's ``loop_args.json`` (what ``--resume`` continues).
+- :mod:`~twomass.core.schema.report`: a report's ``report.json`` (what ``--resume`` finishes).
 """
 
 from twomass.core.schema.base import SchemaError, read_json, read_toml, validate

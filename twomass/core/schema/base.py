@@ -16,6 +16,7 @@ from __future__ import annotations
 import json
 import math
 import tomllib
+import typing
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -66,6 +67,14 @@ def text(description: str = "", max_length: int = 10_000):
     return Annotated[str, Field(max_length=max_length, description=description)]
 
 
+def _declared_unit(info) -> str:
+    """The unit a field declares, also inside ``X | None`` (the FieldInfo of one union member)."""
+    found = [info.json_schema_extra] + [getattr(m, "json_schema_extra", None) for m in info.metadata]
+    for member in typing.get_args(info.annotation):
+        found += [getattr(m, "json_schema_extra", None) for m in typing.get_args(member)[1:]]
+    return next((d["unit"] for d in found if isinstance(d, dict) and d.get("unit")), "")
+
+
 def unit_of(model: type[BaseModel], loc: tuple) -> str:
     """The unit declared for the field at ``loc`` (a pydantic error location), or ``""``."""
     current: Any = model
@@ -75,19 +84,21 @@ def unit_of(model: type[BaseModel], loc: tuple) -> str:
         if not fields or part not in fields:
             continue
         info = fields[part]
-        extra = info.json_schema_extra if isinstance(info.json_schema_extra, dict) else {}
-        unit = extra.get("unit", "")
-        for meta in info.metadata:
-            if hasattr(meta, "json_schema_extra") and isinstance(meta.json_schema_extra, dict):
-                unit = meta.json_schema_extra.get("unit", unit)
+        unit = _declared_unit(info)
         annotation = info.annotation
         current = annotation if isinstance(annotation, type) and issubclass(annotation, BaseModel) else None
     return unit
 
 
+def _plain_name(part) -> str:
+    """A key as written when it is a plain word, else quoted (a newline or a space in a key shows)."""
+    name = str(part)
+    return name if name and name.isprintable() and not any(c.isspace() for c in name) else repr(name)
+
+
 def _key(loc: tuple) -> str:
     """``("design", "umax")`` -> ``[design] umax``; list indices as ``K[2]``."""
-    names = [str(p) for p in loc if not isinstance(p, int)]
+    names = [_plain_name(p) for p in loc if not isinstance(p, int)]
     index = "".join(f"[{p}]" for p in loc if isinstance(p, int))
     if not names:
         return index or "the file"
