@@ -106,7 +106,7 @@ def test_a_killed_writer_leaves_a_loadable_set(tmp_path):
     [
         (lambda m: m.update(file="../other/run_001.csv"), "is not this run's"),
         (lambda m: m.pop("sha256"), "no sha256"),
-        (lambda m: m.update(samples=None), "samples must be a whole number"),
+        (lambda m: m.update(samples=None), "samples = None: must be a whole number"),
         (lambda m: m.update(index=7), "does not match the file name"),
     ],
 )

@@ -21,6 +21,7 @@ from twomass.core.schema.law import LawFile
 from twomass.core.schema.loop_args import LoopArgs
 from twomass.core.schema.plant import PlantFile
 from twomass.core.schema.rig import RigFields
+from twomass.core.schema.runset import RunRecord, RunsetRecord
 from twomass.rig.config import RigConfig
 
 TABLE1 = preset("table1")
@@ -41,7 +42,7 @@ SETTINGS = settings(max_examples=150, deadline=None, suppress_health_check=[Heal
 
 
 #: Keys whose bad value breaks a rule between fields, named by that rule (fs >= fc; a law's umax above fs).
-CROSS_FIELD = {("plant", "fc"), ("plant", "fs"), ("law", "fs"), ("law", "fc"), ("law", "umax"), ("intent", "fs"),
+CROSS_FIELD = {("runset", "fs"), ("runset", "fc"), ("runset", "params"), ("run", "params"), ("plant", "fc"), ("plant", "fs"), ("law", "fs"), ("law", "fc"), ("law", "umax"), ("intent", "fs"),
                ("intent", "fc"), ("rig", "torque_limit"), ("rig", "volts_per_newton_metre"), ("rig", "units_per_volt")}
 
 
@@ -66,7 +67,13 @@ CASES = {
     "law": (LawFile, _law),
     "intent": (IntentRecord, _intent),
     "loop_args": (LoopArgs, lambda: {"rounds": 2, "repeat": 3, "virtual": "/x.toml", "pause": 0.5}),
+    "runset": (RunsetRecord, lambda: {"format": "twomass-runset/1", "name": "n", "source": "s", "created": "c",
+                                      "software_version": "0.1.0", "params": TABLE1.as_dict(), "intent": _intent(),
+                                      "profile": {"file": "profile.csv", "sha256": "0" * 64, "T": 1e-3, "samples": 9}}),
+    "run": (RunRecord, lambda: {"index": 0, "complete": True, "samples": 10, "started": "t", "sha256": "a" * 64}),
 }
+#: Schemas that keep a writer's own metadata beside their fixed keys (an unknown key is kept, not refused).
+OPEN = {"runset", "run"}
 
 
 def _paths(data, prefix=()):
@@ -130,7 +137,10 @@ def test_a_hostile_value_gives_a_correct_result_or_a_refusal_naming_the_key(name
         return
     dumped = checked.model_dump()
     assert _finite_numbers(dumped), dumped
-    assert action != "unknown", f"unknown key {path} accepted"
+    assert action != "unknown" or (name in OPEN and len(path) == 1), f"unknown key {path} accepted"
+    if name == "runset":
+        fields = dumped["params"]
+        Parameters(**{k: fields[k] for k in ("J1", "J2", "k", "fc", "fs", "c", "b1")})
     if name in ("plant", "law", "intent"):  # what the domain object checks besides is met as well
         fields = dumped["params"] if name == "intent" else dumped["plant"] if name == "law" else dumped
         Parameters(**{k: fields[k] for k in ("J1", "J2", "k", "fc", "fs", "c", "b1")})

@@ -166,7 +166,7 @@ def round_metrics(runset, theta_f: float, k: float) -> dict:
     res = np.array([m["theta2_p2p"] for m in measured])
     peak = max(float(np.max(np.abs(k * (r.theta1 - r.theta2)))) for r in runs)
     stopped = 0
-    for rd in run_data([runset]):
+    for rd in run_data([runset], skip_incomplete=True):  # the complete runs, as above
         before = [s for s in rd.segments if s.kind == "stuck" and s.first * rd.T < runset.tf - 2 * rd.T]
         stopped += bool(before)
     q1, q3 = np.percentile(err, [25, 75])

@@ -119,11 +119,12 @@ def run_one(path: Path, params: dict, out: Path) -> int:
     return 0
 
 
-def run_parallel(names: list[str], command: list[str], jobs: int, on_done=None) -> int:
+def run_parallel(names: list[str], command: list[str], jobs: int, on_done=None, progress=None) -> int:
     """The notebooks ``names`` ``jobs`` at a time: ``command + ["--only", name]`` per notebook,
     each in its own process (and its own session, so a Ctrl-C reaches this process only), dependencies
     kept. On SIGINT or SIGTERM every running notebook is stopped with its kernel, and
-    :class:`Interrupted` is raised naming the notebooks that finished."""
+    :class:`Interrupted` is raised naming the notebooks that finished. ``progress(done, total)`` is
+    called every 0.2 s (:class:`twomass.core.progress.Ticker`: a bar, or a line every 5 s)."""
     todo = sorted(names, key=lambda n: PRIORITY.index(n) if n in PRIORITY else len(PRIORITY))
     running: dict = {}
     failed, done = False, []
@@ -137,7 +138,7 @@ def run_parallel(names: list[str], command: list[str], jobs: int, on_done=None) 
                     running[n] = subprocess.Popen([*command, "--only", n], start_new_session=True)
                 if not running:
                     break
-                n, proc = _first_finished(running)
+                n, proc = _first_finished(running, lambda: progress and progress(len(done), len(names)))
                 del running[n]
                 failed = failed or proc.returncode != 0
                 if proc.returncode == 0:
@@ -237,11 +238,12 @@ def startable(todo: list, running) -> list:
     return [n for n in todo if not (NEEDS.get(n, set()) & pending)]
 
 
-def _first_finished(running: dict):
+def _first_finished(running: dict, tick=lambda: None):
     while True:
         for n, proc in running.items():
             if proc.poll() is not None:
                 return n, proc
+        tick()
         time.sleep(0.2)
 
 
@@ -335,7 +337,14 @@ def build(
         command += ["--jobs", "1", "--no-index", "--notebooks", str(folder)]
         command += (["--quick"] if quick else []) + (["--params", str(plant)] if plant else [])
         command += ["--port", port] if port else []
-        code = run_parallel([p.name[:2] for p in paths], command, jobs, on_done=record.done if record else None)
+        from twomass.core.progress import Ticker
+
+        ticker = Ticker("report notebooks")
+        try:
+            code = run_parallel([p.name[:2] for p in paths], command, jobs, on_done=record.done if record else None,
+                                progress=ticker)
+        finally:
+            ticker.close()
     else:
         params = parameters(folder, out, data, quick, plant, port)
         code = 0

@@ -613,18 +613,27 @@ class RunSet:
         return f"RunSet({self.name!r}, runs={len(self.runs)}, complete={len(self.complete_runs)}, source={self.meta.get('source')!r})"
 
 
-def _load_json(path: Path, keys) -> dict:
+def _load_json(path: Path, keys, schema=None) -> dict:
+    """A set's JSON file as written: an object holding ``keys``; checked against ``schema``
+    (:mod:`twomass.core.schema.runset`) when given. RunSetError naming the file and the key."""
     try:
         data = json.loads(path.read_text())
     except FileNotFoundError:
         raise RunSetError(f"{path}: missing") from None
-    except json.JSONDecodeError as exc:
+    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as exc:
         raise RunSetError(f"{path}: not valid JSON ({exc})") from None
     if not isinstance(data, dict):
         raise RunSetError(f"{path}: expected a JSON object")
     missing = [k for k in keys if k not in data]
     if missing:
         raise RunSetError(f"{path}: missing key(s) {', '.join(missing)}")
+    if schema is not None:
+        from twomass.core.schema.base import SchemaError, validate
+
+        try:
+            validate(schema, data, str(path))
+        except SchemaError as exc:
+            raise RunSetError(str(exc)) from None
     return data
 
 
@@ -669,10 +678,11 @@ def load(path, allow_incomplete: bool = True) -> RunSet:
     path = Path(path)
     if not path.is_dir():
         raise RunSetError(f"{path}: not a run set directory")
-    meta = _load_json(path / "runset.json", RUNSET_KEYS)
+    from twomass.core.schema.runset import RunsetRecord
+
+    meta = _load_json(path / "runset.json", RUNSET_KEYS, RunsetRecord)
     if meta["format"] != FORMAT:
         raise RunSetError(f"{path / 'runset.json'}: format {meta['format']!r}, expected {FORMAT!r}")
-    _check_profile_record(path, meta)
     if meta["profile"].get("file", "profile.csv") != "profile.csv":
         raise RunSetError(f"{path / 'runset.json'}: profile file must be profile.csv inside the set")
     prof = _load_csv(path / "profile.csv", ("t", "u"))
@@ -688,25 +698,11 @@ def load(path, allow_incomplete: bool = True) -> RunSet:
     return RunSet(path, meta, prof["t"].to_numpy(), prof["u"].to_numpy(), runs)
 
 
-def _check_profile_record(path: Path, meta: dict) -> None:
-    """``runset.json``'s ``profile`` and ``params`` as the tool writes them: tables, with the
-    profile's ``T`` (s) a positive number and ``samples`` a count; RunSetError naming the key."""
-    where = path / "runset.json"
-    prof = meta["profile"]
-    if not isinstance(prof, dict):
-        raise RunSetError(f"{where}: profile must be a table (file, sha256, T, samples), got {prof!r:.60}")
-    T, n = prof.get("T"), prof.get("samples")
-    if isinstance(T, bool) or not isinstance(T, int | float) or not (math.isfinite(T) and T > 0):
-        raise RunSetError(f"{where}: profile T must be a positive period in s, got {T!r}")
-    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
-        raise RunSetError(f"{where}: profile samples must be a positive count, got {n!r}")
-    if not isinstance(meta["params"], dict):
-        raise RunSetError(f"{where}: params must be a table of the plant (J1, J2, k, fc, fs)")
-
-
 def _load_run(path: Path, mp: Path) -> Run:
     """One run from its JSON and CSV, both inside the set; a run whose writer died loads incomplete."""
-    rmeta = _load_json(mp, RUN_KEYS)
+    from twomass.core.schema.runset import RunRecord
+
+    rmeta = _load_json(mp, RUN_KEYS, RunRecord)
     index = rmeta["index"]
     if not (isinstance(index, int) and not isinstance(index, bool) and mp.name == f"run_{index:03d}.json"):
         raise RunSetError(f"{mp}: index {index!r} does not match the file name")
@@ -722,14 +718,10 @@ def _load_run(path: Path, mp: Path) -> Run:
             raise RunSetError(f"{mp}: run {index} was still recording and {part.name} is missing")
         meta = {**rmeta, "complete": False, "samples": len(df), "reason": why}
         return Run(index, df, meta)
-    if not isinstance(rmeta["complete"], bool):
-        raise RunSetError(f"{mp}: complete must be true or false, got {rmeta['complete']!r}")
     if rmeta.get("file", expected) != expected:
         raise RunSetError(
             f"{mp}: file {rmeta.get('file')!r} is not this run's {expected!r} (files stay in the set)"
         )
-    if not isinstance(rmeta["samples"], int) or isinstance(rmeta["samples"], bool):
-        raise RunSetError(f"{mp}: samples must be a whole number, got {rmeta['samples']!r}")
     if "sha256" not in rmeta:
         raise RunSetError(f"{mp}: no sha256 of {expected}; a closed run always has one")
     csvp = path / expected

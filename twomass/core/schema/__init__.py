@@ -9,6 +9,7 @@ file, the key, what is expected and the value given.
 - :mod:`~twomass.core.schema.intent`: a profile's record of intent.
 - :mod:`~twomass.core.schema.loop_args`: a loop's ``loop_args.json`` (what ``--resume`` continues).
 - :mod:`~twomass.core.schema.report`: a report's ``report.json`` (what ``--resume`` finishes).
+- :mod:`~twomass.core.schema.runset`: a run set's ``runset.json`` and ``run_NNN.json``.
 """
 
 from twomass.core.schema.base import SchemaError, read_json, read_toml, validate

@@ -85,9 +85,16 @@ def unit_of(model: type[BaseModel], loc: tuple) -> str:
             continue
         info = fields[part]
         unit = _declared_unit(info)
-        annotation = info.annotation
-        current = annotation if isinstance(annotation, type) and issubclass(annotation, BaseModel) else None
+        current = _submodel(info.annotation)
     return unit
+
+
+def _submodel(annotation):
+    """The model a field holds (also as a member of ``X | Y``), or None."""
+    for candidate in (annotation, *typing.get_args(annotation)):
+        if isinstance(candidate, type) and issubclass(candidate, BaseModel):
+            return candidate
+    return None
 
 
 def _plain_name(part) -> str:
@@ -161,14 +168,19 @@ def _keys_at(model: type[BaseModel], loc: tuple) -> list[str]:
         fields = getattr(current, "model_fields", {})
         if part not in fields:
             return []
-        annotation = fields[part].annotation
-        current = annotation if isinstance(annotation, type) and issubclass(annotation, BaseModel) else None
+        current = _submodel(fields[part].annotation)
     return list(getattr(current, "model_fields", {}))
+
+
+def _union_tag(part) -> bool:
+    """A location part pydantic adds for a member of a union (``function-after[...]``, ``dict[str,...]``)."""
+    return isinstance(part, str) and ("[" in part or part.startswith("function-"))
 
 
 def message(model: type[BaseModel], exc: ValidationError, where: str) -> str:
     """The first error of ``exc`` as one line: ``WHERE: KEY = VALUE: EXPECTED`` (more: counted)."""
-    errors = exc.errors(include_url=False)
+    errors = [{**e, "loc": tuple(p for p in e["loc"] if not _union_tag(p))} for e in exc.errors(include_url=False)]
+    errors = [e for i, e in enumerate(errors) if i == 0 or e["loc"] != errors[0]["loc"][: len(e["loc"])]]
     first = errors[0]
     key = _key(first["loc"])
     expected = _expected(first, unit_of(model, first["loc"]))
