@@ -248,3 +248,36 @@ def test_the_robust_cells_at_second_order_and_what_every_cell_was_for(cli, tmp_p
     ):
         bad = cli("sweep", "--T", "0.005", "--theta", "1", "--umax", "3.8e-3", "--grid", "theta_f=1", *args)
         assert bad.returncode == 2 and words in bad.stderr, bad.stderr
+
+
+@pytest.mark.parametrize("signum", [2, 15])  # SIGINT, SIGTERM
+def test_a_stopped_sweep_keeps_its_cells_says_how_to_continue_and_continues(tmp_path, signum):
+    """SIGINT or SIGTERM while cells run (on the local cluster): exit 1 in a few seconds, one line
+    saying how to continue and no worker's log of the cluster closing under it; the same command
+    then computes only the cells that were not kept."""
+    import os
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "sw"
+    grid = ["--grid", "theta_f=0.5,1,1.5,2,2.5,3,3.5,4", "--grid", "k=0.008,0.009,0.01,0.011,0.012",
+            "--grid", "robust=,k"]
+    command = [sys.executable, "-m", "twomass.cli", "sweep", *grid, "--out", str(out)]
+    proc = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and not (out / "cells.jsonl").is_file():
+        time.sleep(0.1)
+    while time.monotonic() < deadline and len((out / "cells.jsonl").read_text().splitlines()) < 3:
+        time.sleep(0.1)
+    t0 = time.monotonic()
+    proc.send_signal(signum)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 1 and time.monotonic() - t0 < 10, err
+    assert f"the same command with --out {out} computes only the rest" in err
+    assert "Traceback" not in err and "distributed" not in err, err
+    kept = len((out / "cells.jsonl").read_text().splitlines())
+    again = subprocess.run(command, capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0, again.stderr
+    assert f"80 cells, 80 with a design, {80 - kept} computed now" in again.stderr, (kept, again.stderr)

@@ -2,11 +2,8 @@
 
 from __future__ import annotations
 
-import contextlib
 import json
-import signal
 import sys
-import threading
 from pathlib import Path
 
 from twomass.cli.inputs import check_theta, intent_for_runs, read_params, read_profile_intent, with_overrides
@@ -21,6 +18,7 @@ from twomass.cli.options import (
 )
 from twomass.cli.output import undefined_as_null
 from twomass.core import limits
+from twomass.core.signals import terminate_as_interrupt
 
 __all__ = ["add", "run"]
 
@@ -59,7 +57,7 @@ def run(args) -> int:
     variation, spread = _scatter(args)
     out = _new_folder(args.out) if args.out else None
     tick = None if args.json else _ticker()
-    with _terminate_as_interrupt():  # SIGTERM, like Ctrl-C, stops between batches and keeps them
+    with terminate_as_interrupt():  # SIGTERM, like Ctrl-C, stops between batches and keeps them
         result = monte_carlo(
             profiles, params, plants=args.plants, seed=args.seed, spread=spread, variation=variation,
             settle=args.settle, batch=args.batch, scheduler="local" if args.workers else args.scheduler,
@@ -137,25 +135,6 @@ def _scatter(args):
     return variation, spread
 
 
-@contextlib.contextmanager
-def _terminate_as_interrupt():
-    """SIGTERM raises KeyboardInterrupt, once (a second one waits for the batches done to be
-    written), while the batches run (main thread only; elsewhere as it was)."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    fired = []
-
-    def handler(signum, frame):
-        if not fired:
-            fired.append(signum)
-            raise KeyboardInterrupt
-
-    old = signal.signal(signal.SIGTERM, handler)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, old)
 
 
 def _new_folder(out) -> Path:

@@ -68,25 +68,28 @@ def run(args) -> int:
         raise BadInput(f"--connect-timeout must be 0 .. 600 s, got {args.connect_timeout!r}")
     if args.connect_timeout != 30.0 and not args.scheduler:
         raise BadInput("--connect-timeout goes with --scheduler")
+    from twomass.core.progress import Ticker
+    from twomass.core.signals import terminate_as_interrupt
+
     try:
-        result = sweep(
-            axes,
-            params=params,
-            base=base,
-            out=args.out,
-            scheduler=args.scheduler,
-            serial=args.serial,
-            progress=not args.json,
-            connect_timeout=args.connect_timeout,
-        )
+        with terminate_as_interrupt():  # SIGTERM, like Ctrl-C, keeps the finished cells
+            result = sweep(
+                axes,
+                params=params,
+                base=base,
+                out=args.out,
+                scheduler=args.scheduler,
+                serial=args.serial,
+                progress=None if args.json else Ticker("sweep cells"),
+                connect_timeout=args.connect_timeout,
+            )
     except ConnectionError as exc:
         print(f"twomass sweep: {exc}", file=sys.stderr)
         return EXIT_INFEASIBLE
     except KeyboardInterrupt:
-        print(
-            f"twomass sweep: interrupted; finished cells are in {args.out or '(no --out: not kept)'}",
-            file=sys.stderr,
-        )
+        where = (f"the finished cells are in {args.out}: the same command with --out {args.out} computes only "
+                 "the rest" if args.out else "no --out, so nothing was kept")
+        print(f"twomass sweep: stopped; {where}", file=sys.stderr)
         return EXIT_INFEASIBLE
     frame = result.frame
     if args.json:

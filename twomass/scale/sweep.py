@@ -303,6 +303,7 @@ def dask_client(scheduler: str | None = None, n_workers: int | None = None, conn
         finally:
             client.close()
         return
+    import logging
     import os
 
     import dask
@@ -319,6 +320,9 @@ def dask_client(scheduler: str | None = None, n_workers: int | None = None, conn
             dashboard_address=None,
             env={name: "1" for name in ENV_VARS},  # one BLAS thread per worker, set before numpy loads
             preload=["twomass.scale.worker"],  # the design stack loaded while the cluster starts
+            # a task's error reaches the client as its exception; what the workers would log as the
+            # cluster closes under them (a Ctrl-C, a SIGTERM) is the stop itself, said in one line
+            silence_logs=logging.CRITICAL,
         ) as cluster,
         Client(cluster) as client,
     ):
@@ -388,7 +392,7 @@ def sweep(
     scheduler: str | None = None,
     serial: bool = False,
     n_workers: int | None = None,
-    progress: bool = False,
+    progress=False,
     connect_timeout: float = 30.0,
 ) -> SweepResult:
     """Certified minimum-time designs over a grid of inputs.
@@ -411,8 +415,9 @@ def sweep(
         Address of a Dask scheduler; default: a local cluster of processes.
     serial : bool
         No Dask: one cell after the other in this process (a reference).
-    progress : bool
-        A tqdm bar (a widget in a notebook).
+    progress : bool or callable
+        True: a tqdm bar (a widget in a notebook); a callable: ``progress(done, total)`` after each
+        cell (:class:`twomass.core.progress.Ticker`: a bar on a terminal, else a line every 5 s).
     connect_timeout : float
         Seconds to wait for ``scheduler`` to answer (:func:`dask_client`).
 
@@ -441,7 +446,7 @@ def sweep(
     keys = [_cell_key(c, pdict, base) for c in cells]
     todo = [c for c, key in zip(cells, keys, strict=True) if key not in done]
     bar = None
-    if progress:
+    if progress is True:
         from tqdm.auto import tqdm
 
         bar = tqdm(total=len(cells), initial=len(cells) - len(todo), desc="sweep", unit="cell")
@@ -455,6 +460,8 @@ def sweep(
                 sink.flush()
             if bar is not None:
                 bar.update()
+            elif callable(progress):
+                progress(_count(done, keys), len(cells))
     finally:
         if sink is not None:
             sink.close()
@@ -470,6 +477,11 @@ def sweep(
                 path / "sweep.parquet", index=False
             )
     return SweepResult(frame, axes, path, len(todo), params=pdict, base=base)
+
+
+def _count(done: dict, keys) -> int:
+    """How many of the grid's cells are finished."""
+    return sum(key in done for key in keys)
 
 
 def _compute(todo, pdict, base, scheduler, serial, n_workers, connect_timeout=30.0):
