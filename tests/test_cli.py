@@ -337,3 +337,27 @@ def test_a_ctrl_c_while_the_command_loads_is_an_interruption_not_a_traceback():
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert r.returncode == 1 and "Traceback" not in r.stderr
     assert "interrupted (before the command started; nothing was done)" in r.stderr and r.stdout == ""
+
+
+def test_a_ctrl_c_python_swallows_in_a_callback_still_ends_the_command_as_interrupted():
+    """A KeyboardInterrupt raised in a callback (an import's clean-up, a __del__) is swallowed by
+    Python with an "Exception ignored" traceback, and the command ran on to exit 0. Now it is
+    quiet, and the command ends as interrupted (exit 1), saying its output may be incomplete; a
+    Ctrl-C while the parser is built is an interruption too (it was a traceback)."""
+    import subprocess
+    import sys
+
+    code = (
+        "import signal, sys; sys.argv = ['twomass']; import twomass.cli as c\n"
+        "import twomass.cli.feedback as f\n"
+        "class Bomb:\n"
+        "    def __del__(self): signal.raise_signal(signal.SIGINT)\n"
+        "def run(args):\n"
+        "    Bomb()\n"  # dropped at once: its __del__ raises in a callback
+        "    print('result'); return 0\n"
+        "f.run = run\n"
+        "sys.exit(c.main(['feedback']))"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 1 and "Traceback" not in r.stderr and "Exception ignored" not in r.stderr, r.stderr
+    assert "twomass: interrupted (the output above may be incomplete)" in r.stderr and r.stdout == "result\n"

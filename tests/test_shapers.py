@@ -110,3 +110,11 @@ def test_design_shaper_command(tmp_path):
         [sys.executable, "-m", "twomass.cli", "design", *args, "--robust"], capture_output=True, text=True
     )
     assert bad.returncode == 2 and "--shaper does not combine with --robust" in bad.stderr
+
+
+def test_a_shaper_whose_impulses_are_closer_than_a_sample_is_refused(cli):
+    """k = 6 N·m/rad at T = 5 ms: EI's impulses would be 4.3 ms apart, so the sampled shaper cancels
+    nothing (it was played: 4 stops, no word). Refused in one line saying which T would do."""
+    r = cli("design", "--shaper", "ei", "--k", "6", "--T", "0.005")
+    assert r.returncode == 2 and "impulses are 4.32 ms apart" in r.stderr and "at most 0.00432 s" in r.stderr
+    assert cli("design", "--shaper", "ei", "--k", "6", "--T", "0.004").returncode == 0

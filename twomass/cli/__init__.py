@@ -8,11 +8,7 @@ stderr naming the problem).
 
 from __future__ import annotations
 
-import argparse
-import os
-import signal
 import sys
-import threading
 
 #: A Ctrl-C that came while the command was still loading (before main can answer it).
 _EARLY_INTERRUPT = []
@@ -24,9 +20,40 @@ def _hold_early_interrupt(signum, frame) -> None:
 
 # The command's own process (the console script, or python -m twomass.cli): from here until main
 # takes over, a Ctrl-C is held and answered by main as an interruption, not a traceback from the
-# middle of an import. (A library importing twomass.cli keeps its own handler.)
-if os.path.basename(sys.argv[0]) in ("twomass", "-m") and threading.current_thread() is threading.main_thread():
-    signal.signal(signal.SIGINT, _hold_early_interrupt)
+# middle of an import. First thing, with the C module alone (``signal`` itself takes milliseconds
+# to import); a library importing twomass.cli keeps its own handler.
+if sys.argv and sys.argv[0].replace("\\", "/").rsplit("/", 1)[-1] in ("twomass", "-m"):
+    import _signal
+
+    try:
+        _signal.signal(_signal.SIGINT, _hold_early_interrupt)
+    except ValueError:  # not the main thread
+        pass
+
+import argparse  # noqa: E402
+import signal  # noqa: E402
+
+#: A Ctrl-C that came while the command ran, whether or not its KeyboardInterrupt reached main.
+_INTERRUPTED = []
+
+
+def _interrupt(signum, frame) -> None:
+    """Ctrl-C while the command runs: a KeyboardInterrupt, remembered (one raised inside a callback,
+    as during an import's clean-up, is swallowed by Python; main still ends as interrupted)."""
+    _INTERRUPTED.append(signum)
+    raise KeyboardInterrupt
+
+
+def _unraisable(hook):
+    """``sys.unraisablehook`` that keeps a KeyboardInterrupt raised in a callback quiet (main answers
+    it in one line) and passes anything else to ``hook``."""
+
+    def quiet(unraisable) -> None:
+        if not isinstance(unraisable.exc_value, KeyboardInterrupt):
+            hook(unraisable)
+
+    return quiet
+
 
 from twomass.cli import (  # noqa: E402
     analyze,
@@ -78,12 +105,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     if signal.getsignal(signal.SIGINT) is _hold_early_interrupt:  # main answers Ctrl-C from here on
-        signal.signal(signal.SIGINT, signal.default_int_handler)
+        signal.signal(signal.SIGINT, _interrupt)
+        sys.unraisablehook = _unraisable(sys.unraisablehook)
     if _EARLY_INTERRUPT:
         print("twomass: interrupted (before the command started; nothing was done)", file=sys.stderr)
         return EXIT_INFEASIBLE
-    parser = build_parser()
     try:
+        parser = build_parser()  # inside: a Ctrl-C while the parser is built is an interruption too
         from twomass.core.threads import limit_process
 
         limit_process()  # one BLAS thread per process (TWOMASS_BLAS_THREADS to change), before numpy loads
@@ -99,6 +127,9 @@ def main(argv=None) -> int:
             return EXIT_BAD_INPUT
         code = command.run(args)
         sys.stdout.flush()  # inside the try: a reader that went away is met here, not at exit
+        if _INTERRUPTED:  # a Ctrl-C Python swallowed in a callback: the result may be cut short
+            print("twomass: interrupted (the output above may be incomplete)", file=sys.stderr)
+            return EXIT_INFEASIBLE
         return code
     except BrokenPipeError:
         # the reader of stdout went away (| head): end quietly, no traceback and no error line;
@@ -115,6 +146,11 @@ def main(argv=None) -> int:
         # already happened and been reported, so end as an abort, not with a traceback
         print("twomass: interrupted", file=sys.stderr)
         return EXIT_INFEASIBLE
+    except Exception:
+        if _INTERRUPTED:  # a Ctrl-C inside an import that the module turned into its own error
+            print("twomass: interrupted", file=sys.stderr)
+            return EXIT_INFEASIBLE
+        raise
     finally:
         _quiet_exit_after_hardware(argv)
 

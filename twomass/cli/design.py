@@ -526,7 +526,7 @@ def _design_reversal(args, problem) -> int:
 def _design_shaper(args, problem) -> int:
     """``design --shaper``: the shaped rigid-body move (:mod:`twomass.design.shapers`), checked by
     the exact stick–slip simulation; the options of the LP are refused."""
-    from twomass.design.shapers import shaped_move
+    from twomass.design.shapers import grid_refusal, shaped_move
 
     for flag, given in (
         ("--robust", bool(problem.robust)),
@@ -548,6 +548,9 @@ def _design_shaper(args, problem) -> int:
     ):
         if given:
             raise BadInput(f"--shaper does not combine with {flag} (a shaped move is not an LP design)")
+    why = grid_refusal(problem.params, args.T, args.shaper)
+    if why is not None:
+        raise BadInput(f"--shaper {args.shaper}: {why}")
     move = shaped_move(problem, args.T, args.shaper)
 
     def line():

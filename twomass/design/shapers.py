@@ -32,7 +32,7 @@ import numpy as np
 from twomass.design.lp.problem import DesignProblem
 from twomass.plant.model import natural_frequencies
 
-__all__ = ["SHAPERS", "EI_TOLERANCE", "Shaper", "ShapedMove", "shaper", "shaped_move", "played"]
+__all__ = ["SHAPERS", "EI_TOLERANCE", "Shaper", "ShapedMove", "shaper", "shaped_move", "played", "grid_refusal"]
 
 SHAPERS = ("zv", "zvd", "ei")
 #: The EI shaper's residual tolerance at the design frequency (fraction of the unshaped vibration).
@@ -196,6 +196,22 @@ def shaped_move(problem: DesignProblem, T: float, name: str) -> ShapedMove:
     move.final_error, move.residual = played(problem.params, u, T, problem.theta_f)
     move.omega1_min, move.stops = exact_stops(problem, T, u)
     return move
+
+
+def grid_refusal(params, T: float, name: str) -> str | None:
+    """Why the ``name`` shaper cannot work at sample period ``T`` (s) on ``params``, or None: its
+    impulses closer than one sample land on the same or neighbouring samples and no longer cancel
+    the mode."""
+    omega = float(natural_frequencies(params)[1])
+    times = shaper(name, omega).times
+    gap = float(np.min(np.diff(times))) if len(times) > 1 else math.inf
+    if gap < T:
+        return (
+            f"the {name.upper()} shaper's impulses are {1e3 * gap:.3g} ms apart (the mode is "
+            f"{omega / (2 * math.pi):.3g} Hz), less than the period T = {1e3 * T:.3g} ms: on this sample grid it "
+            f"cannot cancel the mode; give --T of at most {gap:.3g} s, or design with the LP (no --shaper)"
+        )
+    return None
 
 
 def played(params, u, T: float, theta_f: float) -> tuple[float, float]:
