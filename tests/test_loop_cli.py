@@ -129,3 +129,23 @@ def test_a_loop_killed_at_any_point_resumes_from_another_folder(tmp_path):
         for runset in (tmp_path / name).glob("round_*/*/runset.json"):
             assert len(load(runset.parent).complete_runs) == 3, (delay, runset)
         assert not list((tmp_path / name).rglob(".lock")), delay
+
+
+@pytest.mark.parametrize("signum", [2, 15])  # SIGINT, SIGTERM
+def test_a_loop_stopped_by_a_signal_says_the_motor_is_stopped_and_how_to_resume(tmp_path, signum):
+    """SIGTERM during a round's runs ended the loop in a traceback (the runner's SIGTERM exception);
+    now either signal ends it in one line: the drive's read-back stop, and --resume."""
+    import time
+
+    out = tmp_path / "l"
+    proc = subprocess.Popen([sys.executable, "-m", "twomass.cli", "loop", "--virtual", str(LIGHT), "--params",
+                             str(LIGHT), "--rounds", "2", "--repeat", "3", "--out", str(out)],
+                            stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and not list(out.glob("round_1/maneuver/run_000.csv*")):
+        time.sleep(0.05)
+    proc.send_signal(signum)
+    err = proc.communicate(timeout=60)[1]
+    assert proc.returncode == 1 and "Traceback" not in err, err
+    assert "stopped; torque 0 and disabled, acknowledged by the drive" in err
+    assert f"twomass loop --resume {out} continues" in err

@@ -90,12 +90,17 @@ def run(args) -> int:
     except RigError as exc:
         print(f"twomass loop: {exc}", file=sys.stderr)
         return EXIT_INFEASIBLE
+    from twomass.rig.runner import Terminated, safe_stop
+
     try:
         res = _rounds(args, session, start, source, move, resume)
-    except (FitError, RuntimeError) as exc:
+    except (FitError, RuntimeError, KeyboardInterrupt, Terminated) as exc:
+        stopped = isinstance(exc, KeyboardInterrupt | Terminated)
+        what = f"stopped; {safe_stop(session.rig)}" if stopped else str(exc)  # stopped again, read back
         where = f"the rounds so far are in {args.out}; twomass loop --resume {args.out} continues"
-        where = where if resume else _left_behind(Path(args.out))
-        print(f"twomass loop: {exc}; {where}", file=sys.stderr)
+        resumable = resume or (stopped and (Path(args.out) / "loop_args.json").is_file())
+        where = where if resumable else _left_behind(Path(args.out))
+        print(f"twomass loop: {what}; {where}", file=sys.stderr)
         return EXIT_INFEASIBLE
     finally:
         session.close()

@@ -42,6 +42,7 @@ __all__ = [
     "safe_stop",
     "StopReport",
     "signals_raise_once",
+    "Terminated",
 ]
 
 #: Fraction of the period the link may use.
@@ -80,8 +81,8 @@ def check_link(bytes_per_sample: int, baud: int, period: float) -> str:
     return text
 
 
-class _Terminate(Exception):
-    pass
+class Terminated(Exception):
+    """SIGTERM during an experiment (raised once, as Ctrl-C raises KeyboardInterrupt)."""
 
 
 _signal_depth = [0]
@@ -89,7 +90,7 @@ _signal_depth = [0]
 
 @contextlib.contextmanager
 def signals_raise_once():
-    """Ctrl-C and SIGTERM raise once (KeyboardInterrupt, ``_Terminate``); later ones are ignored.
+    """Ctrl-C and SIGTERM raise once (KeyboardInterrupt, ``Terminated``); later ones are ignored.
 
     So a second Ctrl-C cannot interrupt the safe stop that the first one
     started.  Nested uses share the outermost handlers; main thread only
@@ -110,7 +111,7 @@ def signals_raise_once():
         fired.append(signum)
         if signum == signal.SIGINT:
             raise KeyboardInterrupt
-        raise _Terminate("SIGTERM")
+        raise Terminated("SIGTERM")
 
     old = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
     _signal_depth[0] += 1
