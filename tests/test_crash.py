@@ -116,5 +116,5 @@ def test_complete_must_be_a_boolean(base, tmp_path):
     shutil.copytree(base, path)
     meta = json.loads((path / "run_000.json").read_text())
     (path / "run_000.json").write_text(json.dumps({**meta, "complete": "false"}))
-    with pytest.raises(RunSetError, match="complete must be true or false, got 'false'"):
+    with pytest.raises(RunSetError, match="complete = 'false': must be true or false"):
         load(path)

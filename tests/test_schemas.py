@@ -38,7 +38,7 @@ HOSTILE = st.one_of(
     st.sampled_from([0, -0.0, 1e-320, 1e300, -1, "1.0", "true", "nan"]),
 )
 
-SETTINGS = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+SETTINGS = settings(max_examples=150, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 
 
 #: Keys whose bad value breaks a rule between fields, named by that rule (fs >= fc; a law's umax above fs).
@@ -123,7 +123,8 @@ def test_a_hostile_value_gives_a_correct_result_or_a_refusal_naming_the_key(name
     path = data.draw(st.sampled_from(paths), label="key")
     action = data.draw(st.sampled_from(["replace", "delete", "unknown"]), label="action")
     if action == "unknown":
-        path = (*path[:-1], data.draw(st.text(min_size=1, max_size=6).filter(lambda k: k not in _keys(base, path))))
+        taken = _keys(base, path) | _declared(model, path)
+        path = (*path[:-1], data.draw(st.text(min_size=1, max_size=6).filter(lambda k: k not in taken)))
         mutated = _set(base, path, data.draw(HOSTILE))
     else:
         mutated = _set(base, path, data.draw(HOSTILE, label="value"), delete=action == "delete")
@@ -137,15 +138,23 @@ def test_a_hostile_value_gives_a_correct_result_or_a_refusal_naming_the_key(name
         return
     dumped = checked.model_dump()
     assert _finite_numbers(dumped), dumped
-    assert action != "unknown" or (name in OPEN and len(path) == 1), f"unknown key {path} accepted"
-    if name == "runset":
-        fields = dumped["params"]
-        Parameters(**{k: fields[k] for k in ("J1", "J2", "k", "fc", "fs", "c", "b1")})
+    open_table = name in OPEN and (len(path) == 1 or path[0] == "params")  # the writer's keys, its numbers
+    assert action != "unknown" or open_table, f"unknown key {path} accepted"
     if name in ("plant", "law", "intent"):  # what the domain object checks besides is met as well
         fields = dumped["params"] if name == "intent" else dumped["plant"] if name == "law" else dumped
         Parameters(**{k: fields[k] for k in ("J1", "J2", "k", "fc", "fs", "c", "b1")})
     if name == "rig":
         RigConfig(**dumped)
+
+
+def _declared(model, path: tuple) -> set:
+    """The keys the schema declares beside ``path``'s last key (an optional one the example lacks)."""
+    for key in path[:-1]:
+        annotation = model.model_fields[key].annotation
+        model = annotation if isinstance(annotation, type) and hasattr(annotation, "model_fields") else None
+        if model is None:
+            return set()
+    return set(model.model_fields)
 
 
 def _keys(base: dict, path: tuple) -> set:
@@ -218,7 +227,7 @@ OPTIONS = [
 
 
 @pytest.mark.parametrize("command, option", OPTIONS)
-@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow,
+@settings(max_examples=25, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow,
                                                                  HealthCheck.function_scoped_fixture])
 @given(value=NOT_POSITIVE)
 def test_a_numeric_option_no_move_can_have_is_refused_in_one_line(command, option, value, profile):

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import tomllib
 import typing
 from pathlib import Path
@@ -172,14 +173,27 @@ def _keys_at(model: type[BaseModel], loc: tuple) -> list[str]:
     return list(getattr(current, "model_fields", {}))
 
 
+#: How pydantic names a member of a union in an error's location (not a key of the file).
+_UNION_TAG = re.compile(r"^(function-(after|before|wrap|plain)|dict|list|tuple|set|nullable|constrained-\w+)\[.*\]$"
+                        r"|^(str|float|int|bool|none|dict|list)$")
+
+
 def _union_tag(part) -> bool:
-    """A location part pydantic adds for a member of a union (``function-after[...]``, ``dict[str,...]``)."""
-    return isinstance(part, str) and ("[" in part or part.startswith("function-"))
+    """A location part pydantic adds for a member of a union (``function-after[...]``, ``str``)."""
+    return isinstance(part, str) and _UNION_TAG.match(part) is not None
+
+
+def _without_tags(error: dict) -> tuple:
+    """An error's location without the union tags (never the first part, a file's own key, nor an
+    unknown key itself, whatever its name)."""
+    loc = error["loc"]
+    last = len(loc) - 1 if error["type"] == "extra_forbidden" else len(loc)
+    return tuple(p for i, p in enumerate(loc) if i == 0 or i >= last or not _union_tag(p))
 
 
 def message(model: type[BaseModel], exc: ValidationError, where: str) -> str:
     """The first error of ``exc`` as one line: ``WHERE: KEY = VALUE: EXPECTED`` (more: counted)."""
-    errors = [{**e, "loc": tuple(p for p in e["loc"] if not _union_tag(p))} for e in exc.errors(include_url=False)]
+    errors = [{**e, "loc": _without_tags(e)} for e in exc.errors(include_url=False)]
     errors = [e for i, e in enumerate(errors) if i == 0 or e["loc"] != errors[0]["loc"][: len(e["loc"])]]
     first = errors[0]
     key = _key(first["loc"])

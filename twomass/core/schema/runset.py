@@ -14,7 +14,6 @@ from pydantic import ConfigDict, Field, model_validator
 
 from twomass.core.schema.base import Strict, count, quantity, text
 from twomass.core.schema.intent import IntentRecord
-from twomass.core.schema.plant import PlantFields
 
 __all__ = ["ProfileRecord", "RunsetRecord", "RunRecord"]
 
@@ -65,7 +64,7 @@ class RunsetRecord(_Open):
     created: text(max_length=40)
     software_version: text(max_length=100)
     profile: ProfileRecord
-    params: PlantFields | Annotated[dict, Field(max_length=0)]  # the plant, or {} where none was given
+    params: dict[text(max_length=40), quantity("")]  # the plant's numbers as the writer gave them (or {})
     intent: IntentRecord = None
 
 
