@@ -126,3 +126,15 @@ def test_a_minimax_whose_nominal_design_does_not_exist_says_why(table1):
     assert not min_time(problem, T=T).feasible
     m = min_time_minimax(problem, T, {"k": 0.1})
     assert not m.feasible and "the nominal design is infeasible" in m.status
+
+
+def test_a_lower_torque_limit_beyond_any_drive_is_refused(cli):
+    r = cli("design", "--umin", "-1e9")  # was designed with
+    assert r.returncode == 2 and "--umin must be a torque within ±1000 N·m" in r.stderr
+
+
+def test_analyze_against_another_target_than_the_sets_record_says_so(cli, files, tmp_path):
+    profile, _ = files
+    assert cli("simulate", "--profile", profile, "--runs", "3", "--out", tmp_path / "s").returncode == 0
+    r = cli("analyze", tmp_path / "s", "--theta", "2")  # was silent
+    assert r.returncode == 0 and "records theta_f = 1 rad; analysed against --theta 2 rad" in r.stderr

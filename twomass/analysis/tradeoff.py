@@ -176,8 +176,12 @@ def _point(problem: DesignProblem, name: str, family: str, u, T: float, ranges, 
     return TradeoffPoint(name, family, len(u) * T, worst, final, stops, omega1_min, valid, seconds)
 
 
-def _lp_designs(problem: DesignProblem, T: float):
-    """``(name, u, seconds)`` of the nominal, robust and minimax LP designs."""
+#: Designs :func:`tradeoff` makes: 4 LP kinds, 3 shapers, the residual-bounded LP.
+STEPS = 8
+
+
+def _lp_designs(problem: DesignProblem, T: float, step=lambda: None):
+    """``(name, u, seconds)`` of the nominal, robust and minimax LP designs (``step()`` after each)."""
     from twomass.design.minimax import min_time_minimax
     from twomass.design.search import min_time
 
@@ -191,23 +195,26 @@ def _lp_designs(problem: DesignProblem, T: float):
         d = min_time(problem.replace(**change), T=T)
         if d.feasible:
             out.append((name, d.u, time.perf_counter() - t0))
+        step()
     t0 = time.perf_counter()
     m = min_time_minimax(problem, T, {"k": 0.1})
     if m.feasible:
         out.append(("minimax k ±10 %", m.u, time.perf_counter() - t0))
+    step()
     return out
 
 
 def tradeoff(
     problem: DesignProblem, T: float, *, residual_max: float | None = None, plant: str = "given in Python",
-    ranges: tuple = RANGES,
+    ranges: tuple = RANGES, progress=None,
 ) -> Tradeoff:
     """Every design kind for the nominal ``problem`` at sample period ``T`` (s) on the trade-off.
 
     ``residual_max`` (rad) bounds the residual-bounded design over k ±10 %; by default it is the
     smallest worst residual over k ±10 % among the valid input shapers, so that the LP is asked to
     match the best shaper's robustness (with no valid shaper that design is left out, and a note
-    says so)."""
+    says so). ``progress(done, STEPS)`` is called after each design (e.g.
+    :class:`twomass.core.progress.Ticker`)."""
     from twomass.design.residual import min_time_residual
     from twomass.design.shapers import SHAPERS, shaped_move
 
@@ -215,13 +222,20 @@ def tradeoff(
         raise ValueError("tradeoff takes the nominal problem: it builds the robust designs itself")
     if 0.1 not in ranges:
         raise ValueError(f"ranges must include 0.1 (the residual-bounded design's range), got {ranges!r}")
-    points = []
-    for name, u, seconds in _lp_designs(problem, T):
+    points, done = [], []
+
+    def step():
+        done.append(1)
+        if progress is not None:
+            progress(len(done), STEPS)
+
+    for name, u, seconds in _lp_designs(problem, T, step):
         points.append(_point(problem, name, "LP", u, T, ranges, seconds))
     for name in SHAPERS:
         t0 = time.perf_counter()
         move = shaped_move(problem, T, name)
         points.append(_point(problem, name.upper(), "shaper", move.u, T, ranges, time.perf_counter() - t0))
+        step()
     out = Tradeoff([], problem.theta_f, problem.umax, T, plant, tuple(ranges))
     shapers = [p for p in points if p.family == "shaper" and p.valid]
     bound = residual_max if residual_max is not None else min((p.worst[0.1] for p in shapers), default=None)
@@ -237,6 +251,7 @@ def tradeoff(
             points.insert(4, _point(problem, "residual-bounded", "LP", res.u, T, ranges, time.perf_counter() - t0))
         else:
             out.notes.append(f"residual-bounded design under {bound:.3g} rad not found: {res.status}")
+    step()
     out.points = points
     return out
 

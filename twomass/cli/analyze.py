@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import sys
 
 from twomass.cli.inputs import check_theta, check_writable
 from twomass.cli.options import EXIT_OK, BadInput, add_json_option
@@ -254,13 +255,29 @@ def _print_text(sets, used, theta_f, figures, tables, summary, paired) -> None:
         print(f"\nfigures: {', '.join(figures)}")
 
 
+def _say_other_target(theta_f: float, sets) -> None:
+    """``--theta`` other than the move a set records: said on stderr (the analysis is then against
+    a target its runs were not played for)."""
+    from twomass.storage.runs import RunSetError
+
+    for rs in sets:
+        try:
+            recorded = rs.theta_f
+        except RunSetError:
+            continue  # a set that records no target: --theta is what it needs
+        if recorded != theta_f:
+            print(f"twomass analyze: warning: {rs.path} records theta_f = {recorded:g} rad; analysed against "
+                  f"--theta {theta_f:g} rad as asked", file=sys.stderr)
+
+
 def _analysis_target(args, sets) -> float:
     """theta_f of the analysis, rad: ``--theta``, else the sets' own, which must agree (with their intents)."""
     from twomass.design.intent import disagreements
     from twomass.storage.runs import RunSetError
 
     if args.theta is not None:
-        return check_theta(args.theta)
+        _say_other_target(check_theta(args.theta), sets)
+        return args.theta
     try:
         targets = [rs.theta_f for rs in sets]
     except RunSetError as exc:

@@ -55,7 +55,14 @@ def run(args) -> int:
         check_writable(args.plot, "--plot")
     try:
         problem = DesignProblem(params, theta_f=theta_f, umax=umax, umin=defaults.get("umin", 0.0))
-        result = tradeoff(problem, T, residual_max=args.residual_max, plant=source)
+        from twomass.core.progress import Ticker
+
+        ticker = None if args.json else Ticker("compare designs")
+        try:
+            result = tradeoff(problem, T, residual_max=args.residual_max, plant=source, progress=ticker)
+        finally:
+            if ticker is not None:
+                ticker.close()
     except ValueError as exc:
         raise BadInput(str(exc)) from None
     if args.plot:

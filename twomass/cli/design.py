@@ -264,6 +264,8 @@ def _problem(args):
     umax = given_value(args, "--umax", "umax", defaults, "umax", source, "NM")
     if args.N is None:
         args.T = given_value(args, "--T", "T", defaults, "T", source, "S")
+    if args.umin is not None and not (math.isfinite(args.umin) and abs(args.umin) <= limits.MAX_TORQUE):
+        raise BadInput(f"--umin must be a torque within ±{limits.MAX_TORQUE:g} N·m, got {args.umin!r}")
     cap = args.max_spring_torque
     if cap is not None and not (math.isfinite(cap) and cap > 0):
         raise BadInput(f"--max-spring-torque must be a positive torque in N·m, got {cap!r}")
