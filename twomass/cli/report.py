@@ -52,9 +52,12 @@ def run(args) -> int:
             f"no notebooks NN_*.py in {folder}: the series ships with the source checkout "
             "(give --notebooks DIR)"
         )
+    from twomass.core.signals import terminate_as_interrupt
+
     try:
-        code = build(out, plant=args.params, port=args.port, quick=args.quick, jobs=args.jobs, notebooks=folder,
-                     only=todo)
+        with terminate_as_interrupt():  # one notebook at a time (--jobs 1): SIGTERM stops it as Ctrl-C does
+            code = build(out, plant=args.params, port=args.port, quick=args.quick, jobs=args.jobs,
+                         notebooks=folder, only=todo)
     except (Interrupted, KeyboardInterrupt):
         print(f"twomass report: stopped; the notebooks that finished are kept in {out}: "
               f"twomass report --resume {out} runs the others", file=sys.stderr)

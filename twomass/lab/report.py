@@ -128,7 +128,9 @@ def run_parallel(names: list[str], command: list[str], jobs: int, on_done=None, 
     todo = sorted(names, key=lambda n: PRIORITY.index(n) if n in PRIORITY else len(PRIORITY))
     running: dict = {}
     failed, done = False, []
-    with _stop_on_signals():
+    from twomass.core.signals import terminate_as_interrupt
+
+    with terminate_as_interrupt():
         try:
             while (todo and not failed) or running:
                 ready = startable(todo, running)
@@ -160,13 +162,11 @@ class Interrupted(Exception):
 
 
 @contextlib.contextmanager
-def _stop_on_signals(worker: bool = False):
-    """SIGTERM as SIGINT (a KeyboardInterrupt) while the workers run (main thread only).
-
-    ``worker``: a notebook's process, stopped by the report. It ends its kernel at once (the kernel
-    runs in a session of its own, which a signal to the worker's group does not reach), and what
-    it would still print while unwinding goes to /dev/null: the report says in one line what stopped.
-    """
+def _worker_stops_quietly():
+    """In a notebook's process, which the report stops with SIGTERM (or a Ctrl-C): end the kernel at
+    once (it runs in a session of its own, which a signal to the worker's group does not reach),
+    send what would still be printed while unwinding to /dev/null (the report says in one line what
+    stopped), then unwind as a KeyboardInterrupt. Main thread only."""
     import signal
     import threading
 
@@ -174,20 +174,17 @@ def _stop_on_signals(worker: bool = False):
         yield
         return
 
-    def interrupt(signum, frame):
-        if worker:
-            _end_children()
-            _quiet()
+    def stop(signum, frame):
+        _end_children()
+        _quiet()
         raise KeyboardInterrupt
 
-    old = signal.signal(signal.SIGTERM, interrupt)
-    old_int = signal.signal(signal.SIGINT, interrupt) if worker else None
+    old = {sig: signal.signal(sig, stop) for sig in (signal.SIGTERM, signal.SIGINT)}
     try:
         yield
     finally:
-        signal.signal(signal.SIGTERM, old)
-        if worker:
-            signal.signal(signal.SIGINT, old_int)
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
 
 
 def _end_children() -> None:
@@ -414,7 +411,10 @@ def main(argv=None) -> int:
     if args.jobs < 1:
         ap.error(f"--jobs must be at least 1, got {args.jobs}")
     try:
-        with _stop_on_signals(worker=args.no_index):  # a worker stopped by the report ends its kernel, quietly
+        from twomass.core.signals import terminate_as_interrupt
+
+        stops = _worker_stops_quietly() if args.no_index else terminate_as_interrupt()  # --no-index: a worker
+        with stops:
             return _build_from(args)
     except (KeyboardInterrupt, Interrupted):
         return 130

@@ -14,7 +14,6 @@ booleans (``"true"`` is not 1.0, ``true`` is not 1), and every float must be fin
 from __future__ import annotations
 
 import json
-import math
 import re
 import tomllib
 import typing
@@ -222,17 +221,23 @@ def validate(model: type[BaseModel], data: Any, where: str):
         raise SchemaError(f"{where}: unreadable value ({exc})") from None
 
 
-def read_toml(path: str | Path, what: str) -> dict:
-    """A TOML file as a dict; :class:`SchemaError` naming ``what`` and the path when missing or invalid."""
-    path = Path(path)
+def _text(path: Path, what: str) -> str:
+    """The file's text; :class:`SchemaError` naming ``what`` and the path when it cannot be read."""
     try:
-        return tomllib.loads(path.read_text())
+        return path.read_text()
     except FileNotFoundError:
         raise SchemaError(f"{what} not found: {path}") from None
     except IsADirectoryError:
         raise SchemaError(f"{what} {path} is a directory, not a file") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise SchemaError(f"{what} {path} cannot be read: {exc}") from None
+
+
+def read_toml(path: str | Path, what: str) -> dict:
+    """A TOML file as a dict; :class:`SchemaError` naming ``what`` and the path when missing or invalid."""
+    path = Path(path)
+    try:
+        return tomllib.loads(_text(path, what))
     except tomllib.TOMLDecodeError as exc:
         raise SchemaError(f"{what} {path} is not valid TOML: {exc}") from None
 
@@ -247,18 +252,8 @@ def read_json(path: str | Path, what: str) -> Any:
     def constant(name):
         raise ValueError(f"{name} is not a JSON number")
 
+    text = _text(path, what)
     try:
-        return json.loads(path.read_text(), parse_constant=constant)
-    except FileNotFoundError:
-        raise SchemaError(f"{what} not found: {path}") from None
-    except IsADirectoryError:
-        raise SchemaError(f"{what} {path} is a directory, not a file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise SchemaError(f"{what} {path} cannot be read: {exc}") from None
+        return json.loads(text, parse_constant=constant)
     except (ValueError, RecursionError) as exc:
         raise SchemaError(f"{what} {path} is not valid JSON: {exc}") from None
-
-
-def finite(value: float) -> bool:
-    """True for a finite float (helper for validators)."""
-    return math.isfinite(value)
