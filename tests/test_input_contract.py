@@ -138,3 +138,8 @@ def test_analyze_against_another_target_than_the_sets_record_says_so(cli, files,
     assert cli("simulate", "--profile", profile, "--runs", "3", "--out", tmp_path / "s").returncode == 0
     r = cli("analyze", tmp_path / "s", "--theta", "2")  # was silent
     assert r.returncode == 0 and "records theta_f = 1 rad; analysed against --theta 2 rad" in r.stderr
+
+
+def test_report_without_a_folder_is_refused_in_one_line(cli):
+    r = cli("report")
+    assert r.returncode == 2 and "twomass report needs --out DIR (a new folder), or --resume DIR" in r.stderr

@@ -43,6 +43,8 @@ def run(args) -> int:
     if not 1 <= args.jobs <= 8:
         raise BadInput(f"--jobs must be from 1 to 8, got {args.jobs!r}")
     only = _resumed(args) if args.resume else None
+    if args.out is None:
+        raise BadInput("twomass report needs --out DIR (a new folder), or --resume DIR")
     out = Path(args.out)
     _check_inputs(args, out)
     folder = Path(args.notebooks) if args.notebooks else notebooks_folder()
@@ -75,8 +77,6 @@ def _check_inputs(args, out: Path) -> None:
     from twomass.lab.notebook import read_move
 
     if not args.resume:
-        if args.out is None:
-            raise BadInput("twomass report needs --out DIR (a new folder), or --resume DIR")
         if (out / "report.json").is_file():
             raise BadInput(f"--out {out} holds a report that was stopped or failed: twomass report --resume {out} "
                            "finishes it; or give a new --out")
