@@ -361,3 +361,10 @@ def test_a_ctrl_c_python_swallows_in_a_callback_still_ends_the_command_as_interr
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert r.returncode == 1 and "Traceback" not in r.stderr and "Exception ignored" not in r.stderr, r.stderr
     assert "twomass: interrupted (the output above may be incomplete)" in r.stderr and r.stdout == "result\n"
+
+
+def test_the_design_line_calls_pulses_saturated_only_at_umax(cli):
+    """Table I at 5 ms peaks at 2.92 mN·m, below Umax 3.8: the line said "2 saturated pulses"."""
+    r = cli("design", "--T", "0.005")
+    assert r.returncode == 0 and "2 pulses at the peak (below Umax), 2 creep segments, peak 2.917 mN·m" in r.stdout
+    assert "saturated" not in r.stdout.splitlines()[0] and "one sample less (N - 1) proved infeasible" in r.stdout

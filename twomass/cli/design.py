@@ -347,16 +347,28 @@ def _print_json(args, problem, intent, design, exact) -> None:
     print(json.dumps(out))
 
 
+def _count(n: int, what: str) -> str:
+    return f"{n} {what}" if n == 1 else f"{n} {what}s"
+
+
+def _pulses(design, problem) -> str:
+    """``2 saturated pulses`` at Umax; below it (a long enough move needs less), ``2 pulses at the peak``."""
+    n = design.pulses
+    if design.peak_torque is not None and design.peak_torque >= problem.umax * (1 - 1e-6):
+        return _count(n, "saturated pulse")
+    return f"{_count(n, 'pulse')} at the peak (below Umax)"
+
+
 def _print_text(problem, intent, design, exact) -> None:
     from twomass.core.quantity import fmt
 
     print(
         f"{design.kind} design: tf = {design.tf:.6g} s  (N = {design.N}, T = {design.T:.6g} s), "
-        f"{design.pulses} saturated pulses, {len(design.structure.creeps)} creep segments, peak "
+        f"{_pulses(design, problem)}, {_count(len(design.structure.creeps), 'creep segment')}, peak "
         f"{fmt(design.peak_torque, 'N·m')}; {design.lp_solves} LP solves ({design.lp_rounds} rounds) "
-        f"in {design.seconds:.3g} s; "
-        f"rigid-body bound {design.lower_bound_tf:.6g} s; worst re-check violation {design.max_violation:.2g} of its tolerance; "
-        f"N-1 infeasible by {design.certificate}; exact stick-slip check: {design.stops} stops, "
+        f"in {design.seconds:.3g} s; rigid-body bound {design.lower_bound_tf:.6g} s; re-checked: the worst "
+        f"constraint is off by {design.max_violation:.2g} of its tolerance; one sample less (N - 1) proved "
+        f"infeasible ({design.certificate}); exact stick-slip check: {_count(design.stops, 'stop')}, "
         f"smallest omega1 {design.omega1_min:.3g} rad/s"
     )
     if exact is not None:
