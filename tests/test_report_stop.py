@@ -5,7 +5,6 @@ A two-notebook series stands in for the real one (01 sleeps until a file says ot
 from __future__ import annotations
 
 import json
-import os
 import signal
 import subprocess
 import sys
@@ -49,10 +48,32 @@ def _series(folder: Path) -> Path:
     return folder
 
 
-def _workers(out: Path) -> list[str]:
-    """Processes still running for this report: its workers (named by --out) and their kernels."""
-    ps = subprocess.run(["ps", "-eo", "pid,args"], capture_output=True, text=True).stdout
-    return [line for line in ps.splitlines() if str(out) in line or "ipykernel_launcher" in line and str(out) in line]
+def _descendants(pid: int) -> set[int]:
+    """Every process below ``pid`` (its notebook workers and their kernels, in sessions of their own)."""
+    parent = {}
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except (OSError, IndexError):
+            continue
+        parent[int(stat.parent.name)] = int(fields[1])
+    found, frontier = set(), {pid}
+    while frontier:
+        frontier = {child for child, ppid in parent.items() if ppid in frontier} - found
+        found |= frontier
+    return found
+
+
+def _alive(pids: set[int]) -> set[int]:
+    alive = set()
+    for pid in pids:
+        try:
+            state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+        except (OSError, IndexError):
+            continue
+        if state != "Z":  # a zombie has ended; its parent reaps it
+            alive.add(pid)
+    return alive
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
@@ -64,15 +85,20 @@ def test_a_stopped_report_ends_its_workers_says_how_to_finish_and_resumes(tmp_pa
     deadline = time.monotonic() + 120
     while len(list((out).glob("*.ipynb"))) < 2 and time.monotonic() < deadline:  # both notebooks executing
         time.sleep(0.2)
-    time.sleep(1.0)
+    deadline = time.monotonic() + 60
+    below = _descendants(proc.pid)
+    while len(below) < 4 and time.monotonic() < deadline:  # two workers and their two kernels
+        time.sleep(0.2)
+        below = _descendants(proc.pid)
+    assert len(below) >= 4, below
     t0 = time.monotonic()
     proc.send_signal(sig)
     err = proc.communicate(timeout=30)[1]
     stopped = time.monotonic() - t0
     assert proc.returncode == 1 and stopped < 5.0, (stopped, err)
     assert "Traceback" not in err and f"twomass report --resume {out}" in err, err
-    time.sleep(1.5)  # a kernel would notice its worker gone within a second
-    assert _workers(out) == []
+    time.sleep(1.0)
+    assert _alive(below) == set()  # every worker and every kernel has ended
     assert json.loads((out / "report.json").read_text())["done"] == []
     refused = subprocess.run([sys.executable, "-m", "twomass.cli", "report", "--out", str(out)],
                              capture_output=True, text=True)
@@ -87,4 +113,3 @@ def test_a_stopped_report_ends_its_workers_says_how_to_finish_and_resumes(tmp_pa
     again = subprocess.run([sys.executable, "-m", "twomass.cli", "report", "--resume", str(out)],
                            capture_output=True, text=True)
     assert again.returncode == 2 and "complete" in again.stderr
-    os.sync()
