@@ -212,7 +212,6 @@ def _quiet() -> None:
 
 def _stop(procs, grace: float = 0.5) -> None:
     """SIGTERM to each worker's process group (the worker ends its kernel), SIGKILL after ``grace`` s."""
-    import os
     import signal
 
     procs = [p for p in procs if p.poll() is None]
@@ -380,9 +379,9 @@ class Record:
         self._write()
 
     def _write(self) -> None:
-        tmp = self.path.with_suffix(".json.tmp")
-        tmp.write_text(json.dumps(self.data, indent=1) + "\n")
-        os.replace(tmp, self.path)
+        from twomass.storage.runs import write_text_atomically
+
+        write_text_atomically(self.path, json.dumps(self.data, indent=1) + "\n")
 
 
 def read_record(out) -> dict:

@@ -52,8 +52,6 @@ __all__ = [
 
 FORMAT = "twomass-runset/1"
 REQUIRED_COLUMNS = ("t", "theta1", "theta2", "u")
-RUNSET_KEYS = ("format", "name", "source", "created", "software_version", "profile", "params")
-RUN_KEYS = ("index", "complete", "samples", "started")
 
 
 def _now() -> str:
@@ -160,7 +158,7 @@ def create_runset(
     meta_path = path / "runset.json"
     digest = profile_sha256(profile_t, profile_u)
     if meta_path.exists():
-        old = _load_json(meta_path, ())
+        old = _load_json(meta_path)
         if old.get("profile", {}).get("sha256") != digest:
             raise RunSetError(
                 f"{meta_path}: holds runs of another profile (sha256 {old.get('profile', {}).get('sha256')}); "
@@ -613,9 +611,10 @@ class RunSet:
         return f"RunSet({self.name!r}, runs={len(self.runs)}, complete={len(self.complete_runs)}, source={self.meta.get('source')!r})"
 
 
-def _load_json(path: Path, keys, schema=None) -> dict:
-    """A set's JSON file as written: an object holding ``keys``; checked against ``schema``
-    (:mod:`twomass.core.schema.runset`) when given. RunSetError naming the file and the key."""
+def _load_json(path: Path, schema=None) -> dict:
+    """A set's JSON file as written: an object, checked against ``schema``
+    (:mod:`twomass.core.schema.runset`: its keys and their values) when given. RunSetError naming
+    the file and the key."""
     try:
         data = json.loads(path.read_text())
     except FileNotFoundError:
@@ -624,9 +623,6 @@ def _load_json(path: Path, keys, schema=None) -> dict:
         raise RunSetError(f"{path}: not valid JSON ({exc})") from None
     if not isinstance(data, dict):
         raise RunSetError(f"{path}: expected a JSON object")
-    missing = [k for k in keys if k not in data]
-    if missing:
-        raise RunSetError(f"{path}: missing key(s) {', '.join(missing)}")
     if schema is not None:
         from twomass.core.schema.base import SchemaError, validate
 
@@ -680,7 +676,7 @@ def load(path, allow_incomplete: bool = True) -> RunSet:
         raise RunSetError(f"{path}: not a run set directory")
     from twomass.core.schema.runset import RunsetRecord
 
-    meta = _load_json(path / "runset.json", RUNSET_KEYS, RunsetRecord)
+    meta = _load_json(path / "runset.json", RunsetRecord)
     if meta["format"] != FORMAT:
         raise RunSetError(f"{path / 'runset.json'}: format {meta['format']!r}, expected {FORMAT!r}")
     if meta["profile"].get("file", "profile.csv") != "profile.csv":
@@ -702,7 +698,7 @@ def _load_run(path: Path, mp: Path) -> Run:
     """One run from its JSON and CSV, both inside the set; a run whose writer died loads incomplete."""
     from twomass.core.schema.runset import RunRecord
 
-    rmeta = _load_json(mp, RUN_KEYS, RunRecord)
+    rmeta = _load_json(mp, RunRecord)
     index = rmeta["index"]
     if not (isinstance(index, int) and not isinstance(index, bool) and mp.name == f"run_{index:03d}.json"):
         raise RunSetError(f"{mp}: index {index!r} does not match the file name")
