@@ -34,6 +34,7 @@ import matplotlib.pyplot
 import numpy as np
 
 from twomass import DesignProblem, min_time
+from twomass.core.quantity import fmt
 from twomass.lab.notebook import Workspace
 
 ws = Workspace(DATA, FIGURES, name="01_system_identification")
@@ -66,16 +67,9 @@ from twomass.rig.procedures import ramp_breakaway, torque_steps
 fs0, ramp = ramp_breakaway(rig, cfg, T=STEP)
 steps = torque_steps(rig, cfg, T=STEP)
 print(f"break-away seen at {fs0 * 1e3:.3f} mN·m")
-fig, axes = matplotlib.pyplot.subplots(1, 3, figsize=(12, 3), constrained_layout=True)
-for ax, r in zip(axes, [ramp, *steps], strict=True):
-    ax.plot(r.t_read, r.theta1, label="theta1")
-    ax.plot(r.t_read, r.theta2, label="theta2")
-    ax.set_title(r.name)
-    ax.set_xlabel("time (s)")
-    ax.grid(alpha=0.3)
-axes[0].set_ylabel("angle (rad)")
-axes[0].legend()
-save(fig, "01_experiments")
+from twomass.analysis.plots import plot_experiments
+
+save(plot_experiments([ramp, *steps]).figure, "01_experiments")
 
 # %% [markdown]
 # ## Linear regression for a start, least squares for the answer
@@ -96,6 +90,16 @@ print(f"identified plant: {res.params}; written to {ws.shown(DATA / 'identified.
 # %%
 rel = {k: getattr(res.params, k) / getattr(plant, k) - 1 for k in ("J1", "J2", "k", "fc", "fs")}
 print("relative error against Table I:", {k: f"{100 * v:+.2f} %" for k, v in rel.items()})
+
+# %% [markdown]
+# ## Result
+
+# %%
+worst = max(abs(v) for v in rel.values())
+ws.result(f"The fit to {1 + len(steps)} experiments gives J1 {fmt(res.params.J1, 'N·m·s²', 3)}, "
+          f"J2 {fmt(res.params.J2, 'N·m·s²', 3)}, k {fmt(res.params.k, 'N·m/rad', 3)}, fc {fmt(res.params.fc, 'N·m', 3)} "
+          f"and fs {fmt(res.params.fs, 'N·m', 3)}, with an rms residual of {res.rms_counts:.2g} encoder counts; "
+          f"every parameter is within {100 * worst:.2g} % of the plant file's value.")
 
 # %%
 # checks

@@ -75,16 +75,9 @@ for d in (d1, dh):
 # together they are the certificate.
 
 # %%
-fig, ax = matplotlib.pyplot.subplots(figsize=(6, 3), constrained_layout=True)
-for i, h in enumerate(d1.history):
-    ax.plot(i + 1, h.tf, "o", color="tab:green" if h.feasible else "tab:red")
-    ax.annotate(h.kind, (i + 1, h.tf), textcoords="offset points", xytext=(5, 3), fontsize=8)
-ax.axhline(d1.lower_bound_tf, ls="--", color="0.5", label="rigid-body bound")
-ax.set_xlabel("LP solve")
-ax.set_ylabel("tf tried (s)")
-ax.legend()
-ax.grid(alpha=0.3)
-save(fig, "02_history")
+from twomass.analysis.plots import plot_search_history
+
+save(plot_search_history(d1).figure, "02_history")
 for h in d1.history:
     print(f"{h.kind:>6} N = {h.N:4d}  T = {h.T * 1e3:g} ms  feasible = {h.feasible!s:5}  reach = {fmt(h.reach, 'rad')}  {h.seconds*1e3:.0f} ms ({h.engine})")
 
@@ -114,7 +107,7 @@ for seg in st.segments:
 # The LP knows tf only to the sample grid. From its structure the switch times and the creep arc are refined to
 # the continuous optimum tf* (a switch-time programme, `twomass.design.exact.refine`; `twomass design --exact`), checked
 # by the LP at a horizon 1e-4 shorter (infeasible) and by the exact stick–slip simulation. The frictionless classic
-# (m1 = m2 = k = 1, |u| <= 1, theta_f = 1) is the literature's benchmark: tf* = 4.2179 s, switches 1.0027, 2.1089, 3.2152 s.
+# (m1 = m2 = k = 1, |u| ≤ 1, θf = 1) is the literature's benchmark: tf* = 4.2179 s, switches 1.0027, 2.1089, 3.2152 s.
 
 # %%
 from twomass.design.exact import refine
@@ -190,6 +183,14 @@ if WIDGETS:
     display(explorer)
 else:  # a batch run (papermill): no live widgets, the explorer's first figure instead
     save(dh.plot().figure, "02_explorer")
+
+# %% [markdown]
+# ## Result
+
+# %%
+ws.result(f"The certified minimum time is {fmt(d1.tf, 's')} at the {fmt(move.T * 1e3, 'ms')} LP step ({d1.pulses} "
+          f"pulse{'s' if d1.pulses != 1 else ''}) and {fmt(dh.tf, 's')} at the {fmt(STEP * 1e3, 'ms')} hardware period; "
+          f"with the switch times off the sample grid the continuous minimum is {fmt(exact1.tf, 's')}.")
 
 # %%
 # checks

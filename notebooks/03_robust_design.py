@@ -189,6 +189,16 @@ display(Markdown(tradeoff_table(trade)))
 for note in trade.notes:
     print("note:", note)
 
+# %% [markdown]
+# ## Result
+
+# %%
+points = {p.name: p for p in trade.points}
+nom_p, rob_p = points["nominal"], points["robust k"]
+ws.result(f"Robust to k, the move takes {fmt(rob_p.tf, 's')} at the hardware period against {fmt(nom_p.tf, 's')} "
+          f"nominal ({100 * (rob_p.tf / nom_p.tf - 1):+.2g} %); over k ±10 % its worst residual vibration is "
+          f"{fmt(rob_p.worst[0.1], 'rad', 3)} against {fmt(nom_p.worst[0.1], 'rad', 3)} for the nominal design.")
+
 # %%
 # checks
 ws.keep("robust tf at the LP step", r1.tf, "s")

@@ -119,6 +119,17 @@ else:  # a batch run (papermill): no live widgets, the run sets' summaries inste
     from twomass.analysis import plots
     save(plots.plot_runs(runsets["robust"], title="robust design: every run").figure, "04_robust_runs")
 
+# %% [markdown]
+# ## Result
+
+# %%
+final = {name: 100 * float(np.median([r.theta1[-1] - rs.theta_f for r in rs.complete_runs])) / THETA_F
+         for name, rs in runsets.items()}
+ws.result(f"{len(runsets['nominal'].complete_runs)} runs of each design on the "
+          f"{'virtual' if virtual is not None else 'real'} rig: the median final error of θ₁ is "
+          f"{fmt(final['nominal'], '%', 3, signed=True)} of θf for the nominal design and "
+          f"{fmt(final['robust'], '%', 3, signed=True)} for the robust one.")
+
 # %%
 # checks
 for rs in runsets.values():

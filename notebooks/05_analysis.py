@@ -53,14 +53,9 @@ nominal, robust = load(DATA / "runs" / "nominal"), load(DATA / "runs" / "robust"
 print(nominal, robust)
 
 # %%
-profiles = plots.plot_profiles({"nominal": (nominal.profile_u, nominal.T), "robust": (robust.profile_u, robust.T)})
+from IPython.display import Markdown, display
 
-# %%
-from IPython.display import Image, Markdown, display
-
-paths = plots.paper_figures(nominal, robust, FIGURES or (DATA / "figures"))
-for p in paths:
-    display(Image(filename=str(p)))
+shown = plots.paper_figures(nominal, robust, save=save)  # checked, shown, and written when FIGURES is set
 
 # %% [markdown]
 # ## The comparison table
@@ -115,7 +110,7 @@ for b in budgets.values():  # None on a real rig: it records no friction draw
         print(b)
 for name in ("nominal", "robust"):
     print(f"final error of inertia 1, {name}: {fmt_range(*table.value('steady-state error inertia 1: range', name, '% of theta_f'), '% of theta_f', 3)}")
-print("paper: about +-10-20 % error nominal, +-10 % robust; robust peak spring torque about 17 % lower")
+print("paper: about ±10–20 % error nominal, ±10 % robust; robust peak spring torque about 17 % lower")
 
 # %% [markdown]
 # ## The friction-band design against both
@@ -192,6 +187,16 @@ if len(settings) > 1:
               for label, names in settings.items() for name, n in zip(("nominal", "robust"), names, strict=True)}
     save(plots.plot_spread(groups, title="final error of inertia 1: the default rig and the paper's").figure,
          "05_spread_paper_rig")
+
+# %% [markdown]
+# ## Result
+
+# %%
+by = {r.measure: r for r in paired.rows}
+e1, vib = by["|final error| of inertia 1 (median)"], by["residual vibration, theta2 p-p (median)"]
+ws.result(f"Robust against nominal on {paired.n_pairs or len(robust.runs)} {'paired' if paired.paired else 'unpaired'} "
+          f"runs (change, 95 % interval): the median |final error| of θ₁ {e1.text()}, {e1.verdict}; the residual "
+          f"vibration of θ₂ {vib.text()}, {vib.verdict}.")
 
 # %%
 # checks

@@ -39,6 +39,7 @@ import matplotlib.pyplot
 import numpy as np
 
 from twomass import DesignProblem, min_time
+from twomass.core.quantity import fmt
 from twomass.lab.notebook import Workspace
 
 ws = Workspace(DATA, FIGURES, name="06_design_maps")
@@ -103,18 +104,23 @@ summary = mc.summary()
 counts = [c for c in summary.columns if c in ("plants", "runs_with_stops")]
 summary[counts] = summary[counts].astype(int)
 display(summary.T.style.format(lambda v: v if isinstance(v, str) else f"{v:.4g}"))
-fig, axs = matplotlib.pyplot.subplots(1, 2, figsize=(12, 3.5), constrained_layout=True)
-for ax, name in zip(axs, ["nominal", "robust"], strict=True):
-    group = mc.frame[mc.frame.design == name]
-    ax.hist(100 * group.error1, bins=40, density=True, alpha=0.5, label=f"Monte Carlo ({len(group)} plants)")
-    path = DATA / "runs" / name
-    if path.exists():
-        measured = [r["error1_pct"] for r in per_run(load(path).only_complete())]
-        ax.hist(measured, bins=12, density=True, alpha=0.5, label=f"virtual rig ({len(measured)} runs)")
-    ax.set_title(f"{name}: final error of inertia 1")
-    ax.set_xlabel("% of theta_f")
-    ax.legend()
-save(fig, "06_monte_carlo")
+from twomass.analysis.plots import plot_predicted_measured
+
+measured = {name: [r["error1_pct"] for r in per_run(load(DATA / "runs" / name).only_complete())]
+            if (DATA / "runs" / name).exists() else None for name in ("nominal", "robust")}
+save(plot_predicted_measured(mc, measured).figure, "06_monte_carlo")
+
+# %% [markdown]
+# ## Result
+
+# %%
+s = mc.summary()
+ws.result(f"Over {len(frame)} design cells the minimum time runs from {fmt(frame.tf.min(), 's', 3)} to "
+          f"{fmt(frame.tf.max(), 's', 3)}, robustness to k adding {100 * cost['robustness cost'].min():.2g} to "
+          f"{100 * cost['robustness cost'].max():.2g} %; on {int(s.plants.iloc[0])} plants with friction scattered by "
+          f"10 %, 90 % of the final errors of θ₁ lie in {s.error1_pct_p5['nominal']:+.2g} … "
+          f"{s.error1_pct_p95['nominal']:+.2g} % of θf nominal and {s.error1_pct_p5['robust']:+.2g} … "
+          f"{s.error1_pct_p95['robust']:+.2g} % robust.")
 
 # %%
 # checks

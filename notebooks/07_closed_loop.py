@@ -171,6 +171,16 @@ if truth is not None:
             f"95 % interval covers it: {abs(v - t) <= first.ci95[k]}"
         )
 
+# %% [markdown]
+# ## Result
+
+# %%
+by = {r.measure: r for r in rounds_changes.rows}
+e1, vib = by["|final error| of inertia 1 (median)"], by["residual vibration, theta2 p-p (median)"]
+ws.result(f"After {len(loop.rounds)} rounds, the last round against the first on "
+          f"{'paired' if rounds_changes.paired else 'unpaired'} runs (change, 95 % interval): the median |final "
+          f"error| of θ₁ {e1.text()}, {e1.verdict}; the residual vibration of θ₂ {vib.text()}, {vib.verdict}.")
+
 # %%
 # checks
 m1, m2 = loop.rounds[0].metrics, loop.rounds[-1].metrics
@@ -178,8 +188,8 @@ assert all(r.metrics["runs"] == runs for r in loop.rounds)
 if truth is not None:  # one virtual rig, one seed: the rounds met the same draws
     assert rounds_changes.paired, rounds_changes.pairing_note
 verdict = {r.measure: r.verdict for r in rounds_changes.rows}
-ws.keep("loop: |final error| of inertia 1, last round against round 1", verdict["|final error| of inertia 1 (median)"])
-ws.keep("loop: residual vibration, last round against round 1", verdict["residual vibration, theta2 p-p (median)"])
+ws.keep("loop: |final error| of inertia 1, last round against round 1", f"{e1.text()}, {e1.verdict}")
+ws.keep("loop: residual vibration, last round against round 1", f"{vib.text()}, {vib.verdict}")
 if truth is not None and not QUICK and move.table1:
     for k, tol in (("J1", 0.02), ("J2", 0.02), ("k", 0.02), ("fc", 0.05), ("fs", 0.05)):
         assert abs(getattr(first.params, k) / getattr(truth, k) - 1) < tol, k

@@ -71,17 +71,9 @@ print(f"margins: gain x{a['gain_margin']:.3g}, phase {a['phase_margin']:.3g} deg
 # polynomial method finds spurious crossovers on this loop.)
 
 # %%
-import control
-import numpy as np
+from twomass.analysis.plots import plot_loop_gain
 
-from twomass.design.feedback import loop_gain
-
-bode = control.bode_plot(loop_gain(law), omega=np.geomspace(0.1, 0.8 * np.pi / STEP, 2000),  # short of Nyquist
-                         title=f"loop gain of the law, {move.source}")
-for ax in np.ravel(bode.axes):
-    ax.axvline(a["crossover"], color="0.5", lw=0.8, ls="--")
-np.ravel(bode.axes)[0].axhline(1.0, color="0.5", lw=0.8)  # |G| = 1
-save(bode.figure, "08_loop_bode")
+save(plot_loop_gain(law, a).figure, "08_loop_bode")  # up to 0.8 of Nyquist
 
 # %% [markdown]
 # ## Five rows on paired draws
@@ -182,6 +174,16 @@ check(other_law)
 there = study(other, o_theta, o_umax, o_step, other_law, runs=RUNS, seed=SEED, plant=o_name, k_errors=(0.0,))
 print(f"{o_name}: theta_f {fmt(o_theta, 'rad')}, Umax {fmt(o_umax, 'N·m')}, T {fmt(o_step, 's')}")
 display(Markdown(there.table(0.0)))
+
+# %% [markdown]
+# ## Result
+
+# %%
+pct = 100 / abs(THETA_F)
+ws.result(f"With the law the worst final error of θ₁ is {fmt(pct * here.worst(0.0, 'nominal + feedback', 'error1'), '%', 2)} "
+          f"of θf for the nominal profile and {fmt(pct * here.worst(0.0, 'robust + feedback', 'error1'), '%', 2)} for "
+          f"the robust one, against {fmt(pct * here.worst(0.0, 'open-loop nominal', 'error1'), '%', 2)} open loop; on "
+          f"the rig the law's correction is {100 * fb['share_median']:.2g} % of the torque (median).")
 
 # %%
 # checks

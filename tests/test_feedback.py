@@ -333,9 +333,9 @@ def test_rig_run_and_loop_with_the_law(cli, rig_sim, tmp_path):
 
 
 def _table1_file():
-    from twomass.plant.model import _preset_path
+    from twomass.plant.model import preset_path
 
-    return _preset_path("table1")
+    return preset_path("table1")
 
 
 def test_a_reference_shorter_than_the_hold_is_refused(law):

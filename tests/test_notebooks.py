@@ -1,6 +1,7 @@
 """Executed notebooks are regression tests: the whole series, quick mode, in order."""
 
 import json
+import os
 import re
 import subprocess
 import sys
@@ -70,6 +71,7 @@ def test_series_runs_in_quick_mode(tmp_path):
         capture_output=True,
         text=True,
         timeout=1500,
+        env={**os.environ, "TWOMASS_FIGURE_CHECK": str(tmp_path / "figures.jsonl")},
     )
     assert r.returncode == 0, r.stderr[-3000:]
     for name in (
@@ -89,6 +91,7 @@ def test_series_runs_in_quick_mode(tmp_path):
             o.get("text", "") for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])
         )
         assert "checks passed" in text, name
+        assert re.search(r"\d", result_line(nb)), f"{name} ends without a result in numbers"
         assert not report_clutter(nb), (name, report_clutter(nb))
         # every page shows its figures, prints no raw float and names no folder of this machine
         assert figures_shown(nb) >= 1, f"{name} shows no figure"
@@ -98,6 +101,16 @@ def test_series_runs_in_quick_mode(tmp_path):
     assert (tmp_path / "data" / "identified.toml").exists()
     assert len(list((tmp_path / "data" / "runs" / "robust").glob("run_*.csv"))) == 3
     assert len(list((tmp_path / "report" / "figures").glob("*.png"))) >= 10
+    assert_figures_keep_the_contract(tmp_path / "figures.jsonl", at_least=30)
+
+
+def assert_figures_keep_the_contract(checked: Path, at_least: int) -> None:
+    """Every figure the pages showed (one JSON line each, written by ``Workspace.check``) has no
+    overlapping or clipped text, no axis without a label, no legend over data, one notation."""
+    records = [json.loads(line) for line in checked.read_text().splitlines()]
+    assert len(records) >= at_least, f"only {len(records)} figures were checked"
+    bad = [f"{r['notebook']}/{r['figure']}: {p}" for r in records for p in r["problems"]]
+    assert not bad, "\n".join(bad)
 
 
 #: What a reader should not meet in a report: numpy scalar reprs, default object reprs, progress bars.
@@ -123,6 +136,12 @@ def _texts(nb) -> list[str]:
             out.append(o.get("text", "") + str(o.get("evalue", "")))
             out += [str(data[kind]) for kind in ("text/plain", "text/markdown", "text/html") if kind in data]
     return out
+
+
+def result_line(nb) -> str:
+    """The page's result (``Workspace.result``): the last output before its checks; "" if none."""
+    said = [t for t in _texts(nb) if t.startswith("**Result.** ")]
+    return said[-1] if said else ""
 
 
 def figures_shown(nb) -> int:
@@ -168,11 +187,13 @@ def test_a_report_for_a_plant_that_is_not_table_1(tmp_path):
     every page and shows the key results with their units."""
     out = tmp_path / "light"
     plant = ROOT / "docs" / "examples" / "light_plant.toml"
+    checked = tmp_path / "figures.jsonl"
     r = subprocess.run(
         [sys.executable, "-m", "twomass.cli", "report", "--params", str(plant), "--out", str(out), "--quick"],
         capture_output=True,
         text=True,
         timeout=1500,
+        env={**os.environ, "TWOMASS_FIGURE_CHECK": str(checked)},
     )
     assert r.returncode == 0, r.stderr[-3000:]
     pages = sorted(out.glob("[0-9][0-9]_*.ipynb"))
@@ -181,15 +202,19 @@ def test_a_report_for_a_plant_that_is_not_table_1(tmp_path):
         nb = nbformat.read(p, as_version=4)
         text = "\n".join(_texts(nb))
         lines = text.splitlines()
-        assert any(line.startswith("plant (file light_plant.toml): J1 0.00031") for line in lines), p.name
-        assert any(line.startswith("move: theta_f 2.5 rad, Umax 8 mN·m") for line in lines), p.name
+        said = "plant 'light' — Light-load two-mass plant (not Table I): J2 < J1, a soft spring (file light_plant.toml): J1 0.00031"
+        assert any(line.startswith(said) for line in lines), p.name
+        assert any(line.startswith("move: θf 2.5 rad, Umax 8 mN·m") for line in lines), p.name
         assert figures_shown(nb) >= 1, p.name
+        assert re.search(r"\d", result_line(nb)), f"{p.name} ends without a result in numbers"
         assert not raw_numbers(nb), (p.name, raw_numbers(nb)[:5])
         assert not machine_paths(nb, (str(ROOT), str(tmp_path))), p.name
     index = (out / "index.html").read_text()
-    assert "light_plant.toml" in index and "theta_f 2.5 rad" in index
+    assert "light_plant.toml" in index and "plant light, θf 2.5 rad, Umax 8 mN·m" in index
+    assert_figures_keep_the_contract(checked, at_least=30)
     assert all(f'href="{p.with_suffix(".html").name}"' in index for p in pages)
     assert "nominal tf at the hardware period" in index and " s</td>" in index
+    assert index.count("<b>Result.</b>") == 8
     runs = json.loads((out / "data" / "runs" / "robust" / "runset.json").read_text())
     assert runs["virtual_rig"]["model_plant"]["J1"] == 3.1e-4  # the runs were of that plant
 

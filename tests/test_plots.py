@@ -8,6 +8,7 @@ import pytest
 
 from twomass import DesignProblem, min_time
 from twomass.analysis import plots
+from twomass.analysis.figure_check import check_figure
 from twomass.analysis.paired import changes
 from twomass.analysis.robustness import friction_curve, robustness_curve
 from twomass.analysis.stats import box_over_time, per_run, spring_torque_envelope
@@ -81,6 +82,12 @@ def _cases(table1, d, rs):
         "plot_run": (lambda ax: plots.plot_run(rs, 0, ax=ax), 3),
         "plot_runs": (lambda ax: plots.plot_runs(rs, ax=ax), 2),
         "plot_changes": (lambda ax: plots.plot_changes(changes(rs, rs), ax=ax), 1),
+        "plot_search_history": (lambda ax: plots.plot_search_history(d, ax=ax), 1),
+        "plot_experiments": (lambda ax: plots.plot_experiments(_records(rs), ax=ax), 2),
+        "plot_loop_gain": (lambda ax: plots.plot_loop_gain(*_law(table1), ax=ax), 2),
+        "plot_predicted_measured": (
+            lambda ax: plots.plot_predicted_measured(_monte_carlo(table1, d), {"n": [0.1, -0.2, 0.3]}, ax=ax), 1
+        ),
         "plot_sweep": (
             lambda ax: plots.plot_sweep(
                 sweep({"theta_f": [0.5, 1.0]}, params=table1, base={"T": 1e-2, "umax": 3.8e-3}, serial=True),
@@ -89,6 +96,26 @@ def _cases(table1, d, rs):
             1,
         ),
     }
+
+
+def _records(rs):
+    """Two identification records made of runs (their readings are what the figure draws)."""
+    from twomass.rig.procedures import Record
+
+    return [Record(f"run {r.index}", r.t, r.t, r.u, r.theta1, r.theta2) for r in rs.runs[:2]]
+
+
+def _law(table1):
+    from twomass.design.feedback import assess, design_law
+
+    law = design_law(table1, 5e-3, 3.8e-3)
+    return law, assess(law)
+
+
+def _monte_carlo(table1, d):
+    from twomass.scale.sweep import monte_carlo
+
+    return monte_carlo({"n": (d.u, d.T)}, table1, {"fc": 0.05}, theta_f=1.0, plants=8, serial=True)
 
 
 def _reversal(table1):
@@ -108,6 +135,7 @@ def test_every_plot_function_keeps_the_contract(table1, things, tmp_path):
         assert "ax" in inspect.signature(getattr(plots, name)).parameters, name
         p = draw(None)
         assert isinstance(p, plots.Plot) and len(p.axes) == panels and p.lines, name
+        assert [str(x) for x in check_figure(p.figure)] == [], name
         assert all(a.figure is p.figure for a in p.axes), name
         p.savefig(tmp_path / f"{name}.png")
         assert (tmp_path / f"{name}.png").stat().st_size > 1000
@@ -125,6 +153,7 @@ def test_monte_carlo_plot(table1, things):
     mc = monte_carlo({"n": (d.u, d.T)}, table1, {"fc": 0.05}, theta_f=1.0, plants=4, serial=True)
     p = mc.plot()
     assert isinstance(p, plots.Plot) and p.lines and np.atleast_1d(p.axes).size == 1
+    assert check_figure(p.figure) == []
 
 
 def test_a_design_figure_names_the_design_kind(table1):
@@ -134,7 +163,7 @@ def test_a_design_figure_names_the_design_kind(table1):
     art = plots.plot_design(d)
     try:
         title = art.axes[0].get_title()
-        assert title.startswith(d.kind + ":") and "friction band +-0.1" in title
+        assert title.startswith(d.kind + ":") and "friction band ±0.1" in title
         assert art.lines[0].get_label() == d.kind
     finally:
         plt.close(art.figure)

@@ -72,9 +72,9 @@ def test_table1_shapers_are_invalid_and_the_lp_designs_valid():
 
 
 def _table1_path():
-    from twomass.plant.model import _preset_path
+    from twomass.plant.model import preset_path
 
-    return _preset_path("table1")
+    return preset_path("table1")
 
 
 def _pt(name, tf, worst, valid=True):

@@ -14,8 +14,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from twomass.core.symbols import label as symbol_label
+from twomass.core.symbols import plain
+
 __all__ = [
     "Plot",
+    "caption",
     "savefig",
     "plot_design",
     "plot_exact",
@@ -36,9 +40,15 @@ __all__ = [
     "plot_sweep",
     "plot_monte_carlo",
     "paper_figures",
+    "paper_plots",
     "plot_learned",
     "plot_loop",
     "plot_changes",
+    "plot_search_history",
+    "plot_experiments",
+    "plot_predicted_measured",
+    "plot_loop_gain",
+    "label_points",
 ]
 
 
@@ -88,10 +98,31 @@ def _panels(ax, n: int, figsize, sharex: bool = True) -> np.ndarray:
 
 def _done(axes, lines, path) -> Plot:
     axes = np.atleast_1d(axes)
+    for ax in axes:
+        _one_notation(ax)
     plot = Plot(axes[0].figure, axes, list(lines))
     if path is not None:
         plot.savefig(path)
     return plot
+
+
+def _legend(ax, **kwargs):
+    """The legend of ``ax`` outside it, to the right (it covers no data); ``kwargs`` as matplotlib's."""
+    kwargs.setdefault("fontsize", 8)
+    return ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), **kwargs)
+
+
+def _one_notation(ax) -> None:
+    """Every title, label, text and legend entry of ``ax`` in the one notation
+    (:func:`twomass.core.symbols.plain`): θ₁, not theta1.  Tick labels are named so where they are set."""
+    texts = [ax.title, ax._left_title, ax._right_title, ax.xaxis.label, ax.yaxis.label, *ax.texts]
+    legend = ax.get_legend()
+    if legend is not None:
+        texts += [legend.get_title(), *legend.get_texts()]
+    for text in texts:
+        text.set_text(plain(text.get_text()))
+    for line in ax.lines:
+        line.set_label(plain(str(line.get_label())))
 
 
 def savefig(plot, path, dpi: int = 120) -> None:
@@ -100,6 +131,18 @@ def savefig(plot, path, dpi: int = 120) -> None:
     if fig is None:
         fig = np.atleast_1d(plot)[0].figure
     fig.savefig(path, dpi=dpi, bbox_inches="tight")
+
+
+def caption(fig, text: str) -> None:
+    """``text`` as one grey line above everything ``fig`` draws (the plant and the move a page is
+    for); a second call replaces it.  It takes no room from the panels and covers nothing."""
+    old = getattr(fig, "_twomass_caption", None)
+    if old is not None:
+        old.remove()
+    fig.draw_without_rendering()
+    box = fig.get_tightbbox(fig.canvas.get_renderer())  # inches, everything drawn
+    x, y = box.x0 / fig.get_figwidth(), (box.y1 + 0.05) / fig.get_figheight()
+    fig._twomass_caption = fig.text(x, y, text, ha="left", va="bottom", fontsize=8.5, color="0.35")
 
 
 def plot_exact(exact, ax=None, title: str | None = None, path=None) -> Plot:
@@ -112,7 +155,7 @@ def plot_exact(exact, ax=None, title: str | None = None, path=None) -> Plot:
         axes[0].axvline(ts, color="0.7", lw=0.6, ls=":")
     axes[0].set_xlabel("time (s)")
     axes[0].set_ylabel("torque u (mN·m)")
-    axes[0].legend(loc="upper right")
+    _legend(axes[0])
     if title:
         axes[0].set_title(title)
     return _done(axes, lines, path)
@@ -135,12 +178,12 @@ def plot_reversal(result, params, ax=None, title: str | None = None, path=None) 
             color = "tab:red" if mode == "backward" else "0.6"
             axes[0].axvspan(j * T, (j + 1) * T, color=color, alpha=0.15, lw=0)
     axes[0].set_ylabel("torque u (mN·m)")
-    axes[0].legend(loc="upper right", title="shaded: backward (red), stuck (grey)", fontsize=8)
+    _legend(axes[0], title="shaded: backward (red), stuck (grey)", fontsize=8)
     tr = simulate(params, result.u, T, t_end=result.tf + 0.1)
     ts = np.linspace(0.0, tr.t_end, 2000)
     lines += axes[1].plot(ts, tr.at(ts)[:, 2])
     axes[1].axhline(0.0, color="0.5", lw=0.8)
-    axes[1].set_ylabel(r"$\omega_1$ (rad/s), exact")
+    axes[1].set_ylabel("ω₁ (rad/s), exact")
     axes[1].set_xlabel("time (s)")
     if title:
         axes[0].set_title(title)
@@ -172,8 +215,8 @@ def plot_omega1(params, profiles: dict, ax=None, floor=None, landing=None, ylabe
         ax.axvline(landing, color="0.4", ls=":", lw=1, label="landing window")
     ax.set_yscale("symlog", linthresh=1e-2)
     ax.set_xlabel("time (s)")
-    ax.set_ylabel(ylabel or "omega1 (rad/s)")
-    ax.legend(fontsize=8)
+    ax.set_ylabel(ylabel or "ω₁ (rad/s)")
+    _legend(ax, fontsize=8)
     return _done(ax, lines, path)
 
 
@@ -202,9 +245,9 @@ def plot_design(design, ax=None, title: str | None = None, label: str | None = N
     axes[0].axhline(p.umax * 1e3, color="0.6", lw=0.8, ls="--", label="Umax")
     axes[0].axhline(p.params.fs * 1e3, color="0.6", lw=0.8, ls=":", label="fs (break-away)")
     axes[0].set_ylabel("torque u (mN·m)")
-    lines += axes[1].plot(t, design.x[:, 0], label=r"$\theta_1$")
-    lines += axes[1].plot(t, design.x[:, 1], label=r"$\theta_2$")
-    axes[1].axhline(p.theta_f, color="0.6", lw=0.8, ls="--", label="theta_f")
+    lines += axes[1].plot(t, design.x[:, 0], label="θ₁")
+    lines += axes[1].plot(t, design.x[:, 1], label="θ₂")
+    axes[1].axhline(p.theta_f, color="0.6", lw=0.8, ls="--", label="θf")
     axes[1].set_ylabel("angle (rad)")
     lines += axes[2].plot(t, design.spring_torque() * 1e3)
     axes[2].set_ylabel("spring torque (mN·m)")
@@ -212,8 +255,8 @@ def plot_design(design, ax=None, title: str | None = None, label: str | None = N
     for i, a in enumerate(axes):
         a.axvline(design.tf, color="0.3", lw=0.8, ls="-.", label="tf" if i == 0 else None)
         a.grid(True, alpha=0.3)
-    axes[0].legend(loc="upper right", fontsize=7)
-    axes[1].legend(loc="lower right", fontsize=7)
+    _legend(axes[0], fontsize=7)
+    _legend(axes[1], fontsize=7)
     axes[0].set_title(title or f"{label}: tf = {design.tf:.4g} s, N = {design.N}, T = {design.T:g} s")
     return _done(axes, lines, path)
 
@@ -247,12 +290,12 @@ def plot_trajectory(traj, ax=None, dt: float | None = None, label: str | None = 
     axes = _panels(ax, 3, (7, 7))
     dt = dt or min(traj.T, 1e-3)
     smp = traj.resample(dt)
-    lines = axes[0].plot(smp.t, smp.x[:, 0], label=(label + " " if label else "") + r"$\theta_1$")
-    lines += axes[0].plot(smp.t, smp.x[:, 1], label=(label + " " if label else "") + r"$\theta_2$")
+    lines = axes[0].plot(smp.t, smp.x[:, 0], label=(label + " " if label else "") + "θ₁")
+    lines += axes[0].plot(smp.t, smp.x[:, 1], label=(label + " " if label else "") + "θ₂")
     axes[0].set_ylabel("angle (rad)")
-    axes[0].legend(loc="lower right")
+    _legend(axes[0])
     lines += axes[1].plot(smp.t, smp.x[:, 2], label=label)
-    axes[1].set_ylabel(r"$\omega_1$ (rad/s)")
+    axes[1].set_ylabel("ω₁ (rad/s)")
     stuck = traj.mode == 0
     for k in np.nonzero(stuck[:-1])[0]:
         axes[1].axvspan(traj.t[k], traj.t[k + 1], color="tab:red", alpha=0.15, lw=0)
@@ -288,18 +331,18 @@ def plot_extremes(runset, theta_f: float | None = None, ax=None, path=None) -> P
     runs = {r.index: r for r in runset.runs}
     style = {"largest": "tab:red", "smallest": "tab:blue", "best": "tab:green"}
     # signed errors: "smallest" is the most negative one, not the one nearest zero
-    label = {"largest": "largest overshoot", "smallest": "largest undershoot", "best": "closest to theta_f"}
+    label = {"largest": "largest overshoot", "smallest": "largest undershoot", "best": "closest to θf"}
     artists = []
     for key, idx in ex.items():
         r = runs[idx]
         artists += axes[0].plot(r.t, r.theta1, color=style[key], label=f"{label[key]} (run {idx})")
         artists += axes[1].plot(r.t, r.theta2, color=style[key])
-    for i, (a, name) in enumerate(zip(axes, (r"$\theta_1$ (rad)", r"$\theta_2$ (rad)"), strict=True)):
-        a.axhline(theta_f, color="0.5", ls="--", lw=0.8, label="theta_f" if i == 0 else None)
+    for i, (a, name) in enumerate(zip(axes, ("θ₁ (rad)", "θ₂ (rad)"), strict=True)):
+        a.axhline(theta_f, color="0.5", ls="--", lw=0.8, label="θf" if i == 0 else None)
         a.axvline(runset.tf, color="0.3", ls="-.", lw=0.8, label="designed tf" if i == 0 else None)
         a.set_ylabel(name)
         a.grid(True, alpha=0.3)
-    axes[0].legend(fontsize=8)
+    _legend(axes[0], fontsize=8)
     axes[0].set_title(f"{runset.name}: extreme runs of {len(runset.runs)}")
     axes[1].set_xlabel("time (s)")
     return _done(axes, artists, path)
@@ -343,7 +386,7 @@ def plot_box_evolution(
     width = 0.6 * every * (evo.t[1] - evo.t[0]) if evo.t.size > 1 else 0.01
     artists = draw(ax, idx, width)
     ax.set_xlabel("time (s)")
-    ax.set_ylabel(f"{evo.signal} (rad)")
+    ax.set_ylabel(symbol_label(evo.signal, "rad"))
     ax.grid(True, alpha=0.3)
     key = [
         Line2D([], [], color="k", lw=0.8, label="mean"),
@@ -352,7 +395,7 @@ def plot_box_evolution(
         Line2D([], [], color=color, lw=0.6, label="whiskers (1.5 IQR)"),
         Line2D([], [], color="tab:red", marker=".", ls="none", ms=4, label="outliers"),
     ]
-    ax.legend(handles=key, loc="upper left", fontsize=7)
+    _legend(ax, handles=key, fontsize=7)
     if inset:
         ins = ax.inset_axes([0.55, 0.17, 0.42, 0.38])  # clear of the main x tick labels
         first = np.nonzero(evo.t <= inset)[0]
@@ -377,7 +420,7 @@ def plot_spring_torque(st, ax=None, path=None, label: str = "") -> Plot:
     art.append(ax.axvline(st.tf, color="0.3", ls="-.", lw=0.8, label="designed tf"))
     ax.set_xlabel("time (s)")
     ax.set_ylabel("|spring torque| (mN·m)")
-    ax.legend(fontsize=8)
+    _legend(ax, fontsize=8)
     ax.grid(True, alpha=0.3)
     return _done(ax, art, path)
 
@@ -396,8 +439,8 @@ def plot_friction_curve(curve, ax=None, path=None) -> Plot:
         art += ax.plot(100 * curve.errors, scale * curve.floor[name], ls="--", lw=0.8, color=line.get_color())
     ax.axhline(0, color="k", lw=0.5)
     ax.set_xlabel("error in fc and fs (%)")
-    ax.set_ylabel("final error of theta1 (% of theta_f)")
-    ax.legend(title="dashed: sliding to the end")
+    ax.set_ylabel("final error of θ₁ (% of θf)")
+    _legend(ax, title="dashed: sliding to the end")
     ax.grid(True, alpha=0.3)
     return _done(ax, art, path)
 
@@ -410,18 +453,18 @@ def plot_robustness_curve(curve, ax=None, path=None) -> Plot:
         art += ax.plot(100 * curve.errors, v * 1e3, marker=".", label=name)
     ax.set_xlabel(f"error in {curve.parameter} (%)")
     ax.set_ylabel("residual spring torque p-p (mN·m)")
-    ax.legend()
+    _legend(ax)
     ax.grid(True, alpha=0.3)
     return _done(ax, art, path)
 
 
 #: Axis labels, with units, of the per-run measures :func:`plot_spread` draws.
 SPREAD_LABELS = {
-    "error1_pct": "final error of theta1 (% of theta_f)",
-    "error2_pct": "final error of theta2 (% of theta_f)",
-    "error1": "final error of theta1 (rad)",
-    "error2": "final error of theta2 (rad)",
-    "theta2_p2p": "residual theta2 peak-to-peak after tf (rad)",
+    "error1_pct": "final error of θ₁ (% of θf)",
+    "error2_pct": "final error of θ₂ (% of θf)",
+    "error1": "final error of θ₁ (rad)",
+    "error2": "final error of θ₂ (rad)",
+    "theta2_p2p": "residual θ₂ peak-to-peak after tf (rad)",
     "spring_p2p": "residual spring torque peak-to-peak after tf (N·m)",
 }
 
@@ -435,7 +478,7 @@ def plot_spread(groups: dict, key: str = "error1_pct", ax=None, path=None, title
     data = [[m[key] for m in rows] for rows in groups.values()]
     art = ax.boxplot(data, whis=1.5)
     ax.set_xticks(range(1, len(groups) + 1), list(groups), rotation=15)
-    ax.set_ylabel(SPREAD_LABELS.get(key, key.replace("_pct", " (% of theta_f)")))
+    ax.set_ylabel(SPREAD_LABELS.get(key, key.replace("_pct", " (% of θf)")))
     ax.set_xlabel("run set")
     what = SPREAD_LABELS.get(key, key).split(" (")[0]
     ax.set_title(title or f"{what}: one box per run set ({sum(map(len, data))} runs)", fontsize=9)
@@ -445,50 +488,63 @@ def plot_spread(groups: dict, key: str = "error1_pct", ax=None, path=None, title
     return plot
 
 
-def paper_figures(nominal, robust, out_dir, theta_f: float | None = None, fmt: str = "png") -> list:
-    """Write every figure of the paper's §III for two run sets; returns the paths."""
+def paper_figures(nominal, robust, out_dir=None, theta_f: float | None = None, fmt: str = "png", save=None) -> list:
+    """Every figure of the paper's §III for two run sets.
+
+    Parameters
+    ----------
+    nominal, robust : RunSet
+    out_dir : path-like, optional
+        Where each figure is written as ``<name>.<fmt>``; the paths are returned.
+    theta_f : float, optional
+        Target angle, rad (else each set's recorded one).
+    save : callable, optional
+        ``save(figure, name)`` instead of writing (a notebook's ``Workspace.save``, which checks,
+        shows and writes each figure); the names are returned.
+    """
     from pathlib import Path
 
     import matplotlib.pyplot as plt
 
+    if (out_dir is None) == (save is None):
+        raise ValueError("paper_figures: give out_dir or save, one of them")
+    done = []
+    for name, plot in paper_plots(nominal, robust, theta_f):
+        if save is not None:
+            save(plot.figure, name)
+            done.append(name)
+            continue
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        done.append(plot.savefig(out / f"{name}.{fmt}"))
+        plt.close(plot.figure)
+    return done
+
+
+def paper_plots(nominal, robust, theta_f: float | None = None):
+    """The paper's §III figures for two run sets, one ``(name, Plot)`` at a time."""
     from twomass.analysis.stats import box_over_time, per_run, spring_torque_envelope
 
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    paths = []
-
-    def done(name, plot):
-        p = out / f"{name}.{fmt}"
-        plot.savefig(p)
-        plt.close(plot.figure)
-        paths.append(p)
-
-    done(
-        "fig2_profiles",
-        plot_profiles({"nominal": (nominal.profile_u, nominal.T), "robust": (robust.profile_u, robust.T)}),
-    )
+    yield "fig2_profiles", plot_profiles({"nominal": (nominal.profile_u, nominal.T), "robust": (robust.profile_u, robust.T)})
     for fig, rs in (("fig3", nominal), ("fig4", robust)):
-        done(f"{fig}_extremes_{rs.name}", plot_extremes(rs, theta_f))
+        yield f"{fig}_extremes_{rs.name}", plot_extremes(rs, theta_f)
     for fig, rs in (("fig5", nominal), ("fig6", robust)):
         axes = _panels(None, 2, (7, 6), sharex=False)
         for a, sig in zip(axes, ("theta1", "theta2"), strict=True):
             plot_box_evolution(box_over_time(rs, sig), ax=a, every=max(1, int(0.02 / rs.T)))
         axes[0].set_title(f"{rs.name}: {len(rs.runs)} runs, box and whisker per time point")
-        done(f"{fig}_boxes_{rs.name}", _done(axes, [], None))
+        yield f"{fig}_boxes_{rs.name}", _done(axes, [], None)
     for fig, rs in (("fig7", nominal), ("fig8", robust)):
         plot = plot_spring_torque(spring_torque_envelope(rs), label=rs.name)
         plot.axes[0].set_title(f"{rs.name}: max and mean |spring torque| across runs")
-        done(f"{fig}_spring_{rs.name}", plot)
-    done(
-        "spread_error1",
-        plot_spread({nominal.name: per_run(nominal, theta_f), robust.name: per_run(robust, theta_f)}),
-    )
-    return paths
+        yield f"{fig}_spring_{rs.name}", plot
+    groups = {nominal.name: per_run(nominal, theta_f), robust.name: per_run(robust, theta_f)}
+    yield "spread_error1", plot_spread(groups)
 
 
 #: Sweep grid inputs and results with their units, for axis and colour-bar labels.
 SWEEP_LABELS = {
-    "theta_f": "theta_f (rad)",
+    "theta_f": "θf (rad)",
     "umax": "Umax (mN·m)",
     "umin": "Umin (mN·m)",
     "T": "T (s)",
@@ -552,7 +608,7 @@ def plot_monte_carlo(mc, value: str = "error1", ax=None, path=None, bins: int = 
     """Histogram of a Monte Carlo measure per design (errors in % of theta_f, torques in mN·m)."""
     ax = _panels(ax, 1, (6, 3.5))[0]
     lines = []
-    scale, unit = (100.0 / mc.theta_f, "% of theta_f") if value.startswith("error") else (1e3, "mN·m")
+    scale, unit = (100.0 / mc.theta_f, "% of θf") if value.startswith("error") else (1e3, "mN·m")
     for name, group in mc.frame.groupby("design"):
         *_, patches = ax.hist(
             group[value].to_numpy() * scale, bins=bins, alpha=0.55, label=f"{name} ({len(group)} plants)"
@@ -560,8 +616,8 @@ def plot_monte_carlo(mc, value: str = "error1", ax=None, path=None, bins: int = 
         lines += list(patches)
     ax.set_xlabel(f"{value} ({unit})")
     ax.set_ylabel("number of plants")
-    ax.set_title(f"Monte Carlo, theta_f = {mc.theta_f:g} rad", fontsize=9)
-    ax.legend()
+    ax.set_title(f"Monte Carlo, θf = {mc.theta_f:g} rad", fontsize=9)
+    _legend(ax)
     ax.grid(alpha=0.3)
     return _done(ax, lines, path)
 
@@ -571,10 +627,10 @@ def plot_run(runset, index: int, ax=None, path=None) -> Plot:
     r = next(r for r in runset.runs if r.index == index)
     k = float(runset.meta["params"]["k"])
     axes = _panels(ax, 3, (7, 6))
-    lines = axes[0].plot(r.t, r.theta1, label=r"$\theta_1$")
-    lines += axes[0].plot(r.t, r.theta2, label=r"$\theta_2$")
+    lines = axes[0].plot(r.t, r.theta1, label="θ₁")
+    lines += axes[0].plot(r.t, r.theta2, label="θ₂")
     axes[0].set_ylabel("angle (rad)")
-    axes[0].legend()
+    _legend(axes[0])
     lines += axes[1].step(r.t, r.u * 1e3, where="post")
     axes[1].set_ylabel("u (mN·m)")
     lines += axes[2].plot(r.t, k * (r.theta1 - r.theta2) * 1e3)
@@ -583,7 +639,7 @@ def plot_run(runset, index: int, ax=None, path=None) -> Plot:
     for i, a in enumerate(axes):
         a.axvline(runset.tf, color="0.3", ls="-.", lw=0.8, label="designed tf" if i == 0 else None)
         a.grid(True, alpha=0.3)
-    axes[0].legend(fontsize=7)
+    _legend(axes[0], fontsize=7)
     return _done(axes, lines, path)
 
 
@@ -594,13 +650,13 @@ def plot_runs(runset, ax=None, path=None, title: str | None = None) -> Plot:
     for r in runset.runs:
         lines += axes[0].plot(r.t, r.theta1, lw=0.6, color="tab:blue", alpha=0.5)
         lines += axes[1].plot(r.t, r.theta2, lw=0.6, color="tab:orange", alpha=0.5)
-    axes[0].set_ylabel(r"$\theta_1$ (rad)")
-    axes[1].set_ylabel(r"$\theta_2$ (rad)")
+    axes[0].set_ylabel("θ₁ (rad)")
+    axes[1].set_ylabel("θ₂ (rad)")
     axes[1].set_xlabel("time (s)")
     for i, a in enumerate(axes):
         a.axvline(runset.tf, color="0.3", ls="-.", lw=0.8, label="designed tf" if i == 0 else None)
         a.grid(True, alpha=0.3)
-    axes[0].legend(fontsize=7, loc="lower right")
+    _legend(axes[0], fontsize=7)
     axes[0].set_title(title or f"{len(runset.runs)} runs of {runset.name}")
     return _done(axes, lines, path)
 
@@ -608,6 +664,8 @@ def plot_runs(runset, ax=None, path=None, title: str | None = None) -> Plot:
 def plot_learned(learned, truth=None, ax=None, path=None) -> Plot:
     """A learned plant (:class:`twomass.identification.runfit.LearnedPlant`): per-run estimates and the pooled 95 %
     interval of each parameter, in % of the pooled value; the ``truth`` (a hidden plant) as a cross."""
+    from twomass.core.symbols import SYMBOLS
+
     ax = _panels(ax, 1, (6, 3.2))[0]
     names = [k for k in ("J1", "J2", "k", "fc", "fs") if k in learned.ci95]
     lines = []
@@ -623,8 +681,10 @@ def plot_learned(learned, truth=None, ax=None, path=None) -> Plot:
         if truth is not None:
             lines.append(ax.plot([i], [100 * (getattr(truth, k) / v - 1)], "x", color="C3", ms=8)[0])
     ax.set_xticks(
-        range(len(names)), [k + ("" if k != "fs" or learned.fs_identified else " (bound)") for k in names]
+        range(len(names)),
+        [SYMBOLS.get(k, k) + ("" if k != "fs" or learned.fs_identified else " (bound)") for k in names],
     )
+    ax.set_xlabel("parameter")
     ax.set_ylabel("% of the pooled estimate")
     ax.axhline(0, color="k", lw=0.5)
     ax.grid(True, alpha=0.3)
@@ -646,16 +706,17 @@ def plot_loop(result, truth=None, ax=None, path=None) -> Plot:
     res = [[1e3 * v for v in r.metrics["residuals_rad"]] for r in result.rounds]
     import textwrap
 
-    labels = [f"round {r.index}\n" + "\n".join(textwrap.wrap(r.design_kind, 34)) for r in result.rounds]
+    labels = [f"round {r.index}\n" + "\n".join(textwrap.wrap(plain(r.design_kind), 34)) for r in result.rounds]
     a = fig_axes[0].boxplot(errs, whis=1.5)
     fig_axes[0].set_xticks(range(1, len(labels) + 1), labels, fontsize=8)
-    fig_axes[0].set_ylabel("final error, inertia 1\n(% of theta_f)")
+    fig_axes[0].set_ylabel("final error, inertia 1\n(% of θf)")
     fig_axes[0].axhline(0, color="k", lw=0.5)
     b = fig_axes[1].boxplot(res, whis=1.5)
     fig_axes[1].set_xticks(range(1, len(labels) + 1), labels, fontsize=8)
     fig_axes[1].set_ylabel("residual vibration,\ninertia 2 (mrad p-p)")
     for axis in fig_axes[:2]:
         axis.grid(True, alpha=0.3)
+        axis.set_xlabel("round of the loop and its design")
     plot_learned(result.rounds[-1].learned, truth=truth, ax=fig_axes[2])
     return _done(fig_axes, a["boxes"] + b["boxes"], path)
 
@@ -680,9 +741,10 @@ def plot_changes(changes, ax=None, path=None) -> Plot:
     for verdict, colour in colours.items():  # one legend entry per verdict
         a.plot([], [], "o-", color=colour, label=verdict)
     a.axvline(0.0, color="k", lw=0.8)
-    names = [r.measure + ("" if np.isfinite(r.low) and np.isfinite(r.high) else " (no interval)")
+    names = [plain(r.measure) + ("" if np.isfinite(r.low) and np.isfinite(r.high) else " (no interval)")
              for r in changes.rows]
     a.set_yticks(range(len(changes.rows)), names, fontsize=8)
+    a.set_ylabel("measure")
     a.invert_yaxis()
     location = "median of paired differences" if changes.paired else "Hodges–Lehmann shift"
     a.set_xlabel(f"change of {changes.b_name} against {changes.a_name} (% of {changes.a_name}'s value):\n"
@@ -709,20 +771,27 @@ def plot_tradeoff(t, ax=None, path=None, title: str | None = None) -> Plot:
             marker = "o" if p.family == "LP" else "s"
             face = "none" if not p.valid else ("0.6" if p.name in dominated else "C0" if p.family == "LP" else "C1")
             art += a.plot([p.tf], [y], marker=marker, markerfacecolor=face, markeredgecolor="k", linestyle="none")
-            label = p.name + ("" if p.valid else " (invalid)")
-            a.annotate(label, (p.tf, y), textcoords="offset points", xytext=(5, 3), fontsize=7)
         front = sorted((p for p in t.points if p.valid and p.name not in dominated), key=lambda p: p.tf)
         if front:
             art += a.step([p.tf for p in front], [max(p.worst[r], 1e-9) for p in front], where="post",
                           color="C2", alpha=0.6, label="front (not dominated)")
-            a.legend(fontsize=7, loc="upper right")
         a.set_yscale("log")
-        a.set_ylabel(f"worst residual over k ±{100 * r:g} % (rad p-p)")
+        a.margins(x=0.12, y=0.15)
+        a.set_ylabel(f"worst residual over k ±{100 * r:g} %\n(rad p-p)")
         a.grid(True, which="both", alpha=0.3)
     axes[-1].set_xlabel("move time tf (s)")
     axes[0].set_title(
-        title or f"time against robustness: theta_f {t.theta_f:g} rad, Umax {1e3 * t.umax:.3g} mN·m, "
-        f"T {1e3 * t.T:g} ms ({t.plant})", fontsize=9)
+        title or f"time against robustness: θf {t.theta_f:g} rad, Umax {1e3 * t.umax:.3g} mN·m, "
+        f"T {1e3 * t.T:g} ms", fontsize=9)
+    for a in axes:
+        a.plot([], [], "o", mfc="C0", mec="k", ls="none", label="LP design")
+        a.plot([], [], "s", mfc="C1", mec="k", ls="none", label="input shaper")
+        a.plot([], [], "o", mfc="0.6", mec="k", ls="none", label="dominated")
+        a.plot([], [], "o", mfc="none", mec="k", ls="none", label="invalid (fails its check)")
+    axes[0].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    for a, r in zip(axes, t.ranges, strict=True):
+        label_points(a, [(p.tf, max(p.worst[r], 1e-9)) for p in t.points],
+                     [p.name + ("" if p.valid else " (invalid)") for p in t.points])
     return _done(axes, art, path)
 
 
@@ -740,3 +809,142 @@ def plot_closed_loop_boxes(study, row: str, k_error: float = 0.0, path=None, tit
     what = f"k {100 * k_error:+g} %" if k_error else "at the design stiffness"
     axes[0].set_title(title or f"{row}: {len(runs)} runs on paired draws, {what}", fontsize=9)
     return _done(axes, art, path)
+
+
+def label_points(ax, xy, labels, fontsize: float = 7) -> list:
+    """Name each point ``xy[i]`` (data coordinates) with ``labels[i]``, each label beside its
+    point where it covers no earlier label and stays inside the axes (tried right, left, above,
+    below); points at one place share one label.  Returns the texts."""
+    renderer = ax.figure.canvas.get_renderer()
+    ax.figure.draw_without_rendering()
+    frame = ax.get_window_extent(renderer)
+    merged: dict = {}
+    for (x, y), text in zip(xy, labels, strict=True):
+        merged.setdefault((round(float(x), 9), round(float(y), 12)), []).append(text)
+    placed, texts = [], []
+    offsets = [((5, 3), "left", "bottom"), ((-5, 3), "right", "bottom"), ((5, -3), "left", "top"),
+               ((-5, -3), "right", "top"), ((0, 8), "center", "bottom"), ((0, -8), "center", "top")]
+    for (x, y), names in merged.items():
+        for offset, ha, va in offsets:
+            t = ax.annotate(", ".join(names), (x, y), textcoords="offset points", xytext=offset, fontsize=fontsize,
+                            ha=ha, va=va, annotation_clip=False)
+            box = t.get_window_extent(renderer)
+            inside = frame.x0 <= box.x0 and box.x1 <= frame.x1 and frame.y0 <= box.y0 and box.y1 <= frame.y1
+            if inside and not any(box.overlaps(b) for b in placed):
+                break
+            if (offset, ha, va) != offsets[-1]:
+                t.remove()
+        placed.append(box)
+        texts.append(t)
+    return texts
+
+
+def plot_search_history(design, ax=None, path=None) -> Plot:
+    """The minimum-time search of a :class:`~twomass.design.search.Design`: the final time (s) each
+    LP solve tried, in the order solved, feasible green and infeasible red, with the rigid-body
+    lower bound."""
+    from matplotlib.ticker import MaxNLocator
+
+    ax = _panels(ax, 1, (6.5, 3.2))[0]
+    lines = []
+    for feasible, colour, name in ((True, "tab:green", "feasible"), (False, "tab:red", "infeasible")):
+        trials = [(i + 1, h.tf) for i, h in enumerate(design.history) if h.feasible == feasible]
+        if trials:
+            lines += ax.plot(*zip(*trials, strict=True), "o", color=colour, label=f"{name} horizon")
+    label_points(ax, [(i + 1, h.tf) for i, h in enumerate(design.history)], [h.kind for h in design.history], 8)
+    lines.append(ax.axhline(design.lower_bound_tf, ls="--", color="0.5", label="rigid-body bound"))
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+    ax.margins(x=0.15, y=0.15)
+    ax.set_xlabel("LP solve (in the order solved)")
+    ax.set_ylabel("final time tried tf (s)")
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
+    ax.grid(alpha=0.3)
+    ax.set_title(f"search for the minimum time: tf = {design.tf:.4g} s, N = {design.N}", fontsize=9)
+    return _done(ax, lines, path)
+
+
+def plot_experiments(records, ax=None, path=None) -> Plot:
+    """Identification experiments (:class:`~twomass.rig.procedures.Record`): θ₁ and θ₂ (rad)
+    against the time each was read (s), one panel per experiment."""
+    import matplotlib.pyplot as plt
+
+    if ax is None:
+        _, ax = plt.subplots(1, len(records), figsize=(4 * len(records), 3), constrained_layout=True, squeeze=False)
+        ax = ax[0]
+    axes = np.atleast_1d(ax)
+    lines = []
+    for a, r in zip(axes, records, strict=True):
+        lines += a.plot(r.t_read, r.theta1, label="θ₁")
+        lines += a.plot(r.t_read, r.theta2, label="θ₂")
+        a.set_title(r.name, fontsize=9)
+        a.set_xlabel("time (s)")
+        a.set_ylabel("angle (rad)")
+        a.grid(alpha=0.3)
+    _legend(axes[0], fontsize=8)
+    return _done(axes, lines, path)
+
+
+def plot_predicted_measured(mc, measured: dict, ax=None, path=None) -> Plot:
+    """Final error of θ₁ (% of θf): the Monte Carlo's plants (``mc``, a
+    :class:`~twomass.scale.sweep.MonteCarlo`) against the runs measured on the rig, one panel per
+    design; ``measured`` maps a design name to its runs' final errors (% of θf)."""
+    import matplotlib.pyplot as plt
+
+    names = list(measured)
+    if ax is None:
+        _, ax = plt.subplots(1, len(names), figsize=(6 * len(names), 3.5), constrained_layout=True, squeeze=False)
+        ax = ax[0]
+    axes = np.atleast_1d(ax)
+    lines = []
+    for a, name in zip(axes, names, strict=True):
+        group = mc.frame[mc.frame.design == name]
+        *_, p = a.hist(100 * group.error1 / mc.theta_f, bins=40, density=True, alpha=0.5,
+                       label=f"Monte Carlo ({len(group)} plants)")
+        lines += list(p)
+        if measured[name] is not None and len(measured[name]):
+            *_, p = a.hist(measured[name], bins=12, density=True, alpha=0.5,
+                           label=f"virtual rig ({len(measured[name])} runs)")
+            lines += list(p)
+        a.set_title(f"{name}: final error of θ₁", fontsize=9)
+        a.set_xlabel("final error of θ₁ (% of θf)")
+        a.set_ylabel("density (1/%)")
+        a.legend(loc="upper left", bbox_to_anchor=(0.0, -0.22), fontsize=8, ncols=2)
+        a.grid(alpha=0.3)
+    return _done(axes, lines, path)
+
+
+def plot_loop_gain(law, margins: dict, ax=None, path=None, omega=None) -> Plot:
+    """Bode plot of the loop broken at the plant input (:func:`twomass.design.feedback.loop_gain`):
+    magnitude (dB) and phase (degrees) against frequency (rad/s), with the crossover, the phase
+    margin and (when finite) the gain margin of ``margins`` (:func:`twomass.design.feedback.assess`)
+    marked."""
+    import control
+
+    from twomass.design.feedback import loop_gain
+
+    axes = _panels(ax, 2, (7, 5))
+    w = np.geomspace(0.1, 0.8 * np.pi / law.T, 2000) if omega is None else np.asarray(omega)
+    h = np.asarray(control.frequency_response(loop_gain(law), w).complex).ravel()
+    db, phase = 20 * np.log10(np.abs(h)), np.degrees(np.unwrap(np.angle(h)))
+    lines = axes[0].semilogx(w, db, color="C0", label="loop gain |G|")
+    lines += axes[1].semilogx(w, phase, color="C0", label="phase of G")
+    wc, pm = margins["crossover"], margins["phase_margin"]
+    for a in axes:
+        a.axvline(wc, color="C2", lw=0.9, ls="--", label=f"crossover {wc:.3g} rad/s")
+        a.grid(True, which="both", alpha=0.3)
+    axes[0].axhline(0.0, color="0.4", lw=0.8)
+    if np.isfinite(wc):
+        at = np.interp(np.log(wc), np.log(w), phase)
+        reference = -180.0 + 360.0 * np.round((at + 180.0) / 360.0)  # the -180° (mod 360°) nearest
+        axes[1].axhline(reference, color="0.4", lw=0.8)
+        axes[1].plot([wc, wc], [reference, at], color="C3", lw=2.5, label=f"phase margin {pm:.3g}°")
+    gm = margins["gain_margin"]
+    if np.isfinite(gm):
+        axes[0].plot([], [], " ", label=f"gain margin ×{gm:.3g} ({20 * np.log10(gm):.3g} dB)")
+    axes[0].set_ylabel("magnitude (dB)")
+    axes[1].set_ylabel("phase (°)")
+    axes[1].set_xlabel("frequency (rad/s)")
+    for a in axes:
+        a.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
+    axes[0].set_title(f"loop broken at the plant input, T = {1e3 * law.T:.3g} ms", fontsize=9)
+    return _done(axes, lines, path)

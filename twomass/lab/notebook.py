@@ -34,6 +34,10 @@ class Move:
         Hardware period, s (``hardware_period``, else ``T``).
     source : str
         ``"preset table1"`` or ``"file NAME.toml"``: said on every page.
+    name : str
+        The plant's ``name`` in its file (else the file's stem).
+    description : str
+        The plant's ``description`` in its file ("" when it has none).
     """
 
     plant: object
@@ -42,6 +46,8 @@ class Move:
     T: float
     period: float
     source: str
+    name: str = ""
+    description: str = ""
 
     @property
     def table1(self) -> bool:
@@ -51,11 +57,19 @@ class Move:
     def describe(self) -> str:
         from twomass.core.quantity import fmt
 
+        about = f" — {self.description}" if self.description else ""
         return (
-            f"plant ({self.source}): {self.plant}\nmove: theta_f {fmt(self.theta_f, 'rad')}, "
+            f"plant {self.name!r}{about} ({self.source}): {self.plant}\nmove: θf {fmt(self.theta_f, 'rad')}, "
             f"Umax {fmt(self.umax, 'N·m')}, LP step {fmt(self.T * 1e3, 'ms')}, "
             f"hardware period {fmt(self.period * 1e3, 'ms')}"
         )
+
+    @property
+    def caption(self) -> str:
+        """One line naming the plant and the move, above every figure of a page."""
+        from twomass.core.quantity import fmt
+
+        return f"plant {self.name}: θf = {fmt(self.theta_f, 'rad')}, Umax = {fmt(self.umax, 'N·m')}"
 
 
 def read_move(plant_file=None) -> Move:
@@ -68,13 +82,13 @@ def read_move(plant_file=None) -> Move:
         A file without one of the values, naming the key and the file (no value falls back to
         Table I's).
     """
-    from twomass.plant.model import Parameters, design_table, preset, preset_design
+    from twomass.plant.model import Parameters, design_table, preset_path
+    from twomass.plant.model import plant_file as read_plant_file
 
-    if plant_file is None:
-        plant, design, source = preset("table1"), preset_design("table1"), "preset table1"
-    else:
-        path = Path(plant_file)
-        plant, design, source = Parameters.from_toml(path), design_table(path), f"file {path.name}"
+    path = preset_path("table1") if plant_file is None else Path(plant_file)
+    plant, design = Parameters.from_toml(path), design_table(path)
+    source = "preset table1" if plant_file is None else f"file {path.name}"
+    record = read_plant_file(path)
     for key in ("theta_f", "umax"):
         if key not in design:
             raise ValueError(f"plant file {plant_file}: [design] has no {key}; the notebooks need the move")
@@ -82,7 +96,7 @@ def read_move(plant_file=None) -> Move:
         raise ValueError(f"plant file {plant_file}: [design] has neither T nor hardware_period (s)")
     T = design.get("T", design.get("hardware_period"))
     period = design.get("hardware_period", T)
-    return Move(plant, design["theta_f"], design["umax"], T, period, source)
+    return Move(plant, design["theta_f"], design["umax"], T, period, source, record.name or path.stem, record.description or "")
 
 
 class Workspace:
@@ -103,6 +117,7 @@ class Workspace:
         limit_process()  # one BLAS thread: the kernel beside a browser and the notebook's own work
         self.data = Path(data)
         (self.data / "runs").mkdir(parents=True, exist_ok=True)
+        self.move = None  # the plant and move (problem), named above every figure
         self.figures = Path(figures) if figures else None
         if self.figures is not None:
             self.figures.mkdir(parents=True, exist_ok=True)
@@ -115,6 +130,11 @@ class Workspace:
         """
         import io
 
+        from twomass.analysis.plots import caption
+
+        if self.move is not None:
+            caption(fig, self.move.caption)
+        self.check(fig, name)
         buffer = io.BytesIO()
         fig.savefig(buffer, format="png", dpi=dpi, bbox_inches="tight")  # nothing clipped
         png = buffer.getvalue()
@@ -122,6 +142,27 @@ class Workspace:
             (self.figures / f"{name}.png").write_bytes(png)
         _show_png(png)
         _close(fig)
+
+    def check(self, fig, name: str) -> list:
+        """The figure contract's problems of ``fig`` (:func:`~twomass.analysis.figure_check.check_figure`).
+
+        Each is printed as one line under the figure. With ``TWOMASS_FIGURE_CHECK`` naming a file
+        (the test suite does), one JSON line per figure is appended to it: the notebook, the
+        figure and its problems.
+        """
+        import os
+
+        from twomass.analysis.figure_check import check_figure
+
+        problems = [str(p) for p in check_figure(fig)]
+        for p in problems:
+            print(f"figure {name}: {p}")
+        record = os.environ.get("TWOMASS_FIGURE_CHECK")
+        if record:
+            line = json.dumps({"notebook": self.name, "figure": name, "problems": problems})
+            with open(record, "a", encoding="utf-8") as f:
+                f.write(line + "\n")
+        return problems
 
     def fresh(self, path) -> Path:
         """``path`` if nothing is there yet, else ``path_2``, ``path_3``, ...: a folder no earlier run used."""
@@ -133,8 +174,10 @@ class Workspace:
         return candidate
 
     def problem(self, plant_file=None) -> Move:
-        """The plant and move of this run (:func:`read_move`)."""
-        return read_move(plant_file)
+        """The plant and move of this run (:func:`read_move`); every figure :meth:`save` shows
+        names them from now on."""
+        self.move = read_move(plant_file)
+        return self.move
 
     def keep(self, label: str, value, unit: str = "") -> None:
         """Keep one key result (SI ``value`` in ``unit``) for the report's index page:
@@ -147,6 +190,26 @@ class Workspace:
         kept = json.loads(path.read_text()) if path.exists() else []
         kept = [k for k in kept if k["label"] != label] + [{"label": label, "value": value, "unit": unit}]
         path.write_text(json.dumps(kept, indent=1))
+
+    def result(self, sentence: str) -> str:
+        """The page's result, one or two sentences with their numbers: shown as the page's last
+        paragraph (in the one notation, :func:`twomass.core.symbols.plain`) and kept for the
+        report's index (:meth:`keep`, label ``"result"``)."""
+        from twomass.core.symbols import plain
+
+        sentence = plain(sentence.strip())
+        try:
+            from IPython import get_ipython
+            from IPython.display import Markdown, display
+        except ImportError:
+            print(f"Result. {sentence}")
+        else:
+            if get_ipython() is not None:
+                display(Markdown(f"**Result.** {sentence}"))
+            else:
+                print(f"Result. {sentence}")
+        self.keep("result", sentence)
+        return sentence
 
     def shown(self, path) -> str:
         """``path`` as a page prints it: relative to the folder that holds both the data and the

@@ -244,22 +244,27 @@ def _first_finished(running: dict, tick=lambda: None):
 
 
 def write_index(out: Path, move) -> Path:
-    """``out/index.html``: the plant and move, a link to every page, the key results with units."""
+    """``out/index.html``: the plant and move, a link to every page, each page's result sentence and
+    its key results with units."""
     from twomass.core.quantity import fmt
+    from twomass.core.symbols import plain
 
     rows = []
     for page in sorted(out.glob("[0-9][0-9]_*.html")):
         kept = out / "results" / f"{page.stem}.json"
         results = json.loads(kept.read_text()) if kept.exists() else []
+        said = [r["value"] for r in results if r["label"] == "result"]
         cells = "".join(
-            f"<tr><td>{html.escape(r['label'])}</td><td>{html.escape(_shown(r, fmt))}</td></tr>"
+            f"<tr><td>{html.escape(plain(r['label']))}</td><td>{html.escape(plain(_shown(r, fmt)))}</td></tr>"
             for r in results
+            if r["label"] != "result"
         )
         rows.append(
             f'<h2><a href="{html.escape(page.name)}">{html.escape(page.stem.replace("_", " "))}</a></h2>'
+            + "".join(f"<p><b>Result.</b> {html.escape(s)}</p>" for s in said)
             + (f"<table>{cells}</table>" if cells else "")
         )
-    title = f"twomass report: {move.source}, theta_f {fmt(move.theta_f, 'rad')}"
+    title = f"twomass report: plant {move.name}, θf {fmt(move.theta_f, 'rad')}, Umax {fmt(move.umax, 'N·m')}"
     describe = html.escape(move.describe()).replace("\n", "<br>")
     text = (
         f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>"

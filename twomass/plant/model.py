@@ -32,6 +32,7 @@ __all__ = [
     "DATA_DIR",
     "preset",
     "presets",
+    "preset_path",
     "state_space",
     "to_statespace",
     "zoh",
@@ -200,7 +201,7 @@ def _toml_str(value: str) -> str:
     return '"' + str(value).replace("\\", "\\\\").replace('"', '\\"') + '"'
 
 
-def _preset_path(name: str) -> Path:
+def preset_path(name: str) -> Path:
     """The TOML of a preset shipped with the package; presets are named, never paths."""
     if not (isinstance(name, str) and re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_-]{0,63}", name)):
         raise ValueError(
@@ -220,12 +221,12 @@ def presets() -> list[str]:
 
 def preset(name: str = "table1") -> Parameters:
     """Load a preset by name (``"table1"`` is the paper's Table I)."""
-    return Parameters.from_toml(_preset_path(name))
+    return Parameters.from_toml(preset_path(name))
 
 
 def preset_design(name: str = "table1") -> dict[str, float]:
     """Design values stored with a preset (``theta_f``, ``umax``, ``T``, ...)."""
-    return design_table(_preset_path(name))
+    return design_table(preset_path(name))
 
 
 #: Keys of a parameters file's ``[design]`` table, with their units.
