@@ -11,7 +11,7 @@ LOCK := requirements/constraints.txt
 # runs with one BLAS thread (tests/conftest.py). JOBS=0 runs the suite in this one process.
 JOBS ?= 2
 
-.PHONY: setup report test test-fast test-faults test-newest lock docs lab bench clean
+.PHONY: setup report test test-fast test-faults test-extras test-newest lock docs lab bench clean
 
 $(STAMP): pyproject.toml $(LOCK)
 	$(PY) -m venv $(VENV)
@@ -34,6 +34,9 @@ test-fast: $(STAMP)   # the unit tests only, in seconds: no rig, notebooks or br
 
 test-faults: $(STAMP)   # every link fault at every frame of a run, both clocks, all link modes (about 3 min on two workers)
 	$(BIN)/python -m pytest -q -n $(JOBS) --dist worksteal -m exhaustive tests/test_link_faults.py
+
+test-extras: $(STAMP)   # the wheel with only [notebooks], in a fresh venv: report --quick and analyze (a few minutes)
+	bash scripts/extras_smoke.sh
 
 test-newest:   # the unit tests against the newest releases, in .venv-newest: drift seen the day it happens
 	PY=$(PY) bash scripts/test_newest.sh
