@@ -133,4 +133,4 @@ def test_a_friction_band_on_every_plant_of_the_range(table1, cli):
     out = json.loads(r.stdout)
     assert out["N"] == both.N and out["friction_range"] == 0.1 and out["band_stops"] == 0
     assert out["friction_error_bound"] > 0 and len(out["band"]) == 20
-    assert "friction band +-0.1" in out["intent"]["kind"]
+    assert "friction band ±0.1" in out["intent"]["kind"]

@@ -59,7 +59,7 @@ def test_design_honours_the_files_design_table_and_records_its_intent(cli, plant
     assert json.loads(sidecar(tmp_path / "b.csv").read_text())["format"] == FORMAT
     # the command line overrides the file, and says so
     line = _ok(cli("design", "--params", plant, "--theta", "1.5", "--k", "0.3")).stdout
-    assert "theta_f 1.5 rad, Umax 6 mN·m, T 0.01 s" in line and "+ overrides k" in line
+    assert "θf 1.5 rad, Umax 6 mN·m, T 0.01 s" in line and "+ overrides k" in line
 
 
 @pytest.mark.parametrize(
@@ -108,7 +108,7 @@ def test_design_rig_run_simulate_analyze_on_the_users_plant(cli, rig_sim, plant,
     # errors in % of the 2 rad move (against 1 rad they read +57 .. +173 %)
     assert -10 < one["error1_pct_min"] <= one["error1_pct_max"] < 10
     text = _ok(cli("analyze", tmp_path / "runs")).stdout
-    assert "theta_f 2 rad" in text and "encoder resolution 0.000767 rad (8192 counts/rev)" in text
+    assert "θf 2 rad" in text and "encoder resolution 0.000767 rad (8192 counts/rev)" in text
 
 
 def test_sets_of_different_moves_are_refused(cli, plant, tmp_path):

@@ -315,7 +315,7 @@ def test_two_terminals(tmp_path, profile, rig_sim, cli):
         timeout=60,
     )
     assert r.returncode == 0, r.stderr
-    assert "2 runs in" in r.stdout and "run 2/2" in r.stderr
+    assert "2 runs, open loop, in" in r.stdout and "run 2/2" in r.stderr
     assert len(load(tmp_path / "runs").complete_runs) == 2
     assert json.loads((tmp_path / "runs" / "runset.json").read_text())["clock"] == "lockstep"
     bad = cli(

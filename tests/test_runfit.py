@@ -342,7 +342,7 @@ def test_the_loop_halves_error_and_residual_on_a_seeded_virtual_rig(tmp_path):
         spring_cap(DesignProblem(res.rounds[0].learned.params, theta_f=1.0, umax=3.8e-3), res.rounds[0].u, T),
         rel=1e-12,
     )
-    assert "spring torque <=" in res.rounds[1].design_kind
+    assert "spring torque ≤" in res.rounds[1].design_kind
     # the cap holds on the learned model at the samples; on the runs (the true plant, friction drawn
     # afresh, between samples) round 2 peaks 2.2 % above round 1 on the same draws (2.080 against
     # 2.034 mN·m, seed 7): the runs are not held to the cap, so the bound here is a margin, not <=
@@ -387,7 +387,7 @@ def test_for_spread_designs_for_the_plant_range_and_the_friction_band_together(t
     assert dj["for_spread"]["applied"] == "robust_range+friction_range"
     res, kind, _, problem = _design(Parameters.from_toml(path), path, 1.0, 3.8e-3, T)
     assert res.N == dj["N"] and res.band_stops == 0 and problem.friction_range == note["friction_range"]
-    assert kind.startswith("minimax k +-") and "friction band" in kind
+    assert kind.startswith("minimax k ±") and "friction band" in kind
     # the loop's round 2: the same, its spring torque capped at what round 1 put on the learned
     # plant. No sampled plant of the range carries more than the cap (the LP's rows); and here
     # none carries more than round 1 gave it either (the minimax move is gentler: 1.39-1.47
@@ -396,7 +396,7 @@ def test_for_spread_designs_for_the_plant_range_and_the_friction_band_together(t
     from twomass.identification.loop import spring_cap
 
     capped, kind, _, problem = _design(Parameters.from_toml(path), path, 1.0, 3.8e-3, T, previous_u=design.u)
-    assert capped.feasible and "spring torque <=" in kind and kind.startswith("minimax k +-")
+    assert capped.feasible and "spring torque ≤" in kind and kind.startswith("minimax k ±")
     assert problem.spring_torque_max == spring_cap(problem, design.u, T)
     assert len(capped.models) >= 3
     for errors in capped.models:

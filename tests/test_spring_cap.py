@@ -42,7 +42,7 @@ def test_the_cap_holds_at_every_sample_and_the_minimum_time_never_shrinks(table1
         # the design model's own simulation of the profile, independent of the LP's states
         assert np.abs(sampled_spring_torque(problem, capped.u, T)).max() <= share * peak * (1 + 1e-6)
         assert capped.to_json()["spring_torque_max"] == pytest.approx(share * peak)
-        assert "spring torque <=" in capped.kind
+        assert "spring torque ≤" in capped.kind
         # the sparse LP and cvxpy agree: feasible at N, infeasible at N - 1
         capped_problem = problem.replace(spring_torque_max=share * peak)
         for backend in ("highs", "cvxpy"):
@@ -79,7 +79,7 @@ def test_bad_caps_and_the_kinds_without_one_are_refused(table1, cli):
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
     assert out["spring_torque_max"] == 2e-3 and out["peak_spring_torque"] <= 2e-3 * (1 + 1e-7)
-    assert "spring torque <= 0.002 N·m" in out["intent"]["kind"]
+    assert "spring torque ≤ 0.002 N·m" in out["intent"]["kind"]
 
 
 def test_the_reach_slope_with_a_cap_reads_the_between_samples_duals(table1):

@@ -278,5 +278,5 @@ def _verdict(p: TradeoffPoint, dominated: dict) -> str:
             f"{p.stops} stops" if p.stops else "turns back" if p.omega1_min < 0 else "misses the target"
         )
     if p.name in dominated:
-        return "dominated by " + ", ".join(dominated[p.name])
+        return "dominated by " + "; ".join(f"‘{name}’" for name in dominated[p.name])
     return "on the front"

@@ -228,9 +228,9 @@ def _print_text(sets, used, theta_f, figures, tables, summary, paired) -> None:
             )
     res = min((rs.resolution for rs in used if rs.resolution), default=None)
     print(
-        f"theta_f {theta_f:g} rad"
+        f"θf {theta_f:g} rad"
         + (
-            f"; errors below one encoder count ({res:.3g} rad = {100 * res / abs(theta_f):.3g} % of theta_f) "
+            f"; errors below one encoder count ({res:.3g} rad = {100 * res / abs(theta_f):.3g} % of θf) "
             "are not resolved"
             if res
             else ""

@@ -73,7 +73,7 @@ def run(args) -> int:
     if args.json:
         print(json.dumps(result.to_json()))
         return EXIT_OK
-    print(f"for: theta_f {theta_f:g} rad, Umax {1e3 * umax:.4g} mN·m, T {T:g} s, plant {source}")
+    print(f"for: θf {theta_f:g} rad, Umax {1e3 * umax:.4g} mN·m, T {T:g} s, plant {source}")
     print(markdown(result))
     for note in result.notes:
         print(f"note: {note}")

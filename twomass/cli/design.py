@@ -109,7 +109,7 @@ def _add_robust_options(d) -> None:
     d.add_argument(
         "--over",
         metavar="P=R[,P=R]",
-        help="with --residual-max: the range it holds over, k (and J1, J2) within +-R, e.g. k=0.1",
+        help="with --residual-max: the range it holds over, k (and J1, J2) within ±R, e.g. k=0.1",
     )
 
 
@@ -118,7 +118,7 @@ def _add_range_options(d) -> None:
     d.add_argument(
         "--robust-range",
         metavar="P=R[,P=R]",
-        help="minimax over a range: k (and J1, J2) within +-R (e.g. k=0.3); the worst residual "
+        help="minimax over a range: k (and J1, J2) within ±R (e.g. k=0.3); the worst residual "
         "vibration of the sampled plants at tf is minimised",
     )
     d.add_argument(
@@ -131,7 +131,7 @@ def _add_range_options(d) -> None:
         "--friction-range",
         type=float,
         metavar="DELTA",
-        help="friction band: inertia 1 keeps sliding for every constant fc within +-DELTA (relative, "
+        help="friction band: inertia 1 keeps sliding for every constant fc within ±DELTA (relative, "
         "e.g. 0.1) until the landing window (the last DELTA of the move), and u(1) breaks fs (1 + DELTA)",
     )
     d.add_argument(
@@ -369,15 +369,15 @@ def _print_text(problem, intent, design, exact) -> None:
         f"in {design.seconds:.3g} s; rigid-body bound {design.lower_bound_tf:.6g} s; re-checked: the worst "
         f"constraint is off by {design.max_violation:.2g} of its tolerance; one sample less (N - 1) proved "
         f"infeasible ({design.certificate}); exact stick-slip check: {_count(design.stops, 'stop')}, "
-        f"smallest omega1 {design.omega1_min:.3g} rad/s"
+        f"smallest ω₁ {design.omega1_min:.3g} rad/s"
     )
     if exact is not None:
         print(_exact_line(exact))
     if design.band is not None:
         print(
-            f"friction band +-{problem.friction_range:g}: {max(c['stops'] for c in design.band)} stops before "
+            f"friction band ±{problem.friction_range:g}: {max(c['stops'] for c in design.band)} stops before "
             f"the landing window at its corners (exact simulation); final error at its edge "
-            f"+-{design.friction_error_bound:.4g} rad whatever the input"
+            f"±{design.friction_error_bound:.4g} rad whatever the input"
         )
     print(f"designed for: {intent.line()}")
 
@@ -428,23 +428,23 @@ def _design_minimax(args, problem) -> int:
 
     def line():
         band = (
-            f"; friction band +-{problem.friction_range:g} on every plant: {res.band_stops} stops before "
+            f"; friction band ±{problem.friction_range:g} on every plant: {res.band_stops} stops before "
             f"the landing window at its corners (exact simulation), final error at its edge "
-            f"+-{out['friction_error_bound']:.4g} rad whatever the input"
+            f"±{out['friction_error_bound']:.4g} rad whatever the input"
             if res.band is not None
             else ""
         )
         return (
-            f"minimax design over {', '.join(f'{k} +-{100 * r:g} %' for k, r in ranges.items())}: tf = {res.tf:.6g} s "
+            f"minimax design over {', '.join(f'{k} ±{100 * r:g} %' for k, r in ranges.items())}: tf = {res.tf:.6g} s "
             f"(N = {res.N}, T = {T:g} s), worst residual deflection {res.beta:.3g} rad over {len(res.models)} plants, "
             f"{res.lp_solves} LPs, {res.seconds:.3g} s; exact stick-slip check: {out['stops']} stops{band}"
         )
 
-    kind = "minimax over " + ", ".join(f"{k} +-{100 * r:g} %" for k, r in ranges.items())
+    kind = "minimax over " + ", ".join(f"{k} ±{100 * r:g} %" for k, r in ranges.items())
     if problem.friction_range:
-        kind += f", friction band +-{problem.friction_range:g}"
+        kind += f", friction band ±{problem.friction_range:g}"
     if problem.spring_torque_max is not None:
-        kind += f", spring torque <= {problem.spring_torque_max:.4g} N·m"
+        kind += f", spring torque ≤ {problem.spring_torque_max:.4g} N·m"
     return _emit(args, res, out, line, problem, kind)
 
 
@@ -574,7 +574,7 @@ def _design_shaper(args, problem) -> int:
         return (
             f"{move.kind}: tf = {move.tf:.6g} s (N = {move.N}, T = {move.T:g} s), impulses at "
             f"{', '.join(f'{t:.4g}' for t in move.shaper.times)} s; exact simulation: {verdict}, final error "
-            f"{move.final_error:+.3g} rad ({100 * move.final_error / problem.theta_f:+.3g} % of theta_f), "
+            f"{move.final_error:+.3g} rad ({100 * move.final_error / problem.theta_f:+.3g} % of θf), "
             f"residual vibration {move.residual:.3g} rad p-p"
         )
 

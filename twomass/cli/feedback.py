@@ -108,7 +108,7 @@ def _text(law, a: dict) -> str:
         f"{'PID' if law.pid is not None else 'LQR'} feedback law for {law.source}: T {law.T:g} s, "
         f"torque -{1e3 * law.umax:.4g} .. {1e3 * law.umax:.4g} mN·m, "
         f"hold {law.settle:g} s then off\n"
-        f"gains K: {', '.join(f'{v:.4g}' for v in law.K)} (theta1, theta2 N·m/rad; omega1, omega2 N·m·s/rad; "
+        f"gains K: {', '.join(f'{v:.4g}' for v in law.K)} (θ₁, θ₂ N·m/rad; ω₁, ω₂ N·m·s/rad; "
         f"d 1; q N·m/(rad·s))\n"
         f"largest closed-loop pole |z|: {radius} ({'all stable' if a['stable'] else 'NOT all stable'})\n"
         f"margins on the nominal plant: gain x{a['gain_margin']:.3g} (down to x{a['gain_margin_lower']:.3g}), "

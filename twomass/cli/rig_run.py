@@ -16,6 +16,7 @@ from twomass.cli.options import (
     add_plant_options,
 )
 from twomass.core import limits
+from twomass.core.quantity import fmt
 
 __all__ = ["add", "run"]
 
@@ -114,8 +115,13 @@ def run(args) -> int:
             return EXIT_INFEASIBLE
         finally:
             rig.close()
-    print(f"{_runs(len(rs.complete_runs))} in {rs.path} (theta_f {theta_f:g} rad, plant {source})")
+    print(f"{_runs(len(rs.complete_runs))}, {_played(args)}, in {rs.path} (θf {fmt(theta_f, 'rad')}, plant {source})")
     return EXIT_OK
+
+
+def _played(args) -> str:
+    """How the profile was played: open loop, or with which feedback law."""
+    return f"with the feedback law {args.feedback}" if getattr(args, "feedback", None) else "open loop"
 
 
 def _runs(n: int) -> str:

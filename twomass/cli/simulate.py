@@ -22,6 +22,7 @@ from twomass.cli.options import (
 )
 from twomass.cli.output import check_finite
 from twomass.core import limits
+from twomass.core.quantity import fmt, fmt_range
 
 __all__ = ["add", "run"]
 
@@ -124,10 +125,12 @@ def _report_closed_loop(args, law, params, u, T, tf, theta_f) -> int:
     if args.json:
         print(json.dumps(out))
     else:
-        print(f"plant {args.plant_source}, theta_f {theta_f:g} rad, with {args.feedback}: final error theta1 "
-              f"{out['final_error']['theta1']:+.5f} rad, theta2 {out['final_error']['theta2']:+.5f} rad after the "
-              f"{law.settle:g} s hold; residual theta2 p2p {out['residual_vibration']['theta2_p2p']:.4g} rad; "
-              f"feedback {100 * r.feedback_share:.1f} % of the torque, peak {1e3 * out['peak_torque']:.4g} mN·m")
+        error = out["final_error"]
+        print(f"plant {args.plant_source}, θf {fmt(theta_f, 'rad')}, with the feedback law {args.feedback}: final "
+              f"error of θ₁ {fmt(error['theta1'], 'rad', 3, signed=True)}, of θ₂ {fmt(error['theta2'], 'rad', 3, signed=True)} "
+              f"after the {fmt(law.settle, 's')} hold; residual vibration of θ₂ "
+              f"{fmt(out['residual_vibration']['theta2_p2p'], 'rad', 3)} p-p; the law's share of the torque "
+              f"{fmt(100 * r.feedback_share, '%', 3)}, peak torque {fmt(out['peak_torque'], 'N·m')}")
     return EXIT_OK
 
 
@@ -160,12 +163,14 @@ def _report_virtual_runs(args, rs, per, T, tf, theta_f) -> int:
         print(json.dumps(out))
     else:
         sm = out["summary"]
+        law = f"with the feedback law {args.feedback}" if getattr(args, "feedback", None) else "open loop"
         print(
-            f"{args.runs} virtual runs on plant {args.plant_source}, theta_f {theta_f:g} rad -> "
-            f"{rs.path if args.out else '(not kept: no --out)'}: theta1 error {sm['error1_min']:+.4f}..{sm['error1_max']:+.4f} rad, "
-            f"theta2 error {sm['error2_min']:+.4f}..{sm['error2_max']:+.4f} rad, median residual "
-            f"theta2 p2p {sm['theta2_p2p_median']:.4g} rad; inertia 1 reversed in {sm['reversed_runs_true']} runs "
-            f"({sm['reversed_runs']} by more than two encoder counts)"
+            f"{args.runs} virtual runs, {law}, on plant {args.plant_source}, θf {fmt(theta_f, 'rad')} -> "
+            f"{rs.path if args.out else '(not kept: no --out)'}: final error of θ₁ "
+            f"{fmt_range(sm['error1_min'], sm['error1_max'], 'rad', 3)}, of θ₂ "
+            f"{fmt_range(sm['error2_min'], sm['error2_max'], 'rad', 3)}; median residual vibration of θ₂ "
+            f"{fmt(sm['theta2_p2p_median'], 'rad', 3)} p-p; θ₁ reversed in {sm['reversed_runs_true']} of "
+            f"{args.runs} runs ({sm['reversed_runs']} by more than two encoder counts)"
         )
     if args.plot:
         _plot_runs(rs, args.plot)
@@ -199,12 +204,14 @@ def _report_simulation(args, params, u, T, tf, theta_f) -> int:
         print(json.dumps(out))
     else:
         stops = [e.t for e in tr.events if e.kind == "stick"]
+        error = out["final_error"]
         print(
-            f"plant {args.plant_source}, theta_f {theta_f:g} rad: "
-            f"final error theta1 {out['final_error']['theta1']:+.5f} rad, theta2 {out['final_error']['theta2']:+.5f} rad; "
-            f"residual theta2 p2p {m['theta2_p2p']:.4g} rad, spring p2p {m['spring_p2p']:.4g} N·m; "
-            f"{len(tr.events)} events, sticks at {', '.join(f'{t:.4f}' for t in stops) or 'never'} s"
-            f"{'; inertia 1 reversed' if out['reversed'] else ''}"
+            f"plant {args.plant_source}, θf {fmt(theta_f, 'rad')}, open loop: final error of θ₁ "
+            f"{fmt(error['theta1'], 'rad', 3, signed=True)}, of θ₂ {fmt(error['theta2'], 'rad', 3, signed=True)}; "
+            f"residual vibration of θ₂ {fmt(m['theta2_p2p'], 'rad', 3)} p-p, of the spring torque "
+            f"{fmt(m['spring_p2p'], 'N·m', 3)} p-p; {len(tr.events)} events, θ₁ sticks at "
+            f"{', '.join(f'{t:.4f}' for t in stops) or 'no time'}{' s' if stops else ''}"
+            f"{'; θ₁ reversed' if out['reversed'] else ''}"
         )
     if args.plot:
         import matplotlib

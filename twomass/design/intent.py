@@ -121,7 +121,7 @@ class Intent:
         from twomass.core.quantity import fmt
 
         return (
-            f"theta_f {self.theta_f:g} rad, Umax {fmt(self.umax, 'N·m')}, T {self.T:g} s, "
+            f"θf {self.theta_f:g} rad, Umax {fmt(self.umax, 'N·m')}, T {self.T:g} s, "
             f"plant {self.plant_source}, {self.kind}"
         )
 

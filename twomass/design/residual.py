@@ -107,7 +107,7 @@ class ResidualDesign:
 
     @property
     def kind(self) -> str:
-        ranges = ", ".join(f"{k} +-{r:g}" for k, r in self.over.items())
+        ranges = ", ".join(f"{k} ±{r:g}" for k, r in self.over.items())
         return f"residual under {self.residual_max:g} rad over {ranges}"
 
     def to_json(self) -> dict:

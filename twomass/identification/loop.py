@@ -214,13 +214,13 @@ def _design(
     band = note["friction_range"]
     if band > 0:
         problem = problem.replace(friction_range=band)
-    parts = [f"friction band +-{100 * band:.3g} %"] if band > 0 else []
+    parts = [f"friction band ±{100 * band:.3g} %"] if band > 0 else []
     if previous_u is not None:
         problem = problem.replace(spring_torque_max=spring_cap(problem, previous_u, T))
-        parts.append(f"spring torque <= {1e3 * problem.spring_torque_max:.3g} mN·m")
+        parts.append(f"spring torque ≤ {1e3 * problem.spring_torque_max:.3g} mN·m")
     if note["robust_range"]:
         res = min_time_minimax(problem, T, note["robust_range"])
-        ranges = ", ".join(f"{k} +-{100 * r:g} %" for k, r in note["robust_range"].items())
+        ranges = ", ".join(f"{k} ±{100 * r:g} %" for k, r in note["robust_range"].items())
         return res, ", ".join([f"minimax {ranges}", *parts]), note, problem
     return min_time(problem, T=T), ", ".join(parts or ["nominal"]), note, problem
 
@@ -381,7 +381,7 @@ def _ablation(session, rnd, plant, move, common, say, first) -> list[dict]:
     nominal = DesignProblem(plant, theta_f=theta_f, umax=umax)
     steps = [("(a)", "nominal for the identified plant", nominal)]
     if band > 0:
-        steps.append(("(b)", f"(a) + friction band +-{100 * band:.3g} %", nominal.replace(friction_range=band)))
+        steps.append(("(b)", f"(a) + friction band ±{100 * band:.3g} %", nominal.replace(friction_range=band)))
     played = []
     for step, kind, problem in steps:
         d = min_time(problem, T=T)

@@ -1409,14 +1409,14 @@ def spread_ranges(path) -> dict:
     parts = []
     if robust:
         parts.append(
-            f"the plant varies by {', '.join(f'{k} +-{100 * r:g} %' for k, r in robust.items())} "
+            f"the plant varies by {', '.join(f'{k} ±{100 * r:g} %' for k, r in robust.items())} "
             f"(>= {100 * MINIMAX_MIN_RANGE:g} %): minimax over it"
         )
     else:
         parts.append(f"no plant parameter varies by {100 * MINIMAX_MIN_RANGE:g} % or more: no minimax range")
     if friction > 0:
         parts.append(
-            f"the friction band +-{100 * friction:g} %" + (" on every plant of the range" if robust else "")
+            f"the friction band ±{100 * friction:g} %" + (" on every plant of the range" if robust else "")
         )
     else:
         parts.append("no friction spread: no band")

@@ -236,8 +236,8 @@ class Design:
         pr = self.problem
         kind = f"robust to {', '.join(pr.robust)}" if pr.robust else "nominal"
         kind += " (second order)" if pr.robust_order == 2 else ""
-        kind += f", friction band +-{pr.friction_range:g}" if pr.friction_range else ""
-        return kind + (f", spring torque <= {pr.spring_torque_max:.4g} N·m" if pr.spring_torque_max else "")
+        kind += f", friction band ±{pr.friction_range:g}" if pr.friction_range else ""
+        return kind + (f", spring torque ≤ {pr.spring_torque_max:.4g} N·m" if pr.spring_torque_max else "")
 
     def intent(self, plant_source: str = "given in Python"):
         """What this design is for (:class:`twomass.design.intent.Intent`): plant, theta_f, Umax, T, kind."""
