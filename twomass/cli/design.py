@@ -8,6 +8,8 @@ import math
 import sys
 from pathlib import Path
 
+from twomass.cli.chain import is_chain_file
+from twomass.cli.chain import run as chain_design
 from twomass.cli.inputs import check_move, check_writable, given_value, read_params, robust_names, warn_slips
 from twomass.cli.options import (
     EXIT_INFEASIBLE,
@@ -22,6 +24,9 @@ from twomass.core import limits
 
 __all__ = ["add", "run"]
 
+#: Every option's default (what a chain design compares against to refuse what it does not apply).
+DEFAULTS: dict = {}
+
 
 def add(sub) -> None:
     """``twomass design``: minimum-time designs (nominal, robust, minimax, friction band, reversal)."""
@@ -32,6 +37,7 @@ def add(sub) -> None:
     _add_range_options(d)
     _add_reversal_options(d)
     _add_output_options(d)
+    DEFAULTS.update({a.dest: a.default for a in d._actions if a.dest != "help"})
 
 
 def _add_problem_options(d) -> None:
@@ -204,6 +210,8 @@ def _add_output_options(d) -> None:
 def run(args) -> int:
     """``twomass design``: read the problem, refuse what does not apply, search, report, write."""
     try:
+        if is_chain_file(args.params):  # more than two disks: the chain's own design
+            return chain_design(args, DEFAULTS)
         problem = _problem(args)
         if args.shaper:
             return _design_shaper(args, problem)

@@ -185,11 +185,38 @@ def read_toml(path: str | Path, what: str) -> dict:
 
 
 def plant_file(path: str | Path):
-    """The plant file at ``path``, validated (:class:`twomass.core.schema.plant.PlantFile`)."""
-    from twomass.core.schema.base import validate
+    """The plant file at ``path``, validated (:class:`twomass.core.schema.plant.PlantFile`).
+
+    A file in the chain's array form (``J = [J1, J2]``, ``k = [k]``, :mod:`twomass.core.schema.chain`)
+    with two disks is the same plant and reads the same; with more disks it is refused here, by
+    name (only ``twomass design`` and :mod:`twomass.design.chain` take chains so far).
+    """
+    from twomass.core.schema.base import SchemaError, validate
+    from twomass.core.schema.chain import ChainFile, is_chain
     from twomass.core.schema.plant import PlantFile
 
-    return validate(PlantFile, read_toml(path, "params file"), f"params file {path}")
+    data, where = read_toml(path, "params file"), f"params file {path}"
+    if is_chain(data):
+        chain = validate(ChainFile, data, where)
+        if len(chain.J) != 2:
+            raise SchemaError(
+                f"{where}: a chain of {len(chain.J)} disks; this command takes two disks (only twomass design "
+                "designs chains so far)"
+            )
+        data = _two_mass_form(chain, where)
+    return validate(PlantFile, data, where)
+
+
+def _two_mass_form(chain, where: str) -> dict:
+    """A two-disk chain file as the two-mass keys (friction on disk 2 refused: the plant has none)."""
+    from twomass.core.schema.base import SchemaError
+    from twomass.plant.chain import Chain
+
+    c = Chain.from_record(chain)
+    if c.fc[1] or c.fs[1] or c.b[1]:
+        raise SchemaError(f"{where}: friction on disk 2; the two-mass plant has friction on disk 1 only")
+    data = chain.model_dump(exclude_none=True, exclude={"J", "k", "c", "b", "fc", "fs"})
+    return {**data, "J1": c.J[0], "J2": c.J[1], "k": c.k[0], "fc": c.fc[0], "fs": c.fs[0], "c": c.c[0], "b1": c.b[0]}
 
 
 def _plain(value):
