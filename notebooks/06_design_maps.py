@@ -75,10 +75,13 @@ print(f"{len(frame)} cells, {int(frame.feasible.sum())} with a design, "
 # %%
 from twomass.scale.sweep import SweepResult
 
+from twomass.analysis.plots import plot_sweep
+
 fig, axs = matplotlib.pyplot.subplots(1, 3, figsize=(15, 4), constrained_layout=True)
+shared = {"vmin": frame.tf.min(), "vmax": frame.tf.max()}  # one colour range for the two tf maps
 for ax, kind in zip(axs[:2], ["", "k"], strict=True):
     part = SweepResult(frame[frame.robust == kind], {"umax": axes["umax"], "theta_f": axes["theta_f"]})
-    part.plot("tf", x="umax", y="theta_f", ax=ax)
+    plot_sweep(part, "tf", x="umax", y="theta_f", ax=ax, **shared)
     ax.set_title(f"tf (s), {'robust to k' if kind else 'nominal'}, T = {STEP * 1e3:g} ms")
 nominal = frame[frame.robust == ""].set_index(["theta_f", "umax"])["tf"]
 robust = frame[frame.robust == "k"].set_index(["theta_f", "umax"])["tf"]

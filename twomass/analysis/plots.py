@@ -578,9 +578,12 @@ def _tick(name, v) -> str:
 
 
 def plot_sweep(
-    result, value: str = "tf", x: str | None = None, y: str | None = None, ax=None, path=None
+    result, value: str = "tf", x: str | None = None, y: str | None = None, ax=None, path=None,
+    vmin: float | None = None, vmax: float | None = None,
 ) -> Plot:
-    """A sweep's ``value`` as a heat map over two grid axes (a line over one); infeasible cells blank."""
+    """A sweep's ``value`` as a heat map over two grid axes (a line over one); infeasible cells blank.
+
+    ``vmin``/``vmax`` fix the colour range (maps shown side by side share one)."""
     ax = _panels(ax, 1, (6, 4))[0]
     table = result.map(value, x, y)
     lines = []
@@ -591,7 +594,7 @@ def plot_sweep(
         ax.set_ylabel(_sweep_label(value))
     else:
         data = table.to_numpy(dtype=float)
-        im = ax.imshow(data, origin="lower", aspect="auto", cmap="viridis")
+        im = ax.imshow(data, origin="lower", aspect="auto", cmap="viridis", vmin=vmin, vmax=vmax)
         lines.append(im)
         ax.set_xticks(range(len(table.columns)), [_tick(table.columns.name, v) for v in table.columns])
         ax.set_yticks(range(len(table.index)), [_tick(table.index.name, v) for v in table.index])
