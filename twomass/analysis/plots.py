@@ -96,6 +96,16 @@ def _panels(ax, n: int, figsize, sharex: bool = True) -> np.ndarray:
     return np.atleast_1d(ax)
 
 
+def _columns(ax, n: int, figsize) -> np.ndarray:
+    """``n`` Axes side by side: the ones given, or a new constrained-layout figure of ``n`` columns."""
+    import matplotlib.pyplot as plt
+
+    if ax is None:
+        _, ax = plt.subplots(1, n, figsize=figsize, constrained_layout=True, squeeze=False)
+        return ax[0]
+    return np.atleast_1d(ax)
+
+
 def _done(axes, lines, path) -> Plot:
     axes = np.atleast_1d(axes)
     for ax in axes:
@@ -869,12 +879,7 @@ def plot_search_history(design, ax=None, path=None) -> Plot:
 def plot_experiments(records, ax=None, path=None) -> Plot:
     """Identification experiments (:class:`~twomass.rig.procedures.Record`): θ₁ and θ₂ (rad)
     against the time each was read (s), one panel per experiment."""
-    import matplotlib.pyplot as plt
-
-    if ax is None:
-        _, ax = plt.subplots(1, len(records), figsize=(4 * len(records), 3), constrained_layout=True, squeeze=False)
-        ax = ax[0]
-    axes = np.atleast_1d(ax)
+    axes = _columns(ax, len(records), (4 * len(records), 3))
     lines = []
     for a, r in zip(axes, records, strict=True):
         lines += a.plot(r.t_read, r.theta1, label="θ₁")
@@ -891,13 +896,8 @@ def plot_predicted_measured(mc, measured: dict, ax=None, path=None) -> Plot:
     """Final error of θ₁ (% of θf): the Monte Carlo's plants (``mc``, a
     :class:`~twomass.scale.sweep.MonteCarlo`) against the runs measured on the rig, one panel per
     design; ``measured`` maps a design name to its runs' final errors (% of θf)."""
-    import matplotlib.pyplot as plt
-
     names = list(measured)
-    if ax is None:
-        _, ax = plt.subplots(1, len(names), figsize=(6 * len(names), 3.5), constrained_layout=True, squeeze=False)
-        ax = ax[0]
-    axes = np.atleast_1d(ax)
+    axes = _columns(ax, len(names), (6 * len(names), 3.5))
     lines = []
     for a, name in zip(axes, names, strict=True):
         group = mc.frame[mc.frame.design == name]
