@@ -167,3 +167,19 @@ def test_a_design_figure_names_the_design_kind(table1):
         assert art.lines[0].get_label() == d.kind
     finally:
         plt.close(art.figure)
+
+
+def test_one_colour_per_design_kind_whatever_the_order(table1, things):
+    """A design keeps its colour from figure to figure, in whatever order the designs come."""
+    from matplotlib.colors import to_hex
+
+    d, _ = things
+    first = plots.plot_profiles({"nominal": (d.u, d.T), "robust k": (d.u, d.T)})
+    second = plots.plot_omega1(table1, {"robust k": (d.u, d.T), "nominal": (d.u, d.T)})
+    try:
+        for p in (first, second):
+            shown = {line.get_label(): to_hex(line.get_color()) for line in p.lines}
+            assert shown["nominal"] == to_hex(plots.design_colour("nominal"))
+            assert shown["robust k"] == to_hex(plots.design_colour("robust")) != shown["nominal"]
+    finally:
+        plt.close("all")

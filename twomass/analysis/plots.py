@@ -10,6 +10,7 @@ command line draw through these functions too.
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -49,6 +50,7 @@ __all__ = [
     "plot_predicted_measured",
     "plot_loop_gain",
     "label_points",
+    "design_colour",
 ]
 
 
@@ -94,6 +96,32 @@ def _panels(ax, n: int, figsize, sharex: bool = True) -> np.ndarray:
         _, ax = plt.subplots(n, 1, sharex=sharex, figsize=figsize, constrained_layout=True, squeeze=False)
         return ax[:, 0]
     return np.atleast_1d(ax)
+
+
+#: One colour per kind of design on every page: the first word that matches the design's name wins.
+DESIGN_COLOURS = (
+    ("order 2", "tab:purple"),
+    ("minimax", "tab:brown"),
+    ("residual", "tab:pink"),
+    ("band", "tab:green"),
+    ("zvd", "tab:olive"),
+    ("zv", "tab:cyan"),
+    ("ei", "tab:gray"),
+    ("pid", "tab:red"),
+    ("robust", "tab:orange"),
+    ("nominal", "tab:blue"),
+)
+
+
+def design_colour(name) -> str | None:
+    """The colour of a design kind on every figure (``"robust k, friction band"`` is the band's);
+    None (matplotlib's cycle) for a name of none of the kinds."""
+    words = re.findall(r"[a-z0-9]+", str(name).lower())
+    text = " ".join(words)
+    for key, colour in DESIGN_COLOURS:
+        if (" " in key and key in text) or key in words:
+            return colour
+    return None
 
 
 def _columns(ax, n: int, figsize) -> np.ndarray:
@@ -218,7 +246,7 @@ def plot_omega1(params, profiles: dict, ax=None, floor=None, landing=None, ylabe
         label = name
         if landing is not None:
             label = f"{name}: {tr.stops_before(landing)} stops before the landing window"
-        lines += ax.plot(t, tr.at(t)[:, 2], label=label)
+        lines += ax.plot(t, tr.at(t)[:, 2], label=label, color=design_colour(name))
     if floor is not None:
         ax.axhline(floor, color="0.4", ls="--", lw=1, label=f"floor {floor:g} rad/s")
     if landing is not None:
@@ -323,7 +351,7 @@ def plot_profiles(profiles: dict, ax=None, path=None) -> Plot:
     lines = []
     for a, (name, (u, T)) in zip(axes, profiles.items(), strict=False):
         t = np.arange(len(u) + 1) * T
-        lines += a.step(t, np.append(u, 0.0) * 1e3, where="post", label=name)
+        lines += a.step(t, np.append(u, 0.0) * 1e3, where="post", label=name, color=design_colour(name))
         a.set_ylabel("u (mN·m)")
         a.set_title(f"{name}: tf = {len(u) * T:.3f} s")
         a.grid(True, alpha=0.3)
@@ -444,7 +472,7 @@ def plot_friction_curve(curve, ax=None, path=None) -> Plot:
     art = []
     scale = 100 / (abs(curve.theta_f) or 1.0)
     for name, e in curve.final_error.items():
-        (line,) = ax.plot(100 * curve.errors, scale * e, marker=".", label=name)
+        (line,) = ax.plot(100 * curve.errors, scale * e, marker=".", label=name, color=design_colour(name))
         art.append(line)
         art += ax.plot(100 * curve.errors, scale * curve.floor[name], ls="--", lw=0.8, color=line.get_color())
     ax.axhline(0, color="k", lw=0.5)
@@ -460,7 +488,7 @@ def plot_robustness_curve(curve, ax=None, path=None) -> Plot:
     ax = _panels(ax, 1, (6, 3.5))[0]
     art = []
     for name, v in curve.vibration.items():
-        art += ax.plot(100 * curve.errors, v * 1e3, marker=".", label=name)
+        art += ax.plot(100 * curve.errors, v * 1e3, marker=".", label=name, color=design_colour(name))
     ax.set_xlabel(f"error in {curve.parameter} (%)")
     ax.set_ylabel("residual spring torque p-p (mN·m)")
     _legend(ax)
@@ -486,12 +514,17 @@ def plot_spread(groups: dict, key: str = "error1_pct", ax=None, path=None, title
     """
     ax = _panels(ax, 1, (6, 3.5))[0]
     data = [[m[key] for m in rows] for rows in groups.values()]
-    art = ax.boxplot(data, whis=1.5)
+    art = ax.boxplot(data, whis=1.5, patch_artist=True, medianprops={"color": "k"})
+    for box, name in zip(art["boxes"], groups, strict=True):
+        box.set_facecolor(design_colour(name) or "0.85")
+        box.set_alpha(0.45)
     ax.set_xticks(range(1, len(groups) + 1), list(groups), rotation=15)
     ax.set_ylabel(SPREAD_LABELS.get(key, key.replace("_pct", " (% of θf)")))
     ax.set_xlabel("run set")
     what = SPREAD_LABELS.get(key, key).split(" (")[0]
-    ax.set_title(title or f"{what}: one box per run set ({sum(map(len, data))} runs)", fontsize=9)
+    sizes = sorted({len(d) for d in data})
+    runs = f"{sizes[0]} runs each" if len(sizes) == 1 else f"{', '.join(str(len(d)) for d in data)} runs"
+    ax.set_title(title or f"{what}: one box per run set ({runs})", fontsize=9)
     ax.grid(True, alpha=0.3)
     plot = _done(ax, art["boxes"], path)
     plot.boxplot = art
@@ -624,7 +657,8 @@ def plot_monte_carlo(mc, value: str = "error1", ax=None, path=None, bins: int = 
     scale, unit = (100.0 / mc.theta_f, "% of θf") if value.startswith("error") else (1e3, "mN·m")
     for name, group in mc.frame.groupby("design"):
         *_, patches = ax.hist(
-            group[value].to_numpy() * scale, bins=bins, alpha=0.55, label=f"{name} ({len(group)} plants)"
+            group[value].to_numpy() * scale, bins=bins, alpha=0.55, label=f"{name} ({len(group)} plants)",
+            color=design_colour(name),
         )
         lines += list(patches)
     ax.set_xlabel(f"{value} ({unit})")
