@@ -282,7 +282,8 @@ def solve_chain(problem: ChainProblem, T: float, N: int):
     sigma = _scales(problem, N * T)[:D]
     As, Bs = Ad * (1.0 / sigma)[:, None] * sigma[None, :], Bd / sigma
     fc, um = ch.fc[0], problem.umax
-    G, g = _sensitivity_rows(problem, T, N)
+    final_map = _final_map(problem, T, N)
+    G, g = _sensitivity_rows(problem, *final_map)
     r = D + len(G)  # final conditions, each with a slack pair
     nv = N + N * D + 2 * r  # v (u/Umax), z_1 … z_N (scaled states), s+, s-
     eye_N = sparse.eye(N, format="csr")
@@ -312,7 +313,7 @@ def solve_chain(problem: ChainProblem, T: float, N: int):
         return "infeasible", None, None
     if res.fun > FEASIBLE_VIOLATION:
         return f"undecided (least violation {res.fun:.1e}, between the thresholds)", None, None
-    u = polish(problem, T, res.x[:N] * um)
+    u = polish(problem, T, res.x[:N] * um, final_map=final_map)
     return "feasible", u, _recursion(ch, T, u)
 
 
@@ -337,11 +338,12 @@ def _final_map(problem: ChainProblem, T: float, N: int) -> tuple[np.ndarray, np.
     return M, target + M.sum(axis=1) * problem.chain.fc[0]
 
 
-def polish(problem: ChainProblem, T: float, u: np.ndarray, rounds: int = 3) -> np.ndarray:
+def polish(problem: ChainProblem, T: float, u: np.ndarray, rounds: int = 3, final_map=None) -> np.ndarray:
     """``u`` (N·m) moved by the least-norm change that puts the final state on the target and the
     sensitivities' stretches on zero to round-off (the LP meets them to its tolerance, ~1e-7);
-    only samples inside their torque bounds move. The LP's other constraints move by as little."""
-    M, m = _final_map(problem, T, len(u))
+    only samples inside their torque bounds move. The LP's other constraints move by as little.
+    ``final_map``: :func:`_final_map` of this horizon, when the caller has it already."""
+    M, m = final_map if final_map is not None else _final_map(problem, T, len(u))
     lo = np.zeros(len(u))
     lo[0] = problem.chain.fs[0]
     u = np.array(u, dtype=float)
@@ -356,30 +358,13 @@ def polish(problem: ChainProblem, T: float, u: np.ndarray, rounds: int = 3) -> n
     return u
 
 
-def _sensitivity_rows(problem: ChainProblem, T: float, N: int) -> tuple[np.ndarray, np.ndarray]:
-    """Rows on ``v = u/Umax`` that zero every stretch of every sensitivity at tf: ``G v = g``.
-
-    With the augmented ZOH ``X(j+1) = Ad X(j) + Bd (u(j) − fc1)`` from rest, the final
-    sensitivity stretches are ``P X(N) = Σ_j P Ad^(N−1−j) Bd (u(j) − fc1)``; each row is scaled to
-    unit largest coefficient.
-    """
-    if not problem.robust:
-        return np.zeros((0, N)), np.zeros(0)
+def _sensitivity_rows(problem: ChainProblem, M: np.ndarray, m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rows on ``v = u/Umax`` that zero every stretch of every sensitivity at tf: ``G v = g``, the
+    sensitivity rows of the final map (:func:`_final_map`, below its 2n final-state rows), each
+    scaled to unit largest coefficient."""
     n = problem.chain.n
-    Aa, Ba = _augmented(problem)
-    Ad, Bd = _zoh(Aa, Ba, T)
-    stretch = _stretch_rows(n)
-    P = np.zeros((stretch.shape[0] * len(problem.robust), Ad.shape[0]))
-    for i in range(len(problem.robust)):
-        P[i * stretch.shape[0]:(i + 1) * stretch.shape[0], (i + 1) * 2 * n:(i + 2) * 2 * n] = stretch
-    coef = np.empty((P.shape[0], N))
-    R = P
-    for j in range(N - 1, -1, -1):  # R = P Ad^(N-1-j)
-        coef[:, j] = R @ Bd
-        R = R @ Ad
-    G = coef * problem.umax
-    g = coef.sum(axis=1) * problem.chain.fc[0]
-    scale = np.abs(G).max(axis=1)
+    G, g = M[2 * n:] * problem.umax, m[2 * n:]
+    scale = np.abs(G).max(axis=1) if len(G) else np.zeros(0)
     scale[scale == 0] = 1.0
     return G / scale[:, None], g / scale
 
