@@ -43,16 +43,11 @@ def laplacian(values) -> np.ndarray:
     return L
 
 
-def _per(values, n: int, name: str, default_first=None) -> tuple[float, ...]:
-    """``values`` as a tuple of ``n`` floats; a scalar fills the first entry (the rest 0)."""
-    if values is None:
-        return (0.0,) * n
-    if np.ndim(values) == 0:
-        return (float(values),) + (0.0,) * (n - 1)
-    out = tuple(float(v) for v in values)
-    if len(out) != n:
-        raise ValueError(f"{name} has {len(out)} values; a chain of {len(out) if name == 'J' else n} disks needs {n}")
-    return out
+def _plain(value):
+    """Numpy arrays and scalars as the Python lists and numbers they hold (the schema takes those)."""
+    if isinstance(value, np.ndarray | list | tuple):
+        return [_plain(v) for v in value]
+    return value.item() if isinstance(value, np.generic) else value
 
 
 @dataclass(frozen=True)
@@ -74,9 +69,10 @@ class Chain:
 
     Raises
     ------
-    ValueError
+    SchemaError
         A non-positive inertia or stiffness, a negative friction or damping, ``fs < fc`` on a
-        disk, arrays of the wrong length, or fewer than two disks; the message names the key.
+        disk, arrays of the wrong length, or fewer than two disks; the message names the key, as
+        for a chain plant file (:class:`twomass.core.schema.chain.ChainFile`, one declaration).
     """
 
     J: tuple
@@ -87,27 +83,20 @@ class Chain:
     b: tuple = None
 
     def __post_init__(self) -> None:
-        J = tuple(float(v) for v in np.atleast_1d(self.J))
-        n = len(J)
-        if n < 2:
-            raise ValueError(f"J has {n} value: a chain has at least 2 disks")
+        from twomass.core.schema.base import validate
+        from twomass.core.schema.chain import ChainFile, per_disk
+
+        given = {"J": self.J, "k": self.k, "fc": self.fc, "fs": self.fs, "c": self.c, "b": self.b}
+        record = validate(ChainFile, {key: _plain(v) for key, v in given.items() if v is not None}, "chain")
+        n = len(record.J)  # the one declaration of the chain's rules, as a plant file's
         fields = {
-            "J": J,
-            "k": _per(self.k, n - 1, "k"),
-            "fc": _per(self.fc, n, "fc"),
-            "fs": _per(self.fs, n, "fs"),
-            "c": _per(self.c, n - 1, "c"),
-            "b": _per(self.b, n, "b"),
+            "J": tuple(record.J),
+            "k": tuple(record.k),
+            "fc": per_disk(record.fc, n),
+            "fs": per_disk(record.fs, n),
+            "c": tuple(record.c) if record.c else (0.0,) * (n - 1),
+            "b": tuple(record.b) if record.b else (0.0,) * n,
         }
-        for name, values in fields.items():
-            for i, v in enumerate(values, start=1):
-                positive = name in ("J", "k")
-                if not math.isfinite(v) or (v <= 0 if positive else v < 0):
-                    limit = "positive" if positive else "at least 0"
-                    raise ValueError(f"{name}{i} = {v!r}: must be {limit} ({_UNITS[name]})")
-        for i, (fc, fs) in enumerate(zip(fields["fc"], fields["fs"], strict=True), start=1):
-            if fs < fc:
-                raise ValueError(f"fs{i} = {fs!r} N·m is below fc{i} = {fc!r} N·m: static friction is at least Coulomb's")
         for name, values in fields.items():
             object.__setattr__(self, name, values)
 
@@ -123,11 +112,7 @@ class Chain:
     @classmethod
     def from_record(cls, record) -> Chain:
         """The chain of a validated chain plant file (:class:`twomass.core.schema.chain.ChainFile`)."""
-        from twomass.core.schema.chain import per_disk
-
-        n = len(record.J)
-        return cls(J=tuple(record.J), k=tuple(record.k), fc=per_disk(record.fc, n), fs=per_disk(record.fs, n),
-                   c=tuple(record.c) if record.c else None, b=tuple(record.b) if record.b else None)
+        return cls(J=record.J, k=record.k, fc=record.fc, fs=record.fs, c=record.c, b=record.b)
 
     @classmethod
     def from_parameters(cls, p) -> Chain:
@@ -196,9 +181,6 @@ class Chain:
         J = ", ".join(fmt(v, "N·m·s²", 3) for v in self.J)
         k = ", ".join(fmt(v, "N·m/rad", 3) for v in self.k)
         return f"{self.n} disks: J {J}; k {k}; fc {fmt(self.fc[0], 'N·m', 3)}, fs {fmt(self.fs[0], 'N·m', 3)} on disk 1"
-
-
-_UNITS = {"J": "N·m·s²", "k": "N·m/rad", "fc": "N·m", "fs": "N·m", "c": "N·m·s/rad", "b": "N·m·s/rad"}
 
 
 def parameter_index(name: str, n: int) -> int:
