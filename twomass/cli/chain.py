@@ -12,7 +12,7 @@ import json
 import sys
 from pathlib import Path
 
-from twomass.cli.inputs import check_writable, robust_names
+from twomass.cli.inputs import check_writable, given_value, robust_names
 from twomass.cli.options import EXIT_INFEASIBLE, EXIT_OK, BadInput
 
 __all__ = ["is_chain_file", "run"]
@@ -69,19 +69,16 @@ def _problem(args):
 
     try:
         chain, design, name = read_chain(args.params)
-        values = {}
-        for option, attr, key, unit in (("--theta", "theta", "theta_f", "rad"), ("--umax", "umax", "umax", "N·m"),
-                                        ("--T", "T", "T", "s")):
-            value = getattr(args, attr, None)
-            if value is None:
-                value = design.get(key, design.get("hardware_period") if key == "T" else None)
-            if value is None:
-                raise BadInput(f"{option} not given and the [design] table of {args.params} has no {key} ({unit})")
-            values[key] = value
-        problem = ChainProblem(chain, values["theta_f"], values["umax"], robust=robust_names(args.robust))
+        if "T" not in design and "hardware_period" in design:  # the rig's period is the step
+            design = {**design, "T": design["hardware_period"]}
+        source = f"file {args.params}"
+        theta_f = given_value(args, "--theta", "theta", design, "theta_f", source, "RAD")
+        umax = given_value(args, "--umax", "umax", design, "umax", source, "NM")
+        T = given_value(args, "--T", "T", design, "T", source, "S")
+        problem = ChainProblem(chain, theta_f, umax, robust=robust_names(args.robust))
     except ValueError as exc:
         raise BadInput(str(exc)) from None
-    return problem, values["T"], name
+    return problem, T, name
 
 
 def _print_text(design, name: str) -> None:
