@@ -70,8 +70,9 @@ def check_figure(fig) -> list[FigureProblem]:
     fig.draw_without_rendering()
     renderer = fig.canvas.get_renderer()
     boxes, legends, problems = [], [], []
-    for i, ax in enumerate(_panels(fig), start=1):
-        where = f"panel {i}" if len(_panels(fig)) > 1 else "the axes"
+    panels = _panels(fig)
+    for i, ax in enumerate(panels, start=1):
+        where = f"panel {i}" if len(panels) > 1 else "the axes"
         boxes += _axes_texts(ax, where, renderer)
         legends += _legend_boxes(ax, where, renderer)
         problems += _clipped(ax, where, renderer)
