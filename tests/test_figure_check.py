@@ -54,11 +54,20 @@ def test_a_legend_over_the_data_is_found():
     assert _kinds(fig) == ["covers data"]
 
 
-@pytest.mark.parametrize("text", ["theta1 (rad)", "within +-2 %", "omega1 <= 3", "error of theta_f"])
+@pytest.mark.parametrize("text", ["theta1 (rad)", "within +-2 %", "omega1 <= 3", "error of theta_f", "theta3 of 3 disks"])
 def test_ascii_notation_is_found(text):
     fig, ax = _clean()
     ax.set_title(text)
     assert _kinds(fig) == ["notation"]
+
+
+def test_every_disk_of_a_chain_has_its_symbol():
+    from twomass.core.symbols import label, plain, symbol
+
+    assert [symbol(f"theta{i}") for i in (1, 3, 12)] == ["θ₁", "θ₃", "θ₁₂"]
+    assert symbol("k2") == "k₂" and symbol("J4") == "J₄" and symbol("omega5") == "ω₅" and symbol("plant") == "plant"
+    assert plain("theta4 within +-1 % of theta_f") == "θ₄ within ±1 % of θf"
+    assert label("omega3", "rad/s") == "ω₃ (rad/s)"
 
 
 def test_crowded_tick_labels_are_found():

@@ -27,6 +27,7 @@ __all__ = [
     "design_figure",
     "design_layout",
     "plot_trajectory",
+    "plot_chain_trajectory",
     "plot_profiles",
     "plot_extremes",
     "plot_box_evolution",
@@ -340,6 +341,40 @@ def plot_trajectory(traj, ax=None, dt: float | None = None, label: str | None = 
     lines += axes[2].plot(smp.t, smp.spring_torque() * 1e3, label=label)
     axes[2].set_ylabel("spring torque (mN·m)")
     axes[2].set_xlabel("time (s)")
+    for a in axes:
+        a.grid(True, alpha=0.3)
+    return _done(axes, lines, path)
+
+
+def plot_chain_trajectory(traj, theta_f: float | None = None, ax=None, path=None) -> Plot:
+    """A chain's exact response: every disk's angle (rad, θf dashed), ω₁ (rad/s) with disk 1's stuck
+    spans shaded, and every spring's torque (mN·m), against time (s).
+
+    ``traj`` is a :class:`twomass.plant.chain_simulate.ChainTrajectory`."""
+    from twomass.core.symbols import symbol
+
+    axes = _panels(ax, 3, (7, 7))
+    n = traj.chain.n
+    t, x = traj.resample(min(traj.T, 1e-3))
+    lines = []
+    for i in range(n):
+        lines += axes[0].plot(t, x[:, i], label=symbol(f"theta{i + 1}"))
+    if theta_f is not None:
+        axes[0].axhline(theta_f, color="0.5", ls="--", lw=0.8, label="θf")
+    axes[0].set_ylabel("angle (rad)")
+    axes[0].set_title(f"{n} disks: exact stick–slip simulation")
+    _legend(axes[0])
+    lines += axes[1].plot(t, x[:, n], color="tab:blue")
+    axes[1].set_ylabel("ω₁ (rad/s)")
+    if 1 in traj.friction_disks:
+        stuck = traj.modes[:, traj.friction_disks.index(1)] == 0
+        for k in np.nonzero(stuck[:-1])[0]:
+            axes[1].axvspan(traj.t[k], traj.t[k + 1], color="tab:red", alpha=0.15, lw=0)
+    for i, torque in enumerate(traj.spring_torques(x).T, start=1):
+        lines += axes[2].plot(t, torque * 1e3, label=f"spring {i}")
+    axes[2].set_ylabel("spring torque (mN·m)")
+    axes[2].set_xlabel("time (s)")
+    _legend(axes[2])
     for a in axes:
         a.grid(True, alpha=0.3)
     return _done(axes, lines, path)

@@ -1,9 +1,10 @@
-"""``twomass design --params CHAIN.toml``: the least feasible horizon of a chain of n disks.
+"""The commands for a chain of more than two disks: ``design`` and ``simulate`` with ``--params CHAIN.toml``.
 
 A plant file in the array form with more than two disks (:mod:`twomass.core.schema.chain`) comes
-here from ``twomass design``. It takes the move from the options or the file's ``[design]``
-table, ``--robust`` (``k`` = every spring, ``k2``, ``J3``), ``--json`` and ``--out``; any other
-design option is refused by name, not ignored (the chain design does not model it yet).
+here from ``twomass design`` and ``twomass simulate``. ``design`` takes the move from the options or
+the file's ``[design]`` table, ``--robust`` (``k`` = every spring, ``k2``, ``J3``), ``--json`` and
+``--out``; ``simulate`` takes ``--profile``, ``--theta``, ``--settle``, ``--json`` and ``--plot``. Any
+other option is refused by name, not ignored (the chain does not serve it yet).
 """
 
 from __future__ import annotations
@@ -14,11 +15,15 @@ from pathlib import Path
 
 from twomass.cli.inputs import check_writable, given_value, robust_names
 from twomass.cli.options import EXIT_INFEASIBLE, EXIT_OK, BadInput
+from twomass.cli.output import check_finite
 
-__all__ = ["is_chain_file", "run"]
+__all__ = ["is_chain_file", "run", "simulate"]
 
 #: The design options a chain design applies.
 APPLIED = {"params", "theta", "umax", "T", "robust", "json", "out", "command", "func", "plant_source"}
+
+#: The simulate options a chain simulation applies.
+SIMULATE_APPLIED = {"profile", "params", "theta", "settle", "json", "plot", "command", "func", "plant_source"}
 
 
 def is_chain_file(path) -> bool:
@@ -54,12 +59,22 @@ def run(args, defaults: dict) -> int:
     return EXIT_OK
 
 
-def _refuse_unapplied(args, defaults: dict) -> None:
-    given = [key for key, value in vars(args).items() if key in defaults and key not in APPLIED and value != defaults[key]]
+def _refuse_unapplied(
+    args,
+    defaults: dict,
+    applied=APPLIED,
+    takes="a chain design takes --theta, --umax, --T, --robust, --json and --out",
+) -> None:
+    given = [
+        key
+        for key, value in vars(args).items()
+        if key in defaults and key not in applied and value != defaults[key]
+    ]
     if given:
         option = "--" + given[0].replace("_", "-")
-        raise BadInput(f"{option} is not applied to a chain of disks yet (it applies to the two-mass plant); "
-                       "a chain design takes --theta, --umax, --T, --robust, --json and --out")
+        raise BadInput(
+            f"{option} is not applied to a chain of disks yet (it applies to the two-mass plant); {takes}"
+        )
 
 
 def _problem(args):
@@ -86,14 +101,20 @@ def _print_text(design, name: str) -> None:
 
     pr, check = design.problem, design.check()
     robust = f"robust to {', '.join(pr.robust)}" if pr.robust else "nominal"
-    print(f"{robust} design for {name} ({pr.chain.describe()}): tf = {fmt(design.tf, 's')} "
-          f"(N = {design.N}, T = {fmt(design.T * 1e3, 'ms')}), peak torque {fmt(max(design.u), 'N·m')}; "
-          f"{len(design.trials)} LP solves in {fmt(sum(t.seconds for t in design.trials), 's', 3)}")
+    print(
+        f"{robust} design for {name} ({pr.chain.describe()}): tf = {fmt(design.tf, 's')} "
+        f"(N = {design.N}, T = {fmt(design.T * 1e3, 'ms')}), peak torque {fmt(max(design.u), 'N·m')}; "
+        f"{len(design.trials)} LP solves in {fmt(sum(t.seconds for t in design.trials), 's', 3)}"
+    )
     print(f"certificate: {design.certificate()}")
-    print(f"check (plain recursion, apart from the LP): every disk ends {fmt(check['final_error'], '', 2)} of θf "
-          f"from rest at θf; least ω₁ inside the move {fmt(check['omega1_min'], 'rad/s', 3)} (disk 1 never stops)")
-    print(f"designed for: θf {fmt(pr.theta_f, 'rad')}, Umax {fmt(pr.umax, 'N·m')}, T {fmt(design.T, 's')}, "
-          f"plant {name}, {robust}")
+    print(
+        f"check (plain recursion, apart from the LP): every disk ends {fmt(check['final_error'], '', 2)} of θf "
+        f"from rest at θf; least ω₁ inside the move {fmt(check['omega1_min'], 'rad/s', 3)} (disk 1 never stops)"
+    )
+    print(
+        f"designed for: θf {fmt(pr.theta_f, 'rad')}, Umax {fmt(pr.umax, 'N·m')}, T {fmt(design.T, 's')}, "
+        f"plant {name}, {robust}"
+    )
 
 
 def _write(path, design, record: dict) -> None:
@@ -106,5 +127,150 @@ def _write(path, design, record: dict) -> None:
     path.write_text("\n".join(lines) + "\n")
     record_path = path.with_suffix(".chain.json")
     record_path.write_text(json.dumps(record, indent=1))
-    print(f"twomass design: wrote {path} (t, u) and {record_path} (the chain design it was computed for)",
-          file=sys.stderr)
+    print(
+        f"twomass design: wrote {path} (t, u) and {record_path} (the chain design it was computed for)",
+        file=sys.stderr,
+    )
+
+
+# -- simulate ----------------------------------------------------------------------------------------
+def simulate(args, defaults: dict) -> int:
+    """Simulate a profile exactly on the chain of ``args.params``: every disk's final error, the last
+    disk's residual vibration and every spring's, the friction events of every disk."""
+    from twomass.core import limits
+
+    _refuse_unapplied(
+        args,
+        defaults,
+        SIMULATE_APPLIED,
+        "a chain simulation takes --profile, --params, --theta, --settle, --json and --plot",
+    )
+    u, T, record = _profile_and_record(args.profile)
+    if args.plot:
+        check_writable(args.plot, "--plot")
+    limits.check_wait("--settle", args.settle, limits.MAX_WAIT)
+    limits.check_samples("--settle", args.settle, (len(u) * T + args.settle) / T)
+    chain, theta_f, name, source = _chain_and_target(args, record)
+    if record is not None and abs(record["T"] - T) > 1e-9 * T:
+        raise BadInput(
+            f"profile {args.profile}: step {T:g} s, but its design record says T = {record['T']:g} s"
+        )
+    from twomass.plant.chain_simulate import simulate_chain
+
+    tr = simulate_chain(chain, u, T, t_end=len(u) * T + args.settle)
+    out = _simulation_record(tr, theta_f, len(u) * T) | {
+        "plant_file": str(args.params),
+        "plant_name": name,
+        "theta_f_source": source,
+        "designed_for": _designed_for(record),
+    }
+    check_finite(out, "simulate")
+    print(json.dumps(out)) if args.json else _print_simulation(out)
+    if args.plot:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        from twomass.analysis.plots import caption, savefig
+
+        plot = tr.plot(theta_f=theta_f)
+        caption(plot.figure, f"plant {name} ({chain.n} disks), θf {theta_f:g} rad, open loop")
+        savefig(plot, args.plot)
+    return EXIT_OK
+
+
+def _profile_and_record(profile):
+    """The profile's ``(u, T)`` and its chain design record (``PROFILE.chain.json``) or None."""
+    from twomass.cli.inputs import read_profile
+
+    u, T = read_profile(profile)
+    path = Path(profile).with_suffix(".chain.json")
+    if not path.exists():
+        return u, T, None
+    try:
+        record = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise BadInput(f"design record {path} is not readable JSON: {exc}") from None
+    missing = [
+        key for key in ("T", "theta_f", "umax", "n_disks") if not isinstance(record.get(key), int | float)
+    ]
+    if missing:
+        raise BadInput(f"design record {path} has no number {missing[0]!r}")
+    if u.max(initial=0.0) > record["umax"] * (1 + 1e-6):
+        raise BadInput(
+            f"profile {profile}: u reaches {u.max()!r} N·m, above Umax = {record['umax']:g} N·m of {path}"
+        )
+    return u, T, record
+
+
+def _chain_and_target(args, record):
+    """The chain of ``--params`` and θf: ``--theta``, else the profile's record, else the file's ``[design]``."""
+    from twomass.plant.chain import read_chain
+
+    try:
+        chain, design, name = read_chain(args.params)
+    except ValueError as exc:
+        raise BadInput(str(exc)) from None
+    if record is not None and record["n_disks"] != chain.n:
+        raise BadInput(
+            f"profile {args.profile} was designed for {record['n_disks']} disks; {args.params} has {chain.n}"
+        )
+    if args.theta is not None:
+        return chain, args.theta, name, "--theta"
+    if record is not None:
+        return (
+            chain,
+            record["theta_f"],
+            name,
+            f"design record {Path(args.profile).with_suffix('.chain.json')}",
+        )
+    theta_f = given_value(args, "--theta", "theta", design, "theta_f", f"file {args.params}", "RAD")
+    return chain, theta_f, name, f"the [design] table of {args.params}"
+
+
+def _designed_for(record) -> dict | None:
+    if record is None:
+        return None
+    keys = ("theta_f", "umax", "T", "robust", "tf", "plant_name", "plant")
+    return {key: record.get(key) for key in keys}
+
+
+def _simulation_record(tr, theta_f: float, tf: float) -> dict:
+    """The exact run's measures: final errors (rad), residual vibration after tf, events."""
+    import numpy as np
+
+    n = tr.chain.n
+    t, x = tr.resample(tr.T)
+    after = t >= tf - 1e-12
+    springs = tr.spring_torques(x[after])
+    return {
+        "n_disks": n,
+        "T": tr.T,
+        "tf": tf,
+        "t_end": tr.t_end,
+        "theta_f": theta_f,
+        "final_error": {f"theta{i + 1}": float(tr.x[-1, i] - theta_f) for i in range(n)},
+        "final_velocity": {f"omega{i + 1}": float(tr.x[-1, n + i]) for i in range(n)},
+        "residual_vibration": {f"theta{n}_p2p": float(np.ptp(x[after, n - 1]))}
+        | {f"spring{i + 1}_p2p": float(np.ptp(springs[:, i])) for i in range(n - 1)},
+        "friction_disks": list(tr.friction_disks),
+        "sticks_before_tf": {f"disk{d}": tr.sticks(d, before=tf - 1e-9) for d in tr.friction_disks},
+        "reversed": {f"disk{d}": tr.reversed(d) for d in tr.friction_disks},
+        "events": [{"t": e.t, "kind": e.kind, "disk": e.disk} for e in tr.events],
+    }
+
+
+def _print_simulation(out: dict) -> None:
+    from twomass.core.quantity import fmt
+    from twomass.core.symbols import symbol
+
+    n = out["n_disks"]
+    errors = ", ".join(f"{symbol(k)} {fmt(v, 'rad', 3, signed=True)}" for k, v in out["final_error"].items())
+    rv = out["residual_vibration"]
+    springs = ", ".join(fmt(rv[f"spring{i}_p2p"], "N·m", 3) for i in range(1, n))
+    sticks = ", ".join(f"disk {k.removeprefix('disk')} {v} times" for k, v in out["sticks_before_tf"].items())
+    print(
+        f"plant {out['plant_name']} ({n} disks), θf {fmt(out['theta_f'], 'rad')} ({out['theta_f_source']}), "
+        f"open loop: final error {errors}; residual vibration of {symbol(f'theta{n}')} "
+        f"{fmt(rv[f'theta{n}_p2p'], 'rad', 3)} p-p, of the springs {springs} p-p; stops before tf: "
+        f"{sticks or 'no friction disk'}; {len(out['events'])} friction events"
+    )

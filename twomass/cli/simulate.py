@@ -26,6 +26,9 @@ from twomass.core.quantity import fmt, fmt_range
 
 __all__ = ["add", "run"]
 
+#: Every option's default (what a chain simulation compares against to refuse what it does not apply).
+DEFAULTS: dict = {}
+
 
 def add(sub) -> None:
     """``twomass simulate``: exact simulation of a profile, or virtual runs."""
@@ -54,13 +57,18 @@ def add(sub) -> None:
         "as the open-loop runs of the same --seed",
     )
     add_plant_error_options(s)
+    DEFAULTS.update({a.dest: a.default for a in s._actions if a.dest != "help"})
 
 
 def run(args) -> int:
     from pathlib import Path
 
+    from twomass.cli.chain import is_chain_file
+    from twomass.cli.chain import simulate as chain_simulate
     from twomass.plant.experiments import virtual_experiments
 
+    if is_chain_file(args.params):  # more than two disks: the chain's own simulation
+        return chain_simulate(args, DEFAULTS)
     u, T, intent = read_profile_intent(args.profile)
     if args.plot:
         check_writable(args.plot, "--plot")

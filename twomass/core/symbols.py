@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import re
 
-__all__ = ["ASCII", "SYMBOLS", "label", "plain"]
+__all__ = ["ASCII", "SYMBOLS", "label", "plain", "symbol"]
 
 #: ASCII name -> symbol, for states, the move and the plant.
 SYMBOLS = {
@@ -31,16 +31,33 @@ SYMBOLS = {
     "eps": "ε",
 }
 
+#: Subscript digits, for the disks and springs of a chain (``theta12`` → θ₁₂).
+SUBSCRIPTS = str.maketrans("0123456789", "₀₁₂₃₄₅₆₇₈₉")
+
+#: Indexed names of a chain's quantities and their letters.
+INDEXED = re.compile(r"^(theta|omega|J|b|k|c)(\d+)$")
+LETTERS = {"theta": "θ", "omega": "ω", "J": "J", "b": "b", "k": "k", "c": "c"}
+
 #: ASCII operators -> their signs.
 OPERATORS = {"+-": "±", "<=": "≤", ">=": "≥"}
 
 #: What a figure must not show: the ASCII names of states and the move, and ASCII operators.
-ASCII = re.compile(r"\b(theta_?f|theta[12]|omega[12])\b|\+-|<=|>=")
+ASCII = re.compile(r"\b(theta_?f|theta\d+|omega\d+)\b|\+-|<=|>=")
+
+
+def symbol(name: str) -> str:
+    """The symbol of quantity ``name``: ``theta3`` → θ₃, ``k2`` → k₂, ``theta_f`` → θf; else ``name``."""
+    if name in SYMBOLS:
+        return SYMBOLS[name]
+    match = INDEXED.match(name)
+    if match:
+        return LETTERS[match.group(1)] + match.group(2).translate(SUBSCRIPTS)
+    return name
 
 
 def label(name: str, unit: str = "") -> str:
     """The axis label of quantity ``name``: its symbol and ``unit`` in parentheses."""
-    shown = SYMBOLS.get(name, name)
+    shown = symbol(name)
     return f"{shown} ({unit})" if unit else shown
 
 
@@ -48,4 +65,4 @@ def plain(text: str) -> str:
     """``text`` with every ASCII state name and operator replaced by its symbol."""
     for ascii_name, sign in OPERATORS.items():
         text = text.replace(ascii_name, sign)
-    return re.sub(r"\b(theta_f|theta[12]|omega[12])\b", lambda m: SYMBOLS[m.group(1)], text)
+    return re.sub(r"\b(theta_f|theta\d+|omega\d+)\b", lambda m: symbol(m.group(1)), text)

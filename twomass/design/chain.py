@@ -48,6 +48,9 @@ INFEASIBLE_VIOLATION = 1e-5
 #: leaves the horizon undecided (and the certificate says so).
 TOLERANCES = {"time_limit": 30.0}
 
+#: Time simulated after tf by the exact check, s: the chain must stay at rest at θf.
+SETTLE = 0.5
+
 #: Velocity floor ε (rad/s) and sub-grid step (s), as the two-mass design's defaults.
 DEFAULT_EPS = 1e-3
 DEFAULT_SUBSTEP = 5e-4
@@ -189,9 +192,12 @@ class ChainDesign:
                 f"{high - low + 1} horizons); below {low}, down to the rigid-body bound {self.rigid_body_N}, not solved")
 
     def check(self) -> dict:
-        """The profile on the design model, apart from the LP: the plain recursion's final state
-        against the target, and the least ω1 on a fine grid of the exact flow (16 points a sample)
-        inside the move (disk 1 must not stop before tf)."""
+        """The profile apart from the LP: the plain recursion's final state against the target
+        (``final_error``, relative: angles to θf, velocities to θf/tf), the least ω1 on a fine grid
+        of the exact flow (16 points a sample) inside the move (disk 1 must not stop before tf), and
+        the exact stick–slip simulation (:mod:`twomass.plant.chain_simulate`) to :data:`SETTLE`
+        after tf: its final error (``exact_final_error``) and its friction events before tf other
+        than the break-away (``exact_events_before_tf``, 0 when the design holds)."""
         if self.N is None:
             return {}
         n = self.problem.chain.n
@@ -200,9 +206,15 @@ class ChainDesign:
         fc = self.problem.chain.fc[0]
         inner = [(Ad[n] @ self.x[j] + Bd[n] * (self.u[j] - fc)) for j in range(1, self.N - 1) for Ad, Bd in flow]
         scale = np.r_[np.full(n, abs(self.problem.theta_f)), np.full(n, abs(self.problem.theta_f) / self.tf)]
+        from twomass.plant.chain_simulate import simulate_chain
+
+        exact = simulate_chain(self.problem.chain, self.u, self.T, t_end=self.tf + SETTLE)
+        early = [e for e in exact.events if e.kind != "breakaway" and e.t < self.tf - 1e-9]
         return {
             "final_error": float(np.max(np.abs(self.x[-1] - target) / scale)),
             "omega1_min": float(min([*inner, *self.x[1:-1, n]])) if self.N > 2 else math.nan,
+            "exact_final_error": float(np.max(np.abs(exact.x[-1] - target) / scale)),
+            "exact_events_before_tf": len(early),
         }
 
     def to_json(self) -> dict:
