@@ -5,9 +5,10 @@ Prints, side by side:
 * one LP of a fixed horizon near N = 500: the two-mass tool (Table I, banded LP of
   ``twomass.design.lp``), the chain LP on the same two-mass plant, and the chain LP on three disks
   (``docs/examples/three_disk.toml``); the target is the chain LP within 2× of the two-mass one;
-* the certified minimum time (every horizon from the rigid-body bound up to N − 1 solved) for
-  chains of 2, 3, 4 and 6 disks, nominal and robust to every spring, with its LP solves;
-  the target is six disks in under 10 s on a 2-core machine;
+* the certified minimum time (proved least: every shorter horizon infeasible, by the monotone
+  relaxation or by solving down to the rigid-body bound) for chains of 2, 3, 4 and 6 disks,
+  nominal and robust to every spring, with its LP solves; the target is six disks in under 10 s
+  on a 2-core machine; for six disks, the search without the relaxation beside it (the same N);
 * the cost of one LP against N (250, 500, 1000) and against n (2, 3, 4, 6) at N = 500.
 
 Run: ``python benchmarks/bench_chain.py`` (``--quick``: 3 and 6 disks only).  Seconds are the
@@ -74,6 +75,13 @@ def certified(ns, repeat: int) -> None:
             print(f"{n} disks, {'robust to every spring' if robust else 'nominal'}, T = 5 ms: tf = {d.tf:.3f} s "
                   f"(N = {d.N}, bound {d.rigid_body_N}), {'proved least' if d.proved_least else 'NOT proved'}, "
                   f"{len(d.trials)} LPs in {s:.2f} s" + ("; target < 10 s" if n == 6 else ""))
+            if n == 6:
+                t0 = time.perf_counter()
+                b = min_time_chain(problem, 5e-3, relax=False)
+                sb = time.perf_counter() - t0
+                print(f"    baseline, the same search without the relaxation: N = {b.N}, "
+                      f"{'proved least' if b.proved_least else 'NOT proved'}, {len(b.trials)} LPs in {sb:.2f} s "
+                      f"({sb / s:.1f}x the time)")
 
 
 def scaling(repeat: int) -> None:

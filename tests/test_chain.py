@@ -236,7 +236,7 @@ def test_the_search_finds_the_least_horizon_where_feasibility_is_not_monotone(mo
     feasible = {125} | set(range(133, 10_000))
     asked = []
 
-    def oracle(problem, T, N):
+    def oracle(problem, T, N, decision_only=False):
         asked.append(N)
         u = np.full(N, 0.5)
         return ("feasible", u, np.zeros((N + 1, 6))) if N in feasible else ("infeasible", None, None)
@@ -245,13 +245,40 @@ def test_the_search_finds_the_least_horizon_where_feasibility_is_not_monotone(mo
     chain, design, _ = read_chain(THREE)
     problem = ChainProblem(chain, design["theta_f"], design["umax"])
     T = chain.rigid_body_time(design["theta_f"], design["umax"]) / 120.5  # the bound: 121 samples
-    d = dc.min_time_chain(problem, T)
+    d = dc.min_time_chain(problem, T, relax=False)
     assert d.rigid_body_N == 121 and d.N == 125 and d.proved_least
     assert d.certificate() == ("N = 125 is feasible and every N from the rigid-body bound (121) to 124 is "
                                "infeasible: 125 samples is the least")
     assert {132, 133} <= set(asked) and set(range(121, 133)) <= set(asked)
-    narrow = dc.min_time_chain(problem, T, window=3)  # a window that stops short of the bound says so
+    narrow = dc.min_time_chain(problem, T, window=3, relax=False)  # a window short of the bound says so
     assert not narrow.proved_least and "not solved" in narrow.certificate()
+
+
+def test_the_relaxation_proves_every_horizon_below_its_least_one_infeasible(monkeypatch):
+    """The same non-monotone horizons with a monotone relaxation feasible from 123: bisection on the
+    relaxation finds 123, the real LP is solved from 123 up, 125 is the least, and no horizon below
+    123 is solved with the real LP."""
+    from twomass.design import chain as dc
+
+    feasible, relaxed_from, asked = {125} | set(range(133, 10_000)), 123, []
+
+    def oracle(problem, T, N, decision_only=False):
+        relaxed = problem.eps == 0.0 and problem.substep == 0.0
+        asked.append((N, relaxed))
+        ok = N >= relaxed_from if relaxed else N in feasible
+        return ("feasible", np.full(N, 0.5), np.zeros((N + 1, 6))) if ok else ("infeasible", None, None)
+
+    monkeypatch.setattr(dc, "solve_chain", oracle)
+    chain, design, _ = read_chain(THREE)
+    problem = ChainProblem(chain, design["theta_f"], design["umax"])
+    T = chain.rigid_body_time(design["theta_f"], design["umax"]) / 120.5
+    d = dc.min_time_chain(problem, T)
+    assert d.N == 125 and d.proved_least and d.relaxed_N == 123
+    assert [N for N, relaxed in asked if not relaxed] == [123, 124, 125]
+    assert {(122, True), (123, True)} <= set(asked)
+    assert "every N below 123 is infeasible" in d.certificate() and "from 123 to 124" in d.certificate()
+    viscous = ChainProblem(Chain(J=chain.J, k=chain.k, fc=0.02, fs=0.03, b=(1e-4, 0, 0)), 1.0, 0.5, robust=("k",))
+    assert not dc.relaxation_is_monotone(viscous) and dc.relaxation_is_monotone(problem)
 
 
 @pytest.mark.slow
@@ -279,9 +306,12 @@ def test_robust_names_are_checked_against_the_chain():
 
 
 def test_the_search_is_the_same_with_one_and_two_threads():
+    """The least horizon, its proof and every LP's decision (the interior point's last iterations
+    move with round-off in the LP's data, which the BLAS threads change)."""
     code = ("from twomass.plant.chain import read_chain; from twomass.design.chain import ChainProblem, "
             f"min_time_chain; c, d, _ = read_chain(r'{THREE}'); r = min_time_chain(ChainProblem(c, 1.0, 0.5, "
-            "robust=('k',)), 10e-3); print(r.N, r.proved_least)")
+            "robust=('k',)), 10e-3); print(r.N, r.proved_least, r.certificate(), "
+            "[(t.N, t.relaxed, t.status) for t in r.trials])")
     outs = []
     for threads in ("1", "2"):
         env = {"OMP_NUM_THREADS": threads, "OPENBLAS_NUM_THREADS": threads, "MKL_NUM_THREADS": threads,

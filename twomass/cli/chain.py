@@ -112,6 +112,10 @@ def _print_text(design, name: str) -> None:
         f"from rest at θf; least ω₁ inside the move {fmt(check['omega1_min'], 'rad/s', 3)} (disk 1 never stops)"
     )
     print(
+        f"check (exact stick–slip simulation): every disk ends {fmt(check['exact_final_error'], '', 2)} of θf "
+        f"from rest at θf; disk 1 stops {check['exact_events_before_tf']} times before tf"
+    )
+    print(
         f"designed for: θf {fmt(pr.theta_f, 'rad')}, Umax {fmt(pr.umax, 'N·m')}, T {fmt(design.T, 's')}, "
         f"plant {name}, {robust}"
     )

@@ -16,7 +16,7 @@ a horizon of ``N`` samples, from rest (``x(0) = 0``):
   inertia the final angle's sensitivity to it is the rigid body's and cannot vanish open loop).
 
 The LP keeps the states as variables (banded, O(N)), scaled (u/Umax, angles/θf, velocities/(θf/tf)),
-and is solved by HiGHS through :func:`scipy.optimize.linprog`.
+and is solved by Clarabel (a direct sparse interior point), HiGHS deciding what it leaves open.
 
 Feasibility is not monotone in N (the floor ω1 ≥ ε forbids resting at the end), so the search does
 not stop at "N feasible, N − 1 infeasible": it then solves every horizon below N down to a stated
@@ -119,12 +119,14 @@ class ChainProblem:
 
 @dataclass(frozen=True)
 class ChainTrial:
-    """One LP of the search: horizon ``N``, its answer, the seconds it took."""
+    """One LP of the search: horizon ``N``, its answer, the seconds it took, and whether it was the
+    relaxation's (ω1 ≥ 0, no sub-grid rows; :func:`min_time_chain`)."""
 
     N: int
     feasible: bool
     status: str
     seconds: float
+    relaxed: bool = False
 
 
 @dataclass
@@ -151,6 +153,9 @@ class ChainDesign:
     trials : list of ChainTrial
     undecided : tuple of int
         Horizons in the scanned range the solver could not decide (none: the range is proved).
+    relaxed_N : int or None
+        The relaxation's least feasible horizon, when the search used it: every horizon below it
+        is infeasible.
     """
 
     problem: ChainProblem
@@ -163,6 +168,7 @@ class ChainDesign:
     rigid_body_N: int
     trials: list = field(default_factory=list)
     undecided: tuple = ()
+    relaxed_N: int | None = None
 
     @property
     def feasible(self) -> bool:
@@ -177,8 +183,15 @@ class ChainDesign:
         """What the search proves, in words."""
         if self.N is None:
             return f"no horizon up to {self.trials[-1].N} samples is feasible"
-        if self.N == self.rigid_body_N:
+        if self.N == self.rigid_body_N and self.proved_least:
             return f"N = {self.N} is feasible at the rigid-body bound: no shorter horizon can be"
+        if self.relaxed_N is not None and self.proved_least:
+            below = (f"every N below {self.relaxed_N} is infeasible (the relaxation, ω₁ ≥ 0 with no sub-grid "
+                     f"rows, is infeasible at {self.relaxed_N - 1}, and its feasibility only grows with N)")
+            if self.N == self.relaxed_N:
+                return f"N = {self.N} is feasible and {below}: {self.N} samples is the least"
+            return (f"N = {self.N} is feasible, {below}, and every N from {self.relaxed_N} to {self.N - 1} "
+                    f"is infeasible: {self.N} samples is the least")
         if not self.scanned:
             return f"N = {self.N} is feasible; no shorter horizon was solved (the scan's window ended at it)"
         low, high = self.scanned
@@ -226,7 +239,7 @@ class ChainDesign:
             "T": self.T, "theta_f": pr.theta_f, "umax": pr.umax, "robust": list(pr.robust), "eps": pr.eps,
             "substep": pr.substep, "certificate": self.certificate(), "proved_least": self.proved_least,
             "scanned_infeasible": list(self.scanned), "undecided": list(self.undecided),
-            "rigid_body_N": self.rigid_body_N,
+            "rigid_body_N": self.rigid_body_N, "relaxed_N": self.relaxed_N,
             "lp_solves": len(self.trials), "seconds": sum(t.seconds for t in self.trials),
             "check": check, "plant": {"J": list(ch.J), "k": list(ch.k), "fc": list(ch.fc), "fs": list(ch.fs),
                                       "c": list(ch.c), "b": list(ch.b)},
@@ -271,9 +284,13 @@ def _scales(problem: ChainProblem, tf: float) -> np.ndarray:
     return np.concatenate([base] + [base / problem.chain.value(p) for p in problem.robust])
 
 
-def solve_chain(problem: ChainProblem, T: float, N: int):
+def solve_chain(problem: ChainProblem, T: float, N: int, decision_only: bool = False):
     """The LP of one horizon: ``(status, u N·m, x (N+1, 2n))``; status ``"feasible"``,
     ``"infeasible"`` or ``"undecided (…)"`` (u, x None unless feasible).
+
+    ``decision_only``: the status alone (u, x None), a horizon also called feasible when the
+    interior point almost solved it within :data:`FEASIBLE_VIOLATION` — for the relaxation of the
+    search, whose "feasible" only lowers the floor it proves from (its "infeasible" is as strict).
 
     Solved as its phase one, which is always feasible (full torque keeps ω1 rising): the least
     total violation of the final conditions (every disk at rest at θf, every sensitivity's stretches
@@ -285,7 +302,6 @@ def solve_chain(problem: ChainProblem, T: float, N: int):
     in the torques, ``Σ_j G_j (u_j − fc1)``, so they enter as ``2(n − 1)`` dense rows per parameter.
     """
     from scipy import sparse
-    from scipy.optimize import linprog
 
     ch, n = problem.chain, problem.chain.n
     A, B = ch.matrices()
@@ -317,16 +333,65 @@ def solve_chain(problem: ChainProblem, T: float, N: int):
     lo[N + n:N + (N - 1) * D:D] = problem.eps / sigma[n]  # ω1 ≥ ε at the samples 1 … N-1
     lo[N + N * D:] = 0.0
     cost = np.r_[np.zeros(N + N * D), np.ones(2 * r)]
-    res = linprog(cost, A_ub=A_ub, b_ub=b_ub, A_eq=A_eq, b_eq=b_eq, bounds=np.c_[lo, hi], method="highs-ipm",
+    status, x = _phase_one(cost, A_ub, b_ub, A_eq, b_eq, np.c_[lo, hi], decision_only)
+    if status != "feasible" or decision_only:
+        return status, None, None
+    u = polish(problem, T, x[:N] * um, final_map=final_map)
+    return "feasible", u, _recursion(ch, T, u)
+
+
+def _phase_one(cost, A_ub, b_ub, A_eq, b_eq, bounds, decision_only=False) -> tuple[str, np.ndarray | None]:
+    """``(status, solution)`` of the phase-one LP, decided by its least violation.
+
+    Clarabel first (a direct sparse interior point: its cost grows linearly with the banded
+    horizon, 5–10× faster here than HiGHS). It decides a horizon feasible when solved to its full
+    accuracy with a violation of at most :data:`FEASIBLE_VIOLATION`, and infeasible when its primal
+    and dual objectives (the dual bounds the least violation from below) both exceed
+    :data:`INFEASIBLE_VIOLATION` (solved), or ten times it (almost solved). A horizon it leaves open goes to HiGHS's
+    interior point with crossover, whose answer stands. (Round-off in the LP's data moves the
+    interior point's last iterations, "solved" or "almost solved"; these rules keep the decision
+    apart from it, so it does not depend on the BLAS threads.)"""
+    status, primal, dual, x = _clarabel(cost, A_ub, b_ub, A_eq, b_eq, bounds)
+    if primal <= FEASIBLE_VIOLATION and (status == "Solved" or decision_only and status == "AlmostSolved"):
+        return "feasible", x
+    margin = {"Solved": 1.0, "AlmostSolved": 10.0}.get(status)  # an almost-solved bound, ten times clear
+    if margin is not None and min(primal, dual) > margin * INFEASIBLE_VIOLATION:
+        return "infeasible", None
+    from scipy.optimize import linprog
+
+    res = linprog(cost, A_ub=A_ub, b_ub=b_ub, A_eq=A_eq, b_eq=b_eq, bounds=bounds, method="highs-ipm",
                   options=TOLERANCES)
     if res.status != 0:
-        return f"undecided (HiGHS status {res.status}: {res.message})", None, None
+        return f"undecided (HiGHS status {res.status}: {res.message})", None
     if res.fun > INFEASIBLE_VIOLATION:
-        return "infeasible", None, None
+        return "infeasible", None
     if res.fun > FEASIBLE_VIOLATION:
-        return f"undecided (least violation {res.fun:.1e}, between the thresholds)", None, None
-    u = polish(problem, T, res.x[:N] * um, final_map=final_map)
-    return "feasible", u, _recursion(ch, T, u)
+        return f"undecided (least violation {res.fun:.1e}, between the thresholds)", None
+    return "feasible", res.x
+
+
+def _clarabel(cost, A_ub, b_ub, A_eq, b_eq, bounds) -> tuple[str, float, float, np.ndarray]:
+    """The phase-one LP by Clarabel: ``(status, primal objective, dual objective, solution)``."""
+    import clarabel
+    from scipy import sparse
+
+    lo, hi = bounds[:, 0], bounds[:, 1]
+    eye = sparse.eye_array(cost.size, format="csr")
+    up, dn = np.isfinite(hi), np.isfinite(lo)
+    blocks, rhs = [A_eq, eye[up], -eye[dn]], [b_eq, hi[up], -lo[dn]]
+    if A_ub is not None:
+        blocks.append(A_ub)
+        rhs.append(b_ub)
+    A = sparse.csc_array(sparse.vstack(blocks, format="csc"))
+    cones = [clarabel.ZeroConeT(A_eq.shape[0]), clarabel.NonnegativeConeT(A.shape[0] - A_eq.shape[0])]
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    settings.max_threads = 1  # one thread: the factorisation's order of operations is fixed
+    settings.iterative_refinement_enable = False  # most of the time on these banded LPs, and not needed
+    solution = clarabel.DefaultSolver(sparse.csc_array((cost.size, cost.size)), cost, A, np.concatenate(rhs),
+                                      cones, settings).solve()
+    x = np.asarray(solution.x)
+    return str(solution.status), float(cost @ x), float(solution.obj_val_dual), x
 
 
 def _final_map(problem: ChainProblem, T: float, N: int) -> tuple[np.ndarray, np.ndarray]:
@@ -399,19 +464,19 @@ def _floor_rows(problem: ChainProblem, T: float, N: int, D: int, sigma: np.ndarr
     if points == 0 or N < 3:
         return None, None
     flow = _flow(problem.chain, T, np.arange(1, points + 1) / (points + 1))
-    data, ri, ci, rhs = [], [], [], []
-    row = 0
-    for j in range(1, N - 1):
-        zj = N + (j - 1) * D
-        for Ad, Bd in flow:
-            coef = Ad[n] * sigma[: 2 * n]
-            ri += [row] * (2 * n + 1)
-            ci += list(range(zj, zj + 2 * n)) + [j]
-            data += list(-coef) + [-Bd[n] * um]
-            rhs.append(-(problem.eps + Bd[n] * fc))
-            row += 1
-    A = sparse.csr_matrix((data, (ri, ci)), shape=(row, N + N * D))
-    return A, np.asarray(rhs)
+    coef = np.array([Ad[n] * sigma[: 2 * n] for Ad, _ in flow])  # (points, 2n): ω1 inside from the state
+    gain = np.array([Bd[n] for _, Bd in flow])  # (points,): ω1 inside from the torque
+    samples = np.arange(1, N - 1)
+    rows = samples.size * points
+    state_cols = (N + (samples - 1) * D)[:, None, None] + np.arange(2 * n)[None, None, :]
+    cols = np.concatenate([np.broadcast_to(state_cols, (samples.size, points, 2 * n)),
+                           np.broadcast_to(samples[:, None, None], (samples.size, points, 1))], axis=2)
+    data = np.concatenate([np.broadcast_to(-coef, (samples.size, points, 2 * n)),
+                           np.broadcast_to(-gain[None, :, None] * um, (samples.size, points, 1))], axis=2)
+    ri = np.repeat(np.arange(rows), 2 * n + 1)
+    A = sparse.csr_matrix((data.ravel(), (ri, cols.ravel())), shape=(rows, N + N * D))
+    rhs = np.tile(-(problem.eps + gain * fc), samples.size)
+    return A, rhs
 
 
 def _recursion(chain: Chain, T: float, u: np.ndarray) -> np.ndarray:
@@ -424,34 +489,120 @@ def _recursion(chain: Chain, T: float, u: np.ndarray) -> np.ndarray:
     return x
 
 
-def min_time_chain(problem: ChainProblem, T: float, window: int = DEFAULT_WINDOW, n_max: int = 200_000) -> ChainDesign:
-    """The least feasible horizon at step ``T`` (s): bisection to a pair "N feasible, N − 1
-    infeasible", then every horizon below it down to ``window`` horizons, or to the rigid-body
-    bound when that is nearer (the answer is then proved least)."""
-    trials: list[ChainTrial] = []
-    solved: dict[int, tuple] = {}
+def min_time_chain(
+    problem: ChainProblem, T: float, window: int = DEFAULT_WINDOW, n_max: int = 200_000, relax: bool = True
+) -> ChainDesign:
+    """The least feasible horizon at step ``T`` (s), proved where the search can.
 
-    def solve(N):
-        if N not in solved:
+    With ``relax`` (and where it is monotone, :func:`relaxation_is_monotone`): bisection on the
+    relaxation (ω1 ≥ 0 at the samples, no sub-grid rows) finds its least feasible horizon ``Nr``;
+    every horizon below ``Nr`` is infeasible (the relaxation is, and it holds fewer constraints),
+    so horizons ``Nr, Nr + 1, …`` are solved upward and the first feasible one is the least.
+    Otherwise (or when the relaxation leaves a horizon undecided, or the upward scan passes
+    ``window`` horizons): bisection to a pair "N feasible, N − 1 infeasible", then every horizon
+    below it down to ``window`` horizons, or to the rigid-body bound when that is nearer (the answer
+    is then proved least)."""
+    search = _Search(problem, T)
+    if relax and relaxation_is_monotone(problem):
+        floor = search.relaxed_floor(n_max)
+        if floor is not None:
+            found = search.scan_up(floor, window)
+            if found is not None:
+                return search.design(found, floor, floor, relaxed_N=floor)
+    return search.bisect_and_scan_down(window, n_max)
+
+
+def relaxation_is_monotone(problem: ChainProblem) -> bool:
+    """Is the relaxation's feasibility monotone in N? A design of N samples ends at rest at θf,
+    and ``u = fc1`` holds it there one more sample (``A x_f = 0``); its sensitivities' stretches
+    stay zero through that sample when the rigid-body motion of a sensitivity does not decay, that
+    is without viscous friction on the disks (``b = 0``; spring damping ``c`` keeps it). Nominal
+    designs: always."""
+    return not problem.robust or not any(problem.chain.b)
+
+
+class _Search:
+    """The horizons solved so far (real LP and relaxation) and the trials they cost."""
+
+    def __init__(self, problem: ChainProblem, T: float):
+        import dataclasses
+
+        self.problem, self.T = problem, T
+        self.relaxed = dataclasses.replace(problem, eps=0.0, substep=0.0)
+        self.trials: list[ChainTrial] = []
+        self.solved: dict[tuple, tuple] = {}
+        bound = problem.chain.rigid_body_time(problem.theta_f, problem.umax) / T
+        self.bound = max(3, math.ceil(bound - 1e-9))
+        # the rigid-body bound is a proof without viscous friction on the disks (b = 0): with it the
+        # total momentum is not u − fc1 alone, so horizons below the bound are solved, not assumed
+        self.bound_holds = not any(problem.chain.b)
+
+    def status(self, N: int, relaxed: bool = False) -> str:
+        key = (N, relaxed)
+        if key not in self.solved:
             t0 = time.perf_counter()
-            solved[N] = solve_chain(problem, T, N)
-            trials.append(ChainTrial(N, solved[N][0] == "feasible", solved[N][0], time.perf_counter() - t0))
-        return solved[N][0] == "feasible"
+            problem = self.relaxed if relaxed else self.problem
+            self.solved[key] = solve_chain(problem, self.T, N, decision_only=relaxed)
+            status = self.solved[key][0]
+            self.trials.append(ChainTrial(N, status == "feasible", status, time.perf_counter() - t0, relaxed))
+        return self.solved[key][0]
 
-    bound = max(3, math.ceil(problem.chain.rigid_body_time(problem.theta_f, problem.umax) / T - 1e-9))
-    low, high = bound - 1, max(bound, math.ceil(1.1 * bound))  # low: infeasible by the bound
-    while not solve(high):
-        low, high = high, math.ceil(1.3 * high)
-        if high > n_max:
-            return ChainDesign(problem, T, None, np.zeros(0), np.zeros((0, 2 * problem.chain.n)), False, (), bound, trials)
-    while high - low > 1:
-        mid = (low + high) // 2
-        low, high = (low, mid) if solve(mid) else (mid, high)
-    best, bottom = high, max(bound, high - window)
-    for N in range(high - 1, bottom - 1, -1):
-        if solve(N):
-            best = N
-    _, u, x = solved[best]
-    undecided = tuple(N for N in range(bottom, best) if solved[N][0] != "infeasible")
-    return ChainDesign(problem, T, best, u, x, bottom == bound and not undecided,
-                       (bottom, best - 1) if best > bottom else (), bound, trials, undecided)
+    def relaxed_floor(self, n_max: int) -> int | None:
+        """The relaxation's least feasible horizon by bisection (monotone), or None when a horizon
+        is left undecided or none is feasible up to ``n_max``."""
+        low, high = self.bound - 1, max(self.bound, math.ceil(1.05 * self.bound))
+        if not self.bound_holds and low >= 1 and self.status(low, relaxed=True) != "infeasible":
+            return None  # the bound is no proof here, and the relaxation does not prove it either
+        while True:
+            status = self.status(high, relaxed=True)
+            if status == "feasible":
+                break
+            if status != "infeasible" or high > n_max:
+                return None
+            low, high = high, math.ceil(1.3 * high)
+        while high - low > 1:
+            mid = (low + high) // 2
+            status = self.status(mid, relaxed=True)
+            if status not in ("feasible", "infeasible"):
+                return None
+            low, high = (low, mid) if status == "feasible" else (mid, high)
+        return high
+
+    def scan_up(self, floor: int, window: int) -> int | None:
+        """The first feasible horizon from ``floor`` up (None: undecided on the way, or past ``window``)."""
+        for N in range(floor, floor + window + 1):
+            status = self.status(N)
+            if status == "feasible":
+                return N
+            if status != "infeasible":
+                return None
+        return None
+
+    def bisect_and_scan_down(self, window: int, n_max: int) -> ChainDesign:
+        low, high = self.bound - 1, max(self.bound, math.ceil(1.1 * self.bound))  # low: infeasible by the bound
+        while self.status(high) != "feasible":
+            low, high = high, math.ceil(1.3 * high)
+            if high > n_max:
+                n = self.problem.chain.n
+                return ChainDesign(self.problem, self.T, None, np.zeros(0), np.zeros((0, 2 * n)), False, (),
+                                   self.bound, self.trials)
+        while high - low > 1:
+            mid = (low + high) // 2
+            low, high = (low, mid) if self.status(mid) == "feasible" else (mid, high)
+        best, bottom = high, max(self.bound, high - window)
+        for N in range(high - 1, bottom - 1, -1):
+            if self.status(N) == "feasible":
+                best = N
+        return self.design(best, bottom, self.bound)
+
+    def design(self, best: int, bottom: int, proved_from: int, relaxed_N: int | None = None) -> ChainDesign:
+        """The design of horizon ``best``; every horizon from ``bottom`` to ``best − 1`` was solved,
+        and it is proved least when none of them is feasible or undecided and ``bottom`` is
+        ``proved_from`` (the rigid-body bound, or the relaxation's least horizon)."""
+        _, u, x = self.solved[(best, False)]
+        undecided = tuple(N for N in range(bottom, best) if self.solved[(N, False)][0] != "infeasible")
+        proved = bottom == proved_from and not undecided and (self.bound_holds or proved_from != self.bound or
+                                                              relaxed_N is not None)
+        scanned = (bottom, best - 1) if best > bottom else ()
+        return ChainDesign(self.problem, self.T, best, u, x, proved, scanned, self.bound, self.trials, undecided,
+                           relaxed_N)
