@@ -249,7 +249,7 @@ def test_a_chain_figure_passes_the_figure_check():
 @pytest.mark.parametrize(
     ("extra", "words"),
     [
-        (["--runs", "3"], "--runs is not applied to a chain"),
+        (["--plant-error", "k=0.1"], "--plant-error is not applied to a chain"),
         (["--feedback", "law.json"], "--feedback is not applied to a chain"),
         (["--settle", "-1"], "--settle"),
     ],

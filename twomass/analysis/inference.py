@@ -51,6 +51,7 @@ import numpy as np
 __all__ = [
     "Estimate",
     "paired_median",
+    "median_interval",
     "hodges_lehmann",
     "mann_whitney_shift",
     "spread_difference",
@@ -82,6 +83,7 @@ BOOTSTRAP_SEED = 20261224
 
 #: key -> what the change is, in words (the ``estimand`` key of every change in ``--json``).
 ESTIMANDS = {
+    "median": "median of the runs",
     "median_paired_difference": "median of the paired differences B − A",
     "hodges_lehmann_shift": "Hodges–Lehmann shift B − A (median of all differences)",
     "std_difference": "std(B) − std(A)",
@@ -178,6 +180,22 @@ def paired_median(xa, xb, level: float = LEVEL) -> Estimate:
     p = float(min(1.0, 2.0 * stats.binom.cdf(fewest, n, 0.5)))
     return Estimate("median_paired_difference", float(np.median(d)), low, high, conf, p,
                     "sign-test interval of the median of paired differences", n)
+
+
+def median_interval(x, level: float = LEVEL) -> Estimate:
+    """The median of one set's runs with the sign test's interval (binomial order statistics: it
+    holds its confidence for any distribution); its p-value is the sign test's of a zero median."""
+    from scipy import stats
+
+    d = np.sort(_finite(x, "the runs"))
+    n = d.size
+    if n == 0:
+        return Estimate("median", math.nan, math.nan, math.nan, math.nan, None, "sign test", 0)
+    k, conf = sign_test_rank(n, level)
+    fewest = int(min(np.sum(d >= 0), np.sum(d <= 0)))
+    p = float(min(1.0, 2.0 * stats.binom.cdf(fewest, n, 0.5)))
+    return Estimate("median", float(np.median(d)), float(d[k - 1]), float(d[n - k]), conf, p,
+                    "sign-test interval of the median", n)
 
 
 # --- unpaired: the Hodges–Lehmann shift and Mann–Whitney's interval -----------------------------

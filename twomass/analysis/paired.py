@@ -320,19 +320,36 @@ def changes(
     k : float, optional
         Stiffness that turns both sets' deflections into spring torque, N·m/rad (default A's model
         ``k``): one stiffness for both, so that sets designed for different plants (a loop's
-        rounds) compare torque, not each its own model's.
+        rounds) compare torque, not each its own model's. For chain sets (more than two disks),
+        the stiffnesses of every spring, and the measures are the chain's
+        (:func:`twomass.analysis.chain_runs.chain_measures`).
     """
     pairs, note = pairing(a, b)
     if paired is True and not pairs:
         raise ValueError(f"cannot pair {a.path} and {b.path}: {note}")
     if paired is False:
         pairs, note = [], "unpaired as asked"
-    k = float(a.meta["params"]["k"]) if k is None else float(k)
-    ma, mb = run_measures(a, theta_f, k), run_measures(b, theta_f, k)
+    measures, ma, mb = _measures_of(a, b, theta_f, k)
     pairs = [i for i in pairs if i in ma and i in mb]
     rows = [_change(label, unit, stat, *_measure_arrays(key, ma, mb, pairs), bool(pairs))
-            for key, label, unit, stat in MEASURES]
+            for key, label, unit, stat in measures]
     return Changes(a.name, b.name, bool(pairs), note, len(ma), len(mb), len(pairs), with_holm(rows))
+
+
+def _measures_of(a: RunSet, b: RunSet, theta_f, k):
+    """The measures compared and every run's values: :data:`MEASURES` for two-mass sets, the
+    chain's (:func:`twomass.analysis.chain_runs.chain_measures`) for chain sets of one length; a
+    chain and a set of another length are not compared (ValueError naming both)."""
+    from twomass.analysis.chain_runs import chain_measures, chain_n, chain_run_measures
+
+    na, nb = chain_n(a), chain_n(b)
+    if na != nb:
+        raise ValueError(f"run sets {a.path} ({na} disks) and {b.path} ({nb} disks) are not one plant's: "
+                         "a comparison needs sets of one chain length")
+    if "chain" in a.meta and na > 2:
+        return chain_measures(na), chain_run_measures(a, theta_f, k), chain_run_measures(b, theta_f, k)
+    k = float(a.meta["params"]["k"]) if k is None else float(k)
+    return MEASURES, run_measures(a, theta_f, k), run_measures(b, theta_f, k)
 
 
 _STATS = {"median": np.median, "std": lambda x, axis=None: np.std(x, axis=axis, ddof=1)}

@@ -28,6 +28,7 @@ __all__ = [
     "design_layout",
     "plot_trajectory",
     "plot_chain_trajectory",
+    "plot_chain_errors",
     "plot_profiles",
     "plot_extremes",
     "plot_box_evolution",
@@ -378,6 +379,39 @@ def plot_chain_trajectory(traj, theta_f: float | None = None, ax=None, path=None
     for a in axes:
         a.grid(True, alpha=0.3)
     return _done(axes, lines, path)
+
+
+def _horizontal() -> dict:
+    """``boxplot``'s keyword for horizontal boxes: ``orientation`` from Matplotlib 3.10, ``vert`` before."""
+    import matplotlib
+
+    major, minor = (int(v) for v in matplotlib.__version__.split(".")[:2])
+    return {"orientation": "horizontal"} if (major, minor) >= (3, 10) else {"vert": False}
+
+
+def plot_chain_errors(runsets, theta_f: float, ax=None, path=None) -> Plot:
+    """Every disk's final error (% of θf) per chain run set, box-and-whisker with every run as a
+    dot; one panel per disk. ``runsets``: chain sets of one length."""
+    from twomass.analysis.chain_runs import chain_n, chain_run_measures
+    from twomass.core.symbols import symbol
+
+    n = chain_n(runsets[0])
+    axes = _panels(ax, n, (7, 1.9 * n + 0.6))
+    artists = []
+    for i, a in enumerate(axes, start=1):
+        values = [[m[f"error{i}_pct"] for m in chain_run_measures(rs, theta_f).values()] for rs in runsets]
+        parts = a.boxplot(values, widths=0.5, showfliers=False, **_horizontal())
+        artists += parts["boxes"]
+        for j, (rs, v) in enumerate(zip(runsets, values, strict=True), start=1):
+            artists += a.plot(v, np.full(len(v), j) + np.linspace(-0.15, 0.15, len(v)), ".", ms=4,
+                              color=design_colour(rs.name))
+        a.axvline(0.0, color="0.5", lw=0.8, ls="--")
+        a.set_yticks(range(1, len(runsets) + 1), [rs.name for rs in runsets])
+        a.set_ylabel(symbol(f"theta{i}"))
+        a.grid(True, axis="x", alpha=0.3)
+    axes[0].set_title(f"final error of every disk, {n} disks, {len(runsets[0].runs)} runs a set")
+    axes[-1].set_xlabel("final error (% of θf)")
+    return _done(axes, artists, path)
 
 
 def plot_profiles(profiles: dict, ax=None, path=None) -> Plot:

@@ -66,6 +66,10 @@ def run(args) -> int:
     if args.figures:
         check_writable(args.figures, "--figures", folder_ok=True)
     loaded, used = _load(args)
+    if any("chain" in rs.meta for rs in used):  # a chain of more than two disks: its own measures
+        from twomass.cli.chain import analyze as chain_analyze
+
+        return chain_analyze(args, loaded, used, _analysis_target(args, used))
     first = used[0]
     theta_f = _analysis_target(args, used)
     try:

@@ -15,7 +15,7 @@ from pathlib import Path
 
 from twomass.cli.inputs import check_writable, given_value, robust_names
 from twomass.cli.options import EXIT_INFEASIBLE, EXIT_OK, BadInput
-from twomass.cli.output import check_finite
+from twomass.cli.output import check_finite, undefined_as_null
 
 __all__ = ["is_chain_file", "run", "simulate"]
 
@@ -23,7 +23,8 @@ __all__ = ["is_chain_file", "run", "simulate"]
 APPLIED = {"params", "theta", "umax", "T", "robust", "json", "out", "command", "func", "plant_source"}
 
 #: The simulate options a chain simulation applies.
-SIMULATE_APPLIED = {"profile", "params", "theta", "settle", "json", "plot", "command", "func", "plant_source"}
+SIMULATE_APPLIED = {"profile", "params", "theta", "settle", "json", "plot", "runs", "seed", "out", "command", "func",
+                    "plant_source"}
 
 
 def is_chain_file(path) -> bool:
@@ -147,7 +148,7 @@ def simulate(args, defaults: dict) -> int:
         args,
         defaults,
         SIMULATE_APPLIED,
-        "a chain simulation takes --profile, --params, --theta, --settle, --json and --plot",
+        "a chain simulation takes --profile, --params, --theta, --settle, --runs, --seed, --out, --json and --plot",
     )
     u, T, record = _profile_and_record(args.profile)
     if args.plot:
@@ -159,6 +160,8 @@ def simulate(args, defaults: dict) -> int:
         raise BadInput(
             f"profile {args.profile}: step {T:g} s, but its design record says T = {record['T']:g} s"
         )
+    if args.runs is not None:
+        return _virtual_runs(args, chain, u, T, theta_f, name, record)
     from twomass.plant.chain_simulate import simulate_chain
 
     tr = simulate_chain(chain, u, T, t_end=len(u) * T + args.settle)
@@ -179,6 +182,40 @@ def simulate(args, defaults: dict) -> int:
         plot = tr.plot(theta_f=theta_f)
         caption(plot.figure, f"plant {name} ({chain.n} disks), θf {theta_f:g} rad, open loop")
         savefig(plot, args.plot)
+    return EXIT_OK
+
+
+def _virtual_runs(args, chain, u, T: float, theta_f: float, name: str, record) -> int:
+    """``--runs N``: the profile on N virtual chains (friction scattered per disk and run, one
+    encoder per disk), kept in ``--out`` (else a scratch folder removed on exit), summarised."""
+    import tempfile
+
+    from twomass.analysis.chain_runs import summarize_chain_set
+    from twomass.core import limits
+    from twomass.plant.chain_experiments import ChainVariation, chain_experiments
+
+    limits.check_count("--runs", args.runs)
+    limits.check_count("--seed", args.seed, 2**32 - 1, low=0)
+    limits.check_samples("--runs", args.runs, args.runs * (len(u) * T + args.settle) / T, per="command")
+    if args.out:
+        check_writable(args.out, "--out", folder_ok=True)
+    with tempfile.TemporaryDirectory(prefix="twomass-chain-") as scratch:
+        where = Path(args.out) if args.out else Path(scratch) / "runs"
+        try:
+            rs = chain_experiments(chain, u, T, theta_f=theta_f, runs=args.runs, seed=args.seed, out=where,
+                                   variation=ChainVariation(settle=args.settle), design=record)
+        except ValueError as exc:
+            raise BadInput(str(exc)) from None
+        summary = summarize_chain_set(rs, theta_f)
+        out = {"plant_file": str(args.params), "plant_name": name, "seed": args.seed,
+               "out": str(rs.path) if args.out else None, "summary": summary.to_json()}
+        check_finite(out, "simulate")
+        if args.json:
+            print(json.dumps(out))
+        else:
+            kept = str(rs.path) if args.out else "not kept: no --out"
+            print(f"{args.runs} virtual runs, open loop, on plant {name} (seed {args.seed}) -> {kept}")
+            print("\n".join(summary.lines()))
     return EXIT_OK
 
 
@@ -278,3 +315,65 @@ def _print_simulation(out: dict) -> None:
         f"{fmt(rv[f'theta{n}_p2p'], 'rad', 3)} p-p, of the springs {springs} p-p; stops before tf: "
         f"{sticks or 'no friction disk'}; {len(out['events'])} friction events"
     )
+
+
+# -- analyze -----------------------------------------------------------------------------------------
+def analyze(args, loaded, used, theta_f: float) -> int:
+    """Chain run sets: each set's per-disk final errors, residual vibration and spring torques
+    (medians with intervals), every set against the first (:func:`twomass.analysis.paired.changes`),
+    and the figures."""
+    from twomass.analysis.chain_runs import chain_n, summarize_chain_set
+    from twomass.analysis.paired import changes
+
+    if args.identified or args.allow_mismatch:
+        option = "--identified" if args.identified else "--allow-mismatch"
+        raise BadInput(f"{option} is not applied to chain run sets yet (it applies to two-mass sets)")
+    lengths = {rs.path: chain_n(rs) if "chain" in rs.meta else 2 for rs in used}
+    if len(set(lengths.values())) > 1:
+        named = ", ".join(f"{path} ({n} disks)" for path, n in lengths.items())
+        raise BadInput(f"run sets of different chains are not compared: {named}")
+    try:
+        summaries = [summarize_chain_set(rs, theta_f) for rs in used]
+        paired = [changes(used[0], rs, theta_f, paired=False if args.unpaired else None) for rs in used[1:]]
+    except ValueError as exc:
+        raise BadInput(str(exc)) from None
+    figures = _chain_figures(args.figures, used, theta_f, paired) if args.figures else []
+    if args.json:
+        out = {"theta_f": theta_f, "n_disks": summaries[0].n, "figures": figures,
+               "sets": [s.to_json() | {"path": str(full.path), "runs_total": len(full.runs)}
+                        for s, full in zip(summaries, loaded, strict=True)],
+               "changes": [c.to_json() for c in paired]}
+        print(json.dumps(undefined_as_null(out), allow_nan=False))
+        return EXIT_OK
+    for s in summaries:
+        print("\n".join(s.lines()))
+    for rs, c in zip(used[1:], paired, strict=True):
+        print(f"\n{used[0].name} ({len(used[0].runs)} runs) against {rs.name} ({len(rs.runs)} runs)\n")
+        print(c.to_markdown())
+    if figures:
+        print(f"\nfigures: {', '.join(figures)}")
+    return EXIT_OK
+
+
+def _chain_figures(folder, sets, theta_f: float, paired) -> list[str]:
+    """Every disk's final error per set, the last disk's angle over time per set, the changes."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from twomass.analysis.plots import caption, plot_box_evolution, plot_chain_errors, savefig
+    from twomass.analysis.stats import box_over_time
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    n = sets[0].meta["n_disks"]
+    about = f"{n} disks, θf {theta_f:g} rad"
+    figures = [(folder / "final_errors.png", plot_chain_errors(sets, theta_f), f"{about}: every set")]
+    for rs in sets:
+        figures.append((folder / f"{rs.path.name}_theta{n}_over_time.png",
+                        plot_box_evolution(box_over_time(rs, f"theta{n}")), f"{rs.name}, {about}"))
+    for rs, c in zip(sets[1:], paired, strict=True):
+        figures.append((folder / f"changes_{rs.path.name}.png", c.plot(), f"{rs.name} against {sets[0].name}, {about}"))
+    for path, plot, text in figures:
+        caption(plot.figure, text)
+        savefig(plot, path)
+    return [str(path) for path, _, _ in figures]

@@ -48,6 +48,8 @@ __all__ = [
     "signals_deferred",
     "profile_sha256",
     "load",
+    "measure",
+    "measure_chain",
 ]
 
 FORMAT = "twomass-runset/1"
@@ -789,3 +791,38 @@ def measure(run: Run, theta_f: float, tf: float, k: float, counts_per_rev: int =
         "spring_p2p": float(np.ptp(spring[after])) if after.any() else math.nan,
         "reversed": bool(back.max() > 2 * count + 1e-12),
     }
+
+
+def measure_chain(run: Run, theta_f: float, tf: float, k, counts_per_rev: int = 8192) -> dict:
+    """Per-run measures of a chain's run (its columns ``theta1 … thetan``; rad, N·m).
+
+    * ``error{i}``, ``error{i}_pct``: steady-state error of disk i, rad (mean angle over the last
+      10 % of the record minus ``theta_f``) and in % of ``theta_f``;
+    * ``theta{n}_p2p``: residual vibration of the last disk after the designed ``tf`` (s), p-p, rad;
+    * ``spring{i}_p2p``, ``peak_spring{i}``: residual p-p after ``tf`` and largest magnitude of spring
+      i's torque ``k_i (theta_i - theta_(i+1))``, N·m;
+    * ``reversed``: disk 1 went back by more than two encoder counts.
+
+    ``k`` holds the n − 1 stiffnesses, N·m/rad. For two disks the keys ``error1``, ``error2``,
+    ``theta2_p2p`` and ``spring1_p2p`` are :func:`measure`'s ``error1``, ``error2``, ``theta2_p2p``
+    and ``spring_p2p``.
+    """
+    k = np.atleast_1d(np.asarray(k, dtype=float))
+    n = k.size + 1
+    t = run.t
+    theta = np.column_stack([run.data[f"theta{i}"].to_numpy() for i in range(1, n + 1)])
+    tail = t >= t[-1] - 0.1 * (t[-1] - t[0])
+    after = t >= tf
+    out = {}
+    for i in range(n):
+        e = float(theta[tail, i].mean() - theta_f)
+        out[f"error{i + 1}"], out[f"error{i + 1}_pct"] = e, 100 * e / theta_f
+    out[f"theta{n}_p2p"] = float(np.ptp(theta[after, n - 1])) if after.any() else math.nan
+    springs = (theta[:, :-1] - theta[:, 1:]) * k
+    for i in range(n - 1):
+        out[f"spring{i + 1}_p2p"] = float(np.ptp(springs[after, i])) if after.any() else math.nan
+        out[f"peak_spring{i + 1}"] = float(np.max(np.abs(springs[:, i])))
+    count = 2 * math.pi / counts_per_rev if counts_per_rev else 0.0
+    back = np.maximum.accumulate(theta[:, 0]) - theta[:, 0]
+    out["reversed"] = bool(back.max() > 2 * count + 1e-12)
+    return out
