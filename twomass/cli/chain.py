@@ -1,4 +1,5 @@
-"""The commands for a chain of more than two disks: ``design`` and ``simulate`` with ``--params CHAIN.toml``.
+"""The commands for a chain of more than two disks: ``design``, ``simulate``, ``rig-sim``, ``rig run``
+and ``analyze`` with ``--params CHAIN.toml`` (or chain run sets).
 
 A plant file in the array form with more than two disks (:mod:`twomass.core.schema.chain`) comes
 here from ``twomass design`` and ``twomass simulate``. ``design`` takes the move from the options or
@@ -17,7 +18,7 @@ from twomass.cli.inputs import check_writable, given_value, robust_names
 from twomass.cli.options import EXIT_INFEASIBLE, EXIT_OK, BadInput
 from twomass.cli.output import check_finite, undefined_as_null
 
-__all__ = ["is_chain_file", "run", "simulate"]
+__all__ = ["is_chain_file", "run", "simulate", "analyze", "rig_sim_inputs", "rig_run_inputs"]
 
 #: The design options a chain design applies.
 APPLIED = {"params", "theta", "umax", "T", "robust", "json", "out", "command", "func", "plant_source"}
@@ -377,3 +378,65 @@ def _chain_figures(folder, sets, theta_f: float, paired) -> list[str]:
         caption(plot.figure, text)
         savefig(plot, path)
     return [str(path) for path, _, _ in figures]
+
+
+# -- the rig -----------------------------------------------------------------------------------------
+def rig_sim_inputs(args) -> tuple:
+    """``rig-sim --params CHAIN.toml``: ``(chain, its [design] table, variation)``; the scatter options
+    the chain's virtual rig does not model (the warp, plant errors) refused by name."""
+    from twomass.cli.options import plant_errors
+    from twomass.plant.chain import read_chain
+    from twomass.plant.experiments import Variation
+
+    _refuse_overrides(args)
+    if args.paper_rig or plant_errors(args):
+        option = "--paper-rig" if args.paper_rig else "--plant-error/--plant-spread"
+        raise BadInput(f"{option} is not applied to a chain of disks yet (its virtual rig models friction scatter "
+                       "per disk only)")
+    try:
+        chain, design, name = read_chain(args.params)
+    except ValueError as exc:
+        raise BadInput(str(exc)) from None
+    args.plant_source = f"file {args.params}"
+    variation = Variation.none() if args.no_variation else Variation(warp=0.0)
+    return chain, design, variation
+
+
+def rig_run_inputs(args) -> tuple:
+    """``rig run --params CHAIN.toml``: the profile, the rig configuration, the chain's numbers
+    (``params``), θf, the plant's source and what the set records, all checked before the port opens."""
+    from twomass.core import limits
+    from twomass.plant.chain_experiments import chain_params
+    from twomass.rig.runner import RunRefused, check_profile
+
+    _refuse_overrides(args)
+    if args.feedback:
+        raise BadInput("--feedback is not applied to a chain of disks yet (a feedback law drives the two-mass plant)")
+    u, T, record = _profile_and_record(args.profile)
+    chain, theta_f, name, source = _chain_and_target(args, record)
+    from twomass.cli.inputs import rig_config
+    from twomass.plant.chain import read_chain
+
+    umax = record["umax"] if record is not None else read_chain(args.params)[1].get("umax")
+    cfg = rig_config(args, plant_umax=umax)
+    limits.check_count("--repeat", args.repeat)
+    limits.check_wait("--pause", args.pause)
+    limits.check_wait("--settle", args.settle)
+    try:
+        check_profile(u, cfg)
+    except RunRefused as exc:
+        raise BadInput(f"refused: {exc}") from None
+    meta = {"port": args.port, "profile_file": str(args.profile), "theta_f": theta_f,
+            "plant_source": f"file {args.params} ({name})", "n_disks": chain.n,
+            "chain": {key: list(getattr(chain, key)) for key in ("J", "k", "fc", "fs", "c", "b")},
+            **({"design": {key: record[key] for key in ("theta_f", "umax", "T", "robust", "tf") if key in record}}
+               if record is not None else {})}
+    return u, T, cfg, chain_params(chain), theta_f, meta["plant_source"], meta
+
+
+def _refuse_overrides(args) -> None:
+    """``--J1`` … ``--fs`` name the two-mass plant's keys: refused for a chain file (edit the file)."""
+    given = [name for name in ("J1", "J2", "k", "fc", "fs") if getattr(args, name, None) is not None]
+    if given:
+        raise BadInput(f"--{given[0]} is not applied to a chain of disks (it overrides a two-mass key); "
+                       f"edit the arrays of {args.params}")

@@ -71,7 +71,7 @@ def run(args) -> int:
 
     with signals_raise_once():
         try:
-            rig = MvpRig(args.port, cfg)
+            rig = MvpRig(args.port, cfg, disks=meta.get("n_disks", 2))  # a chain: one encoder per disk
         except RigError as exc:
             print(f"twomass rig run: {exc}", file=sys.stderr)
             return EXIT_INFEASIBLE
@@ -85,7 +85,7 @@ def run(args) -> int:
                 repeat=args.repeat,
                 pause=args.pause,
                 settle=args.settle,
-                params=params.as_dict(),
+                params=params if isinstance(params, dict) else params.as_dict(),
                 progress=progress,
                 extra_meta=meta,
                 controller=controller,
@@ -136,6 +136,8 @@ def _plant_mismatch(out, params) -> str:
 
     from twomass.plant.model import Parameters
 
+    if isinstance(params, dict):  # a chain's numbers: its rig serves the file's chain
+        return ""
     try:
         served = json.loads((Path(out) / "runset.json").read_text())["virtual_rig"]["model_plant"]
         served = Parameters.from_dict(served)
@@ -154,10 +156,15 @@ def _checked_inputs(args):
     """Profile, rig configuration, plant and target, all checked before the port is opened.
 
     Returns ``(u, T, config, params, theta_f, plant_source, meta)``: ``meta`` is
-    what the run set records of where the profile came from and what it is for.
+    what the run set records of where the profile came from and what it is for. A chain file:
+    :func:`twomass.cli.chain.rig_run_inputs` (``params`` the chain's numbers, ``meta`` its
+    ``n_disks`` and ``chain``).
     """
+    from twomass.cli.chain import is_chain_file, rig_run_inputs
     from twomass.rig.runner import RunRefused, check_profile
 
+    if is_chain_file(args.params):  # more than two disks: one encoder per disk
+        return rig_run_inputs(args)
     u, T, intent = read_profile_intent(args.profile)
     cfg = rig_config(args, plant_umax=intent.umax if intent is not None else None)
     limits.check_count("--repeat", args.repeat)

@@ -71,13 +71,18 @@ def run(args) -> int:
             f"--duration must be from 0 to {MAX_RIG_SIM_DURATION:g} s (30 days), got {args.duration!r}"
         )
     limits.check_count("--seed", args.seed, 2**32 - 1, low=0)
-    params, design, args.plant_source = read_params(args)
+    from twomass.cli.chain import is_chain_file, rig_sim_inputs
+
+    if is_chain_file(args.params):  # more than two disks: one encoder per disk
+        params, design, variation = rig_sim_inputs(args)
+    else:
+        params, design, args.plant_source = read_params(args)
+        variation = _variation(args)
     cfg = rig_config(args, plant_umax=design.get("umax"))  # the drive's limit: the plant's Umax
     try:
         faults = Faults.parse(args.fault)
     except ValueError as exc:
         raise BadInput(str(exc)) from None
-    variation = _variation(args)
     try:
         rig = VirtualRig(
             params,
@@ -135,6 +140,12 @@ def _serving(rig, args) -> str:
     errors = [f"{n} {100 * getattr(v, n + '_offset'):+g} %" for n in ("k", "J1", "J2") if getattr(v, n + "_offset")]
     spreads = [f"{n} ±{100 * getattr(v, n + '_spread'):g} % per run" for n in ("k", "J1", "J2") if getattr(v, n + "_spread")]
     source = args.plant_source if getattr(args, "plant_source", None) else "the plant options"
+    if rig.chain is not None:
+        return (
+            f"serving: plant ({source}): {rig.chain.describe()}; encoders {', '.join(rig.cfg.encoder_commands(rig.disks))}; "
+            f"friction scatter fc ±{100 * v.fc_spread:g} %, fs ±{100 * v.fs_spread:g} % per friction disk; "
+            f"warp and plant error not modelled for chains; seed {rig.seed}; {rig.clock} clock"
+        )
     return (
         f"serving: plant ({source}): {rig.params}; plant error: {', '.join(errors + spreads) or 'none'}; "
         f"friction scatter fc ±{100 * v.fc_spread:g} %, fs ±{100 * v.fs_spread:g} %, warp {100 * v.warp:g} %; "

@@ -31,7 +31,7 @@ from scipy.optimize import brentq
 
 from twomass.plant.chain import Chain, laplacian
 
-__all__ = ["ChainEvent", "ChainTrajectory", "simulate_chain", "MAX_EVENTS_PER_SAMPLE"]
+__all__ = ["ChainEvent", "ChainTrajectory", "ChainStepper", "simulate_chain", "MAX_EVENTS_PER_SAMPLE"]
 
 SLIDE_FWD, STUCK, SLIDE_BACK = 1, 0, -1
 MODE_NAMES = {SLIDE_FWD: "sliding+", STUCK: "stuck", SLIDE_BACK: "sliding-"}
@@ -291,6 +291,37 @@ def simulate_chain(
     for duration, torque in _pieces(u, T, len(u) * T if t_end is None else t_end):
         run.hold(torque, duration)
     return run.trajectory(u, T)
+
+
+class ChainStepper:
+    """One held torque at a time, exactly: the state after ``dt`` s (the virtual rig's physics).
+
+    A friction disk at exactly zero velocity is stuck (it breaks away when its torque reaches
+    ``fs``), as after a stick event of :func:`simulate_chain`, which steps the same way; the flows
+    are cached per friction draw.
+
+    >>> from twomass.plant.chain import Chain
+    >>> st = ChainStepper(Chain(J=(2.4e-3, 1.9e-3, 1.9e-3), k=(2.7, 2.6), fc=0.02, fs=0.03))
+    >>> x = st.advance([0.0] * 6, 0.2, 5e-3)   # from rest, 0.2 N·m for 5 ms
+    >>> bool(x[3] > 0)
+    True
+    """
+
+    def __init__(self, chain: Chain):
+        self.chain = chain
+        self._dyn: _Dynamics | None = None
+
+    def advance(self, x, u: float, dt: float, fc=None, fs=None) -> np.ndarray:
+        """The state ``dt`` s (≥ 0) after ``x`` (2n: rad, rad/s) under torque ``u`` (N·m) on disk 1,
+        with this run's friction per disk ``fc``, ``fs`` (N·m; default the chain's)."""
+        fc = self.chain.fc if fc is None else tuple(float(v) for v in fc)
+        fs = self.chain.fs if fs is None else tuple(float(v) for v in fs)
+        if self._dyn is None or (tuple(self._dyn.fc), tuple(self._dyn.fs)) != (fc, fs):
+            self._dyn = _Dynamics(self.chain, fc, fs)
+        run = _Run(self._dyn, np.array(x, dtype=float), 0.0)
+        if dt > 0:
+            run.hold(float(u), float(dt))
+        return run.x
 
 
 def _pieces(u: np.ndarray, T: float, t_end: float):

@@ -51,6 +51,9 @@ class RigConfig:
     encoder1_command, encoder2_command : str
         Queries returning the counts of each encoder (default ``POS`` and ``POS2``;
         ``POS2`` is the virtual rig's: a real MVP does not read a second encoder).
+    more_encoder_commands : tuple of str
+        A chain of more than two disks: the queries of encoders 3, 4, … in order (default none:
+        ``POS3``, ``POS4``, …, the virtual rig's; :meth:`encoder_commands`).
     home_command : str
         Command that zeroes both counters (default ``HO``).
     volts_per_newton_metre : float
@@ -95,6 +98,7 @@ class RigConfig:
     torque_command: str = "TQ"
     encoder1_command: str = "POS"
     encoder2_command: str = "POS2"
+    more_encoder_commands: tuple = ()
     home_command: str = "HO"
     volts_per_newton_metre: float = 0.60 / 3.8e-3
     units_per_volt: float = 1000.0
@@ -111,7 +115,16 @@ class RigConfig:
         from twomass.core.schema.base import validate
         from twomass.core.schema.rig import RigFields
 
+        object.__setattr__(self, "more_encoder_commands", tuple(self.more_encoder_commands))
         validate(RigFields, self.as_dict(), "rig config")  # the one declaration of the settings' rules
+
+    def encoder_commands(self, disks: int = 2) -> tuple[str, ...]:
+        """The query of every disk's encoder, disk 1 first: ``encoder1_command``,
+        ``encoder2_command``, then :attr:`more_encoder_commands` and, past them, ``POS3``, ``POS4``, …
+        (the virtual rig's names)."""
+        more = list(self.more_encoder_commands) + [f"POS{i}" for i in range(3 + len(self.more_encoder_commands),
+                                                                          disks + 1)]
+        return (self.encoder1_command, self.encoder2_command, *more[: max(disks - 2, 0)])
 
     # -- unit conversions, in one place --------------------------------------
     @property
@@ -141,7 +154,9 @@ class RigConfig:
         return dataclasses.replace(self, **changes)
 
     def as_dict(self) -> dict:
-        return dataclasses.asdict(self)
+        out = dataclasses.asdict(self)
+        out["more_encoder_commands"] = list(self.more_encoder_commands)
+        return out
 
     @classmethod
     def from_toml(cls, path) -> RigConfig:
@@ -160,13 +175,16 @@ class RigConfig:
             v = getattr(self, f.name)
             if isinstance(v, bool):
                 text = "true" if v else "false"
+            elif isinstance(v, tuple):
+                text = "[" + ", ".join(f'"{c}"' for c in v) + "]"
             elif isinstance(v, str):
                 text = f'"{v}"'
             else:
                 text = repr(v)
             star = (
                 "  # *"
-                if f.name in ("torque_command", "encoder2_command", "home_command", "units_per_volt")
+                if f.name in ("torque_command", "encoder2_command", "more_encoder_commands", "home_command",
+                              "units_per_volt")
                 else ""
             )
             lines.append(f"{f.name} = {text}{star}")

@@ -45,7 +45,8 @@ class RigStatus:
 
 
 class Rig(abc.ABC):
-    """A two-encoder torque-driven rig.  All quantities in SI units (N·m, rad)."""
+    """A torque-driven rig with one encoder per disk (two for the paper's plant).  All quantities
+    in SI units (N·m, rad)."""
 
     @abc.abstractmethod
     def enable(self) -> None:
@@ -59,9 +60,12 @@ class Rig(abc.ABC):
     def set_torque(self, torque: float) -> None:
         """Command the motor torque, N·m."""
 
+    #: Encoders read every sample, one per disk (2: the two-mass plant).
+    disks: int = 2
+
     @abc.abstractmethod
-    def read_angles(self) -> tuple[float, float]:
-        """Angles of inertia 1 and inertia 2, rad (since the last :meth:`home`)."""
+    def read_angles(self) -> tuple[float, ...]:
+        """Angles of every disk, disk 1 first (:attr:`disks` of them), rad (since the last :meth:`home`)."""
 
     @abc.abstractmethod
     def home(self) -> None:

@@ -63,10 +63,16 @@ class MvpRig(Rig):
     port : str
         Serial device (``/dev/ttyUSB0``, or the virtual rig's pty).
     config : RigConfig
+    disks : int
+        Encoders read every sample, one per disk (``config.encoder_commands(disks)``; 2: the
+        two-mass plant).
     """
 
-    def __init__(self, port: str, config: RigConfig | None = None):
+    def __init__(self, port: str, config: RigConfig | None = None, disks: int = 2):
+        if isinstance(disks, bool) or not isinstance(disks, int) or not 2 <= disks <= 16:
+            raise ValueError(f"disks must be 2 … 16 encoders, got {disks!r}")
         self.port = port
+        self.disks = disks
         self.cfg = config or RigConfig()
         self.ser = None
         self.exchanges = 0
@@ -357,10 +363,10 @@ class MvpRig(Rig):
             )
         self._set(self.cfg.torque_command, units)
 
-    def read_angles(self) -> tuple[float, float]:
-        c1 = hex_to_int(self._query(self.cfg.encoder1_command, COUNT_DIGITS))
-        c2 = hex_to_int(self._query(self.cfg.encoder2_command, COUNT_DIGITS))
-        return self.cfg.counts_to_rad(c1), self.cfg.counts_to_rad(c2)
+    def read_angles(self) -> tuple[float, ...]:
+        """Every encoder's angle, disk 1 first, rad (``disks`` readings)."""
+        return tuple(self.cfg.counts_to_rad(hex_to_int(self._query(cmd, COUNT_DIGITS)))
+                     for cmd in self.cfg.encoder_commands(self.disks))
 
     def home(self) -> None:
         self._set(self.cfg.home_command)
@@ -385,12 +391,12 @@ class MvpRig(Rig):
                 self.ser = None
 
     def bytes_per_sample(self) -> int:
-        """Set the torque and read both encoders, with replies, as framed now."""
+        """Set the torque and read every encoder, with replies, as framed now."""
         cfg = self.cfg
         n = len(frame_command(cfg.node, cfg.torque_command, -9999, cfg.checksum))
         if cfg.acknowledge:
             n += len(frame_reply(cfg.node, "Ok", cfg.checksum))
-        for cmd in (cfg.encoder1_command, cfg.encoder2_command):
+        for cmd in cfg.encoder_commands(self.disks):
             n += len(frame_command(cfg.node, cmd, None, cfg.checksum))
             n += len(frame_reply(cfg.node, "00000000", cfg.checksum))
         return n

@@ -43,12 +43,19 @@ __all__ = [
     "StopReport",
     "signals_raise_once",
     "Terminated",
+    "columns",
 ]
 
 #: Fraction of the period the link may use.
 LINK_BUDGET = 0.8
 
 COLUMNS = ("t", "theta1", "theta2", "u", "t_read", "lateness")
+
+
+def columns(disks: int = 2) -> tuple[str, ...]:
+    """A rig run's CSV columns: ``t``, every disk's angle ``theta1 … thetan``, ``u``, ``t_read``,
+    ``lateness`` (:data:`COLUMNS` for two disks)."""
+    return ("t", *(f"theta{i}" for i in range(1, disks + 1)), "u", "t_read", "lateness")
 
 
 def check_profile(u, config: RigConfig) -> None:
@@ -230,9 +237,9 @@ def stream(
     is its ``torque(k)`` instead of ``u[k]`` (``u`` then only sets the number of samples); the
     caller hands it each reading (``observe``) after checking it.
 
-    Yields ``(t_cmd, t_read, theta1, theta2, u, lateness)`` per sample: the rig
-    times (s, from the first sample) of the set-point and of the read, the angles
-    (rad) and how late the set-point went out (s).
+    Yields ``(t_cmd, t_read, theta1, …, thetan, u, lateness)`` per sample: the rig
+    times (s, from the first sample) of the set-point and of the read, every disk's angle
+    (rad; two for the paper's plant) and how late the set-point went out (s).
 
     On the wall clock, pacing keeps the schedule (a late sample does not shift
     the ones after it) and a sample later than ``max_late`` (s) raises
@@ -247,8 +254,7 @@ def stream(
             rig.begin_sample(k)  # the rig's clock moves on here, once per sample, resends or not
             uk = torque(k) if torque is not None else uk
             rig.set_torque(float(uk))
-            th1, th2 = rig.read_angles()
-            yield k * T, k * T, th1, th2, float(uk), 0.0
+            yield k * T, k * T, *rig.read_angles(), float(uk), 0.0
         return
     F = time_factor
     t0 = time.monotonic()
@@ -264,12 +270,12 @@ def stream(
                 f"(bound {max_late * 1e3:.3g} ms = {max_late / T:g} periods) at t = {k * T:.3f} s"
             )
         rig.set_torque(float(uk))
-        th1, th2 = rig.read_angles()
-        yield (t_cmd - t0) * F, (time.monotonic() - t0) * F, th1, th2, float(uk), late
+        angles = rig.read_angles()
+        yield (t_cmd - t0) * F, (time.monotonic() - t0) * F, *angles, float(uk), late
 
 
 class _Limits:
-    """The software limits of one run: angle, velocity, a stuck encoder 2 (raise RigError)."""
+    """The software limits of one run: angle, velocity, a stuck encoder past the first (raise RigError)."""
 
     def __init__(self, config: RigConfig, T: float, stuck_window: float):
         self.cfg = config
@@ -277,46 +283,48 @@ class _Limits:
         self.stuck_window = stuck_window
         self.stuck_counts = 50 * config.rad_per_count
         self.prev = None
-        self.hist1: list[float] = []
-        self.hist2: list[float] = []
+        self.history: list[tuple] = []
 
-    def check(self, t_cmd: float, t_read: float, th1: float, th2: float) -> None:
-        self._angle(t_cmd, th1, th2)
-        self._velocity(t_cmd, t_read, th1, th2)
-        self._stuck(th1, th2)
+    def check(self, t_cmd: float, t_read: float, *angles: float) -> None:
+        """Every disk's angle (rad) of one sample against the limits."""
+        self._angle(t_cmd, angles)
+        self._velocity(t_cmd, t_read, angles)
+        self._stuck(angles)
 
-    def _angle(self, t_cmd, th1, th2) -> None:
-        worst = max(abs(th1), abs(th2))
+    def _angle(self, t_cmd, angles) -> None:
+        worst = max(abs(a) for a in angles)
         if worst > self.cfg.angle_limit:
             raise RigError(
                 f"angle limit: |theta| = {worst:.3f} rad > {self.cfg.angle_limit} rad at t = {t_cmd:.3f} s"
             )
 
-    def _velocity(self, t_cmd, t_read, th1, th2) -> None:
-        prev, self.prev = self.prev, (t_read, t_cmd, th1, th2)
+    def _velocity(self, t_cmd, t_read, angles) -> None:
+        prev, self.prev = self.prev, (t_read, t_cmd, angles)
         if prev is None:
             return
         # a retry inside read_angles makes theta1's reading older than t_read:
         # the span between commands bounds the time between the two readings
         dt = max(t_read - prev[0], t_cmd - prev[1], 1e-9)
-        v = max(abs(th1 - prev[2]), abs(th2 - prev[3])) / dt
+        v = max(abs(a - b) for a, b in zip(angles, prev[2], strict=True)) / dt
         if v > self.cfg.velocity_limit:
             raise RigError(
                 f"velocity limit: {v:.1f} rad/s > {self.cfg.velocity_limit} rad/s at t = {t_read:.3f} s"
             )
 
-    def _stuck(self, th1, th2) -> None:
-        # inertia 1 may stick for good reason; inertia 2 hangs on the spring and
-        # cannot stay put for half a window after inertia 1 moved 50 counts (a break-away
-        # at the window's end is not enough: the spring needs time to pull inertia 2)
-        self.hist1.append(th1)
-        self.hist2.append(th2)
+    def _stuck(self, angles) -> None:
+        # disk 1 may stick for good reason; the next disk hangs on the spring and cannot stay put
+        # for half a window after disk 1 moved 50 counts (a break-away at the window's end is not
+        # enough: the spring needs time to pull it); each further disk the same after the one before
+        self.history.append(angles)
         w = self.window
-        if len(self.hist1) > w:
-            moved = abs(self.hist1[-(w // 2) - 1] - self.hist1[-w])
-            if moved > self.stuck_counts and len(set(self.hist2[-w:])) == 1:
+        if len(self.history) <= w:
+            return
+        window = self.history[-w:]
+        for i in range(1, len(angles)):
+            moved = abs(self.history[-(w // 2) - 1][i - 1] - window[0][i - 1])
+            if moved > self.stuck_counts and len({a[i] for a in window}) == 1:
                 raise RigError(
-                    f"encoder 2 reads a constant for {self.stuck_window} s while encoder 1 "
+                    f"encoder {i + 1} reads a constant for {self.stuck_window} s while encoder {i} "
                     f"moved {moved:.3f} rad: stuck encoder?"
                 )
 
@@ -394,13 +402,13 @@ def _play(rig: Rig, u_all, T: float, writer: RunWriter, *, config, clock, limits
     try:
         rig.enable()
         samples = stream(rig, u_all, T, config.time_factor, clock=clock, max_late=max_late, controller=controller)
-        for k, (t_cmd, t_read, th1, th2, uk, late) in enumerate(samples):
-            writer.append([t_cmd, th1, th2, uk, t_read, late])
+        for k, (t_cmd, t_read, *angles, uk, late) in enumerate(samples):
+            writer.append([t_cmd, *angles, uk, t_read, late])
             lateness.append(late)
             times.append(t_cmd)
-            limits.check(t_cmd, t_read, th1, th2)
+            limits.check(t_cmd, t_read, *angles)
             if controller is not None:  # only a reading the limits passed reaches the law
-                controller.observe(k, th1, th2)
+                controller.observe(k, *angles)
             if on_sample is not None:
                 on_sample(k)
         problem = _safe_stop(rig)
@@ -415,11 +423,13 @@ def _play(rig: Rig, u_all, T: float, writer: RunWriter, *, config, clock, limits
         raise
 
 
-def _with_controller(controller, u, T: float, settle: float, config: RigConfig) -> np.ndarray:
-    """Check a feedback controller before anything is enabled: its clamp within the rig's torque
-    limit, its law for the profile's period and length. Returns the run's samples as zeros: the
-    tracker's (the profile, the law's hold, then ``settle`` with the law off), at least the
-    profile's and ``settle``."""
+def _with_controller(controller, u, T: float, settle: float, config: RigConfig, disks: int = 2) -> np.ndarray:
+    """Check a feedback controller before anything is enabled: a rig of two disks (the laws drive
+    the two-mass plant), its clamp within the rig's torque limit, its law for the profile's period
+    and length. Returns the run's samples as zeros: the tracker's (the profile, the law's hold,
+    then ``settle`` with the law off), at least the profile's and ``settle``."""
+    if disks != 2:
+        raise RunRefused(f"a feedback law drives the two-mass plant; this rig reads {disks} disks")
     probe = controller()
     if probe.limit > config.torque_limit * (1 + 1e-12):
         raise RunRefused(
@@ -528,7 +538,7 @@ def run_experiment(
     clock = resolve_clock(rig, T, config)
     out = Path(out)
     u_all = np.concatenate([u, np.zeros(int(round(settle / T)))])
-    u_all = u_all if controller is None else _with_controller(controller, u, T, settle, config)
+    u_all = u_all if controller is None else _with_controller(controller, u, T, settle, config, rig.disks)
     n_total = len(u_all)
     meta = {"clock": clock, "link": link, "runs_planned": repeat, "pause": pause, "settle": settle}
     identity = _identity(rig)
@@ -544,7 +554,7 @@ def run_experiment(
                 if progress and k and k % 50 == 0:
                     progress(i, k, n_total)
 
-            with RunWriter(out, first + i, COLUMNS, meta={"link": link, "clock": clock}) as w:
+            with RunWriter(out, first + i, columns(rig.disks), meta={"link": link, "clock": clock}) as w:
                 # inside the run's record: a link fault from here on is this run's, named in its JSON
                 w.meta.update(_start_run(rig, first + i))
                 if clock == "wall":

@@ -173,14 +173,36 @@ def json_chunk(data: dict, arg) -> str:
 DEFAULT_PERIOD = 5e-3
 
 
+def _served_chain(params, variation: Variation):
+    """The chain a virtual rig serves (None: the two-mass plant, a two-disk chain with friction on
+    disk 1 alone included); a chain with what its physics does not model is refused."""
+    from twomass.plant.chain import Chain
+
+    if not isinstance(params, Chain):
+        return None
+    if params.n == 2 and not (params.fc[1] or params.fs[1] or params.b[1]):
+        return None
+    unmodelled = [name for name in ("warp", "jitter", "saturation", "k_offset", "J1_offset", "J2_offset",
+                                    "k_spread", "J1_spread", "J2_spread") if getattr(variation, name)]
+    if unmodelled:
+        raise ValueError(f"a virtual chain of {params.n} disks does not model {unmodelled[0]} "
+                         f"(= {getattr(variation, unmodelled[0])!r}); give a variation without it")
+    return params
+
+
 class VirtualRig:
     """Serve the MVP protocol on a pty until :meth:`stop`.
 
     Parameters
     ----------
-    params : Parameters
+    params : Parameters or Chain
         The plant; the variation's ``k/J1/J2`` offsets and spreads make the
         true one differ from it (:func:`twomass.plant.experiments.true_plant`).
+        A :class:`~twomass.plant.chain.Chain` of more than two disks is served with one encoder
+        per disk (queries ``config.encoder_commands(n)``: ``POS``, ``POS2``, ``POS3``, …), friction
+        on any disk (:class:`~twomass.plant.chain_simulate.ChainStepper`) scattered per disk and run
+        by the variation's ``fc_spread``/``fs_spread`` (:func:`~twomass.plant.chain_experiments.draw_chain_friction`);
+        the warp, jitter, saturation and plant errors are not modelled for chains and are refused.
     config : RigConfig
         Link settings (baud, node) and conversions; ``time_factor`` speeds the
         wall clock (``clock="wall"`` only).
@@ -241,9 +263,13 @@ class VirtualRig:
             raise ValueError(f"clock must be one of {', '.join(CLOCKS)}, got {clock!r}")
         if period is not None and not (math.isfinite(period) and 1e-5 <= period <= 1.0):
             raise ValueError(f"period must be 1e-5 .. 1 s, got {period!r}")
-        self.params = params
         self.cfg = config or RigConfig()
         self.variation = variation or Variation()
+        self.chain = _served_chain(params, self.variation)
+        if self.chain is None and not isinstance(params, Parameters):
+            params = params.to_parameters()  # two disks, friction on disk 1: the paper's plant
+        self.params = params
+        self.disks = self.chain.n if self.chain is not None else 2
         self.faults = faults or Faults()
         self.clock = clock
         self.fixed_period = period is not None
@@ -276,17 +302,24 @@ class VirtualRig:
         self.service_times: list[float] = []  # wall s from a frame's arrival to its reply being ready
         self.answers = collections.deque(maxlen=200_000)  # (encoder 1 or 2, counts) of every reading sent
         # physics state
-        self.plant = true_plant(params, self.variation)  # the design model with its offsets
-        self.stepper = Stepper(self.plant)
+        if self.chain is None:
+            self.plant = true_plant(params, self.variation)  # the design model with its offsets
+            self.stepper = Stepper(self.plant)
+        else:
+            from twomass.plant.chain_simulate import ChainStepper
+
+            self.plant = self.chain
+            self.stepper = ChainStepper(self.chain)
+            self.run_friction = (self.chain.fc, self.chain.fs)
         self.t0 = time.monotonic()
         self.t_phys = 0.0
-        self.x = np.zeros(4)
+        self.x = np.zeros(2 * self.disks)
         self.u = 0.0
         self.last_setpoint = 0.0
         self.sample = 0  # lockstep: the sample of the run the physics stands at (VS)
         self.homed = False  # an HO came and no EN since: another HO is a resend
-        self.home_offset = np.zeros(2)
-        self.friction = Friction.of(params)
+        self.home_offset = np.zeros(self.disks)
+        self.friction = Friction.of(params) if self.chain is None else None
         self.stuck_value = None
         self.connected = True
 
@@ -323,13 +356,17 @@ class VirtualRig:
         u = self.u
         if self.saturation is not None:
             u = max(-self.saturation, min(self.saturation, u))
-        self.x = self.stepper.advance(self.x, u, dt, self.friction)
+        if self.chain is None:
+            self.x = self.stepper.advance(self.x, u, dt, self.friction)
+        else:
+            self.x = self.stepper.advance(self.x, u, dt, *self.run_friction)
         self.t_phys += dt
 
-    def counts(self) -> tuple[int, int]:
-        th = self.x[:2] - self.home_offset
+    def counts(self) -> tuple[int, ...]:
+        """Every encoder's count, disk 1 first."""
+        th = self.x[: self.disks] - self.home_offset
         q = self.cfg.rad_per_count
-        return int(round(th[0] / q)), int(round(th[1] / q))
+        return tuple(int(round(v / q)) for v in th)
 
     # -- protocol ---------------------------------------------------------------
     def handle(self, raw: bytes) -> bytes | None:
@@ -366,6 +403,7 @@ class VirtualRig:
             "POS": self._encoder1,
             c.encoder1_command: self._encoder1,
             c.encoder2_command: self._encoder2,
+            **{cmd: self._encoder(i) for i, cmd in enumerate(c.encoder_commands(self.disks)[2:], start=3)},
             c.torque_command: self._torque,
             c.home_command: self._home,
         }
@@ -385,9 +423,19 @@ class VirtualRig:
         self.answers.append((2, c2))
         return self._value(int_to_hex32(c2))
 
+    def _encoder(self, disk: int):
+        """The query handler of encoder ``disk`` (3, 4, …: a chain's)."""
+
+        def reply(arg) -> bytes:
+            count = self.counts()[disk - 1]
+            self.answers.append((disk, count))
+            return self._value(int_to_hex32(count))
+
+        return reply
+
     def _status(self, arg) -> bytes:
         word = 0
-        if abs(self.x[2]) > 0:
+        if abs(self.x[self.disks]) > 0:  # ω1
             word |= 1 << 0
         if not self.enabled:
             word |= 1 << 8
@@ -454,8 +502,8 @@ class VirtualRig:
         if self.rest_on_home:  # the homing routine brings the disk to its index mark, at rest, the
             # spring relaxed: every run starts at the same disk angle, so the warp a run meets is its
             # drawn phase's alone (run i of two designs meets the same friction along its path)
-            self.x = np.zeros(4)
-        self.home_offset = self.x[:2].copy()
+            self.x = np.zeros(2 * self.disks)
+        self.home_offset = self.x[: self.disks].copy()
         self.sample = 0
         if self.homed:
             return self._ok()
@@ -475,6 +523,14 @@ class VirtualRig:
             rng = np.random.default_rng(key)
             self.undeclared += 1
         self.declared_run = None
+        if self.chain is not None:
+            from twomass.plant.chain_experiments import ChainVariation, draw_chain_friction
+
+            v = ChainVariation(self.variation.fc_spread, self.variation.fs_spread, self.variation.counts_per_rev)
+            fc, fs, drawn = draw_chain_friction(self.chain, v, rng)
+            self.run_friction = (fc, fs)
+            self.drawn.append({"seed": key, "friction": drawn})
+            return
         self.friction, plant, drawn = draw_run(self.params, self.variation, rng)
         if plant != self.plant:
             self.plant = plant  # this run's plant
@@ -532,6 +588,12 @@ class VirtualRig:
         """The virtual rig's seed, the plant it was given, its true plant and its variation."""
         from dataclasses import asdict
 
+        if self.chain is not None:
+            from twomass.plant.chain_experiments import chain_params
+
+            plant = chain_params(self.chain)
+            return {"seed": self.seed, "model_plant": plant, "true_plant": plant, "n_disks": self.disks,
+                    "variation": asdict(self.variation), "clock": self.clock}
         return {
             "seed": self.seed,
             "model_plant": self.params.as_dict(),

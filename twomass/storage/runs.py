@@ -211,7 +211,9 @@ _LINK_TOLERANCES = frozenset(
 
 def _comparable(key: str, value):
     if key == "rig_config" and isinstance(value, dict):
-        return {k: v for k, v in value.items() if k not in _LINK_TOLERANCES}
+        # no more encoders is what a set recorded before the setting existed says
+        return {k: v for k, v in value.items()
+                if k not in _LINK_TOLERANCES and not (k == "more_encoder_commands" and not v)}
     return value
 
 

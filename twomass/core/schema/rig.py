@@ -37,6 +37,7 @@ class RigFields(Strict):
     torque_command: Mnemonic
     encoder1_command: Mnemonic
     encoder2_command: Mnemonic
+    more_encoder_commands: Annotated[list[Mnemonic], Field(max_length=14)] = []
     home_command: Mnemonic
     volts_per_newton_metre: quantity("V/(N·m)", gt=0, le=1e6)
     units_per_volt: quantity("units/V", gt=0, le=1e6)
@@ -55,7 +56,8 @@ class RigFields(Strict):
         if volts > MAX_SETPOINT_VOLTS:
             raise ValueError(
                 f"torque_limit {self.torque_limit!r} N·m needs a {volts:.4g} V set-point at "
-                f"{self.volts_per_newton_metre:.4g} V/(N·m); limit {MAX_SETPOINT_VOLTS:g} V"
+                f"{self.volts_per_newton_metre:.4g} V/(N·m); limit {MAX_SETPOINT_VOLTS:g} V (a stronger drive: "
+                "give its volts_per_newton_metre in the rig file, --config RIG.toml)"
             )
         units = abs(round(volts * self.units_per_volt))
         if units > MAX_COMMAND_UNITS:
