@@ -27,7 +27,7 @@ report: $(STAMP)   # PARAMS=plant.toml: the series for that plant and its [desig
 test: $(STAMP)
 	$(BIN)/ruff check .
 	bash scripts/wheel_smoke.sh
-	$(BIN)/python -m pytest -q -n $(JOBS) --dist worksteal
+	$(BIN)/python -m pytest -q -n $(JOBS) --dist worksteal --durations=15
 
 test-fast: $(STAMP)   # the unit tests only, in seconds: no rig, notebooks or browser
 	$(BIN)/python -m pytest -q -m "not slow and not rig and not notebooks and not e2e"

@@ -48,10 +48,29 @@ def _loop_result(rs):
     return LoopResult(rounds, theta_f=1.0)
 
 
+def _chain():
+    """A three-disk chain's exact response and a virtual chain set of it (for the chain figures)."""
+    import tempfile
+    from pathlib import Path
+
+    from twomass.plant.chain import Chain
+    from twomass.plant.chain_experiments import chain_experiments
+    from twomass.plant.chain_simulate import simulate_chain
+
+    chain = Chain(J=(2.4e-3, 1.9e-3, 1.9e-3), k=(2.7, 2.6), fc=(0.02, 0.0, 0.006), fs=(0.03, 0.0, 0.01))
+    u = np.r_[np.full(30, 0.2), np.zeros(20), np.full(10, 0.05)]
+    out = Path(tempfile.mkdtemp(prefix="twomass-plots-")) / "chain"
+    return simulate_chain(chain, u, 5e-3, t_end=0.5), chain_experiments(chain, u, 5e-3, theta_f=0.5, runs=3, seed=0,
+                                                                           out=out)
+
+
 def _cases(table1, d, rs):
     exact = _classic_exact()
     loop = _loop_result(rs)
+    chain_run, chain_set = _chain()
     return {
+        "plot_chain_trajectory": (lambda ax: plots.plot_chain_trajectory(chain_run, theta_f=0.5, ax=ax), 3),
+        "plot_chain_errors": (lambda ax: plots.plot_chain_errors([chain_set], 0.5, ax=ax), 3),
         "plot_learned": (lambda ax: plots.plot_learned(loop.rounds[0].learned, truth=table1, ax=ax), 1),
         "plot_loop": (lambda ax: plots.plot_loop(loop, truth=table1, ax=ax), 3),
         "plot_exact": (lambda ax: plots.plot_exact(exact, ax=ax), 1),

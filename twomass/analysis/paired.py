@@ -346,7 +346,7 @@ def _measures_of(a: RunSet, b: RunSet, theta_f, k):
     if na != nb:
         raise ValueError(f"run sets {a.path} ({na} disks) and {b.path} ({nb} disks) are not one plant's: "
                          "a comparison needs sets of one chain length")
-    if "chain" in a.meta and na > 2:
+    if "chain" in a.meta or "chain" in b.meta:
         return chain_measures(na), chain_run_measures(a, theta_f, k), chain_run_measures(b, theta_f, k)
     k = float(a.meta["params"]["k"]) if k is None else float(k)
     return MEASURES, run_measures(a, theta_f, k), run_measures(b, theta_f, k)
