@@ -32,7 +32,7 @@ def chain_n(runset: RunSet) -> int:
 
 def chain_measures(n: int) -> tuple:
     """``(key, label, unit, statistic)`` of every measure two chain sets are compared on (all
-    smaller-is-better): every disk's |final error|, disk 1's and disk n's error spread, the last
+    smaller-is-better): every disk's absolute final error, disk 1's and disk n's error spread, the last
     disk's residual vibration, every spring's peak and residual torque."""
     rows = [(f"abs_error{i}_pct", f"|final error| of disk {i} (median)", "% of theta_f", "median")
             for i in range(1, n + 1)]
