@@ -1,5 +1,5 @@
-"""The commands for a chain of more than two disks: ``design``, ``simulate``, ``rig-sim``, ``rig run``
-and ``analyze`` with ``--params CHAIN.toml`` (or chain run sets).
+"""The commands for a chain of more than two disks: ``design``, ``simulate``, ``feedback``,
+``rig-sim``, ``rig run`` and ``analyze`` with ``--params CHAIN.toml`` (or chain run sets).
 
 A plant file in the array form with more than two disks (:mod:`twomass.core.schema.chain`) comes
 here from ``twomass design`` and ``twomass simulate``. ``design`` takes the move from the options or
@@ -18,14 +18,14 @@ from twomass.cli.inputs import check_writable, given_value, robust_names
 from twomass.cli.options import EXIT_INFEASIBLE, EXIT_OK, BadInput
 from twomass.cli.output import check_finite, undefined_as_null
 
-__all__ = ["is_chain_file", "run", "simulate", "analyze", "rig_sim_inputs", "rig_run_inputs"]
+__all__ = ["is_chain_file", "run", "simulate", "analyze", "feedback", "rig_sim_inputs", "rig_run_inputs"]
 
 #: The design options a chain design applies.
 APPLIED = {"params", "theta", "umax", "T", "robust", "json", "out", "command", "func", "plant_source"}
 
 #: The simulate options a chain simulation applies.
-SIMULATE_APPLIED = {"profile", "params", "theta", "settle", "json", "plot", "runs", "seed", "out", "command", "func",
-                    "plant_source"}
+SIMULATE_APPLIED = {"profile", "params", "theta", "settle", "json", "plot", "runs", "seed", "out", "feedback",
+                    "allow_other_plant", "command", "func", "plant_source"}
 
 
 def is_chain_file(path) -> bool:
@@ -149,7 +149,8 @@ def simulate(args, defaults: dict) -> int:
         args,
         defaults,
         SIMULATE_APPLIED,
-        "a chain simulation takes --profile, --params, --theta, --settle, --runs, --seed, --out, --json and --plot",
+        "a chain simulation takes --profile, --params, --theta, --settle, --runs, --seed, --out, --feedback, "
+        "--allow-other-plant, --json and --plot",
     )
     u, T, record = _profile_and_record(args.profile)
     if args.plot:
@@ -161,8 +162,11 @@ def simulate(args, defaults: dict) -> int:
         raise BadInput(
             f"profile {args.profile}: step {T:g} s, but its design record says T = {record['T']:g} s"
         )
+    law = _chain_law(args, chain, T) if args.feedback else None
     if args.runs is not None:
-        return _virtual_runs(args, chain, u, T, theta_f, name, record)
+        return _virtual_runs(args, chain, u, T, theta_f, name, record, law)
+    if law is not None:
+        return _closed_loop_run(args, law, chain, u, theta_f, name)
     from twomass.plant.chain_simulate import simulate_chain
 
     tr = simulate_chain(chain, u, T, t_end=len(u) * T + args.settle)
@@ -186,9 +190,60 @@ def simulate(args, defaults: dict) -> int:
     return EXIT_OK
 
 
-def _virtual_runs(args, chain, u, T: float, theta_f: float, name: str, record) -> int:
+def _chain_law(args, chain, T: float):
+    """``--feedback LAW.toml``: a chain law, for this period and this chain (another chain only with
+    ``--allow-other-plant``, said on stderr)."""
+    from twomass.core.schema.base import SchemaError
+    from twomass.design.chain_feedback import read_chain_law
+
+    try:
+        law = read_chain_law(args.feedback)
+    except (SchemaError, ValueError) as exc:
+        raise BadInput(str(exc)) from None
+    if abs(law.T - T) > 1e-9 * T:
+        raise BadInput(f"--feedback {args.feedback}: the law is for T = {law.T:g} s, the profile's step is {T:g} s")
+    if law.chain.n != chain.n:
+        raise BadInput(f"--feedback {args.feedback}: the law is for {law.chain.n} disks, {args.params} has {chain.n}")
+    if law.chain != chain:
+        if not args.allow_other_plant:
+            raise BadInput(f"--feedback {args.feedback} was designed on another chain than {args.params} "
+                           "(--allow-other-plant plays it anyway)")
+        print(f"twomass simulate: warning: the law was designed on another chain ({law.chain.describe()})",
+              file=sys.stderr)
+    return law
+
+
+def _closed_loop_run(args, law, chain, u, theta_f: float, name: str) -> int:
+    """One run of the profile with the law on the chain with its nominal friction."""
+    import numpy as np
+
+    from twomass.core.quantity import fmt
+    from twomass.core.symbols import symbol
+    from twomass.design.chain_feedback import play_chain
+
+    r = play_chain(law, chain, u, theta_f, after=law.settle + args.settle)
+    n, tf = chain.n, len(u) * law.T
+    after = r["t"] >= tf + law.settle
+    out = {"n_disks": n, "T": law.T, "tf": tf, "theta_f": theta_f, "plant_name": name, "feedback": args.feedback,
+           "settle": law.settle, "final_error": {f"theta{i + 1}": float(r["x"][-1, i] - theta_f) for i in range(n)},
+           "residual_vibration": {f"theta{n}_p2p": float(np.ptp(r["x"][after, n - 1]))},
+           "feedback_share": float(np.abs(r["u"] - r["u_star"]).sum() / max(np.abs(r["u"]).sum(), 1e-300)),
+           "peak_torque": float(np.abs(r["u"]).max())}
+    check_finite(out, "simulate")
+    if args.json:
+        print(json.dumps(out))
+        return EXIT_OK
+    errors = ", ".join(f"{symbol(k)} {fmt(v, 'rad', 3, signed=True)}" for k, v in out["final_error"].items())
+    print(f"plant {name} ({n} disks), θf {fmt(theta_f, 'rad')}, with the feedback law {args.feedback}: final error "
+          f"{errors}; residual vibration of {symbol(f'theta{n}')} {fmt(out['residual_vibration'][f'theta{n}_p2p'], 'rad', 3)}"
+          f" p-p; the law's share of the torque {fmt(100 * out['feedback_share'], '%', 3)}")
+    return EXIT_OK
+
+
+def _virtual_runs(args, chain, u, T: float, theta_f: float, name: str, record, law=None) -> int:
     """``--runs N``: the profile on N virtual chains (friction scattered per disk and run, one
-    encoder per disk), kept in ``--out`` (else a scratch folder removed on exit), summarised."""
+    encoder per disk), with the law when given, kept in ``--out`` (else a scratch folder removed on
+    exit), summarised."""
     import tempfile
 
     from twomass.analysis.chain_runs import summarize_chain_set
@@ -203,8 +258,15 @@ def _virtual_runs(args, chain, u, T: float, theta_f: float, name: str, record) -
     with tempfile.TemporaryDirectory(prefix="twomass-chain-") as scratch:
         where = Path(args.out) if args.out else Path(scratch) / "runs"
         try:
-            rs = chain_experiments(chain, u, T, theta_f=theta_f, runs=args.runs, seed=args.seed, out=where,
-                                   variation=ChainVariation(settle=args.settle), design=record)
+            variation = ChainVariation(settle=args.settle)
+            if law is None:
+                rs = chain_experiments(chain, u, T, theta_f=theta_f, runs=args.runs, seed=args.seed, out=where,
+                                       variation=variation, design=record)
+            else:
+                from twomass.design.chain_feedback import chain_closed_loop_experiments
+
+                rs = chain_closed_loop_experiments(law, chain, u, theta_f=theta_f, runs=args.runs, seed=args.seed,
+                                                   out=where, variation=variation, design=record)
         except ValueError as exc:
             raise BadInput(str(exc)) from None
         summary = summarize_chain_set(rs, theta_f)
@@ -215,7 +277,8 @@ def _virtual_runs(args, chain, u, T: float, theta_f: float, name: str, record) -
             print(json.dumps(out))
         else:
             kept = str(rs.path) if args.out else "not kept: no --out"
-            print(f"{args.runs} virtual runs, open loop, on plant {name} (seed {args.seed}) -> {kept}")
+            how = f"with the feedback law {args.feedback}" if law is not None else "open loop"
+            print(f"{args.runs} virtual runs, {how}, on plant {name} (seed {args.seed}) -> {kept}")
             print("\n".join(summary.lines()))
     return EXIT_OK
 
@@ -440,3 +503,48 @@ def _refuse_overrides(args) -> None:
     if given:
         raise BadInput(f"--{given[0]} is not applied to a chain of disks (it overrides a two-mass key); "
                        f"edit the arrays of {args.params}")
+
+
+# -- feedback ----------------------------------------------------------------------------------------
+def feedback(args) -> int:
+    """``feedback --params CHAIN.toml``: the chain's LQR law, its poles and margins; written with ``--out``."""
+    from twomass.core.quantity import fmt
+    from twomass.design.chain_feedback import check_chain, design_chain_law
+    from twomass.design.feedback import Weights
+    from twomass.plant.chain import read_chain
+
+    if args.pid is not None:
+        raise BadInput("--pid is not applied to a chain of disks yet (a chain's law is the LQR law)")
+    _refuse_overrides(args)
+    try:
+        chain, design, name = read_chain(args.params)
+        if args.T is None and "hardware_period" in design:
+            args.T = design["hardware_period"]
+        source = f"file {args.params}"
+        umax = given_value(args, "--umax", "umax", design, "umax", source, "NM")
+        T = given_value(args, "--T", "T", design, "T", source, "S")
+        weights = Weights.parse(args.weights) if args.weights else Weights()
+        law = design_chain_law(chain, T, umax, weights, settle=1.0 if args.settle is None else args.settle,
+                               source=f"{source} ({name})")
+        check = check_chain(law)
+    except ValueError as exc:
+        raise BadInput(str(exc)) from None
+    if args.out:
+        check_writable(args.out)
+        if Path(args.out).exists():
+            raise BadInput(f"--out {args.out} exists: a law is never written over another file")
+    if args.json:
+        print(json.dumps({"n_disks": chain.n, "T": law.T, "umax": law.umax, "settle": law.settle,
+                          "plant_source": law.source, "K": law.K.tolist(), **check}))
+    else:
+        radius = ", ".join(f"{k} {v:.4f}" for k, v in check["spectral_radius"].items())
+        print(f"LQR feedback law for {law.source}, {chain.n} disks: T {law.T:g} s, torque ±{fmt(law.umax, 'N·m')}, "
+              f"hold {law.settle:g} s then off; {chain.n} encoders, {2 * chain.n} states\n"
+              f"largest closed-loop pole |z|: {radius} (all stable)\n"
+              f"margins on the nominal chain: gain x{check['gain_margin']:.3g}, phase {check['phase_margin']:.3g} deg "
+              f"at {check['crossover']:.3g} rad/s")
+    if args.out:
+        Path(args.out).write_text(law.to_toml())
+        if not args.json:
+            print(f"law written to {args.out}")
+    return EXIT_OK

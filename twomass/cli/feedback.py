@@ -41,8 +41,12 @@ def add(sub) -> None:
 
 
 def run(args) -> int:
+    from twomass.cli.chain import feedback as chain_feedback
+    from twomass.cli.chain import is_chain_file
     from twomass.design.feedback import assess, check
 
+    if is_chain_file(args.params):  # more than two disks: the chain's law
+        return chain_feedback(args)
     params, defaults, source = read_params(args)
     umax = given_value(args, "--umax", "umax", defaults, "umax", source, "NM")
     if args.T is None and "hardware_period" in defaults:
