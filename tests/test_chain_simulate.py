@@ -250,7 +250,7 @@ def test_a_chain_figure_passes_the_figure_check():
     ("extra", "words"),
     [
         (["--plant-error", "k=0.1"], "--plant-error is not applied to a chain"),
-        (["--feedback", "law.json"], "--feedback is not applied to a chain"),
+        (["--feedback", "law.json"], "feedback law not found: law.json"),
         (["--settle", "-1"], "--settle"),
     ],
 )
