@@ -1,5 +1,6 @@
 """The commands for a chain of more than two disks: ``design``, ``simulate``, ``feedback``,
-``rig-sim``, ``rig run`` and ``analyze`` with ``--params CHAIN.toml`` (or chain run sets).
+``rig-sim``, ``rig run``, ``analyze`` and ``identify --from-runs`` with ``--params CHAIN.toml`` (or
+chain run sets).
 
 A plant file in the array form with more than two disks (:mod:`twomass.core.schema.chain`) comes
 here from ``twomass design`` and ``twomass simulate``. ``design`` takes the move from the options or
@@ -18,7 +19,7 @@ from twomass.cli.inputs import check_writable, given_value, robust_names
 from twomass.cli.options import EXIT_INFEASIBLE, EXIT_OK, BadInput
 from twomass.cli.output import check_finite, undefined_as_null
 
-__all__ = ["is_chain_file", "run", "simulate", "analyze", "feedback", "rig_sim_inputs", "rig_run_inputs"]
+__all__ = ["is_chain_file", "run", "simulate", "analyze", "feedback", "identify", "rig_sim_inputs", "rig_run_inputs"]
 
 #: The design options a chain design applies.
 APPLIED = {"params", "theta", "umax", "T", "robust", "json", "out", "command", "func", "plant_source"}
@@ -548,3 +549,50 @@ def feedback(args) -> int:
         if not args.json:
             print(f"law written to {args.out}")
     return EXIT_OK
+
+
+# -- identify ----------------------------------------------------------------------------------------
+def identify(args, sets) -> int:
+    """``identify --from-runs`` on chain sets: every J and k with intervals; ``--out`` a chain plant file."""
+    from twomass.identification.chain_fit import identify_chain
+    from twomass.storage.runs import write_text_atomically
+
+    if args.start or args.skip_incomplete:
+        option = "--start" if args.start else "--skip-incomplete"
+        raise BadInput(f"{option} is not applied to chain run sets yet (a chain's fit uses every complete run)")
+    try:
+        fit = identify_chain(sets)
+    except ValueError as exc:
+        raise BadInput(str(exc)) from None
+    from twomass.plant.chain_experiments import chain_of_set
+
+    model = chain_of_set(sets[0])
+    write_text_atomically(args.out, _identified_file(fit, model, sets))
+    if args.json:
+        print(json.dumps(fit.to_json() | {"out": str(args.out), "sets": [str(rs.path) for rs in sets]}))
+    else:
+        print("\n".join(fit.lines()))
+        print(f"wrote {args.out} (fs, c, b: the sets' model's, not identified)")
+    return EXIT_OK
+
+
+def _identified_file(fit, model, sets) -> str:
+    """A chain plant file of the fit: J, k and disk 1's fc identified; fs, c, b the model's."""
+    def arr(values):
+        return "[" + ", ".join(repr(float(v)) for v in values) + "]"
+
+    fc = [fit.fc, *model.fc[1:]]
+    fs = [max(model.fs[0], fit.fc), *model.fs[1:]]
+    lines = [f"# identified by twomass identify --from-runs from {len(sets)} run set(s), {fit.runs} runs",
+             "# 95 % intervals (bootstrap over runs, counts' bias corrected):",
+             *(f"#   J{i} {lo!r} .. {hi!r}" for i, (lo, hi) in enumerate(fit.J_interval, start=1)),
+             *(f"#   k{i} {lo!r} .. {hi!r}" for i, (lo, hi) in enumerate(fit.k_interval, start=1)),
+             f'name = "identified from {sets[0].path.name}"',
+             f"J = {arr(fit.J)}", f"k = {arr(fit.k)}", f"c = {arr(model.c)}", f"b = {arr(model.b)}",
+             f"fc = {arr(fc)}   # disk 1's identified (mean of the runs); the others the model's",
+             f"fs = {arr(fs)}   # not identified: the model's (at least fc)"]
+    design = sets[0].meta.get("design")
+    if isinstance(design, dict) and all(k in design for k in ("theta_f", "umax", "T")):
+        lines += ["", "[design]", f"theta_f = {design['theta_f']!r}", f"umax = {design['umax']!r}",
+                  f"T = {design['T']!r}"]
+    return "\n".join(lines) + "\n"

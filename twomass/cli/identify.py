@@ -123,8 +123,15 @@ def _identify_from_runs(args) -> int:
     if args.clock is not None:
         raise BadInput("--clock applies to --port only, not to --from-runs")
     check_writable(args.out)
+    try:
+        sets = [runstore.load(p) for p in args.from_runs]
+    except runstore.RunSetError as exc:
+        raise BadInput(str(exc)) from None
+    if any("chain" in rs.meta for rs in sets):  # a chain: every J and k (twomass.identification.chain_fit)
+        from twomass.cli.chain import identify as chain_identify
+
+        return chain_identify(args, sets)
     start = Parameters.from_toml(args.start) if args.start else None
-    sets = [runstore.load(p) for p in args.from_runs]
     try:
         res = learn(sets, start=start, skip_incomplete=args.skip_incomplete)
     except FitError as exc:
