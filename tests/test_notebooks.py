@@ -219,6 +219,37 @@ def test_a_report_for_a_plant_that_is_not_table_1(tmp_path):
     assert runs["virtual_rig"]["model_plant"]["J1"] == 3.1e-4  # the runs were of that plant
 
 
+@pytest.mark.parametrize("example", ["three_disk", "four_disk"])
+def test_a_report_for_a_chain_names_its_disks_on_every_page(tmp_path, example):
+    """``twomass report --params`` on a chain runs the chain's series (notebooks/chain/): design,
+    runs on the virtual rig with one encoder per disk, feedback and identification; every page
+    names the n disks, shows figures that keep the contract and ends with a result in numbers."""
+    out = tmp_path / example
+    plant = ROOT / "docs" / "examples" / f"{example}.toml"
+    checked = tmp_path / "figures.jsonl"
+    r = subprocess.run(
+        [sys.executable, "-m", "twomass.cli", "report", "--params", str(plant), "--out", str(out), "--quick"],
+        capture_output=True, text=True, timeout=900, env={**os.environ, "TWOMASS_FIGURE_CHECK": str(checked)},
+    )
+    assert r.returncode == 0, r.stderr[-3000:]
+    n = {"three_disk": 3, "four_disk": 4}[example]
+    pages = sorted(out.glob("[0-9][0-9]_*.ipynb"))
+    assert [p.name for p in pages] == ["01_chain_design.ipynb", "02_chain_runs.ipynb", "03_chain_feedback.ipynb"]
+    for p in pages:
+        nb = nbformat.read(p, as_version=4)
+        text = "\n".join(_texts(nb))
+        assert f"{n} disks: J " in text, p.name
+        assert figures_shown(nb) >= 1, p.name
+        assert re.search(r"\d", result_line(nb)) and f"{n} disks" in result_line(nb), p.name
+        assert not raw_numbers(nb), (p.name, raw_numbers(nb)[:5])
+        assert not machine_paths(nb, (str(ROOT), str(tmp_path))), p.name
+    index = (out / "index.html").read_text()
+    assert f"{example}.toml" in index and f"{n} disks" in index and index.count("<b>Result.</b>") == 3
+    assert_figures_keep_the_contract(checked, at_least=6)
+    runs = json.loads((out / "data" / "runs" / "chain_nominal" / "runset.json").read_text())
+    assert runs["n_disks"] == n and runs["source"] == "rig"
+
+
 def test_report_refuses_before_any_notebook_starts(tmp_path, cli):
     bad = tmp_path / "no_design.toml"
     bad.write_text("J1 = 3.1e-4\nJ2 = 1.6e-4\nk = 0.035\nfc = 1.2e-3\nfs = 2.0e-3\n")

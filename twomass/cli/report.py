@@ -38,7 +38,8 @@ def add(sub) -> None:
 
 def run(args) -> int:
     """Check the plant file, the port and the folder before any notebook starts, then build the report."""
-    from twomass.lab.report import Interrupted, build, notebooks_folder, series
+    from twomass.lab.notebook import read_move
+    from twomass.lab.report import Interrupted, build, series, series_folder
 
     if not 1 <= args.jobs <= 8:
         raise BadInput(f"--jobs must be from 1 to 8, got {args.jobs!r}")
@@ -47,7 +48,7 @@ def run(args) -> int:
         raise BadInput("twomass report needs --out DIR (a new folder), or --resume DIR")
     out = Path(args.out)
     _check_inputs(args, out)
-    folder = Path(args.notebooks) if args.notebooks else notebooks_folder()
+    folder = Path(args.notebooks) if args.notebooks else series_folder(read_move(args.params))  # a chain: its own
     todo = [p.name[:2] for p in series(folder) if only is None or p.name[:2] in only]
     if not series(folder):
         raise BadInput(

@@ -40,6 +40,10 @@ SLIDING_COUNTS = 2
 #: Taps of the low-pass filter applied to every equation (Hann): the second difference's
 #: quantisation noise lies near the Nyquist frequency, the chain's modes far below it.
 FILTER = 15
+#: Shortest half-span of the second differences, s: a finer log is read every m-th sample (its
+#: held torque averaged exactly over the span). One count over a span² is the acceleration's noise:
+#: at 2 ms and 16 000 counts a turn the fit was biased by −7 % (aliased quantisation), at 5 ms by 0.1 %.
+MIN_SPAN = 4.5e-3
 
 
 @dataclass(frozen=True)
@@ -90,6 +94,14 @@ class ChainFit:
         return out
 
 
+def _triangle_weights(m: int) -> np.ndarray:
+    """Weights of the held torque's samples ``k − m … k + m − 1`` in the triangle average over
+    ``[−mT, mT]`` (exact for a zero-order hold; they sum to 1; ``m = 1``: one half each)."""
+    j = np.arange(m)
+    right = (2 * m - 2 * j - 1) / (2 * m * m)  # ∫ over [jT, (j+1)T] of (h − s)/h², h = mT
+    return np.r_[right[::-1], right]
+
+
 def _run_equations(theta: np.ndarray, u: np.ndarray, T: float, step: float) -> list[tuple]:
     """One run's equations per disk: ``(disk, rows of [a, S(stretch left), S(stretch right)], rhs)``.
 
@@ -100,12 +112,15 @@ def _run_equations(theta: np.ndarray, u: np.ndarray, T: float, step: float) -> l
     of exact equations is exact — which removes most of the second difference's quantisation noise
     (it lies near the Nyquist frequency) and with it the least squares' errors-in-variables bias.
     Disk 1's smoothed equations count only where every sample in the filter's window slides."""
-    n = theta.shape[1]
-    accel = (theta[2:] - 2 * theta[1:-1] + theta[:-2]) / T**2
+    n, m = theta.shape[1], max(1, round(MIN_SPAN / T))
+    span = m * T  # the second differences' half-span, s: at least MIN_SPAN
+    u_mean = np.convolve(u, _triangle_weights(m)[::-1], mode="valid")[: len(theta) - 2 * m]
+    theta, u_mean = theta[::m], u_mean[::m]  # every m-th sample: (k−m, k, k+m) of the fine grid
+    accel = (theta[2:] - 2 * theta[1:-1] + theta[:-2]) / span**2
     stretch = [(f[:-2] + 10 * f[1:-1] + f[2:]) / 12 for f in (theta[:, i] - theta[:, i + 1] for i in range(n - 1))]
-    u_mean = (u[:-2] + u[1:-1]) / 2  # u(k−1) held on [k−1, k), u(k) on [k, k+1)
+    u_mean = u_mean[: len(accel)]
     d1 = np.diff(theta[:, 0])
-    sliding = (d1[:-1] > SLIDING_COUNTS * step) & (d1[1:] > SLIDING_COUNTS * step)
+    sliding = (d1[:-1] > SLIDING_COUNTS * m * step) & (d1[1:] > SLIDING_COUNTS * m * step)
     g = np.hanning(FILTER + 2)[1:-1]
     g /= g.sum()
 

@@ -54,12 +54,18 @@ class Move:
         """The paper's plant and move: the checks that hold only for Table I apply."""
         return self.source == "preset table1"
 
+    @property
+    def chain(self) -> bool:
+        """The plant is a chain of more than two disks (:class:`twomass.plant.chain.Chain`)."""
+        return hasattr(self.plant, "natural_frequencies") and getattr(self.plant, "n", 2) > 2
+
     def describe(self) -> str:
         from twomass.core.quantity import fmt
 
         about = f" — {self.description}" if self.description else ""
+        shown = self.plant.describe() if self.chain else self.plant
         return (
-            f"plant {self.name!r}{about} ({self.source}): {self.plant}\nmove: θf {fmt(self.theta_f, 'rad')}, "
+            f"plant {self.name!r}{about} ({self.source}): {shown}\nmove: θf {fmt(self.theta_f, 'rad')}, "
             f"Umax {fmt(self.umax, 'N·m')}, LP step {fmt(self.T * 1e3, 'ms')}, "
             f"hardware period {fmt(self.period * 1e3, 'ms')}"
         )
@@ -69,7 +75,8 @@ class Move:
         """One line naming the plant and the move, above every figure of a page."""
         from twomass.core.quantity import fmt
 
-        return f"plant {self.name}: θf = {fmt(self.theta_f, 'rad')}, Umax = {fmt(self.umax, 'N·m')}"
+        disks = f" ({self.plant.n} disks)" if self.chain else ""
+        return f"plant {self.name}{disks}: θf = {fmt(self.theta_f, 'rad')}, Umax = {fmt(self.umax, 'N·m')}"
 
 
 def read_move(plant_file=None) -> Move:
@@ -86,6 +93,8 @@ def read_move(plant_file=None) -> Move:
     from twomass.plant.model import plant_file as read_plant_file
 
     path = preset_path("table1") if plant_file is None else Path(plant_file)
+    if _is_chain(path):
+        return _chain_move(path)
     plant, design = Parameters.from_toml(path), design_table(path)
     source = "preset table1" if plant_file is None else f"file {path.name}"
     record = read_plant_file(path)
@@ -97,6 +106,31 @@ def read_move(plant_file=None) -> Move:
     T = design.get("T", design.get("hardware_period"))
     period = design.get("hardware_period", T)
     return Move(plant, design["theta_f"], design["umax"], T, period, source, record.name or path.stem, record.description or "")
+
+
+def _is_chain(path: Path) -> bool:
+    from twomass.core.schema.base import read_toml
+    from twomass.core.schema.chain import is_chain
+
+    data = read_toml(path, "params file")
+    return is_chain(data) and len(data["J"]) > 2
+
+
+def _chain_move(path: Path) -> Move:
+    """The move of a chain plant file (more than two disks): its :class:`~twomass.plant.chain.Chain`."""
+    from twomass.core.schema.base import read_toml
+    from twomass.plant.chain import read_chain
+
+    chain, design, name = read_chain(path)
+    for key in ("theta_f", "umax"):
+        if key not in design:
+            raise ValueError(f"plant file {path}: [design] has no {key}; the notebooks need the move")
+    if "T" not in design and "hardware_period" not in design:
+        raise ValueError(f"plant file {path}: [design] has neither T nor hardware_period (s)")
+    T = design.get("T", design.get("hardware_period"))
+    description = read_toml(path, "params file").get("description", "")
+    return Move(chain, design["theta_f"], design["umax"], T, design.get("hardware_period", T), f"file {path.name}",
+                name, description)
 
 
 class Workspace:

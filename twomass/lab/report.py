@@ -13,7 +13,8 @@ when none is given), ``PORT``, ``QUICK``, ``DATA`` and ``FIGURES``. A failed che
 
 With ``jobs`` 2 the notebooks run two at a time, each in its own process, in an order that keeps
 every dependency (:data:`NEEDS`: 05 and 06 read 04's runs), so the report is the same as one at a
-time.
+time. A chain of more than two disks gets the chain's series, ``notebooks/chain/NN_*.py`` (design,
+runs on the virtual rig, feedback and identification; every page names its n disks).
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ import time
 from pathlib import Path
 
 __all__ = [
-    "NEEDS", "PRIORITY", "Interrupted", "series", "execute", "startable", "write_index", "notebooks_folder",
+    "NEEDS", "PRIORITY", "Interrupted", "series", "series_folder", "execute", "startable", "write_index", "notebooks_folder",
     "Record",
     "read_record",
 ]
@@ -42,6 +43,11 @@ PRIORITY = ["04", "07", "02", "01", "03", "08", "06", "05"]
 def notebooks_folder() -> Path:
     """The series' sources: ``notebooks/`` of the checkout this package runs from."""
     return Path(__file__).resolve().parents[2] / "notebooks"
+
+
+def series_folder(move) -> Path:
+    """The series for a move's plant: ``notebooks/`` for two disks, ``notebooks/chain/`` for more."""
+    return notebooks_folder() / "chain" if move.chain else notebooks_folder()
 
 
 def series(folder: Path, only=None) -> list[Path]:
@@ -325,7 +331,7 @@ def build(
     from twomass.lab.notebook import read_move
 
     move = read_move(plant)  # a file without its move is refused before any work
-    folder = Path(notebooks) if notebooks is not None else notebooks_folder()
+    folder = Path(notebooks) if notebooks is not None else series_folder(move)
     paths = series(folder, only)
     if not paths and only is None:
         raise ValueError(f"no notebooks NN_*.py in {folder} (the series is in the source checkout)")

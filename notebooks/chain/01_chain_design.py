@@ -1,0 +1,77 @@
+# ---
+# jupyter:
+#   jupytext:
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#       format_version: '1.3'
+#   kernelspec:
+#     display_name: Python 3
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # 01 — The chain's minimum-time designs
+#
+# The paper's LP for a chain of n disks (DESIGN.md §6): every disk at rest at θf at tf, disk 1 sliding forward, the torque between 0 and Umax; nominal and robust to every spring. The least feasible horizon is proved, and each profile is checked in the exact stick–slip simulation.
+
+# %% tags=["parameters"]
+# Parameters (papermill style: the report overrides them)
+PLANT = "../../docs/examples/three_disk.toml"  # a chain plant file with its [design] table
+PORT = None          # serial port of a real rig; None: the virtual rig
+RUNS = 25            # runs per design
+STEP = None          # hardware period, s (None: the plant file's)
+SEED = 1             # seed of the virtual rig
+QUICK = False        # small and fast, for CI
+DATA = "../../data"  # where run sets go
+FIGURES = None       # directory for the figures (None: not saved)
+WIDGETS = True       # unused here (no live widgets on the chain's pages yet)
+
+# %%
+from twomass.core.quantity import fmt
+from twomass.design.chain import ChainProblem, min_time_chain
+from twomass.lab.notebook import Workspace
+from twomass.plant.chain_simulate import simulate_chain
+
+ws = Workspace(DATA, FIGURES, name="01_chain_design")
+move = ws.problem(PLANT)
+chain, THETA_F, UMAX, STEP = move.plant, move.theta_f, move.umax, STEP or move.period
+print(ws.describe(), move.describe(), sep="\n")
+
+# %% [markdown]
+# ## The designs and their certificates
+
+# %%
+designs = {}
+for kind, robust in (("nominal", ()), ("robust", ("k",))):
+    designs[kind] = d = min_time_chain(ChainProblem(chain, THETA_F, UMAX, robust=robust), STEP)
+    print(f"{kind}: tf {fmt(d.tf, 's')} (N = {d.N}), {len(d.trials)} LPs; {d.certificate()}")
+
+# %% [markdown]
+# ## Checked in the exact stick–slip simulation
+
+# %%
+checks = {kind: d.check() for kind, d in designs.items()}
+for kind, c in checks.items():
+    print(f"{kind}: every disk ends {c['exact_final_error']:.1e} of θf from rest at θf; "
+          f"stops before tf: {c['exact_events_before_tf']}")
+trajectory = simulate_chain(chain, designs["robust"].u, STEP, t_end=designs["robust"].tf + 0.5)
+ws.save(trajectory.plot(theta_f=THETA_F).figure, "chain_robust_response")
+
+# %% [markdown]
+# ## Result
+
+# %%
+n = chain.n
+ws.result(f"On {n} disks the certified minimum time is {fmt(designs['nominal'].tf, 's')} nominal and "
+          f"{fmt(designs['robust'].tf, 's')} robust to every spring at the {fmt(STEP * 1e3, 'ms')} step, both proved "
+          f"least; in the exact simulation every disk ends within "
+          f"{max(c['exact_final_error'] for c in checks.values()):.0e} of θf, at rest.")
+ws.keep("disks", n)
+ws.keep("nominal tf", designs["nominal"].tf, "s")
+ws.keep("robust tf", designs["robust"].tf, "s")
+
+# %%
+assert all(d.proved_least for d in designs.values())
+assert all(c["exact_final_error"] < 1e-9 and c["exact_events_before_tf"] == 0 for c in checks.values())
