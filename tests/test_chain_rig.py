@@ -128,9 +128,14 @@ def test_rig_sim_and_rig_run_record_a_chain_set_that_analyze_reads(cli, chain_pr
                 "--repeat", "3", "--out", tmp_path / "set", timeout=300)
         assert r.returncode == 0, r.stderr
         assert "3 runs" in r.stdout
+        law = tmp_path / "law.toml"
+        assert cli("feedback", "--params", THREE, "--T", "0.005", "--out", law).returncode == 0
         r = cli("rig", "run", "--port", port, "--profile", chain_profile[0], "--params", THREE, "--config", RIG,
-                "--feedback", "law.json", "--out", tmp_path / "fb")
-        assert r.returncode == 2 and "--feedback is not applied to a chain" in r.stderr, r.stderr
+                "--feedback", law, "--repeat", "2", "--out", tmp_path / "fb", timeout=300)
+        assert r.returncode == 0 and "with the feedback law" in r.stdout, r.stderr
+        r = cli("rig", "run", "--port", port, "--profile", chain_profile[0], "--params", THREE, "--config", RIG,
+                "--feedback", "missing.toml", "--out", tmp_path / "fb2")
+        assert r.returncode == 2 and "feedback law not found" in r.stderr, r.stderr
     finally:
         sim.terminate()
         out, _ = sim.communicate(timeout=30)
@@ -141,3 +146,8 @@ def test_rig_sim_and_rig_run_record_a_chain_set_that_analyze_reads(cli, chain_pr
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
     assert out["n_disks"] == 3 and out["sets"][0]["runs"] == 3
+    r = cli("analyze", tmp_path / "fb", "--json")  # the law on the rig: every disk within 1 % of θf
+    assert r.returncode == 0, r.stderr
+    fb = json.loads(r.stdout)["sets"][0]
+    assert all(max(abs(e["min"]), abs(e["max"])) < 1.0 for e in fb["final_error_pct"].values()), fb
+    assert json.loads((tmp_path / "fb" / "runset.json").read_text())["feedback"]["n_disks"] == 3

@@ -474,10 +474,9 @@ def rig_run_inputs(args) -> tuple:
     from twomass.rig.runner import RunRefused, check_profile
 
     _refuse_overrides(args)
-    if args.feedback:
-        raise BadInput("--feedback is not applied to a chain of disks yet (a feedback law drives the two-mass plant)")
     u, T, record = _profile_and_record(args.profile)
     chain, theta_f, name, source = _chain_and_target(args, record)
+    law = _chain_law(args, chain, T) if args.feedback else None
     from twomass.cli.inputs import rig_config
     from twomass.plant.chain import read_chain
 
@@ -495,6 +494,17 @@ def rig_run_inputs(args) -> tuple:
             "chain": {key: list(getattr(chain, key)) for key in ("J", "k", "fc", "fs", "c", "b")},
             **({"design": {key: record[key] for key in ("theta_f", "umax", "T", "robust", "tf") if key in record}}
                if record is not None else {})}
+    if law is not None:
+        if law.umax > cfg.torque_limit * (1 + 1e-12):
+            raise BadInput(f"--feedback: the law's torque range ±{law.umax:.4g} N·m exceeds the rig's torque_limit "
+                           f"{cfg.torque_limit:.4g} N·m")
+        import math
+
+        from twomass.design.chain_feedback import ChainTracker, chain_reference
+
+        x_star = chain_reference(law.chain, u, T, theta_f, len(u) + math.ceil((law.settle + args.settle) / T))
+        meta["feedback"] = {**law.record(), "file": str(args.feedback)}
+        meta["_controller"] = lambda: ChainTracker(law, u, x_star)
     return u, T, cfg, chain_params(chain), theta_f, meta["plant_source"], meta
 
 

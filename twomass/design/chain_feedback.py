@@ -315,6 +315,16 @@ class ChainTracker:
         self._d = self._q = self._applied = self._u = 0.0
         self._last, self._same = math.nan, 0
 
+    @property
+    def limit(self) -> float:
+        """Torque clamp, N·m (the law's range)."""
+        return self.law.umax
+
+    @property
+    def disks(self) -> int:
+        """Encoders the tracker reads every sample."""
+        return self.law.n
+
     def torque(self, k: int) -> float:
         if k >= self.off:
             self._u = self._applied = 0.0

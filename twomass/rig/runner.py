@@ -424,13 +424,14 @@ def _play(rig: Rig, u_all, T: float, writer: RunWriter, *, config, clock, limits
 
 
 def _with_controller(controller, u, T: float, settle: float, config: RigConfig, disks: int = 2) -> np.ndarray:
-    """Check a feedback controller before anything is enabled: a rig of two disks (the laws drive
-    the two-mass plant), its clamp within the rig's torque limit, its law for the profile's period
-    and length. Returns the run's samples as zeros: the tracker's (the profile, the law's hold,
-    then ``settle`` with the law off), at least the profile's and ``settle``."""
-    if disks != 2:
-        raise RunRefused(f"a feedback law drives the two-mass plant; this rig reads {disks} disks")
+    """Check a feedback controller before anything is enabled: a law for as many disks as the rig
+    reads (a two-mass law's tracker has no ``disks``: two), its clamp within the rig's torque limit,
+    its law for the profile's period and length. Returns the run's samples as zeros: the tracker's
+    (the profile, the law's hold, then ``settle`` with the law off), at least the profile's and
+    ``settle``."""
     probe = controller()
+    if getattr(probe, "disks", 2) != disks:
+        raise RunRefused(f"the feedback law is for {getattr(probe, 'disks', 2)} disks; this rig reads {disks} disks")
     if probe.limit > config.torque_limit * (1 + 1e-12):
         raise RunRefused(
             f"the feedback law's torque range ±{probe.limit:.4g} N·m exceeds the rig's torque_limit "
