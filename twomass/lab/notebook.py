@@ -98,14 +98,20 @@ def read_move(plant_file=None) -> Move:
     plant, design = Parameters.from_toml(path), design_table(path)
     source = "preset table1" if plant_file is None else f"file {path.name}"
     record = read_plant_file(path)
+    T, period = _steps(design, plant_file)
+    return Move(plant, design["theta_f"], design["umax"], T, period, source, record.name or path.stem, record.description or "")
+
+
+def _steps(design: dict, where) -> tuple[float, float]:
+    """``(T, period)`` of a ``[design]`` table (s), after checking it holds the move: ``theta_f``,
+    ``umax`` and ``T`` or ``hardware_period``; ValueError naming the key and the file."""
     for key in ("theta_f", "umax"):
         if key not in design:
-            raise ValueError(f"plant file {plant_file}: [design] has no {key}; the notebooks need the move")
+            raise ValueError(f"plant file {where}: [design] has no {key}; the notebooks need the move")
     if "T" not in design and "hardware_period" not in design:
-        raise ValueError(f"plant file {plant_file}: [design] has neither T nor hardware_period (s)")
+        raise ValueError(f"plant file {where}: [design] has neither T nor hardware_period (s)")
     T = design.get("T", design.get("hardware_period"))
-    period = design.get("hardware_period", T)
-    return Move(plant, design["theta_f"], design["umax"], T, period, source, record.name or path.stem, record.description or "")
+    return T, design.get("hardware_period", T)
 
 
 def _is_chain(path: Path) -> bool:
@@ -122,15 +128,9 @@ def _chain_move(path: Path) -> Move:
     from twomass.plant.chain import read_chain
 
     chain, design, name = read_chain(path)
-    for key in ("theta_f", "umax"):
-        if key not in design:
-            raise ValueError(f"plant file {path}: [design] has no {key}; the notebooks need the move")
-    if "T" not in design and "hardware_period" not in design:
-        raise ValueError(f"plant file {path}: [design] has neither T nor hardware_period (s)")
-    T = design.get("T", design.get("hardware_period"))
+    T, period = _steps(design, path)
     description = read_toml(path, "params file").get("description", "")
-    return Move(chain, design["theta_f"], design["umax"], T, design.get("hardware_period", T), f"file {path.name}",
-                name, description)
+    return Move(chain, design["theta_f"], design["umax"], T, period, f"file {path.name}", name, description)
 
 
 class Workspace:
