@@ -151,3 +151,15 @@ def test_rig_sim_and_rig_run_record_a_chain_set_that_analyze_reads(cli, chain_pr
     fb = json.loads(r.stdout)["sets"][0]
     assert all(max(abs(e["min"]), abs(e["max"])) < 1.0 for e in fb["final_error_pct"].values()), fb
     assert json.loads((tmp_path / "fb" / "runset.json").read_text())["feedback"]["n_disks"] == 3
+
+
+def test_a_chain_s_pages_never_guess_a_real_drive_s_scale(tmp_path):
+    from twomass.rig.session import VIRTUAL_CHAIN_VOLTS, chain_rig_config
+
+    with pytest.raises(ValueError, match="never guessed"):
+        chain_rig_config("/dev/ttyUSB0", tmp_path / "rig.toml", 0.5)
+    virtual = chain_rig_config(None, tmp_path / "rig.toml", 0.5)
+    assert virtual.torque_to_volts(0.5) == pytest.approx(VIRTUAL_CHAIN_VOLTS) and virtual.torque_limit == 0.5
+    (tmp_path / "rig.toml").write_text(RIG.read_text())
+    given = chain_rig_config("/dev/ttyUSB0", tmp_path / "rig.toml", 0.5)
+    assert given.counts_per_rev == 16000 and given.volts_per_newton_metre == 5.0 and given.torque_limit == 0.5

@@ -37,10 +37,9 @@ from twomass.design.chain import ChainProblem, min_time_chain
 from twomass.lab.notebook import Workspace
 from twomass.plant.chain_experiments import chain_params
 from twomass.plant.experiments import Variation
-from twomass.rig.config import RigConfig
-from twomass.rig.mvp import MvpRig
+from twomass.rig import open_rig
 from twomass.rig.runner import run_experiment
-from twomass.rig.virtual_rig import VirtualRig
+from twomass.rig.session import chain_rig_config
 
 ws = Workspace(DATA, FIGURES, name="02_chain_runs")
 move = ws.problem(PLANT)
@@ -51,23 +50,16 @@ print(ws.describe(), move.describe(), sep="\n")
 # %%
 profiles = {kind: min_time_chain(ChainProblem(chain, THETA_F, UMAX, robust=robust), STEP).u
             for kind, robust in (("nominal", ()), ("robust", ("k",)))}
-config = RigConfig(baud=921600, volts_per_newton_metre=5.0 / max(UMAX, 1e-9) * 0.9, counts_per_rev=16000,
-                   torque_limit=UMAX)
+session = open_rig(PORT, chain, seed=SEED, variation=Variation(warp=0.0),
+                   config=chain_rig_config(PORT, ws.data / "rig.toml", UMAX))  # a real rig: DATA/rig.toml
 sets = {}
-virtual = VirtualRig(chain, config, variation=Variation(warp=0.0), seed=SEED).start() if PORT is None else None
-try:
-    rig = MvpRig(PORT or virtual.port, config, disks=chain.n)
-    try:
-        for kind, u in profiles.items():
-            out = ws.fresh(ws.data / "runs" / f"chain_{kind}")
-            sets[kind] = run_experiment(rig, u, STEP, out, config=config, repeat=RUNS, settle=1.0, params=chain_params(chain),
-                                        extra_meta={"n_disks": chain.n, "theta_f": THETA_F,
-                                                    "chain": {k: list(getattr(chain, k)) for k in ("J", "k", "fc", "fs", "c", "b")}})
-    finally:
-        rig.close()
-finally:
-    if virtual is not None:
-        virtual.stop()
+with session:
+    for kind, u in profiles.items():
+        out = ws.fresh(ws.data / "runs" / f"chain_{kind}")
+        sets[kind] = run_experiment(session.rig, u, STEP, out, config=session.config, repeat=RUNS, settle=1.0,
+                                    params=chain_params(chain),
+                                    extra_meta={"n_disks": chain.n, "theta_f": THETA_F,
+                                                "chain": {k: list(getattr(chain, k)) for k in ("J", "k", "fc", "fs", "c", "b")}})
 for rs in sets.values():
     print("\n".join(summarize_chain_set(rs).lines()))
 

@@ -20,7 +20,7 @@ from twomass.rig.config import RigConfig
 from twomass.rig.mvp import MvpRig
 from twomass.rig.virtual_rig import VirtualRig
 
-__all__ = ["RigSession", "open_rig", "check_port"]
+__all__ = ["RigSession", "open_rig", "check_port", "chain_rig_config"]
 
 
 @dataclass
@@ -82,8 +82,9 @@ def open_rig(
     ----------
     port : str or None
         Serial device of a real rig; None starts a virtual rig.
-    params : Parameters
-        True plant of the virtual rig (unused for a real rig).
+    params : Parameters or Chain
+        True plant of the virtual rig; a chain of more than two disks is read with one encoder per
+        disk (also on a real rig).
     seed : int
         Seed of the virtual rig's friction draws.
     variation : Variation, optional
@@ -107,14 +108,38 @@ def open_rig(
                 config = config.replace(torque_limit=umax)
         else:
             config = RigConfig() if umax is None else RigConfig(torque_limit=umax)
+    disks = params.n if getattr(params, "n", 2) > 2 else 2  # a chain: one encoder per disk
     if port is None:
         virtual = VirtualRig(params, config, seed=seed, variation=variation, clock=clock).start()
         try:
-            return RigSession(MvpRig(virtual.port, config), config, virtual.port, virtual)
+            return RigSession(MvpRig(virtual.port, config, disks=disks), config, virtual.port, virtual)
         except BaseException:
             virtual.stop()
             raise
-    return RigSession(MvpRig(port, config), config, port)
+    return RigSession(MvpRig(port, config, disks=disks), config, port)
+
+
+#: The virtual chain rig's drive when no rig file is given: Umax at this set-point, V.
+VIRTUAL_CHAIN_VOLTS = 9.0
+
+
+def chain_rig_config(port: str | None, config_file, umax: float) -> RigConfig:
+    """The rig configuration a chain's pages use: the rig file when it exists (its
+    ``torque_limit`` the design's Umax unless the file sets it); on the virtual rig without one, a
+    drive that reaches Umax (N·m) at :data:`VIRTUAL_CHAIN_VOLTS` and 16 000 counts a turn at
+    921 600 baud. A real port without a rig file is refused: its drive's scale is never guessed."""
+    from twomass.plant.model import read_toml
+
+    if config_file is not None and Path(config_file).exists():
+        config = RigConfig.from_toml(config_file)
+        if "torque_limit" not in read_toml(config_file, "rig config"):
+            config = config.replace(torque_limit=umax)
+        return config
+    if port is not None:
+        raise ValueError(f"a real rig on {port} needs its rig file ({config_file}): the drive's volts_per_newton_metre, "
+                         "counts_per_rev and encoder commands are never guessed")
+    return RigConfig(baud=921600, volts_per_newton_metre=VIRTUAL_CHAIN_VOLTS / umax, counts_per_rev=16000,
+                     torque_limit=umax)
 
 
 def check_port(port: str, config_file: str | Path | None = None) -> None:
