@@ -272,3 +272,15 @@ def test_simulate_refuses_a_chain_without_a_target_and_a_profile_for_another_cha
     four.write_text("J = [2e-3, 2e-3, 2e-3, 2e-3]\nk = [2.0, 2.0, 2.0]\nfc = 0.01\nfs = 0.02\n")
     r = cli("simulate", "--params", four, "--profile", three_disk_profile)
     assert r.returncode == 2 and "designed for 3 disks" in r.stderr, r.stderr
+
+
+def test_a_bad_design_record_beside_the_profile_is_refused_naming_the_key(cli, three_disk_profile, tmp_path):
+    import json
+
+    profile = tmp_path / "p.csv"
+    profile.write_text(three_disk_profile.read_text())
+    record = json.loads(three_disk_profile.with_suffix(".chain.json").read_text())
+    for key, value, words in (("n_disks", "three", "n_disks = 'three'"), ("T", -1, "T = -1: must be positive")):
+        profile.with_suffix(".chain.json").write_text(json.dumps({**record, key: value}))
+        r = cli("simulate", "--params", THREE, "--profile", profile)
+        assert r.returncode == 2 and words in r.stderr and "Traceback" not in r.stderr, r.stderr

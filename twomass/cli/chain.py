@@ -292,15 +292,14 @@ def _profile_and_record(profile):
     path = Path(profile).with_suffix(".chain.json")
     if not path.exists():
         return u, T, None
+    from twomass.core.schema.base import SchemaError, read_json, validate
+    from twomass.core.schema.chain import ChainDesignRecord
+
     try:
-        record = json.loads(path.read_text())
-    except (OSError, ValueError) as exc:
-        raise BadInput(f"design record {path} is not readable JSON: {exc}") from None
-    missing = [
-        key for key in ("T", "theta_f", "umax", "n_disks") if not isinstance(record.get(key), int | float)
-    ]
-    if missing:
-        raise BadInput(f"design record {path} has no number {missing[0]!r}")
+        record = read_json(path, "design record")
+        validate(ChainDesignRecord, record, f"design record {path}")  # the one declaration of its keys
+    except SchemaError as exc:
+        raise BadInput(str(exc)) from None
     if u.max(initial=0.0) > record["umax"] * (1 + 1e-6):
         raise BadInput(
             f"profile {profile}: u reaches {u.max()!r} N·m, above Umax = {record['umax']:g} N·m of {path}"

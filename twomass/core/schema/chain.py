@@ -20,12 +20,12 @@ A file gives either these arrays or the two-mass keys (``J1``, ``J2``, ``k``, �
 
 from __future__ import annotations
 
-from pydantic import Field, model_validator
+from pydantic import ConfigDict, Field, model_validator
 
-from twomass.core.schema.base import Strict, quantity, text
+from twomass.core.schema.base import Strict, count, quantity, text
 from twomass.core.schema.plant import DesignTable
 
-__all__ = ["CHAIN_UNITS", "ChainFile", "TWO_MASS_KEYS", "is_chain", "per_disk"]
+__all__ = ["CHAIN_UNITS", "ChainFile", "ChainDesignRecord", "TWO_MASS_KEYS", "is_chain", "per_disk"]
 
 #: Units of each array.
 CHAIN_UNITS = {"J": "N·m·s²", "k": "N·m/rad", "c": "N·m·s/rad", "b": "N·m·s/rad", "fc": "N·m", "fs": "N·m"}
@@ -80,3 +80,18 @@ class ChainFile(Strict):
 def per_disk(value, n: int) -> tuple:
     """A friction of the file per disk: a list as given, a number as disk 1's (the others 0)."""
     return tuple(value) if isinstance(value, list) else (float(value),) + (0.0,) * (n - 1)
+
+
+class ChainDesignRecord(Strict):
+    """``PROFILE.chain.json`` (``twomass design --out`` for a chain): what the profile was computed
+    for, read back by ``simulate`` and ``rig run``. Its fixed keys strictly; the others (the
+    certificate, the trials, the check) kept as written."""
+
+    model_config = ConfigDict(extra="allow", strict=True, frozen=True, allow_inf_nan=False)
+
+    n_disks: count(ge=2, le=64)
+    T: quantity("s", gt=0, le=1.0, description="the profile's step")
+    theta_f: quantity("rad", description="the move every disk makes")
+    umax: quantity("N·m", gt=0, description="the torque limit the profile keeps")
+    robust: list[text(max_length=16)] = Field(default_factory=list)
+    tf: quantity("s", gt=0) = None
