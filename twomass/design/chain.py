@@ -32,6 +32,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from twomass.plant.chain import Chain, parameter_index
+from twomass.plant.model import zoh
 
 __all__ = ["ChainProblem", "ChainDesign", "ChainTrial", "solve_chain", "min_time_chain", "expand_robust", "polish"]
 
@@ -248,13 +249,9 @@ class ChainDesign:
 
 
 def _zoh(A: np.ndarray, B: np.ndarray, T: float) -> tuple[np.ndarray, np.ndarray]:
-    from scipy.linalg import expm
-
-    d = A.shape[0]
-    M = np.zeros((d + 1, d + 1))
-    M[:d, :d], M[:d, d:] = A * T, B * T
-    E = expm(M)
-    return E[:d, :d], E[:d, d]
+    """:func:`twomass.plant.model.zoh` of a one-input system, its ``Bd`` as a vector."""
+    Ad, Bd = zoh(A, B, T)
+    return Ad, Bd[:, 0]
 
 
 def _augmented(problem: ChainProblem) -> tuple[np.ndarray, np.ndarray]:

@@ -29,6 +29,7 @@ import numpy as np
 
 from twomass.design.feedback import FRICTION_SCATTER, K_RANGE, MIN_GAIN_MARGIN, MIN_PHASE_MARGIN, Weights
 from twomass.plant.chain import Chain
+from twomass.plant.model import zoh
 
 __all__ = ["ChainLaw", "design_chain_law", "assess_chain", "check_chain", "play_chain", "chain_reference",
            "ChainTracker", "chain_closed_loop_experiments", "read_chain_law"]
@@ -39,14 +40,8 @@ STUCK_READINGS = 3
 
 
 def _zoh(chain: Chain, T: float) -> tuple[np.ndarray, np.ndarray]:
-    from scipy.linalg import expm
-
-    A, B = chain.matrices()
-    d = A.shape[0]
-    M = np.zeros((d + 1, d + 1))
-    M[:d, :d], M[:d, d:] = A * T, B * T
-    E = expm(M)
-    return E[:d, :d], E[:d, d:]
+    """The chain's sliding model over one sample (:func:`twomass.plant.model.zoh`)."""
+    return zoh(*chain.matrices(), T)
 
 
 def _encoders(n: int) -> np.ndarray:
