@@ -59,7 +59,7 @@ with session:
         sets[kind] = run_experiment(session.rig, u, STEP, out, config=session.config, repeat=RUNS, settle=1.0,
                                     params=chain_params(chain),
                                     extra_meta={"n_disks": chain.n, "theta_f": THETA_F,
-                                                "chain": {k: list(getattr(chain, k)) for k in ("J", "k", "fc", "fs", "c", "b")}})
+                                                "chain": chain.arrays()})
 for rs in sets.values():
     print("\n".join(summarize_chain_set(rs).lines()))
 

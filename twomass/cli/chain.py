@@ -490,7 +490,7 @@ def rig_run_inputs(args) -> tuple:
         raise BadInput(f"refused: {exc}") from None
     meta = {"port": args.port, "profile_file": str(args.profile), "theta_f": theta_f,
             "plant_source": f"file {args.params} ({name})", "n_disks": chain.n,
-            "chain": {key: list(getattr(chain, key)) for key in ("J", "k", "fc", "fs", "c", "b")},
+            "chain": chain.arrays(),
             **({"design": {key: record[key] for key in ("theta_f", "umax", "T", "robust", "tf") if key in record}}
                if record is not None else {})}
     if law is not None:

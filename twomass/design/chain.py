@@ -242,8 +242,7 @@ class ChainDesign:
             "scanned_infeasible": list(self.scanned), "undecided": list(self.undecided),
             "rigid_body_N": self.rigid_body_N, "relaxed_N": self.relaxed_N,
             "lp_solves": len(self.trials), "seconds": sum(t.seconds for t in self.trials),
-            "check": check, "plant": {"J": list(ch.J), "k": list(ch.k), "fc": list(ch.fc), "fs": list(ch.fs),
-                                      "c": list(ch.c), "b": list(ch.b)},
+            "check": check, "plant": ch.arrays(),
             "u": [float(v) for v in self.u],
         }
 

@@ -95,14 +95,14 @@ class ChainLaw:
                  f"K = {arr(self.K)}  # on every angle error (rad), every velocity error (rad/s), d (N·m), q (rad·s)",
                  f"L = {arr(self.L)}  # observer gain, {2 * self.n} x {self.n} by rows", f'source = "{self.source}"',
                  "", "[weights]", *(f"{k} = {v!r}" for k, v in asdict(self.weights).items()), "", "[plant]"]
-        lines += [f"{key} = {arr(getattr(self.chain, key))}" for key in ("J", "k", "fc", "fs", "c", "b")]
+        lines += [f"{key} = {arr(values)}" for key, values in self.chain.arrays().items()]
         return "\n".join(lines) + "\n"
 
     def record(self) -> dict:
         """What a run set records of the law (plain JSON types)."""
         return {"n_disks": self.n, "T": self.T, "umax": self.umax, "settle": self.settle, "K": self.K.tolist(),
                 "L": self.L.tolist(), "weights": asdict(self.weights), "source": self.source,
-                "plant": {key: list(getattr(self.chain, key)) for key in ("J", "k", "fc", "fs", "c", "b")}}
+                "plant": self.chain.arrays()}
 
 
 def read_chain_law(path) -> ChainLaw:
@@ -381,7 +381,7 @@ def chain_closed_loop_experiments(law: ChainLaw, chain: Chain, u, *, theta_f: fl
     T, n, out = law.T, chain.n, Path(out)
     samples = len(u) + max(1, math.ceil(max(variation.settle, law.settle) / T))
     xs = chain_reference(law.chain, u, T, theta_f, samples)
-    meta = {"n_disks": n, "chain": {key: list(getattr(chain, key)) for key in ("J", "k", "fc", "fs", "c", "b")},
+    meta = {"n_disks": n, "chain": chain.arrays(),
             "variation": asdict(variation), "seed": seed, "theta_f": theta_f, "tf_design": len(u) * T,
             "log_period": T, "runs_planned": runs, "feedback": law.record(), **({"design": design} if design else {})}
     create_runset(out, source="virtual", profile_t=np.arange(len(u)) * T, profile_u=np.asarray(u, dtype=float),

@@ -23,7 +23,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Chain", "laplacian", "ROBUST_NAMES"]
+__all__ = ["Chain", "laplacian", "ROBUST_NAMES", "ARRAYS"]
+
+#: The arrays of a chain, in its plant file's order: per disk J, fc, fs, b; per spring k, c.
+ARRAYS = ("J", "k", "fc", "fs", "c", "b")
 
 #: What a chain design can be made robust to: every spring (``k``), one spring (``k2`` is the
 #: spring between disks 2 and 3), or one inertia (``J1`` … ``Jn``).
@@ -108,6 +111,11 @@ class Chain:
     def state_names(self) -> tuple[str, ...]:
         """``theta1 … thetan, omega1 … omegan``: the state's order everywhere."""
         return tuple(f"theta{i}" for i in range(1, self.n + 1)) + tuple(f"omega{i}" for i in range(1, self.n + 1))
+
+    def arrays(self) -> dict:
+        """The chain as its plant file's arrays (:data:`ARRAYS`: J, k, fc, fs, c, b), plain lists: what a
+        run set, a law file and ``--json`` record of it; ``Chain(**chain.arrays())`` is the chain."""
+        return {key: [float(v) for v in getattr(self, key)] for key in ARRAYS}
 
     @classmethod
     def from_record(cls, record) -> Chain:

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from twomass.plant.chain import Chain
+from twomass.plant.chain import ARRAYS, Chain
 from twomass.plant.chain_simulate import simulate_chain
 from twomass.plant.experiments import new_run_indices, quantize, run_rng
 from twomass.storage.runs import RunSet, RunWriter, create_runset, load, writer_lock
@@ -89,7 +89,7 @@ def chain_of_set(runset: RunSet) -> Chain | None:
     if not isinstance(record, dict):
         return None
     try:
-        return Chain(**{key: record[key] for key in ("J", "k", "fc", "fs", "c", "b")})
+        return Chain(**{key: record[key] for key in ARRAYS})
     except (KeyError, TypeError, ValueError) as exc:
         raise ValueError(f"run set {runset.path}: its chain record is not a chain ({exc})") from None
 
@@ -143,7 +143,7 @@ def chain_experiments(
         raise ValueError(f"runs must be a positive integer, got {runs!r}")
     u = np.asarray(u, dtype=float)
     out = Path(out)
-    meta = {"n_disks": chain.n, "chain": {key: list(getattr(chain, key)) for key in ("J", "k", "fc", "fs", "c", "b")},
+    meta = {"n_disks": chain.n, "chain": chain.arrays(),
             "variation": asdict(variation), "seed": seed, "theta_f": theta_f, "tf_design": len(u) * T,
             "log_period": T, "runs_planned": runs, **({"design": _design_summary(design)} if design else {})}
     create_runset(out, source="virtual", profile_t=np.arange(len(u)) * T, profile_u=u, T=T,
