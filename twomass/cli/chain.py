@@ -53,7 +53,7 @@ def run(args, defaults: dict) -> int:
     if args.json:
         print(json.dumps(out))
     elif design.feasible:
-        _print_text(design, name)
+        _print_text(design, name, out["check"])
     if not design.feasible:
         print(f"twomass design: no design: {design.certificate()}", file=sys.stderr)
         return EXIT_INFEASIBLE
@@ -99,10 +99,10 @@ def _problem(args):
     return problem, T, name
 
 
-def _print_text(design, name: str) -> None:
+def _print_text(design, name: str, check: dict) -> None:
     from twomass.core.quantity import fmt
 
-    pr, check = design.problem, design.check()
+    pr = design.problem  # check: design.check(), computed once for --json and for this text
     robust = f"robust to {', '.join(pr.robust)}" if pr.robust else "nominal"
     print(
         f"{robust} design for {name} ({pr.chain.describe()}): tf = {fmt(design.tf, 's')} "
@@ -158,7 +158,7 @@ def simulate(args, defaults: dict) -> int:
         check_writable(args.plot, "--plot")
     limits.check_wait("--settle", args.settle, limits.MAX_WAIT)
     limits.check_samples("--settle", args.settle, (len(u) * T + args.settle) / T)
-    chain, theta_f, name, source = _chain_and_target(args, record)
+    chain, theta_f, name, source, _ = _chain_and_target(args, record)
     if record is not None and abs(record["T"] - T) > 1e-9 * T:
         raise BadInput(
             f"profile {args.profile}: step {T:g} s, but its design record says T = {record['T']:g} s"
@@ -308,7 +308,8 @@ def _profile_and_record(profile):
 
 
 def _chain_and_target(args, record):
-    """The chain of ``--params`` and θf: ``--theta``, else the profile's record, else the file's ``[design]``."""
+    """The chain of ``--params``, θf (``--theta``, else the profile's record, else the file's ``[design]``),
+    the plant's name, where θf came from and the file's ``[design]`` table."""
     from twomass.plant.chain import read_chain
 
     try:
@@ -320,16 +321,17 @@ def _chain_and_target(args, record):
             f"profile {args.profile} was designed for {record['n_disks']} disks; {args.params} has {chain.n}"
         )
     if args.theta is not None:
-        return chain, args.theta, name, "--theta"
+        return chain, args.theta, name, "--theta", design
     if record is not None:
         return (
             chain,
             record["theta_f"],
             name,
             f"design record {Path(args.profile).with_suffix('.chain.json')}",
+            design,
         )
     theta_f = given_value(args, "--theta", "theta", design, "theta_f", f"file {args.params}", "RAD")
-    return chain, theta_f, name, f"the [design] table of {args.params}"
+    return chain, theta_f, name, f"the [design] table of {args.params}", design
 
 
 def _designed_for(record) -> dict | None:
@@ -474,12 +476,11 @@ def rig_run_inputs(args) -> tuple:
 
     _refuse_overrides(args)
     u, T, record = _profile_and_record(args.profile)
-    chain, theta_f, name, source = _chain_and_target(args, record)
+    chain, theta_f, name, source, design = _chain_and_target(args, record)
     law = _chain_law(args, chain, T) if args.feedback else None
     from twomass.cli.inputs import rig_config
-    from twomass.plant.chain import read_chain
 
-    umax = record["umax"] if record is not None else read_chain(args.params)[1].get("umax")
+    umax = record["umax"] if record is not None else design.get("umax")
     cfg = rig_config(args, plant_umax=umax)
     limits.check_count("--repeat", args.repeat)
     limits.check_wait("--pause", args.pause)
