@@ -12,6 +12,7 @@ other option is refused by name, not ignored (the chain does not serve it yet).
 from __future__ import annotations
 
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -42,6 +43,8 @@ def is_chain_file(path) -> bool:
 
 def run(args, defaults: dict) -> int:
     """Design for the chain of ``args.params``: refuse what does not apply, search, report, write."""
+    if args.shaper:
+        return _shaped(args, defaults)
     _refuse_unapplied(args, defaults)
     problem, T, name = _problem(args)
     if args.out:
@@ -67,6 +70,7 @@ def _refuse_unapplied(
     defaults: dict,
     applied=APPLIED,
     takes="a chain design takes --theta, --umax, --T, --robust, --json and --out",
+    why="is not applied to a chain of disks yet (it applies to the two-mass plant)",
 ) -> None:
     given = [
         key
@@ -75,14 +79,12 @@ def _refuse_unapplied(
     ]
     if given:
         option = "--" + given[0].replace("_", "-")
-        raise BadInput(
-            f"{option} is not applied to a chain of disks yet (it applies to the two-mass plant); {takes}"
-        )
+        raise BadInput(f"{option} {why}; {takes}")
 
 
-def _problem(args):
-    """The :class:`~twomass.design.chain.ChainProblem` of the options and the file's ``[design]``."""
-    from twomass.design.chain import ChainProblem
+def _move(args):
+    """``(chain, theta_f, umax, T, name)``: the chain of ``args.params`` and the move of the options
+    or, where an option is not given, the file's ``[design]`` (otherwise refused, naming it)."""
     from twomass.plant.chain import read_chain
 
     try:
@@ -93,10 +95,81 @@ def _problem(args):
         theta_f = given_value(args, "--theta", "theta", design, "theta_f", source, "RAD")
         umax = given_value(args, "--umax", "umax", design, "umax", source, "NM")
         T = given_value(args, "--T", "T", design, "T", source, "S")
+    except ValueError as exc:
+        raise BadInput(str(exc)) from None
+    return chain, theta_f, umax, T, name
+
+
+def _problem(args):
+    """The :class:`~twomass.design.chain.ChainProblem` of the options and the file's ``[design]``."""
+    from twomass.design.chain import ChainProblem
+
+    chain, theta_f, umax, T, name = _move(args)
+    try:
         problem = ChainProblem(chain, theta_f, umax, robust=robust_names(args.robust))
     except ValueError as exc:
         raise BadInput(str(exc)) from None
     return problem, T, name
+
+
+#: The design options a chain's shaped move applies.
+SHAPER_APPLIED = {"params", "theta", "umax", "T", "shaper", "json", "out", "plot", "command", "func", "plant_source"}
+
+
+def _shaped(args, defaults: dict) -> int:
+    """``design --params CHAIN.toml --shaper NAME``: one shaper per mode, convolved, on the chain's
+    rigid-body move (:mod:`twomass.design.chain_shapers`), checked by the exact simulation."""
+    from twomass.design.chain_shapers import chain_grid_refusal, chain_shaped_move
+
+    _refuse_unapplied(args, defaults, SHAPER_APPLIED,
+                      "a chain's shaped move takes --theta, --umax, --T, --json, --out and --plot",
+                      "does not combine with --shaper (a shaped move is not an LP design)")
+    chain, theta_f, umax, T, name = _move(args)
+    for path, option in ((args.out, "--out"), (args.plot, "--plot")):
+        if path:
+            check_writable(path, option)
+    try:
+        why = chain_grid_refusal(chain, T, args.shaper)
+        if why is not None:
+            raise ValueError(why)
+        move = chain_shaped_move(chain, theta_f, umax, T, args.shaper)
+    except ValueError as exc:
+        raise BadInput(f"--shaper {args.shaper}: {exc}") from None
+    out = move.to_json() | {"plant_file": str(args.params), "plant_name": name, "robust": []}
+    check_finite(out, "design")
+    print(json.dumps(undefined_as_null(out))) if args.json else _print_shaped(move, name)
+    if args.out:
+        _write(args.out, move, out)
+    if args.plot:
+        from twomass.analysis.plots import caption, savefig
+
+        plot = move.plot()
+        caption(plot.figure, f"plant {name} ({chain.n} disks), θf {theta_f:g} rad, {move.kind}")
+        savefig(plot, args.plot)
+    return EXIT_OK
+
+
+def _print_shaped(move, name: str) -> None:
+    from twomass.core.quantity import fmt
+    from twomass.core.symbols import symbol
+
+    ex, n = move.measures, move.chain.n
+    modes = ", ".join(f"{fmt(w / (2 * math.pi), 'Hz', 3)} (ζ {z:.2g})" for w, z in zip(move.omega, move.zeta, strict=True))
+    errors = ", ".join(f"{symbol(k)} {fmt(v, 'rad', 3, signed=True)}" for k, v in ex["final_error"].items())
+    stops = move.stops
+    verdict = "disk 1 never stops" if stops == 0 else f"disk 1 stops {stops} times"
+    if ex["reversed"].get("disk1"):
+        verdict += " and turns back"
+    print(
+        f"{move.kind} for {name} ({move.chain.describe()}): modes {modes}; tf = {fmt(move.tf, 's')} "
+        f"(N = {move.N}, T = {fmt(move.T * 1e3, 'ms')}), {len(move.shaper.times)} impulses over "
+        f"{fmt(move.shaper.duration, 's', 3)}"
+    )
+    print(
+        f"exact stick–slip simulation, {fmt(move.settle, 's', 3)} after tf: {verdict}; final error {errors}; "
+        f"residual vibration of {symbol(f'theta{n}')} {fmt(move.residual, 'rad', 3)} p-p"
+    )
+    print(f"designed for: θf {fmt(move.theta_f, 'rad')}, Umax {fmt(move.umax, 'N·m')}, T {fmt(move.T, 's')}, plant {name}")
 
 
 def _print_text(design, name: str, check: dict) -> None:
@@ -171,7 +244,7 @@ def simulate(args, defaults: dict) -> int:
     from twomass.plant.chain_simulate import simulate_chain
 
     tr = simulate_chain(chain, u, T, t_end=len(u) * T + args.settle)
-    out = _simulation_record(tr, theta_f, len(u) * T) | {
+    out = tr.measures(theta_f, len(u) * T) | {
         "plant_file": str(args.params),
         "plant_name": name,
         "theta_f_source": source,
@@ -339,31 +412,6 @@ def _designed_for(record) -> dict | None:
         return None
     keys = ("theta_f", "umax", "T", "robust", "tf", "plant_name", "plant")
     return {key: record.get(key) for key in keys}
-
-
-def _simulation_record(tr, theta_f: float, tf: float) -> dict:
-    """The exact run's measures: final errors (rad), residual vibration after tf, events."""
-    import numpy as np
-
-    n = tr.chain.n
-    t, x = tr.resample(tr.T)
-    after = t >= tf - 1e-12
-    springs = tr.spring_torques(x[after])
-    return {
-        "n_disks": n,
-        "T": tr.T,
-        "tf": tf,
-        "t_end": tr.t_end,
-        "theta_f": theta_f,
-        "final_error": {f"theta{i + 1}": float(tr.x[-1, i] - theta_f) for i in range(n)},
-        "final_velocity": {f"omega{i + 1}": float(tr.x[-1, n + i]) for i in range(n)},
-        "residual_vibration": {f"theta{n}_p2p": float(np.ptp(x[after, n - 1]))}
-        | {f"spring{i + 1}_p2p": float(np.ptp(springs[:, i])) for i in range(n - 1)},
-        "friction_disks": list(tr.friction_disks),
-        "sticks_before_tf": {f"disk{d}": tr.sticks(d, before=tf - 1e-9) for d in tr.friction_disks},
-        "reversed": {f"disk{d}": tr.reversed(d) for d in tr.friction_disks},
-        "events": [{"t": e.t, "kind": e.kind, "disk": e.disk} for e in tr.events],
-    }
 
 
 def _print_simulation(out: dict) -> None:

@@ -32,7 +32,8 @@ import numpy as np
 from twomass.design.lp.problem import DesignProblem
 from twomass.plant.model import natural_frequencies
 
-__all__ = ["SHAPERS", "EI_TOLERANCE", "Shaper", "ShapedMove", "shaper", "shaped_move", "played", "grid_refusal"]
+__all__ = ["SHAPERS", "EI_TOLERANCE", "Shaper", "ShapedMove", "shaper", "convolve", "shaped_move", "played",
+           "grid_refusal", "rigid_body_times", "sampled", "residual_factor"]
 
 SHAPERS = ("zv", "zvd", "ei")
 #: The EI shaper's residual tolerance at the design frequency (fraction of the unshaped vibration).
@@ -75,6 +76,39 @@ def shaper(name: str, omega: float, zeta: float = 0.0, tolerance: float = EI_TOL
         raise ValueError("shaper: the EI closed form here is the undamped one (zeta = 0)")
     V = tolerance
     return Shaper(name, (0.0, half, 2 * half), ((1 + V) / 4, (1 - V) / 2, (1 + V) / 4))
+
+
+def convolve(*shapers: Shaper) -> Shaper:
+    """One shaper whose impulse train is the convolution of the given ones' (one per mode of a
+    chain): every sum of one impulse time from each, amplitudes multiplied, coincident times merged.
+    Each factor cancels its own mode, so the product cancels every one; amplitudes stay positive and
+    sum to one, and the duration is the sum of the durations."""
+    if not shapers:
+        raise ValueError("convolve: give at least one shaper")
+    times, amplitudes = np.zeros(1), np.ones(1)
+    for sh in shapers:
+        times = (times[:, None] + np.asarray(sh.times)[None, :]).ravel()
+        amplitudes = (amplitudes[:, None] * np.asarray(sh.amplitudes)[None, :]).ravel()
+    order = np.argsort(times, kind="stable")
+    times, amplitudes = times[order], amplitudes[order]
+    merged_t, merged_a = [float(times[0])], [float(amplitudes[0])]
+    for t, a in zip(times[1:], amplitudes[1:], strict=True):
+        if t - merged_t[-1] <= 1e-12 * max(1.0, t):
+            merged_a[-1] += float(a)
+        else:
+            merged_t.append(float(t))
+            merged_a.append(float(a))
+    return Shaper(shapers[0].name if len({sh.name for sh in shapers}) == 1 else "×".join(sh.name for sh in shapers),
+                  tuple(merged_t), tuple(merged_a))
+
+
+def residual_factor(sh: Shaper, omega: float, zeta: float = 0.0) -> float:
+    """The vibration a mode of natural frequency ``omega`` (rad/s) and damping ratio ``zeta`` keeps
+    after the impulses of ``sh``, as a fraction of one unit impulse's (Singer & Seering's V): 0 for a
+    mode the shaper cancels."""
+    wd = omega * math.sqrt(1.0 - zeta**2)
+    t, a = np.asarray(sh.times), np.asarray(sh.amplitudes)
+    return float(abs(np.sum(a * np.exp(zeta * omega * (t - t[-1])) * np.exp(1j * wd * t))))
 
 
 @dataclass
@@ -155,30 +189,37 @@ def rigid_body_move(problem: DesignProblem) -> tuple[float, float]:
     friction fed forward, ``umax`` then ``umin`` (the rigid-body bound,
     :func:`twomass.plant.model.rigid_body_time`)."""
     p = problem.params
-    acc, dec = (problem.umax - p.fc) / p.J, (p.fc - problem.umin) / p.J  # rad/s²
+    return rigid_body_times(p.J, p.fc, problem.umax, problem.umin, problem.theta_f)
+
+
+def rigid_body_times(J: float, fc: float, umax: float, umin: float, theta_f: float) -> tuple[float, float]:
+    """``(t_acc, t_dec)``, s: the fastest rest-to-rest move of a rigid body of inertia ``J``
+    (N·m·s²) over ``theta_f`` (rad) with its Coulomb friction ``fc`` (N·m) fed forward, ``umax``
+    then ``umin`` (N·m)."""
+    acc, dec = (umax - fc) / J, (fc - umin) / J  # rad/s²
     if acc <= 0 or dec <= 0:
         raise ValueError(
-            f"shaped move: no rigid-body move, umax - fc = {problem.umax - p.fc:g} N·m and "
-            f"fc - umin = {p.fc - problem.umin:g} N·m must both be positive"
+            f"shaped move: no rigid-body move, umax - fc = {umax - fc:g} N·m and "
+            f"fc - umin = {fc - umin:g} N·m must both be positive"
         )
-    v = math.sqrt(2.0 * abs(problem.theta_f) / (1.0 / acc + 1.0 / dec))  # top speed, rad/s
+    v = math.sqrt(2.0 * abs(theta_f) / (1.0 / acc + 1.0 / dec))  # top speed, rad/s
     return v / acc, v / dec
 
 
-def _sampled(problem: DesignProblem, sh: Shaper, t_acc: float, t_dec: float, T: float) -> np.ndarray:
-    """The shaped torque's mean over each sample, N·m: ``fc + sum_i A_i b(t - t_i)`` with ``b`` the
-    rigid-body move's net torque, integrated exactly (it is piecewise constant)."""
-    fc = problem.params.fc
+def sampled(fc: float, umax: float, umin: float, sh: Shaper, t_acc: float, t_dec: float, T: float) -> np.ndarray:
+    """The shaped torque's mean over each sample of ``T`` s, N·m: ``fc + sum_i A_i b(t - t_i)`` with
+    ``b`` the rigid-body move's net torque (``umax - fc`` for ``t_acc`` s, then ``umin - fc`` for
+    ``t_dec`` s), integrated exactly (it is piecewise constant)."""
     end = t_acc + t_dec + sh.duration
     N = max(1, math.ceil(end / T - 1e-9))
     edges = np.arange(N + 1) * T
     net = np.zeros(N)
     for t0, a in zip(sh.times, sh.amplitudes, strict=True):
-        for start, stop, level in ((0.0, t_acc, problem.umax - fc), (t_acc, t_acc + t_dec, problem.umin - fc)):
+        for start, stop, level in ((0.0, t_acc, umax - fc), (t_acc, t_acc + t_dec, umin - fc)):
             lo, hi = t0 + start, t0 + stop
             overlap = np.clip(np.minimum(edges[1:], hi) - np.maximum(edges[:-1], lo), 0.0, None)
             net += a * level * overlap / T
-    return fc + net
+    return np.clip(fc + net, umin, umax)  # the impulses sum to one: only round-off is clipped
 
 
 def shaped_move(problem: DesignProblem, T: float, name: str) -> ShapedMove:
@@ -191,7 +232,7 @@ def shaped_move(problem: DesignProblem, T: float, name: str) -> ShapedMove:
     omega = float(natural_frequencies(problem.params)[1])
     sh = shaper(name, omega)
     t_acc, t_dec = rigid_body_move(problem)
-    u = _sampled(problem, sh, t_acc, t_dec, T)
+    u = sampled(problem.params.fc, problem.umax, problem.umin, sh, t_acc, t_dec, T)
     move = ShapedMove(problem, sh, T, u, t_acc, t_dec, len(u) * T)
     move.final_error, move.residual = played(problem.params, u, T, problem.theta_f)
     move.omega1_min, move.stops = exact_stops(problem, T, u)

@@ -174,6 +174,30 @@ class Chain:
         w2 = np.linalg.eigvalsh(Jh @ laplacian(self.k) @ Jh)
         return np.sqrt(np.clip(np.sort(w2)[1:], 0.0, None))
 
+    def modes(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(omega, zeta)``: the n − 1 vibration modes of the sliding chain, ascending — natural
+        frequency, rad/s, and damping ratio — from the eigenvalues of ``A`` (springs' ``c`` and disks'
+        ``b`` included; undamped, ``omega`` is :meth:`natural_frequencies`).
+
+        Raises
+        ------
+        ValueError
+            A mode damped past critical (no vibration to cancel), naming how many oscillate.
+        """
+        A, _ = self.matrices()
+        lam = np.linalg.eigvals(A)
+        lam = lam[np.argsort(np.abs(lam))][2:]  # the two smallest are the rigid body's (0, and b's decay)
+        pairs = lam[lam.imag > 1e-9 * np.abs(lam).max()]
+        if len(pairs) != self.n - 1:
+            raise ValueError(
+                f"a chain of {self.n} disks has {self.n - 1} vibration modes, but {len(pairs)} oscillate: "
+                "the others are damped past critical (c, b)"
+            )
+        omega = np.abs(pairs)
+        order = np.argsort(omega)
+        zeta = -pairs.real / np.abs(pairs)
+        return omega[order], np.where(zeta < 1e-12, 0.0, zeta)[order]  # round-off of an undamped mode: 0
+
     def rigid_body_time(self, theta_f: float, umax: float) -> float:
         """Shortest move of the rigid chain (all disks one body, s): full torque, then friction
         alone decelerating (DESIGN.md §1 with ``J1 + J2`` → the sum of the inertias)."""

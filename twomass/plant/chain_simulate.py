@@ -228,6 +228,31 @@ class ChainTrajectory:
             return bool(np.any(self.x[:, self.chain.n + disk - 1] < 0))
         return bool(np.any(self.modes[:, self.friction_disks.index(disk)] == SLIDE_BACK))
 
+    def measures(self, theta_f: float, tf: float) -> dict:
+        """What the run did, as plain JSON types: every disk's final error (rad, at the end of the
+        simulation, less ``theta_f``) and final velocity (rad/s), the residual vibration after ``tf`` (s)
+        — the last disk's and every spring's torque, peak to peak on the sample grid (rad, N·m) — and
+        every friction disk's stops before ``tf``, reversals and events."""
+        n = self.chain.n
+        t, x = self.resample(self.T)
+        after = t >= tf - 1e-12
+        springs = self.spring_torques(x[after])
+        return {
+            "n_disks": n,
+            "T": self.T,
+            "tf": tf,
+            "t_end": self.t_end,
+            "theta_f": theta_f,
+            "final_error": {f"theta{i + 1}": float(self.x[-1, i] - theta_f) for i in range(n)},
+            "final_velocity": {f"omega{i + 1}": float(self.x[-1, n + i]) for i in range(n)},
+            "residual_vibration": {f"theta{n}_p2p": float(np.ptp(x[after, n - 1]))}
+            | {f"spring{i + 1}_p2p": float(np.ptp(springs[:, i])) for i in range(n - 1)},
+            "friction_disks": list(self.friction_disks),
+            "sticks_before_tf": {f"disk{d}": self.sticks(d, before=tf - 1e-9) for d in self.friction_disks},
+            "reversed": {f"disk{d}": self.reversed(d) for d in self.friction_disks},
+            "events": [{"t": e.t, "kind": e.kind, "disk": e.disk} for e in self.events],
+        }
+
     def to_frame(self):
         """Knots as a DataFrame: ``t, u, theta1 … omegan, spring1 …`` (N·m) and one mode column per
         friction disk (``mode1``, …)."""
