@@ -62,8 +62,25 @@ def _zoh(A, B, T):
     return E[:d, :d], E[:d, d]
 
 
-def _reference_feasible(J, k, c, fc, fs, theta_f, umax, T, N, robust=(), eps=1e-3, substep=5e-4):
-    """The condensed LP of one horizon, on the torques only: feasible or not (HiGHS dual simplex)."""
+def _complex_step_rows(J, k, c, T, N, p, shift=0.0):
+    """``d/dp`` of the condensed map's rows (the final state per unit torque of each sample) by
+    complex step, at ``p`` moved by the real ``shift``."""
+    n = len(J)
+    J, k = list(J), list(k)
+    (k if p[0] == "k" else J)[int(p[1:]) - 1] += shift
+    h = 1e-20
+    Phip, Gamp = _zoh(*_matrices(J, k, c, p, 1j * h), T)
+    pw, rows = np.eye(2 * n, dtype=complex), np.zeros((2 * n, N), dtype=complex)
+    for i in range(N - 1, -1, -1):
+        rows[:, i] = pw @ Gamp
+        pw = Phip @ pw
+    return rows.imag / h
+
+
+def _reference_feasible(J, k, c, fc, fs, theta_f, umax, T, N, robust=(), eps=1e-3, substep=5e-4, order=1):
+    """The condensed LP of one horizon, on the torques only: feasible or not (HiGHS dual simplex).
+    Order 2: the second derivatives by a central difference (step 1e-5 of p) of the complex step's
+    first ones, accurate to about 1e-8."""
     n = len(J)
     A, B = _matrices(J, k, c)
     Phi, Gam = (m.real for m in _zoh(A, B, T))
@@ -77,19 +94,17 @@ def _reference_feasible(J, k, c, fc, fs, theta_f, umax, T, N, robust=(), eps=1e-
             X[j, :, i] = powers[j - 1 - i] @ Gam
     const = -fc * X.sum(axis=2)
     eq_rows, eq_rhs = [X[N]], [np.r_[np.full(n, theta_f), np.zeros(n)] - const[N]]
-    h = 1e-20
-    for p in robust:  # d/dp of the final stretches by complex step of the condensed map
-        Ap, Bp = _matrices(J, k, c, p, 1j * h)
-        Phip, Gamp = _zoh(Ap, Bp, T)
-        pw, rows = np.eye(2 * n, dtype=complex), np.zeros((2 * n, N), dtype=complex)
-        for i in range(N - 1, -1, -1):
-            rows[:, i] = pw @ Gamp
-            pw = Phip @ pw
-        dX = rows.imag / h
-        S = np.zeros((2 * (n - 1), 2 * n))
-        for i in range(n - 1):
-            S[i, i], S[i, i + 1] = 1, -1
-            S[n - 1 + i, n + i], S[n - 1 + i, n + i + 1] = 1, -1
+    S = np.zeros((2 * (n - 1), 2 * n))
+    for i in range(n - 1):
+        S[i, i], S[i, i + 1] = 1, -1
+        S[n - 1 + i, n + i], S[n - 1 + i, n + i + 1] = 1, -1
+    derivatives = [_complex_step_rows(J, k, c, T, N, p) for p in robust]  # d/dp of the final stretches
+    if order == 2:
+        for p in robust:
+            h = 1e-5 * (k if p[0] == "k" else J)[int(p[1:]) - 1]
+            up, down = (_complex_step_rows(J, k, c, T, N, p, s) for s in (h, -h))
+            derivatives.append((up - down) / (2 * h))
+    for dX in derivatives:
         eq_rows.append(S @ dX)
         eq_rhs.append(S @ dX.sum(axis=1) * fc)
     ub_rows = [-X[j, n] for j in range(1, N)]
@@ -111,11 +126,13 @@ def _reference_feasible(J, k, c, fc, fs, theta_f, umax, T, N, robust=(), eps=1e-
     return res.status == 0
 
 
-def _reference_least(chain, theta_f, umax, T, robust=()):
-    """The least feasible N: every horizon from the rigid-body bound upward until one is feasible."""
+def _reference_least(chain, theta_f, umax, T, robust=(), order=1, start=None):
+    """The least feasible N: every horizon from the rigid-body bound (or ``start``) upward until one
+    is feasible."""
     J, k, c = chain.J, chain.k, chain.c
     N = math.ceil(math.sqrt(2 * theta_f * sum(J) * (1 / (umax - chain.fc[0]) + 1 / chain.fc[0])) / T - 1e-9)
-    while not _reference_feasible(J, k, c, chain.fc[0], chain.fs[0], theta_f, umax, T, N, robust):
+    N = max(N, start or 0)
+    while not _reference_feasible(J, k, c, chain.fc[0], chain.fs[0], theta_f, umax, T, N, robust, order=order):
         N += 1
     return N
 
@@ -293,9 +310,20 @@ def test_design_prints_a_certified_minimum_time_for_three_disks_robust_to_every_
 
 
 def test_design_refuses_an_option_a_chain_design_does_not_apply(cli):
-    for option in (["--friction-range", "0.1"], ["--shaper", "zv"], ["--robust-order", "2", "--robust", "k"]):
+    for option in (["--friction-range", "0.1"], ["--exact"], ["--allow-reversal"]):
         r = cli("design", "--params", THREE, *option)
         assert r.returncode == 2 and "not applied to a chain" in r.stderr, (option, r.stderr)
+    r = cli("design", "--params", THREE, "--robust-order", "2")
+    assert r.returncode == 2 and "--robust-order goes with --robust" in r.stderr, r.stderr
+
+
+def test_design_robust_order_2_on_a_chain_says_so_and_records_it(cli, tmp_path):
+    out = tmp_path / "r2.csv"
+    r = cli("design", "--params", THREE, "--T", "0.005", "--robust", "k", "--robust-order", "2", "--out", out)
+    assert r.returncode == 0, r.stderr
+    assert "robust to k1, k2 (second order too) design for three_disk" in r.stdout
+    record = json.loads(out.with_suffix(".chain.json").read_text())
+    assert record["robust_order"] == 2 and record["N"] == 190 and record["proved_least"]
 
 
 def test_robust_names_are_checked_against_the_chain():
@@ -320,3 +348,52 @@ def test_the_search_is_the_same_with_one_and_two_threads():
         assert r.returncode == 0, r.stderr
         outs.append(r.stdout.strip())
     assert outs[0] == outs[1]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("path", "robust"), [(THREE, ("k",)), (FOUR, ("J4",))])
+def test_robust_order_2_agrees_with_an_independent_lp_and_is_the_two_mass_order_2(path, robust):
+    """Order 2 zeroes the second derivatives' stretches too: the least horizon is the independent
+    LP's (its second derivatives by finite differences of complex steps), the answer is proved
+    least, and it costs more samples than order 1. Below the order-1 horizon the reference need
+    not look: every order-2 design meets the order-1 rows."""
+    chain, design, _ = read_chain(path)
+    T = 10e-3 if path == FOUR else 5e-3
+    first = min_time_chain(ChainProblem(chain, design["theta_f"], design["umax"], robust=robust), T)
+    second = min_time_chain(ChainProblem(chain, design["theta_f"], design["umax"], robust=robust, robust_order=2), T)
+    assert second.proved_least, second.certificate()
+    assert second.N > first.N
+    reference = _reference_least(chain, design["theta_f"], design["umax"], T, second.problem.robust, order=2,
+                                 start=first.N)
+    assert second.N == reference
+    assert second.check()["final_error"] < 1e-12 and second.to_json()["robust_order"] == 2
+
+
+def test_robust_order_2_on_two_disks_is_the_two_mass_tools():
+    p = preset("table1")
+    two = min_time(DesignProblem(p, theta_f=1.0, umax=3.8e-3, robust=("k",), robust_order=2), T=5e-3)
+    chain = min_time_chain(ChainProblem(Chain.from_parameters(p), 1.0, 3.8e-3, robust=("k",), robust_order=2), 5e-3)
+    assert chain.N == two.N == 163 and chain.proved_least
+
+
+def test_the_residual_of_an_order_2_design_grows_as_the_cube_of_the_stiffness_error():
+    """Every spring softer by e: the final stretches of the linear chain (written out here) grow as
+    e² for the order-1 design and e³ for order 2 (halving e from 1 % divides them by 4 and by 8)."""
+    chain, design, _ = read_chain(THREE)
+    T, fc = 5e-3, chain.fc[0]
+
+    def stretch(u, e):
+        A, B = (m.real for m in _matrices(chain.J, [v * (1 - e) for v in chain.k], chain.c))
+        Phi, Gam = (m.real for m in _zoh(A, B, T))
+        x = np.zeros(6)
+        for v in u:
+            x = Phi @ x + Gam * (v - fc)
+        return np.linalg.norm([x[0] - x[1], x[1] - x[2], (x[3] - x[4]) * 0.05, (x[4] - x[5]) * 0.05])
+
+    at_2_percent = []
+    for order, ratio in ((1, 4.0), (2, 8.0)):
+        d = min_time_chain(ChainProblem(chain, design["theta_f"], design["umax"], robust=("k",), robust_order=order), T)
+        r = stretch(d.u, 0.01) / stretch(d.u, 0.005)
+        assert r == pytest.approx(ratio, rel=0.05), (order, r)
+        at_2_percent.append(stretch(d.u, 0.02))
+    assert at_2_percent[1] < 0.1 * at_2_percent[0]

@@ -23,7 +23,7 @@ from twomass.cli.output import check_finite, undefined_as_null
 __all__ = ["is_chain_file", "run", "simulate", "analyze", "feedback", "identify", "rig_sim_inputs", "rig_run_inputs"]
 
 #: The design options a chain design applies.
-APPLIED = {"params", "theta", "umax", "T", "robust", "json", "out", "command", "func", "plant_source"}
+APPLIED = {"params", "theta", "umax", "T", "robust", "robust_order", "json", "out", "command", "func", "plant_source"}
 
 #: The simulate options a chain simulation applies.
 SIMULATE_APPLIED = {"profile", "params", "theta", "settle", "json", "plot", "runs", "seed", "out", "feedback",
@@ -69,7 +69,7 @@ def _refuse_unapplied(
     args,
     defaults: dict,
     applied=APPLIED,
-    takes="a chain design takes --theta, --umax, --T, --robust, --json and --out",
+    takes="a chain design takes --theta, --umax, --T, --robust, --robust-order, --json and --out",
     why="is not applied to a chain of disks yet (it applies to the two-mass plant)",
 ) -> None:
     given = [
@@ -105,8 +105,11 @@ def _problem(args):
     from twomass.design.chain import ChainProblem
 
     chain, theta_f, umax, T, name = _move(args)
+    if args.robust_order is not None and not args.robust:
+        raise BadInput("--robust-order goes with --robust (the parameters whose sensitivities vanish)")
     try:
-        problem = ChainProblem(chain, theta_f, umax, robust=robust_names(args.robust))
+        problem = ChainProblem(chain, theta_f, umax, robust=robust_names(args.robust),
+                               robust_order=args.robust_order or 1)
     except ValueError as exc:
         raise BadInput(str(exc)) from None
     return problem, T, name
@@ -177,6 +180,8 @@ def _print_text(design, name: str, check: dict) -> None:
 
     pr = design.problem  # check: design.check(), computed once for --json and for this text
     robust = f"robust to {', '.join(pr.robust)}" if pr.robust else "nominal"
+    if pr.robust_order == 2:
+        robust += " (second order too)"
     print(
         f"{robust} design for {name} ({pr.chain.describe()}): tf = {fmt(design.tf, 's')} "
         f"(N = {design.N}, T = {fmt(design.T * 1e3, 'ms')}), peak torque {fmt(max(design.u), 'N·m')}; "

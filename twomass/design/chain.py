@@ -84,6 +84,9 @@ class ChainProblem:
         Torque limit on disk 1, N·m (above its static friction).
     robust : tuple of str
         Parameters the final state is made insensitive to (``k`` = every spring, ``k2``, ``J3``).
+    robust_order : int
+        1 (first-order sensitivities) or 2: the second derivatives' stretches vanish at tf too, so
+        the residual grows as the cube of a parameter's error (the LP's analogue of ZVD).
     eps : float
         Velocity floor on disk 1, rad/s.
     substep : float
@@ -102,6 +105,7 @@ class ChainProblem:
     robust: tuple = ()
     eps: float = DEFAULT_EPS
     substep: float = DEFAULT_SUBSTEP
+    robust_order: int = 1
 
     def __post_init__(self) -> None:
         ch = self.chain
@@ -116,6 +120,16 @@ class ChainProblem:
         if not (math.isfinite(self.umax) and self.umax > ch.fs[0]):
             raise ValueError(f"umax = {self.umax!r} N·m must be above fs1 = {ch.fs[0]!r} N·m: disk 1 never breaks away")
         object.__setattr__(self, "robust", expand_robust(self.robust, ch.n))
+        if isinstance(self.robust_order, bool) or self.robust_order not in (1, 2):
+            raise ValueError(f"robust_order must be 1 or 2, got {self.robust_order!r}")
+        if self.robust_order == 2 and not self.robust:
+            raise ValueError("robust_order 2 needs robust parameters (robust=('k',), ...)")
+
+    @property
+    def blocks(self) -> tuple[tuple[str, int], ...]:
+        """The sensitivity blocks ``(p, order)`` of the design model, in state order: every
+        parameter's first derivative, then (order 2) every parameter's second."""
+        return tuple((p, 1) for p in self.robust) + tuple((p, 2) for p in self.robust if self.robust_order == 2)
 
 
 @dataclass(frozen=True)
@@ -237,7 +251,8 @@ class ChainDesign:
         check = self.check()
         return {
             "feasible": self.feasible, "n_disks": ch.n, "tf": self.tf if self.feasible else None, "N": self.N,
-            "T": self.T, "theta_f": pr.theta_f, "umax": pr.umax, "robust": list(pr.robust), "eps": pr.eps,
+            "T": self.T, "theta_f": pr.theta_f, "umax": pr.umax, "robust": list(pr.robust),
+            "robust_order": pr.robust_order, "eps": pr.eps,
             "substep": pr.substep, "certificate": self.certificate(), "proved_least": self.proved_least,
             "scanned_infeasible": list(self.scanned), "undecided": list(self.undecided),
             "rigid_body_N": self.rigid_body_N, "relaxed_N": self.relaxed_N,
@@ -254,16 +269,26 @@ def _zoh(A: np.ndarray, B: np.ndarray, T: float) -> tuple[np.ndarray, np.ndarray
 
 
 def _augmented(problem: ChainProblem) -> tuple[np.ndarray, np.ndarray]:
-    """The plant and one sensitivity block per robust parameter: ``[x, s_1, …]``, one input."""
+    """The plant and its sensitivity blocks (:attr:`ChainProblem.blocks`), one input:
+    ``s' = A s + (dA/dp) x + (dB/dp) u`` and, order 2, ``s2' = A s2 + 2 (dA/dp) s + (d²A/dp²) x +
+    (d²B/dp²) u`` (u the net torque ``u − fc1``)."""
     A, B = problem.chain.matrices()
-    d, m = A.shape[0], len(problem.robust)
+    blocks = problem.blocks
+    d, m = A.shape[0], len(blocks)
     Aa, Ba = np.zeros((d * (m + 1),) * 2), np.zeros((d * (m + 1), 1))
     Aa[:d, :d], Ba[:d] = A, B
-    for i, name in enumerate(problem.robust, start=1):
-        dA, dB = problem.chain.derivative(name)
-        Aa[i * d:(i + 1) * d, i * d:(i + 1) * d] = A
-        Aa[i * d:(i + 1) * d, :d] = dA
-        Ba[i * d:(i + 1) * d] = dB
+    first = {name: i for i, (name, order) in enumerate(blocks, start=1) if order == 1}
+    for i, (name, order) in enumerate(blocks, start=1):
+        rows = slice(i * d, (i + 1) * d)
+        Aa[rows, rows] = A
+        if order == 1:
+            dA, dB = problem.chain.derivative(name)
+            Aa[rows, :d], Ba[rows] = dA, dB
+        else:
+            d2A, d2B = problem.chain.second_derivative(name)
+            j = first[name]
+            Aa[rows, j * d:(j + 1) * d] = 2.0 * problem.chain.derivative(name)[0]
+            Aa[rows, :d], Ba[rows] = d2A, d2B
     return Aa, Ba
 
 
@@ -277,7 +302,7 @@ def _scales(problem: ChainProblem, tf: float) -> np.ndarray:
     """State scales: angles θf, velocities θf/tf; sensitivities to p divided by p."""
     n = problem.chain.n
     base = np.r_[np.full(n, problem.theta_f), np.full(n, problem.theta_f / tf)]
-    return np.concatenate([base] + [base / problem.chain.value(p) for p in problem.robust])
+    return np.concatenate([base] + [base / problem.chain.value(p) ** q for p, q in problem.blocks])
 
 
 def solve_chain(problem: ChainProblem, T: float, N: int, decision_only: bool = False):
@@ -398,7 +423,7 @@ def _final_map(problem: ChainProblem, T: float, N: int) -> tuple[np.ndarray, np.
     Ad, Bd = _zoh(Aa, Ba, T)
     stretch = _stretch_rows(n)
     P = [np.eye(2 * n, Ad.shape[0])]
-    for i in range(len(problem.robust)):
+    for i in range(len(problem.blocks)):
         block = np.zeros((stretch.shape[0], Ad.shape[0]))
         block[:, (i + 1) * 2 * n:(i + 2) * 2 * n] = stretch
         P.append(block)
@@ -512,8 +537,10 @@ def relaxation_is_monotone(problem: ChainProblem) -> bool:
     """Is the relaxation's feasibility monotone in N? A design of N samples ends at rest at θf,
     and ``u = fc1`` holds it there one more sample (``A x_f = 0``); its sensitivities' stretches
     stay zero through that sample when the rigid-body motion of a sensitivity does not decay, that
-    is without viscous friction on the disks (``b = 0``; spring damping ``c`` keeps it). Nominal
-    designs: always."""
+    is without viscous friction on the disks (``b = 0``; spring damping ``c`` keeps it). At order 2
+    the same holds: at rest the second sensitivities are driven by ``2 (dA/dp) s``, which is zero
+    when ``s``'s stretches are and ``b = 0``, and by ``(d²A/dp²) x``, zero at rest. Nominal designs:
+    always."""
     return not problem.robust or not any(problem.chain.b)
 
 

@@ -164,6 +164,21 @@ class Chain:
         B[n, 0] = dJinv[0, 0]
         return A, B
 
+    def second_derivative(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """``d²A/dp²`` and ``d²B/dp²`` for ``p`` = ``k1`` … ``k(n-1)`` (zero: ``A`` is linear in a
+        stiffness) or ``J1`` … ``Jn`` (``d²(1/J)/dJ² = 2/J³``)."""
+        n = self.n
+        A, B = np.zeros((2 * n, 2 * n)), np.zeros((2 * n, 1))
+        index = parameter_index(name, n)
+        if name[0] == "k":
+            return A, B
+        d2Jinv = np.zeros((n, n))
+        d2Jinv[index, index] = 2.0 / self.J[index] ** 3
+        A[n:, :n] = -d2Jinv @ laplacian(self.k)
+        A[n:, n:] = -d2Jinv @ (laplacian(self.c) + np.diag(self.b))
+        B[n, 0] = d2Jinv[0, 0]
+        return A, B
+
     def value(self, name: str) -> float:
         """The value of parameter ``name`` (``k2``: spring 2, N·m/rad; ``J3``: disk 3, N·m·s²)."""
         return (self.k if name[0] == "k" else self.J)[parameter_index(name, self.n)]
