@@ -173,3 +173,44 @@ def test_the_example_states_its_modes():
     stated = [float(v) for v in re.search(r"Modes ([\d.]+) and ([\d.]+) Hz", text).groups()]
     omega, _ = read_chain(THREE)[0].modes()
     assert stated == pytest.approx(omega / (2 * math.pi), abs=0.05)
+
+
+def test_compare_on_a_chain_puts_its_lp_designs_and_shapers_on_one_trade_off(cli, tmp_path):
+    """``compare --params CHAIN.toml``: the chain's three LP designs and three shapers, each played
+    by the exact simulation on 9 chains per range; the worst residual is the largest of those plays
+    (one recomputed here), dominance is as defined, and order 2 buys robustness at ±10 %."""
+    from twomass.analysis.chain_tradeoff import scaled_springs
+    from twomass.design.chain import ChainProblem, min_time_chain
+    from twomass.plant.chain_simulate import simulate_chain
+
+    r = cli("compare", "--params", THREE, "--T", "0.01", "--json", "--plot", tmp_path / "t.png", timeout=300)
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    designs = {d["name"]: d for d in out["designs"]}
+    assert list(designs) == ["nominal", "robust k", "robust k, order 2", "ZV", "ZVD", "EI"]
+    assert (tmp_path / "t.png").stat().st_size > 20_000
+    lp = [designs[n] for n in ("nominal", "robust k", "robust k, order 2")]
+    assert all(d["valid"] and d["stops"] == 0 for d in lp)
+    assert lp[0]["tf"] < lp[1]["tf"] < lp[2]["tf"]
+    assert lp[2]["worst_residual"]["0.1"] < 0.5 * lp[1]["worst_residual"]["0.1"] < lp[0]["worst_residual"]["0.1"]
+    for r_, dominated in out["dominated"].items():
+        for name, by in dominated.items():
+            for other in by:
+                a, b = designs[name], designs[other]
+                assert b["valid"] and b["tf"] <= a["tf"] and b["worst_residual"][r_] <= a["worst_residual"][r_]
+    chain, design, _ = read_chain(THREE)
+    nominal = min_time_chain(ChainProblem(chain, 1.0, design["umax"]), 0.01)
+    assert len(nominal.u) * 0.01 == pytest.approx(designs["nominal"]["tf"])
+    plays = []
+    for e in np.linspace(-0.1, 0.1, 9):
+        tr = simulate_chain(scaled_springs(chain, e), nominal.u, 0.01, t_end=nominal.tf + 3 * 2 * math.pi / chain.modes()[0][0])
+        t, x = tr.resample(0.01)
+        plays.append(np.ptp(x[t >= nominal.tf - 1e-12, 2]))
+    assert max(plays) == pytest.approx(designs["nominal"]["worst_residual"]["0.1"], rel=1e-9)
+
+
+def test_compare_on_a_chain_refuses_what_it_does_not_build(cli):
+    for option, said in ((["--residual-max", "0.01"], "--residual-max is not applied to a chain"),
+                         (["--k", "3"], "--k is not applied to a chain")):
+        r = cli("compare", "--params", THREE, *option)
+        assert r.returncode == 2 and said in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr

@@ -1,6 +1,6 @@
-"""The commands for a chain of more than two disks: ``design``, ``simulate``, ``feedback``,
-``rig-sim``, ``rig run``, ``analyze`` and ``identify --from-runs`` with ``--params CHAIN.toml`` (or
-chain run sets).
+"""The commands for a chain of more than two disks: ``design`` (the LP or ``--shaper``),
+``simulate``, ``compare``, ``feedback``, ``rig-sim``, ``rig run``, ``analyze`` and
+``identify --from-runs`` with ``--params CHAIN.toml`` (or chain run sets).
 
 A plant file in the array form with more than two disks (:mod:`twomass.core.schema.chain`) comes
 here from ``twomass design`` and ``twomass simulate``. ``design`` takes the move from the options or
@@ -20,7 +20,8 @@ from twomass.cli.inputs import check_writable, given_value, robust_names
 from twomass.cli.options import EXIT_INFEASIBLE, EXIT_OK, BadInput
 from twomass.cli.output import check_finite, undefined_as_null
 
-__all__ = ["is_chain_file", "run", "simulate", "analyze", "feedback", "identify", "rig_sim_inputs", "rig_run_inputs"]
+__all__ = ["is_chain_file", "run", "simulate", "analyze", "compare", "feedback", "identify", "rig_sim_inputs",
+           "rig_run_inputs"]
 
 #: The design options a chain design applies.
 APPLIED = {"params", "theta", "umax", "T", "robust", "robust_order", "json", "out", "command", "func", "plant_source"}
@@ -567,6 +568,37 @@ def _refuse_overrides(args) -> None:
     if given:
         raise BadInput(f"--{given[0]} is not applied to a chain of disks (it overrides a two-mass key); "
                        f"edit the arrays of {args.params}")
+
+
+# -- compare -----------------------------------------------------------------------------------------
+def compare(args) -> int:
+    """``compare --params CHAIN.toml``: the chain's design kinds on the time–robustness trade-off
+    (:func:`twomass.analysis.chain_tradeoff.chain_tradeoff`), every spring off by ±10 % and ±20 %."""
+    from twomass.analysis.chain_tradeoff import chain_tradeoff
+    from twomass.cli.compare import report
+    from twomass.core.progress import Ticker
+
+    _refuse_overrides(args)
+    if args.residual_max is not None:
+        raise BadInput("--residual-max is not applied to a chain of disks yet (the residual-bounded LP is "
+                       "built for the two-mass plant); a chain's compare takes --theta, --umax, --T, --plot and --json")
+    chain, theta_f, umax, T, name = _move(args)
+    if args.plot:
+        check_writable(args.plot, "--plot")
+    ticker = None if args.json else Ticker("compare designs")
+    try:
+        result = chain_tradeoff(chain, theta_f, umax, T, plant=f"{name} (file {args.params}, {chain.n} disks)",
+                                progress=ticker)
+    except ValueError as exc:
+        raise BadInput(str(exc)) from None
+    finally:
+        if ticker is not None:
+            ticker.close()
+    said = (f"for: θf {theta_f:g} rad, Umax {1e3 * umax:.4g} mN·m, T {T:g} s, plant {name} ({chain.n} disks); "
+            f"k ±10 % and ±20 %: every spring off by the same fraction; residual: θ{chain.n} p-p after the move")
+    title = (f"{name}, {chain.n} disks: time against robustness, θf {theta_f:g} rad, "
+             f"Umax {1e3 * umax:.3g} mN·m, T {1e3 * T:g} ms")
+    return report(args, result, said, title)
 
 
 # -- feedback ----------------------------------------------------------------------------------------

@@ -17,8 +17,9 @@ from twomass.cli.options import (
     add_target_options,
     step_seconds,
 )
+from twomass.cli.output import undefined_as_null
 
-__all__ = ["add", "run"]
+__all__ = ["add", "run", "report"]
 
 
 def add(sub) -> None:
@@ -41,9 +42,13 @@ def add(sub) -> None:
 
 
 def run(args) -> int:
-    from twomass.analysis.tradeoff import markdown, tradeoff
+    from twomass.analysis.tradeoff import tradeoff
+    from twomass.cli.chain import compare as chain_compare
+    from twomass.cli.chain import is_chain_file
     from twomass.design.lp import DesignProblem
 
+    if is_chain_file(args.params):  # more than two disks: the chain's design kinds
+        return chain_compare(args)
     params, defaults, source = read_params(args)
     theta_f = given_value(args, "--theta", "theta", defaults, "theta_f", source, "RAD")
     umax = given_value(args, "--umax", "umax", defaults, "umax", source, "NM")
@@ -65,15 +70,24 @@ def run(args) -> int:
                 ticker.close()
     except ValueError as exc:
         raise BadInput(str(exc)) from None
+    return report(args, result, f"for: θf {theta_f:g} rad, Umax {1e3 * umax:.4g} mN·m, T {T:g} s, plant {source}")
+
+
+def report(args, result, said: str, title: str | None = None) -> int:
+    """The trade-off as the command shows it: ``--plot`` (``title``: the figure's, default the
+    move's), then ``--json`` or the ``said`` line, the table and its notes (the two-mass plant's and
+    a chain's alike)."""
+    from twomass.analysis.tradeoff import markdown
+
     if args.plot:
         import matplotlib
 
         matplotlib.use("Agg")
-        result.plot(path=args.plot)
+        result.plot(path=args.plot, title=title)
     if args.json:
-        print(json.dumps(result.to_json()))
+        print(json.dumps(undefined_as_null(result.to_json())))
         return EXIT_OK
-    print(f"for: θf {theta_f:g} rad, Umax {1e3 * umax:.4g} mN·m, T {T:g} s, plant {source}")
+    print(said)
     print(markdown(result))
     for note in result.notes:
         print(f"note: {note}")
