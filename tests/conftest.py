@@ -69,7 +69,7 @@ def rig_sim(tmp_path):
 #: Commands the ``cli`` fixture runs in the test's own process: they touch no hardware, install no
 #: signal handlers and leave no process state behind. The rig commands, identify, loop and rig-sim
 #: run as real subprocesses, and tests/test_cli.py runs its contract through the entry point.
-IN_PROCESS = ("design", "simulate", "analyze", "sweep")
+IN_PROCESS = ("design", "simulate", "analyze", "sweep", "compare", "feedback", "monte-carlo")
 
 
 def _in_process(args):

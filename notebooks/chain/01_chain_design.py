@@ -37,6 +37,7 @@ from twomass.plant.chain_simulate import simulate_chain
 ws = Workspace(DATA, FIGURES, name="01_chain_design")
 move = ws.problem(PLANT)
 chain, THETA_F, UMAX, STEP = move.plant, move.theta_f, move.umax, STEP or move.period
+n_disks = chain.n
 print(ws.describe(), move.describe(), sep="\n")
 
 # %% [markdown]
@@ -60,6 +61,26 @@ trajectory = simulate_chain(chain, designs["robust"].u, STEP, t_end=designs["rob
 ws.save(trajectory.plot(theta_f=THETA_F).figure, "chain_robust_response")
 
 # %% [markdown]
+# ## Against the input shapers: time and robustness
+#
+# The nominal LP design, the designs robust to every spring to first and second order, and ZV, ZVD and EI on every mode (one shaper per mode, convolved), each played by the exact stick–slip simulation on 9 chains whose every spring is off by the same fraction, over ±10 % and ±20 %. The residual is the last disk's angle peak to peak after the move. In quick mode the comparison runs at a step of at least 10 ms.
+
+# %%
+from IPython.display import Markdown, display
+
+from twomass.analysis.chain_tradeoff import chain_tradeoff
+from twomass.analysis.tradeoff import markdown as tradeoff_table
+
+TRADE_STEP = max(STEP, 10e-3) if QUICK else STEP
+trade = chain_tradeoff(chain, THETA_F, UMAX, TRADE_STEP, plant=move.source)
+ws.save(trade.plot(title=f"{n_disks} disks: time against robustness at {fmt(TRADE_STEP * 1e3, 'ms')}").figure,
+        "chain_tradeoff")
+display(Markdown(tradeoff_table(trade)))
+for note in trade.notes:
+    print("note:", note)
+front = [p.name for p in trade.points if p.valid and p.name not in trade.dominated(0.1)]
+
+# %% [markdown]
 # ## Result
 
 # %%
@@ -67,7 +88,8 @@ n = chain.n
 ws.result(f"On {n} disks the certified minimum time is {fmt(designs['nominal'].tf, 's')} nominal and "
           f"{fmt(designs['robust'].tf, 's')} robust to every spring at the {fmt(STEP * 1e3, 'ms')} step, both proved "
           f"least; in the exact simulation every disk ends within "
-          f"{max(c['exact_final_error'] for c in checks.values()):.0e} of θf, at rest.")
+          f"{max(c['exact_final_error'] for c in checks.values()):.0e} of θf, at rest. Over every spring ±10 % the "
+          f"designs on the time–robustness front are {', '.join(front)}.")
 ws.keep("disks", n)
 ws.keep("nominal tf", designs["nominal"].tf, "s")
 ws.keep("robust tf", designs["robust"].tf, "s")
