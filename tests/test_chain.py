@@ -397,3 +397,21 @@ def test_the_residual_of_an_order_2_design_grows_as_the_cube_of_the_stiffness_er
         assert r == pytest.approx(ratio, rel=0.05), (order, r)
         at_2_percent.append(stretch(d.u, 0.02))
     assert at_2_percent[1] < 0.1 * at_2_percent[0]
+
+
+@pytest.mark.parametrize("damped", [False, True])
+def test_the_two_mass_search_returns_the_least_horizon_the_chain_search_proves(damped):
+    """The two-mass search certifies "N feasible, N − 1 infeasible"; the chain search on the same
+    plant proves every shorter horizon infeasible (undamped: by the relaxation) or scans down to the
+    rigid-body bound (b1 on a robust design, said so). They agree on the light plant (not Table I);
+    ``benchmarks/bench_two_mass_least.py`` checks 24 cases."""
+    p = Parameters(J1=3.1e-4, J2=1.6e-4, k=0.035, fc=1.2e-3, fs=2.0e-3, c=3e-5 if damped else 0.0,
+                   b1=2e-5 if damped else 0.0)
+    two = min_time(DesignProblem(p, theta_f=2.5, umax=8e-3, robust=("k",)), T=5e-3)
+    chain = min_time_chain(ChainProblem(Chain.from_parameters(p), 2.5, 8e-3, robust=("k",)), 5e-3)
+    assert chain.N == two.N == (323 if damped else 325)
+    if damped:
+        assert not chain.proved_least and chain.scanned[0] == chain.rigid_body_N
+        assert "with viscous friction b on a disk that bound is no proof" in chain.certificate()
+    else:
+        assert chain.proved_least and chain.relaxed_N is not None

@@ -216,6 +216,10 @@ class ChainDesign:
         if self.proved_least:
             return (f"N = {self.N} is feasible and every N from the rigid-body bound ({self.rigid_body_N}) to "
                     f"{self.N - 1} is infeasible: {self.N} samples is the least")
+        if low <= self.rigid_body_N:  # scanned to the bound, which viscous friction b makes no proof
+            return (f"N = {self.N} is feasible and every N from the rigid-body bound ({self.rigid_body_N}) to {high} "
+                    f"is infeasible; with viscous friction b on a disk that bound is no proof (b helps it brake), "
+                    f"and shorter horizons were not solved")
         return (f"N = {self.N} is feasible and every N from {low} to {high} is infeasible (a window of "
                 f"{high - low + 1} horizons); below {low}, down to the rigid-body bound {self.rigid_body_N}, not solved")
 
