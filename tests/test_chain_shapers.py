@@ -179,7 +179,7 @@ def test_compare_on_a_chain_puts_its_lp_designs_and_shapers_on_one_trade_off(cli
     """``compare --params CHAIN.toml``: the chain's three LP designs and three shapers, each played
     by the exact simulation on 9 chains per range; the worst residual is the largest of those plays
     (one recomputed here), dominance is as defined, and order 2 buys robustness at ±10 %."""
-    from twomass.analysis.chain_tradeoff import scaled_springs
+    from twomass.analysis.chain_robustness import scaled_springs
     from twomass.design.chain import ChainProblem, min_time_chain
     from twomass.plant.chain_simulate import simulate_chain
 

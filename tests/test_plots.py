@@ -64,6 +64,14 @@ def _chain():
                                                                            out=out)
 
 
+def _residual_map(run):
+    """A 3 × 3 residual map of two profiles on the plot chain (18 short exact simulations)."""
+    from twomass.analysis.chain_robustness import residual_map
+
+    profiles = {"pulses": (run.u, run.T), "half": (0.5 * run.u, run.T)}
+    return residual_map(run.chain, profiles, 0.5, errors=(-0.1, 0.0, 0.1))
+
+
 def _cases(table1, d, rs):
     exact = _classic_exact()
     loop = _loop_result(rs)
@@ -71,6 +79,7 @@ def _cases(table1, d, rs):
     return {
         "plot_chain_trajectory": (lambda ax: plots.plot_chain_trajectory(chain_run, theta_f=0.5, ax=ax), 3),
         "plot_chain_errors": (lambda ax: plots.plot_chain_errors([chain_set], 0.5, ax=ax), 3),
+        "plot_chain_residual_map": (lambda ax: plots.plot_chain_residual_map(_residual_map(chain_run), ax=ax), 2),
         "plot_learned": (lambda ax: plots.plot_learned(loop.rounds[0].learned, truth=table1, ax=ax), 1),
         "plot_loop": (lambda ax: plots.plot_loop(loop, truth=table1, ax=ax), 3),
         "plot_exact": (lambda ax: plots.plot_exact(exact, ax=ax), 1),

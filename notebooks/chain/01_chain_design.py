@@ -81,6 +81,21 @@ for note in trade.notes:
 front = [p.name for p in trade.points if p.valid and p.name not in trade.dominated(0.1)]
 
 # %% [markdown]
+# ## The residual map: two springs wrong apart
+#
+# A chain's springs need not be wrong together (a shaft and a coupling). The last disk's residual after the move, in the exact simulation, over the errors of springs 1 and 2, for the nominal design and the one robust to every spring (quick mode: three errors a spring).
+
+# %%
+from twomass.analysis.chain_robustness import ERRORS, residual_map
+from twomass.core.symbols import symbol
+
+rmap = residual_map(chain, {kind: (d.u, d.T) for kind, d in designs.items()}, THETA_F,
+                    errors=(-0.1, 0.0, 0.1) if QUICK else ERRORS)
+ws.save(rmap.plot(title=f"{n_disks} disks: residual over the errors of springs 1 and 2").figure, "chain_residual_map")
+for kind in designs:
+    print(f"{kind}: worst residual of {symbol(f'theta{n_disks}')} over the map {fmt(rmap.worst(kind), 'rad', 3)} p-p")
+
+# %% [markdown]
 # ## Result
 
 # %%

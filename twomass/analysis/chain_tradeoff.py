@@ -21,10 +21,11 @@ import time
 
 import numpy as np
 
+from twomass.analysis.chain_robustness import last_disk_residual, scaled_springs, settle_time
 from twomass.analysis.tradeoff import POINTS, RANGES, VALID_FINAL_ERROR, Tradeoff, TradeoffPoint
 from twomass.plant.chain import Chain
 
-__all__ = ["chain_tradeoff", "CHAIN_KINDS", "scaled_springs"]
+__all__ = ["chain_tradeoff", "CHAIN_KINDS"]
 
 #: The chain's design kinds, in the order they are built and drawn.
 CHAIN_KINDS = ("nominal", "robust k", "robust k, order 2", "ZV", "ZVD", "EI")
@@ -33,32 +34,11 @@ CHAIN_KINDS = ("nominal", "robust k", "robust k, order 2", "ZV", "ZVD", "EI")
 STEPS = len(CHAIN_KINDS)
 
 
-def scaled_springs(chain: Chain, error: float) -> Chain:
-    """``chain`` with every spring's stiffness times ``1 + error`` (the rest unchanged)."""
-    return Chain(J=chain.J, k=tuple(v * (1.0 + error) for v in chain.k), fc=chain.fc, fs=chain.fs,
-                 c=chain.c, b=chain.b)
-
-
-def _settle(chain: Chain) -> float:
-    """Time simulated after the move, s: SETTLE_PERIODS periods of the slowest mode."""
-    from twomass.design.shapers import SETTLE_PERIODS
-
-    return SETTLE_PERIODS * 2 * math.pi / float(chain.modes()[0][0])
-
-
-def _residual(chain: Chain, u, T: float, theta_f: float, settle: float) -> float:
-    """The last disk's peak-to-peak angle after the move, rad (exact simulation)."""
-    from twomass.plant.chain_simulate import simulate_chain
-
-    tr = simulate_chain(chain, u, T, t_end=len(u) * T + settle)
-    return tr.measures(theta_f, len(u) * T)["residual_vibration"][f"theta{chain.n}_p2p"]
-
-
 def _point(chain: Chain, name: str, family: str, u, T: float, theta_f: float, ranges, seconds: float) -> TradeoffPoint:
     """Play ``u`` on the nominal chain (validity) and over every range of the springs (worst residual)."""
     from twomass.plant.chain_simulate import simulate_chain
 
-    settle, tf, n = _settle(chain), len(u) * T, chain.n
+    settle, tf, n = settle_time(chain), len(u) * T, chain.n
     tr = simulate_chain(chain, u, T, t_end=tf + settle)
     measures = tr.measures(theta_f, tf)
     final = max(measures["final_error"].values(), key=abs)
@@ -70,7 +50,7 @@ def _point(chain: Chain, name: str, family: str, u, T: float, theta_f: float, ra
     worst = {}
     for r in ranges:
         errors = np.linspace(-r, r, POINTS)
-        worst[r] = max(_residual(scaled_springs(chain, e), u, T, theta_f, settle) for e in errors)
+        worst[r] = max(last_disk_residual(scaled_springs(chain, e), u, T, theta_f, settle) for e in errors)
     return TradeoffPoint(name, family, tf, worst, float(final), int(stops), omega1_min, bool(valid), seconds)
 
 

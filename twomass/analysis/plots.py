@@ -29,6 +29,7 @@ __all__ = [
     "plot_trajectory",
     "plot_chain_trajectory",
     "plot_chain_errors",
+    "plot_chain_residual_map",
     "plot_profiles",
     "plot_extremes",
     "plot_box_evolution",
@@ -412,6 +413,44 @@ def plot_chain_errors(runsets, theta_f: float, ax=None, path=None) -> Plot:
     axes[0].set_title(f"final error of every disk, {n} disks, {len(runsets[0].runs)} runs a set")
     axes[-1].set_xlabel("final error (% of θf)")
     return _done(axes, artists, path)
+
+
+def plot_chain_residual_map(rmap, ax=None, path=None, title: str | None = None) -> Plot:
+    """The last disk's residual (rad p-p, log colour shared by every panel, three decades below the
+    largest; smaller values, as at the design chain, take the lowest colour) over two springs'
+    errors (%), one heat map per profile; the design chain marked at the centre
+    (:class:`twomass.analysis.chain_robustness.ChainResidualMap`)."""
+    from matplotlib.colors import LogNorm
+
+    from twomass.core.symbols import symbol
+
+    names = list(rmap.residual)
+    axes = _panels(ax, len(names), (6.2, 3.3 * len(names)), sharex=True)
+    values = np.concatenate([r.ravel() for r in rmap.residual.values()])
+    top = max(float(values.max()), 1e-12)
+    norm = LogNorm(vmin=max(float(values.min()), 1e-3 * top), vmax=top)
+    a_spring, b_spring = rmap.springs
+    edges = _edges(100 * rmap.errors)
+    artists = []
+    for a, name in zip(axes, names, strict=True):
+        mesh = a.pcolormesh(edges, edges, np.maximum(rmap.residual[name], norm.vmin), norm=norm, cmap="viridis")
+        artists.append(mesh)
+        artists += a.plot([0.0], [0.0], "+", color="w", ms=10, mew=2)
+        a.set_ylabel(f"error of k{a_spring} (%)")
+        a.set_title(f"{name}: worst {rmap.worst(name):.2g} rad", fontsize=9)
+        a.figure.colorbar(mesh, ax=a, label=f"{symbol(f'theta{rmap.chain.n}')} residual (rad p-p)", extend="min")
+    axes[-1].set_xlabel(f"error of k{b_spring} (%)")
+    if title:
+        axes[0].figure.suptitle(title, fontsize=10)
+    return _done(axes, artists, path)
+
+
+def _edges(centres: np.ndarray) -> np.ndarray:
+    """Cell edges around sorted ``centres`` (midpoints; the outer cells as wide as their neighbours)."""
+    mid = (centres[1:] + centres[:-1]) / 2 if len(centres) > 1 else np.array([])
+    first = centres[0] - (mid[0] - centres[0] if len(mid) else 0.5)
+    last = centres[-1] + (centres[-1] - mid[-1] if len(mid) else 0.5)
+    return np.concatenate([[first], mid, [last]])
 
 
 def plot_profiles(profiles: dict, ax=None, path=None) -> Plot:
