@@ -66,14 +66,20 @@ class MvpRig(Rig):
     disks : int
         Encoders read every sample, one per disk (``config.encoder_commands(disks)``; 2: the
         two-mass plant).
+    transport : object, optional
+        The line itself, in place of opening ``port``: anything with pyserial's ``write``, ``read``,
+        ``in_waiting``, ``timeout``, ``reset_input_buffer`` and ``close`` (PyMeasure's pattern: a
+        test or the in-memory virtual rig, :class:`twomass.rig.loopback.Loopback`, injects it).
+        ``port`` then only names it.
     """
 
-    def __init__(self, port: str, config: RigConfig | None = None, disks: int = 2):
+    def __init__(self, port: str, config: RigConfig | None = None, disks: int = 2, transport=None):
         if isinstance(disks, bool) or not isinstance(disks, int) or not 2 <= disks <= 16:
             raise ValueError(f"disks must be 2 … 16 encoders, got {disks!r}")
         self.port = port
         self.disks = disks
         self.cfg = config or RigConfig()
+        self.transport = transport
         self.ser = None
         self.exchanges = 0
         self.retried = 0
@@ -84,6 +90,11 @@ class MvpRig(Rig):
 
     # -- link -------------------------------------------------------------------
     def _open(self) -> None:
+        if self.transport is not None:  # injected: reopened if closed (a reconnect), nothing else to open
+            if not getattr(self.transport, "is_open", True):
+                self.transport.open()
+            self.ser = self.transport
+            return
         import serial
 
         try:
@@ -286,7 +297,7 @@ class MvpRig(Rig):
         answer in all tries means no virtual clock (None), a link that cannot be
         proved in step is an error.
         """
-        if self.cfg.clock != "lockstep" and not _is_pseudo_terminal(self.port):
+        if self.cfg.clock != "lockstep" and self.transport is None and not _is_pseudo_terminal(self.port):
             return None
         try:
             us = hex_to_int(self._send("VC", int(round(period * 1e6)), expect=8))

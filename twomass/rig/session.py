@@ -5,9 +5,10 @@
 ...     run_experiment(bench.rig, u, T, "data/runs/x", config=bench.config)
 
 With ``port=None`` a :class:`~twomass.rig.virtual_rig.VirtualRig` in lockstep
-is started on a pseudo-terminal and the real driver opens it; with a port the
-driver opens that, with the rig configuration from ``config_file`` if it
-exists.  Either way the experiment code that follows is the same.
+is served to the real driver over an in-memory line (:mod:`twomass.rig.loopback`;
+a wall-clock one on a pseudo-terminal); with a port the driver opens that, with
+the rig configuration from ``config_file`` if it exists.  Either way the
+experiment code that follows is the same.
 """
 
 from __future__ import annotations
@@ -110,13 +111,30 @@ def open_rig(
             config = RigConfig() if umax is None else RigConfig(torque_limit=umax)
     disks = params.n if getattr(params, "n", 2) > 2 else 2  # a chain: one encoder per disk
     if port is None:
-        virtual = VirtualRig(params, config, seed=seed, variation=variation, clock=clock).start()
-        try:
-            return RigSession(MvpRig(virtual.port, config, disks=disks), config, virtual.port, virtual)
-        except BaseException:
-            virtual.stop()
-            raise
+        return _virtual_session(params, config, seed, variation, clock, disks)
     return RigSession(MvpRig(port, config, disks=disks), config, port)
+
+
+#: What :attr:`RigSession.port` says of the in-memory line to a virtual rig.
+IN_MEMORY = "an in-memory line"
+
+
+def _virtual_session(params, config: RigConfig, seed: int, variation, clock: str, disks: int) -> RigSession:
+    """The virtual rig behind the serial driver: on the lockstep clock over an in-memory line
+    (:class:`twomass.rig.loopback.Loopback`: the same frames, replies and runs as over a
+    pseudo-terminal, about 3× faster), on the wall clock over a pseudo-terminal served by a thread."""
+    from twomass.rig.loopback import Loopback
+
+    virtual = VirtualRig(params, config, seed=seed, variation=variation, clock=clock)
+    try:
+        if virtual.lockstep:
+            rig = MvpRig(IN_MEMORY, config, disks=disks, transport=Loopback(virtual))
+            return RigSession(rig, config, IN_MEMORY, virtual)
+        virtual.start()
+        return RigSession(MvpRig(virtual.port, config, disks=disks), config, virtual.port, virtual)
+    except BaseException:
+        virtual.stop()
+        raise
 
 
 #: The virtual chain rig's drive when no rig file is given: Umax at this set-point, V.

@@ -645,26 +645,40 @@ class VirtualRig:
                 raw, buf = buf.split(b"\r", 1)
                 if not raw.strip():
                     continue  # a resync
-                self.frames += 1
-                if self.faults.disconnect_after is not None and self.frames > self.faults.disconnect_after:
-                    self._disconnect()
+                served = self.serve_frame(raw + b"\r")
+                if served is None:
                     return
-                t_in = time.perf_counter()
-                reply = self.handle(raw + b"\r")
-                self.service_times.append(time.perf_counter() - t_in)
-                if len(self.service_times) > 100_000:
-                    del self.service_times[:50_000]
+                reply, delay = served
                 if reply:
-                    reply, late = self._damage(reply)
-                    delay = late if self.lockstep else late / self.cfg.time_factor
-                    if not self.lockstep:  # the reply's bytes take their time on the line
-                        delay += len(reply) * 10 / (self.cfg.baud * self.cfg.time_factor)
                     if delay > 0:
                         time.sleep(delay)
                     try:
                         os.write(self.master, reply)
                     except OSError:
                         return
+
+    def serve_frame(self, raw: bytes) -> tuple[bytes, float] | None:
+        """One command frame (its bytes up to ``\\r``) as the line serves it: ``(reply, delay)``, the
+        reply's bytes (empty: none) after the faults, and the seconds it is held back (a late fault;
+        on the wall clock also its bytes' time on the line); None when this frame unplugs the link
+        (:attr:`Faults.disconnect_after`). The pseudo-terminal and the in-memory line
+        (:class:`twomass.rig.loopback.Loopback`) both serve through it."""
+        self.frames += 1
+        if self.faults.disconnect_after is not None and self.frames > self.faults.disconnect_after:
+            self._disconnect()
+            return None
+        t_in = time.perf_counter()
+        reply = self.handle(raw)
+        self.service_times.append(time.perf_counter() - t_in)
+        if len(self.service_times) > 100_000:
+            del self.service_times[:50_000]
+        if not reply:
+            return b"", 0.0
+        reply, late = self._damage(reply)
+        delay = late if self.lockstep else late / self.cfg.time_factor
+        if not self.lockstep:  # the reply's bytes take their time on the line
+            delay += len(reply) * 10 / (self.cfg.baud * self.cfg.time_factor)
+        return reply, delay
 
     def _disconnect(self) -> None:
         """Emulate an unplugged adapter: the link goes, the watchdog stops the motor."""
