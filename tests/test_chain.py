@@ -415,3 +415,12 @@ def test_the_two_mass_search_returns_the_least_horizon_the_chain_search_proves(d
         assert "with viscous friction b on a disk that bound is no proof" in chain.certificate()
     else:
         assert chain.proved_least and chain.relaxed_N is not None
+
+
+def test_a_step_too_fine_is_refused_before_work_and_one_too_coarse_ends_at_the_ceiling(cli):
+    r = cli("design", "--params", THREE, "--T", "1e-6")
+    assert r.returncode == 2 and "the design needs at least 8.04e+05 samples" in r.stderr, r.stderr
+    chain, design, _ = read_chain(THREE)
+    d = min_time_chain(ChainProblem(chain, 1.0, design["umax"]), 0.5)  # ω1 cannot stay up through 0.5 s holds
+    assert d.N is None and d.ceiling == 30 and max(t.N for t in d.trials) <= 30
+    assert "no horizon up to the search's ceiling, 30 samples (15 s; the rigid-body bound is 0.8036 s)" in d.certificate()

@@ -158,6 +158,7 @@ def test_design_shaper_on_a_chain_writes_what_simulate_reads(cli, tmp_path):
         (["--robust", "k"], "--robust does not combine with --shaper"),
         (["--T", "0.06"], "--shaper zvd: the ZVD shaper of mode 2 (10.1 Hz) has impulses 49.4 ms apart"),
         (["--umax", "0.01"], "--shaper zvd: shaped move: no rigid-body move, umax - fc"),
+        (["--T", "1e-6"], "the design needs at least 1.08e+06 samples (the shaped move's 1.081 s over the step)"),
     ],
 )
 def test_design_shaper_on_a_chain_refuses_in_one_line_and_writes_nothing(cli, tmp_path, extra, said):

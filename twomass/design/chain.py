@@ -49,6 +49,10 @@ INFEASIBLE_VIOLATION = 1e-5
 #: leaves the horizon undecided (and the certificate says so).
 TOLERANCES = {"time_limit": 30.0}
 
+#: The search's ceiling unless given: this many times the rigid-body bound (as the two-mass
+#: search's default ``tf_max``).
+CEILING_FACTOR = 10.0
+
 #: Time simulated after tf by the exact check, s: the chain must stay at rest at θf.
 SETTLE = 0.5
 
@@ -171,6 +175,8 @@ class ChainDesign:
     relaxed_N : int or None
         The relaxation's least feasible horizon, when the search used it: every horizon below it
         is infeasible.
+    ceiling : int or None
+        The longest horizon the search would solve, samples.
     """
 
     problem: ChainProblem
@@ -184,6 +190,7 @@ class ChainDesign:
     trials: list = field(default_factory=list)
     undecided: tuple = ()
     relaxed_N: int | None = None
+    ceiling: int | None = None
 
     @property
     def feasible(self) -> bool:
@@ -197,7 +204,9 @@ class ChainDesign:
     def certificate(self) -> str:
         """What the search proves, in words."""
         if self.N is None:
-            return f"no horizon up to {self.trials[-1].N} samples is feasible"
+            return (f"no horizon up to the search's ceiling, {self.ceiling} samples ({self.ceiling * self.T:.4g} s; "
+                    f"the rigid-body bound is {self.problem.chain.rigid_body_time(self.problem.theta_f, self.problem.umax):.4g} s), "
+                    "is feasible; a finer step T may find one")
         if self.N == self.rigid_body_N and self.proved_least:
             return f"N = {self.N} is feasible at the rigid-body bound: no shorter horizon can be"
         if self.relaxed_N is not None and self.proved_least:
@@ -259,7 +268,7 @@ class ChainDesign:
             "robust_order": pr.robust_order, "eps": pr.eps,
             "substep": pr.substep, "certificate": self.certificate(), "proved_least": self.proved_least,
             "scanned_infeasible": list(self.scanned), "undecided": list(self.undecided),
-            "rigid_body_N": self.rigid_body_N, "relaxed_N": self.relaxed_N,
+            "rigid_body_N": self.rigid_body_N, "relaxed_N": self.relaxed_N, "ceiling_N": self.ceiling,
             "lp_solves": len(self.trials), "seconds": sum(t.seconds for t in self.trials),
             "check": check, "plant": ch.arrays(),
             "u": [float(v) for v in self.u],
@@ -515,9 +524,11 @@ def _recursion(chain: Chain, T: float, u: np.ndarray) -> np.ndarray:
 
 
 def min_time_chain(
-    problem: ChainProblem, T: float, window: int = DEFAULT_WINDOW, n_max: int = 200_000, relax: bool = True
+    problem: ChainProblem, T: float, window: int = DEFAULT_WINDOW, n_max: int | None = None, relax: bool = True
 ) -> ChainDesign:
-    """The least feasible horizon at step ``T`` (s), proved where the search can.
+    """The least feasible horizon at step ``T`` (s), proved where the search can; none above
+    ``n_max`` samples (default :data:`CEILING_FACTOR` times the rigid-body bound, at most
+    :data:`twomass.core.limits.MAX_DESIGN_SAMPLES`).
 
     With ``relax`` (and where it is monotone, :func:`relaxation_is_monotone`): bisection on the
     relaxation (ω1 ≥ 0 at the samples, no sub-grid rows) finds its least feasible horizon ``Nr``;
@@ -527,7 +538,16 @@ def min_time_chain(
     ``window`` horizons): bisection to a pair "N feasible, N − 1 infeasible", then every horizon
     below it down to ``window`` horizons, or to the rigid-body bound when that is nearer (the answer
     is then proved least)."""
+    from twomass.core import limits
+
+    T = limits.check_step(T)
+    rigid = problem.chain.rigid_body_time(problem.theta_f, problem.umax)
+    limits.check_design_horizon("theta_f, T", (problem.theta_f, T), rigid / T,
+                                f"rigid-body bound {rigid:.4g} s over the step")  # before any work
     search = _Search(problem, T)
+    if n_max is None:
+        n_max = min(max(search.bound, math.ceil(CEILING_FACTOR * search.bound)), limits.MAX_DESIGN_SAMPLES)
+    search.ceiling = n_max
     if relax and relaxation_is_monotone(problem):
         floor = search.relaxed_floor(n_max)
         if floor is not None:
@@ -554,6 +574,8 @@ class _Search:
     def __init__(self, problem: ChainProblem, T: float):
         import dataclasses
 
+        from twomass.core import limits
+
         self.problem, self.T = problem, T
         self.relaxed = dataclasses.replace(problem, eps=0.0, substep=0.0)
         self.trials: list[ChainTrial] = []
@@ -563,6 +585,7 @@ class _Search:
         # the rigid-body bound is a proof without viscous friction on the disks (b = 0): with it the
         # total momentum is not u − fc1 alone, so horizons below the bound are solved, not assumed
         self.bound_holds = not any(problem.chain.b)
+        self.ceiling = limits.MAX_DESIGN_SAMPLES  # min_time_chain sets the search's own
 
     def status(self, N: int, relaxed: bool = False) -> str:
         key = (N, relaxed)
@@ -580,13 +603,14 @@ class _Search:
         low, high = self.bound - 1, max(self.bound, math.ceil(1.05 * self.bound))
         if not self.bound_holds and low >= 1 and self.status(low, relaxed=True) != "infeasible":
             return None  # the bound is no proof here, and the relaxation does not prove it either
+        high = min(high, n_max)
         while True:
             status = self.status(high, relaxed=True)
             if status == "feasible":
                 break
-            if status != "infeasible" or high > n_max:
+            if status != "infeasible" or high >= n_max:
                 return None
-            low, high = high, math.ceil(1.3 * high)
+            low, high = high, min(math.ceil(1.3 * high), n_max)
         while high - low > 1:
             mid = (low + high) // 2
             status = self.status(mid, relaxed=True)
@@ -597,7 +621,7 @@ class _Search:
 
     def scan_up(self, floor: int, window: int) -> int | None:
         """The first feasible horizon from ``floor`` up (None: undecided on the way, or past ``window``)."""
-        for N in range(floor, floor + window + 1):
+        for N in range(floor, min(floor + window, self.ceiling) + 1):
             status = self.status(N)
             if status == "feasible":
                 return N
@@ -606,13 +630,13 @@ class _Search:
         return None
 
     def bisect_and_scan_down(self, window: int, n_max: int) -> ChainDesign:
-        low, high = self.bound - 1, max(self.bound, math.ceil(1.1 * self.bound))  # low: infeasible by the bound
+        low, high = self.bound - 1, min(max(self.bound, math.ceil(1.1 * self.bound)), n_max)  # low: by the bound
         while self.status(high) != "feasible":
-            low, high = high, math.ceil(1.3 * high)
-            if high > n_max:
+            if high >= n_max:
                 n = self.problem.chain.n
                 return ChainDesign(self.problem, self.T, None, np.zeros(0), np.zeros((0, 2 * n)), False, (),
-                                   self.bound, self.trials)
+                                   self.bound, self.trials, ceiling=n_max)
+            low, high = high, min(math.ceil(1.3 * high), n_max)
         while high - low > 1:
             mid = (low + high) // 2
             low, high = (low, mid) if self.status(mid) == "feasible" else (mid, high)
@@ -632,4 +656,4 @@ class _Search:
                                                               relaxed_N is not None)
         scanned = (bottom, best - 1) if best > bottom else ()
         return ChainDesign(self.problem, self.T, best, u, x, proved, scanned, self.bound, self.trials, undecided,
-                           relaxed_N)
+                           relaxed_N, self.ceiling)

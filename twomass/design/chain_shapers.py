@@ -202,6 +202,8 @@ def chain_shaped_move(chain: Chain, theta_f: float, umax: float, T: float, name:
     sh = convolve(*shapers)
     fc = float(sum(chain.fc))  # every disk's Coulomb friction, fed forward
     t_acc, t_dec = rigid_body_times(float(sum(chain.J)), fc, umax, 0.0, theta_f)
+    limits.check_design_horizon("theta_f, T", (theta_f, T), (t_acc + t_dec + sh.duration) / T,
+                                f"the shaped move's {t_acc + t_dec + sh.duration:.4g} s over the step")
     u = sampled(fc, umax, 0.0, sh, t_acc, t_dec, T)
     settle = SETTLE_PERIODS * 2 * math.pi / float(omega[0])
     tr = simulate_chain(chain, u, T, t_end=len(u) * T + settle)
