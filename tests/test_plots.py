@@ -72,6 +72,15 @@ def _residual_map(run):
     return residual_map(run.chain, profiles, 0.5, errors=(-0.1, 0.0, 0.1))
 
 
+def _chain_design():
+    """The three-disk example's nominal design at a coarse step (a few LPs)."""
+    from twomass.design.chain import ChainProblem, min_time_chain
+    from twomass.plant.chain import Chain
+
+    chain = Chain(J=(2.4e-3, 1.9e-3, 1.9e-3), k=(2.7, 2.6), fc=0.02, fs=0.03)
+    return min_time_chain(ChainProblem(chain, 1.0, 0.5), 10e-3)
+
+
 def _cases(table1, d, rs):
     exact = _classic_exact()
     loop = _loop_result(rs)
@@ -80,6 +89,7 @@ def _cases(table1, d, rs):
         "plot_chain_trajectory": (lambda ax: plots.plot_chain_trajectory(chain_run, theta_f=0.5, ax=ax), 3),
         "plot_chain_errors": (lambda ax: plots.plot_chain_errors([chain_set], 0.5, ax=ax), 3),
         "plot_chain_residual_map": (lambda ax: plots.plot_chain_residual_map(_residual_map(chain_run), ax=ax), 2),
+        "plot_chain_design": (lambda ax: plots.plot_chain_design(_chain_design(), ax=ax), 3),
         "plot_learned": (lambda ax: plots.plot_learned(loop.rounds[0].learned, truth=table1, ax=ax), 1),
         "plot_loop": (lambda ax: plots.plot_loop(loop, truth=table1, ax=ax), 3),
         "plot_exact": (lambda ax: plots.plot_exact(exact, ax=ax), 1),

@@ -98,3 +98,32 @@ def test_run_browser(tmp_path, table1):
     png = br.png
     br.run_choice.value = 2
     assert br.info.value.startswith("run 2") and br.png != png and br.png.startswith(b"\x89PNG")
+
+
+def test_the_chain_explorer_redesigns_a_chain_on_every_slider_and_draws_it():
+    """Three disks (not Table I): the explorer's design is the chain search's for the sliders' values,
+    a spring moved alone changes it, the robust choices give the robust searches', and a value
+    outside a slider's range is refused, not clamped."""
+    from pathlib import Path
+
+    from twomass.analysis.figure_check import check_figure
+    from twomass.design.chain import ChainProblem, min_time_chain
+    from twomass.lab.widgets import ChainExplorer
+    from twomass.plant.chain import Chain, read_chain
+
+    chain, design, _ = read_chain(Path(__file__).resolve().parent.parent / "docs" / "examples" / "three_disk.toml")
+    ex = ChainExplorer(chain, theta_f=1.0, umax=design["umax"], T=10e-3)
+    assert list(ex.sliders) == ["theta_f", "umax", "T", "k1", "k2"]
+    assert ex.design.N == min_time_chain(ChainProblem(chain, 1.0, design["umax"]), 10e-3).N
+    assert ex.png[:4] == b"\x89PNG" and "tf = 0.86 s" in ex.status.value
+    assert [str(x) for x in check_figure(ex._figure)] == []
+    ex.set("k2", 2.0)
+    softer = Chain(J=chain.J, k=(chain.k[0], 2.0), fc=chain.fc, fs=chain.fs)
+    assert ex.design.N == min_time_chain(ChainProblem(softer, 1.0, design["umax"]), 10e-3).N
+    ex.robust.value = 2
+    second = min_time_chain(ChainProblem(softer, 1.0, design["umax"], robust=("k",), robust_order=2), 10e-3)
+    assert ex.design.N == second.N and ex.design.problem.robust == ("k1", "k2")
+    with pytest.raises(ValueError, match="outside the explorer's range"):
+        ex.set("k1", 100.0)
+    with pytest.raises(ValueError, match="fs1"):
+        ChainExplorer(chain, theta_f=1.0, umax=0.01, T=10e-3, draw=False)

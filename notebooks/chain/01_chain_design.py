@@ -26,9 +26,11 @@ SEED = 1             # seed of the virtual rig
 QUICK = False        # small and fast, for CI
 DATA = "../../data"  # where run sets go
 FIGURES = None       # directory for the figures (None: not saved)
-WIDGETS = True       # unused here (no live widgets on the chain's pages yet)
+WIDGETS = True       # live widgets; batch runs (papermill) use none (nbclient#312)
 
 # %%
+from IPython.display import display
+
 from twomass.core.quantity import fmt
 from twomass.design.chain import ChainProblem, min_time_chain
 from twomass.lab.notebook import Workspace
@@ -50,6 +52,19 @@ for kind, robust in (("nominal", ()), ("robust", ("k",))):
     print(f"{kind}: tf {fmt(d.tf, 's')} (N = {d.N}), {len(d.trials)} LPs; {d.certificate()}")
 
 # %% [markdown]
+# ## Explore
+# Move the target, the torque limit, the step or any spring: every change redesigns (its least horizon proved) and redraws. It starts at a step of at least 10 ms (about 0.2 s an update on two cores; the step's slider goes finer). In JupyterLab only; a batch report shows the robust design's figure instead.
+
+# %%
+if WIDGETS:
+    from twomass.lab.widgets import ChainExplorer
+
+    explorer = ChainExplorer(chain, theta_f=THETA_F, umax=UMAX, T=max(STEP, 10e-3))
+    display(explorer)
+else:
+    ws.save(designs["robust"].plot().figure, "chain_robust_design")
+
+# %% [markdown]
 # ## Checked in the exact stick–slip simulation
 
 # %%
@@ -66,7 +81,7 @@ ws.save(trajectory.plot(theta_f=THETA_F).figure, "chain_robust_response")
 # The nominal LP design, the designs robust to every spring to first and second order, and ZV, ZVD and EI on every mode (one shaper per mode, convolved), each played by the exact stick–slip simulation on 9 chains whose every spring is off by the same fraction, over ±10 % and ±20 %. The residual is the last disk's angle peak to peak after the move. In quick mode the comparison runs at a step of at least 10 ms.
 
 # %%
-from IPython.display import Markdown, display
+from IPython.display import Markdown
 
 from twomass.analysis.chain_tradeoff import chain_tradeoff
 from twomass.analysis.tradeoff import markdown as tradeoff_table

@@ -30,6 +30,7 @@ __all__ = [
     "plot_chain_trajectory",
     "plot_chain_errors",
     "plot_chain_residual_map",
+    "plot_chain_design",
     "plot_profiles",
     "plot_extremes",
     "plot_box_evolution",
@@ -299,6 +300,42 @@ def plot_design(design, ax=None, title: str | None = None, label: str | None = N
     _legend(axes[0], fontsize=7)
     _legend(axes[1], fontsize=7)
     axes[0].set_title(title or f"{label}: tf = {design.tf:.4g} s, N = {design.N}, T = {design.T:g} s")
+    return _done(axes, lines, path)
+
+
+def plot_chain_design(design, ax=None, title: str | None = None, path=None) -> Plot:
+    """Torque profile (step, mN·m), every disk's angle (rad) and every spring's torque (mN·m) at the
+    samples of a :class:`~twomass.design.chain.ChainDesign` (the design model, disk 1 sliding)."""
+    from twomass.core.symbols import symbol
+
+    axes = _panels(ax, 3, (7, 7))
+    lines = []
+    pr = design.problem
+    if not design.feasible:
+        axes[0].text(0.5, 0.5, f"no design: {design.certificate()}", ha="center", va="center", wrap=True,
+                     transform=axes[0].transAxes)
+        return _done(axes, lines, path)
+    n, t = pr.chain.n, np.arange(design.N + 1) * design.T
+    kind = f"robust to {', '.join(pr.robust)}" if pr.robust else "nominal"
+    kind += " (order 2)" if pr.robust_order == 2 else ""
+    lines += axes[0].step(t[:-1], np.asarray(design.u) * 1e3, where="post", label=kind)
+    axes[0].axhline(pr.umax * 1e3, color="0.6", lw=0.8, ls="--", label="Umax")
+    axes[0].axhline(pr.chain.fs[0] * 1e3, color="0.6", lw=0.8, ls=":", label="fs₁ (break-away)")
+    axes[0].set_ylabel("torque u (mN·m)")
+    for i in range(n):
+        lines += axes[1].plot(t, design.x[:, i], label=symbol(f"theta{i + 1}"))
+    axes[1].axhline(pr.theta_f, color="0.6", lw=0.8, ls="--", label="θf")
+    axes[1].set_ylabel("angle (rad)")
+    springs = (design.x[:, : n - 1] - design.x[:, 1:n]) * np.asarray(pr.chain.k)
+    for i in range(n - 1):
+        lines += axes[2].plot(t, springs[:, i] * 1e3, label=f"spring {i + 1}")
+    axes[2].set_ylabel("spring torque (mN·m)")
+    axes[2].set_xlabel("time (s)")
+    for i, a in enumerate(axes):
+        a.axvline(design.tf, color="0.3", lw=0.8, ls="-.", label="tf" if i == 0 else None)
+        a.grid(True, alpha=0.3)
+        _legend(a, fontsize=7)
+    axes[0].set_title(title or f"{n} disks, {kind}: tf = {design.tf:.4g} s, N = {design.N}, T = {design.T:g} s")
     return _done(axes, lines, path)
 
 

@@ -258,6 +258,13 @@ class ChainDesign:
             "exact_events_before_tf": len(early),
         }
 
+    def plot(self, ax=None, title: str | None = None, path=None):
+        """The profile, every disk's angle and every spring's torque at the samples
+        (:func:`twomass.analysis.plots.plot_chain_design`); returns its ``Plot``."""
+        from twomass.analysis.plots import plot_chain_design
+
+        return plot_chain_design(self, ax=ax, title=title, path=path)
+
     def to_json(self) -> dict:
         """The design for ``--json``: every quantity in SI, what it was computed for."""
         ch, pr = self.problem.chain, self.problem

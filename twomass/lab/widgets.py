@@ -17,7 +17,7 @@ from twomass.design.lp import OBJECTIVES, DesignProblem
 from twomass.design.search import min_time
 from twomass.plant.model import Parameters
 
-__all__ = ["DesignExplorer", "RunBrowser"]
+__all__ = ["DesignExplorer", "ChainExplorer", "RunBrowser"]
 
 #: The sliders: (name, label, unit, (low, high) as multiples of the starting value). The range is
 #: built around the user's problem, whatever its plant, so no starting value is ever clamped.
@@ -48,7 +48,8 @@ def _slider_spec(name: str, values: dict) -> tuple[float, float, float, float]:
     share a scale and a range (from 0 to 4 times the larger; half of Umax for a frictionless
     plant); T is shown in ms and theta_f in rad.
     """
-    lo_x, hi_x = next(r for n, _, _, r in _SLIDERS if n == name)
+    ranges = {n: r for n, _, _, r in _SLIDERS}
+    lo_x, hi_x = ranges.get(name) or ranges[name.rstrip("0123456789")]  # a chain's k2: k's range
     if name in ("fc", "fs"):
         top = max(values["fc"], values["fs"]) or 0.5 * values["umax"]
         scale = _decade(top)
@@ -69,7 +70,60 @@ def _label(label: str, unit: str, scale: float) -> str:
     return f"{label} (1e{round(math.log10(scale))} {unit})"
 
 
-class DesignExplorer:
+class _SliderPanel:
+    """Sliders in SI units around a starting problem: built once, read and moved by name."""
+
+    def _build_sliders(self, values: dict, specs) -> None:
+        """One slider per ``(name, label, unit)`` of ``specs``, its range around ``values[name]`` (SI)."""
+        import ipywidgets as w
+
+        self.sliders, self._scale = {}, {}
+        for name, label, unit in specs:
+            scale, lo, hi, step = _slider_spec(name, values)
+            s = w.FloatSlider(value=values[name] / scale, min=lo, max=hi, step=step,
+                              description=_label(label, unit, scale), continuous_update=False,
+                              readout_format=".3g", style={"description_width": "130px"},
+                              layout=w.Layout(width="420px"))
+            s.observe(self._changed, names="value")
+            self.sliders[name] = s
+            self._scale[name] = scale
+        # (shown, SI) of every slider's last value set from code: the SI value is returned exactly
+        # while the slider shows it (value / scale * scale need not round-trip)
+        self._exact = {name: (self.sliders[name].value, float(values[name])) for name in self.sliders}
+
+    def value(self, name: str) -> float:
+        """Slider value in SI units (exactly the value given, until the slider is moved)."""
+        shown, si = self._exact[name]
+        v = self.sliders[name].value
+        return si if v == shown else v * self._scale[name]
+
+    def set(self, name: str, value: float) -> None:
+        """Move slider ``name`` to ``value`` in SI units (N·m·s², N·m/rad, N·m, rad, s): redesigns.
+
+        Raises
+        ------
+        ValueError
+            When ``value`` lies outside the slider's range (a slider would clamp it silently).
+        """
+        s, scale = self.sliders[name], self._scale[name]
+        if not (s.min * scale <= value <= s.max * scale):
+            raise ValueError(
+                f"{name} = {value!r} is outside the explorer's range {s.min * scale:.4g} … {s.max * scale:.4g} "
+                "(built around the starting problem): start an explorer there"
+            )
+        self._exact[name] = (value / scale, float(value))
+        s.value = value / scale
+
+    def _changed(self, change) -> None:
+        self.update()
+
+    def _ipython_display_(self):
+        from IPython.display import display
+
+        display(self.widget)
+
+
+class DesignExplorer(_SliderPanel):
     """Sliders for the plant and the design; every change redesigns and redraws.
 
     Attributes
@@ -95,27 +149,7 @@ class DesignExplorer:
         values = {**params.as_dict(), "umax": umax, "theta_f": theta_f, "T": T}
         DesignProblem(params, theta_f=theta_f, umax=umax)  # refuses a bad problem before any widget
         check_step(T)
-        self.sliders = {}
-        self._scale = {}
-        for name, label, unit, _ in _SLIDERS:
-            scale, lo, hi, step = _slider_spec(name, values)
-            s = w.FloatSlider(
-                value=values[name] / scale,
-                min=lo,
-                max=hi,
-                step=step,
-                description=_label(label, unit, scale),
-                continuous_update=False,
-                readout_format=".3g",
-                style={"description_width": "130px"},
-                layout=w.Layout(width="420px"),
-            )
-            s.observe(self._changed, names="value")
-            self.sliders[name] = s
-            self._scale[name] = scale
-        # (shown, SI) of every slider's last value set from code: the SI value is returned exactly
-        # while the slider shows it (value / scale * scale need not round-trip)
-        self._exact = {name: (self.sliders[name].value, float(values[name])) for name in self.sliders}
+        self._build_sliders(values, [(name, label, unit) for name, label, unit, _ in _SLIDERS])
         self.robust = w.Checkbox(value=False, description="robust to k")
         self.robust_order = w.Dropdown(options=[("order 1", 1), ("order 2", 2)], value=1, disabled=True,
                                        description="robust", layout=w.Layout(width="180px"))
@@ -133,32 +167,6 @@ class DesignExplorer:
         controls = w.VBox([*self.sliders.values(), w.HBox([self.robust, self.robust_order]), self.objective,
                            self.status])
         self.widget = w.HBox([controls, self.out])
-        self.update()
-
-    def value(self, name: str) -> float:
-        """Slider value in SI units (exactly the value given, until the slider is moved)."""
-        shown, si = self._exact[name]
-        v = self.sliders[name].value
-        return si if v == shown else v * self._scale[name]
-
-    def set(self, name: str, value: float) -> None:
-        """Move slider ``name`` to ``value`` in SI units (N·m·s², N·m/rad, N·m, rad, s): redesigns.
-
-        Raises
-        ------
-        ValueError
-            When ``value`` lies outside the slider's range (a slider would clamp it silently).
-        """
-        s, scale = self.sliders[name], self._scale[name]
-        if not (s.min * scale <= value <= s.max * scale):
-            raise ValueError(
-                f"{name} = {value!r} is outside the explorer's range {s.min * scale:.4g} … {s.max * scale:.4g} "
-                "(built around the starting problem): start a DesignExplorer there"
-            )
-        self._exact[name] = (value / scale, float(value))
-        s.value = value / scale
-
-    def _changed(self, change) -> None:
         self.update()
 
     def _robust_changed(self, change) -> None:
@@ -273,10 +281,93 @@ class DesignExplorer:
         a0.set_title(f"{d.kind}: tf = {d.tf:.4g} s, N = {d.N}, T = {d.T:g} s")
         return True
 
-    def _ipython_display_(self):
-        from IPython.display import display
 
-        display(self.widget)
+class ChainExplorer(_SliderPanel):
+    """Sliders for a chain's move and every spring; every change redesigns (the chain LP, its least
+    horizon proved, :func:`twomass.design.chain.min_time_chain`) and redraws
+    (:func:`twomass.analysis.plots.plot_chain_design`).
+
+    Attributes
+    ----------
+    sliders : dict of ipywidgets.FloatSlider
+        ``theta_f`` (rad), ``umax`` (N·m), ``T`` (s) and ``k1`` … ``k(n−1)`` (N·m/rad).
+    robust : ipywidgets.Dropdown
+        0 nominal, 1 robust to every spring, 2 to second order.
+    design : ChainDesign or None
+        The last design (None after a bad input, which the status says).
+    seconds, design_seconds : float
+        Wall time of the last update and the design's share of it, s.
+    """
+
+    def __init__(self, chain, *, theta_f: float, umax: float, T: float, draw: bool = True):
+        import ipywidgets as w
+
+        from twomass.design.chain import ChainProblem
+
+        ChainProblem(chain, theta_f, umax)  # refuses a bad problem before any widget
+        check_step(T)
+        self.chain = chain
+        values = {"theta_f": theta_f, "umax": umax, "T": T, **{f"k{i}": v for i, v in enumerate(chain.k, 1)}}
+        specs = [("theta_f", "theta_f", "rad"), ("umax", "Umax", "N·m"), ("T", "T", "s")]
+        self._build_sliders(values, specs + [(f"k{i}", f"k{i}", "N·m/rad") for i in range(1, chain.n)])
+        self.robust = w.Dropdown(options=[("nominal", 0), ("robust to every spring", 1), ("… to second order", 2)],
+                                 value=0, description="design")
+        self.robust.observe(self._changed, names="value")
+        self.status, self.out = w.HTML(), w.Output()
+        self._draw, self._figure, self.png = draw, None, b""
+        self.design, self.seconds, self.design_seconds = None, 0.0, 0.0
+        self.widget = w.HBox([w.VBox([*self.sliders.values(), self.robust, self.status]), self.out])
+        self.update()
+
+    def problem(self):
+        """The :class:`~twomass.design.chain.ChainProblem` of the sliders."""
+        from twomass.design.chain import ChainProblem
+        from twomass.plant.chain import Chain
+
+        c = self.chain
+        k = tuple(self.value(f"k{i}") for i in range(1, c.n))
+        chain = Chain(J=c.J, k=k, fc=c.fc, fs=c.fs, c=c.c, b=c.b)
+        order = self.robust.value
+        return ChainProblem(chain, self.value("theta_f"), self.value("umax"), robust=("k",) if order else (),
+                            robust_order=max(order, 1))
+
+    def update(self) -> None:
+        """Redesign with the current values and redraw."""
+        from twomass.design.chain import min_time_chain
+
+        t0 = time.perf_counter()
+        try:
+            self.design = d = min_time_chain(self.problem(), self.value("T"))
+            self.status.value = (f"<b>tf = {d.tf:.4g} s</b> (N = {d.N}), {len(d.trials)} LP solves; {d.certificate()}"
+                                 if d.feasible else f"<b>no design</b>: {d.certificate()}")
+        except ValueError as exc:
+            self.design = None
+            self.status.value = f"<b>bad input</b>: {exc}"
+        self.design_seconds = time.perf_counter() - t0
+        if self._draw and self.design is not None:
+            self.redraw()
+        self.seconds = time.perf_counter() - t0
+        self.status.value += f" <small>({self.seconds * 1e3:.0f} ms)</small>"
+
+    def redraw(self) -> None:
+        """Draw the design anew on the explorer's one figure, to a PNG in the output area."""
+        if self._figure is None:
+            from matplotlib.backends.backend_agg import FigureCanvasAgg
+            from matplotlib.figure import Figure
+
+            self._figure = Figure(figsize=(7.5, 6), dpi=72)
+            FigureCanvasAgg(self._figure)
+            self._figure.subplots(3, 1, sharex=True)
+            self._figure.subplots_adjust(left=0.12, right=0.8, top=0.94, bottom=0.08, hspace=0.12)
+        for a in self._figure.axes:
+            a.clear()
+        self.design.plot(ax=self._figure.axes)
+        self.png = _agg_png(self._figure)
+        self.out.clear_output(wait=True)
+        with self.out:
+            from IPython.display import Image, display
+
+            display(Image(data=self.png))
 
 
 def _figure_png(fig) -> bytes:
