@@ -127,3 +127,26 @@ def test_the_chain_explorer_redesigns_a_chain_on_every_slider_and_draws_it():
         ex.set("k1", 100.0)
     with pytest.raises(ValueError, match="fs1"):
         ChainExplorer(chain, theta_f=1.0, umax=0.01, T=10e-3, draw=False)
+
+
+def test_the_chain_explorer_moves_its_lines_to_what_a_fresh_drawing_shows():
+    """A slider move redraws by moving the lines' data; the pixels are a fresh explorer's at the
+    same values (another kind of design is drawn anew)."""
+    import io
+    from pathlib import Path
+
+    import numpy as np
+    from PIL import Image
+
+    from twomass.lab.widgets import ChainExplorer
+    from twomass.plant.chain import Chain, read_chain
+
+    chain, design, _ = read_chain(Path(__file__).resolve().parent.parent / "docs" / "examples" / "three_disk.toml")
+    moved = ChainExplorer(chain, theta_f=1.0, umax=design["umax"], T=10e-3)
+    moved.set("theta_f", 1.3)
+    moved.set("k2", 2.2)
+    softer = Chain(J=chain.J, k=(chain.k[0], 2.2), fc=chain.fc, fs=chain.fs)
+    fresh = ChainExplorer(softer, theta_f=1.3, umax=design["umax"], T=10e-3)  # drawn once, anew
+    assert fresh.design.N == moved.design.N
+    a, b = (np.asarray(Image.open(io.BytesIO(e.png))) for e in (moved, fresh))
+    assert a.shape == b.shape and np.array_equal(a, b)

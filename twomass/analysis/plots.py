@@ -321,6 +321,7 @@ def plot_chain_design(design, ax=None, title: str | None = None, path=None) -> P
     lines += axes[0].step(t[:-1], np.asarray(design.u) * 1e3, where="post", label=kind)
     axes[0].axhline(pr.umax * 1e3, color="0.6", lw=0.8, ls="--", label="Umax")
     axes[0].axhline(pr.chain.fs[0] * 1e3, color="0.6", lw=0.8, ls=":", label="fs₁ (break-away)")
+    axes[0].set_ylim(*chain_torque_limits(pr.umax))
     axes[0].set_ylabel("torque u (mN·m)")
     for i in range(n):
         lines += axes[1].plot(t, design.x[:, i], label=symbol(f"theta{i + 1}"))
@@ -337,6 +338,12 @@ def plot_chain_design(design, ax=None, title: str | None = None, path=None) -> P
         _legend(a, fontsize=7)
     axes[0].set_title(title or f"{n} disks, {kind}: tf = {design.tf:.4g} s, N = {design.N}, T = {design.T:g} s")
     return _done(axes, lines, path)
+
+
+def chain_torque_limits(umax: float) -> tuple[float, float]:
+    """The torque panel's range of a chain design figure, mN·m: 0 … Umax with 5 % margins (the
+    profile lies inside; the Umax line always shows)."""
+    return -0.05 * umax * 1e3, 1.05 * umax * 1e3
 
 
 #: Size of the fixed-layout design figure, inches.

@@ -11,7 +11,7 @@ import math
 import time
 from pathlib import Path
 
-from twomass.analysis.plots import DESIGN_FIGSIZE, design_layout, plot_design, plot_run
+from twomass.analysis.plots import DESIGN_FIGSIZE, chain_torque_limits, design_layout, plot_design, plot_run
 from twomass.core.limits import check_step
 from twomass.design.lp import OBJECTIVES, DesignProblem
 from twomass.design.search import min_time
@@ -350,7 +350,9 @@ class ChainExplorer(_SliderPanel):
         self.status.value += f" <small>({self.seconds * 1e3:.0f} ms)</small>"
 
     def redraw(self) -> None:
-        """Draw the design anew on the explorer's one figure, to a PNG in the output area."""
+        """Draw the design on the explorer's one figure, to a PNG in the output area: a design of the
+        same kind as the last one drawn moves the lines' data (:meth:`_move_artists`); anything
+        else is drawn anew."""
         if self._figure is None:
             from matplotlib.backends.backend_agg import FigureCanvasAgg
             from matplotlib.figure import Figure
@@ -359,9 +361,14 @@ class ChainExplorer(_SliderPanel):
             FigureCanvasAgg(self._figure)
             self._figure.subplots(3, 1, sharex=True)
             self._figure.subplots_adjust(left=0.12, right=0.8, top=0.94, bottom=0.08, hspace=0.12)
-        for a in self._figure.axes:
-            a.clear()
-        self.design.plot(ax=self._figure.axes)
+            for a in self._figure.axes:
+                a.locator_params(nbins=4)
+        if not self._move_artists():
+            for a in self._figure.axes:
+                a.clear()
+                a.locator_params(nbins=4)
+            self.design.plot(ax=self._figure.axes)
+            self._drawn = (self.design.feasible, self.design.problem.robust, self.design.problem.robust_order)
         self.png = _agg_png(self._figure)
         self.out.clear_output(wait=True)
         with self.out:
@@ -369,6 +376,38 @@ class ChainExplorer(_SliderPanel):
 
             display(Image(data=self.png))
 
+
+    def _move_artists(self) -> bool:
+        """The last drawing's lines given this design's samples, limits and title redone: what
+        :func:`~twomass.analysis.plots.plot_chain_design` would draw, without its legends and
+        artists made again. False where that cannot be (nothing drawn, no design, another kind)."""
+        import numpy as np
+
+        d = self.design
+        if not d.feasible or getattr(self, "_drawn", None) != (True, d.problem.robust, d.problem.robust_order):
+            return False
+        n, pr = d.problem.chain.n, d.problem
+        a0, a1, a2 = self._figure.axes
+        t = np.arange(d.N + 1) * d.T
+        step, umax, fs, tf0 = a0.lines
+        step.set_data(t[:-1], np.asarray(d.u) * 1e3)
+        umax.set_ydata([pr.umax * 1e3] * 2)
+        fs.set_ydata([pr.chain.fs[0] * 1e3] * 2)
+        for i, line in enumerate(a1.lines[:n]):
+            line.set_data(t, d.x[:, i])
+        a1.lines[n].set_ydata([pr.theta_f] * 2)
+        springs = (d.x[:, : n - 1] - d.x[:, 1:n]) * np.asarray(pr.chain.k)
+        for i, line in enumerate(a2.lines[: n - 1]):
+            line.set_data(t, springs[:, i] * 1e3)
+        for line in (tf0, a1.lines[-1], a2.lines[-1]):
+            line.set_xdata([d.tf] * 2)
+        for a in (a0, a1, a2):
+            a.relim()
+            a.autoscale_view()
+        a0.set_ylim(*chain_torque_limits(pr.umax))
+        title = a0.get_title()
+        a0.set_title(title[: title.index(": tf = ")] + f": tf = {d.tf:.4g} s, N = {d.N}, T = {d.T:g} s")
+        return True
 
 def _figure_png(fig) -> bytes:
     import io
