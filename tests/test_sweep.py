@@ -281,3 +281,32 @@ def test_a_stopped_sweep_keeps_its_cells_says_how_to_continue_and_continues(tmp_
     again = subprocess.run(command, capture_output=True, text=True, timeout=300)
     assert again.returncode == 0, again.stderr
     assert f"80 cells, 80 with a design, {80 - kept} computed now" in again.stderr, (kept, again.stderr)
+
+
+def test_a_chain_sweep_gives_the_chain_searchs_least_horizons_and_resumes(cli, tmp_path):
+    """``sweep --params CHAIN.toml``: every cell is the chain search's proved least horizon for its
+    values; a second run with the same --out computes nothing; plant axes are refused for a chain."""
+    import json
+    from pathlib import Path
+
+    from twomass.design.chain import ChainProblem, min_time_chain
+    from twomass.plant.chain import read_chain
+
+    three = Path(__file__).resolve().parent.parent / "docs" / "examples" / "three_disk.toml"
+    args = ("sweep", "--params", three, "--grid", "theta_f=0.5,2", "--grid", "robust=+k", "--T", "0.01",
+            "--serial", "--json", "--out", tmp_path / "s")
+    r = cli(*args)
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    assert out["params"]["chain"]["J"] == [2.4e-3, 1.9e-3, 1.9e-3] and out["plant_source"].startswith("three_disk")
+    chain, design, _ = read_chain(three)
+    for cell in out["cells"]:
+        robust = tuple(x for x in cell["robust"].split("+") if x)
+        d = min_time_chain(ChainProblem(chain, cell["theta_f"], design["umax"], robust=robust), 0.01)
+        assert cell["N"] == d.N and cell["feasible"] and cell["stops"] == 0 and "least" in cell["reason"]
+    again = cli(*args)
+    assert again.returncode == 0 and "0 computed now" in again.stderr
+    for extra, said in ((["--grid", "k=1,2"], "a chain's sweep varies theta_f, umax, T, robust, robust_order"),
+                        (["--grid", "theta_f=1", "--J1", "0.001"], "--J1 is not applied to a chain")):
+        bad = cli("sweep", "--params", three, *extra, "--serial")
+        assert bad.returncode == 2 and said in bad.stderr, bad.stderr

@@ -21,7 +21,7 @@ from twomass.cli.options import EXIT_INFEASIBLE, EXIT_OK, BadInput
 from twomass.cli.output import check_finite, undefined_as_null
 
 __all__ = ["is_chain_file", "run", "simulate", "analyze", "compare", "feedback", "identify", "rig_sim_inputs",
-           "rig_run_inputs"]
+           "rig_run_inputs", "sweep_plant"]
 
 #: The design options a chain design applies.
 APPLIED = {"params", "theta", "umax", "T", "robust", "robust_order", "json", "out", "command", "func", "plant_source"}
@@ -599,6 +599,20 @@ def compare(args) -> int:
     title = (f"{name}, {chain.n} disks: time against robustness, θf {theta_f:g} rad, "
              f"Umax {1e3 * umax:.3g} mN·m, T {1e3 * T:g} ms")
     return report(args, result, said, title)
+
+
+# -- sweep -------------------------------------------------------------------------------------------
+def sweep_plant(args) -> tuple:
+    """``sweep --params CHAIN.toml``: ``(chain, [design] table, where it came from)``; the two-mass
+    overrides refused (:func:`twomass.scale.sweep.sweep` takes the chain itself)."""
+    from twomass.plant.chain import read_chain
+
+    _refuse_overrides(args)
+    try:
+        chain, design, name = read_chain(args.params)
+    except ValueError as exc:
+        raise BadInput(str(exc)) from None
+    return chain, design, f"{name} (file {args.params}, {chain.n} disks)"
 
 
 # -- feedback ----------------------------------------------------------------------------------------

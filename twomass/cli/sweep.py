@@ -109,13 +109,19 @@ def run(args) -> int:
 def _grid(args):
     """``(params, axes, base, source)``: the plant, the grid's axes, what every cell shares, all checked,
     and where the plant came from."""
-    from twomass.scale.sweep import parse_grid
+    from twomass.cli.chain import is_chain_file, sweep_plant
+    from twomass.scale.sweep import CHAIN_GRID_NAMES, parse_grid
 
-    params, defaults, source = read_params(args)
+    chain = is_chain_file(args.params)
+    params, defaults, source = sweep_plant(args) if chain else read_params(args)
     try:
         axes = parse_grid(args.grid)
     except ValueError as exc:
         raise BadInput(str(exc)) from None
+    other = [name for name in axes if chain and name not in CHAIN_GRID_NAMES]
+    if other:
+        raise BadInput(f"--grid {other[0]}=...: a chain's sweep varies {', '.join(CHAIN_GRID_NAMES)} "
+                       f"(its plant is {args.params}'s arrays)")
     base = {}
     # every cell's move: a grid axis, else the option, else the plant's [design] table, else refused
     for key, attr, option, table_keys, unit in (

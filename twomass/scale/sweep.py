@@ -47,6 +47,8 @@ PLANT_FIELDS = ("J1", "J2", "k", "fc", "fs")
 PROBLEM_FIELDS = ("theta_f", "umax", "umin", "robust", "robust_order", "objective", "eps", "intersample_step")
 #: Names a grid axis may take.
 GRID_NAMES = (*PROBLEM_FIELDS, "T", *PLANT_FIELDS)
+#: What a chain's sweep varies or fixes (its plant is the chain file's; ``robust``: ``k``, ``k2``, ``J3``).
+CHAIN_GRID_NAMES = ("theta_f", "umax", "T", "robust", "robust_order")
 #: What each finished cell reports besides its grid values.
 RESULT_KEYS = ("N", "tf", "feasible", "reason", "lp_solves", "seconds", "pulses", "stops", "omega1_min")
 
@@ -131,6 +133,10 @@ def design_cell(values: dict, params: dict, base: dict) -> dict:
     merged = {**base, **values}
     out = dict(values)
     t0 = time.perf_counter()
+    if "chain" in params:  # a chain of n disks: its own LP and proof
+        out.update(_chain_cell(merged, params["chain"]))
+        out["seconds"] = time.perf_counter() - t0
+        return out
     try:
         plant, kw = _cell_inputs(merged, params)
         # parallel=False: the sweep keeps every core busy with cells already
@@ -153,6 +159,43 @@ def design_cell(values: dict, params: dict, base: dict) -> dict:
         out.update(pulses=None, stops=None, omega1_min=None)
     out["seconds"] = time.perf_counter() - t0
     return out
+
+
+def _chain_cell(merged: dict, arrays: dict) -> dict:
+    """One chain cell (:func:`twomass.design.chain.min_time_chain`): the same keys as a two-mass
+    cell's; ``reason`` is the certificate, ``stops`` the exact simulation's stops before tf."""
+    from twomass.design.chain import ChainProblem, min_time_chain
+    from twomass.plant.chain import Chain
+
+    try:
+        missing = [k for k in ("theta_f", "umax", "T") if k not in merged]
+        if missing:
+            raise ValueError(f"cell has no {', '.join(missing)}: give it as a grid axis or in base")
+        robust = merged.get("robust", ())
+        robust = tuple(r for r in robust.split("+") if r) if isinstance(robust, str) else tuple(robust)
+        order = int(merged.get("robust_order", 1)) if robust else 1
+        problem = ChainProblem(Chain(**arrays), float(merged["theta_f"]), float(merged["umax"]), robust=robust,
+                               robust_order=order)
+        design = min_time_chain(problem, float(merged["T"]))
+        check = design.check() if design.feasible else {}
+        return {"N": design.N, "tf": design.tf if design.feasible else None, "feasible": design.feasible,
+                "reason": design.certificate(), "lp_solves": len(design.trials), "pulses": None,
+                "stops": check.get("exact_events_before_tf"), "omega1_min": check.get("omega1_min")}
+    except Exception as exc:  # noqa: BLE001 - a cell's failure is its result, the sweep goes on
+        return {"N": None, "tf": None, "feasible": False, "reason": f"{type(exc).__name__}: {exc}", "lp_solves": 0,
+                "pulses": None, "stops": None, "omega1_min": None}
+
+
+def _plant_record(params) -> dict:
+    """What every cell's plant is, as the cells' keys and ``sweep.json`` record it: a two-mass plant's
+    fields, or ``{"chain": arrays}`` for a chain (whose axes are only :data:`CHAIN_GRID_NAMES`)."""
+    from twomass.plant.chain import Chain
+
+    if isinstance(params, Parameters):
+        return params.as_dict()
+    if isinstance(params, Chain):
+        return {"chain": params.arrays()}
+    raise ValueError(f"params must be a Parameters object or a Chain (the plant), got {params!r}")
 
 
 @dataclass
@@ -197,7 +240,13 @@ class SweepResult:
 
     def describe(self) -> str:
         """One line: what every cell shares (the plant and the fixed inputs)."""
-        plant = ", ".join(f"{k} {v:.4g}" for k, v in (self.params or {}).items() if isinstance(v, int | float))
+        params = self.params or {}
+        if "chain" in params:
+            from twomass.plant.chain import Chain
+
+            plant = Chain(**params["chain"]).describe()
+        else:
+            plant = ", ".join(f"{k} {v:.4g}" for k, v in params.items() if isinstance(v, int | float))
         fixed = ", ".join(f"{k} {v if isinstance(v, str) else format(v, '.4g')}" for k, v in (self.base or {}).items())
         return f"every cell: plant {plant or '(not recorded)'}; {fixed or 'no fixed inputs'} (SI units)"
 
@@ -427,15 +476,16 @@ def sweep(
     """
     import pandas as pd
 
+    pdict = _plant_record(params)
+    names = CHAIN_GRID_NAMES if "chain" in pdict else GRID_NAMES
     for name in list(axes) + list(base or {}):
-        if name not in GRID_NAMES:
-            raise ValueError(f"unknown design input {name!r}; choose from {', '.join(GRID_NAMES)}")
-    if not isinstance(params, Parameters):
-        raise ValueError(f"params must be a Parameters object (the plant), got {params!r}")
+        if name not in names:
+            raise ValueError(f"unknown design input {name!r}{' for a chain' if 'chain' in pdict else ''}; "
+                             f"choose from {', '.join(names)}")
     missing = [k for k in ("theta_f", "umax", "T") if k not in axes and k not in (base or {})]
     if missing:
         raise ValueError(f"sweep: no {', '.join(missing)} for the cells: give each as an axis or in base")
-    pdict, base = params.as_dict(), dict(base or {})
+    base = dict(base or {})
     cells = grid_cells(axes)
     path = Path(out) if out is not None else None
     done: dict = {}
@@ -512,6 +562,15 @@ def _cost(values: dict, params: dict, base: dict) -> float:
     from twomass.plant.model import rigid_body_time
 
     merged = {**base, **values}
+    if "chain" in params:  # samples of the rigid-body bound, times the sensitivity blocks
+        from twomass.plant.chain import Chain
+
+        try:
+            blocks = 1 + len(str(merged.get("robust", "")).split("+")) * int(merged.get("robust_order", 1))
+            return float(Chain(**params["chain"]).rigid_body_time(float(merged["theta_f"]), float(merged["umax"]))
+                         / float(merged["T"]) * blocks)
+        except Exception:  # noqa: BLE001 - only an order
+            return 0.0
     try:
         plant, kw = _cell_inputs(merged, params)
         blocks = 1 + len(kw.get("robust", ())) * kw.get("robust_order", 1)
