@@ -284,3 +284,14 @@ def test_a_bad_design_record_beside_the_profile_is_refused_naming_the_key(cli, t
         profile.with_suffix(".chain.json").write_text(json.dumps({**record, key: value}))
         r = cli("simulate", "--params", THREE, "--profile", profile)
         assert r.returncode == 2 and words in r.stderr and "Traceback" not in r.stderr, r.stderr
+
+
+def test_a_chain_says_every_disk_with_friction_and_its_damping():
+    """What a chain was computed for travels in its one-line description: friction on another disk
+    and the springs' damping are named, not left out."""
+    chain = Chain(J=(2.4e-3, 1.9e-3, 1.9e-3), k=(2.7, 2.6), c=(1e-4, 0.0), fc=(0.02, 0.0, 0.006), fs=(0.03, 0.0, 0.01))
+    said = chain.describe()
+    assert said.startswith("3 disks: J 0.0024 N·m·s², 0.0019 N·m·s², 0.0019 N·m·s²; k 2.7 N·m/rad, 2.6 N·m/rad")
+    assert "c 0.0001 N·m·s/rad, 0 N·m·s/rad" in said
+    assert said.endswith("fc 20 mN·m, fs 30 mN·m on disk 1, fc 6 mN·m, fs 10 mN·m on disk 3")
+    assert "on disk 2" not in said and "b " not in said

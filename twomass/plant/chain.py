@@ -227,7 +227,12 @@ class Chain:
 
         J = ", ".join(fmt(v, "N·m·s²", 3) for v in self.J)
         k = ", ".join(fmt(v, "N·m/rad", 3) for v in self.k)
-        return f"{self.n} disks: J {J}; k {k}; fc {fmt(self.fc[0], 'N·m', 3)}, fs {fmt(self.fs[0], 'N·m', 3)} on disk 1"
+        friction = [f"fc {fmt(self.fc[0], 'N·m', 3)}, fs {fmt(self.fs[0], 'N·m', 3)} on disk 1"]
+        friction += [f"fc {fmt(fc, 'N·m', 3)}, fs {fmt(fs, 'N·m', 3)} on disk {i}"
+                     for i, (fc, fs) in enumerate(zip(self.fc, self.fs, strict=True), start=1) if i > 1 and (fc or fs)]
+        damping = [f"{name} {', '.join(fmt(v, 'N·m·s/rad', 3) for v in values)}"
+                   for name, values in (("c", self.c), ("b", self.b)) if any(values)]
+        return "; ".join([f"{self.n} disks: J {J}", f"k {k}", *damping, ", ".join(friction)])
 
 
 def parameter_index(name: str, n: int) -> int:

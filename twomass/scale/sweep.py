@@ -367,6 +367,9 @@ def dask_client(scheduler: str | None = None, n_workers: int | None = None, conn
             threads_per_worker=1,
             processes=True,
             dashboard_address=None,
+            # the scheduler's HTTP server (health, metrics) on a free port: on 8787, a second cluster on
+            # the machine (another sweep, a test beside it) warned "Port 8787 is already in use"
+            scheduler_kwargs={"dashboard_address": ":0"},
             env={name: "1" for name in ENV_VARS},  # one BLAS thread per worker, set before numpy loads
             preload=["twomass.scale.worker"],  # the design stack loaded while the cluster starts
             # a task's error reaches the client as its exception; what the workers would log as the
