@@ -47,10 +47,15 @@ def _point(chain: Chain, name: str, family: str, u, T: float, theta_f: float, ra
     omega1_min = float(tr.x[inside, n].min()) if inside.any() else math.nan
     valid = (stops == 0 and not measures["reversed"].get("disk1", False)
              and abs(final) <= VALID_FINAL_ERROR * abs(theta_f))
+    # each error played once: the nominal chain's residual is the one simulated above, and an error
+    # that two ranges' grids share exactly (0 and −10 % for ±10 % and ±20 %) is not played again
+    played = {0.0: measures["residual_vibration"][f"theta{n}_p2p"]}
     worst = {}
     for r in ranges:
-        errors = np.linspace(-r, r, POINTS)
-        worst[r] = max(last_disk_residual(scaled_springs(chain, e), u, T, theta_f, settle) for e in errors)
+        for e in np.linspace(-r, r, POINTS):
+            if float(e) not in played:
+                played[float(e)] = last_disk_residual(scaled_springs(chain, e), u, T, theta_f, settle)
+        worst[r] = max(played[float(e)] for e in np.linspace(-r, r, POINTS))
     return TradeoffPoint(name, family, tf, worst, float(final), int(stops), omega1_min, bool(valid), seconds)
 
 
