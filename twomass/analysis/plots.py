@@ -327,7 +327,7 @@ def plot_chain_design(design, ax=None, title: str | None = None, path=None) -> P
         lines += axes[1].plot(t, design.x[:, i], label=symbol(f"theta{i + 1}"))
     axes[1].axhline(pr.theta_f, color="0.6", lw=0.8, ls="--", label="θf")
     axes[1].set_ylabel("angle (rad)")
-    springs = (design.x[:, : n - 1] - design.x[:, 1:n]) * np.asarray(pr.chain.k)
+    springs = pr.chain.spring_torques(design.x)
     for i in range(n - 1):
         lines += axes[2].plot(t, springs[:, i] * 1e3, label=f"spring {i + 1}")
     axes[2].set_ylabel("spring torque (mN·m)")

@@ -396,7 +396,7 @@ class ChainExplorer(_SliderPanel):
         for i, line in enumerate(a1.lines[:n]):
             line.set_data(t, d.x[:, i])
         a1.lines[n].set_ydata([pr.theta_f] * 2)
-        springs = (d.x[:, : n - 1] - d.x[:, 1:n]) * np.asarray(pr.chain.k)
+        springs = pr.chain.spring_torques(d.x)
         for i, line in enumerate(a2.lines[: n - 1]):
             line.set_data(t, springs[:, i] * 1e3)
         for line in (tf0, a1.lines[-1], a2.lines[-1]):

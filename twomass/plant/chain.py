@@ -183,6 +183,13 @@ class Chain:
         """The value of parameter ``name`` (``k2``: spring 2, N·m/rad; ``J3``: disk 3, N·m·s²)."""
         return (self.k if name[0] == "k" else self.J)[parameter_index(name, self.n)]
 
+    def spring_torques(self, x) -> np.ndarray:
+        """``k_i (θ_i − θ_(i+1))`` of every spring, N·m, for states ``x`` (rows of ``2n`` or at least
+        ``n`` angles, rad): shape ``(len(x), n − 1)``."""
+        x = np.atleast_2d(np.asarray(x, dtype=float))
+        n = self.n
+        return (x[:, : n - 1] - x[:, 1:n]) * np.asarray(self.k)
+
     def natural_frequencies(self) -> np.ndarray:
         """The n − 1 undamped vibration frequencies, rad/s, ascending (the rigid-body 0 left out)."""
         Jh = np.diag(1.0 / np.sqrt(self.J))

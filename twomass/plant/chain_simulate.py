@@ -214,9 +214,7 @@ class ChainTrajectory:
 
     def spring_torques(self, x: np.ndarray | None = None) -> np.ndarray:
         """``k_i (θ_i − θ_(i+1))`` of every spring at the knots (or at states ``x``), N·m."""
-        x = self.x if x is None else x
-        n = self.chain.n
-        return (x[:, : n - 1] - x[:, 1:n]) * np.asarray(self.chain.k)
+        return self.chain.spring_torques(self.x if x is None else x)
 
     def sticks(self, disk: int, before: float = math.inf) -> int:
         """Times ``disk`` (1-based) sticks before ``before`` (s)."""
