@@ -171,9 +171,7 @@ def _chain_cell(merged: dict, arrays: dict) -> dict:
         missing = [k for k in ("theta_f", "umax", "T") if k not in merged]
         if missing:
             raise ValueError(f"cell has no {', '.join(missing)}: give it as a grid axis or in base")
-        robust = merged.get("robust", ())
-        robust = tuple(r for r in robust.split("+") if r) if isinstance(robust, str) else tuple(robust)
-        order = int(merged.get("robust_order", 1)) if robust else 1
+        robust, order = _chain_robust(merged)
         problem = ChainProblem(Chain(**arrays), float(merged["theta_f"]), float(merged["umax"]), robust=robust,
                                robust_order=order)
         design = min_time_chain(problem, float(merged["T"]))
@@ -184,6 +182,14 @@ def _chain_cell(merged: dict, arrays: dict) -> dict:
     except Exception as exc:  # noqa: BLE001 - a cell's failure is its result, the sweep goes on
         return {"N": None, "tf": None, "feasible": False, "reason": f"{type(exc).__name__}: {exc}", "lp_solves": 0,
                 "pulses": None, "stops": None, "omega1_min": None}
+
+
+def _chain_robust(merged: dict) -> tuple[tuple, int]:
+    """A chain cell's ``(robust names, order)``: ``robust`` given as ``"k+J3"`` (or a sequence), the
+    order 1 for a nominal cell (it has no sensitivities)."""
+    robust = merged.get("robust", ())
+    robust = tuple(r for r in robust.split("+") if r) if isinstance(robust, str) else tuple(robust)
+    return robust, int(merged.get("robust_order", 1)) if robust else 1
 
 
 def _plant_record(params) -> dict:
@@ -569,7 +575,8 @@ def _cost(values: dict, params: dict, base: dict) -> float:
         from twomass.plant.chain import Chain
 
         try:
-            blocks = 1 + len(str(merged.get("robust", "")).split("+")) * int(merged.get("robust_order", 1))
+            robust, order = _chain_robust(merged)  # an order only: "k" (every spring) counts as one block
+            blocks = 1 + len(robust) * order
             return float(Chain(**params["chain"]).rigid_body_time(float(merged["theta_f"]), float(merged["umax"]))
                          / float(merged["T"]) * blocks)
         except Exception:  # noqa: BLE001 - only an order
