@@ -1,6 +1,6 @@
 """The commands for a chain of more than two disks: ``design`` (the LP or ``--shaper``),
-``simulate``, ``compare``, ``feedback``, ``rig-sim``, ``rig run``, ``analyze`` and
-``identify --from-runs`` with ``--params CHAIN.toml`` (or chain run sets).
+``simulate``, ``compare``, ``feedback``, ``sweep``, ``monte-carlo``, ``rig-sim``, ``rig run``,
+``analyze`` and ``identify --from-runs`` with ``--params CHAIN.toml`` (or chain run sets).
 
 A plant file in the array form with more than two disks (:mod:`twomass.core.schema.chain`) comes
 here from ``twomass design`` and ``twomass simulate``. ``design`` takes the move from the options or
@@ -21,7 +21,7 @@ from twomass.cli.options import EXIT_INFEASIBLE, EXIT_OK, BadInput
 from twomass.cli.output import check_finite, undefined_as_null
 
 __all__ = ["is_chain_file", "run", "simulate", "analyze", "compare", "feedback", "identify", "rig_sim_inputs",
-           "rig_run_inputs", "sweep_plant"]
+           "rig_run_inputs", "sweep_plant", "monte_carlo"]
 
 #: The design options a chain design applies.
 APPLIED = {"params", "theta", "umax", "T", "robust", "robust_order", "json", "out", "command", "func", "plant_source"}
@@ -705,3 +705,86 @@ def _identified_file(fit, model, sets) -> str:
         lines += ["", "[design]", f"theta_f = {design['theta_f']!r}", f"umax = {design['umax']!r}",
                   f"T = {design['T']!r}"]
     return "\n".join(lines) + "\n"
+
+
+# -- monte-carlo -------------------------------------------------------------------------------------
+#: The monte-carlo options a chain's Monte Carlo applies.
+MONTE_CARLO_APPLIED = {"profile", "plants", "params", "theta", "plant_error", "plant_spread", "seed", "settle",
+                       "batch", "workers", "scheduler", "out", "json", "command", "func", "plant_source"}
+
+
+def monte_carlo(args, defaults: dict) -> int:
+    """``monte-carlo --params CHAIN.toml``: every profile on the same drawn chains, by the batched
+    exact chain simulator (:mod:`twomass.scale.chain_montecarlo`)."""
+    from twomass.cli.monte_carlo import check_counts, execute
+    from twomass.scale.chain_montecarlo import BATCH, chain_monte_carlo
+
+    _refuse_unapplied(args, defaults, MONTE_CARLO_APPLIED,
+                      "a chain's Monte Carlo takes --profile, --plants, --params, --theta, --plant-spread, "
+                      "--plant-error, --seed, --settle, --batch, --workers, --scheduler, --out and --json")
+    check_counts(args)
+    chain, profiles, name, designed_for = _mc_profiles(args)
+    spread, offset = _mc_scatter(args, chain)
+    batch = BATCH if args.batch == defaults["batch"] else args.batch
+
+    def play(tick):
+        from twomass.plant.chain_experiments import ChainVariation
+
+        return chain_monte_carlo(profiles, chain, plants=args.plants, seed=args.seed, spread=spread, offset=offset,
+                                 variation=ChainVariation(settle=args.settle), settle=args.settle, batch=batch,
+                                 scheduler="local" if args.workers else args.scheduler, n_workers=args.workers,
+                                 progress=tick)
+
+    return execute(args, play, f"file {args.params} ({name}, {chain.n} disks)", designed_for)
+
+
+def _mc_profiles(args):
+    """The chain, every profile with its θf (``--theta``, else its design record, else the file's
+    ``[design]``), the plant's name and what each profile was designed for."""
+    from twomass.core import limits
+    from twomass.plant.chain import read_chain
+    from twomass.scale.montecarlo import Profile
+
+    from twomass.cli.inputs import check_theta
+
+    try:
+        chain, design, name = read_chain(args.params)
+    except ValueError as exc:
+        raise BadInput(str(exc)) from None
+    if args.theta is not None:
+        check_theta(args.theta)
+    profiles, designed_for = [], {}
+    for path in args.profile:
+        u, T, record = _profile_and_record(path)
+        if record is not None and record["n_disks"] != chain.n:
+            raise BadInput(f"--profile {path} was designed for {record['n_disks']} disks; {args.params} has {chain.n}")
+        if record is not None and abs(record["T"] - T) > 1e-9 * T:
+            raise BadInput(f"--profile {path}: step {T:g} s, but its design record says T = {record['T']:g} s")
+        limits.check_samples("--settle", args.settle, (len(u) * T + args.settle) / T)
+        if args.theta is not None:
+            theta = args.theta
+        elif record is not None:
+            theta = record["theta_f"]
+        else:
+            theta = given_value(args, "--theta", "theta", design, "theta_f", f"file {args.params}", "RAD")
+        stem = Path(path).stem
+        key = str(path) if any(p.name == stem for p in profiles) else stem
+        profiles.append(Profile(key, u, T, float(theta)))
+        designed_for[key] = _designed_for(record)
+    return chain, profiles, name, designed_for
+
+
+def _mc_scatter(args, chain):
+    """``--plant-spread`` and ``--plant-error`` of a chain (``k``, ``k1 …``, ``J``, ``J1 …``), checked."""
+    from twomass.cli.options import plant_errors
+    from twomass.scale.chain_montecarlo import check_scatter, spread_names
+
+    errors = plant_errors(args, spread_names(chain.n))
+    spread = {k.removesuffix("_spread"): v for k, v in errors.items() if k.endswith("_spread")}
+    offset = {k.removesuffix("_offset"): v for k, v in errors.items() if k.endswith("_offset")}
+    try:
+        check_scatter(chain, spread, offset)
+    except ValueError as exc:
+        raise BadInput(str(exc).replace("plant spread", "--plant-spread").replace("plant offset", "--plant-error")) \
+            from None
+    return spread, offset

@@ -20,7 +20,10 @@ from twomass.cli.output import undefined_as_null
 from twomass.core import limits
 from twomass.core.signals import terminate_as_interrupt
 
-__all__ = ["add", "run"]
+__all__ = ["add", "run", "check_counts", "execute"]
+
+#: The parser's defaults (what a chain's Monte Carlo checks for options it does not apply).
+DEFAULTS: dict = {}
 
 
 def add(sub) -> None:
@@ -40,29 +43,47 @@ def add(sub) -> None:
     m.add_argument("--settle", type=float, default=1.0, metavar="S",
                    help="time simulated after each profile, s (default 1)")
     m.add_argument("--batch", type=int, default=40_000, metavar="N",
-                   help="plants simulated together (memory about 1 kB a plant; default 40000)")
+                   help="plants simulated together (memory about 1 kB a plant; default 40000, "
+                        "10000 for a chain of more than two disks)")
     m.add_argument("--workers", type=int, metavar="N",
                    help="a local Dask cluster of N processes, one batch a task (default: this process)")
     m.add_argument("--scheduler", metavar="ADDRESS", help="a Dask scheduler to run the batches on")
     m.add_argument("--out", metavar="DIR",
                    help="a new folder: montecarlo.parquet (a row per plant and profile), plants.parquet, montecarlo.json")
     add_json_option(m)
+    DEFAULTS.update({a.dest: a.default for a in m._actions if a.dest != "help"})
 
 
 def run(args) -> int:
     """Check every input, draw, play, report; Ctrl-C keeps the batches done."""
+    from twomass.cli.chain import is_chain_file
+
+    if is_chain_file(args.params):  # more than two disks: the batched chain simulator
+        from twomass.cli.chain import monte_carlo as chain_monte_carlo
+
+        return chain_monte_carlo(args, DEFAULTS)
     from twomass.scale.montecarlo import monte_carlo
 
     profiles, params, source, designed_for = _inputs(args)
     variation, spread = _scatter(args)
-    out = _new_folder(args.out) if args.out else None
-    tick = None if args.json else _ticker()
-    with terminate_as_interrupt():  # SIGTERM, like Ctrl-C, stops between batches and keeps them
-        result = monte_carlo(
+
+    def play(tick):
+        return monte_carlo(
             profiles, params, plants=args.plants, seed=args.seed, spread=spread, variation=variation,
             settle=args.settle, batch=args.batch, scheduler="local" if args.workers else args.scheduler,
             n_workers=args.workers, progress=tick,
         )
+
+    return execute(args, play, source, designed_for)
+
+
+def execute(args, play, source: str, designed_for: dict) -> int:
+    """The folder, ``play(progress)`` under Ctrl-C and SIGTERM (the batches done are kept), the
+    files, the report."""
+    out = _new_folder(args.out) if args.out else None
+    tick = None if args.json else _ticker()
+    with terminate_as_interrupt():  # SIGTERM, like Ctrl-C, stops between batches and keeps them
+        result = play(tick)
     result.meta.update({"plant_source": source, "profiles": [str(p) for p in args.profile],
                         "designed_for": designed_for})
     if out is not None:
@@ -81,16 +102,7 @@ def _inputs(args):
     from twomass.plant.model import Parameters
     from twomass.scale.montecarlo import Profile
 
-    limits.check_count("--plants", args.plants, limits.MAX_PLANTS)
-    limits.check_count("--batch", args.batch, limits.MAX_PLANTS)
-    limits.check_count("--seed", args.seed, 2**32 - 1, low=0)
-    limits.check_wait("--settle", args.settle, limits.MAX_WAIT)
-    if args.workers is not None:
-        limits.check_count("--workers", args.workers, 64)
-        if args.scheduler:
-            raise BadInput("--workers (a local cluster) and --scheduler (yours): give one of them")
-    if len(set(args.profile)) != len(args.profile):
-        raise BadInput("--profile: a profile is given twice; give each once")
+    check_counts(args)
     read = [(path, *read_profile_intent(path)) for path in args.profile]
     params, _design, source = read_params(args, default_preset=None)
     if params is None:
@@ -117,6 +129,20 @@ def _inputs(args):
         profiles.append(Profile(name, u, T, float(theta)))
         designed_for[name] = None if intent is None else intent.params
     return profiles, params, source, designed_for
+
+
+def check_counts(args) -> None:
+    """The sizes, seed, settle time, workers and profiles' names, before any work."""
+    limits.check_count("--plants", args.plants, limits.MAX_PLANTS)
+    limits.check_count("--batch", args.batch, limits.MAX_PLANTS)
+    limits.check_count("--seed", args.seed, 2**32 - 1, low=0)
+    limits.check_wait("--settle", args.settle, limits.MAX_WAIT)
+    if args.workers is not None:
+        limits.check_count("--workers", args.workers, 64)
+        if args.scheduler:
+            raise BadInput("--workers (a local cluster) and --scheduler (yours): give one of them")
+    if len(set(args.profile)) != len(args.profile):
+        raise BadInput("--profile: a profile is given twice; give each once")
 
 
 def _scatter(args):
@@ -164,13 +190,17 @@ def _report(args, result, source: str, out) -> None:
                          allow_nan=False))
         return
     spreads = ", ".join(f"{k} {100 * v:g} %" for k, v in result.meta["spread"].items()) or "none"
+    offsets = {k: v for k, v in result.meta.get("offset", {}).items() if v}
     fr = result.meta["friction_scatter"]
-    print(f"plant: {source}; {args.plants} plants drawn (seed {args.seed}): friction scatter fc "
-          f"{100 * fr['fc_spread']:g} %, fs {100 * fr['fs_spread']:g} %, warp {100 * fr['warp']:g} %; "
-          f"plant spreads: {spreads}; {result.seconds:.1f} s")
+    warp = f", warp {100 * fr['warp']:g} %" if "warp" in fr else " on every friction disk"
+    what = f"chains of {result.meta['n_disks']} disks" if "n_disks" in result.meta else "plants"
+    print(f"plant: {source}; {args.plants} {what} drawn (seed {args.seed}): friction scatter fc "
+          f"{100 * fr['fc_spread']:g} %, fs {100 * fr['fs_spread']:g} %{warp}; plant spreads: {spreads}"
+          + ("; offsets: " + ", ".join(f"{k} {100 * v:+g} %" for k, v in offsets.items()) if offsets else "")
+          + f"; {result.seconds:.1f} s")
     print("moves: " + "; ".join(f"{p['name']}: theta_f {p['theta_f']:g} rad, T {p['T']:g} s, tf {p['tf']:.4g} s"
                                 for p in result.meta["profiles_played"])
-          + f"; each simulated {args.settle:g} s past its tf, in batches of {args.batch} plants")
+          + f"; each simulated {args.settle:g} s past its tf, in batches of {result.meta['batch']} plants")
     print()
     print(result.to_text())
     if out is not None:

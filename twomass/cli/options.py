@@ -104,8 +104,9 @@ def add_plant_error_options(p: argparse.ArgumentParser) -> None:
     )
 
 
-def plant_errors(args) -> dict:
-    """``--plant-error``/``--plant-spread`` as :class:`twomass.plant.experiments.Variation` fields."""
+def plant_errors(args, names: tuple = ("k", "J1", "J2")) -> dict:
+    """``--plant-error``/``--plant-spread`` as :class:`twomass.plant.experiments.Variation` fields
+    (``k_offset``, ``J2_spread``, …), each ``P=R`` with ``P`` one of ``names``."""
     out = {}
     for option, suffix in (("--plant-error", "offset"), ("--plant-spread", "spread")):
         text = getattr(args, option[2:].replace("-", "_"), None)
@@ -114,8 +115,8 @@ def plant_errors(args) -> dict:
         seen = set()
         for item in text.split(","):
             name, eq, value = item.strip().partition("=")
-            if not eq or name not in ("k", "J1", "J2") or name in seen:
-                why = "repeated" if name in seen else "not P=R with P one of k, J1, J2"
+            if not eq or name not in names or name in seen:
+                why = "repeated" if name in seen else f"not P=R with P one of {', '.join(names)}"
                 raise BadInput(f"{option}: {item.strip()!r} is {why} (e.g. {option} k=-0.1,J2=0.05)")
             seen.add(name)
             try:

@@ -206,8 +206,9 @@ class BatchResult:
 
 
 # -- flows of the batch -------------------------------------------------------------------------
-def _expm_columns(M: np.ndarray, t: float, radius: np.ndarray) -> np.ndarray:
-    """``exp(M t)`` for matrices stored as columns, ``M`` of shape (n, n, B): the Taylor series of
+def _expm_columns(M: np.ndarray, t: float, radius: np.ndarray, states: int = 4) -> np.ndarray:
+    """``exp(M t)`` for matrices stored as columns, ``M`` of shape (n, n, B), whose first ``states``
+    rows are angles then velocities (a chain's ``2n``; the rest are held inputs): the Taylor series of
     degree :data:`DEGREE` with scaling and squaring, each small product written as sums over
     B-long rows (fast for many plants, and the same sums for every plant).
 
@@ -216,11 +217,11 @@ def _expm_columns(M: np.ndarray, t: float, radius: np.ndarray) -> np.ndarray:
     r`` whatever the units, and the squarings few."""
     n = M.shape[0]
     d = np.ones((n, M.shape[2]))
-    d[2:4] = 1.0 / np.maximum(radius, 1e-300)
+    d[states // 2 : states] = 1.0 / np.maximum(radius, 1e-300)
     Mb = M * d[:, None, :] / d[None, :, :]
     # each plant's own number of squarings (its norm, the input column aside): a plant's flows do
     # not depend on the plants it is batched with
-    norm = np.abs(Mb[:, :4]).sum(axis=1).max(axis=0) * t
+    norm = np.abs(Mb[:, :states]).sum(axis=1).max(axis=0) * t
     squarings = np.where(norm > SUM_RADIUS, np.ceil(np.log2(np.maximum(norm, 1e-300) / SUM_RADIUS)), 0).astype(int)
     E = np.empty_like(M)
     for s in np.unique(squarings):

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -144,6 +144,8 @@ class MonteCarloResult:
     complete: bool = True
     seconds: float = math.nan
     batches_done: int = 0
+    measures: dict = field(default_factory=lambda: dict(MEASURES))
+    friction_disk: str = "inertia 1"
 
     def percentiles(self):
         """Per profile and measure: the percentiles of :data:`PERCENTILES` over the plants done,
@@ -152,14 +154,15 @@ class MonteCarloResult:
 
         rows = []
         for name, g in self.table.groupby("profile", sort=False):
-            for key, (label, unit) in MEASURES.items():
+            for key, (label, unit) in self.measures.items():
                 q = np.percentile(g[key].to_numpy(), PERCENTILES)
                 rows.append({"profile": name, "measure": label, "unit": unit,
                              **{f"p{p}": float(v) for p, v in zip(PERCENTILES, q, strict=True)}})
         return pd.DataFrame(rows)
 
     def sticks(self) -> dict:
-        """Per profile: plants in which inertia 1 sticks before the move ends, and of how many."""
+        """Per profile: plants in which the design's friction disk (inertia 1) sticks before the move
+        ends, and of how many."""
         return {str(name): (int((g["sticks"] > 0).sum()), len(g))
                 for name, g in self.table.groupby("profile", sort=False)}
 
@@ -192,7 +195,7 @@ class MonteCarloResult:
         head = "| measure | unit | " + " | ".join(f"p{p}" for p in PERCENTILES) + " |"
         lines = []
         for name, (stuck, n) in self.sticks().items():
-            lines += [f"{name}: {n} plants, {stuck} with a stick of inertia 1 before the move ends", "", head,
+            lines += [f"{name}: {n} plants, {stuck} with a stick of {self.friction_disk} before the move ends", "", head,
                       "|---|---|" + "---|" * len(PERCENTILES)]
             for _, r in per[per.profile == name].iterrows():
                 shown, factor = display_unit(r["unit"])
@@ -258,8 +261,9 @@ def monte_carlo(
     drawn = draw_plants(params, plants, seed, spread, variation)
     slices = [slice(i, min(i + batch, plants)) for i in range(0, plants, batch)]
     t0 = time.perf_counter()
-    parts, complete = _run_batches(profiles, drawn, slices, settle, scheduler, n_workers, progress, on_batch)
-    table = _table(parts, slices, profiles)
+    parts, complete = run_batches(play_batch, profiles, drawn, slices, settle, scheduler, n_workers, progress,
+                                  on_batch)
+    table = table_of(parts, slices, profiles, [*MEASURES, "error1_rad", "error2_rad", "sticks"])
     meta = {
         "plant": params.as_dict(),
         "plants": plants,
@@ -292,18 +296,19 @@ def _variation_record(variation) -> dict:
             **{f"{p}_offset": getattr(v, f"{p}_offset") for p in SPREAD_FIELDS}}
 
 
-def _run_batches(profiles, drawn, slices, settle, scheduler, n_workers, progress, on_batch):
-    """The batches' columns in order, and whether every batch was done."""
+def run_batches(play, profiles, drawn, slices, settle, scheduler, n_workers, progress, on_batch):
+    """The batches' columns in order (``play(profiles, drawn.take(slice), settle)`` each), and
+    whether every batch was done."""
     parts: list = []
     done = 0
     try:
         if scheduler is None:
             for i, sl in enumerate(slices):
-                parts.append(play_batch(profiles, drawn.take(sl), settle))
+                parts.append(play(profiles, drawn.take(sl), settle))
                 done += sl.stop - sl.start
                 _after(i, parts[-1], done, len(drawn), progress, on_batch)
         else:
-            parts = _on_dask(profiles, drawn, slices, settle, scheduler, n_workers, progress, on_batch)
+            parts = _on_dask(play, profiles, drawn, slices, settle, scheduler, n_workers, progress, on_batch)
     except KeyboardInterrupt as stop:  # between batches: what is done is kept
         if isinstance(stop, _Partial):
             parts = stop.parts
@@ -318,7 +323,7 @@ def _after(i, part, done, total, progress, on_batch) -> None:
         progress(done, total)
 
 
-def _on_dask(profiles, drawn, slices, settle, scheduler, n_workers, progress, on_batch) -> list:
+def _on_dask(play, profiles, drawn, slices, settle, scheduler, n_workers, progress, on_batch) -> list:
     """One batch per task; results kept in batch order, each handed on as it arrives."""
     import contextlib
 
@@ -331,7 +336,7 @@ def _on_dask(profiles, drawn, slices, settle, scheduler, n_workers, progress, on
     else:
         context = dask_client(None if scheduler == "local" else scheduler, n_workers)
     with context as client:
-        futures = {client.submit(play_batch, profiles, drawn.take(sl), settle, pure=False): i
+        futures = {client.submit(play, profiles, drawn.take(sl), settle, pure=False): i
                    for i, sl in enumerate(slices)}
         parts: list = [None] * len(slices)
         done = 0
@@ -355,8 +360,8 @@ class _Partial(KeyboardInterrupt):
         self.parts = parts
 
 
-def _table(parts, slices, profiles):
-    """One row per plant and profile, ordered by profile then plant."""
+def table_of(parts, slices, profiles, columns: list):
+    """One row per plant and profile, ordered by profile then plant (``columns`` when none is done)."""
     import pandas as pd
 
     frames = []
@@ -367,7 +372,7 @@ def _table(parts, slices, profiles):
         f.insert(1, "plant", np.tile(np.arange(sl.start, sl.stop), len(profiles)))
         frames.append(f)
     if not frames:
-        return pd.DataFrame(columns=["profile", "plant", *MEASURES, "error1_rad", "error2_rad", "sticks"])
+        return pd.DataFrame(columns=["profile", "plant", *columns])
     table = pd.concat(frames, ignore_index=True).sort_values(["profile", "plant"], kind="stable")
     names = np.array([p.name for p in profiles], dtype=object)
     table["profile"] = names[table["profile"].to_numpy()]
