@@ -96,6 +96,25 @@ def test_a_chain_run_set_has_one_encoder_per_disk_and_is_reproducible(tmp_path, 
         ChainVariation(counts_per_rev=-1)
 
 
+def test_chain_runs_are_the_one_chain_simulation_whatever_runs_share_their_batch(tmp_path, designs):
+    from twomass.plant.chain_simulate import simulate_chain
+
+    u, T = _profile(designs["nominal"]), 5e-3
+    whole = chain_experiments(FRICTION_ON_TWO, u, T, theta_f=1.0, runs=5, seed=8, out=tmp_path / "whole")
+    chain_experiments(FRICTION_ON_TWO, u, T, theta_f=1.0, runs=2, seed=8, out=tmp_path / "parts")
+    parts = chain_experiments(FRICTION_ON_TWO, u, T, theta_f=1.0, runs=3, seed=8, out=tmp_path / "parts")
+    assert [r.meta["sha256"] for r in parts.runs] == [r.meta["sha256"] for r in whole.runs]
+    cols = ["theta1_true", "theta2_true", "theta3_true", "omega1", "omega2", "omega3"]
+    for r in whole.runs[:2]:
+        f = r.meta["friction"]
+        tr = simulate_chain(FRICTION_ON_TWO, u, T, t_end=len(u) * T + 1.0,
+                            fc=(f["fc1"], 0.0, f["fc3"]), fs=(f["fs1"], 0.0, f["fs3"]))
+        t, x = tr.resample(T)
+        assert np.abs(r.data[cols].to_numpy() - x).max() < 1e-9
+        assert r.meta["events"] == len(tr.events)
+        assert r.meta["stops_before_tf_true"] == {f"disk{d}": tr.sticks(d, before=len(u) * T - 1e-9) for d in (1, 3)}
+
+
 def test_a_set_summary_gives_the_sign_test_interval_of_every_disk(tmp_path, designs):
     chain, _, _ = read_chain(THREE)
     rs = chain_experiments(chain, _profile(designs["nominal"]), 5e-3, theta_f=1.0, runs=25, seed=0,

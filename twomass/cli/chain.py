@@ -741,11 +741,10 @@ def monte_carlo(args, defaults: dict) -> int:
 def _mc_profiles(args):
     """The chain, every profile with its θf (``--theta``, else its design record, else the file's
     ``[design]``), the plant's name and what each profile was designed for."""
+    from twomass.cli.inputs import check_theta
     from twomass.core import limits
     from twomass.plant.chain import read_chain
     from twomass.scale.montecarlo import Profile
-
-    from twomass.cli.inputs import check_theta
 
     try:
         chain, design, name = read_chain(args.params)

@@ -1,9 +1,10 @@
 """Virtual runs of a chain: friction scatter per run, one encoder per disk, stored as a run set.
 
 Each run draws its friction (every disk with friction scattered apart, seeded per run as the
-two-mass virtual runs are: :func:`twomass.plant.experiments.run_rng`), is simulated exactly
-(:func:`twomass.plant.chain_simulate.simulate_chain`) and logged at the profile's period with
-every disk's angle as its encoder reads it. The run set is the two-mass one
+two-mass virtual runs are: :func:`twomass.plant.experiments.run_rng`), is simulated exactly (by the
+batched chain simulator, 25 runs at a time: :func:`twomass.plant.chain_batch.simulate_chain_batch`,
+whose numbers are :func:`twomass.plant.chain_simulate.simulate_chain`'s to rounding) and logged at
+the profile's period with every disk's angle as its encoder reads it. The run set is the two-mass one
 (:mod:`twomass.storage.runs`) with one angle column per disk, ``theta1 … thetan``; its
 ``runset.json`` names the chain (``n_disks``, ``chain``: the arrays) and its ``params`` are the
 chain's numbers by name (``J1 … Jn``, ``k1 … k(n-1)``, ``fc1``, ``fs1``, …).
@@ -21,7 +22,6 @@ from pathlib import Path
 import numpy as np
 
 from twomass.plant.chain import ARRAYS, Chain
-from twomass.plant.chain_simulate import simulate_chain
 from twomass.plant.experiments import new_run_indices, quantize, run_rng
 from twomass.storage.runs import RunSet, RunWriter, create_runset, load, writer_lock
 
@@ -149,8 +149,9 @@ def chain_experiments(
     create_runset(out, source="virtual", profile_t=np.arange(len(u)) * T, profile_u=u, T=T,
                   params=chain_params(chain), extra=meta, existing="append")
     with writer_lock(out):
+        played = _Played(chain, u, T, variation, seed)
         for i in new_run_indices(out, runs, progress, out.name):
-            _play(out, i, seed, chain, u, T, variation)
+            _write(out, i, seed, chain, u, T, variation, played.run(i, runs))
     return load(out)
 
 
@@ -159,16 +160,60 @@ def _design_summary(design: dict) -> dict:
     return {key: design[key] for key in keys if key in design}
 
 
-def _play(out: Path, i: int, seed: int, chain: Chain, u, T: float, variation: ChainVariation) -> None:
-    """Run ``i``: draw its friction, simulate it exactly, log every encoder at ``T``, write it."""
-    fc, fs, drawn = draw_chain_friction(chain, variation, run_rng(seed, i))
-    tr = simulate_chain(chain, u, T, t_end=len(u) * T + variation.settle, fc=fc, fs=fs)
-    t, x = tr.resample(T)
+class _Played:
+    """The runs simulated :data:`CHUNK` at a time by the batched chain simulator (each run's friction
+    drawn from its own ``run_rng(seed, i)``, as one at a time): a run is written as soon as its chunk
+    is done, so an interruption keeps the chunks before it."""
+
+    def __init__(self, chain: Chain, u, T: float, variation: ChainVariation, seed: int):
+        self.chain, self.u, self.T, self.variation, self.seed = chain, u, T, variation, seed
+        self.first: int | None = None
+        self.chunk: dict = {}
+
+    def run(self, i: int, runs: int) -> dict:
+        """Run ``i`` of ``runs`` planned: its drawn friction, its states at the samples, its events."""
+        if self.first is None:
+            self.first = i
+        if i not in self.chunk:
+            end = min(i + CHUNK, self.first + runs)
+            self.chunk = self._simulate(range(i, end))
+        return self.chunk.pop(i)
+
+    def _simulate(self, indices: range) -> dict:
+        from twomass.plant.chain_batch import ChainBatch, simulate_chain_batch
+
+        draws = [draw_chain_friction(self.chain, self.variation, run_rng(self.seed, i)) for i in indices]
+        batch = ChainBatch.around(self.chain, fc=[d[0] for d in draws], fs=[d[1] for d in draws])
+        tf = len(self.u) * self.T
+        out = simulate_chain_batch(batch, self.u, self.T, t_end=tf + self.variation.settle, states=True)
+        t = _sample_instants(self.T, float(out.t[-1]))
+        if np.abs(out.t[: t.size] - t).max() > 1e-9:
+            raise RuntimeError("the batched runs' instants are off the sample grid")  # a bug, not an input
+        runs = {}
+        for j, i in enumerate(indices):
+            disks = [d + 1 for d in np.nonzero(batch.friction()[j])[0]]
+            runs[i] = {"drawn": draws[j][2], "t": t, "x": out.x[j, : t.size],
+                       "events": len(out.events_of(j)), "reversed": bool(out.reversed[j, 0]),
+                       "stops": {f"disk{d}": int(out.stops_before(tf - 1e-9, disk=d)[j]) for d in disks}}
+        return runs
+
+
+#: Runs simulated together.
+CHUNK = 25
+
+
+def _sample_instants(T: float, t_end: float) -> np.ndarray:
+    """The logged instants: every multiple of ``T`` (s) up to ``t_end`` (as ``ChainTrajectory.resample``)."""
+    times = np.arange(0.0, t_end + T * 1e-9, T)
+    return times[times <= t_end + 1e-12]
+
+
+def _write(out: Path, i: int, seed: int, chain: Chain, u, T: float, variation: ChainVariation, run: dict) -> None:
+    """Run ``i``: every encoder at ``T`` (quantised), the held torque, the true states; written."""
+    t, x = run["t"], run["x"]
     held = np.r_[u, 0.0][np.minimum(np.floor(t / T + 1e-9).astype(int), len(u))]
     n = chain.n
     angles = quantize(x[:, :n], variation.counts_per_rev)
-    stops = {f"disk{d}": tr.sticks(d, before=len(u) * T - 1e-9) for d in tr.friction_disks}
-    with RunWriter(out, i, run_columns(n), meta={"seed": [seed, i], "friction": drawn}) as w:
+    with RunWriter(out, i, run_columns(n), meta={"seed": [seed, i], "friction": run["drawn"]}) as w:
         w.extend(np.column_stack([t, angles, held, x]))
-        w.finish({"events": len(tr.events), "stops_before_tf_true": stops,
-                  "reversed_true": bool(tr.reversed(1))})
+        w.finish({"events": run["events"], "stops_before_tf_true": run["stops"], "reversed_true": run["reversed"]})
