@@ -17,11 +17,11 @@ import sys
 from pathlib import Path
 
 from twomass.cli.inputs import check_writable, given_value, robust_names
-from twomass.cli.options import EXIT_INFEASIBLE, EXIT_OK, BadInput
+from twomass.cli.options import EXIT_BAD_INPUT, EXIT_INFEASIBLE, EXIT_OK, BadInput
 from twomass.cli.output import check_finite, undefined_as_null
 
 __all__ = ["is_chain_file", "run", "simulate", "analyze", "compare", "feedback", "identify", "rig_sim_inputs",
-           "rig_run_inputs", "sweep_plant", "monte_carlo"]
+           "rig_run_inputs", "sweep_plant", "monte_carlo", "identify_on_rig"]
 
 #: The design options a chain design applies.
 APPLIED = {"params", "theta", "umax", "T", "robust", "robust_order", "json", "out", "command", "func", "plant_source"}
@@ -685,22 +685,25 @@ def identify(args, sets) -> int:
     return EXIT_OK
 
 
-def _identified_file(fit, model, sets) -> str:
-    """A chain plant file of the fit: J, k and disk 1's fc identified; fs, c, b the model's."""
+def _identified_file(fit, model, sets, fs1: float | None = None, how: str = "--from-runs") -> str:
+    """A chain plant file of the fit: J, k and disk 1's fc identified (and fs₁ from a ramp when
+    given); fs (else), c, b the model's."""
     def arr(values):
         return "[" + ", ".join(repr(float(v)) for v in values) + "]"
 
     fc = [fit.fc, *model.fc[1:]]
-    fs = [max(model.fs[0], fit.fc), *model.fs[1:]]
-    lines = [f"# identified by twomass identify --from-runs from {len(sets)} run set(s), {fit.runs} runs",
+    fs = [max(model.fs[0] if fs1 is None else fs1, fit.fc), *model.fs[1:]]
+    fs_note = ("disk 1's from the break-away ramp (an upper bound by a sample or two); the others the model's"
+               if fs1 is not None else "not identified: the model's (at least fc)")
+    lines = [f"# identified by twomass identify {how} from {len(sets)} run set(s), {fit.runs} runs",
              "# 95 % intervals (bootstrap over runs, counts' bias corrected):",
              *(f"#   J{i} {lo!r} .. {hi!r}" for i, (lo, hi) in enumerate(fit.J_interval, start=1)),
              *(f"#   k{i} {lo!r} .. {hi!r}" for i, (lo, hi) in enumerate(fit.k_interval, start=1)),
              f'name = "identified from {sets[0].path.name}"',
              f"J = {arr(fit.J)}", f"k = {arr(fit.k)}", f"c = {arr(model.c)}", f"b = {arr(model.b)}",
              f"fc = {arr(fc)}   # disk 1's identified (mean of the runs); the others the model's",
-             f"fs = {arr(fs)}   # not identified: the model's (at least fc)"]
-    design = sets[0].meta.get("design")
+             f"fs = {arr(fs)}   # {fs_note}"]
+    design = sets[0].meta.get("design") if hasattr(sets[0], "meta") else None
     if isinstance(design, dict) and all(k in design for k in ("theta_f", "umax", "T")):
         lines += ["", "[design]", f"theta_f = {design['theta_f']!r}", f"umax = {design['umax']!r}",
                   f"T = {design['T']!r}"]
@@ -787,3 +790,65 @@ def _mc_scatter(args, chain):
         raise BadInput(str(exc).replace("plant spread", "--plant-spread").replace("plant offset", "--plant-error")) \
             from None
     return spread, offset
+
+
+# -- identify --port ---------------------------------------------------------------------------------
+def identify_on_rig(args) -> int:
+    """``identify --port P --params CHAIN.toml``: the ramp and the torque pulses on the rig, the pulses
+    kept as run sets, every J and k fitted (:mod:`twomass.identification.chain_rig`); ``--out`` a
+    chain plant file."""
+    from twomass.cli.inputs import rig_config
+    from twomass.identification.chain_rig import identify_chain_on_rig, plan_pulses
+    from twomass.plant.chain import read_chain
+    from twomass.rig.interface import RigError
+    from twomass.rig.mvp import MvpRig
+    from twomass.rig.runner import RunRefused, safe_stop, signals_raise_once
+    from twomass.storage.runs import write_text_atomically
+
+    try:
+        chain, design, name = read_chain(args.params)
+    except ValueError as exc:
+        raise BadInput(str(exc)) from None
+    T = design.get("T", design.get("hardware_period"))
+    if T is None:
+        raise BadInput(f"{args.params}: its [design] table gives no T (the experiments' period, s); add T = ...")
+    cfg = rig_config(args, plant_umax=design.get("umax"))
+    check_writable(args.out)
+    sets_out = Path(args.sets_out) if args.sets_out else Path(args.out).with_suffix("").with_name(
+        Path(args.out).stem + "_pulses")
+    if sets_out.exists():
+        raise BadInput(f"--sets-out {sets_out} exists: the pulses' run sets go to a new folder (nothing is overwritten)")
+    try:
+        plan_pulses(chain, cfg, T)
+    except ValueError as exc:
+        raise BadInput(str(exc)) from None
+    with signals_raise_once():
+        try:
+            rig = MvpRig(args.port, cfg, disks=chain.n)
+        except RigError as exc:
+            print(f"twomass identify: {exc}", file=sys.stderr)
+            return EXIT_INFEASIBLE
+        try:
+            res = identify_chain_on_rig(rig, cfg, chain, sets_out, T=T)
+        except RunRefused as exc:
+            print(f"twomass identify: refused: {exc}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        except BaseException as exc:  # noqa: BLE001 - Ctrl-C, SIGTERM, link faults, a fit that fails: stop, say it
+            stop = safe_stop(rig)
+            what = "interrupted" if isinstance(exc, KeyboardInterrupt) else f"{type(exc).__name__}: {exc}"
+            kept = f"; the runs done are in {sets_out}" if sets_out.exists() else ""
+            print(f"twomass identify: aborted: {what}; {stop}{kept}", file=sys.stderr)
+            return EXIT_INFEASIBLE
+        finally:
+            rig.close()
+    from twomass.storage.runs import load
+
+    sets = [load(p) for p in res.sets]
+    write_text_atomically(args.out, _identified_file(res.fit, chain, sets, fs1=res.fs1, how=f"--port {args.port}"))
+    if args.json:
+        print(json.dumps(res.to_json() | {"out": str(args.out), "plant_name": name}))
+    else:
+        print("\n".join(res.lines()))
+        print(f"wrote {args.out} (c, b and the other disks' friction: {args.params}'s, not identified); "
+              f"the pulses' run sets are in {sets_out}")
+    return EXIT_OK

@@ -47,6 +47,11 @@ def add(sub) -> None:
         action="store_true",
         help="--from-runs: leave incomplete runs out (named) instead of refusing the sets",
     )
+    i.add_argument("--params", metavar="CHAIN.toml",
+                   help="--port on a chain of more than two disks: its plant file (the disks, disk 1's friction, "
+                        "the period in [design]); the pulses are sized on it and its c, b are kept")
+    i.add_argument("--sets-out", metavar="DIR",
+                   help="--port on a chain: a new folder for the pulses' run sets (default: beside --out)")
     i.add_argument("--config", metavar="RIG.toml", help="rig configuration")
     i.add_argument("--time-factor", type=float, metavar="F", help="virtual rigs only: its clock factor")
     add_clock_option(i)
@@ -54,13 +59,15 @@ def add(sub) -> None:
 
 
 def run(args) -> int:
+    _check_chain_options(args)
     if args.from_runs:
         return _identify_from_runs(args)
-    for name in ("start",):
-        if getattr(args, name) is not None:
-            raise BadInput(f"--{name} applies to --from-runs only")
-    if args.skip_incomplete:
-        raise BadInput("--skip-incomplete applies to --from-runs only")
+    if args.start is not None or args.skip_incomplete:
+        raise BadInput(f"--{'start' if args.start is not None else 'skip-incomplete'} applies to --from-runs only")
+    if args.params:  # a chain on its rig: the ramp, torque pulses as run sets, every J and k
+        from twomass.cli.chain import identify_on_rig
+
+        return identify_on_rig(args)
     from twomass.identification.identify import identify
     from twomass.rig.interface import RigError
     from twomass.rig.mvp import MvpRig
@@ -109,6 +116,20 @@ def run(args) -> int:
         print(res.table())
         print(f"rms residual {res.rms_counts:.3g} counts; written to {args.out}")
     return EXIT_OK
+
+
+def _check_chain_options(args) -> None:
+    """``--params`` (a chain's file) and ``--sets-out`` go with ``--port``, and a chain of more than two disks."""
+    if args.params and not args.port:
+        raise BadInput("--params applies to --port (a chain's experiments); run sets name the chain they were played on")
+    if args.sets_out and not args.params:
+        raise BadInput("--sets-out applies to --port with --params CHAIN.toml (a chain's pulses)")
+    if args.params:
+        from twomass.cli.chain import is_chain_file
+
+        if not is_chain_file(args.params):
+            raise BadInput(f"--params {args.params}: not a chain of more than two disks; the two-mass identification "
+                           "on the rig needs no plant file")
 
 
 def _identify_from_runs(args) -> int:

@@ -142,6 +142,15 @@ def _run_equations(theta: np.ndarray, u: np.ndarray, T: float, step: float) -> l
 
 def _solve(equations: list, n: int, runs: int) -> np.ndarray:
     """Least squares over every run's equations: ``[J1 … Jn, k1 … k(n−1), fc_run1 … fc_runR]``."""
+    A, b = _solve_matrix(equations, n, runs)
+    scale = np.abs(A).max(axis=0)
+    scale[scale == 0] = 1.0
+    x, *_ = np.linalg.lstsq(A / scale, b, rcond=None)
+    return x / scale
+
+
+def _solve_matrix(equations: list, n: int, runs: int) -> tuple[np.ndarray, np.ndarray]:
+    """The stacked equations of every run: columns ``[J1 … Jn, k1 … k(n−1), fc_run1 … fc_runR]``."""
     blocks, rhs = [], []
     for r, per_disk in enumerate(equations):
         for i, rows, b in per_disk:
@@ -155,11 +164,7 @@ def _solve(equations: list, n: int, runs: int) -> np.ndarray:
                 m[:, 2 * n - 1 + r] = 1.0  # + fc of this run
             blocks.append(m)
             rhs.append(b)
-    A, b = np.vstack(blocks), np.concatenate(rhs)
-    scale = np.abs(A).max(axis=0)
-    scale[scale == 0] = 1.0
-    x, *_ = np.linalg.lstsq(A / scale, b, rcond=None)
-    return x / scale
+    return np.vstack(blocks), np.concatenate(rhs)
 
 
 def identify_chain(runsets) -> ChainFit:
@@ -244,10 +249,36 @@ def _quantisation_bias(runsets, chain, x: np.ndarray) -> tuple[np.ndarray, np.nd
 
 
 def _bootstrap(equations: list, n: int) -> np.ndarray:
-    """The J and k of :data:`RESAMPLES` fits on runs drawn with replacement (seeded)."""
+    """The J and k of :data:`RESAMPLES` fits on runs drawn with replacement (seeded).
+
+    Each run's equations are reduced once to their QR factor (``R``, ``Qᵀb``: the same least squares
+    in ``2n`` rows, its fc column its own), so a resample's fit solves the stacked factors of its
+    runs — the fit :func:`_solve` makes of the runs' equations, to rounding, in a few hundred rows."""
+    factors = [_factor(per_disk, n) for per_disk in equations]
     rng = np.random.default_rng(SEED)
     out = np.empty((RESAMPLES, 2 * n - 1))
     for b in range(RESAMPLES):
         pick = rng.integers(0, len(equations), len(equations))
-        out[b] = _solve([equations[i] for i in pick], n, len(pick))[: 2 * n - 1]
+        out[b] = _solve_factors([factors[i] for i in pick], n)
     return out
+
+
+def _factor(per_disk: list, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """One run's equations as ``(R, Qᵀb)`` over ``[J1 … Jn, k1 … k(n−1), fc]``."""
+    A, b = _solve_matrix([per_disk], n, 1)
+    Q, R = np.linalg.qr(A)
+    return R, Q.T @ b
+
+
+def _solve_factors(factors: list, n: int) -> np.ndarray:
+    """``[J1 … Jn, k1 … k(n−1)]`` of the runs whose factors are ``factors`` (each its own fc)."""
+    p, runs = 2 * n - 1, len(factors)
+    A = np.zeros((runs * (p + 1), p + runs))
+    b = np.zeros(runs * (p + 1))
+    for r, (R, c) in enumerate(factors):
+        rows = slice(r * (p + 1), (r + 1) * (p + 1))
+        A[rows, :p], A[rows, p + r], b[rows] = R[:, :p], R[:, p], c
+    scale = np.abs(A).max(axis=0)
+    scale[scale == 0] = 1.0
+    x, *_ = np.linalg.lstsq(A / scale, b, rcond=None)
+    return (x / scale)[:p]

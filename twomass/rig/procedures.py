@@ -23,7 +23,8 @@ __all__ = ["Record", "record", "ramp_breakaway", "torque_steps"]
 
 @dataclass(frozen=True)
 class Record:
-    """One identification experiment: commands and readings (rig time, s; N·m; rad)."""
+    """One identification experiment: commands and readings (rig time, s; N·m; rad), every disk's
+    angle in ``angles`` (disks 1 and 2 also as ``theta1``, ``theta2``)."""
 
     name: str
     t_cmd: np.ndarray
@@ -31,6 +32,7 @@ class Record:
     u: np.ndarray
     theta1: np.ndarray
     theta2: np.ndarray
+    angles: np.ndarray | None = None  # every disk's (samples × n, rad): a chain's third disk on
 
 
 def record(rig: Rig, u, T: float, config: RigConfig, name: str, pause: float = 1.0, stop=None) -> Record:
@@ -59,7 +61,8 @@ def record(rig: Rig, u, T: float, config: RigConfig, name: str, pause: float = 1
     finally:
         safe_stop(rig)
     a = np.asarray(rows, dtype=float)
-    return Record(name, a[:, 0], a[:, 1], a[:, 4], a[:, 2], a[:, 3])
+    n = a.shape[1] - 4  # (t_cmd, t_read, theta1 … thetan, u, lateness)
+    return Record(name, a[:, 0], a[:, 1], a[:, 2 + n], a[:, 2], a[:, 3], a[:, 2 : 2 + n])
 
 
 def ramp_breakaway(
