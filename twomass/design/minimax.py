@@ -137,97 +137,133 @@ class MinimaxResult:
 
 
 def _blocks(problem: DesignProblem, models, N: int, T: float):
-    """Equality rows (dynamics of every model), bounds, and the inequality rows; scaled."""
+    """Equality rows (dynamics of every model), bounds, and the inequality rows; scaled.
+
+    Built as numpy arrays entry for entry in the order of the rows (sample by sample, state by
+    state), so the sparse matrices are those the loops over samples built: the same LP."""
     M = len(models)
     theta = abs(problem.theta_f) or 1.0
     om = theta / (N * T)
     S = np.array([theta, theta, om, om])
     w = 4 * M  # states per sample, all models
     nv = N + N * w + 1  # v (N), states x(2..N+1) per model, beta
-    col_v = np.arange(N)
-
-    def col_x(j, m):  # state block of sample j (2..N+1), model m
-        return N + (j - 2) * w + 4 * m
-
-    rows, cols, vals, b_eq = [], [], [], []
-    ub_rows, ub_cols, ub_vals, b_ub = [], [], [], []
-    r = 0
     fc = problem.params.fc
-    grids = []
-    for m, (_, plant) in enumerate(models):
-        A, B = state_space(plant)
-        Ad, Bd = zoh(A, B, T)
-        As = Ad * (S[None, :] / S[:, None])
-        bs = Bd[:, 0] / S
-        grids.append(sub_grid(problem.replace(params=plant), T))
-        for j in range(1, N + 1):  # x(j+1) = Ad x(j) + Bd (umax v_j - fc)
-            for i in range(4):
-                rows.append(r + i)
-                cols.append(col_x(j + 1, m) + i)
-                vals.append(1.0)
-                rows.append(r + i)
-                cols.append(col_v[j - 1])
-                vals.append(-bs[i] * problem.umax)
-                if j >= 2:
-                    for c in range(4):
-                        if As[i, c] != 0.0:
-                            rows.append(r + i)
-                            cols.append(col_x(j, m) + c)
-                            vals.append(-As[i, c])
-            b_eq.extend(-bs * fc)
-            r += 4
-    A_eq = sp.csr_array((vals, (rows, cols)), shape=(r, nv))
+    eq = [_dynamics_rows(problem, plant, m, N, T, S, w) for m, (_, plant) in enumerate(models)]
+    r = 4 * N * M
+    rows = np.concatenate([e[0] + 4 * N * m for m, e in enumerate(eq)])
+    A_eq = sp.csr_array((np.concatenate([e[2] for e in eq]), (rows, np.concatenate([e[1] for e in eq]))),
+                        shape=(r, nv))
+    b_eq = np.concatenate([np.tile(-e[3] * fc, N) for e in eq])
     lo = np.full(nv, -np.inf)
     hi = np.full(nv, np.inf)
-    lo[col_v] = problem.umin / problem.umax
-    hi[col_v] = 1.0
+    lo[:N] = problem.umin / problem.umax
+    hi[:N] = 1.0
     lo[0] = problem.fs_first / problem.umax
     lo[-1] = 0.0
     target = problem.target() / S
-    t0 = col_x(N + 1, 0)
+    t0 = _col_x(N, w, N + 1, 0)
     lo[t0 : t0 + 4] = hi[t0 : t0 + 4] = target
-    q = 0
+    ub = _Rows()
     for m, (_, plant) in enumerate(models):
         if problem.velocity_constraint:
-            # eps, plus the friction band's margin for this plant outside the landing window
-            at_floor, inside_floor = velocity_floors(problem.replace(params=plant), N, T)
-            for jj, j in enumerate(range(2, N + 1)):
-                lo[col_x(j, m) + 2] = max(lo[col_x(j, m) + 2], at_floor[jj] / S[2])
-            g = grids[m]
-            for i in range(g.tau.size):  # omega1 inside sample j from x(j), v_j (j = 2..N)
-                floor = inside_floor[:, i]
-                for jj, j in enumerate(range(2, N + 1)):
-                    for c in range(4):
-                        ub_rows.append(q)
-                        ub_cols.append(col_x(j, m) + c)
-                        ub_vals.append(-g.phi[i, c] * S[c] / S[2])
-                    ub_rows.append(q)
-                    ub_cols.append(col_v[j - 1])
-                    ub_vals.append(-g.gam[i] * problem.umax / S[2])
-                    b_ub.append((-floor[jj] - g.gam[i] * fc) / S[2])
-                    q += 1
+            _velocity_rows(ub, lo, problem.replace(params=plant), m, N, T, S, w)
         if problem.spring_torque_max is not None:  # +-(theta1 - theta2) <= cap / k at samples 2..N
             for j in range(2, N + 1):
                 for sign in (1.0, -1.0):
-                    ub_rows += [q, q]
-                    ub_cols += [col_x(j, m), col_x(j, m) + 1]
-                    ub_vals += [sign, -sign]
-                    b_ub.append(problem.spring_torque_max / (plant.k * S[0]))
-                    q += 1
+                    ub.add([_col_x(N, w, j, m), _col_x(N, w, j, m) + 1], [sign, -sign],
+                           problem.spring_torque_max / (plant.k * S[0]))
         if m == 0:
             continue
         wn = natural_frequencies(plant)[1]
-        end = col_x(N + 1, m)
+        end = _col_x(N, w, N + 1, m)
         # +-(theta1 - theta2) <= beta, +-(omega1 - omega2) / wn <= beta  (rad; states scaled by S)
         for a, b, scale in ((0, 1, S[0]), (2, 3, S[2] / wn)):
             for sign in (1.0, -1.0):
-                ub_rows += [q, q, q]
-                ub_cols += [end + a, end + b, nv - 1]
-                ub_vals += [sign * scale, -sign * scale, -1.0]
-                b_ub.append(0.0)
-                q += 1
-    A_ub = sp.csr_array((ub_vals, (ub_rows, ub_cols)), shape=(q, nv))
-    return A_eq, np.asarray(b_eq), A_ub, np.asarray(b_ub), lo, hi
+                ub.add([end + a, end + b, nv - 1], [sign * scale, -sign * scale, -1.0], 0.0)
+    A_ub = ub.matrix(nv)
+    return A_eq, b_eq, A_ub, ub.rhs(), lo, hi
+
+
+def _col_x(N: int, w: int, j, m: int):
+    """Column of the state block of sample ``j`` (2..N+1) of model ``m``."""
+    return N + (j - 2) * w + 4 * m
+
+
+def _dynamics_rows(problem: DesignProblem, plant, m: int, N: int, T: float, S: np.ndarray, w: int):
+    """``x(j+1) = Ad x(j) + Bd (umax v_j - fc)`` for j = 1..N of model ``m``, scaled: its entries
+    ``(rows, cols, vals)`` (rows from 0) in row order, and the scaled ``Bd``."""
+    A, B = state_space(plant)
+    Ad, Bd = zoh(A, B, T)
+    As = Ad * (S[None, :] / S[:, None])
+    bs = Bd[:, 0] / S
+    j = np.arange(1, N + 1)[:, None, None]  # sample, state i, entry slot
+    i = np.arange(4)[None, :, None]
+    row = np.broadcast_to(4 * (j - 1) + i, (N, 4, 6))
+    col = np.empty((N, 4, 6), dtype=np.int64)
+    val = np.empty((N, 4, 6))
+    keep = np.ones((N, 4, 6), dtype=bool)
+    col[:, :, 0], val[:, :, 0] = (_col_x(N, w, j + 1, m) + i)[:, :, 0], 1.0  # x(j+1)
+    col[:, :, 1], val[:, :, 1] = j[:, :, 0] - 1, np.broadcast_to(-bs * problem.umax, (N, 4))  # v_j
+    c = np.arange(4)
+    col[:, :, 2:] = (_col_x(N, w, j, m) + c[None, None, :])  # - As x(j), from j = 2 on
+    val[:, :, 2:] = -As[None, :, :]
+    keep[:, :, 2:] = (As != 0.0)[None, :, :] & (j >= 2)
+    return row[keep], col[keep], val[keep], bs
+
+
+class _Rows:
+    """Inequality rows gathered in order: entries and right-hand sides."""
+
+    def __init__(self):
+        self.rows, self.cols, self.vals, self.b = [], [], [], []
+        self.q = 0
+
+    def add(self, cols, vals, b: float) -> None:
+        self.rows.append(np.full(len(cols), self.q))
+        self.cols.append(np.asarray(cols, dtype=np.int64))
+        self.vals.append(np.asarray(vals, dtype=float))
+        self.b.append(np.array([b]))
+        self.q += 1
+
+    def add_block(self, rows, cols, vals, b) -> None:
+        """Rows numbered from 0 in ``rows`` (in order), appended after those so far."""
+        self.rows.append(rows.ravel() + self.q)
+        self.cols.append(cols.ravel())
+        self.vals.append(vals.ravel())
+        self.b.append(np.asarray(b).ravel())
+        self.q += int(np.asarray(b).size)
+
+    def matrix(self, nv: int):
+        def cat(parts, dtype):
+            return np.concatenate(parts) if parts else np.zeros(0, dtype)
+
+        return sp.csr_array((cat(self.vals, float), (cat(self.rows, np.int64), cat(self.cols, np.int64))),
+                            shape=(self.q, nv))
+
+    def rhs(self) -> np.ndarray:
+        return np.concatenate(self.b) if self.b else np.zeros(0)
+
+
+def _velocity_rows(ub: _Rows, lo: np.ndarray, problem: DesignProblem, m: int, N: int, T: float, S, w: int) -> None:
+    """omega1 at samples 2..N (bounds) and inside them on the sub-grid (rows), eps plus the friction
+    band's margin for this plant outside the landing window."""
+    at_floor, inside_floor = velocity_floors(problem, N, T)
+    j = np.arange(2, N + 1)
+    cols = _col_x(N, w, j, m) + 2
+    lo[cols] = np.maximum(lo[cols], at_floor / S[2])
+    g, fc, umax = sub_grid(problem, T), problem.params.fc, problem.umax
+    if not g.tau.size or N < 2:
+        return
+    n_tau, n_j = g.tau.size, N - 1
+    rows = np.broadcast_to((np.arange(n_tau)[:, None] * n_j + np.arange(n_j)[None, :])[:, :, None], (n_tau, n_j, 5))
+    col = np.empty((n_tau, n_j, 5), dtype=np.int64)
+    val = np.empty((n_tau, n_j, 5))
+    col[:, :, :4] = (_col_x(N, w, j, m)[:, None] + np.arange(4)[None, :])[None, :, :]
+    val[:, :, :4] = (-g.phi * S[None, :] / S[2])[:, None, :]
+    col[:, :, 4] = (j - 1)[None, :]
+    val[:, :, 4] = (-g.gam * umax / S[2])[:, None]
+    b = (-inside_floor.T - g.gam[:, None] * fc) / S[2]  # (n_tau, n_j)
+    ub.add_block(rows, col, val, b)
 
 
 #: Solvers of :func:`minimax`: Clarabel (default; a direct sparse interior point, linear in the
