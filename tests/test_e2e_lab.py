@@ -112,11 +112,12 @@ def test_slider_redraws_the_design(lab, tmp_path):
             page.goto(f"{lab}/lab/tree/02_lp_design.ipynb?token=twomass")
             page.wait_for_selector(".jp-Notebook .jp-Cell", timeout=90_000)
             select = page.get_by_role("button", name="Select", exact=True)  # the kernel dialog, if any
-            try:
-                select.wait_for(timeout=15_000)
-                select.click()
-            except Exception:  # noqa: BLE001 - no dialog: the kernel started by itself
-                pass
+            idle = page.locator(".jp-Notebook-ExecutionIndicator[data-status='idle']")
+            deadline = time.monotonic() + 90
+            while not idle.count() and time.monotonic() < deadline:  # whichever comes first
+                if select.count() and select.first.is_visible():
+                    select.first.click()
+                time.sleep(0.2)
             page.wait_for_selector(".jp-Notebook-ExecutionIndicator[data-status='idle']", timeout=90_000)
             page.get_by_role("menuitem", name="Run", exact=True).click()
             page.get_by_text("Run All Cells", exact=True).click()
