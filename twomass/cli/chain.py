@@ -24,7 +24,8 @@ __all__ = ["is_chain_file", "run", "simulate", "analyze", "compare", "feedback",
            "rig_run_inputs", "sweep_plant", "monte_carlo", "identify_on_rig"]
 
 #: The design options a chain design applies.
-APPLIED = {"params", "theta", "umax", "T", "robust", "robust_order", "json", "out", "command", "func", "plant_source"}
+APPLIED = {"params", "theta", "umax", "T", "robust", "robust_order", "friction_range", "json", "out", "command", "func",
+           "plant_source"}
 
 #: The simulate options a chain simulation applies.
 SIMULATE_APPLIED = {"profile", "params", "theta", "settle", "json", "plot", "runs", "seed", "out", "feedback",
@@ -70,7 +71,7 @@ def _refuse_unapplied(
     args,
     defaults: dict,
     applied=APPLIED,
-    takes="a chain design takes --theta, --umax, --T, --robust, --robust-order, --json and --out",
+    takes="a chain design takes --theta, --umax, --T, --robust, --robust-order, --friction-range, --json and --out",
     why="is not applied to a chain of disks yet (it applies to the two-mass plant)",
 ) -> None:
     given = [
@@ -108,9 +109,11 @@ def _problem(args):
     chain, theta_f, umax, T, name = _move(args)
     if args.robust_order is not None and not args.robust:
         raise BadInput("--robust-order goes with --robust (the parameters whose sensitivities vanish)")
+    if args.friction_range is not None and not (math.isfinite(args.friction_range) and 0 <= args.friction_range < 0.5):
+        raise BadInput(f"--friction-range {args.friction_range!r}: a relative band 0 ≤ DELTA < 0.5 (0.1: fc1 within ±10 %)")
     try:
         problem = ChainProblem(chain, theta_f, umax, robust=robust_names(args.robust),
-                               robust_order=args.robust_order or 1)
+                               robust_order=args.robust_order or 1, friction_range=args.friction_range or 0.0)
     except ValueError as exc:
         raise BadInput(str(exc)) from None
     return problem, T, name
@@ -197,10 +200,27 @@ def _print_text(design, name: str, check: dict) -> None:
         f"check (exact stick–slip simulation): every disk ends {fmt(check['exact_final_error'], '', 2)} of θf "
         f"from rest at θf; disk 1 stops {check['exact_events_before_tf']} times before tf"
     )
+    if pr.friction_range:
+        _print_band(design)
+        robust += f", friction band ±{pr.friction_range:g}"
     print(
         f"designed for: θf {fmt(pr.theta_f, 'rad')}, Umax {fmt(pr.umax, 'N·m')}, T {fmt(design.T, 's')}, "
         f"plant {name}, {robust}"
     )
+
+
+def _print_band(design) -> None:
+    """The band's corners by the exact simulation, and the final error no input removes."""
+    from twomass.core.quantity import fmt
+    from twomass.design.chain import landing_samples
+
+    pr, corners = design.problem, design.band()
+    window = landing_samples(pr, design.N) * design.T
+    print(f"friction band ±{pr.friction_range:g} (exact stick–slip simulation at fc₁, fs₁ × (1 ± {pr.friction_range:g})): "
+          f"disk 1 stops {max(c['stops'] for c in corners)} times before the landing window (the last "
+          f"{fmt(window, 's')}); least ω₁ there {fmt(min(c['omega1_min'] for c in corners), 'rad/s', 3)}; final error "
+          f"at the corners up to {fmt(max(c['final_error'] for c in corners), 'rad', 3)}, of which "
+          f"{fmt(max(design.friction_error_bound()), 'rad', 3)} no input removes (the band's edge)")
 
 
 def _write(path, design, record: dict) -> None:

@@ -34,7 +34,8 @@ import numpy as np
 from twomass.plant.chain import Chain, parameter_index
 from twomass.plant.model import zoh
 
-__all__ = ["ChainProblem", "ChainDesign", "ChainTrial", "solve_chain", "min_time_chain", "expand_robust", "polish"]
+__all__ = ["ChainProblem", "ChainDesign", "ChainTrial", "solve_chain", "min_time_chain", "expand_robust", "polish",
+           "band_margins", "friction_response", "landing_samples"]
 
 #: Horizons below the first "N feasible, N − 1 infeasible" pair that the search solves as well.
 DEFAULT_WINDOW = 64
@@ -95,6 +96,13 @@ class ChainProblem:
         Velocity floor on disk 1, rad/s.
     substep : float
         Sub-grid step of the floor between samples, s (0: at the samples only).
+    friction_range : float
+        Friction band ``δ`` (relative, 0 ≤ δ < 0.5): disk 1 keeps sliding for every constant friction
+        within ``fc1 (1 ± δ)`` until the landing window (the last ``δ`` of the move), and ``u(0)``
+        breaks ``fs1 (1 + δ)``. While disk 1 slides, a friction ``fc1 + d`` moves every state by
+        ``−d G(t)``, ``G`` the chain's response to a unit torque on disk 1 — the same for every
+        input — so the band is the nominal LP with the floor raised by ``δ fc1 |G_ω1(t)|``
+        (:func:`band_margins`), as the two-mass design's.
 
     Raises
     ------
@@ -110,9 +118,13 @@ class ChainProblem:
     eps: float = DEFAULT_EPS
     substep: float = DEFAULT_SUBSTEP
     robust_order: int = 1
+    friction_range: float = 0.0
 
     def __post_init__(self) -> None:
         ch = self.chain
+        d = self.friction_range
+        if isinstance(d, bool) or not isinstance(d, int | float) or not (math.isfinite(d) and 0 <= d < 0.5):
+            raise ValueError(f"friction_range = {d!r}: a relative band 0 ≤ δ < 0.5 (0.1: fc1 within ±10 %)")
         for i in range(1, ch.n):
             if ch.fc[i] or ch.fs[i]:
                 raise ValueError(
@@ -121,8 +133,9 @@ class ChainProblem:
                 )
         if not (math.isfinite(self.theta_f) and self.theta_f > 0):
             raise ValueError(f"theta_f = {self.theta_f!r} rad: a chain design moves forward; give a positive target")
-        if not (math.isfinite(self.umax) and self.umax > ch.fs[0]):
-            raise ValueError(f"umax = {self.umax!r} N·m must be above fs1 = {ch.fs[0]!r} N·m: disk 1 never breaks away")
+        if not (math.isfinite(self.umax) and self.umax > ch.fs[0] * (1 + d)):
+            raise ValueError(f"umax = {self.umax!r} N·m must be above fs1 (1 + δ) = {ch.fs[0] * (1 + d)!r} N·m: disk 1 "
+                             "never breaks away")
         object.__setattr__(self, "robust", expand_robust(self.robust, ch.n))
         if isinstance(self.robust_order, bool) or self.robust_order not in (1, 2):
             raise ValueError(f"robust_order must be 1 or 2, got {self.robust_order!r}")
@@ -258,6 +271,41 @@ class ChainDesign:
             "exact_events_before_tf": len(early),
         }
 
+    def band(self) -> list[dict]:
+        """The exact stick–slip simulation at the band's four corners (``fc1 (1 ± δ)`` with
+        ``fs1 (1 ± δ)``, fs ≥ fc kept): ``fc1``, ``fs1`` (N·m), ``stops`` (disk 1's before the landing
+        window, which a band design promises are none), ``omega1_min`` (rad/s, there, 16 points a
+        sample) and ``final_error`` (rad, the largest of every disk's at rest); [] without a band."""
+        pr = self.problem
+        d = pr.friction_range
+        if not d or self.N is None:
+            return []
+        from twomass.plant.chain_simulate import simulate_chain
+
+        ch, n = pr.chain, pr.chain.n
+        end = (self.N - landing_samples(pr, self.N)) * self.T
+        times = np.linspace(0.0, end, 16 * self.N + 1)[1:]
+        out = []
+        for a in (-1, 1):
+            for b in (-1, 1):
+                fc = ch.fc[0] * (1 + a * d)
+                fs = max(ch.fs[0] * (1 + b * d), fc)
+                tr = simulate_chain(ch, self.u, self.T, t_end=self.tf + SETTLE, fc=(fc, *ch.fc[1:]), fs=(fs, *ch.fs[1:]))
+                out.append({"fc1": fc, "fs1": fs, "stops": tr.sticks(1, before=end - 1e-9),
+                            "omega1_min": float(tr.at(times)[:, n].min()),
+                            "final_error": float(np.abs(tr.x[-1, :n] - pr.theta_f).max())})
+        return out
+
+    def friction_error_bound(self) -> list[float] | None:
+        """Every disk's final angle error at the band's edge, rad: ``δ fc1 |G_θi(tf)|``, the same for
+        every input of this horizon (the part of the friction scatter no open-loop design removes);
+        None without a band."""
+        pr = self.problem
+        if not pr.friction_range or self.N is None:
+            return None
+        G = friction_response(pr.chain, self.T, self.N)
+        return [float(pr.friction_range * pr.chain.fc[0] * abs(v)) for v in G[-1, : pr.chain.n]]
+
     def plot(self, ax=None, title: str | None = None, path=None):
         """The profile, every disk's angle and every spring's torque at the samples
         (:func:`twomass.analysis.plots.plot_chain_design`); returns its ``Plot``."""
@@ -272,12 +320,14 @@ class ChainDesign:
         return {
             "feasible": self.feasible, "n_disks": ch.n, "tf": self.tf if self.feasible else None, "N": self.N,
             "T": self.T, "theta_f": pr.theta_f, "umax": pr.umax, "robust": list(pr.robust),
-            "robust_order": pr.robust_order, "eps": pr.eps,
+            "robust_order": pr.robust_order, "eps": pr.eps, "friction_range": pr.friction_range,
             "substep": pr.substep, "certificate": self.certificate(), "proved_least": self.proved_least,
             "scanned_infeasible": list(self.scanned), "undecided": list(self.undecided),
             "rigid_body_N": self.rigid_body_N, "relaxed_N": self.relaxed_N, "ceiling_N": self.ceiling,
             "lp_solves": len(self.trials), "seconds": sum(t.seconds for t in self.trials),
             "check": check, "plant": ch.arrays(),
+            **({"band": self.band(), "friction_error_bound": self.friction_error_bound(),
+                "landing_samples": landing_samples(pr, self.N)} if pr.friction_range and self.feasible else {}),
             "u": [float(v) for v in self.u],
         }
 
@@ -370,8 +420,9 @@ def solve_chain(problem: ChainProblem, T: float, N: int, decision_only: bool = F
         A_ub = sparse.hstack([A_ub, sparse.csr_matrix((A_ub.shape[0], 2 * r))], format="csr")
     lo, hi = np.full(nv, -np.inf), np.full(nv, np.inf)
     lo[:N], hi[:N] = 0.0, 1.0
-    lo[0] = ch.fs[0] / um  # break-away at the first sample
-    lo[N + n:N + (N - 1) * D:D] = problem.eps / sigma[n]  # ω1 ≥ ε at the samples 1 … N-1
+    lo[0] = ch.fs[0] * (1 + problem.friction_range) / um  # break-away at the first sample (the band's top)
+    at_samples, _ = band_margins(problem, T, N, 0)
+    lo[N + n:N + (N - 1) * D:D] = (problem.eps + at_samples) / sigma[n]  # ω1 ≥ ε (+ band) at the samples 1 … N-1
     lo[N + N * D:] = 0.0
     cost = np.r_[np.zeros(N + N * D), np.ones(2 * r)]
     status, x = _phase_one(cost, A_ub, b_ub, A_eq, b_eq, np.c_[lo, hi], decision_only)
@@ -516,8 +567,48 @@ def _floor_rows(problem: ChainProblem, T: float, N: int, D: int, sigma: np.ndarr
                            np.broadcast_to(-gain[None, :, None] * um, (samples.size, points, 1))], axis=2)
     ri = np.repeat(np.arange(rows), 2 * n + 1)
     A = sparse.csr_matrix((data.ravel(), (ri, cols.ravel())), shape=(rows, N + N * D))
-    rhs = np.tile(-(problem.eps + gain * fc), samples.size)
+    _, inside = band_margins(problem, T, N, points)
+    rhs = np.tile(-(problem.eps + gain * fc), samples.size) - inside.ravel()
     return A, rhs
+
+
+def landing_samples(problem: ChainProblem, N: int) -> int:
+    """Samples at the end of the move without the band's margin: ``ceil(δ N)`` (as the two-mass
+    design's :func:`twomass.design.lp.landing_samples`)."""
+    return math.ceil(problem.friction_range * N - 1e-9) if problem.friction_range else 0
+
+
+def friction_response(chain: Chain, T: float, N: int) -> np.ndarray:
+    """States at the samples 0 … N under a unit torque on disk 1 from rest, ``(N + 1, 2n)``
+    (rad/(N·m), rad/(s·N·m)): a friction ``fc1 + d`` on a sliding disk 1 moves them by ``−d`` times this."""
+    A, B = chain.matrices()
+    Ad, Bd = _zoh(A, B, T)
+    G = np.zeros((N + 1, A.shape[0]))
+    for j in range(N):
+        G[j + 1] = Ad @ G[j] + Bd
+    return G
+
+
+def band_margins(problem: ChainProblem, T: float, N: int, points: int) -> tuple[np.ndarray, np.ndarray]:
+    """The band's raise of the ω1 floor, rad/s: at the samples 1 … N−1, shape (N − 1,), and on the
+    ``points`` sub-grid points inside the samples 1 … N−2, shape (N − 2, points); ``δ fc1 |G_ω1|``
+    while the margin holds (to ``(N − landing) T``, that instant included), zero after and
+    without a band."""
+    n = problem.chain.n
+    at, inside = np.zeros(max(N - 1, 0)), np.zeros((max(N - 2, 0), points))
+    d = problem.friction_range * problem.chain.fc[0]
+    if not d or N < 2:
+        return at, inside
+    G = friction_response(problem.chain, T, N)
+    last = N - landing_samples(problem, N)
+    j = np.arange(1, N)
+    at = np.where(j <= last, d * np.abs(G[1:N, n]), 0.0)
+    if points and N > 2:
+        flow = _flow(problem.chain, T, np.arange(1, points + 1) / (points + 1))
+        s = np.arange(1, N - 1)
+        resp = np.stack([G[1 : N - 1] @ Ad[n] + Bd[n] for Ad, Bd in flow], axis=1)  # ω1 inside sample s
+        inside = np.where((s < last)[:, None], d * np.abs(resp), 0.0)
+    return at, inside
 
 
 def _recursion(chain: Chain, T: float, u: np.ndarray) -> np.ndarray:
@@ -584,7 +675,8 @@ class _Search:
         from twomass.core import limits
 
         self.problem, self.T = problem, T
-        self.relaxed = dataclasses.replace(problem, eps=0.0, substep=0.0)
+        # fewer constraints than the problem's: no floor, no sub-grid, no band (its break-away is fs1)
+        self.relaxed = dataclasses.replace(problem, eps=0.0, substep=0.0, friction_range=0.0)
         self.trials: list[ChainTrial] = []
         self.solved: dict[tuple, tuple] = {}
         bound = problem.chain.rigid_body_time(problem.theta_f, problem.umax) / T

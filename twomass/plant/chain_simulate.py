@@ -495,6 +495,8 @@ class _Run:
             lo = min(hi, max(lo, 1e-15))
             if g(lo) <= 0:
                 return lo
+        if g(hi) > 0:  # the screen's flow (powers of a sub-step's) put the end at or below zero, the
+            return hi  # direct one a rounding above it: the event is at the sub-step's end
         return brentq(g, lo, hi, xtol=1e-16, rtol=4 * np.finfo(float).eps, maxiter=200)
 
     def trajectory(self, u: np.ndarray, T: float) -> ChainTrajectory:
