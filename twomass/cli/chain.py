@@ -1,4 +1,5 @@
-"""The commands for a chain of more than two disks: ``design`` (the LP or ``--shaper``),
+"""The commands for a chain of more than two disks: ``design`` (the LP, with ``--friction-range``;
+``--robust-range``; or ``--shaper``),
 ``simulate``, ``compare``, ``feedback``, ``sweep``, ``monte-carlo``, ``rig-sim``, ``rig run``,
 ``analyze`` and ``identify --from-runs`` with ``--params CHAIN.toml`` (or chain run sets).
 
@@ -47,6 +48,10 @@ def run(args, defaults: dict) -> int:
     """Design for the chain of ``args.params``: refuse what does not apply, search, report, write."""
     if args.shaper:
         return _shaped(args, defaults)
+    if args.robust_range:
+        return _minimax(args, defaults)
+    if args.residual_bound is not None:
+        raise BadInput("--residual-bound goes with --robust-range")
     _refuse_unapplied(args, defaults)
     problem, T, name = _problem(args)
     if args.out:
@@ -117,6 +122,61 @@ def _problem(args):
     except ValueError as exc:
         raise BadInput(str(exc)) from None
     return problem, T, name
+
+
+#: The design options a chain's design over a range applies.
+MINIMAX_APPLIED = {"params", "theta", "umax", "T", "robust_range", "residual_bound", "json", "out", "command", "func",
+                   "plant_source"}
+
+
+def _minimax(args, defaults: dict) -> int:
+    """``design --params CHAIN.toml --robust-range k=0.2 [--residual-bound RAD]``: one input for every
+    sampled chain, the worst residual at tf least (:mod:`twomass.design.chain_minimax`)."""
+    from twomass.design.chain import ChainProblem
+    from twomass.design.chain_minimax import min_time_chain_minimax, parse_chain_range
+
+    if args.robust:
+        raise BadInput("--robust and --robust-range: a design over a range replaces the sensitivity rows; give one")
+    _refuse_unapplied(args, defaults, MINIMAX_APPLIED,
+                      "a chain's design over a range takes --theta, --umax, --T, --robust-range, --residual-bound, "
+                      "--json and --out")
+    chain, theta_f, umax, T, name = _move(args)
+    if args.residual_bound is not None and not (math.isfinite(args.residual_bound) and args.residual_bound > 0):
+        raise BadInput(f"--residual-bound must be a positive residual (rad), got {args.residual_bound!r}")
+    try:
+        ranges = parse_chain_range(args.robust_range, chain.n)
+        problem = ChainProblem(chain, theta_f, umax)
+    except ValueError as exc:
+        raise BadInput(str(exc)) from None
+    if args.out:
+        check_writable(args.out)
+    res = min_time_chain_minimax(problem, T, ranges, args.residual_bound)
+    out = res.to_json() | {"plant_file": str(args.params), "plant_name": name}
+    if args.json:
+        print(json.dumps(undefined_as_null(out)))
+    elif res.feasible:
+        _print_minimax(res, out, name)
+    if not res.feasible:
+        print(f"twomass design: no design: {res.certificate()}", file=sys.stderr)
+        return EXIT_INFEASIBLE
+    if args.out:
+        _write(args.out, res, out)
+    return EXIT_OK
+
+
+def _print_minimax(res, out: dict, name: str) -> None:
+    from twomass.core.quantity import fmt
+
+    over = ", ".join(f"{k} ±{100 * r:g} %" for k, r in res.ranges.items())
+    print(f"design over {over} for {name} ({res.problem.chain.describe()}): tf = {fmt(res.tf, 's')} "
+          f"(N = {res.N}, T = {fmt(res.T * 1e3, 'ms')}); worst final stretch over {len(res.models)} sampled chains "
+          f"{fmt(res.beta, 'rad', 3)}" + (f" (bound {fmt(res.bound, 'rad', 3)})" if res.bound else "")
+          + f"; {out['lp_solves']} horizons in {fmt(out['seconds'], 's', 3)}")
+    print(f"certificate: {res.certificate()}")
+    print(f"check (exact stick–slip simulation on every sampled chain): disk 1 stops {out['exact_stops']} times before "
+          f"the last sample; worst residual of disk {res.problem.chain.n} {fmt(out['exact_worst_residual'], 'rad', 3)} p-p")
+    print(f"designed for: θf {fmt(res.problem.theta_f, 'rad')}, Umax {fmt(res.problem.umax, 'N·m')}, T {fmt(res.T, 's')}, "
+          f"plant {name}, over {over}")
 
 
 #: The design options a chain's shaped move applies.
