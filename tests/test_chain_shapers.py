@@ -188,7 +188,8 @@ def test_compare_on_a_chain_puts_its_lp_designs_and_shapers_on_one_trade_off(cli
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
     designs = {d["name"]: d for d in out["designs"]}
-    assert list(designs) == ["nominal", "robust k", "robust k, order 2", "ZV", "ZVD", "EI"]
+    assert list(designs) == ["nominal", "robust k", "robust k, order 2", "minimax k ±10 %", "ZV", "ZVD", "EI"]
+    assert designs["minimax k ±10 %"]["valid"]
     assert (tmp_path / "t.png").stat().st_size > 20_000
     lp = [designs[n] for n in ("nominal", "robust k", "robust k, order 2")]
     assert all(d["valid"] and d["stops"] == 0 for d in lp)

@@ -1,7 +1,8 @@
 """Move time against robustness for a chain of n disks (``twomass compare --params CHAIN.toml``).
 
 The chain's design kinds — the LP's nominal design, robust to every spring to first and to second
-order (:mod:`twomass.design.chain`), and the input shapers with one shaper per mode
+order (:mod:`twomass.design.chain`), the design over every spring ±10 % (:mod:`twomass.design.chain_minimax`),
+and the input shapers with one shaper per mode
 (:mod:`twomass.design.chain_shapers`) — each played by the exact stick–slip simulation of the chain
 (:func:`twomass.plant.chain_simulate.simulate_chain`) on :data:`~twomass.analysis.tradeoff.POINTS`
 chains whose every spring is off by the same fraction, over ±10 % and ±20 %. The residual is the last
@@ -10,8 +11,7 @@ mode. Validity and dominance are the two-mass trade-off's (:class:`~twomass.anal
 on the nominal chain disk 1 neither stops nor turns back before tf, and every disk ends within
 :data:`~twomass.analysis.tradeoff.VALID_FINAL_ERROR` of θf.
 
-The two-mass trade-off's minimax and residual-bounded LPs are not built for chains; the result's
-notes say so.
+The two-mass trade-off's residual-bounded LP is not built for chains; the result's notes say so.
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ from twomass.plant.chain import Chain
 __all__ = ["chain_tradeoff", "CHAIN_KINDS"]
 
 #: The chain's design kinds, in the order they are built and drawn.
-CHAIN_KINDS = ("nominal", "robust k", "robust k, order 2", "ZV", "ZVD", "EI")
+CHAIN_KINDS = ("nominal", "robust k", "robust k, order 2", "minimax k ±10 %", "ZV", "ZVD", "EI")
 
 #: Designs :func:`chain_tradeoff` makes.
 STEPS = len(CHAIN_KINDS)
@@ -73,6 +73,15 @@ def _lp_points(chain: Chain, theta_f: float, umax: float, T: float, ranges, note
         else:
             notes.append(f"{name} LP design left out: {design.certificate()}")
         step()
+    from twomass.design.chain_minimax import min_time_chain_minimax
+
+    t0 = time.perf_counter()
+    minimax = min_time_chain_minimax(ChainProblem(chain, theta_f, umax), T, {"k": 0.1})
+    if minimax.feasible:
+        points.append(_point(chain, "minimax k ±10 %", "LP", minimax.u, T, theta_f, ranges, time.perf_counter() - t0))
+    else:
+        notes.append(f"minimax k ±10 % LP design left out: {minimax.certificate()}")
+    step()
     return points
 
 
@@ -115,5 +124,5 @@ def chain_tradeoff(
 
     points = _lp_points(chain, theta_f, umax, T, ranges, notes, step)
     points += _shaper_points(chain, theta_f, umax, T, ranges, notes, step)
-    notes.append("the minimax and residual-bounded LP designs are not built for a chain")
+    notes.append("the residual-bounded LP design is not built for a chain")
     return Tradeoff(points, theta_f, umax, T, plant, tuple(ranges), None, notes)
