@@ -22,7 +22,7 @@ from twomass.cli.options import EXIT_BAD_INPUT, EXIT_INFEASIBLE, EXIT_OK, BadInp
 from twomass.cli.output import check_finite, undefined_as_null
 
 __all__ = ["is_chain_file", "run", "simulate", "analyze", "compare", "feedback", "identify", "rig_sim_inputs",
-           "rig_run_inputs", "sweep_plant", "monte_carlo", "identify_on_rig"]
+           "rig_run_inputs", "sweep_plant", "monte_carlo", "identify_on_rig", "loop"]
 
 #: The design options a chain design applies.
 APPLIED = {"params", "theta", "umax", "T", "robust", "robust_order", "friction_range", "json", "out", "command", "func",
@@ -766,28 +766,8 @@ def identify(args, sets) -> int:
 
 
 def _identified_file(fit, model, sets, fs1: float | None = None, how: str = "--from-runs") -> str:
-    """A chain plant file of the fit: J, k and disk 1's fc identified (and fs₁ from a ramp when
-    given); fs (else), c, b the model's."""
-    def arr(values):
-        return "[" + ", ".join(repr(float(v)) for v in values) + "]"
-
-    fc = [fit.fc, *model.fc[1:]]
-    fs = [max(model.fs[0] if fs1 is None else fs1, fit.fc), *model.fs[1:]]
-    fs_note = ("disk 1's from the break-away ramp (an upper bound by a sample or two); the others the model's"
-               if fs1 is not None else "not identified: the model's (at least fc)")
-    lines = [f"# identified by twomass identify {how} from {len(sets)} run set(s), {fit.runs} runs",
-             "# 95 % intervals (bootstrap over runs, counts' bias corrected):",
-             *(f"#   J{i} {lo!r} .. {hi!r}" for i, (lo, hi) in enumerate(fit.J_interval, start=1)),
-             *(f"#   k{i} {lo!r} .. {hi!r}" for i, (lo, hi) in enumerate(fit.k_interval, start=1)),
-             f'name = "identified from {sets[0].path.name}"',
-             f"J = {arr(fit.J)}", f"k = {arr(fit.k)}", f"c = {arr(model.c)}", f"b = {arr(model.b)}",
-             f"fc = {arr(fc)}   # disk 1's identified (mean of the runs); the others the model's",
-             f"fs = {arr(fs)}   # {fs_note}"]
-    design = sets[0].meta.get("design") if hasattr(sets[0], "meta") else None
-    if isinstance(design, dict) and all(k in design for k in ("theta_f", "umax", "T")):
-        lines += ["", "[design]", f"theta_f = {design['theta_f']!r}", f"umax = {design['umax']!r}",
-                  f"T = {design['T']!r}"]
-    return "\n".join(lines) + "\n"
+    """A chain plant file of the fit (:meth:`twomass.identification.chain_fit.ChainFit.plant_file`)."""
+    return fit.plant_file(model, sets, fs1=fs1, how=f"twomass identify {how}")
 
 
 # -- monte-carlo -------------------------------------------------------------------------------------
@@ -932,3 +912,96 @@ def identify_on_rig(args) -> int:
         print(f"wrote {args.out} (c, b and the other disks' friction: {args.params}'s, not identified); "
               f"the pulses' run sets are in {sets_out}")
     return EXIT_OK
+
+
+# -- loop --------------------------------------------------------------------------------------------
+#: The loop options a chain's loop applies.
+LOOP_APPLIED = {"params", "virtual", "port", "theta", "umax", "T", "rounds", "repeat", "out", "seed", "pause",
+                "config", "json", "command", "func", "plant_source"}
+
+
+def loop(args, defaults: dict) -> int:
+    """``loop --params CHAIN.toml``: design, runs, every J and k learned, redesign, runs
+    (:func:`twomass.identification.chain_loop.run_chain_loop`); the rounds' table and the last
+    round against the first on the same draws."""
+    from twomass.identification.chain_loop import run_chain_loop
+    from twomass.rig.interface import RigError
+    from twomass.rig.runner import Terminated, safe_stop
+
+    _refuse_unapplied(args, defaults, LOOP_APPLIED,
+                      "a chain's loop takes --params, --virtual or --port, --theta, --umax, --T, --rounds, --repeat, "
+                      "--out, --seed, --pause, --config and --json",
+                      why="is not applied to a chain's loop yet (it applies to the two-mass loop)")
+    chain, truth, theta_f, umax, T, cfg = _loop_inputs(args)
+    try:
+        session = _loop_session(args, chain, truth, cfg)
+    except RigError as exc:
+        print(f"twomass loop: {exc}", file=sys.stderr)
+        return EXIT_INFEASIBLE
+    try:
+        res = run_chain_loop(session, chain, theta_f=theta_f, umax=umax, T=T, rounds=args.rounds, repeat=args.repeat,
+                             out=args.out, pause=args.pause, say=(lambda line: None) if args.json else print,
+                             truth=truth)
+    except (ValueError, RuntimeError, KeyboardInterrupt, Terminated) as exc:
+        stopped = isinstance(exc, KeyboardInterrupt | Terminated)
+        what = f"stopped; {safe_stop(session.rig)}" if stopped else str(exc)
+        print(f"twomass loop: {what}; the rounds so far are in {args.out}", file=sys.stderr)
+        return EXIT_INFEASIBLE
+    finally:
+        session.close()
+    if args.json:
+        print(json.dumps(undefined_as_null(res.to_json() | {"out": str(args.out)}), allow_nan=False))
+        return EXIT_OK
+    print(res.table())
+    if res.against_first is not None:
+        print(f"\nround {len(res.rounds)} against round 1 (the same draws)\n")
+        print(res.against_first.to_markdown())
+    print(f"\nevery round's runs and learned chain are in {args.out}")
+    return EXIT_OK
+
+
+def _loop_inputs(args):
+    """The file's chain and move, the virtual rig's hidden chain, the rig configuration: checked
+    before any rig is opened."""
+    from twomass.core import limits
+    from twomass.plant.chain import read_chain
+    from twomass.rig.session import chain_rig_config
+
+    missing = [f"--{n}" for n in ("rounds", "repeat", "out") if getattr(args, n) is None]
+    if args.port is None and args.virtual is None:
+        missing.append("--port or --virtual")
+    if missing:
+        raise BadInput(f"twomass loop needs {', '.join(missing)}")
+    chain, theta_f, umax, T, _ = _move(args)
+    limits.check_count("--rounds", args.rounds, 20)
+    limits.check_count("--repeat", args.repeat)
+    if args.repeat < 2:
+        raise BadInput(f"--repeat {args.repeat}: a chain's fit needs two runs a round or more")
+    limits.check_wait("--pause", args.pause)
+    if args.seed is not None:
+        limits.check_count("--seed", args.seed, 2**32 - 1, low=0)
+    if Path(args.out).exists():
+        raise BadInput(f"--out {args.out} exists: every loop writes a new folder (nothing is overwritten)")
+    truth = None
+    if args.virtual is not None:
+        try:
+            truth, _, _ = read_chain(args.virtual)
+        except ValueError as exc:
+            raise BadInput(str(exc)) from None
+        if truth.n != chain.n:
+            raise BadInput(f"--virtual {args.virtual} has {truth.n} disks, {args.params} {chain.n}")
+    try:
+        cfg = chain_rig_config(args.port, args.config, umax)
+    except ValueError as exc:
+        raise BadInput(str(exc)) from None
+    return chain, truth, theta_f, umax, T, cfg
+
+
+def _loop_session(args, chain, truth, cfg):
+    """The rig the loop plays on: ``--virtual``'s hidden chain (lockstep, in memory), or ``--port``."""
+    from twomass.plant.experiments import Variation
+    from twomass.rig.session import open_rig
+
+    if truth is not None:
+        return open_rig(None, truth, seed=args.seed or 0, variation=Variation(warp=0.0), config=cfg)
+    return open_rig(args.port, chain, config=cfg)

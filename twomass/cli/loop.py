@@ -21,6 +21,9 @@ from twomass.core import limits
 
 __all__ = ["add", "run"]
 
+#: The parser's defaults (what a chain's loop checks for options it does not apply).
+DEFAULTS: dict = {}
+
 
 def add(sub) -> None:
     """``twomass loop``: design, runs, identify, redesign, runs (:func:`twomass.identification.loop.run_loop`)."""
@@ -67,6 +70,7 @@ def add(sub) -> None:
         "learned plant and (b) + friction band are also played on round 1's draws and compared)",
     )
     add_json_option(lp)
+    DEFAULTS.update({a.dest: a.default for a in lp._actions if a.dest != "help"})
 
 
 #: The options a loop is started with, kept in OUT/loop_args.json for --resume.
@@ -80,9 +84,14 @@ def run(args) -> int:
     """``twomass loop``: the rounds of :func:`twomass.identification.loop.run_loop` and their table."""
     from pathlib import Path
 
+    from twomass.cli.chain import is_chain_file
     from twomass.identification.runfit import FitError
     from twomass.rig.interface import RigError
 
+    if is_chain_file(args.params):  # more than two disks: the chain's loop (every J and k learned)
+        from twomass.cli.chain import loop as chain_loop
+
+        return chain_loop(args, DEFAULTS)
     resume = _resumed(args)
     start, source, move, truth = _inputs(args, resume)
     try:

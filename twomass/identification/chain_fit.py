@@ -80,6 +80,37 @@ class ChainFit:
                 "runs": self.runs, "equations": self.equations, "confidence": 0.95,
                 "method": "equation error on the readings' second differences; bootstrap over runs"}
 
+    def chain(self, model, fs1: float | None = None):
+        """The identified chain: J, k and disk 1's fc learned (fs₁ too when given, at least fc); fs
+        (else), c, b and the other disks' friction ``model``'s."""
+        from twomass.plant.chain import Chain
+
+        fs = (max(model.fs[0] if fs1 is None else fs1, self.fc), *model.fs[1:])
+        return Chain(J=self.J, k=self.k, fc=(self.fc, *model.fc[1:]), fs=fs, c=model.c, b=model.b)
+
+    def plant_file(self, model, sets, fs1: float | None = None, how: str = "twomass identify --from-runs") -> str:
+        """The identified chain (:meth:`chain`) as a chain plant file, its intervals and what was not
+        identified in comments; the first set's design move as its ``[design]`` table when it has one."""
+        def arr(values):
+            return "[" + ", ".join(repr(float(v)) for v in values) + "]"
+
+        learned = self.chain(model, fs1)
+        fs_note = ("disk 1's from the break-away ramp (an upper bound by a sample or two); the others the model's"
+                   if fs1 is not None else "not identified: the model's (at least fc)")
+        lines = [f"# identified by {how} from {len(sets)} run set(s), {self.runs} runs",
+                 "# 95 % intervals (bootstrap over runs, counts' bias corrected):",
+                 *(f"#   J{i} {lo!r} .. {hi!r}" for i, (lo, hi) in enumerate(self.J_interval, start=1)),
+                 *(f"#   k{i} {lo!r} .. {hi!r}" for i, (lo, hi) in enumerate(self.k_interval, start=1)),
+                 f'name = "identified from {sets[0].path.name}"',
+                 f"J = {arr(learned.J)}", f"k = {arr(learned.k)}", f"c = {arr(learned.c)}", f"b = {arr(learned.b)}",
+                 f"fc = {arr(learned.fc)}   # disk 1's identified (mean of the runs); the others the model's",
+                 f"fs = {arr(learned.fs)}   # {fs_note}"]
+        design = sets[0].meta.get("design") if hasattr(sets[0], "meta") else None
+        if isinstance(design, dict) and all(k in design for k in ("theta_f", "umax", "T")):
+            lines += ["", "[design]", f"theta_f = {design['theta_f']!r}", f"umax = {design['umax']!r}",
+                      f"T = {design['T']!r}"]
+        return "\n".join(lines) + "\n"
+
     def lines(self) -> list[str]:
         from twomass.core.quantity import fmt
         from twomass.core.symbols import symbol

@@ -130,9 +130,7 @@ class ChainRigIdentification:
 
     def chain(self) -> Chain:
         """The identified chain: J, k, fc₁ and fs₁ learned; c, b and other disks' friction the prior's."""
-        p = self.prior
-        return Chain(J=self.fit.J, k=self.fit.k, fc=(self.fit.fc, *p.fc[1:]),
-                     fs=(max(self.fs1, self.fit.fc), *p.fs[1:]), c=p.c, b=p.b)
+        return self.fit.chain(self.prior, fs1=self.fs1)
 
     def to_json(self) -> dict:
         return {**self.fit.to_json(), "fs1": self.fs1, "fs1_method": "break-away ramp (an upper bound)",
