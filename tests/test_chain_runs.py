@@ -178,3 +178,21 @@ def test_the_chain_error_figure_passes_the_figure_check(tmp_path, designs):
                               out=tmp_path / name) for name in ("nominal", "robust")]
     plot = plot_chain_errors(sets, 1.0)
     assert check_figure(plot.figure) == [] and len(plot.axes) == 3
+
+
+def test_a_chain_set_s_extreme_runs_and_spring_envelopes_are_its_runs_own(tmp_path, designs):
+    from twomass.analysis.chain_runs import chain_extremes, chain_spring_envelopes
+
+    rs = chain_experiments(FRICTION_ON_TWO, _profile(designs["nominal"]), 5e-3, theta_f=1.0, runs=5, seed=3,
+                           out=tmp_path / "s")
+    final = {r.index: float(r.data["theta3"].to_numpy()[-1]) - 1.0 for r in rs.runs}
+    ex = chain_extremes(rs, 1.0)
+    assert ex["largest"] == max(final, key=final.get) and ex["smallest"] == min(final, key=final.get)
+    assert ex["best"] == min(final, key=lambda i: abs(final[i]))
+    springs = chain_spring_envelopes(rs)
+    assert len(springs) == 2
+    j = int(np.searchsorted(springs[1].t, 0.3))
+    torque = [abs(2.6 * (np.interp(springs[1].t[j], r.t, r.data["theta2"]) - np.interp(springs[1].t[j], r.t, r.data["theta3"])))
+              for r in rs.runs]
+    assert springs[1].maximum[j] == pytest.approx(max(torque), rel=1e-9)
+    assert springs[1].mean[j] == pytest.approx(np.mean(torque), rel=1e-9)

@@ -88,6 +88,8 @@ def _cases(table1, d, rs):
     return {
         "plot_chain_trajectory": (lambda ax: plots.plot_chain_trajectory(chain_run, theta_f=0.5, ax=ax), 3),
         "plot_chain_errors": (lambda ax: plots.plot_chain_errors([chain_set], 0.5, ax=ax), 3),
+        "plot_chain_extremes": (lambda ax: plots.plot_chain_extremes(chain_set, 0.5, ax=ax), 3),
+        "plot_chain_springs": (lambda ax: plots.plot_chain_springs(chain_set, ax=ax), 2),
         "plot_chain_residual_map": (lambda ax: plots.plot_chain_residual_map(_residual_map(chain_run), ax=ax), 2),
         "plot_chain_design": (lambda ax: plots.plot_chain_design(_chain_design(), ax=ax), 3),
         "plot_learned": (lambda ax: plots.plot_learned(loop.rounds[0].learned, truth=table1, ax=ax), 1),

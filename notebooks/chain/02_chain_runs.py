@@ -30,7 +30,7 @@ WIDGETS = True
 # %%
 from twomass.analysis.chain_runs import summarize_chain_set
 from twomass.analysis.paired import changes
-from twomass.analysis.plots import plot_box_evolution, plot_chain_errors
+from twomass.analysis.plots import plot_box_evolution, plot_chain_errors, plot_chain_extremes, plot_chain_springs
 from twomass.analysis.stats import box_over_time
 from twomass.core.quantity import fmt
 from twomass.design.chain import ChainProblem, min_time_chain
@@ -71,6 +71,17 @@ runsets = [sets["nominal"], sets["robust"]]
 ws.save(plot_chain_errors(runsets, THETA_F).figure, "chain_final_errors")
 for kind, rs in sets.items():
     ws.save(plot_box_evolution(box_over_time(rs, f"theta{chain.n}")).figure, f"chain_{kind}_theta{chain.n}")
+
+# %% [markdown]
+# ## The extreme runs and every spring's torque
+# The paper's Figs. 3–4 (the runs with the largest overshoot and undershoot, here of the last disk, and
+# the one closest to θf: every disk's angle) and Figs. 7–8 (the largest and mean spring torque across
+# the runs, here for every spring).
+
+# %%
+for kind, rs in sets.items():
+    ws.save(plot_chain_extremes(rs, THETA_F).figure, f"chain_{kind}_extremes")
+    ws.save(plot_chain_springs(rs).figure, f"chain_{kind}_springs")
 
 # %% [markdown]
 # ## Robust against nominal, run by run

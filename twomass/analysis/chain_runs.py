@@ -21,7 +21,8 @@ from twomass.analysis.inference import Estimate, median_interval
 from twomass.plant.chain_experiments import chain_of_set
 from twomass.storage.runs import RunSet, measure_chain
 
-__all__ = ["chain_measures", "chain_run_measures", "ChainSetSummary", "summarize_chain_set", "chain_n"]
+__all__ = ["chain_measures", "chain_run_measures", "ChainSetSummary", "summarize_chain_set", "chain_n",
+           "chain_extremes", "chain_spring_envelopes"]
 
 
 def chain_n(runset: RunSet) -> int:
@@ -151,3 +152,34 @@ def summarize_chain_set(runset: RunSet, theta_f: float | None = None) -> ChainSe
                     for i in range(1, n))
     return ChainSetSummary(runset.name, n, len(per), theta_f, errors, ranges, residual, springs,
                            int(sum(m["reversed"] for m in per.values())))
+
+
+def chain_extremes(runset: RunSet, theta_f: float | None = None) -> dict:
+    """Runs with the largest, the smallest and the least absolute final error of the last disk (the
+    paper's Figs. 3 and 4 for a chain): ``{"largest": index, "smallest": index, "best": index}``
+    (signed: the largest overshoot, the largest undershoot, the closest to θf)."""
+    per = chain_run_measures(runset, theta_f)
+    if not per:
+        raise ValueError(f"run set {runset.path}: no run with two samples or more")
+    n = chain_n(runset)
+    e = {i: m[f"error{n}_pct"] for i, m in per.items()}
+    return {"largest": max(e, key=e.get), "smallest": min(e, key=e.get), "best": min(e, key=lambda i: abs(e[i]))}
+
+
+def chain_spring_envelopes(runset: RunSet, dt: float | None = None) -> list:
+    """Every spring's largest and mean ``|k_i (θ_i − θ_(i+1))|`` across the runs against time, N·m
+    (the paper's Figs. 7 and 8 for a chain): one
+    :class:`~twomass.analysis.stats.SpringTorqueEnvelope` per spring, on the runs' common time base."""
+    from twomass.analysis.stats import SpringTorqueEnvelope, align
+
+    chain = chain_of_set(runset)
+    if chain is None:
+        raise ValueError(f"run set {runset.path} records no chain (a two-mass set)")
+    angles = [align(runset, f"theta{i}", dt) for i in range(1, chain.n + 1)]
+    t = angles[0][0]
+    out = []
+    for i, k in enumerate(chain.k):
+        s = np.abs(k * (angles[i][1] - angles[i + 1][1]))
+        with np.errstate(all="ignore"):
+            out.append(SpringTorqueEnvelope(t, np.nanmax(s, axis=0), np.nanmean(s, axis=0), runset.tf))
+    return out

@@ -29,6 +29,8 @@ __all__ = [
     "plot_trajectory",
     "plot_chain_trajectory",
     "plot_chain_errors",
+    "plot_chain_extremes",
+    "plot_chain_springs",
     "plot_chain_residual_map",
     "plot_chain_design",
     "plot_profiles",
@@ -456,6 +458,55 @@ def plot_chain_errors(runsets, theta_f: float, ax=None, path=None) -> Plot:
         a.grid(True, axis="x", alpha=0.3)
     axes[0].set_title(f"final error of every disk, {n} disks, {len(runsets[0].runs)} runs a set")
     axes[-1].set_xlabel("final error (% of θf)")
+    return _done(axes, artists, path)
+
+
+def plot_chain_extremes(runset, theta_f: float | None = None, ax=None, path=None) -> Plot:
+    """Figs. 3, 4 for a chain: every disk's angle (rad) in the runs with the largest and smallest final
+    error of the last disk, and the one closest to θf; one panel per disk."""
+    from twomass.analysis.chain_runs import chain_extremes, chain_n
+    from twomass.core.symbols import symbol
+
+    n = chain_n(runset)
+    axes = _panels(ax, n, (7, 1.7 * n + 0.8))
+    theta_f = runset.theta_f if theta_f is None else theta_f
+    runs = {r.index: r for r in runset.runs}
+    style = {"largest": "tab:red", "smallest": "tab:blue", "best": "tab:green"}
+    label = {"largest": "largest overshoot", "smallest": "largest undershoot", "best": "closest to θf"}
+    artists = []
+    for key, idx in chain_extremes(runset, theta_f).items():
+        r = runs[idx]
+        for i, a in enumerate(axes, start=1):
+            artists += a.plot(r.t, r.data[f"theta{i}"], color=style[key],
+                              label=f"{label[key]} of disk {n} (run {idx})" if i == 1 else None)
+    for i, a in enumerate(axes, start=1):
+        a.axhline(theta_f, color="0.5", ls="--", lw=0.8, label="θf" if i == 1 else None)
+        a.axvline(runset.tf, color="0.3", ls="-.", lw=0.8, label="designed tf" if i == 1 else None)
+        a.set_ylabel(f"{symbol(f'theta{i}')} (rad)")
+        a.grid(True, alpha=0.3)
+    _legend(axes[0], fontsize=7)
+    axes[0].set_title(f"{runset.name}: extreme runs of {len(runset.runs)}, {n} disks")
+    axes[-1].set_xlabel("time (s)")
+    return _done(axes, artists, path)
+
+
+def plot_chain_springs(runset, ax=None, path=None) -> Plot:
+    """Figs. 7, 8 for a chain: every spring's largest and mean torque magnitude across the runs
+    (mN·m) against time (s), tf marked; one panel per spring."""
+    from twomass.analysis.chain_runs import chain_n, chain_spring_envelopes
+
+    n = chain_n(runset)
+    axes = _panels(ax, n - 1, (7, 1.7 * (n - 1) + 0.8))
+    artists = []
+    for i, (a, st) in enumerate(zip(axes, chain_spring_envelopes(runset), strict=True), start=1):
+        artists += a.plot(st.t, st.maximum * 1e3, label="max over runs" if i == 1 else None)
+        artists += a.plot(st.t, st.mean * 1e3, label="mean" if i == 1 else None)
+        artists.append(a.axvline(st.tf, color="0.3", ls="-.", lw=0.8, label="designed tf" if i == 1 else None))
+        a.set_ylabel(f"spring {i} (mN·m)")
+        a.grid(True, alpha=0.3)
+    _legend(axes[0], fontsize=7)
+    axes[0].set_title(f"{runset.name}: |spring torque| over {len(runset.runs)} runs")
+    axes[-1].set_xlabel("time (s)")
     return _done(axes, artists, path)
 
 
