@@ -310,7 +310,7 @@ def test_design_prints_a_certified_minimum_time_for_three_disks_robust_to_every_
 
 
 def test_design_refuses_an_option_a_chain_design_does_not_apply(cli):
-    for option in (["--max-spring-torque", "0.1"], ["--exact"], ["--allow-reversal"]):
+    for option in (["--max-spring-torque", "0.1"], ["--N", "100"], ["--allow-reversal"]):
         r = cli("design", "--params", THREE, *option)
         assert r.returncode == 2 and "not applied to a chain" in r.stderr, (option, r.stderr)
     r = cli("design", "--params", THREE, "--robust-order", "2")

@@ -25,8 +25,8 @@ __all__ = ["is_chain_file", "run", "simulate", "analyze", "compare", "feedback",
            "rig_run_inputs", "sweep_plant", "monte_carlo", "identify_on_rig", "loop"]
 
 #: The design options a chain design applies.
-APPLIED = {"params", "theta", "umax", "T", "robust", "robust_order", "friction_range", "json", "out", "command", "func",
-           "plant_source"}
+APPLIED = {"params", "theta", "umax", "T", "robust", "robust_order", "friction_range", "exact", "json", "out", "command",
+           "func", "plant_source"}
 
 #: The simulate options a chain simulation applies.
 SIMULATE_APPLIED = {"profile", "params", "theta", "settle", "json", "plot", "runs", "seed", "out", "feedback",
@@ -58,17 +58,37 @@ def run(args, defaults: dict) -> int:
         check_writable(args.out)
     from twomass.design.chain import min_time_chain
 
+    if args.exact and problem.friction_range:
+        raise BadInput("--friction-range does not combine with --exact (its programme has no friction band)")
     design = min_time_chain(problem, T)
+    exact = None
+    if args.exact and design.feasible:
+        from twomass.design.chain_exact import refine_chain
+
+        exact = refine_chain(design)
     out = design.to_json() | {"plant_file": str(args.params), "plant_name": name}
+    out |= undefined_as_null(exact.to_json()) if exact is not None else {}
     if args.json:
         print(json.dumps(out))
     elif design.feasible:
         _print_text(design, name, out["check"])
+        if exact is not None and exact.certificate.startswith("not refined"):
+            print(f"continuous minimum time: {exact.certificate}")
+        elif exact is not None:
+            from twomass.cli.design import _exact_line
+
+            print(_exact_line(exact))
     if not design.feasible:
         print(f"twomass design: no design: {design.certificate()}", file=sys.stderr)
         return EXIT_INFEASIBLE
     if args.out:
         _write(args.out, design, out)
+        if exact is not None and exact.converged:
+            from twomass.cli.design import exact_path
+
+            exact.to_csv(exact_path(args.out))
+            print(f"twomass design: and {exact_path(args.out)}: the continuous profile, tf* {exact.tf:.6g} s "
+                  "(held pieces: t_start, duration, u)", file=sys.stderr)
     return EXIT_OK
 
 
@@ -76,7 +96,7 @@ def _refuse_unapplied(
     args,
     defaults: dict,
     applied=APPLIED,
-    takes="a chain design takes --theta, --umax, --T, --robust, --robust-order, --friction-range, --json and --out",
+    takes="a chain design takes --theta, --umax, --T, --robust, --robust-order, --friction-range, --exact, --json and --out",
     why="is not applied to a chain of disks yet (it applies to the two-mass plant)",
 ) -> None:
     given = [

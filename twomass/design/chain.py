@@ -392,6 +392,19 @@ def solve_chain(problem: ChainProblem, T: float, N: int, decision_only: bool = F
     The plant's states are variables (banded rows); each sensitivity's final stretches are linear
     in the torques, ``Σ_j G_j (u_j − fc1)``, so they enter as ``2(n − 1)`` dense rows per parameter.
     """
+    cost, A_ub, b_ub, A_eq, b_eq, bounds, final_map = phase_one_lp(problem, T, N)
+    status, x = _phase_one(cost, A_ub, b_ub, A_eq, b_eq, bounds, decision_only)
+    if status != "feasible" or decision_only:
+        return status, None, None
+    um = problem.umax
+    u = polish(problem, T, x[:N] * um, final_map=final_map)
+    return "feasible", u, _recursion(problem.chain, T, u)
+
+
+def phase_one_lp(problem: ChainProblem, T: float, N: int):
+    """The phase-one LP of one horizon (:func:`solve_chain`): ``(cost, A_ub, b_ub, A_eq, b_eq, bounds,
+    final_map)`` on ``[v (u/Umax), z_1 … z_N (scaled states), s+, s−]``, the slacks ``s±`` of the
+    final conditions last (:func:`_final_map` of the horizon beside)."""
     from scipy import sparse
 
     ch, n = problem.chain, problem.chain.n
@@ -425,11 +438,7 @@ def solve_chain(problem: ChainProblem, T: float, N: int, decision_only: bool = F
     lo[N + n:N + (N - 1) * D:D] = (problem.eps + at_samples) / sigma[n]  # ω1 ≥ ε (+ band) at the samples 1 … N-1
     lo[N + N * D:] = 0.0
     cost = np.r_[np.zeros(N + N * D), np.ones(2 * r)]
-    status, x = _phase_one(cost, A_ub, b_ub, A_eq, b_eq, np.c_[lo, hi], decision_only)
-    if status != "feasible" or decision_only:
-        return status, None, None
-    u = polish(problem, T, x[:N] * um, final_map=final_map)
-    return "feasible", u, _recursion(ch, T, u)
+    return cost, A_ub, b_ub, A_eq, b_eq, np.c_[lo, hi], final_map
 
 
 def _phase_one(cost, A_ub, b_ub, A_eq, b_eq, bounds, decision_only=False) -> tuple[str, np.ndarray | None]:

@@ -231,6 +231,7 @@ class _Flows:
             A, B = A4, B4
         n = A.shape[0]
         self.n, self.problem = n, problem
+        self.w1, self.fc = 2, p.fc  # omega1's index in the state, and the friction bias, N·m
         b = B[:, 0]
         # creep: w = u - fc = -(A4[2] @ x) / B4[2], feedback on the physical states only
         K = np.zeros(n)
@@ -268,7 +269,22 @@ class _Flows:
             return np.full(len(z), self.peak)
         if kind == "coast":
             return np.full(len(z), p.umin)
-        return p.params.fc + z[:, : self.n] @ self.K
+        return self.fc + z[:, : self.n] @ self.K
+
+    def scales(self, tf: float) -> np.ndarray:
+        """The state's scales (angles θf, velocities θf/tf, sensitivities over their parameter)."""
+        return _lp_scales(self.problem, 1, tf)
+
+    def final_rows(self, z, value: bool, S: np.ndarray) -> list:
+        """Rest at the target and vanishing vibration sensitivities at tf, scaled: values, or their
+        derivatives (``z`` then carries one column per duration)."""
+        col = (slice(None),) if value else (slice(None), None)
+        target = self.problem.target()
+        rows = [(z[:4] - (target if value else 0.0)) / S[:4][col]]
+        for i in range(len(self.problem.blocks)):
+            b = 4 * (i + 1)
+            rows += [((z[b] - z[b + 1]) / S[b])[None], ((z[b + 2] - z[b + 3]) / S[b + 2])[None]]
+        return rows
 
     def run_sensitive(self, kinds, d, counts) -> _Pass:
         """States at the segment starts, at ``counts[j]`` equal steps through each segment and at
@@ -380,9 +396,8 @@ def _counts(d0) -> list[int]:
 def _constraints(flows: _Flows, kinds, tf0: float, counts=None):
     """Equality and inequality functions of the scaled durations ``y = d / tf0``."""
     problem = flows.problem
-    S = _scales(problem, tf0)
-    target = problem.target()
-    m = len(problem.blocks)
+    S = flows.scales(tf0)
+    w1 = flows.w1
 
     counts = [PATH_POINTS] * len(kinds) if counts is None else counts
     creeps = [j for j, k in enumerate(kinds) if k == "creep"] if problem.velocity_constraint else []
@@ -390,12 +405,8 @@ def _constraints(flows: _Flows, kinds, tf0: float, counts=None):
     def eq_rows(starts, z, value: bool):
         """Rest at the target, vanishing sensitivities, creep entries at eps: values, or their
         derivatives (``z`` and ``starts`` then carry one column per duration)."""
-        col = (slice(None),) if value else (slice(None), None)
-        rows = [(z[:4] - (target if value else 0.0)) / S[:4][col]]
-        for i in range(m):
-            b = 4 * (i + 1)
-            rows += [((z[b] - z[b + 1]) / S[b])[None], ((z[b + 2] - z[b + 3]) / S[b + 2])[None]]
-        rows += [((starts[j][2] - (problem.eps if value else 0.0)) / S[2])[None] for j in creeps]
+        rows = flows.final_rows(z, value, S)
+        rows += [((starts[j][w1] - (problem.eps if value else 0.0)) / S[w1])[None] for j in creeps]
         return np.concatenate(rows)
 
     last_pass: dict = {}
@@ -421,7 +432,7 @@ def _constraints(flows: _Flows, kinds, tf0: float, counts=None):
     rows = _PathRows(flows, kinds, counts)
 
     def ineq_rows(paths, value: bool):
-        return rows(paths, value, S[2])
+        return rows(paths, value, S[w1])
 
     def ineq(y):
         out = ineq_rows(run(y).paths, True)
@@ -455,7 +466,7 @@ class _PathRows:
 
     def __init__(self, flows: _Flows, kinds, counts):
         problem = flows.problem
-        self.n, self.K, self.fc = flows.n, flows.K, problem.params.fc
+        self.n, self.K, self.fc, self.w1 = flows.n, flows.K, flows.fc, flows.w1
         self.umin, self.umax, self.du = problem.umin, problem.umax, problem.umax - problem.umin
         last = len(kinds) - 1
         creep, speed, floor = [], [], []  # point indices into the flattened paths; the floors
@@ -500,7 +511,7 @@ class _PathRows:
                 out[self.pos["lo"]] = u / self.du
                 out[self.pos["hi"]] = -u / self.du
         if len(self.speed):
-            out[self.pos["speed"]] = (flat[self.speed, 2] - (self.floor if value else 0.0)) / scale
+            out[self.pos["speed"]] = (flat[self.speed, self.w1] - (self.floor if value else 0.0)) / scale
         return out
 
 
@@ -543,13 +554,13 @@ def segment_minima(flows: _Flows, kinds, d, floor: float = 0.0) -> np.ndarray:
     for j, (kind, dur) in enumerate(zip(kinds, d, strict=True)):
         M = flows.M[kind]
         if dur <= 0 or kind == "creep":
-            out[j] = z[2]
+            out[j] = z[flows.w1]
             z = expm(M * max(dur, 0.0)) @ z
             continue
         grid = np.linspace(0.0, dur, MINIMUM_GRID)
         step = expm(M * (dur / (MINIMUM_GRID - 1)))
         pts = _powers(step[None], [MINIMUM_GRID - 1])[0] @ z
-        w = pts[:, 2].copy()
+        w = pts[:, flows.w1].copy()
         if j == 0:  # from rest: the floor holds once omega1 has first reached it
             reached = np.flatnonzero(w >= floor)
             w[: reached[0] if reached.size else w.size] = np.inf
@@ -561,7 +572,7 @@ def segment_minima(flows: _Flows, kinds, d, floor: float = 0.0) -> np.ndarray:
         best = float(w[i])
         if 0 < i < MINIMUM_GRID - 1 and np.isfinite(w[i - 1]):
             r = minimize_scalar(
-                lambda t, M=M, z=z: (expm(M * t) @ z)[2],
+                lambda t, M=M, z=z: (expm(M * t) @ z)[flows.w1],
                 bounds=(lo, hi),
                 method="bounded",
                 options={"xatol": 1e-12 * max(dur, 1e-300)},
@@ -629,7 +640,7 @@ def _certify(problem: _lp.DesignProblem, tf: float, N: int) -> str:
     return f"NOT certified: the LP reaches {abs(D):.6g} rad at {short:.6g} s"
 
 
-def _initial(design, rtol: float = 1e-4) -> tuple[tuple[str, ...], np.ndarray, float]:
+def _initial(design, rtol: float = 1e-4, w1: int = 2, problem=None) -> tuple[tuple[str, ...], np.ndarray, float]:
     """Segment kinds and durations (s) of the sampled design, and its peak torque (N·m).
 
     Sample by sample: at the peak a pulse, at ``umin`` a coast; an
@@ -638,7 +649,7 @@ def _initial(design, rtol: float = 1e-4) -> tuple[tuple[str, ...], np.ndarray, f
     into pulse and coast of the same impulse (coast first after a coast, so
     that blips over two samples merge into one short pulse).
     """
-    problem = design.problem
+    problem = design.problem if problem is None else problem
     u, x, T = design.u, design.x, design.T
     peak, low = float(u.max()), problem.umin
     span = peak - low
@@ -659,7 +670,7 @@ def _initial(design, rtol: float = 1e-4) -> tuple[tuple[str, ...], np.ndarray, f
             add("pulse", T)
         elif a <= rtol:
             add("coast", T)
-        elif problem.velocity_constraint and j > 0 and max(x[j, 2], x[j + 1, 2]) <= floor:
+        elif problem.velocity_constraint and j > 0 and max(x[j, w1], x[j + 1, w1]) <= floor:
             add("creep", T)
         elif pieces and pieces[-1][0] == "coast":
             add("coast", (1 - a) * T)
@@ -909,13 +920,18 @@ def _start_design(design):
 
 
 def _solve(
-    design, tol: float, max_iter: int, budget: _Budget, stage_tol: float, stage_iter: int
+    design, tol: float, max_iter: int, budget: _Budget, stage_tol: float, stage_iter: int, model=None
 ) -> ExactDesign:
     """The switch-time programme from the design's structure: the continuation in peak torque
     (its stages before umax solved to ``stage_tol`` in ``stage_iter`` iterations at most, the
-    last to ``tol``), then collapsed segments dropped; not certified."""
-    problem = design.problem
-    kinds, d0, peak = _initial(design)
+    last to ``tol``), then collapsed segments dropped; not certified.
+
+    ``model``: ``(problem, flows_of, initial)`` of another plant's design (a chain's,
+    :mod:`twomass.design.chain_exact`): the problem the path rows read (``eps``, ``umin``,
+    ``umax``, ``velocity_constraint``), its flows at a peak torque, and its structure's reading."""
+    problem, flows_of, initial = (design.problem, lambda level: _Flows(design.problem, level), _initial) \
+        if model is None else model
+    kinds, d0, peak = initial(design)
     tf0 = float(d0.sum())
     # the canonical profile's pulses sit at s* umax: start there, where the LP's durations
     # nearly fit, then continue to umax (each stage one SLSQP solve from the last)
@@ -925,7 +941,7 @@ def _solve(
     budget.stage, budget.stages = 0, len(levels)
     for level in levels:
         budget.stage += 1
-        flows = _Flows(problem, level)
+        flows = flows_of(level)
         final = level == levels[-1]
         status, y, resid = _slsqp(
             flows,
