@@ -1074,6 +1074,9 @@ def label_points(ax, xy, labels, fontsize: float = 7) -> list:
     placed, texts = [], []
     offsets = [((5, 3), "left", "bottom"), ((-5, 3), "right", "bottom"), ((5, -3), "left", "top"),
                ((-5, -3), "right", "top"), ((0, 8), "center", "bottom"), ((0, -8), "center", "top")]
+    # farther out, for points that crowd (a chain's designs within a few ms of each other)
+    offsets += [((dx, dy), ha, va) for dy in (12, -12, 20, -20) for dx, ha in ((5, "left"), (-5, "right"), (0, "center"))
+                for va in (("bottom",) if dy > 0 else ("top",))]
     for (x, y), names in merged.items():
         for offset, ha, va in offsets:
             t = ax.annotate(", ".join(names), (x, y), textcoords="offset points", xytext=offset, fontsize=fontsize,
