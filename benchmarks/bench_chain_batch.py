@@ -64,7 +64,7 @@ def main() -> None:
 
     batch = wide(chain, args.check, seed=51)
     t_one = t_batch = 0.0
-    worst, differ, fallbacks, samples = 0.0, 0, 0, 0
+    worst, differ, fallbacks, samples, gave_up = 0.0, 0, 0, 0, 0
     for p in profiles:
         t0 = time.perf_counter()
         out = simulate_chain_batch(batch, p.u, T, t_end=p.tf + SETTLE, states=True, after=p.tf)
@@ -72,13 +72,22 @@ def main() -> None:
         fallbacks, samples = fallbacks + out.fallbacks, samples + (len(out.t) - 1) * len(batch)
         for i in range(len(batch)):
             t0 = time.perf_counter()
-            tr = simulate_chain(batch.chain(i), p.u, T, t_end=p.tf + SETTLE)
+            try:
+                tr = simulate_chain(batch.chain(i), p.u, T, t_end=p.tf + SETTLE)
+            except RuntimeError:  # a chattering disk (fs close to fc): the batch must give up on it too
+                t_one += time.perf_counter() - t0
+                gave_up += 1
+                differ += i not in out.failed
+                continue
             t_one += time.perf_counter() - t0
+            if i in out.failed:  # the batch gave up where the reference did not
+                differ += 1
+                continue
             worst = max(worst, float(np.abs(tr.at(out.t) - out.x[i]).max()) / theta_f)
             differ += [(e.kind, e.disk) for e in tr.events] != [(k, d) for _, k, d in out.events_of(i)]
     per = 1e3 / (len(batch) * len(profiles))
     print(f"agreement on {len(batch)} wide chains x {len(profiles)} designs: largest state difference "
-          f"{worst:.2e} of θf; chains whose events differ: {differ}")
+          f"{worst:.2e} of θf; chains whose events differ: {differ}; chattering chains both gave up on: {gave_up}")
     print(f"baseline, one chain at a time: {t_one:.1f} s, {t_one * per:.2f} ms a chain and design")
     print(f"batch: {t_batch:.1f} s, {t_batch * per:.2f} ms a chain and design ({t_one / t_batch:.1f}x); "
           f"{fallbacks} of {samples} chain-samples handed to the one-chain simulator")

@@ -207,3 +207,27 @@ def test_monte_carlo_command_refuses_what_a_chain_does_not_take(cli, chain_profi
     r = cli("monte-carlo", "--params", EXAMPLE, "--profile", chain_profiles[0], "--plants", 5, "--out", out, *option)
     assert r.returncode == 2 and message in r.stderr, r.stderr
     assert "Traceback" not in r.stderr and not out.exists()
+
+
+def test_a_chain_the_reference_gives_up_on_stops_alone_and_the_monte_carlo_says_so(monkeypatch, three_disk_move):
+    """The one-chain simulator refuses a sample with too many events (a chattering disk); in a batch
+    that chain alone goes NaN, is named in ``failed``, and the Monte Carlo leaves it out and counts it."""
+    from twomass.plant import chain_simulate
+
+    batch = _wide(THREE, 8, seed=47, friction_on_3=True)
+    u, T = three_disk_move, 5e-3
+    clean = simulate_chain_batch(batch, u, T, t_end=len(u) * T + 0.4, states=True)
+    monkeypatch.setattr(chain_simulate, "MAX_EVENTS_PER_SAMPLE", 0)  # any second event in a sample: refused
+    out = simulate_chain_batch(batch, u, T, t_end=len(u) * T + 0.4, states=True)
+    assert out.failed and all("friction events in one sample" in why for why in out.failed.values())
+    for i in range(len(batch)):
+        if i in out.failed:
+            assert np.isnan(out.final[i]).all()
+        else:
+            assert np.array_equal(out.x[i], clean.x[i])
+    mc = chain_monte_carlo([Profile("p", u, T, 1.0)], THREE.__class__(J=THREE.J, k=THREE.k, fc=(0.02, 0, 0.004),
+                           fs=(0.03, 0, 0.006), c=THREE.c), plants=8, seed=47, batch=8)
+    failed = mc.failed()["p"]
+    assert failed == int(mc.table["failed"].sum()) and failed > 0
+    assert np.isfinite(mc.percentiles()["p50"]).all() == (failed < 8)  # NaN only with no plant left
+    assert f"{failed} the simulator gave up on" in mc.to_text()

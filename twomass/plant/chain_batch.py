@@ -174,6 +174,9 @@ class ChainBatchResult:
         peak there (N·m); always ``peak_spring`` (B, n − 1), every spring's largest ``|torque|`` (N·m).
     fallbacks : int
         Chain-samples handed to the one-chain simulator.
+    failed : dict
+        Chains the one-chain simulator gave up on, by index: why (a disk that chatters, fs close to
+        fc at a standstill). Their states are NaN from that sample on; the other chains go on.
     """
 
     t: np.ndarray
@@ -187,6 +190,7 @@ class ChainBatchResult:
     reversed: np.ndarray
     extra: dict = field(default_factory=dict)
     fallbacks: int = 0
+    failed: dict = field(default_factory=dict)
 
     def events_of(self, i: int) -> list[tuple[float, str, int]]:
         """Chain ``i``'s events as ``(t, kind, disk)``, in time order."""
@@ -329,6 +333,7 @@ class _BatchRun:
         self.events: list = []
         self.reversed = np.zeros((self.n, self.size), bool)
         self.fallbacks = 0
+        self.failed: dict = {}
         self._dyn: dict = {}
         self._watch = _Watch(self, after)
         self._watch.see(self.t, self.x)
@@ -448,7 +453,12 @@ class _BatchRun:
         dyn = self._dynamics(i)
         run = _Run(dyn, self.x[:, i].copy(), self.t)
         run.modes = tuple(int(self.modes[d, i]) for d in dyn.disks)
-        run.hold(float(torque), float(duration))
+        try:
+            run.hold(float(torque), float(duration))
+        except RuntimeError as exc:  # the reference's own refusal (a chattering disk): this chain stops here
+            self.failed[i] = str(exc)
+            self.x[:, i] = np.nan
+            return
         self.x[:, i] = run.x
         for d, mode in zip(dyn.disks, run.modes, strict=True):
             self.modes[d, i] = mode
@@ -481,6 +491,7 @@ class _BatchRun:
             reversed=self.reversed.T.copy(),
             extra=self._watch.extra(),
             fallbacks=self.fallbacks,
+            failed=dict(self.failed),
         )
 
 

@@ -127,6 +127,7 @@ def play_chain_batch(profiles: list, chains: ChainBatch, settle: float) -> dict:
         part |= {f"spring{i + 1}_p2p": out.extra["spring_p2p"][:, i] for i in range(n - 1)}
         part["peak_spring"] = out.extra["peak_spring"].max(axis=1)
         part["sticks"] = out.stops_before(p.tf - p.T, disk=1)
+        part["failed"] = np.isin(np.arange(size), list(out.failed))
         for k, v in part.items():
             cols.setdefault(k, []).append(v)
     return {k: np.concatenate(v) for k, v in cols.items()}
@@ -191,7 +192,7 @@ def chain_monte_carlo(
     measures = chain_measures(chain.n)
     n = chain.n
     table = table_of(parts, slices, profiles,
-                     [*(f"error{i}_rad" for i in range(1, n + 1)), *measures, "sticks"])
+                     [*(f"error{i}_rad" for i in range(1, n + 1)), *measures, "sticks", "failed"])
     meta = {
         "n_disks": n,
         "chain": chain.arrays(),

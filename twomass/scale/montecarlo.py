@@ -155,7 +155,9 @@ class MonteCarloResult:
         rows = []
         for name, g in self.table.groupby("profile", sort=False):
             for key, (label, unit) in self.measures.items():
-                q = np.percentile(g[key].to_numpy(), PERCENTILES)
+                values = g[key].to_numpy(dtype=float)
+                values = values[np.isfinite(values)]  # a plant the simulator gave up on (``failed``) has none
+                q = np.percentile(values, PERCENTILES) if values.size else np.full(len(PERCENTILES), np.nan)
                 rows.append({"profile": name, "measure": label, "unit": unit,
                              **{f"p{p}": float(v) for p, v in zip(PERCENTILES, q, strict=True)}})
         return pd.DataFrame(rows)
@@ -166,8 +168,15 @@ class MonteCarloResult:
         return {str(name): (int((g["sticks"] > 0).sum()), len(g))
                 for name, g in self.table.groupby("profile", sort=False)}
 
+    def failed(self) -> dict:
+        """Per profile: plants the simulator gave up on (a chain's disk that chatters), left out of
+        the percentiles (0 where the table has no ``failed`` column)."""
+        if "failed" not in self.table:
+            return {str(name): 0 for name, _ in self.table.groupby("profile", sort=False)}
+        return {str(name): int(g["failed"].sum()) for name, g in self.table.groupby("profile", sort=False)}
+
     def to_json(self) -> dict:
-        per, sticks = self.percentiles(), self.sticks()
+        per, sticks, failed = self.percentiles(), self.sticks(), self.failed()
         return {
             **self.meta,
             "complete": self.complete,
@@ -178,6 +187,7 @@ class MonteCarloResult:
                 {
                     "profile": name,
                     "sticks_before_tf": sticks[name][0],
+                    "failed_plants": failed[name],
                     "measures": [
                         {"measure": r["measure"], "unit": r["unit"], **{f"p{p}": r[f"p{p}"] for p in PERCENTILES}}
                         for _, r in per[per.profile == name].iterrows()
@@ -194,8 +204,12 @@ class MonteCarloResult:
         per = self.percentiles()
         head = "| measure | unit | " + " | ".join(f"p{p}" for p in PERCENTILES) + " |"
         lines = []
+        failed = self.failed()
         for name, (stuck, n) in self.sticks().items():
-            lines += [f"{name}: {n} plants, {stuck} with a stick of {self.friction_disk} before the move ends", "", head,
+            gave_up = (f"; {failed[name]} the simulator gave up on (a disk that chatters), left out"
+                       if failed[name] else "")
+            lines += [f"{name}: {n} plants, {stuck} with a stick of {self.friction_disk} before the move ends{gave_up}",
+                      "", head,
                       "|---|---|" + "---|" * len(PERCENTILES)]
             for _, r in per[per.profile == name].iterrows():
                 shown, factor = display_unit(r["unit"])
