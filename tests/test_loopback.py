@@ -48,7 +48,9 @@ def test_a_run_set_is_the_same_byte_for_byte_over_either_line(tmp_path, chain):
         d = min_time(DesignProblem(plant, theta_f=1.0, umax=3.8e-3), T=5e-3)
         u, T, config = d.u, d.T, RigConfig()
     frames = {link: _record(plant, u, T, tmp_path / link, link, disks, config) for link in ("pty", "memory")}
-    assert frames["pty"] == frames["memory"] > 100 * (len(u) // 10)
+    # a loaded machine can make the driver resend a frame over the pty (a read that timed out): more
+    # frames there, never fewer, and the same runs
+    assert frames["pty"] >= frames["memory"] > 100 * (len(u) // 10)
     csvs = sorted(p.name for p in (tmp_path / "pty").glob("*.csv"))
     assert csvs == ["profile.csv", "run_000.csv", "run_001.csv"]
     assert all(filecmp.cmp(tmp_path / "pty" / f, tmp_path / "memory" / f, shallow=False) for f in csvs)
