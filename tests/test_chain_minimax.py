@@ -116,7 +116,7 @@ def test_design_command_over_a_range_for_a_chain(cli, tmp_path):
     assert got["N"] == 191 and got["beta"] <= 1e-3 and got["exact_stops"] == 0 and got["robust_range"] == {"k": 0.2}
     s = cli("simulate", "--params", THREE, "--profile", out, "--json")
     assert s.returncode == 0 and max(abs(v) for v in json.loads(s.stdout)["final_error"].values()) < 1e-9
-    for option, message in ((["--robust-range", "J4=0.2"], "NAME one of k, k1, k2, J, J1, J2, J3"),
+    for option, message in ((["--robust-range", "J4=0.2"], "NAME in k, k1, k2, J, J1, J2, J3 (a chain of 3 disks)"),
                             (["--robust-range", "k=0.2", "--robust", "k"], "--robust and --robust-range"),
                             (["--residual-bound", "0.1"], "--residual-bound goes with --robust-range"),
                             (["--robust-range", "k=0.2", "--residual-bound", "-1"], "--residual-bound must be")):

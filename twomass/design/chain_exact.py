@@ -34,7 +34,6 @@ import numpy as np
 
 from twomass.design import exact as _exact
 from twomass.design.chain import ChainDesign, ChainProblem, _augmented, _scales, min_time_chain, solve_chain
-from twomass.plant.taylor import DEGREE, scaled_powers
 
 __all__ = ["refine_chain", "canonical"]
 
@@ -68,17 +67,7 @@ class _ChainFlows(_exact._Flows):
         b = B[:, 0]
         K = np.zeros(n)
         K[: 2 * d] = -A4[d] / B4[d, 0]  # creep: the net torque that keeps ω1 constant
-        self.K = K
-        self.M = {}
-        for kind, w in (("pulse", self.peak - self.fc), ("coast", view.umin - self.fc)):
-            M = np.zeros((n + 1, n + 1))
-            M[:n, :n], M[:n, n] = A, b * w
-            self.M[kind] = M
-        M = np.zeros((n + 1, n + 1))
-        M[:n, :n] = A + np.outer(b, K)
-        self.M["creep"] = M
-        self.radius = {kind: float(np.abs(np.linalg.eigvals(M)).max()) for kind, M in self.M.items()}
-        self.series = {kind: scaled_powers(M).reshape(DEGREE + 1, -1) for kind, M in self.M.items()}
+        self._segments(A, b, K, view.umin)
 
     def scales(self, tf: float) -> np.ndarray:
         return _scales(self.problem.chain_problem, tf)

@@ -58,30 +58,18 @@ GROWTH = 0.02
 
 def parse_chain_range(text: str, n: int) -> dict:
     """``"k=0.3,J3=0.1"`` → ``{"k": 0.3, "J3": 0.1}``: relative half-widths in (0, 0.9) of ``k``
-    (every spring), ``k1 …``, ``J`` (every disk), ``J1 …`` of a chain of ``n`` disks.
+    (every spring), ``k1 …``, ``J`` (every disk), ``J1 …`` of a chain of ``n`` disks
+    (:func:`twomass.design.minimax.parse_range` with the chain's names).
 
     Raises
     ------
     ValueError
         A name the chain does not have, a value outside (0, 0.9), a name given twice.
     """
-    out = {}
+    from twomass.design.minimax import parse_range
+
     names = ("k", *(f"k{i}" for i in range(1, n)), "J", *(f"J{i}" for i in range(1, n + 1)))
-    for item in str(text).split(","):
-        name, sep, value = (part.strip() for part in item.partition("="))
-        if not sep or name not in names:
-            raise ValueError(f"robust range must be NAME=FRACTION[,...] with NAME one of {', '.join(names)} "
-                             f"(a chain of {n} disks), got {item.strip()!r}")
-        try:
-            r = float(value)
-        except ValueError:
-            raise ValueError(f"robust range {name}: {value!r} is not a number") from None
-        if not (0 < r < 0.9):
-            raise ValueError(f"robust range {name} = {r!r}: must lie in (0, 0.9)")
-        if name in out:
-            raise ValueError(f"robust range {name} given twice: give each once")
-        out[name] = r
-    return out
+    return parse_range(text, names, f" (a chain of {n} disks)")
 
 
 def _scaled(chain: Chain, name: str, error: float) -> Chain:

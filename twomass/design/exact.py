@@ -236,9 +236,15 @@ class _Flows:
         # creep: w = u - fc = -(A4[2] @ x) / B4[2], feedback on the physical states only
         K = np.zeros(n)
         K[:4] = -A4[2] / B4[2, 0]
+        self._segments(A, b, K, problem.umin)
+
+    def _segments(self, A: np.ndarray, b: np.ndarray, K: np.ndarray, umin: float) -> None:
+        """Each kind's augmented matrix (pulse at ``peak``, coast at ``umin``, creep the feedback
+        ``K``), its spectral radius and its Taylor series: what the passes read."""
+        n = A.shape[0]
         self.K = K
         self.M = {}
-        for kind, w in (("pulse", self.peak - p.fc), ("coast", problem.umin - p.fc)):
+        for kind, w in (("pulse", self.peak - self.fc), ("coast", umin - self.fc)):
             M = np.zeros((n + 1, n + 1))
             M[:n, :n], M[:n, n] = A, b * w
             self.M[kind] = M

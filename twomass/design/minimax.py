@@ -46,15 +46,17 @@ __all__ = ["parse_range", "range_models", "MinimaxResult", "minimax", "min_time_
 RANGE_FIELDS = ("k", "J1", "J2")
 
 
-def parse_range(text: str) -> dict:
-    """``"k=0.3,J2=0.2"`` -> ``{"k": 0.3, "J2": 0.2}`` (relative half-widths)."""
+def parse_range(text: str, fields: tuple = RANGE_FIELDS, what: str = "") -> dict:
+    """``"k=0.3,J2=0.2"`` -> ``{"k": 0.3, "J2": 0.2}`` (relative half-widths) of ``fields``
+    (a chain's: :func:`twomass.design.chain_minimax.parse_chain_range`); ``what`` follows the names
+    in the message."""
     out = {}
     for item in str(text).split(","):
         name, sep, value = item.partition("=")
         name = name.strip()
-        if not sep or name not in RANGE_FIELDS:
+        if not sep or name not in fields:
             raise ValueError(
-                f"robust range must be NAME=FRACTION[,...] with NAME in {', '.join(RANGE_FIELDS)}, got {item!r}"
+                f"robust range must be NAME=FRACTION[,...] with NAME in {', '.join(fields)}{what}, got {item!r}"
             )
         try:
             r = float(value)
