@@ -249,17 +249,22 @@ class _Flows:
     def __init__(self, batch: ChainBatch):
         self.batch, self.n, self.size = batch, batch.n, len(batch)
         self.m = 2 * self.n + 2
+        self.K, self.C = self._laplacians()
         self.base = self._base()
         self._M: dict = {}
         self._radius: dict = {}
         self._E: dict = {}
 
-    def _base(self) -> np.ndarray:
-        """The sliding chain's augmented matrix without friction, (m, m, B)."""
+    def _laplacians(self) -> tuple[np.ndarray, np.ndarray]:
+        """Every chain's stiffness ``K`` and damping ``C`` (springs' ``c`` and disks' ``b``), (B, n, n)."""
         b, n, size = self.batch, self.n, self.size
         K = np.stack([laplacian(row) for row in b.k]) if size else np.zeros((0, n, n))
         C = np.stack([laplacian(row) for row in b.c]) if size else np.zeros((0, n, n))
-        C = C + np.einsum("bi,ij->bij", b.b, np.eye(n))
+        return K, C + np.einsum("bi,ij->bij", b.b, np.eye(n))
+
+    def _base(self) -> np.ndarray:
+        """The sliding chain's augmented matrix without friction, (m, m, B)."""
+        b, n, size, K, C = self.batch, self.n, self.size, self.K, self.C
         M = np.zeros((size, self.m, self.m))
         M[:, :n, n : 2 * n] = np.eye(n)
         M[:, n : 2 * n, :n] = -K / b.J[:, :, None]
@@ -324,9 +329,7 @@ class _BatchRun:
         self.has_friction = batch.friction().T  # (n, B)
         self.x = np.zeros((2 * self.n, self.size))
         self.modes = np.where(self.has_friction, STUCK, SLIDE_FWD).astype(np.int8)  # (n, B); at rest
-        self.K = np.stack([laplacian(row) for row in batch.k]) if self.size else np.zeros((0, self.n, self.n))
-        C = np.stack([laplacian(row) for row in batch.c]) if self.size else np.zeros((0, self.n, self.n))
-        self.C = C + np.einsum("bi,ij->bij", batch.b, np.eye(self.n))
+        self.K, self.C = self.flows.K, self.flows.C
         self.t, self.times = 0.0, [0.0]
         self.kept = [self.x.T.copy()] if states else None
         self.after = after
