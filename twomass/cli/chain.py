@@ -495,22 +495,21 @@ def _chain_and_target(args, record):
         chain, design, name = read_chain(args.params)
     except ValueError as exc:
         raise BadInput(str(exc)) from None
+    theta_f, source = _profile_target(args, args.profile, record, chain, design)
+    return chain, theta_f, name, source, design
+
+
+def _profile_target(args, profile, record, chain, design) -> tuple[float, str]:
+    """A profile's θf and where it came from: ``--theta``, else its design record, else the plant
+    file's ``[design]``; a record for another number of disks refused."""
     if record is not None and record["n_disks"] != chain.n:
-        raise BadInput(
-            f"profile {args.profile} was designed for {record['n_disks']} disks; {args.params} has {chain.n}"
-        )
+        raise BadInput(f"profile {profile} was designed for {record['n_disks']} disks; {args.params} has {chain.n}")
     if args.theta is not None:
-        return chain, args.theta, name, "--theta", design
+        return args.theta, "--theta"
     if record is not None:
-        return (
-            chain,
-            record["theta_f"],
-            name,
-            f"design record {Path(args.profile).with_suffix('.chain.json')}",
-            design,
-        )
+        return record["theta_f"], f"design record {Path(profile).with_suffix('.chain.json')}"
     theta_f = given_value(args, "--theta", "theta", design, "theta_f", f"file {args.params}", "RAD")
-    return chain, theta_f, name, f"the [design] table of {args.params}", design
+    return theta_f, f"the [design] table of {args.params}"
 
 
 def _designed_for(record) -> dict | None:
@@ -838,17 +837,10 @@ def _mc_profiles(args):
     profiles, designed_for = [], {}
     for path in args.profile:
         u, T, record = _profile_and_record(path)
-        if record is not None and record["n_disks"] != chain.n:
-            raise BadInput(f"--profile {path} was designed for {record['n_disks']} disks; {args.params} has {chain.n}")
+        theta, _ = _profile_target(args, path, record, chain, design)
         if record is not None and abs(record["T"] - T) > 1e-9 * T:
             raise BadInput(f"--profile {path}: step {T:g} s, but its design record says T = {record['T']:g} s")
         limits.check_samples("--settle", args.settle, (len(u) * T + args.settle) / T)
-        if args.theta is not None:
-            theta = args.theta
-        elif record is not None:
-            theta = record["theta_f"]
-        else:
-            theta = given_value(args, "--theta", "theta", design, "theta_f", f"file {args.params}", "RAD")
         stem = Path(path).stem
         key = str(path) if any(p.name == stem for p in profiles) else stem
         profiles.append(Profile(key, u, T, float(theta)))
